@@ -1,0 +1,33 @@
+# The suite's two commands (README): `make demo` and `make test`. Both set up first.
+SHELL := /bin/bash
+.DEFAULT_GOAL := help
+ENV := source env.sh &&
+
+.PHONY: help setup build demo test lint unit integration bench clean
+
+help:
+	@echo "make demo   - set up (venv, ROS 2 wheels, colcon build) and run the demo pipeline"
+	@echo "make test   - set up, lint, and run all unit and integration tests"
+	@echo "make bench  - run the benchmark scripts under benchmarks/"
+	@echo "make clean  - remove build/, install/, log/ (keeps .venv)"
+
+setup:
+	@bash tools/setup.sh
+
+build: setup
+
+demo: setup
+	@$(ENV) python tools/demo.py
+
+lint: setup
+	@$(ENV) ruff check --quiet src tests benchmarks tools/demo.py
+	@$(ENV) mypy --no-error-summary src/needle_force_estimator/needle_force_estimator src/needle_robot_sim/needle_robot_sim
+
+test: lint
+	@$(ENV) python -m pytest
+
+bench: setup
+	@$(ENV) for b in benchmarks/bench_*.py; do echo "== $$b"; python "$$b" || exit 1; done
+
+clean:
+	rm -rf build install log

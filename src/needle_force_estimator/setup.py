@@ -1,0 +1,34 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'needle_force_estimator'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    package_data={package_name: ['py.typed']},
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=False,
+    maintainer='Needle suite maintainers',
+    maintainer_email='maintainers@needle-force.dev',
+    description='Velocity observer, friction and cutting-force estimators, bag tools, Rerun views.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'velocity_observer = needle_force_estimator.observer_node:main',
+            'friction_estimator = needle_force_estimator.friction_node:main',
+            'cutting_estimator = needle_force_estimator.cutting_node:main',
+            'needle_pipeline = needle_force_estimator.pipeline_node:main',
+            'bag_recorder = needle_force_estimator.tools.recorder:main',
+            'bag_player = needle_force_estimator.tools.player:main',
+            'process_bag = needle_force_estimator.tools.process_bag:main',
+        ],
+    },
+)

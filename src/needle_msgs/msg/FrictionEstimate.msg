@@ -1,0 +1,24 @@
+# Friction along the needle shaft from one velocity sample (002 Models I, II, III-A, III-B, Karnopp).
+# Sign convention (math.md): friction has the sign of the motion it resists,
+# positive while inserting, negative while retracting.
+
+# stamp = the velocity sample's stamp
+std_msgs/Header header
+
+# Model that produced the estimate: "I", "II", "III-A", "III-B" or "karnopp".
+string model
+
+# Friction force F_f [N].
+float64 force
+
+# Mean bristle deflection z [m] (0 for the static models I and Karnopp).
+float64 bristle_state
+
+# Shaft length in contact with tissue L [m].
+float64 contact_length
+
+# Normalised normal load F_n(L) [-] (1 at the reference contact length).
+float64 normal_load
+
+# Needle-tissue relative velocity driving the model [m/s].
+float64 relative_velocity
