@@ -2,6 +2,12 @@
 SHELL := /bin/bash
 .DEFAULT_GOAL := help
 ENV := source env.sh &&
+# The pure cores (numpy/scipy, no rclpy) are type-checked; nodes and tools are linted.
+EST := src/needle_force_estimator/needle_force_estimator
+SIM := src/needle_robot_sim/needle_robot_sim
+CORES := $(addprefix $(EST)/,observer.py friction.py cutting.py params.py pipeline.py \
+	offline.py estimate_cdr.py) $(addprefix $(SIM)/,kinematics.py tissue.py robot.py profiles.py \
+	simulator.py)
 
 .PHONY: help setup build demo test lint unit integration bench clean
 
@@ -21,7 +27,7 @@ demo: setup
 
 lint: setup
 	@$(ENV) ruff check --quiet src tests benchmarks tools/demo.py
-	@$(ENV) mypy --no-error-summary src/needle_force_estimator/needle_force_estimator src/needle_robot_sim/needle_robot_sim
+	@$(ENV) mypy --no-error-summary $(CORES)
 
 test: lint
 	@$(ENV) python -m pytest

@@ -9,8 +9,9 @@ from __future__ import annotations
 from typing import Any
 
 from builtin_interfaces.msg import Time
-from needle_msgs.msg import CuttingForce, FrictionEstimate, InsertionTruth, VelocityEstimate
 from std_msgs.msg import Header
+
+from needle_msgs.msg import CuttingForce, FrictionEstimate, InsertionTruth, VelocityEstimate
 
 TYPES: dict[str, type] = {
     'needle_msgs/msg/VelocityEstimate': VelocityEstimate,
@@ -40,7 +41,8 @@ def sample(typename: str, seq: int = 0) -> Any:
                             interaction_force=1.2, inertial_force=-0.004,
                             friction_force=0.29, phase=CuttingForce.PHASE_CUTTING,
                             tip_depth=0.0452, max_depth=0.0453, puncture_detected=True,
-                            puncture_count=2 + seq, estimate_age=0.0005, estimate_stale=False)
+                            puncture_count=2 + seq, entry_position=0.0123,
+                            estimate_age=0.0005, estimate_stale=False)
     if typename.endswith('InsertionTruth'):
         return InsertionTruth(header=_header(seq, 'tissue_frame'), tip_depth=-0.001 + k,
                               needle_velocity=0.0254, needle_acceleration=0.5,

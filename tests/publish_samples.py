@@ -6,9 +6,8 @@ import sys
 import time
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
-
 from msg_samples import TYPES, sample
+from rclpy.executors import ExternalShutdownException
 
 
 def main() -> None:

@@ -7,11 +7,10 @@ import sys
 from pathlib import Path
 
 import pytest
-from rclpy.serialization import deserialize_message, serialize_message
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-
 from msg_samples import TYPES, fields, sample
+from rclpy.serialization import deserialize_message, serialize_message
 from ros_harness import ROOT, RosContext, wait_for_messages
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 MSG_DIR = ROOT / 'src' / 'needle_msgs' / 'msg'
 
@@ -91,7 +90,7 @@ def _padding_offsets(msg) -> set[int]:
 @pytest.mark.parametrize('typename', sorted(TYPES))
 @pytest.mark.parametrize('seq', [0, 1, 4])
 def test_cdr_bytes_match_rosbags(typename: str, seq: int) -> None:
-    """rclpy's CDR equals what rosbags produces from the .msg text alone (bags decode elsewhere)."""
+    """rclpy CDR equals what rosbags makes from the .msg text alone (bags decode elsewhere)."""
     store = _rosbags_store()
     msg = sample(typename, seq)
     rclpy_bytes = bytes(serialize_message(msg))
@@ -101,7 +100,8 @@ def test_cdr_bytes_match_rosbags(typename: str, seq: int) -> None:
     # the encapsulation header and the payload must be equal.
     padding = _padding_offsets(msg)
     assert all(rosbags_bytes[i] == 0 for i in padding)
-    differing = [i for i, (a, b) in enumerate(zip(rclpy_bytes, rosbags_bytes)) if a != b]
+    differing = [i for i, (a, b) in enumerate(zip(rclpy_bytes, rosbags_bytes, strict=True))
+                 if a != b]
     assert set(differing) <= padding, f'bytes differ outside padding at {differing}'
     assert len(padding) > 0 or not differing
     back = store.deserialize_cdr(rclpy_bytes, typename)

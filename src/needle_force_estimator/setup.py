@@ -18,7 +18,7 @@ setup(
     zip_safe=False,
     maintainer='Needle suite maintainers',
     maintainer_email='maintainers@needle-force.dev',
-    description='Velocity observer, friction and cutting-force estimators, bag tools, Rerun views.',
+    description='Observer, friction and cutting-force estimators, bag tools, Rerun views.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
@@ -29,6 +29,7 @@ setup(
             'bag_recorder = needle_force_estimator.tools.recorder:main',
             'bag_player = needle_force_estimator.tools.player:main',
             'process_bag = needle_force_estimator.tools.process_bag:main',
+            'rerun_view = needle_force_estimator.tools.rerun_view:main',
         ],
     },
 )

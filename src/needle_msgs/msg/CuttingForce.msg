@@ -37,6 +37,10 @@ bool puncture_detected
 # Number of punctures detected since start.
 uint32 puncture_count
 
+# Insertion position [m] at which the first puncture was detected (the tissue entry used by the
+# friction estimator's "detected" contact mode); NaN until a puncture is detected.
+float64 entry_position
+
 # Age of the newest velocity/friction estimate used, relative to the wrench stamp [s]
 # (positive when the estimate is older than the wrench sample).
 float64 estimate_age

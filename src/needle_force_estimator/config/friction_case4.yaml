@@ -1,0 +1,25 @@
+# 002 (Asadian, Patel, Kermani 2013) case 4 of Table 1:
+#   needle B (22 GA) + tissue B, f_in = 0.05 Hz, d_in = 45 mm.
+# Model III-B, means of Table 4 (Model III-B), converted to SI (paper units in comments).
+# Identification set-up: the needle passes through a 76 mm Gellan gum phantom, the
+# tip outside it, so the contact length is fixed and F_n(76 mm) = 1.
+# Other models of this case: friction_case4_model_ii.yaml, friction_case4_model_i.yaml.
+/**/friction_estimator:
+  ros__parameters:
+    model: III-B
+    sigma0: 763.0   # 0.763 N/mm
+    sigma1: 287.0   # 0.287 N s/mm
+    sigma2: 28.0   # 0.028 N s/mm (printed "N s"; with F_n = 1 N it is N s/mm, math.md)
+    mu_s: 0.744   # N
+    mu_c: 0.048   # N
+    alpha: 72.0   # 0.072 s/mm
+    lambda: 5.0   # paper: 5 was best for case 1 (Fig. 6a); not reported for the other cases
+    ramp_width: 0.0025   # w = 2.5 mm (002 sensitivity study)
+    reference_length: 0.076   # L_id = 76 mm phantom thickness: F_n(L_id) = 1
+    karnopp_coulomb: 0.048   # not tabulated in 002: C = mu_c (sliding asymptote)
+    karnopp_viscous: 28.0   # not tabulated in 002: B = sigma2
+    contact_mode: fixed
+    contact_length: 0.076   # 76 mm phantom, needle through it
+    entry_position: 0.0
+    tissue_thickness: 0.076
+    velocity_source: slow

@@ -1,0 +1,1 @@
+"""Needle-insertion force estimation: observer, friction and cutting cores and their nodes."""

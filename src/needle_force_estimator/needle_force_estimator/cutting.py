@@ -1,0 +1,1087 @@
+"""Tip cutting force from the axial wrench, the velocity estimate and the friction estimate.
+
+For every wrench sample (math.md, Conventions)::
+
+    F_int = (force.z - bias) - m*a        # interaction force: Newton on the needle assembly
+    F_c   = F_int - F_f                   # cutting force: interaction minus shaft friction
+
+with ``a`` and ``F_f`` interpolated to the wrench stamp. ``F_c`` is reported in every phase (it is
+the estimate), but it only means a cutting force while the tip advances into uncut tissue
+(``PHASE_CUTTING``); in the other phases it should be ~0 and what remains is model error (and,
+while ``PHASE_DEFORMING``, the surface deformation force before rupture).
+
+Two parts:
+
+* :class:`EstimateBuffer` -- a fixed-capacity ring of velocity/friction estimates keyed by stamp
+  (preallocated numpy storage, nothing allocated per pushed sample). The node may push a
+  ``VelocityEstimate`` (:meth:`EstimateBuffer.push_velocity`) and the ``FrictionEstimate`` of the
+  same stamp (:meth:`EstimateBuffer.push_friction`) separately, in either order, or both at once
+  (:meth:`EstimateBuffer.push`). A row is used only once both halves are in.
+  :meth:`EstimateBuffer.interpolate` returns the estimate at a wrench stamp with a status
+  (:class:`EstimateStatus`): interpolated, wait (retry later), held, stale, missing.
+* :class:`CuttingEstimator` -- the per-wrench-sample core: F/T bias tare, ``F_int``, ``F_c``, phase
+  classification, puncture detection and the deepest point reached.
+
+:func:`run` applies the same two objects to whole arrays (offline processing), so offline and live
+results are the same code.
+
+Puncture detection (003 sec. 4.3: "the point at which the force suddenly drops after rising"; a
+puncture event is "a rise in the force and then a sudden drop", 003 Fig. 11 and 16): ``F_int`` is
+smoothed with a moving average of ``puncture_smoothing`` samples; while the tip advances into
+uncut tissue the detector tracks the trough (running minimum) since the contact start or the last
+puncture and the peak since that trough. A puncture is declared when the peak has risen at least
+``puncture_min_force`` above the trough and the force has dropped at least ``puncture_drop`` below
+its maximum over the last ``puncture_window`` seconds, while the needle still advances at no less
+than ``puncture_speed_ratio`` times its speed at that maximum (a drop caused by the needle
+stopping is not a puncture). Any motion other than advancing into uncut tissue disarms the
+detector; it re-arms with a new trough.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from enum import IntEnum
+from typing import Any, NamedTuple
+
+import numpy as np
+import numpy.typing as npt
+
+from .params import ConfigError, check_range
+
+__all__ = [
+    'ConfigError',
+    'CuttingConfig',
+    'CuttingError',
+    'CuttingEstimator',
+    'CuttingOutput',
+    'CuttingSeries',
+    'Estimate',
+    'EstimateBuffer',
+    'EstimateStatus',
+    'Phase',
+    'run',
+]
+
+FloatArray = npt.NDArray[np.float64]
+
+# Columns of the buffer's value matrix.
+_POSITION, _VELOCITY_FAST, _VELOCITY_SLOW, _ACCELERATION, _FRICTION, _CONTACT_LENGTH = range(6)
+_N_VALUES = 6
+
+
+class CuttingError(ValueError):
+    """A cutting-core call was made in a state that does not allow it."""
+
+
+class Phase(IntEnum):
+    """Insertion phase; the values are ``needle_msgs/CuttingForce`` ``PHASE_*`` constants."""
+
+    OUTSIDE = 0
+    DEFORMING = 1
+    CUTTING = 2
+    SLIDING = 3
+    RETRACTING = 4
+    STOPPED = 5
+
+
+class EstimateStatus(IntEnum):
+    """How :meth:`EstimateBuffer.interpolate` obtained the estimate at a wrench stamp.
+
+    Attributes:
+        OK: Bracketed by two estimates (or one at the stamp) and interpolated linearly; the
+            nearer of the two is within ``max_estimate_age`` of the stamp.
+        WAIT: No estimate at or after the stamp yet and the wait deadline (stamp + ``max_wait``)
+            has not passed: hold the wrench sample and call again later.
+        HELD: Only estimates on one side of the stamp (the newest is older than the stamp and the
+            wait is over, or the wrench is older than the whole buffer); the nearest one is held
+            (zero-order hold) and is within ``max_estimate_age``.
+        STALE: As HELD or OK, but the nearest estimate is further than ``max_estimate_age`` from
+            the stamp. The values are still returned; the output is flagged ``estimate_stale``.
+        MISSING: The buffer holds no complete estimate; all values are NaN.
+
+    """
+
+    OK = 0
+    WAIT = 1
+    HELD = 2
+    STALE = 3
+    MISSING = 4
+
+
+def _check_int(name: str, value: object, *, at_least: int, at_most: int | None = None) -> int:
+    """Check an integer parameter (bool and non-integral floats are refused).
+
+    Raises:
+        ConfigError: Naming the parameter, the value and the allowed range.
+
+    """
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        else:
+            raise ConfigError(f'{name}={value!r}: must be an integer')
+    result = int(value)
+    if result < at_least:
+        raise ConfigError(f'{name}={value}: must be >= {at_least}')
+    if at_most is not None and result > at_most:
+        raise ConfigError(f'{name}={value}: must be <= {at_most}')
+    return result
+
+
+@dataclass(frozen=True)
+class CuttingConfig:
+    """Parameters of the cutting estimator node (``cutting_estimator``); SI units.
+
+    Attributes:
+        mass: Mass m [kg] of the needle assembly beyond the F/T sensor (needle + holder); the
+            presets are 0.044058 (18 GA, needle A) and 0.013128 (22 GA, needle B), 002 sec.
+            "Friction Identification Using an Artificial Phantom". (0, 10].
+        tare_samples: Number of ``force.z`` samples averaged into the F/T bias, automatically at
+            start and on every :meth:`CuttingEstimator.tare` request. 0 disables the automatic
+            tare at start (the bias is then 0 until a tare is requested). >= 0.
+        tare_max_velocity: A sample counts for the tare only while ``|v_f|`` [m/s] is at most
+            this (and the tip is outside, ``tip_depth < 0``, and the estimate is not stale). >= 0.
+        tare_max_force: Largest deviation [N] of a tare sample from the mean of the samples taken
+            so far; a larger one (something touches the needle) restarts the collection. > 0.
+        max_wait: How long [s] past its stamp the node may hold a wrench sample waiting for an
+            estimate at or after that stamp (:attr:`EstimateStatus.WAIT`). >= 0.
+        max_estimate_age: An estimate further than this [s] from the wrench stamp is stale. > 0.
+        entry_position: Insertion position [m] at which the tip reaches the tissue surface;
+            ``tip_depth = position - entry_position``.
+        stop_velocity: ``|v_f|`` [m/s] at or below this is "stopped". > 0.
+        track_tolerance: The tip counts as advancing into uncut tissue while ``tip_depth >=
+            max_depth - track_tolerance`` [m]; absorbs position quantisation (no SLIDING flicker
+            at the end of the track). >= 0.
+        puncture_min_force: Rise [N] of the smoothed ``F_int`` above its trough needed before a
+            drop can be a puncture. > 0.
+        puncture_drop: Drop [N] below the recent maximum that makes a puncture. > 0.
+        puncture_window: The drop must happen within this time [s] of the maximum. > 0.
+        puncture_smoothing: Length [samples] of the moving average on ``F_int`` used by the
+            detector (sensor noise and quantisation, a few mN). >= 1.
+        puncture_speed_ratio: At the drop the needle must still advance at least this fraction
+            of its speed at the maximum, so that slowing down is not taken for a puncture (a
+            position-controlled carriage keeps its speed through a real rupture). [0, 1].
+        buffer_capacity: Rows of the estimate ring buffer (1000 = 1 s of 1 kHz estimates). >= 2.
+        stamp_tolerance: Two stamps closer than this [s] are the same stamp (velocity and
+            friction halves of one estimate). [0, 1e-3].
+
+    """
+
+    mass: float = 0.044058
+    tare_samples: int = 50
+    tare_max_velocity: float = 1e-3
+    tare_max_force: float = 0.05
+    max_wait: float = 0.02
+    max_estimate_age: float = 0.05
+    entry_position: float = 0.0
+    stop_velocity: float = 2e-4
+    track_tolerance: float = 5e-5
+    puncture_min_force: float = 0.2
+    puncture_drop: float = 0.1
+    puncture_window: float = 0.05
+    puncture_smoothing: int = 5
+    puncture_speed_ratio: float = 0.7
+    buffer_capacity: int = 1000
+    stamp_tolerance: float = 1e-6
+
+    def __post_init__(self) -> None:
+        """Validate and normalise every field (raises ConfigError)."""
+        values: dict[str, object] = {
+            'mass': check_range('mass', self.mass, greater_than=0.0, at_most=10.0),
+            'tare_samples': _check_int('tare_samples', self.tare_samples, at_least=0),
+            'tare_max_velocity': check_range(
+                'tare_max_velocity', self.tare_max_velocity, at_least=0.0
+            ),
+            'tare_max_force': check_range('tare_max_force', self.tare_max_force, greater_than=0.0),
+            'max_wait': check_range('max_wait', self.max_wait, at_least=0.0, at_most=1.0),
+            'max_estimate_age': check_range(
+                'max_estimate_age', self.max_estimate_age, greater_than=0.0, at_most=10.0
+            ),
+            'entry_position': check_range('entry_position', self.entry_position),
+            'stop_velocity': check_range('stop_velocity', self.stop_velocity, greater_than=0.0),
+            'track_tolerance': check_range('track_tolerance', self.track_tolerance, at_least=0.0),
+            'puncture_min_force': check_range(
+                'puncture_min_force', self.puncture_min_force, greater_than=0.0
+            ),
+            'puncture_drop': check_range('puncture_drop', self.puncture_drop, greater_than=0.0),
+            'puncture_window': check_range(
+                'puncture_window', self.puncture_window, greater_than=0.0
+            ),
+            'puncture_smoothing': _check_int(
+                'puncture_smoothing', self.puncture_smoothing, at_least=1, at_most=10000
+            ),
+            'puncture_speed_ratio': check_range(
+                'puncture_speed_ratio', self.puncture_speed_ratio, at_least=0.0, at_most=1.0
+            ),
+            'buffer_capacity': _check_int(
+                'buffer_capacity', self.buffer_capacity, at_least=2, at_most=10_000_000
+            ),
+            'stamp_tolerance': check_range(
+                'stamp_tolerance', self.stamp_tolerance, at_least=0.0, at_most=1e-3
+            ),
+        }
+        for name, value in values.items():
+            object.__setattr__(self, name, value)
+
+    @classmethod
+    def parameter_names(cls) -> tuple[str, ...]:
+        """Return the node parameter names this config reads."""
+        return tuple(f.name for f in fields(cls))
+
+    @classmethod
+    def from_parameters(cls, mapping: Mapping[str, object]) -> CuttingConfig:
+        """Build and validate a config from node parameters.
+
+        Args:
+            mapping: Parameter name -> value; missing names take their defaults, names that are
+                not cutting parameters are ignored (use ``params.check_unknown`` to refuse them).
+
+        Returns:
+            The validated config.
+
+        Raises:
+            ConfigError: Naming the parameter, the offending value and the allowed range.
+
+        """
+        kwargs: dict[str, Any] = {
+            name: mapping[name] for name in cls.parameter_names() if name in mapping
+        }
+        return cls(**kwargs)
+
+    def to_parameters(self) -> dict[str, object]:
+        """Return the node parameters."""
+        return {name: getattr(self, name) for name in self.parameter_names()}
+
+
+class Estimate(NamedTuple):
+    """Velocity and friction estimate at a wrench stamp (SI, insertion axis).
+
+    Attributes:
+        position: Insertion position [m].
+        velocity_fast: Needle velocity v_f [m/s] (fast observer).
+        velocity_slow: Needle-tissue relative velocity v_s [m/s] (slow observer).
+        acceleration: Needle acceleration a [m/s^2].
+        friction_force: Friction force F_f [N].
+        contact_length: Shaft length in contact L [m].
+        age: Wrench stamp minus the stamp of the newest estimate used [s]; <= 0 when interpolated
+            (the later estimate is at or after the stamp), > 0 when an older one is held.
+        status: How the values were obtained.
+
+    """
+
+    position: float
+    velocity_fast: float
+    velocity_slow: float
+    acceleration: float
+    friction_force: float
+    contact_length: float
+    age: float
+    status: EstimateStatus
+
+    @property
+    def stale(self) -> bool:
+        """True when the values are not within ``max_estimate_age`` (STALE or MISSING)."""
+        return self.status in (EstimateStatus.STALE, EstimateStatus.MISSING)
+
+
+_NO_VALUES = np.full(_N_VALUES, np.nan)
+
+
+def _make_estimate(values: FloatArray, age: float, status: EstimateStatus) -> Estimate:
+    """Build an :class:`Estimate` from a row of the buffer's value matrix."""
+    return Estimate(
+        position=float(values[_POSITION]),
+        velocity_fast=float(values[_VELOCITY_FAST]),
+        velocity_slow=float(values[_VELOCITY_SLOW]),
+        acceleration=float(values[_ACCELERATION]),
+        friction_force=float(values[_FRICTION]),
+        contact_length=float(values[_CONTACT_LENGTH]),
+        age=age,
+        status=status,
+    )
+
+
+class EstimateBuffer:
+    """Fixed-capacity ring buffer of velocity/friction estimates, ordered by stamp.
+
+    Push API (every push returns True if stored, False if refused -- a non-finite value, or a
+    stamp older than every row when the buffer is full -- so the caller can count drops):
+
+    * :meth:`push_velocity` with a ``VelocityEstimate``'s stamp and fields,
+    * :meth:`push_friction` with a ``FrictionEstimate``'s stamp, ``force`` and
+      ``contact_length`` (the friction estimator stamps it with the velocity sample's stamp),
+    * :meth:`push` with both halves at once (in-process pipeline, offline tools).
+
+    The halves of one stamp may come in either order; a push with a stamp not yet in the buffer
+    inserts a row in stamp order (normally at the end), evicting the oldest row when full. Only
+    rows with both halves are used by :meth:`interpolate`. Storage is preallocated; a push
+    allocates nothing.
+    """
+
+    def __init__(
+        self,
+        capacity: int = 1000,
+        *,
+        max_wait: float = 0.02,
+        max_estimate_age: float = 0.05,
+        stamp_tolerance: float = 1e-6,
+    ) -> None:
+        """Create an empty buffer.
+
+        Args:
+            capacity: Number of rows kept (oldest evicted first). >= 2.
+            max_wait: Wait deadline [s] after a wrench stamp (see :class:`EstimateStatus`).
+            max_estimate_age: Largest distance [s] between the wrench stamp and the nearest
+                estimate before the estimate is stale.
+            stamp_tolerance: Stamps closer than this [s] are the same stamp.
+
+        Raises:
+            ConfigError: If a value is out of range.
+
+        """
+        self._capacity = _check_int('buffer_capacity', capacity, at_least=2)
+        self._max_wait = check_range('max_wait', max_wait, at_least=0.0)
+        self._max_age = check_range('max_estimate_age', max_estimate_age, greater_than=0.0)
+        self._tolerance = check_range('stamp_tolerance', stamp_tolerance, at_least=0.0)
+        self._stamps = np.full(self._capacity, np.nan)
+        self._values = np.full((self._capacity, _N_VALUES), np.nan)
+        self._has_velocity = np.zeros(self._capacity, dtype=np.bool_)
+        self._has_friction = np.zeros(self._capacity, dtype=np.bool_)
+        self._head = 0  # physical index of the next row to write
+        self._count = 0
+
+    @classmethod
+    def from_config(cls, config: CuttingConfig) -> EstimateBuffer:
+        """Create a buffer with the capacity, wait and age limits of a config."""
+        return cls(
+            config.buffer_capacity,
+            max_wait=config.max_wait,
+            max_estimate_age=config.max_estimate_age,
+            stamp_tolerance=config.stamp_tolerance,
+        )
+
+    def __len__(self) -> int:
+        """Return the number of rows held (complete or not)."""
+        return self._count
+
+    @property
+    def capacity(self) -> int:
+        """Number of rows the buffer holds at most."""
+        return self._capacity
+
+    def clear(self) -> None:
+        """Drop every row (e.g. after a clock jump)."""
+        self._head = 0
+        self._count = 0
+
+    def _physical(self, logical: int) -> int:
+        """Map a logical row (0 = oldest) to its storage index."""
+        return (self._head - self._count + logical) % self._capacity
+
+    def _row_for(self, stamp: float) -> int:
+        """Return the storage index of the row with this stamp, inserting one if needed (-1: no).
+
+        Scans back from the newest row (pushes are normally at or near the end).
+        """
+        if not math.isfinite(stamp):
+            return -1
+        position = 0  # logical index the new row would take
+        for back in range(self._count):
+            logical = self._count - 1 - back
+            index = self._physical(logical)
+            row_stamp = float(self._stamps[index])
+            if abs(row_stamp - stamp) <= self._tolerance:
+                return index
+            if row_stamp < stamp:
+                position = logical + 1
+                break
+        if self._count == self._capacity:
+            if position == 0:
+                return -1  # older than everything kept
+            self._count -= 1  # evict the oldest; its slot is now self._head
+            position -= 1
+        # Shift rows [position, count) one slot towards the head.
+        for logical in range(self._count - 1, position - 1, -1):
+            source = self._physical(logical)
+            target = self._physical(logical + 1)
+            self._stamps[target] = self._stamps[source]
+            self._values[target] = self._values[source]
+            self._has_velocity[target] = self._has_velocity[source]
+            self._has_friction[target] = self._has_friction[source]
+        index = self._physical(position)
+        self._count += 1
+        self._head = (self._head + 1) % self._capacity
+        self._stamps[index] = stamp
+        self._values[index] = np.nan
+        self._has_velocity[index] = False
+        self._has_friction[index] = False
+        return index
+
+    def push_velocity(
+        self,
+        stamp: float,
+        position: float,
+        velocity_fast: float,
+        velocity_slow: float,
+        acceleration: float,
+    ) -> bool:
+        """Store the velocity half of the estimate at ``stamp``.
+
+        Args:
+            stamp: Stamp [s] of the joint sample (``VelocityEstimate.header.stamp``).
+            position: Insertion position [m].
+            velocity_fast: v_f [m/s].
+            velocity_slow: v_s [m/s].
+            acceleration: a [m/s^2].
+
+        Returns:
+            True if stored, False if refused (non-finite value or too old).
+
+        """
+        if not all(map(math.isfinite, (position, velocity_fast, velocity_slow, acceleration))):
+            return False
+        index = self._row_for(stamp)
+        if index < 0:
+            return False
+        row = self._values[index]
+        row[_POSITION] = position
+        row[_VELOCITY_FAST] = velocity_fast
+        row[_VELOCITY_SLOW] = velocity_slow
+        row[_ACCELERATION] = acceleration
+        self._has_velocity[index] = True
+        return True
+
+    def push_friction(self, stamp: float, friction_force: float, contact_length: float) -> bool:
+        """Store the friction half of the estimate at ``stamp``.
+
+        Args:
+            stamp: Stamp [s] of the friction estimate (= its velocity sample's stamp).
+            friction_force: F_f [N] (``FrictionEstimate.force``).
+            contact_length: L [m].
+
+        Returns:
+            True if stored, False if refused (non-finite value or too old).
+
+        """
+        if not (math.isfinite(friction_force) and math.isfinite(contact_length)):
+            return False
+        index = self._row_for(stamp)
+        if index < 0:
+            return False
+        self._values[index, _FRICTION] = friction_force
+        self._values[index, _CONTACT_LENGTH] = contact_length
+        self._has_friction[index] = True
+        return True
+
+    def push(
+        self,
+        stamp: float,
+        position: float,
+        velocity_fast: float,
+        velocity_slow: float,
+        acceleration: float,
+        friction_force: float,
+        contact_length: float,
+    ) -> bool:
+        """Store a complete estimate (both halves) at ``stamp``.
+
+        Returns:
+            True if stored, False if refused (non-finite value or too old).
+
+        """
+        values = (position, velocity_fast, velocity_slow, acceleration)
+        if not all(map(math.isfinite, values)):
+            return False
+        if not self.push_friction(stamp, friction_force, contact_length):
+            return False
+        return self.push_velocity(stamp, *values)
+
+    def _complete(self, index: int) -> bool:
+        return bool(self._has_velocity[index] and self._has_friction[index])
+
+    @property
+    def newest_stamp(self) -> float | None:
+        """Stamp [s] of the newest complete estimate, or None."""
+        for back in range(self._count):
+            index = self._physical(self._count - 1 - back)
+            if self._complete(index):
+                return float(self._stamps[index])
+        return None
+
+    def _estimate(self, index: int, age: float, status: EstimateStatus) -> Estimate:
+        return _make_estimate(self._values[index], age, status)
+
+    def interpolate(self, stamp: float, *, now: float | None = None) -> Estimate:
+        """Return the estimate at a wrench stamp.
+
+        Args:
+            stamp: Wrench stamp [s].
+            now: Current time [s] on the stamps' clock (the node's clock; sim time under
+                ``/clock``). While ``now < stamp + max_wait`` and no estimate at or after the
+                stamp is in, the status is WAIT. None: decide now, never WAIT (offline).
+
+        Returns:
+            The estimate, its age and status (see :class:`EstimateStatus`).
+
+        """
+        later = -1  # complete row closest after the stamp
+        earlier = -1  # complete row at or before the stamp
+        for back in range(self._count):
+            index = self._physical(self._count - 1 - back)
+            if not self._complete(index):
+                continue
+            if float(self._stamps[index]) <= stamp + self._tolerance:
+                earlier = index
+                break
+            later = index
+        if earlier < 0 and later < 0:
+            if now is not None and now < stamp + self._max_wait:
+                return _make_estimate(_NO_VALUES, math.nan, EstimateStatus.WAIT)
+            return _make_estimate(_NO_VALUES, math.nan, EstimateStatus.MISSING)
+        if earlier >= 0:
+            t_earlier = float(self._stamps[earlier])
+            if abs(stamp - t_earlier) <= self._tolerance:
+                return self._estimate(earlier, stamp - t_earlier, EstimateStatus.OK)
+            if later < 0:
+                if now is not None and now < stamp + self._max_wait:
+                    return self._estimate(earlier, stamp - t_earlier, EstimateStatus.WAIT)
+                age = stamp - t_earlier
+                status = EstimateStatus.HELD if age <= self._max_age else EstimateStatus.STALE
+                return self._estimate(earlier, age, status)
+            t_later = float(self._stamps[later])
+            weight = (stamp - t_earlier) / (t_later - t_earlier)
+            lo = self._values[earlier]
+            hi = self._values[later]
+            nearest = min(stamp - t_earlier, t_later - stamp)
+            status = EstimateStatus.OK if nearest <= self._max_age else EstimateStatus.STALE
+            return _make_estimate(lo + weight * (hi - lo), stamp - t_later, status)
+        # The wrench is older than every complete estimate: hold the oldest one.
+        age = stamp - float(self._stamps[later])
+        status = EstimateStatus.HELD if -age <= self._max_age else EstimateStatus.STALE
+        return self._estimate(later, age, status)
+
+
+class CuttingOutput(NamedTuple):
+    """One cutting-force sample: the ``needle_msgs/CuttingForce`` fields except the header.
+
+    Attributes:
+        cutting_force: F_c = F_int - F_f [N] (~0 outside PHASE_CUTTING).
+        interaction_force: F_int = (force.z - bias) - m*a [N].
+        inertial_force: m*a [N].
+        friction_force: F_f [N] used.
+        phase: Insertion phase.
+        tip_depth: position - entry_position [m]; negative outside.
+        max_depth: Deepest tip depth so far [m] (>= 0; tissue beyond it is uncut).
+        puncture_detected: True on the sample at which a puncture was detected.
+        puncture_count: Punctures detected since start (or :meth:`CuttingEstimator.reset`).
+        estimate_age: Age of the newest estimate used [s] (see :class:`Estimate`).
+        estimate_stale: True when the estimate was stale.
+
+    """
+
+    cutting_force: float
+    interaction_force: float
+    inertial_force: float
+    friction_force: float
+    phase: Phase
+    tip_depth: float
+    max_depth: float
+    puncture_detected: bool
+    puncture_count: int
+    estimate_age: float
+    estimate_stale: bool
+
+
+class CuttingEstimator:
+    """Per-wrench-sample cutting-force estimator (tare, F_int, F_c, phase, punctures).
+
+    Order of work per sample: tare (raw ``force.z``), ``F_int = (force.z - bias) - m*a``,
+    ``F_c = F_int - F_f``, puncture detection, phase, then ``max_depth``. Phase rules, first
+    match wins (``v`` = v_f, ``uncut`` = ``tip_depth >= max_depth - track_tolerance`` with the
+    ``max_depth`` before this sample):
+
+    1. OUTSIDE: ``tip_depth < 0``.
+    2. DEFORMING: inside and no puncture detected yet (whatever the motion: the surface is
+       deformed, not cut).
+    3. RETRACTING: ``v < -stop_velocity``.
+    4. STOPPED: ``|v| <= stop_velocity``.
+    5. CUTTING: advancing into uncut tissue.
+    6. SLIDING: advancing along the existing track (friction only: 002, 003).
+
+    The punctured surface and ``max_depth`` persist when the needle leaves the tissue (the
+    track is still there), until :meth:`reset`.
+
+    Attributes:
+        entry_detected_position: Insertion position [m] at the first puncture (the surface
+            rupture: the position at the force maximum that preceded the drop), or None. The
+            friction estimator's "detected" contact mode takes the entry from it.
+        puncture_positions: Positions [m] of all punctures detected, in order.
+
+    """
+
+    entry_detected_position: float | None
+    puncture_positions: list[float]
+    _last_stamp: float
+    _bias: float
+    _bias_samples: int
+    _tare_target: int
+    _tare_sum: float
+    _tare_count: int
+    _max_depth: float
+    _surface_punctured: bool
+    _puncture_count: int
+    _smoothing_count: int
+    _smoothing_next: int
+    _armed: bool
+    _trough: float
+    _peak: float
+
+    def __init__(self, config: CuttingConfig | None = None) -> None:
+        """Create an estimator.
+
+        Args:
+            config: Parameters; defaults when None.
+
+        """
+        self._config = config if config is not None else CuttingConfig()
+        self._smoothing = np.zeros(self._config.puncture_smoothing)
+        self._recent: deque[tuple[float, float, float, float]] = deque()
+        self.reset()
+
+    @property
+    def config(self) -> CuttingConfig:
+        """The parameters."""
+        return self._config
+
+    def reconfigure(self, config: CuttingConfig) -> None:
+        """Apply new parameters, keeping the bias, the cut track and the puncture history.
+
+        A pending tare keeps its samples (its target becomes the new ``tare_samples`` if it was
+        the automatic one); the detector's moving average restarts if its length changed.
+
+        Args:
+            config: The new parameters.
+
+        """
+        old = self._config
+        self._config = config
+        if self._tare_target == old.tare_samples and self._tare_target > 0:
+            self._tare_target = config.tare_samples
+            if self._tare_target > 0 and self._tare_count >= self._tare_target:
+                self._finish_tare()
+        if config.puncture_smoothing != old.puncture_smoothing:
+            self._smoothing = np.zeros(config.puncture_smoothing)
+            self._smoothing_count = 0
+            self._smoothing_next = 0
+        self._disarm()
+
+    def reset(self) -> None:
+        """Return to the initial state (no bias, no puncture, no depth; automatic tare armed)."""
+        self._last_stamp = -math.inf
+        self._bias = 0.0
+        self._bias_samples = 0
+        self._tare_target = self._config.tare_samples
+        self._tare_sum = 0.0
+        self._tare_count = 0
+        self._max_depth = 0.0
+        self._surface_punctured = False
+        self._puncture_count = 0
+        self.entry_detected_position = None
+        self.puncture_positions = []
+        self._smoothing[:] = 0.0
+        self._smoothing_count = 0
+        self._smoothing_next = 0
+        self._disarm()
+
+    def _disarm(self) -> None:
+        self._armed = False
+        self._trough = math.inf
+        self._peak = -math.inf
+        self._recent.clear()
+
+    # --- tare -------------------------------------------------------------------------------
+
+    @property
+    def bias(self) -> float:
+        """F/T bias [N] subtracted from ``force.z`` (0 until a tare completes)."""
+        return self._bias
+
+    @property
+    def bias_samples(self) -> int:
+        """Number of samples averaged into the current bias (0: never tared)."""
+        return self._bias_samples
+
+    @property
+    def tare_pending(self) -> bool:
+        """True while a tare is collecting samples."""
+        return self._tare_target > 0
+
+    def tare(self, *, samples: int | None = None) -> int:
+        """Restart the tare: average the next qualifying samples into a new bias.
+
+        A sample qualifies while the tip is outside (``tip_depth < 0``), ``|v_f| <=
+        tare_max_velocity`` and the estimate is not stale; the previous bias stays in use until the
+        new one is complete. If the tip enters the tissue before enough samples were taken, the
+        mean of those taken is used; a tare requested with the tip inside waits until it is out.
+
+        Args:
+            samples: Number of samples to average; ``tare_samples`` when None.
+
+        Returns:
+            The number of samples the tare will average.
+
+        Raises:
+            CuttingError: If the number is < 1 (``tare_samples`` = 0 and no ``samples`` given).
+
+        """
+        target = self._config.tare_samples if samples is None else int(samples)
+        if target < 1:
+            raise CuttingError(f'tare of {target} samples: must be >= 1 (tare_samples or samples)')
+        self._tare_target = target
+        self._tare_sum = 0.0
+        self._tare_count = 0
+        return target
+
+    def _collect_tare(
+        self, force_z: float, tip_depth: float, velocity: float, stale: bool
+    ) -> None:
+        """Feed one sample to a pending tare (the raw ``force.z``)."""
+        if tip_depth >= 0.0:
+            if self._tare_count > 0:  # entered the tissue before the tare was complete
+                self._finish_tare()
+            return
+        if stale or abs(velocity) > self._config.tare_max_velocity:
+            return
+        if self._tare_count and abs(force_z - self._tare_sum / self._tare_count) > (
+            self._config.tare_max_force
+        ):
+            self._tare_sum = 0.0  # something pushed on the needle: start over
+            self._tare_count = 0
+        self._tare_sum += force_z
+        self._tare_count += 1
+        if self._tare_count >= self._tare_target:
+            self._finish_tare()
+
+    def _finish_tare(self) -> None:
+        self._bias = self._tare_sum / self._tare_count
+        self._bias_samples = self._tare_count
+        self._tare_target = 0
+        self._tare_sum = 0.0
+        self._tare_count = 0
+
+    # --- state ------------------------------------------------------------------------------
+
+    @property
+    def max_depth(self) -> float:
+        """Deepest tip depth reached so far [m] (starts at 0, the surface)."""
+        return self._max_depth
+
+    @property
+    def surface_punctured(self) -> bool:
+        """True once the first puncture (the surface rupture) was detected."""
+        return self._surface_punctured
+
+    @property
+    def puncture_count(self) -> int:
+        """Number of punctures detected."""
+        return self._puncture_count
+
+    # --- per sample -------------------------------------------------------------------------
+
+    def _smooth(self, value: float) -> float:
+        """Return the moving average of the last ``puncture_smoothing`` interaction forces."""
+        size = self._smoothing.shape[0]
+        self._smoothing[self._smoothing_next] = value
+        self._smoothing_next = (self._smoothing_next + 1) % size
+        self._smoothing_count = min(self._smoothing_count + 1, size)
+        return float(self._smoothing[: self._smoothing_count].sum()) / self._smoothing_count
+
+    def _detect(
+        self, stamp: float, force: float, position: float, velocity: float, armed: bool
+    ) -> bool:
+        """Rise-then-drop puncture detector on the smoothed F_int (003 sec. 4.3).
+
+        Returns:
+            True on the sample at which a puncture is detected.
+
+        """
+        config = self._config
+        if not armed:
+            if self._armed:
+                self._disarm()
+            return False
+        if not self._armed:  # contact start, or advancing into uncut tissue again
+            self._armed = True
+            self._trough = force
+            self._peak = force
+        recent = self._recent
+        while recent and recent[-1][1] <= force:
+            recent.pop()
+        recent.append((stamp, force, velocity, position))
+        while recent[0][0] < stamp - config.puncture_window:
+            recent.popleft()
+        if force < self._trough:
+            self._trough = force  # a new trough: the rise is measured from here
+            self._peak = force
+        elif force > self._peak:
+            self._peak = force
+        _, recent_max, speed_at_max, position_at_max = recent[0]
+        if (
+            self._peak - self._trough >= config.puncture_min_force
+            and recent_max - force >= config.puncture_drop
+            and velocity >= config.puncture_speed_ratio * speed_at_max
+        ):
+            self.puncture_positions.append(position_at_max)
+            if self.entry_detected_position is None:
+                self.entry_detected_position = position_at_max
+            self._trough = force  # the next puncture needs a new rise from after this one
+            self._peak = force
+            recent.clear()
+            recent.append((stamp, force, velocity, position))
+            return True
+        return False
+
+    def update(
+        self,
+        stamp: float,
+        force_z: float,
+        position: float,
+        velocity: float,
+        acceleration: float,
+        friction_force: float,
+        *,
+        estimate_age: float = 0.0,
+        estimate_stale: bool = False,
+    ) -> CuttingOutput | None:
+        """Process one wrench sample.
+
+        Args:
+            stamp: Wrench stamp [s]; must increase from call to call.
+            force_z: Measured axial force ``force.z`` [N] (bias not removed).
+            position: Insertion position [m] at the stamp.
+            velocity: Needle velocity v_f [m/s] at the stamp.
+            acceleration: Needle acceleration a [m/s^2] at the stamp.
+            friction_force: Friction force F_f [N] at the stamp.
+            estimate_age: Age of the estimate [s], copied to the output.
+            estimate_stale: Whether the estimate was stale, copied to the output; a stale sample
+                never counts for the tare.
+
+        Returns:
+            The output, or None if an input is not finite or the stamp does not increase (the
+            state is then untouched, so the caller can count and log the drop).
+
+        """
+        values = (stamp, force_z, position, velocity, acceleration, friction_force)
+        if not all(map(math.isfinite, values)) or stamp <= self._last_stamp:
+            return None
+        config = self._config
+        self._last_stamp = stamp
+        tip_depth = position - config.entry_position
+        if self._tare_target > 0:
+            self._collect_tare(force_z, tip_depth, velocity, estimate_stale)
+        inertial_force = config.mass * acceleration  # math.md: m*a = force.z - F_int
+        interaction_force = (force_z - self._bias) - inertial_force
+        cutting_force = interaction_force - friction_force  # math.md: F_c = F_int - F_f
+
+        advancing = velocity > config.stop_velocity
+        uncut = tip_depth >= self._max_depth - config.track_tolerance
+        armed = tip_depth >= 0.0 and advancing and (uncut or not self._surface_punctured)
+        smoothed = self._smooth(interaction_force)
+        detected = self._detect(stamp, smoothed, position, velocity, armed)
+        if detected:
+            self._puncture_count += 1
+            self._surface_punctured = True
+
+        if tip_depth < 0.0:
+            phase = Phase.OUTSIDE
+        elif not self._surface_punctured:
+            phase = Phase.DEFORMING
+        elif velocity < -config.stop_velocity:
+            phase = Phase.RETRACTING
+        elif not advancing:
+            phase = Phase.STOPPED
+        elif uncut:
+            phase = Phase.CUTTING
+        else:
+            phase = Phase.SLIDING
+        self._max_depth = max(self._max_depth, tip_depth)
+        return CuttingOutput(
+            cutting_force=cutting_force,
+            interaction_force=interaction_force,
+            inertial_force=inertial_force,
+            friction_force=friction_force,
+            phase=phase,
+            tip_depth=tip_depth,
+            max_depth=self._max_depth,
+            puncture_detected=detected,
+            puncture_count=self._puncture_count,
+            estimate_age=float(estimate_age),
+            estimate_stale=bool(estimate_stale),
+        )
+
+    def update_estimate(
+        self, stamp: float, force_z: float, estimate: Estimate
+    ) -> CuttingOutput | None:
+        """Process one wrench sample with an estimate from :meth:`EstimateBuffer.interpolate`.
+
+        Args:
+            stamp: Wrench stamp [s].
+            force_z: Measured axial force [N].
+            estimate: The estimate at ``stamp``; its fast velocity drives the phase logic.
+
+        Returns:
+            As :meth:`update` (None also for a MISSING estimate, whose values are NaN).
+
+        Raises:
+            CuttingError: If the estimate's status is WAIT (hold the sample and retry).
+
+        """
+        if estimate.status is EstimateStatus.WAIT:
+            raise CuttingError(f'estimate at stamp {stamp} is WAIT: hold the sample and retry')
+        return self.update(
+            stamp,
+            force_z,
+            estimate.position,
+            estimate.velocity_fast,
+            estimate.acceleration,
+            estimate.friction_force,
+            estimate_age=estimate.age,
+            estimate_stale=estimate.stale,
+        )
+
+
+class CuttingSeries(NamedTuple):
+    """Batch result of :func:`run`: one entry per wrench sample.
+
+    Rows the estimator refused (``valid`` False) hold NaN floats, phase 0 and False flags.
+
+    Attributes:
+        cutting_force: F_c [N].
+        interaction_force: F_int [N].
+        inertial_force: m*a [N].
+        friction_force: F_f [N].
+        phase: Phase values (uint8).
+        tip_depth: [m].
+        max_depth: [m].
+        puncture_detected: bool.
+        puncture_count: uint32.
+        estimate_age: [s].
+        estimate_stale: bool.
+        status: :class:`EstimateStatus` of the interpolated estimate (uint8).
+        valid: False where the sample was refused (NaN input, missing estimate).
+
+    """
+
+    cutting_force: FloatArray
+    interaction_force: FloatArray
+    inertial_force: FloatArray
+    friction_force: FloatArray
+    phase: npt.NDArray[np.uint8]
+    tip_depth: FloatArray
+    max_depth: FloatArray
+    puncture_detected: npt.NDArray[np.bool_]
+    puncture_count: npt.NDArray[np.uint32]
+    estimate_age: FloatArray
+    estimate_stale: npt.NDArray[np.bool_]
+    status: npt.NDArray[np.uint8]
+    valid: npt.NDArray[np.bool_]
+
+
+def run(
+    config: CuttingConfig,
+    wrench_stamp: npt.ArrayLike,
+    force_z: npt.ArrayLike,
+    estimate_stamp: npt.ArrayLike,
+    position: npt.ArrayLike,
+    velocity_fast: npt.ArrayLike,
+    velocity_slow: npt.ArrayLike,
+    acceleration: npt.ArrayLike,
+    friction_force: npt.ArrayLike,
+    *,
+    contact_length: npt.ArrayLike | None = None,
+    estimator: CuttingEstimator | None = None,
+) -> CuttingSeries:
+    """Run the cutting estimator over whole recordings (offline), with the live code path.
+
+    Estimates are pushed into an :class:`EstimateBuffer` in stamp order; before each wrench
+    sample at ``t`` every estimate stamped up to ``t + max_wait`` is pushed (those a live node
+    would have waited for, with zero transport latency), then :meth:`EstimateBuffer.interpolate`
+    (never WAIT offline) and :meth:`CuttingEstimator.update_estimate` are called.
+
+    Args:
+        config: Parameters.
+        wrench_stamp: Wrench stamps [s], increasing, shape (N,).
+        force_z: ``force.z`` [N], shape (N,).
+        estimate_stamp: Estimate stamps [s], shape (M,).
+        position: Insertion position [m], shape (M,).
+        velocity_fast: v_f [m/s], shape (M,).
+        velocity_slow: v_s [m/s], shape (M,).
+        acceleration: a [m/s^2], shape (M,).
+        friction_force: F_f [N], shape (M,).
+        contact_length: L [m], shape (M,); zeros when None.
+        estimator: Estimator to run (its state carries over and is left at the end state, e.g.
+            for ``entry_detected_position``); a new one from ``config`` when None.
+
+    Returns:
+        The outputs, one row per wrench sample.
+
+    Raises:
+        ValueError: If array shapes disagree.
+
+    """
+    t_wrench = np.asarray(wrench_stamp, dtype=np.float64)
+    f_wrench = np.asarray(force_z, dtype=np.float64)
+    t_est = np.asarray(estimate_stamp, dtype=np.float64)
+    columns = [
+        np.asarray(column, dtype=np.float64)
+        for column in (position, velocity_fast, velocity_slow, acceleration, friction_force)
+    ]
+    columns.append(
+        np.zeros_like(t_est)
+        if contact_length is None
+        else np.asarray(contact_length, dtype=np.float64)
+    )
+    if t_wrench.shape != f_wrench.shape or t_wrench.ndim != 1:
+        raise ValueError(f'wrench_stamp {t_wrench.shape} and force_z {f_wrench.shape} differ')
+    for column in columns:
+        if column.shape != t_est.shape or t_est.ndim != 1:
+            raise ValueError(f'estimate arrays must all have shape {t_est.shape}')
+    order = np.argsort(t_est, kind='stable')
+    core = estimator if estimator is not None else CuttingEstimator(config)
+    buffer = EstimateBuffer.from_config(config)
+    n = t_wrench.shape[0]
+    out = CuttingSeries(
+        cutting_force=np.full(n, np.nan),
+        interaction_force=np.full(n, np.nan),
+        inertial_force=np.full(n, np.nan),
+        friction_force=np.full(n, np.nan),
+        phase=np.zeros(n, dtype=np.uint8),
+        tip_depth=np.full(n, np.nan),
+        max_depth=np.full(n, np.nan),
+        puncture_detected=np.zeros(n, dtype=np.bool_),
+        puncture_count=np.zeros(n, dtype=np.uint32),
+        estimate_age=np.full(n, np.nan),
+        estimate_stale=np.zeros(n, dtype=np.bool_),
+        status=np.zeros(n, dtype=np.uint8),
+        valid=np.zeros(n, dtype=np.bool_),
+    )
+    j = 0
+    m = order.shape[0]
+    for i in range(n):
+        t = float(t_wrench[i])
+        while j < m and t_est[order[j]] <= t + config.max_wait:
+            k = order[j]
+            buffer.push(float(t_est[k]), *(float(column[k]) for column in columns))
+            j += 1
+        estimate = buffer.interpolate(t)
+        out.status[i] = estimate.status
+        result = core.update_estimate(t, float(f_wrench[i]), estimate)
+        if result is None:
+            continue
+        out.valid[i] = True
+        for name, value in zip(CuttingOutput._fields, result, strict=True):
+            getattr(out, name)[i] = value
+    return out

@@ -1,0 +1,124 @@
+"""``cutting_estimator``: tip cutting force for every wrench sample.
+
+Subscribes ``wrench`` (``geometry_msgs/WrenchStamped``, sensor QoS), ``velocity`` and
+``friction`` (reliable); publishes ``cutting_force`` (``needle_msgs/CuttingForce``) stamped with
+the wrench stamp, in wrench order. A wrench sample whose estimate is not in yet is held up to
+``max_wait`` (node clock: sim time under ``use_sim_time``); after that the newest estimate is held
+and flagged stale when it is older than ``max_estimate_age``. ``~/tare`` (std_srvs/Trigger)
+restarts the F/T bias tare.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from geometry_msgs.msg import WrenchStamped
+from needle_robot_sim.ros_support import ConfigParameters, DropCounter, estimate_qos, spin
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from std_srvs.srv import Trigger
+
+from needle_msgs.msg import CuttingForce, FrictionEstimate, VelocityEstimate
+
+from .conversions import cutting_msg, stamp_to_sec
+from .cutting import CuttingConfig
+from .pipeline import CuttingResult, CuttingStage
+
+RANGES = {'mass': (1e-6, 10.0), 'tare_samples': (0, 100000), 'tare_max_velocity': (0.0, 1.0),
+          'tare_max_force': (1e-6, 100.0), 'max_wait': (0.0, 10.0),
+          'max_estimate_age': (1e-6, 10.0), 'entry_position': (-10.0, 10.0),
+          'stop_velocity': (1e-9, 1.0), 'track_tolerance': (0.0, 0.1),
+          'puncture_min_force': (1e-6, 100.0), 'puncture_drop': (1e-6, 100.0),
+          'puncture_window': (1e-4, 10.0), 'puncture_smoothing': (1, 1000),
+          'puncture_speed_ratio': (0.0, 1.0), 'buffer_capacity': (2, 1000000),
+          'stamp_tolerance': (0.0, 1e-3)}
+READ_ONLY = ('buffer_capacity',)
+
+
+def publish_results(node: Node, publisher: Any, stage: CuttingStage,
+                    results: list[CuttingResult], drops: DropCounter) -> int:
+    """Publish processed wrench samples (token = the wrench header); count the dropped ones."""
+    sent = 0
+    for result in results:
+        if result.output is None:
+            drops.drop(f'wrench sample without a usable estimate ({result.status.name.lower()})'
+                       if result.status.name in ('MISSING', 'STALE') else
+                       'non-finite or out-of-order wrench sample')
+            continue
+        publisher.publish(cutting_msg(result.token, result.output,
+                                      stage.estimator.entry_detected_position))
+        sent += 1
+    return sent
+
+
+class CuttingEstimatorNode(Node):
+    """Thin wrapper: parameters -> :class:`CuttingConfig`, messages -> stage -> CuttingForce."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        """Declare parameters, create the stage, subscriptions, publisher, service and timer."""
+        kwargs.setdefault('namespace', 'needle')
+        super().__init__('cutting_estimator', **kwargs)
+        self.params = ConfigParameters(self, CuttingConfig, on_change=self._reconfigure,
+                                       ranges=RANGES, read_only=READ_ONLY)
+        self.stage = CuttingStage(self.params.config)
+        self.drops = DropCounter(self)
+        self.samples = 0
+        self.publisher = self.create_publisher(CuttingForce, 'cutting_force', estimate_qos())
+        self.create_subscription(VelocityEstimate, 'velocity', self._on_velocity, estimate_qos())
+        self.create_subscription(FrictionEstimate, 'friction', self._on_friction, estimate_qos())
+        self.create_subscription(WrenchStamped, 'wrench', self._on_wrench,
+                                 qos_profile_sensor_data)
+        self.create_service(Trigger, '~/tare', self._on_tare)
+        self.create_timer(0.005, self._flush)
+
+    def _reconfigure(self, config: CuttingConfig) -> None:
+        self.stage.reconfigure(config)
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_velocity(self, msg: VelocityEstimate) -> None:
+        if not self.stage.buffer.push_velocity(stamp_to_sec(msg.header.stamp), msg.position,
+                                                msg.velocity_fast, msg.velocity_slow,
+                                                msg.acceleration):
+            self.drops.drop('velocity estimate refused (non-finite or too old)')
+
+    def _on_friction(self, msg: FrictionEstimate) -> None:
+        if not self.stage.buffer.push_friction(stamp_to_sec(msg.header.stamp), msg.force,
+                                                msg.contact_length):
+            self.drops.drop('friction estimate refused (non-finite or too old)')
+            return
+        if self.stage.pending:
+            self._flush()
+
+    def _on_wrench(self, msg: WrenchStamped) -> None:
+        self.stage.add_wrench(stamp_to_sec(msg.header.stamp), msg.wrench.force.z, msg.header)
+        self._flush()
+
+    def _flush(self) -> None:
+        if self.stage.pending:
+            results = self.stage.process(self._now())
+            self.samples += publish_results(self, self.publisher, self.stage, results,
+                                            self.drops)
+
+    def _on_tare(self, request: Trigger.Request, response: Trigger.Response
+                 ) -> Trigger.Response:
+        samples = self.stage.estimator.tare()
+        response.success = True
+        response.message = (f'tare restarted: averaging the next {samples} samples taken '
+                            'outside the tissue with the needle at rest')
+        self.get_logger().info(response.message)
+        return response
+
+    def close(self) -> None:
+        """Log what was processed."""
+        self.get_logger().info(f'{self.samples} cutting samples; {self.drops.summary()}')
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``ros2 run needle_force_estimator cutting_estimator``."""
+    return spin(CuttingEstimatorNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

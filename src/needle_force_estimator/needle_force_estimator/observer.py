@@ -1,0 +1,540 @@
+"""Fast and slow high-gain velocity observers on the insertion joint (001 eq. 1-3).
+
+The fast observer (gains ``fast_gains``) tracks the needle velocity ``v_f``; the slow one
+(``slow_gains``) lags it the way the deforming tissue does, and its output ``v_s`` is taken as the
+needle-tissue relative velocity that drives the friction model (001, math.md "Velocity
+observers").
+
+Sampling: the step ``T`` of eq. 1 is the real stamp difference, so a missing sample is bridged with
+the true ``dt`` (a ramp is still tracked exactly). A gap larger than ``reset_gap`` or a stamp going
+backwards re-initialises both observers from that sample: ``th = theta``, ``om = 0``, acceleration
+filter at rest, output flagged ``reset=True``. A repeated stamp (``dt == 0``) and a non-finite
+stamp or position are rejected: :meth:`VelocityObserver.update` returns ``None`` and leaves the
+state untouched, so the caller can count and log the drop.
+
+Acceleration: ``a`` is the mean slope, over each step, of ``v_f`` low-pass filtered with a
+first-order filter of cutoff ``acceleration_cutoff`` (time constant ``tau = 1/(2 pi f_c)``),
+discretised exactly for the real ``dt`` with ``v_f`` held over the step::
+
+    y_i = v_i + (y_{i-1} - v_i) exp(-dt/tau)
+    a_i = (y_i - y_{i-1}) / dt = (v_i - y_{i-1}) (1 - exp(-dt/tau)) / dt
+
+It is 0 at constant velocity and exactly the ramp slope on a constant-acceleration input once
+settled (no ``dt/tau`` bias, unlike ``(v - y)/tau``).
+
+One implementation of the recurrence (plain scalar ``math`` code, built by ``_build``) serves both
+the per-sample :meth:`VelocityObserver.update` (run as Python: no dispatch overhead) and the batch
+:func:`run` (the same source compiled with numba when numba is importable, else plain Python).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
+import numpy.typing as npt
+
+from .params import (
+    ConfigError,
+    check_hurwitz,
+    check_nonzero,
+    check_range,
+    check_string,
+)
+
+try:  # numba is optional: without it the batch kernel runs as plain Python
+    from numba import njit as _numba_njit
+except ImportError:  # pragma: no cover - depends on the environment
+    _numba_njit = None  # type: ignore[assignment]
+
+__all__ = [
+    'COMPILED',
+    'ConfigError',
+    'ObserverConfig',
+    'ObserverOutput',
+    'ObserverRun',
+    'VelocityObserver',
+    'psi',
+    'run',
+    'slow_fast_response',
+]
+
+FloatArray = npt.NDArray[np.float64]
+BoolArray = npt.NDArray[np.bool_]
+
+# Status codes returned by the kernel.
+_REJECTED = 0
+_UPDATED = 1
+_RESET = 2
+
+
+def _jit(function: Callable[..., Any]) -> Callable[..., Any]:
+    """Compile with numba (cached) when available, else return the Python function."""
+    if _numba_njit is None:
+        return function  # pragma: no cover
+    compiled: Callable[..., Any] = _numba_njit(cache=True)(function)
+    return compiled
+
+
+@dataclass(frozen=True)
+class ObserverConfig:
+    """Parameters of the velocity observer node (``velocity_observer``).
+
+    Attributes:
+        joint: Name of the joint in ``sensor_msgs/JointState`` to observe.
+        joint_scale: k [joint unit per m]: ``position = joint_position / k``, ``v = omega / k``.
+        fast_gains: ``[a1, a2]`` of the fast observer [1/s, 1/s^2].
+        slow_gains: ``[a1, a2]`` of the slow observer [1/s, 1/s^2].
+        epsilon: High-gain parameter eps [-] of 001 eq. 1.
+        reset_gap: Largest stamp gap [s] bridged; a longer gap re-initialises the observers.
+        acceleration_cutoff: Bandwidth [Hz] of the acceleration estimate.
+
+    """
+
+    joint: str = 'needle_insertion'
+    joint_scale: float = 1.0
+    fast_gains: tuple[float, float] = (40.0, 400.0)
+    slow_gains: tuple[float, float] = (9.0, 20.25)
+    epsilon: float = 1.0
+    reset_gap: float = 0.05
+    acceleration_cutoff: float = 20.0
+
+    def __post_init__(self) -> None:
+        """Validate and normalise every field (raises ConfigError)."""
+        values: dict[str, object] = {
+            'joint': check_string('joint', self.joint),
+            'joint_scale': check_nonzero('joint_scale', self.joint_scale),
+            'fast_gains': check_hurwitz('fast_gains', self.fast_gains),
+            'slow_gains': check_hurwitz('slow_gains', self.slow_gains),
+            'epsilon': check_range('epsilon', self.epsilon, greater_than=0.0),
+            'reset_gap': check_range('reset_gap', self.reset_gap, greater_than=0.0),
+            'acceleration_cutoff': check_range(
+                'acceleration_cutoff', self.acceleration_cutoff, greater_than=0.0
+            ),
+        }
+        for name, value in values.items():
+            object.__setattr__(self, name, value)
+
+    @classmethod
+    def parameter_names(cls) -> tuple[str, ...]:
+        """Return the node parameter names this config reads."""
+        return tuple(cls.__dataclass_fields__)
+
+    @classmethod
+    def from_parameters(cls, mapping: Mapping[str, object]) -> ObserverConfig:
+        """Build and validate a config from node parameters.
+
+        Args:
+            mapping: Parameter name -> value; missing names take their defaults, names that are
+                not observer parameters are ignored.
+
+        Returns:
+            The validated config.
+
+        Raises:
+            ConfigError: Naming the parameter, the offending value and the allowed range.
+
+        """
+        kwargs: dict[str, Any] = {
+            name: mapping[name] for name in cls.parameter_names() if name in mapping
+        }
+        return cls(**kwargs)
+
+    def to_parameters(self) -> dict[str, object]:
+        """Return the node parameters (lists for the gain pairs)."""
+        return {
+            'joint': self.joint,
+            'joint_scale': self.joint_scale,
+            'fast_gains': list(self.fast_gains),
+            'slow_gains': list(self.slow_gains),
+            'epsilon': self.epsilon,
+            'reset_gap': self.reset_gap,
+            'acceleration_cutoff': self.acceleration_cutoff,
+        }
+
+    @property
+    def acceleration_time_constant(self) -> float:
+        """Time constant tau [s] of the acceleration filter, ``1 / (2 pi f_c)``."""
+        return 1.0 / (2.0 * math.pi * self.acceleration_cutoff)
+
+
+class ObserverOutput(NamedTuple):
+    """One observer sample (SI, insertion axis).
+
+    Attributes:
+        position: Measured insertion position [m] (joint position / k).
+        velocity_fast: Fast-observer velocity v_f [m/s] (needle velocity).
+        velocity_slow: Slow-observer velocity v_s [m/s] (needle-tissue relative velocity).
+        acceleration: Acceleration estimate [m/s^2].
+        reset: True when this sample (re-)initialised the observers.
+
+    """
+
+    position: float
+    velocity_fast: float
+    velocity_slow: float
+    acceleration: float
+    reset: bool
+
+
+class ObserverRun(NamedTuple):
+    """Batch observer output, one entry per input sample.
+
+    Rejected samples (non-finite or repeated stamp) have ``valid=False`` and NaN estimates.
+    """
+
+    position: FloatArray
+    velocity_fast: FloatArray
+    velocity_slow: FloatArray
+    acceleration: FloatArray
+    reset: BoolArray
+    valid: BoolArray
+
+
+def _hgo_step(
+    th: float, om: float, theta: float, dt: float, a1: float, a2: float, eps: float
+) -> tuple[float, float]:
+    """One step of the discrete high-gain observer, 001 eq. 1, with step ``dt`` [s]."""
+    th_new = (eps * th + eps * dt * om + a1 * dt * theta) / (eps + a1 * dt)
+    om_new = om + (a2 * dt / eps) * (theta - th_new)
+    return th_new, om_new
+
+
+def _build(jit: Callable[[Callable[..., Any]], Callable[..., Any]]) -> tuple[
+    Callable[..., tuple[int, float, float, float, float, float, float]], Callable[..., None]
+]:
+    """Build the per-sample function and the batch loop with one compiler (or none).
+
+    The sources below are the single implementation; ``_build(identity)`` gives the plain Python
+    functions used per sample, ``_build(numba.njit)`` the compiled ones used in batches.
+    """
+    hgo_step = jit(_hgo_step)
+
+    def observer_sample(
+        th_f: float,
+        om_f: float,
+        th_s: float,
+        om_s: float,
+        v_filtered: float,
+        last_stamp: float,
+        initialized: bool,
+        stamp: float,
+        theta: float,
+        a1f: float,
+        a2f: float,
+        a1s: float,
+        a2s: float,
+        eps: float,
+        tau: float,
+        reset_gap: float,
+    ) -> tuple[int, float, float, float, float, float, float]:
+        # Process one joint sample (states in joint units, see module docstring).
+        # Returns (status, th_f, om_f, th_s, om_s, v_filtered, acceleration); status 0 =
+        # rejected (states returned unchanged), 1 = updated, 2 = reset from this sample.
+        if not (math.isfinite(stamp) and math.isfinite(theta)):
+            return _REJECTED, th_f, om_f, th_s, om_s, v_filtered, 0.0
+        dt = stamp - last_stamp
+        if not initialized or dt < 0.0 or dt > reset_gap:
+            return _RESET, theta, 0.0, theta, 0.0, 0.0, 0.0
+        if dt == 0.0:
+            return _REJECTED, th_f, om_f, th_s, om_s, v_filtered, 0.0
+        th_f, om_f = hgo_step(th_f, om_f, theta, dt, a1f, a2f, eps)
+        th_s, om_s = hgo_step(th_s, om_s, theta, dt, a1s, a2s, eps)
+        # Exact first-order low-pass of om_f held over the step; a = mean slope of its output.
+        gain = -math.expm1(-dt / tau)
+        acceleration = (om_f - v_filtered) * gain / dt
+        v_filtered = v_filtered + (om_f - v_filtered) * gain
+        return _UPDATED, th_f, om_f, th_s, om_s, v_filtered, acceleration
+
+    sample = jit(observer_sample)
+
+    def observer_kernel(
+        stamps: FloatArray,
+        positions: FloatArray,
+        state: FloatArray,
+        gains: FloatArray,
+        out: FloatArray,
+        flags: npt.NDArray[np.int8],
+    ) -> None:
+        # Batch loop over observer_sample. state = [th_f, om_f, th_s, om_s, v_filtered,
+        # last_stamp, initialized] (updated in place), gains = [a1f, a2f, a1s, a2s, eps, tau,
+        # reset_gap, k], out = (n, 4) position, v_f, v_s, acceleration (SI), flags = status.
+        th_f = state[0]
+        om_f = state[1]
+        th_s = state[2]
+        om_s = state[3]
+        v_filtered = state[4]
+        last_stamp = state[5]
+        initialized = state[6] != 0.0
+        a1f = gains[0]
+        a2f = gains[1]
+        a1s = gains[2]
+        a2s = gains[3]
+        eps = gains[4]
+        tau = gains[5]
+        reset_gap = gains[6]
+        k = gains[7]
+        for i in range(stamps.shape[0]):
+            status, th_f, om_f, th_s, om_s, v_filtered, acceleration = sample(
+                th_f, om_f, th_s, om_s, v_filtered, last_stamp, initialized,
+                stamps[i], positions[i], a1f, a2f, a1s, a2s, eps, tau, reset_gap,
+            )
+            flags[i] = status
+            if status == _REJECTED:
+                out[i, 0] = math.nan
+                out[i, 1] = math.nan
+                out[i, 2] = math.nan
+                out[i, 3] = math.nan
+                continue
+            last_stamp = stamps[i]
+            initialized = True
+            out[i, 0] = positions[i] / k
+            out[i, 1] = om_f / k
+            out[i, 2] = om_s / k
+            out[i, 3] = acceleration / k
+        state[0] = th_f
+        state[1] = om_f
+        state[2] = th_s
+        state[3] = om_s
+        state[4] = v_filtered
+        state[5] = last_stamp
+        state[6] = 1.0 if initialized else 0.0
+
+    return sample, jit(observer_kernel)
+
+
+def _identity(function: Callable[..., Any]) -> Callable[..., Any]:
+    """Return the function unchanged (the plain-Python 'compiler')."""
+    return function
+
+
+_observer_sample = _build(_identity)[0]
+_observer_kernel = _build(_jit)[1]
+
+#: True when the batch kernel is numba-compiled (False: it runs as plain Python).
+COMPILED = _numba_njit is not None
+
+
+class VelocityObserver:
+    """Fast and slow high-gain observers on one joint, fed sample by sample or in batches.
+
+    Args:
+        config: Observer parameters.
+
+    """
+
+    def __init__(self, config: ObserverConfig | None = None) -> None:
+        """Create an observer waiting for its first sample."""
+        self._config = config if config is not None else ObserverConfig()
+        cfg = self._config
+        self._a1f, self._a2f = cfg.fast_gains
+        self._a1s, self._a2s = cfg.slow_gains
+        self._eps = cfg.epsilon
+        self._tau = cfg.acceleration_time_constant
+        self._gap = cfg.reset_gap
+        self._k = cfg.joint_scale
+        self.reset()
+
+    @property
+    def config(self) -> ObserverConfig:
+        """The observer's parameters."""
+        return self._config
+
+    @property
+    def initialized(self) -> bool:
+        """Whether a sample has initialised the observers since construction or reset()."""
+        return self._initialized
+
+    @property
+    def last_stamp(self) -> float:
+        """Stamp [s] of the last accepted sample (NaN before the first one)."""
+        return self._last_stamp if self._initialized else math.nan
+
+    def reset(self) -> None:
+        """Forget the state; the next sample re-initialises the observers."""
+        self._th_f = 0.0
+        self._om_f = 0.0
+        self._th_s = 0.0
+        self._om_s = 0.0
+        self._v_filtered = 0.0
+        self._last_stamp = 0.0
+        self._initialized = False
+
+    def update(self, stamp: float, position_joint: float) -> ObserverOutput | None:
+        """Process one joint sample.
+
+        Args:
+            stamp: Sample time [s] (the joint state's header stamp).
+            position_joint: Joint position (joint units; m for the prismatic insertion joint).
+
+        Returns:
+            The estimates, or ``None`` if the sample was rejected (non-finite stamp or position,
+            or a repeated stamp); a rejected sample leaves the state untouched.
+
+        """
+        status, th_f, om_f, th_s, om_s, v_filtered, acceleration = _observer_sample(
+            self._th_f, self._om_f, self._th_s, self._om_s, self._v_filtered,
+            self._last_stamp, self._initialized, stamp, position_joint,
+            self._a1f, self._a2f, self._a1s, self._a2s, self._eps, self._tau, self._gap,
+        )
+        if status == _REJECTED:
+            return None
+        self._th_f = th_f
+        self._om_f = om_f
+        self._th_s = th_s
+        self._om_s = om_s
+        self._v_filtered = v_filtered
+        self._last_stamp = stamp
+        self._initialized = True
+        k = self._k
+        return ObserverOutput(
+            position_joint / k, om_f / k, om_s / k, acceleration / k, status == _RESET
+        )
+
+    def process(
+        self, stamps: npt.ArrayLike, positions_joint: npt.ArrayLike
+    ) -> ObserverRun:
+        """Process a batch of samples, continuing from (and updating) the current state.
+
+        Runs the same recurrence as :meth:`update`; results are identical sample by sample.
+
+        Args:
+            stamps: Sample times [s], shape (n,).
+            positions_joint: Joint positions, shape (n,).
+
+        Returns:
+            Arrays of estimates; rejected samples have ``valid=False`` and NaN estimates.
+
+        Raises:
+            ConfigError: If the two inputs do not have the same 1-D shape.
+
+        """
+        stamp_array = np.ascontiguousarray(stamps, dtype=np.float64)
+        position_array = np.ascontiguousarray(positions_joint, dtype=np.float64)
+        if stamp_array.ndim != 1 or stamp_array.shape != position_array.shape:
+            raise ConfigError(
+                f'stamps and positions must be 1-D arrays of one length, got shapes '
+                f'{stamp_array.shape} and {position_array.shape}'
+            )
+        state = np.array(
+            [self._th_f, self._om_f, self._th_s, self._om_s, self._v_filtered,
+             self._last_stamp, 1.0 if self._initialized else 0.0],
+            dtype=np.float64,
+        )
+        gains = np.array(
+            [self._a1f, self._a2f, self._a1s, self._a2s, self._eps, self._tau, self._gap,
+             self._k],
+            dtype=np.float64,
+        )
+        n = stamp_array.shape[0]
+        out = np.empty((n, 4), dtype=np.float64)
+        flags = np.empty(n, dtype=np.int8)
+        _observer_kernel(stamp_array, position_array, state, gains, out, flags)
+        self._th_f, self._om_f, self._th_s, self._om_s, self._v_filtered = (
+            float(value) for value in state[:5]
+        )
+        self._last_stamp = float(state[5])
+        self._initialized = bool(state[6] != 0.0)
+        return ObserverRun(
+            position=out[:, 0].copy(),
+            velocity_fast=out[:, 1].copy(),
+            velocity_slow=out[:, 2].copy(),
+            acceleration=out[:, 3].copy(),
+            reset=flags == _RESET,
+            valid=flags != _REJECTED,
+        )
+
+
+def run(
+    stamps: npt.ArrayLike, positions_joint: npt.ArrayLike, config: ObserverConfig | None = None
+) -> ObserverRun:
+    """Run a fresh observer over a whole recording (batch version of :meth:`~.update`).
+
+    Args:
+        stamps: Sample times [s], shape (n,).
+        positions_joint: Joint positions, shape (n,).
+        config: Observer parameters (defaults if omitted).
+
+    Returns:
+        Arrays of estimates, identical to calling :meth:`VelocityObserver.update` per sample.
+
+    """
+    return VelocityObserver(config).process(stamps, positions_joint)
+
+
+def psi(
+    z: complex | npt.ArrayLike,
+    a1: float,
+    a2: float,
+    sample_time: float,
+    *,
+    epsilon: float = 1.0,
+) -> Any:
+    """Transfer function from joint position to velocity estimate, 001 eq. 2.
+
+    ``Psi(z) = a2 T z (z - 1) / ((eps + a1 T) z^2 + (a2 T^2 - a1 T - 2 eps) z + eps)``
+
+    Args:
+        z: Point(s) of the complex plane.
+        a1: Observer gain a1 [1/s].
+        a2: Observer gain a2 [1/s^2].
+        sample_time: T [s].
+        epsilon: eps [-].
+
+    Returns:
+        Psi(z), complex (an array for array input) [1/s].
+
+    """
+    t = sample_time
+    zz = np.asarray(z, dtype=np.complex128)
+    value = (a2 * t * zz * (zz - 1.0)) / (
+        (epsilon + a1 * t) * zz**2 + (a2 * t**2 - a1 * t - 2.0 * epsilon) * zz + epsilon
+    )
+    return complex(value) if value.ndim == 0 else value
+
+
+def slow_fast_response(
+    frequency_hz: float | npt.ArrayLike,
+    sample_time: float,
+    fast_gains: Sequence[float],
+    slow_gains: Sequence[float],
+    *,
+    epsilon: float = 1.0,
+) -> tuple[Any, Any]:
+    """Frequency response of ``H(z) = Psi(z; slow) / Psi(z; fast)`` (001 eq. 3).
+
+    H is the lag the slow observer adds to the needle velocity, evaluated at
+    ``z = exp(j 2 pi f T)``. The paper's "attenuation" is ``1 - |H|`` and its "phase delay"
+    is ``-arg H``.
+
+    Args:
+        frequency_hz: Frequency f [Hz] (scalar or array).
+        sample_time: T [s].
+        fast_gains: ``[a1, a2]`` of the fast observer.
+        slow_gains: ``[a1, a2]`` of the slow observer.
+        epsilon: eps [-].
+
+    Returns:
+        ``(|H|, arg H [rad])``; floats for scalar input, arrays otherwise. arg H < 0 is a lag.
+
+    Raises:
+        ConfigError: For non-Hurwitz gains or a non-positive sample time.
+
+    """
+    a1f, a2f = check_hurwitz('fast_gains', fast_gains)
+    a1s, a2s = check_hurwitz('slow_gains', slow_gains)
+    t = check_range('sample_time', sample_time, greater_than=0.0)
+    frequency = np.asarray(frequency_hz, dtype=np.float64)
+    z = np.exp(1j * 2.0 * np.pi * frequency * t)
+    h = np.asarray(psi(z, a1s, a2s, t, epsilon=epsilon)) / np.asarray(
+        psi(z, a1f, a2f, t, epsilon=epsilon)
+    )
+    magnitude = np.abs(h)
+    phase = np.angle(h)
+    if magnitude.ndim == 0:
+        return float(magnitude), float(phase)
+    return magnitude, phase
+

@@ -1,0 +1,205 @@
+"""Offline estimation over whole recordings: the nodes' cores applied to arrays (no rclpy).
+
+:func:`estimate` runs observer -> friction -> cutting over joint and wrench arrays in stamp
+order, with the batch kernels (the same compiled recurrences as the nodes' per-sample updates).
+In the ``'detected'`` contact mode the friction depends on a puncture the cutting stage detects
+from that friction, so that mode runs sample by sample through :class:`EstimatorPipeline`.
+:func:`load_configs` reads the three configs from one ROS 2 parameter file, keyed by node name as
+for the live nodes (or by ``needle_pipeline`` with ``observer.``/``friction.``/``cutting.``
+prefixes).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+import numpy.typing as npt
+
+from . import cutting, friction, observer
+from .cutting import CuttingConfig, CuttingSeries
+from .friction import ContactTracker, FrictionConfig
+from .observer import ObserverConfig
+from .params import ConfigError, load_parameter_file
+from .pipeline import EstimatorPipeline
+
+FloatArray = npt.NDArray[np.float64]
+NODE_NAMES = {'observer': 'velocity_observer', 'friction': 'friction_estimator',
+              'cutting': 'cutting_estimator'}
+
+
+class Configs(NamedTuple):
+    """The three stages' parameters."""
+
+    observer: ObserverConfig
+    friction: FrictionConfig
+    cutting: CuttingConfig
+
+
+def load_configs(path: str | Path | None) -> Configs:
+    """Read the three configs from a ROS 2 parameter file (defaults where a node is absent).
+
+    Raises:
+        ConfigError: Unreadable file, no entry for any of the nodes, or invalid values.
+
+    """
+    if path is None:
+        return Configs(ObserverConfig(), FrictionConfig(), CuttingConfig())
+    values: dict[str, dict[str, object]] = {stage: {} for stage in NODE_NAMES}
+    found = False
+    try:
+        pipeline = load_parameter_file(path, 'needle_pipeline')
+        found = True
+        for name, value in pipeline.items():
+            stage, _, key = name.partition('.')
+            if stage in values and key:
+                values[stage][key] = value
+    except ConfigError as exc:
+        if 'no entry' not in str(exc):
+            raise
+    for stage, node in NODE_NAMES.items():
+        try:
+            values[stage].update(load_parameter_file(path, node))
+            found = True
+        except ConfigError as exc:
+            if 'no entry' not in str(exc):
+                raise
+    if not found:
+        raise ConfigError(f'parameter file {path}: no entry for '
+                          + ', '.join(['needle_pipeline', *NODE_NAMES.values()]))
+    return Configs(ObserverConfig.from_parameters(values['observer']),
+                   FrictionConfig.from_parameters(values['friction']),
+                   CuttingConfig.from_parameters(values['cutting']))
+
+
+class Estimates(NamedTuple):
+    """Estimates for a recording.
+
+    Attributes:
+        joint_valid: Per joint sample: True where a velocity estimate was produced.
+        velocity: Observer outputs (arrays over the accepted joint samples).
+        friction_valid: Per accepted velocity sample: True where friction was produced.
+        friction: Friction outputs over the accepted velocity samples.
+        cutting: Cutting outputs, one row per wrench sample (``valid`` marks produced rows).
+        entry_position: Detected tissue entry [m] (first puncture), or None.
+
+    """
+
+    joint_valid: npt.NDArray[np.bool_]
+    velocity: observer.ObserverRun
+    friction_valid: npt.NDArray[np.bool_]
+    friction: friction.FrictionRun
+    cutting: CuttingSeries
+    entry_position: float | None
+
+
+def estimate(configs: Configs, joint_stamps: npt.ArrayLike, joint_positions: npt.ArrayLike,
+             wrench_stamps: npt.ArrayLike, force_z: npt.ArrayLike, *,
+             progress: Callable[[int], None] | None = None) -> Estimates:
+    """Run the three stages over a recording.
+
+    Args:
+        configs: Parameters.
+        joint_stamps: Joint-state stamps [s], in order.
+        joint_positions: The observed joint's positions (joint units).
+        wrench_stamps: Wrench stamps [s], in order.
+        force_z: ``force.z`` [N].
+        progress: Called with the number of joint samples done (per-sample path only).
+
+    Returns:
+        The estimates.
+
+    """
+    t_joint = np.asarray(joint_stamps, dtype=np.float64)
+    q_joint = np.asarray(joint_positions, dtype=np.float64)
+    t_wrench = np.asarray(wrench_stamps, dtype=np.float64)
+    f_wrench = np.asarray(force_z, dtype=np.float64)
+    if configs.friction.contact_mode == 'detected':
+        return _estimate_per_sample(configs, t_joint, q_joint, t_wrench, f_wrench, progress)
+    vel = observer.run(t_joint, q_joint, configs.observer)
+    ok = vel.valid
+    vel_ok = observer.ObserverRun(*(column[ok] for column in vel))  # type: ignore[arg-type]
+    stamps = t_joint[ok]
+    v_rel = vel_ok.velocity_slow if configs.friction.velocity_source == 'slow' \
+        else vel_ok.velocity_fast
+    contact = ContactTracker(configs.friction).contact_lengths(vel_ok.position)
+    fr = friction.run(stamps, v_rel, contact, configs.friction)
+    f_ok = fr.valid
+    cut = cutting.run(configs.cutting, t_wrench, f_wrench, stamps[f_ok], vel_ok.position[f_ok],
+                      vel_ok.velocity_fast[f_ok], vel_ok.velocity_slow[f_ok],
+                      vel_ok.acceleration[f_ok], fr.force[f_ok],
+                      contact_length=fr.contact_length[f_ok])
+    return Estimates(ok, vel_ok, f_ok, fr, cut, None)
+
+
+def _estimate_per_sample(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
+                         t_wrench: FloatArray, f_wrench: FloatArray,
+                         progress: Callable[[int], None] | None) -> Estimates:
+    """The ``'detected'`` contact mode: the live pipeline, sample by sample in stamp order."""
+    pipe = EstimatorPipeline(*configs)
+    n, m = t_joint.shape[0], t_wrench.shape[0]
+    joint_valid = np.zeros(n, dtype=bool)
+    vel_rows: list[tuple[float, ...]] = []
+    fr_rows: list[tuple[float, ...]] = []
+    fr_valid: list[bool] = []
+    cut_rows: dict[int, tuple[object, ...]] = {}
+    wrench_index = 0
+
+    def take(results: list) -> None:
+        for result in results:
+            if result.output is not None:
+                cut_rows[result.token] = (*result.output, int(result.status))
+
+    max_wait = configs.cutting.max_wait
+    for i in range(n):
+        velocity, fric = pipe.on_joint(float(t_joint[i]), float(q_joint[i]))
+        if velocity is not None:
+            joint_valid[i] = True
+            vel_rows.append(tuple(velocity))
+            fr_valid.append(fric is not None)
+            fr_rows.append(tuple(fric) + (False, True) if fric is not None
+                           else (np.nan,) * 5 + (False, False))
+        # Wrench samples whose wait would be over once this estimate is in (live, no latency).
+        horizon = t_joint[i + 1] if i + 1 < n else np.inf
+        while wrench_index < m and t_wrench[wrench_index] + max_wait < horizon:
+            take(pipe.on_wrench(float(t_wrench[wrench_index]), float(f_wrench[wrench_index]),
+                                wrench_index, None))
+            wrench_index += 1
+        if progress is not None and i % 10000 == 0:
+            progress(i)
+    while wrench_index < m:
+        take(pipe.on_wrench(float(t_wrench[wrench_index]), float(f_wrench[wrench_index]),
+                            wrench_index, None))
+        wrench_index += 1
+    take(pipe.cutting.process(None))
+    vel_cols = np.array(vel_rows, dtype=np.float64).reshape(-1, 5)
+    velocity_run = observer.ObserverRun(vel_cols[:, 0], vel_cols[:, 1], vel_cols[:, 2],
+                                    vel_cols[:, 3], vel_cols[:, 4].astype(bool),
+                                    np.ones(vel_cols.shape[0], dtype=bool))
+    fr_cols = np.array(fr_rows, dtype=np.float64).reshape(-1, 7)
+    fr = friction.FrictionRun(fr_cols[:, 0], fr_cols[:, 1], fr_cols[:, 2], fr_cols[:, 3],
+                              fr_cols[:, 4], fr_cols[:, 5].astype(bool),
+                              fr_cols[:, 6].astype(bool))
+    return Estimates(joint_valid, velocity_run, np.array(fr_valid, dtype=bool), fr,
+                     _series(cut_rows, m), pipe.cutting.estimator.entry_detected_position)
+
+
+def _series(rows: dict[int, tuple[object, ...]], m: int) -> CuttingSeries:
+    """Cutting rows (by wrench index) -> a CuttingSeries with NaN where nothing was produced."""
+    floats = np.full((m, 8), np.nan)
+    phase = np.zeros(m, dtype=np.uint8)
+    punct = np.zeros(m, dtype=bool)
+    count = np.zeros(m, dtype=np.uint32)
+    stale = np.zeros(m, dtype=bool)
+    status = np.zeros(m, dtype=np.uint8)
+    valid = np.zeros(m, dtype=bool)
+    for j, row in rows.items():
+        (cut_f, inter, inert, fric, ph, depth, maxd, pd, pc, age, st, stat) = row
+        floats[j] = (cut_f, inter, inert, fric, depth, maxd, age, 0.0)
+        phase[j], count[j], status[j] = int(ph), int(pc), int(stat)  # type: ignore[call-overload]
+        punct[j], stale[j], valid[j] = bool(pd), bool(st), True
+    return CuttingSeries(floats[:, 0], floats[:, 1], floats[:, 2], floats[:, 3], phase,
+                         floats[:, 4], floats[:, 5], punct, count, floats[:, 6], stale, status,
+                         valid)

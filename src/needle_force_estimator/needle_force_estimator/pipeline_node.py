@@ -1,0 +1,131 @@
+"""``needle_pipeline``: observer -> friction -> cutting in one node, one process, one executor.
+
+Same topics, parameters and outputs as the three separate nodes (``velocity``, ``friction``,
+``cutting_force``), but the stages call each other directly (no middleware hop between them), for
+the lowest latency. Parameters carry the stage prefix: ``observer.fast_gains``,
+``friction.model``, ``cutting.mass``; a node-keyed parameter file of the separate nodes can be
+loaded with ``process_bag``-style keys, see README.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from geometry_msgs.msg import WrenchStamped
+from needle_robot_sim.ros_support import ConfigParameters, DropCounter, estimate_qos, spin
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from needle_msgs.msg import CuttingForce, FrictionEstimate, VelocityEstimate
+
+from . import cutting_node, friction_node, observer_node
+from .conversions import JointIndex, friction_msg, stamp_to_sec, velocity_msg
+from .cutting import CuttingConfig
+from .friction import FrictionConfig
+from .observer import ObserverConfig
+from .pipeline import EstimatorPipeline
+
+
+class NeedlePipelineNode(Node):
+    """The three estimators on one executor, stages called in-process."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        """Declare the three stages' parameters, create the pipeline and the endpoints."""
+        kwargs.setdefault('namespace', 'needle')
+        super().__init__('needle_pipeline', **kwargs)
+        self.observer_params = ConfigParameters(self, ObserverConfig, prefix='observer',
+                                                ranges=observer_node.RANGES,
+                                                on_change=self._reconfigure)
+        self.friction_params = ConfigParameters(self, FrictionConfig, prefix='friction',
+                                                ranges=friction_node.RANGES,
+                                                on_change=self._reconfigure)
+        self.cutting_params = ConfigParameters(self, CuttingConfig, prefix='cutting',
+                                               ranges=cutting_node.RANGES,
+                                               on_change=self._reconfigure,
+                                               read_only=cutting_node.READ_ONLY)
+        self.pipeline = EstimatorPipeline(self.observer_params.config,
+                                          self.friction_params.config,
+                                          self.cutting_params.config)
+        self.joint = JointIndex(self.observer_params.config.joint)
+        self.drops = DropCounter(self)
+        self.counts = {'velocity': 0, 'friction': 0, 'cutting_force': 0}
+        qos = estimate_qos()
+        self.velocity_pub = self.create_publisher(VelocityEstimate, 'velocity', qos)
+        self.friction_pub = self.create_publisher(FrictionEstimate, 'friction', qos)
+        self.cutting_pub = self.create_publisher(CuttingForce, 'cutting_force', qos)
+        self.create_subscription(JointState, 'joint_states', self._on_joint_state,
+                                 qos_profile_sensor_data)
+        self.create_subscription(WrenchStamped, 'wrench', self._on_wrench,
+                                 qos_profile_sensor_data)
+        self.create_service(Trigger, '~/tare', self._on_tare)
+        self.create_timer(0.005, self._flush)
+
+    def _reconfigure(self, _config: object) -> None:
+        pipeline = self.pipeline
+        observer, friction, cutting = (self.observer_params.config, self.friction_params.config,
+                                       self.cutting_params.config)
+        if observer is not pipeline.observer.config:
+            pipeline.observer = type(pipeline.observer)(observer)
+            self.joint = JointIndex(observer.joint)
+        if friction is not pipeline.friction.config:
+            pipeline.friction.reconfigure(friction)
+        if cutting is not pipeline.cutting.config:
+            pipeline.cutting.reconfigure(cutting)
+
+    def _on_joint_state(self, msg: JointState) -> None:
+        position = self.joint.position(msg.name, msg.position)
+        if position is None:
+            self.drops.drop(f'joint {self.joint.joint!r} missing from joint_states')
+            return
+        velocity, friction = self.pipeline.on_joint(stamp_to_sec(msg.header.stamp), position)
+        if velocity is None:
+            self.drops.drop('non-finite or repeated joint sample')
+            return
+        self.velocity_pub.publish(velocity_msg(msg.header, self.joint.joint, velocity))
+        self.counts['velocity'] += 1
+        if friction is None:
+            self.drops.drop('friction model refused the velocity sample')
+            return
+        self.friction_pub.publish(friction_msg(msg.header, self.pipeline.friction.config.model,
+                                               friction))
+        self.counts['friction'] += 1
+        if self.pipeline.cutting.pending:
+            self._flush()
+
+    def _on_wrench(self, msg: WrenchStamped) -> None:
+        results = self.pipeline.on_wrench(stamp_to_sec(msg.header.stamp), msg.wrench.force.z,
+                                          msg.header, self._now())
+        self.counts['cutting_force'] += cutting_node.publish_results(
+            self, self.cutting_pub, self.pipeline.cutting, results, self.drops)
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _flush(self) -> None:
+        if self.pipeline.cutting.pending:
+            results = self.pipeline.cutting.process(self._now())
+            self.counts['cutting_force'] += cutting_node.publish_results(
+                self, self.cutting_pub, self.pipeline.cutting, results, self.drops)
+
+    def _on_tare(self, request: Trigger.Request, response: Trigger.Response
+                 ) -> Trigger.Response:
+        samples = self.pipeline.cutting.estimator.tare()
+        response.success = True
+        response.message = f'tare restarted: averaging the next {samples} samples'
+        return response
+
+    def close(self) -> None:
+        """Log what was processed."""
+        counts = ', '.join(f'{n} {topic}' for topic, n in self.counts.items())
+        self.get_logger().info(f'published {counts}; {self.drops.summary()}')
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``ros2 run needle_force_estimator needle_pipeline``."""
+    return spin(NeedlePipelineNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,257 @@
+r"""``process_bag``: run observer -> friction -> cutting over a bag offline, write a result bag.
+
+    ros2 run needle_force_estimator process_bag INPUT_BAG OUTPUT_BAG \\
+        [--params-file YAML] [--csv FILE] [--joint-topic T] [--wrench-topic T] [--namespace NS]
+
+The output bag holds every input topic (copied byte for byte, with its QoS and definition) plus
+``NS/velocity``, ``NS/friction`` and ``NS/cutting_force``, stamped with their input samples'
+stamps and logged at their input messages' log times, so it replays and views like a live run.
+Input topics that the run re-computes (an earlier estimate on the same topic) are replaced.
+``--params-file`` takes the ROS 2 parameter file the live nodes take.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import heapq
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+
+from .. import bagio
+from ..estimate_cdr import encode
+from ..offline import Configs, Estimates, estimate, load_configs
+from ..params import ConfigError
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog='process_bag', description=__doc__.split('\n')[0])
+    parser.add_argument('input_bag', help='rosbag2 directory (MCAP or sqlite3) or .mcap file')
+    parser.add_argument('output_bag', help='output rosbag2 directory (MCAP); must not exist')
+    parser.add_argument('--params-file', help='ROS 2 parameter YAML (velocity_observer, '
+                        'friction_estimator, cutting_estimator or needle_pipeline keys)')
+    parser.add_argument('--csv', help='also write one row per wrench sample to this CSV file')
+    parser.add_argument('--joint-topic', default='/needle/joint_states')
+    parser.add_argument('--wrench-topic', default='/needle/wrench')
+    parser.add_argument('--namespace', default='/needle', help='namespace of the output topics')
+    parser.add_argument('--overwrite', action='store_true', help='replace an existing output')
+    parser.add_argument('--quiet', action='store_true', help='no progress output')
+    return parser
+
+
+class _Progress:
+    """A one-line progress display on stderr (a bar when stderr is a terminal)."""
+
+    def __init__(self, quiet: bool) -> None:
+        self.quiet = quiet
+        self.tty = sys.stderr.isatty()
+        self._last = 0.0
+
+    def show(self, stage: str, done: int, total: int) -> None:
+        if self.quiet:
+            return
+        now = time.monotonic()
+        if done < total and now - self._last < (0.2 if self.tty else 5.0):
+            return
+        self._last = now
+        fraction = done / total if total else 1.0
+        bar = '#' * int(30 * fraction)
+        end = '\r' if self.tty and done < total else '\n'
+        print(f'{stage:<10} [{bar:<30}] {100 * fraction:5.1f}% ({done}/{total})', end=end,
+              file=sys.stderr, flush=True)
+
+
+def _read(reader: bagio.BagReader, joint_topic: str, wrench_topic: str, joint: str,
+          progress: _Progress) -> tuple[list[bagio.BagMessage], dict[str, np.ndarray], str, str]:
+    """One pass over the bag: keep every message, parse joint states and wrenches."""
+    messages: list[bagio.BagMessage] = []
+    j_stamp, j_pos, j_log = [], [], []
+    w_stamp, w_force, w_log = [], [], []
+    frames = {'joint': '', 'wrench': ''}
+    total = reader.message_count
+    for i, msg in enumerate(reader.messages()):
+        messages.append(msg)
+        if msg.topic == joint_topic:
+            parsed = bagio.parse_joint_state(msg.data, joint)
+            if parsed is not None:
+                if not j_stamp:
+                    frames['joint'] = reader.decode(msg).header.frame_id
+                j_stamp.append(parsed[0])
+                j_pos.append(parsed[1])
+                j_log.append(msg.timestamp_ns)
+        elif msg.topic == wrench_topic:
+            stamp_ns, values = bagio.parse_wrench(msg.data)
+            if not w_stamp:
+                frames['wrench'] = reader.decode(msg).header.frame_id
+            w_stamp.append(stamp_ns)
+            w_force.append(values[2])
+            w_log.append(msg.timestamp_ns)
+        if i % 20000 == 0:
+            progress.show('reading', i, total)
+    progress.show('reading', total, total)
+    arrays = {'joint_stamp_ns': np.array(j_stamp, dtype=np.int64),
+              'joint_position': np.array(j_pos, dtype=np.float64),
+              'joint_log_ns': np.array(j_log, dtype=np.int64),
+              'wrench_stamp_ns': np.array(w_stamp, dtype=np.int64),
+              'force_z': np.array(w_force, dtype=np.float64),
+              'wrench_log_ns': np.array(w_log, dtype=np.int64)}
+    return messages, arrays, frames['joint'], frames['wrench']
+
+
+def _estimate_streams(configs: Configs, est: Estimates, arrays: dict[str, np.ndarray],
+                      frames: tuple[str, str], namespace: str
+                      ) -> dict[str, tuple[str, np.ndarray, list[bytes]]]:
+    """Encode the three estimate topics: topic -> (type, log times, CDR messages)."""
+    ok = est.joint_valid
+    stamps = arrays['joint_stamp_ns'][ok]
+    logs = arrays['joint_log_ns'][ok]
+    vel = est.velocity
+    velocity = encode('needle_msgs/msg/VelocityEstimate', {
+        'position': vel.position, 'velocity_fast': vel.velocity_fast,
+        'velocity_slow': vel.velocity_slow, 'acceleration': vel.acceleration,
+        'reset': vel.reset}, stamps, {'frame_id': frames[0], 'joint': configs.observer.joint})
+    fr_ok = est.friction_valid
+    fr = est.friction
+    friction = encode('needle_msgs/msg/FrictionEstimate', {
+        'force': fr.force[fr_ok], 'bristle_state': fr.bristle_state[fr_ok],
+        'contact_length': fr.contact_length[fr_ok], 'normal_load': fr.normal_load[fr_ok],
+        'relative_velocity': fr.relative_velocity[fr_ok]}, stamps[fr_ok],
+        {'frame_id': frames[0], 'model': configs.friction.model})
+    cut = est.cutting
+    c_ok = cut.valid
+    entry = np.full(int(c_ok.sum()), np.nan)
+    if est.entry_position is not None or cut.puncture_count[c_ok].any():
+        # The entry (first puncture's position) is reported from the first puncture on.
+        first = np.flatnonzero(cut.puncture_count[c_ok] > 0)
+        if first.size and est.entry_position is not None:
+            entry[first[0]:] = est.entry_position
+    cutting = encode('needle_msgs/msg/CuttingForce', {
+        'cutting_force': cut.cutting_force[c_ok], 'interaction_force': cut.interaction_force[c_ok],
+        'inertial_force': cut.inertial_force[c_ok], 'friction_force': cut.friction_force[c_ok],
+        'phase': cut.phase[c_ok], 'tip_depth': cut.tip_depth[c_ok],
+        'max_depth': cut.max_depth[c_ok], 'puncture_detected': cut.puncture_detected[c_ok],
+        'puncture_count': cut.puncture_count[c_ok], 'entry_position': entry,
+        'estimate_age': cut.estimate_age[c_ok], 'estimate_stale': cut.estimate_stale[c_ok]},
+        arrays['wrench_stamp_ns'][c_ok], {'frame_id': frames[1]})
+    ns = namespace.rstrip('/')
+    return {f'{ns}/velocity': ('needle_msgs/msg/VelocityEstimate', logs, velocity),
+            f'{ns}/friction': ('needle_msgs/msg/FrictionEstimate', logs[fr_ok], friction),
+            f'{ns}/cutting_force': ('needle_msgs/msg/CuttingForce',
+                                    arrays['wrench_log_ns'][c_ok], cutting)}
+
+
+def _merged(inputs: list[bagio.BagMessage], replaced: set[str],
+            streams: dict[str, tuple[str, np.ndarray, list[bytes]]]
+            ) -> Iterator[tuple[int, str, bytes]]:
+    """Input and estimate messages in log-time order (inputs first on equal times)."""
+    sources = [((m.timestamp_ns, 0, m.topic, m.data) for m in inputs if m.topic not in replaced)]
+    for rank, (topic, (_, logs, data)) in enumerate(streams.items(), start=1):
+        pairs = zip(logs.tolist(), data, strict=True)
+        sources.append(((int(t), rank, topic, d) for t, d in pairs))
+    for t, _, topic, data in heapq.merge(*sources, key=lambda row: (row[0], row[1])):
+        yield t, topic, data
+
+
+def _write_csv(path: str, est: Estimates, arrays: dict[str, np.ndarray]) -> None:
+    cut = est.cutting
+    names = ['stamp', 'force_z', 'cutting_force', 'interaction_force', 'inertial_force',
+             'friction_force', 'phase', 'tip_depth', 'max_depth', 'puncture_detected',
+             'puncture_count', 'estimate_age', 'estimate_stale']
+    with open(path, 'w', newline='') as handle:
+        writer = csv.writer(handle)
+        writer.writerow(names)
+        stamps = arrays['wrench_stamp_ns'] * 1e-9
+        for j in np.flatnonzero(cut.valid):
+            writer.writerow([f'{stamps[j]:.9f}', repr(float(arrays['force_z'][j])),
+                             *(repr(float(col[j])) for col in (
+                                 cut.cutting_force, cut.interaction_force, cut.inertial_force,
+                                 cut.friction_force)),
+                             int(cut.phase[j]), repr(float(cut.tip_depth[j])),
+                             repr(float(cut.max_depth[j])), int(cut.puncture_detected[j]),
+                             int(cut.puncture_count[j]), repr(float(cut.estimate_age[j])),
+                             int(cut.estimate_stale[j])])
+
+
+def process(args: argparse.Namespace) -> int:
+    """Run the tool; returns the exit code."""
+    started = time.monotonic()
+    progress = _Progress(args.quiet)
+    configs = load_configs(args.params_file)
+    output = Path(args.output_bag)
+    if output.exists() and not args.overwrite:
+        raise bagio.BagError(f'{output}: output exists (use --overwrite to replace it)')
+    with bagio.BagReader(args.input_bag, on_warning=lambda text: print(
+            f'process_bag: warning: {text}', file=sys.stderr)) as reader:
+        missing = [t for t in (args.joint_topic, args.wrench_topic) if t not in reader.topics]
+        if missing:
+            raise bagio.BagError(f'{args.input_bag}: no topic {", ".join(missing)} (topics: '
+                                 f'{", ".join(sorted(reader.topics)) or "none"})')
+        topics = dict(reader.topics)
+        inputs, arrays, joint_frame, wrench_frame = _read(
+            reader, args.joint_topic, args.wrench_topic, configs.observer.joint, progress)
+    if arrays['joint_stamp_ns'].size == 0:
+        raise bagio.BagError(f'{args.input_bag}: {args.joint_topic} has no joint '
+                             f'{configs.observer.joint!r}')
+    t_read = time.monotonic()
+    est = estimate(configs, arrays['joint_stamp_ns'] * 1e-9, arrays['joint_position'],
+                   arrays['wrench_stamp_ns'] * 1e-9, arrays['force_z'])
+    streams = _estimate_streams(configs, est, arrays, (joint_frame, wrench_frame),
+                                args.namespace)
+    t_estimate = time.monotonic()
+    replaced = set(streams) & set(topics)
+    if replaced:
+        print(f'process_bag: replacing input topics {", ".join(sorted(replaced))}',
+              file=sys.stderr)
+    if output.exists():
+        import shutil
+        shutil.rmtree(output)
+    total = len(inputs) + sum(len(s[2]) for s in streams.values())
+    with bagio.BagWriter(output) as writer:
+        handles = {}
+        for name, info in topics.items():
+            if name not in replaced:
+                handles[name] = writer.add_topic(name, info.typename, qos=info.qos or None,
+                                                 msgdef=info.msgdef or None,
+                                                 type_hash_value=info.type_hash or None)
+        for name, (typename, _, _) in streams.items():
+            handles[name] = writer.add_topic(name, typename, qos={'reliability': 'reliable',
+                                                                  'depth': 100})
+        for i, (t, topic, data) in enumerate(_merged(inputs, replaced, streams)):
+            writer.write(handles[topic], t, data)
+            if i % 50000 == 0:
+                progress.show('writing', i, total)
+        progress.show('writing', total, total)
+    if args.csv:
+        _write_csv(args.csv, est, arrays)
+    elapsed = time.monotonic() - started
+    span = (arrays['joint_stamp_ns'][-1] - arrays['joint_stamp_ns'][0]) * 1e-9
+    counts = {name: len(s[2]) for name, s in streams.items()}
+    print(f'process_bag: {arrays["joint_stamp_ns"].size} joint samples, '
+          f'{arrays["wrench_stamp_ns"].size} wrench samples -> '
+          + ', '.join(f'{n} {name}' for name, n in counts.items())
+          + f' in {elapsed:.2f} s ({span / elapsed:.0f}x real time; read '
+          f'{t_read - started:.2f} s, estimate {t_estimate - t_read:.2f} s, write '
+          f'{time.monotonic() - t_estimate:.2f} s) -> {output}')
+    dropped = int((~est.joint_valid).sum()) + int((~est.cutting.valid).sum())
+    if dropped:
+        print(f'process_bag: {dropped} samples dropped (non-finite, repeated stamps or no '
+              'estimate); see the estimate topics for the rest', file=sys.stderr)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``ros2 run needle_force_estimator process_bag``."""
+    args = _parser().parse_args(argv)
+    try:
+        return process(args)
+    except (bagio.BagError, ConfigError, OSError) as exc:
+        print(f'process_bag: error: {exc}', file=sys.stderr)
+        return 2
+
+
+if __name__ == '__main__':
+    sys.exit(main())

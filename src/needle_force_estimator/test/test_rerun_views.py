@@ -1,0 +1,373 @@
+"""Tests of the Rerun views: core logger, .rrd output, the bag and live paths of ``rerun_view``."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+PKG_DIR = Path(__file__).resolve().parent.parent
+SIM_DIR = PKG_DIR.parent / 'needle_robot_sim'
+for _path in (PKG_DIR, SIM_DIR):
+    if str(_path) not in sys.path:
+        sys.path.insert(0, str(_path))
+
+os.environ.setdefault('CI', '1')  # rerun 0.41 skips its analytics pipeline when CI is set
+
+import rerun as rr  # noqa: E402
+from needle_force_estimator.tools import rerun_view as tool  # noqa: E402
+from rerun.chunk import RrdReader  # noqa: E402
+
+from needle_force_estimator import rerun_views as rv  # noqa: E402
+
+RERUN = Path(sys.executable).parent / 'rerun'
+DURATION = 6.0
+JOINT_RATE = 1000.0
+WRENCH_RATE = 200.0
+ROBOT_RATE = 50.0
+
+
+def rerun_env() -> dict[str, str]:
+    """Environment for the rerun CLI with analytics off."""
+    return rv.disable_analytics(dict(os.environ))
+
+
+def verify(path: Path) -> None:
+    """``rerun rrd verify`` must accept the file."""
+    result = subprocess.run([str(RERUN), 'rrd', 'verify', str(path)], capture_output=True,
+                            text=True, env=rerun_env(), timeout=120, check=False)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert 'verified without error' in result.stdout + result.stderr
+
+
+def read_rows(path: Path) -> tuple[dict[str, int], set[str], dict[str, set[str]]]:
+    """Rows per time-indexed entity, static entities, and timelines per entity."""
+    rows: dict[str, int] = {}
+    static: set[str] = set()
+    timelines: dict[str, set[str]] = {}
+    for chunk in RrdReader(path).stream():
+        if chunk.is_static:
+            static.add(chunk.entity_path)
+            continue
+        rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + chunk.num_rows
+        timelines.setdefault(chunk.entity_path, set()).update(chunk.timeline_names)
+    return rows, static, timelines
+
+
+def read_scalars(path: Path, entity: str) -> np.ndarray:
+    """All scalar values of one entity, in stamp order."""
+    stamps: list[np.ndarray] = []
+    values: list[np.ndarray] = []
+    for chunk in RrdReader(path).stream():
+        if chunk.entity_path != entity or chunk.is_static:
+            continue
+        batch = chunk.to_record_batch()
+        names = batch.schema.names
+        col = batch.column(names.index('Scalars:scalars')).to_pylist()
+        values.append(np.array([v[0] for v in col]))
+        stamps.append(np.array(batch.column(names.index(rv.STAMP_TIMELINE))
+                               .cast('int64').to_pylist()))
+    order = np.argsort(np.concatenate(stamps), kind='stable')
+    return np.concatenate(values)[order]
+
+
+def expected_rows(run: dict[str, dict[str, np.ndarray]]) -> dict[str, int]:
+    """Rows each entity should hold for a run logged with every source."""
+    n_joint = len(run['joint_states']['stamps'])
+    n_wrench = len(run['wrench']['stamps'])
+    n_robot = len(np.unique(np.floor(run['joint_states']['stamps'] * ROBOT_RATE)))
+    punctures = int(run['cutting_force']['puncture_detected'].sum())
+
+    def changes(phase: np.ndarray) -> int:
+        return int((np.diff(phase, prepend=-1) != 0).sum())
+
+    events = (changes(run['cutting_force']['phase']) + punctures
+              + changes(run['sim/truth']['phase']))
+    rows: dict[str, int] = {}
+    for path in rv.ENTITY_PATHS:
+        if path.startswith('/robot/'):
+            rows[path] = n_robot
+        elif path == '/forces/punctures':
+            rows[path] = punctures
+        elif path == '/events':
+            rows[path] = events
+        elif path.startswith(('/joints/', '/velocity/fast', '/velocity/slow', '/friction/',
+                              '/position/', '/acceleration/estimate', '/contact_length/estimate',
+                              '/loops/slow/estimate', '/loops/fast/estimate')):
+            rows[path] = n_joint
+        else:
+            rows[path] = n_wrench
+    return rows
+
+
+@pytest.fixture(scope='module')
+def run() -> dict[str, dict[str, np.ndarray]]:
+    """A 6 s synthetic run: 1 kHz joint states/estimates, 200 Hz wrench/cutting/truth."""
+    return rv.synthetic_run(DURATION, joint_rate=JOINT_RATE, wrench_rate=WRENCH_RATE)
+
+
+def test_entity_paths_are_documented_and_unique() -> None:
+    assert len(rv.ENTITY_PATHS) == len(set(rv.ENTITY_PATHS))
+    assert all(p.startswith('/') and desc for p, desc in rv.ENTITY_PATHS.items())
+    covered = {p for paths in rv.SOURCE_ENTITIES.values() for p in paths}
+    assert covered | {'/events'} == set(rv.ENTITY_PATHS)
+
+
+def test_saved_recording_verifies_and_reads_back(
+    run: dict[str, dict[str, np.ndarray]], tmp_path: Path
+) -> None:
+    path = tmp_path / 'run.rrd'
+    rec = rr.RecordingStream(tool.APPLICATION_ID)
+    rec.save(path, default_blueprint=rv.build_blueprint())
+    logger = rv.NeedleRerunLogger(rec, robot_rate=ROBOT_RATE)
+    rv.log_run(logger, run)
+    rec.flush()
+    rec.disconnect()
+
+    verify(path)
+    rows, static, timelines = read_rows(path)
+    expected = expected_rows(run)
+    assert {p: rows.get(p, 0) for p in expected} == expected
+    assert set(rv.STATIC_ENTITY_PATHS) <= static
+    for path_ in rv.ENTITY_PATHS:
+        assert expected[path_] > 0, path_
+        assert {rv.STAMP_TIMELINE, rv.LOG_TIMELINE} <= timelines[path_], path_
+    np.testing.assert_allclose(read_scalars(path, '/forces/measured'),
+                               run['wrench']['force'][:, 2])
+    np.testing.assert_allclose(read_scalars(path, '/forces/truth/cutting'),
+                               run['sim/truth']['cutting_force'])
+    assert RrdReader(path).blueprints(), 'the blueprint is stored with the recording'
+
+
+def test_live_buffer_matches_batches(tmp_path: Path) -> None:
+    small = rv.synthetic_run(1.0)
+    path = tmp_path / 'live.rrd'
+    rec = rr.RecordingStream(tool.APPLICATION_ID)
+    rec.save(path)
+    logger = rv.NeedleRerunLogger(rec, robot_rate=ROBOT_RATE)
+    js, wr = small['joint_states'], small['wrench']
+    for k in range(0, len(js['stamps']), 100):  # ten flushes, as the node's timer does
+        for i in range(k, k + 100):
+            logger.add_joint_state(js['stamps'][i], js['positions'][i],
+                                   log_time_ns=int(js['log_times_ns'][i]))
+            for source, add in (('velocity', logger.add_velocity),
+                                ('friction', logger.add_friction)):
+                d = small[source]
+                add(d['stamps'][i], log_time_ns=int(d['log_times_ns'][i]),
+                    **{f: d[f][i] for f in tool._FIELDS[source]})
+        for i in range(k // 5, k // 5 + 20):
+            logger.add_wrench(wr['stamps'][i], wr['force'][i], wr['torque'][i],
+                              log_time_ns=int(wr['log_times_ns'][i]))
+            for source, add in (('cutting_force', logger.add_cutting),
+                                ('sim/truth', logger.add_truth)):
+                d = small[source]
+                add(d['stamps'][i], log_time_ns=int(d['log_times_ns'][i]),
+                    **{f: d[f][i] for f in tool._FIELDS[source]})
+        logger.flush()
+    assert logger.pending() == 0
+    rec.flush()
+    rec.disconnect()
+    rows, _, _ = read_rows(path)
+    expected = expected_rows(small)
+    assert {p: rows.get(p, 0) for p in expected} == expected
+
+
+def test_unix_time_stamps_use_a_timestamp_timeline(tmp_path: Path) -> None:
+    small = rv.synthetic_run(0.5, start=1.7e9)
+    rec = rr.RecordingStream(tool.APPLICATION_ID)
+    rec.save(tmp_path / 'unix.rrd')
+    logger = rv.NeedleRerunLogger(rec)
+    rv.log_run(logger, small)
+    assert logger._unix is True
+    rec.flush()
+    rec.disconnect()
+    verify(tmp_path / 'unix.rrd')
+
+
+def test_bag_to_rrd_through_the_cli(
+    run: dict[str, dict[str, np.ndarray]], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bag = tmp_path / 'bag'
+    tool.write_run_bag(bag, run)
+    out = tmp_path / 'bag.rrd'
+    assert tool.main(['--bag', str(bag), '--save', str(out)]) == 0
+    captured = capsys.readouterr()
+    assert 'missing topic' not in captured.err
+    assert 'real time' in captured.out
+    verify(out)
+    rows, static, _ = read_rows(out)
+    expected = expected_rows(run)
+    assert {p: rows.get(p, 0) for p in expected} == expected
+    assert '/robot/tissue' in static
+    np.testing.assert_allclose(read_scalars(out, '/velocity/slow'),
+                               run['velocity']['velocity_slow'])
+
+
+def test_bag_without_estimates_reports_each_missing_topic(
+    run: dict[str, dict[str, np.ndarray]], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bag = tmp_path / 'raw'
+    tool.write_run_bag(bag, {k: run[k] for k in ('joint_states', 'wrench')})
+    out = tmp_path / 'raw.rrd'
+    assert tool.main(['--bag', str(bag), '--save', str(out)]) == 0
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if 'missing topic' in ln]
+    assert [ln.split()[3] for ln in lines] == [
+        '/needle/velocity', '/needle/friction', '/needle/cutting_force', '/needle/sim/truth']
+    assert lines[0] == ('rerun_view: missing topic /needle/velocity '
+                        '(needle_msgs/msg/VelocityEstimate): ' + tool.MISSING_VIEWS['velocity'])
+    verify(out)
+    rows, _, _ = read_rows(out)
+    for source in ('joint_states', 'wrench'):
+        for path in rv.SOURCE_ENTITIES[source]:
+            assert rows.get(path, 0) > 0, path
+    for source in ('velocity', 'friction', 'cutting_force', 'sim/truth'):
+        for path in rv.SOURCE_ENTITIES[source]:
+            assert path not in rows, path
+
+
+def test_bag_without_needle_topics_is_an_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bag = tmp_path / 'other'
+    tool.write_run_bag(bag, {'wrench': rv.synthetic_run(0.1)['wrench']}, namespace='/robot')
+    assert tool.main(['--bag', str(bag), '--save', str(tmp_path / 'x.rrd')]) == 2
+    err = capsys.readouterr().err
+    assert err.count('missing topic') == 6
+    assert 'none of the needle topics under /needle' in err
+    assert tool.main(['--bag', str(bag), '--topics-namespace', '/robot',
+                      '--save', str(tmp_path / 'y.rrd')]) == 0
+
+
+def test_missing_bag_is_a_clear_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert tool.main(['--bag', str(tmp_path / 'nope'), '--save', str(tmp_path / 'z.rrd')]) == 2
+    assert 'no such bag' in capsys.readouterr().err
+
+
+def test_columnar_decoding_matches_the_decoder_on_mixed_layouts() -> None:
+    from needle_force_estimator import bagio
+
+    typename = 'needle_msgs/msg/FrictionEstimate'
+    datas = [
+        bagio.serialize(bagio.needle_message('FrictionEstimate', stamp_ns=i * 1_000_000,
+                                             frame_id='x' * (i % 3), model=m, force=0.1 * i,
+                                             bristle_state=1e-6 * i), typename)
+        for i, m in enumerate(['I', 'III-B', 'karnopp', 'II'] * 5)
+    ]
+    datas.append(bagio.serialize(bagio.needle_message('FrictionEstimate', stamp_ns=7, force=2.0),
+                                 typename, little_endian=False))
+    store = bagio.typestore()
+
+    def decode(data: bytes) -> object:
+        return store.deserialize_cdr(data, typename)
+
+    cols = tool.decode_columns(store, typename, datas,
+                               ('header.stamp.nanosec', 'force', 'bristle_state'), decode)
+    for i, data in enumerate(datas):
+        msg = store.deserialize_cdr(data, typename)
+        assert cols['header.stamp.nanosec'][i] == msg.header.stamp.nanosec
+        assert cols['force'][i] == msg.force
+        assert cols['bristle_state'][i] == msg.bristle_state
+
+
+def test_forward_kinematics_drives_the_needle_line(tmp_path: Path) -> None:
+    from needle_robot_sim.kinematics import forward_kinematics
+
+    path = tmp_path / 'fk.rrd'
+    rec = rr.RecordingStream(tool.APPLICATION_ID)
+    rec.save(path)
+    logger = rv.NeedleRerunLogger(rec, needle_length=0.2)
+    q = np.array([[0.3, 0.2, 0.05, 0.0, 0.0]])
+    logger.log_joint_states_batch([0.0], q, log_times_ns=[0])
+    rec.flush()
+    rec.disconnect()
+    pose = forward_kinematics(q[0], needle_length=0.2)
+    for chunk in RrdReader(path).stream():
+        if chunk.entity_path == '/robot/needle' and not chunk.is_static:
+            batch = chunk.to_record_batch()
+            strips = batch.column(batch.schema.names.index('LineStrips3D:strips')).to_pylist()
+            assert len(strips[0]) == 1, 'one strip per row'
+            strip = strips[0][0]
+            np.testing.assert_allclose(np.array(strip[0]), pose.base, atol=1e-6)
+            np.testing.assert_allclose(np.array(strip[1]), pose.tip, atol=1e-6)
+            break
+    else:
+        pytest.fail('no needle line logged')
+
+
+def test_cli_flags() -> None:
+    parser = tool.build_parser()
+    args = parser.parse_args(['--connect'])
+    assert args.connect == tool.DEFAULT_CONNECT_URL and args.bind == '127.0.0.1'
+    assert parser.parse_args(['--connect', 'rerun+http://127.0.0.1:1/proxy']).connect.endswith(
+        ':1/proxy')
+    assert parser.parse_args([]).topics_namespace == '/needle'
+    with pytest.raises(SystemExit):
+        parser.parse_args(['--save', 'a.rrd', '--serve'])
+    with pytest.raises(SystemExit):
+        tool.main(['--duration', '0', '--save', 'never.rrd'])
+    assert tool.topic_name('/needle', 'sim/truth') == '/needle/sim/truth'
+    assert tool.topic_name('/', 'wrench') == '/wrench'
+
+
+def test_analytics_are_off_for_children() -> None:
+    env = rv.disable_analytics({})
+    assert env == {'CI': '1'}
+    assert rv.disable_analytics({'CI': 'true'}) == {'CI': 'true'}
+    result = subprocess.run([str(RERUN), 'rrd', '--help'], capture_output=True, text=True,
+                            env={**rerun_env(), 'RUST_LOG': 're_analytics=debug'}, timeout=60,
+                            check=False)
+    assert 'initialized analytics pipeline' not in result.stderr
+
+
+def test_live_node_logs_joint_states_and_wrench(tmp_path: Path) -> None:
+    rclpy = pytest.importorskip('rclpy')
+    from geometry_msgs.msg import WrenchStamped
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import JointState
+
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    path = tmp_path / 'live.rrd'
+    rec = rr.RecordingStream(tool.APPLICATION_ID)
+    rec.save(path)
+    logger = rv.NeedleRerunLogger(rec)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=100 + os.getpid() % 100)
+    try:
+        node = tool.make_live_node(logger, namespace='/needle_test', context=ctx)
+        talker = rclpy.create_node('talker', namespace='/needle_test', context=ctx)
+        js_pub = talker.create_publisher(JointState, 'joint_states', qos_profile_sensor_data)
+        wr_pub = talker.create_publisher(WrenchStamped, 'wrench', qos_profile_sensor_data)
+        executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
+        executor.add_node(node)
+        executor.add_node(talker)
+        deadline = time.monotonic() + 20.0
+        k = 0
+        while time.monotonic() < deadline and (node.counts['joint_states'] < 20
+                                               or node.counts['wrench'] < 20):
+            js = JointState(name=list(rv._JOINTS), position=[0.0, 0.0, 0.001 * k, 0.0, 0.0])
+            js.header.stamp.sec, js.header.stamp.nanosec = 0, k * 10_000_000
+            js_pub.publish(js)
+            wr = WrenchStamped()
+            wr.header.stamp = js.header.stamp
+            wr.wrench.force.z = 0.1 * k
+            wr_pub.publish(wr)
+            k += 1
+            executor.spin_once(timeout_sec=0.01)
+        logger.flush()
+        assert node.counts['joint_states'] >= 20 and node.counts['wrench'] >= 20
+        executor.shutdown()
+        node.destroy_node()
+        talker.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+    rec.flush()
+    rec.disconnect()
+    rows, _, _ = read_rows(path)
+    assert rows['/joints/needle_insertion'] >= 20
+    assert rows['/forces/measured'] >= 20
+    assert rows['/robot/needle'] >= 1

@@ -1,0 +1,9 @@
+"""Simulated 5-DOF needle-insertion robot in soft tissue (pure-Python core + the robot_sim node).
+
+Modules: :mod:`kinematics` (RCM forward kinematics), :mod:`tissue` (distributed LuGre friction,
+tissue motion, puncture, cutting, relaxation), :mod:`robot` (joint servos, encoders, F/T sensor),
+:mod:`profiles` (insertion profiles), :mod:`simulator` (configuration and the 1 kHz step),
+:mod:`sim_node` (the ROS node) and :mod:`ros_support` (rclpy helpers the suite's nodes share).
+Import the modules themselves: the package import stays light so nodes that only need the
+rclpy helpers do not load (and JIT-compile) the physics.
+"""

@@ -1,0 +1,264 @@
+"""``robot_sim``: the simulated robot and tissue on ROS 2.
+
+Publishes (relative names; default namespace ``/needle``):
+
+- ``joint_states`` (sensor_msgs/JointState) at 1 kHz: encoder positions only, joint order of
+  :data:`JOINT_NAMES`;
+- ``wrench`` (geometry_msgs/WrenchStamped, frame ``ft_sensor``) at 200 Hz;
+- ``sim/truth`` (needle_msgs/InsertionTruth) with every wrench sample;
+- ``tip_pose`` (geometry_msgs/PoseStamped, frame ``rcm``) with every wrench sample;
+- ``/clock`` (rosgraph_msgs/Clock) every step when ``use_sim_time`` is true.
+
+Stamps: with ``use_sim_time`` the simulated time (starting at 0); otherwise the ROS time at start
+plus the simulated time. ``real_time_factor`` paces the run (1 = real time, 0 = as fast as
+possible). ``preset`` picks a parameter file of ``share/needle_robot_sim/config`` whose values
+are the defaults of every other parameter; parameters given on the command line override them.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from needle_msgs.msg import InsertionTruth
+
+from . import simulator as _simulator
+from .kinematics import JOINT_NAMES
+from .ros_support import ConfigParameters, docstring_attributes, spin
+from .simulator import SimConfig, SimConfigError, Simulator, load_preset
+
+TRUTH_MESSAGE_FIELDS = ('tip_depth', 'needle_velocity', 'needle_acceleration', 'tissue_velocity',
+                        'relative_velocity', 'contact_length', 'friction_force', 'cutting_force',
+                        'puncture_force', 'interaction_force', 'inertial_force', 'max_depth')
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """How the node runs the simulation (parameters of ``robot_sim`` beyond the physics).
+
+    Attributes:
+        real_time_factor: Simulated seconds per wall-clock second; 0 = as fast as possible.
+        start_delay: Wall-clock seconds to wait before the first step (lets subscribers
+            connect).
+        ft_frame: Frame id of the wrench.
+        base_frame: Frame id of the tip pose (the RCM frame).
+
+    """
+
+    real_time_factor: float = 1.0
+    start_delay: float = 1.0
+    ft_frame: str = 'ft_sensor'
+    base_frame: str = 'rcm'
+
+    @classmethod
+    def from_parameters(cls, mapping: dict[str, object]) -> RunOptions:
+        """Validate (raises ValueError naming parameter, value and range)."""
+        rtf = float(mapping.get('real_time_factor', cls.real_time_factor))  # type: ignore[arg-type]
+        delay = float(mapping.get('start_delay', cls.start_delay))  # type: ignore[arg-type]
+        if not (math.isfinite(rtf) and rtf >= 0.0):
+            raise ValueError(f'real_time_factor={rtf}: allowed >= 0 (0 = as fast as possible)')
+        if not (math.isfinite(delay) and 0.0 <= delay <= 60.0):
+            raise ValueError(f'start_delay={delay}: allowed [0, 60] s')
+        return cls(rtf, delay, str(mapping.get('ft_frame', cls.ft_frame)),
+                   str(mapping.get('base_frame', cls.base_frame)))
+
+    def to_parameters(self) -> dict[str, object]:
+        """The parameters."""
+        return {'real_time_factor': self.real_time_factor, 'start_delay': self.start_delay,
+                'ft_frame': self.ft_frame, 'base_frame': self.base_frame}
+
+
+class _SimParameters:
+    """SimConfig's parameter set, with the preset's values as defaults."""
+
+    preset: dict[str, Any] = {}
+
+    @classmethod
+    def from_parameters(cls, mapping: dict[str, object]) -> SimConfig:
+        try:
+            return SimConfig.from_parameters({**cls.preset, **mapping}, strict=False)
+        except SimConfigError as exc:
+            raise ValueError(str(exc)) from None
+
+
+def _describe_parameters() -> tuple[dict[str, str], dict[str, tuple[float, float]]]:
+    """Descriptions (from the config classes' docstrings) and ranges of the physics parameters."""
+    sections = {'': SimConfig, 'needle': _simulator.NeedleConfig,
+                'servo': _simulator.ServoConfig, 'encoder': _simulator.EncoderConfig,
+                'sensor': _simulator.ForceSensorConfig, 'tissue': _simulator.TissueConfig,
+                'profile': _simulator.ProfileConfig}
+    docs = {section: docstring_attributes(cls) for section, cls in sections.items()}
+    descriptions: dict[str, str] = {}
+    ranges: dict[str, tuple[float, float]] = {}
+    for name, spec in _simulator._SPECS.items():  # noqa: SLF001 - the simulator's own table
+        text = docs[spec.section].get(spec.attr, name)
+        if spec.choices:
+            text += f' (one of {", ".join(spec.choices)})'
+        elif spec.kind in ('float', 'int'):
+            ranges[name] = (spec.lo, spec.hi)
+        elif spec.kind in ('vec5', 'vec3', 'layer'):
+            text += f' (each in [{spec.lo:g}, {spec.hi:g}])'
+        descriptions[name] = text
+    return descriptions, ranges
+
+
+PARAMETER_DESCRIPTIONS, PARAMETER_RANGES = _describe_parameters()
+
+
+def _preset_path(preset: str) -> str:
+    """A preset name -> its installed file (share/needle_robot_sim/config); paths unchanged."""
+    if Path(preset).suffix:
+        return preset
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        path = Path(get_package_share_directory('needle_robot_sim'), 'config', f'{preset}.yaml')
+    except (ImportError, LookupError, ValueError, OSError):
+        return preset
+    return str(path) if path.is_file() else preset
+
+
+def _stamp(ns: int) -> Time:
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+class RobotSimNode(Node):
+    """Thin wrapper: parameters -> :class:`Simulator`; a thread steps it and publishes."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        """Load the preset, declare parameters, create publishers and start the run thread."""
+        kwargs.setdefault('namespace', 'needle')
+        super().__init__('robot_sim', **kwargs)
+        preset = self.declare_parameter(
+            'preset', 'porcine_tissue', ParameterDescriptor(
+                description='Preset parameter file (name in share/needle_robot_sim/config or '
+                'a YAML path) giving the defaults of the physics parameters', read_only=True)
+        ).value
+        try:
+            _SimParameters.preset = load_preset(_preset_path(preset))
+        except SimConfigError as exc:
+            raise SystemExit(f'robot_sim: {exc}') from None
+        self.sim_params = ConfigParameters(self, _SimParameters,  # type: ignore[arg-type]
+                                           defaults=_SimParameters.preset, read_only=True,
+                                           descriptions=PARAMETER_DESCRIPTIONS,
+                                           ranges=PARAMETER_RANGES)
+        self.run_params = ConfigParameters(self, RunOptions, on_change=self._on_run_options)
+        self.options: RunOptions = self.run_params.config
+        self.sim = Simulator(self.sim_params.config)
+        self.sim_time = bool(self.get_parameter('use_sim_time').value)
+        sensor_qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        self.joint_pub = self.create_publisher(JointState, 'joint_states', sensor_qos)
+        self.wrench_pub = self.create_publisher(WrenchStamped, 'wrench', sensor_qos)
+        self.truth_pub = self.create_publisher(InsertionTruth, 'sim/truth', sensor_qos)
+        self.pose_pub = self.create_publisher(PoseStamped, 'tip_pose', 10)
+        self.clock_pub = self.create_publisher(Clock, '/clock', 10) if self.sim_time else None
+        self.base_ns = 0 if self.sim_time else self.get_clock().now().nanoseconds
+        self.published = 0
+        self.finished = False
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name='robot_sim', daemon=True)
+        self.get_logger().info(
+            f'preset {preset}: profile {self.sim.config.profile.name}, '
+            f'{self.sim.duration:.1f} s, {self.sim.config.elements} elements, seed '
+            f'{self.sim.config.seed}, real_time_factor {self.options.real_time_factor:g}')
+        self._thread.start()
+
+    def _on_run_options(self, options: RunOptions) -> None:
+        self.options = options
+
+    def _run(self) -> None:
+        started = time.monotonic()
+        try:
+            self._loop()
+        except Exception as exc:  # noqa: BLE001 - reported, then the node stops
+            if rclpy.ok(context=self.context) and not self._stop.is_set():
+                self.get_logger().fatal(f'simulation failed: {exc!r}')
+                self.finished = True
+            return
+        if self.sim.done:
+            elapsed = time.monotonic() - started - self.options.start_delay
+            self.get_logger().info(
+                f'end of profile after {self.sim.time:.3f} s simulated in {elapsed:.2f} s, '
+                f'{self.published} joint samples published')
+            if self.sim.config.exit_at_end:
+                self.finished = True
+
+    def _loop(self) -> None:
+        sim = self.sim
+        if self._stop.wait(self.options.start_delay):
+            return
+        decimation = sim.config.wrench_decimation
+        joint = JointState(name=list(JOINT_NAMES))
+        wrench = WrenchStamped()
+        wrench.header.frame_id = self.options.ft_frame
+        truth = InsertionTruth()
+        truth.header.frame_id = self.options.ft_frame
+        pose = PoseStamped()
+        pose.header.frame_id = self.options.base_frame
+        clock = Clock()
+        wall0 = time.monotonic()
+        sim_t0 = sim.time
+        while not sim.done and not self._stop.is_set() and rclpy.ok(context=self.context):
+            first_step = sim.step_count
+            rec = sim.run(min(decimation, sim.n_steps - first_step), record=True)
+            assert rec is not None
+            for i in range(rec.time.shape[0]):
+                rtf = self.options.real_time_factor
+                if rtf > 0.0:
+                    ahead = wall0 + (rec.time[i] - sim_t0) / rtf - time.monotonic()
+                    if ahead > 5e-4:
+                        time.sleep(ahead)
+                stamp = _stamp(self.base_ns + int(round(rec.time[i] * 1e9)))
+                if self.clock_pub is not None:
+                    clock.clock = stamp
+                    self.clock_pub.publish(clock)
+                joint.header.stamp = stamp
+                joint.position = rec.joint_positions[i].tolist()
+                self.joint_pub.publish(joint)
+                self.published += 1
+                if (first_step + i + 1) % decimation:
+                    continue
+                values = rec.wrench[i].tolist()
+                force, torque = wrench.wrench.force, wrench.wrench.torque
+                wrench.header.stamp = stamp
+                force.x, force.y, force.z, torque.x, torque.y, torque.z = values
+                self.wrench_pub.publish(wrench)
+                truth.header.stamp = stamp
+                for name in TRUTH_MESSAGE_FIELDS:
+                    setattr(truth, name, float(rec.truth[name][i]))
+                truth.phase = int(rec.truth['phase'][i])
+                truth.layer = int(rec.truth['layer'][i])
+                truth.saturated = bool(rec.truth['saturated'][i])
+                self.truth_pub.publish(truth)
+                pose.header.stamp = stamp
+                p, q = rec.tip_position[i], rec.tip_quaternion[i]
+                pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = p.tolist()
+                (pose.pose.orientation.x, pose.pose.orientation.y, pose.pose.orientation.z,
+                 pose.pose.orientation.w) = q.tolist()
+                self.pose_pub.publish(pose)
+
+    def close(self) -> None:
+        """Stop the run thread."""
+        self._stop.set()
+        self._thread.join(timeout=5.0)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``ros2 run needle_robot_sim robot_sim``."""
+    return spin(RobotSimNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
