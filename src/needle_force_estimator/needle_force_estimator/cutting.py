@@ -70,6 +70,9 @@ FloatArray = npt.NDArray[np.float64]
 # Columns of the buffer's value matrix.
 _POSITION, _VELOCITY_FAST, _VELOCITY_SLOW, _ACCELERATION, _FRICTION, _CONTACT_LENGTH = range(6)
 _N_VALUES = 6
+#: The contact onset is where the smoothed force was still within this fraction of
+#: ``puncture_min_force`` above its trough (20 mN at the default 0.2 N: above the smoothed noise).
+ONSET_FRACTION = 0.1
 
 
 class CuttingError(ValueError):
@@ -615,9 +618,11 @@ class CuttingEstimator:
     track is still there), until :meth:`reset`.
 
     Attributes:
-        entry_detected_position: Insertion position [m] at the first puncture (the surface
-            rupture: the position at the force maximum that preceded the drop), or None. The
-            friction estimator's "detected" contact mode takes the entry from it.
+        entry_detected_position: Insertion position [m] at which the force began the rise that
+            ended in the first puncture, i.e. where the tip met the tissue surface (the last
+            sample within ``ONSET_FRACTION * puncture_min_force`` of the trough), or None
+            before the first puncture. The friction estimator's "detected" contact mode takes
+            the entry from it: the shaft is in contact from there once the surface ruptured.
         puncture_positions: Positions [m] of all punctures detected, in order.
 
     """
@@ -700,6 +705,7 @@ class CuttingEstimator:
         self._armed = False
         self._trough = math.inf
         self._peak = -math.inf
+        self._onset_position = math.nan
         self._recent.clear()
 
     # --- tare -------------------------------------------------------------------------------
@@ -817,6 +823,7 @@ class CuttingEstimator:
             self._armed = True
             self._trough = force
             self._peak = force
+            self._onset_position = position
         recent = self._recent
         while recent and recent[-1][1] <= force:
             recent.pop()
@@ -828,6 +835,8 @@ class CuttingEstimator:
             self._peak = force
         elif force > self._peak:
             self._peak = force
+        if force - self._trough <= ONSET_FRACTION * config.puncture_min_force:
+            self._onset_position = position  # the rise has not started yet
         _, recent_max, speed_at_max, position_at_max = recent[0]
         if (
             self._peak - self._trough >= config.puncture_min_force
@@ -836,7 +845,7 @@ class CuttingEstimator:
         ):
             self.puncture_positions.append(position_at_max)
             if self.entry_detected_position is None:
-                self.entry_detected_position = position_at_max
+                self.entry_detected_position = self._onset_position
             self._trough = force  # the next puncture needs a new rise from after this one
             self._peak = force
             recent.clear()

@@ -16,6 +16,7 @@ from geometry_msgs.msg import WrenchStamped
 from needle_robot_sim.ros_support import ConfigParameters, DropCounter, estimate_qos, spin
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos_overriding_options import QoSOverridingOptions
 from std_srvs.srv import Trigger
 
 from needle_msgs.msg import CuttingForce, FrictionEstimate, VelocityEstimate
@@ -51,6 +52,10 @@ def publish_results(node: Node, publisher: Any, stage: CuttingStage,
     return sent
 
 
+# Input QoS can be set per topic: qos_overrides./needle/joint_states.subscription.depth etc.
+QOS_OVERRIDES = QoSOverridingOptions.with_default_policies()
+
+
 class CuttingEstimatorNode(Node):
     """Thin wrapper: parameters -> :class:`CuttingConfig`, messages -> stage -> CuttingForce."""
 
@@ -67,7 +72,7 @@ class CuttingEstimatorNode(Node):
         self.create_subscription(VelocityEstimate, 'velocity', self._on_velocity, estimate_qos())
         self.create_subscription(FrictionEstimate, 'friction', self._on_friction, estimate_qos())
         self.create_subscription(WrenchStamped, 'wrench', self._on_wrench,
-                                 qos_profile_sensor_data)
+                                 qos_profile_sensor_data, qos_overriding_options=QOS_OVERRIDES)
         self.create_service(Trigger, '~/tare', self._on_tare)
         self.create_timer(0.005, self._flush)
 

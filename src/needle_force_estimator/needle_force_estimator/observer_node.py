@@ -12,6 +12,7 @@ from typing import Any
 from needle_robot_sim.ros_support import ConfigParameters, DropCounter, estimate_qos, spin
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import JointState
 
 from needle_msgs.msg import VelocityEstimate
@@ -21,6 +22,10 @@ from .observer import ObserverConfig, VelocityObserver
 
 RANGES = {'joint_scale': (-1e6, 1e6), 'epsilon': (1e-6, 1e3), 'reset_gap': (1e-4, 60.0),
           'acceleration_cutoff': (1e-3, 1e3)}
+
+
+# Input QoS can be set per topic: qos_overrides./needle/joint_states.subscription.depth etc.
+QOS_OVERRIDES = QoSOverridingOptions.with_default_policies()
 
 
 class VelocityObserverNode(Node):
@@ -37,7 +42,7 @@ class VelocityObserverNode(Node):
         self._reconfigure(self.params.config)
         self.publisher = self.create_publisher(VelocityEstimate, 'velocity', estimate_qos())
         self.create_subscription(JointState, 'joint_states', self._on_joint_state,
-                                 qos_profile_sensor_data)
+                                 qos_profile_sensor_data, qos_overriding_options=QOS_OVERRIDES)
 
     def _reconfigure(self, config: ObserverConfig) -> None:
         # New gains restart the observers from the next sample (reset=True on it).

@@ -15,6 +15,7 @@ from geometry_msgs.msg import WrenchStamped
 from needle_robot_sim.ros_support import ConfigParameters, DropCounter, estimate_qos, spin
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
@@ -26,6 +27,10 @@ from .cutting import CuttingConfig
 from .friction import FrictionConfig
 from .observer import ObserverConfig
 from .pipeline import EstimatorPipeline
+
+
+# Input QoS can be set per topic: qos_overrides./needle/joint_states.subscription.depth etc.
+QOS_OVERRIDES = QoSOverridingOptions.with_default_policies()
 
 
 class NeedlePipelineNode(Node):
@@ -56,9 +61,9 @@ class NeedlePipelineNode(Node):
         self.friction_pub = self.create_publisher(FrictionEstimate, 'friction', qos)
         self.cutting_pub = self.create_publisher(CuttingForce, 'cutting_force', qos)
         self.create_subscription(JointState, 'joint_states', self._on_joint_state,
-                                 qos_profile_sensor_data)
+                                 qos_profile_sensor_data, qos_overriding_options=QOS_OVERRIDES)
         self.create_subscription(WrenchStamped, 'wrench', self._on_wrench,
-                                 qos_profile_sensor_data)
+                                 qos_profile_sensor_data, qos_overriding_options=QOS_OVERRIDES)
         self.create_service(Trigger, '~/tare', self._on_tare)
         self.create_timer(0.005, self._flush)
 

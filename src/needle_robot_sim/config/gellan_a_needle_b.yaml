@@ -4,7 +4,7 @@
 # (N/mm -> x1e3 N/m, N s/mm -> x1e3 N s/m, s/mm -> x1e3 s/m, mm -> x1e-3 m).
 # Parameters not listed keep the code defaults (robot servos, encoders, F/T sensor: see
 # needle_robot_sim/robot.py docstrings for their sources).
-robot_sim:
+/**/robot_sim:
   ros__parameters:
     # --- geometry: 002 Fig. 5, phantom thickness 76 mm, needle passes through it
     tissue.thickness: 0.076            # 76 mm (002, identification setup)

@@ -7,7 +7,7 @@ Publishes (relative names; default namespace ``/needle``):
 - ``wrench`` (geometry_msgs/WrenchStamped, frame ``ft_sensor``) at 200 Hz;
 - ``sim/truth`` (needle_msgs/InsertionTruth) with every wrench sample;
 - ``tip_pose`` (geometry_msgs/PoseStamped, frame ``rcm``) with every wrench sample;
-- ``/clock`` (rosgraph_msgs/Clock) every step when ``use_sim_time`` is true.
+- ``/clock`` (rosgraph_msgs/Clock) with every wrench sample when ``use_sim_time`` is true.
 
 Stamps: with ``use_sim_time`` the simulated time (starting at 0); otherwise the ROS time at start
 plus the simulated time. ``real_time_factor`` paces the run (1 = real time, 0 = as fast as
@@ -52,7 +52,13 @@ class RunOptions:
     Attributes:
         real_time_factor: Simulated seconds per wall-clock second; 0 = as fast as possible.
         start_delay: Wall-clock seconds to wait before the first step (lets subscribers
-            connect).
+            connect), after the wait for subscribers.
+        wait_for_subscribers: Before the first step, first wait (up to ``start_timeout``) until
+            this many subscriptions match ``joint_states`` and ``wrench`` each (e.g. 2: the
+            estimators and a recorder),
+            so a batch run loses no sample to discovery. 0 = do not wait.
+        start_timeout: Longest wait [s] for the subscribers; the run then starts anyway, with a
+            warning.
         ft_frame: Frame id of the wrench.
         base_frame: Frame id of the tip pose (the RCM frame).
 
@@ -60,6 +66,8 @@ class RunOptions:
 
     real_time_factor: float = 1.0
     start_delay: float = 1.0
+    wait_for_subscribers: int = 0
+    start_timeout: float = 30.0
     ft_frame: str = 'ft_sensor'
     base_frame: str = 'rcm'
 
@@ -72,12 +80,21 @@ class RunOptions:
             raise ValueError(f'real_time_factor={rtf}: allowed >= 0 (0 = as fast as possible)')
         if not (math.isfinite(delay) and 0.0 <= delay <= 60.0):
             raise ValueError(f'start_delay={delay}: allowed [0, 60] s')
-        return cls(rtf, delay, str(mapping.get('ft_frame', cls.ft_frame)),
+        subscribers = mapping.get('wait_for_subscribers', cls.wait_for_subscribers)
+        if isinstance(subscribers, bool) or not isinstance(subscribers, int) or subscribers < 0:
+            raise ValueError(f'wait_for_subscribers={subscribers!r}: allowed an integer >= 0')
+        timeout = float(mapping.get('start_timeout', cls.start_timeout))  # type: ignore[arg-type]
+        if not (math.isfinite(timeout) and timeout > 0.0):
+            raise ValueError(f'start_timeout={timeout}: allowed > 0 s')
+        return cls(rtf, delay, subscribers, timeout,
+                   str(mapping.get('ft_frame', cls.ft_frame)),
                    str(mapping.get('base_frame', cls.base_frame)))
 
     def to_parameters(self) -> dict[str, object]:
         """The parameters."""
         return {'real_time_factor': self.real_time_factor, 'start_delay': self.start_delay,
+                'wait_for_subscribers': self.wait_for_subscribers,
+                'start_timeout': self.start_timeout,
                 'ft_frame': self.ft_frame, 'base_frame': self.base_frame}
 
 
@@ -197,8 +214,20 @@ class RobotSimNode(Node):
 
     def _loop(self) -> None:
         sim = self.sim
-        if self._stop.wait(self.options.start_delay):
+        wanted = self.options.wait_for_subscribers
+        deadline = time.monotonic() + self.options.start_timeout
+        while min(self.joint_pub.get_subscription_count(),
+                  self.wrench_pub.get_subscription_count()) < wanted:
+            if time.monotonic() > deadline:
+                self.get_logger().warning(
+                    f'starting with {self.joint_pub.get_subscription_count()} of {wanted} '
+                    f'joint_states subscribers after {self.options.start_timeout:g} s')
+                break
+            if self._stop.wait(0.05):
+                return
+        if self._stop.wait(self.options.start_delay):  # the subscribers' side matches too
             return
+        sim.run(0)  # compile (or load) the physics kernel before the clock starts
         decimation = sim.config.wrench_decimation
         joint = JointState(name=list(JOINT_NAMES))
         wrench = WrenchStamped()
@@ -221,15 +250,15 @@ class RobotSimNode(Node):
                     if ahead > 5e-4:
                         time.sleep(ahead)
                 stamp = _stamp(self.base_ns + int(round(rec.time[i] * 1e9)))
-                if self.clock_pub is not None:
-                    clock.clock = stamp
-                    self.clock_pub.publish(clock)
                 joint.header.stamp = stamp
                 joint.position = rec.joint_positions[i].tolist()
                 self.joint_pub.publish(joint)
                 self.published += 1
                 if (first_step + i + 1) % decimation:
                     continue
+                if self.clock_pub is not None:  # /clock at the wrench rate (200 Hz)
+                    clock.clock = stamp
+                    self.clock_pub.publish(clock)
                 values = rec.wrench[i].tolist()
                 force, torque = wrench.wrench.force, wrench.wrench.torque
                 wrench.header.stamp = stamp

@@ -552,7 +552,9 @@ def _run_block(
             s[S_FTZ] = f_cut
             s[S_XTZ] = f_cut / (mu1 + mu2)
             s[S_TZON] = 1.0
-        elif front and s[S_TZON] > 0.0 and vrel_tip >= -vstop and p[P_TIPRELAX] > 0.0:
+        elif front and s[S_TZON] > 0.0 and p[P_TIPRELAX] > 0.0:
+            # the tip still presses the crack front (within front_tolerance: servo dither of
+            # a few encoder counts does not unload it): the tip-zone force relaxes (SLS)
             f_inf = mu2 * s[S_XTZ]
             s[S_FTZ] = f_inf + (s[S_FTZ] - f_inf) * math.exp(
                 -dt * mu1 / lp[tip_layer, ts.L_ETA])

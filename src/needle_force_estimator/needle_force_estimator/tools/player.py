@@ -1,0 +1,160 @@
+"""``bag_player``: play a rosbag2 bag (MCAP or sqlite3) onto the ROS graph, with ``/clock``.
+
+    ros2 run needle_force_estimator bag_player BAG [--rate R] [--loop] [--start-offset S]
+        [--duration S] [--topics T ...] [--remap FROM:=TO ...] [--no-clock] [--delay S]
+
+Relative timing is preserved and scaled by ``--rate`` (0 = as fast as possible); ``/clock``
+carries the bag's log time so nodes with ``use_sim_time`` follow the replay. Each topic is
+published with its recorded QoS (the first offered profile). Messages go out as the recorded CDR
+bytes. A topic whose type cannot be imported here, or whose recorded definition does not decode
+with the installed one (a type changed between distros), is skipped with one warning naming
+topic and type; the rest still plays.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import threading
+import time
+from typing import Any
+
+import rclpy
+from builtin_interfaces.msg import Time
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+
+from .. import bagio
+from ..ros_types import message_class, qos_from_dict
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog='bag_player', description=__doc__.split('\n')[0])
+    parser.add_argument('bag', help='rosbag2 directory (MCAP or sqlite3), .mcap or .db3 file')
+    parser.add_argument('--rate', type=float, default=1.0, help='playback rate; 0 = max speed')
+    parser.add_argument('--loop', action='store_true', help='play again from the start')
+    parser.add_argument('--start-offset', type=float, default=0.0, help='skip the first S s')
+    parser.add_argument('--duration', type=float, default=0.0, help='play only S s (0 = all)')
+    parser.add_argument('--topics', nargs='+', default=None, help='play only these topics')
+    parser.add_argument('--remap', nargs='+', default=[], metavar='FROM:=TO',
+                        help='publish topic FROM under the name TO')
+    parser.add_argument('--no-clock', action='store_true', help='do not publish /clock')
+    parser.add_argument('--delay', type=float, default=0.5,
+                        help='seconds to wait before playing (lets subscribers connect)')
+    return parser
+
+
+class BagPlayerNode(Node):
+    """Publishers per playable topic; a thread plays the messages in log-time order."""
+
+    def __init__(self, args: argparse.Namespace, reader: bagio.BagReader,
+                 **kwargs: Any) -> None:
+        """Create the publishers (skipping what cannot be played) and start playing."""
+        super().__init__('bag_player', **kwargs)
+        self.args = args
+        self.reader = reader
+        remaps = {}
+        for item in args.remap:
+            source, sep, target = item.partition(':=')
+            if not sep or not source or not target:
+                raise SystemExit(f'bag_player: error: --remap {item!r}: expected FROM:=TO')
+            remaps[source] = target
+        selected = set(args.topics) if args.topics else set(reader.topics)
+        unknown = selected - set(reader.topics)
+        for topic in sorted(unknown):
+            self.get_logger().warning(f'{topic}: not in the bag')
+        undecodable = {t for u in reader.undecodable_types() for t in u.topics}
+        for entry in reader.undecodable_types():
+            self.get_logger().warning(f'skipping {entry}')
+        self.publishers_by_topic: dict[str, Any] = {}
+        for topic in sorted(selected & set(reader.topics)):
+            info = reader.topics[topic]
+            if topic in undecodable:
+                continue
+            cls = message_class(info.typename)
+            if cls is None:
+                self.get_logger().warning(f'skipping {topic} ({info.typename}): the type is '
+                                          'not installed here')
+                continue
+            qos = qos_from_dict(info.qos[0] if info.qos else {})
+            self.publishers_by_topic[topic] = self.create_publisher(
+                cls, remaps.get(topic, topic), qos)
+        self.clock_pub = None if args.no_clock else self.create_publisher(Clock, '/clock', 10)
+        self.played = 0
+        self.finished = False
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._play, name='bag_player', daemon=True)
+        self._thread.start()
+
+    def _play(self) -> None:
+        try:
+            if self._stop.wait(self.args.delay):
+                return
+            while not self._stop.is_set():
+                self._play_once()
+                if not self.args.loop:
+                    break
+        except Exception as exc:  # noqa: BLE001 - reported, then the node stops
+            if rclpy.ok(context=self.context) and not self._stop.is_set():
+                self.get_logger().fatal(f'playback failed: {exc!r}')
+        self.finished = True
+
+    def _play_once(self) -> None:
+        reader, args = self.reader, self.args
+        start = reader.start_time
+        if start is None or not self.publishers_by_topic:
+            return
+        begin = start + int(args.start_offset * 1e9)
+        stop = begin + int(args.duration * 1e9) if args.duration > 0 else None
+        wall0 = time.monotonic()
+        clock = Clock()
+        for msg in reader.messages(list(self.publishers_by_topic), start_ns=begin,
+                                   stop_ns=stop):
+            if self._stop.is_set() or not rclpy.ok(context=self.context):
+                return
+            if args.rate > 0:
+                ahead = wall0 + (msg.timestamp_ns - begin) * 1e-9 / args.rate - time.monotonic()
+                if ahead > 2e-4:
+                    time.sleep(ahead)
+            if self.clock_pub is not None:
+                clock.clock = Time(sec=msg.timestamp_ns // 1_000_000_000,
+                                   nanosec=msg.timestamp_ns % 1_000_000_000)
+                self.clock_pub.publish(clock)
+            self.publishers_by_topic[msg.topic].publish(msg.data)
+            self.played += 1
+
+    def close(self) -> None:
+        """Stop playing and report."""
+        self._stop.set()
+        self._thread.join(timeout=5.0)
+        print(f'bag_player: published {self.played} messages on '
+              f'{len(self.publishers_by_topic)} topics', file=sys.stderr)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``ros2 run needle_force_estimator bag_player``."""
+    args_in = sys.argv[1:] if argv is None else argv
+    ros_args: list[str] = []
+    if '--ros-args' in args_in:
+        i = args_in.index('--ros-args')
+        args_in, ros_args = args_in[:i], args_in[i:]
+    args = _parser().parse_args(args_in)
+    if args.rate < 0:
+        print('bag_player: error: --rate must be >= 0', file=sys.stderr)
+        return 2
+    try:
+        reader = bagio.BagReader(args.bag, on_warning=lambda text: print(
+            f'bag_player: warning: {text}', file=sys.stderr))
+        reader.open()
+    except bagio.BagError as exc:
+        print(f'bag_player: error: {exc}', file=sys.stderr)
+        return 2
+    from needle_robot_sim.ros_support import spin
+    try:
+        return spin(lambda: BagPlayerNode(args, reader), ['bag_player', *ros_args])
+    finally:
+        reader.close()
+
+
+if __name__ == '__main__':
+    sys.exit(main())
