@@ -28,7 +28,6 @@ from .friction import FrictionConfig
 from .observer import ObserverConfig
 from .pipeline import EstimatorPipeline
 
-
 # Input QoS can be set per topic: qos_overrides./needle/joint_states.subscription.depth etc.
 QOS_OVERRIDES = QoSOverridingOptions.with_default_policies()
 

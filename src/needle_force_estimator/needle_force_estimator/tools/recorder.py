@@ -24,7 +24,6 @@ import time
 from collections import Counter
 from typing import Any
 
-import rclpy
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 
