@@ -3,6 +3,14 @@
 # Model II, means of Table 3 (Model II), converted to SI (paper units in comments).
 # Identification set-up: the needle passes through a 76 mm Gellan gum phantom, the
 # tip outside it, so the contact length is fixed and F_n(76 mm) = 1.
+# Gellan gum barely moves with the needle (002: the phantoms were stiff; 001's slow observer was
+# tuned only for the soft gelatin and liver), so the model is driven by the needle velocity from a
+# faster observer than 001's [40, 400] (whose ~0.1 s lag a1/a2 shows in the friction loops):
+# critically damped a1 = 100 (lag 40 ms).
+/**/velocity_observer:
+  ros__parameters:
+    fast_gains: [100.0, 2500.0]
+
 /**/friction_estimator:
   ros__parameters:
     model: II
@@ -18,4 +26,4 @@
     contact_length: 0.076   # 76 mm phantom, needle through it
     entry_position: 0.0
     tissue_thickness: 0.076
-    velocity_source: slow
+    velocity_source: fast

@@ -21,11 +21,16 @@ from typing import Any
 
 import rclpy
 from builtin_interfaces.msg import Time
+from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.qos import ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 from .. import bagio
 from ..ros_types import message_class, qos_from_dict
+
+# Seconds to wait at the end for subscribers to acknowledge the reliable samples.
+ACK_TIMEOUT = 5.0
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -63,8 +68,9 @@ class BagPlayerNode(Node):
         unknown = selected - set(reader.topics)
         for topic in sorted(unknown):
             self.get_logger().warning(f'{topic}: not in the bag')
-        undecodable = {t for u in reader.undecodable_types() for t in u.topics}
-        for entry in reader.undecodable_types():
+        problems = reader.undecodable_types()
+        undecodable = {t for u in problems for t in u.topics}
+        for entry in problems:
             self.get_logger().warning(f'skipping {entry}')
         self.publishers_by_topic: dict[str, Any] = {}
         for topic in sorted(selected & set(reader.topics)):
@@ -94,10 +100,23 @@ class BagPlayerNode(Node):
                 self._play_once()
                 if not self.args.loop:
                     break
+            self._wait_for_acks()
         except Exception as exc:  # noqa: BLE001 - reported, then the node stops
             if rclpy.ok(context=self.context) and not self._stop.is_set():
                 self.get_logger().fatal(f'playback failed: {exc!r}')
         self.finished = True
+
+    def _wait_for_acks(self) -> None:
+        # The process exits when playing ends: without this, reliable samples still in flight
+        # die with their publisher and a fast replay loses its tail.
+        deadline = time.monotonic() + ACK_TIMEOUT
+        for pub in (*self.publishers_by_topic.values(), self.clock_pub):
+            if pub is None or pub.qos_profile.reliability != ReliabilityPolicy.RELIABLE:
+                continue
+            remaining = deadline - time.monotonic()
+            if self._stop.is_set() or remaining <= 0:
+                return
+            pub.wait_for_all_acked(Duration(nanoseconds=int(remaining * 1e9)))
 
     def _play_once(self) -> None:
         reader, args = self.reader, self.args
@@ -142,9 +161,13 @@ def main(argv: list[str] | None = None) -> int:
     if args.rate < 0:
         print('bag_player: error: --rate must be >= 0', file=sys.stderr)
         return 2
+    def warn(text: str) -> None:
+        # Undecodable types are reported once, by the node, as the topics it skips.
+        if ': cannot decode ' not in text:
+            print(f'bag_player: warning: {text}', file=sys.stderr)
+
     try:
-        reader = bagio.BagReader(args.bag, on_warning=lambda text: print(
-            f'bag_player: warning: {text}', file=sys.stderr))
+        reader = bagio.BagReader(args.bag, on_warning=warn)
         reader.open()
     except bagio.BagError as exc:
         print(f'bag_player: error: {exc}', file=sys.stderr)

@@ -1,7 +1,8 @@
 """``bag_recorder``: record topics to a rosbag2 bag (MCAP storage, zstd chunks).
 
     ros2 run needle_force_estimator bag_recorder -o BAG [-a | TOPIC ... | -e REGEX]
-        [--max-bag-size BYTES] [--max-bag-duration S] [--no-compression] [--duration S]
+        [--max-bag-size BYTES] [--max-bag-duration S] [--no-compression] [--chunk-size BYTES]
+        [--duration S]
     ros2 run needle_force_estimator bag_recorder --repair BAG
 
 Each topic is subscribed as its publishers offer (reliable only when all of them are, so every
@@ -24,6 +25,7 @@ import time
 from collections import Counter
 from typing import Any
 
+from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 
@@ -44,7 +46,8 @@ class BagRecorderNode(Node):
         self.wanted = set(args.topics)
         self.writer = bagio.BagWriter(args.output, compression=None if args.no_compression
                                       else 'zstd', max_bag_size=args.max_bag_size,
-                                      max_bag_duration=args.max_bag_duration)
+                                      max_bag_duration=args.max_bag_duration,
+                                      chunk_size=args.chunk_size)
         self.queue: queue.SimpleQueue[Any] = queue.SimpleQueue()
         self.received: Counter[str] = Counter()
         self.lost: Counter[str] = Counter()
@@ -54,11 +57,14 @@ class BagRecorderNode(Node):
         self._backlog_warned = 0
         self._thread = threading.Thread(target=self._write_loop, name='bag_writer', daemon=True)
         self._thread.start()
-        self.create_timer(args.discovery_interval, self._discover)
+        # Wall-clock timers: under use_sim_time a ROS-time timer would wait for /clock, and
+        # nothing would be discovered (nor recorded) until a clock publisher shows up.
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(args.discovery_interval, self._discover, clock=steady)
         self._discover()
         self.started = time.monotonic()
         if args.duration > 0:
-            self.create_timer(args.duration, self._finish)
+            self.create_timer(args.duration, self._finish, clock=steady)
         self.finished = False
 
     def _finish(self) -> None:
@@ -144,6 +150,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument('--max-bag-size', type=int, default=0, help='split after BYTES')
     parser.add_argument('--max-bag-duration', type=float, default=0.0, help='split after S')
     parser.add_argument('--no-compression', action='store_true', help='no zstd chunks')
+    parser.add_argument('--chunk-size', type=int, default=bagio.DEFAULT_CHUNK_SIZE,
+                        help='MCAP chunk size in BYTES (uncompressed); a SIGKILL loses at most '
+                        'the chunk in progress')
     parser.add_argument('--duration', type=float, default=0.0, help='stop after S seconds')
     parser.add_argument('--discovery-interval', type=float, default=0.2,
                         help='seconds between topic discovery passes')

@@ -1,0 +1,146 @@
+"""The estimators against robot_sim, launch-free: separate processes and needle_pipeline."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from needle_msgs.msg import CuttingForce, FrictionEstimate, InsertionTruth, VelocityEstimate
+from rclpy.parameter import Parameter
+
+from ros_harness import ROOT, RosContext, RosProcess, reliable_qos
+
+PARAMS = ROOT / 'install/needle_force_estimator/share/needle_force_estimator/config'
+SIM_TIME = ['-p', 'use_sim_time:=true']
+PORCINE = ['-p', 'preset:=porcine_tissue', '-p', 'profile.depth:=0.04',
+           '-p', 'profile.speed:=0.0127', '-p', 'profile.hold_time:=0.5']
+
+
+def _key(msg) -> tuple[int, int]:
+    return msg.header.stamp.sec, msg.header.stamp.nanosec
+
+
+def run_pipeline(ros: RosContext, stages: list[str], sim_args: list[str], params: Path,
+                 timeout: float = 120.0) -> dict[str, dict]:
+    """Start the estimator stages and robot_sim; collect estimates and truth by stamp."""
+    node = ros.node('pipeline_listener', namespace='needle')
+    got: dict[str, dict] = {name: {} for name in ('velocity', 'friction', 'cutting_force',
+                                                  'sim/truth')}
+    types = {'velocity': VelocityEstimate, 'friction': FrictionEstimate,
+             'cutting_force': CuttingForce, 'sim/truth': InsertionTruth}
+    for topic, cls in types.items():
+        node.create_subscription(cls, topic, lambda m, t=topic: got[t].__setitem__(_key(m), m),
+                                 reliable_qos(50000))
+    procs = [RosProcess('needle_force_estimator', exe,
+                        ros_args=[*SIM_TIME, '--params-file', str(params)]) for exe in stages]
+    try:
+        sim = RosProcess('needle_robot_sim', 'robot_sim', ros_args=[
+            *SIM_TIME, *sim_args, '-p', 'real_time_factor:=1.0',
+            '-p', 'wait_for_subscribers:=2', '-p', 'start_delay:=0.5'])
+        procs.append(sim)
+        ros.spin_until(lambda: sim.returncode is not None, timeout)
+        assert sim.returncode == 0, sim.output()
+        ros.spin_for(1.0)
+        for proc in procs[:-1]:
+            assert proc.returncode is None, proc.output()
+    finally:
+        for proc in procs:
+            proc.stop()
+    return got
+
+
+def _paired(got: dict[str, dict], topic: str, field: str, truth_field: str):
+    keys = sorted(got[topic].keys() & got['sim/truth'].keys())
+    est = np.array([getattr(got[topic][k], field) for k in keys])
+    true = np.array([getattr(got['sim/truth'][k], truth_field) for k in keys])
+    phase = np.array([got['sim/truth'][k].phase for k in keys])
+    return est, true, phase
+
+
+def check_cutting(got: dict[str, dict]) -> None:
+    n_truth = len(got['sim/truth'])
+    assert len(got['cutting_force']) >= 0.95 * n_truth, (len(got['cutting_force']), n_truth)
+    assert len(got['velocity']) >= 0.95 * 5 * n_truth
+    est, true, phase = _paired(got, 'cutting_force', 'cutting_force', 'cutting_force')
+    cutting = phase == CuttingForce.PHASE_CUTTING
+    assert cutting.sum() > 100
+    # during cutting the estimate follows the truth (004: ~0.91 N deep in porcine tissue)
+    error = est[cutting] - true[cutting]
+    assert np.sqrt(np.mean(error ** 2)) < 0.25, np.sqrt(np.mean(error ** 2))
+    assert abs(np.median(est[cutting]) - np.median(true[cutting])) < 0.15
+    # while retracting there is friction only: the cutting estimate is near zero
+    retracting = phase == CuttingForce.PHASE_RETRACTING
+    assert retracting.sum() > 100
+    assert abs(np.median(est[retracting])) < 0.1, np.median(est[retracting])
+    inter, inter_true, _ = _paired(got, 'cutting_force', 'interaction_force',
+                                   'interaction_force')
+    assert np.sqrt(np.mean((inter - inter_true) ** 2)) < 0.02
+
+
+@pytest.mark.parametrize('stages', [
+    ['velocity_observer', 'friction_estimator', 'cutting_estimator'], ['needle_pipeline']],
+    ids=['separate-processes', 'needle_pipeline'])
+def test_cutting_force_follows_truth(ros: RosContext, stages: list[str], tmp_path: Path) -> None:
+    params = PARAMS / 'porcine_tissue.yaml'
+    if stages == ['needle_pipeline']:
+        params = _pipeline_params(params, tmp_path)
+    check_cutting(run_pipeline(ros, stages, PORCINE, params))
+
+
+def _pipeline_params(node_params: Path, tmp_path: Path) -> Path:
+    """The separate nodes' parameter file rewritten with needle_pipeline's stage prefixes."""
+    import yaml
+    doc = yaml.safe_load(node_params.read_text())
+    prefixes = {'velocity_observer': 'observer', 'friction_estimator': 'friction',
+                'cutting_estimator': 'cutting'}
+    merged = {}
+    for key, entry in doc.items():
+        name = key.rsplit('/', 1)[-1]
+        for param, value in entry['ros__parameters'].items():
+            if param.startswith('qos_overrides.'):
+                merged[param] = value
+            else:
+                merged[f'{prefixes[name]}.{param}'] = value
+    path = tmp_path / 'pipeline.yaml'
+    path.write_text(yaml.safe_dump({'/**/needle_pipeline': {'ros__parameters': merged}}))
+    return path
+
+
+def test_friction_follows_truth_on_identification(ros: RosContext) -> None:
+    """002's identification set-up (needle through the slab, fixed contact length)."""
+    got = run_pipeline(ros, ['velocity_observer', 'friction_estimator', 'cutting_estimator'],
+                       ['-p', 'preset:=gellan_a_needle_a', '-p', 'profile.frequency:=0.2',
+                        '-p', 'profile.amplitude:=0.01', '-p', 'profile.cycles:=1.0'],
+                       PARAMS / 'friction_case1.yaml')
+    est, true, _ = _paired(got, 'friction', 'force', 'friction_force')
+    speed, _, _ = _paired(got, 'friction', 'relative_velocity', 'needle_velocity')
+    moving = np.flatnonzero(np.abs(speed) > 1e-3)
+    window = slice(moving[0], moving[-1] + 1)  # the sinusoid, not the rest after it
+    est, true = est[window], true[window]
+    assert est.size > 800
+    rmse = np.sqrt(np.mean((est - true) ** 2))
+    # 002 Table 5: Model III-B identification RMSE 13.3-28.1 mN against measurements; the
+    # simulated tissue is richer than the model (distributed bristles on a Stribeck curve,
+    # tissue motion) and the observer lags 40 ms: measured here ~90 mN on a 1-2 N loop
+    assert rmse < 0.15, rmse
+    assert np.corrcoef(est, true)[0, 1] > 0.95
+
+
+def test_bad_parameters_are_refused_and_kept(ros: RosContext) -> None:
+    from needle_force_estimator.friction_node import FrictionEstimatorNode
+    from needle_force_estimator.observer_node import VelocityObserverNode
+    observer = ros.add(VelocityObserverNode(context=ros.context))
+    result = observer.set_parameters([Parameter('slow_gains', value=[9.0, -1.0])])[0]
+    assert not result.successful
+    assert 'slow_gains' in result.reason and '-1.0' in result.reason
+    assert 'Hurwitz' in result.reason
+    assert list(observer.get_parameter('slow_gains').value) == [9.0, 20.25]
+    friction = ros.add(FrictionEstimatorNode(context=ros.context))
+    result = friction.set_parameters([Parameter('model', value='IV')])[0]
+    assert not result.successful and 'model' in result.reason and 'IV' in result.reason
+    assert friction.get_parameter('model').value == 'III-B'
+    result = friction.set_parameters([Parameter('sigma0', value=-5.0)])[0]
+    assert not result.successful and 'sigma0' in result.reason
+    ok = friction.set_parameters([Parameter('model', value='II')])[0]
+    assert ok.successful and friction.stage.config.model == 'II'

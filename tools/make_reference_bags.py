@@ -1,0 +1,437 @@
+#!/usr/bin/env python3
+"""Regenerate the published reference bags under ``bags/<name>/`` bit-identically.
+
+Usage (from the repository root)::
+
+    source env.sh && python tools/make_reference_bags.py [--out bags] [name ...]
+
+Each bag is what ``ros2 bag record`` would store from a live ``robot_sim`` run with
+``use_sim_time:=true``, but produced offline: the simulator core (:class:`Simulator`) runs the
+profile with ``run(record=True)`` -- no ROS process, no DDS -- and the messages are written with
+:class:`needle_force_estimator.bagio.BagWriter` (rosbag2 MCAP layout, zstd chunks). The message
+layout copies ``needle_robot_sim.sim_node``:
+
+- ``/needle/joint_states`` (sensor_msgs/JointState, 1 kHz): ``name = JOINT_NAMES``, encoder
+  positions only, ``frame_id ''``;
+- ``/needle/wrench`` (geometry_msgs/WrenchStamped, frame ``ft_sensor``), ``/needle/sim/truth``
+  (needle_msgs/InsertionTruth, frame ``ft_sensor``), ``/needle/tip_pose``
+  (geometry_msgs/PoseStamped, frame ``rcm``) and ``/clock`` (rosgraph_msgs/Clock), at every
+  wrench sample (200 Hz);
+- header stamps = simulated time from 0 (the first sample is at ``dt``); log time = publish time
+  = the same simulated time; per step the order is joint state, clock, wrench, truth, pose (the
+  node's publish order);
+- QoS as the node offers it: reliable, volatile, keep_last 100 for joint_states, wrench and
+  sim/truth; keep_last 10 for tip_pose and /clock.
+
+Nothing in the output depends on the wall clock: BagWriter stores only log times (starting time,
+duration) and the fixed ``custom_data`` below, the simulator's noise comes from ``seed``, and
+zstd output is a function of its input. Messages are encoded column-wise with fixed-layout CDR
+(:func:`encode_columns`); ``tests/test_reference_bags.py`` checks it against ``bagio.serialize``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+ROOT = Path(__file__).resolve().parent.parent
+for _pkg in ('needle_robot_sim', 'needle_force_estimator'):
+    if str(ROOT / 'src' / _pkg) not in sys.path:
+        sys.path.insert(0, str(ROOT / 'src' / _pkg))
+
+from needle_force_estimator.bagio import BagWriter  # noqa: E402
+from needle_robot_sim.kinematics import JOINT_NAMES  # noqa: E402
+from needle_robot_sim.simulator import Simulator, load_preset  # noqa: E402
+
+DEFAULT_OUT = ROOT / 'bags'
+
+# ------------------------------------------------------------------------------------- topics
+JOINT_TOPIC = '/needle/joint_states'
+WRENCH_TOPIC = '/needle/wrench'
+TRUTH_TOPIC = '/needle/sim/truth'
+POSE_TOPIC = '/needle/tip_pose'
+CLOCK_TOPIC = '/clock'
+
+JOINT_TYPE = 'sensor_msgs/msg/JointState'
+WRENCH_TYPE = 'geometry_msgs/msg/WrenchStamped'
+TRUTH_TYPE = 'needle_msgs/msg/InsertionTruth'
+POSE_TYPE = 'geometry_msgs/msg/PoseStamped'
+CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
+
+FT_FRAME = 'ft_sensor'
+BASE_FRAME = 'rcm'
+
+#: Offered QoS of robot_sim's publishers (sim_node: QoSProfile(depth=100, RELIABLE) for the
+#: sensor topics, depth 10 for tip_pose and /clock).
+SENSOR_QOS: dict[str, Any] = {'history': 'keep_last', 'depth': 100, 'reliability': 'reliable',
+                              'durability': 'volatile'}
+DEFAULT_QOS: dict[str, Any] = {'history': 'keep_last', 'depth': 10, 'reliability': 'reliable',
+                               'durability': 'volatile'}
+
+TOPICS: tuple[tuple[str, str, Mapping[str, Any]], ...] = (
+    (JOINT_TOPIC, JOINT_TYPE, SENSOR_QOS),
+    (WRENCH_TOPIC, WRENCH_TYPE, SENSOR_QOS),
+    (TRUTH_TOPIC, TRUTH_TYPE, SENSOR_QOS),
+    (POSE_TOPIC, POSE_TYPE, DEFAULT_QOS),
+    (CLOCK_TOPIC, CLOCK_TYPE, DEFAULT_QOS),
+)
+
+#: InsertionTruth's float64 fields in message order (as sim_node.TRUTH_MESSAGE_FIELDS).
+TRUTH_FLOATS = ('tip_depth', 'needle_velocity', 'needle_acceleration', 'tissue_velocity',
+                'relative_velocity', 'contact_length', 'friction_force', 'cutting_force',
+                'puncture_force', 'interaction_force', 'inertial_force')
+
+# ------------------------------------------------------------------ fixed-layout CDR encoding
+# A layout is a list of (name, kind, extra) after the encapsulation header. Kinds:
+#   'i4', 'u4', 'f8', 'u1', 'b1': a numeric column named ``name``;
+#   'str': constant string ``extra``; 'strseq': constant sequence of strings ``extra``;
+#   'f8seq': a sequence of ``extra`` doubles taken from columns ``name[0]`` ... ``name[extra-1]``.
+#   'emptyseq': an empty sequence.
+_SIZE = {'i4': 4, 'u4': 4, 'f8': 8, 'u1': 1, 'b1': 1}
+_DTYPE = {'i4': '<i4', 'u4': '<u4', 'f8': '<f8', 'u1': 'u1', 'b1': 'u1'}
+
+Layout = Sequence[tuple[str, str, Any]]
+
+
+def _header(frame_id: str) -> list[tuple[str, str, Any]]:
+    return [('stamp.sec', 'i4', None), ('stamp.nanosec', 'u4', None),
+            ('frame_id', 'str', frame_id)]
+
+
+def _xyz(prefix: str, names: str = 'xyz') -> list[tuple[str, str, Any]]:
+    return [(f'{prefix}.{c}', 'f8', None) for c in names]
+
+
+LAYOUTS: dict[str, Layout] = {
+    JOINT_TYPE: [*_header(''), ('name', 'strseq', tuple(JOINT_NAMES)),
+                 ('position', 'f8seq', len(JOINT_NAMES)), ('velocity', 'emptyseq', None),
+                 ('effort', 'emptyseq', None)],
+    WRENCH_TYPE: [*_header(FT_FRAME), *_xyz('wrench.force'), *_xyz('wrench.torque')],
+    TRUTH_TYPE: [*_header(FT_FRAME), *((n, 'f8', None) for n in TRUTH_FLOATS),
+                 ('phase', 'u1', None), ('max_depth', 'f8', None), ('layer', 'u1', None),
+                 ('saturated', 'b1', None)],
+    POSE_TYPE: [*_header(BASE_FRAME), *_xyz('pose.position'),
+                *_xyz('pose.orientation', 'xyzw')],
+    CLOCK_TYPE: [('stamp.sec', 'i4', None), ('stamp.nanosec', 'u4', None)],
+}
+
+
+def _compile(layout: Layout) -> tuple[int, list[tuple[str, str, int]], list[tuple[int, bytes]]]:
+    """Size, numeric field offsets and constant byte runs of a layout.
+
+    CDR little endian; alignment is relative to the end of the 4-byte encapsulation header.
+    """
+    pos = 0
+    numeric: list[tuple[str, str, int]] = []
+    constant: list[tuple[int, bytes]] = [(0, b'\x00\x01\x00\x00')]
+
+    def put_string(text: str) -> None:
+        nonlocal pos
+        pos += -pos % 4
+        raw = text.encode() + b'\x00'
+        constant.append((4 + pos, len(raw).to_bytes(4, 'little') + raw))
+        pos += 4 + len(raw)
+
+    def put_count(count: int) -> None:
+        nonlocal pos
+        pos += -pos % 4
+        constant.append((4 + pos, count.to_bytes(4, 'little')))
+        pos += 4
+
+    for name, kind, extra in layout:
+        if kind == 'str':
+            put_string(extra)
+        elif kind == 'strseq':
+            put_count(len(extra))
+            for text in extra:
+                put_string(text)
+        elif kind == 'emptyseq':
+            put_count(0)
+        elif kind == 'f8seq':
+            put_count(extra)
+            for i in range(extra):
+                pos += -pos % 8
+                numeric.append((f'{name}[{i}]', 'f8', 4 + pos))
+                pos += 8
+        else:
+            size = _SIZE[kind]
+            pos += -pos % size
+            numeric.append((name, kind, 4 + pos))
+            pos += size
+    return 4 + pos, numeric, constant
+
+
+def encode_columns(typename: str, columns: Mapping[str, npt.ArrayLike],
+                   stamps_ns: npt.ArrayLike) -> np.ndarray:
+    """Encode n messages of one of :data:`LAYOUTS` into an ``(n, size)`` uint8 array.
+
+    Args:
+        typename: Message type (a key of :data:`LAYOUTS`).
+        columns: Numeric field name -> n values (``position[i]`` for JointState's positions,
+            dotted paths for nested fields, e.g. ``wrench.force.z``); stamps come separately.
+        stamps_ns: Header stamps (Clock: the clock value) [ns], n values.
+
+    Returns:
+        Row i is the CDR serialization (with encapsulation header) of message i.
+
+    """
+    size, numeric, constant = _compile(LAYOUTS[typename])
+    stamps = np.asarray(stamps_ns, dtype=np.int64)
+    n = stamps.shape[0]
+    buf = np.zeros((n, size), dtype=np.uint8)
+    for offset, raw in constant:
+        buf[:, offset:offset + len(raw)] = np.frombuffer(raw, dtype=np.uint8)
+    values = dict(columns)
+    values['stamp.sec'] = stamps // 1_000_000_000
+    values['stamp.nanosec'] = stamps % 1_000_000_000
+    for name, kind, offset in numeric:
+        column = np.ascontiguousarray(np.asarray(values[name]).astype(_DTYPE[kind]))
+        if column.shape != (n,):
+            raise ValueError(f'{typename}.{name}: {column.shape} values for {n} messages')
+        width = _SIZE[kind]
+        buf[:, offset:offset + width] = column.view(np.uint8).reshape(n, width)
+    return buf
+
+
+# ------------------------------------------------------------------------------------ the set
+@dataclass(frozen=True)
+class BagSpec:
+    """One reference bag.
+
+    Attributes:
+        name: Bag directory name under ``bags/``.
+        scenario: What it shows (for the README).
+        preset: needle_robot_sim preset (``config/<preset>.yaml``).
+        seed: Simulator noise seed.
+        overrides: Parameters over the preset (flat dotted names, SI).
+
+    """
+
+    name: str
+    scenario: str
+    preset: str
+    seed: int
+    overrides: Mapping[str, Any] = field(default_factory=dict)
+
+    def parameters(self) -> dict[str, Any]:
+        """The simulator parameters: preset, then overrides, then the seed."""
+        return {**load_preset(self.preset), **dict(self.overrides), 'seed': self.seed}
+
+
+def _identification(case: int, preset: str, frequency: float, amplitude: float,
+                    cycles: float) -> BagSpec:
+    return BagSpec(
+        f'identification_case{case}',
+        f'identification, 002 Table 1 case {case}: {frequency:g} Hz, {amplitude * 1e3:g} mm, '
+        f'{cycles:g} cycles, tip 50 mm beyond the far face',
+        preset, case,
+        {'profile': 'identification', 'profile.frequency': frequency,
+         'profile.amplitude': amplitude, 'profile.cycles': cycles})
+
+
+def _prediction(sequence: str, seed: int) -> BagSpec:
+    first = 'insert' if sequence == 'solid' else 'retract'
+    return BagSpec(
+        f'prediction_{sequence}',
+        f"prediction, 002 Fig. 7 '{sequence}' sequence ({first} first): 0.05 Hz, +-25 mm "
+        'about 38 mm depth, 2 cycles',
+        'gellan_a_needle_a', seed,
+        {'profile': 'prediction', 'profile.sequence': sequence, 'profile.frequency': 0.05,
+         'profile.amplitude': 0.025, 'profile.cycles': 2.0})
+
+
+def _insert(label: str, speed: float, seed: int, *, retract: bool = True) -> BagSpec:
+    end = 'retract at the same speed' if retract else 'no retraction (keeps the bag small)'
+    return BagSpec(
+        f'insert_{label}',
+        f'insert-hold-retract, 003: {speed * 1e3:g} mm/s to 90 mm, 10 s hold, {end}',
+        'porcine_liver', seed,
+        {'profile': 'insert_hold_retract', 'profile.speed': speed, 'profile.depth': 0.09,
+         'profile.hold_time': 10.0, 'profile.retract': retract})
+
+
+#: The reference set, in generation order.
+BAGS: tuple[BagSpec, ...] = (
+    _identification(1, 'gellan_a_needle_a', 0.05, 0.025, 2.0),
+    _identification(2, 'gellan_a_needle_b', 0.08, 0.025, 2.0),
+    _identification(3, 'gellan_b_needle_a', 0.02, 0.045, 1.5),
+    _identification(4, 'gellan_b_needle_b', 0.05, 0.045, 2.0),
+    _prediction('solid', 5),
+    _prediction('dashed', 6),
+    _insert('1mm_s', 0.001016, 7, retract=False),
+    _insert('12mm_s', 0.0127, 8),
+    _insert('25mm_s', 0.0254, 9),
+    BagSpec('velocity_modulated',
+            'velocity-modulated insertion, 000: v = v0 + a w cos(w t), v0 5 mm/s, a 0.5 mm, '
+            '2 Hz, 60 mm travel into fresh Gellan',
+            'gellan_a_needle_a', 10,
+            {'profile': 'velocity_modulated', 'profile.v0': 0.005,
+             'profile.modulation_amplitude': 0.0005, 'profile.modulation_frequency': 2.0,
+             'profile.travel': 0.06}),
+)
+BAGS_BY_NAME: dict[str, BagSpec] = {spec.name: spec for spec in BAGS}
+
+
+# ---------------------------------------------------------------------------------- the writer
+@dataclass(frozen=True)
+class BagResult:
+    """What :func:`make_bag` wrote.
+
+    Attributes:
+        name: Bag name.
+        path: Bag directory.
+        duration: Simulated duration [s] (the profile's).
+        messages: Messages per topic.
+        size: Bytes on disk (metadata.yaml and .mcap files).
+        seconds: Wall-clock time to make it [s].
+
+    """
+
+    name: str
+    path: Path
+    duration: float
+    messages: Mapping[str, int]
+    size: int
+    seconds: float
+
+    @property
+    def message_count(self) -> int:
+        """Messages in the bag."""
+        return sum(self.messages.values())
+
+
+def _stamps_ns(times: np.ndarray) -> np.ndarray:
+    # sim_node: int(round(rec.time[i] * 1e9)) (round half to even, as np.rint)
+    return np.rint(np.asarray(times) * 1e9).astype(np.int64)
+
+
+def encode_recording(rec: Any, decimation: int) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """The five topics of a :class:`Recording` started at step 0, as (stamps_ns, rows)."""
+    n = rec.time.shape[0]
+    stamps = _stamps_ns(rec.time)
+    joint = encode_columns(
+        JOINT_TYPE, {f'position[{j}]': rec.joint_positions[:, j] for j in range(5)}, stamps)
+    due = np.flatnonzero((np.arange(n) + 1) % decimation == 0)
+    ws = stamps[due]
+    wrench_cols = {f'wrench.{part}.{c}': rec.wrench[due, 3 * p + i]
+                   for p, part in enumerate(('force', 'torque')) for i, c in enumerate('xyz')}
+    truth_cols: dict[str, Any] = {name: rec.truth[name][due] for name in TRUTH_FLOATS}
+    truth_cols['max_depth'] = rec.truth['max_depth'][due]
+    truth_cols['phase'] = rec.truth['phase'][due].astype(np.int64)
+    truth_cols['layer'] = rec.truth['layer'][due].astype(np.int64)
+    truth_cols['saturated'] = rec.truth['saturated'][due] != 0.0
+    pose_cols = {f'pose.position.{c}': rec.tip_position[due, i] for i, c in enumerate('xyz')}
+    pose_cols.update({f'pose.orientation.{c}': rec.tip_quaternion[due, i]
+                      for i, c in enumerate('xyzw')})
+    return {
+        JOINT_TOPIC: (stamps, joint),
+        CLOCK_TOPIC: (ws, encode_columns(CLOCK_TYPE, {}, ws)),
+        WRENCH_TOPIC: (ws, encode_columns(WRENCH_TYPE, wrench_cols, ws)),
+        TRUTH_TOPIC: (ws, encode_columns(TRUTH_TYPE, truth_cols, ws)),
+        POSE_TOPIC: (ws, encode_columns(POSE_TYPE, pose_cols, ws)),
+    }
+
+
+def custom_data(spec: BagSpec) -> dict[str, str]:
+    """The metadata ``custom_data`` of a reference bag (fixed strings only)."""
+    return {
+        'generator': 'tools/make_reference_bags.py',
+        'scenario': spec.scenario,
+        'preset': spec.preset,
+        'seed': str(spec.seed),
+        'overrides': ', '.join(f'{k}={v}' for k, v in spec.overrides.items()),
+        'time_source': 'simulated time from 0 (as robot_sim with use_sim_time:=true)',
+    }
+
+
+def make_bag(spec: BagSpec | str, out_dir: str | Path = DEFAULT_OUT, *,
+             overwrite: bool = True) -> BagResult:
+    """Simulate one reference bag and write it to ``out_dir/<name>``.
+
+    Args:
+        spec: A :class:`BagSpec` or the name of one of :data:`BAGS`.
+        out_dir: Parent directory.
+        overwrite: Remove an existing bag of the same name first.
+
+    Returns:
+        What was written.
+
+    """
+    if isinstance(spec, str):
+        spec = BAGS_BY_NAME[spec]
+    started = time.perf_counter()
+    path = Path(out_dir) / spec.name
+    if path.exists():
+        if not overwrite:
+            raise FileExistsError(path)
+        shutil.rmtree(path)
+    sim = Simulator(spec.parameters())
+    rec = sim.run(record=True)
+    assert rec is not None and sim.done
+    topics = encode_recording(rec, sim.config.wrench_decimation)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with BagWriter(path, compression='zstd', custom_data=custom_data(spec)) as bag:
+        handles = {name: bag.add_topic(name, typename, qos=qos) for name, typename, qos in TOPICS}
+        joint_stamps, joint_rows = topics[JOINT_TOPIC]
+        joint_bytes = joint_rows.tobytes()
+        jsize = joint_rows.shape[1]
+        slow = [(handles[name], topics[name][1].tobytes(), topics[name][1].shape[1])
+                for name in (CLOCK_TOPIC, WRENCH_TOPIC, TRUTH_TOPIC, POSE_TOPIC)]
+        decimation = sim.config.wrench_decimation
+        write = bag.write
+        jh = handles[JOINT_TOPIC]
+        w = 0
+        for i, stamp in enumerate(joint_stamps.tolist()):
+            write(jh, stamp, joint_bytes[i * jsize:(i + 1) * jsize])
+            if (i + 1) % decimation:
+                continue
+            for handle, data, size in slow:  # the node's order: clock, wrench, truth, pose
+                write(handle, stamp, data[w * size:(w + 1) * size])
+            w += 1
+        counts = bag.message_counts
+    size = sum(f.stat().st_size for f in path.iterdir() if f.is_file())
+    return BagResult(spec.name, path, sim.duration, counts, size,
+                     time.perf_counter() - started)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Command line: regenerate all (or the named) reference bags and print a summary."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('names', nargs='*', help=f'bags to make (default all: '
+                        f'{", ".join(BAGS_BY_NAME)})')
+    parser.add_argument('--out', default=str(DEFAULT_OUT), help='parent directory (bags/)')
+    args = parser.parse_args(argv)
+    unknown = [n for n in args.names if n not in BAGS_BY_NAME]
+    if unknown:
+        parser.error(f'unknown bag(s) {unknown}; known: {list(BAGS_BY_NAME)}')
+    specs = [BAGS_BY_NAME[n] for n in args.names] if args.names else list(BAGS)
+    started = time.perf_counter()
+    results = []
+    for k, spec in enumerate(specs, 1):
+        print(f'[{k}/{len(specs)}] {spec.name}: {spec.preset}, seed {spec.seed} ...', flush=True)
+        result = make_bag(spec, args.out)
+        results.append(result)
+        print(f'    {result.duration:.3f} s simulated, {result.message_count} messages, '
+              f'{result.size / 1e6:.2f} MB in {result.seconds:.1f} s', flush=True)
+    print(f'\n{"bag":<24} {"duration s":>10} {"messages":>9} {"size MB":>8} {"seconds":>8}')
+    for r in results:
+        print(f'{r.name:<24} {r.duration:>10.3f} {r.message_count:>9} {r.size / 1e6:>8.2f} '
+              f'{r.seconds:>8.1f}')
+    total = sum(r.size for r in results)
+    print(f'{"total":<24} {sum(r.duration for r in results):>10.3f} '
+          f'{sum(r.message_count for r in results):>9} {total / 1e6:>8.2f} '
+          f'{time.perf_counter() - started:>8.1f}')
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
