@@ -49,6 +49,8 @@ for _pkg in ('needle_robot_sim', 'needle_force_estimator'):
         sys.path.insert(0, str(ROOT / 'src' / _pkg))
 
 from needle_force_estimator.bagio import BagWriter  # noqa: E402
+from needle_force_estimator.estimate_cdr import Layout, compile_layout, header  # noqa: E402
+from needle_force_estimator.estimate_cdr import encode_columns as _encode_columns  # noqa: E402
 from needle_robot_sim.kinematics import JOINT_NAMES  # noqa: E402
 from needle_robot_sim.simulator import Simulator, load_preset  # noqa: E402
 
@@ -91,20 +93,7 @@ TRUTH_FLOATS = ('tip_depth', 'needle_velocity', 'needle_acceleration', 'tissue_v
                 'puncture_force', 'interaction_force', 'inertial_force')
 
 # ------------------------------------------------------------------ fixed-layout CDR encoding
-# A layout is a list of (name, kind, extra) after the encapsulation header. Kinds:
-#   'i4', 'u4', 'f8', 'u1', 'b1': a numeric column named ``name``;
-#   'str': constant string ``extra``; 'strseq': constant sequence of strings ``extra``;
-#   'f8seq': a sequence of ``extra`` doubles taken from columns ``name[0]`` ... ``name[extra-1]``.
-#   'emptyseq': an empty sequence.
-_SIZE = {'i4': 4, 'u4': 4, 'f8': 8, 'u1': 1, 'b1': 1}
-_DTYPE = {'i4': '<i4', 'u4': '<u4', 'f8': '<f8', 'u1': 'u1', 'b1': 'u1'}
-
-Layout = Sequence[tuple[str, str, Any]]
-
-
-def _header(frame_id: str) -> list[tuple[str, str, Any]]:
-    return [('stamp.sec', 'i4', None), ('stamp.nanosec', 'u4', None),
-            ('frame_id', 'str', frame_id)]
+# Layouts for needle_force_estimator.estimate_cdr (its docstring lists the kinds).
 
 
 def _xyz(prefix: str, names: str = 'xyz') -> list[tuple[str, str, Any]]:
@@ -112,94 +101,28 @@ def _xyz(prefix: str, names: str = 'xyz') -> list[tuple[str, str, Any]]:
 
 
 LAYOUTS: dict[str, Layout] = {
-    JOINT_TYPE: [*_header(''), ('name', 'strseq', tuple(JOINT_NAMES)),
+    JOINT_TYPE: [*header(''), ('name', 'strseq', tuple(JOINT_NAMES)),
                  ('position', 'f8seq', len(JOINT_NAMES)), ('velocity', 'emptyseq', None),
                  ('effort', 'emptyseq', None)],
-    WRENCH_TYPE: [*_header(FT_FRAME), *_xyz('wrench.force'), *_xyz('wrench.torque')],
-    TRUTH_TYPE: [*_header(FT_FRAME), *((n, 'f8', None) for n in TRUTH_FLOATS),
+    WRENCH_TYPE: [*header(FT_FRAME), *_xyz('wrench.force'), *_xyz('wrench.torque')],
+    TRUTH_TYPE: [*header(FT_FRAME), *((n, 'f8', None) for n in TRUTH_FLOATS),
                  ('phase', 'u1', None), ('max_depth', 'f8', None), ('layer', 'u1', None),
                  ('saturated', 'b1', None)],
-    POSE_TYPE: [*_header(BASE_FRAME), *_xyz('pose.position'),
+    POSE_TYPE: [*header(BASE_FRAME), *_xyz('pose.position'),
                 *_xyz('pose.orientation', 'xyzw')],
     CLOCK_TYPE: [('stamp.sec', 'i4', None), ('stamp.nanosec', 'u4', None)],
 }
 
 
 def _compile(layout: Layout) -> tuple[int, list[tuple[str, str, int]], list[tuple[int, bytes]]]:
-    """Size, numeric field offsets and constant byte runs of a layout.
-
-    CDR little endian; alignment is relative to the end of the 4-byte encapsulation header.
-    """
-    pos = 0
-    numeric: list[tuple[str, str, int]] = []
-    constant: list[tuple[int, bytes]] = [(0, b'\x00\x01\x00\x00')]
-
-    def put_string(text: str) -> None:
-        nonlocal pos
-        pos += -pos % 4
-        raw = text.encode() + b'\x00'
-        constant.append((4 + pos, len(raw).to_bytes(4, 'little') + raw))
-        pos += 4 + len(raw)
-
-    def put_count(count: int) -> None:
-        nonlocal pos
-        pos += -pos % 4
-        constant.append((4 + pos, count.to_bytes(4, 'little')))
-        pos += 4
-
-    for name, kind, extra in layout:
-        if kind == 'str':
-            put_string(extra)
-        elif kind == 'strseq':
-            put_count(len(extra))
-            for text in extra:
-                put_string(text)
-        elif kind == 'emptyseq':
-            put_count(0)
-        elif kind == 'f8seq':
-            put_count(extra)
-            for i in range(extra):
-                pos += -pos % 8
-                numeric.append((f'{name}[{i}]', 'f8', 4 + pos))
-                pos += 8
-        else:
-            size = _SIZE[kind]
-            pos += -pos % size
-            numeric.append((name, kind, 4 + pos))
-            pos += size
-    return 4 + pos, numeric, constant
+    """Size, numeric offsets and constant runs of a layout (estimate_cdr.compile_layout)."""
+    return compile_layout(layout)
 
 
 def encode_columns(typename: str, columns: Mapping[str, npt.ArrayLike],
                    stamps_ns: npt.ArrayLike) -> np.ndarray:
-    """Encode n messages of one of :data:`LAYOUTS` into an ``(n, size)`` uint8 array.
-
-    Args:
-        typename: Message type (a key of :data:`LAYOUTS`).
-        columns: Numeric field name -> n values (``position[i]`` for JointState's positions,
-            dotted paths for nested fields, e.g. ``wrench.force.z``); stamps come separately.
-        stamps_ns: Header stamps (Clock: the clock value) [ns], n values.
-
-    Returns:
-        Row i is the CDR serialization (with encapsulation header) of message i.
-
-    """
-    size, numeric, constant = _compile(LAYOUTS[typename])
-    stamps = np.asarray(stamps_ns, dtype=np.int64)
-    n = stamps.shape[0]
-    buf = np.zeros((n, size), dtype=np.uint8)
-    for offset, raw in constant:
-        buf[:, offset:offset + len(raw)] = np.frombuffer(raw, dtype=np.uint8)
-    values = dict(columns)
-    values['stamp.sec'] = stamps // 1_000_000_000
-    values['stamp.nanosec'] = stamps % 1_000_000_000
-    for name, kind, offset in numeric:
-        column = np.ascontiguousarray(np.asarray(values[name]).astype(_DTYPE[kind]))
-        if column.shape != (n,):
-            raise ValueError(f'{typename}.{name}: {column.shape} values for {n} messages')
-        width = _SIZE[kind]
-        buf[:, offset:offset + width] = column.view(np.uint8).reshape(n, width)
-    return buf
+    """Encode n messages of one of :data:`LAYOUTS` into an ``(n, size)`` uint8 array."""
+    return _encode_columns(LAYOUTS[typename], columns, stamps_ns)
 
 
 # ------------------------------------------------------------------------------------ the set

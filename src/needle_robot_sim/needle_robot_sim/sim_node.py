@@ -228,6 +228,8 @@ class RobotSimNode(Node):
         if self._stop.wait(self.options.start_delay):  # the subscribers' side matches too
             return
         sim.run(0)  # compile (or load) the physics kernel before the clock starts
+        if not self.sim_time:  # ROS-time stamps start now, not at construction
+            self.base_ns = self.get_clock().now().nanoseconds - int(round(sim.time * 1e9))
         decimation = sim.config.wrench_decimation
         joint = JointState(name=list(JOINT_NAMES))
         wrench = WrenchStamped()
