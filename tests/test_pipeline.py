@@ -37,7 +37,7 @@ def run_pipeline(ros: RosContext, stages: list[str], sim_args: list[str], params
     try:
         sim = RosProcess('needle_robot_sim', 'robot_sim', ros_args=[
             *SIM_TIME, *sim_args, '-p', 'real_time_factor:=1.0',
-            '-p', 'wait_for_subscribers:=2', '-p', 'start_delay:=0.5'])
+            '-p', 'wait_for_subscribers:=1', '-p', 'start_delay:=0.5'])
         procs.append(sim)
         ros.spin_until(lambda: sim.returncode is not None, timeout)
         assert sim.returncode == 0, sim.output()

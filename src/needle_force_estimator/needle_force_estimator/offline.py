@@ -153,6 +153,7 @@ def _estimate_per_sample(configs: Configs, t_joint: FloatArray, q_joint: FloatAr
                 cut_rows[result.token] = (*result.output, int(result.status))
 
     max_wait = configs.cutting.max_wait
+    tolerance = configs.cutting.stamp_tolerance
     for i in range(n):
         velocity, fric = pipe.on_joint(float(t_joint[i]), float(q_joint[i]))
         if velocity is not None:
@@ -161,9 +162,14 @@ def _estimate_per_sample(configs: Configs, t_joint: FloatArray, q_joint: FloatAr
             fr_valid.append(fric is not None)
             fr_rows.append(tuple(fric) + (False, True) if fric is not None
                            else (np.nan,) * 5 + (False, False))
-        # Wrench samples whose wait would be over once this estimate is in (live, no latency).
+        # As the live cutting_estimator with no latency: a wrench sample goes out as soon as an
+        # estimate at or after its stamp is in, or once its wait ran out before the next one.
+        # Its puncture (and so the friction's detected entry) then counts from the next joint
+        # sample on, as in the live run; waiting for the deadline instead delayed the entry.
+        ready = t_joint[i] + tolerance if fric is not None else -np.inf
         horizon = t_joint[i + 1] if i + 1 < n else np.inf
-        while wrench_index < m and t_wrench[wrench_index] + max_wait < horizon:
+        while wrench_index < m and (t_wrench[wrench_index] <= ready
+                                    or t_wrench[wrench_index] + max_wait < horizon):
             take(pipe.on_wrench(float(t_wrench[wrench_index]), float(f_wrench[wrench_index]),
                                 wrench_index, None))
             wrench_index += 1

@@ -396,7 +396,9 @@ def test_phase_sequence_on_insert_hold_retract_reinsert() -> None:
     # One puncture, the surface one, near 4 mm; the friction estimator may take the entry here.
     assert series.puncture_detected.sum() == 1
     assert series.puncture_count[-1] == 1
-    assert core.entry_detected_position == pytest.approx(PUNCTURE_DEPTH, abs=3e-4)
+    # the entry is where the force began the rise that ended in the puncture: the surface (0)
+    assert core.entry_detected_position == pytest.approx(0.0, abs=5e-4)
+    assert core.puncture_positions[0] == pytest.approx(PUNCTURE_DEPTH, abs=3e-4)
     # Bias tared away: F_c is ~CUT while cutting and ~0 while sliding.
     cut = series.cutting_force[series.phase == Phase.CUTTING]
     assert np.median(cut) == pytest.approx(CUT, abs=0.02)

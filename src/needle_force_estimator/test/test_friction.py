@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -454,7 +455,8 @@ def test_presets_load(path: Path) -> None:
 
 def test_case1_preset_matches_defaults() -> None:
     params = load_parameter_file(config_dir() / 'friction_case1.yaml', 'friction_estimator')
-    assert FrictionConfig.from_parameters(params) == CASE1
+    # the Gellan presets drive the model with the needle velocity (see the file's comment)
+    assert FrictionConfig.from_parameters(params) == replace(CASE1, velocity_source='fast')
 
 
 # --------------------------------------------------------------------------- contact tracking

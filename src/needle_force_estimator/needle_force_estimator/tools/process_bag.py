@@ -148,10 +148,16 @@ def _merged(inputs: list[bagio.BagMessage], replaced: set[str],
             streams: dict[str, tuple[str, np.ndarray, list[bytes]]]
             ) -> Iterator[tuple[int, str, bytes]]:
     """Input and estimate messages in log-time order (inputs first on equal times)."""
+    def stream(rank: int, topic: str, logs: np.ndarray, data: list[bytes]
+               ) -> Iterator[tuple[int, int, str, bytes]]:
+        # A function, not a generator expression in the loop: those bind rank and topic late,
+        # and every estimate went to the last topic.
+        for t, d in zip(logs.tolist(), data, strict=True):
+            yield int(t), rank, topic, d
+
     sources = [((m.timestamp_ns, 0, m.topic, m.data) for m in inputs if m.topic not in replaced)]
     for rank, (topic, (_, logs, data)) in enumerate(streams.items(), start=1):
-        pairs = zip(logs.tolist(), data, strict=True)
-        sources.append(((int(t), rank, topic, d) for t, d in pairs))
+        sources.append(stream(rank, topic, logs, data))
     for t, _, topic, data in heapq.merge(*sources, key=lambda row: (row[0], row[1])):
         yield t, topic, data
 
