@@ -144,3 +144,19 @@ def test_bad_parameters_are_refused_and_kept(ros: RosContext) -> None:
     assert not result.successful and 'sigma0' in result.reason
     ok = friction.set_parameters([Parameter('model', value='II')])[0]
     assert ok.successful and friction.stage.config.model == 'II'
+
+
+def test_tare_service(ros: RosContext) -> None:
+    from std_srvs.srv import Trigger
+
+    from needle_force_estimator.cutting_node import CuttingEstimatorNode
+    node = ros.add(CuttingEstimatorNode(context=ros.context,
+                                        parameter_overrides=[Parameter('tare_samples',
+                                                                       value=20)]))
+    client = ros.node('tare_client').create_client(Trigger, '/needle/cutting_estimator/tare')
+    assert ros.spin_until(client.service_is_ready, 10.0)
+    future = client.call_async(Trigger.Request())
+    assert ros.spin_until(future.done, 10.0)
+    assert future.result().success
+    assert '20 samples' in future.result().message
+    assert node.stage.estimator.tare_pending

@@ -85,7 +85,13 @@ class BagPlayerNode(Node):
             qos = qos_from_dict(info.qos[0] if info.qos else {})
             self.publishers_by_topic[topic] = self.create_publisher(
                 cls, remaps.get(topic, topic), qos)
-        self.clock_pub = None if args.no_clock else self.create_publisher(Clock, '/clock', 10)
+        self.clock_pub = None
+        if '/clock' in self.publishers_by_topic:
+            # the bag carries its own /clock (a sim-time recording): play that one only, so
+            # /clock has one publisher
+            self.get_logger().info('playing the recorded /clock; not publishing another')
+        elif not args.no_clock:
+            self.clock_pub = self.create_publisher(Clock, '/clock', 10)
         self.played = 0
         self.finished = False
         self._stop = threading.Event()
