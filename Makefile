@@ -26,7 +26,7 @@ demo: setup
 	@$(ENV) python tools/demo.py
 
 lint: setup
-	@$(ENV) ruff check --quiet src tests benchmarks tools/demo.py
+	@$(ENV) ruff check --quiet src tests benchmarks tools/demo.py tools/make_reference_bags.py
 	@$(ENV) mypy --no-error-summary $(CORES)
 
 test: lint

@@ -6,8 +6,9 @@ import sys
 import time
 
 import rclpy
-from msg_samples import TYPES, sample
 from rclpy.executors import ExternalShutdownException
+
+from msg_samples import TYPES, sample
 
 
 def main() -> None:

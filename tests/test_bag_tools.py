@@ -21,11 +21,9 @@ from typing import Any
 import pytest
 import yaml
 from builtin_interfaces.msg import Time
-from msg_samples import sample
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.serialization import serialize_message
-from ros_harness import ROOT, RosContext, RosProcess, reliable_qos
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
@@ -33,8 +31,14 @@ from std_msgs.msg import Header, String
 from needle_force_estimator import bagio
 from needle_msgs.msg import CuttingForce, FrictionEstimate, VelocityEstimate
 
+from msg_samples import sample
+from ros_harness import ROOT, RosContext, RosProcess, reliable_qos
+
 PKG = 'needle_force_estimator'
-INTEROP = Path('/work/shared/interop-bags')
+# ../shared beside the repository (as CI lays it out), else the workplace's copy
+_SHARED = next((p for p in (ROOT.parent / 'shared', Path('/work/shared')) if p.is_dir()),
+               Path('/work/shared'))
+INTEROP = _SHARED / 'interop-bags'
 PARAMS = ROOT / 'install' / PKG / 'share' / PKG / 'config' / 'porcine_tissue.yaml'
 N = 30  # messages per topic in the round trip
 

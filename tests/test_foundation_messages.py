@@ -7,10 +7,11 @@ import sys
 from pathlib import Path
 
 import pytest
-from msg_samples import TYPES, fields, sample
 from rclpy.serialization import deserialize_message, serialize_message
-from ros_harness import ROOT, RosContext, wait_for_messages
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+from msg_samples import TYPES, fields, sample
+from ros_harness import ROOT, RosContext, wait_for_messages
 
 MSG_DIR = ROOT / 'src' / 'needle_msgs' / 'msg'
 

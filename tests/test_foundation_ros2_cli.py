@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
+
 from ros_harness import ROOT
 
 SHIM = ROOT / 'tools' / 'ros2'

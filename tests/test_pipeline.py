@@ -6,8 +6,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from needle_msgs.msg import CuttingForce, FrictionEstimate, InsertionTruth, VelocityEstimate
 from rclpy.parameter import Parameter
+
+from needle_msgs.msg import CuttingForce, FrictionEstimate, InsertionTruth, VelocityEstimate
 
 from ros_harness import ROOT, RosContext, RosProcess, reliable_qos
 

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from needle_force_estimator.bagio import BagReader, make_message, serialize
 
 ROOT = Path(__file__).resolve().parent.parent

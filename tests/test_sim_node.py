@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from geometry_msgs.msg import WrenchStamped
-from needle_msgs.msg import InsertionTruth
 from sensor_msgs.msg import JointState
+
+from needle_msgs.msg import InsertionTruth
 
 from ros_harness import RosContext, RosProcess, reliable_qos
 

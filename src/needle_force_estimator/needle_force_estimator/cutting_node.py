@@ -13,13 +13,13 @@ from __future__ import annotations
 from typing import Any
 
 from geometry_msgs.msg import WrenchStamped
-from needle_robot_sim.ros_support import ConfigParameters, DropCounter, estimate_qos, spin
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from std_srvs.srv import Trigger
 
 from needle_msgs.msg import CuttingForce, FrictionEstimate, VelocityEstimate
+from needle_robot_sim.ros_support import ConfigParameters, DropCounter, estimate_qos, spin
 
 from .conversions import cutting_msg, stamp_to_sec
 from .cutting import CuttingConfig

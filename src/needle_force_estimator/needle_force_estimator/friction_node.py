@@ -11,10 +11,10 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from needle_robot_sim.ros_support import ConfigParameters, DropCounter, estimate_qos, spin
 from rclpy.node import Node
 
 from needle_msgs.msg import CuttingForce, FrictionEstimate, VelocityEstimate
+from needle_robot_sim.ros_support import ConfigParameters, DropCounter, estimate_qos, spin
 
 from .conversions import friction_msg, stamp_to_sec
 from .friction import FrictionConfig

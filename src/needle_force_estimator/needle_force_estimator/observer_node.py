@@ -9,13 +9,13 @@ from __future__ import annotations
 
 from typing import Any
 
-from needle_robot_sim.ros_support import ConfigParameters, DropCounter, estimate_qos, spin
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import JointState
 
 from needle_msgs.msg import VelocityEstimate
+from needle_robot_sim.ros_support import ConfigParameters, DropCounter, estimate_qos, spin
 
 from .conversions import JointIndex, stamp_to_sec, velocity_msg
 from .observer import ObserverConfig, VelocityObserver

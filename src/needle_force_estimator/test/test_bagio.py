@@ -27,11 +27,13 @@ try:
 except ImportError:  # run straight from the source tree
     sys.path.insert(0, str(PKG_DIR))
 
+from needle_force_estimator import bagio  # noqa: E402
 from needle_force_estimator.bagio import BagError, BagReader, BagWriter  # noqa: E402
 
-from needle_force_estimator import bagio  # noqa: E402
-
-INTEROP = Path('/work/shared/interop-bags')
+# ../shared beside the repository (as CI lays it out), else the workplace's copy
+_SHARED = next((p for p in (Path(__file__).resolve().parents[3] / 'shared', Path('/work/shared'))
+                if p.is_dir()), Path('/work/shared'))
+INTEROP = _SHARED / 'interop-bags'
 RERUN = Path(sys.executable).parent / 'rerun'
 RERUN_ENV = {**os.environ, 'RERUN_ANALYTICS_ENABLED': 'false'}
 JOINTS = ['rcm_yaw', 'rcm_pitch', 'needle_insertion', 'needle_rotation', 'stylet_insertion']

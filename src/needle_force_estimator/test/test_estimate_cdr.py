@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from needle_force_estimator.estimate_cdr import FIELDS, encode
 
 from needle_force_estimator import bagio
+from needle_force_estimator.estimate_cdr import FIELDS, encode
 
 STRINGS = {'frame_id': 'ft_sensor', 'joint': 'needle_insertion', 'model': 'III-B'}
 

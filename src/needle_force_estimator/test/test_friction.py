@@ -8,6 +8,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.integrate import quad, solve_ivp
+
+from needle_force_estimator import friction as fr
 from needle_force_estimator.friction import (
     MIN_CONTACT_LENGTH,
     ContactTracker,
@@ -30,9 +33,6 @@ from needle_force_estimator.params import (
     config_dir,
     load_parameter_file,
 )
-from scipy.integrate import quad, solve_ivp
-
-from needle_force_estimator import friction as fr
 
 W = 0.0025
 LAMBDAS = (0.5, 1.5, 2.5, 5.0)

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import numpy.typing as npt
 import pytest
+
 from needle_force_estimator.observer import (
     ObserverConfig,
     VelocityObserver,

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from needle_force_estimator.params import (
     ConfigError,
     as_float,

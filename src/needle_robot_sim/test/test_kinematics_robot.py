@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+
 from needle_robot_sim.kinematics import JOINT_NAMES, forward_kinematics, needle_direction
 from needle_robot_sim.robot import EncoderConfig, quantize
 

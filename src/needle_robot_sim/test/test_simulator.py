@@ -4,6 +4,8 @@ import math
 
 import numpy as np
 import pytest
+
+from needle_robot_sim import tissue as ts
 from needle_robot_sim.simulator import (
     JOINT_NAMES,
     PRESET_NAMES,
@@ -14,8 +16,6 @@ from needle_robot_sim.simulator import (
     load_preset,
     parameter_names,
 )
-
-from needle_robot_sim import tissue as ts
 
 QUIET = {'ft.force_noise_std': 0.0, 'ft.torque_noise_std': 0.0, 'ft.bias_std': 0.0,
          'ft.force_resolution': 0.0, 'ft.torque_resolution': 0.0}
