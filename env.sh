@@ -10,5 +10,4 @@ case ":${AMENT_PREFIX_PATH:-}:" in
 esac
 # shellcheck disable=SC1091
 source "$_needle_root/install/setup.bash"
-export RERUN_ANALYTICS_ENABLED="${RERUN_ANALYTICS_ENABLED:-false}"
 unset _needle_root

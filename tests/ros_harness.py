@@ -43,7 +43,9 @@ def isolate_environment(environ: dict[str, str] | None = None) -> int:
     env['ROS_DOMAIN_ID'] = env['NEEDLE_TEST_DOMAIN_ID']
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
-    env['RERUN_ANALYTICS_ENABLED'] = 'false'
+    if env.get('NEEDLE_RERUN_ANALYTICS') != '1':  # Rerun 0.41 sends no analytics under CI
+        env.setdefault('CI', '1')
+        env.pop('FORCE_RERUN_ANALYTICS', None)
     env['PYTHONUNBUFFERED'] = '1'
     return int(env['ROS_DOMAIN_ID'])
 

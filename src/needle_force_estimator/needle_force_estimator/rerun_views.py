@@ -26,6 +26,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 __all__ = [
+    'ANALYTICS_OPT_IN',
     'ENTITY_PATHS',
     'JOINT_ENTITY_PATHS',
     'LOG_TIMELINE',
@@ -150,14 +151,21 @@ _TRUTH_DIM = 0.55
 _MM = 1e3  # the 2D loop views draw velocities and depths in mm(/s) so both axes have similar spans
 
 
+#: Set to ``1`` to let the rerun processes the suite starts send Rerun's usage analytics.
+ANALYTICS_OPT_IN = 'NEEDLE_RERUN_ANALYTICS'
+
+
 def disable_analytics(env: dict[str, str] | None = None) -> dict[str, str]:
     """Turn off Rerun's anonymous usage analytics for this process and the processes it starts.
 
     In rerun 0.41 the analytics pipeline (in the ``rerun`` CLI and viewer; the Python logging
-    SDK itself sends none) is skipped when the environment variable ``CI`` is set, or when the
-    user config (``$XDG_CONFIG_HOME/rerun/analytics.json``) says ``analytics_enabled: false``
-    (``rerun analytics disable``). There is no ``RERUN_ANALYTICS*`` variable in this version, so
-    we set ``CI`` (without changing an existing value) and leave the user's config alone.
+    SDK itself sends none) is skipped when the environment variable ``CI`` is set (any value)
+    and ``FORCE_RERUN_ANALYTICS`` is not, or when the user config
+    (``$XDG_CONFIG_HOME/rerun/analytics.json``, ``rerun analytics disable``) says
+    ``analytics_enabled: false``. ``RERUN_ANALYTICS_ENABLED`` is not read by this version. So we
+    set ``CI=1`` (keeping an existing value), drop ``FORCE_RERUN_ANALYTICS``, and leave the
+    user's config alone. With ``NEEDLE_RERUN_ANALYTICS=1`` in ``env`` nothing is changed: the
+    user's own Rerun config (``rerun analytics enable|disable``) decides.
 
     Args:
         env: Environment to update; `os.environ` by default.
@@ -169,7 +177,10 @@ def disable_analytics(env: dict[str, str] | None = None) -> dict[str, str]:
     import os
 
     target: Any = os.environ if env is None else env
+    if target.get(ANALYTICS_OPT_IN, '').strip() == '1':
+        return target
     target.setdefault('CI', '1')
+    target.pop('FORCE_RERUN_ANALYTICS', None)
     return target
 
 

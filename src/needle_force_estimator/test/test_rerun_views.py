@@ -17,15 +17,14 @@ for _path in (PKG_DIR, SIM_DIR):
     if str(_path) not in sys.path:
         sys.path.insert(0, str(_path))
 
-os.environ.setdefault('CI', '1')  # rerun 0.41 skips its analytics pipeline when CI is set
-
 import rerun as rr  # noqa: E402
-from needle_force_estimator.tools import rerun_view as tool  # noqa: E402
 from rerun.chunk import RrdReader  # noqa: E402
 
 from needle_force_estimator import rerun_views as rv  # noqa: E402
+from needle_force_estimator.tools import rerun_view as tool  # noqa: E402
 
 RERUN = Path(sys.executable).parent / 'rerun'
+REFERENCE_BAG = PKG_DIR.parent.parent / 'bags' / 'insert_12mm_s'
 DURATION = 6.0
 JOINT_RATE = 1000.0
 WRENCH_RATE = 200.0
@@ -208,6 +207,63 @@ def test_bag_to_rrd_through_the_cli(
                                run['velocity']['velocity_slow'])
 
 
+def test_mcap_chunks_read_directly_match_bagio(
+    run: dict[str, dict[str, np.ndarray]], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from needle_force_estimator import bagio
+
+    bag = tmp_path / 'bag'
+    tool.write_run_bag(bag, run)
+    outs = {}
+    for name in ('mcap', 'bagio'):
+        if name == 'bagio':  # the generic path, through BagReader.messages
+            monkeypatch.setattr(tool, 'read_mcap_messages', lambda reader, present: None)
+        with bagio.BagReader(bag) as reader:
+            present, _ = tool.check_bag_topics(reader.topics, '/needle')
+            if name == 'mcap':
+                direct = tool.read_mcap_messages(reader, present)
+                assert direct is not None
+                for source, (log_ns, msgs) in direct.items():
+                    expected = [(m.timestamp_ns, m.data) for m in reader.messages(
+                        [present[source]])]
+                    assert [(int(t), msgs.data(i)) for i, t in enumerate(log_ns)] == expected
+            outs[name] = tmp_path / f'{name}.rrd'
+            rec = rr.RecordingStream(tool.APPLICATION_ID)
+            rec.save(outs[name])
+            counts = tool.log_bag(rv.NeedleRerunLogger(rec, robot_rate=ROBOT_RATE), reader,
+                                  present)
+            rec.flush()
+            rec.disconnect()
+        assert counts == {s: len(run[s]['stamps']) for s in run}
+    assert read_rows(outs['mcap']) == read_rows(outs['bagio'])
+    for entity in ('/forces/measured', '/joints/needle_insertion', '/friction/force',
+                   '/forces/estimate/cutting', '/phase/truth'):
+        np.testing.assert_array_equal(read_scalars(outs['mcap'], entity),
+                                      read_scalars(outs['bagio'], entity))
+
+
+@pytest.mark.skipif(not REFERENCE_BAG.is_dir(), reason='no reference bags')
+def test_reference_bag_converts_and_verifies(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / 'ref.rrd'
+    assert tool.main(['--bag', str(REFERENCE_BAG), '--save', str(out)]) == 0
+    captured = capsys.readouterr()
+    assert 'real time' in captured.out
+    verify(out)
+    rows, static, _ = read_rows(out)
+    n_joint, n_wrench = 26970, 5394  # bags/README.md
+    for source, n in (('joint_states', n_joint), ('wrench', n_wrench), ('sim/truth', n_wrench)):
+        for path in rv.SOURCE_ENTITIES[source]:
+            if path.startswith('/robot/'):
+                assert 0.045 * n_joint <= rows[path] <= 0.055 * n_joint, (path, rows[path])
+            else:
+                assert rows[path] == n, (path, rows[path], n)
+    assert '/robot/tissue' in static
+    assert [ln.split()[3] for ln in captured.err.splitlines() if 'missing topic' in ln] == [
+        '/needle/velocity', '/needle/friction', '/needle/cutting_force']
+
+
 def test_bag_without_estimates_reports_each_missing_topic(
     run: dict[str, dict[str, np.ndarray]], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -314,13 +370,26 @@ def test_cli_flags() -> None:
     assert tool.topic_name('/', 'wrench') == '/wrench'
 
 
-def test_analytics_are_off_for_children() -> None:
+def test_analytics_are_off_for_children(tmp_path: Path) -> None:
     env = rv.disable_analytics({})
     assert env == {'CI': '1'}
     assert rv.disable_analytics({'CI': 'true'}) == {'CI': 'true'}
-    result = subprocess.run([str(RERUN), 'rrd', '--help'], capture_output=True, text=True,
-                            env={**rerun_env(), 'RUST_LOG': 're_analytics=debug'}, timeout=60,
-                            check=False)
+    assert rv.disable_analytics({'FORCE_RERUN_ANALYTICS': '1'}) == {'CI': '1'}
+    opted_in = {rv.ANALYTICS_OPT_IN: '1', 'FORCE_RERUN_ANALYTICS': '1'}
+    assert rv.disable_analytics(dict(opted_in)) == opted_in
+    rec = rr.RecordingStream(tool.APPLICATION_ID)
+    rec.save(tmp_path / 'a.rrd')
+    rec.log('/x', rr.Scalars([1.0]))
+    rec.flush()
+    rec.disconnect()
+    # `rrd verify` does start the analytics pipeline when nothing turns it off
+    child = {k: v for k, v in os.environ.items()
+             if k not in ('CI', 'FORCE_RERUN_ANALYTICS', rv.ANALYTICS_OPT_IN)}
+    result = subprocess.run([str(RERUN), 'rrd', 'verify', str(tmp_path / 'a.rrd')],
+                            capture_output=True, text=True, timeout=60, check=False,
+                            env={**rv.disable_analytics(child), 'RUST_LOG': 're_analytics=debug'})
+    assert result.returncode == 0, result.stderr
+    assert 'Analytics disabled on CI' in result.stderr
     assert 'initialized analytics pipeline' not in result.stderr
 
 
