@@ -23,7 +23,7 @@ from typing import Any
 
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
@@ -56,7 +56,8 @@ class RosContext:
     def __init__(self) -> None:
         self.context = Context()
         rclpy.init(context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        # the events executor keeps up with kHz topics in the test process (DEVELOPERS.md)
+        self.executor = EventsExecutor(context=self.context)
         self._nodes: list[Node] = []
 
     def node(self, name: str, **kwargs: Any) -> Node:

@@ -434,8 +434,9 @@ def live_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
         assert sim.wait(60.0) == 0, sim.output()
         time.sleep(1.0)  # the last estimates reach the recorder (no end-of-run event to wait on)
     finally:
-        for proc in reversed(nodes):
-            proc.stop()
+        codes = {proc.cmd[3]: proc.stop(timeout=60.0) for proc in reversed(nodes)}
+    recorder = nodes[3]
+    assert codes['bag_recorder'] == 0, f'bag_recorder exited {codes}:\n{recorder.output()[-3000:]}'
     return bag
 
 
