@@ -465,6 +465,11 @@ def test_process_bag_matches_live_nodes(live_run: Path, tmp_path: Path) -> None:
     offline_friction = {_stamp(m): m for m in _decoded(out, '/needle/friction')}
     entry = min((t for t, m in offline_friction.items() if m.contact_length > 0),
                 default=complete_until + 1)
+    # The puncture detector's state depends on every estimate it got; a live estimate held past
+    # max_wait (load) can move the detection by a sample, so compare up to the first detection.
+    punctures = [_stamp(m) for path in (live_run, out)
+                 for m in _decoded(path, '/needle/cutting_force') if m.puncture_count > 0]
+    entry = min([entry, *punctures])
     report = []
     for topic in ESTIMATE_TOPICS:
         live = {_stamp(m): m for m in _decoded(live_run, topic)}

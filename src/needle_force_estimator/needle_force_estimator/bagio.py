@@ -31,7 +31,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 import yaml
-from mcap.records import Channel, Chunk, Footer, Message, Schema
+from mcap.opcode import Opcode
+from mcap.records import Channel, Chunk, Footer, Message, MessageIndex, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType, Writer
 from rosbags.interfaces import MessageDefinitionFormat, Nodetype
@@ -63,6 +64,7 @@ __all__ = [
     'message_definition',
     'needle_message',
     'normalize_qos',
+    'joint_state_parser',
     'parse_joint_state',
     'parse_wrench',
     'qos_to_yaml',
@@ -697,6 +699,108 @@ class _OpenFile:
     end_ns: int = 0
 
 
+_MESSAGE_HEADER = np.dtype([
+    ('opcode', 'u1'), ('length', '<u8'), ('channel', '<u2'), ('sequence', '<u4'),
+    ('log_time', '<u8'), ('publish_time', '<u8'),
+])  # an MCAP Message record before its data: 31 bytes, packed
+
+
+class _BulkMessageIndex(MessageIndex):
+    """A chunk's MessageIndex record for one channel, serialized in one go (same bytes)."""
+
+    def write(self, stream: Any) -> None:
+        stream.start_record(Opcode.MESSAGE_INDEX)
+        stream.write2(self.channel_id)
+        stream.write4(len(self.records) * 16)
+        stream.write(np.array(self.records, dtype='<u8').reshape(-1, 2).tobytes())
+        stream.finish_record()
+
+
+def _ns_array(values: Any, n: int, what: str) -> np.ndarray:
+    """Integer nanoseconds as int64 (Python ints beyond int64 kept as object for the checks)."""
+    arr = np.asarray(values)
+    if arr.shape != (n,):
+        raise BagError(f'{arr.size} {what}s for {n} messages')
+    if arr.dtype.kind == 'i':
+        return arr.astype(np.int64)
+    if arr.dtype.kind == 'u':
+        if n and arr.max() > _INT64_MAX:
+            return np.array([int(v) for v in arr.tolist()], dtype=object)
+        return arr.astype(np.int64)
+    ints = [int(v) for v in (arr.tolist() if arr.dtype != object else arr)]
+    try:
+        return np.array(ints, dtype=np.int64)
+    except OverflowError:
+        return np.array(ints, dtype=object)
+
+
+def _bulk_capable(writer: Writer) -> bool:
+    """Whether this mcap Writer has the internals `_bulk_add` drives (mcap-python 1.x)."""
+    builder = getattr(writer, '_Writer__chunk_builder', None)
+    return (
+        builder is not None
+        and hasattr(builder, 'record_writer')
+        and isinstance(getattr(builder, 'message_indices', None), dict)
+        and hasattr(writer, '_Writer__statistics')
+        and hasattr(writer, '_Writer__finalize_chunk')
+        and isinstance(getattr(writer, '_Writer__chunk_size', None), int)
+    )
+
+
+def _bulk_add(writer: Writer, records: memoryview, ends: np.ndarray, channels: np.ndarray,
+              times: np.ndarray) -> None:
+    """Add pre-built Message records to an mcap Writer as its add_message calls would.
+
+    The chunk builder's buffer, message indexes, times and counts and the writer's statistics
+    are updated per run of messages, and a chunk is finished after the same message as
+    ``add_message`` finishes it (the first whose record takes the chunk past its size).
+    """
+    builder = writer._Writer__chunk_builder  # type: ignore[attr-defined]
+    stats = writer._Writer__statistics  # type: ignore[attr-defined]
+    finalize = writer._Writer__finalize_chunk  # type: ignore[attr-defined]
+    chunk_size = writer._Writer__chunk_size  # type: ignore[attr-defined]
+    n = ends.shape[0]
+    pos = 0
+    while pos < n:
+        base = int(ends[pos - 1]) if pos else 0
+        start_count = builder.count
+        # add_message finishes the chunk after the first record that makes count > chunk_size.
+        last = int(np.searchsorted(ends, chunk_size - start_count + base, side='right'))
+        stop = min(last + 1, n)
+        seg_t = times[pos:stop]
+        seg_c = channels[pos:stop]
+        offsets = start_count + np.concatenate(([base], ends[pos:stop - 1])) - base
+        t_min, t_max = int(seg_t.min()), int(seg_t.max())
+        count = stop - pos
+        if builder.num_messages == 0:
+            builder.message_start_time = t_min
+        else:
+            builder.message_start_time = min(builder.message_start_time, t_min)
+        builder.message_end_time = max(builder.message_end_time, t_max)
+        if stats.message_count == 0:
+            stats.message_start_time = t_min
+        else:
+            stats.message_start_time = min(stats.message_start_time, t_min)
+        stats.message_end_time = max(stats.message_end_time, t_max)
+        ids, first = np.unique(seg_c, return_index=True)
+        indices = builder.message_indices
+        for cid in ids[np.argsort(first, kind='stable')].tolist():
+            sel = seg_c == cid
+            entries = list(zip(seg_t[sel].tolist(), offsets[sel].tolist(), strict=True))
+            have = indices.get(cid)
+            if have:
+                indices[cid] = _BulkMessageIndex(channel_id=cid, records=have.records + entries)
+            else:
+                indices[cid] = _BulkMessageIndex(channel_id=cid, records=entries)
+            stats.channel_message_counts[cid] += len(entries)
+        builder.num_messages += count
+        stats.message_count += count
+        builder.record_writer.write(records[base:int(ends[stop - 1])])
+        if last < n:
+            finalize()
+        pos = stop
+
+
 _COMPRESSION = {
     'zstd': CompressionType.ZSTD,
     'lz4': CompressionType.LZ4,
@@ -913,6 +1017,126 @@ class BagWriter:
             current.end_ns = max(current.end_ns, timestamp_ns)
         current.count += 1
         self._counts[name] += 1
+
+    def write_many(
+        self,
+        topics: TopicHandle | str | Sequence[TopicHandle | str],
+        timestamps_ns: Sequence[int] | np.ndarray,
+        datas: Sequence[bytes | bytearray | memoryview],
+        *,
+        publish_times_ns: Sequence[int] | np.ndarray | None = None,
+        topic_index: Sequence[int] | np.ndarray | None = None,
+    ) -> None:
+        """Write many serialized messages at once, as `write` would one after the other.
+
+        The file written is byte for byte the one the same `write` calls produce (same chunks,
+        message indexes, sequences and statistics), without the per-message overhead.
+
+        Args:
+            topics: One topic (handle or name) for all messages, or one per message; with
+                ``topic_index``, the distinct topics it indexes.
+            timestamps_ns: Log times [ns], one per message (any order, as for `write`).
+            datas: CDR bytes (with the encapsulation header), one per message.
+            publish_times_ns: Publish times [ns]; default the log times.
+            topic_index: Per message, the index into ``topics`` of its topic.
+
+        Raises:
+            BagError: Unknown topic, bad timestamp, index or data, closed writer. Everything is
+                checked before the first message is written: on error nothing is written.
+
+        """
+        self._check_open()
+        if not isinstance(datas, list):
+            datas = list(datas)
+        n = len(datas)
+        single = isinstance(topics, (TopicHandle, str))
+        if topic_index is not None:
+            distinct = [topics] if single else list(topics)  # type: ignore[list-item]
+            index = np.asarray(topic_index)
+            if index.shape != (n,) or (n and index.dtype.kind not in 'iu'):
+                raise BagError(f'topic_index must be {n} integers')
+            index = index.astype(np.int64)
+            if n and (index.min() < 0 or index.max() >= len(distinct)):
+                raise BagError('topic_index out of range')
+        elif single:
+            distinct = [topics]  # type: ignore[list-item]
+            index = np.zeros(n, dtype=np.int64)
+        else:
+            per_message = list(topics)  # type: ignore[arg-type]
+            if len(per_message) != n:
+                raise BagError(f'{len(per_message)} topics for {n} messages')
+            keys = [t.name if isinstance(t, TopicHandle) else t for t in per_message]
+            positions: dict[str, int] = {}
+            index = np.fromiter((positions.setdefault(k, len(positions)) for k in keys),
+                                dtype=np.int64, count=n)
+            distinct = list(positions)
+        names = [t.name if isinstance(t, TopicHandle) else t for t in distinct]
+        for name in names:
+            if name not in self._topics:
+                raise BagError(f'topic {name!r} was not added to the bag')
+        times = _ns_array(timestamps_ns, n, 'timestamp')
+        if n and (times.min() < 0 or times.max() > _INT64_MAX):
+            bad = times[(times < 0) | (times > _INT64_MAX)][0]
+            raise BagError(f'timestamp {int(bad)} ns is out of range')
+        if publish_times_ns is None:
+            publish = times
+        else:
+            publish = _ns_array(publish_times_ns, n, 'publish time')
+            if n and (publish.min() < 0 or (publish.dtype == object and publish.max() >= 2**64)):
+                raise BagError('publish time out of range')
+        if n == 0:
+            return
+        lengths = np.fromiter(map(len, datas), dtype=np.int64, count=n)
+        blob = b''.join(datas)
+        starts = np.zeros(n, dtype=np.int64)
+        np.cumsum(lengths[:-1], out=starts[1:])
+        raw = np.frombuffer(blob, dtype=np.uint8)
+        bad = lengths < 4
+        at = starts[~bad]
+        bad[~bad] = (raw[at] != 0) | (raw[at + 1] > 0x0B)
+        if bad.any():
+            raise BagError(f'data for {names[int(index[np.argmax(bad)])]} is not CDR '
+                           '(bad encapsulation header)')
+        current = self._file
+        assert current is not None
+        if self._max_size or self._max_duration_ns or not _bulk_capable(current.writer):
+            # Splits depend on the file size after every message: the plain path.
+            pub_list = publish.tolist()
+            for i, (k, t, data) in enumerate(zip(index.tolist(), times.tolist(), datas,
+                                                 strict=True)):
+                self.write(names[k], t, data, publish_time_ns=pub_list[i])
+            return
+        # Sequences: each topic's running message count, as write() assigns them.
+        sequence = np.empty(n, dtype=np.int64)
+        counts_here = np.bincount(index, minlength=len(names))
+        for k, name in enumerate(names):
+            if counts_here[k]:
+                sequence[index == k] = self._counts[name] + np.arange(counts_here[k])
+        channel_of = np.array([current.channels[name] for name in names], dtype=np.uint16)
+        channels = channel_of[index]
+        header = np.empty(n, dtype=_MESSAGE_HEADER)
+        header['opcode'] = 0x05
+        header['length'] = lengths + 22
+        header['channel'] = channels
+        header['sequence'] = (sequence & 0xFFFFFFFF).astype(np.uint32)
+        header['log_time'] = times.astype(np.uint64)
+        header['publish_time'] = publish.astype(np.uint64)
+        hb = header.tobytes()
+        parts: list[Any] = [None] * (2 * n)
+        parts[0::2] = [hb[i:i + 31] for i in range(0, 31 * n, 31)]
+        parts[1::2] = datas
+        records = memoryview(b''.join(parts))
+        ends = np.cumsum(lengths + 31)  # record i spans [ends[i-1], ends[i]) of `records`
+        _bulk_add(current.writer, records, ends, channels, times)
+        t_min, t_max = int(times.min()), int(times.max())
+        if current.count == 0:
+            current.start_ns, current.end_ns = t_min, t_max
+        else:
+            current.start_ns = min(current.start_ns, t_min)
+            current.end_ns = max(current.end_ns, t_max)
+        current.count += n
+        for k, name in enumerate(names):
+            self._counts[name] += int(counts_here[k])
 
     def split(self) -> None:
         """Close the current file and continue in the next ``<dirname>_<n>.mcap``."""
@@ -1542,6 +1766,98 @@ class BagReader:
                 )
         return self._iter(wanted, start_ns, stop_ns)
 
+    def read_all(self, topics: Iterable[str] | None = None) -> list[BagMessage]:
+        """Return ``list(messages(topics))``, read in bulk where the bag allows it.
+
+        Indexed MCAP files (chunk index in the summary, no per-message compression) are read
+        chunk by chunk without the per-message iterator machinery; the messages and their
+        order are those `messages` yields. Other bags (sqlite3, unindexed MCAP) and any
+        irregularity take `messages` itself, so errors are reported as it reports them.
+
+        Args:
+            topics: Topic names to read; all by default.
+
+        Raises:
+            BagError: As `messages`.
+
+        """
+        self._check()
+        wanted: set[str] | None = None
+        if topics is not None:
+            wanted = set([topics] if isinstance(topics, str) else topics)
+        if wanted is None or not wanted - set(self._topics):
+            try:
+                fast = self._bulk(wanted)
+            except Exception:  # noqa: BLE001 - anything odd: the iterator reports it its way
+                fast = None
+            if fast is not None:
+                return fast
+        return list(self.messages(topics))
+
+    def _bulk(self, wanted: set[str] | None) -> list[BagMessage] | None:
+        """Indexed-MCAP bulk read mirroring rosbags' chunk merge, or None where it cannot."""
+        from rosbags.rosbag2 import storage_mcap
+
+        if self._message_compressed:
+            return None
+        header = struct.Struct('<HIQQ')
+        u64 = struct.Struct('<Q')
+        per_storage: list[list[BagMessage]] = []
+        for storage in self._storages:
+            conns = [
+                c
+                for c in storage.connections
+                if (wanted is None or c.topic in wanted)
+                and self._topics.get(c.topic) is not None
+                and self._topics[c.topic].typename == c.msgtype
+            ]
+            if not conns:
+                continue
+            if type(storage) is not storage_mcap.McapReader or not storage.chunks \
+                    or storage.bio is None:
+                return None
+            channel_map = {c.id: (c.topic, c.msgtype) for c in conns}
+            bio = storage.bio
+            stamps: list[int] = []
+            offsets: list[int] = []
+            found: list[BagMessage] = []
+            for chunk in storage.chunks:
+                if not any(chunk.channel_count.get(cid, 0) for cid in channel_map):
+                    continue
+                bio.seek(chunk.chunk_start_offset + 9 + 24)
+                (crc,) = struct.unpack('<I', storage_mcap.read_exact(bio, 4))
+                bio.seek(chunk.chunk_start_offset + 9 + 40 + len(chunk.compression))
+                raw = storage_mcap.decompress(
+                    storage_mcap.read_exact(bio, chunk.compressed_size), chunk.compression,
+                    chunk.uncompressed_size, crc)
+                start, stop = chunk.message_start_time, chunk.message_end_time + 1
+                size = chunk.uncompressed_size
+                pos = 0
+                offset = chunk.chunk_start_offset
+                while pos < size:
+                    (length,) = u64.unpack_from(raw, pos + 1)
+                    end = pos + 9 + length
+                    if end > size:
+                        return None
+                    if raw[pos] == 0x05:
+                        if length < 22:
+                            return None
+                        channel_id, _, log_time, _ = header.unpack_from(raw, pos + 9)
+                        if start <= log_time < stop and channel_id in channel_map:
+                            topic, typename = channel_map[channel_id]
+                            found.append(BagMessage(topic, typename, log_time,
+                                                    raw[pos + 31:end]))
+                            stamps.append(log_time)
+                            offsets.append(offset)
+                    pos = end
+            # rosbags merges the chunks' time-sorted messages by (log time, chunk offset).
+            order = np.lexsort((np.arange(len(found)), np.asarray(offsets, dtype=np.int64),
+                                np.asarray(stamps, dtype=np.int64)))
+            per_storage.append([found[i] for i in order.tolist()])
+        if len(per_storage) == 1:
+            return per_storage[0]
+        return list(heapq.merge(*per_storage, key=lambda m: m.timestamp_ns))
+
     def _iter(
         self, wanted: set[str] | None, start_ns: int | None, stop_ns: int | None
     ) -> Iterator[BagMessage]:
@@ -1831,6 +2147,61 @@ def _fast_joint_state(data: bytes, target: bytes) -> tuple[int, float] | None:
         raise _LayoutError
     (value,) = f64.unpack_from(data, pos + 4 + 8 * index)
     return sec * 1_000_000_000 + nanosec, value
+
+
+def joint_state_parser(joint: str) -> Callable[[bytes], tuple[int, float] | None]:
+    """Return `parse_joint_state` for one joint, faster on runs of messages of one layout.
+
+    The layout (frame id length and the names block) of the last message parsed is kept: a
+    message with the same bytes there has its position at the same offset, so only the stamp,
+    the position count and the value are read. Anything else takes `parse_joint_state`.
+    """
+    target = joint.encode() + b'\0'
+    cache: list[Any] = [None]  # the last layout: bytes to match, structs, offsets
+
+    def learn(data: bytes) -> None:
+        cache[0] = None
+        try:
+            stamp, u32, f64, _ = _structs(data)
+            (length,) = u32.unpack_from(data, 12)
+            start = (12 + length + 3) & ~3
+            (count,) = u32.unpack_from(data, start + 4)
+            pos = start + 4
+            index = -1
+            for i in range(count):
+                pos = (pos + 3) & ~3
+                (size,) = u32.unpack_from(data, pos + 4)
+                if size == 0 or pos + 8 + size > len(data):
+                    return
+                if index < 0 and size == len(target) and data.startswith(target, pos + 8):
+                    index = i
+                pos += 4 + size
+            names_end = (pos + 3) & ~3
+            (npos,) = u32.unpack_from(data, names_end + 4)
+            if index < 0 or npos != count:
+                return
+            value_at = ((names_end + 4 + 7) & ~7) + 4 + 8 * index
+            cache[0] = (data[1], data[12:start + 4], data[start + 4:names_end + 8],
+                        stamp, f64, value_at, ((names_end + 4 + 7) & ~7) + 4 + 8 * npos)
+        except (_LayoutError, struct.error, IndexError):
+            cache[0] = None
+
+    def parse(data: bytes) -> tuple[int, float] | None:
+        known = cache[0]
+        if known is not None:
+            endian, frame, names, stamp, f64, value_at, end = known
+            if (len(data) >= end and data[0] == 0 and data[1] == endian
+                    and data.startswith(frame, 12) and data.startswith(names, 12 + len(frame))):
+                # Same encapsulation, frame id and names (and position count): same offsets.
+                sec, nanosec = stamp.unpack_from(data, 4)
+                (value,) = f64.unpack_from(data, value_at)
+                return sec * 1_000_000_000 + nanosec, value
+        result = parse_joint_state(data, joint)
+        if result is not None:
+            learn(data)
+        return result
+
+    return parse
 
 
 def _slow_joint_state(data: bytes, joint: str) -> tuple[int, float] | None:

@@ -1077,20 +1077,110 @@ def run(
         status=np.zeros(n, dtype=np.uint8),
         valid=np.zeros(n, dtype=np.bool_),
     )
-    j = 0
-    m = order.shape[0]
+    wrench_stamps = t_wrench.tolist()
+    estimates = _interpolated(buffer, config.max_wait, t_wrench, t_est[order],
+                              np.stack([column[order] for column in columns], axis=1)
+                              if order.size else np.empty((0, _N_VALUES)))
+    if estimates is None:
+        estimates = _pushed(buffer, config.max_wait, wrench_stamps, t_est[order],
+                            [column[order] for column in columns])
+    forces = f_wrench.tolist()
     for i in range(n):
-        t = float(t_wrench[i])
-        while j < m and t_est[order[j]] <= t + config.max_wait:
-            k = order[j]
-            buffer.push(float(t_est[k]), *(float(column[k]) for column in columns))
-            j += 1
-        estimate = buffer.interpolate(t)
+        t = wrench_stamps[i]
+        estimate = estimates[i]
         out.status[i] = estimate.status
-        result = core.update_estimate(t, float(f_wrench[i]), estimate)
+        result = core.update_estimate(t, forces[i], estimate)
         if result is None:
             continue
         out.valid[i] = True
         for name, value in zip(CuttingOutput._fields, result, strict=True):
             getattr(out, name)[i] = value
     return out
+
+
+def _pushed(buffer: EstimateBuffer, max_wait: float, wrench_stamps: list[float],
+            stamps: FloatArray, columns: list[FloatArray]) -> list[Estimate]:
+    """Return the estimates at the wrench stamps through the live buffer.
+
+    Before each wrench sample at ``t`` every estimate stamped up to ``t + max_wait`` is pushed
+    (in stamp order), then :meth:`EstimateBuffer.interpolate` is called (never WAIT offline).
+    """
+    sorted_stamps = stamps.tolist()
+    rows = list(zip(*(column.tolist() for column in columns), strict=True))
+    push = buffer.push
+    m = len(sorted_stamps)
+    j = 0
+    out = []
+    for t in wrench_stamps:
+        limit = t + max_wait
+        while j < m and sorted_stamps[j] <= limit:
+            push(sorted_stamps[j], *rows[j])
+            j += 1
+        out.append(buffer.interpolate(t))
+    return out
+
+
+def _interpolated(buffer: EstimateBuffer, max_wait: float, t_wrench: FloatArray,
+                  stamps: FloatArray, values: FloatArray) -> list[Estimate] | None:
+    """What :func:`_pushed` returns, computed for all wrench samples at once (numpy).
+
+    Only for the common case where each push adds a complete row of its own: finite wrench
+    stamps, finite estimates with stamps increasing by more than the stamp tolerance (no
+    refused pushes, no merged rows). The buffer then holds the last ``capacity`` estimates
+    pushed, and the rows :meth:`EstimateBuffer.interpolate` picks follow from two searches;
+    the values come from the same float operations. Returns None outside that case.
+
+    Args:
+        buffer: An empty buffer (its limits are used; it is not changed).
+        max_wait: The push horizon after a wrench stamp [s].
+        t_wrench: Wrench stamps [s].
+        stamps: Estimate stamps [s], sorted.
+        values: Estimate rows in the buffer's column order, shape (M, 6).
+
+    """
+    tol, max_age, cap = buffer._tolerance, buffer._max_age, buffer._capacity
+    n, m = t_wrench.shape[0], stamps.shape[0]
+    if len(buffer) or not np.isfinite(t_wrench).all() or not np.isfinite(stamps).all() \
+            or not np.isfinite(values).all() or (m > 1 and not (np.diff(stamps) > tol).all()):
+        return None
+    pushed = np.maximum.accumulate(np.searchsorted(stamps, t_wrench + max_wait, side='right')) \
+        if n else np.zeros(0, dtype=np.int64)
+    oldest = np.maximum(pushed - cap, 0)
+    earlier = np.minimum(np.searchsorted(stamps, t_wrench + tol, side='right') - 1, pushed - 1)
+    has_earlier = earlier >= oldest
+    later = np.where(has_earlier, earlier + 1, oldest)
+    has_later = later < pushed
+    e_idx = np.where(has_earlier, earlier, 0)
+    l_idx = np.where(has_later, later, 0)
+    t_e = stamps[e_idx] if m else np.full(n, np.nan)
+    t_l = stamps[l_idx] if m else np.full(n, np.nan)
+    exact = has_earlier & (np.abs(t_wrench - t_e) <= tol)
+    between = has_earlier & ~exact & has_later
+    with np.errstate(invalid='ignore', divide='ignore'):
+        weight = (t_wrench - t_e) / (t_l - t_e)
+        nearest = np.minimum(t_wrench - t_e, t_l - t_wrench)
+    age = np.full(n, np.nan)
+    status = np.full(n, int(EstimateStatus.MISSING), dtype=np.int64)
+    rows = np.full((n, _N_VALUES), np.nan)
+    # Held: the earlier one with nothing later, or the oldest when all are later.
+    held_e = has_earlier & ~exact & ~has_later
+    held_l = ~has_earlier & has_later
+    age[exact | held_e] = (t_wrench - t_e)[exact | held_e]
+    age[between | held_l] = (t_wrench - t_l)[between | held_l]
+    status[exact] = EstimateStatus.OK
+    status[held_e] = np.where(age[held_e] <= max_age, EstimateStatus.HELD, EstimateStatus.STALE)
+    status[held_l] = np.where(-age[held_l] <= max_age, EstimateStatus.HELD,
+                              EstimateStatus.STALE)
+    status[between] = np.where(nearest[between] <= max_age, EstimateStatus.OK,
+                               EstimateStatus.STALE)
+    if m:
+        pick_e = exact | held_e
+        rows[pick_e] = values[e_idx[pick_e]]
+        rows[held_l] = values[l_idx[held_l]]
+        lo = values[e_idx[between]]
+        hi = values[l_idx[between]]
+        rows[between] = lo + weight[between, None] * (hi - lo)
+    members = list(EstimateStatus)
+    return [Estimate(row[_POSITION], row[_VELOCITY_FAST], row[_VELOCITY_SLOW],
+                     row[_ACCELERATION], row[_FRICTION], row[_CONTACT_LENGTH], a, members[st])
+            for row, a, st in zip(rows.tolist(), age.tolist(), status.tolist(), strict=True)]

@@ -13,7 +13,9 @@ Input topics that the run re-computes (an earlier estimate on the same topic) ar
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
+import gc
 import heapq
 import sys
 import time
@@ -68,37 +70,38 @@ class _Progress:
 def _read(reader: bagio.BagReader, joint_topic: str, wrench_topic: str, joint: str,
           progress: _Progress) -> tuple[list[bagio.BagMessage], dict[str, np.ndarray], str, str]:
     """One pass over the bag: keep every message, parse joint states and wrenches."""
-    messages: list[bagio.BagMessage] = []
-    j_stamp, j_pos, j_log = [], [], []
-    w_stamp, w_force, w_log = [], [], []
-    frames = {'joint': '', 'wrench': ''}
     total = reader.message_count
-    for i, msg in enumerate(reader.messages()):
-        messages.append(msg)
-        if msg.topic == joint_topic:
-            parsed = bagio.parse_joint_state(msg.data, joint)
-            if parsed is not None:
-                if not j_stamp:
-                    frames['joint'] = reader.decode(msg).header.frame_id
-                j_stamp.append(parsed[0])
-                j_pos.append(parsed[1])
-                j_log.append(msg.timestamp_ns)
-        elif msg.topic == wrench_topic:
-            stamp_ns, values = bagio.parse_wrench(msg.data)
-            if not w_stamp:
-                frames['wrench'] = reader.decode(msg).header.frame_id
-            w_stamp.append(stamp_ns)
-            w_force.append(values[2])
-            w_log.append(msg.timestamp_ns)
-        if i % 20000 == 0:
-            progress.show('reading', i, total)
+    progress.show('reading', 0, total)
+    messages = reader.read_all()
     progress.show('reading', total, total)
-    arrays = {'joint_stamp_ns': np.array(j_stamp, dtype=np.int64),
-              'joint_position': np.array(j_pos, dtype=np.float64),
-              'joint_log_ns': np.array(j_log, dtype=np.int64),
-              'wrench_stamp_ns': np.array(w_stamp, dtype=np.int64),
-              'force_z': np.array(w_force, dtype=np.float64),
-              'wrench_log_ns': np.array(w_log, dtype=np.int64)}
+    parse_joint = bagio.joint_state_parser(joint)
+    frames = {'joint': '', 'wrench': ''}
+    try:
+        joints = [m for m in messages if m.topic == joint_topic]
+        parsed_joints = [parse_joint(m.data) for m in joints]
+        wrenches = [m for m in messages if m.topic == wrench_topic]
+        parsed_wrenches = [bagio.parse_wrench(m.data) for m in wrenches]
+    except bagio.BagError:
+        # The first bad message in log order raises, as the message-by-message pass did.
+        for msg in messages:
+            if msg.topic == joint_topic:
+                parse_joint(msg.data)
+            elif msg.topic == wrench_topic:
+                bagio.parse_wrench(msg.data)
+        raise
+    kept = [(m.timestamp_ns, p) for m, p in zip(joints, parsed_joints, strict=True)
+            if p is not None]
+    if kept:
+        first = next(m for m, p in zip(joints, parsed_joints, strict=True) if p is not None)
+        frames['joint'] = reader.decode(first).header.frame_id
+    if wrenches:
+        frames['wrench'] = reader.decode(wrenches[0]).header.frame_id
+    arrays = {'joint_stamp_ns': np.array([p[0] for _, p in kept], dtype=np.int64),
+              'joint_position': np.array([p[1] for _, p in kept], dtype=np.float64),
+              'joint_log_ns': np.array([t for t, _ in kept], dtype=np.int64),
+              'wrench_stamp_ns': np.array([p[0] for p in parsed_wrenches], dtype=np.int64),
+              'force_z': np.array([p[1][2] for p in parsed_wrenches], dtype=np.float64),
+              'wrench_log_ns': np.array([m.timestamp_ns for m in wrenches], dtype=np.int64)}
     return messages, arrays, frames['joint'], frames['wrench']
 
 
@@ -162,6 +165,45 @@ def _merged(inputs: list[bagio.BagMessage], replaced: set[str],
         yield t, topic, data
 
 
+def _merged_columns(inputs: list[bagio.BagMessage], replaced: set[str],
+                    streams: dict[str, tuple[str, np.ndarray, list[bytes]]]
+                    ) -> tuple[list[str], np.ndarray, np.ndarray, list[bytes]]:
+    """`_merged` as columns: (topic names, topic index, log times, data) in write order.
+
+    A stable sort by (log time, source rank) is the heap merge when every source is in
+    log-time order (as the reader and the estimate streams give them); otherwise the merge
+    itself runs.
+    """
+    kept = [m for m in inputs if m.topic not in replaced]
+    names = list(dict.fromkeys(m.topic for m in kept))
+    position = {name: k for k, name in enumerate(names)}
+    index_parts = [np.fromiter((position[m.topic] for m in kept), dtype=np.int64,
+                               count=len(kept))]
+    time_parts = [np.fromiter((m.timestamp_ns for m in kept), dtype=np.int64, count=len(kept))]
+    rank_parts = [np.zeros(len(kept), dtype=np.int64)]
+    datas = [m.data for m in kept]
+    for rank, (topic, (_, logs, data)) in enumerate(streams.items(), start=1):
+        if len(data) != len(logs):
+            raise ValueError(f'{topic}: {len(logs)} log times for {len(data)} messages')
+        names.append(topic)
+        index_parts.append(np.full(len(data), len(names) - 1, dtype=np.int64))
+        time_parts.append(np.asarray(logs, dtype=np.int64))
+        rank_parts.append(np.full(len(data), rank, dtype=np.int64))
+        datas.extend(data)
+    if any(np.any(np.diff(t) < 0) for t in time_parts):
+        rows = list(_merged(inputs, replaced, streams))
+        names = list(dict.fromkeys(topic for _, topic, _ in rows))
+        position = {name: k for k, name in enumerate(names)}
+        return (names, np.fromiter((position[r[1]] for r in rows), dtype=np.int64,
+                                   count=len(rows)),
+                np.fromiter((r[0] for r in rows), dtype=np.int64, count=len(rows)),
+                [r[2] for r in rows])
+    times = np.concatenate(time_parts)
+    order = np.lexsort((np.concatenate(rank_parts), times))
+    ordered = [datas[i] for i in order.tolist()]
+    return names, np.concatenate(index_parts)[order], times[order], ordered
+
+
 def _write_csv(path: str, est: Estimates, arrays: dict[str, np.ndarray]) -> None:
     cut = est.cutting
     names = ['stamp', 'force_z', 'cutting_force', 'interaction_force', 'inertial_force',
@@ -182,8 +224,25 @@ def _write_csv(path: str, est: Estimates, arrays: dict[str, np.ndarray]) -> None
                              int(cut.estimate_stale[j])])
 
 
+@contextlib.contextmanager
+def _gc_paused() -> Iterator[None]:
+    """Pause the cyclic garbage collector (the run builds ~10^5 acyclic objects at a time)."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
 def process(args: argparse.Namespace) -> int:
     """Run the tool; returns the exit code."""
+    with _gc_paused():
+        return _process(args)
+
+
+def _process(args: argparse.Namespace) -> int:
     started = time.monotonic()
     progress = _Progress(args.quiet)
     configs = load_configs(args.params_file)
@@ -226,10 +285,9 @@ def process(args: argparse.Namespace) -> int:
         for name, (typename, _, _) in streams.items():
             handles[name] = writer.add_topic(name, typename, qos={'reliability': 'reliable',
                                                                   'depth': 100})
-        for i, (t, topic, data) in enumerate(_merged(inputs, replaced, streams)):
-            writer.write(handles[topic], t, data)
-            if i % 50000 == 0:
-                progress.show('writing', i, total)
+        progress.show('writing', 0, total)
+        names, index, times, datas = _merged_columns(inputs, replaced, streams)
+        writer.write_many([handles[name] for name in names], times, datas, topic_index=index)
         progress.show('writing', total, total)
     if args.csv:
         _write_csv(args.csv, est, arrays)
