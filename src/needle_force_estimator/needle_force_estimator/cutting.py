@@ -41,15 +41,14 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from enum import IntEnum
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
 
-from .params import ConfigError, check_range
+from .params import ConfigError, ParameterConfig, check_range
 
 __all__ = [
     'ConfigError',
@@ -135,7 +134,7 @@ def _check_int(name: str, value: object, *, at_least: int, at_most: int | None =
 
 
 @dataclass(frozen=True)
-class CuttingConfig:
+class CuttingConfig(ParameterConfig):
     """Parameters of the cutting estimator node (``cutting_estimator``); SI units.
 
     Attributes:
@@ -228,35 +227,6 @@ class CuttingConfig:
         }
         for name, value in values.items():
             object.__setattr__(self, name, value)
-
-    @classmethod
-    def parameter_names(cls) -> tuple[str, ...]:
-        """Return the node parameter names this config reads."""
-        return tuple(f.name for f in fields(cls))
-
-    @classmethod
-    def from_parameters(cls, mapping: Mapping[str, object]) -> CuttingConfig:
-        """Build and validate a config from node parameters.
-
-        Args:
-            mapping: Parameter name -> value; missing names take their defaults, names that are
-                not cutting parameters are ignored (use ``params.check_unknown`` to refuse them).
-
-        Returns:
-            The validated config.
-
-        Raises:
-            ConfigError: Naming the parameter, the offending value and the allowed range.
-
-        """
-        kwargs: dict[str, Any] = {
-            name: mapping[name] for name in cls.parameter_names() if name in mapping
-        }
-        return cls(**kwargs)
-
-    def to_parameters(self) -> dict[str, object]:
-        """Return the node parameters."""
-        return {name: getattr(self, name) for name in self.parameter_names()}
 
 
 class Estimate(NamedTuple):

@@ -30,7 +30,7 @@ the per-sample :meth:`VelocityObserver.update` (run as Python: no dispatch overh
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -39,6 +39,7 @@ import numpy.typing as npt
 
 from .params import (
     ConfigError,
+    ParameterConfig,
     check_hurwitz,
     check_nonzero,
     check_range,
@@ -80,7 +81,7 @@ def _jit(function: Callable[..., Any]) -> Callable[..., Any]:
 
 
 @dataclass(frozen=True)
-class ObserverConfig:
+class ObserverConfig(ParameterConfig):
     """Parameters of the velocity observer node (``velocity_observer``).
 
     Attributes:
@@ -117,31 +118,6 @@ class ObserverConfig:
         }
         for name, value in values.items():
             object.__setattr__(self, name, value)
-
-    @classmethod
-    def parameter_names(cls) -> tuple[str, ...]:
-        """Return the node parameter names this config reads."""
-        return tuple(cls.__dataclass_fields__)
-
-    @classmethod
-    def from_parameters(cls, mapping: Mapping[str, object]) -> ObserverConfig:
-        """Build and validate a config from node parameters.
-
-        Args:
-            mapping: Parameter name -> value; missing names take their defaults, names that are
-                not observer parameters are ignored.
-
-        Returns:
-            The validated config.
-
-        Raises:
-            ConfigError: Naming the parameter, the offending value and the allowed range.
-
-        """
-        kwargs: dict[str, Any] = {
-            name: mapping[name] for name in cls.parameter_names() if name in mapping
-        }
-        return cls(**kwargs)
 
     def to_parameters(self) -> dict[str, object]:
         """Return the node parameters (lists for the gain pairs)."""

@@ -13,6 +13,7 @@ import math
 import numbers
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
+from typing import Self
 
 import yaml
 
@@ -20,6 +21,36 @@ PACKAGE_NAME = 'needle_force_estimator'
 
 #: Parameters every ROS 2 node carries that are not part of a core's configuration.
 ROS_PARAMETER_NAMES = frozenset({'use_sim_time', 'start_type_description_service'})
+
+
+class ParameterConfig:
+    """Mixin for frozen dataclass configs whose fields are their node's parameter names."""
+
+    @classmethod
+    def parameter_names(cls) -> tuple[str, ...]:
+        """Return the node parameter names this config reads."""
+        return tuple(cls.__dataclass_fields__)  # type: ignore[attr-defined]
+
+    @classmethod
+    def from_parameters(cls, mapping: Mapping[str, object]) -> Self:
+        """Build and validate a config from node parameters.
+
+        Args:
+            mapping: Parameter name -> value; missing names take their defaults, names that are
+                not parameters of this config are ignored (``check_unknown`` refuses them).
+
+        Returns:
+            The validated config.
+
+        Raises:
+            ConfigError: Naming the parameter, the offending value and the allowed range.
+
+        """
+        return cls(**{name: mapping[name] for name in cls.parameter_names() if name in mapping})
+
+    def to_parameters(self) -> dict[str, object]:
+        """Return the node parameters."""
+        return {name: getattr(self, name) for name in self.parameter_names()}
 
 
 class ConfigError(ValueError):
