@@ -147,6 +147,10 @@ def _preset_path(preset: str) -> str:
     return str(path) if path.is_file() else preset
 
 
+#: Largest lag [s] behind the real-time schedule that is caught up by publishing faster.
+MAX_LAG = 0.05
+
+
 def _stamp(ns: int) -> Time:
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
@@ -183,6 +187,7 @@ class RobotSimNode(Node):
         self.clock_pub = self.create_publisher(Clock, '/clock', 10) if self.sim_time else None
         self.base_ns = 0 if self.sim_time else self.get_clock().now().nanoseconds
         self.published = 0
+        self.late = 0
         self.finished = False
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name='robot_sim', daemon=True)
@@ -214,6 +219,9 @@ class RobotSimNode(Node):
 
     def _loop(self) -> None:
         sim = self.sim
+        # JIT-compile (or load) the physics kernel on a scratch copy before anything is timed:
+        # a cold numba cache costs seconds that a real-time schedule must not inherit
+        Simulator(sim.config).run(1)
         wanted = self.options.wait_for_subscribers
         deadline = time.monotonic() + self.options.start_timeout
         while min(self.joint_pub.get_subscription_count(),
@@ -227,7 +235,6 @@ class RobotSimNode(Node):
                 return
         if self._stop.wait(self.options.start_delay):  # the subscribers' side matches too
             return
-        sim.run(0)  # compile (or load) the physics kernel before the clock starts
         if not self.sim_time:  # ROS-time stamps start now, not at construction
             self.base_ns = self.get_clock().now().nanoseconds - int(round(sim.time * 1e9))
         decimation = sim.config.wrench_decimation
@@ -251,6 +258,15 @@ class RobotSimNode(Node):
                     ahead = wall0 + (rec.time[i] - sim_t0) / rtf - time.monotonic()
                     if ahead > 5e-4:
                         time.sleep(ahead)
+                    elif ahead < -MAX_LAG:
+                        # fell behind (a pause, an overloaded machine): go on from now rather
+                        # than publishing a burst to catch up, which subscribers would drop
+                        self.late += 1
+                        if self.late == 1 or self.late % 100 == 0:
+                            self.get_logger().warning(
+                                f'{-ahead * 1e3:.0f} ms behind the real-time schedule at '
+                                f'{rec.time[i]:.3f} s; continuing from now ({self.late} times)')
+                        wall0 -= ahead
                 stamp = _stamp(self.base_ns + int(round(rec.time[i] * 1e9)))
                 joint.header.stamp = stamp
                 joint.position = rec.joint_positions[i].tolist()
