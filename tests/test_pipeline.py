@@ -36,6 +36,13 @@ def run_pipeline(ros: RosContext, stages: list[str], sim_args: list[str], params
     procs = [RosProcess('needle_force_estimator', exe,
                         ros_args=[*SIM_TIME, '--params-file', str(params)]) for exe in stages]
     try:
+        # the estimators' publishers are matched with this listener before the robot starts
+        # (the robot only waits for its own subscribers)
+        ready = ros.spin_until(lambda: all(node.count_publishers(f'/needle/{topic}') >= 1
+                                           for topic in ('velocity', 'friction',
+                                                         'cutting_force')), 60.0)
+        assert ready, '\n'.join(p.output()[-1000:] for p in procs)
+        ros.spin_for(1.0)
         sim = RosProcess('needle_robot_sim', 'robot_sim', ros_args=[
             *SIM_TIME, *sim_args, '-p', 'real_time_factor:=1.0',
             '-p', 'wait_for_subscribers:=1', '-p', 'start_delay:=0.5'])
