@@ -52,7 +52,8 @@ fi
 
 # --- 4. colcon build -----------------------------------------------------------------
 stamp="$root/install/.needle-build-stamp"
-if [ ! -f "$stamp" ] || [ -n "$(find src colcon.meta tools/setup.sh -newer "$stamp" -print -quit)" ]; then
+if [ ! -f "$stamp" ] || [ -n "$(find src colcon.meta tools/setup.sh -newer "$stamp" \
+    -not -path '*/__pycache__/*' -print -quit)" ]; then
   log "colcon build"
   start=$(date +%s)
   # shellcheck disable=SC1091
