@@ -38,6 +38,10 @@ def measure(stages: list[str], seconds: float) -> None:
         node.create_subscription(CuttingForce, 'cutting_force',
                                  lambda m: record('cutting_force', m), reliable_qos(10000))
         procs = [RosProcess('needle_force_estimator', exe) for exe in stages]
+        # this probe sees the estimators' publishers before the robot starts
+        ros.spin_until(lambda: all(node.count_publishers(f'/needle/{t}') >= 1
+                                   for t in ('velocity', 'cutting_force')), 60.0)
+        ros.spin_for(1.0)
         sim = RosProcess('needle_robot_sim', 'robot_sim', ros_args=[
             '-p', 'preset:=porcine_tissue', '-p', 'profile.depth:=0.05',
             '-p', f'profile.speed:={0.05 / max(seconds - 2.0, 1.0)}',
