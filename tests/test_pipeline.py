@@ -98,21 +98,8 @@ def test_cutting_force_follows_truth(ros: RosContext, stages: list[str], tmp_pat
 
 def _pipeline_params(node_params: Path, tmp_path: Path) -> Path:
     """The separate nodes' parameter file rewritten with needle_pipeline's stage prefixes."""
-    import yaml
-    doc = yaml.safe_load(node_params.read_text())
-    prefixes = {'velocity_observer': 'observer', 'friction_estimator': 'friction',
-                'cutting_estimator': 'cutting'}
-    merged = {}
-    for key, entry in doc.items():
-        name = key.rsplit('/', 1)[-1]
-        for param, value in entry['ros__parameters'].items():
-            if param.startswith('qos_overrides.'):
-                merged[param] = value
-            else:
-                merged[f'{prefixes[name]}.{param}'] = value
-    path = tmp_path / 'pipeline.yaml'
-    path.write_text(yaml.safe_dump({'/**/needle_pipeline': {'ros__parameters': merged}}))
-    return path
+    from needle_force_estimator.params import pipeline_parameter_file
+    return pipeline_parameter_file(node_params, tmp_path / 'pipeline.yaml')
 
 
 def test_friction_follows_truth_on_identification(ros: RosContext) -> None:

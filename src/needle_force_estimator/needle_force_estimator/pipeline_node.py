@@ -3,8 +3,8 @@
 Same topics, parameters and outputs as the three separate nodes (``velocity``, ``friction``,
 ``cutting_force``), but the stages call each other directly (no middleware hop between them), for
 the lowest latency. Parameters carry the stage prefix: ``observer.fast_gains``,
-``friction.model``, ``cutting.mass``; a node-keyed parameter file of the separate nodes can be
-loaded with ``process_bag``-style keys, see README.
+``friction.model``, ``cutting.mass``; ``params.pipeline_parameter_file`` turns the separate
+nodes' parameter file into one for this node (``process_bag`` reads either form).
 """
 
 from __future__ import annotations

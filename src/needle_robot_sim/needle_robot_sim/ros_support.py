@@ -161,8 +161,8 @@ class ConfigParameters(Generic[ConfigT]):
         return SetParametersResult(successful=True)
 
 
-def estimate_qos(depth: int = 100) -> QoSProfile:
-    """QoS of the estimate topics: reliable, so recorders and later stages keep every sample."""
+def estimate_qos(depth: int = 1000) -> QoSProfile:
+    """QoS of the estimate topics: reliable, 1 s deep at 1 kHz (no loss through a hiccup)."""
     return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
 
 
