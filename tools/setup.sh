@@ -35,7 +35,9 @@ fi
 # --- 3. ros2 entry point -------------------------------------------------------------
 real_ros2=""
 while IFS= read -r candidate; do
-  if [ "$candidate" != "$venv/bin/ros2" ]; then real_ros2=$candidate; break; fi
+  # our own entry point (this or another checkout's venv) is not a real ros2
+  if [ "$candidate" != "$venv/bin/ros2" ] && ! grep -q 'NEEDLE_ROS2_SHIM' "$candidate"
+  then real_ros2=$candidate; break; fi
 done < <(type -ap ros2 2>/dev/null || true)
 if [ -z "$real_ros2" ]; then
   sed "1s|.*|#!$venv/bin/python -S|" "$root/tools/ros2" > "$venv/bin/ros2.tmp"
