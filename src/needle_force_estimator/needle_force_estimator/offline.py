@@ -127,11 +127,12 @@ def estimate(configs: Configs, joint_stamps: npt.ArrayLike, joint_positions: npt
     contact = ContactTracker(configs.friction).contact_lengths(vel_ok.position)
     fr = friction.run(stamps, v_rel, contact, configs.friction)
     f_ok = fr.valid
+    core = cutting.CuttingEstimator(configs.cutting)
     cut = cutting.run(configs.cutting, t_wrench, f_wrench, stamps[f_ok], vel_ok.position[f_ok],
                       vel_ok.velocity_fast[f_ok], vel_ok.velocity_slow[f_ok],
                       vel_ok.acceleration[f_ok], fr.force[f_ok],
-                      contact_length=fr.contact_length[f_ok])
-    return Estimates(ok, vel_ok, f_ok, fr, cut, None)
+                      contact_length=fr.contact_length[f_ok], estimator=core)
+    return Estimates(ok, vel_ok, f_ok, fr, cut, core.entry_detected_position)
 
 
 def _estimate_per_sample(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,

@@ -392,12 +392,10 @@ def test_copy_foreign_type_with_its_definition(tmp_path):
         assert all(reader.decode(m) is not None for m in reader.messages())
 
 
-@pytest.mark.skipif(not RERUN.exists(), reason='rerun CLI not installed')
 def test_rerun_mcap_check_passes(tmp_path):
     help_text = subprocess.run([RERUN, 'mcap', 'check', '--help'], capture_output=True,
                                text=True, timeout=60, env=RERUN_ENV)
-    if help_text.returncode != 0:
-        pytest.skip('this rerun has no `mcap check`')
+    assert help_text.returncode == 0, 'the pinned rerun-sdk has `rerun mcap check`'
     path = tmp_path / 'rr'
     write_sample_bag(path, n=200, max_bag_size=20_000, chunk_size=4096)
     for file in sorted(path.glob('*.mcap')):

@@ -134,12 +134,10 @@ def test_write_many_readers_accept(tmp_path):
         assert reader.message_count == 2000
 
 
-@pytest.mark.skipif(not RERUN.exists(), reason='rerun CLI not installed')
 def test_write_many_rerun_mcap_check(tmp_path):
     help_text = subprocess.run([RERUN, 'mcap', 'check', '--help'], capture_output=True,
                                text=True, timeout=60, env=RERUN_ENV)
-    if help_text.returncode != 0:
-        pytest.skip('this rerun has no `mcap check`')
+    assert help_text.returncode == 0, 'the pinned rerun-sdk has `rerun mcap check`'
     path = tmp_path / 'rr'
     _write(path, 'mixed', n=2000, prefix=3)
     result = subprocess.run([RERUN, 'mcap', 'check', '--full', path / 'rr_0.mcap'],

@@ -17,6 +17,7 @@ import contextlib
 import csv
 import gc
 import heapq
+import shutil
 import sys
 import time
 from collections.abc import Iterator
@@ -126,12 +127,11 @@ def _estimate_streams(configs: Configs, est: Estimates, arrays: dict[str, np.nda
         {'frame_id': frames[0], 'model': configs.friction.model})
     cut = est.cutting
     c_ok = cut.valid
+    # the live node reports the detected entry from the first puncture on (NaN before)
     entry = np.full(int(c_ok.sum()), np.nan)
-    if est.entry_position is not None or cut.puncture_count[c_ok].any():
-        # The entry (first puncture's position) is reported from the first puncture on.
-        first = np.flatnonzero(cut.puncture_count[c_ok] > 0)
-        if first.size and est.entry_position is not None:
-            entry[first[0]:] = est.entry_position
+    first = np.flatnonzero(cut.puncture_count[c_ok] > 0)
+    if first.size and est.entry_position is not None:
+        entry[first[0]:] = est.entry_position
     cutting = encode('needle_msgs/msg/CuttingForce', {
         'cutting_force': cut.cutting_force[c_ok], 'interaction_force': cut.interaction_force[c_ok],
         'inertial_force': cut.inertial_force[c_ok], 'friction_force': cut.friction_force[c_ok],
@@ -272,7 +272,6 @@ def _process(args: argparse.Namespace) -> int:
         print(f'process_bag: replacing input topics {", ".join(sorted(replaced))}',
               file=sys.stderr)
     if output.exists():
-        import shutil
         shutil.rmtree(output)
     total = len(inputs) + sum(len(s[2]) for s in streams.values())
     with bagio.BagWriter(output) as writer:

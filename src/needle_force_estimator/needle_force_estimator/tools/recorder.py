@@ -75,8 +75,6 @@ class BagRecorderNode(Node):
             return True
         if self.args.all:  # as `ros2 bag record -a`: no logging, no service events
             return topic != '/rosout' and not topic.endswith('/_service_event')
-        if topic in self.wanted:
-            return True
         return self.pattern is not None and self.pattern.search(topic) is not None
 
     def _discover(self) -> None:
