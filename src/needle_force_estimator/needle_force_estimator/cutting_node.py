@@ -19,11 +19,11 @@ from rclpy.qos_overriding_options import QoSOverridingOptions
 from std_srvs.srv import Trigger
 
 from needle_msgs.msg import CuttingForce, FrictionEstimate, VelocityEstimate
-from needle_robot_sim.ros_support import ConfigParameters, DropCounter, estimate_qos, spin
 
 from .conversions import cutting_msg, stamp_to_sec
 from .cutting import CuttingConfig
 from .pipeline import CuttingResult, CuttingStage
+from .ros_support import ConfigParameters, DropCounter, estimate_qos, spin
 
 RANGES = {'mass': (1e-6, 10.0), 'tare_samples': (0, 100000), 'tare_max_velocity': (0.0, 1.0),
           'tare_max_force': (1e-6, 100.0), 'max_wait': (0.0, 10.0),

@@ -14,12 +14,12 @@ from typing import Any
 from rclpy.node import Node
 
 from needle_msgs.msg import CuttingForce, FrictionEstimate, VelocityEstimate
-from needle_robot_sim.ros_support import ConfigParameters, DropCounter, estimate_qos, spin
 
 from .conversions import friction_msg, stamp_to_sec
 from .friction import FrictionConfig
 from .observer import ObserverOutput
 from .pipeline import FrictionStage
+from .ros_support import ConfigParameters, DropCounter, estimate_qos, spin
 
 POSITIVE = (0.0, 1e9)
 RANGES = {'sigma0': POSITIVE, 'sigma1': POSITIVE, 'sigma2': POSITIVE, 'mu_s': POSITIVE,

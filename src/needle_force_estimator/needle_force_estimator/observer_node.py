@@ -15,10 +15,10 @@ from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import JointState
 
 from needle_msgs.msg import VelocityEstimate
-from needle_robot_sim.ros_support import ConfigParameters, DropCounter, estimate_qos, spin
 
 from .conversions import JointIndex, stamp_to_sec, velocity_msg
 from .observer import ObserverConfig, VelocityObserver
+from .ros_support import ConfigParameters, DropCounter, estimate_qos, spin
 
 RANGES = {'joint_scale': (-1e6, 1e6), 'epsilon': (1e-6, 1e3), 'reset_gap': (1e-4, 60.0),
           'acceleration_cutoff': (1e-3, 1e3)}

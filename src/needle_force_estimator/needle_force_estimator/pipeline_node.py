@@ -19,7 +19,6 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from needle_msgs.msg import CuttingForce, FrictionEstimate, VelocityEstimate
-from needle_robot_sim.ros_support import ConfigParameters, DropCounter, estimate_qos, spin
 
 from . import cutting_node, friction_node, observer_node
 from .conversions import JointIndex, friction_msg, stamp_to_sec, velocity_msg
@@ -27,6 +26,7 @@ from .cutting import CuttingConfig
 from .friction import FrictionConfig
 from .observer import ObserverConfig
 from .pipeline import EstimatorPipeline
+from .ros_support import ConfigParameters, DropCounter, estimate_qos, spin
 
 # Input QoS can be set per topic: qos_overrides./needle/joint_states.subscription.depth etc.
 QOS_OVERRIDES = QoSOverridingOptions.with_default_policies()

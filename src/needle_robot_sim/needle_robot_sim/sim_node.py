@@ -33,11 +33,11 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
+from needle_force_estimator.ros_support import ConfigParameters, docstring_attributes, spin
 from needle_msgs.msg import InsertionTruth
 
 from . import simulator as _simulator
 from .kinematics import JOINT_NAMES
-from .ros_support import ConfigParameters, docstring_attributes, spin
 from .simulator import SimConfig, SimConfigError, Simulator, load_preset
 
 TRUTH_MESSAGE_FIELDS = ('tip_depth', 'needle_velocity', 'needle_acceleration', 'tissue_velocity',

@@ -178,7 +178,7 @@ def main(argv: list[str] | None = None) -> int:
     except bagio.BagError as exc:
         print(f'bag_player: error: {exc}', file=sys.stderr)
         return 2
-    from needle_robot_sim.ros_support import spin
+    from ..ros_support import spin
     try:
         return spin(lambda: BagPlayerNode(args, reader), ['bag_player', *ros_args])
     finally:

@@ -181,7 +181,7 @@ def main(argv: list[str] | None = None) -> int:
     if not (args.all or args.topics or args.regex):
         print('bag_recorder: error: give topics, -e REGEX or -a', file=sys.stderr)
         return 2
-    from needle_robot_sim.ros_support import spin
+    from ..ros_support import spin
 
     def factory() -> BagRecorderNode:
         try:
