@@ -14,7 +14,6 @@ from typing import Any
 
 from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from std_srvs.srv import Trigger
 
@@ -22,8 +21,10 @@ from needle_msgs.msg import CuttingForce, FrictionEstimate, VelocityEstimate
 
 from .conversions import cutting_msg, stamp_to_sec
 from .cutting import CuttingConfig
+from .diagnostics import NodeDiagnostics, arrival
+from .input_monitor import InputMonitor
 from .pipeline import CuttingResult, CuttingStage
-from .ros_support import ConfigParameters, DropCounter, estimate_qos, spin
+from .ros_support import ConfigParameters, DropCounter, estimate_qos, sensor_qos, spin
 
 RANGES = {'mass': (1e-6, 10.0), 'tare_samples': (0, 100000), 'tare_max_velocity': (0.0, 1.0),
           'tare_max_force': (1e-6, 100.0), 'max_wait': (0.0, 10.0),
@@ -52,6 +53,22 @@ def publish_results(node: Node, publisher: Any, stage: CuttingStage,
     return sent
 
 
+def last_output(results: list[CuttingResult], previous: Any) -> Any:
+    """The newest published output of ``results`` (for /diagnostics), else ``previous``."""
+    for result in reversed(results):
+        if result.output is not None:
+            return result.output
+    return previous
+
+
+def cutting_status(output: Any) -> dict[str, object]:
+    """Key values of the cutting estimate for /diagnostics: age and staleness of its estimate."""
+    if output is None:
+        return {'estimate': 'none published yet'}
+    return {'estimate age [s]': output.estimate_age, 'estimate stale': output.estimate_stale,
+            'punctures': output.puncture_count}
+
+
 # Input QoS can be set per topic: qos_overrides./needle/joint_states.subscription.depth etc.
 QOS_OVERRIDES = QoSOverridingOptions.with_default_policies()
 
@@ -68,11 +85,15 @@ class CuttingEstimatorNode(Node):
         self.stage = CuttingStage(self.params.config)
         self.drops = DropCounter(self)
         self.samples = 0
+        self.inputs = {topic: InputMonitor(topic) for topic in ('wrench', 'velocity', 'friction')}
+        self.last_output: Any = None
+        self.diagnostics = NodeDiagnostics(self, self.inputs, self.drops,
+                                           values=lambda: cutting_status(self.last_output))
         self.publisher = self.create_publisher(CuttingForce, 'cutting_force', estimate_qos())
         self.create_subscription(VelocityEstimate, 'velocity', self._on_velocity, estimate_qos())
         self.create_subscription(FrictionEstimate, 'friction', self._on_friction, estimate_qos())
         self.create_subscription(WrenchStamped, 'wrench', self._on_wrench,
-                                 qos_profile_sensor_data, qos_overriding_options=QOS_OVERRIDES)
+                                 sensor_qos(), qos_overriding_options=QOS_OVERRIDES)
         self.create_service(Trigger, '~/tare', self._on_tare)
         self.create_timer(0.005, self._flush)
 
@@ -83,12 +104,14 @@ class CuttingEstimatorNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _on_velocity(self, msg: VelocityEstimate) -> None:
+        self.inputs['velocity'].observe(stamp_to_sec(msg.header.stamp), arrival())
         if not self.stage.buffer.push_velocity(stamp_to_sec(msg.header.stamp), msg.position,
                                                 msg.velocity_fast, msg.velocity_slow,
                                                 msg.acceleration):
             self.drops.drop('velocity estimate refused (non-finite or too old)')
 
     def _on_friction(self, msg: FrictionEstimate) -> None:
+        self.inputs['friction'].observe(stamp_to_sec(msg.header.stamp), arrival())
         if not self.stage.buffer.push_friction(stamp_to_sec(msg.header.stamp), msg.force,
                                                 msg.contact_length):
             self.drops.drop('friction estimate refused (non-finite or too old)')
@@ -97,12 +120,14 @@ class CuttingEstimatorNode(Node):
             self._flush()
 
     def _on_wrench(self, msg: WrenchStamped) -> None:
+        self.inputs['wrench'].observe(stamp_to_sec(msg.header.stamp), arrival())
         self.stage.add_wrench(stamp_to_sec(msg.header.stamp), msg.wrench.force.z, msg.header)
         self._flush()
 
     def _flush(self) -> None:
         if self.stage.pending:
             results = self.stage.process(self._now())
+            self.last_output = last_output(results, self.last_output)
             self.samples += publish_results(self, self.publisher, self.stage, results,
                                             self.drops)
 
@@ -117,7 +142,9 @@ class CuttingEstimatorNode(Node):
 
     def close(self) -> None:
         """Log what was processed."""
-        self.get_logger().info(f'{self.samples} cutting samples; {self.drops.summary()}')
+        received = '; '.join(monitor.summary() for monitor in self.inputs.values())
+        self.get_logger().info(f'{self.samples} cutting samples; {received}; '
+                               f'{self.drops.summary()}')
 
 
 def main(args: list[str] | None = None) -> int:

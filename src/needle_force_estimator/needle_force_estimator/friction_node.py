@@ -16,7 +16,9 @@ from rclpy.node import Node
 from needle_msgs.msg import CuttingForce, FrictionEstimate, VelocityEstimate
 
 from .conversions import friction_msg, stamp_to_sec
+from .diagnostics import NodeDiagnostics, arrival
 from .friction import FrictionConfig
+from .input_monitor import InputMonitor
 from .observer import ObserverOutput
 from .pipeline import FrictionStage
 from .ros_support import ConfigParameters, DropCounter, estimate_qos, spin
@@ -42,6 +44,9 @@ class FrictionEstimatorNode(Node):
         self.stage = FrictionStage(self.params.config)
         self.drops = DropCounter(self)
         self.samples = 0
+        self.velocity_input = InputMonitor('velocity')
+        self.diagnostics = NodeDiagnostics(self, {'velocity': self.velocity_input}, self.drops,
+                                           values=self._status_values)
         self.publisher = self.create_publisher(FrictionEstimate, 'friction', estimate_qos())
         self.create_subscription(VelocityEstimate, 'velocity', self._on_velocity, estimate_qos())
         self.create_subscription(CuttingForce, 'cutting_force', self._on_cutting, estimate_qos())
@@ -49,7 +54,13 @@ class FrictionEstimatorNode(Node):
     def _reconfigure(self, config: FrictionConfig) -> None:
         self.stage.reconfigure(config)
 
+    def _status_values(self) -> dict[str, object]:
+        entry = self.stage.contact.entry_position
+        return {'model': self.stage.config.model,
+                'tissue entry [m]': 'not detected' if entry is None else entry}
+
     def _on_velocity(self, msg: VelocityEstimate) -> None:
+        self.velocity_input.observe(stamp_to_sec(msg.header.stamp), arrival())
         sample = ObserverOutput(msg.position, msg.velocity_fast, msg.velocity_slow,
                                 msg.acceleration, msg.reset)
         out = self.stage.update(stamp_to_sec(msg.header.stamp), sample)
@@ -69,7 +80,8 @@ class FrictionEstimatorNode(Node):
 
     def close(self) -> None:
         """Log what was processed."""
-        self.get_logger().info(f'{self.samples} friction samples; {self.drops.summary()}')
+        self.get_logger().info(f'{self.samples} friction samples; '
+                               f'{self.velocity_input.summary()}; {self.drops.summary()}')
 
 
 def main(args: list[str] | None = None) -> int:

@@ -10,15 +10,16 @@ from __future__ import annotations
 from typing import Any
 
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import JointState
 
 from needle_msgs.msg import VelocityEstimate
 
 from .conversions import JointIndex, stamp_to_sec, velocity_msg
+from .diagnostics import NodeDiagnostics, arrival
+from .input_monitor import InputMonitor
 from .observer import ObserverConfig, VelocityObserver
-from .ros_support import ConfigParameters, DropCounter, estimate_qos, spin
+from .ros_support import ConfigParameters, DropCounter, estimate_qos, sensor_qos, spin
 
 RANGES = {'joint_scale': (-1e6, 1e6), 'epsilon': (1e-6, 1e3), 'reset_gap': (1e-4, 60.0),
           'acceleration_cutoff': (1e-3, 1e3)}
@@ -39,10 +40,14 @@ class VelocityObserverNode(Node):
                                        ranges=RANGES)
         self.drops = DropCounter(self)
         self.samples = 0
+        self.resets = 0
+        self.joint_states = InputMonitor('joint_states')
+        self.diagnostics = NodeDiagnostics(self, {'joint_states': self.joint_states}, self.drops,
+                                           values=lambda: {'observer resets': self.resets})
         self._reconfigure(self.params.config)
         self.publisher = self.create_publisher(VelocityEstimate, 'velocity', estimate_qos())
         self.create_subscription(JointState, 'joint_states', self._on_joint_state,
-                                 qos_profile_sensor_data, qos_overriding_options=QOS_OVERRIDES)
+                                 sensor_qos(), qos_overriding_options=QOS_OVERRIDES)
 
     def _reconfigure(self, config: ObserverConfig) -> None:
         # New gains restart the observers from the next sample (reset=True on it).
@@ -50,6 +55,7 @@ class VelocityObserverNode(Node):
         self.joint = JointIndex(config.joint)
 
     def _on_joint_state(self, msg: JointState) -> None:
+        self.joint_states.observe(stamp_to_sec(msg.header.stamp), arrival())
         position = self.joint.position(msg.name, msg.position)
         if position is None:
             self.drops.drop(f'joint {self.joint.joint!r} missing from joint_states')
@@ -59,11 +65,13 @@ class VelocityObserverNode(Node):
             self.drops.drop('non-finite or repeated joint sample')
             return
         self.samples += 1
+        self.resets += out.reset
         self.publisher.publish(velocity_msg(msg.header, self.joint.joint, out))
 
     def close(self) -> None:
         """Log what was processed."""
-        self.get_logger().info(f'{self.samples} velocity samples; {self.drops.summary()}')
+        self.get_logger().info(f'{self.samples} velocity samples; {self.joint_states.summary()}; '
+                               f'{self.drops.summary()}')
 
 
 def main(args: list[str] | None = None) -> int:

@@ -13,7 +13,6 @@ from typing import Any
 
 from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -23,10 +22,12 @@ from needle_msgs.msg import CuttingForce, FrictionEstimate, VelocityEstimate
 from . import cutting_node, friction_node, observer_node
 from .conversions import JointIndex, friction_msg, stamp_to_sec, velocity_msg
 from .cutting import CuttingConfig
+from .diagnostics import NodeDiagnostics, arrival
 from .friction import FrictionConfig
+from .input_monitor import InputMonitor
 from .observer import ObserverConfig
 from .pipeline import EstimatorPipeline
-from .ros_support import ConfigParameters, DropCounter, estimate_qos, spin
+from .ros_support import ConfigParameters, DropCounter, estimate_qos, sensor_qos, spin
 
 # Input QoS can be set per topic: qos_overrides./needle/joint_states.subscription.depth etc.
 QOS_OVERRIDES = QoSOverridingOptions.with_default_policies()
@@ -55,14 +56,19 @@ class NeedlePipelineNode(Node):
         self.joint = JointIndex(self.observer_params.config.joint)
         self.drops = DropCounter(self)
         self.counts = {'velocity': 0, 'friction': 0, 'cutting_force': 0}
+        self.inputs = {topic: InputMonitor(topic) for topic in ('joint_states', 'wrench')}
+        self.resets = 0
+        self.last_output: Any = None
+        self.diagnostics = NodeDiagnostics(self, self.inputs, self.drops,
+                                           values=self._status_values)
         qos = estimate_qos()
         self.velocity_pub = self.create_publisher(VelocityEstimate, 'velocity', qos)
         self.friction_pub = self.create_publisher(FrictionEstimate, 'friction', qos)
         self.cutting_pub = self.create_publisher(CuttingForce, 'cutting_force', qos)
         self.create_subscription(JointState, 'joint_states', self._on_joint_state,
-                                 qos_profile_sensor_data, qos_overriding_options=QOS_OVERRIDES)
+                                 sensor_qos(), qos_overriding_options=QOS_OVERRIDES)
         self.create_subscription(WrenchStamped, 'wrench', self._on_wrench,
-                                 qos_profile_sensor_data, qos_overriding_options=QOS_OVERRIDES)
+                                 sensor_qos(), qos_overriding_options=QOS_OVERRIDES)
         self.create_service(Trigger, '~/tare', self._on_tare)
         self.create_timer(0.005, self._flush)
 
@@ -78,7 +84,13 @@ class NeedlePipelineNode(Node):
         if cutting is not pipeline.cutting.config:
             pipeline.cutting.reconfigure(cutting)
 
+    def _status_values(self) -> dict[str, object]:
+        values: dict[str, object] = {'observer resets': self.resets}
+        values.update(cutting_node.cutting_status(self.last_output))
+        return values
+
     def _on_joint_state(self, msg: JointState) -> None:
+        self.inputs['joint_states'].observe(stamp_to_sec(msg.header.stamp), arrival())
         position = self.joint.position(msg.name, msg.position)
         if position is None:
             self.drops.drop(f'joint {self.joint.joint!r} missing from joint_states')
@@ -87,6 +99,7 @@ class NeedlePipelineNode(Node):
         if velocity is None:
             self.drops.drop('non-finite or repeated joint sample')
             return
+        self.resets += velocity.reset
         self.velocity_pub.publish(velocity_msg(msg.header, self.joint.joint, velocity))
         self.counts['velocity'] += 1
         if friction is None:
@@ -99,8 +112,10 @@ class NeedlePipelineNode(Node):
             self._flush()
 
     def _on_wrench(self, msg: WrenchStamped) -> None:
+        self.inputs['wrench'].observe(stamp_to_sec(msg.header.stamp), arrival())
         results = self.pipeline.on_wrench(stamp_to_sec(msg.header.stamp), msg.wrench.force.z,
                                           msg.header, self._now())
+        self.last_output = cutting_node.last_output(results, self.last_output)
         self.counts['cutting_force'] += cutting_node.publish_results(
             self, self.cutting_pub, self.pipeline.cutting, results, self.drops)
 
@@ -110,6 +125,7 @@ class NeedlePipelineNode(Node):
     def _flush(self) -> None:
         if self.pipeline.cutting.pending:
             results = self.pipeline.cutting.process(self._now())
+            self.last_output = cutting_node.last_output(results, self.last_output)
             self.counts['cutting_force'] += cutting_node.publish_results(
                 self, self.cutting_pub, self.pipeline.cutting, results, self.drops)
 
@@ -123,7 +139,8 @@ class NeedlePipelineNode(Node):
     def close(self) -> None:
         """Log what was processed."""
         counts = ', '.join(f'{n} {topic}' for topic, n in self.counts.items())
-        self.get_logger().info(f'published {counts}; {self.drops.summary()}')
+        received = '; '.join(monitor.summary() for monitor in self.inputs.values())
+        self.get_logger().info(f'published {counts}; {received}; {self.drops.summary()}')
 
 
 def main(args: list[str] | None = None) -> int:

@@ -161,6 +161,20 @@ class ConfigParameters(Generic[ConfigT]):
         return SetParametersResult(successful=True)
 
 
+#: Depth of the sensor-input subscriptions: 1 s of joint states at 1 kHz. Best effort as the
+#: contract says, but deep: a reader that stalls (a busy core) catches up instead of losing
+#: samples; ``qos_overrides./needle/<topic>.subscription.depth`` still sets it per topic.
+SENSOR_QUEUE_DEPTH = 1000
+
+
+def sensor_qos(depth: int = SENSOR_QUEUE_DEPTH) -> QoSProfile:
+    """QoS of the sensor inputs: the sensor-data profile (best effort), ``depth`` deep."""
+    from rclpy.qos import qos_profile_sensor_data
+    return QoSProfile(depth=depth, history=qos_profile_sensor_data.history,
+                      reliability=qos_profile_sensor_data.reliability,
+                      durability=qos_profile_sensor_data.durability)
+
+
 def estimate_qos(depth: int = 1000) -> QoSProfile:
     """QoS of the estimate topics: reliable, 1 s deep at 1 kHz (no loss through a hiccup)."""
     return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
