@@ -9,11 +9,12 @@ CORES := $(addprefix $(EST)/,observer.py friction.py cutting.py params.py pipeli
 	offline.py estimate_cdr.py) $(addprefix $(SIM)/,kinematics.py tissue.py robot.py profiles.py \
 	simulator.py)
 
-.PHONY: help setup build demo test lint unit integration bench clean
+.PHONY: help setup build demo test test-under-load lint unit integration bench clean
 
 help:
 	@echo "make demo   - set up (venv, ROS 2 wheels, colcon build) and run the demo pipeline"
 	@echo "make test   - set up, lint, and run all unit and integration tests"
+	@echo "make test-under-load - make test with one core kept busy by another process"
 	@echo "make bench  - run the benchmark scripts under benchmarks/"
 	@echo "make clean  - remove build/, install/, log/ (keeps .venv)"
 
@@ -26,11 +27,15 @@ demo: setup
 	@$(ENV) python tools/demo.py
 
 lint: setup
-	@$(ENV) ruff check --quiet src tests benchmarks tools/demo.py tools/make_reference_bags.py
+	@$(ENV) ruff check --quiet src tests benchmarks tools/demo.py tools/make_reference_bags.py \
+		tools/under_load.py
 	@$(ENV) mypy --no-error-summary $(CORES)
 
 test: lint
 	@$(ENV) python -m pytest
+
+test-under-load: lint
+	@$(ENV) python tools/under_load.py python -m pytest
 
 bench: setup
 	@$(ENV) for b in benchmarks/bench_*.py; do echo "== $$b"; python "$$b" || exit 1; done

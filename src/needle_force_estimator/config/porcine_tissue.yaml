@@ -9,8 +9,6 @@
     joint: needle_insertion
     fast_gains: [40.0, 400.0]     # 001
     slow_gains: [9.0, 20.25]      # 001: a1s = 9 for soft tissue (5 % gelatin), critically damped
-    # Sensor QoS stays best effort; a deeper queue rides out scheduling hiccups on 2 cores.
-    qos_overrides./needle/joint_states.subscription.depth: 200
 /**/friction_estimator:
   ros__parameters:
     model: III-B
@@ -32,5 +30,4 @@
 /**/cutting_estimator:
   ros__parameters:
     mass: 0.044058                # 44.058 g needle A + holder (002)
-    qos_overrides./needle/wrench.subscription.depth: 50
     entry_position: 0.0

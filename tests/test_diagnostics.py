@@ -1,0 +1,158 @@
+"""``/diagnostics`` of running nodes, and the pipeline through a restart of velocity_observer."""
+
+from __future__ import annotations
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from test_pipeline import PARAMS, PORCINE, SIM_TIME
+
+from needle_msgs.msg import CuttingForce, InsertionTruth, VelocityEstimate
+
+import accounting
+from ros_harness import RosContext, RosProcess, reliable_qos
+
+PKG = 'needle_force_estimator'
+FAST_DIAGNOSTICS = ['-p', 'diagnostics.period:=0.2', '-p', 'diagnostics.timeout_warn:=0.5',
+                    '-p', 'diagnostics.timeout_error:=2.0']
+
+
+def _statuses(arrays: list[DiagnosticArray], name: str) -> list[DiagnosticStatus]:
+    return [status for array in arrays for status in array.status if status.name == name]
+
+
+def _value(status: DiagnosticStatus, key: str) -> str:
+    return next(kv.value for kv in status.values if kv.key == key)
+
+
+def test_diagnostics_while_running_and_after_the_input_stops(ros: RosContext) -> None:
+    node = ros.node('diagnostics_listener')
+    arrays: list[DiagnosticArray] = []
+    node.create_subscription(DiagnosticArray, '/diagnostics', arrays.append, reliable_qos())
+    pipeline = RosProcess(PKG, 'needle_pipeline', ros_args=[
+        *SIM_TIME, *FAST_DIAGNOSTICS, '--params-file', str(PARAMS / 'porcine_tissue.yaml')])
+    procs = [pipeline]
+    joints = '/needle/needle_pipeline: input joint_states'
+    try:
+        # before any input: WARN, nothing received yet
+        assert ros.spin_until(lambda: _statuses(arrays, joints), 60.0), pipeline.output()
+        first = _statuses(arrays, joints)[0]
+        assert first.level == DiagnosticStatus.WARN, first
+        assert first.message == 'no sample received yet'
+        sim = RosProcess('needle_robot_sim', 'robot_sim', ros_args=[
+            *SIM_TIME, *PORCINE, '-p', 'real_time_factor:=1.0',
+            '-p', 'wait_for_subscribers:=1', '-p', 'start_delay:=0.5'])
+        procs.append(sim)
+        # while the robot runs: the input is received, at about its rate
+        assert ros.spin_until(lambda: any(s.message == 'receiving'
+                                          for s in _statuses(arrays, joints)), 60.0)
+        ros.spin_until(lambda: sim.returncode is not None, 120.0)
+        assert sim.returncode == 0, sim.output()
+        running = [s for s in _statuses(arrays, joints) if s.message == 'receiving']
+        rates = [float(_value(s, 'rate [Hz]')) for s in running]
+        assert max(rates) > 300.0, rates  # 1 kHz of sim time, real time (a busy core slows it)
+        assert abs(float(_value(running[-1], 'nominal rate [Hz]')) - 1000.0) < 1.0
+        n_before = len(arrays)
+        # the input stops: WARN after timeout_warn, ERROR after timeout_error
+        assert ros.spin_until(lambda: any(s.level == DiagnosticStatus.ERROR
+                                          for s in _statuses(arrays[n_before:], joints)), 30.0)
+        after = _statuses(arrays[n_before:], joints)
+        assert any(s.level == DiagnosticStatus.WARN and s.message.startswith('no input for')
+                   for s in after), [(s.level, s.message) for s in after]
+        error = next(s for s in after if s.level == DiagnosticStatus.ERROR)
+        assert error.message.startswith('no input for')
+        # the node's own status carries the worst input level and its drop account
+        own = _statuses(arrays[n_before:], '/needle/needle_pipeline')
+        assert own and own[-1].level == DiagnosticStatus.ERROR
+        assert _value(own[-1], 'dropped (total)').isdigit()
+        assert pipeline.returncode is None, pipeline.output()
+    finally:
+        for proc in procs:
+            proc.stop()
+
+
+def test_pipeline_recovers_from_an_observer_restart(ros: RosContext) -> None:
+    """Kill velocity_observer mid-run and start it again: stale meanwhile, then back on truth.
+
+    The bound: from the first cutting estimate that is not stale after the restart, at most
+    400 wrench samples (2 s: the slow observer settles, 001's a1s = 9 -> ~0.5 s) until the tip
+    force is back within its normal error against the truth.
+    """
+    node = ros.node('restart_listener', namespace='needle')
+    cutting: dict[tuple[int, int], CuttingForce] = {}
+    truth: dict[tuple[int, int], InsertionTruth] = {}
+    arrays: list[DiagnosticArray] = []
+    velocity_stamps: list[tuple[int, int]] = []
+
+    def key(msg):
+        return msg.header.stamp.sec, msg.header.stamp.nanosec
+    node.create_subscription(CuttingForce, 'cutting_force',
+                             lambda m: cutting.__setitem__(key(m), m), reliable_qos(50000))
+    node.create_subscription(InsertionTruth, 'sim/truth',
+                             lambda m: truth.__setitem__(key(m), m), reliable_qos(50000))
+    node.create_subscription(DiagnosticArray, '/diagnostics', arrays.append, reliable_qos())
+    node.create_subscription(VelocityEstimate, 'velocity',
+                             lambda m: velocity_stamps.append(key(m)), reliable_qos(50000))
+    params = [*SIM_TIME, *FAST_DIAGNOSTICS, '--params-file', str(PARAMS / 'porcine_tissue.yaml')]
+    procs = {exe: RosProcess(PKG, exe, ros_args=params)
+             for exe in ('velocity_observer', 'friction_estimator', 'cutting_estimator')}
+    restarted = None
+    try:
+        assert ros.spin_until(lambda: all(node.count_publishers(f'/needle/{topic}') >= 1
+                                          for topic in ('velocity', 'friction',
+                                                        'cutting_force')), 60.0)
+        # a slow, deep insertion: long enough for the restart to happen while cutting
+        sim = RosProcess('needle_robot_sim', 'robot_sim', ros_args=[
+            *SIM_TIME, '-p', 'preset:=porcine_tissue', '-p', 'profile.depth:=0.1',
+            '-p', 'profile.speed:=0.007', '-p', 'profile.hold_time:=0.5',
+            '-p', 'real_time_factor:=1.0', '-p', 'wait_for_subscribers:=1',
+            '-p', 'start_delay:=0.5'])
+        procs['robot_sim'] = sim
+        # kill the observer once the needle has been cutting for a second
+        assert ros.spin_until(lambda: sum(m.phase == CuttingForce.PHASE_CUTTING
+                                          for m in truth.values()) > 200, 90.0)
+        procs['velocity_observer'].proc.kill()
+        procs['velocity_observer'].stop()
+        friction_input = '/needle/friction_estimator: input velocity'
+        n_before = len(arrays)
+        assert ros.spin_until(lambda: any(s.level != DiagnosticStatus.OK for s in _statuses(
+            arrays[n_before:], friction_input)), 30.0)
+        restarted = RosProcess(PKG, 'velocity_observer', ros_args=params)
+        ros.spin_until(lambda: sim.returncode is not None, 180.0)
+        assert sim.returncode == 0, sim.output()
+        ros.spin_until(lambda: max(truth) in cutting, 10.0)
+    finally:
+        for proc in [*procs.values(), *([restarted] if restarted else [])]:
+            proc.stop()
+    keys = sorted(cutting.keys() & truth.keys())
+    t = np.array([k[0] + k[1] * 1e-9 for k in keys])
+    stale = np.array([cutting[k].estimate_stale for k in keys])
+    error = np.array([cutting[k].cutting_force - truth[k].cutting_force - truth[k].puncture_force
+                      for k in keys])
+    cut = np.array([truth[k].phase == CuttingForce.PHASE_CUTTING for k in keys])
+    # the restarted observer's first estimate: the first velocity stamp more than 0.1 s after
+    # the last one the first observer sent
+    vt = np.array(sorted(s + n * 1e-9 for s, n in velocity_stamps))
+    gap = np.flatnonzero(np.diff(vt) > 0.1)
+    assert gap.size == 1, vt[gap]
+    last, restart = vt[gap[0]], vt[gap[0] + 1]
+    # the outage is flagged: every cutting estimate further than max_estimate_age (50 ms) from
+    # the last estimate of the first observer and the first of the restarted one is stale
+    age = 0.05 + 0.006
+    outage = (t > last + age) & (t < restart - age)
+    assert outage.sum() > 50, (outage.sum(), last, restart)
+    assert stale[outage].all(), np.flatnonzero(outage & ~stale)
+    # normal error while cutting before the kill; back within it 400 wrench samples (2 s)
+    # after the restart; estimates flagged stale (held past max_wait on a busy core) not scored
+    before = cut & (t < last) & ~stale
+    normal = np.sqrt(np.mean(error[before] ** 2))
+    assert before.sum() > 100 and normal < 0.3, (before.sum(), normal)
+    back = cut & (t > restart + 400 * 0.005) & ~stale
+    assert back.sum() > 100, (back.sum(), last, restart, t[cut][[0, -1]])
+    recovered = np.sqrt(np.mean(error[back] ** 2))
+    assert recovered < max(2.0 * normal, 0.3), (recovered, normal)
+    # friction_estimator accounted for the outage of its input as a pause
+    account = accounting.inputs(procs['friction_estimator'].output())
+    assert 'velocity' in account, procs['friction_estimator'].output()[-2000:]
+    print(f'restart: outage {last:.2f}-{restart:.2f} s, {outage.sum()} stale cutting samples, '
+          f'normal RMSE {normal:.3f} N ({before.sum()} samples), after recovery '
+          f'{recovered:.3f} N ({back.sum()})')
