@@ -179,7 +179,9 @@ class RobotSimNode(Node):
         self.options: RunOptions = self.run_params.config
         self.sim = Simulator(self.sim_params.config)
         self.sim_time = bool(self.get_parameter('use_sim_time').value)
-        sensor_qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        # reliable (recorders and tests keep every sample) and 1 s deep at 1 kHz: a reliable
+        # reader that falls behind on a busy core catches up before the history is overwritten
+        sensor_qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         self.joint_pub = self.create_publisher(JointState, 'joint_states', sensor_qos)
         self.wrench_pub = self.create_publisher(WrenchStamped, 'wrench', sensor_qos)
         self.truth_pub = self.create_publisher(InsertionTruth, 'sim/truth', sensor_qos)
