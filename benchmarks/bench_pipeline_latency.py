@@ -3,14 +3,18 @@
 For every estimate the latency is (receive time - header stamp): the stamp is the joint or wrench
 sample's, taken on the same clock when the simulator published it, so it includes the robot_sim
 publish, one or three rclpy hops and the estimator's work. Prints p50/p99/max per topic and the
-samples lost, for the three separate processes and for needle_pipeline.
+samples lost (at this probe, and as each node accounts for its inputs: lost before delivery),
+for the three separate processes and for needle_pipeline; ``--runs N`` repeats each N times and
+prints the spread (min / median / max of the p99 and of the loss), ``--load`` keeps one core
+busy with another process for the whole run.
 
-    python benchmarks/bench_pipeline_latency.py [--seconds 10]
+    python benchmarks/bench_pipeline_latency.py [--seconds 10] [--runs 5] [--load]
 """
 
 from __future__ import annotations
 
 import argparse
+import subprocess
 import sys
 from pathlib import Path
 
@@ -19,10 +23,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / 'tests'))
 
+import accounting  # noqa: E402
 from ros_harness import RosContext, RosProcess, isolate_environment, reliable_qos  # noqa: E402
 
 
-def measure(stages: list[str], seconds: float) -> None:
+def measure(stages: list[str], seconds: float) -> dict[str, float]:
+    """One run; prints its lines and returns p99 [ms] and loss [%] per topic and per node."""
     from needle_msgs.msg import CuttingForce, VelocityEstimate
     with RosContext() as ros:
         node = ros.node('latency_probe', namespace='needle')
@@ -41,7 +47,6 @@ def measure(stages: list[str], seconds: float) -> None:
         # this probe sees the estimators' publishers before the robot starts
         ros.spin_until(lambda: all(node.count_publishers(f'/needle/{t}') >= 1
                                    for t in ('velocity', 'cutting_force')), 60.0)
-        ros.spin_for(1.0)
         sim = RosProcess('needle_robot_sim', 'robot_sim', ros_args=[
             '-p', 'preset:=porcine_tissue', '-p', 'profile.depth:=0.05',
             '-p', f'profile.speed:={0.05 / max(seconds - 2.0, 1.0)}',
@@ -56,22 +61,52 @@ def measure(stages: list[str], seconds: float) -> None:
             for proc in procs:
                 proc.stop()
     print(f'{" + ".join(stages)}: {published} joint samples published')
+    figures: dict[str, float] = {}
     for topic, values in latency.items():
         expected = published if topic == 'velocity' else published // 5
         arr = np.array(values)
         lost = expected - arr.size
+        p99 = float(np.percentile(arr, 99))
+        figures[f'{topic} p99 [ms]'] = p99
+        figures[f'{topic} lost at probe [%]'] = 100 * lost / expected
         print(f'  {topic:<14} received {arr.size:>6} (lost {lost}, {100 * lost / expected:.1f} %)'
-              f'  latency p50 {np.percentile(arr, 50):6.2f} ms  p99 {np.percentile(arr, 99):6.2f}'
+              f'  latency p50 {np.percentile(arr, 50):6.2f} ms  p99 {p99:6.2f}'
               f' ms  max {arr.max():6.2f} ms')
+    for proc in procs[:-1]:
+        for topic, account in accounting.inputs(proc.output()).items():
+            share = 100 * account.lost / max(1, account.received + account.lost)
+            figures[f'{proc.cmd[3]} {topic} lost [%]'] = share
+            print(f'  {proc.cmd[3]} input {topic}: {account.received} received, '
+                  f'{account.lost} lost before delivery ({share:.2f} %)')
+    return figures
+
+
+def spread(name: str, runs: list[dict[str, float]]) -> None:
+    """Min / median / max of every figure over the runs."""
+    print(f'{name}: {len(runs)} runs (min / median / max)')
+    for key in runs[0]:
+        values = np.array([run.get(key, np.nan) for run in runs])
+        print(f'  {key:<48} {np.nanmin(values):7.2f} {np.nanmedian(values):7.2f} '
+              f'{np.nanmax(values):7.2f}')
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--seconds', type=float, default=10.0)
+    parser.add_argument('--runs', type=int, default=1)
+    parser.add_argument('--load', action='store_true', help='keep one core busy meanwhile')
     args = parser.parse_args()
     isolate_environment()
-    measure(['needle_pipeline'], args.seconds)
-    measure(['velocity_observer', 'friction_estimator', 'cutting_estimator'], args.seconds)
+    busy = subprocess.Popen([sys.executable, '-c', 'while True: pass']) if args.load else None
+    try:
+        for stages in (['needle_pipeline'],
+                       ['velocity_observer', 'friction_estimator', 'cutting_estimator']):
+            runs = [measure(stages, args.seconds) for _ in range(args.runs)]
+            if args.runs > 1:
+                spread(' + '.join(stages) + (' (one core busy)' if args.load else ''), runs)
+    finally:
+        if busy is not None:
+            busy.kill()
 
 
 if __name__ == '__main__':
