@@ -48,7 +48,7 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-from .params import ConfigError, ParameterConfig, check_range
+from .params import ConfigError, ParameterConfig, check_int, check_range, param
 
 __all__ = [
     'ConfigError',
@@ -113,120 +113,57 @@ class EstimateStatus(IntEnum):
     MISSING = 4
 
 
-def _check_int(name: str, value: object, *, at_least: int, at_most: int | None = None) -> int:
-    """Check an integer parameter (bool and non-integral floats are refused).
-
-    Raises:
-        ConfigError: Naming the parameter, the value and the allowed range.
-
-    """
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        if isinstance(value, float) and value.is_integer():
-            value = int(value)
-        else:
-            raise ConfigError(f'{name}={value!r}: must be an integer')
-    result = int(value)
-    if result < at_least:
-        raise ConfigError(f'{name}={value}: must be >= {at_least}')
-    if at_most is not None and result > at_most:
-        raise ConfigError(f'{name}={value}: must be <= {at_most}')
-    return result
-
-
 @dataclass(frozen=True)
 class CuttingConfig(ParameterConfig):
     """Parameters of the cutting estimator node (``cutting_estimator``); SI units.
 
-    Attributes:
-        mass: Mass m [kg] of the needle assembly beyond the F/T sensor (needle + holder); the
-            presets are 0.044058 (18 GA, needle A) and 0.013128 (22 GA, needle B), 002 sec.
-            "Friction Identification Using an Artificial Phantom". (0, 10].
-        tare_samples: Number of ``force.z`` samples averaged into the F/T bias, automatically at
-            start and on every :meth:`CuttingEstimator.tare` request. 0 disables the automatic
-            tare at start (the bias is then 0 until a tare is requested). >= 0.
-        tare_max_velocity: A sample counts for the tare only while ``|v_f|`` [m/s] is at most
-            this (and the tip is outside, ``tip_depth < 0``, and the estimate is not stale). >= 0.
-        tare_max_force: Largest deviation [N] of a tare sample from the mean of the samples taken
-            so far; a larger one (something touches the needle) restarts the collection. > 0.
-        max_wait: How long [s] past its stamp the node may hold a wrench sample waiting for an
-            estimate at or after that stamp (:attr:`EstimateStatus.WAIT`). >= 0.
-        max_estimate_age: An estimate further than this [s] from the wrench stamp is stale. > 0.
-        entry_position: Insertion position [m] at which the tip reaches the tissue surface;
-            ``tip_depth = position - entry_position``.
-        stop_velocity: ``|v_f|`` [m/s] at or below this is "stopped". > 0.
-        track_tolerance: The tip counts as advancing into uncut tissue while ``tip_depth >=
-            max_depth - track_tolerance`` [m]; absorbs position quantisation (no SLIDING flicker
-            at the end of the track). >= 0.
-        puncture_min_force: Rise [N] of the smoothed ``F_int`` above its trough needed before a
-            drop can be a puncture. > 0.
-        puncture_drop: Drop [N] below the recent maximum that makes a puncture. > 0.
-        puncture_window: The drop must happen within this time [s] of the maximum. > 0.
-        puncture_smoothing: Length [samples] of the moving average on ``F_int`` used by the
-            detector (sensor noise and quantisation, a few mN). >= 1.
-        puncture_speed_ratio: At the drop the needle must still advance at least this fraction
-            of its speed at the maximum, so that slowing down is not taken for a puncture (a
-            position-controlled carriage keeps its speed through a real rupture). [0, 1].
-        buffer_capacity: Rows of the estimate ring buffer (1000 = 1 s of 1 kHz estimates). >= 2.
-        stamp_tolerance: Two stamps closer than this [s] are the same stamp (velocity and
-            friction halves of one estimate). [0, 1e-3].
-
+    Each field's unit, range and description are its :func:`~.params.param` schema entry
+    (``CuttingConfig.schema()``; tabulated in ``docs/parameters.md``).
     """
 
-    mass: float = 0.044058
-    tare_samples: int = 50
-    tare_max_velocity: float = 1e-3
-    tare_max_force: float = 0.05
-    max_wait: float = 0.02
-    max_estimate_age: float = 0.05
-    entry_position: float = 0.0
-    stop_velocity: float = 2e-4
-    track_tolerance: float = 5e-5
-    puncture_min_force: float = 0.2
-    puncture_drop: float = 0.1
-    puncture_window: float = 0.05
-    puncture_smoothing: int = 5
-    puncture_speed_ratio: float = 0.7
-    buffer_capacity: int = 1000
-    stamp_tolerance: float = 1e-6
+    mass: float = param(0.044058, 'kg', 'Mass m of the needle assembly beyond the F/T sensor '
+                        '(needle + holder); 0.044058 (18 GA, needle A) and 0.013128 (22 GA, '
+                        'needle B) in the presets (002).', low=0.0, high=10.0, low_open=True)
+    tare_samples: int = param(50, 'samples', 'force.z samples averaged into the F/T bias, at '
+                              'start and on every ~/tare request; 0 = no automatic tare at '
+                              'start.', low=0)
+    tare_max_velocity: float = param(1e-3, 'm/s', 'A sample counts for the tare only while '
+                                     '|v_f| is at most this (and the tip is outside the tissue).',
+                                     low=0.0)
+    tare_max_force: float = param(0.05, 'N', 'Largest deviation of a tare sample from the mean '
+                                  'so far; a larger one restarts the tare.', low=0.0,
+                                  low_open=True)
+    max_wait: float = param(0.02, 's', 'How long past its stamp a wrench sample may wait for '
+                            'an estimate at or after that stamp.', low=0.0, high=1.0)
+    max_estimate_age: float = param(0.05, 's', 'An estimate further than this from the wrench '
+                                    'stamp is stale.', low=0.0, high=10.0, low_open=True)
+    entry_position: float = param(0.0, 'm', 'Insertion position at which the tip reaches the '
+                                  'tissue surface; tip_depth = position - entry_position.')
+    stop_velocity: float = param(2e-4, 'm/s', '|v_f| at or below this is "stopped".',
+                                 low=0.0, low_open=True)
+    track_tolerance: float = param(5e-5, 'm', 'The tip counts as advancing into uncut tissue '
+                                   'while tip_depth >= max_depth - track_tolerance.', low=0.0)
+    puncture_min_force: float = param(0.2, 'N', 'Rise of the smoothed F_int above its trough '
+                                      'needed before a drop can be a puncture.', low=0.0,
+                                      low_open=True)
+    puncture_drop: float = param(0.1, 'N', 'Drop below the recent maximum that makes a '
+                                 'puncture.', low=0.0, low_open=True)
+    puncture_window: float = param(0.05, 's', 'The drop must happen within this time of the '
+                                   'maximum.', low=0.0, low_open=True)
+    puncture_smoothing: int = param(5, 'samples', 'Length of the moving average on F_int used '
+                                    'by the puncture detector.', low=1, high=10000)
+    puncture_speed_ratio: float = param(0.7, '-', 'At the drop the needle must still advance at '
+                                        'least this fraction of its speed at the maximum.',
+                                        low=0.0, high=1.0)
+    buffer_capacity: int = param(1000, 'rows', 'Rows of the estimate ring buffer (1000 = 1 s '
+                                 'of 1 kHz estimates); read-only at run time.', low=2,
+                                 high=10_000_000)
+    stamp_tolerance: float = param(1e-6, 's', 'Two stamps closer than this are the same stamp.',
+                                   low=0.0, high=1e-3)
 
     def __post_init__(self) -> None:
         """Validate and normalise every field (raises ConfigError)."""
-        values: dict[str, object] = {
-            'mass': check_range('mass', self.mass, greater_than=0.0, at_most=10.0),
-            'tare_samples': _check_int('tare_samples', self.tare_samples, at_least=0),
-            'tare_max_velocity': check_range(
-                'tare_max_velocity', self.tare_max_velocity, at_least=0.0
-            ),
-            'tare_max_force': check_range('tare_max_force', self.tare_max_force, greater_than=0.0),
-            'max_wait': check_range('max_wait', self.max_wait, at_least=0.0, at_most=1.0),
-            'max_estimate_age': check_range(
-                'max_estimate_age', self.max_estimate_age, greater_than=0.0, at_most=10.0
-            ),
-            'entry_position': check_range('entry_position', self.entry_position),
-            'stop_velocity': check_range('stop_velocity', self.stop_velocity, greater_than=0.0),
-            'track_tolerance': check_range('track_tolerance', self.track_tolerance, at_least=0.0),
-            'puncture_min_force': check_range(
-                'puncture_min_force', self.puncture_min_force, greater_than=0.0
-            ),
-            'puncture_drop': check_range('puncture_drop', self.puncture_drop, greater_than=0.0),
-            'puncture_window': check_range(
-                'puncture_window', self.puncture_window, greater_than=0.0
-            ),
-            'puncture_smoothing': _check_int(
-                'puncture_smoothing', self.puncture_smoothing, at_least=1, at_most=10000
-            ),
-            'puncture_speed_ratio': check_range(
-                'puncture_speed_ratio', self.puncture_speed_ratio, at_least=0.0, at_most=1.0
-            ),
-            'buffer_capacity': _check_int(
-                'buffer_capacity', self.buffer_capacity, at_least=2, at_most=10_000_000
-            ),
-            'stamp_tolerance': check_range(
-                'stamp_tolerance', self.stamp_tolerance, at_least=0.0, at_most=1e-3
-            ),
-        }
-        for name, value in values.items():
-            object.__setattr__(self, name, value)
+        self.validate_schema()
 
 
 class Estimate(NamedTuple):
@@ -315,7 +252,7 @@ class EstimateBuffer:
             ConfigError: If a value is out of range.
 
         """
-        self._capacity = _check_int('buffer_capacity', capacity, at_least=2)
+        self._capacity = check_int('buffer_capacity', capacity, at_least=2)
         self._max_wait = check_range('max_wait', max_wait, at_least=0.0)
         self._max_age = check_range('max_estimate_age', max_estimate_age, greater_than=0.0)
         self._tolerance = check_range('stamp_tolerance', stamp_tolerance, at_least=0.0)

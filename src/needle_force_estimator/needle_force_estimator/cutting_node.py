@@ -23,17 +23,25 @@ from needle_msgs.msg import CuttingForce, FrictionEstimate, VelocityEstimate
 from .conversions import cutting_msg, stamp_to_sec
 from .cutting import CuttingConfig
 from .pipeline import CuttingResult, CuttingStage
-from .ros_support import ConfigParameters, DropCounter, estimate_qos, spin
+from .ros_support import (
+    ConfigParameters,
+    DropCounter,
+    config_parameters,
+    describe_values,
+    estimate_qos,
+    format_help,
+    log_start,
+    spin,
+    warn_unconnected_inputs,
+)
 
-RANGES = {'mass': (1e-6, 10.0), 'tare_samples': (0, 100000), 'tare_max_velocity': (0.0, 1.0),
-          'tare_max_force': (1e-6, 100.0), 'max_wait': (0.0, 10.0),
-          'max_estimate_age': (1e-6, 10.0), 'entry_position': (-10.0, 10.0),
-          'stop_velocity': (1e-9, 1.0), 'track_tolerance': (0.0, 0.1),
-          'puncture_min_force': (1e-6, 100.0), 'puncture_drop': (1e-6, 100.0),
-          'puncture_window': (1e-4, 10.0), 'puncture_smoothing': (1, 1000),
-          'puncture_speed_ratio': (0.0, 1.0), 'buffer_capacity': (2, 1000000),
-          'stamp_tolerance': (0.0, 1e-3)}
 READ_ONLY = ('buffer_capacity',)
+TOPICS = (('in', 'wrench', 'geometry_msgs/msg/WrenchStamped (sensor QoS)'),
+          ('in', 'velocity', 'needle_msgs/msg/VelocityEstimate (reliable)'),
+          ('in', 'friction', 'needle_msgs/msg/FrictionEstimate (reliable)'),
+          ('out', 'cutting_force', 'needle_msgs/msg/CuttingForce (reliable)'),
+          ('srv', '~/tare', 'std_srvs/srv/Trigger: restart the F/T bias tare'))
+KEY_PARAMETERS = ('mass', 'entry_position', 'max_wait', 'tare_samples')
 
 
 def publish_results(node: Node, publisher: Any, stage: CuttingStage,
@@ -64,17 +72,22 @@ class CuttingEstimatorNode(Node):
         kwargs.setdefault('namespace', 'needle')
         super().__init__('cutting_estimator', **kwargs)
         self.params = ConfigParameters(self, CuttingConfig, on_change=self._reconfigure,
-                                       ranges=RANGES, read_only=READ_ONLY)
+                                       read_only=READ_ONLY)
         self.stage = CuttingStage(self.params.config)
         self.drops = DropCounter(self)
         self.samples = 0
         self.publisher = self.create_publisher(CuttingForce, 'cutting_force', estimate_qos())
         self.create_subscription(VelocityEstimate, 'velocity', self._on_velocity, estimate_qos())
         self.create_subscription(FrictionEstimate, 'friction', self._on_friction, estimate_qos())
-        self.create_subscription(WrenchStamped, 'wrench', self._on_wrench,
-                                 qos_profile_sensor_data, qos_overriding_options=QOS_OVERRIDES)
+        sub = self.create_subscription(WrenchStamped, 'wrench', self._on_wrench,
+                                       qos_profile_sensor_data,
+                                       qos_overriding_options=QOS_OVERRIDES)
         self.create_service(Trigger, '~/tare', self._on_tare)
         self.create_timer(0.005, self._flush)
+        log_start(self, 'cutting_estimator: ' + describe_values(self.params, KEY_PARAMETERS)
+                  + f'; in {sub.topic_name} (depth {sub.qos_profile.depth}), velocity, '
+                  f'friction (depth {estimate_qos().depth}), out {self.publisher.topic_name}')
+        warn_unconnected_inputs(self, ['wrench', 'velocity', 'friction'])
 
     def _reconfigure(self, config: CuttingConfig) -> None:
         self.stage.reconfigure(config)
@@ -120,9 +133,15 @@ class CuttingEstimatorNode(Node):
         self.get_logger().info(f'{self.samples} cutting samples; {self.drops.summary()}')
 
 
+def help_text() -> str:
+    """``cutting_estimator --help``."""
+    return format_help('cutting_estimator', __doc__ or '', TOPICS,
+                       config_parameters('', CuttingConfig))
+
+
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run needle_force_estimator cutting_estimator``."""
-    return spin(CuttingEstimatorNode, args)
+    return spin(CuttingEstimatorNode, args, help_text=help_text)
 
 
 if __name__ == '__main__':

@@ -42,14 +42,14 @@ source compiled with numba when it is importable).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
 
-from .params import ConfigError, check_choice, check_range
+from .params import ConfigError, ParameterConfig, check_range, param
 
 try:  # numba is optional: without it the batch kernel runs as plain Python
     from numba import njit as _numba_njit
@@ -537,147 +537,57 @@ def fit_karnopp(v: npt.ArrayLike, force: npt.ArrayLike) -> tuple[float, float]:
 
 # --------------------------------------------------------------------------- configuration
 
-# Node parameter name -> dataclass field name (``lambda`` is a Python keyword).
-_PARAMETER_TO_FIELD = {
-    'model': 'model',
-    'sigma0': 'sigma0',
-    'sigma1': 'sigma1',
-    'sigma2': 'sigma2',
-    'mu_s': 'mu_s',
-    'mu_c': 'mu_c',
-    'alpha': 'alpha',
-    'lambda': 'shape_exponent',
-    'ramp_width': 'ramp_width',
-    'reference_length': 'reference_length',
-    'karnopp_coulomb': 'karnopp_coulomb',
-    'karnopp_viscous': 'karnopp_viscous',
-    'contact_mode': 'contact_mode',
-    'contact_length': 'contact_length',
-    'entry_position': 'entry_position',
-    'tissue_thickness': 'tissue_thickness',
-    'velocity_source': 'velocity_source',
-}
-
-
 @dataclass(frozen=True)
-class FrictionConfig:
+class FrictionConfig(ParameterConfig):
     """Parameters of the friction estimator node (``friction_estimator``).
 
     Defaults: Model III-B, 002 Table 4 case 1 (needle A, tissue A), lambda = 5, w = 2.5 mm,
     identification through a 76 mm phantom. The paper does not tabulate its Karnopp fit; the
-    default ``C = mu_c``, ``B = sigma2`` is the sliding asymptote of the same curve.
-
-    Attributes:
-        model: One of :data:`MODELS`.
-        sigma0: Bristle stiffness [N/m].
-        sigma1: Bristle damping [N s/m].
-        sigma2: Viscous coefficient [N s/m].
-        mu_s: Normalised static friction [N].
-        mu_c: Normalised Coulomb friction [N].
-        alpha: Stribeck decay [s/m].
-        shape_exponent: lambda of psi = zeta^lambda [-] (node parameter ``lambda``).
-        ramp_width: w [m].
-        reference_length: L_id [m], contact length at which F_n = 1 (III-A, III-B).
-        karnopp_coulomb: C [N] of the Karnopp model.
-        karnopp_viscous: B [N s/m] of the Karnopp model.
-        contact_mode: ``'fixed'``, ``'tracked'`` or ``'detected'`` (see :class:`ContactTracker`).
-        contact_length: Contact length [m] in ``'fixed'`` mode.
-        entry_position: Insertion position [m] at which the tip reaches the tissue surface.
-        tissue_thickness: Tissue thickness [m] along the path; 0 = semi-infinite.
-        velocity_source: Observer output driving the model, ``'slow'`` (v_s) or ``'fast'``.
-
+    default ``C = mu_c``, ``B = sigma2`` is the sliding asymptote of the same curve. Each
+    field's unit, range and description are its :func:`~.params.param` schema entry
+    (``FrictionConfig.schema()``; tabulated in ``docs/parameters.md``).
     """
 
-    model: str = 'III-B'
-    sigma0: float = 1203.0
-    sigma1: float = 374.0
-    sigma2: float = 14.0
-    mu_s: float = 0.788
-    mu_c: float = 0.033
-    alpha: float = 88.0
-    shape_exponent: float = 5.0
-    ramp_width: float = 0.0025
-    reference_length: float = 0.076
-    karnopp_coulomb: float = 0.033
-    karnopp_viscous: float = 14.0
-    contact_mode: str = 'fixed'
-    contact_length: float = 0.076
-    entry_position: float = 0.0
-    tissue_thickness: float = 0.076
-    velocity_source: str = 'slow'
+    model: str = param('III-B', '', 'Friction model.', choices=MODELS)
+    sigma0: float = param(1203.0, 'N/m', 'Bristle stiffness sigma0.', low=0.0, low_open=True)
+    sigma1: float = param(374.0, 'N s/m', 'Bristle damping sigma1.', low=0.0)
+    sigma2: float = param(14.0, 'N s/m', 'Viscous coefficient sigma2.', low=0.0)
+    mu_s: float = param(0.788, 'N', 'Normalised static friction (>= mu_c).', low=0.0)
+    mu_c: float = param(0.033, 'N', 'Normalised Coulomb friction.', low=0.0, low_open=True,
+                        reason='g(v) >= mu_c divides sigma0 |v|')
+    alpha: float = param(88.0, 's/m', 'Stribeck decay.', low=0.0)
+    shape_exponent: float = param(5.0, '-', 'lambda of the load profile psi = zeta^lambda.',
+                                  low=0.0, low_open=True, name='lambda')
+    ramp_width: float = param(0.0025, 'm', 'Ramp width w of the load profile.',
+                              low=0.0, low_open=True)
+    reference_length: float = param(0.076, 'm', 'L_id: contact length at which F_n = 1 '
+                                    '(III-A, III-B).', low=0.0, low_open=True)
+    karnopp_coulomb: float = param(0.033, 'N', 'Coulomb level C of the Karnopp model.', low=0.0)
+    # any sign: a least-squares fit over a strong Stribeck drop can give B < 0 (002)
+    karnopp_viscous: float = param(14.0, 'N s/m', 'Viscous slope B of the Karnopp model '
+                                   '(any sign).')
+    contact_mode: str = param('fixed', '', "'fixed' (contact_length), 'tracked' (from the "
+                              "position and entry_position) or 'detected' (entry from the first "
+                              'puncture the cutting estimator reports).', choices=CONTACT_MODES)
+    contact_length: float = param(0.076, 'm', "Contact length in 'fixed' mode "
+                                  "(> 1e-6 m when 'fixed').", low=0.0)
+    entry_position: float = param(0.0, 'm', 'Insertion position at which the tip reaches the '
+                                  'tissue surface.')
+    tissue_thickness: float = param(0.076, 'm', 'Tissue thickness along the path; '
+                                    '0 = semi-infinite.', low=0.0, reason='0 = semi-infinite')
+    velocity_source: str = param('slow', '', "Observer output driving the model: 'slow' (v_s, "
+                                 "relative velocity) or 'fast' (v_f).", choices=VELOCITY_SOURCES)
 
     def __post_init__(self) -> None:
         """Validate and normalise the whole set (raises ConfigError)."""
-        values: dict[str, object] = {
-            'model': check_choice('model', self.model, MODELS),
-            'sigma0': check_range('sigma0', self.sigma0, greater_than=0.0),
-            'sigma1': check_range('sigma1', self.sigma1, at_least=0.0),
-            'sigma2': check_range('sigma2', self.sigma2, at_least=0.0),
-            'mu_c': check_range(
-                'mu_c', self.mu_c, greater_than=0.0, reason='g(v) >= mu_c divides sigma0 |v|'
-            ),
-            'alpha': check_range('alpha', self.alpha, at_least=0.0),
-            'shape_exponent': check_range('lambda', self.shape_exponent, greater_than=0.0),
-            'ramp_width': check_range('ramp_width', self.ramp_width, greater_than=0.0),
-            'reference_length': check_range(
-                'reference_length', self.reference_length, greater_than=0.0
-            ),
-            'karnopp_coulomb': check_range('karnopp_coulomb', self.karnopp_coulomb, at_least=0.0),
-            # Any sign: a least-squares fit over a strong Stribeck drop can give B < 0 (002).
-            'karnopp_viscous': check_range('karnopp_viscous', self.karnopp_viscous),
-            'contact_mode': check_choice('contact_mode', self.contact_mode, CONTACT_MODES),
-            'contact_length': check_range('contact_length', self.contact_length, at_least=0.0),
-            'entry_position': check_range('entry_position', self.entry_position),
-            'tissue_thickness': check_range(
-                'tissue_thickness', self.tissue_thickness, at_least=0.0, reason='0 = semi-infinite'
-            ),
-            'velocity_source': check_choice(
-                'velocity_source', self.velocity_source, VELOCITY_SOURCES
-            ),
-        }
-        mu_c = values['mu_c']
-        values['mu_s'] = check_range(
-            'mu_s', self.mu_s, at_least=mu_c,  # type: ignore[arg-type]
-            reason=f'static friction must be >= mu_c={mu_c}',
-        )
-        if values['contact_mode'] == 'fixed' and not (
-            values['contact_length'] > MIN_CONTACT_LENGTH  # type: ignore[operator]
-        ):
+        self.validate_schema()
+        check_range('mu_s', self.mu_s, at_least=self.mu_c,
+                    reason=f'static friction must be >= mu_c={self.mu_c}')
+        if self.contact_mode == 'fixed' and not self.contact_length > MIN_CONTACT_LENGTH:
             raise ConfigError(
                 f'contact_length={self.contact_length}: must be > {MIN_CONTACT_LENGTH} '
                 "when contact_mode='fixed' (a zero fixed contact gives no friction)"
             )
-        for name, value in values.items():
-            object.__setattr__(self, name, value)
-
-    @staticmethod
-    def parameter_names() -> tuple[str, ...]:
-        """Return the node parameter names this config reads."""
-        return tuple(_PARAMETER_TO_FIELD)
-
-    @classmethod
-    def from_parameters(cls, mapping: Mapping[str, object]) -> FrictionConfig:
-        """Build and validate a config from node parameters.
-
-        Args:
-            mapping: Parameter name -> value (``lambda``, not ``shape_exponent``); missing names
-                take their defaults, other names are ignored.
-
-        Returns:
-            The validated config.
-
-        Raises:
-            ConfigError: Naming the parameter, the offending value and the allowed range.
-
-        """
-        kwargs: dict[str, Any] = {
-            field: mapping[name] for name, field in _PARAMETER_TO_FIELD.items() if name in mapping
-        }
-        return cls(**kwargs)
-
-    def to_parameters(self) -> dict[str, object]:
-        """Return the node parameters (names as the node declares them)."""
-        return {name: getattr(self, field) for name, field in _PARAMETER_TO_FIELD.items()}
 
     @property
     def model_code(self) -> int:

@@ -19,15 +19,23 @@ from .conversions import friction_msg, stamp_to_sec
 from .friction import FrictionConfig
 from .observer import ObserverOutput
 from .pipeline import FrictionStage
-from .ros_support import ConfigParameters, DropCounter, estimate_qos, spin
+from .ros_support import (
+    ConfigParameters,
+    DropCounter,
+    config_parameters,
+    describe_values,
+    estimate_qos,
+    format_help,
+    log_start,
+    spin,
+    warn_unconnected_inputs,
+)
 
-POSITIVE = (0.0, 1e9)
-RANGES = {'sigma0': POSITIVE, 'sigma1': POSITIVE, 'sigma2': POSITIVE, 'mu_s': POSITIVE,
-          'mu_c': POSITIVE, 'alpha': POSITIVE, 'lambda': (1e-3, 100.0),
-          'ramp_width': (0.0, 10.0), 'reference_length': (0.0, 10.0),
-          'karnopp_coulomb': POSITIVE, 'karnopp_viscous': POSITIVE,
-          'contact_length': (0.0, 10.0), 'entry_position': (-10.0, 10.0),
-          'tissue_thickness': (0.0, 10.0)}
+TOPICS = (('in', 'velocity', 'needle_msgs/msg/VelocityEstimate (reliable)'),
+          ('in', 'cutting_force', "needle_msgs/msg/CuttingForce (contact_mode 'detected')"),
+          ('out', 'friction', 'needle_msgs/msg/FrictionEstimate (reliable)'))
+KEY_PARAMETERS = ('model', 'contact_mode', 'sigma0', 'sigma1', 'sigma2', 'mu_s', 'mu_c',
+                  'alpha', 'entry_position')
 
 
 class FrictionEstimatorNode(Node):
@@ -37,14 +45,20 @@ class FrictionEstimatorNode(Node):
         """Declare parameters, create the model, the subscriptions and the publisher."""
         kwargs.setdefault('namespace', 'needle')
         super().__init__('friction_estimator', **kwargs)
-        self.params = ConfigParameters(self, FrictionConfig, on_change=self._reconfigure,
-                                       ranges=RANGES)
+        self.params = ConfigParameters(self, FrictionConfig, on_change=self._reconfigure)
         self.stage = FrictionStage(self.params.config)
         self.drops = DropCounter(self)
         self.samples = 0
         self.publisher = self.create_publisher(FrictionEstimate, 'friction', estimate_qos())
-        self.create_subscription(VelocityEstimate, 'velocity', self._on_velocity, estimate_qos())
+        sub = self.create_subscription(VelocityEstimate, 'velocity', self._on_velocity,
+                                       estimate_qos())
         self.create_subscription(CuttingForce, 'cutting_force', self._on_cutting, estimate_qos())
+        log_start(self, 'friction_estimator: ' + describe_values(self.params, KEY_PARAMETERS)
+                  + f'; in {sub.topic_name} (depth {sub.qos_profile.depth}), out '
+                  f'{self.publisher.topic_name} (depth {self.publisher.qos_profile.depth})')
+        inputs = ['velocity'] + (['cutting_force']
+                                 if self.params.config.contact_mode == 'detected' else [])
+        warn_unconnected_inputs(self, inputs)
 
     def _reconfigure(self, config: FrictionConfig) -> None:
         self.stage.reconfigure(config)
@@ -72,9 +86,15 @@ class FrictionEstimatorNode(Node):
         self.get_logger().info(f'{self.samples} friction samples; {self.drops.summary()}')
 
 
+def help_text() -> str:
+    """``friction_estimator --help``."""
+    return format_help('friction_estimator', __doc__ or '', TOPICS,
+                       config_parameters('', FrictionConfig))
+
+
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run needle_force_estimator friction_estimator``."""
-    return spin(FrictionEstimatorNode, args)
+    return spin(FrictionEstimatorNode, args, help_text=help_text)
 
 
 if __name__ == '__main__':

@@ -37,14 +37,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-from .params import (
-    ConfigError,
-    ParameterConfig,
-    check_hurwitz,
-    check_nonzero,
-    check_range,
-    check_string,
-)
+from .params import ConfigError, ParameterConfig, check_hurwitz, check_range, param
 
 try:  # numba is optional: without it the batch kernel runs as plain Python
     from numba import njit as _numba_njit
@@ -84,52 +77,31 @@ def _jit(function: Callable[..., Any]) -> Callable[..., Any]:
 class ObserverConfig(ParameterConfig):
     """Parameters of the velocity observer node (``velocity_observer``).
 
-    Attributes:
-        joint: Name of the joint in ``sensor_msgs/JointState`` to observe.
-        joint_scale: k [joint unit per m]: ``position = joint_position / k``, ``v = omega / k``.
-        fast_gains: ``[a1, a2]`` of the fast observer [1/s, 1/s^2].
-        slow_gains: ``[a1, a2]`` of the slow observer [1/s, 1/s^2].
-        epsilon: High-gain parameter eps [-] of 001 eq. 1.
-        reset_gap: Largest stamp gap [s] bridged; a longer gap re-initialises the observers.
-        acceleration_cutoff: Bandwidth [Hz] of the acceleration estimate.
-
+    Each field's unit, range and description are its :func:`~.params.param` schema entry
+    (``ObserverConfig.schema()``; tabulated in ``docs/parameters.md``).
     """
 
-    joint: str = 'needle_insertion'
-    joint_scale: float = 1.0
-    fast_gains: tuple[float, float] = (40.0, 400.0)
-    slow_gains: tuple[float, float] = (9.0, 20.25)
-    epsilon: float = 1.0
-    reset_gap: float = 0.05
-    acceleration_cutoff: float = 20.0
+    joint: str = param('needle_insertion', '',
+                       'Name of the joint in sensor_msgs/JointState to observe.')
+    joint_scale: float = param(1.0, 'joint unit/m',
+                               'k: position = joint_position / k, v = omega / k.',
+                               kind='nonzero')
+    fast_gains: tuple[float, float] = param((40.0, 400.0), '1/s, 1/s^2',
+                                            '[a1, a2] of the fast observer (001).',
+                                            kind='hurwitz')
+    slow_gains: tuple[float, float] = param((9.0, 20.25), '1/s, 1/s^2',
+                                            '[a1, a2] of the slow observer (001).',
+                                            kind='hurwitz')
+    epsilon: float = param(1.0, '-', 'High-gain parameter eps of 001 eq. 1.',
+                           low=0.0, low_open=True)
+    reset_gap: float = param(0.05, 's', 'Largest stamp gap bridged; a longer gap '
+                             're-initialises the observers.', low=0.0, low_open=True)
+    acceleration_cutoff: float = param(20.0, 'Hz', 'Bandwidth of the acceleration estimate.',
+                                       low=0.0, low_open=True)
 
     def __post_init__(self) -> None:
         """Validate and normalise every field (raises ConfigError)."""
-        values: dict[str, object] = {
-            'joint': check_string('joint', self.joint),
-            'joint_scale': check_nonzero('joint_scale', self.joint_scale),
-            'fast_gains': check_hurwitz('fast_gains', self.fast_gains),
-            'slow_gains': check_hurwitz('slow_gains', self.slow_gains),
-            'epsilon': check_range('epsilon', self.epsilon, greater_than=0.0),
-            'reset_gap': check_range('reset_gap', self.reset_gap, greater_than=0.0),
-            'acceleration_cutoff': check_range(
-                'acceleration_cutoff', self.acceleration_cutoff, greater_than=0.0
-            ),
-        }
-        for name, value in values.items():
-            object.__setattr__(self, name, value)
-
-    def to_parameters(self) -> dict[str, object]:
-        """Return the node parameters (lists for the gain pairs)."""
-        return {
-            'joint': self.joint,
-            'joint_scale': self.joint_scale,
-            'fast_gains': list(self.fast_gains),
-            'slow_gains': list(self.slow_gains),
-            'epsilon': self.epsilon,
-            'reset_gap': self.reset_gap,
-            'acceleration_cutoff': self.acceleration_cutoff,
-        }
+        self.validate_schema()
 
     @property
     def acceleration_time_constant(self) -> float:

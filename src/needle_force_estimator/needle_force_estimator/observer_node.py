@@ -18,10 +18,20 @@ from needle_msgs.msg import VelocityEstimate
 
 from .conversions import JointIndex, stamp_to_sec, velocity_msg
 from .observer import ObserverConfig, VelocityObserver
-from .ros_support import ConfigParameters, DropCounter, estimate_qos, spin
+from .ros_support import (
+    ConfigParameters,
+    DropCounter,
+    config_parameters,
+    describe_values,
+    estimate_qos,
+    format_help,
+    log_start,
+    spin,
+    warn_unconnected_inputs,
+)
 
-RANGES = {'joint_scale': (-1e6, 1e6), 'epsilon': (1e-6, 1e3), 'reset_gap': (1e-4, 60.0),
-          'acceleration_cutoff': (1e-3, 1e3)}
+TOPICS = (('in', 'joint_states', 'sensor_msgs/msg/JointState (sensor QoS)'),
+          ('out', 'velocity', 'needle_msgs/msg/VelocityEstimate (reliable)'))
 
 
 # Input QoS can be set per topic: qos_overrides./needle/joint_states.subscription.depth etc.
@@ -35,14 +45,19 @@ class VelocityObserverNode(Node):
         """Declare parameters, create the observer, the subscription and the publisher."""
         kwargs.setdefault('namespace', 'needle')
         super().__init__('velocity_observer', **kwargs)
-        self.params = ConfigParameters(self, ObserverConfig, on_change=self._reconfigure,
-                                       ranges=RANGES)
+        self.params = ConfigParameters(self, ObserverConfig, on_change=self._reconfigure)
         self.drops = DropCounter(self)
         self.samples = 0
         self._reconfigure(self.params.config)
         self.publisher = self.create_publisher(VelocityEstimate, 'velocity', estimate_qos())
-        self.create_subscription(JointState, 'joint_states', self._on_joint_state,
-                                 qos_profile_sensor_data, qos_overriding_options=QOS_OVERRIDES)
+        sub = self.create_subscription(JointState, 'joint_states', self._on_joint_state,
+                                       qos_profile_sensor_data,
+                                       qos_overriding_options=QOS_OVERRIDES)
+        log_start(self, f'velocity_observer: joint {self.params.config.joint!r}, '
+                  + describe_values(self.params, ('fast_gains', 'slow_gains', 'epsilon'))
+                  + f'; in {sub.topic_name} (depth {sub.qos_profile.depth}), out '
+                  f'{self.publisher.topic_name} (depth {self.publisher.qos_profile.depth})')
+        warn_unconnected_inputs(self, ['joint_states'])
 
     def _reconfigure(self, config: ObserverConfig) -> None:
         # New gains restart the observers from the next sample (reset=True on it).
@@ -66,9 +81,15 @@ class VelocityObserverNode(Node):
         self.get_logger().info(f'{self.samples} velocity samples; {self.drops.summary()}')
 
 
+def help_text() -> str:
+    """``velocity_observer --help``."""
+    return format_help('velocity_observer', __doc__ or '', TOPICS,
+                       config_parameters('', ObserverConfig))
+
+
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run needle_force_estimator velocity_observer``."""
-    return spin(VelocityObserverNode, args)
+    return spin(VelocityObserverNode, args, help_text=help_text)
 
 
 if __name__ == '__main__':

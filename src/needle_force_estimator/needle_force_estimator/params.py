@@ -9,11 +9,13 @@ range, e.g. ``"epsilon=-1.0: must be > 0"``. Parameter files in ROS 2 form are r
 
 from __future__ import annotations
 
+import dataclasses
+import difflib
 import math
 import numbers
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import Self
+from typing import Any, Self
 
 import yaml
 
@@ -24,12 +26,23 @@ ROS_PARAMETER_NAMES = frozenset({'use_sim_time', 'start_type_description_service
 
 
 class ParameterConfig:
-    """Mixin for frozen dataclass configs whose fields are their node's parameter names."""
+    """Mixin for frozen dataclass configs whose fields carry their parameter schema.
+
+    Each field is declared with :func:`param` (unit, range, description, the node parameter
+    name when it differs from the field name); the class reads the schema for validation
+    (:meth:`validate_schema`, called first in ``__post_init__``), the nodes for their parameter
+    descriptors and ``--help``, and ``tools/gen_param_docs.py`` for ``docs/parameters.md``.
+    """
+
+    @classmethod
+    def schema(cls) -> dict[str, ParamSpec]:
+        """Return node parameter name -> :class:`ParamSpec`, in declaration order."""
+        return config_schema(cls)
 
     @classmethod
     def parameter_names(cls) -> tuple[str, ...]:
         """Return the node parameter names this config reads."""
-        return tuple(cls.__dataclass_fields__)  # type: ignore[attr-defined]
+        return tuple(cls.schema())
 
     @classmethod
     def from_parameters(cls, mapping: Mapping[str, object]) -> Self:
@@ -46,11 +59,178 @@ class ParameterConfig:
             ConfigError: Naming the parameter, the offending value and the allowed range.
 
         """
-        return cls(**{name: mapping[name] for name in cls.parameter_names() if name in mapping})
+        return cls(**{spec.field: mapping[name] for name, spec in cls.schema().items()
+                      if name in mapping})
 
     def to_parameters(self) -> dict[str, object]:
-        """Return the node parameters."""
-        return {name: getattr(self, name) for name in self.parameter_names()}
+        """Return the node parameters (lists for pairs, as ROS holds them)."""
+        out: dict[str, object] = {}
+        for name, spec in self.schema().items():
+            value = getattr(self, spec.field)
+            out[name] = list(value) if isinstance(value, tuple) else value
+        return out
+
+    def validate_schema(self) -> None:
+        """Check every field against its schema entry and store the normalised value."""
+        for name, spec in self.schema().items():
+            object.__setattr__(self, spec.field, spec.check(name, getattr(self, spec.field)))
+
+
+@dataclasses.dataclass(frozen=True)
+class ParamSpec:
+    """One parameter: default, unit, range and description (the single source of each).
+
+    Attributes:
+        default: Default value (its type is the parameter's type; tuples are ROS arrays).
+        unit: SI unit, e.g. ``'N/m'``; ``''`` for names and choices, ``'-'`` for ratios.
+        description: One or two sentences for descriptors, ``--help`` and the docs.
+        low: Lower bound, or None.
+        high: Upper bound, or None.
+        low_open: The lower bound itself is refused (``> low``).
+        high_open: The upper bound itself is refused (``< high``).
+        choices: Allowed strings of a string parameter.
+        kind: ``'float'``, ``'int'``, ``'str'``, ``'pair'``, ``'hurwitz'`` or ``'nonzero'``;
+            inferred from the default when empty.
+        reason: Explanation added to an out-of-range message.
+        field: The dataclass field (set by :func:`config_schema`; differs from the parameter
+            name for ``lambda``).
+
+    """
+
+    default: object
+    unit: str = ''
+    description: str = ''
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False
+    high_open: bool = False
+    choices: tuple[str, ...] = ()
+    kind: str = ''
+    reason: str = ''
+    field: str = ''
+
+    @property
+    def type(self) -> str:
+        """The value kind (inferred from the default when not given)."""
+        if self.kind:
+            return self.kind
+        if isinstance(self.default, bool):
+            return 'bool'
+        if isinstance(self.default, int):
+            return 'int'
+        if isinstance(self.default, float):
+            return 'float'
+        if isinstance(self.default, tuple):
+            return 'pair'
+        return 'str'
+
+    def check(self, name: str, value: object) -> object:
+        """Validate one value; return it normalised (float, int, tuple).
+
+        Raises:
+            ConfigError: Naming the parameter, the value and the allowed range.
+
+        """
+        kind = self.type
+        if kind == 'str':
+            if self.choices:
+                return check_choice(name, value, self.choices)
+            return check_string(name, value)
+        if kind == 'bool':
+            if not isinstance(value, bool):
+                raise ConfigError(f'{name}={_describe(value)}: must be true or false')
+            return value
+        if kind == 'hurwitz':
+            return check_hurwitz(name, value)
+        if kind == 'pair':
+            return as_float_pair(name, value)
+        if kind == 'nonzero':
+            return check_nonzero(name, value)
+        if kind == 'int':
+            return check_int(name, value, at_least=self.low, at_most=self.high)
+        bounds: dict[str, float | None] = {
+            ('greater_than' if self.low_open else 'at_least'): self.low,
+            ('less_than' if self.high_open else 'at_most'): self.high}
+        return check_range(name, value, reason=self.reason, **bounds)  # type: ignore[arg-type]
+
+    def range_text(self) -> str:
+        """The allowed values as text: ``'> 0'``, ``'[0, 1]'``, ``'one of I, II'``, ``'any'``."""
+        kind = self.type
+        if self.choices:
+            return 'one of ' + ', '.join(self.choices)
+        if kind == 'hurwitz':
+            return 'a1 > 0, a2 > 0'
+        if kind == 'nonzero':
+            return '!= 0'
+        if kind in ('str', 'bool', 'pair'):
+            return {'str': 'non-empty', 'bool': 'true/false', 'pair': 'two numbers'}[kind]
+        if self.low is None and self.high is None:
+            return 'any'
+        if self.high is None:
+            return f'{">" if self.low_open else ">="} {self.low:g}'
+        if self.low is None:
+            return f'{"<" if self.high_open else "<="} {self.high:g}'
+        return (f'{"(" if self.low_open else "["}{self.low:g}, {self.high:g}'
+                f'{")" if self.high_open else "]"}')
+
+    def ros_range(self) -> tuple[float, float] | None:
+        """``(from, to)`` for a ROS descriptor range (closed), or None when not numeric."""
+        kind = self.type
+        if kind not in ('float', 'int') or (self.low is None and self.high is None):
+            return None
+        if kind == 'int':
+            big = float(2 ** 62)
+            return (self.low if self.low is not None else -big,
+                    self.high if self.high is not None else big)
+        return (self.low if self.low is not None else -math.inf,
+                self.high if self.high is not None else math.inf)
+
+
+def param(default: object, unit: str = '', description: str = '', **spec: Any) -> Any:
+    """Declare a config field with its parameter schema (see :class:`ParamSpec`).
+
+    ``name=`` gives the node parameter name when it differs from the field name.
+    """
+    name = spec.pop('name', '')
+    entry = ParamSpec(default, unit, description, **spec)
+    return dataclasses.field(default=default, metadata={'param': entry, 'param_name': name})
+
+
+def config_schema(cls: type) -> dict[str, ParamSpec]:
+    """Node parameter name -> :class:`ParamSpec` of a config dataclass (fields with metadata)."""
+    cached = cls.__dict__.get('_schema_cache')
+    if cached is not None:
+        return cached  # type: ignore[no-any-return]
+    out: dict[str, ParamSpec] = {}
+    for item in dataclasses.fields(cls):
+        entry = item.metadata.get('param')
+        if entry is None:
+            continue
+        name = item.metadata.get('param_name') or item.name
+        out[name] = dataclasses.replace(entry, field=item.name)
+    type.__setattr__(cls, '_schema_cache', out)
+    return out
+
+
+def check_int(name: str, value: object, *, at_least: float | None = None,
+              at_most: float | None = None) -> int:
+    """Check an integer parameter (bool and non-integral floats are refused).
+
+    Raises:
+        ConfigError: Naming the parameter, the value and the allowed range.
+
+    """
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        else:
+            raise ConfigError(f'{name}={_describe(value)}: must be an integer')
+    result = int(value)
+    if at_least is not None and result < at_least:
+        raise ConfigError(f'{name}={value}: must be >= {int(at_least)}')
+    if at_most is not None and result > at_most:
+        raise ConfigError(f'{name}={value}: must be <= {int(at_most)}')
+    return result
 
 
 class ConfigError(ValueError):
@@ -212,26 +392,49 @@ def check_hurwitz(name: str, value: object) -> tuple[float, float]:
     return a1, a2
 
 
+def closest_name(name: str, known: Iterable[str]) -> str | None:
+    """The known name closest to ``name`` (difflib), or None when none is close."""
+    matches = difflib.get_close_matches(name, list(known), n=1, cutoff=0.6)
+    return matches[0] if matches else None
+
+
+def unknown_message(name: str, known: Iterable[str], *, what: str = 'parameter',
+                    context: str = '') -> str:
+    """``"modle: unknown parameter of friction_estimator; did you mean 'model'?"``."""
+    known_list = sorted(set(known))
+    where = f' of {context}' if context else ''
+    guess = closest_name(name, known_list)
+    hint = (f"; did you mean {guess!r}?" if guess is not None
+            else '; known: ' + ', '.join(known_list))
+    return f'{name}: unknown {what}{where}{hint}'
+
+
+def is_generic_ros_parameter(name: str) -> bool:
+    """True for the names every node accepts (``use_sim_time``, ``qos_overrides.*``)."""
+    return name in ROS_PARAMETER_NAMES or name.startswith('qos_overrides.')
+
+
 def check_unknown(
     mapping: Mapping[str, object], known: Iterable[str], *, context: str = ''
 ) -> None:
     """Reject parameter names that are not in ``known`` (a typo would silently keep a default).
 
-    The generic ROS names (``use_sim_time``, ``qos_overrides.*``) are always accepted.
+    The generic ROS names (``use_sim_time``, ``qos_overrides.*``) are always accepted. The
+    message names the closest known name.
 
     Raises:
-        ConfigError: Naming the first unknown parameter and the accepted names.
+        ConfigError: Naming the first unknown parameter and the closest known one.
 
     """
     known_set = set(known)
     for key in mapping:
-        if key in known_set or key in ROS_PARAMETER_NAMES or key.startswith('qos_overrides.'):
+        if key in known_set or is_generic_ros_parameter(key):
             continue
         where = f' for {context}' if context else ''
-        raise ConfigError(
-            f'{key}={_describe(mapping[key])}: unknown parameter{where}; known: '
-            + ', '.join(sorted(known_set))
-        )
+        guess = closest_name(key, known_set)
+        hint = (f"did you mean {guess!r}?" if guess is not None
+                else 'known: ' + ', '.join(sorted(known_set)))
+        raise ConfigError(f'{key}={_describe(mapping[key])}: unknown parameter{where}; {hint}')
 
 
 def _flatten(prefix: str, tree: Mapping[str, object], out: dict[str, object]) -> None:
@@ -355,3 +558,107 @@ def pipeline_parameter_file(node_file: str | Path, out: str | Path) -> Path:
     path = Path(out)
     path.write_text(yaml.safe_dump({'/**/needle_pipeline': {'ros__parameters': merged}}))
     return path
+
+
+#: The suite's node names: a parameter-file section close to one of them is a typo.
+SUITE_NODE_NAMES = ('velocity_observer', 'friction_estimator', 'cutting_estimator',
+                    'needle_pipeline', 'robot_sim')
+
+
+def read_parameter_document(path: str | Path) -> Mapping[str, object]:
+    """Read a ROS 2 parameter file and refuse section names that misspell a suite node.
+
+    A section such as ``/**/cuting_estimator`` would silently reach no node; sections of other
+    nodes (not close to a suite node name) are left alone, since one file may serve a whole
+    system.
+
+    Raises:
+        ConfigError: Missing or unparsable file, a top level that is not a map, or a section
+            that misspells a suite node (naming the closest one).
+
+    """
+    file_path = Path(path)
+    if not file_path.is_file():
+        raise ConfigError(f'parameter file {file_path}: no such file')
+    try:
+        document = yaml.safe_load(file_path.read_text(encoding='utf-8'))
+    except (OSError, yaml.YAMLError) as error:
+        first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+        raise ConfigError(f'parameter file {file_path}: {first}') from error
+    if not isinstance(document, Mapping):
+        raise ConfigError(f'parameter file {file_path}: top level must be a map of node names')
+    for key in document:
+        name = str(key).strip().strip('/').rsplit('/', 1)[-1]
+        if name in ('**', '*') or name in SUITE_NODE_NAMES:
+            continue
+        guess = difflib.get_close_matches(name, SUITE_NODE_NAMES, n=1, cutoff=0.8)
+        if guess:
+            raise ConfigError(f'parameter file {file_path}: section {key!r} names no node; '
+                              f'did you mean {guess[0]!r}?')
+    return document
+
+
+def stage_parameters(paths: Sequence[str | Path],
+                     known: Mapping[str, Iterable[str]] | None = None
+                     ) -> dict[str, dict[str, object]]:
+    """Merge parameter files, in order, into per-stage values for the three estimators.
+
+    Each file may hold the separate nodes' sections (``/**/velocity_observer``,
+    ``/**/friction_estimator``, ``/**/cutting_estimator``) and/or ``needle_pipeline``'s prefixed
+    form (``observer.``, ``friction.``, ``cutting.``); within one file the separate nodes'
+    values come after the pipeline's, and a later file overrides an earlier one, as repeated
+    ``--params-file`` does. Generic ROS names (``use_sim_time``, ``qos_overrides.*``) go to
+    the stage ``''``.
+
+    Args:
+        paths: Parameter files, in the order given.
+        known: Stage (``observer``, ``friction``, ``cutting``) -> its parameter names; a name
+            not among them is refused, naming the closest one. None: no check.
+
+    Returns:
+        Stage -> parameter name -> value (stages ``''``, ``observer``, ``friction``,
+        ``cutting``, each present).
+
+    Raises:
+        ConfigError: An unreadable file, a misspelt section or parameter, or a file without
+            any of the nodes.
+
+    """
+    stages = {'': {}, **{stage: {} for stage in PIPELINE_PREFIXES.values()}}
+    out: dict[str, dict[str, object]] = stages  # type: ignore[assignment]
+    for path in paths:
+        document = read_parameter_document(path)
+        found = False
+        sections: list[tuple[str, str, dict[str, object]]] = []
+        if _matching_keys(document, 'needle_pipeline'):
+            sections.append(('needle_pipeline', '',
+                             load_parameter_file(path, 'needle_pipeline')))
+        for node, stage in PIPELINE_PREFIXES.items():
+            own = [key for key in _matching_keys(document, node)
+                   if str(key).strip() not in ('/**', '**')]
+            if own:
+                sections.append((node, stage, load_parameter_file(path, node)))
+        for node, stage, values in sections:
+            found = True
+            for name, value in values.items():
+                if is_generic_ros_parameter(name):
+                    target, key = '', name
+                elif stage:
+                    target, key = stage, name
+                else:
+                    target, _, key = name.partition('.')
+                    if target not in out or not target or not key:
+                        prefixed = [f'{p}.{n}' for p, names in (known or {}).items()
+                                    for n in names]
+                        raise ConfigError(f'parameter file {path}: ' + unknown_message(
+                            name, prefixed or [f'{p}.' for p in PIPELINE_PREFIXES.values()],
+                            context=node))
+                names = None if known is None else set(known.get(target, ()))
+                if target and names is not None and key not in names:
+                    raise ConfigError(f'parameter file {path}: ' + unknown_message(
+                        key, names, context=node))
+                out[target][key] = value
+        if not found:
+            raise ConfigError(f'parameter file {path}: no entry for '
+                              + ', '.join(['needle_pipeline', *PIPELINE_PREFIXES]))
+    return out

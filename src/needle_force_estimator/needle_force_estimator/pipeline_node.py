@@ -3,12 +3,17 @@
 Same topics, parameters and outputs as the three separate nodes (``velocity``, ``friction``,
 ``cutting_force``), but the stages call each other directly (no middleware hop between them), for
 the lowest latency. Parameters carry the stage prefix: ``observer.fast_gains``,
-``friction.model``, ``cutting.mass``; ``params.pipeline_parameter_file`` turns the separate
-nodes' parameter file into one for this node (``process_bag`` reads either form).
+``friction.model``, ``cutting.mass``. ``--params-file`` takes the separate nodes' files as they
+are (sections ``/**/velocity_observer``, ``/**/friction_estimator``, ``/**/cutting_estimator``
+map onto the prefixed names) as well as this node's own prefixed form; repeated files merge in
+order, and a prefixed value (``-p friction.model:=II``, a ``needle_pipeline`` section) wins.
 """
 
 from __future__ import annotations
 
+import copy
+import sys
+from collections.abc import Sequence
 from typing import Any
 
 from geometry_msgs.msg import WrenchStamped
@@ -20,14 +25,52 @@ from std_srvs.srv import Trigger
 
 from needle_msgs.msg import CuttingForce, FrictionEstimate, VelocityEstimate
 
-from . import cutting_node, friction_node, observer_node
+from . import cutting_node, friction_node
 from .conversions import JointIndex, friction_msg, stamp_to_sec, velocity_msg
 from .cutting import CuttingConfig
 from .friction import FrictionConfig
 from .observer import ObserverConfig
+from .params import PIPELINE_PREFIXES, ConfigError, stage_parameters
 from .pipeline import EstimatorPipeline
-from .ros_support import ConfigParameters, DropCounter, estimate_qos, spin
+from .ros_support import (
+    ConfigParameters,
+    DropCounter,
+    add_parameter_defaults,
+    config_parameters,
+    describe_values,
+    estimate_qos,
+    format_help,
+    log_start,
+    params_files,
+    spin,
+    warn_unconnected_inputs,
+)
 
+TOPICS = (('in', 'joint_states', 'sensor_msgs/msg/JointState (sensor QoS)'),
+          ('in', 'wrench', 'geometry_msgs/msg/WrenchStamped (sensor QoS)'),
+          ('out', 'velocity', 'needle_msgs/msg/VelocityEstimate (reliable)'),
+          ('out', 'friction', 'needle_msgs/msg/FrictionEstimate (reliable)'),
+          ('out', 'cutting_force', 'needle_msgs/msg/CuttingForce (reliable)'),
+          ('srv', '~/tare', 'std_srvs/srv/Trigger: restart the F/T bias tare'))
+STAGES = (('observer', ObserverConfig), ('friction', FrictionConfig), ('cutting', CuttingConfig))
+
+
+def node_file_defaults(files: Sequence[str]) -> dict[str, object]:
+    """The separate nodes' sections of ``files`` as this node's prefixed parameters.
+
+    Raises:
+        ConfigError: A misspelt section or a parameter no stage declares (closest name given).
+
+    """
+    staged = stage_parameters(files, known={stage: cls.parameter_names()
+                                            for stage, cls in STAGES})
+    out: dict[str, object] = dict(staged[''])
+    for stage in PIPELINE_PREFIXES.values():
+        out.update({f'{stage}.{name}': value for name, value in staged[stage].items()})
+    return out
+
+# (each subscription gets its own copy of the sensor profile: rclpy writes the overrides
+# into the profile object it is given)
 # Input QoS can be set per topic: qos_overrides./needle/joint_states.subscription.depth etc.
 QOS_OVERRIDES = QoSOverridingOptions.with_default_policies()
 
@@ -35,18 +78,26 @@ QOS_OVERRIDES = QoSOverridingOptions.with_default_policies()
 class NeedlePipelineNode(Node):
     """The three estimators on one executor, stages called in-process."""
 
-    def __init__(self, **kwargs: Any) -> None:
-        """Declare the three stages' parameters, create the pipeline and the endpoints."""
+    def __init__(self, node_params_files: Sequence[str] = (), **kwargs: Any) -> None:
+        """Declare the three stages' parameters, create the pipeline and the endpoints.
+
+        Args:
+            node_params_files: Parameter files whose separate-node sections give the stages'
+                start values (``main`` passes the ``--params-file`` paths of the command line).
+            **kwargs: Passed to ``rclpy.node.Node``.
+
+        """
         kwargs.setdefault('namespace', 'needle')
         super().__init__('needle_pipeline', **kwargs)
+        try:
+            add_parameter_defaults(self, node_file_defaults(node_params_files))
+        except ConfigError as exc:
+            raise SystemExit(f'needle_pipeline: {exc}') from None
         self.observer_params = ConfigParameters(self, ObserverConfig, prefix='observer',
-                                                ranges=observer_node.RANGES,
                                                 on_change=self._reconfigure)
         self.friction_params = ConfigParameters(self, FrictionConfig, prefix='friction',
-                                                ranges=friction_node.RANGES,
                                                 on_change=self._reconfigure)
         self.cutting_params = ConfigParameters(self, CuttingConfig, prefix='cutting',
-                                               ranges=cutting_node.RANGES,
                                                on_change=self._reconfigure,
                                                read_only=cutting_node.READ_ONLY)
         self.pipeline = EstimatorPipeline(self.observer_params.config,
@@ -59,12 +110,25 @@ class NeedlePipelineNode(Node):
         self.velocity_pub = self.create_publisher(VelocityEstimate, 'velocity', qos)
         self.friction_pub = self.create_publisher(FrictionEstimate, 'friction', qos)
         self.cutting_pub = self.create_publisher(CuttingForce, 'cutting_force', qos)
-        self.create_subscription(JointState, 'joint_states', self._on_joint_state,
-                                 qos_profile_sensor_data, qos_overriding_options=QOS_OVERRIDES)
-        self.create_subscription(WrenchStamped, 'wrench', self._on_wrench,
-                                 qos_profile_sensor_data, qos_overriding_options=QOS_OVERRIDES)
+        joint_sub = self.create_subscription(JointState, 'joint_states', self._on_joint_state,
+                                             copy.copy(qos_profile_sensor_data),
+                                             qos_overriding_options=QOS_OVERRIDES)
+        wrench_sub = self.create_subscription(WrenchStamped, 'wrench', self._on_wrench,
+                                              copy.copy(qos_profile_sensor_data),
+                                              qos_overriding_options=QOS_OVERRIDES)
         self.create_service(Trigger, '~/tare', self._on_tare)
         self.create_timer(0.005, self._flush)
+        files = f' from {", ".join(node_params_files)}' if node_params_files else ''
+        log_start(self, 'needle_pipeline: '
+                  + describe_values(self.friction_params, friction_node.KEY_PARAMETERS,
+                                    legend=False) + ', '
+                  + describe_values(self.cutting_params, cutting_node.KEY_PARAMETERS)
+                  .removesuffix(')') + f'{files}); in '
+                  f'{joint_sub.topic_name} (depth {joint_sub.qos_profile.depth}), '
+                  f'{wrench_sub.topic_name} (depth {wrench_sub.qos_profile.depth}); out '
+                  f'{self.velocity_pub.topic_name}, {self.friction_pub.topic_name}, '
+                  f'{self.cutting_pub.topic_name} (depth {qos.depth})')
+        warn_unconnected_inputs(self, ['joint_states', 'wrench'])
 
     def _reconfigure(self, _config: object) -> None:
         pipeline = self.pipeline
@@ -126,9 +190,19 @@ class NeedlePipelineNode(Node):
         self.get_logger().info(f'published {counts}; {self.drops.summary()}')
 
 
+def help_text() -> str:
+    """``needle_pipeline --help``."""
+    parameters = [item for stage, cls in STAGES for item in config_parameters(stage, cls)]
+    return format_help('needle_pipeline', __doc__ or '', TOPICS, parameters, extra=(
+        'example: needle_pipeline --ros-args -p use_sim_time:=true --params-file '
+        'share/needle_force_estimator/config/porcine_liver.yaml'))
+
+
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run needle_force_estimator needle_pipeline``."""
-    return spin(NeedlePipelineNode, args)
+    files = params_files(sys.argv if args is None else args)
+    return spin(lambda: NeedlePipelineNode(node_params_files=files), args,
+                help_text=help_text)
 
 
 if __name__ == '__main__':

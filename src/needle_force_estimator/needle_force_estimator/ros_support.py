@@ -2,19 +2,23 @@
 
 Every node of the suite has a pure config class with ``from_parameters(mapping)`` that validates
 the whole set and ``to_parameters()`` giving the defaults. :class:`ConfigParameters` declares one
-ROS parameter per entry, with the description taken from the class docstring's ``Attributes:``
-section (one source of truth) and the ranges given by the node, validates the set at start-up and
-on every change (a refused change names parameter, value and allowed range; the node keeps its
-previous values), and hands each accepted config to the node.
+ROS parameter per entry, with unit, range and description from the config's schema
+(:func:`needle_force_estimator.params.param` field metadata: one source of truth), validates the
+set at start-up and on every change (a refused change names parameter, value and allowed range;
+the node keeps its previous values), and hands each accepted config to the node.
+
+The command-line side lives in separate functions: :func:`spin` (``--help``, one-line errors
+with exit 2, clean Ctrl-C), :func:`guard_parameter_names` (misspelt names refused with the
+closest valid one), :func:`log_start` and :func:`warn_unconnected_inputs` (what a node says when
+it starts).
 """
 
 from __future__ import annotations
 
-import inspect
-import re
+import signal
 import sys
 from collections import Counter
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, Generic, Protocol, TypeVar
 
 import rclpy
@@ -24,10 +28,21 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import NameValidationException, ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+from .params import (
+    ConfigError,
+    ParamSpec,
+    is_generic_ros_parameter,
+    read_parameter_document,
+    unknown_message,
+)
 
 
 class _Config(Protocol):
@@ -39,24 +54,6 @@ class _Config(Protocol):
 
 ConfigT = TypeVar('ConfigT')
 Range = tuple[float, float]
-
-
-def docstring_attributes(cls: type) -> dict[str, str]:
-    """Return ``{name: description}`` from a Google-style ``Attributes:`` docstring section."""
-    doc = inspect.getdoc(cls) or ''
-    match = re.search(r'^Attributes:\s*\n(.*?)(?:\n\S|\Z)', doc, re.S | re.M)
-    if not match:
-        return {}
-    out: dict[str, str] = {}
-    current = None
-    for line in match.group(1).splitlines():
-        item = re.match(r'^\s{2,4}([A-Za-z_][\w.]*)(?:\s*\(.*?\))?:\s*(.*)$', line)
-        if item:
-            current = item.group(1)
-            out[current] = item.group(2).strip()
-        elif current and line.strip():
-            out[current] += ' ' + line.strip()
-    return out
 
 
 def _descriptor(name: str, value: object, description: str,
@@ -110,15 +107,26 @@ class ConfigParameters(Generic[ConfigT]):
         self._cls = config_cls
         self._on_change = on_change
         cls: Any = config_cls
-        base: dict[str, object] = cls.from_parameters(defaults or {}).to_parameters()
+        schema: dict[str, ParamSpec] = cls.schema() if hasattr(cls, 'schema') else {}
+        try:
+            base: dict[str, object] = cls.from_parameters(defaults or {}).to_parameters()
+            # the values given on the command line / in parameter files, validated by the core
+            # first: its message names parameter, value and range (a descriptor range only
+            # says "out of range")
+            given = parameter_overrides(node)
+            cls.from_parameters({**base, **{
+                name: given[self._prefix + name] for name in base
+                if self._prefix + name in given}})
+        except ValueError as exc:
+            raise SystemExit(f'{node.get_name()}: invalid parameter '
+                             f'{self._prefix}{exc}') from None
         self.names = tuple(base)
         self.ros_names = tuple(self._prefix + name for name in base)
-        descriptions = {**docstring_attributes(config_cls), **(descriptions or {})}
-        for _field, text in list(descriptions.items()):  # fields exposed under another name
-            alias = re.search(r'node parameter ``(\w+)``', text)
-            if alias:
-                descriptions.setdefault(alias.group(1), text)
-        ranges = ranges or {}
+        self.defaults = dict(base)
+        descriptions = {**{name: describe_spec(spec) for name, spec in schema.items()},
+                        **(descriptions or {})}
+        ranges = {**{name: r for name, spec in schema.items()
+                     if (r := spec.ros_range()) is not None}, **(ranges or {})}
         for name, value in base.items():
             ros_name = self._prefix + name
             descriptor = _descriptor(ros_name, value, descriptions.get(name, name),
@@ -130,9 +138,15 @@ class ConfigParameters(Generic[ConfigT]):
         try:
             self.config: ConfigT = cls.from_parameters(current)
         except ValueError as exc:
-            node.get_logger().fatal(f'invalid parameters: {exc}')
-            raise SystemExit(f'{node.get_name()}: invalid parameters: {exc}') from None
+            raise SystemExit(f'{node.get_name()}: invalid parameter '
+                             f'{self._prefix}{exc}') from None
         node.add_on_set_parameters_callback(self._validate)
+
+    def sources(self) -> dict[str, str]:
+        """Parameter name -> where its start value came from: ``'given'`` or ``'default'``."""
+        given = parameter_overrides(self._node)
+        return {name: 'given' if ros_name in given else 'default'
+                for name, ros_name in zip(self.names, self.ros_names, strict=True)}
 
     def values(self) -> dict[str, object]:
         """The current parameter values."""
@@ -199,39 +213,304 @@ class DropCounter:
         return f'{self.total} samples dropped ({parts})'
 
 
-def spin(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
+# --------------------------------------------------------------------------- parameter names
+
+
+def parameter_overrides(node: Node) -> dict[str, object]:
+    """The values the command line and parameter files give this node (name -> value).
+
+    rclpy keeps them in ``Node._parameter_overrides`` (no public accessor; stable since Foxy).
+    """
+    overrides: Mapping[str, Parameter] = getattr(node, '_parameter_overrides', {})
+    return {name: param.value for name, param in overrides.items()}
+
+
+def add_parameter_defaults(node: Node, values: Mapping[str, object]) -> None:
+    """Give parameters start values below the command line's (call before declaring them).
+
+    Used by ``needle_pipeline`` for the separate nodes' parameter-file sections: a value the
+    command line or a file gives the node itself (``-p friction.model:=II``) still wins.
+    """
+    overrides: dict[str, Parameter] = getattr(node, '_parameter_overrides', None)  # type: ignore[assignment]
+    if overrides is None:
+        return
+    for name, value in values.items():
+        if name == 'use_sim_time':
+            if name not in overrides:
+                node.set_parameters([Parameter(name, value=value)])
+            continue
+        overrides.setdefault(name, Parameter(name, value=value))
+
+
+def _declared(node: Node) -> list[str]:
+    return sorted(node._parameters)  # noqa: SLF001 - rclpy has no list of declared names
+
+
+def guard_parameter_names(node: Node) -> None:
+    """Refuse parameter names the node does not declare, naming the closest declared one.
+
+    At start (call after every declaration): a name given on the command line or in a
+    parameter file that the node does not declare (``-p modle:=II``) raises SystemExit with
+    ``"<node>: modle: unknown parameter of friction_estimator; did you mean 'model'?"``. At
+    run time a set of an undeclared name is refused with the same text as its reason.
+    Generic names (``use_sim_time``, ``qos_overrides.*``) are always accepted. Idempotent.
+
+    Raises:
+        SystemExit: A start-up name that nothing declares.
+
+    """
+    if getattr(node, '_needle_names_guarded', False):
+        return
+    node_name = node.get_name()
+    for name in parameter_overrides(node):
+        if not node.has_parameter(name) and not is_generic_ros_parameter(name):
+            raise SystemExit(f'{node_name}: '
+                             + unknown_message(name, _declared(node), context=node_name))
+    original = node.set_parameters_atomically
+
+    def set_parameters_atomically(parameter_list: list[Parameter]) -> SetParametersResult:
+        for param in parameter_list:
+            if not node.has_parameter(param.name):
+                reason = unknown_message(param.name, _declared(node), context=node_name)
+                node.get_logger().warning(f'parameter change refused: {reason}')
+                return SetParametersResult(successful=False, reason=reason)
+        return original(parameter_list)
+
+    # the parameter services call node.set_parameters_atomically per request
+    node.set_parameters_atomically = set_parameters_atomically  # type: ignore[method-assign]
+    node._needle_names_guarded = True  # type: ignore[attr-defined]  # noqa: SLF001
+
+
+# --------------------------------------------------------------------------- command line
+
+
+def describe_spec(spec: ParamSpec) -> str:
+    """A descriptor's description: text, unit and allowed values."""
+    unit = f' [{spec.unit}]' if spec.unit else ''
+    return f'{spec.description}{unit} (allowed: {spec.range_text()})'
+
+
+def ros_arguments(args: Sequence[str]) -> list[str]:
+    """The ``--ros-args`` part(s) of a command line (up to ``--`` each)."""
+    out: list[str] = []
+    inside = False
+    for arg in args:
+        if arg == '--ros-args':
+            inside = True
+        elif arg == '--' and inside:
+            inside = False
+        elif inside:
+            out.append(arg)
+    return out
+
+
+def params_files(args: Sequence[str]) -> list[str]:
+    """The ``--params-file`` paths of the ``--ros-args`` part, in order."""
+    ros = ros_arguments(args)
+    return [ros[i + 1] for i, arg in enumerate(ros[:-1]) if arg == '--params-file']
+
+
+def wants_help(args: Sequence[str]) -> bool:
+    """True for ``--help`` / ``-h`` anywhere on the line (``--ros-args --help`` too)."""
+    return any(arg in ('--help', '-h') for arg in args[1:])
+
+
+def format_help(executable: str, summary: str,
+                topics: Sequence[tuple[str, str, str]],
+                parameters: Sequence[tuple[str, ParamSpec]], *,
+                extra: str = '') -> str:
+    """``--help`` text: what it does, its topics, every parameter with unit, default, range.
+
+    Args:
+        executable: The executable name.
+        summary: What it does (a paragraph).
+        topics: ``(direction, relative name, type)`` per topic, direction ``'in'``/``'out'``.
+        parameters: ``(ROS name, spec)`` of every parameter.
+        extra: A closing paragraph (examples).
+
+    """
+    lines = [f'usage: ros2 run <package> {executable} [--help] '
+             '[--ros-args [-p NAME:=VALUE] [--params-file FILE] [-r FROM:=TO]]', '',
+             summary.strip().replace('``', '`'), '',
+             'topics (relative to the namespace, default /needle):']
+    for direction, name, typename in topics:
+        lines.append(f'  {direction:<4} {name:<24} {typename}')
+    lines += ['', 'parameters (-p NAME:=VALUE or --params-file; NAME [unit] = default, allowed):']
+    for name, spec in parameters:
+        default = spec.default
+        shown = (list(default) if isinstance(default, tuple) else default)
+        unit = f' [{spec.unit}]' if spec.unit else ''
+        lines.append(f'  {name}{unit} = {shown!r}, {spec.range_text()}')
+        lines.append(f'      {spec.description}')
+    lines += ['', 'Also: use_sim_time (bool, default false); '
+              'qos_overrides./<topic>.subscription.depth etc. for the inputs\' QoS.']
+    if extra:
+        lines += ['', extra.strip()]
+    return '\n'.join(lines) + '\n'
+
+
+def config_parameters(prefix: str, config_cls: type) -> list[tuple[str, ParamSpec]]:
+    """``(ROS name, spec)`` of a config class's schema, with a stage prefix."""
+    schema: dict[str, ParamSpec] = config_cls.schema()  # type: ignore[attr-defined]
+    lead = f'{prefix}.' if prefix else ''
+    return [(lead + name, spec) for name, spec in schema.items()]
+
+
+def _check_command_line(args: Sequence[str]) -> None:
+    """Fail early, in one line, on what rcl would answer with a traceback.
+
+    Raises:
+        ConfigError: A ``--params-file`` that is missing, unreadable, not a map of node
+            sections or has a section that misspells a suite node.
+
+    """
+    for path in params_files(args):
+        read_parameter_document(path)
+    ros = ros_arguments(args)
+    if ros and ros[-1] in ('--params-file', '-p', '--param', '-r', '--remap'):
+        raise ConfigError(f'{ros[-1]} needs a value')
+
+
+# --------------------------------------------------------------------------- what nodes say
+
+
+def log_start(node: Node, text: str) -> None:
+    """Log the node's one start line (model, key parameters and sources, topics, clock).
+
+    Call it at the end of the node's construction: it first refuses misspelt parameter names
+    (:func:`guard_parameter_names`), so a refused start says nothing else.
+    """
+    guard_parameter_names(node)
+    sim = bool(node.get_parameter('use_sim_time').value)
+    node.get_logger().info(f'{text}; {"sim time (/clock)" if sim else "ROS time"}')
+
+
+def describe_values(params: ConfigParameters[Any], names: Sequence[str], *,
+                    legend: bool = True) -> str:
+    """``'sigma0=10400*, mu_c=0.033'`` for the named parameters (``*``: given, not default)."""
+    values, sources = params.values(), params.sources()
+    parts = []
+    for name in names:
+        value = values[name]
+        shown = f'{value:g}' if isinstance(value, float) else str(value)
+        mark = '*' if sources[name] == 'given' else ''
+        parts.append(f'{params._prefix}{name}={shown}{mark}')  # noqa: SLF001
+    return ', '.join(parts) + (' (* = from the command line or a parameter file)'
+                               if legend else '')
+
+
+
+def warn_unconnected_inputs(node: Node, topics: Sequence[str], after: float = 3.0) -> None:
+    """Warn once, ``after`` wall-clock seconds, about inputs that have no publisher.
+
+    A wrong remap or namespace would otherwise just wait; the warning names the existing
+    topics of the same type. Steady clock: it fires under ``use_sim_time`` before any /clock.
+    """
+    timer: list[Any] = []
+
+    def check() -> None:
+        for timer_handle in timer:
+            timer_handle.cancel()
+        types = dict(node.get_topic_names_and_types())
+        for topic in topics:
+            name = node.resolve_topic_name(topic)
+            if node.count_publishers(name) > 0:
+                continue
+            wanted = set(types.get(name, ()))
+            same = [t for t, ts in types.items() if t != name and (
+                not wanted or wanted & set(ts)) and node.count_publishers(t) > 0]
+            from .params import closest_name
+            guess = closest_name(name, same) if same else None
+            hint = (f'; did you mean {guess}?' if guess else
+                    f' (published: {", ".join(sorted(same))})' if same else '')
+            node.get_logger().warning(f'no publisher on {name} after {after:g} s{hint}')
+
+    timer.append(node.create_timer(after, check, clock=Clock(clock_type=ClockType.STEADY_TIME)))
+
+
+# --------------------------------------------------------------------------- main loop
+
+
+def _rclpy_error_types() -> tuple[type[BaseException], ...]:
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+    return (_rclpy.RCLError, ParameterException, NameValidationException)
+
+
+def spin(node_factory: Callable[[], Node], args: list[str] | None = None, *,
+         help_text: Callable[[], str] | None = None) -> int:
     """Run one node (the Jazzy lifecycle of ros2/demos) on the events executor.
 
+    ``--help`` prints ``help_text()`` and returns 0 without starting ROS. A parameter file that
+    is missing or misspells a node section, a parameter out of range or that nothing declares
+    give one line on stderr and exit code 2. Ctrl-C (SIGINT) and SIGTERM end the loop between
+    callbacks; the node's ``close()`` then logs its summary while the context is still valid.
+
     Returns:
-        The process exit code: 0 on a clean stop (Ctrl-C, shutdown, end of work), 1 when the
-        node refused its parameters.
+        The process exit code: 0 on a clean stop (Ctrl-C, shutdown, end of work), 2 when the
+        node refused its command line or parameters.
 
     """
     from rclpy.experimental import EventsExecutor
 
-    rclpy.init(args=args)
+    argv = list(sys.argv if args is None else args)
+    if help_text is not None and wants_help(argv):
+        sys.stdout.write(help_text())
+        return 0
+    program = (argv[0].rsplit('/', 1)[-1] if argv else 'node') or 'node'
+    try:
+        _check_command_line(argv)
+    except ConfigError as exc:
+        print(f'{program}: {exc}', file=sys.stderr)
+        return 2
+    errors = _rclpy_error_types()
+    try:
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    except errors as exc:
+        print(f'{program}: {str(exc).strip().splitlines()[0]}', file=sys.stderr)
+        return 2
+    stop: list[int] = []
+
+    def on_signal(signum: int, _frame: object) -> None:
+        stop.append(signum)
+        if len(stop) > 1:  # a second Ctrl-C: the user means it
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     node = None
+    executor = None
     code = 0
     try:
         node = node_factory()
+        guard_parameter_names(node)
         executor = EventsExecutor()
         executor.add_node(node)
         # spin_once in a loop rather than spin(): a node ends its own run by setting
-        # ``finished`` (shutting the context down from another thread makes the events
-        # executor busy-wait), and a signal's shutdown ends the loop too.
-        while rclpy.ok() and not getattr(node, 'finished', False):
+        # ``finished``, a signal by setting ``stop``; the context stays valid until close()
+        while not stop and rclpy.ok() and not getattr(node, 'finished', False):
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except SystemExit as exc:
         if exc.code not in (None, 0):
-            print(exc.code, file=sys.stderr)
-            code = 1
+            print(str(exc.code).splitlines()[0], file=sys.stderr)
+            code = 2
+    except errors as exc:
+        print(f'{program}: {str(exc).strip().splitlines()[0]}', file=sys.stderr)
+        code = 2
     finally:
         if node is not None:
-            closer = getattr(node, 'close', None)
-            if closer is not None:
-                closer()
+            if code == 0:
+                closer = getattr(node, 'close', None)
+                if closer is not None:
+                    closer()
+            elif hasattr(node, 'abort'):
+                node.abort()
+            if executor is not None:
+                executor.remove_node(node)
             node.destroy_node()
+        if executor is not None:
+            executor.shutdown()
         rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return code

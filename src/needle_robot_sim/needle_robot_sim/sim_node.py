@@ -17,10 +17,11 @@ are the defaults of every other parameter; parameters given on the command line 
 
 from __future__ import annotations
 
-import math
+import inspect
+import re
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -33,7 +34,14 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from needle_force_estimator.ros_support import ConfigParameters, docstring_attributes, spin
+from needle_force_estimator.params import ParameterConfig, ParamSpec, param
+from needle_force_estimator.ros_support import (
+    ConfigParameters,
+    config_parameters,
+    format_help,
+    guard_parameter_names,
+    spin,
+)
 from needle_msgs.msg import InsertionTruth
 
 from . import simulator as _simulator
@@ -45,57 +53,59 @@ TRUTH_MESSAGE_FIELDS = ('tip_depth', 'needle_velocity', 'needle_acceleration', '
                         'puncture_force', 'interaction_force', 'inertial_force', 'max_depth')
 
 
+TOPICS = (('out', 'joint_states', 'sensor_msgs/msg/JointState, 1 kHz, encoder positions'),
+          ('out', 'wrench', 'geometry_msgs/msg/WrenchStamped, 200 Hz, frame ft_sensor'),
+          ('out', 'sim/truth', 'needle_msgs/msg/InsertionTruth, with every wrench sample'),
+          ('out', 'tip_pose', 'geometry_msgs/msg/PoseStamped, frame rcm'),
+          ('out', '/clock', 'rosgraph_msgs/msg/Clock, when use_sim_time is true'))
+
+
+def docstring_attributes(cls: type) -> dict[str, str]:
+    """Return ``{name: description}`` from a Google-style ``Attributes:`` docstring section.
+
+    The simulator's physics parameters keep their descriptions in their config classes'
+    docstrings (``simulator._SPECS`` holds their ranges); the estimators' schema is field
+    metadata (``needle_force_estimator.params.param``).
+    """
+    doc = inspect.getdoc(cls) or ''
+    match = re.search(r'^Attributes:\s*\n(.*?)(?:\n\S|\Z)', doc, re.S | re.M)
+    if not match:
+        return {}
+    out: dict[str, str] = {}
+    current = None
+    for line in match.group(1).splitlines():
+        item = re.match(r'^\s{2,4}([A-Za-z_][\w.]*)(?:\s*\(.*?\))?:\s*(.*)$', line)
+        if item:
+            current = item.group(1)
+            out[current] = item.group(2).strip()
+        elif current and line.strip():
+            out[current] += ' ' + line.strip()
+    return out
+
+
 @dataclass(frozen=True)
-class RunOptions:
+class RunOptions(ParameterConfig):
     """How the node runs the simulation (parameters of ``robot_sim`` beyond the physics).
 
-    Attributes:
-        real_time_factor: Simulated seconds per wall-clock second; 0 = as fast as possible.
-        start_delay: Wall-clock seconds to wait before the first step (lets subscribers
-            connect), after the wait for subscribers.
-        wait_for_subscribers: Before the first step, first wait (up to ``start_timeout``) until
-            this many subscriptions match ``joint_states`` and ``wrench`` each (e.g. 2: the
-            estimators and a recorder),
-            so a batch run loses no sample to discovery. 0 = do not wait.
-        start_timeout: Longest wait [s] for the subscribers; the run then starts anyway, with a
-            warning.
-        ft_frame: Frame id of the wrench.
-        base_frame: Frame id of the tip pose (the RCM frame).
-
+    Each field's unit, range and description are its schema entry (``RunOptions.schema()``).
     """
 
-    real_time_factor: float = 1.0
-    start_delay: float = 1.0
-    wait_for_subscribers: int = 0
-    start_timeout: float = 30.0
-    ft_frame: str = 'ft_sensor'
-    base_frame: str = 'rcm'
+    real_time_factor: float = param(1.0, '-', 'Simulated seconds per wall-clock second; '
+                                    '0 = as fast as possible.', low=0.0)
+    start_delay: float = param(1.0, 's', 'Wall-clock wait before the first step (lets '
+                               'subscribers connect), after the wait for subscribers.',
+                               low=0.0, high=60.0)
+    wait_for_subscribers: int = param(0, 'subscriptions', 'Before the first step, wait (up to '
+                                      'start_timeout) until this many subscriptions match '
+                                      'joint_states and wrench each; 0 = do not wait.', low=0)
+    start_timeout: float = param(30.0, 's', 'Longest wait for the subscribers; the run then '
+                                 'starts anyway, with a warning.', low=0.0, low_open=True)
+    ft_frame: str = param('ft_sensor', '', 'Frame id of the wrench.')
+    base_frame: str = param('rcm', '', 'Frame id of the tip pose (the RCM frame).')
 
-    @classmethod
-    def from_parameters(cls, mapping: dict[str, object]) -> RunOptions:
-        """Validate (raises ValueError naming parameter, value and range)."""
-        rtf = float(mapping.get('real_time_factor', cls.real_time_factor))  # type: ignore[arg-type]
-        delay = float(mapping.get('start_delay', cls.start_delay))  # type: ignore[arg-type]
-        if not (math.isfinite(rtf) and rtf >= 0.0):
-            raise ValueError(f'real_time_factor={rtf}: allowed >= 0 (0 = as fast as possible)')
-        if not (math.isfinite(delay) and 0.0 <= delay <= 60.0):
-            raise ValueError(f'start_delay={delay}: allowed [0, 60] s')
-        subscribers = mapping.get('wait_for_subscribers', cls.wait_for_subscribers)
-        if isinstance(subscribers, bool) or not isinstance(subscribers, int) or subscribers < 0:
-            raise ValueError(f'wait_for_subscribers={subscribers!r}: allowed an integer >= 0')
-        timeout = float(mapping.get('start_timeout', cls.start_timeout))  # type: ignore[arg-type]
-        if not (math.isfinite(timeout) and timeout > 0.0):
-            raise ValueError(f'start_timeout={timeout}: allowed > 0 s')
-        return cls(rtf, delay, subscribers, timeout,
-                   str(mapping.get('ft_frame', cls.ft_frame)),
-                   str(mapping.get('base_frame', cls.base_frame)))
-
-    def to_parameters(self) -> dict[str, object]:
-        """The parameters."""
-        return {'real_time_factor': self.real_time_factor, 'start_delay': self.start_delay,
-                'wait_for_subscribers': self.wait_for_subscribers,
-                'start_timeout': self.start_timeout,
-                'ft_frame': self.ft_frame, 'base_frame': self.base_frame}
+    def __post_init__(self) -> None:
+        """Validate (raises ConfigError, a ValueError naming parameter, value and range)."""
+        self.validate_schema()
 
 
 class _SimParameters:
@@ -191,10 +201,14 @@ class RobotSimNode(Node):
         self.finished = False
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name='robot_sim', daemon=True)
+        guard_parameter_names(self)  # before the run starts: a misspelt name stops here
         self.get_logger().info(
             f'preset {preset}: profile {self.sim.config.profile.name}, '
             f'{self.sim.duration:.1f} s, {self.sim.config.elements} elements, seed '
-            f'{self.sim.config.seed}, real_time_factor {self.options.real_time_factor:g}')
+            f'{self.sim.config.seed}, real_time_factor {self.options.real_time_factor:g}; '
+            f'publishing {self.joint_pub.topic_name}, {self.wrench_pub.topic_name}, '
+            f'{self.truth_pub.topic_name}, {self.pose_pub.topic_name}'
+            + (', /clock (sim time)' if self.sim_time else ' (ROS time stamps)'))
         self._thread.start()
 
     def _on_run_options(self, options: RunOptions) -> None:
@@ -221,7 +235,12 @@ class RobotSimNode(Node):
         sim = self.sim
         # JIT-compile (or load) the physics kernel on a scratch copy before anything is timed:
         # a cold numba cache costs seconds that a real-time schedule must not inherit
+        self.get_logger().info('preparing the physics kernel (numba: compiles for ~20 s on a '
+                               'fresh clone, then loads from its cache in about a second)')
+        compile_started = time.monotonic()
         Simulator(sim.config).run(1)
+        self.get_logger().info(f'physics kernel ready in {time.monotonic() - compile_started:.1f}'
+                               ' s')
         wanted = self.options.wait_for_subscribers
         deadline = time.monotonic() + self.options.start_timeout
         while min(self.joint_pub.get_subscription_count(),
@@ -297,14 +316,58 @@ class RobotSimNode(Node):
                 self.pose_pub.publish(pose)
 
     def close(self) -> None:
-        """Stop the run thread."""
+        """Stop the run thread; say how far the run got when it was stopped early."""
         self._stop.set()
         self._thread.join(timeout=5.0)
+        if not self.sim.done:
+            self.get_logger().info(
+                f'stopped early at {self.sim.time:.3f} s of {self.sim.duration:.1f} s simulated; '
+                f'{self.published} joint samples published, {self.late} late restarts of the '
+                'real-time schedule')
+
+    def abort(self) -> None:
+        """Stop the run thread without a summary (the start-up was refused)."""
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=1.0)
+
+
+def physics_parameters(preset: str = 'porcine_tissue') -> list[tuple[str, ParamSpec]]:
+    """``(name, spec)`` of the physics parameters, defaults from ``preset``."""
+    try:
+        values = SimConfig.from_parameters(load_preset(_preset_path(preset)),
+                                           strict=False).to_parameters()
+    except (SimConfigError, OSError):
+        values = {}
+    out = []
+    for name, spec in _simulator._SPECS.items():  # noqa: SLF001 - the simulator's own table
+        kind = {'float': 'float', 'int': 'int', 'bool': 'bool'}.get(spec.kind, 'str')
+        entry = ParamSpec(values.get(name, ''), '', PARAMETER_DESCRIPTIONS.get(name, name),
+                          choices=spec.choices, kind=kind)
+        if spec.kind in ('float', 'int'):
+            entry = replace(entry, low=spec.lo, high=spec.hi)
+        out.append((name, entry))
+    return out
+
+
+def help_text() -> str:
+    """``robot_sim --help``."""
+    summary = (__doc__ or '') + (
+        '\nPresets (-p preset:=NAME): ' + ', '.join(_simulator.PRESET_NAMES)
+        + '. Physics defaults below are those of porcine_tissue.')
+    preset = ParamSpec('porcine_tissue', '', 'Preset parameter file (name in '
+                       'share/needle_robot_sim/config or a YAML path); read-only.',
+                       choices=())
+    return format_help('robot_sim', summary, TOPICS,
+                       [('preset', preset), *physics_parameters(),
+                        *config_parameters('', RunOptions)],
+                       extra='example: robot_sim --ros-args -p preset:=porcine_liver '
+                       '-p profile.speed:=0.0127 -p use_sim_time:=true')
 
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run needle_robot_sim robot_sim``."""
-    return spin(RobotSimNode, args)
+    return spin(RobotSimNode, args, help_text=help_text)
 
 
 if __name__ == '__main__':
