@@ -512,9 +512,9 @@ def test_process_bag_csv_and_output_bag(live_run: Path, tmp_path: Path) -> None:
         rows = list(csv.DictReader(handle))
     wrenches = _decoded(live_run, '/needle/wrench')
     assert len(rows) == len(wrenches) == input_topics['/needle/wrench'].count
-    assert [float(r['stamp']) for r in rows] == pytest.approx(
+    assert [float(r['stamp [s]']) for r in rows] == pytest.approx(
         [_stamp(m) * 1e-9 for m in wrenches], abs=1e-9)
-    assert [float(r['force_z']) for r in rows] == [m.wrench.force.z for m in wrenches]
+    assert [float(r['force_z [N]']) for r in rows] == [m.wrench.force.z for m in wrenches]
     with bagio.BagReader(out) as reader:
         topics = reader.topics
         assert set(topics) == set(input_topics) | set(ESTIMATE_TOPICS)

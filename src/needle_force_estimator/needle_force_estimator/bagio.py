@@ -1475,7 +1475,8 @@ def _load_metadata_yaml(directory: Path) -> dict[str, Any]:
         if any(name.endswith('.mcap') for name in storage):
             raise BagError(
                 f'{directory}: no metadata.yaml (found {", ".join(storage)}); '
-                'rebuild it with repair()'
+                'rebuild it with `ros2 run needle_force_estimator bag_recorder --repair '
+                f'{directory}`'
             )
         raise BagError(f'{directory}: not a rosbag2 bag (no metadata.yaml)')
     try:
@@ -1614,7 +1615,8 @@ class BagReader:
         if 'magic' in text.lower() or 'truncated' in text.lower() or 'footer' in text.lower():
             return (
                 f'{self.path}: unreadable or corrupt MCAP file ({text}); '
-                'if its recorder was killed, run repair() on the bag directory'
+                'if its recorder was killed, rebuild it with `ros2 run needle_force_estimator '
+                'bag_recorder --repair BAG_DIRECTORY`'
             )
         if 'database' in text.lower() or 'sqlite' in text.lower():
             return f'{self.path}: unreadable sqlite3 file ({text})'

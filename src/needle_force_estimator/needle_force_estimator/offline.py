@@ -11,7 +11,7 @@ prefixes).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import NamedTuple
 
@@ -22,7 +22,7 @@ from . import cutting, friction, observer
 from .cutting import CuttingConfig, CuttingSeries
 from .friction import ContactTracker, FrictionConfig
 from .observer import ObserverConfig
-from .params import ConfigError, load_parameter_file
+from .params import stage_parameters
 from .pipeline import EstimatorPipeline
 
 FloatArray = npt.NDArray[np.float64]
@@ -38,37 +38,21 @@ class Configs(NamedTuple):
     cutting: CuttingConfig
 
 
-def load_configs(path: str | Path | None) -> Configs:
-    """Read the three configs from a ROS 2 parameter file (defaults where a node is absent).
+def load_configs(path: str | Path | Sequence[str | Path] | None) -> Configs:
+    """Read the three configs from ROS 2 parameter files, merged in order (defaults elsewhere).
 
     Raises:
-        ConfigError: Unreadable file, no entry for any of the nodes, or invalid values.
+        ConfigError: Unreadable file, no entry for any of the nodes, a misspelt section or a
+            parameter no node declares (naming the closest name), or invalid values.
 
     """
     if path is None:
         return Configs(ObserverConfig(), FrictionConfig(), CuttingConfig())
-    values: dict[str, dict[str, object]] = {stage: {} for stage in NODE_NAMES}
-    found = False
-    try:
-        pipeline = load_parameter_file(path, 'needle_pipeline')
-        found = True
-        for name, value in pipeline.items():
-            stage, _, key = name.partition('.')
-            if stage in values and key:
-                values[stage][key] = value
-    except ConfigError as exc:
-        if 'no entry' not in str(exc):
-            raise
-    for stage, node in NODE_NAMES.items():
-        try:
-            values[stage].update(load_parameter_file(path, node))
-            found = True
-        except ConfigError as exc:
-            if 'no entry' not in str(exc):
-                raise
-    if not found:
-        raise ConfigError(f'parameter file {path}: no entry for '
-                          + ', '.join(['needle_pipeline', *NODE_NAMES.values()]))
+    paths = [path] if isinstance(path, (str, Path)) else list(path)
+    values = stage_parameters(paths, known={
+        'observer': ObserverConfig.parameter_names(),
+        'friction': FrictionConfig.parameter_names(),
+        'cutting': CuttingConfig.parameter_names()})
     return Configs(ObserverConfig.from_parameters(values['observer']),
                    FrictionConfig.from_parameters(values['friction']),
                    CuttingConfig.from_parameters(values['cutting']))

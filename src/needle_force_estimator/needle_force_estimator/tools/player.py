@@ -67,7 +67,10 @@ class BagPlayerNode(Node):
         selected = set(args.topics) if args.topics else set(reader.topics)
         unknown = selected - set(reader.topics)
         for topic in sorted(unknown):
-            self.get_logger().warning(f'{topic}: not in the bag')
+            from ..params import closest_name
+            guess = closest_name(topic, reader.topics)
+            self.get_logger().warning(f'{topic}: not in the bag'
+                                      + (f'; did you mean {guess}?' if guess else ''))
         problems = reader.undecodable_types()
         undecodable = {t for u in problems for t in u.topics}
         for entry in problems:
@@ -86,7 +89,10 @@ class BagPlayerNode(Node):
             self.publishers_by_topic[topic] = self.create_publisher(
                 cls, remaps.get(topic, topic), qos)
         self.clock_pub = None
-        if '/clock' in self.publishers_by_topic:
+        if args.no_clock and '/clock' in self.publishers_by_topic:
+            del self.publishers_by_topic['/clock']  # --no-clock: not the recorded one either
+            self.get_logger().info('--no-clock: not playing the recorded /clock')
+        elif '/clock' in self.publishers_by_topic:
             # the bag carries its own /clock (a sim-time recording): play that one only, so
             # /clock has one publisher
             self.get_logger().info('playing the recorded /clock; not publishing another')
@@ -178,6 +184,16 @@ def main(argv: list[str] | None = None) -> int:
     except bagio.BagError as exc:
         print(f'bag_player: error: {exc}', file=sys.stderr)
         return 2
+    if args.topics:
+        present = set(args.topics) & set(reader.topics)
+        if not present:
+            from ..params import closest_name
+            hints = [f'{t} (did you mean {g}?)' if (g := closest_name(t, reader.topics)) else t
+                     for t in args.topics]
+            print(f'bag_player: error: --topics {", ".join(hints)}: none is in {args.bag} '
+                  f'(topics: {", ".join(sorted(reader.topics))})', file=sys.stderr)
+            reader.close()
+            return 2
     from ..ros_support import spin
     try:
         return spin(lambda: BagPlayerNode(args, reader), ['bag_player', *ros_args])

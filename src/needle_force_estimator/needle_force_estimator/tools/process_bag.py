@@ -35,13 +35,16 @@ def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog='process_bag', description=__doc__.split('\n')[0])
     parser.add_argument('input_bag', help='rosbag2 directory (MCAP or sqlite3) or .mcap file')
     parser.add_argument('output_bag', help='output rosbag2 directory (MCAP); must not exist')
-    parser.add_argument('--params-file', help='ROS 2 parameter YAML (velocity_observer, '
-                        'friction_estimator, cutting_estimator or needle_pipeline keys)')
-    parser.add_argument('--csv', help='also write one row per wrench sample to this CSV file')
+    parser.add_argument('--params-file', action='append', default=None,
+                        help='ROS 2 parameter YAML (velocity_observer, friction_estimator, '
+                        'cutting_estimator or needle_pipeline keys); repeat to merge in order')
+    parser.add_argument('--csv', help='also write one row per wrench sample to this CSV file '
+                        '(columns with units; truth columns when the bag has sim/truth)')
     parser.add_argument('--joint-topic', default='/needle/joint_states')
     parser.add_argument('--wrench-topic', default='/needle/wrench')
     parser.add_argument('--namespace', default='/needle', help='namespace of the output topics')
-    parser.add_argument('--overwrite', action='store_true', help='replace an existing output')
+    parser.add_argument('--overwrite', '--force', action='store_true',
+                        help='replace an existing output bag and CSV file')
     parser.add_argument('--quiet', action='store_true', help='no progress output')
     return parser
 
@@ -204,24 +207,91 @@ def _merged_columns(inputs: list[bagio.BagMessage], replaced: set[str],
     return names, np.concatenate(index_parts)[order], times[order], ordered
 
 
-def _write_csv(path: str, est: Estimates, arrays: dict[str, np.ndarray]) -> None:
+#: CuttingForce PHASE_* values -> names (the CSV's phase column).
+PHASE_NAMES = ('outside', 'deforming', 'cutting', 'sliding', 'retracting', 'stopped')
+#: InsertionTruth fields copied into the CSV (with their units) when the bag has truth.
+TRUTH_COLUMNS = (('cutting_force', 'N'), ('friction_force', 'N'), ('interaction_force', 'N'),
+                 ('tip_depth', 'm'), ('needle_velocity', 'm/s'),
+                 ('relative_velocity', 'm/s'), ('contact_length', 'm'))
+
+
+def check_csv_path(path: str | None, overwrite: bool) -> None:
+    """Refuse a CSV path before anything is written: missing folder, existing file.
+
+    Raises:
+        OSError: Naming the path and the fix.
+
+    """
+    if not path:
+        return
+    target = Path(path)
+    folder = target.parent if str(target.parent) else Path('.')
+    if not folder.is_dir():
+        raise OSError(f'--csv {path}: folder {folder} does not exist')
+    if target.exists() and not overwrite:
+        raise OSError(f'--csv {path}: file exists (use --overwrite to replace it)')
+
+
+def csv_truth(reader: bagio.BagReader, inputs: list[bagio.BagMessage], topic: str
+              ) -> dict[int, object] | None:
+    """Truth messages by stamp [ns] when the bag has ``topic``, else None."""
+    if topic not in reader.topics:
+        return None
+    out: dict[int, object] = {}
+    for msg in inputs:
+        if msg.topic == topic:
+            truth = reader.decode(msg)
+            if truth is not None:
+                out[truth.header.stamp.sec * 1_000_000_000 + truth.header.stamp.nanosec] = truth
+    return out
+
+
+def write_csv(path: str, est: Estimates, arrays: dict[str, np.ndarray],
+              truth: dict[int, object] | None) -> None:
+    """One row per processed wrench sample; column names carry their units."""
     cut = est.cutting
-    names = ['stamp', 'force_z', 'cutting_force', 'interaction_force', 'inertial_force',
-             'friction_force', 'phase', 'tip_depth', 'max_depth', 'puncture_detected',
-             'puncture_count', 'estimate_age', 'estimate_stale']
+    names = ['stamp [s]', 'force_z [N]', 'cutting_force [N]', 'interaction_force [N]',
+             'inertial_force [N]', 'friction_force [N]', 'velocity_fast [m/s]',
+             'velocity_slow [m/s]', 'phase', 'tip_depth [m]', 'max_depth [m]',
+             'entry_position [m]', 'puncture_detected', 'puncture_count', 'estimate_age [s]',
+             'estimate_stale']
+    if truth is not None:
+        names += [f'truth_{name} [{unit}]' for name, unit in TRUTH_COLUMNS] + ['truth_phase']
+    wrench_ns = arrays['wrench_stamp_ns']
+    stamps = wrench_ns * 1e-9
+    ok = est.joint_valid
+    joint_t = arrays['joint_stamp_ns'][ok] * 1e-9
+    vel = est.velocity
+    speeds = [np.interp(stamps, joint_t, np.asarray(column)[ok]) if joint_t.size
+              else np.full(stamps.size, np.nan)
+              for column in (vel.velocity_fast, vel.velocity_slow)]
+    entry = np.full(stamps.size, np.nan)
+    first = np.flatnonzero(cut.valid & (cut.puncture_count > 0))
+    if first.size and est.entry_position is not None:
+        entry[first[0]:] = est.entry_position
     with open(path, 'w', newline='') as handle:
         writer = csv.writer(handle)
         writer.writerow(names)
-        stamps = arrays['wrench_stamp_ns'] * 1e-9
         for j in np.flatnonzero(cut.valid):
-            writer.writerow([f'{stamps[j]:.9f}', repr(float(arrays['force_z'][j])),
-                             *(repr(float(col[j])) for col in (
-                                 cut.cutting_force, cut.interaction_force, cut.inertial_force,
-                                 cut.friction_force)),
-                             int(cut.phase[j]), repr(float(cut.tip_depth[j])),
-                             repr(float(cut.max_depth[j])), int(cut.puncture_detected[j]),
-                             int(cut.puncture_count[j]), repr(float(cut.estimate_age[j])),
-                             int(cut.estimate_stale[j])])
+            phase = int(cut.phase[j])
+            row = [f'{stamps[j]:.9f}', repr(float(arrays['force_z'][j])),
+                   *(repr(float(col[j])) for col in (
+                       cut.cutting_force, cut.interaction_force, cut.inertial_force,
+                       cut.friction_force, speeds[0], speeds[1])),
+                   PHASE_NAMES[phase] if phase < len(PHASE_NAMES) else str(phase),
+                   repr(float(cut.tip_depth[j])), repr(float(cut.max_depth[j])),
+                   repr(float(entry[j])), int(cut.puncture_detected[j]),
+                   int(cut.puncture_count[j]), repr(float(cut.estimate_age[j])),
+                   int(cut.estimate_stale[j])]
+            if truth is not None:
+                sample = truth.get(int(wrench_ns[j]))
+                if sample is None:
+                    row += [''] * (len(TRUTH_COLUMNS) + 1)
+                else:
+                    row += [repr(float(getattr(sample, name))) for name, _ in TRUTH_COLUMNS]
+                    tp = int(sample.phase)  # type: ignore[attr-defined]
+                    row.append(PHASE_NAMES[tp] if tp < len(PHASE_NAMES) else str(tp))
+            writer.writerow(row)
 
 
 @contextlib.contextmanager
@@ -249,6 +319,7 @@ def _process(args: argparse.Namespace) -> int:
     output = Path(args.output_bag)
     if output.exists() and not args.overwrite:
         raise bagio.BagError(f'{output}: output exists (use --overwrite to replace it)')
+    check_csv_path(args.csv, args.overwrite)
     with bagio.BagReader(args.input_bag, on_warning=lambda text: print(
             f'process_bag: warning: {text}', file=sys.stderr)) as reader:
         missing = [t for t in (args.joint_topic, args.wrench_topic) if t not in reader.topics]
@@ -258,6 +329,8 @@ def _process(args: argparse.Namespace) -> int:
         topics = dict(reader.topics)
         inputs, arrays, joint_frame, wrench_frame = _read(
             reader, args.joint_topic, args.wrench_topic, configs.observer.joint, progress)
+        truth = (csv_truth(reader, inputs, f'{args.namespace.rstrip("/")}/sim/truth')
+                 if args.csv else None)
     if arrays['joint_stamp_ns'].size == 0:
         raise bagio.BagError(f'{args.input_bag}: {args.joint_topic} has no joint '
                              f'{configs.observer.joint!r}')
@@ -289,7 +362,7 @@ def _process(args: argparse.Namespace) -> int:
         writer.write_many([handles[name] for name in names], times, datas, topic_index=index)
         progress.show('writing', total, total)
     if args.csv:
-        _write_csv(args.csv, est, arrays)
+        write_csv(args.csv, est, arrays, truth)
     elapsed = time.monotonic() - started
     span = (arrays['joint_stamp_ns'][-1] - arrays['joint_stamp_ns'][0]) * 1e-9
     counts = {name: len(s[2]) for name, s in streams.items()}

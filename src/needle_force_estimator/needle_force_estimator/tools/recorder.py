@@ -66,6 +66,21 @@ class BagRecorderNode(Node):
         if args.duration > 0:
             self.create_timer(args.duration, self._finish, clock=steady)
         self.finished = False
+        self._absent_timer = self.create_timer(args.absent_warning, self._warn_absent,
+                                               clock=steady)
+
+    def _warn_absent(self) -> None:
+        """Warn once about named topics that have not appeared, naming the nearest one."""
+        self._absent_timer.cancel()
+        from ..params import closest_name
+        existing = [topic for topic, _ in self.get_topic_names_and_types()]
+        for topic in sorted(self.wanted - set(self.handles) - set(self.skipped)):
+            guess = closest_name(topic, existing)
+            hint = (f'; nearest existing topic: {guess}' if guess else
+                    f'; existing topics: {", ".join(sorted(existing))}' if existing else
+                    '; no topics at all (other ROS_DOMAIN_ID?)')
+            self.get_logger().warning(f'{topic}: no publisher after '
+                                      f'{self.args.absent_warning:g} s, nothing recorded{hint}')
 
     def _finish(self) -> None:
         self.finished = True
@@ -154,6 +169,8 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument('--duration', type=float, default=0.0, help='stop after S seconds')
     parser.add_argument('--discovery-interval', type=float, default=0.2,
                         help='seconds between topic discovery passes')
+    parser.add_argument('--absent-warning', type=float, default=3.0, metavar='S',
+                        help='warn about named topics still without a publisher after S s')
     parser.add_argument('--repair', metavar='BAG',
                         help='rebuild metadata.yaml of BAG from its .mcap files and exit')
     return parser
