@@ -26,11 +26,9 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from .input_monitor import DiagnosticsConfig, InputCounts, InputMonitor, Level, input_level
-from .ros_support import ConfigParameters, DropCounter
+from .params import ParamSpec
+from .ros_support import ConfigParameters, DropCounter, config_parameters
 
-#: Descriptor ranges of the ``diagnostics.*`` parameters (as DiagnosticsConfig validates them).
-RANGES = {'period': (0.05, 60.0), 'loss_warn': (0.0, 1.0), 'loss_error': (0.0, 1.0),
-          'timeout_warn': (0.0, 3600.0), 'timeout_error': (0.0, 3600.0)}
 _LEVEL_BYTES = {level: bytes([int(level)]) for level in Level}
 
 
@@ -59,7 +57,7 @@ class NodeDiagnostics:
         self._drops = drops
         self._values = values
         self.params = ConfigParameters(node, DiagnosticsConfig, prefix='diagnostics',
-                                       ranges=RANGES, on_change=self._restart)
+                                       on_change=self._restart)
         self._publisher = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._clock = Clock(clock_type=ClockType.STEADY_TIME)
         self._last: dict[str, InputCounts] = {name: m.counts() for name, m in inputs.items()}
@@ -125,6 +123,15 @@ class NodeDiagnostics:
         msg.status = self.statuses()
         self._publisher.publish(msg)
         self.published += 1
+
+
+#: The ``/diagnostics`` line of a node's ``--help`` topic table.
+TOPIC = ('out', '/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray (1 Hz, inputs and drops)')
+
+
+def help_parameters() -> list[tuple[str, ParamSpec]]:
+    """The ``diagnostics.*`` parameters every node declares, for ``--help``."""
+    return config_parameters('diagnostics', DiagnosticsConfig)
 
 
 def arrival() -> float:

@@ -26,7 +26,7 @@ from collections import deque
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from .params import ConfigError, ParameterConfig, check_range
+from .params import ConfigError, ParameterConfig, param
 
 
 class StampVerdict(enum.Enum):
@@ -172,38 +172,26 @@ class Level(enum.IntEnum):
 class DiagnosticsConfig(ParameterConfig):
     """Thresholds of a node's ``/diagnostics`` status (declared as ``diagnostics.<name>``).
 
-    Attributes:
-        period: Publishing period of ``/diagnostics`` [s] (wall clock), (0.05, 60].
-        loss_warn: Fraction of an input's samples lost before delivery within one period above
-            which the status is WARN, [0, 1].
-        loss_error: Fraction lost within one period above which the status is ERROR, [0, 1].
-        timeout_warn: Time without input after the first sample above which the status is
-            WARN [s] (wall clock), (0, 3600].
-        timeout_error: Time without input above which the status is ERROR [s], (0, 3600].
-
+    Each field's unit, range and description are its :func:`~.params.param` schema entry.
     """
 
-    period: float = 1.0
-    loss_warn: float = 0.001
-    loss_error: float = 0.05
-    timeout_warn: float = 0.5
-    timeout_error: float = 5.0
-
-    @classmethod
-    def parameter_names(cls) -> tuple[str, ...]:
-        """The node parameter names (without the ``diagnostics.`` prefix)."""
-        return ('period', 'loss_warn', 'loss_error', 'timeout_warn', 'timeout_error')
+    period: float = param(1.0, 's', 'Publishing period of /diagnostics (wall clock).',
+                          low=0.05, high=60.0)
+    loss_warn: float = param(0.001, '-', 'Fraction of an input\'s samples lost before '
+                             'delivery within one period above which the status is WARN.',
+                             low=0.0, high=1.0)
+    loss_error: float = param(0.05, '-', 'Fraction lost within one period above which the '
+                              'status is ERROR (>= loss_warn).', low=0.0, high=1.0)
+    timeout_warn: float = param(0.5, 's', 'Time without input after the first sample above '
+                                'which the status is WARN (wall clock).', low=0.0,
+                                low_open=True, high=3600.0)
+    timeout_error: float = param(5.0, 's', 'Time without input above which the status is '
+                                 'ERROR (>= timeout_warn).', low=0.0, low_open=True,
+                                 high=3600.0)
 
     def __post_init__(self) -> None:
-        """Validate ranges and order."""
-        bounds: dict[str, dict[str, float]] = {'period': {'at_least': 0.05, 'at_most': 60.0},
-                  'loss_warn': {'at_least': 0.0, 'at_most': 1.0},
-                  'loss_error': {'at_least': 0.0, 'at_most': 1.0},
-                  'timeout_warn': {'greater_than': 0.0, 'at_most': 3600.0},
-                  'timeout_error': {'greater_than': 0.0, 'at_most': 3600.0}}
-        for name, limits in bounds.items():
-            object.__setattr__(self, name,
-                               check_range(name, getattr(self, name), **limits))  # type: ignore[arg-type]
+        """Validate ranges and order (raises ConfigError)."""
+        self.validate_schema()
         if self.loss_error < self.loss_warn:
             raise ConfigError(f'loss_error={self.loss_error}: must be >= loss_warn '
                               f'({self.loss_warn})')
