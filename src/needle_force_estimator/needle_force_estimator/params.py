@@ -624,8 +624,8 @@ def stage_parameters(paths: Sequence[str | Path],
             any of the nodes.
 
     """
-    stages = {'': {}, **{stage: {} for stage in PIPELINE_PREFIXES.values()}}
-    out: dict[str, dict[str, object]] = stages  # type: ignore[assignment]
+    out: dict[str, dict[str, object]] = {'': {}, **{stage: {} for stage in
+                                                     PIPELINE_PREFIXES.values()}}
     for path in paths:
         document = read_parameter_document(path)
         found = False
