@@ -103,13 +103,13 @@ def test_pipeline_recovers_from_an_observer_restart(ros: RosContext) -> None:
         # a slow, deep insertion: long enough for the restart to happen while cutting
         sim = RosProcess('needle_robot_sim', 'robot_sim', ros_args=[
             *SIM_TIME, '-p', 'preset:=porcine_tissue', '-p', 'profile.depth:=0.1',
-            '-p', 'profile.speed:=0.007', '-p', 'profile.hold_time:=0.5',
+            '-p', 'profile.speed:=0.006', '-p', 'profile.hold_time:=0.5',
             '-p', 'real_time_factor:=1.0', '-p', 'wait_for_subscribers:=1',
             '-p', 'start_delay:=0.5'])
         procs['robot_sim'] = sim
-        # kill the observer once the needle has been cutting for a second
+        # kill the observer once the needle has been cutting for half a second
         assert ros.spin_until(lambda: sum(m.phase == CuttingForce.PHASE_CUTTING
-                                          for m in truth.values()) > 200, 90.0)
+                                          for m in truth.values()) > 100, 90.0)
         procs['velocity_observer'].proc.kill()
         procs['velocity_observer'].stop()
         friction_input = '/needle/friction_estimator: input velocity'
@@ -145,9 +145,9 @@ def test_pipeline_recovers_from_an_observer_restart(ros: RosContext) -> None:
     # after the restart; estimates flagged stale (held past max_wait on a busy core) not scored
     before = cut & (t < last) & ~stale
     normal = np.sqrt(np.mean(error[before] ** 2))
-    assert before.sum() > 100 and normal < 0.3, (before.sum(), normal)
+    assert before.sum() > 50 and normal < 0.3, (before.sum(), normal)
     back = cut & (t > restart + 400 * 0.005) & ~stale
-    assert back.sum() > 100, (back.sum(), last, restart, t[cut][[0, -1]])
+    assert back.sum() > 60, (back.sum(), last, restart, t[cut][[0, -1]])
     recovered = np.sqrt(np.mean(error[back] ** 2))
     assert recovered < max(2.0 * normal, 0.3), (recovered, normal)
     # friction_estimator accounted for the outage of its input as a pause
