@@ -190,10 +190,11 @@ def _interface_file(typename: str, suffix: str) -> Path | None:
     return None
 
 
-def _single_msg_text(typename: str, store: Typestore) -> str:
+def _single_msg_text(typename: str, store: Typestore | None) -> str:
     """Return the .msg text of one type: the installed file, else generated from the store."""
     if (path := _interface_file(typename, '.msg')) is not None:
         return path.read_text()
+    store = store or typestore()  # built only when a file is missing (it takes ~0.2 s)
     full = _full_typename(typename)
     if full not in store.fielddefs:
         raise BagError(f'no definition for message type {full!r}')
@@ -220,7 +221,6 @@ def message_definition(typename: str, *, store: Typestore | None = None) -> str:
         BagError: The type is unknown.
 
     """
-    store = store or typestore()
     seen: set[str] = set()
 
     def append(name: str, depth: int) -> str:

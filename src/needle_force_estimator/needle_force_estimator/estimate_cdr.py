@@ -132,6 +132,15 @@ FIELDS: dict[str, tuple[tuple[str, str], ...]] = {
 LAYOUTS = FIELDS  # the estimate types this module encodes (kept for callers of `encode`)
 
 
+def encode_array(typename: str, columns: Mapping[str, npt.ArrayLike],
+                 stamps_ns: npt.ArrayLike, strings: Mapping[str, str]) -> np.ndarray:
+    """`encode` as one ``(n, size)`` uint8 array (row i = message i)."""
+    layout = [*header(strings['frame_id']),
+              *((name, kind, strings[name] if kind == 'str' else None)
+                for name, kind in FIELDS[typename])]
+    return encode_columns(layout, columns, stamps_ns)
+
+
 def encode(typename: str, columns: Mapping[str, npt.ArrayLike], stamps_ns: npt.ArrayLike,
            strings: Mapping[str, str]) -> list[bytes]:
     """Encode n estimate messages of one type whose strings are all the same.
@@ -146,7 +155,4 @@ def encode(typename: str, columns: Mapping[str, npt.ArrayLike], stamps_ns: npt.A
         n CDR byte strings.
 
     """
-    layout = [*header(strings['frame_id']),
-              *((name, kind, strings[name] if kind == 'str' else None)
-                for name, kind in FIELDS[typename])]
-    return rows(encode_columns(layout, columns, stamps_ns))
+    return rows(encode_array(typename, columns, stamps_ns, strings))

@@ -29,6 +29,7 @@ from .. import bagio
 from ..estimate_cdr import encode
 from ..offline import Configs, Estimates, estimate, load_configs
 from ..params import ConfigError
+from . import process_stream
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -205,23 +206,11 @@ def _merged_columns(inputs: list[bagio.BagMessage], replaced: set[str],
 
 
 def _write_csv(path: str, est: Estimates, arrays: dict[str, np.ndarray]) -> None:
-    cut = est.cutting
-    names = ['stamp', 'force_z', 'cutting_force', 'interaction_force', 'inertial_force',
-             'friction_force', 'phase', 'tip_depth', 'max_depth', 'puncture_detected',
-             'puncture_count', 'estimate_age', 'estimate_stale']
     with open(path, 'w', newline='') as handle:
         writer = csv.writer(handle)
-        writer.writerow(names)
-        stamps = arrays['wrench_stamp_ns'] * 1e-9
-        for j in np.flatnonzero(cut.valid):
-            writer.writerow([f'{stamps[j]:.9f}', repr(float(arrays['force_z'][j])),
-                             *(repr(float(col[j])) for col in (
-                                 cut.cutting_force, cut.interaction_force, cut.inertial_force,
-                                 cut.friction_force)),
-                             int(cut.phase[j]), repr(float(cut.tip_depth[j])),
-                             repr(float(cut.max_depth[j])), int(cut.puncture_detected[j]),
-                             int(cut.puncture_count[j]), repr(float(cut.estimate_age[j])),
-                             int(cut.estimate_stale[j])])
+        writer.writerow(process_stream.CSV_COLUMNS)
+        process_stream.csv_rows(writer, arrays['wrench_stamp_ns'], arrays['force_z'],
+                                est.cutting)
 
 
 @contextlib.contextmanager
@@ -249,6 +238,35 @@ def _process(args: argparse.Namespace) -> int:
     output = Path(args.output_bag)
     if output.exists() and not args.overwrite:
         raise bagio.BagError(f'{output}: output exists (use --overwrite to replace it)')
+    try:
+        totals = process_stream.process(
+            Path(args.input_bag), output, configs, joint_topic=args.joint_topic,
+            wrench_topic=args.wrench_topic, namespace=args.namespace, csv_path=args.csv,
+            progress=lambda done, total: progress.show('chunks', done, total))
+    except process_stream.Unstreamable:
+        return _process_whole(args, started, progress, configs, output)
+    seconds = totals.seconds
+    _summary(started, totals.joint_samples, totals.wrench_samples, totals.counts,
+             ((totals.last_stamp or 0) - (totals.first_stamp or 0)) * 1e-9,
+             (seconds['read'], seconds['estimate'], seconds['write']), output, totals.dropped)
+    return 0
+
+
+def _summary(started: float, joints: int, wrenches: int, counts: dict[str, int], span: float,
+             stages: tuple[float, float, float], output: Path, dropped: int) -> None:
+    elapsed = time.monotonic() - started
+    print(f'process_bag: {joints} joint samples, {wrenches} wrench samples -> '
+          + ', '.join(f'{n} {name}' for name, n in counts.items())
+          + f' in {elapsed:.2f} s ({span / elapsed:.0f}x real time; read '
+          f'{stages[0]:.2f} s, estimate {stages[1]:.2f} s, write {stages[2]:.2f} s) -> {output}')
+    if dropped:
+        print(f'process_bag: {dropped} samples dropped (non-finite, repeated stamps or no '
+              'estimate); see the estimate topics for the rest', file=sys.stderr)
+
+
+def _process_whole(args: argparse.Namespace, started: float, progress: _Progress,
+                   configs: Configs, output: Path) -> int:
+    """The whole recording in memory: any bag (sqlite3, split, replaced topics...)."""
     with bagio.BagReader(args.input_bag, on_warning=lambda text: print(
             f'process_bag: warning: {text}', file=sys.stderr)) as reader:
         missing = [t for t in (args.joint_topic, args.wrench_topic) if t not in reader.topics]
@@ -290,19 +308,12 @@ def _process(args: argparse.Namespace) -> int:
         progress.show('writing', total, total)
     if args.csv:
         _write_csv(args.csv, est, arrays)
-    elapsed = time.monotonic() - started
     span = (arrays['joint_stamp_ns'][-1] - arrays['joint_stamp_ns'][0]) * 1e-9
     counts = {name: len(s[2]) for name, s in streams.items()}
-    print(f'process_bag: {arrays["joint_stamp_ns"].size} joint samples, '
-          f'{arrays["wrench_stamp_ns"].size} wrench samples -> '
-          + ', '.join(f'{n} {name}' for name, n in counts.items())
-          + f' in {elapsed:.2f} s ({span / elapsed:.0f}x real time; read '
-          f'{t_read - started:.2f} s, estimate {t_estimate - t_read:.2f} s, write '
-          f'{time.monotonic() - t_estimate:.2f} s) -> {output}')
     dropped = int((~est.joint_valid).sum()) + int((~est.cutting.valid).sum())
-    if dropped:
-        print(f'process_bag: {dropped} samples dropped (non-finite, repeated stamps or no '
-              'estimate); see the estimate topics for the rest', file=sys.stderr)
+    _summary(started, int(arrays['joint_stamp_ns'].size), int(arrays['wrench_stamp_ns'].size),
+             counts, span, (t_read - started, t_estimate - t_read,
+                            time.monotonic() - t_estimate), output, dropped)
     return 0
 
 

@@ -1,0 +1,197 @@
+"""Numeric columns of JointState and WrenchStamped messages, decoded from a chunk with numpy.
+
+A recording's joint states (or wrenches) share one layout: the same frame id, joint names and
+array lengths, so the same byte offsets. The first message's layout is learnt with the same
+rules as `bagio.joint_state_parser`; every message of the same size whose layout bytes (the
+encapsulation, frame id, names and position count) equal it is read at those offsets, all at
+once. Any other message goes through `bagio.joint_state_parser` / `bagio.parse_wrench`, so the
+values are those of the per-message parsers in every case.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Callable
+from typing import NamedTuple
+
+import numpy as np
+
+from .. import bagio
+
+_LE_U32 = struct.Struct('<I')
+_BE_U32 = struct.Struct('>I')
+
+
+class Messages(NamedTuple):
+    """Where one channel's messages lie in a chunk's records, in (log time, record) order."""
+
+    log_ns: np.ndarray  # int64 log times
+    starts: np.ndarray  # int64 offsets of the CDR data in the records
+    sizes: np.ndarray  # int64 CDR data sizes
+
+
+def locate(records: np.ndarray, entries: np.ndarray) -> Messages:
+    """Messages of one channel from its message index entries (``(k, 2)`` log time, offset).
+
+    Raises:
+        bagio.BagError: An entry does not point at a Message record inside the chunk.
+
+    """
+    order = np.lexsort((entries[:, 1], entries[:, 0]))
+    log = entries[order, 0].astype(np.int64)
+    offsets = entries[order, 1].astype(np.int64)
+    if offsets.size and (offsets.max() + 31 > records.size):
+        raise bagio.BagError('message index points past its chunk')
+    length = np.ascontiguousarray(
+        records[offsets[:, None] + np.arange(1, 9)]).view('<u8').ravel().astype(np.int64)
+    sizes = length - 22
+    starts = offsets + 31
+    if offsets.size and ((records[offsets] != 0x05).any() or (sizes < 0).any()
+                         or (starts + sizes).max() > records.size):
+        raise bagio.BagError('message index entry is not a message record in its chunk')
+    return Messages(log, starts, sizes)
+
+
+def _rows(records: np.ndarray, starts: np.ndarray, size: int) -> np.ndarray:
+    return records[starts[:, None] + np.arange(size)]
+
+
+def _field(rows: np.ndarray, at: int, dtype: str) -> np.ndarray:
+    width = np.dtype(dtype).itemsize
+    return np.ascontiguousarray(rows[:, at:at + width]).view(dtype).ravel()
+
+
+def frame_id(data: bytes) -> str:
+    """The header frame id of a CDR message that starts with a std_msgs/Header."""
+    u32 = _LE_U32 if data[1] & 1 else _BE_U32
+    (length,) = u32.unpack_from(data, 12)
+    return data[16:16 + length - 1].decode(errors='replace') if length else ''
+
+
+def _joint_layout(data: bytes, target: bytes) -> tuple[int, int] | None:
+    """(end of the layout bytes, offset of the joint's position) of a little-endian JointState."""
+    if len(data) < 16 or data[0] != 0 or data[1] != 1:
+        return None
+    try:
+        (length,) = _LE_U32.unpack_from(data, 12)
+        start = (12 + length + 3) & ~3
+        (count,) = _LE_U32.unpack_from(data, start + 4)
+        pos = start + 4
+        index = -1
+        for i in range(count):
+            pos = (pos + 3) & ~3
+            (size,) = _LE_U32.unpack_from(data, pos + 4)
+            if size == 0 or pos + 8 + size > len(data):
+                return None
+            if index < 0 and size == len(target) and data.startswith(target, pos + 8):
+                index = i
+            pos += 4 + size
+        names_end = (pos + 3) & ~3
+        (npos,) = _LE_U32.unpack_from(data, names_end + 4)
+    except struct.error:
+        return None
+    if index < 0 or npos != count:
+        return None
+    value_at = ((names_end + 4 + 7) & ~7) + 4 + 8 * index
+    if ((names_end + 4 + 7) & ~7) + 4 + 8 * npos > len(data):
+        return None
+    return names_end + 8, value_at
+
+
+class JointColumns:
+    """Decode one joint's (stamp, position) from JointState messages, chunk after chunk.
+
+    Args:
+        joint: Joint name.
+
+    """
+
+    def __init__(self, joint: str) -> None:
+        self._target = joint.encode() + b'\0'
+        self._parse: Callable[[bytes], tuple[int, float] | None] = \
+            bagio.joint_state_parser(joint)
+        self._layout: tuple[bytes, int, int] | None = None  # template, layout end, value at
+
+    def decode(self, raw: bytes, records: np.ndarray, where: Messages
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Return (kept mask, stamps [ns] of the kept, positions of the kept).
+
+        Raises:
+            bagio.BagError: A message neither parser reads.
+
+        """
+        n = where.starts.shape[0]
+        kept = np.zeros(n, dtype=bool)
+        stamps = np.zeros(n, dtype=np.int64)
+        values = np.zeros(n, dtype=np.float64)
+        done = np.zeros(n, dtype=bool)
+        if n and self._layout is None:
+            first = raw[int(where.starts[0]):int(where.starts[0] + where.sizes[0])]
+            found = _joint_layout(first, self._target)
+            if found is not None:
+                self._layout = (first, *found)
+        if self._layout is not None:
+            template, end, value_at = self._layout
+            group = np.flatnonzero(where.sizes == len(template))
+            if group.size:
+                rows = _rows(records, where.starts[group], len(template))
+                head = np.frombuffer(template, dtype=np.uint8)
+                same = (rows[:, :2] == head[:2]).all(axis=1) \
+                    & (rows[:, 12:end] == head[12:end]).all(axis=1)
+                group, rows = group[same], rows[same]
+                stamps[group] = _field(rows, 4, '<i4').astype(np.int64) * 1_000_000_000 \
+                    + _field(rows, 8, '<u4').astype(np.int64)
+                values[group] = _field(rows, value_at, '<f8')
+                kept[group] = done[group] = True
+        for i in np.flatnonzero(~done).tolist():
+            start = int(where.starts[i])
+            result = self._parse(raw[start:start + int(where.sizes[i])])
+            if result is not None:
+                kept[i] = True
+                stamps[i], values[i] = result
+        return kept, stamps[kept], values[kept]
+
+
+class WrenchColumns:
+    """Decode (stamp, force.z) from WrenchStamped messages, chunk after chunk."""
+
+    def __init__(self) -> None:
+        self._layout: tuple[bytes, int] | None = None  # template, offset of force.z
+
+    def decode(self, raw: bytes, records: np.ndarray, where: Messages
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """Return (stamps [ns], force.z [N]), one per message.
+
+        Raises:
+            bagio.BagError: A message neither parser reads.
+
+        """
+        n = where.starts.shape[0]
+        stamps = np.zeros(n, dtype=np.int64)
+        force = np.zeros(n, dtype=np.float64)
+        done = np.zeros(n, dtype=bool)
+        if n and self._layout is None:
+            first = raw[int(where.starts[0]):int(where.starts[0] + where.sizes[0])]
+            if len(first) >= 16 and first[0] == 0 and first[1] == 1:
+                (length,) = _LE_U32.unpack_from(first, 12)
+                pos = (12 + length + 7) & ~7
+                if pos + 4 + 48 <= len(first):
+                    self._layout = (first, pos + 4 + 16)
+        if self._layout is not None:
+            template, z_at = self._layout
+            group = np.flatnonzero(where.sizes == len(template))
+            if group.size:
+                rows = _rows(records, where.starts[group], len(template))
+                head = np.frombuffer(template, dtype=np.uint8)
+                same = (rows[:, :2] == head[:2]).all(axis=1) \
+                    & (rows[:, 12:16] == head[12:16]).all(axis=1)
+                group, rows = group[same], rows[same]
+                stamps[group] = _field(rows, 4, '<i4').astype(np.int64) * 1_000_000_000 \
+                    + _field(rows, 8, '<u4').astype(np.int64)
+                force[group] = _field(rows, z_at, '<f8')
+                done[group] = True
+        for i in np.flatnonzero(~done).tolist():
+            start = int(where.starts[i])
+            stamp, six = bagio.parse_wrench(raw[start:start + int(where.sizes[i])])
+            stamps[i], force[i] = stamp, six[2]
+        return stamps, force

@@ -1,0 +1,358 @@
+"""process_bag's streaming path: one indexed MCAP file, chunk by chunk, in bounded memory.
+
+Each input chunk is copied to the output as it is stored (no decompression or recompression
+of the topics that pass through); the chunks that hold joint states or wrenches are also
+decompressed and their columns decoded with numpy (`bag.columns`), fed to the streaming
+estimator (`offline_stream`), and the estimates written as chunks of their own (fixed-layout
+CDR rows, `estimate_cdr`) next to the input chunks of the same time. Memory holds one chunk
+and the estimator's window, whatever the recording's length.
+
+Where the input does not allow it (several files, no chunk index, chunks out of time order,
+a topic on several channels, an input topic the run replaces, the 'detected' contact mode,
+stamps that go back, any message the fast parsers refuse), `Unstreamable` is raised before
+anything is left behind and process_bag takes its whole-recording path, whose values these
+equal.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import shutil
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from .. import bagio
+from ..bag.columns import JointColumns, WrenchColumns, frame_id, locate
+from ..bag.mcap_chunks import ChunkError, McapChunks, McapWriter
+from ..estimate_cdr import encode_array
+from ..offline import Configs
+from ..offline_stream import NotStreamable, StreamingEstimator
+
+_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
+ESTIMATE_QOS = {'reliability': 'reliable', 'depth': 100}
+VELOCITY = 'needle_msgs/msg/VelocityEstimate'
+FRICTION = 'needle_msgs/msg/FrictionEstimate'
+CUTTING = 'needle_msgs/msg/CuttingForce'
+CSV_COLUMNS = ['stamp', 'force_z', 'cutting_force', 'interaction_force', 'inertial_force',
+               'friction_force', 'phase', 'tip_depth', 'max_depth', 'puncture_detected',
+               'puncture_count', 'estimate_age', 'estimate_stale']
+
+
+class Unstreamable(Exception):
+    """The input needs the whole-recording path (the reason is the message)."""
+
+
+def csv_rows(writer: Any, stamps_ns: np.ndarray, force_z: np.ndarray, cut: Any) -> None:
+    """Write one CSV row per valid cutting row (wrench stamps [ns] and force.z alongside)."""
+    stamps = stamps_ns * 1e-9
+    for j in np.flatnonzero(cut.valid):
+        writer.writerow([f'{stamps[j]:.9f}', repr(float(force_z[j])),
+                         *(repr(float(col[j])) for col in (
+                             cut.cutting_force, cut.interaction_force, cut.inertial_force,
+                             cut.friction_force)),
+                         int(cut.phase[j]), repr(float(cut.tip_depth[j])),
+                         repr(float(cut.max_depth[j])), int(cut.puncture_detected[j]),
+                         int(cut.puncture_count[j]), repr(float(cut.estimate_age[j])),
+                         int(cut.estimate_stale[j])])
+
+
+def mcap_file(path: Path) -> Path:
+    """The one MCAP file of a bag directory (or the file itself).
+
+    Raises:
+        Unstreamable: Not a single-file MCAP bag.
+
+    """
+    if path.is_file():
+        if path.suffix != '.mcap':
+            raise Unstreamable('not an MCAP file')
+        return path
+    try:
+        with open(path / 'metadata.yaml') as handle:
+            info = yaml.load(handle, Loader=_LOADER)['rosbag2_bagfile_information']
+        files = list(info.get('relative_file_paths') or [])
+        storage = info.get('storage_identifier')
+        message_mode = info.get('compression_mode') or ''
+    except (OSError, yaml.YAMLError, KeyError, TypeError) as exc:
+        raise Unstreamable(f'metadata: {exc}') from None
+    if storage != 'mcap' or len(files) != 1 or message_mode:
+        raise Unstreamable('not one uncompressed-per-message MCAP file')
+    return path / files[0]
+
+
+@dataclass
+class Totals:
+    """What a streaming run did (for process_bag's summary line)."""
+
+    joint_samples: int = 0
+    wrench_samples: int = 0
+    first_stamp: int | None = None
+    last_stamp: int | None = None
+    dropped: int = 0
+    counts: dict[str, int] = field(default_factory=dict)
+    seconds: dict[str, float] = field(default_factory=lambda: {
+        'read': 0.0, 'estimate': 0.0, 'write': 0.0})
+
+
+class _Clock:
+    def __init__(self, totals: Totals) -> None:
+        self._seconds = totals.seconds
+        self._t = time.monotonic()
+
+    def lap(self, stage: str) -> None:
+        now = time.monotonic()
+        self._seconds[stage] += now - self._t
+        self._t = now
+
+
+def _qos(text: str) -> list[dict[str, Any]]:
+    try:
+        profiles = yaml.load(text, Loader=_LOADER) if text else []
+    except yaml.YAMLError:
+        return []
+    return [bagio.normalize_qos(p) for p in profiles or [] if isinstance(p, dict)]
+
+
+def process(source: Path, output: Path, configs: Configs, *, joint_topic: str,
+            wrench_topic: str, namespace: str, csv_path: str | None,
+            progress: Callable[[int, int], None]) -> Totals:
+    """Stream ``source`` into the bag directory ``output`` (which must not exist).
+
+    Raises:
+        Unstreamable: The input needs the whole-recording path; nothing was written.
+
+    """
+    try:
+        estimator = StreamingEstimator(configs)
+        chunks = McapChunks(mcap_file(source))
+    except (NotStreamable, ChunkError, OSError) as exc:
+        raise Unstreamable(str(exc)) from None
+    partial = output.parent / f'.{output.name}.partial-{os.getpid()}'
+    try:
+        with chunks:
+            return _run(chunks, estimator, partial, output, configs, joint_topic,
+                        wrench_topic, namespace, csv_path, progress)
+    except (NotStreamable, ChunkError, bagio.BagError) as exc:
+        shutil.rmtree(partial, ignore_errors=True)
+        raise Unstreamable(str(exc)) from None
+    except BaseException:
+        shutil.rmtree(partial, ignore_errors=True)
+        raise
+
+
+def _run(chunks: McapChunks, estimator: StreamingEstimator, partial: Path, output: Path,
+         configs: Configs, joint_topic: str, wrench_topic: str, namespace: str,
+         csv_path: str | None, progress: Callable[[int, int], None]) -> Totals:
+    channels = chunks.channels
+    by_topic: dict[str, int] = {}
+    for cid, channel in channels.items():
+        if channel.topic in by_topic or channel.schema_id not in chunks.schemas:
+            raise Unstreamable(f'topic {channel.topic} on several channels or without schema')
+        by_topic[channel.topic] = cid
+    ns = namespace.rstrip('/')
+    outputs = {f'{ns}/velocity': VELOCITY, f'{ns}/friction': FRICTION,
+               f'{ns}/cutting_force': CUTTING}
+    if set(outputs) & set(by_topic):
+        raise Unstreamable('the input has estimate topics this run replaces')
+    if joint_topic not in by_topic or wrench_topic not in by_topic:
+        raise Unstreamable('topics missing')
+    typename = {cid: chunks.schemas[c.schema_id].name for cid, c in channels.items()}
+    if typename[by_topic[joint_topic]] != 'sensor_msgs/msg/JointState' \
+            or typename[by_topic[wrench_topic]] != 'geometry_msgs/msg/WrenchStamped':
+        raise Unstreamable('joint or wrench topic of another type')
+    if not chunks.time_ordered():
+        raise Unstreamable('chunks are not in log-time order')
+    totals = Totals()
+    clock = _Clock(totals)
+    partial.mkdir(parents=True)
+    name = f'{output.name}_0.mcap'
+    writer = McapWriter(partial / name, chunk_size=bagio.DEFAULT_CHUNK_SIZE,
+                        library='needle_force_estimator.bag (process_bag)')
+    for schema in chunks.schemas.values():
+        writer.add_schema(schema)
+    for channel in channels.values():
+        writer.add_channel(channel)
+    from mcap.records import Channel, Schema
+
+    new_ids: dict[str, int] = {}
+    schema_of: dict[str, int] = {s.name: s.id for s in chunks.schemas.values()}
+    next_schema = max(chunks.schemas, default=0) + 1
+    next_channel = max(channels, default=0) + 1
+    qos = bagio.qos_to_yaml([bagio.normalize_qos(ESTIMATE_QOS)])
+    hashes: dict[str, str] = {}
+    for topic, kind in outputs.items():
+        if kind not in schema_of:
+            writer.add_schema(Schema(id=next_schema, name=kind, encoding='ros2msg',
+                                     data=bagio.message_definition(kind).encode()))
+            schema_of[kind] = next_schema
+            next_schema += 1
+        hashes[kind] = bagio.type_hash(kind)
+        writer.add_channel(Channel(id=next_channel, topic=topic, message_encoding='cdr',
+                                   schema_id=schema_of[kind],
+                                   metadata={'offered_qos_profiles': qos,
+                                             'topic_type_hash': hashes[kind]}))
+        new_ids[topic] = next_channel
+        next_channel += 1
+    handle = open(csv_path, 'w', newline='') if csv_path else None  # noqa: SIM115
+    table = csv.writer(handle) if handle is not None else None
+    if table is not None:
+        table.writerow(CSV_COLUMNS)
+    try:
+        state = _State(estimator, configs, writer, new_ids, outputs, totals, table)
+        joints, wrenches = JointColumns(configs.observer.joint), WrenchColumns()
+        jid, wid = by_topic[joint_topic], by_topic[wrench_topic]
+        total = len(chunks.chunk_indexes)
+        clock.lap('read')
+        for done, chunk in enumerate(chunks.chunks(), start=1):
+            writer.copy_chunk(chunk)
+            clock.lap('write')
+            if jid in chunk.entries or wid in chunk.entries:
+                raw = chunk.records()
+                records = np.frombuffer(raw, dtype=np.uint8)
+                if jid in chunk.entries:
+                    where = locate(records, chunk.entries[jid])
+                    kept, stamps, positions = joints.decode(raw, records, where)
+                    if state.frames[0] is None and kept.any():
+                        i = int(np.argmax(kept))
+                        start = int(where.starts[i])
+                        state.frames[0] = frame_id(raw[start:start + int(where.sizes[i])])
+                    clock.lap('read')
+                    state.joints(stamps, positions, where.log_ns[kept], clock)
+                if wid in chunk.entries:
+                    where = locate(records, chunk.entries[wid])
+                    stamps, force = wrenches.decode(raw, records, where)
+                    if state.frames[1] is None and stamps.size:
+                        start = int(where.starts[0])
+                        state.frames[1] = frame_id(raw[start:start + int(where.sizes[0])])
+                    clock.lap('read')
+                    state.wrenches(stamps, force, where.log_ns, clock)
+            progress(done, total)
+        state.cutting(clock, final=True)
+        if not totals.joint_samples:
+            raise bagio.BagError(f'{joint_topic} has no joint {configs.observer.joint!r}')
+        _finish(writer, chunks, partial, name, output, outputs, new_ids, hashes, typename)
+        clock.lap('write')
+    except BaseException:
+        writer.close()
+        raise
+    finally:
+        if handle is not None:
+            handle.close()
+    return totals
+
+
+class _State:
+    """The estimator, the pending wrench samples and the writer of the estimate topics."""
+
+    def __init__(self, estimator: StreamingEstimator, configs: Configs, writer: McapWriter,
+                 ids: dict[str, int], outputs: dict[str, str], totals: Totals,
+                 table: Any) -> None:
+        self.estimator = estimator
+        self.configs = configs
+        self.writer = writer
+        self.topic = {kind: topic for topic, kind in outputs.items()}
+        self.ids = ids
+        self.totals = totals
+        self.table = table
+        self.frames: list[str | None] = [None, None]
+        self.pending = (np.empty(0, dtype=np.int64), np.empty(0), np.empty(0, dtype=np.int64))
+
+    def _block(self, kind: str, log_ns: np.ndarray, rows: np.ndarray) -> None:
+        topic = self.topic[kind]
+        self.writer.add_block(self.ids[topic], log_ns, rows)
+        self.totals.counts[topic] = self.totals.counts.get(topic, 0) + rows.shape[0]
+
+    def joints(self, stamps_ns: np.ndarray, positions: np.ndarray, log_ns: np.ndarray,
+               clock: _Clock) -> None:
+        totals = self.totals
+        if stamps_ns.size:
+            totals.joint_samples += stamps_ns.size
+            if totals.first_stamp is None:
+                totals.first_stamp = int(stamps_ns[0])
+            totals.last_stamp = int(stamps_ns[-1])
+        piece = self.estimator.add_joints(stamps_ns * 1e-9, positions)
+        totals.dropped += int((~piece.joint_valid).sum())
+        clock.lap('estimate')
+        ok = piece.joint_valid
+        stamps, logs = stamps_ns[ok], log_ns[ok]
+        vel, fr, f_ok = piece.velocity, piece.friction, piece.friction_valid
+        frame = self.frames[0] or ''
+        self._block(VELOCITY, logs, encode_array(VELOCITY, {
+            'position': vel.position, 'velocity_fast': vel.velocity_fast,
+            'velocity_slow': vel.velocity_slow, 'acceleration': vel.acceleration,
+            'reset': vel.reset}, stamps, {'frame_id': frame, 'joint': self.configs.observer.joint}))
+        self._block(FRICTION, logs[f_ok], encode_array(FRICTION, {
+            'force': fr.force[f_ok], 'bristle_state': fr.bristle_state[f_ok],
+            'contact_length': fr.contact_length[f_ok], 'normal_load': fr.normal_load[f_ok],
+            'relative_velocity': fr.relative_velocity[f_ok]}, stamps[f_ok],
+            {'frame_id': frame, 'model': self.configs.friction.model}))
+        clock.lap('write')
+        self.cutting(clock)
+
+    def wrenches(self, stamps_ns: np.ndarray, force: np.ndarray, log_ns: np.ndarray,
+                 clock: _Clock) -> None:
+        self.totals.wrench_samples += stamps_ns.size
+        self.estimator.add_wrenches(stamps_ns * 1e-9, force)
+        self.pending = tuple(np.concatenate([a, b]) for a, b in  # type: ignore[assignment]
+                             zip(self.pending, (stamps_ns, force, log_ns), strict=True))
+        self.cutting(clock)
+
+    def cutting(self, clock: _Clock, *, final: bool = False) -> None:
+        piece = self.estimator.cutting_ready(final=final)
+        clock.lap('estimate')
+        if piece is None:
+            return
+        n = piece.count
+        stamps, force, logs = (a[:n] for a in self.pending)
+        self.pending = tuple(a[n:] for a in self.pending)  # type: ignore[assignment]
+        cut = piece.cutting
+        ok = cut.valid
+        self.totals.dropped += int((~ok).sum())
+        self._block(CUTTING, logs[ok], encode_array(CUTTING, {
+            'cutting_force': cut.cutting_force[ok], 'interaction_force':
+            cut.interaction_force[ok], 'inertial_force': cut.inertial_force[ok],
+            'friction_force': cut.friction_force[ok], 'phase': cut.phase[ok],
+            'tip_depth': cut.tip_depth[ok], 'max_depth': cut.max_depth[ok],
+            'puncture_detected': cut.puncture_detected[ok],
+            'puncture_count': cut.puncture_count[ok], 'entry_position': piece.entry_position,
+            'estimate_age': cut.estimate_age[ok], 'estimate_stale': cut.estimate_stale[ok]},
+            stamps[ok], {'frame_id': self.frames[1] or ''}))
+        if self.table is not None:
+            csv_rows(self.table, stamps, force, cut)
+        clock.lap('write')
+
+
+def _finish(writer: McapWriter, chunks: McapChunks, partial: Path, name: str, output: Path,
+            outputs: dict[str, str], ids: dict[str, int], hashes: dict[str, str],
+            typename: dict[int, str]) -> None:
+    """Summary, metadata (file record and metadata.yaml), then the directory into place."""
+    counts = dict(chunks.statistics.channel_message_counts)
+    topics = [bagio.TopicMetadata(name=c.topic, typename=typename[cid],
+                                  message_count=int(counts.get(cid, 0)),
+                                  offered_qos_profiles=tuple(_qos(
+                                      c.metadata.get('offered_qos_profiles', ''))),
+                                  type_description_hash=c.metadata.get('topic_type_hash', ''))
+              for cid, c in chunks.channels.items()]
+    written = writer.message_count
+    qos = (bagio.normalize_qos(ESTIMATE_QOS),)
+    topics += [bagio.TopicMetadata(name=topic, typename=kind, message_count=writer.channel_count(ids[topic]),
+                                   offered_qos_profiles=qos, type_description_hash=hashes[kind])
+               for topic, kind in outputs.items()]
+    start, end = writer.times
+    info = bagio.FileInfo(path=name, starting_time_ns=start if written else 2**63 - 1,
+                          duration_ns=end - start if written else 0, message_count=written)
+    meta = bagio.BagMetadata(files=(info,), topics=tuple(topics))
+    inner = meta.to_yaml().split('\n', 1)[1].replace('\n  ', '\n')[2:]
+    writer.add_metadata('rosbag2', {'serialized_metadata': inner.rstrip()})
+    writer.finish()
+    meta.write(partial)
+    if output.exists():
+        shutil.rmtree(output)
+    os.replace(partial, output)
