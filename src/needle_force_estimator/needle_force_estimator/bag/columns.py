@@ -52,13 +52,35 @@ def locate(records: np.ndarray, entries: np.ndarray) -> Messages:
     return Messages(log, starts, sizes)
 
 
-def _rows(records: np.ndarray, starts: np.ndarray, size: int) -> np.ndarray:
-    return records[starts[:, None] + np.arange(size)]
+def _words(records: np.ndarray) -> np.ndarray:
+    """Every 8-byte word of the records, one per byte offset (a view, unaligned)."""
+    if records.size < 8:
+        return np.empty(0, dtype='<u8')
+    return np.ndarray(shape=(records.size - 7,), dtype='<u8', buffer=records, strides=(1,))
 
 
-def _field(rows: np.ndarray, at: int, dtype: str) -> np.ndarray:
-    width = np.dtype(dtype).itemsize
-    return np.ascontiguousarray(rows[:, at:at + width]).view(dtype).ravel()
+def _same(words: np.ndarray, starts: np.ndarray, template: bytes, spans: list[tuple[int, int]]
+          ) -> np.ndarray:
+    """Per message: whether its bytes equal the template's on every [begin, end) span."""
+    head = np.frombuffer(template + bytes(8), dtype=np.uint8)
+    tmpl = _words(head)
+    same = np.ones(starts.shape[0], dtype=bool)
+    for begin, end in spans:
+        # words at begin, begin + 8, ..., and one ending at `end` (overlapping is fine)
+        at = np.unique(np.minimum(np.arange(begin, end, 8), end - 8))
+        if end - begin < 8:  # a short span: compare bytes
+            for k in range(begin, end):
+                same &= words[starts + k] & 0xFF == tmpl[k] & 0xFF
+            continue
+        same &= (words[starts[:, None] + at] == tmpl[at]).all(axis=1)
+    return same
+
+
+def _field(words: np.ndarray, starts: np.ndarray, at: int, dtype: str) -> np.ndarray:
+    values = words[starts + at]
+    if np.dtype(dtype).itemsize == 8:
+        return values.view(dtype)
+    return (values & 0xFFFFFFFF).astype(np.uint32).view(dtype)
 
 
 def frame_id(data: bytes) -> str:
@@ -134,14 +156,13 @@ class JointColumns:
             template, end, value_at = self._layout
             group = np.flatnonzero(where.sizes == len(template))
             if group.size:
-                rows = _rows(records, where.starts[group], len(template))
-                head = np.frombuffer(template, dtype=np.uint8)
-                same = (rows[:, :2] == head[:2]).all(axis=1) \
-                    & (rows[:, 12:end] == head[12:end]).all(axis=1)
-                group, rows = group[same], rows[same]
-                stamps[group] = _field(rows, 4, '<i4').astype(np.int64) * 1_000_000_000 \
-                    + _field(rows, 8, '<u4').astype(np.int64)
-                values[group] = _field(rows, value_at, '<f8')
+                words = _words(records)
+                starts = where.starts[group]
+                same = _same(words, starts, template, [(0, 2), (12, end)])
+                group, starts = group[same], starts[same]
+                stamps[group] = _field(words, starts, 4, '<i4').astype(np.int64) \
+                    * 1_000_000_000 + _field(words, starts, 8, '<u4').astype(np.int64)
+                values[group] = _field(words, starts, value_at, '<f8')
                 kept[group] = done[group] = True
         for i in np.flatnonzero(~done).tolist():
             start = int(where.starts[i])
@@ -181,14 +202,13 @@ class WrenchColumns:
             template, z_at = self._layout
             group = np.flatnonzero(where.sizes == len(template))
             if group.size:
-                rows = _rows(records, where.starts[group], len(template))
-                head = np.frombuffer(template, dtype=np.uint8)
-                same = (rows[:, :2] == head[:2]).all(axis=1) \
-                    & (rows[:, 12:16] == head[12:16]).all(axis=1)
-                group, rows = group[same], rows[same]
-                stamps[group] = _field(rows, 4, '<i4').astype(np.int64) * 1_000_000_000 \
-                    + _field(rows, 8, '<u4').astype(np.int64)
-                force[group] = _field(rows, z_at, '<f8')
+                words = _words(records)
+                starts = where.starts[group]
+                same = _same(words, starts, template, [(0, 2), (12, 16)])
+                group, starts = group[same], starts[same]
+                stamps[group] = _field(words, starts, 4, '<i4').astype(np.int64) \
+                    * 1_000_000_000 + _field(words, starts, 8, '<u4').astype(np.int64)
+                force[group] = _field(words, starts, z_at, '<f8')
                 done[group] = True
         for i in np.flatnonzero(~done).tolist():
             start = int(where.starts[i])

@@ -174,7 +174,7 @@ def _run(chunks: McapChunks, estimator: StreamingEstimator, partial: Path, outpu
     partial.mkdir(parents=True)
     name = f'{output.name}_0.mcap'
     writer = McapWriter(partial / name, chunk_size=bagio.DEFAULT_CHUNK_SIZE,
-                        library='needle_force_estimator.bag (process_bag)')
+                        library='needle_force_estimator.bag (process_bag)', level=1)
     for schema in chunks.schemas.values():
         writer.add_schema(schema)
     for channel in channels.values():
