@@ -555,3 +555,40 @@ def test_process_bag_errors(tmp_path: Path) -> None:
         assert reason in lines[0], lines
         assert not (tmp_path / f'{bag.name}_out').exists()
 
+
+
+def _estimate_bytes(bag: Path) -> dict[str, list[tuple[int, bytes]]]:
+    with bagio.BagReader(bag) as reader:
+        return {topic: [(m.timestamp_ns, m.data) for m in reader.messages([topic])]
+                for topic in ESTIMATE_TOPICS}
+
+
+def test_process_bag_many_bags_on_dask(tmp_path: Path) -> None:
+    """A folder of two short bags and a broken one, on a LocalCluster of two workers.
+
+    Each good bag's output (OUT/<name>) holds the same estimates as process_bag on that bag
+    alone; the broken bag is reported by name, the others are still done, and the exit code
+    says that one failed.
+    """
+    folder = tmp_path / 'recordings'
+    folder.mkdir()
+    names = ('velocity_modulated', 'insert_25mm_s')
+    for name in names:
+        shutil.copytree(ROOT / 'bags' / name, folder / name)
+    broken = folder / 'broken'
+    broken.mkdir()
+    (broken / 'metadata.yaml').write_text('rosbag2_bagfile_information: [not, a, bag]\n')
+    out = tmp_path / 'out'
+    result = run_tool('process_bag', str(folder), str(out), '--workers', '2', '--quiet',
+                      timeout=240.0)
+    lines = own_lines(result.stdout + result.stderr)
+    assert result.returncode == 2, lines
+    errors = [line for line in lines if line.startswith('process_bag: error: ')]
+    assert len(errors) == 1 and errors[0].startswith('process_bag: error: broken: '), lines
+    assert any('3 bags, 2 done, 1 failed (broken)' in line for line in lines), lines
+    assert sorted(p.name for p in out.iterdir()) == sorted(names)
+    for name in names:
+        alone = tmp_path / f'{name}_alone'
+        single = run_tool('process_bag', str(folder / name), str(alone), '--quiet')
+        assert single.returncode == 0, single.stdout + single.stderr
+        assert _estimate_bytes(out / name) == _estimate_bytes(alone), name

@@ -8,7 +8,7 @@ is in (the later ones cannot change it), and it reads at most the buffer's capac
 estimates, so a window of twice that many before it gives the values of the whole run.
 
 That holds when estimate stamps increase and wrench stamps do not decrease (as in any
-recording of a running robot). Otherwise :class:`NotStreamable` is raised and the caller runs
+recording of a running robot). Otherwise :class:`NotStreamableError` is raised and the caller runs
 `offline.estimate` over the whole recording instead; so it is for the ``'detected'`` contact
 mode (the per-sample pipeline).
 """
@@ -27,7 +27,7 @@ from .observer import ObserverRun, VelocityObserver
 from .offline import Configs
 
 
-class NotStreamable(Exception):
+class NotStreamableError(Exception):
     """This recording (or contact mode) needs the whole-run estimate."""
 
 
@@ -71,13 +71,13 @@ class StreamingEstimator:
         configs: The three stages' parameters (contact mode ``'fixed'`` or ``'tracked'``).
 
     Raises:
-        NotStreamable: The ``'detected'`` contact mode.
+        NotStreamableError: The ``'detected'`` contact mode.
 
     """
 
     def __init__(self, configs: Configs) -> None:
         if configs.friction.contact_mode == 'detected':
-            raise NotStreamable('the detected contact mode runs sample by sample')
+            raise NotStreamableError('the detected contact mode runs sample by sample')
         self.configs = configs
         self._observer = VelocityObserver(configs.observer)
         self._friction = FrictionModel(configs.friction)
@@ -101,7 +101,7 @@ class StreamingEstimator:
         """Run the observer and friction over the next joint samples (stamps [s]).
 
         Raises:
-            NotStreamable: An accepted stamp does not increase.
+            NotStreamableError: An accepted stamp does not increase.
 
         """
         t = np.asarray(stamps, dtype=np.float64)
@@ -117,7 +117,7 @@ class StreamingEstimator:
         stamps_ok = est_t[f_ok]
         if stamps_ok.size:
             if not (stamps_ok[0] > self._last_est and (np.diff(stamps_ok) > 0).all()):
-                raise NotStreamable('joint stamps do not increase')
+                raise NotStreamableError('joint stamps do not increase')
             self._last_est = float(stamps_ok[-1])
             rows = np.stack([vel_ok.position[f_ok], vel_ok.velocity_fast[f_ok],
                              vel_ok.velocity_slow[f_ok], vel_ok.acceleration[f_ok],
@@ -130,14 +130,14 @@ class StreamingEstimator:
         """Queue the next wrench samples (stamps [s], force.z [N]).
 
         Raises:
-            NotStreamable: A stamp is not finite or decreases.
+            NotStreamableError: A stamp is not finite or decreases.
 
         """
         t = np.asarray(stamps, dtype=np.float64)
         if not t.size:
             return
         if not (np.isfinite(t).all() and t[0] >= self._last_wrench and (np.diff(t) >= 0).all()):
-            raise NotStreamable('wrench stamps are not finite and non-decreasing')
+            raise NotStreamableError('wrench stamps are not finite and non-decreasing')
         self._last_wrench = float(t[-1])
         self._wrench_t = np.concatenate([self._wrench_t, t])
         self._wrench_f = np.concatenate([self._wrench_f, np.asarray(force_z, dtype=np.float64)])

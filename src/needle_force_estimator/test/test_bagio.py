@@ -673,8 +673,9 @@ def test_read_helpers(tmp_path):
             bagio.read_wrench(reader, '/needle/joint_states')
 
 
-def test_fast_parser_throughput(tmp_path, capsys):
-    path = tmp_path / 'speed'
+def test_fast_parsers_on_a_large_bag(tmp_path):
+    """read_joint_states / read_wrench over 50k messages: rosbags' values (speed: bench_bagio)."""
+    path = tmp_path / 'large'
     n = 50_000
     with BagWriter(path) as bag:
         js = bag.add_topic('/needle/joint_states', 'sensor_msgs/msg/JointState')
@@ -686,26 +687,14 @@ def test_fast_parser_throughput(tmp_path, capsys):
             if i % 5 == 0:
                 bag.write(wr, i * 1_000_000, wr_data)
     with BagReader(path) as reader:
-        t0 = time.perf_counter()
-        _, positions = bagio.read_joint_states(reader, '/needle/joint_states', 'needle_insertion')
-        t_js = time.perf_counter() - t0
-        t0 = time.perf_counter()
+        stamps, positions = bagio.read_joint_states(reader, '/needle/joint_states',
+                                                    'needle_insertion')
         _, force, _ = bagio.read_wrench(reader, '/needle/wrench')
-        t_wr = time.perf_counter() - t0
         raw = [m.data for m in reader.messages(['/needle/joint_states'])]
-    t0 = time.perf_counter()
-    for data in raw:
-        bagio._fast_joint_state(data, b'needle_insertion\0')
-    t_parse = time.perf_counter() - t0
     store = bagio.typestore()
-    t0 = time.perf_counter()
-    for data in raw[:10_000]:
-        store.deserialize_cdr(data, 'sensor_msgs/msg/JointState')
-    t_rosbags = (time.perf_counter() - t0) / 10_000 * len(raw)
+    expected = [store.deserialize_cdr(data, 'sensor_msgs/msg/JointState') for data in raw[:2000]]
     assert positions.shape == (n,) and force.shape == (n // 5, 3)
-    with capsys.disabled():
-        print(f'\nread_joint_states: {n / t_js:,.0f} msgs/s (bag read + parse); '
-              f'read_wrench: {n / 5 / t_wr:,.0f} msgs/s; '
-              f'JointState parse only: {len(raw) / t_parse:,.0f} msgs/s; '
-              f'rosbags deserialize_cdr: {len(raw) / t_rosbags:,.0f} msgs/s')
-    assert n / t_js > 80_000
+    assert positions[:2000].tolist() == [m.position[2] for m in expected]
+    assert stamps[:2000].tolist() == [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+                                      for m in expected]
+    assert (force[:, 2] == 1.0).all()

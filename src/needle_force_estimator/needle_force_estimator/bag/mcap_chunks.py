@@ -141,9 +141,11 @@ class McapChunks:
             raise ChunkError(f'{self.path}: chunks have no message index')
 
     def __enter__(self) -> McapChunks:
+        """Return the reader."""
         return self
 
     def __exit__(self, *exc: object) -> None:
+        """Close the file."""
         self.close()
 
     def close(self) -> None:

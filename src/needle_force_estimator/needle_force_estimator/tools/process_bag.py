@@ -2,6 +2,13 @@ r"""``process_bag``: run observer -> friction -> cutting over a bag offline, wri
 
     ros2 run needle_force_estimator process_bag INPUT_BAG OUTPUT_BAG \\
         [--params-file YAML] [--csv FILE] [--joint-topic T] [--wrench-topic T] [--namespace NS]
+    ros2 run needle_force_estimator process_bag BAG_OR_FOLDER [...] OUTPUT_FOLDER \\
+        [--workers N | --scheduler ADDRESS] [--csv FOLDER] ...
+
+With several bags, or a folder of bags, every bag is processed in parallel on Dask distributed
+(a LocalCluster of ``--workers`` processes, or the cluster at ``--scheduler``) into
+``OUTPUT_FOLDER/<bag name>`` (and ``--csv FOLDER/<bag name>.csv``), with a progress bar over
+bags; a bag that fails is reported by name and the others go on (exit 2 if any failed).
 
 The output bag holds every input topic (copied byte for byte, with its QoS and definition) plus
 ``NS/velocity``, ``NS/friction`` and ``NS/cutting_force``, stamped with their input samples'
@@ -17,11 +24,13 @@ import contextlib
 import csv
 import gc
 import heapq
+import io
 import shutil
 import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -29,13 +38,15 @@ from .. import bagio
 from ..estimate_cdr import encode
 from ..offline import Configs, Estimates, estimate, load_configs
 from ..params import ConfigError
-from . import process_stream
+from . import batch, process_stream
 
 
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog='process_bag', description=__doc__.split('\n')[0])
-    parser.add_argument('input_bag', help='rosbag2 directory (MCAP or sqlite3) or .mcap file')
-    parser.add_argument('output_bag', help='output rosbag2 directory (MCAP); must not exist')
+    parser.add_argument('input_bag', nargs='+', help='rosbag2 directory (MCAP or sqlite3) or '
+                        '.mcap file; several, or a folder of bags, for a batch')
+    parser.add_argument('output_bag', help='output rosbag2 directory (MCAP); must not exist '
+                        '(a batch: the folder of the outputs)')
     parser.add_argument('--params-file', help='ROS 2 parameter YAML (velocity_observer, '
                         'friction_estimator, cutting_estimator or needle_pipeline keys)')
     parser.add_argument('--csv', help='also write one row per wrench sample to this CSV file')
@@ -44,6 +55,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument('--namespace', default='/needle', help='namespace of the output topics')
     parser.add_argument('--overwrite', action='store_true', help='replace an existing output')
     parser.add_argument('--quiet', action='store_true', help='no progress output')
+    parser.add_argument('--workers', type=int, help='batch: LocalCluster worker processes '
+                        '(default: one per bag, at most the cores)')
+    parser.add_argument('--scheduler', help='batch: address of an existing Dask scheduler')
     return parser
 
 
@@ -243,7 +257,7 @@ def _process(args: argparse.Namespace) -> int:
             Path(args.input_bag), output, configs, joint_topic=args.joint_topic,
             wrench_topic=args.wrench_topic, namespace=args.namespace, csv_path=args.csv,
             progress=lambda done, total: progress.show('chunks', done, total))
-    except process_stream.Unstreamable:
+    except process_stream.UnstreamableError:
         return _process_whole(args, started, progress, configs, output)
     seconds = totals.seconds
     _summary(started, totals.joint_samples, totals.wrench_samples, totals.counts,
@@ -317,12 +331,61 @@ def _process_whole(args: argparse.Namespace, started: float, progress: _Progress
     return 0
 
 
+def process_one(bag: Path, out_dir: Path, options: dict[str, Any]) -> str:
+    """Process one bag of a batch into ``out_dir/<bag name>``; returns its summary line(s).
+
+    Raises:
+        batch.BagFailedError: The bag cannot be processed (the one-line reason).
+
+    """
+    name = batch.bag_name(bag)
+    csv_dir = options.get('csv')
+    args = argparse.Namespace(**{**options, 'input_bag': str(bag),
+                                 'output_bag': str(out_dir / name), 'quiet': True,
+                                 'csv': str(Path(csv_dir) / f'{name}.csv') if csv_dir else None})
+    out, err = io.StringIO(), io.StringIO()
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            process(args)
+    except (bagio.BagError, ConfigError, OSError) as exc:
+        raise batch.BagFailedError(str(exc)) from None
+    return (out.getvalue() + err.getvalue()).strip()
+
+
+def _batch(args: argparse.Namespace, bags: list[Path]) -> int:
+    out_dir = Path(args.output_bag)
+    if args.workers is not None and args.workers < 1:
+        raise batch.BatchError('--workers must be at least 1')
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if args.csv:
+        Path(args.csv).mkdir(parents=True, exist_ok=True)
+    options = {k: v for k, v in vars(args).items()
+               if k not in ('input_bag', 'output_bag', 'workers', 'scheduler')}
+    outcomes = batch.run_bags(process_one, bags, out_dir, options, workers=args.workers,
+                              scheduler=args.scheduler, quiet=args.quiet, label='process_bag')
+    failed = [o for o in outcomes if not o.ok]
+    for outcome in outcomes:
+        if outcome.ok:
+            print(outcome.value)
+        else:
+            print(f'process_bag: error: {outcome.name}: {outcome.error}', file=sys.stderr)
+    print(f'process_bag: {len(outcomes)} bags, {len(outcomes) - len(failed)} done, '
+          f'{len(failed)} failed' + (f' ({", ".join(o.name for o in failed)})' if failed
+                                     else '') + f' -> {out_dir}')
+    return 2 if failed else 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``ros2 run needle_force_estimator process_bag``."""
     args = _parser().parse_args(argv)
+    paths = [Path(p) for p in args.input_bag]
     try:
+        if len(paths) > 1 or (paths[0].is_dir() and not batch.is_bag(paths[0])
+                              and any(batch.is_bag(p) for p in paths[0].iterdir())):
+            return _batch(args, batch.find_bags(paths))
+        args.input_bag = str(paths[0])
         return process(args)
-    except (bagio.BagError, ConfigError, OSError) as exc:
+    except (bagio.BagError, ConfigError, OSError, batch.BatchError) as exc:
         print(f'process_bag: error: {exc}', file=sys.stderr)
         return 2
 

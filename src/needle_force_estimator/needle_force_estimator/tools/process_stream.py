@@ -9,7 +9,7 @@ and the estimator's window, whatever the recording's length.
 
 Where the input does not allow it (several files, no chunk index, chunks out of time order,
 a topic on several channels, an input topic the run replaces, the 'detected' contact mode,
-stamps that go back, any message the fast parsers refuse), `Unstreamable` is raised before
+stamps that go back, any message the fast parsers refuse), `UnstreamableError` is raised before
 anything is left behind and process_bag takes its whole-recording path, whose values these
 equal.
 """
@@ -33,7 +33,7 @@ from ..bag.columns import JointColumns, WrenchColumns, frame_id, locate
 from ..bag.mcap_chunks import ChunkError, McapChunks, McapWriter
 from ..estimate_cdr import encode_array
 from ..offline import Configs
-from ..offline_stream import NotStreamable, StreamingEstimator
+from ..offline_stream import NotStreamableError, StreamingEstimator
 
 _LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
 ESTIMATE_QOS = {'reliability': 'reliable', 'depth': 100}
@@ -45,7 +45,7 @@ CSV_COLUMNS = ['stamp', 'force_z', 'cutting_force', 'interaction_force', 'inerti
                'puncture_count', 'estimate_age', 'estimate_stale']
 
 
-class Unstreamable(Exception):
+class UnstreamableError(Exception):
     """The input needs the whole-recording path (the reason is the message)."""
 
 
@@ -67,12 +67,12 @@ def mcap_file(path: Path) -> Path:
     """The one MCAP file of a bag directory (or the file itself).
 
     Raises:
-        Unstreamable: Not a single-file MCAP bag.
+        UnstreamableError: Not a single-file MCAP bag.
 
     """
     if path.is_file():
         if path.suffix != '.mcap':
-            raise Unstreamable('not an MCAP file')
+            raise UnstreamableError('not an MCAP file')
         return path
     try:
         with open(path / 'metadata.yaml') as handle:
@@ -81,9 +81,9 @@ def mcap_file(path: Path) -> Path:
         storage = info.get('storage_identifier')
         message_mode = info.get('compression_mode') or ''
     except (OSError, yaml.YAMLError, KeyError, TypeError) as exc:
-        raise Unstreamable(f'metadata: {exc}') from None
+        raise UnstreamableError(f'metadata: {exc}') from None
     if storage != 'mcap' or len(files) != 1 or message_mode:
-        raise Unstreamable('not one uncompressed-per-message MCAP file')
+        raise UnstreamableError('not one uncompressed-per-message MCAP file')
     return path / files[0]
 
 
@@ -126,22 +126,22 @@ def process(source: Path, output: Path, configs: Configs, *, joint_topic: str,
     """Stream ``source`` into the bag directory ``output`` (which must not exist).
 
     Raises:
-        Unstreamable: The input needs the whole-recording path; nothing was written.
+        UnstreamableError: The input needs the whole-recording path; nothing was written.
 
     """
     try:
         estimator = StreamingEstimator(configs)
         chunks = McapChunks(mcap_file(source))
-    except (NotStreamable, ChunkError, OSError) as exc:
-        raise Unstreamable(str(exc)) from None
+    except (NotStreamableError, ChunkError, OSError) as exc:
+        raise UnstreamableError(str(exc)) from None
     partial = output.parent / f'.{output.name}.partial-{os.getpid()}'
     try:
         with chunks:
             return _run(chunks, estimator, partial, output, configs, joint_topic,
                         wrench_topic, namespace, csv_path, progress)
-    except (NotStreamable, ChunkError, bagio.BagError) as exc:
+    except (NotStreamableError, ChunkError, bagio.BagError) as exc:
         shutil.rmtree(partial, ignore_errors=True)
-        raise Unstreamable(str(exc)) from None
+        raise UnstreamableError(str(exc)) from None
     except BaseException:
         shutil.rmtree(partial, ignore_errors=True)
         raise
@@ -154,21 +154,21 @@ def _run(chunks: McapChunks, estimator: StreamingEstimator, partial: Path, outpu
     by_topic: dict[str, int] = {}
     for cid, channel in channels.items():
         if channel.topic in by_topic or channel.schema_id not in chunks.schemas:
-            raise Unstreamable(f'topic {channel.topic} on several channels or without schema')
+            raise UnstreamableError(f'topic {channel.topic} on several channels or without schema')
         by_topic[channel.topic] = cid
     ns = namespace.rstrip('/')
     outputs = {f'{ns}/velocity': VELOCITY, f'{ns}/friction': FRICTION,
                f'{ns}/cutting_force': CUTTING}
     if set(outputs) & set(by_topic):
-        raise Unstreamable('the input has estimate topics this run replaces')
+        raise UnstreamableError('the input has estimate topics this run replaces')
     if joint_topic not in by_topic or wrench_topic not in by_topic:
-        raise Unstreamable('topics missing')
+        raise UnstreamableError('topics missing')
     typename = {cid: chunks.schemas[c.schema_id].name for cid, c in channels.items()}
     if typename[by_topic[joint_topic]] != 'sensor_msgs/msg/JointState' \
             or typename[by_topic[wrench_topic]] != 'geometry_msgs/msg/WrenchStamped':
-        raise Unstreamable('joint or wrench topic of another type')
+        raise UnstreamableError('joint or wrench topic of another type')
     if not chunks.time_ordered():
-        raise Unstreamable('chunks are not in log-time order')
+        raise UnstreamableError('chunks are not in log-time order')
     totals = Totals()
     clock = _Clock(totals)
     partial.mkdir(parents=True)
@@ -287,7 +287,8 @@ class _State:
         self._block(VELOCITY, logs, encode_array(VELOCITY, {
             'position': vel.position, 'velocity_fast': vel.velocity_fast,
             'velocity_slow': vel.velocity_slow, 'acceleration': vel.acceleration,
-            'reset': vel.reset}, stamps, {'frame_id': frame, 'joint': self.configs.observer.joint}))
+            'reset': vel.reset}, stamps,
+            {'frame_id': frame, 'joint': self.configs.observer.joint}))
         self._block(FRICTION, logs[f_ok], encode_array(FRICTION, {
             'force': fr.force[f_ok], 'bristle_state': fr.bristle_state[f_ok],
             'contact_length': fr.contact_length[f_ok], 'normal_load': fr.normal_load[f_ok],
@@ -342,7 +343,8 @@ def _finish(writer: McapWriter, chunks: McapChunks, partial: Path, name: str, ou
               for cid, c in chunks.channels.items()]
     written = writer.message_count
     qos = (bagio.normalize_qos(ESTIMATE_QOS),)
-    topics += [bagio.TopicMetadata(name=topic, typename=kind, message_count=writer.channel_count(ids[topic]),
+    topics += [bagio.TopicMetadata(name=topic, typename=kind,
+                                   message_count=writer.channel_count(ids[topic]),
                                    offered_qos_profiles=qos, type_description_hash=hashes[kind])
                for topic, kind in outputs.items()]
     start, end = writer.times
@@ -356,3 +358,45 @@ def _finish(writer: McapWriter, chunks: McapChunks, partial: Path, name: str, ou
     if output.exists():
         shutil.rmtree(output)
     os.replace(partial, output)
+
+
+def read_only(source: Path, *, joint_topic: str, wrench_topic: str, joint: str
+              ) -> tuple[int, int, float]:
+    """What `process` reads, and nothing else: the bare read of the same bag by the same reader.
+
+    Every chunk is read; those with joint states or wrenches are decompressed and their
+    columns decoded. Returns (joint samples kept, wrench samples, span of the kept joint
+    stamps [s]).
+
+    Raises:
+        UnstreamableError: The input is not a bag `process` streams.
+
+    """
+    try:
+        chunks = McapChunks(mcap_file(source))
+    except (ChunkError, OSError) as exc:
+        raise UnstreamableError(str(exc)) from None
+    with chunks:
+        ids = {c.topic: cid for cid, c in chunks.channels.items()}
+        if joint_topic not in ids or wrench_topic not in ids:
+            raise UnstreamableError('topics missing')
+        jid, wid = ids[joint_topic], ids[wrench_topic]
+        joints, wrenches = JointColumns(joint), WrenchColumns()
+        n_joint = n_wrench = 0
+        first = last = None
+        for chunk in chunks.chunks():
+            if jid in chunk.entries or wid in chunk.entries:
+                raw = chunk.records()
+                records = np.frombuffer(raw, dtype=np.uint8)
+                if jid in chunk.entries:
+                    _, stamps, _ = joints.decode(raw, records,
+                                                 locate(records, chunk.entries[jid]))
+                    if stamps.size:
+                        first = int(stamps[0]) if first is None else first
+                        last = int(stamps[-1])
+                        n_joint += stamps.size
+                if wid in chunk.entries:
+                    stamps, _ = wrenches.decode(raw, records, locate(records,
+                                                                     chunk.entries[wid]))
+                    n_wrench += stamps.size
+    return n_joint, n_wrench, ((last or 0) - (first or 0)) * 1e-9

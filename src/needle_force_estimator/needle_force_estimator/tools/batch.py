@@ -1,0 +1,139 @@
+"""Many bags in parallel on Dask distributed: what process_bag (and identify) run per bag.
+
+`find_bags` turns the command line's paths into bags (a bag directory or ``.mcap``/``.db3``
+file as it is; any other directory contributes the bags directly inside it). `run_bags` maps a
+module-level function over them on a Dask cluster (a LocalCluster of ``workers`` processes by
+default, or the scheduler at ``scheduler``), with a tqdm bar over bags; a bag whose function
+raises is reported by name with its one-line error, and the others go on.
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any, NamedTuple
+
+
+class BatchError(Exception):
+    """Bad batch input (no bags, duplicate names, an unreachable scheduler)."""
+
+
+class BagFailedError(Exception):
+    """A bag the function cannot process: reported by its one-line message alone."""
+
+
+class Outcome(NamedTuple):
+    """One bag's result: its name, and either the function's value or the error text."""
+
+    name: str
+    ok: bool
+    value: Any
+    error: str
+
+
+def is_bag(path: Path) -> bool:
+    """A rosbag2 directory (with metadata.yaml) or a single ``.mcap``/``.db3`` file."""
+    if path.is_dir():
+        return (path / 'metadata.yaml').is_file()
+    return path.suffix in ('.mcap', '.db3')
+
+
+def find_bags(paths: Sequence[str | Path]) -> list[Path]:
+    """The bags named on a command line, folders of bags expanded (sorted by name).
+
+    Raises:
+        BatchError: A path is neither a bag nor a folder of bags, or two bags share a name.
+
+    """
+    bags: list[Path] = []
+    for given in map(Path, paths):
+        if is_bag(given):
+            bags.append(given)
+        elif given.is_dir():
+            inside = sorted(p for p in given.iterdir() if is_bag(p))
+            if not inside:
+                raise BatchError(f'{given}: neither a bag nor a folder of bags')
+            bags.extend(inside)
+        else:
+            # a missing path stays in: its worker reports it by name
+            bags.append(given)
+    names = [bag_name(b) for b in bags]
+    if dupes := sorted({n for n in names if names.count(n) > 1}):
+        raise BatchError(f'bags with the same name: {", ".join(dupes)} (outputs go to '
+                         'OUT/<name>)')
+    return bags
+
+
+def bag_name(path: Path) -> str:
+    """A bag's name: its directory name, or its file name without the suffix."""
+    return path.stem if path.suffix in ('.mcap', '.db3') else path.name
+
+
+def _client(workers: int | None, scheduler: str | None) -> tuple[Any, Any]:
+    from distributed import Client, LocalCluster
+
+    if scheduler:
+        try:
+            return Client(scheduler, timeout='10s'), None
+        except (OSError, TimeoutError) as exc:
+            raise BatchError(f'cannot reach the Dask scheduler at {scheduler}: {exc}') from None
+    cluster = LocalCluster(n_workers=workers or 1, threads_per_worker=1, processes=True,
+                           dashboard_address=None, silence_logs=logging.CRITICAL)
+    return Client(cluster), cluster
+
+
+def run_bags(function: Callable[..., Any], bags: Sequence[Path], *args: Any,
+             workers: int | None = None, scheduler: str | None = None, quiet: bool = False,
+             label: str = 'bags') -> list[Outcome]:
+    """Run ``function(bag, *args)`` for every bag on a Dask cluster, in parallel.
+
+    Args:
+        function: A module-level (picklable) function of the bag path and ``args``.
+        bags: The bags.
+        args: Further arguments, the same for every bag.
+        workers: Worker processes of the LocalCluster (default: one per bag, at most the
+            machine's cores); ignored with ``scheduler``.
+        scheduler: Address of an existing Dask scheduler (``tcp://host:8786``).
+        quiet: No progress bar.
+        label: What the progress bar counts.
+
+    Returns:
+        One outcome per bag, in the order of ``bags``.
+
+    Raises:
+        BatchError: The scheduler cannot be reached.
+
+    """
+    import os
+
+    from distributed import as_completed
+    from tqdm import tqdm
+
+    if workers is None:
+        workers = max(1, min(len(bags), os.cpu_count() or 1))
+    client, cluster = _client(workers, scheduler)
+    outcomes: dict[int, Outcome] = {}
+    try:
+        futures = {client.submit(function, bag, *args, pure=False, key=f'bag-{i}-{bag_name(bag)}'
+                                 ): i for i, bag in enumerate(bags)}
+        with tqdm(total=len(bags), unit='bag', desc=label, disable=quiet,
+                  file=sys.stderr) as bar:
+            for future in as_completed(futures):
+                i = futures[future]
+                name = bag_name(bags[i])
+                try:
+                    outcomes[i] = Outcome(name, True, future.result(), '')
+                except Exception as exc:  # noqa: BLE001 - a failed bag is reported, not raised
+                    text = ' '.join(str(exc).split()) or type(exc).__name__
+                    if not isinstance(exc, BagFailedError):  # a bug: say what raised
+                        text = f'{type(exc).__name__}: {text}'
+
+                    outcomes[i] = Outcome(name, False, None, text)
+                bar.update()
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    return [outcomes[i] for i in range(len(bags))]
