@@ -2,6 +2,13 @@ r"""``process_bag``: run observer -> friction -> cutting over a bag offline, wri
 
     ros2 run needle_force_estimator process_bag INPUT_BAG OUTPUT_BAG \\
         [--params-file YAML] [--csv FILE] [--joint-topic T] [--wrench-topic T] [--namespace NS]
+    ros2 run needle_force_estimator process_bag BAG_OR_FOLDER [...] OUTPUT_FOLDER \\
+        [--workers N | --scheduler ADDRESS] [--csv FOLDER] ...
+
+With several bags, or a folder of bags, every bag is processed in parallel on Dask distributed
+(a LocalCluster of ``--workers`` processes, or the cluster at ``--scheduler``) into
+``OUTPUT_FOLDER/<bag name>`` (and ``--csv FOLDER/<bag name>.csv``), with a progress bar over
+bags; a bag that fails is reported by name and the others go on (exit 2 if any failed).
 
 The output bag holds every input topic (copied byte for byte, with its QoS and definition) plus
 ``NS/velocity``, ``NS/friction`` and ``NS/cutting_force``, stamped with their input samples'
@@ -17,11 +24,13 @@ import contextlib
 import csv
 import gc
 import heapq
+import io
 import shutil
 import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -29,12 +38,15 @@ from .. import bagio
 from ..estimate_cdr import encode
 from ..offline import Configs, Estimates, estimate, load_configs
 from ..params import ConfigError
+from . import batch, process_stream
 
 
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog='process_bag', description=__doc__.split('\n')[0])
-    parser.add_argument('input_bag', help='rosbag2 directory (MCAP or sqlite3) or .mcap file')
-    parser.add_argument('output_bag', help='output rosbag2 directory (MCAP); must not exist')
+    parser.add_argument('input_bag', nargs='+', help='rosbag2 directory (MCAP or sqlite3) or '
+                        '.mcap file; several, or a folder of bags, for a batch')
+    parser.add_argument('output_bag', help='output rosbag2 directory (MCAP); must not exist '
+                        '(a batch: the folder of the outputs)')
     parser.add_argument('--params-file', action='append', default=None,
                         help='ROS 2 parameter YAML (velocity_observer, friction_estimator, '
                         'cutting_estimator or needle_pipeline keys); repeat to merge in order')
@@ -46,6 +58,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument('--overwrite', '--force', action='store_true',
                         help='replace an existing output bag and CSV file')
     parser.add_argument('--quiet', action='store_true', help='no progress output')
+    parser.add_argument('--workers', type=int, help='batch: LocalCluster worker processes '
+                        '(default: one per bag, at most the cores)')
+    parser.add_argument('--scheduler', help='batch: address of an existing Dask scheduler')
     return parser
 
 
@@ -320,6 +335,37 @@ def _process(args: argparse.Namespace) -> int:
     if output.exists() and not args.overwrite:
         raise bagio.BagError(f'{output}: output exists (use --overwrite to replace it)')
     check_csv_path(args.csv, args.overwrite)
+    if args.csv:  # the CSV joins truth and velocity to each wrench row: the whole-bag path
+        return _process_whole(args, started, progress, configs, output)
+    try:
+        totals = process_stream.process(
+            Path(args.input_bag), output, configs, joint_topic=args.joint_topic,
+            wrench_topic=args.wrench_topic, namespace=args.namespace, csv_path=None,
+            progress=lambda done, total: progress.show('chunks', done, total))
+    except process_stream.UnstreamableError:
+        return _process_whole(args, started, progress, configs, output)
+    seconds = totals.seconds
+    _summary(started, totals.joint_samples, totals.wrench_samples, totals.counts,
+             ((totals.last_stamp or 0) - (totals.first_stamp or 0)) * 1e-9,
+             (seconds['read'], seconds['estimate'], seconds['write']), output, totals.dropped)
+    return 0
+
+
+def _summary(started: float, joints: int, wrenches: int, counts: dict[str, int], span: float,
+             stages: tuple[float, float, float], output: Path, dropped: int) -> None:
+    elapsed = time.monotonic() - started
+    print(f'process_bag: {joints} joint samples, {wrenches} wrench samples -> '
+          + ', '.join(f'{n} {name}' for name, n in counts.items())
+          + f' in {elapsed:.2f} s ({span / elapsed:.0f}x real time; read '
+          f'{stages[0]:.2f} s, estimate {stages[1]:.2f} s, write {stages[2]:.2f} s) -> {output}')
+    if dropped:
+        print(f'process_bag: {dropped} samples dropped (non-finite, repeated stamps or no '
+              'estimate); see the estimate topics for the rest', file=sys.stderr)
+
+
+def _process_whole(args: argparse.Namespace, started: float, progress: _Progress,
+                   configs: Configs, output: Path) -> int:
+    """The whole recording in memory: any bag (sqlite3, split, replaced topics...)."""
     with bagio.BagReader(args.input_bag, on_warning=lambda text: print(
             f'process_bag: warning: {text}', file=sys.stderr)) as reader:
         missing = [t for t in (args.joint_topic, args.wrench_topic) if t not in reader.topics]
@@ -363,28 +409,70 @@ def _process(args: argparse.Namespace) -> int:
         progress.show('writing', total, total)
     if args.csv:
         write_csv(args.csv, est, arrays, truth)
-    elapsed = time.monotonic() - started
     span = (arrays['joint_stamp_ns'][-1] - arrays['joint_stamp_ns'][0]) * 1e-9
     counts = {name: len(s[2]) for name, s in streams.items()}
-    print(f'process_bag: {arrays["joint_stamp_ns"].size} joint samples, '
-          f'{arrays["wrench_stamp_ns"].size} wrench samples -> '
-          + ', '.join(f'{n} {name}' for name, n in counts.items())
-          + f' in {elapsed:.2f} s ({span / elapsed:.0f}x real time; read '
-          f'{t_read - started:.2f} s, estimate {t_estimate - t_read:.2f} s, write '
-          f'{time.monotonic() - t_estimate:.2f} s) -> {output}')
     dropped = int((~est.joint_valid).sum()) + int((~est.cutting.valid).sum())
-    if dropped:
-        print(f'process_bag: {dropped} samples dropped (non-finite, repeated stamps or no '
-              'estimate); see the estimate topics for the rest', file=sys.stderr)
+    _summary(started, int(arrays['joint_stamp_ns'].size), int(arrays['wrench_stamp_ns'].size),
+             counts, span, (t_read - started, t_estimate - t_read,
+                            time.monotonic() - t_estimate), output, dropped)
     return 0
+
+
+def process_one(bag: Path, out_dir: Path, options: dict[str, Any]) -> str:
+    """Process one bag of a batch into ``out_dir/<bag name>``; returns its summary line(s).
+
+    Raises:
+        batch.BagFailedError: The bag cannot be processed (the one-line reason).
+
+    """
+    name = batch.bag_name(bag)
+    csv_dir = options.get('csv')
+    args = argparse.Namespace(**{**options, 'input_bag': str(bag),
+                                 'output_bag': str(out_dir / name), 'quiet': True,
+                                 'csv': str(Path(csv_dir) / f'{name}.csv') if csv_dir else None})
+    out, err = io.StringIO(), io.StringIO()
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            process(args)
+    except (bagio.BagError, ConfigError, OSError) as exc:
+        raise batch.BagFailedError(str(exc)) from None
+    return (out.getvalue() + err.getvalue()).strip()
+
+
+def _batch(args: argparse.Namespace, bags: list[Path]) -> int:
+    out_dir = Path(args.output_bag)
+    if args.workers is not None and args.workers < 1:
+        raise batch.BatchError('--workers must be at least 1')
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if args.csv:
+        Path(args.csv).mkdir(parents=True, exist_ok=True)
+    options = {k: v for k, v in vars(args).items()
+               if k not in ('input_bag', 'output_bag', 'workers', 'scheduler')}
+    outcomes = batch.run_bags(process_one, bags, out_dir, options, workers=args.workers,
+                              scheduler=args.scheduler, quiet=args.quiet, label='process_bag')
+    failed = [o for o in outcomes if not o.ok]
+    for outcome in outcomes:
+        if outcome.ok:
+            print(outcome.value)
+        else:
+            print(f'process_bag: error: {outcome.name}: {outcome.error}', file=sys.stderr)
+    print(f'process_bag: {len(outcomes)} bags, {len(outcomes) - len(failed)} done, '
+          f'{len(failed)} failed' + (f' ({", ".join(o.name for o in failed)})' if failed
+                                     else '') + f' -> {out_dir}')
+    return 2 if failed else 0
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``ros2 run needle_force_estimator process_bag``."""
     args = _parser().parse_args(argv)
+    paths = [Path(p) for p in args.input_bag]
     try:
+        if len(paths) > 1 or (paths[0].is_dir() and not batch.is_bag(paths[0])
+                              and any(batch.is_bag(p) for p in paths[0].iterdir())):
+            return _batch(args, batch.find_bags(paths))
+        args.input_bag = str(paths[0])
         return process(args)
-    except (bagio.BagError, ConfigError, OSError) as exc:
+    except (bagio.BagError, ConfigError, OSError, batch.BatchError) as exc:
         print(f'process_bag: error: {exc}', file=sys.stderr)
         return 2
 
