@@ -469,7 +469,11 @@ def test_process_bag_matches_live_nodes(live_run: Path, tmp_path: Path) -> None:
     # max_wait (load) can move the detection by a sample, so compare up to the first detection.
     punctures = [_stamp(m) for path in (live_run, out)
                  for m in _decoded(path, '/needle/cutting_force') if m.puncture_count > 0]
-    entry = min([entry, *punctures])
+    # The live friction node applies the entry when the puncture reaches it over the
+    # middleware; on a busy core it lags, so the entry lands on earlier velocity stamps.
+    live_contact = [_stamp(m) for m in _decoded(live_run, '/needle/friction')
+                    if m.contact_length > 0]
+    entry = min([entry, *punctures, *live_contact[:1]])
     report = []
     for topic in ESTIMATE_TOPICS:
         live = {_stamp(m): m for m in _decoded(live_run, topic)}

@@ -184,6 +184,19 @@ def main(argv: list[str] | None = None) -> int:
     except bagio.BagError as exc:
         print(f'bag_player: error: {exc}', file=sys.stderr)
         return 2
+    if reader.message_count == 0:
+        print(f'bag_player: error: {args.bag}: the bag has no messages', file=sys.stderr)
+        reader.close()
+        return 2
+    undecodable = {t for u in reader.undecodable_types() for t in u.topics}
+    playable = [t for t, info in reader.topics.items()
+                if t not in undecodable and message_class(info.typename) is not None]
+    if not playable:
+        types = ', '.join(f'{t} ({info.typename})' for t, info in sorted(reader.topics.items()))
+        print(f'bag_player: error: {args.bag}: nothing to play, no message type of the bag is '
+              f'installed here: {types}', file=sys.stderr)
+        reader.close()
+        return 2
     if args.topics:
         present = set(args.topics) & set(reader.topics)
         if not present:

@@ -327,6 +327,24 @@ def process(args: argparse.Namespace) -> int:
         return _process(args)
 
 
+def check_input(args: argparse.Namespace) -> None:
+    """Refuse, before anything is written, a bag with no messages or without the inputs.
+
+    Raises:
+        bagio.BagError: Naming the bag, what is missing and what the bag has.
+
+    """
+    with bagio.BagReader(args.input_bag) as reader:
+        if reader.message_count == 0:
+            raise bagio.BagError(f'{args.input_bag}: the bag has no messages')
+        missing = [t for t in (args.joint_topic, args.wrench_topic) if t not in reader.topics]
+        if missing:
+            have = ', '.join(f'{t} ({info.typename})' for t, info in
+                             sorted(reader.topics.items()))
+            raise bagio.BagError(f'{args.input_bag}: no topic {", ".join(missing)} (topics: '
+                                 f'{have or "none"})')
+
+
 def _process(args: argparse.Namespace) -> int:
     started = time.monotonic()
     progress = _Progress(args.quiet)
@@ -335,6 +353,7 @@ def _process(args: argparse.Namespace) -> int:
     if output.exists() and not args.overwrite:
         raise bagio.BagError(f'{output}: output exists (use --overwrite to replace it)')
     check_csv_path(args.csv, args.overwrite)
+    check_input(args)
     if args.csv:  # the CSV joins truth and velocity to each wrench row: the whole-bag path
         return _process_whole(args, started, progress, configs, output)
     try:
