@@ -28,6 +28,7 @@ except ImportError:  # run straight from the source tree
     sys.path.insert(0, str(PKG_DIR))
 
 from needle_force_estimator import bagio  # noqa: E402
+from needle_force_estimator.bag import parsers  # noqa: E402
 from needle_force_estimator.bagio import BagError, BagReader, BagWriter  # noqa: E402
 
 # ../shared beside the repository (as CI lays it out), else the workplace's copy
@@ -621,7 +622,7 @@ def test_fast_joint_state_equals_rosbags(little_endian):
         ref = store.deserialize_cdr(data, 'sensor_msgs/msg/JointState')
         stamp = ref.header.stamp.sec * 10**9 + ref.header.stamp.nanosec
         for joint in [*names, 'absent']:
-            fast = bagio._fast_joint_state(data, joint.encode() + b'\0')
+            fast = parsers._fast_joint_state(data, joint.encode() + b'\0')
             if joint in names and npos:
                 assert fast == (stamp, ref.position[names.index(joint)])
             else:

@@ -2,9 +2,9 @@
 
 A recording's joint states (or wrenches) share one layout: the same frame id, joint names and
 array lengths, so the same byte offsets. The first message's layout is learnt with the same
-rules as `bagio.joint_state_parser`; every message of the same size whose layout bytes (the
+rules as `parsers.joint_state_parser`; every message of the same size whose layout bytes (the
 encapsulation, frame id, names and position count) equal it is read at those offsets, all at
-once. Any other message goes through `bagio.joint_state_parser` / `bagio.parse_wrench`, so the
+once. Any other message goes through `parsers.joint_state_parser` / `parsers.parse_wrench`, so the
 values are those of the per-message parsers in every case.
 """
 
@@ -16,7 +16,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .. import bagio
+from .errors import BagError
+from .parsers import joint_state_parser, parse_wrench
 
 _LE_U32 = struct.Struct('<I')
 _BE_U32 = struct.Struct('>I')
@@ -34,21 +35,21 @@ def locate(records: np.ndarray, entries: np.ndarray) -> Messages:
     """Messages of one channel from its message index entries (``(k, 2)`` log time, offset).
 
     Raises:
-        bagio.BagError: An entry does not point at a Message record inside the chunk.
+        BagError: An entry does not point at a Message record inside the chunk.
 
     """
     order = np.lexsort((entries[:, 1], entries[:, 0]))
     log = entries[order, 0].astype(np.int64)
     offsets = entries[order, 1].astype(np.int64)
     if offsets.size and (offsets.max() + 31 > records.size):
-        raise bagio.BagError('message index points past its chunk')
+        raise BagError('message index points past its chunk')
     length = np.ascontiguousarray(
         records[offsets[:, None] + np.arange(1, 9)]).view('<u8').ravel().astype(np.int64)
     sizes = length - 22
     starts = offsets + 31
     if offsets.size and ((records[offsets] != 0x05).any() or (sizes < 0).any()
                          or (starts + sizes).max() > records.size):
-        raise bagio.BagError('message index entry is not a message record in its chunk')
+        raise BagError('message index entry is not a message record in its chunk')
     return Messages(log, starts, sizes)
 
 
@@ -67,7 +68,7 @@ def _same(words: np.ndarray, starts: np.ndarray, template: bytes, spans: list[tu
     same = np.ones(starts.shape[0], dtype=bool)
     for begin, end in spans:
         # words at begin, begin + 8, ..., and one ending at `end` (overlapping is fine)
-        at = np.unique(np.minimum(np.arange(begin, end, 8), end - 8))
+        at = np.array(sorted({min(k, end - 8) for k in range(begin, end, 8)}), dtype=np.int64)
         if end - begin < 8:  # a short span: compare bytes
             for k in range(begin, end):
                 same &= words[starts + k] & 0xFF == tmpl[k] & 0xFF
@@ -131,7 +132,7 @@ class JointColumns:
     def __init__(self, joint: str) -> None:
         self._target = joint.encode() + b'\0'
         self._parse: Callable[[bytes], tuple[int, float] | None] = \
-            bagio.joint_state_parser(joint)
+            joint_state_parser(joint)
         self._layout: tuple[bytes, int, int] | None = None  # template, layout end, value at
 
     def decode(self, raw: bytes, records: np.ndarray, where: Messages
@@ -139,7 +140,7 @@ class JointColumns:
         """Return (kept mask, stamps [ns] of the kept, positions of the kept).
 
         Raises:
-            bagio.BagError: A message neither parser reads.
+            BagError: A message neither parser reads.
 
         """
         n = where.starts.shape[0]
@@ -184,7 +185,7 @@ class WrenchColumns:
         """Return (stamps [ns], force.z [N]), one per message.
 
         Raises:
-            bagio.BagError: A message neither parser reads.
+            BagError: A message neither parser reads.
 
         """
         n = where.starts.shape[0]
@@ -212,6 +213,6 @@ class WrenchColumns:
                 done[group] = True
         for i in np.flatnonzero(~done).tolist():
             start = int(where.starts[i])
-            stamp, six = bagio.parse_wrench(raw[start:start + int(where.sizes[i])])
+            stamp, six = parse_wrench(raw[start:start + int(where.sizes[i])])
             stamps[i], force[i] = stamp, six[2]
         return stamps, force

@@ -292,6 +292,8 @@ class McapWriter:
         if n == 0:
             return
         times = np.asarray(log_times, dtype=np.int64)
+        if times.shape != (n,):
+            raise ValueError(f'{times.size} log times for {n} messages')
         header = np.empty(n, dtype=MESSAGE_HEADER)
         header['opcode'] = Opcode.MESSAGE
         header['length'] = size + 22

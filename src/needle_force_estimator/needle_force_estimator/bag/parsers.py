@@ -1,0 +1,260 @@
+"""Fast CDR parsers for the offline tools: one joint of a JointState, a WrenchStamped."""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from .definitions import typestore
+from .errors import BagError, _one_line
+from .reader import BagReader
+
+_LE = (struct.Struct('<iI'), struct.Struct('<I'), struct.Struct('<d'), struct.Struct('<6d'))
+_BE = (struct.Struct('>iI'), struct.Struct('>I'), struct.Struct('>d'), struct.Struct('>6d'))
+
+
+class _LayoutError(Exception):
+    """The fast parser met a layout it does not handle; fall back to rosbags."""
+
+
+def _structs(data: bytes) -> tuple[struct.Struct, ...]:
+    if len(data) < 16 or data[0] != 0:
+        raise _LayoutError
+    if data[1] == 1:
+        return _LE
+    if data[1] == 0:
+        return _BE
+    raise _LayoutError
+
+
+def parse_joint_state(data: bytes, joint: str) -> tuple[int, float] | None:
+    """Parse stamp and one joint's position from JointState CDR without deserializing it all.
+
+    Args:
+        data: ``sensor_msgs/msg/JointState`` CDR bytes (either endianness).
+        joint: Joint name.
+
+    Returns:
+        (header stamp [ns], position) or None if the joint is absent or has no position.
+
+    Raises:
+        BagError: The bytes are not a JointState this parser or rosbags can read.
+
+    """
+    try:
+        return _fast_joint_state(data, joint.encode() + b'\0')
+    except (_LayoutError, struct.error, IndexError):
+        return _slow_joint_state(data, joint)
+
+
+def _fast_joint_state(data: bytes, target: bytes) -> tuple[int, float] | None:
+    stamp, u32, f64, _ = _structs(data)
+    size = len(data)
+    sec, nanosec = stamp.unpack_from(data, 4)
+    # Offsets below are relative to the end of the encapsulation header (CDR alignment origin).
+    (length,) = u32.unpack_from(data, 12)
+    pos = 12 + length
+    pos = (pos + 3) & ~3
+    (count,) = u32.unpack_from(data, pos + 4)
+    pos += 4
+    index = -1
+    for i in range(count):
+        pos = (pos + 3) & ~3
+        (length,) = u32.unpack_from(data, pos + 4)
+        if length == 0 or pos + 8 + length > size:
+            raise _LayoutError
+        if index < 0 and length == len(target) and data.startswith(target, pos + 8):
+            index = i
+        pos += 4 + length
+    pos = (pos + 3) & ~3
+    (npos,) = u32.unpack_from(data, pos + 4)
+    pos += 4
+    if npos and npos != count:
+        raise _LayoutError  # malformed: positions must match names
+    if index < 0 or index >= npos:
+        return None
+    pos = (pos + 7) & ~7
+    if pos + 4 + 8 * npos > size:
+        raise _LayoutError
+    (value,) = f64.unpack_from(data, pos + 4 + 8 * index)
+    return sec * 1_000_000_000 + nanosec, value
+
+
+def joint_state_parser(joint: str) -> Callable[[bytes], tuple[int, float] | None]:
+    """Return `parse_joint_state` for one joint, faster on runs of messages of one layout.
+
+    The layout (frame id length and the names block) of the last message parsed is kept: a
+    message with the same bytes there has its position at the same offset, so only the stamp,
+    the position count and the value are read. Anything else takes `parse_joint_state`.
+    """
+    target = joint.encode() + b'\0'
+    cache: list[Any] = [None]  # the last layout: bytes to match, structs, offsets
+
+    def learn(data: bytes) -> None:
+        cache[0] = None
+        try:
+            stamp, u32, f64, _ = _structs(data)
+            (length,) = u32.unpack_from(data, 12)
+            start = (12 + length + 3) & ~3
+            (count,) = u32.unpack_from(data, start + 4)
+            pos = start + 4
+            index = -1
+            for i in range(count):
+                pos = (pos + 3) & ~3
+                (size,) = u32.unpack_from(data, pos + 4)
+                if size == 0 or pos + 8 + size > len(data):
+                    return
+                if index < 0 and size == len(target) and data.startswith(target, pos + 8):
+                    index = i
+                pos += 4 + size
+            names_end = (pos + 3) & ~3
+            (npos,) = u32.unpack_from(data, names_end + 4)
+            if index < 0 or npos != count:
+                return
+            value_at = ((names_end + 4 + 7) & ~7) + 4 + 8 * index
+            cache[0] = (data[1], data[12:start + 4], data[start + 4:names_end + 8],
+                        stamp, f64, value_at, ((names_end + 4 + 7) & ~7) + 4 + 8 * npos)
+        except (_LayoutError, struct.error, IndexError):
+            cache[0] = None
+
+    def parse(data: bytes) -> tuple[int, float] | None:
+        known = cache[0]
+        if known is not None:
+            endian, frame, names, stamp, f64, value_at, end = known
+            if (len(data) >= end and data[0] == 0 and data[1] == endian
+                    and data.startswith(frame, 12) and data.startswith(names, 12 + len(frame))):
+                # Same encapsulation, frame id and names (and position count): same offsets.
+                sec, nanosec = stamp.unpack_from(data, 4)
+                (value,) = f64.unpack_from(data, value_at)
+                return sec * 1_000_000_000 + nanosec, value
+        result = parse_joint_state(data, joint)
+        if result is not None:
+            learn(data)
+        return result
+
+    return parse
+
+
+def _slow_joint_state(data: bytes, joint: str) -> tuple[int, float] | None:
+    try:
+        msg = typestore().deserialize_cdr(data, 'sensor_msgs/msg/JointState')
+    except Exception as exc:  # noqa: BLE001 - report as the module's error
+        raise BagError(f'not a sensor_msgs/msg/JointState message ({_one_line(exc)})') from None
+    stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+    try:
+        index = msg.name.index(joint)
+    except ValueError:
+        return None
+    if index >= len(msg.position):
+        return None
+    return stamp, float(msg.position[index])
+
+
+def parse_wrench(data: bytes) -> tuple[int, tuple[float, float, float, float, float, float]]:
+    """Parse stamp, force and torque from WrenchStamped CDR (either endianness).
+
+    Returns:
+        (header stamp [ns], (fx, fy, fz, tx, ty, tz)) in N and N m.
+
+    Raises:
+        BagError: The bytes are not a WrenchStamped this parser or rosbags can read.
+
+    """
+    try:
+        stamp, u32, _, six = _structs(data)
+        sec, nanosec = stamp.unpack_from(data, 4)
+        (length,) = u32.unpack_from(data, 12)
+        pos = (12 + length + 7) & ~7
+        if pos + 4 + 48 > len(data):
+            raise _LayoutError
+        return sec * 1_000_000_000 + nanosec, six.unpack_from(data, pos + 4)
+    except (_LayoutError, struct.error):
+        pass
+    try:
+        msg = typestore().deserialize_cdr(data, 'geometry_msgs/msg/WrenchStamped')
+    except Exception as exc:  # noqa: BLE001 - report as the module's error
+        raise BagError(f'not a geometry_msgs/msg/WrenchStamped ({_one_line(exc)})') from None
+    f, t = msg.wrench.force, msg.wrench.torque
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec, (
+        f.x, f.y, f.z, t.x, t.y, t.z,
+    )
+
+
+def _check_type(reader: BagReader, topic: str, typename: str) -> None:
+    info = reader.topics.get(topic)
+    if info is None:
+        raise BagError(f'{reader.path}: no topic {topic} (has {", ".join(reader.topics)})')
+    if info.typename != typename:
+        raise BagError(f'{reader.path}: topic {topic} is {info.typename}, not {typename}')
+
+
+def read_joint_states(
+    reader: BagReader, topic: str, joint: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """Read one joint's positions from a JointState topic, fast.
+
+    Args:
+        reader: Open bag.
+        topic: JointState topic.
+        joint: Joint name (e.g. ``needle_insertion``).
+
+    Returns:
+        (header stamps [s], positions [m or rad]) as float64 arrays, in log-time order;
+        messages that lack the joint are skipped.
+
+    Raises:
+        BagError: Wrong topic or type, the joint never appears, undecodable messages.
+
+    """
+    _check_type(reader, topic, 'sensor_msgs/msg/JointState')
+    stamps: list[int] = []
+    values: list[float] = []
+    target = joint.encode() + b'\0'
+    fast = _fast_joint_state
+    for msg in reader.messages([topic]):
+        data = msg.data
+        try:
+            result = fast(data, target)
+        except (_LayoutError, struct.error, IndexError):
+            result = _slow_joint_state(data, joint)
+        if result is not None:
+            stamps.append(result[0])
+            values.append(result[1])
+    if not stamps and reader.topics[topic].count:
+        raise BagError(f'{reader.path}: joint {joint!r} not found in {topic}')
+    return _stamps_s(stamps), np.asarray(values, dtype=np.float64)
+
+
+def read_wrench(reader: BagReader, topic: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Read a WrenchStamped topic, fast.
+
+    Args:
+        reader: Open bag.
+        topic: WrenchStamped topic.
+
+    Returns:
+        (header stamps [s] shape (N,), force [N] shape (N, 3), torque [N m] shape (N, 3)).
+
+    Raises:
+        BagError: Wrong topic or type, undecodable messages.
+
+    """
+    _check_type(reader, topic, 'geometry_msgs/msg/WrenchStamped')
+    stamps: list[int] = []
+    values: list[tuple[float, ...]] = []
+    for msg in reader.messages([topic]):
+        stamp, six = parse_wrench(msg.data)
+        stamps.append(stamp)
+        values.append(six)
+    arr = np.asarray(values, dtype=np.float64).reshape(-1, 6)
+    return _stamps_s(stamps), arr[:, :3].copy(), arr[:, 3:].copy()
+
+
+def _stamps_s(stamps_ns: list[int]) -> np.ndarray:
+    # int64 first: float64 of a Unix-epoch ns count would lose the sub-microsecond digits twice.
+    ns = np.asarray(stamps_ns, dtype=np.int64)
+    sec, rem = np.divmod(ns, 1_000_000_000)
+    return sec.astype(np.float64) + rem.astype(np.float64) * 1e-9
