@@ -26,7 +26,8 @@ layout copies ``needle_robot_sim.sim_node``:
 Nothing in the output depends on the wall clock: BagWriter stores only log times (starting time,
 duration) and the fixed ``custom_data`` below, the simulator's noise comes from ``seed``, and
 zstd output is a function of its input. Messages are encoded column-wise with fixed-layout CDR
-(:func:`encode_columns`); ``tests/test_reference_bags.py`` checks it against ``bagio.serialize``.
+(:func:`encode_columns`, layouts derived from the definitions by ``bag.cdr.derive``);
+``tests/test_reference_bags.py`` checks it against ``bagio.serialize``.
 """
 
 from __future__ import annotations
@@ -48,9 +49,9 @@ for _pkg in ('needle_robot_sim', 'needle_force_estimator'):
     if str(ROOT / 'src' / _pkg) not in sys.path:
         sys.path.insert(0, str(ROOT / 'src' / _pkg))
 
+from needle_force_estimator.bag.cdr import Layout, compile_layout, derive  # noqa: E402
+from needle_force_estimator.bag.cdr import encode_columns as _encode_columns  # noqa: E402
 from needle_force_estimator.bagio import BagWriter  # noqa: E402
-from needle_force_estimator.estimate_cdr import Layout, compile_layout, header  # noqa: E402
-from needle_force_estimator.estimate_cdr import encode_columns as _encode_columns  # noqa: E402
 from needle_robot_sim.kinematics import JOINT_NAMES  # noqa: E402
 from needle_robot_sim.simulator import Simulator, load_preset  # noqa: E402
 
@@ -93,29 +94,20 @@ TRUTH_FLOATS = ('tip_depth', 'needle_velocity', 'needle_acceleration', 'tissue_v
                 'puncture_force', 'interaction_force', 'inertial_force')
 
 # ------------------------------------------------------------------ fixed-layout CDR encoding
-# Layouts for needle_force_estimator.estimate_cdr (its docstring lists the kinds).
-
-
-def _xyz(prefix: str, names: str = 'xyz') -> list[tuple[str, str, Any]]:
-    return [(f'{prefix}.{c}', 'f8', None) for c in names]
-
-
+# Layouts derived from the message definitions (needle_force_estimator.bag.cdr), given the
+# node's constant strings and sequence lengths.
 LAYOUTS: dict[str, Layout] = {
-    JOINT_TYPE: [*header(''), ('name', 'strseq', tuple(JOINT_NAMES)),
-                 ('position', 'f8seq', len(JOINT_NAMES)), ('velocity', 'emptyseq', None),
-                 ('effort', 'emptyseq', None)],
-    WRENCH_TYPE: [*header(FT_FRAME), *_xyz('wrench.force'), *_xyz('wrench.torque')],
-    TRUTH_TYPE: [*header(FT_FRAME), *((n, 'f8', None) for n in TRUTH_FLOATS),
-                 ('phase', 'u1', None), ('max_depth', 'f8', None), ('layer', 'u1', None),
-                 ('saturated', 'b1', None)],
-    POSE_TYPE: [*header(BASE_FRAME), *_xyz('pose.position'),
-                *_xyz('pose.orientation', 'xyzw')],
-    CLOCK_TYPE: [('stamp.sec', 'i4', None), ('stamp.nanosec', 'u4', None)],
+    JOINT_TYPE: derive(JOINT_TYPE, strings={'frame_id': '', 'name': tuple(JOINT_NAMES)},
+                       counts={'position': len(JOINT_NAMES)}),
+    WRENCH_TYPE: derive(WRENCH_TYPE, strings={'frame_id': FT_FRAME}),
+    TRUTH_TYPE: derive(TRUTH_TYPE, strings={'frame_id': FT_FRAME}),
+    POSE_TYPE: derive(POSE_TYPE, strings={'frame_id': BASE_FRAME}),
+    CLOCK_TYPE: derive(CLOCK_TYPE, stamp='clock'),
 }
 
 
 def _compile(layout: Layout) -> tuple[int, list[tuple[str, str, int]], list[tuple[int, bytes]]]:
-    """Size, numeric offsets and constant runs of a layout (estimate_cdr.compile_layout)."""
+    """Size, numeric offsets and constant runs of a layout (bag.cdr.compile_layout)."""
     return compile_layout(layout)
 
 

@@ -6,18 +6,18 @@ import numpy as np
 import pytest
 
 from needle_force_estimator import bagio
-from needle_force_estimator.estimate_cdr import FIELDS, encode
+from needle_force_estimator.estimate_cdr import ESTIMATE_TYPES, encode, fields
 
 STRINGS = {'frame_id': 'ft_sensor', 'joint': 'needle_insertion', 'model': 'III-B'}
 
 
-@pytest.mark.parametrize('typename', sorted(FIELDS))
+@pytest.mark.parametrize('typename', ESTIMATE_TYPES)
 @pytest.mark.parametrize('frame', ['', 'ab', 'ft_sensor'])
 def test_encode_equals_serialize(typename: str, frame: str) -> None:
     rng = np.random.default_rng(3)
     n = 7
     columns = {}
-    for name, kind in FIELDS[typename]:
+    for name, kind in fields(typename):
         if kind == 'f8':
             columns[name] = rng.normal(size=n) * 10.0 ** rng.integers(-6, 3, size=n)
         elif kind == 'b1':
@@ -30,11 +30,11 @@ def test_encode_equals_serialize(typename: str, frame: str) -> None:
     strings = dict(STRINGS, frame_id=frame)
     encoded = encode(typename, columns, stamps, strings)
     for i in range(n):
-        fields = {name: (strings[name] if kind == 'str' else
+        values = {name: (strings[name] if kind == 'str' else
                          bool(columns[name][i]) if kind == 'b1' else
                          int(columns[name][i]) if kind in ('u1', 'u4') else
                          float(columns[name][i]))
-                  for name, kind in FIELDS[typename]}
-        message = bagio.make_message(typename, fields,
+                  for name, kind in fields(typename)}
+        message = bagio.make_message(typename, values,
                                      header=bagio.make_header(int(stamps[i]), frame))
         assert encoded[i] == bytes(bagio.serialize(message, typename)), (typename, i)
