@@ -1,5 +1,8 @@
 """Throughput of the bag I/O core: write, read, fast CDR parsers vs rosbags deserialization.
 
+Also the streaming reader process_bag uses: chunks read, decompressed and their joint-state
+columns decoded with numpy (``bag.mcap_chunks`` + ``bag.columns``).
+
 Run: python benchmarks/bench_bagio.py [N]   (prints msgs/s figures)
 """
 
@@ -12,7 +15,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / 'src' / 'needle_force_estimator'))
 
+import numpy as np  # noqa: E402
+
 from needle_force_estimator import bagio  # noqa: E402
+from needle_force_estimator.bag.columns import JointColumns, locate  # noqa: E402
+from needle_force_estimator.bag.mcap_chunks import McapChunks  # noqa: E402
 
 JOINTS = ['rcm_yaw', 'rcm_pitch', 'needle_insertion', 'needle_rotation', 'stylet_insertion']
 
@@ -61,6 +68,18 @@ def main(n: int = 200_000) -> None:
                 decode(data)
             rate = 20_000 / (time.perf_counter() - t0)
             print(f'rosbags deserialize:       {rate:>10,.0f} msgs/s')
+        t0 = time.perf_counter()
+        columns, count = JointColumns('needle_insertion'), 0
+        with McapChunks(path / 'bench_0.mcap') as chunks:
+            jid = next(c for c, ch in chunks.channels.items() if ch.topic.endswith('states'))
+            for chunk in chunks.chunks():
+                if jid in chunk.entries:
+                    data = chunk.records()
+                    records = np.frombuffer(data, dtype=np.uint8)
+                    count += columns.decode(data, records,
+                                            locate(records, chunk.entries[jid]))[1].size
+        rate = count / (time.perf_counter() - t0)
+        print(f'streamed JointState cols:  {rate:>10,.0f} msgs/s')
         t0 = time.perf_counter()
         for data in raw:
             bagio.parse_joint_state(data, 'needle_insertion')

@@ -1055,16 +1055,19 @@ def run(
         estimates = _pushed(buffer, config.max_wait, wrench_stamps, t_est[order],
                             [column[order] for column in columns])
     forces = f_wrench.tolist()
+    update = core.update_estimate
+    produced: list[int] = []
+    results: list[CuttingOutput] = []
     for i in range(n):
-        t = wrench_stamps[i]
-        estimate = estimates[i]
-        out.status[i] = estimate.status
-        result = core.update_estimate(t, forces[i], estimate)
-        if result is None:
-            continue
-        out.valid[i] = True
-        for name, value in zip(CuttingOutput._fields, result, strict=True):
-            getattr(out, name)[i] = value
+        result = update(wrench_stamps[i], forces[i], estimates[i])
+        if result is not None:
+            produced.append(i)
+            results.append(result)
+    out.status[:] = [estimate.status for estimate in estimates]
+    if produced:  # one assignment per column (the values cast as element-wise assignment does)
+        out.valid[produced] = True
+        for name, values in zip(CuttingOutput._fields, zip(*results, strict=True), strict=True):
+            getattr(out, name)[produced] = values
     return out
 
 

@@ -1,7 +1,8 @@
 """process_bag's outputs on every reference bag equal those recorded before its speed work.
 
 `data/process_bag_outputs.json` holds, per run (bag, parameter file), a SHA-256 per output topic
-of its messages' log times and CDR bytes in the reader's order, and of the CSV. The estimate
+of its messages' log times and CDR bytes in the reader's order, and of the CSV (recorded before
+the streaming path existed, by the whole-recording path). The estimate
 topics' bytes are every field of every estimate, so equal hashes mean bit-identical estimates;
 the input topics' hashes check that they are copied byte for byte.
 
@@ -19,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from mcap.reader import make_reader
 
 PKG_DIR = Path(__file__).resolve().parent.parent
 try:
@@ -44,15 +46,23 @@ RUNS = [(name, None) for name in NAMES] + [
     (name, 'porcine_tissue.yaml') for name in ('insert_12mm_s', 'insert_1mm_s', 'insert_25mm_s')]
 
 
+# The runs whose CSV is compared too (each path, each contact-mode family once or more).
+CSV_RUNS = {'velocity_modulated:defaults', 'identification_case2:friction_case2.yaml',
+            'insert_25mm_s:porcine_tissue.yaml'}
+
+
 def run_key(name: str, params: str | None) -> str:
     return f'{name}:{params or "defaults"}'
 
 
-def output_hashes(name: str, params: str | None, tmp: Path) -> dict[str, str]:
-    """Run process_bag on one reference bag; hash every output topic and the CSV."""
+def output_hashes(name: str, params: str | None, tmp: Path, *, csv: bool = True
+                  ) -> dict[str, str]:
+    """Run process_bag on one reference bag; hash every output topic (and the CSV)."""
     out = tmp / f'{name}_out'
-    csv = tmp / f'{name}.csv'
-    args = [str(BAGS / name), str(out), '--quiet', '--csv', str(csv), '--overwrite']
+    table = tmp / f'{name}.csv'
+    args = [str(BAGS / name), str(out), '--quiet', '--overwrite']
+    if csv:
+        args += ['--csv', str(table)]
     if params:
         args += ['--params-file', str(CONFIG / params)]
     assert process_bag.main(args) == 0
@@ -66,8 +76,15 @@ def output_hashes(name: str, params: str | None, tmp: Path) -> dict[str, str]:
             digest.update(msg.data)
             counts[msg.topic] = counts.get(msg.topic, 0) + 1
     result = {topic: f'{counts[topic]}:{d.hexdigest()}' for topic, d in sorted(digests.items())}
-    result['csv'] = hashlib.sha256(csv.read_bytes()).hexdigest()
+    if csv:
+        result['csv'] = hashlib.sha256(table.read_bytes()).hexdigest()
     return result
+
+
+def library(name: str, tmp: Path) -> str:
+    """The writer named in the output file's MCAP header."""
+    with open(tmp / f'{name}_out' / f'{name}_out_0.mcap', 'rb') as handle:
+        return make_reader(handle).get_header().library
 
 
 @pytest.fixture(scope='module')
@@ -77,8 +94,15 @@ def recorded() -> dict[str, dict[str, str]]:
 
 @pytest.mark.parametrize(('name', 'params'), RUNS, ids=[run_key(*r) for r in RUNS])
 def test_outputs_unchanged(name, params, recorded, tmp_path):
+    """Without --csv the batch-kernel runs stream; the CSV runs take the whole recording."""
     assert (BAGS / name).is_dir(), f'reference bag {name} missing'
-    assert output_hashes(name, params, tmp_path) == recorded[run_key(name, params)]
+    expected = recorded[run_key(name, params)]
+    streamed = params != 'porcine_tissue.yaml'  # 'detected' contact mode: per-sample pipeline
+    got = output_hashes(name, params, tmp_path, csv=False)
+    assert ('(process_bag)' in library(name, tmp_path)) == streamed
+    assert got == {k: v for k, v in expected.items() if k != 'csv'}
+    if run_key(name, params) in CSV_RUNS:
+        assert output_hashes(name, params, tmp_path) == expected
 
 
 def _record() -> None:

@@ -10,8 +10,6 @@ from types import TracebackType
 from typing import Any
 
 import numpy as np
-from mcap.opcode import Opcode
-from mcap.records import MessageIndex
 from mcap.writer import CompressionType, Writer
 
 from .definitions import _full_typename, message_definition, type_hash
@@ -80,23 +78,6 @@ class _OpenFile:
     end_ns: int = 0
 
 
-_MESSAGE_HEADER = np.dtype([
-    ('opcode', 'u1'), ('length', '<u8'), ('channel', '<u2'), ('sequence', '<u4'),
-    ('log_time', '<u8'), ('publish_time', '<u8'),
-])  # an MCAP Message record before its data: 31 bytes, packed
-
-
-class _BulkMessageIndex(MessageIndex):
-    """A chunk's MessageIndex record for one channel, serialized in one go (same bytes)."""
-
-    def write(self, stream: Any) -> None:
-        stream.start_record(Opcode.MESSAGE_INDEX)
-        stream.write2(self.channel_id)
-        stream.write4(len(self.records) * 16)
-        stream.write(np.array(self.records, dtype='<u8').reshape(-1, 2).tobytes())
-        stream.finish_record()
-
-
 def _ns_array(values: Any, n: int, what: str) -> np.ndarray:
     """Integer nanoseconds as int64 (Python ints beyond int64 kept as object for the checks)."""
     arr = np.asarray(values)
@@ -113,73 +94,6 @@ def _ns_array(values: Any, n: int, what: str) -> np.ndarray:
         return np.array(ints, dtype=np.int64)
     except OverflowError:
         return np.array(ints, dtype=object)
-
-
-def _bulk_capable(writer: Writer) -> bool:
-    """Whether this mcap Writer has the internals `_bulk_add` drives (mcap-python 1.x)."""
-    builder = getattr(writer, '_Writer__chunk_builder', None)
-    return (
-        builder is not None
-        and hasattr(builder, 'record_writer')
-        and isinstance(getattr(builder, 'message_indices', None), dict)
-        and hasattr(writer, '_Writer__statistics')
-        and hasattr(writer, '_Writer__finalize_chunk')
-        and isinstance(getattr(writer, '_Writer__chunk_size', None), int)
-    )
-
-
-def _bulk_add(writer: Writer, records: memoryview, ends: np.ndarray, channels: np.ndarray,
-              times: np.ndarray) -> None:
-    """Add pre-built Message records to an mcap Writer as its add_message calls would.
-
-    The chunk builder's buffer, message indexes, times and counts and the writer's statistics
-    are updated per run of messages, and a chunk is finished after the same message as
-    ``add_message`` finishes it (the first whose record takes the chunk past its size).
-    """
-    builder = writer._Writer__chunk_builder  # type: ignore[attr-defined]
-    stats = writer._Writer__statistics  # type: ignore[attr-defined]
-    finalize = writer._Writer__finalize_chunk  # type: ignore[attr-defined]
-    chunk_size = writer._Writer__chunk_size  # type: ignore[attr-defined]
-    n = ends.shape[0]
-    pos = 0
-    while pos < n:
-        base = int(ends[pos - 1]) if pos else 0
-        start_count = builder.count
-        # add_message finishes the chunk after the first record that makes count > chunk_size.
-        last = int(np.searchsorted(ends, chunk_size - start_count + base, side='right'))
-        stop = min(last + 1, n)
-        seg_t = times[pos:stop]
-        seg_c = channels[pos:stop]
-        offsets = start_count + np.concatenate(([base], ends[pos:stop - 1])) - base
-        t_min, t_max = int(seg_t.min()), int(seg_t.max())
-        count = stop - pos
-        if builder.num_messages == 0:
-            builder.message_start_time = t_min
-        else:
-            builder.message_start_time = min(builder.message_start_time, t_min)
-        builder.message_end_time = max(builder.message_end_time, t_max)
-        if stats.message_count == 0:
-            stats.message_start_time = t_min
-        else:
-            stats.message_start_time = min(stats.message_start_time, t_min)
-        stats.message_end_time = max(stats.message_end_time, t_max)
-        ids, first = np.unique(seg_c, return_index=True)
-        indices = builder.message_indices
-        for cid in ids[np.argsort(first, kind='stable')].tolist():
-            sel = seg_c == cid
-            entries = list(zip(seg_t[sel].tolist(), offsets[sel].tolist(), strict=True))
-            have = indices.get(cid)
-            if have:
-                indices[cid] = _BulkMessageIndex(channel_id=cid, records=have.records + entries)
-            else:
-                indices[cid] = _BulkMessageIndex(channel_id=cid, records=entries)
-            stats.channel_message_counts[cid] += len(entries)
-        builder.num_messages += count
-        stats.message_count += count
-        builder.record_writer.write(records[base:int(ends[stop - 1])])
-        if last < n:
-            finalize()
-        pos = stop
 
 
 _COMPRESSION = {
@@ -410,8 +324,8 @@ class BagWriter:
     ) -> None:
         """Write many serialized messages at once, as `write` would one after the other.
 
-        The file written is byte for byte the one the same `write` calls produce (same chunks,
-        message indexes, sequences and statistics), without the per-message overhead.
+        The file written is byte for byte the one the same `write` calls produce; everything is
+        checked first. (process_bag's streaming path writes through `mcap_chunks.McapWriter`.)
 
         Args:
             topics: One topic (handle or name) for all messages, or one per message; with
@@ -478,46 +392,11 @@ class BagWriter:
         if bad.any():
             raise BagError(f'data for {names[int(index[np.argmax(bad)])]} is not CDR '
                            '(bad encapsulation header)')
-        current = self._file
-        assert current is not None
-        if self._max_size or self._max_duration_ns or not _bulk_capable(current.writer):
-            # Splits depend on the file size after every message: the plain path.
-            pub_list = publish.tolist()
-            for i, (k, t, data) in enumerate(zip(index.tolist(), times.tolist(), datas,
-                                                 strict=True)):
-                self.write(names[k], t, data, publish_time_ns=pub_list[i])
-            return
-        # Sequences: each topic's running message count, as write() assigns them.
-        sequence = np.empty(n, dtype=np.int64)
-        counts_here = np.bincount(index, minlength=len(names))
-        for k, name in enumerate(names):
-            if counts_here[k]:
-                sequence[index == k] = self._counts[name] + np.arange(counts_here[k])
-        channel_of = np.array([current.channels[name] for name in names], dtype=np.uint16)
-        channels = channel_of[index]
-        header = np.empty(n, dtype=_MESSAGE_HEADER)
-        header['opcode'] = 0x05
-        header['length'] = lengths + 22
-        header['channel'] = channels
-        header['sequence'] = (sequence & 0xFFFFFFFF).astype(np.uint32)
-        header['log_time'] = times.astype(np.uint64)
-        header['publish_time'] = publish.astype(np.uint64)
-        hb = header.tobytes()
-        parts: list[Any] = [None] * (2 * n)
-        parts[0::2] = [hb[i:i + 31] for i in range(0, 31 * n, 31)]
-        parts[1::2] = datas
-        records = memoryview(b''.join(parts))
-        ends = np.cumsum(lengths + 31)  # record i spans [ends[i-1], ends[i]) of `records`
-        _bulk_add(current.writer, records, ends, channels, times)
-        t_min, t_max = int(times.min()), int(times.max())
-        if current.count == 0:
-            current.start_ns, current.end_ns = t_min, t_max
-        else:
-            current.start_ns = min(current.start_ns, t_min)
-            current.end_ns = max(current.end_ns, t_max)
-        current.count += n
-        for k, name in enumerate(names):
-            self._counts[name] += int(counts_here[k])
+        # Through mcap's public Writer, message after message (as `write` would).
+        pub_list = publish.tolist()
+        for i, (k, t, data) in enumerate(zip(index.tolist(), times.tolist(), datas,
+                                             strict=True)):
+            self.write(names[k], t, data, publish_time_ns=pub_list[i])
 
     def split(self) -> None:
         """Close the current file and continue in the next ``<dirname>_<n>.mcap``."""

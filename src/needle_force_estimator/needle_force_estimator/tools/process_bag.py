@@ -220,11 +220,23 @@ def _merged_columns(inputs: list[bagio.BagMessage], replaced: set[str],
 
 
 def _write_csv(path: str, est: Estimates, arrays: dict[str, np.ndarray]) -> None:
+    cut = est.cutting
+    names = ['stamp', 'force_z', 'cutting_force', 'interaction_force', 'inertial_force',
+             'friction_force', 'phase', 'tip_depth', 'max_depth', 'puncture_detected',
+             'puncture_count', 'estimate_age', 'estimate_stale']
     with open(path, 'w', newline='') as handle:
         writer = csv.writer(handle)
-        writer.writerow(process_stream.CSV_COLUMNS)
-        process_stream.csv_rows(writer, arrays['wrench_stamp_ns'], arrays['force_z'],
-                                est.cutting)
+        writer.writerow(names)
+        stamps = arrays['wrench_stamp_ns'] * 1e-9
+        for j in np.flatnonzero(cut.valid):
+            writer.writerow([f'{stamps[j]:.9f}', repr(float(arrays['force_z'][j])),
+                             *(repr(float(col[j])) for col in (
+                                 cut.cutting_force, cut.interaction_force, cut.inertial_force,
+                                 cut.friction_force)),
+                             int(cut.phase[j]), repr(float(cut.tip_depth[j])),
+                             repr(float(cut.max_depth[j])), int(cut.puncture_detected[j]),
+                             int(cut.puncture_count[j]), repr(float(cut.estimate_age[j])),
+                             int(cut.estimate_stale[j])])
 
 
 @contextlib.contextmanager
@@ -241,8 +253,7 @@ def _gc_paused() -> Iterator[None]:
 
 def process(args: argparse.Namespace) -> int:
     """Run the tool; returns the exit code."""
-    with _gc_paused():
-        return _process(args)
+    return _process(args)
 
 
 def _process(args: argparse.Namespace) -> int:
@@ -253,12 +264,15 @@ def _process(args: argparse.Namespace) -> int:
     if output.exists() and not args.overwrite:
         raise bagio.BagError(f'{output}: output exists (use --overwrite to replace it)')
     try:
+        if args.csv:  # the CSV is written from the whole recording's arrays
+            raise process_stream.UnstreamableError('--csv')
         totals = process_stream.process(
             Path(args.input_bag), output, configs, joint_topic=args.joint_topic,
-            wrench_topic=args.wrench_topic, namespace=args.namespace, csv_path=args.csv,
+            wrench_topic=args.wrench_topic, namespace=args.namespace,
             progress=lambda done, total: progress.show('chunks', done, total))
     except process_stream.UnstreamableError:
-        return _process_whole(args, started, progress, configs, output)
+        with _gc_paused():  # the whole recording: ~10^5 acyclic objects at a time
+            return _process_whole(args, started, progress, configs, output)
     seconds = totals.seconds
     _summary(started, totals.joint_samples, totals.wrench_samples, totals.counts,
              ((totals.last_stamp or 0) - (totals.first_stamp or 0)) * 1e-9,

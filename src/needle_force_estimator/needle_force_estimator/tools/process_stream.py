@@ -7,16 +7,15 @@ estimator (`offline_stream`), and the estimates written as chunks of their own (
 CDR rows, `estimate_cdr`) next to the input chunks of the same time. Memory holds one chunk
 and the estimator's window, whatever the recording's length.
 
-Where the input does not allow it (several files, no chunk index, chunks out of time order,
-a topic on several channels, an input topic the run replaces, the 'detected' contact mode,
-stamps that go back, any message the fast parsers refuse), `UnstreamableError` is raised before
-anything is left behind and process_bag takes its whole-recording path, whose values these
-equal.
+Where the input does not allow it (several files, no chunk index, chunks out of time order, a
+topic on several channels, an input topic the run replaces, the 'detected' contact mode, stamps
+that go back, any message the fast parsers refuse), `UnstreamableError` is raised before
+anything is left behind and process_bag takes its whole-recording path (as for ``--csv``),
+whose values these equal.
 """
 
 from __future__ import annotations
 
-import csv
 import os
 import shutil
 import time
@@ -40,27 +39,8 @@ ESTIMATE_QOS = {'reliability': 'reliable', 'depth': 100}
 VELOCITY = 'needle_msgs/msg/VelocityEstimate'
 FRICTION = 'needle_msgs/msg/FrictionEstimate'
 CUTTING = 'needle_msgs/msg/CuttingForce'
-CSV_COLUMNS = ['stamp', 'force_z', 'cutting_force', 'interaction_force', 'inertial_force',
-               'friction_force', 'phase', 'tip_depth', 'max_depth', 'puncture_detected',
-               'puncture_count', 'estimate_age', 'estimate_stale']
-
-
 class UnstreamableError(Exception):
     """The input needs the whole-recording path (the reason is the message)."""
-
-
-def csv_rows(writer: Any, stamps_ns: np.ndarray, force_z: np.ndarray, cut: Any) -> None:
-    """Write one CSV row per valid cutting row (wrench stamps [ns] and force.z alongside)."""
-    stamps = stamps_ns * 1e-9
-    for j in np.flatnonzero(cut.valid):
-        writer.writerow([f'{stamps[j]:.9f}', repr(float(force_z[j])),
-                         *(repr(float(col[j])) for col in (
-                             cut.cutting_force, cut.interaction_force, cut.inertial_force,
-                             cut.friction_force)),
-                         int(cut.phase[j]), repr(float(cut.tip_depth[j])),
-                         repr(float(cut.max_depth[j])), int(cut.puncture_detected[j]),
-                         int(cut.puncture_count[j]), repr(float(cut.estimate_age[j])),
-                         int(cut.estimate_stale[j])])
 
 
 def mcap_file(path: Path) -> Path:
@@ -121,8 +101,7 @@ def _qos(text: str) -> list[dict[str, Any]]:
 
 
 def process(source: Path, output: Path, configs: Configs, *, joint_topic: str,
-            wrench_topic: str, namespace: str, csv_path: str | None,
-            progress: Callable[[int, int], None]) -> Totals:
+            wrench_topic: str, namespace: str, progress: Callable[[int, int], None]) -> Totals:
     """Stream ``source`` into the bag directory ``output`` (which must not exist).
 
     Raises:
@@ -138,7 +117,7 @@ def process(source: Path, output: Path, configs: Configs, *, joint_topic: str,
     try:
         with chunks:
             return _run(chunks, estimator, partial, output, configs, joint_topic,
-                        wrench_topic, namespace, csv_path, progress)
+                        wrench_topic, namespace, progress)
     except (NotStreamableError, ChunkError, bagio.BagError) as exc:
         shutil.rmtree(partial, ignore_errors=True)
         raise UnstreamableError(str(exc)) from None
@@ -149,7 +128,7 @@ def process(source: Path, output: Path, configs: Configs, *, joint_topic: str,
 
 def _run(chunks: McapChunks, estimator: StreamingEstimator, partial: Path, output: Path,
          configs: Configs, joint_topic: str, wrench_topic: str, namespace: str,
-         csv_path: str | None, progress: Callable[[int, int], None]) -> Totals:
+         progress: Callable[[int, int], None]) -> Totals:
     channels = chunks.channels
     by_topic: dict[str, int] = {}
     for cid, channel in channels.items():
@@ -200,12 +179,8 @@ def _run(chunks: McapChunks, estimator: StreamingEstimator, partial: Path, outpu
                                              'topic_type_hash': hashes[kind]}))
         new_ids[topic] = next_channel
         next_channel += 1
-    handle = open(csv_path, 'w', newline='') if csv_path else None  # noqa: SIM115
-    table = csv.writer(handle) if handle is not None else None
-    if table is not None:
-        table.writerow(CSV_COLUMNS)
     try:
-        state = _State(estimator, configs, writer, new_ids, outputs, totals, table)
+        state = _State(estimator, configs, writer, new_ids, outputs, totals)
         joints, wrenches = JointColumns(configs.observer.joint), WrenchColumns()
         jid, wid = by_topic[joint_topic], by_topic[wrench_topic]
         total = len(chunks.chunk_indexes)
@@ -242,9 +217,6 @@ def _run(chunks: McapChunks, estimator: StreamingEstimator, partial: Path, outpu
     except BaseException:
         writer.close()
         raise
-    finally:
-        if handle is not None:
-            handle.close()
     return totals
 
 
@@ -252,15 +224,13 @@ class _State:
     """The estimator, the pending wrench samples and the writer of the estimate topics."""
 
     def __init__(self, estimator: StreamingEstimator, configs: Configs, writer: McapWriter,
-                 ids: dict[str, int], outputs: dict[str, str], totals: Totals,
-                 table: Any) -> None:
+                 ids: dict[str, int], outputs: dict[str, str], totals: Totals) -> None:
         self.estimator = estimator
         self.configs = configs
         self.writer = writer
         self.topic = {kind: topic for topic, kind in outputs.items()}
         self.ids = ids
         self.totals = totals
-        self.table = table
         self.frames: list[str | None] = [None, None]
         self.pending = (np.empty(0, dtype=np.int64), np.empty(0), np.empty(0, dtype=np.int64))
 
@@ -311,7 +281,7 @@ class _State:
         if piece is None:
             return
         n = piece.count
-        stamps, force, logs = (a[:n] for a in self.pending)
+        stamps, _, logs = (a[:n] for a in self.pending)
         self.pending = tuple(a[n:] for a in self.pending)  # type: ignore[assignment]
         cut = piece.cutting
         ok = cut.valid
@@ -325,8 +295,6 @@ class _State:
             'puncture_count': cut.puncture_count[ok], 'entry_position': piece.entry_position,
             'estimate_age': cut.estimate_age[ok], 'estimate_stale': cut.estimate_stale[ok]},
             stamps[ok], {'frame_id': self.frames[1] or ''}))
-        if self.table is not None:
-            csv_rows(self.table, stamps, force, cut)
         clock.lap('write')
 
 
