@@ -323,8 +323,7 @@ def _gc_paused() -> Iterator[None]:
 
 def process(args: argparse.Namespace) -> int:
     """Run the tool; returns the exit code."""
-    with _gc_paused():
-        return _process(args)
+    return _process(args)
 
 
 def check_input(args: argparse.Namespace) -> None:
@@ -354,15 +353,16 @@ def _process(args: argparse.Namespace) -> int:
         raise bagio.BagError(f'{output}: output exists (use --overwrite to replace it)')
     check_csv_path(args.csv, args.overwrite)
     check_input(args)
-    if args.csv:  # the CSV joins truth and velocity to each wrench row: the whole-bag path
-        return _process_whole(args, started, progress, configs, output)
     try:
+        if args.csv:  # the CSV joins truth and velocity to each row: the whole recording
+            raise process_stream.UnstreamableError('--csv')
         totals = process_stream.process(
             Path(args.input_bag), output, configs, joint_topic=args.joint_topic,
-            wrench_topic=args.wrench_topic, namespace=args.namespace, csv_path=None,
+            wrench_topic=args.wrench_topic, namespace=args.namespace,
             progress=lambda done, total: progress.show('chunks', done, total))
     except process_stream.UnstreamableError:
-        return _process_whole(args, started, progress, configs, output)
+        with _gc_paused():  # the whole recording: ~10^5 acyclic objects at a time
+            return _process_whole(args, started, progress, configs, output)
     seconds = totals.seconds
     _summary(started, totals.joint_samples, totals.wrench_samples, totals.counts,
              ((totals.last_stamp or 0) - (totals.first_stamp or 0)) * 1e-9,
