@@ -3,7 +3,9 @@
 robot_sim waits for two subscribers of joint_states and wrench (needle_pipeline and rerun_view),
 so the recording holds the whole profile from its first sample. The saved file must pass
 ``rerun rrd verify`` and, read back through Rerun's Python API, hold rows on every time-indexed
-entity of `rerun_views.ENTITY_PATHS`, in the numbers the sim published.
+entity of `rerun_views.ENTITY_PATHS`, exactly as many as rerun_view says it received per topic;
+what it received plus what it counts missing (stamp gaps) spans the run. Best-effort delivery
+may drop samples on a loaded machine, so the bounds on received against published are loose.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from rerun.chunk import RrdReader
@@ -21,7 +24,7 @@ from test_pipeline import PARAMS, _pipeline_params
 
 from needle_force_estimator import rerun_views as rv
 
-from ros_harness import RosProcess
+from ros_harness import RosContext, RosProcess, reliable_qos
 
 RERUN = Path(sys.executable).parent / 'rerun'
 SIM_ARGS = ['-p', 'use_sim_time:=true', '-p', 'preset:=porcine_tissue',
@@ -30,6 +33,8 @@ SIM_ARGS = ['-p', 'use_sim_time:=true', '-p', 'preset:=porcine_tissue',
             '-p', 'wait_for_subscribers:=2', '-p', 'start_delay:=0.5']
 #: Upper bound on the whole run; rerun_view is stopped (SIGINT) as soon as the sim is done.
 DURATION = 150.0
+SUMMARY = re.compile(r'rerun_view: /needle/(\S+): (\d+) received, (\d+) missing '
+                     r'\(stamp gaps(?: at (\d+) Hz)?\), (\d+) repeated stamps')
 
 
 def _rerun_env() -> dict[str, str]:
@@ -51,37 +56,75 @@ def _read(path: Path) -> tuple[dict[str, np.ndarray], set[str]]:
     return {p: np.sort(np.concatenate(v)) for p, v in stamps.items()}, static
 
 
+def _summary(view_log: str) -> dict[str, tuple[int, int, int]]:
+    """rerun_view's closing lines: topic -> (received, missing, repeated)."""
+    return {m.group(1): (int(m.group(2)), int(m.group(3)), int(m.group(5)))
+            for m in SUMMARY.finditer(view_log)}
+
+
+def _span(stamps_ns: np.ndarray, rate: float) -> int:
+    """Samples at ``rate`` [Hz] from the first to the last stamp, both included."""
+    return int(round((stamps_ns[-1] - stamps_ns[0]) * 1e-9 * rate)) + 1
+
+
 def test_live_run_is_recorded_on_every_entity(tmp_path: Path) -> None:
+    from needle_msgs.msg import CuttingForce, VelocityEstimate
+
     out = tmp_path / 'live.rrd'
     params = _pipeline_params(PARAMS / 'porcine_tissue.yaml', tmp_path)
     env = _rerun_env()
     started = time.monotonic()
-    view = RosProcess('needle_force_estimator', 'rerun_view',
-                      ['--save', str(out), '--duration', str(DURATION)], env=env, cwd=tmp_path)
-    pipeline = RosProcess('needle_force_estimator', 'needle_pipeline',
-                          ros_args=['-p', 'use_sim_time:=true', '--params-file', str(params)],
-                          env=env)
-    procs = [view, pipeline]
-    try:
-        sim = RosProcess('needle_robot_sim', 'robot_sim', ros_args=SIM_ARGS, env=env)
-        procs.append(sim)
-        assert sim.wait(timeout=DURATION - 10) == 0, sim.output()
-        time.sleep(1.5)  # the last estimates arrive, the node's flush timer runs
-        assert view.returncode is None, view.output()
-        assert pipeline.returncode is None, pipeline.output()
-        assert view.stop(timeout=20.0) == 0, view.output()
-    finally:
-        for proc in procs:
-            proc.stop()
+    last: dict[str, float] = {'cutting_force': -1.0, 'velocity': -1.0}
+
+    def latest(topic: str) -> Any:
+        def take(msg: Any) -> None:
+            last[topic] = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        return take
+
+    with RosContext() as ros:
+        # The test watches the estimate topics only: robot_sim counts the subscribers of
+        # joint_states and wrench, which must be needle_pipeline and rerun_view.
+        watcher = ros.node('watch_estimates', namespace='/needle')
+        watcher.create_subscription(CuttingForce, 'cutting_force', latest('cutting_force'),
+                                    reliable_qos())
+        watcher.create_subscription(VelocityEstimate, 'velocity', latest('velocity'),
+                                    reliable_qos())
+        view = RosProcess('needle_force_estimator', 'rerun_view',
+                          ['--save', str(out), '--duration', str(DURATION)], env=env,
+                          cwd=tmp_path)
+        pipeline = RosProcess('needle_force_estimator', 'needle_pipeline',
+                              ros_args=['-p', 'use_sim_time:=true', '--params-file',
+                                        str(params)], env=env)
+        procs = [view, pipeline]
+        try:
+            sim = RosProcess('needle_robot_sim', 'robot_sim', ros_args=SIM_ARGS, env=env)
+            procs.append(sim)
+            assert ros.spin_until(lambda: sim.returncode is not None, DURATION - 10), (
+                sim.output())
+            assert sim.returncode == 0, sim.output()
+            match = re.search(r'end of profile after ([\d.]+) s simulated .* (\d+) joint '
+                              r'samples published', sim.output())
+            assert match, sim.output()
+            sim_seconds, published = float(match.group(1)), int(match.group(2))
+            # The pipeline's last estimates (of the last joint and wrench samples) are out, so
+            # they are in rerun_view's subscription queues: it drains them when it stops.
+            assert ros.spin_until(lambda: last['velocity'] >= sim_seconds - 0.0015
+                                  and last['cutting_force'] >= sim_seconds - 0.0055,
+                                  timeout=30.0), (last, sim_seconds, pipeline.output())
+            assert view.returncode is None, view.output()
+            assert pipeline.returncode is None, pipeline.output()
+            assert view.stop(timeout=30.0) == 0, view.output()
+        finally:
+            for proc in procs:
+                proc.stop()
     elapsed = time.monotonic() - started
     sim_log = sim.output()
     assert 'starting with' not in sim_log, sim_log  # did not start before both subscribers
-    match = re.search(r'end of profile after ([\d.]+) s simulated .* (\d+) joint samples '
-                      r'published', sim_log)
-    assert match, sim_log
-    sim_seconds, published = float(match.group(1)), int(match.group(2))
     view_log = view.output()
     assert 'no messages on' not in view_log, view_log
+    summary = _summary(view_log)
+    assert set(summary) == {'joint_states', 'wrench', 'velocity', 'friction', 'cutting_force',
+                            'sim/truth'}, view_log
     assert out.is_file() and out.stat().st_size > 0, view_log
 
     result = subprocess.run([str(RERUN), 'rrd', 'verify', str(out)], capture_output=True,
@@ -95,52 +138,47 @@ def test_live_run_is_recorded_on_every_entity(tmp_path: Path) -> None:
     assert set(rv.STATIC_ENTITY_PATHS) <= static, static  # tissue slab estimated from truth
     rows = {p: len(s) for p, s in stamps.items()}
 
-    # Joint states at 1 kHz of sim time. The sim publishes every sample; on a loaded machine
-    # (2 cores shared with other test runs) DDS drops some before rerun_view takes them
-    # (best effort, and reliable keep_last writers overwrite unacknowledged samples): measured
-    # 91-100 % arrive, so the bounds are loose; the rows must still be self-consistent.
+    # Every message rerun_view says it received is in the recording, on every entity of its
+    # topic; received + missing (stamp gaps) covers the stamps from the first to the last.
+    rates = {'joint_states': 1000.0, 'velocity': 1000.0, 'friction': 1000.0, 'wrench': 200.0,
+             'cutting_force': 200.0, 'sim/truth': 200.0}
+    firsts = {'joint_states': '/joints/needle_insertion', 'wrench': '/forces/measured',
+              'velocity': '/velocity/fast', 'friction': '/friction/force',
+              'cutting_force': '/forces/estimate/cutting', 'sim/truth': '/tip_depth/truth'}
+    for topic, (received, lost, repeated) in summary.items():
+        entity = firsts[topic]
+        assert rows[entity] == received, (topic, rows[entity], summary[topic])
+        assert repeated == 0, (topic, summary[topic])
+        assert len(np.unique(stamps[entity])) == received, topic
+        assert received + lost == _span(stamps[entity], rates[topic]), (topic, summary[topic])
+        for path in rv.SOURCE_ENTITIES[topic]:
+            if path.startswith(('/robot/', '/loops/')) or path == '/forces/punctures':
+                continue
+            assert rows[path] == received, (path, rows[path], received)
+
+    # Joint states at 1 kHz of sim time, wrench and truth every fifth step: rerun_view keeps
+    # up, what DDS delivers (best effort) on a loaded machine is most of it.
     joints = stamps['/joints/needle_insertion']
     assert published >= 0.98 * 1000 * sim_seconds, (published, sim_seconds)
-    assert 0.75 * published <= len(joints) <= published, (len(joints), published)
-    assert len(np.unique(joints)) == len(joints)
+    assert 0.75 * published <= len(joints) <= published, (summary, published)
     assert joints[0] <= 0.1e9 and joints[-1] >= (sim_seconds - 0.1) * 1e9, (joints[[0, -1]],
                                                                           sim_seconds)
-    for path in rv.JOINT_ENTITY_PATHS:
-        assert rows[path] == len(joints), (path, rows[path], len(joints))
-    # Wrench and truth at 200 Hz (every fifth step).
     n_wrench = published // 5
-    n_truth = rows['/tip_depth/truth']
-    assert 0.75 * n_wrench <= n_truth <= n_wrench, (n_truth, n_wrench)
-    for path in rv.SOURCE_ENTITIES['sim/truth']:
-        assert rows[path] == n_truth, (path, rows[path], n_truth)
-    n_meas = rows['/forces/measured']
-    assert 0.75 * n_wrench <= n_meas <= n_wrench, (n_meas, n_wrench)
-    for path in ('/wrench/force', '/wrench/torque'):
-        assert rows[path] == n_meas, (path, rows[path], n_meas)
+    for topic in ('wrench', 'sim/truth'):
+        assert 0.75 * n_wrench <= summary[topic][0] <= n_wrench + 1, (topic, summary, n_wrench)
     # Estimates: velocity and friction per joint state the pipeline got, cutting force per
-    # wrench sample; what needle_pipeline loses while it starts up (its sensor queue is the
-    # contract's small one) is its own, so only a lower bound of half the run.
-    n_velocity = rows['/velocity/fast']
-    assert 0.5 * published <= n_velocity <= published, (n_velocity, published)
-    for path in rv.SOURCE_ENTITIES['velocity']:
-        assert rows[path] == n_velocity, (path, rows[path], n_velocity)
+    # wrench sample; what needle_pipeline loses is its own, so only a lower bound of half.
+    for topic in ('velocity', 'friction'):
+        assert 0.5 * published <= summary[topic][0] <= published, (topic, summary, published)
+    assert 0.5 * n_wrench <= summary['cutting_force'][0] <= n_wrench + 1, (summary, n_wrench)
     n_friction = rows['/friction/force']
-    assert 0.5 * published <= n_friction <= published, (n_friction, published)
-    for path in rv.SOURCE_ENTITIES['friction']:
-        if not path.startswith('/loops/'):
-            assert rows[path] == n_friction, (path, rows[path], n_friction)
     for path in ('/loops/slow/estimate', '/loops/fast/estimate'):  # friction with its velocity
         assert 0.9 * n_friction <= rows[path] <= n_friction, (path, rows[path], n_friction)
-    n_cutting = rows['/forces/estimate/cutting']
-    assert 0.5 * n_wrench <= n_cutting <= n_wrench, (n_cutting, n_wrench)
-    for path in rv.SOURCE_ENTITIES['cutting_force']:
-        if path != '/forces/punctures':
-            assert rows[path] == n_cutting, (path, rows[path], n_cutting)
     assert 1 <= rows['/forces/punctures'] <= 5, rows['/forces/punctures']
     # 3D robot: joint states downsampled to 50 Hz of stamp; events: a few phase changes.
     n_robot = len(np.unique(np.floor(joints * 1e-9 * 50.0)))
-    for path in ('/robot/needle', '/robot/tip', '/robot/axial_force'):
+    for path in rv.ROBOT_ENTITY_PATHS:
         assert rows[path] == n_robot, (path, rows[path], n_robot)
     assert 4 <= rows['/events'] <= 100, rows['/events']
-    print(f'live run: {sim_seconds:.2f} s simulated, {published} joint samples, '
-          f'{sum(rows.values())} rows, {elapsed:.1f} s wall')
+    print(f'live run: {sim_seconds:.2f} s simulated, {published} joint samples published, '
+          f'rerun_view: {summary}; {sum(rows.values())} rows, {elapsed:.1f} s wall')

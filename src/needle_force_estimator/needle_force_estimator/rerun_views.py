@@ -31,6 +31,7 @@ __all__ = [
     'JOINT_ENTITY_PATHS',
     'LOG_TIMELINE',
     'PHASE_NAMES',
+    'ROBOT_ENTITY_PATHS',
     'STAMP_TIMELINE',
     'STATIC_ENTITY_PATHS',
     'NeedleRerunLogger',
@@ -119,6 +120,9 @@ ENTITY_PATHS: dict[str, str] = {
     '/robot/axial_force': 'force.z drawn along the needle axis at the tip, 1 cm/N (wrench)',
     **JOINT_ENTITY_PATHS,
 }
+
+#: Time-indexed entities of the 3D robot view (downsampled joint states).
+ROBOT_ENTITY_PATHS: tuple[str, ...] = tuple(p for p in ENTITY_PATHS if p.startswith('/robot/'))
 
 #: Static entities: world frame, RCM point, tissue slab, and the series styles.
 STATIC_ENTITY_PATHS: dict[str, str] = {

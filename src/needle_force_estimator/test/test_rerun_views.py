@@ -21,6 +21,7 @@ import rerun as rr  # noqa: E402
 from rerun.chunk import RrdReader  # noqa: E402
 
 from needle_force_estimator import rerun_views as rv  # noqa: E402
+from needle_force_estimator.tools import rerun_bag, rerun_decode, rerun_live  # noqa: E402
 from needle_force_estimator.tools import rerun_view as tool  # noqa: E402
 
 RERUN = Path(sys.executable).parent / 'rerun'
@@ -158,7 +159,7 @@ def test_live_buffer_matches_batches(tmp_path: Path) -> None:
                                 ('friction', logger.add_friction)):
                 d = small[source]
                 add(d['stamps'][i], log_time_ns=int(d['log_times_ns'][i]),
-                    **{f: d[f][i] for f in tool._FIELDS[source]})
+                    **{f: d[f][i] for f in rerun_decode._FIELDS[source]})
         for i in range(k // 5, k // 5 + 20):
             logger.add_wrench(wr['stamps'][i], wr['force'][i], wr['torque'][i],
                               log_time_ns=int(wr['log_times_ns'][i]))
@@ -166,7 +167,7 @@ def test_live_buffer_matches_batches(tmp_path: Path) -> None:
                                 ('sim/truth', logger.add_truth)):
                 d = small[source]
                 add(d['stamps'][i], log_time_ns=int(d['log_times_ns'][i]),
-                    **{f: d[f][i] for f in tool._FIELDS[source]})
+                    **{f: d[f][i] for f in rerun_decode._FIELDS[source]})
         logger.flush()
     assert logger.pending() == 0
     rec.flush()
@@ -217,7 +218,7 @@ def test_mcap_chunks_read_directly_match_bagio(
     outs = {}
     for name in ('mcap', 'bagio'):
         if name == 'bagio':  # the generic path, through BagReader.messages
-            monkeypatch.setattr(tool, 'read_mcap_messages', lambda reader, present: None)
+            monkeypatch.setattr(rerun_bag, 'read_mcap_messages', lambda reader, present: None)
         with bagio.BagReader(bag) as reader:
             present, _ = tool.check_bag_topics(reader.topics, '/needle')
             if name == 'mcap':
@@ -393,7 +394,23 @@ def test_analytics_are_off_for_children(tmp_path: Path) -> None:
     assert 'initialized analytics pipeline' not in result.stderr
 
 
-def test_live_node_logs_joint_states_and_wrench(tmp_path: Path) -> None:
+def test_stream_account_counts_gaps_and_repeats() -> None:
+    account = rerun_live.StreamAccount()
+    t = np.arange(200) * 1e-3
+    kept = np.delete(t, [60, 61, 62, 150])  # 4 lost
+    kept = np.insert(kept, 100, kept[100])  # 1 repeated
+    for part in np.array_split(kept, 7):
+        account.add(part)
+    assert (account.received, account.missing, account.repeated) == (len(kept), 4, 1)
+    assert account.period == pytest.approx(1e-3)
+    assert account.line('/needle/x') == ('/needle/x: 197 received, 4 missing (stamp gaps at '
+                                         '1000 Hz), 1 repeated stamps')
+    few = rerun_live.StreamAccount()
+    few.add(t[:10])
+    assert (few.received, few.missing, few.period) == (10, 0, None)
+
+
+def test_live_source_drains_and_logs_in_batches(tmp_path: Path) -> None:
     rclpy = pytest.importorskip('rclpy')
     from geometry_msgs.msg import WrenchStamped
     from rclpy.qos import qos_profile_sensor_data
@@ -406,37 +423,46 @@ def test_live_node_logs_joint_states_and_wrench(tmp_path: Path) -> None:
     logger = rv.NeedleRerunLogger(rec)
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=100 + os.getpid() % 100)
+    n = 300
     try:
-        node = tool.make_live_node(logger, namespace='/needle_test', context=ctx)
+        source = rerun_live.LiveSource(logger, namespace='/needle_test', context=ctx)
         talker = rclpy.create_node('talker', namespace='/needle_test', context=ctx)
         js_pub = talker.create_publisher(JointState, 'joint_states', qos_profile_sensor_data)
         wr_pub = talker.create_publisher(WrenchStamped, 'wrench', qos_profile_sensor_data)
-        executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
-        executor.add_node(node)
-        executor.add_node(talker)
         deadline = time.monotonic() + 20.0
-        k = 0
-        while time.monotonic() < deadline and (node.counts['joint_states'] < 20
-                                               or node.counts['wrench'] < 20):
+        while time.monotonic() < deadline and (js_pub.get_subscription_count() == 0
+                                               or wr_pub.get_subscription_count() == 0):
+            time.sleep(0.01)  # discovery: poll the graph, bounded by the deadline
+        for k in range(n):  # a burst faster than 1 kHz, nothing taken while it is sent
             js = JointState(name=list(rv._JOINTS), position=[0.0, 0.0, 0.001 * k, 0.0, 0.0])
-            js.header.stamp.sec, js.header.stamp.nanosec = 0, k * 10_000_000
+            js.header.stamp.sec, js.header.stamp.nanosec = 0, k * 1_000_000
             js_pub.publish(js)
-            wr = WrenchStamped()
-            wr.header.stamp = js.header.stamp
-            wr.wrench.force.z = 0.1 * k
-            wr_pub.publish(wr)
-            k += 1
-            executor.spin_once(timeout_sec=0.01)
-        logger.flush()
-        assert node.counts['joint_states'] >= 20 and node.counts['wrench'] >= 20
-        executor.shutdown()
-        node.destroy_node()
+            if k % 5 == 0:
+                wr = WrenchStamped()
+                wr.header.stamp = js.header.stamp
+                wr.wrench.force.z = 0.1 * k
+                wr_pub.publish(wr)
+        while time.monotonic() < deadline and (
+                source.accounts['joint_states'].received + len(source._datas['joint_states'])
+                < n):
+            source.drain()
+            time.sleep(0.01)
+        source.drain()
+        source.flush()
+        assert source.pending() == 0
+        summary = source.summary()
+        source.destroy()
         talker.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)
     rec.flush()
     rec.disconnect()
+    joints = source.accounts['joint_states']
+    assert joints.received + joints.missing == n, summary  # best effort, local: all or counted
+    assert joints.received >= 0.9 * n, summary
+    assert summary[0].startswith('/needle_test/joint_states: ')
+    assert summary[2].startswith('no messages on /needle_test/velocity')
     rows, _, _ = read_rows(path)
-    assert rows['/joints/needle_insertion'] >= 20
-    assert rows['/forces/measured'] >= 20
+    assert rows['/joints/needle_insertion'] == joints.received
+    assert rows['/forces/measured'] == source.accounts['wrench'].received
     assert rows['/robot/needle'] >= 1
