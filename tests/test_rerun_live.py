@@ -22,9 +22,14 @@ import numpy as np
 from rerun.chunk import RrdReader
 from test_pipeline import PARAMS, _pipeline_params
 
+from needle_force_estimator import rerun_blueprint as rb
 from needle_force_estimator import rerun_views as rv
 
 from ros_harness import RosContext, RosProcess, reliable_qos
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'src' / 'needle_force_estimator'
+                       / 'test'))
+from rerun_fixtures import read_blueprint  # noqa: E402
 
 RERUN = Path(sys.executable).parent / 'rerun'
 SIM_ARGS = ['-p', 'use_sim_time:=true', '-p', 'preset:=porcine_tissue',
@@ -132,6 +137,8 @@ def test_live_run_is_recorded_on_every_entity(tmp_path: Path) -> None:
     assert result.returncode == 0, result.stdout + result.stderr
     assert 'verified without error' in result.stdout + result.stderr
 
+    # the same blueprint as the bags' (rerun_blueprint.build_blueprint), every view in it
+    assert set(read_blueprint(out)['views']) == set(rb.VIEWS)
     stamps, static = _read(out)
     missing = sorted(set(rv.ENTITY_PATHS) - set(stamps))
     assert not missing, f'no rows on {missing}; rows: { {p: len(s) for p, s in stamps.items()} }'
@@ -152,7 +159,7 @@ def test_live_run_is_recorded_on_every_entity(tmp_path: Path) -> None:
         assert len(np.unique(stamps[entity])) == received, topic
         assert received + lost == _span(stamps[entity], rates[topic]), (topic, summary[topic])
         for path in rv.SOURCE_ENTITIES[topic]:
-            if path.startswith(('/robot/', '/loops/')) or path == '/forces/punctures':
+            if path.startswith(('/robot/', '/loops/')) or path in rv.EVENT_ENTITY_PATHS:
                 continue
             assert rows[path] == received, (path, rows[path], received)
 

@@ -1,47 +1,54 @@
-"""Rerun views of a needle insertion: time series, friction loops, cutting vs depth, 3D robot.
+"""Rerun recording of a needle insertion: time series, x-y plots, events, the 3D robot.
 
-Pure core (no rclpy): the ``rerun_view`` tool feeds it plain values, from live topics or from a
-bag. Everything goes through column batches (`rerun.RecordingStream.send_columns`): the offline
-path hands whole arrays to the ``log_*_batch`` methods; the live path appends one message at a
-time with the ``add_*`` methods and calls `NeedleRerunLogger.flush` a few times a second.
+Pure core (no rclpy): the ``rerun_view`` tool feeds `NeedleRerunLogger` plain arrays, from live
+topics or from a bag, and everything goes through column batches
+(`rerun.RecordingStream.send_columns`, one per entity and batch). The views that show it are laid
+out by `needle_force_estimator.rerun_blueprint.build_blueprint`.
 
 Timelines (`STAMP_TIMELINE`, `LOG_TIMELINE`): the message ``header.stamp`` (a duration from zero
 for simulated time, a timestamp when the stamps are Unix time) and the log time (bag record time,
 or reception time live). Rerun's own automatic ``log_time``/``log_tick`` are turned off on the
 recording so that ``log_time`` is only ours.
 
-Every entity path the logger writes is listed, with its meaning and unit, in `ENTITY_PATHS`.
-2D views in Rerun have y pointing down, so the loop views draw the force negated (force up).
+Every entity path the logger writes is listed, with its meaning and unit, in `ENTITY_PATHS`
+(time-indexed) and `STATIC_ENTITY_PATHS`. One visual language throughout: estimates in colour,
+the simulator's truth in light grey (`TRUTH_COLOR`), the measured force in orange, detected
+punctures as magenta crosses; the x-y plots (`rerun_plots`) draw their own axes with units.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from datetime import datetime, timezone
 from typing import Any
 
 import numpy as np
 import rerun as rr
-import rerun.blueprint as rrb
+
+from needle_force_estimator.rerun_plots import PlotFrame
+from needle_force_estimator.rerun_robot import load_forward_kinematics, robot_drawing
 
 __all__ = [
     'ANALYTICS_OPT_IN',
     'ENTITY_PATHS',
+    'EVENT_ENTITY_PATHS',
     'JOINT_ENTITY_PATHS',
     'LOG_TIMELINE',
     'PHASE_NAMES',
+    'PLOTS',
     'ROBOT_ENTITY_PATHS',
+    'SOURCE_ENTITIES',
     'STAMP_TIMELINE',
     'STATIC_ENTITY_PATHS',
+    'TRUTH_COLOR',
     'NeedleRerunLogger',
     'TissueSlab',
-    'build_blueprint',
     'disable_analytics',
     'estimate_surface_offset',
     'log_run',
-    'missing_sources',
-    'synthetic_run',
+    'unit_of',
 ]
 
 #: Timeline of the message header stamps.
@@ -67,6 +74,13 @@ JOINT_ENTITY_PATHS: dict[str, str] = {
     for name in _JOINTS
 }
 
+#: The x-y plots: origin -> (x axis title, y axis title), in display units.
+PLOTS: dict[str, tuple[str, str]] = {
+    '/loops/slow': ('v_s [mm/s]', 'friction [N]'),
+    '/loops/fast': ('v_f [mm/s]', 'friction [N]'),
+    '/cutting_vs_depth': ('tip depth [mm]', 'cutting force [N]'),
+}
+
 #: Every time-indexed entity the logger writes: path -> what it holds [unit] (source topic).
 ENTITY_PATHS: dict[str, str] = {
     # Wrench (geometry_msgs/WrenchStamped, /needle/wrench)
@@ -80,7 +94,8 @@ ENTITY_PATHS: dict[str, str] = {
     '/forces/estimate/inertial': 'inertial force m*a [N] (cutting_force)',
     '/forces/punctures': 'interaction force at detected punctures [N], markers (cutting_force)',
     '/tip_depth/estimate': 'estimated tip depth [m] (cutting_force)',
-    '/phase/estimate': 'estimated phase, PHASE_* value (cutting_force)',
+    '/phase/estimate': 'estimated phase, PHASE_* value [-] (cutting_force)',
+    '/phase_state/estimate': 'estimated phase name at each change [-] (cutting_force)',
     # needle_msgs/InsertionTruth (/needle/sim/truth)
     '/forces/truth/interaction': 'true interaction force [N] (sim/truth)',
     '/forces/truth/friction': 'true friction force [N] (sim/truth)',
@@ -92,7 +107,8 @@ ENTITY_PATHS: dict[str, str] = {
     '/acceleration/truth': 'true needle acceleration [m/s^2] (sim/truth)',
     '/contact_length/truth': 'true contact length [m] (sim/truth)',
     '/tip_depth/truth': 'true tip depth [m] (sim/truth)',
-    '/phase/truth': 'true phase, PHASE_* value (sim/truth)',
+    '/phase/truth': 'true phase, PHASE_* value [-] (sim/truth)',
+    '/phase_state/truth': 'true phase name at each change [-] (sim/truth)',
     # needle_msgs/VelocityEstimate (/needle/velocity)
     '/velocity/fast': 'fast observer velocity v_f [m/s] (velocity)',
     '/velocity/slow': 'slow observer velocity v_s [m/s] (velocity)',
@@ -104,7 +120,8 @@ ENTITY_PATHS: dict[str, str] = {
     '/friction/normal_load': 'normalised normal load F_n(L) [-] (friction)',
     '/friction/relative_velocity': 'relative velocity driving the model [m/s] (friction)',
     '/contact_length/estimate': 'estimated contact length [m] (friction)',
-    # Loops (2D points, one per sample, accumulated by the views' time range; y = -force)
+    # x-y plots (2D points on the plot's canvas, one per sample, accumulated by the views'
+    # time range; see rerun_plots.PlotFrame for the canvas scale)
     '/loops/slow/estimate': 'friction F_f [N] against v_s [mm/s] (friction + velocity)',
     '/loops/slow/truth': 'true friction [N] against true relative velocity [mm/s] (sim/truth)',
     '/loops/fast/estimate': 'friction F_f [N] against v_f [mm/s] (friction + velocity)',
@@ -113,22 +130,34 @@ ENTITY_PATHS: dict[str, str] = {
                                   '(cutting_force)',
     '/cutting_vs_depth/truth': 'true cutting force [N] against true tip depth [mm] (sim/truth)',
     # Events
-    '/events': 'text log: phase changes and punctures (cutting_force, sim/truth)',
+    '/events': 'text log: phase changes and punctures [-] (cutting_force, sim/truth)',
     # 3D robot, downsampled (joint_states through needle_robot_sim forward kinematics)
-    '/robot/needle': 'needle line from base to tip [m] (joint_states)',
+    '/robot/needle': 'needle line from hub to tip [m] (joint_states)',
     '/robot/tip': 'needle tip point [m] (joint_states)',
-    '/robot/axial_force': 'force.z drawn along the needle axis at the tip, 1 cm/N (wrench)',
+    '/robot/links': 'schematic double-parallelogram links and base [m] (joint_states)',
+    '/robot/rail': 'insertion rail on the output link [m] (joint_states)',
+    '/robot/carriage': 'carriage at the needle hub [m] (joint_states)',
+    '/robot/joints': 'pivots of the mechanism [m] (joint_states)',
+    '/robot/axial_force': 'force.z drawn along the needle axis at the tip, 5 cm/N (wrench)',
     **JOINT_ENTITY_PATHS,
 }
 
 #: Time-indexed entities of the 3D robot view (downsampled joint states).
 ROBOT_ENTITY_PATHS: tuple[str, ...] = tuple(p for p in ENTITY_PATHS if p.startswith('/robot/'))
 
-#: Static entities: world frame, RCM point, tissue slab, and the series styles.
+#: Entities with rows only at events (phase changes, punctures), not one per sample.
+EVENT_ENTITY_PATHS: tuple[str, ...] = ('/events', '/forces/punctures', '/phase_state/estimate',
+                                       '/phase_state/truth')
+
+#: Static entities: world frame, RCM point, tissue slab, the plots' axes.
 STATIC_ENTITY_PATHS: dict[str, str] = {
     '/robot': 'world frame, z up, origin at the RCM',
     '/robot/rcm': 'remote centre of motion point',
     '/robot/tissue': 'tissue slab below the RCM (when its surface offset is known)',
+    **{f'{plot}/axes/{part}': f'{plot} plot {what}' for plot in PLOTS
+       for part, what in (('frame', 'frame and zero lines'), ('grid', 'grid lines'),
+                          ('labels', 'tick labels and axis titles'),
+                          ('legend', 'legend: estimate and truth'))},
 }
 
 #: Which topic feeds which entities (for "missing topic" reports).
@@ -147,12 +176,27 @@ SOURCE_ENTITIES: dict[str, tuple[str, ...]] = {
     'sim/truth': tuple(p for p in ENTITY_PATHS if '/truth' in p),
 }
 
+
+def unit_of(path: str) -> str:
+    """The unit of an entity, from its `ENTITY_PATHS` description (``[N]`` -> ``N``)."""
+    desc = ENTITY_PATHS[path]
+    return desc[desc.rindex('[') + 1:desc.rindex(']')]
+
+
+#: Colour of the simulator's truth, everywhere (thin light-grey lines, grey points).
+TRUTH_COLOR = (200, 200, 200)
+MEASURED_COLOR = (255, 160, 30)
+PUNCTURE_COLOR = (255, 0, 255)
 _COLORS = {
-    'measured': (160, 160, 160), 'interaction': (31, 119, 180), 'friction': (44, 160, 44),
-    'cutting': (214, 39, 40), 'inertial': (148, 103, 189), 'puncture': (255, 127, 14),
+    'interaction': (70, 150, 255), 'friction': (60, 200, 60), 'cutting': (240, 70, 70),
+    'inertial': (190, 130, 240), 'fast': (70, 150, 255), 'slow': (0, 210, 210),
+    'relative_velocity': (240, 200, 0), 'estimate': (70, 150, 255),
+    'bristle_state': (60, 200, 60), 'normal_load': (60, 200, 60), 'insertion': (0, 210, 210),
 }
-_TRUTH_DIM = 0.55
-_MM = 1e3  # the 2D loop views draw velocities and depths in mm(/s) so both axes have similar spans
+_JOINT_COLORS = [(240, 70, 70), (60, 200, 60), (70, 150, 255), (240, 200, 0), (190, 130, 240)]
+_MM = 1e3  # the x-y plots draw velocities and depths in mm(/s)
+#: The force arrow in the 3D view [m/N].
+ARROW_SCALE = 0.05
 
 
 #: Set to ``1`` to let the rerun processes the suite starts send Rerun's usage analytics.
@@ -239,12 +283,12 @@ def _as_array(values: Any, dtype: Any = np.float64) -> np.ndarray:
 
 
 class NeedleRerunLogger:
-    """Log a needle insertion's messages as plain values to a Rerun recording.
+    """Log a needle insertion's messages as plain arrays to a Rerun recording.
 
-    Each message kind has a batch method (``log_<kind>_batch``, arrays, one `send_columns`
-    per entity) and a single-message method (``add_<kind>``) that buffers until `flush`.
-    Feed velocity before friction for the same stamps: the loops pair each friction sample
-    with the velocity sample of the same stamp.
+    Each message kind has a batch method (``log_<kind>_batch``: arrays, one `send_columns` per
+    entity). Within a batch of several kinds, log the wrench before the joint states (the 3D
+    force arrow) and the velocity before the friction (the loops pair each friction sample with
+    the velocity sample of the same stamp).
     """
 
     def __init__(
@@ -253,7 +297,7 @@ class NeedleRerunLogger:
         *,
         robot_rate: float = 50.0,
         needle_length: float = 0.2,
-        rcm: Sequence[float] | None = None,
+        rcm: Any | None = None,
         tissue: TissueSlab | None = None,
         stamps_are_unix_time: bool | None = None,
         forward_kinematics: Callable[..., Any] | None = None,
@@ -271,7 +315,8 @@ class NeedleRerunLogger:
                 None decides from the first stamp (>= 1e8 s means Unix time).
             forward_kinematics: ``f(q, needle_length=, rcm=) -> pose`` with ``.tip``, ``.base``
                 and ``.direction``; ``needle_robot_sim.kinematics.forward_kinematics`` by
-                default (imported on first use).
+                default, imported here: without the simulator installed, no 3D robot is logged
+                (`robot_available` is False).
 
         """
         self.recording = recording
@@ -281,7 +326,8 @@ class NeedleRerunLogger:
         self._tissue = tissue
         self._tissue_logged = False
         self._unix = stamps_are_unix_time
-        self._fk = forward_kinematics
+        self._fk = forward_kinematics if forward_kinematics is not None else (
+            load_forward_kinematics())
         self._robot_bin = -math.inf
         self._last_force_z = 0.0
         self._wrench_hist: tuple[np.ndarray, np.ndarray] = (np.empty(0), np.empty(0))
@@ -289,59 +335,137 @@ class NeedleRerunLogger:
         self._velocity_hist: tuple[np.ndarray, np.ndarray, np.ndarray] = (
             np.empty(0), np.empty(0), np.empty(0))
         self._last_phase: dict[str, int] = {}
-        self._buffers: dict[str, list[tuple[Any, ...]]] = {}
+        self._frames: dict[str, PlotFrame] = {}
+        self.set_plot_ranges()
         self.rows: dict[str, int] = {}
         recording.set_log_time_enabled(False)
         recording.set_log_tick_enabled(False)
         self._log_static()
 
+    @property
+    def robot_available(self) -> bool:
+        """Whether the forward kinematics (the simulator package) are there for the 3D robot."""
+        return self._fk is not None
+
+    def set_plot_ranges(self, *, velocity: float = 0.005, friction: float = 0.5,
+                        depth: float = 0.01, cutting: float = 1.0) -> None:
+        """Lay out the x-y plots' axes for data up to these magnitudes (they grow beyond).
+
+        Call before logging (a bag reader that knows its data); the live defaults are small
+        and grow with the run.
+
+        Args:
+            velocity: largest |velocity| on the loops' x axes [m/s].
+            friction: largest |friction| on the loops' y axes [N].
+            depth: largest tip depth on the cutting plot's x axis [m].
+            cutting: largest cutting force on its y axis [N].
+
+        """
+        for plot in ('/loops/slow', '/loops/fast'):
+            x, y = PLOTS[plot]
+            v = abs(velocity) * _MM
+            self._frames[plot] = PlotFrame(x, y, (-v, v), (-abs(friction), abs(friction)),
+                                           symmetric=True)
+        x, y = PLOTS['/cutting_vs_depth']
+        self._frames['/cutting_vs_depth'] = PlotFrame(x, y, (0.0, abs(depth) * _MM),
+                                                      (min(0.0, -0.1 * abs(cutting)),
+                                                       abs(cutting)))
+        self._frame_versions: dict[str, int] = {}
+        if hasattr(self, 'rows'):
+            for plot in PLOTS:
+                self._log_axes(plot)
+
     # -- static --------------------------------------------------------------------------------
     def _log_static(self) -> None:
         rec = self.recording
         rec.log('/robot', rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        rec.log('/robot/rcm', rr.Points3D([self.rcm], radii=0.003, colors=[(255, 200, 0)],
-                                          labels=['RCM']), static=True)
-        rec.log('/robot/needle', rr.LineStrips3D.from_fields(radii=0.0008,
-                                                             colors=[(220, 220, 230)]),
+        rec.log('/robot/rcm', rr.Points3D([self.rcm], radii=0.006, colors=[(255, 200, 0)],
+                                          labels=['RCM'], show_labels=True), static=True)
+        rec.log('/robot/needle', rr.LineStrips3D.from_fields(radii=0.0015,
+                                                             colors=[(235, 235, 245)]),
                 static=True)
-        rec.log('/robot/tip', rr.Points3D.from_fields(radii=0.0015, colors=[(214, 39, 40)]),
+        rec.log('/robot/tip', rr.Points3D.from_fields(radii=0.006, colors=[(255, 40, 40)]),
                 static=True)
-        rec.log('/robot/axial_force', rr.Arrows3D.from_fields(colors=[(255, 127, 14)]),
+        rec.log('/robot/links', rr.LineStrips3D.from_fields(radii=0.004,
+                                                            colors=[(120, 140, 170)]),
+                static=True)
+        rec.log('/robot/rail', rr.LineStrips3D.from_fields(radii=0.003, colors=[(90, 90, 100)]),
+                static=True)
+        rec.log('/robot/carriage', rr.LineStrips3D.from_fields(radii=0.008,
+                                                               colors=[(70, 150, 255)]),
+                static=True)
+        rec.log('/robot/joints', rr.Points3D.from_fields(radii=0.007, colors=[(210, 210, 220)]),
+                static=True)
+        rec.log('/robot/axial_force', rr.Arrows3D.from_fields(radii=0.003,
+                                                              colors=[MEASURED_COLOR],
+                                                              show_labels=True),
                 static=True)
         for path in ENTITY_PATHS:
-            if path.startswith(('/robot/', '/loops/', '/cutting_vs_depth/', '/events')):
+            if path.startswith(('/robot/', '/loops/', '/cutting_vs_depth/', '/events',
+                                '/phase_state/')):
                 continue
             rec.log(path, self._series_style(path), static=True)
-        loop_colors = {'estimate': (44, 160, 44), 'truth': (120, 120, 120)}
-        for path in ('/loops/slow/estimate', '/loops/slow/truth', '/loops/fast/estimate',
-                     '/loops/fast/truth', '/cutting_vs_depth/estimate', '/cutting_vs_depth/truth'):
-            kind = path.rsplit('/', 1)[1]
-            color = (214, 39, 40) if path.startswith('/cutting') and kind == 'estimate' else (
-                loop_colors[kind])
-            rec.log(path, rr.Points2D.from_fields(radii=0.3 if kind == 'truth' else 0.4,
-                                                  colors=[color]), static=True)
+        for plot in PLOTS:
+            estimate_color = _COLORS['cutting' if plot.startswith('/cutting') else 'friction']
+            rec.log(f'{plot}/estimate', rr.Points2D.from_fields(
+                radii=rr.Radius.ui_points(1.5), colors=[estimate_color], draw_order=20.0),
+                static=True)
+            rec.log(f'{plot}/truth', rr.Points2D.from_fields(
+                radii=rr.Radius.ui_points(1.0), colors=[TRUTH_COLOR], draw_order=10.0),
+                static=True)
+            self._log_axes(plot)
         if self._tissue is not None:
             self._log_tissue(self._tissue)
 
+    def _log_axes(self, plot: str) -> None:
+        frame = self._frames[plot]
+        if self._frame_versions.get(plot) == frame.version:
+            return
+        self._frame_versions[plot] = frame.version
+        rec = self.recording
+        lines, grid = frame.axes_geometry()
+        rec.log(f'{plot}/axes/frame', rr.LineStrips2D(lines, radii=rr.Radius.ui_points(1.0),
+                                                      colors=[(170, 170, 170)], draw_order=5.0),
+                static=True)
+        rec.log(f'{plot}/axes/grid', rr.LineStrips2D(grid, radii=rr.Radius.ui_points(0.5),
+                                                     colors=[(75, 75, 80)], draw_order=1.0),
+                static=True)
+        pos, text = frame.tick_labels()
+        rec.log(f'{plot}/axes/labels', rr.Points2D(pos, labels=text, radii=0.0,
+                                                   colors=[(230, 230, 230)], show_labels=True,
+                                                   draw_order=30.0), static=True)
+        estimate_color = _COLORS['cutting' if plot.startswith('/cutting') else 'friction']
+        rec.log(f'{plot}/axes/legend', rr.Points2D(
+            frame.legend_positions(2), labels=['estimate', 'truth'],
+            colors=[estimate_color, TRUTH_COLOR], radii=rr.Radius.ui_points(4.0),
+            show_labels=True, draw_order=30.0), static=True)
+
     def _series_style(self, path: str) -> Any:
         if path == '/forces/punctures':
-            return rr.SeriesPoints(markers='cross', marker_sizes=8.0, names='puncture',
-                                   colors=[(0, 0, 0)])
+            return rr.SeriesPoints(markers='cross', marker_sizes=10.0, names='puncture detected',
+                                   colors=[PUNCTURE_COLOR])
         if path in ('/wrench/force', '/wrench/torque'):
-            return rr.SeriesLines(names=['x', 'y', 'z'],
-                                  colors=[(214, 39, 40), (44, 160, 44), (31, 119, 180)])
+            return rr.SeriesLines(names=['x', 'y', 'z'], widths=1.5,
+                                  colors=[(240, 70, 70), (60, 200, 60), (70, 150, 255)])
         leaf = path.rsplit('/', 1)[1]
-        truth = '/truth' in path
-        name = f'{leaf} (true)' if truth else (f'{leaf} (est.)' if '/estimate' in path else leaf)
-        if path.startswith('/phase'):
-            name += ': ' + ' '.join(f'{i}={n}' for i, n in enumerate(PHASE_NAMES))
+        if '/truth' in path:
+            name = 'truth deformation' if leaf == 'puncture' else 'truth'
+            return rr.SeriesLines(names=name, widths=1.0,
+                                  colors=[(140, 140, 140) if leaf == 'puncture' else TRUTH_COLOR])
         if path.startswith('/joints/'):
-            name = leaf
-        color = _COLORS.get(leaf)
-        if color is not None and truth:
-            color = tuple(int(255 - (255 - c) * _TRUTH_DIM) for c in color)
-        return rr.SeriesLines(names=name, widths=1.0 if truth else 1.5,
-                              colors=None if color is None else [color])
+            return rr.SeriesLines(names=leaf, widths=1.5,
+                                  colors=[_JOINT_COLORS[_JOINTS.index(leaf)]])
+        names = {'/forces/measured': 'measured force.z',
+                 '/forces/estimate/friction': "estimate (cutting's)",
+                 '/friction/force': 'estimate (model)', '/velocity/fast': 'v_f estimate',
+                 '/velocity/slow': 'v_s estimate',
+                 '/friction/relative_velocity': 'friction model input',
+                 '/position/insertion': 'observer position', '/friction/bristle_state': 'z',
+                 '/friction/normal_load': 'F_n(L)'}
+        colors = {'/forces/measured': MEASURED_COLOR, '/forces/estimate/friction': (170, 230, 90),
+                  '/friction/force': _COLORS['friction']}
+        color = colors.get(path, _COLORS.get(leaf, _COLORS['estimate']))
+        return rr.SeriesLines(names=names.get(path, 'estimate'), widths=1.5, colors=[color])
 
     def _log_tissue(self, slab: TissueSlab) -> None:
         top = self.rcm[2] - slab.surface_offset
@@ -349,7 +473,7 @@ class NeedleRerunLogger:
             '/robot/tissue',
             rr.Boxes3D(centers=[(self.rcm[0], self.rcm[1], top - slab.thickness / 2)],
                        sizes=[(slab.width, slab.width, slab.thickness)],
-                       colors=[(230, 150, 150, 90)], fill_mode='solid', labels=['tissue']),
+                       colors=[(230, 150, 150, 50)], fill_mode='solid'),
             static=True,
         )
         self._tissue = slab
@@ -390,27 +514,45 @@ class NeedleRerunLogger:
         previous = self._last_phase.get(source, -1)
         change = np.flatnonzero(np.diff(phase, prepend=previous) != 0)
         self._last_phase[source] = int(phase[-1])
-        rows: list[tuple[int, str, str]] = []
-        for i in change:
-            name = PHASE_NAMES[phase[i]] if 0 <= phase[i] < len(PHASE_NAMES) else str(phase[i])
-            rows.append((int(i), f'{label} phase -> {name}', 'INFO'))
+        names = [PHASE_NAMES[p] if 0 <= p < len(PHASE_NAMES) else str(p) for p in phase[change]]
+        if len(change):
+            self._send(f'/phase_state/{source}',
+                       self._indexes(stamps[change], None if log_ns is None else log_ns[change]),
+                       rr.StateChange.columns(state=names), len(change))
+        rows: list[tuple[int, str, str]] = [
+            (int(i), f'{label}: phase -> {name}', 'INFO') for i, name in zip(change, names,
+                                                                           strict=True)]
         if punctures is not None:
             for i in np.flatnonzero(punctures):
-                rows.append((int(i), f'{label} puncture detected', 'WARN'))
+                rows.append((int(i), f'{label}: PUNCTURE detected', 'WARN'))
         if not rows:
             return
         rows.sort(key=lambda r: r[0])
         idx = np.array([r[0] for r in rows])
+        rows = [(i, f'{self._clock(stamps[i])}  {text}', level) for i, text, level in rows]
         indexes = self._indexes(stamps[idx], None if log_ns is None else log_ns[idx])
         self._send('/events', indexes,
                    rr.TextLog.columns(text=[r[1] for r in rows], level=[r[2] for r in rows]),
                    len(rows))
 
-    def _points2d(self, path: str, indexes: list[Any], x: np.ndarray, force: np.ndarray) -> None:
+    def _clock(self, stamp: float) -> str:
+        """A stamp as the events table shows it: seconds, or UTC time of day (Unix stamps)."""
+        if self._unix:
+            t = datetime.fromtimestamp(float(stamp), tz=timezone.utc)
+            return t.strftime('%H:%M:%S.%f')[:-3]
+        return f'{stamp:8.3f} s'
+
+    def _points2d(self, plot: str, kind: str, indexes: list[Any], x: np.ndarray,
+                  y: np.ndarray) -> None:
+        """Points of an x-y plot: ``x`` [m or m/s] drawn in mm(/s), ``y`` [N]."""
         if len(x) == 0:
             return
-        self._send(path, indexes,
-                   rr.Points2D.columns(positions=np.column_stack((x * _MM, -force))), len(x))
+        frame = self._frames[plot]
+        xd = x * _MM
+        if frame.include(xd, y):
+            self._log_axes(plot)
+        self._send(f'{plot}/{kind}', indexes, rr.Points2D.columns(positions=frame.canvas(xd, y)),
+                   len(x))
 
     def _maybe_tissue(self, stamps: np.ndarray, tip_depth: np.ndarray) -> None:
         if self._tissue_logged:
@@ -448,35 +590,40 @@ class NeedleRerunLogger:
         first = np.flatnonzero(np.diff(bins, prepend=self._robot_bin) > 0)
         self._robot_bin = float(bins[-1]) if len(first) == 0 else max(self._robot_bin,
                                                                       float(bins[-1]))
-        if len(first) == 0:
+        if len(first) == 0 or self._fk is None:
             return
-        fk = self._forward_kinematics()
-        tips = np.empty((len(first), 3))
-        bases = np.empty((len(first), 3))
-        dirs = np.empty((len(first), 3))
-        for k, i in enumerate(first):
-            pose = fk(q[i], needle_length=self.needle_length, rcm=self.rcm)
-            tips[k], bases[k], dirs[k] = pose.tip, pose.base, pose.direction
-        sub = self._select(t, log_ns, first)
         n = len(first)
+        tips, bases, dirs = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
+        links: list[np.ndarray] = []
+        rails, carriages, joints = np.empty((n, 2, 3)), np.empty((n, 2, 3)), []
+        for k, i in enumerate(first):
+            pose = self._fk(q[i], needle_length=self.needle_length, rcm=self.rcm)
+            tips[k], bases[k], dirs[k] = pose.tip, pose.base, pose.direction
+            drawing = robot_drawing(float(q[i, 0]), pose.direction, pose.base, self.rcm)
+            links.extend(drawing.links)
+            rails[k], carriages[k] = drawing.rail, drawing.carriage
+            joints.append(drawing.joints)
+        sub = self._select(t, log_ns, first)
         self._send('/robot/needle', sub,
                    rr.LineStrips3D.columns(strips=np.stack((bases, tips), axis=1)), n)
         self._send('/robot/tip', sub, rr.Points3D.columns(positions=tips), n)
+        per_row = len(links) // n
+        self._send('/robot/links', sub,
+                   rr.LineStrips3D.columns(strips=links).partition([per_row] * n), n)
+        self._send('/robot/rail', sub, rr.LineStrips3D.columns(strips=rails), n)
+        self._send('/robot/carriage', sub, rr.LineStrips3D.columns(strips=carriages), n)
+        joint_points = np.concatenate(joints)
+        self._send('/robot/joints', sub, rr.Points3D.columns(positions=joint_points).partition(
+            [len(joint_points) // n] * n), n)
         force_z = self._force_at(t[first])
-        self._send('/robot/axial_force', sub,
-                   rr.Arrows3D.columns(origins=tips, vectors=dirs * (0.01 * force_z)[:, None]), n)
-
-    def _forward_kinematics(self) -> Callable[..., Any]:
-        if self._fk is None:
-            from needle_robot_sim.kinematics import forward_kinematics
-
-            self._fk = forward_kinematics
-        return self._fk
+        self._send('/robot/axial_force', sub, rr.Arrows3D.columns(
+            origins=tips, vectors=dirs * (ARROW_SCALE * force_z)[:, None],
+            labels=[f'{f:.2f} N' for f in force_z]), n)
 
     def warm_up(self) -> None:
-        """Import and run the forward kinematics once (numba loads its compiled code)."""
-        self._forward_kinematics()(np.zeros(len(_JOINTS)), needle_length=self.needle_length,
-                                   rcm=self.rcm)
+        """Run the forward kinematics once (numba loads its compiled code), if there."""
+        if self._fk is not None:
+            self._fk(np.zeros(len(_JOINTS)), needle_length=self.needle_length, rcm=self.rcm)
 
     def _force_at(self, stamps: np.ndarray) -> np.ndarray:
         ws, fz = self._wrench_hist
@@ -590,8 +737,8 @@ class NeedleRerunLogger:
             match = np.abs(vt[i] - t) <= 1e-6
             if match.any():
                 sub = self._select(t, log_ns, match)
-                self._points2d('/loops/slow/estimate', sub, vs[i[match]], f[match])
-                self._points2d('/loops/fast/estimate', sub, vf[i[match]], f[match])
+                self._points2d('/loops/slow', 'estimate', sub, vs[i[match]], f[match])
+                self._points2d('/loops/fast', 'estimate', sub, vf[i[match]], f[match])
             keep = max(0, len(vt) - 5000)
             self._velocity_hist = (vt[keep:], vf[keep:], vs[keep:])
 
@@ -636,12 +783,12 @@ class NeedleRerunLogger:
         self._scalars('/forces/estimate/inertial', indexes, _as_array(inertial_force))
         self._scalars('/tip_depth/estimate', indexes, depth)
         self._scalars('/phase/estimate', indexes, ph.astype(np.float64))
-        self._points2d('/cutting_vs_depth/estimate', indexes, depth, fc)
+        self._points2d('/cutting_vs_depth', 'estimate', indexes, depth, fc)
         punct = None if puncture_detected is None else _as_array(puncture_detected, bool)
         if punct is not None and punct.any():
             self._scalars('/forces/punctures', self._select(t, log_ns, punct),
                           fint[punct])
-        self._events('estimate', t, log_ns, ph, punct, 'estimated')
+        self._events('estimate', t, log_ns, ph, punct, 'estimate')
         if self._tissue is None:
             self._maybe_tissue(t, depth)
 
@@ -699,233 +846,11 @@ class NeedleRerunLogger:
         self._scalars('/contact_length/truth', indexes, _as_array(contact_length))
         self._scalars('/tip_depth/truth', indexes, depth)
         self._scalars('/phase/truth', indexes, ph.astype(np.float64))
-        self._points2d('/loops/slow/truth', indexes, vr, ff)
-        self._points2d('/loops/fast/truth', indexes, vn, ff)
-        self._points2d('/cutting_vs_depth/truth', indexes, depth, fc)
-        self._events('truth', t, log_ns, ph, None, 'true')
+        self._points2d('/loops/slow', 'truth', indexes, vr, ff)
+        self._points2d('/loops/fast', 'truth', indexes, vn, ff)
+        self._points2d('/cutting_vs_depth', 'truth', indexes, depth, fc)
+        self._events('truth', t, log_ns, ph, None, 'truth')
         self._maybe_tissue(t, depth)
-
-    # -- single messages (live) ----------------------------------------------------------------
-    def _add(self, kind: str, row: tuple[Any, ...]) -> None:
-        self._buffers.setdefault(kind, []).append(row)
-
-    def add_joint_state(self, stamp: float, positions: Sequence[float], *,
-                        log_time_ns: int | None = None) -> None:
-        """Buffer one joint state (stamp [s], JOINT_NAMES-order positions); see `flush`."""
-        self._add('joint_states', (stamp, log_time_ns, tuple(positions)))
-
-    def add_wrench(self, stamp: float, force: Sequence[float], torque: Sequence[float], *,
-                   log_time_ns: int | None = None) -> None:
-        """Buffer one wrench sample (stamp [s], force [N] xyz, torque [N m] xyz)."""
-        self._add('wrench', (stamp, log_time_ns, tuple(force), tuple(torque)))
-
-    def add_velocity(self, stamp: float, *, log_time_ns: int | None = None,
-                     **fields: float) -> None:
-        """Buffer one velocity estimate (fields as in `log_velocity_batch`)."""
-        self._add('velocity', (stamp, log_time_ns, fields))
-
-    def add_friction(self, stamp: float, *, log_time_ns: int | None = None,
-                     **fields: float) -> None:
-        """Buffer one friction estimate (fields as in `log_friction_batch`)."""
-        self._add('friction', (stamp, log_time_ns, fields))
-
-    def add_cutting(self, stamp: float, *, log_time_ns: int | None = None,
-                    **fields: float) -> None:
-        """Buffer one cutting-force estimate (fields as in `log_cutting_batch`)."""
-        self._add('cutting_force', (stamp, log_time_ns, fields))
-
-    def add_truth(self, stamp: float, *, log_time_ns: int | None = None,
-                  **fields: float) -> None:
-        """Buffer one truth sample (fields as in `log_truth_batch`)."""
-        self._add('truth', (stamp, log_time_ns, fields))
-
-    def flush(self) -> None:
-        """Send everything buffered by the ``add_*`` methods as column batches."""
-        buffers, self._buffers = self._buffers, {}
-
-        def times(rows: list[tuple[Any, ...]]) -> tuple[np.ndarray, np.ndarray | None]:
-            stamps = np.array([r[0] for r in rows], dtype=np.float64)
-            if any(r[1] is None for r in rows):
-                return stamps, None
-            return stamps, np.array([r[1] for r in rows], dtype=np.int64)
-
-        def fields(rows: list[tuple[Any, ...]]) -> dict[str, list[Any]]:
-            keys = rows[0][2].keys()
-            return {k: [r[2][k] for r in rows] for k in keys}
-
-        # Order matters: wrench before the robot (axial arrow), velocity before friction.
-        if rows := buffers.get('wrench'):
-            t, ns = times(rows)
-            self.log_wrench_batch(t, [r[2] for r in rows], [r[3] for r in rows],
-                                  log_times_ns=ns)
-        if rows := buffers.get('joint_states'):
-            t, ns = times(rows)
-            self.log_joint_states_batch(t, [r[2] for r in rows], log_times_ns=ns)
-        for kind, method in (('velocity', self.log_velocity_batch),
-                             ('friction', self.log_friction_batch),
-                             ('cutting_force', self.log_cutting_batch),
-                             ('truth', self.log_truth_batch)):
-            if rows := buffers.get(kind):
-                t, ns = times(rows)
-                method(t, log_times_ns=ns, **fields(rows))
-
-    def pending(self) -> int:
-        """Messages buffered and not yet flushed."""
-        return sum(len(rows) for rows in self._buffers.values())
-
-
-def build_blueprint(*, missing: Sequence[str] = ()) -> rrb.Blueprint:
-    """Lay out the needle views.
-
-    Args:
-        missing: Sources (keys of `SOURCE_ENTITIES`) known to be absent; views that would be
-            empty without them are left out.
-
-    Returns:
-        The blueprint: forces, velocities, friction state and phase on the left; the 3D robot,
-        the friction-velocity loops (002 Figs. 6-8, 001 Fig. 3) and cutting force against depth
-        (004 Fig. 8) on the right.
-
-    """
-    absent = set(missing)
-    accumulate = [
-        rrb.VisibleTimeRange(timeline, start=rrb.TimeRangeBoundary.infinite(),
-                             end=rrb.TimeRangeBoundary.cursor_relative())
-        for timeline in (STAMP_TIMELINE, LOG_TIMELINE)
-    ]
-    forces = rrb.TimeSeriesView(name='Axial forces [N]', origin='/forces')
-    wrench = rrb.TimeSeriesView(name='Wrench', contents=['/wrench/**'])
-    velocity = rrb.TimeSeriesView(name='Velocities [m/s]', origin='/velocity')
-    accel = rrb.TimeSeriesView(name='Acceleration [m/s^2]', origin='/acceleration')
-    bristle = rrb.TimeSeriesView(name='Bristle state [m]', contents=['/friction/bristle_state'])
-    friction = rrb.TimeSeriesView(name='Friction model', contents=[
-        '/friction/force', '/friction/normal_load', '/friction/relative_velocity'])
-    contact = rrb.TimeSeriesView(name='Contact length [m]', origin='/contact_length')
-    depth = rrb.TimeSeriesView(name='Tip depth [m]', origin='/tip_depth')
-    joints = rrb.TimeSeriesView(name='Joints', contents=['/joints/**', '/position/**'])
-    phase = rrb.TimeSeriesView(name='Phase', origin='/phase')
-    events = rrb.TextLogView(name='Events', origin='/events')
-    robot = rrb.Spatial3DView(name='Robot (RCM, needle, tissue)', origin='/robot')
-    loop_slow = rrb.Spatial2DView(name='Friction [N, up] vs v_s [mm/s]', origin='/loops/slow',
-                                  time_ranges=accumulate)
-    loop_fast = rrb.Spatial2DView(name='Friction [N, up] vs v_f [mm/s]', origin='/loops/fast',
-                                  time_ranges=accumulate)
-    cut = rrb.Spatial2DView(name='Cutting force [N, up] vs tip depth [mm]',
-                            origin='/cutting_vs_depth', time_ranges=accumulate)
-    left_bottom = [v for v, src in ((bristle, 'friction'), (contact, None), (depth, None),
-                                    (friction, 'friction'), (joints, 'joint_states'))
-                   if src not in absent]
-    right = [robot] if 'joint_states' not in absent else []
-    right.append(rrb.Horizontal(loop_slow, loop_fast))
-    right.append(cut)
-    layout = rrb.Horizontal(
-        rrb.Vertical(
-            rrb.Tabs(forces, wrench),
-            rrb.Tabs(velocity, accel),
-            rrb.Tabs(*left_bottom),
-            rrb.Horizontal(phase, events),
-        ),
-        rrb.Vertical(*right),
-    )
-    return rrb.Blueprint(layout, collapse_panels=False)
-
-
-def missing_sources(present: Mapping[str, bool]) -> list[str]:
-    """Return the sources (keys of `SOURCE_ENTITIES`) whose flag in ``present`` is False."""
-    return [name for name in SOURCE_ENTITIES if not present.get(name, False)]
-
-
-def synthetic_run(
-    duration: float = 10.0,
-    *,
-    joint_rate: float = 1000.0,
-    wrench_rate: float = 200.0,
-    surface_offset: float = 0.01,
-    start: float = 0.0,
-) -> dict[str, dict[str, np.ndarray]]:
-    """Make a plausible insertion as plain arrays, for tests, benchmarks and demos.
-
-    The needle advances at 5 mm/s (sinusoidally modulated) from the RCM, enters tissue at
-    ``surface_offset``, punctures once, and retracts over the last fifth. Values are shaped like
-    the contract's messages, not physically exact.
-
-    Args:
-        duration: Run length [s].
-        joint_rate: Joint state / velocity / friction rate [Hz].
-        wrench_rate: Wrench / cutting / truth rate [Hz].
-        surface_offset: RCM -> tissue surface along the needle [m].
-        start: First stamp [s] (e.g. a Unix time to test timestamp timelines).
-
-    Returns:
-        ``{source: {field: array}}`` with the keys of `SOURCE_ENTITIES`, each with ``stamps``
-        [s] and ``log_times_ns`` plus the fields of the matching ``log_*_batch`` method.
-
-    """
-    def insertion(t: np.ndarray) -> np.ndarray:
-        t_back = 0.8 * duration
-        forward = 5e-3 * t + 1e-3 * np.sin(2 * np.pi * 0.5 * t)
-        peak = 5e-3 * t_back + 1e-3 * np.sin(2 * np.pi * 0.5 * t_back)
-        return np.where(t < t_back, forward, peak - 5e-3 * (t - t_back))
-
-    def log_ns(t: np.ndarray) -> np.ndarray:
-        return ((start + t + 2e-4) * 1e9).astype(np.int64)
-
-    tj = np.arange(int(round(duration * joint_rate))) / joint_rate
-    tw = np.arange(int(round(duration * wrench_rate))) / wrench_rate
-    q = insertion(tj)
-    v = np.gradient(q, tj)
-    a = np.gradient(v, tj)
-    positions = np.zeros((len(tj), len(_JOINTS)))
-    positions[:, 0] = 0.05 * np.sin(2 * np.pi * 0.1 * tj)
-    positions[:, 1] = 0.1
-    positions[:, _INSERTION] = q
-    positions[:, 3] = 0.5 * tj
-    depth_j = q - surface_offset
-    contact_j = np.clip(depth_j, 0.0, None)
-    vs = 0.8 * v
-    friction = np.tanh(vs / 1e-3) * (0.2 + 10.0 * contact_j)
-    qw = insertion(tw)
-    vw = np.interp(tw, tj, v)
-    aw = np.interp(tw, tj, a)
-    depth_w = qw - surface_offset
-    contact_w = np.clip(depth_w, 0.0, None)
-    fric_w = np.interp(tw, tj, friction)
-    max_depth = np.maximum.accumulate(depth_w)
-    cutting = np.where((depth_w > 0) & (depth_w >= max_depth) & (vw > 0), 0.6, 0.0)
-    puncture = np.where((depth_w > -2e-3) & (depth_w < 0) & (vw > 0), 200.0 * (depth_w + 2e-3),
-                        0.0)
-    interaction = fric_w + cutting + puncture
-    inertial = 0.05 * aw
-    phase = np.select(
-        [vw < 0, depth_w < -2e-3, depth_w < 0, cutting > 0],
-        [4, 0, 1, 2], default=3).astype(np.int64)
-    punct = np.zeros(len(tw), dtype=bool)
-    entry = np.flatnonzero(np.diff((depth_w >= 0).astype(int)) > 0)
-    punct[entry + 1] = True
-    rng = np.random.default_rng(0)
-    force = np.zeros((len(tw), 3))
-    force[:, 2] = interaction + inertial + rng.normal(0.0, 0.01, len(tw))
-    return {
-        'joint_states': {'stamps': start + tj, 'log_times_ns': log_ns(tj),
-                         'positions': positions},
-        'wrench': {'stamps': start + tw, 'log_times_ns': log_ns(tw), 'force': force,
-                   'torque': np.zeros((len(tw), 3))},
-        'velocity': {'stamps': start + tj, 'log_times_ns': log_ns(tj), 'position': q,
-                     'velocity_fast': v, 'velocity_slow': vs, 'acceleration': a},
-        'friction': {'stamps': start + tj, 'log_times_ns': log_ns(tj), 'force': friction,
-                     'bristle_state': 1e-5 * np.tanh(vs / 1e-3), 'contact_length': contact_j,
-                     'normal_load': 1.0 + contact_j / 0.076, 'relative_velocity': vs},
-        'cutting_force': {'stamps': start + tw, 'log_times_ns': log_ns(tw),
-                          'cutting_force': cutting, 'interaction_force': interaction,
-                          'inertial_force': inertial, 'friction_force': fric_w, 'phase': phase,
-                          'tip_depth': depth_w, 'puncture_detected': punct},
-        'sim/truth': {'stamps': start + tw, 'log_times_ns': log_ns(tw), 'tip_depth': depth_w,
-                      'needle_velocity': vw, 'needle_acceleration': aw,
-                      'relative_velocity': 0.8 * vw, 'contact_length': contact_w,
-                      'friction_force': fric_w, 'cutting_force': cutting,
-                      'puncture_force': puncture, 'interaction_force': interaction,
-                      'inertial_force': inertial, 'phase': phase},
-    }
 
 
 def log_run(logger: NeedleRerunLogger, run: Mapping[str, Mapping[str, np.ndarray]]) -> None:

@@ -19,9 +19,11 @@ for _path in (PKG_DIR, SIM_DIR):
 
 import rerun as rr  # noqa: E402
 from rerun.chunk import RrdReader  # noqa: E402
+from rerun_fixtures import read_blueprint, synthetic_run, write_run_bag  # noqa: E402
 
+from needle_force_estimator import rerun_blueprint as rb  # noqa: E402
 from needle_force_estimator import rerun_views as rv  # noqa: E402
-from needle_force_estimator.tools import rerun_bag, rerun_decode, rerun_live  # noqa: E402
+from needle_force_estimator.tools import rerun_bag, rerun_live  # noqa: E402
 from needle_force_estimator.tools import rerun_view as tool  # noqa: E402
 
 RERUN = Path(sys.executable).parent / 'rerun'
@@ -92,6 +94,9 @@ def expected_rows(run: dict[str, dict[str, np.ndarray]]) -> dict[str, int]:
     for path in rv.ENTITY_PATHS:
         if path.startswith('/robot/'):
             rows[path] = n_robot
+        elif path.startswith('/phase_state/'):
+            source = 'cutting_force' if path.endswith('estimate') else 'sim/truth'
+            rows[path] = changes(run[source]['phase'])
         elif path == '/forces/punctures':
             rows[path] = punctures
         elif path == '/events':
@@ -108,7 +113,7 @@ def expected_rows(run: dict[str, dict[str, np.ndarray]]) -> dict[str, int]:
 @pytest.fixture(scope='module')
 def run() -> dict[str, dict[str, np.ndarray]]:
     """A 6 s synthetic run: 1 kHz joint states/estimates, 200 Hz wrench/cutting/truth."""
-    return rv.synthetic_run(DURATION, joint_rate=JOINT_RATE, wrench_rate=WRENCH_RATE)
+    return synthetic_run(DURATION, joint_rate=JOINT_RATE, wrench_rate=WRENCH_RATE)
 
 
 def test_entity_paths_are_documented_and_unique() -> None:
@@ -123,7 +128,7 @@ def test_saved_recording_verifies_and_reads_back(
 ) -> None:
     path = tmp_path / 'run.rrd'
     rec = rr.RecordingStream(tool.APPLICATION_ID)
-    rec.save(path, default_blueprint=rv.build_blueprint())
+    rec.save(path, default_blueprint=rb.build_blueprint())
     logger = rv.NeedleRerunLogger(rec, robot_rate=ROBOT_RATE)
     rv.log_run(logger, run)
     rec.flush()
@@ -144,41 +149,136 @@ def test_saved_recording_verifies_and_reads_back(
     assert RrdReader(path).blueprints(), 'the blueprint is stored with the recording'
 
 
-def test_live_buffer_matches_batches(tmp_path: Path) -> None:
-    small = rv.synthetic_run(1.0)
-    path = tmp_path / 'live.rrd'
+def static_labels(path: Path, entity: str) -> list[str]:
+    """The labels of a static Points2D entity."""
+    for chunk in RrdReader(path).stream():
+        if chunk.is_static and chunk.entity_path == entity:
+            batch = chunk.to_record_batch()
+            return batch.column(batch.schema.names.index('Points2D:labels')).to_pylist()[-1]
+    raise AssertionError(f'no static {entity}')
+
+
+def test_blueprint_of_a_short_recording(tmp_path: Path) -> None:
+    path = tmp_path / 'short.rrd'
+    rec = rr.RecordingStream(tool.APPLICATION_ID)
+    rec.save(path, default_blueprint=rb.build_blueprint())
+    logger = rv.NeedleRerunLogger(rec, robot_rate=ROBOT_RATE)
+    rv.log_run(logger, synthetic_run(3.0))
+    rec.flush()
+    rec.disconnect()
+    stored = read_blueprint(path)
+    rows, static, _ = read_rows(path)
+    views = stored['views']
+    assert set(views) == set(rb.VIEWS)
+    classes = {'time_series': 'TimeSeries', 'plot': '2D', 'robot': '3D',
+               'states': 'StateTimeline', 'events': 'TextLog'}
+    shown: set[str] = set()
+    for name, spec in rb.VIEWS.items():
+        view = views[name]
+        assert view['class'] == classes[spec.kind], (name, view)
+        if spec.kind in ('time_series', 'states'):
+            assert view['queries'] == spec.paths, (name, view)
+            assert view['time_link'] == 2, (name, view)  # LinkToGlobal: linked time axes
+        else:
+            assert view['origin'] == spec.paths[0], (name, view)
+        if spec.kind == 'time_series':  # one quantity per view, with its unit
+            assert name.endswith(f' [{spec.unit}]'), name
+            for entity in spec.paths:
+                assert rv.unit_of(entity) == spec.unit, (name, entity)
+                assert rows.get(entity, 0) > 0, (name, entity)
+                shown.add(entity)
+        elif spec.kind == 'states':
+            shown.update(spec.paths)
+        else:
+            shown.update(p for p in rv.ENTITY_PATHS if p.startswith(spec.paths[0]))
+    # every time-indexed entity is in a view, but the numeric phase (shown as states)
+    assert set(rv.ENTITY_PATHS) - shown == {'/phase/estimate', '/phase/truth'}
+    assert stored['panels'] == {'blueprint_panel': 2, 'selection_panel': 2, 'time_panel': 2}
+    # the x-y plots: axes with units, a legend, points of estimate and truth
+    for plot, (x_label, y_label) in rv.PLOTS.items():
+        assert {f'{plot}/axes/{part}' for part in ('frame', 'grid', 'labels', 'legend')} <= static
+        labels = static_labels(path, f'{plot}/axes/labels')
+        assert labels[-2:] == [x_label, y_label] and '[' in x_label and '[' in y_label
+        assert static_labels(path, f'{plot}/axes/legend') == ['estimate', 'truth']
+        assert rows[f'{plot}/estimate'] > 0 and rows[f'{plot}/truth'] > 0
+    for entity in rv.ROBOT_ENTITY_PATHS:
+        assert rows[entity] > 0, entity
+    # without the joint states (or the simulator's kinematics) no robot and no joint views
+    no_joints = {v.name for v in rb.VIEWS.values() if v.needs == 'joint_states'}
+    assert len(no_joints) == 3
+    for blueprint in (rb.build_blueprint(missing=['joint_states']),
+                      rb.build_blueprint(robot=False)):
+        other = tmp_path / 'other.rrd'
+        rec = rr.RecordingStream(tool.APPLICATION_ID)
+        rec.save(other, default_blueprint=blueprint)
+        rec.disconnect()
+        left_out = set(rb.VIEWS) - set(read_blueprint(other)['views'])
+        assert left_out in (no_joints, {rb.VIEWS[n].name for n in rb.VIEWS
+                                        if rb.VIEWS[n].kind == 'robot'}), left_out
+
+
+def test_plot_frame_axes_and_growth() -> None:
+    from needle_force_estimator.rerun_plots import PlotFrame, nice_limits
+
+    assert nice_limits(-0.3, 4.2) == (-1.0, 5.0, 1.0)
+    assert nice_limits(0.0, 96.0) == (0.0, 100.0, 20.0)
+    frame = PlotFrame('v [mm/s]', 'F [N]', (-8.0, 8.0), (-1.2, 1.2), symmetric=True)
+    assert frame.x_lim == (-10.0, 10.0) and frame.y_lim == (-1.5, 1.5)
+    (x0, x1), (y0, y1) = frame.x_lim, frame.y_lim
+    assert (x1 - x0) / (frame.y_scale * (y1 - y0)) == pytest.approx(1.6)  # the aspect
+    np.testing.assert_allclose(frame.canvas(np.array([2.0]), np.array([1.0])),
+                               [[2.0, -frame.y_scale]])  # y up on a y-down canvas
+    scale = frame.y_scale
+    assert not frame.include(np.array([1.0]), np.array([0.5]))
+    assert frame.include(np.array([-20.0]), np.array([0.5]))
+    assert frame.x_lim == (-20.0, 20.0) and frame.y_scale == scale and frame.version == 1
+    xt, yt = frame.ticks()
+    assert xt[0] == -20.0 and xt[-1] == 20.0 and yt[0] == -1.5 and yt[-1] == 1.5
+    pos, text = frame.tick_labels()
+    assert text[-2:] == ['v [mm/s]', 'F [N]'] and len(pos) == len(text) == len(xt) + len(yt) + 2
+
+
+def test_robot_drawing_keeps_the_output_link_on_the_needle_axis() -> None:
+    from needle_force_estimator.rerun_robot import robot_drawing
+    from needle_robot_sim.kinematics import forward_kinematics
+
+    for q in ([0.0, 0.0, 0.05, 0.0, 0.0], [0.4, -0.3, 0.08, 1.0, 0.0], [-1.0, 0.5, 0.0, 0, 0]):
+        pose = forward_kinematics(q, needle_length=0.2)
+        drawing = robot_drawing(q[0], pose.direction, pose.base, np.zeros(3))
+        k = -pose.direction
+        for point in drawing.rail:  # on the needle line through the RCM
+            np.testing.assert_allclose(np.cross(point, k), 0.0, atol=1e-12)
+        # the cranks stay parallel to the needle
+        crank = drawing.links[2]
+        for a, b in ((0, 1), (3, 2)):
+            d = crank[b] - crank[a]
+            np.testing.assert_allclose(np.cross(d, k), 0.0, atol=1e-12)
+        np.testing.assert_allclose(drawing.carriage.mean(axis=0), pose.base, atol=1e-12)
+
+
+def test_logger_without_the_simulator_logs_no_robot(tmp_path: Path,
+                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    import needle_force_estimator.rerun_robot as robot
+
+    monkeypatch.setitem(sys.modules, 'needle_robot_sim.kinematics', None)  # import fails
+    assert robot.load_forward_kinematics() is None
+    monkeypatch.setattr(rv, 'load_forward_kinematics', robot.load_forward_kinematics)
+    path = tmp_path / 'nosim.rrd'
     rec = rr.RecordingStream(tool.APPLICATION_ID)
     rec.save(path)
-    logger = rv.NeedleRerunLogger(rec, robot_rate=ROBOT_RATE)
-    js, wr = small['joint_states'], small['wrench']
-    for k in range(0, len(js['stamps']), 100):  # ten flushes, as the node's timer does
-        for i in range(k, k + 100):
-            logger.add_joint_state(js['stamps'][i], js['positions'][i],
-                                   log_time_ns=int(js['log_times_ns'][i]))
-            for source, add in (('velocity', logger.add_velocity),
-                                ('friction', logger.add_friction)):
-                d = small[source]
-                add(d['stamps'][i], log_time_ns=int(d['log_times_ns'][i]),
-                    **{f: d[f][i] for f in rerun_decode._FIELDS[source]})
-        for i in range(k // 5, k // 5 + 20):
-            logger.add_wrench(wr['stamps'][i], wr['force'][i], wr['torque'][i],
-                              log_time_ns=int(wr['log_times_ns'][i]))
-            for source, add in (('cutting_force', logger.add_cutting),
-                                ('sim/truth', logger.add_truth)):
-                d = small[source]
-                add(d['stamps'][i], log_time_ns=int(d['log_times_ns'][i]),
-                    **{f: d[f][i] for f in rerun_decode._FIELDS[source]})
-        logger.flush()
-    assert logger.pending() == 0
+    logger = rv.NeedleRerunLogger(rec)
+    assert not logger.robot_available
+    logger.warm_up()
+    rv.log_run(logger, synthetic_run(0.5))
     rec.flush()
     rec.disconnect()
     rows, _, _ = read_rows(path)
-    expected = expected_rows(small)
-    assert {p: rows.get(p, 0) for p in expected} == expected
+    assert rows['/joints/needle_insertion'] == 500
+    assert not set(rv.ROBOT_ENTITY_PATHS) & set(rows)
 
 
 def test_unix_time_stamps_use_a_timestamp_timeline(tmp_path: Path) -> None:
-    small = rv.synthetic_run(0.5, start=1.7e9)
+    small = synthetic_run(0.5, start=1.7e9)
     rec = rr.RecordingStream(tool.APPLICATION_ID)
     rec.save(tmp_path / 'unix.rrd')
     logger = rv.NeedleRerunLogger(rec)
@@ -193,7 +293,7 @@ def test_bag_to_rrd_through_the_cli(
     run: dict[str, dict[str, np.ndarray]], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     bag = tmp_path / 'bag'
-    tool.write_run_bag(bag, run)
+    write_run_bag(bag, run)
     out = tmp_path / 'bag.rrd'
     assert tool.main(['--bag', str(bag), '--save', str(out)]) == 0
     captured = capsys.readouterr()
@@ -204,6 +304,11 @@ def test_bag_to_rrd_through_the_cli(
     expected = expected_rows(run)
     assert {p: rows.get(p, 0) for p in expected} == expected
     assert '/robot/tissue' in static
+    direct = tmp_path / 'direct.rrd'
+    rec = rr.RecordingStream(tool.APPLICATION_ID)
+    rec.save(direct, default_blueprint=rb.build_blueprint())
+    rec.disconnect()
+    assert read_blueprint(out) == read_blueprint(direct)  # the live runs' blueprint
     np.testing.assert_allclose(read_scalars(out, '/velocity/slow'),
                                run['velocity']['velocity_slow'])
 
@@ -214,7 +319,7 @@ def test_mcap_chunks_read_directly_match_bagio(
     from needle_force_estimator import bagio
 
     bag = tmp_path / 'bag'
-    tool.write_run_bag(bag, run)
+    write_run_bag(bag, run)
     outs = {}
     for name in ('mcap', 'bagio'):
         if name == 'bagio':  # the generic path, through BagReader.messages
@@ -258,6 +363,8 @@ def test_reference_bag_converts_and_verifies(
         for path in rv.SOURCE_ENTITIES[source]:
             if path.startswith('/robot/'):
                 assert 0.045 * n_joint <= rows[path] <= 0.055 * n_joint, (path, rows[path])
+            elif path in rv.EVENT_ENTITY_PATHS:
+                assert 1 <= rows[path] <= 100, (path, rows[path])
             else:
                 assert rows[path] == n, (path, rows[path], n)
     assert '/robot/tissue' in static
@@ -269,7 +376,7 @@ def test_bag_without_estimates_reports_each_missing_topic(
     run: dict[str, dict[str, np.ndarray]], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     bag = tmp_path / 'raw'
-    tool.write_run_bag(bag, {k: run[k] for k in ('joint_states', 'wrench')})
+    write_run_bag(bag, {k: run[k] for k in ('joint_states', 'wrench')})
     out = tmp_path / 'raw.rrd'
     assert tool.main(['--bag', str(bag), '--save', str(out)]) == 0
     lines = [ln for ln in capsys.readouterr().err.splitlines() if 'missing topic' in ln]
@@ -291,7 +398,7 @@ def test_bag_without_needle_topics_is_an_error(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     bag = tmp_path / 'other'
-    tool.write_run_bag(bag, {'wrench': rv.synthetic_run(0.1)['wrench']}, namespace='/robot')
+    write_run_bag(bag, {'wrench': synthetic_run(0.1)['wrench']}, namespace='/robot')
     assert tool.main(['--bag', str(bag), '--save', str(tmp_path / 'x.rrd')]) == 2
     err = capsys.readouterr().err
     assert err.count('missing topic') == 6

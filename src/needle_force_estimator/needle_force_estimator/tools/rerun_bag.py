@@ -6,7 +6,6 @@ per topic, no Python object per message); other bags through `needle_force_estim
 
 from __future__ import annotations
 
-import os
 import struct
 import sys
 from collections.abc import Callable
@@ -17,9 +16,6 @@ import numpy as np
 
 from needle_force_estimator.rerun_views import NeedleRerunLogger
 from needle_force_estimator.tools.rerun_decode import (
-    _FIELDS,
-    _JOINTS,
-    DEFAULT_NAMESPACE,
     LOG_ORDER,
     MISSING_VIEWS,
     TOPICS,
@@ -245,6 +241,7 @@ def log_bag(
     if topics is not None:
         decoded = {s: decode_source(store, s, msgs, decoders[s])
                    for s, (_, msgs) in topics.items()}
+        set_plot_ranges(logger, {s: values for s, (_, values) in decoded.items()})
         log_ns = {s: t for s, (t, _) in topics.items()}
         firsts = [t[0] for t in log_ns.values() if len(t)]
         lasts = [t[-1] for t in log_ns.values() if len(t)]
@@ -300,50 +297,19 @@ def _log_window(
         log_source(logger, source, t, values, log_ns)
 
 
+def set_plot_ranges(logger: NeedleRerunLogger, values: dict[str, dict[str, np.ndarray]]) -> None:
+    """Frame the logger's x-y plots to hold all of a bag's decoded values."""
+    def peak(*columns: tuple[str, str]) -> float | None:
+        arrays = [np.abs(values[s][k]) for s, k in columns if s in values and k in values[s]]
+        arrays = [a[np.isfinite(a)] for a in arrays]
+        arrays = [a for a in arrays if len(a)]
+        return float(max(a.max() for a in arrays)) if arrays else None
 
-
-def write_run_bag(path: str | os.PathLike[str], run: dict[str, dict[str, np.ndarray]], *,
-                  namespace: str = DEFAULT_NAMESPACE) -> None:
-    """Write a run as `rerun_views.synthetic_run` returns it to a bag (tests, benchmarks, demos).
-
-    Args:
-        path: Bag directory to create.
-        run: ``{source: {field: array}}`` (any subset of `TOPICS`' keys).
-        namespace: Namespace of the topics.
-
-    """
-    from needle_force_estimator import bagio
-
-    def header(stamp: float) -> Any:
-        return bagio.make_header(int(round(stamp * 1e9)))
-
-    rows: list[tuple[int, str, bytes]] = []
-    with bagio.BagWriter(path) as writer:
-        for source, arrays in run.items():
-            relative, typename = TOPICS[source]
-            name = topic_name(namespace, relative)
-            writer.add_topic(name, typename)
-            for i, stamp in enumerate(arrays['stamps']):
-                if source == 'joint_states':
-                    msg = bagio.make_message(typename, header=header(stamp), name=list(_JOINTS),
-                                             position=[float(x) for x in arrays['positions'][i]])
-                elif source == 'wrench':
-                    f, tq = arrays['force'][i], arrays['torque'][i]
-                    msg = bagio.make_message(typename, header=header(stamp), wrench={
-                        'force': dict(zip('xyz', map(float, f), strict=True)),
-                        'torque': dict(zip('xyz', map(float, tq), strict=True))})
-                else:
-                    values = {k: arrays[k][i].item() for k in _FIELDS[source]}
-                    if source == 'velocity':
-                        values['joint'] = 'needle_insertion'
-                    if source == 'friction':
-                        values['model'] = 'III-B'
-                    msg = bagio.needle_message(typename.rsplit('/', 1)[1],
-                                               stamp_ns=int(round(stamp * 1e9)), **values)
-                rows.append((int(arrays['log_times_ns'][i]), name,
-                             bagio.serialize(msg, typename)))
-        rows.sort(key=lambda r: r[0])
-        for log_ns, name, data in rows:
-            writer.write(name, log_ns, data)
-
-
+    found = {
+        'velocity': peak(('velocity', 'velocity_fast'), ('velocity', 'velocity_slow'),
+                         ('sim/truth', 'needle_velocity'), ('sim/truth', 'relative_velocity')),
+        'friction': peak(('friction', 'force'), ('sim/truth', 'friction_force')),
+        'depth': peak(('cutting_force', 'tip_depth'), ('sim/truth', 'tip_depth')),
+        'cutting': peak(('cutting_force', 'cutting_force'), ('sim/truth', 'cutting_force')),
+    }
+    logger.set_plot_ranges(**{k: v for k, v in found.items() if v})

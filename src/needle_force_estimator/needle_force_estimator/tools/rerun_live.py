@@ -202,7 +202,6 @@ class LiveSource:
                 t, log_ns = t[keep], log_ns[keep]
                 values = {k: v[keep] for k, v in values.items()}
             log_source(self.logger, source, t, values, log_ns)
-        self.logger.flush()
 
     def summary(self) -> list[str]:
         """One line per topic: received, missing by stamp gaps, repeated; or what is lost."""

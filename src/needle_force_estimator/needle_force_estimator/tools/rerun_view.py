@@ -11,7 +11,7 @@ best effort with a deep history for joint_states and wrench, reliable for the es
 Ctrl-C or ``--duration``, drained and logged in column batches (`rerun_live`); at the end one line
 per topic says how many messages arrived and how many samples are missing (stamp gaps). With
 ``--bag`` the bag is read as fast as it goes, column by column (`rerun_bag`). Both use the same
-blueprint (`rerun_views.build_blueprint`) and the same decoding (`rerun_decode`).
+blueprint (`rerun_blueprint.build_blueprint`) and the same decoding (`rerun_decode`).
 
 Sinks: ``--save FILE.rrd``; ``--connect [URL]`` (a running viewer; default
 ``rerun+http://127.0.0.1:9876/proxy``); ``--serve`` (a ``rerun --serve-web`` child bound to
@@ -37,16 +37,13 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-from needle_force_estimator.rerun_views import (
-    NeedleRerunLogger,
-    build_blueprint,
-    disable_analytics,
-)
+from needle_force_estimator.rerun_blueprint import build_blueprint
+from needle_force_estimator.rerun_robot import load_forward_kinematics
+from needle_force_estimator.rerun_views import NeedleRerunLogger, disable_analytics
 from needle_force_estimator.tools.rerun_bag import (
     check_bag_topics,
     log_bag,
     read_mcap_messages,
-    write_run_bag,
 )
 from needle_force_estimator.tools.rerun_decode import (
     DEFAULT_NAMESPACE,
@@ -174,6 +171,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f'--robot-rate must be > 0, got {args.robot_rate}')
     child = None
     rec = None
+    robot = load_forward_kinematics() is not None
+    if not robot:
+        print('rerun_view: needle_robot_sim is not installed: no 3D robot view', file=sys.stderr)
     try:
         if args.bag:
             from needle_force_estimator.bagio import BagError, BagReader
@@ -191,7 +191,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                           f'{args.topics_namespace}', file=sys.stderr)
                     return 2
                 default_save = Path(args.bag).resolve().name.removesuffix('.mcap') + '.rrd'
-                rec, child, text = open_sink(args, build_blueprint(missing=missing),
+                rec, child, text = open_sink(args, build_blueprint(missing=missing, robot=robot),
                                              default_save)
                 print(f'rerun_view: {text}')
                 logger = NeedleRerunLogger(rec, robot_rate=args.robot_rate)
@@ -215,7 +215,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 reader_cm.__exit__(None, None, None)
         else:
             default_save = f'needle_{datetime.now():%Y%m%d-%H%M%S}.rrd'
-            rec, child, text = open_sink(args, build_blueprint(), default_save)
+            rec, child, text = open_sink(args, build_blueprint(robot=robot), default_save)
             print(f'rerun_view: {text}; live from {args.topics_namespace} (Ctrl-C stops)')
             logger = NeedleRerunLogger(rec, robot_rate=args.robot_rate)
             source = run_live(logger, args.topics_namespace, args.duration)
@@ -258,7 +258,6 @@ __all__ = [
     'read_mcap_messages',
     'run_live',
     'topic_name',
-    'write_run_bag',
 ]
 
 if __name__ == '__main__':
