@@ -186,6 +186,7 @@ def test_live_run_is_recorded_on_every_entity(tmp_path: Path) -> None:
     n_robot = len(np.unique(np.floor(joints * 1e-9 * 50.0)))
     for path in rv.ROBOT_ENTITY_PATHS:
         assert rows[path] == n_robot, (path, rows[path], n_robot)
-    assert 4 <= rows['/events'] <= 100, rows['/events']
+    events = rows['/events/estimate'] + rows['/events/truth']
+    assert 4 <= events <= 100, events
     print(f'live run: {sim_seconds:.2f} s simulated, {published} joint samples published, '
           f'rerun_view: {summary}; {sum(rows.values())} rows, {elapsed:.1f} s wall')

@@ -115,7 +115,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f'rerun_screenshots: {bag} -> {rrd}', flush=True)
         subprocess.run([sys.executable, '-m', 'needle_force_estimator.tools.rerun_view',
                         '--bag', str(bag), '--save', str(rrd)], check=True, env=env)
-        xvfb, display = start_xvfb('1920x1080')
+        # a screen twice the window: the pointer, at its centre, is off the viewer window
+        xvfb, display = start_xvfb('3840x2160')
         env.update(DISPLAY=display, WGPU_BACKEND='vulkan', WINIT_X11_SCALE_FACTOR='1')
         env.pop('WAYLAND_DISPLAY', None)
         try:

@@ -100,7 +100,7 @@ _TABS: tuple[tuple[str, ...], ...] = (
 )
 
 #: The 3D view's fixed camera: eye, target (world frame [m], origin at the RCM, z up).
-CAMERA = ((0.30, -0.40, 0.20), (0.0, 0.0, 0.10))
+CAMERA = ((0.45, -0.62, 0.30), (0.0, 0.0, 0.12))
 
 
 def _time_ranges() -> list[rrb.VisibleTimeRange]:

@@ -146,6 +146,10 @@ class PlotFrame:
         text.append(self.x_label)
         pos.append([x0 + 0.05 * width, -self.y_scale * y1 - 0.13 * height])
         text.append(self.y_label)
+        # two unlabelled corners a margin outside everything: the view frames the whole plot
+        pos += [[x0 - 0.14 * width, -self.y_scale * y1 - 0.24 * height],
+                [x1 + 0.06 * width, -self.y_scale * y0 + 0.22 * height]]
+        text += ['', '']
         return np.array(pos), text
 
     def legend_positions(self, n: int) -> np.ndarray:

@@ -130,7 +130,8 @@ ENTITY_PATHS: dict[str, str] = {
                                   '(cutting_force)',
     '/cutting_vs_depth/truth': 'true cutting force [N] against true tip depth [mm] (sim/truth)',
     # Events
-    '/events': 'text log: phase changes and punctures [-] (cutting_force, sim/truth)',
+    '/events/estimate': 'text log: estimated phase changes and punctures [-] (cutting_force)',
+    '/events/truth': 'text log: true phase changes [-] (sim/truth)',
     # 3D robot, downsampled (joint_states through needle_robot_sim forward kinematics)
     '/robot/needle': 'needle line from hub to tip [m] (joint_states)',
     '/robot/tip': 'needle tip point [m] (joint_states)',
@@ -146,8 +147,8 @@ ENTITY_PATHS: dict[str, str] = {
 ROBOT_ENTITY_PATHS: tuple[str, ...] = tuple(p for p in ENTITY_PATHS if p.startswith('/robot/'))
 
 #: Entities with rows only at events (phase changes, punctures), not one per sample.
-EVENT_ENTITY_PATHS: tuple[str, ...] = ('/events', '/forces/punctures', '/phase_state/estimate',
-                                       '/phase_state/truth')
+EVENT_ENTITY_PATHS: tuple[str, ...] = ('/events/estimate', '/events/truth', '/forces/punctures',
+                                       '/phase_state/estimate', '/phase_state/truth')
 
 #: Static entities: world frame, RCM point, tissue slab, the plots' axes.
 STATIC_ENTITY_PATHS: dict[str, str] = {
@@ -172,7 +173,7 @@ SOURCE_ENTITIES: dict[str, tuple[str, ...]] = {
     'cutting_force': tuple(p for p in ENTITY_PATHS
                            if 'estimate' in p and p.startswith(('/forces/', '/tip_depth',
                                                                 '/phase', '/cutting')))
-    + ('/forces/punctures',),
+    + ('/forces/punctures', '/events/estimate'),
     'sim/truth': tuple(p for p in ENTITY_PATHS if '/truth' in p),
 }
 
@@ -531,7 +532,9 @@ class NeedleRerunLogger:
         idx = np.array([r[0] for r in rows])
         rows = [(i, f'{self._clock(stamps[i])}  {text}', level) for i, text, level in rows]
         indexes = self._indexes(stamps[idx], None if log_ns is None else log_ns[idx])
-        self._send('/events', indexes,
+        # one entity per source: the viewer's text log mixes up the levels of rows from
+        # chunks that overlap in time
+        self._send(f'/events/{source}', indexes,
                    rr.TextLog.columns(text=[r[1] for r in rows], level=[r[2] for r in rows]),
                    len(rows))
 

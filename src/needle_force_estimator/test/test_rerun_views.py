@@ -88,8 +88,6 @@ def expected_rows(run: dict[str, dict[str, np.ndarray]]) -> dict[str, int]:
     def changes(phase: np.ndarray) -> int:
         return int((np.diff(phase, prepend=-1) != 0).sum())
 
-    events = (changes(run['cutting_force']['phase']) + punctures
-              + changes(run['sim/truth']['phase']))
     rows: dict[str, int] = {}
     for path in rv.ENTITY_PATHS:
         if path.startswith('/robot/'):
@@ -99,8 +97,10 @@ def expected_rows(run: dict[str, dict[str, np.ndarray]]) -> dict[str, int]:
             rows[path] = changes(run[source]['phase'])
         elif path == '/forces/punctures':
             rows[path] = punctures
-        elif path == '/events':
-            rows[path] = events
+        elif path == '/events/estimate':
+            rows[path] = changes(run['cutting_force']['phase']) + punctures
+        elif path == '/events/truth':
+            rows[path] = changes(run['sim/truth']['phase'])
         elif path.startswith(('/joints/', '/velocity/fast', '/velocity/slow', '/friction/',
                               '/position/', '/acceleration/estimate', '/contact_length/estimate',
                               '/loops/slow/estimate', '/loops/fast/estimate')):
@@ -120,7 +120,7 @@ def test_entity_paths_are_documented_and_unique() -> None:
     assert len(rv.ENTITY_PATHS) == len(set(rv.ENTITY_PATHS))
     assert all(p.startswith('/') and desc for p, desc in rv.ENTITY_PATHS.items())
     covered = {p for paths in rv.SOURCE_ENTITIES.values() for p in paths}
-    assert covered | {'/events'} == set(rv.ENTITY_PATHS)
+    assert covered == set(rv.ENTITY_PATHS)
 
 
 def test_saved_recording_verifies_and_reads_back(
@@ -198,7 +198,7 @@ def test_blueprint_of_a_short_recording(tmp_path: Path) -> None:
     for plot, (x_label, y_label) in rv.PLOTS.items():
         assert {f'{plot}/axes/{part}' for part in ('frame', 'grid', 'labels', 'legend')} <= static
         labels = static_labels(path, f'{plot}/axes/labels')
-        assert labels[-2:] == [x_label, y_label] and '[' in x_label and '[' in y_label
+        assert labels[-4:] == [x_label, y_label, '', ''] and '[' in x_label and '[' in y_label
         assert static_labels(path, f'{plot}/axes/legend') == ['estimate', 'truth']
         assert rows[f'{plot}/estimate'] > 0 and rows[f'{plot}/truth'] > 0
     for entity in rv.ROBOT_ENTITY_PATHS:
@@ -235,7 +235,8 @@ def test_plot_frame_axes_and_growth() -> None:
     xt, yt = frame.ticks()
     assert xt[0] == -20.0 and xt[-1] == 20.0 and yt[0] == -1.5 and yt[-1] == 1.5
     pos, text = frame.tick_labels()
-    assert text[-2:] == ['v [mm/s]', 'F [N]'] and len(pos) == len(text) == len(xt) + len(yt) + 2
+    assert text[-4:] == ['v [mm/s]', 'F [N]', '', '']
+    assert len(pos) == len(text) == len(xt) + len(yt) + 4
 
 
 def test_robot_drawing_keeps_the_output_link_on_the_needle_axis() -> None:
