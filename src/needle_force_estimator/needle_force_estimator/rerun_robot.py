@@ -39,17 +39,19 @@ CARRIAGE = 0.018
 
 
 class RobotDrawing(NamedTuple):
-    """Line strips and joint points of one robot pose (world frame [m]).
+    """Segments and joint points of N robot poses (world frame [m]).
 
     Attributes:
-        links: the base, yaw link and parallelogram links, one polyline each.
-        rail: the insertion rail on the output link (start, end).
-        carriage: the carriage across the rail at the needle hub (start, end).
-        joints: pivot points (yaw joint, parallelogram pivots).
+        links: the base, yaw link and parallelogram links as segments, shape (N, 9, 2, 3):
+            ground-yaw joint, yaw link, base link P0-P1, cranks P0-C0 and P1-C1, coupler
+            C0-C1, the second parallelogram's crank, and its two couplers to the output link.
+        rail: the insertion rail on the output link, (N, 2, 3).
+        carriage: the carriage across the rail at the needle hub, (N, 2, 3).
+        joints: pivot points (yaw joint, P0, P1, C0, C1, output link ends), (N, 7, 3).
 
     """
 
-    links: list[np.ndarray]
+    links: np.ndarray
     rail: np.ndarray
     carriage: np.ndarray
     joints: np.ndarray
@@ -64,43 +66,42 @@ def load_forward_kinematics() -> Callable[..., Any] | None:
     return forward_kinematics  # type: ignore[no-any-return]
 
 
-def robot_drawing(yaw: float, direction: np.ndarray, base: np.ndarray,
+def robot_drawing(yaw: np.ndarray, direction: np.ndarray, base: np.ndarray,
                   rcm: np.ndarray) -> RobotDrawing:
-    """Schematic links for a needle pose.
+    """Schematic links for N needle poses.
 
     Args:
-        yaw: ``rcm_yaw`` [rad] (the yawed plane holds the needle and the parallelograms).
-        direction: unit needle axis ``u`` (base to tip), from the forward kinematics.
-        base: needle hub position [m], from the forward kinematics.
-        rcm: RCM position [m].
+        yaw: ``rcm_yaw`` [rad], shape (N,) (the yawed plane holds the needle and the
+            parallelograms).
+        direction: unit needle axes ``u`` (base to tip), (N, 3), from the forward kinematics.
+        base: needle hub positions [m], (N, 3), from the forward kinematics.
+        rcm: RCM position [m], (3,).
 
     Returns:
         The drawing.
 
     """
-    u = np.asarray(direction, dtype=float)
-    k = -u  # from the tissue towards the hub
+    yaw = np.asarray(yaw, dtype=float).reshape(-1)
+    k = -np.asarray(direction, dtype=float).reshape(-1, 3)  # from the tissue towards the hub
+    hub = np.asarray(base, dtype=float).reshape(-1, 3)
+    c = np.asarray(rcm, dtype=float).reshape(1, 3)
+    cos, sin, zero = np.cos(yaw), np.sin(yaw), np.zeros_like(yaw)
     z = np.array([0.0, 0.0, 1.0])
-    e = np.array([math.cos(yaw), math.sin(yaw), 0.0])
+    e = np.column_stack((cos, sin, zero))  # yawed horizontal axis
     v = math.cos(BASE_TILT) * z - math.sin(BASE_TILT) * e
-    p0 = rcm + 2 * BASE_LINK * v
-    p1 = rcm + BASE_LINK * v
-    yaw_joint = rcm + (p0[2] - rcm[2] + 0.06) * z
+    p0 = c + 2 * BASE_LINK * v
+    p1 = c + BASE_LINK * v
+    yaw_joint = c + (p0[:, 2:3] - c[:, 2:3] + 0.06) * z
     ground = yaw_joint + 0.06 * z
     c0, c1 = p0 + CRANK * k, p1 + CRANK * k
-    o0, o1 = rcm + CRANK * k, rcm + (CRANK + OUTPUT) * k
-    links = [
-        np.array([ground, yaw_joint, p0]),  # fixed base and yaw link
-        np.array([p0, p1]),  # base link of the first parallelogram
-        np.array([p0, c0, c1, p1]),  # first parallelogram: cranks parallel to the needle
-        np.array([c1, p1 + (CRANK + OUTPUT) * k]),  # second parallelogram's crank
-        np.array([c1, o0]),  # its couplers, parallel to the base link
-        np.array([p1 + (CRANK + OUTPUT) * k, o1]),
-    ]
-    side = np.cross(k, np.array([-math.sin(yaw), math.cos(yaw), 0.0]))
-    side /= max(float(np.linalg.norm(side)), 1e-12)
-    hub = np.asarray(base, dtype=float)
-    rail = np.array([o1, rcm + RAIL_END * k])
-    carriage = np.array([hub - CARRIAGE * side, hub + CARRIAGE * side])
-    joints = np.array([yaw_joint, p0, p1, c0, c1, o0, o1])
+    top = p1 + (CRANK + OUTPUT) * k
+    o0, o1 = c + CRANK * k, c + (CRANK + OUTPUT) * k
+    links = np.stack([np.stack(pair, axis=1) for pair in (
+        (ground, yaw_joint), (yaw_joint, p0), (p0, p1), (p0, c0), (p1, c1), (c0, c1),
+        (c1, top), (c1, o0), (top, o1))], axis=1)
+    side = np.cross(k, np.column_stack((-sin, cos, zero)))
+    side /= np.maximum(np.linalg.norm(side, axis=1, keepdims=True), 1e-12)
+    rail = np.stack((o1, c + RAIL_END * k), axis=1)
+    carriage = np.stack((hub - CARRIAGE * side, hub + CARRIAGE * side), axis=1)
+    joints = np.stack((yaw_joint, p0, p1, c0, c1, o0, o1), axis=1)
     return RobotDrawing(links, rail, carriage, joints)

@@ -597,27 +597,22 @@ class NeedleRerunLogger:
             return
         n = len(first)
         tips, bases, dirs = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
-        links: list[np.ndarray] = []
-        rails, carriages, joints = np.empty((n, 2, 3)), np.empty((n, 2, 3)), []
         for k, i in enumerate(first):
             pose = self._fk(q[i], needle_length=self.needle_length, rcm=self.rcm)
             tips[k], bases[k], dirs[k] = pose.tip, pose.base, pose.direction
-            drawing = robot_drawing(float(q[i, 0]), pose.direction, pose.base, self.rcm)
-            links.extend(drawing.links)
-            rails[k], carriages[k] = drawing.rail, drawing.carriage
-            joints.append(drawing.joints)
+        drawing = robot_drawing(q[first, 0], dirs, bases, self.rcm)
         sub = self._select(t, log_ns, first)
         self._send('/robot/needle', sub,
                    rr.LineStrips3D.columns(strips=np.stack((bases, tips), axis=1)), n)
         self._send('/robot/tip', sub, rr.Points3D.columns(positions=tips), n)
-        per_row = len(links) // n
-        self._send('/robot/links', sub,
-                   rr.LineStrips3D.columns(strips=links).partition([per_row] * n), n)
-        self._send('/robot/rail', sub, rr.LineStrips3D.columns(strips=rails), n)
-        self._send('/robot/carriage', sub, rr.LineStrips3D.columns(strips=carriages), n)
-        joint_points = np.concatenate(joints)
-        self._send('/robot/joints', sub, rr.Points3D.columns(positions=joint_points).partition(
-            [len(joint_points) // n] * n), n)
+        segments = drawing.links.shape[1]
+        self._send('/robot/links', sub, rr.LineStrips3D.columns(
+            strips=drawing.links.reshape(-1, 2, 3)).partition([segments] * n), n)
+        self._send('/robot/rail', sub, rr.LineStrips3D.columns(strips=drawing.rail), n)
+        self._send('/robot/carriage', sub, rr.LineStrips3D.columns(strips=drawing.carriage), n)
+        points = drawing.joints.shape[1]
+        self._send('/robot/joints', sub, rr.Points3D.columns(
+            positions=drawing.joints.reshape(-1, 3)).partition([points] * n), n)
         force_z = self._force_at(t[first])
         self._send('/robot/axial_force', sub, rr.Arrows3D.columns(
             origins=tips, vectors=dirs * (ARROW_SCALE * force_z)[:, None],

@@ -245,16 +245,19 @@ def test_robot_drawing_keeps_the_output_link_on_the_needle_axis() -> None:
 
     for q in ([0.0, 0.0, 0.05, 0.0, 0.0], [0.4, -0.3, 0.08, 1.0, 0.0], [-1.0, 0.5, 0.0, 0, 0]):
         pose = forward_kinematics(q, needle_length=0.2)
-        drawing = robot_drawing(q[0], pose.direction, pose.base, np.zeros(3))
+        drawing = robot_drawing(np.array([q[0]]), pose.direction[None], pose.base[None],
+                                np.zeros(3))
         k = -pose.direction
-        for point in drawing.rail:  # on the needle line through the RCM
+        for point in drawing.rail[0]:  # on the needle line through the RCM
             np.testing.assert_allclose(np.cross(point, k), 0.0, atol=1e-12)
-        # the cranks stay parallel to the needle
-        crank = drawing.links[2]
-        for a, b in ((0, 1), (3, 2)):
-            d = crank[b] - crank[a]
-            np.testing.assert_allclose(np.cross(d, k), 0.0, atol=1e-12)
-        np.testing.assert_allclose(drawing.carriage.mean(axis=0), pose.base, atol=1e-12)
+        for segment in (3, 4, 6):  # the cranks stay parallel to the needle
+            a, b = drawing.links[0, segment]
+            np.testing.assert_allclose(np.cross(b - a, k), 0.0, atol=1e-12)
+        for segment in (2, 5, 7, 8):  # the couplers stay parallel to the base link
+            a, b = drawing.links[0, segment]
+            np.testing.assert_allclose(np.cross(b - a, drawing.links[0, 2, 1]
+                                                - drawing.links[0, 2, 0]), 0.0, atol=1e-12)
+        np.testing.assert_allclose(drawing.carriage[0].mean(axis=0), pose.base, atol=1e-12)
 
 
 def test_logger_without_the_simulator_logs_no_robot(tmp_path: Path,
