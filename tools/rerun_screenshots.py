@@ -18,6 +18,7 @@ import argparse
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -63,6 +64,37 @@ def start_xvfb(size: str) -> tuple[subprocess.Popen[bytes], str]:
     return proc, f':{number}'
 
 
+def park_pointer(display: str) -> None:
+    """Move the X pointer to the screen's corner, off the viewer window.
+
+    The window is centred on the screen, and a pointer over it shows a tooltip. Through
+    libX11's XWarpPointer; skipped without libX11.
+    """
+    import ctypes
+    import ctypes.util
+
+    name = ctypes.util.find_library('X11')
+    if name is None:
+        return
+    xlib = ctypes.CDLL(name)
+    xlib.XOpenDisplay.restype = ctypes.c_void_p
+    xlib.XOpenDisplay.argtypes = [ctypes.c_char_p]
+    xlib.XDefaultRootWindow.restype = ctypes.c_ulong
+    xlib.XDefaultRootWindow.argtypes = [ctypes.c_void_p]
+    xlib.XWarpPointer.argtypes = [ctypes.c_void_p, ctypes.c_ulong, ctypes.c_ulong, ctypes.c_int,
+                                  ctypes.c_int, ctypes.c_uint, ctypes.c_uint, ctypes.c_int,
+                                  ctypes.c_int]
+    xlib.XSync.argtypes = [ctypes.c_void_p, ctypes.c_int]
+    xlib.XCloseDisplay.argtypes = [ctypes.c_void_p]
+    dpy = xlib.XOpenDisplay(display.encode())
+    if not dpy:
+        return
+    root = xlib.XDefaultRootWindow(dpy)
+    xlib.XWarpPointer(dpy, 0, root, 0, 0, 0, 0, 1, 1)
+    xlib.XSync(dpy, 0)
+    xlib.XCloseDisplay(dpy)
+
+
 def shoot(rrd: Path, blueprint: Path, png: Path, size: str, env: dict[str, str]) -> None:
     """One screenshot of ``rrd`` laid out by ``blueprint``."""
     rerun = Path(sys.executable).parent / 'rerun'
@@ -88,6 +120,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--only', nargs='*', default=None,
                         help=f'file names (without .png) to take: {FULL} or view slugs')
     args = parser.parse_args(argv)
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
 
     from needle_force_estimator.rerun_blueprint import VIEWS, build_blueprint, view_blueprint
     from needle_force_estimator.rerun_views import disable_analytics
@@ -115,8 +148,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f'rerun_screenshots: {bag} -> {rrd}', flush=True)
         subprocess.run([sys.executable, '-m', 'needle_force_estimator.tools.rerun_view',
                         '--bag', str(bag), '--save', str(rrd)], check=True, env=env)
-        # a screen twice the window: the pointer, at its centre, is off the viewer window
-        xvfb, display = start_xvfb('3840x2160')
+        xvfb, display = start_xvfb('1920x1080')
+        park_pointer(display)
         env.update(DISPLAY=display, WGPU_BACKEND='vulkan', WINIT_X11_SCALE_FACTOR='1')
         env.pop('WAYLAND_DISPLAY', None)
         try:
@@ -124,7 +157,7 @@ def main(argv: list[str] | None = None) -> int:
                 rbl = Path(tmp) / f'{name}.rbl'
                 blueprint.save(APPLICATION_ID, rbl)  # type: ignore[attr-defined]
                 shoot(rrd, rbl, args.out / f'{name}.png', size, env)
-        finally:
+        finally:  # (SIGTERM too: the handler below turns it into SystemExit)
             xvfb.terminate()
             xvfb.wait(timeout=10)
     total = sum((args.out / f'{n}.png').stat().st_size for n in shots)

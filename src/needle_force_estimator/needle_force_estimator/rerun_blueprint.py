@@ -100,7 +100,7 @@ _TABS: tuple[tuple[str, ...], ...] = (
 )
 
 #: The 3D view's fixed camera: eye, target (world frame [m], origin at the RCM, z up).
-CAMERA = ((0.45, -0.62, 0.30), (0.0, 0.0, 0.12))
+CAMERA = ((0.36, -0.50, 0.26), (0.0, 0.0, 0.13))
 
 
 def _time_ranges() -> list[rrb.VisibleTimeRange]:

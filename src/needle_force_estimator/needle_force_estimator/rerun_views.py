@@ -184,8 +184,10 @@ def unit_of(path: str) -> str:
     return desc[desc.rindex('[') + 1:desc.rindex(']')]
 
 
-#: Colour of the simulator's truth, everywhere (thin light-grey lines, grey points).
+#: Colour of the simulator's truth, everywhere (thin light-grey lines, grey points); the
+#: time series draw it translucent, over the estimates.
 TRUTH_COLOR = (200, 200, 200)
+TRUTH_ALPHA = 150
 MEASURED_COLOR = (255, 160, 30)
 PUNCTURE_COLOR = (255, 0, 255)
 _COLORS = {
@@ -446,15 +448,15 @@ class NeedleRerunLogger:
             return rr.SeriesPoints(markers='cross', marker_sizes=10.0, names='puncture detected',
                                    colors=[PUNCTURE_COLOR])
         if path in ('/wrench/force', '/wrench/torque'):
-            return rr.SeriesLines(names=['x', 'y', 'z'], widths=1.5,
+            return rr.SeriesLines(names=['x', 'y', 'z'], widths=2.0,
                                   colors=[(240, 70, 70), (60, 200, 60), (70, 150, 255)])
         leaf = path.rsplit('/', 1)[1]
         if '/truth' in path:
             name = 'truth deformation' if leaf == 'puncture' else 'truth'
-            return rr.SeriesLines(names=name, widths=1.0,
-                                  colors=[(140, 140, 140) if leaf == 'puncture' else TRUTH_COLOR])
+            color = (140, 140, 140) if leaf == 'puncture' else TRUTH_COLOR
+            return rr.SeriesLines(names=name, widths=1.0, colors=[(*color, TRUTH_ALPHA)])
         if path.startswith('/joints/'):
-            return rr.SeriesLines(names=leaf, widths=1.5,
+            return rr.SeriesLines(names=leaf, widths=2.0,
                                   colors=[_JOINT_COLORS[_JOINTS.index(leaf)]])
         names = {'/forces/measured': 'measured force.z',
                  '/forces/estimate/friction': "estimate (cutting's)",
@@ -466,7 +468,8 @@ class NeedleRerunLogger:
         colors = {'/forces/measured': MEASURED_COLOR, '/forces/estimate/friction': (170, 230, 90),
                   '/friction/force': _COLORS['friction']}
         color = colors.get(path, _COLORS.get(leaf, _COLORS['estimate']))
-        return rr.SeriesLines(names=names.get(path, 'estimate'), widths=1.5, colors=[color])
+        width = 1.0 if path == '/forces/measured' else 2.0  # over the estimate, which shows
+        return rr.SeriesLines(names=names.get(path, 'estimate'), widths=width, colors=[color])
 
     def _log_tissue(self, slab: TissueSlab) -> None:
         top = self.rcm[2] - slab.surface_offset
