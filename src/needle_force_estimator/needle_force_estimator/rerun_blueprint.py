@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import rerun.blueprint as rrb
 import rerun.blueprint.encodings as rrb_enc
 
-from needle_force_estimator.rerun_views import (
+from needle_force_estimator.rerun_entities import (
     JOINT_ENTITY_PATHS,
     LOG_TIMELINE,
     PLOTS,
@@ -145,7 +145,7 @@ def _view(spec: ViewSpec) -> rrb.View:
     raise ValueError(f'unknown view kind {spec.kind!r}')
 
 
-def _panels() -> list[object]:
+def _panels() -> list[rrb.BlueprintPanel | rrb.SelectionPanel | rrb.TimePanel]:
     return [rrb.BlueprintPanel(state='collapsed'), rrb.SelectionPanel(state='collapsed'),
             rrb.TimePanel(state='collapsed', timeline=STAMP_TIMELINE,
                          play_state='following')]
@@ -176,8 +176,8 @@ def build_blueprint(*, missing: Sequence[str] = (), robot: bool = True) -> rrb.B
     left.append(rrb.Horizontal(*views(['Phase: estimate and truth', 'Events']),
                                column_shares=[1, 1]))
     plots = views(['Friction vs v_s (slow observer)', 'Friction vs v_f (fast observer)'])
-    right: list[rrb.View | rrb.Container] = views(
-        ['Robot: schematic links posed by the joint states, force.z arrow'])
+    right: list[rrb.View | rrb.Container] = [*views(
+        ['Robot: schematic links posed by the joint states, force.z arrow'])]
     right += [rrb.Horizontal(*plots), *views(['Cutting force vs tip depth'])]
     layout = rrb.Horizontal(
         rrb.Vertical(*left, row_shares=[3, 2, 2, 2][:len(left)]),
