@@ -352,10 +352,10 @@ def test_mcap_chunks_read_directly_match_bagio(
                                       read_scalars(outs['bagio'], entity))
 
 
-@pytest.mark.skipif(not REFERENCE_BAG.is_dir(), reason='no reference bags')
 def test_reference_bag_converts_and_verifies(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    assert REFERENCE_BAG.is_dir(), f'reference bag missing: {REFERENCE_BAG}'
     out = tmp_path / 'ref.rrd'
     assert tool.main(['--bag', str(REFERENCE_BAG), '--save', str(out)]) == 0
     captured = capsys.readouterr()
