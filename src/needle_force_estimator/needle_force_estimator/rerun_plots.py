@@ -147,7 +147,8 @@ class PlotFrame:
         pos.append([x0 + 0.05 * width, -self.y_scale * y1 - 0.13 * height])
         text.append(self.y_label)
         # two unlabelled corners a margin outside everything: the view frames the whole plot
-        pos += [[x0 - 0.14 * width, -self.y_scale * y1 - 0.24 * height],
+        # (the top margin is larger: Rerun's 2D view draws under its title bar)
+        pos += [[x0 - 0.14 * width, -self.y_scale * y1 - 0.36 * height],
                 [x1 + 0.06 * width, -self.y_scale * y0 + 0.22 * height]]
         text += ['', '']
         return np.array(pos), text
