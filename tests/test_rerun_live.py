@@ -27,7 +27,7 @@ from needle_force_estimator import rerun_views as rv
 
 from ros_harness import RosContext, RosProcess, reliable_qos
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'src' / 'needle_force_estimator'
+sys.path.append(str(Path(__file__).resolve().parents[1] / 'src' / 'needle_force_estimator'
                        / 'test'))
 from rerun_fixtures import read_blueprint  # noqa: E402
 
