@@ -89,8 +89,9 @@ class ParamSpec:
         low_open: The lower bound itself is refused (``> low``).
         high_open: The upper bound itself is refused (``< high``).
         choices: Allowed strings of a string parameter.
-        kind: ``'float'``, ``'int'``, ``'str'``, ``'pair'``, ``'hurwitz'`` or ``'nonzero'``;
-            inferred from the default when empty.
+        kind: ``'float'``, ``'int'``, ``'str'``, ``'bool'``, ``'pair'``, ``'hurwitz'``,
+            ``'nonzero'`` or ``'list'`` (described only; checked by its owner); inferred from the
+            default when empty.
         reason: Explanation added to an out-of-range message.
         field: The dataclass field (set by :func:`config_schema`; differs from the parameter
             name for ``lambda``).
@@ -146,6 +147,8 @@ class ParamSpec:
             return as_float_pair(name, value)
         if kind == 'nonzero':
             return check_nonzero(name, value)
+        if kind == 'list':
+            return value
         if kind == 'int':
             return check_int(name, value, at_least=self.low, at_most=self.high)
         bounds: dict[str, float | None] = {
@@ -158,6 +161,9 @@ class ParamSpec:
         kind = self.type
         if self.choices:
             return 'one of ' + ', '.join(self.choices)
+        if kind == 'list':
+            return (f'each in [{self.low:g}, {self.high:g}]'
+                    if self.low is not None and self.high is not None else 'list')
         if kind == 'hurwitz':
             return 'a1 > 0, a2 > 0'
         if kind == 'nonzero':
@@ -166,11 +172,15 @@ class ParamSpec:
             return {'str': 'non-empty', 'bool': 'true/false', 'pair': 'two numbers'}[kind]
         if self.low is None and self.high is None:
             return 'any'
+
+        def num(x: float) -> str:
+            return str(int(x)) if kind == 'int' else f'{x:g}'
+
         if self.high is None:
-            return f'{">" if self.low_open else ">="} {self.low:g}'
+            return f'{">" if self.low_open else ">="} {num(self.low)}'  # type: ignore[arg-type]
         if self.low is None:
-            return f'{"<" if self.high_open else "<="} {self.high:g}'
-        return (f'{"(" if self.low_open else "["}{self.low:g}, {self.high:g}'
+            return f'{"<" if self.high_open else "<="} {num(self.high)}'
+        return (f'{"(" if self.low_open else "["}{num(self.low)}, {num(self.high)}'
                 f'{")" if self.high_open else "]"}')
 
     def ros_range(self) -> tuple[float, float] | None:

@@ -132,6 +132,7 @@ def _describe_parameters() -> tuple[dict[str, str], dict[str, tuple[float, float
     ranges: dict[str, tuple[float, float]] = {}
     for name, spec in _simulator._SPECS.items():  # noqa: SLF001 - the simulator's own table
         text = docs[spec.section].get(spec.attr, name)
+        PARAMETER_TEXT[name] = text
         if spec.choices:
             text += f' (one of {", ".join(spec.choices)})'
         elif spec.kind in ('float', 'int'):
@@ -142,6 +143,7 @@ def _describe_parameters() -> tuple[dict[str, str], dict[str, tuple[float, float
     return descriptions, ranges
 
 
+PARAMETER_TEXT: dict[str, str] = {}  # the docstring text alone (help, docs)
 PARAMETER_DESCRIPTIONS, PARAMETER_RANGES = _describe_parameters()
 
 
@@ -341,10 +343,11 @@ def physics_parameters(preset: str = 'porcine_tissue') -> list[tuple[str, ParamS
         values = {}
     out = []
     for name, spec in _simulator._SPECS.items():  # noqa: SLF001 - the simulator's own table
-        kind = {'float': 'float', 'int': 'int', 'bool': 'bool'}.get(spec.kind, 'str')
-        entry = ParamSpec(values.get(name, ''), '', PARAMETER_DESCRIPTIONS.get(name, name),
+        kind = {'float': 'float', 'int': 'int', 'bool': 'bool', 'vec5': 'list', 'vec3': 'list',
+                'layer': 'list'}.get(spec.kind, 'str')
+        entry = ParamSpec(values.get(name, ''), '', PARAMETER_TEXT.get(name, name),
                           choices=spec.choices, kind=kind)
-        if spec.kind in ('float', 'int'):
+        if kind in ('float', 'int', 'list'):
             entry = replace(entry, low=spec.lo, high=spec.hi)
         out.append((name, entry))
     return out
