@@ -164,6 +164,42 @@ def test_bags_readme_replay_gives_good_estimates(ros: RosContext) -> None:
     assert _rmse(f_est, f_true) < 0.15  # 77 mN offline; the defaults give 270 mN
 
 
+def test_porcine_liver_preset_is_its_fit(tmp_path: Path) -> None:
+    """porcine_liver.yaml's mu_c and sigma2 are the fit docs/presets.md describes."""
+    import yaml
+
+    from needle_force_estimator import bagio
+    from needle_force_estimator.evaluation import columns
+    from needle_force_estimator.friction import normal_load_iii_b, plateau_intensity
+    points = []
+    for bag in ('insert_12mm_s', 'insert_25mm_s'):
+        out = tmp_path / bag
+        result = run(EST, 'process_bag', str(BAGS / bag), str(out), '--params-file',
+                     str(CFG / 'porcine_tissue.yaml'), '--quiet')
+        assert result.returncode == 0, result.stderr
+        with bagio.BagReader(out) as reader:
+            decode = reader.decoder('needle_msgs/msg/CuttingForce')
+            cut = columns(((0, decode(m.data)) for m in reader.messages(
+                ['/needle/cutting_force'])), ['interaction_force', 'phase', 'tip_depth'])
+            decode = reader.decoder('needle_msgs/msg/VelocityEstimate')
+            speed_all = columns(((0, decode(m.data)) for m in reader.messages(
+                ['/needle/velocity'])), ['velocity_fast'])['velocity_fast']
+        v = speed_all[4::5][:cut['phase'].size]
+        retract = cut['phase'] == CuttingForce.PHASE_RETRACTING
+        speed = np.median(np.abs(v[retract]))
+        steady = retract & (np.abs(np.abs(v) - speed) < 0.05 * speed) & (cut['tip_depth'] > 0.02)
+        intensity = plateau_intensity('III-B', 0.076, 0.0025)
+        load = np.array([normal_load_iii_b(x, 0.0025, intensity)
+                         for x in cut['tip_depth'][steady]])
+        points.append((speed, np.median(np.abs(cut['interaction_force'][steady]) / load)))
+    (v1, y1), (v2, y2) = points
+    slope = (y2 - y1) / (v2 - v1)
+    preset = yaml.safe_load((CFG / 'porcine_liver.yaml').read_text())
+    friction = preset['/**/friction_estimator']['ros__parameters']
+    assert friction['sigma2'] == pytest.approx(slope, abs=0.01)
+    assert friction['mu_c'] == pytest.approx(y1 - slope * v1, abs=0.001)
+
+
 # ------------------------------------------------------------------ 2. misspelt names
 
 
@@ -352,18 +388,24 @@ def test_ctrl_c_is_clean(executable: str, ros: RosContext) -> None:
 
 
 def test_player_no_clock_is_honoured(ros: RosContext) -> None:
-    node = ros.node('clock_listener', namespace='needle')
-    clocks: list = []
-    wrenches: list = []
-    node.create_subscription(Clock, '/clock', clocks.append, 10)
+    """The reference bags carry /clock: --no-clock plays none of it, without it the bag's."""
     from geometry_msgs.msg import WrenchStamped
-    node.create_subscription(WrenchStamped, '/needle/wrench', wrenches.append, reliable_qos())
-    with RosProcess(EST, 'bag_player', [str(BAGS / 'insert_25mm_s'), '--no-clock', '--duration',
-                                        '1.0', '--delay', '1.0']) as player:
-        assert ros.spin_until(lambda: player.returncode is not None, 60.0), player.output()
-        assert player.returncode == 0, player.output()
-    assert len(wrenches) > 100
-    assert clocks == []
+    node = ros.node('clock_listener', namespace='needle')
+    for no_clock in (True, False):
+        clocks: list = []
+        wrenches: list = []
+        subs = [node.create_subscription(Clock, '/clock', clocks.append, reliable_qos()),
+                node.create_subscription(WrenchStamped, '/needle/wrench', wrenches.append,
+                                         reliable_qos())]
+        args = [str(BAGS / 'insert_25mm_s'), '--duration', '3.0', '--delay', '2.0']
+        with RosProcess(EST, 'bag_player', args + (['--no-clock'] if no_clock else [])) as p:
+            assert ros.spin_until(lambda p=p: p.returncode is not None, 60.0), p.output()
+            assert p.returncode == 0, p.output()
+        ros.spin_for(0.5)
+        assert len(wrenches) > 100, (no_clock, len(wrenches))
+        assert (clocks == []) if no_clock else (len(clocks) > 100), (no_clock, len(clocks))
+        for sub in subs:
+            node.destroy_subscription(sub)
 
 
 def test_player_topics_matching_nothing() -> None:
@@ -379,8 +421,8 @@ def test_recorder_warns_about_an_absent_topic(ros: RosContext, tmp_path: Path) -
     timer = node.create_timer(0.05, lambda: pub.publish(WrenchStamped()))
     try:
         with RosProcess(EST, 'bag_recorder', ['-o', str(tmp_path / 'bag'), '/needle/wrenchh',
-                                              '--absent-warning', '2']) as rec:
-            assert wait_for_output(rec, 'no publisher after 2 s', ros), rec.output()
+                                              '--absent-warning', '6']) as rec:
+            assert wait_for_output(rec, 'no publisher after 6 s', ros), rec.output()
         assert 'nearest existing topic: /needle/wrench' in rec.output(), rec.output()
     finally:
         timer.cancel()

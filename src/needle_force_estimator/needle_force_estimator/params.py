@@ -634,8 +634,8 @@ def stage_parameters(paths: Sequence[str | Path],
             any of the nodes.
 
     """
-    stages = {'': {}, **{stage: {} for stage in PIPELINE_PREFIXES.values()}}
-    out: dict[str, dict[str, object]] = stages  # type: ignore[assignment]
+    out: dict[str, dict[str, object]] = {'': {}}
+    out.update({stage: {} for stage in PIPELINE_PREFIXES.values()})
     for path in paths:
         document = read_parameter_document(path)
         found = False

@@ -134,3 +134,107 @@ def test_config_dir_holds_presets() -> None:
     assert directory.is_dir()
     assert (directory / 'friction_case1.yaml').is_file()
     assert (directory / 'observer_gelatin.yaml').is_file()
+
+
+# --------------------------------------------------------------------------- the schema
+
+
+def test_schema_is_the_one_source_of_ranges() -> None:
+    """Validation, descriptor ranges and range text come from the same field metadata."""
+    from needle_force_estimator.cutting import CuttingConfig
+    from needle_force_estimator.friction import FrictionConfig
+    from needle_force_estimator.observer import ObserverConfig
+
+    cutting = CuttingConfig.schema()
+    assert cutting['max_wait'].ros_range() == (0.0, 1.0)
+    assert cutting['max_wait'].range_text() == '[0, 1]'
+    with pytest.raises(ConfigError, match=r'^max_wait=2\.0: must be <= 1\.0$'):
+        CuttingConfig(max_wait=2.0)
+    assert cutting['puncture_smoothing'].range_text() == '[1, 10000]'
+    with pytest.raises(ConfigError, match=r'^puncture_smoothing=10001: must be <= 10000$'):
+        CuttingConfig(puncture_smoothing=10001)
+    assert cutting['buffer_capacity'].range_text() == '[2, 10000000]'
+    friction = FrictionConfig.schema()
+    assert 'lambda' in friction and friction['lambda'].field == 'shape_exponent'
+    assert friction['sigma0'].unit == 'N/m' and friction['sigma0'].range_text() == '> 0'
+    with pytest.raises(ConfigError, match=r'^lambda=0\.0: must be > 0\.0$'):
+        FrictionConfig.from_parameters({'lambda': 0.0})
+    assert FrictionConfig.from_parameters({'lambda': 2.5}).shape_exponent == 2.5
+    assert FrictionConfig().to_parameters()['lambda'] == 5.0
+    observer = ObserverConfig.schema()
+    assert observer['fast_gains'].range_text() == 'a1 > 0, a2 > 0'
+    assert ObserverConfig().to_parameters()['fast_gains'] == [40.0, 400.0]
+    for cls in (ObserverConfig, FrictionConfig, CuttingConfig):
+        for name, spec in cls.schema().items():
+            assert spec.description, (cls.__name__, name)
+            assert spec.check(name, spec.default) is not None
+            cls.from_parameters({name: spec.default})
+
+
+def test_check_unknown_names_the_closest() -> None:
+    from needle_force_estimator.params import closest_name, unknown_message
+
+    assert closest_name('modle', ['model', 'mass']) == 'model'
+    assert closest_name('xyz', ['model']) is None
+    assert unknown_message('modle', ['model'], context='friction_estimator') == (
+        "modle: unknown parameter of friction_estimator; did you mean 'model'?")
+    with pytest.raises(ConfigError, match=r"did you mean 'sigma0'\?$"):
+        check_unknown({'sigma_0': 1.0}, ['sigma0', 'sigma1'])
+
+
+def test_stage_parameters_merge_in_order(tmp_path: Path) -> None:
+    from needle_force_estimator.offline import load_configs
+    from needle_force_estimator.params import stage_parameters
+
+    first = tmp_path / 'a.yaml'
+    first.write_text('/**/friction_estimator:\n  ros__parameters:\n    model: II\n'
+                     '    sigma0: 2000.0\n/**/cutting_estimator:\n  ros__parameters:\n'
+                     '    mass: 0.02\n    qos_overrides./needle/wrench.subscription.depth: 9\n')
+    second = tmp_path / 'b.yaml'
+    second.write_text('needle_pipeline:\n  ros__parameters:\n    friction:\n      sigma0: 3000.0\n'
+                      '/**/cutting_estimator:\n  ros__parameters:\n    mass: 0.03\n')
+    staged = stage_parameters([first, second])
+    assert staged['friction'] == {'model': 'II', 'sigma0': 3000.0}
+    assert staged['cutting'] == {'mass': 0.03}
+    assert staged[''] == {'qos_overrides./needle/wrench.subscription.depth': 9}
+    configs = load_configs([first, second])
+    assert (configs.friction.model, configs.friction.sigma0, configs.cutting.mass) == (
+        'II', 3000.0, 0.03)
+    assert load_configs([second, first]).cutting.mass == 0.02
+
+
+def test_stage_parameters_refuse_misspellings(tmp_path: Path) -> None:
+    from needle_force_estimator.offline import load_configs
+
+    section = tmp_path / 'section.yaml'
+    section.write_text('/**/cuting_estimator:\n  ros__parameters:\n    mass: 0.02\n')
+    with pytest.raises(ConfigError, match=r"section '/\*\*/cuting_estimator' names no node; "
+                                          r"did you mean 'cutting_estimator'\?"):
+        load_configs(section)
+    key = tmp_path / 'key.yaml'
+    key.write_text('/**/friction_estimator:\n  ros__parameters:\n    modle: II\n')
+    with pytest.raises(ConfigError, match=r"modle: unknown parameter of friction_estimator; "
+                                          r"did you mean 'model'\?"):
+        load_configs(key)
+    prefixed = tmp_path / 'prefixed.yaml'
+    prefixed.write_text('needle_pipeline:\n  ros__parameters:\n    friction.sigma_0: 1.0\n')
+    with pytest.raises(ConfigError, match=r"did you mean 'sigma0'\?"):
+        load_configs(prefixed)
+    other = tmp_path / 'other.yaml'  # another node's section is not a typo of ours
+    other.write_text('/**/camera_driver:\n  ros__parameters:\n    fps: 30\n'
+                     '/**/cutting_estimator:\n  ros__parameters:\n    mass: 0.02\n')
+    assert load_configs(other).cutting.mass == 0.02
+    with pytest.raises(ConfigError, match=r'no such file'):
+        load_configs(tmp_path / 'missing.yaml')
+
+
+def test_help_text_lists_every_parameter() -> None:
+    pytest.importorskip('rclpy')
+    from needle_force_estimator import friction_node, pipeline_node
+
+    text = friction_node.help_text()
+    assert 'sigma0 [N/m] = 1203.0, > 0' in text and 'in   velocity' in text
+    text = pipeline_node.help_text()
+    for stage, cls in pipeline_node.STAGES:
+        for name in cls.schema():
+            assert f'  {stage}.{name}' in text
