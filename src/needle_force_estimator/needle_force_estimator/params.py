@@ -609,8 +609,8 @@ def read_parameter_document(path: str | Path) -> Mapping[str, object]:
 
 
 def stage_parameters(paths: Sequence[str | Path],
-                     known: Mapping[str, Iterable[str]] | None = None
-                     ) -> dict[str, dict[str, object]]:
+                     known: Mapping[str, Iterable[str]] | None = None, *,
+                     require_entry: bool = True) -> dict[str, dict[str, object]]:
     """Merge parameter files, in order, into per-stage values for the three estimators.
 
     Each file may hold the separate nodes' sections (``/**/velocity_observer``,
@@ -624,6 +624,8 @@ def stage_parameters(paths: Sequence[str | Path],
         paths: Parameter files, in the order given.
         known: Stage (``observer``, ``friction``, ``cutting``) -> its parameter names; a name
             not among them is refused, naming the closest one. None: no check.
+        require_entry: Refuse a file with none of the nodes (``process_bag``); a node started
+            with a file for other nodes (a launch file's) leaves it to rcl.
 
     Returns:
         Stage -> parameter name -> value (stages ``''``, ``observer``, ``friction``,
@@ -668,7 +670,7 @@ def stage_parameters(paths: Sequence[str | Path],
                     raise ConfigError(f'parameter file {path}: ' + unknown_message(
                         key, names, context=node))
                 out[target][key] = value
-        if not found:
+        if not found and require_entry:
             raise ConfigError(f'parameter file {path}: no entry for '
                               + ', '.join(['needle_pipeline', *PIPELINE_PREFIXES]))
     return out

@@ -63,7 +63,7 @@ def node_file_defaults(files: Sequence[str]) -> dict[str, object]:
 
     """
     staged = stage_parameters(files, known={stage: cls.parameter_names()
-                                            for stage, cls in STAGES})
+                                            for stage, cls in STAGES}, require_entry=False)
     out: dict[str, object] = dict(staged[''])
     for stage in PIPELINE_PREFIXES.values():
         out.update({f'{stage}.{name}': value for name, value in staged[stage].items()})
