@@ -462,12 +462,6 @@ def spin(node_factory: Callable[[], Node], args: list[str] | None = None, *,
     except ConfigError as exc:
         print(f'{program}: {exc}', file=sys.stderr)
         return 2
-    errors = _rclpy_error_types()
-    try:
-        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    except errors as exc:
-        print(f'{program}: {str(exc).strip().splitlines()[0]}', file=sys.stderr)
-        return 2
     stop: list[int] = []
 
     def on_signal(signum: int, _frame: object) -> None:
@@ -475,7 +469,17 @@ def spin(node_factory: Callable[[], Node], args: list[str] | None = None, *,
         if len(stop) > 1:  # a second Ctrl-C: the user means it
             signal.signal(signal.SIGINT, signal.default_int_handler)
 
+    # before rclpy.init and the node's construction: a Ctrl-C while starting stops it cleanly
+    # (and is not lost when the shell started the process with SIGINT ignored)
     previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    errors = _rclpy_error_types()
+    try:
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    except errors as exc:
+        print(f'{program}: {str(exc).strip().splitlines()[0]}', file=sys.stderr)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        return 2
     node = None
     executor = None
     code = 0
