@@ -269,7 +269,7 @@ def _yaml_lines(msg: Any, indent: str = '') -> list[str]:
 
 def _topic_type(graph: Graph, topic: str) -> tuple[str, type]:
     wanted = topic if topic.startswith('/') else '/' + topic
-    end = time.monotonic() + 2.0
+    end = time.monotonic() + TIMEOUT  # discovery on a busy machine takes seconds
     types: dict[str, list[str]] = {}
     while time.monotonic() < end:
         types = dict(graph.node.get_topic_names_and_types())
