@@ -185,10 +185,15 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(f'rerun_view: {exc}', file=sys.stderr)
                 return 2
             try:
+                if reader.message_count == 0:
+                    print(f'rerun_view: {args.bag}: the bag has no messages', file=sys.stderr)
+                    return 2
                 present, missing = check_bag_topics(reader.topics, args.topics_namespace)
                 if not present:
+                    have = ', '.join(f'{t} ({info.typename})'
+                                     for t, info in sorted(reader.topics.items()))
                     print(f'rerun_view: {args.bag}: none of the needle topics under '
-                          f'{args.topics_namespace}', file=sys.stderr)
+                          f'{args.topics_namespace} (topics: {have})', file=sys.stderr)
                     return 2
                 default_save = Path(args.bag).resolve().name.removesuffix('.mcap') + '.rrd'
                 rec, child, text = open_sink(args, build_blueprint(missing=missing, robot=robot),
