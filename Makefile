@@ -30,7 +30,7 @@ demo: setup
 
 lint: setup
 	@$(ENV) ruff check --quiet src tests benchmarks tools/demo.py tools/make_reference_bags.py \
-		tools/under_load.py tools/rerun_screenshots.py tools/gen_param_docs.py tools/ros2_graph.py
+		tools/under_load.py tools/rerun_screenshots.py tools/gen_param_docs.py
 	@$(ENV) mypy --no-error-summary $(CORES)
 
 test: lint
