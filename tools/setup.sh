@@ -3,7 +3,9 @@
 #   1. .venv with the pinned wheels of requirements.txt (ROS 2 Jazzy from PyPI, numpy, ...);
 #   2. repairs of the ROS wheels' quirks, inside .venv only;
 #   3. a `ros2` entry point in .venv/bin when no real ros2 command exists;
-#   4. `colcon build` of src/ (honouring colcon.meta) when a source changed.
+#   4. `colcon build` of src/ (honouring colcon.meta) when a source changed;
+#   5. after a build, a JIT warm-up: each numba kernel runs once from the INSTALL space, so its
+#      cache files land beside the installed modules and no user's first run compiles.
 # A second run with nothing changed does no install and no build (a few stamp checks).
 set -euo pipefail
 
@@ -64,4 +66,33 @@ if [ ! -f "$stamp" ] || [ -n "$(find src colcon.meta tools/setup.sh -newer "$sta
   colcon build --event-handlers console_cohesion- summary+ status-
   touch "$stamp"
   log "built in $(( $(date +%s) - start )) s"
+fi
+
+# --- 5. JIT warm-up ------------------------------------------------------------------
+jit_stamp="$root/install/.needle-jit-stamp"
+if [ ! -f "$jit_stamp" ] || [ "$stamp" -nt "$jit_stamp" ]; then
+  log "compiling the numba kernels into the install space (once per build)"
+  start=$(date +%s)
+  (
+    # shellcheck disable=SC1091
+    source "$venv/bin/activate"
+    set +u  # colcon's setup scripts read unset variables
+    # shellcheck disable=SC1091
+    source "$root/install/setup.bash"
+    set -u
+    cd /  # import the installed packages, never the sources of the working directory
+    python - <<'PY'
+import numpy as np
+from needle_force_estimator import friction_kernels, observer
+from needle_robot_sim.kinematics import forward_kinematics
+from needle_robot_sim.simulator import SimConfig, Simulator
+
+friction_kernels.warm_up()
+observer.warm_up()
+Simulator(SimConfig()).run(1)
+forward_kinematics(np.zeros(5))
+PY
+  )
+  touch "$jit_stamp"
+  log "kernels compiled in $(( $(date +%s) - start )) s"
 fi

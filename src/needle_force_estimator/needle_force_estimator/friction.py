@@ -34,9 +34,10 @@ Edge cases (all outputs stay finite for every finite input):
   clears the state and restarts with dt = 0 (reported as ``reset``). Non-finite stamp, velocity or
   contact length: :meth:`FrictionModel.update` returns ``None`` and leaves the state untouched.
 
-One implementation of each equation (plain scalar ``math`` code assembled by ``_build``) serves the
-per-sample :meth:`FrictionModel.update` (run as Python) and the batch :func:`run` (the same
-source compiled with numba when it is importable).
+One implementation of each equation (plain module-level scalar ``math`` code in
+:mod:`.friction_kernels`) serves the per-sample :meth:`FrictionModel.update` (run as Python) and
+the batch :func:`run` (the same source compiled once per machine with numba, cached on disk, when
+numba is importable).
 """
 
 from __future__ import annotations
@@ -49,12 +50,24 @@ from typing import Any, NamedTuple
 import numpy as np
 import numpy.typing as npt
 
+from .friction_kernels import KERNEL as _COMPILED_KERNEL
+from .friction_kernels import (
+    MAX_GROWTH_EXPONENT,
+    MIN_CONTACT_LENGTH,
+    MODEL_I_SPLIT,
+    REJECTED,
+    RESET,
+    SAMPLE,
+    _bristle_step,
+    _sign,
+    beta_iii_a,
+    beta_iii_b,
+    normal_load_iii_a,
+    normal_load_iii_b,
+    stribeck,
+)
+from .jit import COMPILED
 from .params import ConfigError, check_choice, check_range
-
-try:  # numba is optional: without it the batch kernel runs as plain Python
-    from numba import njit as _numba_njit
-except ImportError:  # pragma: no cover - depends on the environment
-    _numba_njit = None  # type: ignore[assignment]
 
 __all__ = [
     'COMPILED',
@@ -89,333 +102,19 @@ MODELS = ('I', 'II', 'III-A', 'III-B', 'karnopp')
 CONTACT_MODES = ('fixed', 'tracked', 'detected')
 VELOCITY_SOURCES = ('slow', 'fast')
 
-#: Contact lengths [m] at or below this mean "no contact" (1 um: far below any real contact).
-MIN_CONTACT_LENGTH = 1e-6
-#: Largest exponential growth exp(|c| dt) applied in one step when c < 0 (the clamp takes over).
-MAX_GROWTH_EXPONENT = 50.0
-
-_MODEL_I = 0
-_MODEL_II = 1
-_MODEL_III_A = 2
-_MODEL_III_B = 3
-_MODEL_KARNOPP = 4
-
-_REJECTED = 0
-_UPDATED = 1
-_RESET = 2
-
-# Below this sigma0 L / g the Model I shape factor uses its series (avoids cancellation).
-_SERIES_LIMIT = 1e-4
 
 
-def _jit(function: Callable[..., Any]) -> Callable[..., Any]:
-    """Compile with numba (cached) when available, else return the Python function."""
-    if _numba_njit is None:
-        return function  # pragma: no cover
-    compiled: Callable[..., Any] = _numba_njit(cache=True)(function)
-    return compiled
 
 
-def _identity(function: Callable[..., Any]) -> Callable[..., Any]:
-    """Return the function unchanged (the plain-Python 'compiler')."""
-    return function
-
-
-# --------------------------------------------------------------------------- leaf equations
-
-
-def stribeck(v: float, mu_s: float, mu_c: float, alpha: float) -> float:
-    """Stribeck curve g(v) = mu_c + (mu_s - mu_c) exp(-alpha |v|), gamma = 1 (math.md).
-
-    Args:
-        v: Relative velocity [m/s].
-        mu_s: Normalised static friction [N].
-        mu_c: Normalised Coulomb friction [N].
-        alpha: Stribeck decay [s/m].
-
-    Returns:
-        g(v) [N].
-
-    """
-    return mu_c + (mu_s - mu_c) * math.exp(-alpha * abs(v))
-
-
-def beta_iii_a(contact_length: float, lam: float, ramp_width: float) -> float:
-    """Distribution term beta_1(L) of Model III-A (right trapezoid), 002 eq. 16 (corrected).
-
-    ``(lambda+2) / ((lambda+1) L)`` for ``L <= w``, ``(lambda+2) w^lambda / ((lambda+2)
-    L^(lambda+1) - w^(lambda+1))`` beyond (evaluated with ``r = w/L``, no overflow).
-
-    Args:
-        contact_length: L [m]; L <= 0 returns 0 (no contact).
-        lam: Shape exponent lambda of psi = zeta^lambda [-].
-        ramp_width: w [m].
-
-    Returns:
-        beta_1 [1/m].
-
-    """
-    if contact_length <= 0.0:
-        return 0.0
-    if contact_length <= ramp_width:
-        return (lam + 2.0) / ((lam + 1.0) * contact_length)
-    r = ramp_width / contact_length
-    return (lam + 2.0) * math.pow(r, lam) / (
-        contact_length * ((lam + 2.0) - math.pow(r, lam + 1.0))
-    )
-
-
-def beta_iii_b(contact_length: float, lam: float, ramp_width: float) -> float:
-    """Distribution term beta_2(L) of Model III-B (isosceles trapezoid), 002 eq. 17.
-
-    ``-2(lambda+2)(2^lambda-1) / ((2^(lambda+1)-1) L)`` for ``L <= 2w``, and
-    ``-(lambda+2) ((L-w)^(lambda+1) + w^(lambda+1) - L^(lambda+1)) / ((L-w)^(lambda+2) +
-    w^(lambda+2) - L^(lambda+2))`` beyond, evaluated with ``r = w/L`` and ``expm1``/``log1p``
-    (no cancellation for L >> w).
-
-    Args:
-        contact_length: L [m]; L <= 0 returns 0 (no contact).
-        lam: Shape exponent lambda [-].
-        ramp_width: w [m].
-
-    Returns:
-        beta_2 [1/m] (negative).
-
-    """
-    if contact_length <= 0.0:
-        return 0.0
-    if contact_length <= 2.0 * ramp_width:
-        return (
-            -2.0 * (lam + 2.0) * (math.pow(2.0, lam) - 1.0)
-            / ((math.pow(2.0, lam + 1.0) - 1.0) * contact_length)
-        )
-    r = ramp_width / contact_length
-    log_rest = math.log1p(-r)
-    numerator = math.expm1((lam + 1.0) * log_rest) + math.pow(r, lam + 1.0)
-    denominator = math.expm1((lam + 2.0) * log_rest) + math.pow(r, lam + 2.0)
-    return -(lam + 2.0) / contact_length * numerator / denominator
-
-
-def normal_load_iii_a(contact_length: float, ramp_width: float, intensity: float) -> float:
-    """Total normal load F_n(L) of the right trapezoid (III-A): ``f L^2/(2w)``, then ``f(L-w/2)``.
-
-    Args:
-        contact_length: L [m]; L <= 0 gives 0.
-        ramp_width: w [m].
-        intensity: Plateau intensity f [1/m] (normalised load per length).
-
-    Returns:
-        F_n [-] (normalised; 1 at the identification length).
-
-    """
-    if contact_length <= 0.0:
-        return 0.0
-    if contact_length <= ramp_width:
-        return intensity * contact_length * contact_length / (2.0 * ramp_width)
-    return intensity * (contact_length - 0.5 * ramp_width)
-
-
-def normal_load_iii_b(contact_length: float, ramp_width: float, intensity: float) -> float:
-    """Total normal load F_n(L) of the isosceles trapezoid (III-B): ``f L^2/(4w)``, ``f(L-w)``.
-
-    Args:
-        contact_length: L [m]; L <= 0 gives 0.
-        ramp_width: w [m].
-        intensity: Plateau intensity f [1/m].
-
-    Returns:
-        F_n [-].
-
-    """
-    if contact_length <= 0.0:
-        return 0.0
-    if contact_length <= 2.0 * ramp_width:
-        return intensity * contact_length * contact_length / (4.0 * ramp_width)
-    return intensity * (contact_length - ramp_width)
-
-
-def _model_i_shape(x: float) -> float:
-    """Model I bracket ``1 - (1 - exp(-x)) / x`` for x = sigma0 L / g >= 0 (0 at x = 0)."""
-    if x <= 0.0:
-        return 0.0
-    if x < _SERIES_LIMIT:
-        return x * (0.5 - x / 6.0)
-    return 1.0 + math.expm1(-x) / x
-
-
-def _sign(v: float) -> float:
-    """Sign of v, 0 at v = 0."""
-    if v > 0.0:
-        return 1.0
-    if v < 0.0:
-        return -1.0
-    return 0.0
-
-
-# --------------------------------------------------------------------------- composed kernels
-
-
-class _Kernels(NamedTuple):
-    """The model functions built with one compiler (see :func:`_build`)."""
+class _Python(NamedTuple):
+    """The composed model functions as plain Python (the per-sample path; tests call them)."""
 
     model_i: Callable[..., tuple[float, float]]
     bristle_step: Callable[..., tuple[float, float]]
     sample: Callable[..., tuple[int, float, float, float]]
-    kernel: Callable[..., None]
 
 
-def _build(jit: Callable[[Callable[..., Any]], Callable[..., Any]]) -> _Kernels:
-    """Assemble the composed model functions from the leaf equations with one compiler.
-
-    ``_build(_identity)`` gives the plain Python functions used per sample and by the public
-    helpers; ``_build(_jit)`` the numba-compiled ones used by the batch kernel. Same source.
-    """
-    g_of = jit(stribeck)
-    sign = jit(_sign)
-    shape = jit(_model_i_shape)
-    beta_a = jit(beta_iii_a)
-    beta_b = jit(beta_iii_b)
-    load_a = jit(normal_load_iii_a)
-    load_b = jit(normal_load_iii_b)
-
-    def model_i(
-        v: float, length: float, sigma0: float, mu_s: float, mu_c: float, alpha: float
-    ) -> tuple[float, float]:
-        # 002 eq. 9 with F_n = 1, split as (mean bristle state z, force without sigma2 v):
-        # z = sign(v) g/sigma0 [1 - g/(sigma0 L) (1 - exp(-sigma0 L/g))], F = sigma0 z.
-        g = g_of(v, mu_s, mu_c, alpha)
-        z = sign(v) * g / sigma0 * shape(sigma0 * length / g)
-        return z, sigma0 * z
-
-    def bristle_step(
-        z: float, v: float, dt: float, beta: float, sigma0: float, g: float, z_max: float
-    ) -> tuple[float, float]:
-        # Exact update of dz/dt = v - c z, c = sigma0 |v|/g - beta v, v held over dt (math.md);
-        # returns (z, dz/dt at the end of the step). |z| <= z_max (LuGre invariant set).
-        c = sigma0 * abs(v) / g - beta * v
-        x = c * dt
-        if x < -MAX_GROWTH_EXPONENT:
-            x = -MAX_GROWTH_EXPONENT
-            dt = x / c
-        if x == 0.0:
-            z_new = z + v * dt
-        else:
-            z_new = z * math.exp(-x) - v * dt * math.expm1(-x) / x
-        if z_new > z_max:
-            z_new = z_max
-            z_dot = v - c * z_new
-            if z_dot > 0.0:  # held at the bound, not pushed through it
-                z_dot = 0.0
-        elif z_new < -z_max:
-            z_new = -z_max
-            z_dot = v - c * z_new
-            if z_dot < 0.0:
-                z_dot = 0.0
-        else:
-            z_dot = v - c * z_new
-        return z_new, z_dot
-
-    model_i_k = jit(model_i)
-    step_k = jit(bristle_step)
-
-    def sample(
-        z: float,
-        last_stamp: float,
-        initialized: bool,
-        stamp: float,
-        v: float,
-        length: float,
-        model: int,
-        sigma0: float,
-        sigma1: float,
-        sigma2: float,
-        mu_s: float,
-        mu_c: float,
-        alpha: float,
-        lam: float,
-        ramp_width: float,
-        intensity: float,
-        coulomb: float,
-        viscous: float,
-    ) -> tuple[int, float, float, float]:
-        # One friction sample: returns (status, z, force, normal_load); status 0 = rejected
-        # (z returned unchanged), 1 = updated, 2 = (re)started with dt = 0.
-        if not (math.isfinite(stamp) and math.isfinite(v) and math.isfinite(length)):
-            return _REJECTED, z, 0.0, 0.0
-        status = _UPDATED
-        dt = stamp - last_stamp
-        if not initialized or dt < 0.0:
-            status = _RESET
-            dt = 0.0
-            z = 0.0
-        if length <= MIN_CONTACT_LENGTH:
-            return status, 0.0, 0.0, 0.0
-        if model == _MODEL_KARNOPP:
-            return status, 0.0, coulomb * sign(v) + viscous * v, 1.0
-        if model == _MODEL_I:
-            z_mean, force = model_i_k(v, length, sigma0, mu_s, mu_c, alpha)
-            return status, z_mean, force + sigma2 * v, 1.0
-        if model == _MODEL_III_A:
-            beta = beta_a(length, lam, ramp_width)
-            load = load_a(length, ramp_width, intensity)
-        elif model == _MODEL_III_B:
-            beta = beta_b(length, lam, ramp_width)
-            load = load_b(length, ramp_width, intensity)
-        else:
-            beta = 0.0
-            load = 1.0
-        g = g_of(v, mu_s, mu_c, alpha)
-        z, z_dot = step_k(z, v, dt, beta, sigma0, g, mu_s / sigma0)
-        # 002 eq. 11/19: F = F_n (sigma0 z + sigma1 dz/dt + sigma2 v).
-        return status, z, load * (sigma0 * z + sigma1 * z_dot + sigma2 * v), load
-
-    sample_k = jit(sample)
-
-    def kernel(
-        stamps: FloatArray,
-        velocities: FloatArray,
-        lengths: FloatArray,
-        state: FloatArray,
-        params: FloatArray,
-        out: FloatArray,
-        flags: npt.NDArray[np.int8],
-    ) -> None:
-        # Batch loop over sample. state = [z, last_stamp, initialized] (in place); params =
-        # [model, sigma0, sigma1, sigma2, mu_s, mu_c, alpha, lambda, w, f, C, B];
-        # out = (n, 3) force, bristle_state, normal_load; flags = status.
-        z = state[0]
-        last_stamp = state[1]
-        initialized = state[2] != 0.0
-        model = int(params[0])
-        for i in range(stamps.shape[0]):
-            status, z, force, load = sample_k(
-                z, last_stamp, initialized, stamps[i], velocities[i], lengths[i], model,
-                params[1], params[2], params[3], params[4], params[5], params[6], params[7],
-                params[8], params[9], params[10], params[11],
-            )
-            flags[i] = status
-            if status == _REJECTED:
-                out[i, 0] = math.nan
-                out[i, 1] = math.nan
-                out[i, 2] = math.nan
-                continue
-            last_stamp = stamps[i]
-            initialized = True
-            out[i, 0] = force
-            out[i, 1] = z
-            out[i, 2] = load
-        state[0] = z
-        state[1] = last_stamp
-        state[2] = 1.0 if initialized else 0.0
-
-    return _Kernels(model_i_k, step_k, sample_k, jit(kernel))
-
-
-_PY = _build(_identity)
-_COMPILED_KERNEL = _build(_jit).kernel
-
-#: True when the batch kernel is numba-compiled (False: it runs as plain Python).
-COMPILED = _numba_njit is not None
+_PY = _Python(MODEL_I_SPLIT, _bristle_step, SAMPLE)
 
 
 # --------------------------------------------------------------------------- public helpers
@@ -469,7 +168,7 @@ def model_i_force(
         Friction force [N].
 
     """
-    _, force = _PY.model_i(v, contact_length, sigma0, mu_s, mu_c, alpha)
+    _, force = MODEL_I_SPLIT(v, contact_length, sigma0, mu_s, mu_c, alpha)
     return normal_load * (force + sigma2 * v)
 
 
@@ -741,7 +440,7 @@ class FrictionModel:
             cfg.shape_exponent, cfg.ramp_width, cfg.intensity, cfg.karnopp_coulomb,
             cfg.karnopp_viscous,
         )
-        self._sample = _PY.sample
+        self._sample = SAMPLE
         self.reset()
 
     @property
@@ -778,7 +477,7 @@ class FrictionModel:
             self._z, self._last_stamp, self._initialized, stamp, relative_velocity,
             contact_length, *self._args,
         )
-        if status == _REJECTED:
+        if status == REJECTED:
             return None
         self._z = z
         self._last_stamp = stamp
@@ -835,14 +534,14 @@ class FrictionModel:
         self._z = float(state[0])
         self._last_stamp = float(state[1])
         self._initialized = bool(state[2] != 0.0)
-        valid = flags != _REJECTED
+        valid = flags != REJECTED
         return FrictionRun(
             force=out[:, 0].copy(),
             bristle_state=out[:, 1].copy(),
             normal_load=out[:, 2].copy(),
             contact_length=np.where(valid, np.maximum(length_array, 0.0), np.nan),
             relative_velocity=np.where(valid, velocity_array, np.nan),
-            reset=flags == _RESET,
+            reset=flags == RESET,
             valid=valid,
         )
 

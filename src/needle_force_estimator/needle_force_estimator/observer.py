@@ -22,21 +22,22 @@ discretised exactly for the real ``dt`` with ``v_f`` held over the step::
 It is 0 at constant velocity and exactly the ramp slope on a constant-acceleration input once
 settled (no ``dt/tau`` bias, unlike ``(v - y)/tau``).
 
-One implementation of the recurrence (plain scalar ``math`` code, built by ``_build``) serves both
-the per-sample :meth:`VelocityObserver.update` (run as Python: no dispatch overhead) and the batch
-:func:`run` (the same source compiled with numba when numba is importable, else plain Python).
+One implementation of the recurrence (plain module-level scalar ``math`` code) serves both the
+per-sample :meth:`VelocityObserver.update` (run as Python: no dispatch overhead) and the batch
+:func:`run` (the same source compiled once per machine by numba, cached on disk; see :mod:`.jit`).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
 
+from .jit import COMPILED, compile_family
 from .params import (
     ConfigError,
     ParameterConfig,
@@ -45,11 +46,6 @@ from .params import (
     check_range,
     check_string,
 )
-
-try:  # numba is optional: without it the batch kernel runs as plain Python
-    from numba import njit as _numba_njit
-except ImportError:  # pragma: no cover - depends on the environment
-    _numba_njit = None  # type: ignore[assignment]
 
 __all__ = [
     'COMPILED',
@@ -70,14 +66,6 @@ BoolArray = npt.NDArray[np.bool_]
 _REJECTED = 0
 _UPDATED = 1
 _RESET = 2
-
-
-def _jit(function: Callable[..., Any]) -> Callable[..., Any]:
-    """Compile with numba (cached) when available, else return the Python function."""
-    if _numba_njit is None:
-        return function  # pragma: no cover
-    compiled: Callable[..., Any] = _numba_njit(cache=True)(function)
-    return compiled
 
 
 @dataclass(frozen=True)
@@ -179,119 +167,107 @@ def _hgo_step(
     return th_new, om_new
 
 
-def _build(jit: Callable[[Callable[..., Any]], Callable[..., Any]]) -> tuple[
-    Callable[..., tuple[int, float, float, float, float, float, float]], Callable[..., None]
-]:
-    """Build the per-sample function and the batch loop with one compiler (or none).
-
-    The sources below are the single implementation; ``_build(identity)`` gives the plain Python
-    functions used per sample, ``_build(numba.njit)`` the compiled ones used in batches.
-    """
-    hgo_step = jit(_hgo_step)
-
-    def observer_sample(
-        th_f: float,
-        om_f: float,
-        th_s: float,
-        om_s: float,
-        v_filtered: float,
-        last_stamp: float,
-        initialized: bool,
-        stamp: float,
-        theta: float,
-        a1f: float,
-        a2f: float,
-        a1s: float,
-        a2s: float,
-        eps: float,
-        tau: float,
-        reset_gap: float,
-    ) -> tuple[int, float, float, float, float, float, float]:
-        # Process one joint sample (states in joint units, see module docstring).
-        # Returns (status, th_f, om_f, th_s, om_s, v_filtered, acceleration); status 0 =
-        # rejected (states returned unchanged), 1 = updated, 2 = reset from this sample.
-        if not (math.isfinite(stamp) and math.isfinite(theta)):
-            return _REJECTED, th_f, om_f, th_s, om_s, v_filtered, 0.0
-        dt = stamp - last_stamp
-        if not initialized or dt < 0.0 or dt > reset_gap:
-            return _RESET, theta, 0.0, theta, 0.0, 0.0, 0.0
-        if dt == 0.0:
-            return _REJECTED, th_f, om_f, th_s, om_s, v_filtered, 0.0
-        th_f, om_f = hgo_step(th_f, om_f, theta, dt, a1f, a2f, eps)
-        th_s, om_s = hgo_step(th_s, om_s, theta, dt, a1s, a2s, eps)
-        # Exact first-order low-pass of om_f held over the step; a = mean slope of its output.
-        gain = -math.expm1(-dt / tau)
-        acceleration = (om_f - v_filtered) * gain / dt
-        v_filtered = v_filtered + (om_f - v_filtered) * gain
-        return _UPDATED, th_f, om_f, th_s, om_s, v_filtered, acceleration
-
-    sample = jit(observer_sample)
-
-    def observer_kernel(
-        stamps: FloatArray,
-        positions: FloatArray,
-        state: FloatArray,
-        gains: FloatArray,
-        out: FloatArray,
-        flags: npt.NDArray[np.int8],
-    ) -> None:
-        # Batch loop over observer_sample. state = [th_f, om_f, th_s, om_s, v_filtered,
-        # last_stamp, initialized] (updated in place), gains = [a1f, a2f, a1s, a2s, eps, tau,
-        # reset_gap, k], out = (n, 4) position, v_f, v_s, acceleration (SI), flags = status.
-        th_f = state[0]
-        om_f = state[1]
-        th_s = state[2]
-        om_s = state[3]
-        v_filtered = state[4]
-        last_stamp = state[5]
-        initialized = state[6] != 0.0
-        a1f = gains[0]
-        a2f = gains[1]
-        a1s = gains[2]
-        a2s = gains[3]
-        eps = gains[4]
-        tau = gains[5]
-        reset_gap = gains[6]
-        k = gains[7]
-        for i in range(stamps.shape[0]):
-            status, th_f, om_f, th_s, om_s, v_filtered, acceleration = sample(
-                th_f, om_f, th_s, om_s, v_filtered, last_stamp, initialized,
-                stamps[i], positions[i], a1f, a2f, a1s, a2s, eps, tau, reset_gap,
-            )
-            flags[i] = status
-            if status == _REJECTED:
-                out[i, 0] = math.nan
-                out[i, 1] = math.nan
-                out[i, 2] = math.nan
-                out[i, 3] = math.nan
-                continue
-            last_stamp = stamps[i]
-            initialized = True
-            out[i, 0] = positions[i] / k
-            out[i, 1] = om_f / k
-            out[i, 2] = om_s / k
-            out[i, 3] = acceleration / k
-        state[0] = th_f
-        state[1] = om_f
-        state[2] = th_s
-        state[3] = om_s
-        state[4] = v_filtered
-        state[5] = last_stamp
-        state[6] = 1.0 if initialized else 0.0
-
-    return sample, jit(observer_kernel)
+def _observer_sample(
+    th_f: float,
+    om_f: float,
+    th_s: float,
+    om_s: float,
+    v_filtered: float,
+    last_stamp: float,
+    initialized: bool,
+    stamp: float,
+    theta: float,
+    a1f: float,
+    a2f: float,
+    a1s: float,
+    a2s: float,
+    eps: float,
+    tau: float,
+    reset_gap: float,
+) -> tuple[int, float, float, float, float, float, float]:
+    # Process one joint sample (states in joint units, see module docstring).
+    # Returns (status, th_f, om_f, th_s, om_s, v_filtered, acceleration); status 0 =
+    # rejected (states returned unchanged), 1 = updated, 2 = reset from this sample.
+    if not (math.isfinite(stamp) and math.isfinite(theta)):
+        return _REJECTED, th_f, om_f, th_s, om_s, v_filtered, 0.0
+    dt = stamp - last_stamp
+    if not initialized or dt < 0.0 or dt > reset_gap:
+        return _RESET, theta, 0.0, theta, 0.0, 0.0, 0.0
+    if dt == 0.0:
+        return _REJECTED, th_f, om_f, th_s, om_s, v_filtered, 0.0
+    th_f, om_f = _hgo_step(th_f, om_f, theta, dt, a1f, a2f, eps)
+    th_s, om_s = _hgo_step(th_s, om_s, theta, dt, a1s, a2s, eps)
+    # Exact first-order low-pass of om_f held over the step; a = mean slope of its output.
+    gain = -math.expm1(-dt / tau)
+    acceleration = (om_f - v_filtered) * gain / dt
+    v_filtered = v_filtered + (om_f - v_filtered) * gain
+    return _UPDATED, th_f, om_f, th_s, om_s, v_filtered, acceleration
 
 
-def _identity(function: Callable[..., Any]) -> Callable[..., Any]:
-    """Return the function unchanged (the plain-Python 'compiler')."""
-    return function
+def _observer_kernel(
+    stamps: FloatArray,
+    positions: FloatArray,
+    state: FloatArray,
+    gains: FloatArray,
+    out: FloatArray,
+    flags: npt.NDArray[np.int8],
+) -> None:
+    # Batch loop over observer_sample. state = [th_f, om_f, th_s, om_s, v_filtered,
+    # last_stamp, initialized] (updated in place), gains = [a1f, a2f, a1s, a2s, eps, tau,
+    # reset_gap, k], out = (n, 4) position, v_f, v_s, acceleration (SI), flags = status.
+    th_f = state[0]
+    om_f = state[1]
+    th_s = state[2]
+    om_s = state[3]
+    v_filtered = state[4]
+    last_stamp = state[5]
+    initialized = state[6] != 0.0
+    a1f = gains[0]
+    a2f = gains[1]
+    a1s = gains[2]
+    a2s = gains[3]
+    eps = gains[4]
+    tau = gains[5]
+    reset_gap = gains[6]
+    k = gains[7]
+    for i in range(stamps.shape[0]):
+        status, th_f, om_f, th_s, om_s, v_filtered, acceleration = _observer_sample(
+            th_f, om_f, th_s, om_s, v_filtered, last_stamp, initialized,
+            stamps[i], positions[i], a1f, a2f, a1s, a2s, eps, tau, reset_gap,
+        )
+        flags[i] = status
+        if status == _REJECTED:
+            out[i, 0] = math.nan
+            out[i, 1] = math.nan
+            out[i, 2] = math.nan
+            out[i, 3] = math.nan
+            continue
+        last_stamp = stamps[i]
+        initialized = True
+        out[i, 0] = positions[i] / k
+        out[i, 1] = om_f / k
+        out[i, 2] = om_s / k
+        out[i, 3] = acceleration / k
+    state[0] = th_f
+    state[1] = om_f
+    state[2] = th_s
+    state[3] = om_s
+    state[4] = v_filtered
+    state[5] = last_stamp
+    state[6] = 1.0 if initialized else 0.0
 
 
-_observer_sample = _build(_identity)[0]
-_observer_kernel = _build(_jit)[1]
+_COMPILED = compile_family(globals(), ('_hgo_step', '_observer_sample', '_observer_kernel'))
+_compiled_kernel = _COMPILED['_observer_kernel']
 
-#: True when the batch kernel is numba-compiled (False: it runs as plain Python).
-COMPILED = _numba_njit is not None
+
+def warm_up() -> None:
+    """Compile (or load from the cache) the batch kernel with a two-sample run."""
+    _compiled_kernel(np.array([0.0, 1e-3]), np.array([0.0, 1e-6]), np.zeros(7),
+                     np.array([40.0, 400.0, 9.0, 20.25, 1.0, 0.008, 0.05, 1.0]),
+                     np.empty((2, 4)), np.empty(2, np.int8))
+
+
 
 
 class VelocityObserver:
@@ -408,7 +384,7 @@ class VelocityObserver:
         n = stamp_array.shape[0]
         out = np.empty((n, 4), dtype=np.float64)
         flags = np.empty(n, dtype=np.int8)
-        _observer_kernel(stamp_array, position_array, state, gains, out, flags)
+        _compiled_kernel(stamp_array, position_array, state, gains, out, flags)
         self._th_f, self._om_f, self._th_s, self._om_s, self._v_filtered = (
             float(value) for value in state[:5]
         )

@@ -1,0 +1,57 @@
+"""The JIT compiles once per machine: a second process_bag run adds or rewrites no cache file.
+
+The friction and observer batch kernels are module-level ``njit(cache=True)`` functions; a process
+that finds their cache files beside the installed modules loads them and compiles nothing. The
+test runs ``process_bag`` twice, each in a fresh process, on a reference bag and compares the
+numba cache directories of the installed estimator modules before and after the second run.
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+from pathlib import Path
+
+from needle_force_estimator import friction_kernels, observer
+
+ROOT = Path(__file__).resolve().parents[1]
+BAG = ROOT / 'bags' / 'identification_case1'
+PARAMS = ROOT / 'src' / 'needle_force_estimator' / 'config' / 'friction_case1.yaml'
+
+
+def cache_directories() -> set[Path]:
+    """Where numba keeps the compiled kernels of the installed modules (as numba locates it)."""
+    dirs = set()
+    for module, kernel in ((friction_kernels, friction_kernels.KERNEL),
+                           (observer, observer._compiled_kernel)):
+        cache = getattr(kernel, '_cache', None)
+        path = getattr(cache, '_cache_path', None)
+        dirs.add(Path(path) if path else Path(module.__file__).parent / '__pycache__')
+    return dirs
+
+
+def snapshot(dirs: set[Path]) -> dict[str, int]:
+    """Cache file -> modification time [ns] (numba index and code files)."""
+    return {str(p): p.stat().st_mtime_ns for d in dirs if d.is_dir()
+            for p in d.iterdir() if p.suffix in ('.nbi', '.nbc')}
+
+
+def run_process_bag(out: Path) -> None:
+    result = subprocess.run(
+        [shutil.which('ros2') or 'ros2', 'run', 'needle_force_estimator', 'process_bag',
+         str(BAG), str(out), '--params-file', str(PARAMS), '--quiet'],
+        capture_output=True, text=True, timeout=300, stdin=subprocess.DEVNULL)
+    assert result.returncode == 0, result.stderr
+
+
+def test_second_process_compiles_nothing(tmp_path: Path) -> None:
+    dirs = cache_directories()
+    run_process_bag(tmp_path / 'first')  # compiles only if the install was not warmed up
+    before = snapshot(dirs)
+    assert any(name.endswith('.nbc') for name in before), f'no numba cache file in {dirs}'
+    run_process_bag(tmp_path / 'second')
+    after = snapshot(dirs)
+    added = sorted(set(after) - set(before))
+    rewritten = sorted(name for name in before if after.get(name) != before[name])
+    assert not added, f'the second run added cache files: {added}'
+    assert not rewritten, f'the second run rewrote cache files: {rewritten}'
