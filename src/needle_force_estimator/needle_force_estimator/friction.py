@@ -51,6 +51,7 @@ import numpy as np
 import numpy.typing as npt
 
 from .friction_kernels import KERNEL as _COMPILED_KERNEL
+from .friction_kernels import KERNEL_DISPLACEMENT as _COMPILED_DISPLACEMENT
 from .friction_kernels import (
     MAX_GROWTH_EXPONENT,
     MIN_CONTACT_LENGTH,
@@ -58,6 +59,7 @@ from .friction_kernels import (
     REJECTED,
     RESET,
     SAMPLE,
+    SAMPLE_DISPLACEMENT,
     _bristle_step,
     _sign,
     beta_iii_a,
@@ -71,6 +73,7 @@ from .params import ConfigError, check_choice, check_range
 
 __all__ = [
     'COMPILED',
+    'BRISTLE_DRIVES',
     'CONTACT_MODES',
     'ConfigError',
     'ContactTracker',
@@ -101,6 +104,8 @@ BoolArray = npt.NDArray[np.bool_]
 MODELS = ('I', 'II', 'III-A', 'III-B', 'karnopp')
 CONTACT_MODES = ('fixed', 'tracked', 'detected')
 VELOCITY_SOURCES = ('slow', 'fast')
+#: What drives the bristle state: the velocity estimate (the papers) or the encoder displacement.
+BRISTLE_DRIVES = ('velocity', 'displacement')
 
 
 
@@ -255,6 +260,10 @@ _PARAMETER_TO_FIELD = {
     'entry_position': 'entry_position',
     'tissue_thickness': 'tissue_thickness',
     'velocity_source': 'velocity_source',
+    'bristle_drive': 'bristle_drive',
+    'tissue_stiffness': 'tissue_stiffness',
+    'tissue_damping': 'tissue_damping',
+    'displacement_deadband': 'displacement_deadband',
 }
 
 
@@ -284,6 +293,15 @@ class FrictionConfig:
         entry_position: Insertion position [m] at which the tip reaches the tissue surface.
         tissue_thickness: Tissue thickness [m] along the path; 0 = semi-infinite.
         velocity_source: Observer output driving the model, ``'slow'`` (v_s) or ``'fast'``.
+        bristle_drive: ``'velocity'``: the bristle state integrates the velocity estimate (the
+            papers); ``'displacement'``: it follows the encoder displacement (no lag), the
+            velocity enters only g(v), sigma1 dz/dt and sigma2 v (Models II, III-A, III-B).
+        tissue_stiffness: k_t [N/m] of the tissue dragged by the friction (massless
+            Kelvin-Voigt body; ``bristle_drive='displacement'`` only).
+        tissue_damping: c_t [N s/m] of that tissue body; 0 = rigid tissue (no tissue state).
+        displacement_deadband: Width [m] of the play operator on the encoder position that
+            drives the bristles (``'displacement'``): one encoder count, so a servo dither
+            within it is no motion; 0 = the raw encoder.
 
     """
 
@@ -304,6 +322,10 @@ class FrictionConfig:
     entry_position: float = 0.0
     tissue_thickness: float = 0.076
     velocity_source: str = 'slow'
+    bristle_drive: str = 'velocity'
+    tissue_stiffness: float = 0.0
+    tissue_damping: float = 0.0
+    displacement_deadband: float = 0.0
 
     def __post_init__(self) -> None:
         """Validate and normalise the whole set (raises ConfigError)."""
@@ -333,7 +355,30 @@ class FrictionConfig:
             'velocity_source': check_choice(
                 'velocity_source', self.velocity_source, VELOCITY_SOURCES
             ),
+            'bristle_drive': check_choice('bristle_drive', self.bristle_drive, BRISTLE_DRIVES),
+            'tissue_stiffness': check_range(
+                'tissue_stiffness', self.tissue_stiffness, at_least=0.0
+            ),
+            'tissue_damping': check_range(
+                'tissue_damping', self.tissue_damping, at_least=0.0, reason='0 = rigid tissue'
+            ),
+            'displacement_deadband': check_range(
+                'displacement_deadband', self.displacement_deadband, at_least=0.0,
+                reason='0 = the raw encoder position'
+            ),
         }
+        if values['tissue_stiffness'] > 0.0 and not (  # type: ignore[operator]
+            values['tissue_damping'] > 0.0  # type: ignore[operator]
+        ):
+            raise ConfigError(
+                f'tissue_damping={self.tissue_damping}: must be > 0 when tissue_stiffness='
+                f'{self.tissue_stiffness} > 0 (a massless tissue body needs damping)'
+            )
+        if values['tissue_damping'] > 0.0 and values['bristle_drive'] != 'displacement':  # type: ignore[operator]
+            raise ConfigError(
+                f'tissue_damping={self.tissue_damping}: the tissue state needs '
+                "bristle_drive='displacement' (set tissue_damping: 0.0 for the papers' models)"
+            )
         mu_c = values['mu_c']
         values['mu_s'] = check_range(
             'mu_s', self.mu_s, at_least=mu_c,  # type: ignore[arg-type]
@@ -441,6 +486,8 @@ class FrictionModel:
             cfg.karnopp_viscous,
         )
         self._sample = SAMPLE
+        self._displacement = cfg.bristle_drive == 'displacement'
+        self._tissue_args = (cfg.tissue_stiffness, cfg.tissue_damping, cfg.displacement_deadband)
         self.reset()
 
     @property
@@ -453,26 +500,40 @@ class FrictionModel:
         """Current mean bristle deflection z [m]."""
         return self._z
 
+    @property
+    def tissue_displacement(self) -> float:
+        """Current tissue displacement x_t [m] (0 without a tissue state)."""
+        return self._x_t
+
     def reset(self) -> None:
         """Clear the state; the next sample starts with z = 0 and dt = 0."""
         self._z = 0.0
         self._last_stamp = 0.0
         self._initialized = False
+        self._last_position = 0.0
+        self._x_t = 0.0
+        self._u = 0.0
 
     def update(
-        self, stamp: float, relative_velocity: float, contact_length: float
+        self, stamp: float, relative_velocity: float, contact_length: float,
+        position: float = math.nan,
     ) -> FrictionOutput | None:
         """Advance the model to ``stamp`` with the velocity held since the previous sample.
 
         Args:
             stamp: Sample time [s].
-            relative_velocity: Needle-tissue relative velocity v [m/s].
+            relative_velocity: Needle-tissue relative velocity v [m/s] (the needle velocity
+                with ``bristle_drive='displacement'``: the tissue state removes the tissue's).
             contact_length: Shaft length in contact L [m] (see :class:`ContactTracker`).
+            position: Encoder insertion position [m]; drives the bristle state with
+                ``bristle_drive='displacement'`` (unused otherwise).
 
         Returns:
             The estimate, or ``None`` if an input is NaN/inf (state untouched).
 
         """
+        if self._displacement:
+            return self._update_displacement(stamp, relative_velocity, contact_length, position)
         status, z, force, load = self._sample(
             self._z, self._last_stamp, self._initialized, stamp, relative_velocity,
             contact_length, *self._args,
@@ -486,11 +547,30 @@ class FrictionModel:
             force, z, load, contact_length if contact_length > 0.0 else 0.0, relative_velocity
         )
 
+    def _update_displacement(self, stamp: float, velocity: float, contact_length: float,
+                             position: float) -> FrictionOutput | None:
+        status, z, force, load, x_t, u, y = SAMPLE_DISPLACEMENT(
+            self._z, self._last_stamp, self._initialized, self._last_position, self._x_t,
+            self._u, stamp, velocity, position, contact_length, *self._args, *self._tissue_args,
+        )
+        if status == REJECTED:
+            return None
+        self._z = z
+        self._last_stamp = stamp
+        self._last_position = y
+        self._x_t = x_t
+        self._u = u
+        self._initialized = True
+        return FrictionOutput(
+            force, z, load, contact_length if contact_length > 0.0 else 0.0, velocity - u
+        )
+
     def process(
         self,
         stamps: npt.ArrayLike,
         relative_velocity: npt.ArrayLike,
         contact_length: npt.ArrayLike,
+        position: npt.ArrayLike | None = None,
     ) -> FrictionRun:
         """Process a batch, continuing from (and updating) the current state.
 
@@ -498,12 +578,14 @@ class FrictionModel:
             stamps: Sample times [s], shape (n,).
             relative_velocity: v [m/s], shape (n,).
             contact_length: L [m], shape (n,) or a scalar (broadcast).
+            position: Encoder insertion position [m], shape (n,) (``bristle_drive=
+                'displacement'``: required; ignored otherwise).
 
         Returns:
             Arrays identical to calling :meth:`update` per sample.
 
         Raises:
-            ConfigError: If the shapes do not match.
+            ConfigError: If the shapes do not match, or the position is missing where needed.
 
         """
         stamp_array = np.ascontiguousarray(stamps, dtype=np.float64)
@@ -523,6 +605,11 @@ class FrictionModel:
                 'stamps, relative_velocity and contact_length must be 1-D arrays of one length, '
                 f'got shapes {stamp_array.shape}, {velocity_array.shape}, {length_array.shape}'
             )
+        if self._displacement:
+            if position is None:
+                raise ConfigError("bristle_drive='displacement' needs the encoder position")
+            return self._process_displacement(stamp_array, velocity_array, length_array,
+                                              np.ascontiguousarray(position, dtype=np.float64))
         state = np.array(
             [self._z, self._last_stamp, 1.0 if self._initialized else 0.0], dtype=np.float64
         )
@@ -545,12 +632,39 @@ class FrictionModel:
             valid=valid,
         )
 
+    def _process_displacement(self, stamps: FloatArray, velocity: FloatArray,
+                              lengths: FloatArray, positions: FloatArray) -> FrictionRun:
+        if positions.shape != stamps.shape:
+            raise ConfigError(f'position must have the shape of stamps {stamps.shape}, got '
+                              f'{positions.shape}')
+        state = np.array([self._z, self._last_stamp, 1.0 if self._initialized else 0.0,
+                          self._last_position, self._x_t, self._u], dtype=np.float64)
+        params = np.array((*self._args, *self._tissue_args), dtype=np.float64)
+        n = stamps.shape[0]
+        out = np.empty((n, 4), dtype=np.float64)
+        flags = np.empty(n, dtype=np.int8)
+        _COMPILED_DISPLACEMENT(stamps, velocity, positions, lengths, state, params, out, flags)
+        self._z, self._last_stamp = float(state[0]), float(state[1])
+        self._initialized = bool(state[2] != 0.0)
+        self._last_position, self._x_t, self._u = (float(x) for x in state[3:6])
+        valid = flags != REJECTED
+        return FrictionRun(
+            force=out[:, 0].copy(),
+            bristle_state=out[:, 1].copy(),
+            normal_load=out[:, 2].copy(),
+            contact_length=np.where(valid, np.maximum(lengths, 0.0), np.nan),
+            relative_velocity=out[:, 3].copy(),
+            reset=flags == RESET,
+            valid=valid,
+        )
+
 
 def run(
     stamps: npt.ArrayLike,
     relative_velocity: npt.ArrayLike,
     contact_length: npt.ArrayLike,
     config: FrictionConfig | None = None,
+    position: npt.ArrayLike | None = None,
 ) -> FrictionRun:
     """Run a fresh friction model over a recording (batch version of :meth:`~.update`).
 
@@ -559,12 +673,13 @@ def run(
         relative_velocity: v [m/s], shape (n,).
         contact_length: L [m], shape (n,) or scalar.
         config: Model parameters (defaults if omitted).
+        position: Encoder insertion position [m] (``bristle_drive='displacement'``).
 
     Returns:
         Arrays identical to calling :meth:`FrictionModel.update` per sample.
 
     """
-    return FrictionModel(config).process(stamps, relative_velocity, contact_length)
+    return FrictionModel(config).process(stamps, relative_velocity, contact_length, position)
 
 
 class ContactTracker:

@@ -299,14 +299,204 @@ def _kernel(
     state[2] = 1.0 if initialized else 0.0
 
 
+# --------------------------------------------------------------------------- displacement drive
+# Beyond the papers (issue 15): the bristle state follows the measured (encoder) displacement,
+# which has no lag; only g(v), sigma1 dz/dt and sigma2 v take a velocity. Optionally the tissue is
+# a massless Kelvin-Voigt body (stiffness k_t, damping c_t) dragged by the friction, so the
+# relative motion is the needle's minus the tissue's.
+
+#: Newton iterations of the tissue-velocity solve (converges in 2-4 on the reference bags).
+TISSUE_ITERATIONS = 30
+#: Tissue-velocity tolerance [m/s] of the solve.
+TISSUE_TOLERANCE = 1e-12
+
+
+def _displacement_force(
+    z: float, dr: float, vr: float, beta: float, load: float, sigma0: float, sigma1: float,
+    sigma2: float, mu_s: float, mu_c: float, alpha: float,
+) -> tuple[float, float]:
+    # Bristle state over a relative displacement dr (math.md, displacement form): the exact
+    # update of dz/dx = 1 - (sigma0 sgn(dx)/g - beta) z with g held, i.e. the velocity update
+    # with v dt = dr; then F = F_n (sigma0 z + sigma1 dz/dt + sigma2 v) with dz/dt from the
+    # velocity vr at the new state. Returns (z, force).
+    g = stribeck(vr, mu_s, mu_c, alpha)
+    z_max = mu_s / sigma0
+    z_new, _ = _bristle_step(z, dr, 1.0, beta, sigma0, g, z_max)
+    z_dot = vr - (sigma0 * abs(vr) / g - beta * vr) * z_new
+    if (z_new >= z_max and z_dot > 0.0) or (z_new <= -z_max and z_dot < 0.0):
+        z_dot = 0.0  # held at the bound, not pushed through it
+    return z_new, load * (sigma0 * z_new + sigma1 * z_dot + sigma2 * vr)
+
+
+def _tissue_residual(
+    u: float, z: float, dx: float, v: float, dt: float, x_t: float, k_t: float, c_t: float,
+    beta: float, load: float, sigma0: float, sigma1: float, sigma2: float, mu_s: float,
+    mu_c: float, alpha: float,
+) -> tuple[float, float, float]:
+    # Massless Kelvin-Voigt tissue moving at u over the step: k_t (x_t + u dt) + c_t u = F_f,
+    # F_f driven by the relative displacement dx - u dt and velocity v - u.
+    # Returns (residual [N], z, force).
+    z_new, force = _displacement_force(z, dx - u * dt, v - u, beta, load, sigma0, sigma1,
+                                       sigma2, mu_s, mu_c, alpha)
+    return k_t * (x_t + u * dt) + c_t * u - force, z_new, force
+
+
+def _sample_displacement(
+    z: float,
+    last_stamp: float,
+    initialized: bool,
+    last_position: float,
+    x_t: float,
+    u: float,
+    stamp: float,
+    v: float,
+    position: float,
+    length: float,
+    model: int,
+    sigma0: float,
+    sigma1: float,
+    sigma2: float,
+    mu_s: float,
+    mu_c: float,
+    alpha: float,
+    lam: float,
+    ramp_width: float,
+    intensity: float,
+    coulomb: float,
+    viscous: float,
+    k_t: float,
+    c_t: float,
+    deadband: float,
+) -> tuple[int, float, float, float, float, float, float]:
+    # One sample of the displacement-driven model: returns (status, z, force, normal_load, x_t,
+    # u, y); v is the needle velocity, position the encoder's needle position, y the position
+    # through a play (backlash) operator of width deadband: a dither within one encoder count
+    # is no motion (else each back-step ratchets the bristle state down while the needle holds).
+    # Models I and Karnopp are static: as _sample (no bristle state, no tissue).
+    if not (math.isfinite(stamp) and math.isfinite(v) and math.isfinite(length)
+            and math.isfinite(position)):
+        return REJECTED, z, 0.0, 0.0, x_t, u, last_position
+    status = UPDATED
+    dt = stamp - last_stamp
+    half = 0.5 * deadband
+    y = last_position
+    if position > y + half:
+        y = position - half
+    elif position < y - half:
+        y = position + half
+    dx = y - last_position
+    if not initialized or dt < 0.0:
+        status = RESET
+        dt = 0.0
+        dx = 0.0
+        y = position
+        z = 0.0
+        x_t = 0.0
+        u = 0.0
+    if model == MODEL_KARNOPP or model == MODEL_I:
+        status_s, z_s, force_s, load_s = _sample(
+            0.0, 0.0, True, 0.0, v, length, model, sigma0, sigma1, sigma2, mu_s, mu_c, alpha,
+            lam, ramp_width, intensity, coulomb, viscous)
+        return status, z_s, force_s, load_s, 0.0, 0.0, y
+    if length <= MIN_CONTACT_LENGTH:
+        # no contact: the bristles let go, the tissue relaxes freely (c_t u + k_t x = 0)
+        if c_t > 0.0:
+            x_t = x_t * math.exp(-k_t * dt / c_t)
+        return status, 0.0, 0.0, 0.0, x_t, 0.0, y
+    if model == MODEL_III_A:
+        beta = beta_iii_a(length, lam, ramp_width)
+        load = normal_load_iii_a(length, ramp_width, intensity)
+    elif model == MODEL_III_B:
+        beta = beta_iii_b(length, lam, ramp_width)
+        load = normal_load_iii_b(length, ramp_width, intensity)
+    else:
+        beta = 0.0
+        load = 1.0
+    if c_t <= 0.0:  # rigid tissue: the relative motion is the needle's
+        z_new, force = _displacement_force(z, dx, v, beta, load, sigma0, sigma1, sigma2, mu_s,
+                                           mu_c, alpha)
+        return status, z_new, force, load, 0.0, 0.0, y
+    # Newton (secant derivative) on the tissue velocity from the previous one; the residual
+    # grows with u (the friction falls as the tissue follows the needle), its slope >= c_t.
+    r, z_new, force = _tissue_residual(u, z, dx, v, dt, x_t, k_t, c_t, beta, load, sigma0,
+                                       sigma1, sigma2, mu_s, mu_c, alpha)
+    for _ in range(TISSUE_ITERATIONS):
+        h = 1e-7 + 1e-6 * abs(u)
+        r_h, _, _ = _tissue_residual(u + h, z, dx, v, dt, x_t, k_t, c_t, beta, load, sigma0,
+                                     sigma1, sigma2, mu_s, mu_c, alpha)
+        slope = (r_h - r) / h
+        if slope < c_t:
+            slope = c_t
+        step = r / slope
+        u = u - step
+        r, z_new, force = _tissue_residual(u, z, dx, v, dt, x_t, k_t, c_t, beta, load,
+                                           sigma0, sigma1, sigma2, mu_s, mu_c, alpha)
+        if abs(step) <= TISSUE_TOLERANCE:
+            break
+    return status, z_new, force, load, x_t + u * dt, u, y
+
+
+def _kernel_displacement(
+    stamps: FloatArray,
+    velocities: FloatArray,
+    positions: FloatArray,
+    lengths: FloatArray,
+    state: FloatArray,
+    params: FloatArray,
+    out: FloatArray,
+    flags: npt.NDArray[np.int8],
+) -> None:
+    # Batch loop over _sample_displacement. state = [z, last_stamp, initialized, last_position,
+    # x_t, u] (in place); params = [model, sigma0, sigma1, sigma2, mu_s, mu_c, alpha, lambda, w,
+    # f, C, B, k_t, c_t, deadband]; out = (n, 4) force, bristle_state, normal_load, v - u.
+    z = state[0]
+    last_stamp = state[1]
+    initialized = state[2] != 0.0
+    last_position = state[3]
+    x_t = state[4]
+    u = state[5]
+    model = int(params[0])
+    for i in range(stamps.shape[0]):
+        status, z, force, load, x_t, u, y = _sample_displacement(
+            z, last_stamp, initialized, last_position, x_t, u, stamps[i], velocities[i],
+            positions[i], lengths[i], model, params[1], params[2], params[3], params[4],
+            params[5], params[6], params[7], params[8], params[9], params[10], params[11],
+            params[12], params[13], params[14],
+        )
+        flags[i] = status
+        if status == REJECTED:
+            out[i, 0] = math.nan
+            out[i, 1] = math.nan
+            out[i, 2] = math.nan
+            out[i, 3] = math.nan
+            continue
+        last_stamp = stamps[i]
+        last_position = y
+        initialized = True
+        out[i, 0] = force
+        out[i, 1] = z
+        out[i, 2] = load
+        out[i, 3] = velocities[i] - u
+    state[0] = z
+    state[1] = last_stamp
+    state[2] = 1.0 if initialized else 0.0
+    state[3] = last_position
+    state[4] = x_t
+    state[5] = u
+
+
 #: The compiled family (numba dispatchers; the Python functions without numba).
 _COMPILED = compile_family(globals(), (
     'stribeck', '_sign', '_model_i_shape', 'beta_iii_a', 'beta_iii_b', 'normal_load_iii_a',
-    'normal_load_iii_b', '_model_i', '_bristle_step', '_sample', '_kernel'))
+    'normal_load_iii_b', '_model_i', '_bristle_step', '_sample', '_kernel',
+    '_displacement_force', '_tissue_residual', '_sample_displacement', '_kernel_displacement'))
 #: The batch kernel, compiled: ``KERNEL(stamps, velocities, lengths, state, params, out, flags)``.
 KERNEL = _COMPILED['_kernel']
-#: The per-sample function, plain Python (no dispatch overhead).
+#: The displacement-driven batch kernel, compiled (see :func:`_kernel_displacement`).
+KERNEL_DISPLACEMENT = _COMPILED['_kernel_displacement']
+#: The per-sample functions, plain Python (no dispatch overhead).
 SAMPLE = _sample
+SAMPLE_DISPLACEMENT = _sample_displacement
 #: Model I split as (mean bristle state z, force without sigma2 v), plain Python.
 MODEL_I_SPLIT = _model_i
 
@@ -317,3 +507,8 @@ def warm_up() -> None:
     KERNEL(np.array([0.0, 1e-3]), np.array([1e-3, 1e-3]), np.array([0.05, 0.05]),
            np.zeros(3), np.array([MODEL_III_B, 1203.0, 374.0, 14.0, 0.788, 0.033, 88.0, 5.0,
                                   0.0025, 14.0, 0.033, 14.0]), out, np.empty(2, np.int8))
+    KERNEL_DISPLACEMENT(np.array([0.0, 1e-3]), np.array([1e-3, 1e-3]), np.array([0.0, 1e-6]),
+                        np.array([0.05, 0.05]), np.zeros(6),
+                        np.array([MODEL_III_B, 1203.0, 374.0, 14.0, 0.788, 0.033, 88.0, 5.0,
+                                  0.0025, 14.0, 0.033, 14.0, 300.0, 1000.0, 2.5e-7]),
+                        np.empty((2, 4)), np.empty(2, np.int8))

@@ -41,6 +41,7 @@ from .jit import COMPILED, compile_family
 from .params import (
     ConfigError,
     ParameterConfig,
+    check_choice,
     check_hurwitz,
     check_nonzero,
     check_range,
@@ -53,11 +54,16 @@ __all__ = [
     'ObserverConfig',
     'ObserverOutput',
     'ObserverRun',
+    'OFFLINE_VELOCITIES',
     'VelocityObserver',
     'psi',
     'run',
     'slow_fast_response',
+    'zero_lag',
 ]
+
+#: Velocity of the offline tools: the live observers' (causal) or forward-backward (zero lag).
+OFFLINE_VELOCITIES = ('zero_lag', 'causal')
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -80,6 +86,10 @@ class ObserverConfig(ParameterConfig):
         epsilon: High-gain parameter eps [-] of 001 eq. 1.
         reset_gap: Largest stamp gap [s] bridged; a longer gap re-initialises the observers.
         acceleration_cutoff: Bandwidth [Hz] of the acceleration estimate.
+        offline_velocity: Offline tools only (process_bag): ``'zero_lag'`` replaces the fast
+            velocity and the acceleration by forward-backward (non-causal, zero-phase) estimates,
+            ``'causal'`` keeps the live observers' (the papers'). Live nodes ignore it.
+        zero_lag_cutoff: Cutoff [Hz] of the zero-lag velocity and acceleration filters.
 
     """
 
@@ -90,6 +100,8 @@ class ObserverConfig(ParameterConfig):
     epsilon: float = 1.0
     reset_gap: float = 0.05
     acceleration_cutoff: float = 20.0
+    offline_velocity: str = 'zero_lag'
+    zero_lag_cutoff: float = 10.0
 
     def __post_init__(self) -> None:
         """Validate and normalise every field (raises ConfigError)."""
@@ -102,6 +114,12 @@ class ObserverConfig(ParameterConfig):
             'reset_gap': check_range('reset_gap', self.reset_gap, greater_than=0.0),
             'acceleration_cutoff': check_range(
                 'acceleration_cutoff', self.acceleration_cutoff, greater_than=0.0
+            ),
+            'offline_velocity': check_choice(
+                'offline_velocity', self.offline_velocity, OFFLINE_VELOCITIES
+            ),
+            'zero_lag_cutoff': check_range(
+                'zero_lag_cutoff', self.zero_lag_cutoff, greater_than=0.0
             ),
         }
         for name, value in values.items():
@@ -117,6 +135,8 @@ class ObserverConfig(ParameterConfig):
             'epsilon': self.epsilon,
             'reset_gap': self.reset_gap,
             'acceleration_cutoff': self.acceleration_cutoff,
+            'offline_velocity': self.offline_velocity,
+            'zero_lag_cutoff': self.zero_lag_cutoff,
         }
 
     @property
@@ -415,6 +435,52 @@ def run(
 
     """
     return VelocityObserver(config).process(stamps, positions_joint)
+
+
+def zero_lag(
+    stamps: npt.ArrayLike, positions_joint: npt.ArrayLike, config: ObserverConfig | None = None
+) -> ObserverRun:
+    """Offline observer run with zero-lag needle velocity and acceleration (non-causal).
+
+    As :func:`run` (same validity, resets and slow velocity), with ``velocity_fast`` the central
+    difference of the positions and ``acceleration`` the central difference of that velocity,
+    each filtered forward and backward (``scipy.signal.sosfiltfilt``) by a second-order
+    Butterworth low-pass of ``zero_lag_cutoff`` at the segment's median step: zero phase, so
+    no lag at reversals and stops. Each stretch between observer resets (gaps longer than
+    ``reset_gap``) is filtered on its own; one too short to filter keeps the causal values.
+
+    Args:
+        stamps: Sample times [s], shape (n,).
+        positions_joint: Joint positions, shape (n,).
+        config: Observer parameters (defaults if omitted).
+
+    Returns:
+        Arrays of estimates, one entry per input sample.
+
+    """
+    from scipy.signal import butter, sosfiltfilt
+
+    cfg = config if config is not None else ObserverConfig()
+    causal = run(stamps, positions_joint, cfg)
+    stamp_array = np.asarray(stamps, dtype=np.float64)
+    ok = np.flatnonzero(causal.valid)
+    velocity = causal.velocity_fast.copy()
+    acceleration = causal.acceleration.copy()
+    starts = [k for k, i in enumerate(ok) if causal.reset[i]] + [ok.size]
+    for begin, end in zip(starts[:-1], starts[1:], strict=True):
+        rows = ok[begin:end]
+        if rows.size < 16:
+            continue
+        t = stamp_array[rows]
+        step = float(np.median(np.diff(t)))
+        nyquist = 0.5 / step
+        if not cfg.zero_lag_cutoff < nyquist:
+            continue
+        sos = butter(2, cfg.zero_lag_cutoff, fs=1.0 / step, output='sos')
+        v = sosfiltfilt(sos, np.gradient(causal.position[rows], t))
+        velocity[rows] = v
+        acceleration[rows] = sosfiltfilt(sos, np.gradient(v, t))
+    return causal._replace(velocity_fast=velocity, acceleration=acceleration)
 
 
 def psi(

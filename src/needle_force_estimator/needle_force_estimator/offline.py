@@ -95,10 +95,25 @@ class Estimates(NamedTuple):
     entry_position: float | None
 
 
+def velocity_method(configs: Configs, zero_lag: bool | None = None) -> str:
+    """The velocity an offline run uses, as a line for its output's metadata."""
+    use = configs.observer.offline_velocity == 'zero_lag' if zero_lag is None else zero_lag
+    if use:
+        return (f'zero_lag: forward-backward (non-causal) velocity and acceleration, '
+                f'{configs.observer.zero_lag_cutoff:g} Hz zero-phase low-pass; slow velocity '
+                'from the causal observer')
+    return 'causal: the live velocity observers (as the nodes)'
+
+
 def estimate(configs: Configs, joint_stamps: npt.ArrayLike, joint_positions: npt.ArrayLike,
              wrench_stamps: npt.ArrayLike, force_z: npt.ArrayLike, *,
-             progress: Callable[[int], None] | None = None) -> Estimates:
+             progress: Callable[[int], None] | None = None,
+             zero_lag: bool | None = None) -> Estimates:
     """Run the three stages over a recording.
+
+    The needle velocity is zero-lag (forward-backward, :func:`observer.zero_lag`) when
+    ``zero_lag`` is True, or when it is None and the observer's ``offline_velocity`` is
+    ``'zero_lag'`` (the default); otherwise the live observers' (causal, as the nodes).
 
     Args:
         configs: Parameters.
@@ -107,6 +122,7 @@ def estimate(configs: Configs, joint_stamps: npt.ArrayLike, joint_positions: npt
         wrench_stamps: Wrench stamps [s], in order.
         force_z: ``force.z`` [N].
         progress: Called with the number of joint samples done (per-sample path only).
+        zero_lag: Velocity choice (see above); None = the observer config's.
 
     Returns:
         The estimates.
@@ -116,16 +132,20 @@ def estimate(configs: Configs, joint_stamps: npt.ArrayLike, joint_positions: npt
     q_joint = np.asarray(joint_positions, dtype=np.float64)
     t_wrench = np.asarray(wrench_stamps, dtype=np.float64)
     f_wrench = np.asarray(force_z, dtype=np.float64)
+    use_zero_lag = configs.observer.offline_velocity == 'zero_lag' if zero_lag is None \
+        else zero_lag
+    vel = (observer.zero_lag if use_zero_lag else observer.run)(t_joint, q_joint,
+                                                                configs.observer)
     if configs.friction.contact_mode == 'detected':
-        return _estimate_per_sample(configs, t_joint, q_joint, t_wrench, f_wrench, progress)
-    vel = observer.run(t_joint, q_joint, configs.observer)
+        return _estimate_per_sample(configs, t_joint, q_joint, t_wrench, f_wrench, progress,
+                                    vel if use_zero_lag else None)
     ok = vel.valid
     vel_ok = observer.ObserverRun(*(column[ok] for column in vel))  # type: ignore[arg-type]
     stamps = t_joint[ok]
     v_rel = vel_ok.velocity_slow if configs.friction.velocity_source == 'slow' \
         else vel_ok.velocity_fast
     contact = ContactTracker(configs.friction).contact_lengths(vel_ok.position)
-    fr = friction.run(stamps, v_rel, contact, configs.friction)
+    fr = friction.run(stamps, v_rel, contact, configs.friction, position=vel_ok.position)
     f_ok = fr.valid
     core = cutting.CuttingEstimator(configs.cutting)
     cut = cutting.run(configs.cutting, t_wrench, f_wrench, stamps[f_ok], vel_ok.position[f_ok],
@@ -135,11 +155,35 @@ def estimate(configs: Configs, joint_stamps: npt.ArrayLike, joint_positions: npt
     return Estimates(ok, vel_ok, f_ok, fr, cut, core.entry_detected_position)
 
 
+class _Replay:
+    """Stands in for the pipeline's observer: returns precomputed (e.g. zero-lag) estimates."""
+
+    def __init__(self, run: observer.ObserverRun) -> None:
+        self._rows = list(zip(*(column.tolist() for column in run[:5]), strict=True))
+        self._valid = run.valid.tolist()
+        self._next = 0
+
+    def update(self, stamp: float, position_joint: float) -> observer.ObserverOutput | None:
+        i = self._next
+        self._next += 1
+        if not self._valid[i]:
+            return None
+        p, vf, vs, a, reset = self._rows[i]
+        return observer.ObserverOutput(p, vf, vs, a, bool(reset))
+
+
 def _estimate_per_sample(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
                          t_wrench: FloatArray, f_wrench: FloatArray,
-                         progress: Callable[[int], None] | None) -> Estimates:
-    """The ``'detected'`` contact mode: the live pipeline, sample by sample in stamp order."""
+                         progress: Callable[[int], None] | None,
+                         velocity: observer.ObserverRun | None = None) -> Estimates:
+    """The ``'detected'`` contact mode: the live pipeline, sample by sample in stamp order.
+
+    ``velocity``: precomputed observer outputs (the zero-lag ones) replayed instead of the live
+    observer's; None = the live observer.
+    """
     pipe = EstimatorPipeline(*configs)
+    if velocity is not None:
+        pipe.observer = _Replay(velocity)  # type: ignore[assignment]
     n, m = t_joint.shape[0], t_wrench.shape[0]
     joint_valid = np.zeros(n, dtype=bool)
     vel_rows: list[tuple[float, ...]] = []

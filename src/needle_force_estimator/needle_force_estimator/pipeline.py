@@ -50,7 +50,8 @@ class FrictionStage:
     def update(self, stamp: float, velocity: ObserverOutput) -> FrictionOutput | None:
         """Friction at a velocity sample, or None if the model refused it (non-finite input)."""
         v_rel = velocity.velocity_slow if self._use_slow else velocity.velocity_fast
-        return self.model.update(stamp, v_rel, self.contact.contact_length(velocity.position))
+        return self.model.update(stamp, v_rel, self.contact.contact_length(velocity.position),
+                                 velocity.position)
 
 
 class CuttingResult(NamedTuple):

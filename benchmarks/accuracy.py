@@ -1,0 +1,202 @@
+"""Tip-force accuracy: the paper configuration against the suite's default, on every reference bag.
+
+Every bag under ``bags/`` that carries ``/needle/sim/truth`` is run offline through the estimator
+core that ``process_bag`` runs (:func:`needle_force_estimator.offline.estimate`, the same code,
+with process_bag's default velocity), once with the paper-faithful parameters (``paper_*.yaml``,
+or the paper's case file) and once with the new default (the same file with the new estimator
+options on). Printed per bag and configuration:
+
+* friction RMSE [mN] (``CuttingForce.friction_force`` against truth ``friction_force``);
+* tip-force RMSE [mN] per truth phase (``CuttingForce.cutting_force`` against truth
+  ``cutting_force + puncture_force``: the force on the tip), and over all samples;
+* the largest tip-force error [mN] within 0.5 s after a reversal or a stop of the needle;
+* the floor: the same friction model driven by the truth ``relative_velocity`` (and, for the
+  displacement-driven bristle, the truth relative displacement), a scoring device only this
+  benchmark uses; its friction RMSE and its all-phase tip RMSE.
+
+Only the offline path is run (live runs through ``needle_pipeline`` are not part of this script).
+
+    python benchmarks/accuracy.py [BAG ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.integrate import cumulative_trapezoid
+
+from needle_force_estimator import bagio, friction, offline
+from needle_force_estimator.cutting import Phase
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = ROOT / 'src' / 'needle_force_estimator' / 'config'
+PHASES = [p.name.lower() for p in Phase]
+
+#: bag -> (paper parameter file, overrides for that bag's set-up)
+BAG_CONFIGS: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
+    'identification_case1': ('friction_case1.yaml', {}),
+    'identification_case2': ('friction_case2.yaml', {}),
+    'identification_case3': ('friction_case3.yaml', {}),
+    'identification_case4': ('friction_case4.yaml', {}),
+    # prediction and velocity-modulated: the needle enters the 76 mm phantom (contact varies)
+    'prediction_solid': ('friction_case1.yaml', {'friction': {'contact_mode': 'detected'}}),
+    'prediction_dashed': ('friction_case1.yaml', {'friction': {'contact_mode': 'detected'}}),
+    'velocity_modulated': ('friction_case1.yaml', {'friction': {'contact_mode': 'detected'}}),
+    'insert_1mm_s': ('paper_porcine_liver.yaml', {}),
+    'insert_12mm_s': ('paper_porcine_liver.yaml', {}),
+    'insert_25mm_s': ('paper_porcine_liver.yaml', {}),
+}
+#: The tissue each bag's phantom is (k_t [N/m], c_t [N s/m]): the values an identification of
+#: the tissue would return (the simulator presets' tissue.stiffness and tissue.damping).
+TISSUE = {'identification': (300.0, 1000.0), 'prediction': (300.0, 1000.0),
+          'velocity': (300.0, 1000.0), 'insert': (300.0, 60.0)}
+#: The new estimator over a paper file (the demo's presets, porcine_tissue.yaml, set the same).
+NEW = {'observer': {'offline_velocity': 'zero_lag'},
+       'friction': {'bristle_drive': 'displacement', 'velocity_source': 'fast',
+                    'displacement_deadband': 2.5e-7}}  # one count of the insertion encoder
+PAPER = {'observer': {'offline_velocity': 'causal'}}
+EVENT_WINDOW = 0.5       # s after a reversal or stop
+MOVING = 5e-4            # m/s: the needle moves above this speed (truth needle_velocity)
+
+
+def read_bag(path: Path) -> dict[str, np.ndarray]:
+    """Estimator inputs and truth columns of a reference bag."""
+    with bagio.BagReader(path) as reader:
+        t_joint, q_joint = bagio.read_joint_states(reader, '/needle/joint_states',
+                                                   'needle_insertion')
+        t_wrench, force, _ = bagio.read_wrench(reader, '/needle/wrench')
+        decode = reader.decoder('needle_msgs/msg/InsertionTruth')
+        fields = ('needle_velocity', 'relative_velocity', 'friction_force', 'cutting_force',
+                  'puncture_force', 'phase', 'contact_length', 'tip_depth')
+        rows = [(msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec,
+                 *(float(getattr(msg, f)) for f in fields))
+                for msg in (decode(m.data) for m in reader.messages(['/needle/sim/truth']))]
+    truth = np.array(rows)
+    out = {'t_joint': t_joint, 'q_joint': q_joint, 't_wrench': t_wrench, 'force_z': force[:, 2],
+           't_truth': truth[:, 0]}
+    out.update({f: truth[:, i + 1] for i, f in enumerate(fields)})
+    return out
+
+
+def event_times(t: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Stamps of reversals (the moving direction flips) and stops (moving -> still)."""
+    state = np.where(v > MOVING, 1, np.where(v < -MOVING, -1, 0))
+    events = []
+    last_moving = 0
+    for i in range(1, state.size):
+        if state[i] != state[i - 1]:
+            if state[i - 1] != 0 and state[i] == 0:
+                events.append(t[i])  # stop
+            elif state[i] != 0 and last_moving != 0 and state[i] != last_moving:
+                events.append(t[i])  # reversal (through zero or straight)
+        if state[i] != 0:
+            last_moving = state[i]
+    return np.array(events)
+
+
+def rms(x: np.ndarray) -> float:
+    x = x[np.isfinite(x)]
+    return float(np.sqrt(np.mean(x ** 2))) * 1e3 if x.size else float('nan')
+
+
+def score(bag: dict[str, np.ndarray], est: offline.Estimates) -> dict[str, float]:
+    """Errors [mN] of one run against the truth (rows matched by wrench/truth stamp)."""
+    cut = est.cutting
+    if not np.array_equal(np.round(bag['t_wrench'], 9), np.round(bag['t_truth'], 9)):
+        raise SystemExit('accuracy: truth and wrench stamps differ')
+    tip_truth = bag['cutting_force'] + bag['puncture_force']
+    tip_error = np.where(cut.valid, cut.cutting_force - tip_truth, np.nan)
+    out = {'friction': rms(np.where(cut.valid, cut.friction_force - bag['friction_force'],
+                                    np.nan)),
+           'tip all': rms(tip_error)}
+    for code, name in enumerate(PHASES):
+        mask = bag['phase'] == code
+        out[f'tip {name}'] = rms(tip_error[mask]) if mask.any() else float('nan')
+    events = event_times(bag['t_truth'], bag['needle_velocity'])
+    peak = 0.0
+    for t_event in events:
+        window = (bag['t_truth'] >= t_event) & (bag['t_truth'] <= t_event + EVENT_WINDOW)
+        err = np.abs(tip_error[window])
+        err = err[np.isfinite(err)]
+        if err.size:
+            peak = max(peak, float(err.max()))
+    out['event peak'] = peak * 1e3
+    out['events'] = float(events.size)
+    return out
+
+
+def floor(bag: dict[str, np.ndarray], configs: offline.Configs, est: offline.Estimates
+          ) -> dict[str, float]:
+    """The same friction model driven by the truth relative velocity (scoring device only)."""
+    t = bag['t_truth']
+    v_rel = bag['relative_velocity']
+    cfg = configs.friction
+    # contact as the estimate used it (the floor isolates the velocity, not the contact)
+    stamps = bag['t_joint'][est.joint_valid]
+    ok = np.isfinite(est.friction.contact_length)
+    contact = np.interp(t, stamps[ok], est.friction.contact_length[ok])
+    # truth relative velocity and its integral (the relative displacement); no tissue state:
+    # the truth relative motion already holds the tissue's
+    relative_position = cumulative_trapezoid(v_rel, t, initial=0.0)
+    cfg = dataclasses.replace(cfg, tissue_stiffness=0.0, tissue_damping=0.0,
+                              displacement_deadband=0.0)
+    fr = friction.run(t, v_rel, contact, cfg, position=relative_position)
+    cut = est.cutting
+    tip_truth = bag['cutting_force'] + bag['puncture_force']
+    tip = cut.interaction_force - fr.force
+    return {'friction': rms(fr.force - bag['friction_force']),
+            'tip all': rms(np.where(cut.valid, tip - tip_truth, np.nan))}
+
+
+def configure(name: str, label: str) -> offline.Configs:
+    """The paper or new configuration of a bag."""
+    file, overrides = BAG_CONFIGS[name]
+    configs = offline.load_configs(CONFIG / file)
+    k_t, c_t = TISSUE[name.split('_')[0]]
+    extra = PAPER if label == 'paper' else {
+        'observer': NEW['observer'],
+        'friction': {**NEW['friction'], 'tissue_stiffness': k_t, 'tissue_damping': c_t}}
+    changed = {}
+    for stage in ('observer', 'friction', 'cutting'):
+        values = {**overrides.get(stage, {}), **extra.get(stage, {})}
+        changed[stage] = dataclasses.replace(getattr(configs, stage), **values)
+    return offline.Configs(**changed)
+
+
+def run_config(bag: dict[str, np.ndarray], configs: offline.Configs
+               ) -> tuple[dict[str, float], dict[str, float]]:
+    est = offline.estimate(configs, bag['t_joint'], bag['q_joint'], bag['t_wrench'],
+                           bag['force_z'])
+    return score(bag, est), floor(bag, configs, est)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('bags', nargs='*', help='bag names under bags/ (default: all)')
+    args = parser.parse_args(argv)
+    names = args.bags or [name for name in BAG_CONFIGS if (ROOT / 'bags' / name).is_dir()]
+    columns = ['friction', 'tip all', *(f'tip {p}' for p in PHASES), 'event peak']
+    header = f'{"bag":<22}{"config":<7}' + ''.join(f'{c.replace("tip ", ""):>11}' for c in columns)
+    header += f'{"floor fr":>10}{"floor tip":>10}'
+    print('errors in mN (RMSE; "event peak" = largest tip error within 0.5 s after a reversal '
+          'or stop); phases: tip RMSE per truth phase')
+    print(header)
+    summary: dict[str, list[float]] = {'paper': [], 'new': []}
+    for name in names:
+        bag = read_bag(ROOT / 'bags' / name)
+        for label in ('paper', 'new'):
+            result, fl = run_config(bag, configure(name, label))
+            cells = ''.join(f'{result[c]:>11.1f}' for c in columns)
+            print(f'{name:<22}{label:<7}{cells}{fl["friction"]:>10.1f}{fl["tip all"]:>10.1f}',
+                  flush=True)
+            summary[label].append(result['tip all'])
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
