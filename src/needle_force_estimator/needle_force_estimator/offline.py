@@ -175,15 +175,15 @@ class _Replay:
 def _estimate_per_sample(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
                          t_wrench: FloatArray, f_wrench: FloatArray,
                          progress: Callable[[int], None] | None,
-                         velocity: observer.ObserverRun | None = None) -> Estimates:
+                         replay: observer.ObserverRun | None = None) -> Estimates:
     """The ``'detected'`` contact mode: the live pipeline, sample by sample in stamp order.
 
-    ``velocity``: precomputed observer outputs (the zero-lag ones) replayed instead of the live
+    ``replay``: precomputed observer outputs (the zero-lag ones) replayed instead of the live
     observer's; None = the live observer.
     """
     pipe = EstimatorPipeline(*configs)
-    if velocity is not None:
-        pipe.observer = _Replay(velocity)  # type: ignore[assignment]
+    if replay is not None:
+        pipe.observer = _Replay(replay)  # type: ignore[assignment]
     n, m = t_joint.shape[0], t_wrench.shape[0]
     joint_valid = np.zeros(n, dtype=bool)
     vel_rows: list[tuple[float, ...]] = []
