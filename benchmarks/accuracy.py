@@ -10,6 +10,8 @@ options on). Printed per bag and configuration:
 * tip-force RMSE [mN] per truth phase (``CuttingForce.cutting_force`` against truth
   ``cutting_force + puncture_force``: the force on the tip), and over all samples;
 * the largest tip-force error [mN] within 0.5 s after a reversal or a stop of the needle;
+* the same new configuration with the live pipeline's causal velocity ("causal": what
+  ``needle_pipeline`` computes when no sample is lost; the pipeline runs the same core);
 * the floor: the same friction model driven by the truth ``relative_velocity`` (and, for the
   displacement-driven bristle, the truth relative displacement), a scoring device only this
   benchmark uses; its friction RMSE and its all-phase tip RMSE.
@@ -153,13 +155,24 @@ def floor(bag: dict[str, np.ndarray], configs: offline.Configs, est: offline.Est
             'tip all': rms(np.where(cut.valid, tip - tip_truth, np.nan))}
 
 
+#: bags whose new configuration is a preset file of its own (the others: NEW over the paper file)
+NEW_FILES = {'insert_1mm_s': 'porcine_liver.yaml', 'insert_12mm_s': 'porcine_liver.yaml',
+             'insert_25mm_s': 'porcine_liver.yaml'}
+
+
 def configure(name: str, label: str) -> offline.Configs:
-    """The paper or new configuration of a bag."""
+    """The paper, new, or new-causal (the live pipeline's velocity) configuration of a bag."""
     file, overrides = BAG_CONFIGS[name]
+    if label != 'paper' and name in NEW_FILES:
+        configs = offline.load_configs(CONFIG / NEW_FILES[name])
+        if label == 'causal':
+            configs = configs._replace(observer=dataclasses.replace(
+                configs.observer, offline_velocity='causal'))
+        return configs
     configs = offline.load_configs(CONFIG / file)
     k_t, c_t = TISSUE[name.split('_')[0]]
     extra = PAPER if label == 'paper' else {
-        'observer': NEW['observer'],
+        'observer': NEW['observer'] if label == 'new' else PAPER['observer'],
         'friction': {**NEW['friction'], 'tissue_stiffness': k_t, 'tissue_damping': c_t}}
     changed = {}
     for stage in ('observer', 'friction', 'cutting'):
@@ -186,15 +199,27 @@ def main(argv: list[str] | None = None) -> int:
     print('errors in mN (RMSE; "event peak" = largest tip error within 0.5 s after a reversal '
           'or stop); phases: tip RMSE per truth phase')
     print(header)
-    summary: dict[str, list[float]] = {'paper': [], 'new': []}
+    ratios = []
     for name in names:
         bag = read_bag(ROOT / 'bags' / name)
-        for label in ('paper', 'new'):
+        results = {}
+        for label in ('paper', 'new', 'causal'):
             result, fl = run_config(bag, configure(name, label))
+            results[label] = (result, fl)
             cells = ''.join(f'{result[c]:>11.1f}' for c in columns)
             print(f'{name:<22}{label:<7}{cells}{fl["friction"]:>10.1f}{fl["tip all"]:>10.1f}',
                   flush=True)
-            summary[label].append(result['tip all'])
+        (paper, _), (new, fl_new), (causal, _) = (results[k] for k in ('paper', 'new', 'causal'))
+        ratios.append(f'{name:<22}' + ''.join(
+            f'{paper[c] / new[c]:>9.1f}x' for c in ('friction', 'tip all', 'event peak'))
+            + ''.join(f'{paper[c] / causal[c]:>9.1f}x' for c in ('friction', 'tip all',
+                                                                 'event peak'))
+            + f'{new["friction"] / fl_new["friction"]:>9.2f}x')
+    print('\nratios paper / new (offline, zero-lag) and paper / causal (the live velocity); '
+          'new / floor (friction)')
+    print(f'{"bag":<22}' + ''.join(f'{c:>10}' for c in ('fr', 'tip', 'peak', 'fr live',
+                                                        'tip live', 'peak live', 'new/floor')))
+    print('\n'.join(ratios))
     return 0
 
 

@@ -451,7 +451,7 @@ def test_process_bag_matches_live_nodes(live_run: Path, tmp_path: Path) -> None:
     """
     out = tmp_path / 'offline'
     result = run_tool('process_bag', str(live_run), str(out), '--params-file', str(PARAMS),
-                      '--quiet')
+                      '--quiet', '--causal')
     assert result.returncode == 0, result.stdout + result.stderr
     joints = _decoded(live_run, '/needle/joint_states')
     wrenches = _decoded(live_run, '/needle/wrench')

@@ -2,7 +2,7 @@
 # the reference bags insert_*): the papers' estimator (001 slow observer as the relative velocity,
 # 002 Model III-B driven by it), with the tissue's own LuGre values per unit load
 # (needle_robot_sim/config/porcine_liver.yaml), i.e. what a perfect identification would return.
-# The suite's default for this tissue is porcine_liver.yaml.
+# The suite's estimator for this tissue is porcine_liver.yaml.
 /**/velocity_observer:
   ros__parameters:
     joint: needle_insertion

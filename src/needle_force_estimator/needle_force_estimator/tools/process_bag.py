@@ -27,7 +27,7 @@ import numpy as np
 
 from .. import bagio
 from ..estimate_cdr import encode
-from ..offline import Configs, Estimates, estimate, load_configs
+from ..offline import Configs, Estimates, estimate, load_configs, velocity_method
 from ..params import ConfigError
 
 
@@ -43,6 +43,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument('--namespace', default='/needle', help='namespace of the output topics')
     parser.add_argument('--overwrite', action='store_true', help='replace an existing output')
     parser.add_argument('--quiet', action='store_true', help='no progress output')
+    parser.add_argument('--causal', action='store_true',
+                        help="the live observers' causal velocity, as the nodes compute it "
+                        "(default: the params file's offline_velocity, zero_lag unless set)")
     return parser
 
 
@@ -262,8 +265,9 @@ def _process(args: argparse.Namespace) -> int:
         raise bagio.BagError(f'{args.input_bag}: {args.joint_topic} has no joint '
                              f'{configs.observer.joint!r}')
     t_read = time.monotonic()
+    zero_lag = False if args.causal else None
     est = estimate(configs, arrays['joint_stamp_ns'] * 1e-9, arrays['joint_position'],
-                   arrays['wrench_stamp_ns'] * 1e-9, arrays['force_z'])
+                   arrays['wrench_stamp_ns'] * 1e-9, arrays['force_z'], zero_lag=zero_lag)
     streams = _estimate_streams(configs, est, arrays, (joint_frame, wrench_frame),
                                 args.namespace)
     t_estimate = time.monotonic()
@@ -274,7 +278,8 @@ def _process(args: argparse.Namespace) -> int:
     if output.exists():
         shutil.rmtree(output)
     total = len(inputs) + sum(len(s[2]) for s in streams.values())
-    with bagio.BagWriter(output) as writer:
+    metadata = {'needle_force_estimator.velocity': velocity_method(configs, zero_lag)}
+    with bagio.BagWriter(output, custom_data=metadata) as writer:
         handles = {}
         for name, info in topics.items():
             if name not in replaced:

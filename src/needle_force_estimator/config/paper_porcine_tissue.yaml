@@ -1,0 +1,39 @@
+# Estimator parameters for needle_robot_sim's porcine_tissue preset (004, Khadem et al. 2016):
+# needle A (18 GA) into porcine tissue, insertion through the surface at insertion position 0,
+# tissue 120 mm thick. The friction model is Model III-B with the tissue's own LuGre values per
+# unit load (needle_robot_sim/config/porcine_tissue.yaml: 004 Table II scaled by L_id - w), i.e.
+# a lumped model given the parameters of the distributed truth -- what a perfect identification
+# would return. Paper-faithful: 001's slow observer as the relative velocity, 002's bristle state
+# driven by it, causal velocity offline too. The suite's default (the demo's) is porcine_tissue.yaml.
+/**/velocity_observer:
+  ros__parameters:
+    joint: needle_insertion
+    fast_gains: [40.0, 400.0]     # 001
+    slow_gains: [9.0, 20.25]      # 001: a1s = 9 for soft tissue (5 % gelatin), critically damped
+    offline_velocity: causal      # process_bag: the papers' causal observers
+    # Sensor QoS stays best effort; a deeper queue rides out scheduling hiccups on 2 cores.
+    qos_overrides./needle/joint_states.subscription.depth: 200
+/**/friction_estimator:
+  ros__parameters:
+    model: III-B
+    sigma0: 10400.0
+    sigma1: 514.5
+    sigma2: 13.2
+    mu_s: 1.066
+    mu_c: 0.573
+    alpha: 97.4
+    lambda: 5.0
+    ramp_width: 0.0025
+    reference_length: 0.076
+    karnopp_coulomb: 0.573
+    karnopp_viscous: 13.2
+    contact_mode: detected       # entry = contact onset before the first puncture (cutting_estimator)
+    entry_position: 0.0
+    tissue_thickness: 0.12
+    velocity_source: slow
+    bristle_drive: velocity      # 002: the bristle state integrates the (slow) velocity
+/**/cutting_estimator:
+  ros__parameters:
+    mass: 0.044058                # 44.058 g needle A + holder (002)
+    qos_overrides./needle/wrench.subscription.depth: 50
+    entry_position: 0.0

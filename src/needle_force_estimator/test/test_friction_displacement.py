@@ -1,0 +1,234 @@
+"""The estimator's states beyond the papers (issue 15): displacement-driven bristles, the tissue
+state, the encoder play operator and the zero-lag offline velocity.
+
+Checked against closed forms (the bristle equation in displacement form, math.md), against the
+paper kernel where both must agree, and against an independent integration (scipy solve_ivp) of
+the needle-bristle-tissue ODE.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
+
+from needle_force_estimator import friction, observer
+from needle_force_estimator.friction import FrictionConfig, FrictionModel
+from needle_force_estimator.params import ConfigError
+
+MODEL_II = FrictionConfig(model='II', sigma0=1344.0, sigma1=463.0, sigma2=16.0, mu_s=0.735,
+                          mu_c=0.034, alpha=92.0, contact_mode='fixed', contact_length=0.076,
+                          bristle_drive='displacement')
+
+
+def g_of(v: float, cfg: FrictionConfig) -> float:
+    return cfg.mu_c + (cfg.mu_s - cfg.mu_c) * math.exp(-cfg.alpha * abs(v))
+
+
+def test_bristles_follow_the_displacement_closed_form() -> None:
+    # constant v from rest: z(x) = z_ss (1 - exp(-sigma0 x / g)), F = sigma0 z + sigma1 dz/dt +
+    # sigma2 v with dz/dt = v (1 - sigma0 z / g); then a reversal from there
+    cfg = MODEL_II
+    v = 2e-3
+    t = np.arange(0, 400) * 1e-3
+    x = v * t
+    x_rev = x[-1] - v * (t[1:] - t[0])
+    stamps = np.concatenate([t, t[-1] + t[1:]])
+    position = np.concatenate([x, x_rev])
+    velocity = np.concatenate([np.full(t.size, v), np.full(t.size - 1, -v)])
+    fr = friction.run(stamps, velocity, 0.076, cfg, position=position)
+    g = g_of(v, cfg)
+    z_ss = g / cfg.sigma0
+    z_fwd = z_ss * (1.0 - np.exp(-cfg.sigma0 * x / g))
+    z_back = -z_ss + (z_fwd[-1] + z_ss) * np.exp(-cfg.sigma0 * (x[-1] - x_rev) / g)
+    z = np.concatenate([z_fwd, z_back])
+    np.testing.assert_allclose(fr.bristle_state, z, rtol=1e-9, atol=1e-15)
+    z_dot = velocity * (1.0 - cfg.sigma0 * np.sign(velocity) * z / g)
+    force = cfg.sigma0 * z + cfg.sigma1 * z_dot + cfg.sigma2 * velocity
+    np.testing.assert_allclose(fr.force, force, rtol=1e-9, atol=1e-12)
+
+
+def test_displacement_drive_equals_velocity_drive_on_held_velocity() -> None:
+    # positions that are the exact integral of a piecewise-constant velocity: the bristle state
+    # of the two drives is the same exact update (the velocity drive holds v over the step that
+    # ends at the sample, i.e. the sample's v times its dt)
+    rng = np.random.default_rng(3)
+    n = 3000
+    stamps = np.arange(n) * 1e-3
+    v = np.repeat(rng.uniform(-5e-3, 5e-3, n // 100), 100)
+    position = np.concatenate([[0.0], np.cumsum(v[1:] * np.diff(stamps))])
+    cfg = dataclasses.replace(MODEL_II, model='III-B', contact_length=0.05)
+    by_velocity = friction.run(stamps, v, 0.05, dataclasses.replace(cfg, bristle_drive='velocity'))
+    by_displacement = friction.run(stamps, v, 0.05, cfg, position=position)
+    np.testing.assert_allclose(by_displacement.bristle_state, by_velocity.bristle_state,
+                               rtol=1e-7, atol=1e-12)
+
+
+def test_play_operator_ignores_a_dither_within_one_count() -> None:
+    count = 2.5e-7
+    cfg = dataclasses.replace(MODEL_II, displacement_deadband=count)
+    model = FrictionModel(cfg)
+    t = 0.0
+    position = 0.0
+    for _ in range(300):  # insert 0.3 mm at 1 mm/s: the bristles load
+        t += 1e-3
+        position += 1e-6
+        model.update(t, 1e-3, 0.076, position)
+    held = model.bristle_state
+    for k in range(2000):  # servo dither of one count about the stop, velocity ~0
+        t += 1e-3
+        out = model.update(t, 0.0, 0.076, position - count * (k % 2))
+        assert out is not None
+    assert model.bristle_state == pytest.approx(held, rel=0, abs=1e-12)
+    # without the play the dither ratchets the state down
+    raw = FrictionModel(MODEL_II)
+    t = 0.0
+    position = 0.0
+    for _ in range(300):
+        t += 1e-3
+        position += 1e-6
+        raw.update(t, 1e-3, 0.076, position)
+    for k in range(2000):
+        t += 1e-3
+        raw.update(t, 0.0, 0.076, position - count * (k % 2))
+    assert raw.bristle_state < 0.8 * held
+
+
+def test_tissue_state_matches_an_independent_integration() -> None:
+    # needle at constant speed into a Kelvin-Voigt tissue: states z (bristle), x_t (tissue);
+    # u = dx_t/dt solves c_t u + k_t x_t = F(z, v - u) at every instant
+    # liver-like (002: little Stribeck drop): the residual is monotonic in u on [-v, 2v]
+    cfg = dataclasses.replace(MODEL_II, sigma0=2000.0, sigma1=100.0, sigma2=20.0, mu_s=0.55,
+                              mu_c=0.5, alpha=50.0, tissue_stiffness=300.0, tissue_damping=60.0)
+    v = 3e-3
+
+    def force(z: float, vr: float) -> float:
+        g = g_of(vr, cfg)
+        z_dot = vr - cfg.sigma0 * abs(vr) / g * z
+        return cfg.sigma0 * z + cfg.sigma1 * z_dot + cfg.sigma2 * vr
+
+    def tissue_velocity(z: float, x_t: float) -> float:
+        return brentq(lambda u: cfg.tissue_damping * u + cfg.tissue_stiffness * x_t
+                      - force(z, v - u), -v, 2.0 * v, xtol=1e-16)
+
+    def rhs(_t: float, y: np.ndarray) -> list[float]:
+        z, x_t = y
+        u = tissue_velocity(z, x_t)
+        vr = v - u
+        return [vr - cfg.sigma0 * abs(vr) / g_of(vr, cfg) * z, u]
+
+    stamps = np.arange(0, 3001) * 1e-3
+    sol = solve_ivp(rhs, (0.0, stamps[-1]), [0.0, 0.0], t_eval=stamps, method='LSODA',
+                    rtol=1e-10, atol=1e-13)
+    assert sol.success
+    reference = np.array([force(z, v - tissue_velocity(z, x)) for z, x in sol.y.T])
+    fr = friction.run(stamps, np.full(stamps.size, v), 0.076, cfg, position=v * stamps)
+    # the kernel holds the tissue velocity over each 1 ms step (first order in dt)
+    assert np.max(np.abs(fr.force[10:] - reference[10:])) < 5e-3
+    assert abs(fr.force[-1] - reference[-1]) < 1e-3
+    # the tissue moves: the relative velocity is below the needle's, and above 0
+    assert 0.0 < fr.relative_velocity[-1] < v
+
+
+def test_tissue_relaxes_the_friction_during_a_hold() -> None:
+    # after a stop the tissue spring pulls back until k_t x_t = F: the friction decays to the
+    # static equilibrium, and stays finite and of the motion's sign
+    cfg = dataclasses.replace(MODEL_II, tissue_stiffness=300.0, tissue_damping=60.0,
+                              sigma2=60.0)
+    n = 4000
+    stamps = np.arange(n) * 1e-3
+    v = np.where(stamps < 1.0, 5e-3, 0.0)
+    position = np.concatenate([[0.0], np.cumsum(v[1:] * 1e-3)])
+    model = FrictionModel(cfg)
+    fr = model.process(stamps, v, 0.076, position)
+    assert np.all(np.isfinite(fr.force))
+    moving = fr.force[999]
+    assert 0.0 < fr.force[-1] < moving
+    assert model.tissue_displacement * cfg.tissue_stiffness == pytest.approx(fr.force[-1],
+                                                                            rel=1e-3)
+
+
+def test_batch_equals_per_sample_displacement() -> None:
+    rng = np.random.default_rng(7)
+    n = 2000
+    stamps = np.cumsum(rng.uniform(0.5e-3, 1.5e-3, n))
+    position = np.round(0.01 * np.sin(2 * np.pi * 0.5 * stamps) / 2.5e-7) * 2.5e-7
+    v = np.gradient(position, stamps)
+    v[100] = np.nan
+    length = np.clip(position + 0.012, 0.0, None)
+    cfg = dataclasses.replace(MODEL_II, model='III-B', tissue_stiffness=300.0,
+                              tissue_damping=100.0, displacement_deadband=2.5e-7)
+    whole = friction.run(stamps, v, length, cfg, position=position)
+    model = FrictionModel(cfg)
+    outs = [model.update(t, vi, li, pi) for t, vi, li, pi in zip(stamps, v, length, position,
+                                                                  strict=True)]
+    assert outs[100] is None and not whole.valid[100]
+    force = np.array([o.force if o is not None else np.nan for o in outs])
+    np.testing.assert_array_equal(force, whole.force)
+    rel = np.array([o.relative_velocity if o is not None else np.nan for o in outs])
+    np.testing.assert_array_equal(rel[whole.valid], whole.relative_velocity[whole.valid])
+
+
+def test_displacement_needs_the_position() -> None:
+    with pytest.raises(ConfigError, match='position'):
+        FrictionModel(MODEL_II).process([0.0, 1e-3], [1e-3, 1e-3], 0.076)
+
+
+@pytest.mark.parametrize('changes, text', [
+    ({'tissue_damping': 10.0, 'bristle_drive': 'velocity'}, 'bristle_drive'),
+    ({'tissue_stiffness': 10.0}, 'tissue_damping'),
+    ({'tissue_damping': -1.0}, 'tissue_damping'),
+    ({'displacement_deadband': -1e-7}, 'displacement_deadband'),
+    ({'bristle_drive': 'encoder'}, 'bristle_drive'),
+])
+def test_new_parameters_are_validated(changes: dict[str, object], text: str) -> None:
+    with pytest.raises(ConfigError, match=text):
+        dataclasses.replace(MODEL_II, **changes)
+
+
+def test_new_parameters_round_trip() -> None:
+    params = dataclasses.replace(MODEL_II, tissue_stiffness=1.0, tissue_damping=2.0,
+                                 displacement_deadband=3e-7).to_parameters()
+    assert {params[k] for k in ('tissue_stiffness', 'tissue_damping',
+                                'displacement_deadband')} == {1.0, 2.0, 3e-7}
+    assert FrictionConfig.from_parameters(params).bristle_drive == 'displacement'
+
+
+def test_zero_lag_velocity_has_no_lag() -> None:
+    # a sinusoid at 0.5 Hz on a quantized encoder: the zero-lag velocity is in phase with the
+    # true derivative; the causal observer's lags
+    stamps = np.arange(0, 20000) * 1e-3
+    omega = 2 * np.pi * 0.5
+    position = np.round(0.01 * np.sin(omega * stamps) / 2.5e-7) * 2.5e-7
+    truth = 0.01 * omega * np.cos(omega * stamps)
+    cfg = observer.ObserverConfig()
+    causal = observer.run(stamps, position, cfg)
+    lagless = observer.zero_lag(stamps, position, cfg)
+    inner = slice(2000, -2000)
+    amplitude = 0.01 * omega
+    assert np.max(np.abs(lagless.velocity_fast[inner] - truth[inner])) < 0.01 * amplitude
+    assert np.max(np.abs(causal.velocity_fast[inner] - truth[inner])) > 0.05 * amplitude
+    accel = -0.01 * omega ** 2 * np.sin(omega * stamps)
+    assert np.max(np.abs(lagless.acceleration[inner] - accel[inner])) < 0.02 * 0.01 * omega ** 2
+    np.testing.assert_array_equal(lagless.velocity_slow, causal.velocity_slow)
+    np.testing.assert_array_equal(lagless.valid, causal.valid)
+
+
+def test_zero_lag_filters_each_segment_between_resets() -> None:
+    stamps = np.concatenate([np.arange(0, 1000) * 1e-3, 2.0 + np.arange(0, 1000) * 1e-3])
+    position = np.concatenate([1e-3 * stamps[:1000], 0.5 - 2e-3 * (stamps[1000:] - 2.0)])
+    lagless = observer.zero_lag(stamps, position)
+    assert lagless.reset[1000]
+    np.testing.assert_allclose(lagless.velocity_fast[100:900], 1e-3, rtol=1e-6)
+    np.testing.assert_allclose(lagless.velocity_fast[1100:1900], -2e-3, rtol=1e-6)
+
+
+def test_offline_velocity_is_validated() -> None:
+    with pytest.raises(ConfigError, match='offline_velocity'):
+        observer.ObserverConfig(offline_velocity='smooth')
+    with pytest.raises(ConfigError, match='zero_lag_cutoff'):
+        observer.ObserverConfig(zero_lag_cutoff=0.0)
