@@ -39,16 +39,18 @@ ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'src' / 'needle_force_estimator' / 'config'
 PHASES = [p.name.lower() for p in Phase]
 
+TRACKED = {'contact_mode': 'tracked', 'entry_position': 0.0, 'tissue_thickness': 0.076}
 #: bag -> (paper parameter file, overrides for that bag's set-up)
 BAG_CONFIGS: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
     'identification_case1': ('friction_case1.yaml', {}),
     'identification_case2': ('friction_case2.yaml', {}),
     'identification_case3': ('friction_case3.yaml', {}),
     'identification_case4': ('friction_case4.yaml', {}),
-    # prediction and velocity-modulated: the needle enters the 76 mm phantom (contact varies)
-    'prediction_solid': ('friction_case1.yaml', {'friction': {'contact_mode': 'detected'}}),
-    'prediction_dashed': ('friction_case1.yaml', {'friction': {'contact_mode': 'detected'}}),
-    'velocity_modulated': ('friction_case1.yaml', {'friction': {'contact_mode': 'detected'}}),
+    # prediction and velocity-modulated: the needle moves inside the 76 mm phantom, whose
+    # surface is at insertion position 0 (the set-up), so the contact length varies
+    'prediction_solid': ('friction_case1.yaml', {'friction': TRACKED}),
+    'prediction_dashed': ('friction_case1.yaml', {'friction': TRACKED}),
+    'velocity_modulated': ('friction_case1.yaml', {'friction': TRACKED}),
     'insert_1mm_s': ('paper_porcine_liver.yaml', {}),
     'insert_12mm_s': ('paper_porcine_liver.yaml', {}),
     'insert_25mm_s': ('paper_porcine_liver.yaml', {}),

@@ -11,7 +11,7 @@
     fast_gains: [40.0, 400.0]     # 001
     slow_gains: [9.0, 20.25]      # 001: a1s = 9 for soft tissue (5 % gelatin), critically damped
     offline_velocity: zero_lag    # process_bag: forward-backward needle velocity (no lag)
-    zero_lag_cutoff: 10.0         # Hz
+    zero_lag_cutoff: 80.0         # Hz
 /**/friction_estimator:
   ros__parameters:
     model: III-B

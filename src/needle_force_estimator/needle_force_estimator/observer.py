@@ -101,7 +101,7 @@ class ObserverConfig(ParameterConfig):
     reset_gap: float = 0.05
     acceleration_cutoff: float = 20.0
     offline_velocity: str = 'zero_lag'
-    zero_lag_cutoff: float = 10.0
+    zero_lag_cutoff: float = 80.0
 
     def __post_init__(self) -> None:
         """Validate and normalise every field (raises ConfigError)."""
