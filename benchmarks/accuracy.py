@@ -167,15 +167,17 @@ def configure(name: str, label: str) -> offline.Configs:
     file, overrides = BAG_CONFIGS[name]
     if label != 'paper' and name in NEW_FILES:
         configs = offline.load_configs(CONFIG / NEW_FILES[name])
-        if label == 'causal':
-            configs = configs._replace(observer=dataclasses.replace(
-                configs.observer, offline_velocity='causal'))
+        if label == 'causal':  # the live pipeline: causal velocity, damping rate by step
+            configs = configs._replace(
+                observer=dataclasses.replace(configs.observer, offline_velocity='causal'),
+                friction=dataclasses.replace(configs.friction, damping_rate='step'))
         return configs
     configs = offline.load_configs(CONFIG / file)
     k_t, c_t = TISSUE[name.split('_')[0]]
     extra = PAPER if label == 'paper' else {
         'observer': NEW['observer'] if label == 'new' else PAPER['observer'],
-        'friction': {**NEW['friction'], 'tissue_stiffness': k_t, 'tissue_damping': c_t}}
+        'friction': {**NEW['friction'], 'tissue_stiffness': k_t, 'tissue_damping': c_t,
+                     'damping_rate': 'velocity' if label == 'new' else 'step'}}
     changed = {}
     for stage in ('observer', 'friction', 'cutting'):
         values = {**overrides.get(stage, {}), **extra.get(stage, {})}

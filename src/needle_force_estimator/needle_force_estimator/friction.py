@@ -75,6 +75,7 @@ __all__ = [
     'COMPILED',
     'BRISTLE_DRIVES',
     'CONTACT_MODES',
+    'DAMPING_RATES',
     'ConfigError',
     'ContactTracker',
     'FrictionConfig',
@@ -106,6 +107,8 @@ CONTACT_MODES = ('fixed', 'tracked', 'detected')
 VELOCITY_SOURCES = ('slow', 'fast')
 #: What drives the bristle state: the velocity estimate (the papers) or the encoder displacement.
 BRISTLE_DRIVES = ('velocity', 'displacement')
+#: Where the bristle damping's dz/dt comes from (displacement drive).
+DAMPING_RATES = ('velocity', 'step')
 
 
 
@@ -264,6 +267,7 @@ _PARAMETER_TO_FIELD = {
     'tissue_stiffness': 'tissue_stiffness',
     'tissue_damping': 'tissue_damping',
     'displacement_deadband': 'displacement_deadband',
+    'damping_rate': 'damping_rate',
 }
 
 
@@ -302,6 +306,9 @@ class FrictionConfig:
         displacement_deadband: Width [m] of the play operator on the encoder position that
             drives the bristles (``'displacement'``): one encoder count, so a servo dither
             within it is no motion; 0 = the raw encoder.
+        damping_rate: dz/dt of the bristle damping sigma1 dz/dt (``'displacement'``):
+            ``'velocity'`` from the velocity estimate at the new state, ``'step'`` the state's
+            own change over the sample step (no velocity lag: the choice for a causal velocity).
 
     """
 
@@ -326,6 +333,7 @@ class FrictionConfig:
     tissue_stiffness: float = 0.0
     tissue_damping: float = 0.0
     displacement_deadband: float = 0.0
+    damping_rate: str = 'velocity'
 
     def __post_init__(self) -> None:
         """Validate and normalise the whole set (raises ConfigError)."""
@@ -362,6 +370,7 @@ class FrictionConfig:
             'tissue_damping': check_range(
                 'tissue_damping', self.tissue_damping, at_least=0.0, reason='0 = rigid tissue'
             ),
+            'damping_rate': check_choice('damping_rate', self.damping_rate, DAMPING_RATES),
             'displacement_deadband': check_range(
                 'displacement_deadband', self.displacement_deadband, at_least=0.0,
                 reason='0 = the raw encoder position'
@@ -487,7 +496,8 @@ class FrictionModel:
         )
         self._sample = SAMPLE
         self._displacement = cfg.bristle_drive == 'displacement'
-        self._tissue_args = (cfg.tissue_stiffness, cfg.tissue_damping, cfg.displacement_deadband)
+        self._tissue_args = (cfg.tissue_stiffness, cfg.tissue_damping, cfg.displacement_deadband,
+                             cfg.damping_rate == 'step')
         self.reset()
 
     @property
@@ -639,7 +649,7 @@ class FrictionModel:
                               f'{positions.shape}')
         state = np.array([self._z, self._last_stamp, 1.0 if self._initialized else 0.0,
                           self._last_position, self._x_t, self._u], dtype=np.float64)
-        params = np.array((*self._args, *self._tissue_args), dtype=np.float64)
+        params = np.array((*self._args, *self._tissue_args), dtype=np.float64)  # bool -> 0/1
         n = stamps.shape[0]
         out = np.empty((n, 4), dtype=np.float64)
         flags = np.empty(n, dtype=np.int8)

@@ -312,32 +312,36 @@ TISSUE_TOLERANCE = 1e-12
 
 
 def _displacement_force(
-    z: float, dr: float, vr: float, beta: float, load: float, sigma0: float, sigma1: float,
-    sigma2: float, mu_s: float, mu_c: float, alpha: float,
+    z: float, dr: float, vr: float, dt: float, rate_by_step: bool, beta: float, load: float,
+    sigma0: float, sigma1: float, sigma2: float, mu_s: float, mu_c: float, alpha: float,
 ) -> tuple[float, float]:
     # Bristle state over a relative displacement dr (math.md, displacement form): the exact
     # update of dz/dx = 1 - (sigma0 sgn(dx)/g - beta) z with g held, i.e. the velocity update
-    # with v dt = dr; then F = F_n (sigma0 z + sigma1 dz/dt + sigma2 v) with dz/dt from the
-    # velocity vr at the new state. Returns (z, force).
+    # with v dt = dr; then F = F_n (sigma0 z + sigma1 dz/dt + sigma2 v) with dz/dt the state's
+    # own change over the step (rate_by_step, dt > 0: no velocity lag) or from the velocity vr
+    # at the new state. Returns (z, force).
     g = stribeck(vr, mu_s, mu_c, alpha)
     z_max = mu_s / sigma0
     z_new, _ = _bristle_step(z, dr, 1.0, beta, sigma0, g, z_max)
-    z_dot = vr - (sigma0 * abs(vr) / g - beta * vr) * z_new
-    if (z_new >= z_max and z_dot > 0.0) or (z_new <= -z_max and z_dot < 0.0):
-        z_dot = 0.0  # held at the bound, not pushed through it
+    if rate_by_step and dt > 0.0:
+        z_dot = (z_new - z) / dt
+    else:
+        z_dot = vr - (sigma0 * abs(vr) / g - beta * vr) * z_new
+        if (z_new >= z_max and z_dot > 0.0) or (z_new <= -z_max and z_dot < 0.0):
+            z_dot = 0.0  # held at the bound, not pushed through it
     return z_new, load * (sigma0 * z_new + sigma1 * z_dot + sigma2 * vr)
 
 
 def _tissue_residual(
-    u: float, z: float, dx: float, v: float, dt: float, x_t: float, k_t: float, c_t: float,
-    beta: float, load: float, sigma0: float, sigma1: float, sigma2: float, mu_s: float,
-    mu_c: float, alpha: float,
+    u: float, z: float, dx: float, v: float, dt: float, rate_by_step: bool, x_t: float,
+    k_t: float, c_t: float, beta: float, load: float, sigma0: float, sigma1: float,
+    sigma2: float, mu_s: float, mu_c: float, alpha: float,
 ) -> tuple[float, float, float]:
     # Massless Kelvin-Voigt tissue moving at u over the step: k_t (x_t + u dt) + c_t u = F_f,
     # F_f driven by the relative displacement dx - u dt and velocity v - u.
     # Returns (residual [N], z, force).
-    z_new, force = _displacement_force(z, dx - u * dt, v - u, beta, load, sigma0, sigma1,
-                                       sigma2, mu_s, mu_c, alpha)
+    z_new, force = _displacement_force(z, dx - u * dt, v - u, dt, rate_by_step, beta, load,
+                                       sigma0, sigma1, sigma2, mu_s, mu_c, alpha)
     return k_t * (x_t + u * dt) + c_t * u - force, z_new, force
 
 
@@ -367,6 +371,7 @@ def _sample_displacement(
     k_t: float,
     c_t: float,
     deadband: float,
+    rate_by_step: bool,
 ) -> tuple[int, float, float, float, float, float, float]:
     # One sample of the displacement-driven model: returns (status, z, force, normal_load, x_t,
     # u, y); v is the needle velocity, position the encoder's needle position, y the position
@@ -413,24 +418,24 @@ def _sample_displacement(
         beta = 0.0
         load = 1.0
     if c_t <= 0.0:  # rigid tissue: the relative motion is the needle's
-        z_new, force = _displacement_force(z, dx, v, beta, load, sigma0, sigma1, sigma2, mu_s,
-                                           mu_c, alpha)
+        z_new, force = _displacement_force(z, dx, v, dt, rate_by_step, beta, load, sigma0,
+                                           sigma1, sigma2, mu_s, mu_c, alpha)
         return status, z_new, force, load, 0.0, 0.0, y
     # Newton (secant derivative) on the tissue velocity from the previous one; the residual
     # grows with u (the friction falls as the tissue follows the needle), its slope >= c_t.
-    r, z_new, force = _tissue_residual(u, z, dx, v, dt, x_t, k_t, c_t, beta, load, sigma0,
-                                       sigma1, sigma2, mu_s, mu_c, alpha)
+    r, z_new, force = _tissue_residual(u, z, dx, v, dt, rate_by_step, x_t, k_t, c_t, beta,
+                                       load, sigma0, sigma1, sigma2, mu_s, mu_c, alpha)
     for _ in range(TISSUE_ITERATIONS):
         h = 1e-7 + 1e-6 * abs(u)
-        r_h, _, _ = _tissue_residual(u + h, z, dx, v, dt, x_t, k_t, c_t, beta, load, sigma0,
-                                     sigma1, sigma2, mu_s, mu_c, alpha)
+        r_h, _, _ = _tissue_residual(u + h, z, dx, v, dt, rate_by_step, x_t, k_t, c_t, beta,
+                                     load, sigma0, sigma1, sigma2, mu_s, mu_c, alpha)
         slope = (r_h - r) / h
         if slope < c_t:
             slope = c_t
         step = r / slope
         u = u - step
-        r, z_new, force = _tissue_residual(u, z, dx, v, dt, x_t, k_t, c_t, beta, load,
-                                           sigma0, sigma1, sigma2, mu_s, mu_c, alpha)
+        r, z_new, force = _tissue_residual(u, z, dx, v, dt, rate_by_step, x_t, k_t, c_t, beta,
+                                           load, sigma0, sigma1, sigma2, mu_s, mu_c, alpha)
         if abs(step) <= TISSUE_TOLERANCE:
             break
     return status, z_new, force, load, x_t + u * dt, u, y
@@ -448,7 +453,8 @@ def _kernel_displacement(
 ) -> None:
     # Batch loop over _sample_displacement. state = [z, last_stamp, initialized, last_position,
     # x_t, u] (in place); params = [model, sigma0, sigma1, sigma2, mu_s, mu_c, alpha, lambda, w,
-    # f, C, B, k_t, c_t, deadband]; out = (n, 4) force, bristle_state, normal_load, v - u.
+    # f, C, B, k_t, c_t, deadband, rate_by_step]; out = (n, 4) force, bristle_state,
+    # normal_load, v - u.
     z = state[0]
     last_stamp = state[1]
     initialized = state[2] != 0.0
@@ -461,7 +467,7 @@ def _kernel_displacement(
             z, last_stamp, initialized, last_position, x_t, u, stamps[i], velocities[i],
             positions[i], lengths[i], model, params[1], params[2], params[3], params[4],
             params[5], params[6], params[7], params[8], params[9], params[10], params[11],
-            params[12], params[13], params[14],
+            params[12], params[13], params[14], params[15] != 0.0,
         )
         flags[i] = status
         if status == REJECTED:
@@ -510,5 +516,5 @@ def warm_up() -> None:
     KERNEL_DISPLACEMENT(np.array([0.0, 1e-3]), np.array([1e-3, 1e-3]), np.array([0.0, 1e-6]),
                         np.array([0.05, 0.05]), np.zeros(6),
                         np.array([MODEL_III_B, 1203.0, 374.0, 14.0, 0.788, 0.033, 88.0, 5.0,
-                                  0.0025, 14.0, 0.033, 14.0, 300.0, 1000.0, 2.5e-7]),
+                                  0.0025, 14.0, 0.033, 14.0, 300.0, 1000.0, 2.5e-7, 1.0]),
                         np.empty((2, 4)), np.empty(2, np.int8))

@@ -445,9 +445,10 @@ def zero_lag(
     As :func:`run` (same validity, resets and slow velocity), with ``velocity_fast`` the central
     difference of the positions and ``acceleration`` the central difference of that velocity,
     each filtered forward and backward (``scipy.signal.sosfiltfilt``) by a second-order
-    Butterworth low-pass of ``zero_lag_cutoff`` at the segment's median step: zero phase, so
-    no lag at reversals and stops. Each stretch between observer resets (gaps longer than
-    ``reset_gap``) is filtered on its own; one too short to filter keeps the causal values.
+    Butterworth low-pass (``zero_lag_cutoff`` for the velocity, ``acceleration_cutoff`` for the
+    acceleration) at the segment's median step: zero phase, so no lag at reversals and stops.
+    Each stretch between observer resets (gaps longer than ``reset_gap``) is filtered on its
+    own; one too short to filter keeps the causal values.
 
     Args:
         stamps: Sample times [s], shape (n,).
@@ -479,7 +480,9 @@ def zero_lag(
         sos = butter(2, cfg.zero_lag_cutoff, fs=1.0 / step, output='sos')
         v = sosfiltfilt(sos, np.gradient(causal.position[rows], t))
         velocity[rows] = v
-        acceleration[rows] = sosfiltfilt(sos, np.gradient(v, t))
+        sos_a = butter(2, min(cfg.acceleration_cutoff, 0.9 * nyquist), fs=1.0 / step,
+                       output='sos')
+        acceleration[rows] = sosfiltfilt(sos_a, np.gradient(v, t))
     return causal._replace(velocity_fast=velocity, acceleration=acceleration)
 
 

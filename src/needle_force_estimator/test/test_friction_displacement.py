@@ -232,3 +232,19 @@ def test_offline_velocity_is_validated() -> None:
         observer.ObserverConfig(offline_velocity='smooth')
     with pytest.raises(ConfigError, match='zero_lag_cutoff'):
         observer.ObserverConfig(zero_lag_cutoff=0.0)
+
+
+def test_damping_rate_by_step_closed_form() -> None:
+    # damping_rate='step': sigma1 times the state's change over each step (no velocity in it)
+    cfg = dataclasses.replace(MODEL_II, damping_rate='step')
+    v = 2e-3
+    stamps = np.arange(0, 400) * 1e-3
+    x = v * stamps
+    fr = friction.run(stamps, np.full(stamps.size, v), 0.076, cfg, position=x)
+    g = g_of(v, cfg)
+    z = g / cfg.sigma0 * (1.0 - np.exp(-cfg.sigma0 * x / g))
+    z_dot = np.concatenate([[v - cfg.sigma0 * v / g * z[0]], np.diff(z) / 1e-3])
+    np.testing.assert_allclose(fr.force, cfg.sigma0 * z + cfg.sigma1 * z_dot + cfg.sigma2 * v,
+                               rtol=1e-7, atol=1e-12)
+    with pytest.raises(ConfigError, match='damping_rate'):
+        dataclasses.replace(MODEL_II, damping_rate='lagged')
