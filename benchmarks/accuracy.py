@@ -10,8 +10,11 @@ options on). Printed per bag and configuration:
 * tip-force RMSE [mN] per truth phase (``CuttingForce.cutting_force`` against truth
   ``cutting_force + puncture_force``: the force on the tip), and over all samples;
 * the largest tip-force error [mN] within 0.5 s after a reversal or a stop of the needle;
-* the same new configuration with the live pipeline's causal velocity ("causal": what
-  ``needle_pipeline`` computes when no sample is lost; the pipeline runs the same core);
+* the new estimator with the live pipeline's causal velocity ("causal": what
+  ``needle_pipeline`` computes when no sample is lost; the pipeline runs the same core). On the
+  Gellan bags (strong Stribeck drop) it takes the bristle damping rate from the state's step
+  (``damping_rate: step``), offline from the zero-lag velocity (``velocity``); the porcine
+  presets keep ``velocity`` for both (measured better there);
 * the floor: the same friction model driven by the truth ``relative_velocity`` (and, for the
   displacement-driven bristle, the truth relative displacement), a scoring device only this
   benchmark uses; its friction RMSE and its all-phase tip RMSE.
@@ -167,10 +170,9 @@ def configure(name: str, label: str) -> offline.Configs:
     file, overrides = BAG_CONFIGS[name]
     if label != 'paper' and name in NEW_FILES:
         configs = offline.load_configs(CONFIG / NEW_FILES[name])
-        if label == 'causal':  # the live pipeline: causal velocity, damping rate by step
+        if label == 'causal':  # the live pipeline's velocity, the preset's damping rate
             configs = configs._replace(
-                observer=dataclasses.replace(configs.observer, offline_velocity='causal'),
-                friction=dataclasses.replace(configs.friction, damping_rate='step'))
+                observer=dataclasses.replace(configs.observer, offline_velocity='causal'))
         return configs
     configs = offline.load_configs(CONFIG / file)
     k_t, c_t = TISSUE[name.split('_')[0]]

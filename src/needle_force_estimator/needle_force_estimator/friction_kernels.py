@@ -1,8 +1,9 @@
 """Scalar equations and batch kernel of the LuGre-family friction models (see :mod:`.friction`).
 
-Plain module-level functions: run as they are by the per-sample path
+Plain module-level functions: run as they are by the per-sample path of the papers' models
 (:meth:`.friction.FrictionModel.update`), and compiled once by numba (:mod:`.jit`, cached on disk)
-for the batch kernel :data:`KERNEL`. One source for both.
+for the batch kernels :data:`KERNEL`, :data:`KERNEL_DISPLACEMENT` and the per-sample
+displacement-driven update :data:`SAMPLE_DISPLACEMENT`. One source for all.
 """
 
 from __future__ import annotations
@@ -500,9 +501,11 @@ _COMPILED = compile_family(globals(), (
 KERNEL = _COMPILED['_kernel']
 #: The displacement-driven batch kernel, compiled (see :func:`_kernel_displacement`).
 KERNEL_DISPLACEMENT = _COMPILED['_kernel_displacement']
-#: The per-sample functions, plain Python (no dispatch overhead).
+#: The per-sample function of the papers' models, plain Python (no dispatch overhead).
 SAMPLE = _sample
-SAMPLE_DISPLACEMENT = _sample_displacement
+#: The per-sample displacement-driven function, compiled: its tissue solve iterates, and a
+#: compiled call (~7 us) beats the Python one (~40 us) despite the dispatch.
+SAMPLE_DISPLACEMENT = _COMPILED['_sample_displacement']
 #: Model I split as (mean bristle state z, force without sigma2 v), plain Python.
 MODEL_I_SPLIT = _model_i
 
@@ -518,3 +521,6 @@ def warm_up() -> None:
                         np.array([MODEL_III_B, 1203.0, 374.0, 14.0, 0.788, 0.033, 88.0, 5.0,
                                   0.0025, 14.0, 0.033, 14.0, 300.0, 1000.0, 2.5e-7, 1.0]),
                         np.empty((2, 4)), np.empty(2, np.int8))
+    SAMPLE_DISPLACEMENT(0.0, 0.0, True, 0.0, 0.0, 0.0, 1e-3, 1e-3, 1e-6, 0.05, MODEL_III_B,
+                        1203.0, 374.0, 14.0, 0.788, 0.033, 88.0, 5.0, 0.0025, 14.0, 0.033,
+                        14.0, 300.0, 1000.0, 2.5e-7, False)

@@ -27,7 +27,8 @@ RANGES = {'sigma0': POSITIVE, 'sigma1': POSITIVE, 'sigma2': POSITIVE, 'mu_s': PO
           'ramp_width': (0.0, 10.0), 'reference_length': (0.0, 10.0),
           'karnopp_coulomb': POSITIVE, 'karnopp_viscous': POSITIVE,
           'contact_length': (0.0, 10.0), 'entry_position': (-10.0, 10.0),
-          'tissue_thickness': (0.0, 10.0)}
+          'tissue_thickness': (0.0, 10.0), 'tissue_stiffness': POSITIVE,
+          'tissue_damping': POSITIVE, 'displacement_deadband': (0.0, 1e-2)}
 
 
 class FrictionEstimatorNode(Node):

@@ -21,7 +21,7 @@ from .observer import ObserverConfig, VelocityObserver
 from .ros_support import ConfigParameters, DropCounter, estimate_qos, spin
 
 RANGES = {'joint_scale': (-1e6, 1e6), 'epsilon': (1e-6, 1e3), 'reset_gap': (1e-4, 60.0),
-          'acceleration_cutoff': (1e-3, 1e3)}
+          'acceleration_cutoff': (1e-3, 1e3), 'zero_lag_cutoff': (1e-3, 1e3)}
 
 
 # Input QoS can be set per topic: qos_overrides./needle/joint_states.subscription.depth etc.
