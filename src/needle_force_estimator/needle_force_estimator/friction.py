@@ -64,6 +64,7 @@ from .friction_kernels import (
     _sign,
     beta_iii_a,
     beta_iii_b,
+    load_sample_displacement,
     normal_load_iii_a,
     normal_load_iii_b,
     stribeck,
@@ -496,6 +497,8 @@ class FrictionModel:
         )
         self._sample = SAMPLE
         self._displacement = cfg.bristle_drive == 'displacement'
+        if self._displacement:
+            load_sample_displacement()  # at construction (node start), not at the first sample
         self._tissue_args = (cfg.tissue_stiffness, cfg.tissue_damping, cfg.displacement_deadband,
                              cfg.damping_rate == 'step')
         self.reset()

@@ -510,8 +510,19 @@ SAMPLE_DISPLACEMENT = _COMPILED['_sample_displacement']
 MODEL_I_SPLIT = _model_i
 
 
+def load_sample_displacement() -> None:
+    """Load (or compile) the compiled per-sample update now, not at the first live sample.
+
+    A node calls it at start: numba loads a cached function at its first call (~0.5 s), which
+    at the first sample would hold that sample past its consumers' wait.
+    """
+    SAMPLE_DISPLACEMENT(0.0, 0.0, True, 0.0, 0.0, 0.0, 1e-3, 1e-3, 1e-6, 0.05, MODEL_III_B,
+                        1203.0, 374.0, 14.0, 0.788, 0.033, 88.0, 5.0, 0.0025, 14.0, 0.033,
+                        14.0, 300.0, 1000.0, 2.5e-7, False)
+
+
 def warm_up() -> None:
-    """Compile (or load from the cache) the batch kernel with a two-sample run."""
+    """Compile (or load from the cache) the batch kernels with a two-sample run."""
     out = np.empty((2, 3))
     KERNEL(np.array([0.0, 1e-3]), np.array([1e-3, 1e-3]), np.array([0.05, 0.05]),
            np.zeros(3), np.array([MODEL_III_B, 1203.0, 374.0, 14.0, 0.788, 0.033, 88.0, 5.0,
@@ -521,6 +532,4 @@ def warm_up() -> None:
                         np.array([MODEL_III_B, 1203.0, 374.0, 14.0, 0.788, 0.033, 88.0, 5.0,
                                   0.0025, 14.0, 0.033, 14.0, 300.0, 1000.0, 2.5e-7, 1.0]),
                         np.empty((2, 4)), np.empty(2, np.int8))
-    SAMPLE_DISPLACEMENT(0.0, 0.0, True, 0.0, 0.0, 0.0, 1e-3, 1e-3, 1e-6, 0.05, MODEL_III_B,
-                        1203.0, 374.0, 14.0, 0.788, 0.033, 88.0, 5.0, 0.0025, 14.0, 0.033,
-                        14.0, 300.0, 1000.0, 2.5e-7, False)
+    load_sample_displacement()
