@@ -34,6 +34,19 @@ Edge cases (all outputs stay finite for every finite input):
   clears the state and restarts with dt = 0 (reported as ``reset``). Non-finite stamp, velocity or
   contact length: :meth:`FrictionModel.update` returns ``None`` and leaves the state untouched.
 
+Beyond the papers (issue 15), selected by parameters (defaults: the papers' behaviour):
+
+- ``bristle_drive='displacement'``: the bristle state follows the encoder displacement (math.md,
+  displacement form: the exact update with ``v dt`` replaced by the step's displacement), which
+  has no lag at reversals and stops; the velocity only enters g(v), sigma1 dz/dt and sigma2 v.
+  ``displacement_deadband`` passes the position through a play operator one encoder count wide
+  (a servo dither is no motion); ``damping_rate`` takes dz/dt from the velocity or from the
+  state's own step.
+- ``tissue_stiffness`` / ``tissue_damping``: the tissue as a massless Kelvin-Voigt body dragged by
+  the friction, ``k_t x_t + c_t dx_t/dt = F_f``; the tissue velocity over each step is solved
+  (Newton) with the friction of the relative motion, so the relative velocity, the moving tissue
+  and the relaxation during a hold (the spring pulling the tissue back) follow from it.
+
 One implementation of each equation (plain module-level scalar ``math`` code in
 :mod:`.friction_kernels`) serves the per-sample :meth:`FrictionModel.update` (run as Python) and
 the batch :func:`run` (the same source compiled once per machine with numba, cached on disk, when

@@ -248,3 +248,24 @@ def test_damping_rate_by_step_closed_form() -> None:
                                rtol=1e-7, atol=1e-12)
     with pytest.raises(ConfigError, match='damping_rate'):
         dataclasses.replace(MODEL_II, damping_rate='lagged')
+
+
+def test_offline_detected_mode_replays_the_zero_lag_velocity() -> None:
+    from needle_force_estimator import offline
+    from needle_force_estimator.cutting import CuttingConfig
+
+    stamps = np.arange(1, 3001) * 1e-3
+    position = np.round((0.004 * stamps - 0.002) / 2.5e-7) * 2.5e-7
+    wrench = stamps[::5]
+    configs = offline.Configs(observer.ObserverConfig(),
+                              dataclasses.replace(MODEL_II, contact_mode='detected'),
+                              CuttingConfig())
+    est = offline.estimate(configs, stamps, position, wrench, np.zeros(wrench.size),
+                           zero_lag=True)
+    expected = observer.zero_lag(stamps, position, configs.observer)
+    np.testing.assert_array_equal(est.velocity.velocity_fast, expected.velocity_fast)
+    causal = offline.estimate(configs, stamps, position, wrench, np.zeros(wrench.size),
+                              zero_lag=False)
+    np.testing.assert_array_equal(causal.velocity.velocity_fast,
+                                  observer.run(stamps, position).velocity_fast)
+    assert offline.velocity_method(configs).startswith('zero_lag')
