@@ -277,17 +277,53 @@ def _observer_kernel(
     state[6] = 1.0 if initialized else 0.0
 
 
-_COMPILED = compile_family(globals(), ('_hgo_step', '_observer_sample', '_observer_kernel'))
+def _biquad_pass(x: FloatArray, b0: float, b1: float, b2: float, a1: float, a2: float,
+                 out: FloatArray) -> None:
+    # One forward pass of a biquad (direct form II transposed), started in its steady state
+    # for a constant input x[0] (unit DC gain): no start-up transient.
+    z2 = (b2 - a2) * x[0]
+    z1 = (b1 - a1) * x[0] + z2
+    for i in range(x.shape[0]):
+        y = b0 * x[i] + z1
+        z1 = b1 * x[i] - a1 * y + z2
+        z2 = b2 * x[i] - a2 * y
+        out[i] = y
+
+
+def _lowpass_filtfilt(x: FloatArray, cutoff: float, step: float, pad: int) -> FloatArray:
+    # Zero-phase second-order Butterworth low-pass (bilinear transform, cutoff [Hz], sample
+    # step [s]) run forward and backward over x extended by odd reflection of pad samples at
+    # each end, as scipy.signal.filtfilt does (without its import cost at start-up).
+    k = math.tan(math.pi * cutoff * step)
+    norm = 1.0 / (1.0 + math.sqrt(2.0) * k + k * k)
+    b0 = k * k * norm
+    a1 = 2.0 * (k * k - 1.0) * norm
+    a2 = (1.0 - math.sqrt(2.0) * k + k * k) * norm
+    n = x.shape[0]
+    ext = np.empty(n + 2 * pad)
+    for i in range(pad):
+        ext[i] = 2.0 * x[0] - x[pad - i]
+        ext[n + pad + i] = 2.0 * x[n - 1] - x[n - 2 - i]
+    ext[pad:pad + n] = x
+    forward = np.empty(ext.shape[0])
+    _biquad_pass(ext, b0, 2.0 * b0, b0, a1, a2, forward)
+    backward = np.empty(ext.shape[0])
+    _biquad_pass(forward[::-1].copy(), b0, 2.0 * b0, b0, a1, a2, backward)
+    return backward[::-1][pad:pad + n].copy()
+
+
+_COMPILED = compile_family(globals(), ('_hgo_step', '_observer_sample', '_observer_kernel',
+                                       '_biquad_pass', '_lowpass_filtfilt'))
+_filtfilt = _COMPILED['_lowpass_filtfilt']
 _compiled_kernel = _COMPILED['_observer_kernel']
 
 
 def warm_up() -> None:
-    """Compile (or load from the cache) the batch kernel with a two-sample run."""
+    """Compile (or load from the cache) the batch kernels with short runs."""
+    _filtfilt(np.linspace(0.0, 1.0, 32), 10.0, 1e-3, 8)
     _compiled_kernel(np.array([0.0, 1e-3]), np.array([0.0, 1e-6]), np.zeros(7),
                      np.array([40.0, 400.0, 9.0, 20.25, 1.0, 0.008, 0.05, 1.0]),
                      np.empty((2, 4)), np.empty(2, np.int8))
-
-
 
 
 class VelocityObserver:
@@ -444,7 +480,7 @@ def zero_lag(
 
     As :func:`run` (same validity, resets and slow velocity), with ``velocity_fast`` the central
     difference of the positions and ``acceleration`` the central difference of that velocity,
-    each filtered forward and backward (``scipy.signal.sosfiltfilt``) by a second-order
+    each filtered forward and backward (as ``scipy.signal.filtfilt``) by a second-order
     Butterworth low-pass (``zero_lag_cutoff`` for the velocity, ``acceleration_cutoff`` for the
     acceleration) at the segment's median step: zero phase, so no lag at reversals and stops.
     Each stretch between observer resets (gaps longer than ``reset_gap``) is filtered on its
@@ -459,8 +495,6 @@ def zero_lag(
         Arrays of estimates, one entry per input sample.
 
     """
-    from scipy.signal import butter, sosfiltfilt
-
     cfg = config if config is not None else ObserverConfig()
     causal = run(stamps, positions_joint, cfg)
     stamp_array = np.asarray(stamps, dtype=np.float64)
@@ -477,12 +511,11 @@ def zero_lag(
         nyquist = 0.5 / step
         if not cfg.zero_lag_cutoff < nyquist:
             continue
-        sos = butter(2, cfg.zero_lag_cutoff, fs=1.0 / step, output='sos')
-        v = sosfiltfilt(sos, np.gradient(causal.position[rows], t))
+        pad = min(rows.size - 2, int(3.0 / (cfg.zero_lag_cutoff * step)) + 1)
+        v = _filtfilt(np.gradient(causal.position[rows], t), cfg.zero_lag_cutoff, step, pad)
         velocity[rows] = v
-        sos_a = butter(2, min(cfg.acceleration_cutoff, 0.9 * nyquist), fs=1.0 / step,
-                       output='sos')
-        acceleration[rows] = sosfiltfilt(sos_a, np.gradient(v, t))
+        acceleration[rows] = _filtfilt(np.gradient(v, t),
+                                       min(cfg.acceleration_cutoff, 0.9 * nyquist), step, pad)
     return causal._replace(velocity_fast=velocity, acceleration=acceleration)
 
 

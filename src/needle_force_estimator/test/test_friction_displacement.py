@@ -269,3 +269,16 @@ def test_offline_detected_mode_replays_the_zero_lag_velocity() -> None:
     np.testing.assert_array_equal(causal.velocity.velocity_fast,
                                   observer.run(stamps, position).velocity_fast)
     assert offline.velocity_method(configs).startswith('zero_lag')
+
+
+@pytest.mark.parametrize('cutoff', [10.0, 80.0])
+def test_zero_lag_filter_equals_scipy_filtfilt(cutoff: float) -> None:
+    # the suite's forward-backward Butterworth (no scipy.signal import at start-up) against
+    # scipy's filtfilt with the same padding and steady-state initial conditions
+    from scipy.signal import butter, filtfilt
+
+    x = np.cumsum(np.random.default_rng(1).normal(size=5000))
+    pad = int(3.0 / (cutoff * 1e-3)) + 1
+    b, a = butter(2, cutoff, fs=1000.0)
+    np.testing.assert_allclose(observer._filtfilt(x, cutoff, 1e-3, pad),
+                               filtfilt(b, a, x, padlen=pad), rtol=0, atol=1e-9)
