@@ -19,9 +19,11 @@ options on). Printed per bag and configuration:
   displacement-driven bristle, the truth relative displacement), a scoring device only this
   benchmark uses; its friction RMSE and its all-phase tip RMSE.
 
-Only the offline path is run (live runs through ``needle_pipeline`` are not part of this script).
+Live runs are not started by this script: the "causal" row is the live pipeline's computation on
+the recorded inputs, and ``--demo BAG`` scores a `make demo` recording's own live estimates
+("live" row) beside both presets run offline on its inputs.
 
-    python benchmarks/accuracy.py [BAG ...]
+    python benchmarks/accuracy.py [BAG ...] [--demo bags/demo/porcine_tissue_...]
 """
 
 from __future__ import annotations
@@ -165,6 +167,39 @@ NEW_FILES = {'insert_1mm_s': 'porcine_liver.yaml', 'insert_12mm_s': 'porcine_liv
              'insert_25mm_s': 'porcine_liver.yaml'}
 
 
+def live_estimates(path: Path, n_wrench: int) -> offline.Estimates | None:
+    """The estimates a live run recorded in the bag (``/needle/cutting_force``), as Estimates.
+
+    Rows are matched to the wrench samples by stamp; only the fields :func:`score` reads are
+    filled. None when the bag has no estimates.
+    """
+    from needle_force_estimator.cutting import CuttingSeries
+
+    with bagio.BagReader(path) as reader:
+        if '/needle/cutting_force' not in reader.topics:
+            return None
+        t_wrench, _, _ = bagio.read_wrench(reader, '/needle/wrench')
+        decode = reader.decoder('needle_msgs/msg/CuttingForce')
+        rows = {msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec: msg
+                for msg in (decode(m.data) for m in reader.messages(['/needle/cutting_force']))}
+    keys = np.round(t_wrench * 1e9).astype(np.int64)
+    nan = np.full(n_wrench, np.nan)
+    cut, fric, inter = nan.copy(), nan.copy(), nan.copy()
+    valid = np.zeros(n_wrench, dtype=bool)
+    for j, key in enumerate(keys.tolist()):
+        msg = rows.get(key)
+        if msg is not None:
+            cut[j], fric[j], inter[j], valid[j] = (msg.cutting_force, msg.friction_force,
+                                                   msg.interaction_force, True)
+    zeros = np.zeros(n_wrench)
+    series = CuttingSeries(cut, inter, zeros, fric, zeros.astype(np.uint8), zeros, zeros,
+                           zeros.astype(bool), zeros.astype(np.uint32), zeros,
+                           zeros.astype(bool), zeros.astype(np.uint8), valid)
+    none: Any = None  # score() reads only the cutting series
+    return offline.Estimates(np.zeros(0, dtype=bool), none, np.zeros(0, dtype=bool), none,
+                             series, None)
+
+
 def configure(name: str, label: str) -> offline.Configs:
     """The paper, new, or new-causal (the live pipeline's velocity) configuration of a bag."""
     file, overrides = BAG_CONFIGS[name]
@@ -175,7 +210,7 @@ def configure(name: str, label: str) -> offline.Configs:
                 observer=dataclasses.replace(configs.observer, offline_velocity='causal'))
         return configs
     configs = offline.load_configs(CONFIG / file)
-    k_t, c_t = TISSUE[name.split('_')[0]]
+    k_t, c_t = TISSUE.get(name.split('_')[0], (0.0, 0.0))
     extra = PAPER if label == 'paper' else {
         'observer': NEW['observer'] if label == 'new' else PAPER['observer'],
         'friction': {**NEW['friction'], 'tissue_stiffness': k_t, 'tissue_damping': c_t,
@@ -197,8 +232,17 @@ def run_config(bag: dict[str, np.ndarray], configs: offline.Configs
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('bags', nargs='*', help='bag names under bags/ (default: all)')
+    parser.add_argument('--demo', action='append', default=[], metavar='BAG',
+                        help='also score a `make demo` recording (porcine_tissue preset): '
+                        'the live estimates it holds, and both presets offline')
     args = parser.parse_args(argv)
-    names = args.bags or [name for name in BAG_CONFIGS if (ROOT / 'bags' / name).is_dir()]
+    names = args.bags or ([] if args.demo else
+                          [name for name in BAG_CONFIGS if (ROOT / 'bags' / name).is_dir()])
+    for demo in args.demo:
+        key = f'demo:{demo}'
+        BAG_CONFIGS[key] = ('paper_porcine_tissue.yaml', {})
+        NEW_FILES[key] = 'porcine_tissue.yaml'
+        names.append(key)
     columns = ['friction', 'tip all', *(f'tip {p}' for p in PHASES), 'event peak']
     header = f'{"bag":<22}{"config":<7}' + ''.join(f'{c.replace("tip ", ""):>11}' for c in columns)
     header += f'{"floor fr":>10}{"floor tip":>10}'
@@ -207,16 +251,23 @@ def main(argv: list[str] | None = None) -> int:
     print(header)
     ratios = []
     for name in names:
-        bag = read_bag(ROOT / 'bags' / name)
+        path = Path(name[5:]) if name.startswith('demo:') else ROOT / 'bags' / name
+        bag = read_bag(path)
         results = {}
         for label in ('paper', 'new', 'causal'):
             result, fl = run_config(bag, configure(name, label))
             results[label] = (result, fl)
             cells = ''.join(f'{result[c]:>11.1f}' for c in columns)
-            print(f'{name:<22}{label:<7}{cells}{fl["friction"]:>10.1f}{fl["tip all"]:>10.1f}',
+            print(f'{name[-22:]:<22}{label:<7}{cells}{fl["friction"]:>10.1f}'
+                  f'{fl["tip all"]:>10.1f}', flush=True)
+        live = live_estimates(path, bag['t_wrench'].size) if name.startswith('demo:') else None
+        if live is not None:
+            result = score(bag, live)
+            cells = ''.join(f'{result[c]:>11.1f}' for c in columns)
+            print(f'{name[-22:]:<22}{"live":<7}{cells}   (the estimates recorded in the run)',
                   flush=True)
         (paper, _), (new, fl_new), (causal, _) = (results[k] for k in ('paper', 'new', 'causal'))
-        ratios.append(f'{name:<22}' + ''.join(
+        ratios.append(f'{name[-22:]:<22}' + ''.join(
             f'{paper[c] / new[c]:>9.1f}x' for c in ('friction', 'tip all', 'event peak'))
             + ''.join(f'{paper[c] / causal[c]:>9.1f}x' for c in ('friction', 'tip all',
                                                                  'event peak'))
