@@ -45,7 +45,8 @@ Beyond the papers (issue 15), selected by parameters (defaults: the papers' beha
 - ``tissue_stiffness`` / ``tissue_damping``: the tissue as a massless Kelvin-Voigt body dragged by
   the friction, ``k_t x_t + c_t dx_t/dt = F_f``; the tissue velocity over each step is solved
   (Newton) with the friction of the relative motion, so the relative velocity, the moving tissue
-  and the relaxation during a hold (the spring pulling the tissue back) follow from it.
+  and the relaxation during a hold (the spring pulling the tissue back) follow from it. With
+  ``tissue_engagement='contact'`` the dragged tissue's k_t and c_t scale with L / thickness.
 
 One implementation of each equation (plain module-level scalar ``math`` code in
 :mod:`.friction_kernels`) serves the per-sample :meth:`FrictionModel.update` (run as Python) and
@@ -99,6 +100,7 @@ __all__ = [
     'MAX_GROWTH_EXPONENT',
     'MIN_CONTACT_LENGTH',
     'MODELS',
+    'TISSUE_ENGAGEMENTS',
     'VELOCITY_SOURCES',
     'beta_iii_a',
     'beta_iii_b',
@@ -123,6 +125,8 @@ VELOCITY_SOURCES = ('slow', 'fast')
 BRISTLE_DRIVES = ('velocity', 'displacement')
 #: Where the bristle damping's dz/dt comes from (displacement drive).
 DAMPING_RATES = ('velocity', 'step')
+#: How much of the tissue body the friction drags: the part along the contact, or all of it.
+TISSUE_ENGAGEMENTS = ('contact', 'whole')
 
 
 
@@ -282,6 +286,7 @@ _PARAMETER_TO_FIELD = {
     'tissue_damping': 'tissue_damping',
     'displacement_deadband': 'displacement_deadband',
     'damping_rate': 'damping_rate',
+    'tissue_engagement': 'tissue_engagement',
 }
 
 
@@ -317,6 +322,9 @@ class FrictionConfig:
         tissue_stiffness: k_t [N/m] of the tissue dragged by the friction (massless
             Kelvin-Voigt body; ``bristle_drive='displacement'`` only).
         tissue_damping: c_t [N s/m] of that tissue body; 0 = rigid tissue (no tissue state).
+        tissue_engagement: ``'contact'``: k_t and c_t are the whole ``tissue_thickness``'s and
+            scale with the contact length (only the tissue along the shaft is dragged);
+            ``'whole'``: constant (also with ``tissue_thickness`` 0).
         displacement_deadband: Width [m] of the play operator on the encoder position that
             drives the bristles (``'displacement'``): one encoder count, so a servo dither
             within it is no motion; 0 = the raw encoder.
@@ -348,6 +356,7 @@ class FrictionConfig:
     tissue_damping: float = 0.0
     displacement_deadband: float = 0.0
     damping_rate: str = 'velocity'
+    tissue_engagement: str = 'contact'
 
     def __post_init__(self) -> None:
         """Validate and normalise the whole set (raises ConfigError)."""
@@ -385,6 +394,9 @@ class FrictionConfig:
                 'tissue_damping', self.tissue_damping, at_least=0.0, reason='0 = rigid tissue'
             ),
             'damping_rate': check_choice('damping_rate', self.damping_rate, DAMPING_RATES),
+            'tissue_engagement': check_choice(
+                'tissue_engagement', self.tissue_engagement, TISSUE_ENGAGEMENTS
+            ),
             'displacement_deadband': check_range(
                 'displacement_deadband', self.displacement_deadband, at_least=0.0,
                 reason='0 = the raw encoder position'
@@ -512,8 +524,9 @@ class FrictionModel:
         self._displacement = cfg.bristle_drive == 'displacement'
         if self._displacement:
             load_sample_displacement()  # at construction (node start), not at the first sample
+        engaged = cfg.tissue_thickness if cfg.tissue_engagement == 'contact' else 0.0
         self._tissue_args = (cfg.tissue_stiffness, cfg.tissue_damping, cfg.displacement_deadband,
-                             cfg.damping_rate == 'step')
+                             cfg.damping_rate == 'step', engaged)
         self.reset()
 
     @property

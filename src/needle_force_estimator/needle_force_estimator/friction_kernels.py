@@ -373,6 +373,7 @@ def _sample_displacement(
     c_t: float,
     deadband: float,
     rate_by_step: bool,
+    engaged_length: float,
 ) -> tuple[int, float, float, float, float, float, float]:
     # One sample of the displacement-driven model: returns (status, z, force, normal_load, x_t,
     # u, y); v is the needle velocity, position the encoder's needle position, y the position
@@ -418,6 +419,11 @@ def _sample_displacement(
     else:
         beta = 0.0
         load = 1.0
+    if c_t > 0.0 and engaged_length > 0.0 and length < engaged_length:
+        # only the tissue along the shaft is dragged: its stiffness and damping scale with the
+        # contact length (k_t, c_t are those of the whole thickness engaged_length)
+        k_t = k_t * length / engaged_length
+        c_t = c_t * length / engaged_length
     if c_t <= 0.0:  # rigid tissue: the relative motion is the needle's
         z_new, force = _displacement_force(z, dx, v, dt, rate_by_step, beta, load, sigma0,
                                            sigma1, sigma2, mu_s, mu_c, alpha)
@@ -431,8 +437,8 @@ def _sample_displacement(
         r_h, _, _ = _tissue_residual(u + h, z, dx, v, dt, rate_by_step, x_t, k_t, c_t, beta,
                                      load, sigma0, sigma1, sigma2, mu_s, mu_c, alpha)
         slope = (r_h - r) / h
-        if slope < c_t:
-            slope = c_t
+        if slope < c_t + 1e-12:  # a safeguard: the residual's slope is >= c_t
+            slope = c_t + 1e-12
         step = r / slope
         u = u - step
         r, z_new, force = _tissue_residual(u, z, dx, v, dt, rate_by_step, x_t, k_t, c_t, beta,
@@ -454,7 +460,8 @@ def _kernel_displacement(
 ) -> None:
     # Batch loop over _sample_displacement. state = [z, last_stamp, initialized, last_position,
     # x_t, u] (in place); params = [model, sigma0, sigma1, sigma2, mu_s, mu_c, alpha, lambda, w,
-    # f, C, B, k_t, c_t, deadband, rate_by_step]; out = (n, 4) force, bristle_state,
+    # f, C, B, k_t, c_t, deadband, rate_by_step, engaged_length]; out = (n, 4) force,
+    # bristle_state,
     # normal_load, v - u.
     z = state[0]
     last_stamp = state[1]
@@ -468,7 +475,7 @@ def _kernel_displacement(
             z, last_stamp, initialized, last_position, x_t, u, stamps[i], velocities[i],
             positions[i], lengths[i], model, params[1], params[2], params[3], params[4],
             params[5], params[6], params[7], params[8], params[9], params[10], params[11],
-            params[12], params[13], params[14], params[15] != 0.0,
+            params[12], params[13], params[14], params[15] != 0.0, params[16],
         )
         flags[i] = status
         if status == REJECTED:
@@ -518,7 +525,7 @@ def load_sample_displacement() -> None:
     """
     SAMPLE_DISPLACEMENT(0.0, 0.0, True, 0.0, 0.0, 0.0, 1e-3, 1e-3, 1e-6, 0.05, MODEL_III_B,
                         1203.0, 374.0, 14.0, 0.788, 0.033, 88.0, 5.0, 0.0025, 14.0, 0.033,
-                        14.0, 300.0, 1000.0, 2.5e-7, False)
+                        14.0, 300.0, 1000.0, 2.5e-7, False, 0.076)
 
 
 def warm_up() -> None:
@@ -530,6 +537,7 @@ def warm_up() -> None:
     KERNEL_DISPLACEMENT(np.array([0.0, 1e-3]), np.array([1e-3, 1e-3]), np.array([0.0, 1e-6]),
                         np.array([0.05, 0.05]), np.zeros(6),
                         np.array([MODEL_III_B, 1203.0, 374.0, 14.0, 0.788, 0.033, 88.0, 5.0,
-                                  0.0025, 14.0, 0.033, 14.0, 300.0, 1000.0, 2.5e-7, 1.0]),
+                                  0.0025, 14.0, 0.033, 14.0, 300.0, 1000.0, 2.5e-7, 1.0,
+                                  0.076]),
                         np.empty((2, 4)), np.empty(2, np.int8))
     load_sample_displacement()

@@ -282,3 +282,19 @@ def test_zero_lag_filter_equals_scipy_filtfilt(cutoff: float) -> None:
     b, a = butter(2, cutoff, fs=1000.0)
     np.testing.assert_allclose(observer._filtfilt(x, cutoff, 1e-3, pad),
                                filtfilt(b, a, x, padlen=pad), rtol=0, atol=1e-9)
+
+
+def test_tissue_engagement_scales_with_the_contact() -> None:
+    # half the thickness in contact drags half the tissue: as a whole tissue of half k_t, c_t
+    stamps = np.arange(0, 2000) * 1e-3
+    v = np.full(stamps.size, 3e-3)
+    contact = dataclasses.replace(MODEL_II, tissue_stiffness=300.0, tissue_damping=100.0,
+                                  tissue_thickness=0.076)
+    half = dataclasses.replace(contact, tissue_stiffness=150.0, tissue_damping=50.0,
+                               tissue_engagement='whole')
+    a = friction.run(stamps, v, 0.038, contact, position=v * stamps)
+    b = friction.run(stamps, v, 0.038, half, position=v * stamps)
+    np.testing.assert_allclose(a.force, b.force, rtol=1e-12, atol=1e-15)
+    full = friction.run(stamps, v, 0.038, dataclasses.replace(contact, tissue_engagement='whole'),
+                        position=v * stamps)
+    assert not np.allclose(full.force, a.force)
