@@ -344,6 +344,15 @@ def test_player_third_party_bag(ros: RosContext, name: str) -> None:
     played, skipped = _interop_expectations(name)
     if name == 'ros2bag_tools-range.bag':
         assert len(skipped) == 1 and '/range (sensor_msgs/msg/Range)' in skipped[0]
+    if not played:  # an empty bag, or nothing that decodes here: nothing useful to do
+        result = run_tool('bag_player', str(path), '--rate', '0')
+        lines = own_lines(result.stdout + result.stderr)
+        assert result.returncode == 2, lines
+        errors = [line for line in lines if line.startswith('bag_player: error: ')]
+        assert len(errors) == 1, lines
+        assert ('the bag has no messages' in errors[0]
+                or 'nothing to play' in errors[0]), (errors, skipped)
+        return
     node = ros.node('bt_interop_listener')
     collector = RawCollector(node, {topic: cls for topic, (cls, _) in played.items()})
     with RosProcess(PKG, 'bag_player', [str(path), '--rate', '0', '--delay', '3']) as player:
@@ -451,7 +460,7 @@ def test_process_bag_matches_live_nodes(live_run: Path, tmp_path: Path) -> None:
     """
     out = tmp_path / 'offline'
     result = run_tool('process_bag', str(live_run), str(out), '--params-file', str(PARAMS),
-                      '--quiet')
+                      '--quiet', '--causal')
     assert result.returncode == 0, result.stdout + result.stderr
     joints = _decoded(live_run, '/needle/joint_states')
     wrenches = _decoded(live_run, '/needle/wrench')

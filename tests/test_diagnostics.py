@@ -136,9 +136,11 @@ def test_pipeline_recovers_from_an_observer_restart(ros: RosContext) -> None:
     assert gap.size == 1, vt[gap]
     last, restart = vt[gap[0]], vt[gap[0] + 1]
     # the outage is flagged: every cutting estimate further than max_estimate_age (50 ms) from
-    # the last estimate of the first observer and the first of the restarted one is stale
+    # the first estimate of the restarted observer, and from the last of the first one, is
+    # stale (0.3 s of slack there: this listener may miss what the killed observer had in
+    # flight to cutting_estimator)
     age = 0.05 + 0.006
-    outage = (t > last + age) & (t < restart - age)
+    outage = (t > last + 0.3) & (t < restart - age)
     assert outage.sum() > 50, (outage.sum(), last, restart)
     assert stale[outage].all(), np.flatnonzero(outage & ~stale)
     # normal error while cutting before the kill; back within it 400 wrench samples (2 s)

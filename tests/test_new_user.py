@@ -341,7 +341,7 @@ def test_estimators_say_what_they_run_and_warn_about_silent_inputs(ros: RosConte
             proc.output()
         out = proc.output()
     start = next(line for line in out.splitlines() if 'cutting_estimator: mass=' in line)
-    assert 'in /needle/wrenchh (depth 5)' in start and 'sim time' in start, start
+    assert 'in /needle/wrenchh (depth 1000)' in start and 'sim time' in start, start
     assert 'no publisher on /needle/wrenchh' in out
 
 
@@ -457,7 +457,8 @@ def test_process_bag_csv_checks_and_columns(tmp_path: Path) -> None:
 def test_truncated_bag_message_names_the_command(tmp_path: Path) -> None:
     bag = tmp_path / 'killed'
     bag.mkdir()
-    shutil.copy(next((BAGS / 'insert_25mm_s').glob('*.mcap')), bag / 'killed_0.mcap')
+    data = next((BAGS / 'insert_25mm_s').glob('*.mcap')).read_bytes()
+    (bag / 'killed_0.mcap').write_bytes(data[:len(data) // 2])  # killed mid-chunk
     line = one_line_error(run(EST, 'process_bag', str(bag), str(tmp_path / 'o'), '--quiet'))
     assert 'bag_recorder --repair' in line, line
 

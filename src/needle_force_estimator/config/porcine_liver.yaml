@@ -7,13 +7,18 @@
 # divided by the III-B normal load F_n(tip_depth), against the retraction speed; the two speeds
 # give F/F_n = 0.826 N at 12.70 mm/s and 1.106 N at 25.39 mm/s -> mu_c 0.546 N,
 # sigma2 22.05 N s/m). See docs/presets.md for the commands.
+# The suite's estimator beyond the papers (issue 15; paper_porcine_liver.yaml is the papers'):
+# bristles driven by the encoder displacement, a Kelvin-Voigt tissue state dragged by the
+# friction, the needle velocity in the velocity terms (zero-lag offline). The tissue's stiffness
+# and damping are needle_robot_sim's porcine_liver tissue.stiffness/damping, standing in for an
+# identification of the tissue (identify does not fit them yet).
 /**/velocity_observer:
   ros__parameters:
     joint: needle_insertion
     fast_gains: [40.0, 400.0]     # 001
     slow_gains: [9.0, 20.25]      # 001: a1s = 9 for soft tissue, critically damped
-    # Sensor QoS stays best effort; a deeper queue rides out scheduling hiccups on 2 cores.
-    qos_overrides./needle/joint_states.subscription.depth: 200
+    offline_velocity: zero_lag    # process_bag: forward-backward needle velocity (no lag)
+    zero_lag_cutoff: 80.0         # Hz
 /**/friction_estimator:
   ros__parameters:
     model: III-B
@@ -36,9 +41,12 @@
     contact_mode: detected        # entry = contact onset before the first puncture (cutting_estimator)
     entry_position: 0.0           # m, until the entry is detected
     tissue_thickness: 0.12        # m, the specimen's thickness (measured)
-    velocity_source: slow
+    velocity_source: fast         # the needle velocity: the tissue state supplies the tissue's
+    bristle_drive: displacement   # bristles follow the encoder displacement
+    displacement_deadband: 2.5e-7 # m, one insertion-encoder count (2 mm lead / 8000 counts)
+    tissue_stiffness: 300.0       # N/m (simulator preset, see above)
+    tissue_damping: 60.0          # N s/m (simulator preset, see above)
 /**/cutting_estimator:
   ros__parameters:
     mass: 0.044058                # kg, 44.058 g needle A + holder, weighed (002)
     entry_position: 0.0           # m, the tip at the liver surface at insertion position 0
-    qos_overrides./needle/wrench.subscription.depth: 50

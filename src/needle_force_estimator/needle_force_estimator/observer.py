@@ -22,27 +22,23 @@ discretised exactly for the real ``dt`` with ``v_f`` held over the step::
 It is 0 at constant velocity and exactly the ramp slope on a constant-acceleration input once
 settled (no ``dt/tau`` bias, unlike ``(v - y)/tau``).
 
-One implementation of the recurrence (plain scalar ``math`` code, built by ``_build``) serves both
-the per-sample :meth:`VelocityObserver.update` (run as Python: no dispatch overhead) and the batch
-:func:`run` (the same source compiled with numba when numba is importable, else plain Python).
+One implementation of the recurrence (plain module-level scalar ``math`` code) serves both the
+per-sample :meth:`VelocityObserver.update` (run as Python: no dispatch overhead) and the batch
+:func:`run` (the same source compiled once per machine by numba, cached on disk; see :mod:`.jit`).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
 
+from .jit import COMPILED, compile_family
 from .params import ConfigError, ParameterConfig, check_hurwitz, check_range, param
-
-try:  # numba is optional: without it the batch kernel runs as plain Python
-    from numba import njit as _numba_njit
-except ImportError:  # pragma: no cover - depends on the environment
-    _numba_njit = None  # type: ignore[assignment]
 
 __all__ = [
     'COMPILED',
@@ -50,11 +46,16 @@ __all__ = [
     'ObserverConfig',
     'ObserverOutput',
     'ObserverRun',
+    'OFFLINE_VELOCITIES',
     'VelocityObserver',
     'psi',
     'run',
     'slow_fast_response',
+    'zero_lag',
 ]
+
+#: Velocity of the offline tools: the live observers' (causal) or forward-backward (zero lag).
+OFFLINE_VELOCITIES = ('zero_lag', 'causal')
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -63,14 +64,6 @@ BoolArray = npt.NDArray[np.bool_]
 _REJECTED = 0
 _UPDATED = 1
 _RESET = 2
-
-
-def _jit(function: Callable[..., Any]) -> Callable[..., Any]:
-    """Compile with numba (cached) when available, else return the Python function."""
-    if _numba_njit is None:
-        return function  # pragma: no cover
-    compiled: Callable[..., Any] = _numba_njit(cache=True)(function)
-    return compiled
 
 
 @dataclass(frozen=True)
@@ -98,6 +91,13 @@ class ObserverConfig(ParameterConfig):
                              're-initialises the observers.', low=0.0, low_open=True)
     acceleration_cutoff: float = param(20.0, 'Hz', 'Bandwidth of the acceleration estimate.',
                                        low=0.0, low_open=True)
+    offline_velocity: str = param('zero_lag', '', "Offline tools only (process_bag): "
+                                  "'zero_lag' replaces the fast velocity and the acceleration "
+                                  "by forward-backward (non-causal, zero-phase) estimates, "
+                                  "'causal' keeps the live observers' (the papers'). Live "
+                                  "nodes ignore it.", choices=OFFLINE_VELOCITIES)
+    zero_lag_cutoff: float = param(80.0, 'Hz', 'Cutoff of the zero-lag velocity and '
+                                   'acceleration filters (offline).', low=0.0, low_open=True)
 
     def __post_init__(self) -> None:
         """Validate and normalise every field (raises ConfigError)."""
@@ -151,119 +151,143 @@ def _hgo_step(
     return th_new, om_new
 
 
-def _build(jit: Callable[[Callable[..., Any]], Callable[..., Any]]) -> tuple[
-    Callable[..., tuple[int, float, float, float, float, float, float]], Callable[..., None]
-]:
-    """Build the per-sample function and the batch loop with one compiler (or none).
-
-    The sources below are the single implementation; ``_build(identity)`` gives the plain Python
-    functions used per sample, ``_build(numba.njit)`` the compiled ones used in batches.
-    """
-    hgo_step = jit(_hgo_step)
-
-    def observer_sample(
-        th_f: float,
-        om_f: float,
-        th_s: float,
-        om_s: float,
-        v_filtered: float,
-        last_stamp: float,
-        initialized: bool,
-        stamp: float,
-        theta: float,
-        a1f: float,
-        a2f: float,
-        a1s: float,
-        a2s: float,
-        eps: float,
-        tau: float,
-        reset_gap: float,
-    ) -> tuple[int, float, float, float, float, float, float]:
-        # Process one joint sample (states in joint units, see module docstring).
-        # Returns (status, th_f, om_f, th_s, om_s, v_filtered, acceleration); status 0 =
-        # rejected (states returned unchanged), 1 = updated, 2 = reset from this sample.
-        if not (math.isfinite(stamp) and math.isfinite(theta)):
-            return _REJECTED, th_f, om_f, th_s, om_s, v_filtered, 0.0
-        dt = stamp - last_stamp
-        if not initialized or dt < 0.0 or dt > reset_gap:
-            return _RESET, theta, 0.0, theta, 0.0, 0.0, 0.0
-        if dt == 0.0:
-            return _REJECTED, th_f, om_f, th_s, om_s, v_filtered, 0.0
-        th_f, om_f = hgo_step(th_f, om_f, theta, dt, a1f, a2f, eps)
-        th_s, om_s = hgo_step(th_s, om_s, theta, dt, a1s, a2s, eps)
-        # Exact first-order low-pass of om_f held over the step; a = mean slope of its output.
-        gain = -math.expm1(-dt / tau)
-        acceleration = (om_f - v_filtered) * gain / dt
-        v_filtered = v_filtered + (om_f - v_filtered) * gain
-        return _UPDATED, th_f, om_f, th_s, om_s, v_filtered, acceleration
-
-    sample = jit(observer_sample)
-
-    def observer_kernel(
-        stamps: FloatArray,
-        positions: FloatArray,
-        state: FloatArray,
-        gains: FloatArray,
-        out: FloatArray,
-        flags: npt.NDArray[np.int8],
-    ) -> None:
-        # Batch loop over observer_sample. state = [th_f, om_f, th_s, om_s, v_filtered,
-        # last_stamp, initialized] (updated in place), gains = [a1f, a2f, a1s, a2s, eps, tau,
-        # reset_gap, k], out = (n, 4) position, v_f, v_s, acceleration (SI), flags = status.
-        th_f = state[0]
-        om_f = state[1]
-        th_s = state[2]
-        om_s = state[3]
-        v_filtered = state[4]
-        last_stamp = state[5]
-        initialized = state[6] != 0.0
-        a1f = gains[0]
-        a2f = gains[1]
-        a1s = gains[2]
-        a2s = gains[3]
-        eps = gains[4]
-        tau = gains[5]
-        reset_gap = gains[6]
-        k = gains[7]
-        for i in range(stamps.shape[0]):
-            status, th_f, om_f, th_s, om_s, v_filtered, acceleration = sample(
-                th_f, om_f, th_s, om_s, v_filtered, last_stamp, initialized,
-                stamps[i], positions[i], a1f, a2f, a1s, a2s, eps, tau, reset_gap,
-            )
-            flags[i] = status
-            if status == _REJECTED:
-                out[i, 0] = math.nan
-                out[i, 1] = math.nan
-                out[i, 2] = math.nan
-                out[i, 3] = math.nan
-                continue
-            last_stamp = stamps[i]
-            initialized = True
-            out[i, 0] = positions[i] / k
-            out[i, 1] = om_f / k
-            out[i, 2] = om_s / k
-            out[i, 3] = acceleration / k
-        state[0] = th_f
-        state[1] = om_f
-        state[2] = th_s
-        state[3] = om_s
-        state[4] = v_filtered
-        state[5] = last_stamp
-        state[6] = 1.0 if initialized else 0.0
-
-    return sample, jit(observer_kernel)
+def _observer_sample(
+    th_f: float,
+    om_f: float,
+    th_s: float,
+    om_s: float,
+    v_filtered: float,
+    last_stamp: float,
+    initialized: bool,
+    stamp: float,
+    theta: float,
+    a1f: float,
+    a2f: float,
+    a1s: float,
+    a2s: float,
+    eps: float,
+    tau: float,
+    reset_gap: float,
+) -> tuple[int, float, float, float, float, float, float]:
+    # Process one joint sample (states in joint units, see module docstring).
+    # Returns (status, th_f, om_f, th_s, om_s, v_filtered, acceleration); status 0 =
+    # rejected (states returned unchanged), 1 = updated, 2 = reset from this sample.
+    if not (math.isfinite(stamp) and math.isfinite(theta)):
+        return _REJECTED, th_f, om_f, th_s, om_s, v_filtered, 0.0
+    dt = stamp - last_stamp
+    if not initialized or dt < 0.0 or dt > reset_gap:
+        return _RESET, theta, 0.0, theta, 0.0, 0.0, 0.0
+    if dt == 0.0:
+        return _REJECTED, th_f, om_f, th_s, om_s, v_filtered, 0.0
+    th_f, om_f = _hgo_step(th_f, om_f, theta, dt, a1f, a2f, eps)
+    th_s, om_s = _hgo_step(th_s, om_s, theta, dt, a1s, a2s, eps)
+    # Exact first-order low-pass of om_f held over the step; a = mean slope of its output.
+    gain = -math.expm1(-dt / tau)
+    acceleration = (om_f - v_filtered) * gain / dt
+    v_filtered = v_filtered + (om_f - v_filtered) * gain
+    return _UPDATED, th_f, om_f, th_s, om_s, v_filtered, acceleration
 
 
-def _identity(function: Callable[..., Any]) -> Callable[..., Any]:
-    """Return the function unchanged (the plain-Python 'compiler')."""
-    return function
+def _observer_kernel(
+    stamps: FloatArray,
+    positions: FloatArray,
+    state: FloatArray,
+    gains: FloatArray,
+    out: FloatArray,
+    flags: npt.NDArray[np.int8],
+) -> None:
+    # Batch loop over observer_sample. state = [th_f, om_f, th_s, om_s, v_filtered,
+    # last_stamp, initialized] (updated in place), gains = [a1f, a2f, a1s, a2s, eps, tau,
+    # reset_gap, k], out = (n, 4) position, v_f, v_s, acceleration (SI), flags = status.
+    th_f = state[0]
+    om_f = state[1]
+    th_s = state[2]
+    om_s = state[3]
+    v_filtered = state[4]
+    last_stamp = state[5]
+    initialized = state[6] != 0.0
+    a1f = gains[0]
+    a2f = gains[1]
+    a1s = gains[2]
+    a2s = gains[3]
+    eps = gains[4]
+    tau = gains[5]
+    reset_gap = gains[6]
+    k = gains[7]
+    for i in range(stamps.shape[0]):
+        status, th_f, om_f, th_s, om_s, v_filtered, acceleration = _observer_sample(
+            th_f, om_f, th_s, om_s, v_filtered, last_stamp, initialized,
+            stamps[i], positions[i], a1f, a2f, a1s, a2s, eps, tau, reset_gap,
+        )
+        flags[i] = status
+        if status == _REJECTED:
+            out[i, 0] = math.nan
+            out[i, 1] = math.nan
+            out[i, 2] = math.nan
+            out[i, 3] = math.nan
+            continue
+        last_stamp = stamps[i]
+        initialized = True
+        out[i, 0] = positions[i] / k
+        out[i, 1] = om_f / k
+        out[i, 2] = om_s / k
+        out[i, 3] = acceleration / k
+    state[0] = th_f
+    state[1] = om_f
+    state[2] = th_s
+    state[3] = om_s
+    state[4] = v_filtered
+    state[5] = last_stamp
+    state[6] = 1.0 if initialized else 0.0
 
 
-_observer_sample = _build(_identity)[0]
-_observer_kernel = _build(_jit)[1]
+def _biquad_pass(x: FloatArray, b0: float, b1: float, b2: float, a1: float, a2: float,
+                 out: FloatArray) -> None:
+    # One forward pass of a biquad (direct form II transposed), started in its steady state
+    # for a constant input x[0] (unit DC gain): no start-up transient.
+    z2 = (b2 - a2) * x[0]
+    z1 = (b1 - a1) * x[0] + z2
+    for i in range(x.shape[0]):
+        y = b0 * x[i] + z1
+        z1 = b1 * x[i] - a1 * y + z2
+        z2 = b2 * x[i] - a2 * y
+        out[i] = y
 
-#: True when the batch kernel is numba-compiled (False: it runs as plain Python).
-COMPILED = _numba_njit is not None
+
+def _lowpass_filtfilt(x: FloatArray, cutoff: float, step: float, pad: int) -> FloatArray:
+    # Zero-phase second-order Butterworth low-pass (bilinear transform, cutoff [Hz], sample
+    # step [s]) run forward and backward over x extended by odd reflection of pad samples at
+    # each end, as scipy.signal.filtfilt does (without its import cost at start-up).
+    k = math.tan(math.pi * cutoff * step)
+    norm = 1.0 / (1.0 + math.sqrt(2.0) * k + k * k)
+    b0 = k * k * norm
+    a1 = 2.0 * (k * k - 1.0) * norm
+    a2 = (1.0 - math.sqrt(2.0) * k + k * k) * norm
+    n = x.shape[0]
+    ext = np.empty(n + 2 * pad)
+    for i in range(pad):
+        ext[i] = 2.0 * x[0] - x[pad - i]
+        ext[n + pad + i] = 2.0 * x[n - 1] - x[n - 2 - i]
+    ext[pad:pad + n] = x
+    forward = np.empty(ext.shape[0])
+    _biquad_pass(ext, b0, 2.0 * b0, b0, a1, a2, forward)
+    backward = np.empty(ext.shape[0])
+    _biquad_pass(forward[::-1].copy(), b0, 2.0 * b0, b0, a1, a2, backward)
+    return backward[::-1][pad:pad + n].copy()
+
+
+_COMPILED = compile_family(globals(), ('_hgo_step', '_observer_sample', '_observer_kernel',
+                                       '_biquad_pass', '_lowpass_filtfilt'))
+_filtfilt = _COMPILED['_lowpass_filtfilt']
+_compiled_kernel = _COMPILED['_observer_kernel']
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) the batch kernels with short runs."""
+    _filtfilt(np.linspace(0.0, 1.0, 32), 10.0, 1e-3, 8)
+    _compiled_kernel(np.array([0.0, 1e-3]), np.array([0.0, 1e-6]), np.zeros(7),
+                     np.array([40.0, 400.0, 9.0, 20.25, 1.0, 0.008, 0.05, 1.0]),
+                     np.empty((2, 4)), np.empty(2, np.int8))
 
 
 class VelocityObserver:
@@ -380,7 +404,7 @@ class VelocityObserver:
         n = stamp_array.shape[0]
         out = np.empty((n, 4), dtype=np.float64)
         flags = np.empty(n, dtype=np.int8)
-        _observer_kernel(stamp_array, position_array, state, gains, out, flags)
+        _compiled_kernel(stamp_array, position_array, state, gains, out, flags)
         self._th_f, self._om_f, self._th_s, self._om_s, self._v_filtered = (
             float(value) for value in state[:5]
         )
@@ -411,6 +435,52 @@ def run(
 
     """
     return VelocityObserver(config).process(stamps, positions_joint)
+
+
+def zero_lag(
+    stamps: npt.ArrayLike, positions_joint: npt.ArrayLike, config: ObserverConfig | None = None
+) -> ObserverRun:
+    """Offline observer run with zero-lag needle velocity and acceleration (non-causal).
+
+    As :func:`run` (same validity, resets and slow velocity), with ``velocity_fast`` the central
+    difference of the positions and ``acceleration`` the central difference of that velocity,
+    each filtered forward and backward (as ``scipy.signal.filtfilt``) by a second-order
+    Butterworth low-pass (``zero_lag_cutoff`` for the velocity, ``acceleration_cutoff`` for the
+    acceleration) at the segment's median step: zero phase, so no lag at reversals and stops.
+    Each stretch between observer resets (gaps longer than ``reset_gap``) is filtered on its
+    own; one too short to filter keeps the causal values.
+
+    Args:
+        stamps: Sample times [s], shape (n,).
+        positions_joint: Joint positions, shape (n,).
+        config: Observer parameters (defaults if omitted).
+
+    Returns:
+        Arrays of estimates, one entry per input sample.
+
+    """
+    cfg = config if config is not None else ObserverConfig()
+    causal = run(stamps, positions_joint, cfg)
+    stamp_array = np.asarray(stamps, dtype=np.float64)
+    ok = np.flatnonzero(causal.valid)
+    velocity = causal.velocity_fast.copy()
+    acceleration = causal.acceleration.copy()
+    starts = [k for k, i in enumerate(ok) if causal.reset[i]] + [ok.size]
+    for begin, end in zip(starts[:-1], starts[1:], strict=True):
+        rows = ok[begin:end]
+        if rows.size < 16:
+            continue
+        t = stamp_array[rows]
+        step = float(np.median(np.diff(t)))
+        nyquist = 0.5 / step
+        if not cfg.zero_lag_cutoff < nyquist:
+            continue
+        pad = min(rows.size - 2, int(3.0 / (cfg.zero_lag_cutoff * step)) + 1)
+        v = _filtfilt(np.gradient(causal.position[rows], t), cfg.zero_lag_cutoff, step, pad)
+        velocity[rows] = v
+        acceleration[rows] = _filtfilt(np.gradient(v, t),
+                                       min(cfg.acceleration_cutoff, 0.9 * nyquist), step, pad)
+    return causal._replace(velocity_fast=velocity, acceleration=acceleration)
 
 
 def psi(

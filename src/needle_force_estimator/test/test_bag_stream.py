@@ -155,7 +155,7 @@ def test_streaming_estimator_equals_offline_estimate(piece, mode):
     configs = offline.Configs(offline.ObserverConfig(), FrictionConfig(contact_mode=mode,
                                                                        contact_length=0.02),
                               offline.CuttingConfig())
-    whole = offline.estimate(configs, t_j, q, t_w, fz)
+    whole = offline.estimate(configs, t_j, q, t_w, fz, zero_lag=False)  # it streams causal
     stream = StreamingEstimator(configs)
     vel, cut, entry, done = [], [], [], 0
     for k in range(0, t_j.size, piece):

@@ -39,16 +39,19 @@ NAMES = ['identification_case1', 'identification_case2', 'identification_case3',
          'identification_case4', 'insert_12mm_s', 'insert_1mm_s', 'insert_25mm_s',
          'prediction_dashed', 'prediction_solid', 'velocity_modulated']
 # Every bag with the defaults; the identification bags with their identified friction (batch
-# kernels, Model III); the insertions with the demo's porcine file ('detected' contact mode,
-# the per-sample pipeline).
+# kernels, Model III); the insertions with the papers' porcine file ('detected' contact mode,
+# the per-sample pipeline). All with --causal: the papers' velocity, the behaviour recorded
+# before the restructuring (the suite's own defaults, zero-lag offline and the estimator
+# beyond the papers, are scored by benchmarks/accuracy.py and their own tests).
 RUNS = [(name, None) for name in NAMES] + [
     (f'identification_case{k}', f'friction_case{k}.yaml') for k in (1, 2, 3, 4)] + [
-    (name, 'porcine_tissue.yaml') for name in ('insert_12mm_s', 'insert_1mm_s', 'insert_25mm_s')]
+    (name, 'paper_porcine_tissue.yaml')
+    for name in ('insert_12mm_s', 'insert_1mm_s', 'insert_25mm_s')]
 
 
 # The runs whose CSV is compared too (each path, each contact-mode family once or more).
 CSV_RUNS = {'velocity_modulated:defaults', 'identification_case2:friction_case2.yaml',
-            'insert_25mm_s:porcine_tissue.yaml'}
+            'insert_25mm_s:paper_porcine_tissue.yaml'}
 
 
 def run_key(name: str, params: str | None) -> str:
@@ -60,7 +63,7 @@ def output_hashes(name: str, params: str | None, tmp: Path, *, csv: bool = True
     """Run process_bag on one reference bag; hash every output topic (and the CSV)."""
     out = tmp / f'{name}_out'
     table = tmp / f'{name}.csv'
-    args = [str(BAGS / name), str(out), '--quiet', '--overwrite']
+    args = [str(BAGS / name), str(out), '--quiet', '--overwrite', '--causal']
     if csv:
         args += ['--csv', str(table)]
     if params:
@@ -97,7 +100,8 @@ def test_outputs_unchanged(name, params, recorded, tmp_path):
     """Without --csv the batch-kernel runs stream; the CSV runs take the whole recording."""
     assert (BAGS / name).is_dir(), f'reference bag {name} missing'
     expected = recorded[run_key(name, params)]
-    streamed = params != 'porcine_tissue.yaml'  # 'detected' contact mode: per-sample pipeline
+    # 'detected' contact mode: the per-sample pipeline, not streamed
+    streamed = params != 'paper_porcine_tissue.yaml'
     got = output_hashes(name, params, tmp_path, csv=False)
     assert ('(process_bag)' in library(name, tmp_path)) == streamed
     assert got == {k: v for k, v in expected.items() if k != 'csv'}

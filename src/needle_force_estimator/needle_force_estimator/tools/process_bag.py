@@ -36,9 +36,12 @@ import numpy as np
 
 from .. import bagio
 from ..estimate_cdr import encode
-from ..offline import Configs, Estimates, estimate, load_configs
+from ..offline import Configs, Estimates, estimate, load_configs, velocity_method
 from ..params import ConfigError
 from . import batch, process_stream
+
+#: metadata.yaml custom_data key naming the velocity the estimates used (zero-lag or causal).
+VELOCITY_KEY = 'needle_force_estimator.velocity'
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -61,6 +64,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument('--workers', type=int, help='batch: LocalCluster worker processes '
                         '(default: one per bag, at most the cores)')
     parser.add_argument('--scheduler', help='batch: address of an existing Dask scheduler')
+    parser.add_argument('--causal', action='store_true',
+                        help="the live observers' causal velocity, as the nodes compute it "
+                        "(default: the params file's offline_velocity, zero_lag unless set)")
     return parser
 
 
@@ -353,13 +359,18 @@ def _process(args: argparse.Namespace) -> int:
         raise bagio.BagError(f'{output}: output exists (use --overwrite to replace it)')
     check_csv_path(args.csv, args.overwrite)
     check_input(args)
+    zero_lag = False if args.causal else None
     try:
         if args.csv:  # the CSV joins truth and velocity to each row: the whole recording
             raise process_stream.UnstreamableError('--csv')
+        if velocity_method(configs, zero_lag).startswith('zero_lag'):
+            # forward-backward filtering needs the whole recording (the future of each sample)
+            raise process_stream.UnstreamableError('zero-lag velocity')
         totals = process_stream.process(
             Path(args.input_bag), output, configs, joint_topic=args.joint_topic,
             wrench_topic=args.wrench_topic, namespace=args.namespace,
-            progress=lambda done, total: progress.show('chunks', done, total))
+            progress=lambda done, total: progress.show('chunks', done, total),
+            custom_data={VELOCITY_KEY: velocity_method(configs, zero_lag)})
     except process_stream.UnstreamableError:
         with _gc_paused():  # the whole recording: ~10^5 acyclic objects at a time
             return _process_whole(args, started, progress, configs, output)
@@ -400,8 +411,9 @@ def _process_whole(args: argparse.Namespace, started: float, progress: _Progress
         raise bagio.BagError(f'{args.input_bag}: {args.joint_topic} has no joint '
                              f'{configs.observer.joint!r}')
     t_read = time.monotonic()
+    zero_lag = False if args.causal else None
     est = estimate(configs, arrays['joint_stamp_ns'] * 1e-9, arrays['joint_position'],
-                   arrays['wrench_stamp_ns'] * 1e-9, arrays['force_z'])
+                   arrays['wrench_stamp_ns'] * 1e-9, arrays['force_z'], zero_lag=zero_lag)
     streams = _estimate_streams(configs, est, arrays, (joint_frame, wrench_frame),
                                 args.namespace)
     t_estimate = time.monotonic()
@@ -412,7 +424,8 @@ def _process_whole(args: argparse.Namespace, started: float, progress: _Progress
     if output.exists():
         shutil.rmtree(output)
     total = len(inputs) + sum(len(s[2]) for s in streams.values())
-    with bagio.BagWriter(output) as writer:
+    metadata = {VELOCITY_KEY: velocity_method(configs, zero_lag)}
+    with bagio.BagWriter(output, custom_data=metadata) as writer:
         handles = {}
         for name, info in topics.items():
             if name not in replaced:

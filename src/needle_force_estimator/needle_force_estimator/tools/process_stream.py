@@ -101,7 +101,8 @@ def _qos(text: str) -> list[dict[str, Any]]:
 
 
 def process(source: Path, output: Path, configs: Configs, *, joint_topic: str,
-            wrench_topic: str, namespace: str, progress: Callable[[int, int], None]) -> Totals:
+            wrench_topic: str, namespace: str, progress: Callable[[int, int], None],
+            custom_data: dict[str, str] | None = None) -> Totals:
     """Stream ``source`` into the bag directory ``output`` (which must not exist).
 
     Raises:
@@ -117,7 +118,7 @@ def process(source: Path, output: Path, configs: Configs, *, joint_topic: str,
     try:
         with chunks:
             return _run(chunks, estimator, partial, output, configs, joint_topic,
-                        wrench_topic, namespace, progress)
+                        wrench_topic, namespace, progress, custom_data or {})
     except (NotStreamableError, ChunkError, bagio.BagError) as exc:
         shutil.rmtree(partial, ignore_errors=True)
         raise UnstreamableError(str(exc)) from None
@@ -128,7 +129,7 @@ def process(source: Path, output: Path, configs: Configs, *, joint_topic: str,
 
 def _run(chunks: McapChunks, estimator: StreamingEstimator, partial: Path, output: Path,
          configs: Configs, joint_topic: str, wrench_topic: str, namespace: str,
-         progress: Callable[[int, int], None]) -> Totals:
+         progress: Callable[[int, int], None], custom_data: dict[str, str]) -> Totals:
     channels = chunks.channels
     by_topic: dict[str, int] = {}
     for cid, channel in channels.items():
@@ -212,7 +213,8 @@ def _run(chunks: McapChunks, estimator: StreamingEstimator, partial: Path, outpu
         state.cutting(clock, final=True)
         if not totals.joint_samples:
             raise bagio.BagError(f'{joint_topic} has no joint {configs.observer.joint!r}')
-        _finish(writer, chunks, partial, name, output, outputs, new_ids, hashes, typename)
+        _finish(writer, chunks, partial, name, output, outputs, new_ids, hashes, typename,
+                custom_data)
         clock.lap('write')
     except BaseException:
         writer.close()
@@ -300,7 +302,7 @@ class _State:
 
 def _finish(writer: McapWriter, chunks: McapChunks, partial: Path, name: str, output: Path,
             outputs: dict[str, str], ids: dict[str, int], hashes: dict[str, str],
-            typename: dict[int, str]) -> None:
+            typename: dict[int, str], custom_data: dict[str, str]) -> None:
     """Summary, metadata (file record and metadata.yaml), then the directory into place."""
     counts = dict(chunks.statistics.channel_message_counts)
     topics = [bagio.TopicMetadata(name=c.topic, typename=typename[cid],
@@ -318,7 +320,7 @@ def _finish(writer: McapWriter, chunks: McapChunks, partial: Path, name: str, ou
     start, end = writer.times
     info = bagio.FileInfo(path=name, starting_time_ns=start if written else 2**63 - 1,
                           duration_ns=end - start if written else 0, message_count=written)
-    meta = bagio.BagMetadata(files=(info,), topics=tuple(topics))
+    meta = bagio.BagMetadata(files=(info,), topics=tuple(topics), custom_data=custom_data)
     inner = meta.to_yaml().split('\n', 1)[1].replace('\n  ', '\n')[2:]
     writer.add_metadata('rosbag2', {'serialized_metadata': inner.rstrip()})
     writer.finish()
