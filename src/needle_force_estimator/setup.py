@@ -30,6 +30,7 @@ setup(
             'bag_player = needle_force_estimator.tools.player:main',
             'process_bag = needle_force_estimator.tools.process_bag:main',
             'rerun_view = needle_force_estimator.tools.rerun_view:main',
+            'identify = needle_force_estimator.tools.identify:main',
         ],
     },
 )

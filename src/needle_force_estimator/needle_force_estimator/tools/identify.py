@@ -1,0 +1,385 @@
+r"""``identify``: fit the friction models and the slow observer to bags; ``--predict`` scores them.
+
+    ros2 run needle_force_estimator identify BAG [BAG ...] --params-file BASE.yaml \\
+        --output FITTED.yaml --report DIR [--model III-B --model II ...] [--starts N]
+    ros2 run needle_force_estimator identify --predict BAG [BAG ...] \\
+        --params-file FITTED.yaml --report DIR
+
+BASE holds what the user knows: the needle mass (``cutting_estimator: mass``), the contact
+geometry (``friction_estimator``: ``contact_mode`` fixed or tracked, ``contact_length`` or
+``entry_position``/``tissue_thickness``, ``ramp_width``, ``reference_length``) and the observer.
+The bags must hold an identification profile: the needle through the tissue, back-and-forth
+motion, no cutting. FITTED is BASE plus the fitted values under the nodes' own keys (see
+:mod:`needle_force_estimator.identification_report`); it loads unchanged into
+``friction_estimator``, ``needle_pipeline`` and ``process_bag``. The report directory gets
+``report.md`` (002 Tables 2-5, or Table 6 with ``--predict``) and PNG plots.
+
+With ``--predict``, every fitted model in FITTED runs over each bag; the RMSE against the measured
+interaction force is taken outside the cutting windows: where the tip advances into fresh tissue
+(contact geometry), and, in simulated bags, where ``/needle/sim/truth`` reports a cutting or tip
+force (truth is used for this scoring mask only).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from tqdm import tqdm
+
+from .. import bagio
+from .. import identification as ident
+from .. import identification_report as rep
+from ..friction import MODELS, FrictionConfig
+from ..observer import slow_fast_response
+from ..offline import Configs, load_configs
+from ..params import ConfigError, load_parameter_file
+
+TRUTH_TOPIC = '/needle/sim/truth'
+#: a1s candidates: 1 to 400 1/s, factor ~1.5 (001 tuned 9 for gelatin, 22 for agar).
+SLOW_GAIN_GRID = tuple(float(f'{v:.3g}') for v in np.geomspace(1.0, 400.0, 16))
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog='identify', description=__doc__.split('\n')[0])
+    parser.add_argument('bags', nargs='+', help='rosbag2 directories (MCAP or sqlite3)')
+    parser.add_argument('--params-file', required=True,
+                        help='BASE.yaml (identify) or FITTED.yaml (--predict)')
+    parser.add_argument('--output', help='FITTED.yaml to write (identify)')
+    parser.add_argument('--report', required=True, help='report directory')
+    parser.add_argument('--predict', action='store_true', help='score FITTED on the bags')
+    parser.add_argument('--model', action='append', choices=MODELS,
+                        help='model to fit (repeat; default all, III-B first). The first is '
+                        "the friction_estimator's model in FITTED")
+    parser.add_argument('--starts', type=int, default=3, help='starts per pooled fit (>= 1)')
+    parser.add_argument('--slow-gain', type=float,
+                        help='use this a1s instead of choosing it (1/s)')
+    parser.add_argument('--no-cycles', action='store_true', help='skip the per-cycle fits')
+    parser.add_argument('--joint-topic', default='/needle/joint_states')
+    parser.add_argument('--wrench-topic', default='/needle/wrench')
+    parser.add_argument('--quiet', action='store_true', help='no progress bars')
+    return parser
+
+
+@dataclass
+class _Bag:
+    name: str
+    joint_stamps: np.ndarray
+    joint_positions: np.ndarray
+    wrench_stamps: np.ndarray
+    force_z: np.ndarray
+    truth_excluded: np.ndarray | None  # per wrench sample (None: no truth topic)
+
+
+def _read_bag(path: str, joint: str, joint_topic: str, wrench_topic: str) -> _Bag:
+    if not Path(path).exists():
+        raise bagio.BagError(f'{path}: no such bag')
+    with bagio.BagReader(path, on_warning=lambda text: None) as reader:
+        for topic, what in ((wrench_topic, 'wrench'), (joint_topic, 'joint states')):
+            if topic not in reader.topics or reader.topics[topic].count == 0:
+                raise bagio.BagError(f'{path}: no {what} ({topic}; topics: '
+                                     f'{", ".join(sorted(reader.topics)) or "none"})')
+        t_joint, q_joint = bagio.read_joint_states(reader, joint_topic, joint)
+        t_wrench, force, _ = bagio.read_wrench(reader, wrench_topic)
+        excluded = None
+        if TRUTH_TOPIC in reader.topics and reader.topics[TRUTH_TOPIC].count:
+            rows = []
+            for msg in reader.messages([TRUTH_TOPIC]):
+                truth = reader.decode(msg)
+                stamp = truth.header.stamp.sec + 1e-9 * truth.header.stamp.nanosec
+                rows.append((stamp, truth.cutting_force + truth.puncture_force))
+            table = np.array(rows, dtype=np.float64).reshape(-1, 2)
+            tip_force = np.interp(t_wrench, table[:, 0], table[:, 1], left=0.0, right=0.0)
+            excluded = tip_force > 0.0
+    if t_joint.size == 0:
+        raise bagio.BagError(f'{path}: {joint_topic} has no joint {joint!r}')
+    return _Bag(Path(path).name, t_joint, q_joint, t_wrench, force[:, 2], excluded)
+
+
+def _mass(params_file: str, configs: Configs) -> float:
+    """The needle mass from the file (cutting_estimator: mass or needle_pipeline: cutting.mass)."""
+    for node, key in (('cutting_estimator', 'mass'), ('needle_pipeline', 'cutting.mass')):
+        try:
+            if key in load_parameter_file(params_file, node):
+                return configs.cutting.mass
+        except ConfigError as exc:
+            if 'no entry' not in str(exc):
+                raise
+    raise ConfigError(f'{params_file}: no needle mass (cutting_estimator: mass [kg]); '
+                      'F_int = force.z - m*a needs it')
+
+
+def _recordings(bags: Sequence[_Bag], configs: Configs, mass: float) -> list[ident.Recording]:
+    return [ident.make_recording(b.name, b.joint_stamps, b.joint_positions, b.wrench_stamps,
+                                 b.force_z, observer_config=configs.observer,
+                                 friction_config=configs.friction, mass=mass) for b in bags]
+
+
+def _progress(total: int, label: str, quiet: bool) -> Any:
+    return tqdm(total=total, desc=label, disable=quiet, file=sys.stderr, leave=False)
+
+
+def _identify(args: argparse.Namespace) -> int:
+    started = time.monotonic()
+    if not args.output:
+        raise ConfigError('--output FITTED.yaml is required (or use --predict)')
+    if args.starts < 1:
+        raise ConfigError(f'--starts={args.starts}: must be >= 1')
+    models = list(dict.fromkeys(args.model or ident.FIT_MODELS))
+    base_path = Path(args.params_file)
+    if not base_path.is_file():
+        raise ConfigError(f'{base_path}: no such parameter file')
+    configs = load_configs(base_path)
+    mass = _mass(args.params_file, configs)
+    base_doc = yaml.safe_load(base_path.read_text(encoding='utf-8'))
+    bags = [_read_bag(p, configs.observer.joint, args.joint_topic, args.wrench_topic)
+            for p in args.bags]
+    recordings = _recordings(bags, configs, mass)
+    for rec in recordings:
+        ident.check_identification(rec, configs.friction)
+
+    # -- slow observer (001)
+    slow_gains = None
+    gain_table: list[tuple[float, float]] = []
+    a1s = args.slow_gain
+    if a1s is not None and not a1s > 0.0:
+        raise ConfigError(f'--slow-gain={a1s}: must be > 0')
+    if configs.friction.velocity_source == 'slow':
+        if a1s is None:
+            with _progress(len(SLOW_GAIN_GRID), 'a1s', args.quiet) as bar:
+                a1s, gain_table = ident.choose_slow_gain(
+                    recordings, configs.friction, grid=SLOW_GAIN_GRID, progress=bar.update)
+        recordings = [ident.with_slow_gain(rec, a1s) for rec in recordings]
+        slow_gains = [a1s, a1s * a1s / 4.0]
+
+    # -- fits: pooled over all bags, then per cycle
+    everything = [(rec, np.ones(rec.size, dtype=bool)) for rec in recordings]
+    cycles = [(rec, mask) for rec in recordings for mask in ident.cycle_masks(rec)]
+    dynamic = [m for m in models if m != 'karnopp']
+    per_cycle_fits = 0 if args.no_cycles else len(cycles)
+    total = len(dynamic) * (args.starts + 2 * per_cycle_fits)
+    pooled: dict[str, ident.Fit] = {}
+    cycle_fits: dict[str, list[ident.Fit]] = {m: [] for m in models}
+    with _progress(total, 'fitting', args.quiet) as bar:
+        for model in models:
+            if model == 'karnopp':
+                pooled[model] = ident.fit_karnopp_model(everything)
+                if not args.no_cycles:
+                    cycle_fits[model] = [ident.fit_karnopp_model([c]) for c in cycles]
+                continue
+            bar.set_postfix_str(f'{model} pooled')
+            pooled[model] = ident.fit_model(everything, model, configs.friction,
+                                            n_starts=args.starts, progress=bar.update)
+            if args.no_cycles:
+                continue
+            bar.set_postfix_str(f'{model} per cycle')
+            for cycle in cycles:
+                first = ident.data_start([cycle], model)
+                cycle_fits[model].append(ident.fit_model(
+                    [cycle], model, configs.friction, starts=[pooled[model].values, first],
+                    progress=bar.update))
+
+    # every section carries the Karnopp fit too: those keys are friction_estimator's
+    karnopp = pooled['karnopp'].values if 'karnopp' in pooled else {}
+    model_params = {m: ident.model_config(configs.friction, m,
+                                          {**karnopp, **pooled[m].values}).to_parameters()
+                    for m in models}
+    simulated = {rec.name: {m: _model_force(rec, FrictionConfig.from_parameters(model_params[m]))
+                            for m in models} for rec in recordings}
+    rmse = {m: {rec.name: ident.rmse_row(rec.velocity_fast,
+                                         simulated[rec.name][m] - rec.measured_friction)
+                for rec in recordings} for m in models}
+
+    # -- write (nothing above writes)
+    document = rep.fitted_document(base_doc, model_params, models[0], slow_gains)
+    output = Path(args.output)
+    report = Path(args.report)
+    report.mkdir(parents=True, exist_ok=True)
+    output.parent.mkdir(parents=True, exist_ok=True)
+    rep.write_document(document, output, _header(args, models[0], slow_gains))
+    lines = _identify_report(args, recordings, models, pooled, cycle_fits, rmse, slow_gains,
+                             gain_table, configs)
+    for rec in recordings:
+        forces = simulated[rec.name]
+        rep.plot_loops(report / f'loops_{rec.name}.png', f'{rec.name}: friction-velocity loops',
+                       rec.velocity, rec.measured_friction, forces)
+        rep.plot_time(report / f'time_{rec.name}.png', f'{rec.name}: friction', rec.stamps,
+                      rec.measured_friction, forces)
+        rep.plot_residuals(report / f'residuals_{rec.name}.png', f'{rec.name}: residuals',
+                           rec.stamps, {m: f - rec.measured_friction for m, f in forces.items()})
+        lines += [f'### {rec.name}', '', f'![loops](loops_{rec.name}.png)', '',
+                  f'![friction](time_{rec.name}.png)', '', f'![residuals](residuals_{rec.name}.png)',
+                  '']
+    if gain_table:
+        rep.plot_slow_gain(report / 'slow_observer.png', gain_table, float(a1s or 0.0))
+    (report / 'report.md').write_text('\n'.join(lines) + '\n', encoding='utf-8')
+    best = min((m for m in models), key=lambda m: pooled[m].rmse)
+    print(f'identify: {len(recordings)} bag(s), {sum(r.size for r in recordings)} samples, '
+          f'models {", ".join(models)}; lowest RMSE {best} {1e3 * pooled[best].rmse:.1f} mN'
+          + (f'; a1s = {a1s:g} 1/s' if slow_gains else '')
+          + f'; {time.monotonic() - started:.1f} s -> {output}, {report / "report.md"}')
+    return 0
+
+
+def _model_force(rec: ident.Recording, config: FrictionConfig) -> np.ndarray:
+    return ident.simulate(rec, config)
+
+
+def _header(args: argparse.Namespace, primary: str, slow_gains: list[float] | None) -> str:
+    gains = f'slow_gains [{slow_gains[0]:g}, {slow_gains[1]:g}]' if slow_gains else 'observer kept'
+    return (f'Written by identify from {", ".join(Path(b).name for b in args.bags)}\n'
+            f'(BASE {Path(args.params_file).name}); friction_estimator: Model {primary}; {gains}.\n'
+            'friction_estimator_<model> sections: the other fitted models, for a node run as\n'
+            '  --ros-args -r __node:=friction_estimator_model_ii --params-file THIS.yaml')
+
+
+def _identify_report(args: argparse.Namespace, recordings: Sequence[ident.Recording],
+                     models: Sequence[str], pooled: dict[str, ident.Fit],
+                     cycle_fits: dict[str, list[ident.Fit]],
+                     rmse: dict[str, dict[str, ident.RmseRow]], slow_gains: list[float] | None,
+                     gain_table: list[tuple[float, float]], configs: Configs) -> list[str]:
+    names = [rec.name for rec in recordings]
+    lines = ['# Friction identification', '',
+             f'Bags: {", ".join(names)}. BASE: `{args.params_file}`. Output: `{args.output}`.',
+             f'Velocity driving the models: `{configs.friction.velocity_source}`; contact mode '
+             f'`{configs.friction.contact_mode}`; needle mass {recordings[0].mass:g} kg.',
+             'Fit: output error of the simulated friction (the nodes\' kernel) against '
+             'F_int = force.z - m*a, scipy least_squares under physical bounds, starts from the '
+             f'data ({args.starts} pooled, 2 per cycle). Pooled = all bags at once: the values '
+             'written to the parameter file.', '']
+    if slow_gains:
+        response = []
+        for rec in recordings:
+            period = float(np.median(np.diff(rec.joint_stamps)))
+            frequency = _excitation_frequency(rec)
+            gain, phase = slow_fast_response(frequency, period, rec.observer_config.fast_gains,
+                                             slow_gains)
+            response.append(f'| {rec.name} | {frequency:.4g} | {1.0 - gain:.4f} | '
+                            f'{-np.degrees(phase):.3f} |')
+        lines += ['## Slow observer (001)', '',
+                  f'a1s = {slow_gains[0]:g} 1/s, a2s = a1s^2/4 = {slow_gains[1]:g} 1/s^2: the value '
+                  'of the grid whose v_s lets Model II match the measured friction best (a loop '
+                  'that tissue motion widens around the origin cannot be matched by a LuGre model '
+                  "of the relative velocity: 001's loop centred on the origin).", '',
+                  '| bag | excitation [Hz] | attenuation 1 - abs(H) | phase delay [deg] |',
+                  '|---|---|---|---|', *response, '']
+        if gain_table:
+            lines += ['| a1s [1/s] | ' + ' | '.join(f'{a:g}' for a, _ in gain_table) + ' |',
+                      '|---|' + '---|' * len(gain_table),
+                      '| Model II RMSE [mN] | ' + ' | '.join(f'{1e3 * r:.1f}' for _, r in gain_table)
+                      + ' |', '', '![slow observer](slow_observer.png)', '']
+    lines += ['## Parameters (002 Tables 2-4)', '']
+    for model in models:
+        names_m = ident.MODEL_PARAMETERS[model]
+        lines += [rep.parameter_table(f'Model {model}', names_m, pooled[model].values,
+                                      [f.values for f in cycle_fits[model]]), '',
+                  f'Pooled fit RMSE {1e3 * pooled[model].rmse:.2f} mN over '
+                  f'{pooled[model].samples} samples ({pooled[model].starts} starts, '
+                  f'{pooled[model].evaluations} simulations).', '']
+    lines += ['## RMSE of the pooled fits (002 Table 5) [mN]', '',
+              'Low range: |v_f| <= 0.5 v_max of the bag; high range: the rest.', '',
+              rep.rmse_table({m: rmse[m] for m in models}, names), '']
+    return lines
+
+
+def _excitation_frequency(rec: ident.Recording) -> float:
+    masks = ident.cycle_masks(rec)
+    if len(masks) > 1:
+        lengths = [float(rec.stamps[m][-1] - rec.stamps[m][0]) for m in masks[:-1]]
+        return 1.0 / float(np.median(lengths))
+    return 1.0 / float(rec.stamps[-1] - rec.stamps[0])
+
+
+def _model_sections(path: Path) -> dict[str, FrictionConfig]:
+    """Every friction model in FITTED: the friction_estimator section and the per-model ones."""
+    document = yaml.safe_load(path.read_text(encoding='utf-8'))
+    found: dict[str, FrictionConfig] = {}
+    for model in ident.FIT_MODELS:
+        node = rep.model_node_name(model)
+        if rep._node_key(document, node) is not None:
+            found[model] = FrictionConfig.from_parameters(load_parameter_file(path, node))
+    primary = FrictionConfig.from_parameters(load_parameter_file(path, rep.NODE_FRICTION))
+    found.setdefault(primary.model, primary)
+    return {m: found[m] for m in ident.FIT_MODELS if m in found}
+
+
+def _predict(args: argparse.Namespace) -> int:
+    started = time.monotonic()
+    path = Path(args.params_file)
+    if not path.is_file():
+        raise ConfigError(f'{path}: no such parameter file')
+    configs = load_configs(path)
+    mass = _mass(args.params_file, configs)
+    models = _model_sections(path)
+    if args.model:
+        missing = [m for m in args.model if m not in models]
+        if missing:
+            raise ConfigError(f'{path}: no fitted Model {", ".join(missing)}')
+        models = {m: models[m] for m in args.model}
+    bags = [_read_bag(p, configs.observer.joint, args.joint_topic, args.wrench_topic)
+            for p in args.bags]
+    recordings = _recordings(bags, configs, mass)
+    rows: dict[str, dict[str, ident.RmseRow]] = {m: {} for m in models}
+    outputs = []
+    with _progress(len(recordings) * len(models), 'predicting', args.quiet) as bar:
+        for bag, rec in zip(bags, recordings, strict=True):
+            if float(np.ptp(rec.position)) < ident.MIN_STROKE:
+                raise ident.IdentificationError(f'{rec.name}: no motion')
+            excluded = ident.cutting_mask(rec, configs.friction)
+            if bag.truth_excluded is not None:
+                excluded = excluded | bag.truth_excluded[np.isin(bag.wrench_stamps, rec.stamps)]
+            forces = {}
+            for model, config in models.items():
+                forces[model] = ident.simulate(rec, config)
+                error = np.where(excluded, np.nan, forces[model] - rec.measured_friction)
+                rows[model][rec.name] = ident.rmse_row(rec.velocity_fast, error)
+                bar.update(1)
+            outputs.append((rec, excluded, forces))
+    report = Path(args.report)
+    report.mkdir(parents=True, exist_ok=True)
+    names = [rec.name for rec in recordings]
+    lines = ['# Friction prediction', '',
+             f'Parameters: `{args.params_file}`; bags: {", ".join(names)}. RMSE of each model '
+             'against the measured interaction force F_int = force.z - m*a outside the cutting '
+             'windows (tip advancing into fresh tissue; in simulated bags also where the truth '
+             'reports a cutting or tip force).', '',
+             '## RMSE (002 Table 6) [mN]', '', rep.prediction_table(rows, names), '',
+             '## By velocity range (002 Table 5 form) [mN]', '', rep.rmse_table(rows, names), '',
+             '| bag | samples | scored | excluded (cutting) |', '|---|---|---|---|']
+    for rec, excluded, _ in outputs:
+        lines.append(f'| {rec.name} | {rec.size} | {int((~excluded).sum())} | '
+                     f'{int(excluded.sum())} |')
+    lines.append('')
+    for rec, excluded, forces in outputs:
+        rep.plot_time(report / f'predict_{rec.name}.png',
+                      f'{rec.name}: interaction force and predicted friction', rec.stamps,
+                      rec.measured_friction, forces, ylabel='force [N]', excluded=excluded)
+        lines += [f'![{rec.name}](predict_{rec.name}.png)', '']
+    (report / 'report.md').write_text('\n'.join(lines) + '\n', encoding='utf-8')
+    summary = ', '.join(f'{m} {1e3 * np.nanmean([r.total for r in per.values()]):.1f}'
+                        for m, per in rows.items())
+    print(f'identify --predict: {len(recordings)} bag(s); mean RMSE [mN]: {summary}; '
+          f'{time.monotonic() - started:.1f} s -> {report / "report.md"}')
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``ros2 run needle_force_estimator identify``."""
+    args = _parser().parse_args(argv)
+    try:
+        return _predict(args) if args.predict else _identify(args)
+    except (bagio.BagError, ConfigError, ident.IdentificationError, OSError,
+            yaml.YAMLError) as exc:
+        print(f'identify: error: {exc}', file=sys.stderr)
+        return 2
+
+
+if __name__ == '__main__':
+    sys.exit(main())
