@@ -358,7 +358,8 @@ def _stribeck_start(v: FloatArray, force: FloatArray) -> tuple[float, float, flo
     return max(mu_c, 1e-3 * level), dmu, alpha, sigma2
 
 
-def data_start(segments: Sequence[Segment], model: str) -> dict[str, float]:
+def data_start(segments: Sequence[Segment], model: str,
+               base: FrictionConfig | None = None) -> dict[str, float]:
     """Starting values from the data only (no preset, no default).
 
     - mu_c, mu_s, alpha, sigma2: static Stribeck fit to the sliding samples
@@ -370,6 +371,8 @@ def data_start(segments: Sequence[Segment], model: str) -> dict[str, float]:
     - sigma1: ``sigma0 * tau / 2`` with ``tau`` the median time of that swing (the bristle
       damping acts over the pre-sliding transient).
     - lambda: 2.5, the middle of 002's set (the other starts take the rest of the set).
+    - With ``base`` (the contact geometry), sigma0 and sigma1 are then refined on a coarse grid
+      about those two values (factors 1/30..3 and tau factors 0.01..1) by the Model II error.
     """
     v = np.concatenate([rec.velocity[mask] for rec, mask in segments])
     force = np.concatenate([rec.measured_friction[mask] for rec, mask in segments])
@@ -390,7 +393,9 @@ def data_start(segments: Sequence[Segment], model: str) -> dict[str, float]:
             if after.size == 0:
                 continue
             i_cross = i_rev + int(after[0])
-            dx = abs(float(pos[i_cross] - pos[i_rev]))
+            swing_path = pos[i_rev:i_cross + 1]  # from the turning point, not the last sample
+            turn = float(swing_path.max() if new_sign < 0 else swing_path.min())
+            dx = abs(float(pos[i_cross]) - turn)
             level = abs(float(fm[i_rev]))
             if dx > 0.0 and level > 0.0 and i_cross >= i_next - 1:
                 stiffness.append(level * math.log(2.0) / dx)
@@ -401,6 +406,20 @@ def data_start(segments: Sequence[Segment], model: str) -> dict[str, float]:
     tau = float(np.median(swing)) if swing else stroke / float(np.max(np.abs(v)))
     values = {'sigma0': sigma0, 'sigma1': sigma0 * tau / 2.0, 'sigma2': sigma2,
               'mu_s': mu_c + dmu, 'mu_c': mu_c, 'alpha': alpha, 'lambda': 2.5}
+    if base is not None:
+        # The bristle damping also swings the force (sigma1 dz/dt ~ 2 sigma1 v after a reversal),
+        # so refine (sigma0, sigma1) on a coarse grid about those scales by the Model II error.
+        measured = [rec.measured_friction[mask] for rec, mask in segments]
+        best = math.inf
+        for k0 in (1 / 30, 0.1, 0.3, 1.0, 3.0):
+            for k1 in (0.01, 0.03, 0.1, 0.3, 1.0):
+                trial = {**values, 'sigma0': sigma0 * k0, 'sigma1': sigma0 * k0 * tau * k1}
+                config = model_config(base, 'II', {n: trial[n] for n in MODEL_PARAMETERS['II']})
+                cost = sum(float(np.sum((simulate(rec, config)[mask] - m) ** 2))
+                           for (rec, mask), m in zip(segments, measured, strict=True))
+                if cost < best:
+                    best = cost
+                    values.update(sigma0=trial['sigma0'], sigma1=trial['sigma1'])
     return {name: values[name] for name in MODEL_PARAMETERS[model]}
 
 
@@ -458,7 +477,7 @@ def fit_model(segments: Sequence[Segment], model: str, base: FrictionConfig, *,
                                for (rec, mask), m in zip(segments, measured, strict=True)])
 
     vectors = ([_clip(model, _to_vector(model, s)) for s in starts] if starts is not None
-               else _starts(model, data_start(segments, model), n_starts, seed))
+               else _starts(model, data_start(segments, model, base), n_starts, seed))
     best = None
     for x0 in vectors:
         scale = np.where(np.abs(x0) > 0.0, np.abs(x0), 1.0)

@@ -95,12 +95,13 @@ N_OUT = O_TRUTH + len(TRUTH_FIELDS)
 (P_DT, P_SURF, P_THICK, P_RAMP, P_PLATEAU, P_LOADKIND, P_NB, P_NL, P_NE, P_H, P_MOTION,
  P_VSTOP, P_FRONT, P_TIPRELAX, P_MNEEDLE, P_OD, P_TANHALF, P_TANBEVEL, P_LENGTH, P_DALPHA,
  P_BPHI, P_BSIGF, P_BSIGT, P_FNOISE, P_TNOISE, P_FRANGE, P_TRANGE, P_FRES, P_TRES, P_LATFRAC,
- P_RCMX, P_RCMY, P_RCMZ) = range(33)
-N_P = 33
+ P_RCMX, P_RCMY, P_RCMZ, P_LUMPED, P_LAMBDA, P_LPLATEAU) = range(36)
+N_P = 36
 # scalar state vector
 (S_AMAX, S_NEXTB, S_FSLS, S_XDEF, S_FTZ, S_XTZ, S_TZON, S_FINT, S_COUNT, S_RINGN) = range(10)
 S_BIAS = 10  # 6 entries
-N_S = 16
+S_ZLUMP = 16  # bristle state of the lumped Model III-B truth (tissue.friction_truth)
+N_S = 17
 # tissue-body rows
 B_X, B_U, B_W, B_F, B_M, B_K, B_C = range(7)
 NOISE_BLOCK = 4096
@@ -168,6 +169,9 @@ _SPECS: dict[str, _Spec] = {
     'tissue.stop_velocity': _Spec('tissue', 'stop_velocity', 'float', 0.0, 0.1),
     'tissue.front_tolerance': _Spec('tissue', 'front_tolerance', 'float', 0.0, 0.01),
     'tissue.tip_relaxation': _Spec('tissue', 'tip_relaxation', 'bool', 0, 1),
+    'tissue.friction_truth': _Spec('tissue', 'friction_truth', 'str', 0, 0,
+                                   ts.FRICTION_TRUTHS),
+    'tissue.lumped_lambda': _Spec('tissue', 'lumped_lambda', 'float', 0.5, 5.0),
     'tissue.layer_depths': _Spec('tissue', 'layer_depths', 'layer', 0.0, 1.0),
     'tissue.sigma0': _Spec('tissue', 'sigma0', 'layer', 1e-3, 1e9),
     'tissue.sigma1': _Spec('tissue', 'sigma1', 'layer', 0.0, 1e7),
@@ -655,6 +659,10 @@ def _run_block(
                 g = elem_idx[0, e]
                 elem[0, e] = groups[g, 2] + groups[g, 3] * elem[0, e]
         v_tissue = wu / w_tot if w_tot > 0.0 else 0.0
+        if p[P_LUMPED] > 0.0:  # tissue.friction_truth: lumped_iii_b (identifiability tests)
+            s[S_ZLUMP], f_fric = ts.lumped_iii_b_step(
+                s[S_ZLUMP], v - v_tissue, dt, contact_len, lp, p[P_LAMBDA], p[P_RAMP],
+                p[P_LPLATEAU])
         f_int = f_fric + f_cut + f_punct
         s[S_FINT] = f_int
         f_inertia = m_needle * a_needle
@@ -911,6 +919,10 @@ class Simulator:
         p[P_FRES], p[P_TRES] = se.force_resolution, se.torque_resolution
         p[P_LATFRAC] = se.lateral_fraction
         p[P_RCMX:P_RCMZ + 1] = cfg.rcm_position
+        p[P_LUMPED] = float(t.friction_truth == 'lumped_iii_b')
+        p[P_LAMBDA] = t.lumped_lambda
+        p[P_LPLATEAU] = ts.plateau_intensity(t.reference_length, t.ramp_width,
+                                             ts.LOAD_ISOSCELES)
         self._p = p
         # servo table; the needle assembly moves with the insertion carriage
         sv = cfg.servo

@@ -60,6 +60,10 @@ N_LAYER_COLUMNS = 17
 #: Normal-load profile kinds.
 LOAD_UNIFORM, LOAD_RIGHT, LOAD_ISOSCELES = 0, 1, 2
 LOAD_PROFILES = {'uniform': LOAD_UNIFORM, 'right': LOAD_RIGHT, 'isosceles': LOAD_ISOSCELES}
+#: ``tissue.friction_truth``: the distributed elements (default), or the estimators' own lumped
+#: Model III-B (002 eq. 17-19) as the truth, so that identification can be checked to recover
+#: known parameters (issue 10).
+FRICTION_TRUTHS = ('distributed', 'lumped_iii_b')
 
 
 # ----------------------------------------------------------------------------- closed forms
@@ -358,6 +362,43 @@ def solve_body(
 
 
 @njit(cache=True)
+def lumped_iii_b_step(z: float, v: float, dt: float, length: float, lp: np.ndarray, lam: float,
+                      ramp: float, plateau: float) -> tuple[float, float]:
+    """One step of the lumped Model III-B (002 eq. 17-19, math.md) as the friction truth.
+
+    ``dz/dt = v - sigma0 |v|/g z + beta2(L) v z`` with the exact update for v held over dt,
+    ``F = F_n(L) (sigma0 z + sigma1 dz/dt + sigma2 v)``, ``F_n = f L^2/(4w)`` (L <= 2w) or
+    ``f (L - w)``; ``|z| <= mu_s/sigma0``. Parameters of layer 0. Returns (z, force [N]).
+    """
+    if length <= 1e-6:
+        return 0.0, 0.0
+    s0 = lp[0, L_SIGMA0]
+    mu_s = lp[0, L_MU_S]
+    mu_c = lp[0, L_MU_C]
+    g = mu_c + (mu_s - mu_c) * math.exp(-lp[0, L_ALPHA] * abs(v))
+    if length <= 2.0 * ramp:
+        beta = -2.0 * (lam + 2.0) * (2.0**lam - 1.0) / ((2.0 ** (lam + 1.0) - 1.0) * length)
+        load = plateau * length * length / (4.0 * ramp)
+    else:
+        a = length - ramp
+        beta = -(lam + 2.0) * (a ** (lam + 1.0) + ramp ** (lam + 1.0) - length ** (lam + 1.0)) / (
+            a ** (lam + 2.0) + ramp ** (lam + 2.0) - length ** (lam + 2.0))
+        load = plateau * (length - ramp)
+    c = s0 * abs(v) / g - beta * v
+    x = max(c * dt, -50.0)
+    if x == 0.0:
+        z_new = z + v * dt
+    else:
+        z_new = z * math.exp(-x) - v * dt * math.expm1(-x) / x
+    z_max = mu_s / s0
+    z_new = min(max(z_new, -z_max), z_max)
+    z_dot = v - c * z_new
+    if abs(z_new) >= z_max and z_dot * z_new > 0.0:
+        z_dot = 0.0
+    return z_new, load * (s0 * z_new + lp[0, L_SIGMA1] * z_dot + lp[0, L_SIGMA2] * v)
+
+
+@njit(cache=True)
 def cutting_force_kernel(a: float, lp: np.ndarray, layer: int, tan_half: float,
                          outer_diameter: float) -> float:
     """004 eq. 31 for the layer (see :func:`cutting_force`) [N]."""
@@ -403,6 +444,11 @@ class TissueConfig:
         front_tolerance: distance behind the deepest cut point still counted as the crack
             front [m].
         tip_relaxation: relax the tip-zone force after a stop (SLS) instead of dropping it.
+        friction_truth: ``'distributed'`` (the element model above) or ``'lumped_iii_b'``: the
+            friction is the lumped Model III-B of layer 0's parameters with ``lumped_lambda``
+            (:func:`lumped_iii_b_step`; with ``motion`` True the tissue bodies still move under
+            the distributed friction, so set ``motion: false`` for an exact lumped truth).
+        lumped_lambda: lambda of the lumped truth [-], in [0.5, 5].
         layer_depths: start depth of each layer [m]; the first is 0 (the surface).
         sigma0: bristle stiffness per unit load [N/m].
         sigma1: bristle damping per unit load [N s/m].
@@ -434,6 +480,8 @@ class TissueConfig:
     stop_velocity: float = 1.0e-4
     front_tolerance: float = 5.0e-5
     tip_relaxation: bool = True
+    friction_truth: str = 'distributed'
+    lumped_lambda: float = 5.0
     layer_depths: tuple[float, ...] = (0.0,)
     sigma0: tuple[float, ...] = (1203.0,)
     sigma1: tuple[float, ...] = (374.0,)

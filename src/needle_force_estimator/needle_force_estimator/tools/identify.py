@@ -181,7 +181,7 @@ def _identify(args: argparse.Namespace) -> int:
                 continue
             bar.set_postfix_str(f'{model} per cycle')
             for cycle in cycles:
-                first = ident.data_start([cycle], model)
+                first = ident.data_start([cycle], model, configs.friction)
                 cycle_fits[model].append(ident.fit_model(
                     [cycle], model, configs.friction, starts=[pooled[model].values, first],
                     progress=bar.update))

@@ -1,0 +1,113 @@
+"""Unit tests of the identification core (no ROS): fits against known parameters, splits, scores."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from needle_force_estimator import friction
+from needle_force_estimator import identification as ident
+from needle_force_estimator.friction import FrictionConfig
+from needle_force_estimator.observer import ObserverConfig
+
+BASE = FrictionConfig(contact_mode='tracked', entry_position=0.0, tissue_thickness=0.076,
+                      velocity_source='fast')
+TRUE = {'sigma0': 900.0, 'sigma1': 300.0, 'sigma2': 12.0, 'mu_s': 0.6, 'mu_c': 0.15,
+        'alpha': 250.0, 'lambda': 2.0}
+MASS = 0.02
+
+
+def _recording(truth: dict[str, float], *, centre: float, amplitude: float, frequency: float,
+               cycles: float, noise: float, seed: int = 1) -> ident.Recording:
+    """Synthetic bag: 1 kHz joint, 200 Hz wrench with force.z = F_f(truth) + m a + noise."""
+    t_joint = np.arange(1, int(cycles / frequency * 1000) + 1) * 1e-3
+    position = centre + amplitude * np.sin(2 * np.pi * frequency * t_joint)
+    t_wrench = t_joint[4::5]
+    rec = ident.make_recording('synthetic', t_joint, position, t_wrench, np.zeros(t_wrench.size),
+                               observer_config=ObserverConfig(fast_gains=(400.0, 40000.0)),
+                               friction_config=BASE, mass=MASS)
+    force = ident.simulate(rec, ident.model_config(BASE, 'III-B', truth))
+    rng = np.random.default_rng(seed)
+    force_z = force + MASS * rec.acceleration + noise * rng.standard_normal(force.size)
+    return ident.Recording(rec.name, rec.stamps, rec.position, rec.velocity_fast,
+                           rec.velocity_slow, rec.acceleration, force_z, rec.contact_length,
+                           MASS, rec.joint_stamps, rec.joint_positions, rec.observer_config,
+                           'fast')
+
+
+@pytest.fixture(scope='module')
+def varying() -> ident.Recording:
+    """Contact length 15..61 mm (the tip moves inside the tissue): every parameter matters."""
+    return _recording(TRUE, centre=0.038, amplitude=0.023, frequency=0.08, cycles=2, noise=2e-3)
+
+
+def test_iii_b_recovers_true_parameters_from_starts_50_percent_off(varying):
+    start = {name: value * (1.5 if k % 2 else 0.5) for k, (name, value) in enumerate(TRUE.items())}
+    start['mu_s'] = TRUE['mu_s'] * 1.5
+    start['lambda'] = 4.0  # 100 % off
+    fit = ident.fit_model([(varying, np.ones(varying.size, bool))], 'III-B', BASE,
+                          starts=[start])
+    for name, value in TRUE.items():
+        assert fit.values[name] == pytest.approx(value, rel=0.05), name
+    assert fit.rmse < 2.5e-3  # the noise level
+
+
+def test_data_start_is_derived_from_the_data_not_a_preset():
+    rec = _recording(TRUE, centre=0.126, amplitude=0.025, frequency=0.08, cycles=2, noise=2e-3)
+    start = ident.data_start([(rec, np.ones(rec.size, bool))], 'III-B', BASE)
+    preset = FrictionConfig()
+    for name in ('sigma0', 'mu_s', 'mu_c', 'alpha', 'sigma2'):
+        assert start[name] != pytest.approx(getattr(preset, name), rel=0.05)
+    # within a factor of 3 of the truth: the starts are meaningful
+    for name in ('sigma0', 'sigma2'):
+        assert TRUE[name] / 3 < start[name] < 3 * TRUE[name], name
+    assert start['mu_s'] >= start['mu_c'] > 0.0
+
+
+def test_model_ii_fit_and_karnopp_on_constant_contact():
+    truth = {**TRUE}
+    rec = _recording(truth, centre=0.126, amplitude=0.025, frequency=0.08, cycles=2, noise=2e-3)
+    ident.check_identification(rec, BASE)
+    segment = [(rec, np.ones(rec.size, bool))]
+    fit_ii = ident.fit_model(segment, 'II', BASE, n_starts=2)
+    karnopp = ident.fit_karnopp_model(segment)
+    # at constant L = L_id Model II differs from III-B only by beta(L_id) v z: a close fit
+    assert fit_ii.rmse < 10e-3
+    assert karnopp.rmse > 3 * fit_ii.rmse  # the static benchmark misses the loop
+    assert fit_ii.values['mu_s'] >= fit_ii.values['mu_c'] > 0.0
+
+
+def test_cycles_and_rmse_ranges(varying):
+    masks = ident.cycle_masks(varying)
+    assert len(masks) == 2
+    assert not np.any(masks[0] & masks[1])
+    assert int(sum(m.sum() for m in masks)) == varying.size
+    speed = np.abs(varying.velocity_fast)
+    error = np.where(speed > 0.5 * speed.max(), 2.0, 1.0)
+    row = ident.rmse_row(varying.velocity_fast, error)
+    assert row.low == pytest.approx(1.0)
+    assert row.high == pytest.approx(2.0)
+
+
+def test_bad_recordings_are_refused(varying):
+    with pytest.raises(ident.IdentificationError, match='cutting'):
+        ident.check_identification(varying, BASE)  # the tip goes beyond its first depth
+    still = _recording(TRUE, centre=0.126, amplitude=0.0, frequency=0.08, cycles=1, noise=0.0)
+    with pytest.raises(ident.IdentificationError, match='no motion'):
+        ident.check_identification(still, BASE)
+    outside = FrictionConfig(contact_mode='tracked', entry_position=0.2, tissue_thickness=0.076)
+    moving = _recording(TRUE, centre=0.126, amplitude=0.02, frequency=0.08, cycles=1, noise=0.0)
+    with pytest.raises(ident.IdentificationError, match='leaves the tissue'):
+        ident.check_identification(
+            ident.Recording(moving.name, moving.stamps, moving.position, moving.velocity_fast,
+                            moving.velocity_slow, moving.acceleration, moving.force_z,
+                            friction.ContactTracker(outside).contact_lengths(moving.position),
+                            MASS, moving.joint_stamps, moving.joint_positions), outside)
+
+
+def test_slow_gain_choice_prefers_the_velocity_that_drove_the_truth():
+    # truth driven by the needle velocity (rigid tissue): a slow, lagging v_s fits worse
+    rec = _recording(TRUE, centre=0.126, amplitude=0.025, frequency=0.08, cycles=1, noise=1e-3)
+    best, table = ident.choose_slow_gain([rec], BASE, grid=[5.0, 50.0, 400.0])
+    assert best == 400.0
+    assert table[0][1] > table[-1][1]
