@@ -23,6 +23,7 @@ force (truth is used for this scoring mask only).
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from collections.abc import Sequence
@@ -220,6 +221,7 @@ def _identify(args: argparse.Namespace) -> int:
     if gain_table:
         rep.plot_slow_gain(report / 'slow_observer.png', gain_table, float(a1s or 0.0))
     (report / 'report.md').write_text('\n'.join(lines) + '\n', encoding='utf-8')
+    _write_json(report / 'rmse.json', rmse)
     best = min((m for m in models), key=lambda m: pooled[m].rmse)
     print(f'identify: {len(recordings)} bag(s), {sum(r.size for r in recordings)} samples, '
           f'models {", ".join(models)}; lowest RMSE {best} {1e3 * pooled[best].rmse:.1f} mN'
@@ -363,11 +365,20 @@ def _predict(args: argparse.Namespace) -> int:
                       rec.measured_friction, forces, ylabel='force [N]', excluded=excluded)
         lines += [f'![{rec.name}](predict_{rec.name}.png)', '']
     (report / 'report.md').write_text('\n'.join(lines) + '\n', encoding='utf-8')
+    _write_json(report / 'rmse.json', rows)
     summary = ', '.join(f'{m} {1e3 * np.nanmean([r.total for r in per.values()]):.1f}'
                         for m, per in rows.items())
     print(f'identify --predict: {len(recordings)} bag(s); mean RMSE [mN]: {summary}; '
           f'{time.monotonic() - started:.1f} s -> {report / "report.md"}')
     return 0
+
+
+def _write_json(path: Path, rows: dict[str, dict[str, ident.RmseRow]]) -> None:
+    """The RMSE tables [N] for scripts: model -> bag -> total, low, high, samples."""
+    table = {model: {bag: {'total': row.total, 'low': row.low, 'high': row.high,
+                           'samples': row.samples} for bag, row in per.items()}
+             for model, per in rows.items()}
+    path.write_text(json.dumps(table, indent=1) + '\n', encoding='utf-8')
 
 
 def main(argv: list[str] | None = None) -> int:
