@@ -18,12 +18,13 @@ import numpy as np
 import pytest
 import yaml
 from rclpy.parameter_client import AsyncParameterClient
-from ros_harness import RosContext, RosProcess
 
 from needle_force_estimator import bagio
 from needle_force_estimator import identification as ident
 from needle_force_estimator.friction import FrictionConfig
 from needle_force_estimator.observer import ObserverConfig
+
+from ros_harness import RosContext, RosProcess
 
 ROOT = Path(__file__).resolve().parent.parent
 BAGS = ROOT / 'bags'
@@ -229,7 +230,8 @@ def test_lumped_iii_b_truth_is_recovered():
         observer_config=ObserverConfig(fast_gains=(100.0, 2500.0),
                                        slow_gains=(1000.0, 250000.0)),
         friction_config=base, mass=0.013128)
-    start = {name: value * (1.5 if k % 2 else 0.5) for k, (name, value) in enumerate(truth.items())}
+    start = {name: value * (1.5 if k % 2 else 0.5)
+             for k, (name, value) in enumerate(truth.items())}
     start['mu_s'] = 1.5 * truth['mu_s']
     segment = [(recording, np.ones(recording.size, dtype=bool))]
     fit = ident.fit_model(segment, 'III-B', base, starts=[start])

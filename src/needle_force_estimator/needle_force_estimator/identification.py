@@ -439,6 +439,7 @@ def _starts(model: str, first: dict[str, float], count: int, seed: int) -> list[
 
 def fit_model(segments: Sequence[Segment], model: str, base: FrictionConfig, *,
               starts: Sequence[dict[str, float]] | None = None, n_starts: int = 4,
+              start: dict[str, float] | None = None,
               seed: int = 0, max_nfev: int = 400,
               progress: Callable[[int], None] | None = None) -> Fit:
     """Fit one LuGre-family model (I, II, III-A, III-B) by output error.
@@ -451,6 +452,8 @@ def fit_model(segments: Sequence[Segment], model: str, base: FrictionConfig, *,
         starts: Explicit starting values (default: :func:`data_start` and ``n_starts - 1``
             scattered copies).
         n_starts: Number of starts when ``starts`` is not given.
+        start: The data start to scatter (default :func:`data_start`; any superset of the
+            model's parameters, e.g. one computed for III-B, serves every model).
         seed: Seed of the scattered starts.
         max_nfev: Simulation budget per start.
         progress: Called with 1 after each start.
@@ -477,7 +480,8 @@ def fit_model(segments: Sequence[Segment], model: str, base: FrictionConfig, *,
                                for (rec, mask), m in zip(segments, measured, strict=True)])
 
     vectors = ([_clip(model, _to_vector(model, s)) for s in starts] if starts is not None
-               else _starts(model, data_start(segments, model, base), n_starts, seed))
+               else _starts(model, {name: (start or data_start(segments, 'III-B', base))[name]
+                                    for name in MODEL_PARAMETERS[model]}, n_starts, seed))
     best = None
     for x0 in vectors:
         scale = np.where(np.abs(x0) > 0.0, np.abs(x0), 1.0)

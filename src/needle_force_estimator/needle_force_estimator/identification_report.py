@@ -46,7 +46,8 @@ def model_node_name(model: str) -> str:
 def _node_key(document: Mapping[str, Any], node: str) -> str | None:
     """The document's key for a node (``node``, ``/node``, ``/**/node``, ``/ns/node``)."""
     for key in document:
-        if str(key).strip() not in ('/**', '**') and str(key).strip('/').rsplit('/', 1)[-1] == node:
+        name = str(key).strip()
+        if name not in ('/**', '**') and name.strip('/').rsplit('/', 1)[-1] == node:
             return str(key)
     return None
 
@@ -175,7 +176,7 @@ def _pyplot() -> Any:
 
 def plot_loops(path: Path, title: str, velocity: FloatArray, measured: FloatArray,
                models: Mapping[str, FloatArray]) -> None:
-    """Friction-velocity loops, measured vs each model, with a zoom near the origin (002 Fig. 6)."""
+    """Friction-velocity loops, measured vs each model, zoomed near the origin (002 Fig. 6)."""
     plt = _pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.8))
     v_max = float(np.max(np.abs(velocity)))

@@ -1,4 +1,4 @@
-"""Unit tests of the identification core (no ROS): fits against known parameters, splits, scores."""
+"""Unit tests of the identification core (no ROS): fits to known parameters, splits, scores."""
 
 from __future__ import annotations
 

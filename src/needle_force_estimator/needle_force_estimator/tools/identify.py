@@ -24,24 +24,31 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
-from collections.abc import Sequence
-from dataclasses import dataclass
-from pathlib import Path
-from typing import Any
 
-import numpy as np
-import yaml
-from tqdm import tqdm
+# The fits solve many small (n x 7) least-squares steps: threaded BLAS only adds contention
+# (3x slower on a busy 2-core machine). Set before numpy loads; an explicit setting wins.
+for _variable in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
+    os.environ.setdefault(_variable, '1')
 
-from .. import bagio
-from .. import identification as ident
-from .. import identification_report as rep
-from ..friction import MODELS, FrictionConfig
-from ..observer import slow_fast_response
-from ..offline import Configs, load_configs
-from ..params import ConfigError, load_parameter_file
+from collections.abc import Sequence  # noqa: E402
+from dataclasses import dataclass  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Any  # noqa: E402
+
+import numpy as np  # noqa: E402
+import yaml  # noqa: E402
+from tqdm import tqdm  # noqa: E402
+
+from .. import bagio  # noqa: E402
+from .. import identification as ident  # noqa: E402
+from .. import identification_report as rep  # noqa: E402
+from ..friction import MODELS, FrictionConfig  # noqa: E402
+from ..observer import slow_fast_response  # noqa: E402
+from ..offline import Configs, load_configs  # noqa: E402
+from ..params import ConfigError, load_parameter_file  # noqa: E402
 
 TRUTH_TOPIC = '/needle/sim/truth'
 #: a1s candidates: 1 to 400 1/s, factor ~1.5 (001 tuned 9 for gelatin, 22 for agar).
@@ -168,6 +175,9 @@ def _identify(args: argparse.Namespace) -> int:
     total = len(dynamic) * (args.starts + 2 * per_cycle_fits)
     pooled: dict[str, ident.Fit] = {}
     cycle_fits: dict[str, list[ident.Fit]] = {m: [] for m in models}
+    pooled_start = ident.data_start(everything, 'III-B', configs.friction)
+    cycle_starts = ([] if args.no_cycles else
+                    [ident.data_start([cycle], 'III-B', configs.friction) for cycle in cycles])
     with _progress(total, 'fitting', args.quiet) as bar:
         for model in models:
             if model == 'karnopp':
@@ -177,14 +187,16 @@ def _identify(args: argparse.Namespace) -> int:
                 continue
             bar.set_postfix_str(f'{model} pooled')
             pooled[model] = ident.fit_model(everything, model, configs.friction,
-                                            n_starts=args.starts, progress=bar.update)
+                                            n_starts=args.starts, start=pooled_start,
+                                            progress=bar.update)
             if args.no_cycles:
                 continue
             bar.set_postfix_str(f'{model} per cycle')
-            for cycle in cycles:
-                first = ident.data_start([cycle], model, configs.friction)
+            for cycle, first in zip(cycles, cycle_starts, strict=True):
                 cycle_fits[model].append(ident.fit_model(
-                    [cycle], model, configs.friction, starts=[pooled[model].values, first],
+                    [cycle], model, configs.friction,
+                    starts=[pooled[model].values,
+                            {n: first[n] for n in ident.MODEL_PARAMETERS[model]}],
                     progress=bar.update))
 
     # every section carries the Karnopp fit too: those keys are friction_estimator's
@@ -216,7 +228,8 @@ def _identify(args: argparse.Namespace) -> int:
         rep.plot_residuals(report / f'residuals_{rec.name}.png', f'{rec.name}: residuals',
                            rec.stamps, {m: f - rec.measured_friction for m, f in forces.items()})
         lines += [f'### {rec.name}', '', f'![loops](loops_{rec.name}.png)', '',
-                  f'![friction](time_{rec.name}.png)', '', f'![residuals](residuals_{rec.name}.png)',
+                  f'![friction](time_{rec.name}.png)', '',
+                  f'![residuals](residuals_{rec.name}.png)',
                   '']
     if gain_table:
         rep.plot_slow_gain(report / 'slow_observer.png', gain_table, float(a1s or 0.0))
@@ -237,7 +250,8 @@ def _model_force(rec: ident.Recording, config: FrictionConfig) -> np.ndarray:
 def _header(args: argparse.Namespace, primary: str, slow_gains: list[float] | None) -> str:
     gains = f'slow_gains [{slow_gains[0]:g}, {slow_gains[1]:g}]' if slow_gains else 'observer kept'
     return (f'Written by identify from {", ".join(Path(b).name for b in args.bags)}\n'
-            f'(BASE {Path(args.params_file).name}); friction_estimator: Model {primary}; {gains}.\n'
+            f'(BASE {Path(args.params_file).name}); friction_estimator: Model {primary}; '
+            f'{gains}.\n'
             'friction_estimator_<model> sections: the other fitted models, for a node run as\n'
             '  --ros-args -r __node:=friction_estimator_model_ii --params-file THIS.yaml')
 
@@ -266,7 +280,8 @@ def _identify_report(args: argparse.Namespace, recordings: Sequence[ident.Record
             response.append(f'| {rec.name} | {frequency:.4g} | {1.0 - gain:.4f} | '
                             f'{-np.degrees(phase):.3f} |')
         lines += ['## Slow observer (001)', '',
-                  f'a1s = {slow_gains[0]:g} 1/s, a2s = a1s^2/4 = {slow_gains[1]:g} 1/s^2: the value '
+                  f'a1s = {slow_gains[0]:g} 1/s, a2s = a1s^2/4 = {slow_gains[1]:g} 1/s^2: the '
+                  'value '
                   'of the grid whose v_s lets Model II match the measured friction best (a loop '
                   'that tissue motion widens around the origin cannot be matched by a LuGre model '
                   "of the relative velocity: 001's loop centred on the origin).", '',
@@ -275,7 +290,8 @@ def _identify_report(args: argparse.Namespace, recordings: Sequence[ident.Record
         if gain_table:
             lines += ['| a1s [1/s] | ' + ' | '.join(f'{a:g}' for a, _ in gain_table) + ' |',
                       '|---|' + '---|' * len(gain_table),
-                      '| Model II RMSE [mN] | ' + ' | '.join(f'{1e3 * r:.1f}' for _, r in gain_table)
+                      '| Model II RMSE [mN] | '
+                      + ' | '.join(f'{1e3 * r:.1f}' for _, r in gain_table)
                       + ' |', '', '![slow observer](slow_observer.png)', '']
     lines += ['## Parameters (002 Tables 2-4)', '']
     for model in models:
