@@ -11,9 +11,16 @@ fit with the tool's default number of starts (and with one start).
 from __future__ import annotations
 
 import argparse
+import os
 import time
+from pathlib import Path
 
-import numpy as np
+for _variable in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
+    os.environ.setdefault(_variable, '1')  # as the identify tool does (tools/identify.py)
+
+import numpy as np  # noqa: E402
+
+PRESET = Path(__file__).resolve().parents[1] / 'src/needle_robot_sim/config/gellan_a_needle_a.yaml'
 
 
 def main() -> None:
@@ -25,7 +32,7 @@ def main() -> None:
     from needle_force_estimator.observer import ObserverConfig
     from needle_robot_sim.simulator import Simulator, load_preset
 
-    sim = Simulator({**load_preset('gellan_a_needle_a'), 'seed': 1})
+    sim = Simulator({**load_preset(PRESET), 'seed': 1})
     rec = sim.run(record=True)
     assert rec is not None
     due = np.flatnonzero((np.arange(rec.time.size) + 1) % sim.config.wrench_decimation == 0)

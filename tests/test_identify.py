@@ -19,7 +19,7 @@ import pytest
 import yaml
 from rclpy.parameter_client import AsyncParameterClient
 
-from needle_force_estimator import bagio
+from needle_force_estimator import bagio, friction
 from needle_force_estimator import identification as ident
 from needle_force_estimator.friction import FrictionConfig
 from needle_force_estimator.observer import ObserverConfig
@@ -46,6 +46,11 @@ def fitted(tmp_path_factory: pytest.TempPathFactory) -> Path:
                       '--starts', '2')
     assert result.returncode == 0, result.stderr
     return out
+
+
+@pytest.fixture(scope='module')
+def predicted(fitted: Path) -> dict:
+    return _predict(fitted / 'fitted.yaml', fitted / 'predict')
 
 
 def _predict(params: Path, report: Path, *models: str) -> dict:
@@ -78,17 +83,17 @@ def test_identify_writes_the_parameter_file_and_the_report(fitted: Path):
     assert total['III-B'] < 0.5 * total['I'] and total['II'] < 0.5 * total['karnopp']
 
 
-def test_prediction_reproduces_002s_finding(fitted: Path, tmp_path: Path):
-    table = _predict(fitted / 'fitted.yaml', tmp_path / 'predict')
+def test_prediction_reproduces_002s_finding(fitted: Path, predicted: dict):
+    table = predicted
     for bag in ('prediction_solid', 'prediction_dashed'):
         iii_b, ii, i = (table[m][bag]['total'] for m in ('III-B', 'II', 'I'))
         assert iii_b < 0.5 * ii, bag
         assert ii >= 0.9 * i, bag  # Model II is no better than Model I
-    assert (tmp_path / 'predict' / 'predict_prediction_solid.png').stat().st_size > 10000
+    assert (fitted / 'predict' / 'predict_prediction_solid.png').stat().st_size > 10000
 
 
 def test_fitted_iii_b_predicts_within_25_percent_of_the_true_lumped_parameters(
-        fitted: Path, tmp_path: Path):
+        fitted: Path, predicted: dict, tmp_path: Path):
     # the simulator's own parameters (gellan_a_needle_a = 002 Table 4 case 1, lambda 5) as III-B
     doc = yaml.safe_load((fitted / 'fitted.yaml').read_text())
     sim = yaml.safe_load((ROOT / 'src/needle_robot_sim/config/gellan_a_needle_a.yaml')
@@ -100,7 +105,7 @@ def test_fitted_iii_b_predicts_within_25_percent_of_the_true_lumped_parameters(
     true_doc['/**/friction_estimator']['ros__parameters'].update(truth, **{'lambda': 5.0})
     (tmp_path / 'true.yaml').write_text(yaml.safe_dump(true_doc))
     true_table = _predict(tmp_path / 'true.yaml', tmp_path / 'true', 'III-B')
-    fitted_table = _predict(fitted / 'fitted.yaml', tmp_path / 'fit', 'III-B')
+    fitted_table = predicted
     for bag in ('prediction_solid', 'prediction_dashed'):
         assert fitted_table['III-B'][bag]['total'] <= 1.25 * true_table['III-B'][bag]['total']
 
@@ -222,6 +227,12 @@ def test_lumped_iii_b_truth_is_recovered():
               'profile': 'prediction', 'profile.frequency': 0.08, 'profile.cycles': 2.0}
     sim = Simulator(params)
     rec = sim.run(record=True)
+    # the option's truth is the estimators' own Model III-B: same force from the same motion
+    own = friction.run(rec.time, rec.truth['relative_velocity'], rec.truth['contact_length'],
+                       FrictionConfig(model='III-B', contact_mode='tracked', **{
+                           name: value for name, value in truth.items() if name != 'lambda'},
+                           shape_exponent=truth['lambda']))
+    np.testing.assert_allclose(own.force, rec.truth['friction_force'], atol=1e-9)
     due = np.flatnonzero((np.arange(rec.time.size) + 1) % sim.config.wrench_decimation == 0)
     base = FrictionConfig(contact_mode='tracked', entry_position=0.0, tissue_thickness=0.076,
                           velocity_source='slow')

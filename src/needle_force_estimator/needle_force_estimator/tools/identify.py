@@ -172,12 +172,10 @@ def _identify(args: argparse.Namespace) -> int:
     cycles = [(rec, mask) for rec in recordings for mask in ident.cycle_masks(rec)]
     dynamic = [m for m in models if m != 'karnopp']
     per_cycle_fits = 0 if args.no_cycles else len(cycles)
-    total = len(dynamic) * (args.starts + 2 * per_cycle_fits)
+    total = len(dynamic) * (args.starts + per_cycle_fits)
     pooled: dict[str, ident.Fit] = {}
     cycle_fits: dict[str, list[ident.Fit]] = {m: [] for m in models}
     pooled_start = ident.data_start(everything, 'III-B', configs.friction)
-    cycle_starts = ([] if args.no_cycles else
-                    [ident.data_start([cycle], 'III-B', configs.friction) for cycle in cycles])
     with _progress(total, 'fitting', args.quiet) as bar:
         for model in models:
             if model == 'karnopp':
@@ -192,11 +190,11 @@ def _identify(args: argparse.Namespace) -> int:
             if args.no_cycles:
                 continue
             bar.set_postfix_str(f'{model} per cycle')
-            for cycle, first in zip(cycles, cycle_starts, strict=True):
+            # from the pooled optimum: the spread of the cycles about it (a cycle alone may
+            # prefer another, unphysical trade-off of the LuGre parameters)
+            for cycle in cycles:
                 cycle_fits[model].append(ident.fit_model(
-                    [cycle], model, configs.friction,
-                    starts=[pooled[model].values,
-                            {n: first[n] for n in ident.MODEL_PARAMETERS[model]}],
+                    [cycle], model, configs.friction, starts=[pooled[model].values],
                     progress=bar.update))
 
     # every section carries the Karnopp fit too: those keys are friction_estimator's
@@ -268,8 +266,9 @@ def _identify_report(args: argparse.Namespace, recordings: Sequence[ident.Record
              f'`{configs.friction.contact_mode}`; needle mass {recordings[0].mass:g} kg.',
              'Fit: output error of the simulated friction (the nodes\' kernel) against '
              'F_int = force.z - m*a, scipy least_squares under physical bounds, starts from the '
-             f'data ({args.starts} pooled, 2 per cycle). Pooled = all bags at once: the values '
-             'written to the parameter file.', '']
+             f'data ({args.starts} starts). Pooled = all bags at once: the values written to the '
+             'parameter file; per cycle = each motion cycle fitted alone from the pooled values '
+             '(mean +- std over the cycles, as 002 Tables 2-4).', '']
     if slow_gains:
         response = []
         for rec in recordings:
