@@ -518,12 +518,24 @@ def fit_karnopp_model(segments: Sequence[Segment]) -> Fit:
 def cycle_masks(recording: Recording) -> list[BoolArray]:
     """Split a recording into motion cycles at the upward crossings of its mid position.
 
-    Pieces shorter than half the median cycle join their neighbour; a recording with fewer
-    than two crossings is one cycle.
+    A crossing counts once the position was a quarter stroke below the middle. Pieces
+    shorter than half the median cycle join their neighbour; a recording with fewer than two
+    crossings is one cycle.
     """
     pos = recording.position
     centre = 0.5 * (float(pos.max()) + float(pos.min()))
-    up = np.flatnonzero((pos[:-1] < centre) & (pos[1:] >= centre)) + 1
+    # hysteresis: a crossing counts only after the needle was a quarter stroke below the
+    # centre, so encoder/servo dither at a rest on the centre does not cut cycles
+    below = centre - 0.25 * float(np.ptp(pos))
+    crossings: list[int] = []
+    armed = bool(pos[0] <= centre)  # a motion starting from the middle starts a cycle
+    for i in range(1, pos.shape[0]):
+        if pos[i] < below:
+            armed = True
+        elif armed and pos[i - 1] < centre <= pos[i]:
+            crossings.append(i)
+            armed = False
+    up = np.array(crossings, dtype=np.int64)
     whole = [np.ones(recording.size, dtype=bool)]
     if up.size < 2:
         return whole
