@@ -176,7 +176,7 @@ def _write_bag(path: Path, *, joint: bool = True, wrench: bool = True,
 
 
 @pytest.mark.parametrize('case', ['no_wrench', 'no_joint', 'still', 'cutting', 'no_mass',
-                                  'missing'])
+                                  'missing', 'typo'])
 def test_bad_input_one_line_exit_2_nothing_written(tmp_path: Path, case: str):
     base = BASE
     bag = tmp_path / 'bag'
@@ -188,10 +188,13 @@ def test_bad_input_one_line_exit_2_nothing_written(tmp_path: Path, case: str):
         _write_bag(bag, moving=False)
     elif case == 'cutting':
         bag = BAGS / 'prediction_solid'
-    elif case == 'no_mass':
+    elif case in ('no_mass', 'typo'):
         _write_bag(bag)
         doc = yaml.safe_load(BASE.read_text())
-        del doc['/**/cutting_estimator']
+        if case == 'no_mass':
+            del doc['/**/cutting_estimator']
+        else:
+            doc['/**/friction_estimator']['ros__parameters']['sigma_0'] = 1.0
         base = tmp_path / 'base.yaml'
         base.write_text(yaml.safe_dump(doc))
     else:
@@ -202,7 +205,8 @@ def test_bad_input_one_line_exit_2_nothing_written(tmp_path: Path, case: str):
     lines = [line for line in result.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and lines[0].startswith('identify: error:'), result.stderr
     expected = {'no_wrench': 'no wrench', 'no_joint': 'no joint states', 'still': 'no motion',
-                'cutting': 'cutting', 'no_mass': 'no needle mass', 'missing': 'no such bag'}
+                'cutting': 'cutting', 'no_mass': 'no needle mass', 'missing': 'no such bag',
+                'typo': 'sigma_0=1.0: unknown parameter'}
     assert expected[case] in lines[0]
     assert not (tmp_path / 'out').exists() and not (tmp_path / 'rep').exists()
 

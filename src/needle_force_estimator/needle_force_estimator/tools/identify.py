@@ -48,7 +48,7 @@ from .. import identification_report as rep  # noqa: E402
 from ..friction import MODELS, FrictionConfig  # noqa: E402
 from ..observer import slow_fast_response  # noqa: E402
 from ..offline import Configs, load_configs  # noqa: E402
-from ..params import ConfigError, load_parameter_file  # noqa: E402
+from ..params import ConfigError, check_unknown, load_parameter_file  # noqa: E402
 
 TRUTH_TOPIC = '/needle/sim/truth'
 #: a1s candidates: 1 to 400 1/s, factor ~1.5 (001 tuned 9 for gelatin, 22 for agar).
@@ -111,6 +111,24 @@ def _read_bag(path: str, joint: str, joint_topic: str, wrench_topic: str) -> _Ba
     return _Bag(Path(path).name, t_joint, q_joint, t_wrench, force[:, 2], excluded)
 
 
+def _check_keys(params_file: str | Path) -> None:
+    """Refuse a key no node declares (a misspelt parameter must not be silently ignored)."""
+    from ..cutting import CuttingConfig
+    from ..observer import ObserverConfig
+
+    known = {'velocity_observer': ObserverConfig.parameter_names(),
+             'friction_estimator': FrictionConfig.parameter_names(),
+             'cutting_estimator': CuttingConfig.parameter_names()}
+    for node, names in known.items():
+        try:
+            values = load_parameter_file(params_file, node)
+        except ConfigError as exc:
+            if 'no entry' in str(exc):
+                continue
+            raise
+        check_unknown(values, names, context=f'{node} in {params_file}')
+
+
 def _mass(params_file: str, configs: Configs) -> float:
     """The needle mass from the file (cutting_estimator: mass or needle_pipeline: cutting.mass)."""
     for node, key in (('cutting_estimator', 'mass'), ('needle_pipeline', 'cutting.mass')):
@@ -144,6 +162,7 @@ def _identify(args: argparse.Namespace) -> int:
     base_path = Path(args.params_file)
     if not base_path.is_file():
         raise ConfigError(f'{base_path}: no such parameter file')
+    _check_keys(base_path)
     configs = load_configs(base_path)
     mass = _mass(args.params_file, configs)
     base_doc = yaml.safe_load(base_path.read_text(encoding='utf-8'))
@@ -332,6 +351,7 @@ def _predict(args: argparse.Namespace) -> int:
     path = Path(args.params_file)
     if not path.is_file():
         raise ConfigError(f'{path}: no such parameter file')
+    _check_keys(path)
     configs = load_configs(path)
     mass = _mass(args.params_file, configs)
     models = _model_sections(path)
