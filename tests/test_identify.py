@@ -215,20 +215,25 @@ def test_lumped_iii_b_truth_is_recovered():
     """The simulator's lumped Model III-B truth: the fit finds its parameters from 50 % off.
 
     Ideal encoder and rigid tissue, so that what drives the truth (the servo's needle velocity)
-    is what the observer can see; the F/T noise and bias are the sensor model's. The residual
-    mismatch is the servo's velocity ripple (~0.14 mm/s std), which drives the truth's
-    ``sigma1 dz/dt`` but reaches no encoder-based estimate: it biases sigma2 and mu_c (and the
-    weakly identified lambda) by a few per cent, so those get wider bounds.
+    is what the observer can see; the F/T noise and bias are the sensor model's. A 120 mm slab
+    and a +-50 mm stroke (contact 10..110 mm, up to 25 mm/s) separate mu_c from sigma2. lambda
+    only enters through ``beta(L) v z``, a few per cent of the bristle rate at the shortest
+    contacts, so the servo's velocity ripple (~0.14 mm/s std, which drives the truth but reaches
+    no encoder-based estimate) decides it: -4.6 % with this seed, -36 % with seed 4; it gets a
+    wide bound here (the unit test recovers it within 5 % from the exact model).
     """
     from needle_robot_sim.simulator import Simulator, load_preset
 
     truth = {'sigma0': 1203.0, 'sigma1': 374.0, 'sigma2': 14.0, 'mu_s': 0.788, 'mu_c': 0.2,
              'alpha': 300.0, 'lambda': 2.5}
-    params = {**load_preset('gellan_a_needle_a'), 'seed': 3, 'needle.mass': 0.013128,
+    preset = ROOT / 'src/needle_robot_sim/config/gellan_a_needle_a.yaml'
+    params = {**load_preset(preset), 'seed': 3, 'needle.mass': 0.013128,
               'tissue.friction_truth': 'lumped_iii_b', 'tissue.lumped_lambda': truth['lambda'],
               'tissue.mu_c': truth['mu_c'], 'tissue.alpha': truth['alpha'],
-              'tissue.motion': False, 'tissue.cutting_et': 0.0, 'encoder.resolution': [0.0] * 5,
-              'profile': 'prediction', 'profile.frequency': 0.08, 'profile.cycles': 2.0}
+              'tissue.thickness': 0.12, 'tissue.motion': False, 'tissue.cutting_et': 0.0,
+              'encoder.resolution': [0.0] * 5, 'profile': 'prediction',
+              'profile.start_depth': 0.06, 'profile.amplitude': 0.05,
+              'profile.frequency': 0.05, 'profile.cycles': 2.0}
     sim = Simulator(params)
     rec = sim.run(record=True)
     # the option's truth is the estimators' own Model III-B: same force from the same motion
@@ -238,7 +243,7 @@ def test_lumped_iii_b_truth_is_recovered():
                            shape_exponent=truth['lambda']))
     np.testing.assert_allclose(own.force, rec.truth['friction_force'], atol=1e-9)
     due = np.flatnonzero((np.arange(rec.time.size) + 1) % sim.config.wrench_decimation == 0)
-    base = FrictionConfig(contact_mode='tracked', entry_position=0.0, tissue_thickness=0.076,
+    base = FrictionConfig(contact_mode='tracked', entry_position=0.0, tissue_thickness=0.12,
                           velocity_source='slow')
     recording = ident.make_recording(
         'lumped', rec.time, rec.joint_positions[:, 2], rec.time[due], rec.wrench[due, 2],
@@ -250,9 +255,9 @@ def test_lumped_iii_b_truth_is_recovered():
     start['mu_s'] = 1.5 * truth['mu_s']
     segment = [(recording, np.ones(recording.size, dtype=bool))]
     fit = ident.fit_model(segment, 'III-B', base, starts=[start])
-    tolerance = {'sigma2': 0.08, 'mu_c': 0.08, 'lambda': 0.25}
     for name, value in truth.items():
-        assert fit.values[name] == pytest.approx(value, rel=tolerance.get(name, 0.05)), name
+        rel = 0.5 if name == 'lambda' else 0.05
+        assert fit.values[name] == pytest.approx(value, rel=rel), name
     true_error = ident.simulate(recording, ident.model_config(base, 'III-B', truth)) \
         - recording.measured_friction
     assert fit.rmse <= float(np.sqrt(np.mean(true_error**2)))

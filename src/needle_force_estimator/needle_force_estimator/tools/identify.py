@@ -303,6 +303,10 @@ def _identify_report(args: argparse.Namespace, recordings: Sequence[ident.Record
                   'of the grid whose v_s lets Model II match the measured friction best (a loop '
                   'that tissue motion widens around the origin cannot be matched by a LuGre model '
                   "of the relative velocity: 001's loop centred on the origin).", '',
+                  *(['The best a1s is the top of the grid: the tissue barely moves (v_s follows '
+                     'the '
+                     'needle velocity, no tissue-motion compensation needed).', '']
+                    if gain_table and slow_gains[0] >= max(a for a, _ in gain_table) else []),
                   '| bag | excitation [Hz] | attenuation 1 - abs(H) | phase delay [deg] |',
                   '|---|---|---|---|', *response, '']
         if gain_table:
