@@ -52,6 +52,7 @@ __all__ = [
     'cutting_mask',
     'cycle_masks',
     'data_start',
+    'excitation_frequency',
     'fit_model',
     'fit_karnopp_model',
     'make_recording',
@@ -515,6 +516,40 @@ def fit_karnopp_model(segments: Sequence[Segment]) -> Fit:
 # -------------------------------------------------------------------------- cycles, scores
 
 
+def _crossings(pos: FloatArray, *, upward: bool) -> npt.NDArray[np.int64]:
+    """Indices where the position crosses its middle (up or down), with hysteresis.
+
+    A crossing counts only after the needle was a quarter stroke on the other side, so encoder
+    and servo dither at a rest on the middle does not make crossings.
+    """
+    sign = 1.0 if upward else -1.0
+    x = sign * pos
+    centre = 0.5 * (float(x.max()) + float(x.min()))
+    below = centre - 0.25 * float(np.ptp(x))
+    crossings: list[int] = []
+    armed = bool(x[0] <= centre)  # a motion starting from the middle starts a cycle
+    for i in range(1, x.shape[0]):
+        if x[i] < below:
+            armed = True
+        elif armed and x[i - 1] < centre <= x[i]:
+            crossings.append(i)
+            armed = False
+    return np.array(crossings, dtype=np.int64)
+
+
+def excitation_frequency(recording: Recording) -> float:
+    """Frequency [Hz] of the back-and-forth motion, from the crossings of the mid position."""
+    up = _crossings(recording.position, upward=True)
+    down = _crossings(recording.position, upward=False)
+    t = recording.stamps
+    if up.size >= 2:
+        return 1.0 / float(np.median(np.diff(t[up])))
+    both = np.sort(np.concatenate([up, down]))
+    if both.size >= 2:
+        return 0.5 / float(np.median(np.diff(t[both])))
+    return 1.0 / float(t[-1] - t[0])
+
+
 def cycle_masks(recording: Recording) -> list[BoolArray]:
     """Split a recording into motion cycles at the upward crossings of its mid position.
 
@@ -522,20 +557,7 @@ def cycle_masks(recording: Recording) -> list[BoolArray]:
     shorter than half the median cycle join their neighbour; a recording with fewer than two
     crossings is one cycle.
     """
-    pos = recording.position
-    centre = 0.5 * (float(pos.max()) + float(pos.min()))
-    # hysteresis: a crossing counts only after the needle was a quarter stroke below the
-    # centre, so encoder/servo dither at a rest on the centre does not cut cycles
-    below = centre - 0.25 * float(np.ptp(pos))
-    crossings: list[int] = []
-    armed = bool(pos[0] <= centre)  # a motion starting from the middle starts a cycle
-    for i in range(1, pos.shape[0]):
-        if pos[i] < below:
-            armed = True
-        elif armed and pos[i - 1] < centre <= pos[i]:
-            crossings.append(i)
-            armed = False
-    up = np.array(crossings, dtype=np.int64)
+    up = _crossings(recording.position, upward=True)
     whole = [np.ones(recording.size, dtype=bool)]
     if up.size < 2:
         return whole

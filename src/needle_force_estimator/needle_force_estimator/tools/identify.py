@@ -292,7 +292,7 @@ def _identify_report(args: argparse.Namespace, recordings: Sequence[ident.Record
         response = []
         for rec in recordings:
             period = float(np.median(np.diff(rec.joint_stamps)))
-            frequency = _excitation_frequency(rec)
+            frequency = ident.excitation_frequency(rec)
             gain, phase = slow_fast_response(frequency, period, rec.observer_config.fast_gains,
                                              slow_gains)
             response.append(f'| {rec.name} | {frequency:.4g} | {1.0 - gain:.4f} | '
@@ -327,14 +327,6 @@ def _identify_report(args: argparse.Namespace, recordings: Sequence[ident.Record
               'Low range: |v_f| <= 0.5 v_max of the bag; high range: the rest.', '',
               rep.rmse_table({m: rmse[m] for m in models}, names), '']
     return lines
-
-
-def _excitation_frequency(rec: ident.Recording) -> float:
-    masks = ident.cycle_masks(rec)
-    if len(masks) > 1:
-        lengths = [float(rec.stamps[m][-1] - rec.stamps[m][0]) for m in masks[:-1]]
-        return 1.0 / float(np.median(lengths))
-    return 1.0 / float(rec.stamps[-1] - rec.stamps[0])
 
 
 def _model_sections(path: Path) -> dict[str, FrictionConfig]:
