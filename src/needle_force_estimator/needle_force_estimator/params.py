@@ -580,7 +580,8 @@ def read_parameter_document(path: str | Path) -> Mapping[str, object]:
 
     A section such as ``/**/cuting_estimator`` would silently reach no node; sections of other
     nodes (not close to a suite node name) are left alone, since one file may serve a whole
-    system.
+    system, and so are renamed instances of a suite node (``<node>_<suffix>``, e.g. the
+    ``friction_estimator_model_ii`` sections ``identify`` writes, one per fitted model).
 
     Raises:
         ConfigError: Missing or unparsable file, a top level that is not a map, or a section
@@ -601,6 +602,8 @@ def read_parameter_document(path: str | Path) -> Mapping[str, object]:
         name = str(key).strip().strip('/').rsplit('/', 1)[-1]
         if name in ('**', '*') or name in SUITE_NODE_NAMES:
             continue
+        if any(name.startswith(f'{node}_') for node in SUITE_NODE_NAMES):
+            continue  # a renamed instance (-r __node:=friction_estimator_model_ii), identify's
         guess = difflib.get_close_matches(name, SUITE_NODE_NAMES, n=1, cutoff=0.8)
         if guess:
             raise ConfigError(f'parameter file {file_path}: section {key!r} names no node; '
