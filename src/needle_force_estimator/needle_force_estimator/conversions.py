@@ -38,14 +38,27 @@ class JointIndex:
         self._index = -1
 
     def position(self, names: list[str], positions: object) -> float | None:
-        """The joint's position, or None when the message lacks the joint or its position."""
+        """The joint's position, or None when the message lacks the joint or is malformed.
+
+        A message whose ``name`` and ``position`` arrays differ in length is refused as a
+        whole: which name goes with which position is not known (see :meth:`problem`).
+        """
+        if len(names) != len(positions):  # type: ignore[arg-type]
+            return None
         if names != self._names:
             self._names = list(names)
             self._index = names.index(self.joint) if self.joint in names else -1
         index = self._index
-        if index < 0 or index >= len(positions):  # type: ignore[arg-type]
+        if index < 0:
             return None
         return float(positions[index])  # type: ignore[index]
+
+    def problem(self, names: list[str], positions: object) -> str:
+        """Why :meth:`position` refused a message (the drop reason nodes count)."""
+        if len(names) != len(positions):  # type: ignore[arg-type]
+            return (f'joint_states name and position arrays differ in length ({len(names)} '
+                    f'names, {len(positions)} positions)')  # type: ignore[arg-type]
+        return f'joint {self.joint!r} missing from joint_states'
 
 
 def velocity_msg(header: Header, joint: str, out: ObserverOutput) -> VelocityEstimate:

@@ -160,10 +160,25 @@ class CuttingConfig(ParameterConfig):
                                  high=10_000_000)
     stamp_tolerance: float = param(1e-6, 's', 'Two stamps closer than this are the same stamp.',
                                    low=0.0, high=1e-3)
+    force_range: float = param(9.0, 'N', "The F/T sensor's calibrated force range (ATI SI-9: "
+                               '9 N, the simulated sensor\'s): a force.z reading at or beyond '
+                               'it is saturated (or garbage, e.g. 1e9 N) and is dropped, '
+                               'counted, like a non-finite one.', low=0.0, low_open=True)
 
     def __post_init__(self) -> None:
         """Validate and normalise every field (raises ConfigError)."""
         self.validate_schema()
+
+
+def saturated(force_z: float, force_range: float) -> bool:
+    """True when a force.z reading [N] is at or beyond the sensor's range (not a measurement)."""
+    return abs(force_z) >= force_range
+
+
+def drop_saturated(force_z: npt.ArrayLike, force_range: float) -> FloatArray:
+    """force.z [N] with saturated readings replaced by NaN: every path drops them as non-finite."""
+    values = np.asarray(force_z, dtype=np.float64)
+    return np.where(np.abs(values) >= force_range, np.nan, values)
 
 
 class Estimate(NamedTuple):

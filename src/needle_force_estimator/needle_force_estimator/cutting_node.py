@@ -21,7 +21,7 @@ from needle_msgs.msg import CuttingForce, FrictionEstimate, VelocityEstimate
 
 from . import diagnostics
 from .conversions import cutting_msg, stamp_to_sec
-from .cutting import CuttingConfig
+from .cutting import CuttingConfig, saturated
 from .diagnostics import NodeDiagnostics, arrival
 from .input_monitor import InputMonitor
 from .pipeline import CuttingResult, CuttingStage
@@ -136,6 +136,9 @@ class CuttingEstimatorNode(Node):
 
     def _on_wrench(self, msg: WrenchStamped) -> None:
         self.inputs['wrench'].observe(stamp_to_sec(msg.header.stamp), arrival())
+        if saturated(msg.wrench.force.z, self.stage.config.force_range):
+            self.drops.drop('wrench force.z at or beyond force_range (saturated)')
+            return
         self.stage.add_wrench(stamp_to_sec(msg.header.stamp), msg.wrench.force.z, msg.header)
         self._flush()
 

@@ -75,7 +75,7 @@ class VelocityObserverNode(Node):
         self.joint_states.observe(stamp_to_sec(msg.header.stamp), arrival())
         position = self.joint.position(msg.name, msg.position)
         if position is None:
-            self.drops.drop(f'joint {self.joint.joint!r} missing from joint_states')
+            self.drops.drop(self.joint.problem(msg.name, msg.position))
             return
         out = self.observer.update(stamp_to_sec(msg.header.stamp), position)
         if out is None:

@@ -115,7 +115,7 @@ def estimate(configs: Configs, joint_stamps: npt.ArrayLike, joint_positions: npt
     t_joint = np.asarray(joint_stamps, dtype=np.float64)
     q_joint = np.asarray(joint_positions, dtype=np.float64)
     t_wrench = np.asarray(wrench_stamps, dtype=np.float64)
-    f_wrench = np.asarray(force_z, dtype=np.float64)
+    f_wrench = cutting.drop_saturated(force_z, configs.cutting.force_range)
     use_zero_lag = configs.observer.offline_velocity == 'zero_lag' if zero_lag is None \
         else zero_lag
     vel = (observer.zero_lag if use_zero_lag else observer.run)(t_joint, q_joint,

@@ -21,7 +21,7 @@ import numpy as np
 import numpy.typing as npt
 
 from . import cutting
-from .cutting import CuttingEstimator, CuttingSeries
+from .cutting import CuttingEstimator, CuttingSeries, drop_saturated
 from .friction import ContactTracker, FrictionModel, FrictionRun
 from .observer import ObserverRun, VelocityObserver
 from .offline import Configs
@@ -140,7 +140,8 @@ class StreamingEstimator:
             raise NotStreamableError('wrench stamps are not finite and non-decreasing')
         self._last_wrench = float(t[-1])
         self._wrench_t = np.concatenate([self._wrench_t, t])
-        self._wrench_f = np.concatenate([self._wrench_f, np.asarray(force_z, dtype=np.float64)])
+        self._wrench_f = np.concatenate([self._wrench_f, drop_saturated(
+            force_z, self.configs.cutting.force_range)])
 
     def cutting_ready(self, *, final: bool = False) -> WrenchPiece | None:
         """Estimate the queued wrench samples that no later joint sample can change.

@@ -25,7 +25,7 @@ from needle_msgs.msg import CuttingForce, FrictionEstimate, VelocityEstimate
 
 from . import cutting_node, diagnostics, friction_node
 from .conversions import JointIndex, friction_msg, stamp_to_sec, velocity_msg
-from .cutting import CuttingConfig
+from .cutting import CuttingConfig, saturated
 from .diagnostics import NodeDiagnostics, arrival
 from .friction import FrictionConfig
 from .input_monitor import InputMonitor
@@ -158,7 +158,7 @@ class NeedlePipelineNode(Node):
         self.inputs['joint_states'].observe(stamp_to_sec(msg.header.stamp), arrival())
         position = self.joint.position(msg.name, msg.position)
         if position is None:
-            self.drops.drop(f'joint {self.joint.joint!r} missing from joint_states')
+            self.drops.drop(self.joint.problem(msg.name, msg.position))
             return
         velocity, friction = self.pipeline.on_joint(stamp_to_sec(msg.header.stamp), position)
         if velocity is None:
@@ -178,6 +178,9 @@ class NeedlePipelineNode(Node):
 
     def _on_wrench(self, msg: WrenchStamped) -> None:
         self.inputs['wrench'].observe(stamp_to_sec(msg.header.stamp), arrival())
+        if saturated(msg.wrench.force.z, self.pipeline.cutting.config.force_range):
+            self.drops.drop('wrench force.z at or beyond force_range (saturated)')
+            return
         results = self.pipeline.on_wrench(stamp_to_sec(msg.header.stamp), msg.wrench.force.z,
                                           msg.header, self._now())
         self.last_output = cutting_node.last_output(results, self.last_output)

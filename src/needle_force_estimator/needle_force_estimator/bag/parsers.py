@@ -144,11 +144,11 @@ def _slow_joint_state(data: bytes, joint: str) -> tuple[int, float] | None:
     except Exception as exc:  # noqa: BLE001 - report as the module's error
         raise BagError(f'not a sensor_msgs/msg/JointState message ({_one_line(exc)})') from None
     stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+    if len(msg.name) != len(msg.position):
+        return None  # which name goes with which position is not known: refused (as live)
     try:
         index = msg.name.index(joint)
     except ValueError:
-        return None
-    if index >= len(msg.position):
         return None
     return stamp, float(msg.position[index])
 
