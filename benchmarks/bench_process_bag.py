@@ -7,7 +7,8 @@ columns decoded, nothing estimated or written). Then a one-hour 1 kHz bag is sim
 (identification profile, 180 cycles at 0.05 Hz) and process_bag is run on it as a whole
 process, interpreter start included, and twice in one process. Figures: x real time (bag
 duration / wall time; the tool's own summary line for in-process runs), read-only x real time,
-process / read ratio, peak RSS.
+process / read ratio, peak RSS, and the second run's CPU time (on a shared machine wall time
+also counts the other processes' share of the cores).
 
     python benchmarks/bench_process_bag.py [--params-file YAML] [--no-hour] [--hour-seconds S]
         [--keep-hour DIR] [BAG ...]
@@ -34,12 +35,14 @@ bag, out, params = sys.argv[1], sys.argv[2], sys.argv[3:]
 runs = []
 for k in range(2):
     buf = io.StringIO()
+    cpu = time.process_time()
     with contextlib.redirect_stdout(buf):
         code = process_bag.main([bag, f'{out}/run{k}', '--quiet', '--overwrite', *params])
+    cpu = time.process_time() - cpu
     line = buf.getvalue().strip().splitlines()[-1]
     m = re.search(r' in ([0-9.]+) s \(([0-9]+)x real time', line)
     runs.append({'code': code, 'seconds': float(m.group(1)), 'x': int(m.group(2)),
-                 'line': line})
+                 'cpu': cpu, 'line': line})
 t0 = time.perf_counter()
 joints, wrenches, span = process_stream.read_only(
     Path(bag), joint_topic='/needle/joint_states', wrench_topic='/needle/wrench',
@@ -63,7 +66,8 @@ def _report(name: str, figures: dict) -> None:
     print(f'{name:<22} {span:8.1f} s  1st run {first["x"]:5d}x ({first["seconds"]:.2f} s)  '
           f'2nd run {second["x"]:5d}x ({second["seconds"]:.2f} s)  bare read {read_x:6.0f}x  '
           f'process/read {second["seconds"] / figures["read_seconds"]:4.1f}  '
-          f'peak RSS {figures["rss_mb"]:.0f} MB', flush=True)
+          f'peak RSS {figures["rss_mb"]:.0f} MB  (2nd run CPU time {second["cpu"]:.2f} s = '
+          f'{span / second["cpu"]:.0f}x)', flush=True)
 
 
 def make_long_bag(path: Path, seconds: float) -> float:
