@@ -98,8 +98,8 @@ def make_long_bag(path: Path, seconds: float) -> float:
             for k, name in enumerate(order):
                 s, r = topics[name]
                 stamps.append(s)
-                rows.extend(r.tobytes()[i * r.shape[1]:(i + 1) * r.shape[1]]
-                            for i in range(r.shape[0]))
+                flat, size = r.tobytes(), r.shape[1]
+                rows.extend(flat[i * size:(i + 1) * size] for i in range(r.shape[0]))
                 rank.append(np.full(s.shape[0], k))
             times = np.concatenate(stamps)
             ranks = np.concatenate(rank)

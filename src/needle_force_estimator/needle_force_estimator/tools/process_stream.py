@@ -207,7 +207,8 @@ def _run(chunks: McapChunks, estimator: StreamingEstimator, partial: Path, outpu
                         start = int(where.starts[0])
                         state.frames[1] = frame_id(raw[start:start + int(where.sizes[0])])
                     clock.lap('read')
-                    state.wrenches(stamps, force, where.log_ns, clock)
+                    state.wrenches(stamps, force, where.log_ns)
+                state.cutting(clock)  # the wrench samples this chunk's estimates made ready
             progress(done, total)
         state.cutting(clock, final=True)
         if not totals.joint_samples:
@@ -265,15 +266,12 @@ class _State:
             'relative_velocity': fr.relative_velocity[f_ok]}, stamps[f_ok],
             {'frame_id': frame, 'model': self.configs.friction.model}))
         clock.lap('write')
-        self.cutting(clock)
 
-    def wrenches(self, stamps_ns: np.ndarray, force: np.ndarray, log_ns: np.ndarray,
-                 clock: _Clock) -> None:
+    def wrenches(self, stamps_ns: np.ndarray, force: np.ndarray, log_ns: np.ndarray) -> None:
         self.totals.wrench_samples += stamps_ns.size
         self.estimator.add_wrenches(stamps_ns * 1e-9, force)
         self.pending = tuple(np.concatenate([a, b]) for a, b in  # type: ignore[assignment]
                              zip(self.pending, (stamps_ns, force, log_ns), strict=True))
-        self.cutting(clock)
 
     def cutting(self, clock: _Clock, *, final: bool = False) -> None:
         piece = self.estimator.cutting_ready(final=final)
