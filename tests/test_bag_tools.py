@@ -592,3 +592,26 @@ def test_process_bag_many_bags_on_dask(tmp_path: Path) -> None:
         single = run_tool('process_bag', str(folder / name), str(alone), '--quiet')
         assert single.returncode == 0, single.stdout + single.stderr
         assert _estimate_bytes(out / name) == _estimate_bytes(alone), name
+
+
+def test_process_bag_on_an_existing_scheduler(tmp_path: Path) -> None:
+    """--scheduler ADDRESS: the bags run on a cluster the caller started; --csv per bag."""
+    from distributed import LocalCluster
+
+    bags = [ROOT / 'bags' / 'velocity_modulated', ROOT / 'bags' / 'insert_25mm_s']
+    out, tables = tmp_path / 'out', tmp_path / 'csv'
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster:
+        result = run_tool('process_bag', *map(str, bags), str(out), '--scheduler',
+                          cluster.scheduler_address, '--csv', str(tables), '--quiet',
+                          timeout=240.0)
+    lines = own_lines(result.stdout + result.stderr)
+    assert result.returncode == 0, lines
+    assert any('2 bags, 2 done, 0 failed' in line for line in lines), lines
+    for bag in bags:
+        with bagio.BagReader(bag) as reader:
+            wrenches = reader.topics['/needle/wrench'].count
+        with bagio.BagReader(out / bag.name) as reader:
+            assert reader.topics['/needle/cutting_force'].count == wrenches
+        with (tables / f'{bag.name}.csv').open() as handle:
+            assert len(list(csv.DictReader(handle))) == wrenches
