@@ -191,3 +191,29 @@ def test_streaming_refuses_what_it_cannot_do():
     stream.add_wrenches(t_w[10:20], fz[10:20])
     with pytest.raises(NotStreamableError):
         stream.add_wrenches(t_w[:5], fz[:5])
+
+
+def test_add_messages_chunks_open_in_mcap(tmp_path):
+    """Messages of several channels and sizes, chunked by size: mcap reads them back in order."""
+    with bagio.BagReader(BAG) as reader:
+        messages = reader.read_all()
+        topics = list(reader.topics.values())
+    path = tmp_path / 'many.mcap'
+    writer = McapWriter(path, chunk_size=5000)
+    ids = {}
+    for k, info in enumerate(topics, start=1):
+        writer.add_schema(Schema(id=k, name=info.typename, encoding='ros2msg',
+                                 data=(info.msgdef or '').encode()))
+        writer.add_channel(Channel(id=k, topic=info.name, message_encoding='cdr', schema_id=k,
+                                   metadata={}))
+        ids[info.name] = k
+    writer.add_messages(np.array([ids[m.topic] for m in messages]),
+                        np.array([m.timestamp_ns for m in messages]), [m.data for m in messages])
+    writer.finish()
+    with open(path, 'rb') as handle:
+        reader = make_reader(handle)
+        assert len(reader.get_summary().chunk_indexes) > 50
+        got = [(ch.topic, m.log_time, m.data) for _, ch, m in reader.iter_messages()]
+    assert got == [(m.topic, m.timestamp_ns, m.data) for m in messages]
+    with bagio.BagReader(path) as again:
+        assert [m.data for m in again.messages()] == [m.data for m in messages]

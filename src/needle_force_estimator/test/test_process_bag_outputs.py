@@ -99,7 +99,8 @@ def test_outputs_unchanged(name, params, recorded, tmp_path):
     expected = recorded[run_key(name, params)]
     streamed = params != 'porcine_tissue.yaml'  # 'detected' contact mode: per-sample pipeline
     got = output_hashes(name, params, tmp_path, csv=False)
-    assert ('(process_bag)' in library(name, tmp_path)) == streamed
+    assert library(name, tmp_path).endswith('(process_bag, streamed)' if streamed
+                                            else '(process_bag, whole)')
     assert got == {k: v for k, v in expected.items() if k != 'csv'}
     if run_key(name, params) in CSV_RUNS:
         assert output_hashes(name, params, tmp_path) == expected

@@ -17,7 +17,7 @@ from __future__ import annotations
 import struct
 import zlib
 from collections import defaultdict
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -318,6 +318,64 @@ class McapWriter:
         self._account({channel_id: n}, t0, t1)
         if self._size > self._chunk_size:
             self.finish_chunk()
+
+    def add_messages(self, channels: np.ndarray, log_times: np.ndarray,
+                     datas: Sequence[bytes]) -> None:
+        """Add messages of any channels and sizes in the order given, in chunks of their own.
+
+        A chunk is finished after the first message that takes it past the chunk size (as
+        mcap's writer finishes them). Log times are the publish times too.
+
+        """
+        self.finish_chunk()
+        n = len(datas)
+        if n == 0:
+            return
+        cids = np.asarray(channels, dtype=np.int64)
+        times = np.asarray(log_times, dtype=np.int64)
+        if cids.shape != (n,) or times.shape != (n,):
+            raise ValueError(f'{cids.size} channels and {times.size} log times for {n} messages')
+        lengths = np.fromiter(map(len, datas), dtype=np.int64, count=n)
+        sequence = np.empty(n, dtype=np.int64)
+        for cid in np.unique(cids).tolist():
+            sel = cids == cid
+            first, k = self._sequence[cid], int(sel.sum())
+            sequence[sel] = first + np.arange(k)
+            self._sequence[cid] = first + k
+        header = np.empty(n, dtype=MESSAGE_HEADER)
+        header['opcode'] = Opcode.MESSAGE
+        header['length'] = lengths + 22
+        header['channel'] = cids
+        header['sequence'] = (sequence & 0xFFFFFFFF).astype(np.uint32)
+        header['log_time'] = times.astype(np.uint64)
+        header['publish_time'] = header['log_time']
+        raw = header.tobytes()
+        parts: list[Any] = [None] * (2 * n)
+        parts[0::2] = [raw[i:i + 31] for i in range(0, 31 * n, 31)]
+        parts[1::2] = datas
+        blob = b''.join(parts)
+        ends = np.cumsum(lengths + 31)
+        starts = ends - (lengths + 31)
+        a = 0
+        while a < n:
+            base = int(starts[a])
+            b = min(n, a + int(np.searchsorted(ends[a:] - base, self._chunk_size,
+                                               side='right')) + 1)
+            seg_t, seg_c, offsets = times[a:b], cids[a:b], starts[a:b] - base
+            order = np.unique(seg_c, return_index=True)
+            self._index = {}
+            counts: dict[int, int] = {}
+            for cid in order[0][np.argsort(order[1], kind='stable')].tolist():
+                sel = seg_c == cid
+                self._index[cid] = [np.stack([seg_t[sel].astype(np.uint64),
+                                              offsets[sel].astype(np.uint64)], axis=1)]
+                counts[cid] = int(sel.sum())
+            self._parts = [blob[base:int(ends[b - 1])]]
+            self._size = int(ends[b - 1]) - base
+            self._chunk_times = (int(seg_t.min()), int(seg_t.max()))
+            self._account(counts, *self._chunk_times)
+            self.finish_chunk()
+            a = b
 
     def finish_chunk(self) -> None:
         """Compress and write the chunk being built (if it holds any message)."""

@@ -25,7 +25,6 @@ import csv
 import gc
 import heapq
 import io
-import shutil
 import sys
 import time
 from collections.abc import Iterator
@@ -39,6 +38,7 @@ from ..estimate_cdr import encode
 from ..offline import Configs, Estimates, estimate, load_configs
 from ..params import ConfigError
 from . import batch, process_stream
+from .process_stream import ESTIMATE_QOS
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -317,23 +317,21 @@ def _process_whole(args: argparse.Namespace, started: float, progress: _Progress
     if replaced:
         print(f'process_bag: replacing input topics {", ".join(sorted(replaced))}',
               file=sys.stderr)
-    if output.exists():
-        shutil.rmtree(output)
     total = len(inputs) + sum(len(s[2]) for s in streams.values())
-    with bagio.BagWriter(output) as writer:
-        handles = {}
-        for name, info in topics.items():
-            if name not in replaced:
-                handles[name] = writer.add_topic(name, info.typename, qos=info.qos or None,
-                                                 msgdef=info.msgdef or None,
-                                                 type_hash_value=info.type_hash or None)
-        for name, (typename, _, _) in streams.items():
-            handles[name] = writer.add_topic(name, typename, qos={'reliability': 'reliable',
-                                                                  'depth': 100})
-        progress.show('writing', 0, total)
-        names, index, times, datas = _merged_columns(inputs, replaced, streams)
-        writer.write_many([handles[name] for name in names], times, datas, topic_index=index)
-        progress.show('writing', total, total)
+    specs = []
+    for name, info in topics.items():
+        if name not in replaced:
+            specs.append((name, info.typename,
+                          [bagio.normalize_qos(p) for p in (info.qos or [{}])],
+                          info.msgdef or bagio.message_definition(info.typename),
+                          info.type_hash or bagio.type_hash(info.typename)))
+    for name, (typename, _, _) in streams.items():
+        specs.append((name, typename, [bagio.normalize_qos(ESTIMATE_QOS)],
+                      bagio.message_definition(typename), bagio.type_hash(typename)))
+    progress.show('writing', 0, total)
+    names, index, times, datas = _merged_columns(inputs, replaced, streams)
+    process_stream.write_bag(output, specs, names, index, times, datas)
+    progress.show('writing', total, total)
     if args.csv:
         _write_csv(args.csv, est, arrays)
     span = (arrays['joint_stamp_ns'][-1] - arrays['joint_stamp_ns'][0]) * 1e-9

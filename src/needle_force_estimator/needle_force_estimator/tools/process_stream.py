@@ -153,7 +153,7 @@ def _run(chunks: McapChunks, estimator: StreamingEstimator, partial: Path, outpu
     partial.mkdir(parents=True)
     name = f'{output.name}_0.mcap'
     writer = McapWriter(partial / name, chunk_size=bagio.DEFAULT_CHUNK_SIZE,
-                        library='needle_force_estimator.bag (process_bag)', level=1)
+                        library='needle_force_estimator.bag (process_bag, streamed)', level=1)
     for schema in chunks.schemas.values():
         writer.add_schema(schema)
     for channel in channels.values():
@@ -366,3 +366,56 @@ def read_only(source: Path, *, joint_topic: str, wrench_topic: str, joint: str
                                                                      chunk.entries[wid]))
                     n_wrench += stamps.size
     return n_joint, n_wrench, ((last or 0) - (first or 0)) * 1e-9
+
+
+def write_bag(output: Path, topics: list[tuple[str, str, list[dict[str, Any]], str, str]],
+              names: list[str], index: np.ndarray, times: np.ndarray, datas: list[bytes]
+              ) -> None:
+    """Write messages in their order into the bag directory ``output`` (replaced if it exists).
+
+    The whole-recording path's writer: ``topics`` are (name, type, offered QoS profiles,
+    ros2msg definition, type hash); message i is on topic ``names[index[i]]``.
+    """
+    partial = output.parent / f'.{output.name}.partial-{os.getpid()}'
+    partial.mkdir(parents=True)
+    name = f'{output.name}_0.mcap'
+    try:
+        writer = McapWriter(partial / name, chunk_size=bagio.DEFAULT_CHUNK_SIZE,
+                            library='needle_force_estimator.bag (process_bag, whole)', level=1)
+        from mcap.records import Channel, Schema
+
+        schema_of: dict[str, int] = {}
+        channel_of: dict[str, int] = {}
+        for topic, typename, qos, msgdef, type_hash in topics:
+            if typename not in schema_of:
+                schema_of[typename] = len(schema_of) + 1
+                writer.add_schema(Schema(id=schema_of[typename], name=typename,
+                                         encoding='ros2msg', data=msgdef.encode()))
+            channel_of[topic] = len(channel_of) + 1
+            writer.add_channel(Channel(id=channel_of[topic], topic=topic,
+                                       message_encoding='cdr', schema_id=schema_of[typename],
+                                       metadata={'offered_qos_profiles': bagio.qos_to_yaml(qos),
+                                                 'topic_type_hash': type_hash}))
+        ids = np.array([channel_of[n] for n in names], dtype=np.int64)
+        writer.add_messages(ids[index] if len(datas) else ids[:0], times, datas)
+        start, end = writer.times
+        written = writer.message_count
+        meta = bagio.BagMetadata(
+            files=(bagio.FileInfo(path=name, starting_time_ns=start if written else 2**63 - 1,
+                                  duration_ns=end - start if written else 0,
+                                  message_count=written),),
+            topics=tuple(bagio.TopicMetadata(name=t, typename=k,
+                                             message_count=writer.channel_count(channel_of[t]),
+                                             offered_qos_profiles=tuple(q),
+                                             type_description_hash=h)
+                         for t, k, q, _, h in topics))
+        inner = meta.to_yaml().split('\n', 1)[1].replace('\n  ', '\n')[2:]
+        writer.add_metadata('rosbag2', {'serialized_metadata': inner.rstrip()})
+        writer.finish()
+        meta.write(partial)
+        if output.exists():
+            shutil.rmtree(output)
+        os.replace(partial, output)
+    except BaseException:
+        shutil.rmtree(partial, ignore_errors=True)
+        raise
