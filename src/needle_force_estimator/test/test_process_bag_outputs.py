@@ -103,7 +103,8 @@ def test_outputs_unchanged(name, params, recorded, tmp_path):
     # 'detected' contact mode: the per-sample pipeline, not streamed
     streamed = params != 'paper_porcine_tissue.yaml'
     got = output_hashes(name, params, tmp_path, csv=False)
-    assert ('(process_bag)' in library(name, tmp_path)) == streamed
+    assert library(name, tmp_path).endswith('(process_bag, streamed)' if streamed
+                                            else '(process_bag, whole)')
     assert got == {k: v for k, v in expected.items() if k != 'csv'}
     if run_key(name, params) in CSV_RUNS:
         assert output_hashes(name, params, tmp_path) == expected
@@ -125,3 +126,15 @@ if __name__ == '__main__':
         _record()
     else:
         sys.exit(pytest.main([__file__, '-q']))
+
+
+@pytest.mark.parametrize(('extra', 'method'), [([], 'zero_lag'), (['--causal'], 'causal')])
+def test_output_metadata_names_the_velocity(extra, method, tmp_path):
+    """process_bag's default is the zero-lag velocity; its metadata.yaml says which was used."""
+    import yaml
+
+    out = tmp_path / 'out'
+    assert process_bag.main([str(BAGS / 'velocity_modulated'), str(out), '--quiet',
+                             *extra]) == 0
+    info = yaml.safe_load((out / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert info['custom_data']['needle_force_estimator.velocity'].startswith(method)
