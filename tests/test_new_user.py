@@ -115,7 +115,7 @@ def test_pipeline_takes_the_separate_nodes_files(ros: RosContext, tmp_path: Path
         'friction.sigma0': 10400.0, 'friction.sigma1': 600.0, 'friction.contact_mode': 'detected',
         'friction.mu_c': 0.5, 'friction.sigma2': 22.05, 'cutting.mass': 0.013128,
         'observer.slow_gains': [9.0, 20.25],
-        'qos_overrides./needle/joint_states.subscription.depth': 200}, proc.output()
+        'qos_overrides./needle/joint_states.subscription.depth': 1000}, proc.output()
 
 
 def _rmse(a: np.ndarray, b: np.ndarray) -> float:
@@ -174,8 +174,9 @@ def test_porcine_liver_preset_is_its_fit(tmp_path: Path) -> None:
     points = []
     for bag in ('insert_12mm_s', 'insert_25mm_s'):
         out = tmp_path / bag
+        # the fit's phases and F_int from the papers' estimator and the live (causal) velocity
         result = run(EST, 'process_bag', str(BAGS / bag), str(out), '--params-file',
-                     str(CFG / 'porcine_tissue.yaml'), '--quiet')
+                     str(CFG / 'paper_porcine_tissue.yaml'), '--causal', '--quiet')
         assert result.returncode == 0, result.stderr
         with bagio.BagReader(out) as reader:
             decode = reader.decoder('needle_msgs/msg/CuttingForce')
