@@ -18,17 +18,26 @@ from . import bagio
 
 FloatArray = npt.NDArray[np.float64]
 PHASE_CUTTING = 2
+#: CuttingForce / InsertionTruth phase values and names (needle_msgs' PHASE_* constants).
+PHASES = ('outside', 'deforming', 'cutting', 'sliding', 'retracting', 'stopped')
+#: The force on the tip (CuttingForce.cutting_force): cutting plus the deformation force
+#: before a puncture, i.e. InsertionTruth's cutting_force + puncture_force.
+TIP_TRUTH = ('cutting_force', 'puncture_force')
 
-# (label, estimate topic, estimate field, truth field, truth phase filter)
-SCORES: tuple[tuple[str, str, str, str, int | None], ...] = (
+# (label, estimate topic, estimate field, truth field(s) summed, truth phase filter)
+SCORES: tuple[tuple[str, str, str, str | tuple[str, ...], int | None], ...] = (
     ('velocity fast [mm/s]', 'velocity', 'velocity_fast', 'needle_velocity', None),
     ('velocity slow [mm/s]', 'velocity', 'velocity_slow', 'relative_velocity', None),
     ('friction [mN]', 'friction', 'force', 'friction_force', None),
     ('interaction [mN]', 'cutting_force', 'interaction_force', 'interaction_force', None),
-    ('cutting, all [mN]', 'cutting_force', 'cutting_force', 'cutting_force', None),
-    ('cutting, while cutting [mN]', 'cutting_force', 'cutting_force', 'cutting_force',
-     PHASE_CUTTING),
+    ('tip force, all [mN]', 'cutting_force', 'cutting_force', TIP_TRUTH, None),
+    *((f'tip force, {name} [mN]', 'cutting_force', 'cutting_force', TIP_TRUTH, phase)
+      for phase, name in enumerate(PHASES)),
 )
+
+
+def _truth_fields(truth_field: str | tuple[str, ...]) -> tuple[str, ...]:
+    return (truth_field,) if isinstance(truth_field, str) else truth_field
 SCALE = {'velocity': 1e3, 'friction': 1e3, 'cutting_force': 1e3}
 
 
@@ -57,7 +66,7 @@ def read_topics(bag: str, namespace: str = '/needle') -> dict[str, dict[str, Flo
                                    'cutting_force': {'phase'}, 'sim/truth': {'phase'}}
     for _, topic, field, truth_field, _ in SCORES:
         wanted[topic].add(field)
-        wanted['sim/truth'].add(truth_field)
+        wanted['sim/truth'].update(_truth_fields(truth_field))
     ns = namespace.rstrip('/')
     out: dict[str, dict[str, FloatArray]] = {}
     with bagio.BagReader(bag) as reader:
@@ -84,7 +93,8 @@ def score(topics: Mapping[str, Mapping[str, FloatArray]]) -> list[Score]:
             continue
         common, i_est, i_truth = np.intersect1d(est['stamp'], truth['stamp'],
                                                 return_indices=True)
-        error = est[field][i_est] - truth[truth_field][i_truth]
+        true_value = sum(truth[name][i_truth] for name in _truth_fields(truth_field))
+        error = est[field][i_est] - true_value
         if phase is not None:
             error = error[truth['phase'][i_truth] == phase]
         scale = SCALE[topic]
