@@ -28,13 +28,10 @@ from .pipeline import CuttingResult, CuttingStage
 from .ros_support import (
     ConfigParameters,
     DropCounter,
-    config_parameters,
     describe_values,
     estimate_qos,
-    format_help,
     log_start,
     sensor_qos,
-    spin,
     warn_unconnected_inputs,
 )
 
@@ -43,8 +40,7 @@ TOPICS = (('in', 'wrench', 'geometry_msgs/msg/WrenchStamped (sensor QoS)'),
           ('in', 'velocity', 'needle_msgs/msg/VelocityEstimate (reliable)'),
           ('in', 'friction', 'needle_msgs/msg/FrictionEstimate (reliable)'),
           ('out', 'cutting_force', 'needle_msgs/msg/CuttingForce (reliable)'),
-          ('srv', '~/tare', 'std_srvs/srv/Trigger: restart the F/T bias tare'),
-          diagnostics.TOPIC)
+          ('srv', '~/tare', 'std_srvs/srv/Trigger: restart the F/T bias tare'))
 KEY_PARAMETERS = ('mass', 'entry_position', 'max_wait', 'tare_samples')
 
 
@@ -165,16 +161,9 @@ class CuttingEstimatorNode(Node):
                                f'{self.drops.summary()}')
 
 
-def help_text() -> str:
-    """``cutting_estimator --help``."""
-    return format_help('cutting_estimator', __doc__ or '', TOPICS,
-                       config_parameters('', CuttingConfig)
-                       + diagnostics.help_parameters())
-
-
-def main(args: list[str] | None = None) -> int:
-    """Entry point of ``ros2 run needle_force_estimator cutting_estimator``."""
-    return spin(CuttingEstimatorNode, args, help_text=help_text)
+#: ``cutting_estimator --help`` and the entry point (``ros2 run ... cutting_estimator``).
+help_text, main = diagnostics.node_entry('cutting_estimator', __doc__, TOPICS, CuttingConfig,
+                                         CuttingEstimatorNode)
 
 
 if __name__ == '__main__':

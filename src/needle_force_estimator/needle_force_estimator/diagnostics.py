@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import time
 from collections import Counter
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
@@ -27,7 +27,7 @@ from rclpy.node import Node
 
 from .input_monitor import DiagnosticsConfig, InputCounts, InputMonitor, Level, input_level
 from .params import ParamSpec
-from .ros_support import ConfigParameters, DropCounter, config_parameters
+from .ros_support import ConfigParameters, DropCounter, config_parameters, format_help, spin
 
 _LEVEL_BYTES = {level: bytes([int(level)]) for level in Level}
 
@@ -132,6 +132,26 @@ TOPIC = ('out', '/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray (1 Hz, inpu
 def help_parameters() -> list[tuple[str, ParamSpec]]:
     """The ``diagnostics.*`` parameters every node declares, for ``--help``."""
     return config_parameters('diagnostics', DiagnosticsConfig)
+
+
+def node_help(executable: str, doc: str | None, topics: Sequence[tuple[str, str, str]],
+              config_cls: type) -> str:
+    """``--help`` of a one-config node: its topics, its and the diagnostics' parameters."""
+    return format_help(executable, doc or '', [*topics, TOPIC],
+                       config_parameters('', config_cls) + help_parameters())
+
+
+def node_entry(executable: str, doc: str | None, topics: Sequence[tuple[str, str, str]],
+               config_cls: type, node_cls: Callable[..., Node]
+               ) -> tuple[Callable[[], str], Callable[..., int]]:
+    """``(help_text, main)`` of a one-config estimator node (``main(args=None) -> exit code``)."""
+    def help_text() -> str:
+        return node_help(executable, doc, topics, config_cls)
+
+    def main(args: list[str] | None = None) -> int:
+        return spin(node_cls, args, help_text=help_text)
+
+    return help_text, main
 
 
 def arrival() -> float:

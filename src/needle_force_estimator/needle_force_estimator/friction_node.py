@@ -25,19 +25,15 @@ from .pipeline import FrictionStage
 from .ros_support import (
     ConfigParameters,
     DropCounter,
-    config_parameters,
     describe_values,
     estimate_qos,
-    format_help,
     log_start,
-    spin,
     warn_unconnected_inputs,
 )
 
 TOPICS = (('in', 'velocity', 'needle_msgs/msg/VelocityEstimate (reliable)'),
           ('in', 'cutting_force', "needle_msgs/msg/CuttingForce (contact_mode 'detected')"),
-          ('out', 'friction', 'needle_msgs/msg/FrictionEstimate (reliable)'),
-          diagnostics.TOPIC)
+          ('out', 'friction', 'needle_msgs/msg/FrictionEstimate (reliable)'))
 KEY_PARAMETERS = ('model', 'contact_mode', 'sigma0', 'sigma1', 'sigma2', 'mu_s', 'mu_c',
                   'alpha', 'entry_position')
 
@@ -100,16 +96,9 @@ class FrictionEstimatorNode(Node):
                                f'{self.velocity_input.summary()}; {self.drops.summary()}')
 
 
-def help_text() -> str:
-    """``friction_estimator --help``."""
-    return format_help('friction_estimator', __doc__ or '', TOPICS,
-                       config_parameters('', FrictionConfig)
-                       + diagnostics.help_parameters())
-
-
-def main(args: list[str] | None = None) -> int:
-    """Entry point of ``ros2 run needle_force_estimator friction_estimator``."""
-    return spin(FrictionEstimatorNode, args, help_text=help_text)
+#: ``friction_estimator --help`` and the entry point (``ros2 run ... friction_estimator``).
+help_text, main = diagnostics.node_entry('friction_estimator', __doc__, TOPICS, FrictionConfig,
+                                         FrictionEstimatorNode)
 
 
 if __name__ == '__main__':

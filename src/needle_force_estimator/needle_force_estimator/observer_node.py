@@ -23,19 +23,15 @@ from .observer import ObserverConfig, VelocityObserver
 from .ros_support import (
     ConfigParameters,
     DropCounter,
-    config_parameters,
     describe_values,
     estimate_qos,
-    format_help,
     log_start,
     sensor_qos,
-    spin,
     warn_unconnected_inputs,
 )
 
 TOPICS = (('in', 'joint_states', 'sensor_msgs/msg/JointState (sensor QoS)'),
-          ('out', 'velocity', 'needle_msgs/msg/VelocityEstimate (reliable)'),
-          diagnostics.TOPIC)
+          ('out', 'velocity', 'needle_msgs/msg/VelocityEstimate (reliable)'))
 
 
 # Input QoS can be set per topic: qos_overrides./needle/joint_states.subscription.depth etc.
@@ -91,16 +87,9 @@ class VelocityObserverNode(Node):
                                f'{self.drops.summary()}')
 
 
-def help_text() -> str:
-    """``velocity_observer --help``."""
-    return format_help('velocity_observer', __doc__ or '', TOPICS,
-                       config_parameters('', ObserverConfig)
-                       + diagnostics.help_parameters())
-
-
-def main(args: list[str] | None = None) -> int:
-    """Entry point of ``ros2 run needle_force_estimator velocity_observer``."""
-    return spin(VelocityObserverNode, args, help_text=help_text)
+#: ``velocity_observer --help`` and the entry point (``ros2 run ... velocity_observer``).
+help_text, main = diagnostics.node_entry('velocity_observer', __doc__, TOPICS, ObserverConfig,
+                                         VelocityObserverNode)
 
 
 if __name__ == '__main__':

@@ -1,6 +1,8 @@
-"""The bag layer's error, and its one-line rendering of other exceptions."""
+"""The bag layer's error, its one-line rendering of other exceptions, the closing context."""
 
 from __future__ import annotations
+
+from types import TracebackType
 
 
 class BagError(Exception):
@@ -9,3 +11,16 @@ class BagError(Exception):
 
 def _one_line(exc: BaseException) -> str:
     return ' '.join(str(exc).split()) or type(exc).__name__
+
+
+class ClosesOnExit:
+    """A context manager's exit for the readers and writers: ``close()``, also on an error."""
+
+    def close(self) -> None:  # pragma: no cover - every subclass defines it
+        """Release the resource."""
+        raise NotImplementedError
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        """Close, also when the block raised."""
+        self.close()

@@ -9,7 +9,6 @@ import warnings
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from types import TracebackType
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -26,7 +25,7 @@ from rosbags.typesys import (
 from rosbags.typesys.store import Typestore
 
 from .definitions import _new_typestore
-from .errors import BagError, _one_line
+from .errors import BagError, ClosesOnExit, _one_line
 from .metadata import METADATA_VERSION
 from .qos import _qos_from_rosbags
 
@@ -138,7 +137,7 @@ def _same_fields(store: Typestore, name: str, fields: Any) -> bool:
     return [(n.lower(), d) for n, d in have] == [(n.lower(), d) for n, d in fields[1]]
 
 
-class BagReader:
+class BagReader(ClosesOnExit):
     """Read a rosbag2 bag (directory with MCAP or sqlite3 files, or one such file).
 
     Messages come in log-time order across all files. The reader matches the files' topics to
@@ -182,14 +181,6 @@ class BagReader:
         self.open()
         return self
 
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        """Close the bag."""
-        self.close()
 
     def open(self) -> None:
         """Open the bag and its files.
@@ -423,13 +414,7 @@ class BagReader:
         u64 = struct.Struct('<Q')
         per_storage: list[list[BagMessage]] = []
         for storage in self._storages:
-            conns = [
-                c
-                for c in storage.connections
-                if (wanted is None or c.topic in wanted)
-                and self._topics.get(c.topic) is not None
-                and self._topics[c.topic].typename == c.msgtype
-            ]
+            conns = self._connections(storage, wanted)
             if not conns:
                 continue
             if type(storage) is not storage_mcap.McapReader or not storage.chunks \
@@ -477,18 +462,19 @@ class BagReader:
             return per_storage[0]
         return list(heapq.merge(*per_storage, key=lambda m: m.timestamp_ns))
 
+    def _connections(self, storage: Any, wanted: set[str] | None) -> list[Any]:
+        """The storage's connections of the wanted topics that match the bag's topic types."""
+        return [c for c in storage.connections
+                if (wanted is None or c.topic in wanted)
+                and self._topics.get(c.topic) is not None
+                and self._topics[c.topic].typename == c.msgtype]
+
     def _iter(
         self, wanted: set[str] | None, start_ns: int | None, stop_ns: int | None
     ) -> Iterator[BagMessage]:
         sources = []
         for storage in self._storages:
-            conns = [
-                c
-                for c in storage.connections
-                if (wanted is None or c.topic in wanted)
-                and self._topics.get(c.topic) is not None
-                and self._topics[c.topic].typename == c.msgtype
-            ]
+            conns = self._connections(storage, wanted)
             if conns:
                 sources.append(self._source(storage, conns, start_ns, stop_ns))
         if len(sources) == 1:

@@ -6,14 +6,13 @@ import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from types import TracebackType
 from typing import Any
 
 import numpy as np
 from mcap.writer import CompressionType, Writer
 
 from .definitions import _full_typename, message_definition, type_hash
-from .errors import BagError
+from .errors import BagError, ClosesOnExit
 from .metadata import _INT64_MAX, BagMetadata, FileInfo, TopicMetadata
 from .qos import normalize_qos, qos_to_yaml
 
@@ -104,7 +103,7 @@ _COMPRESSION = {
 }
 
 
-class BagWriter:
+class BagWriter(ClosesOnExit):
     """Write a rosbag2 directory with MCAP storage, as ``ros2 bag record`` does.
 
     Example::
@@ -172,14 +171,6 @@ class BagWriter:
         """Return the writer."""
         return self
 
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        """Close the bag, also when the block raised."""
-        self.close()
 
     # -- public API ------------------------------------------------------------------------
     @property

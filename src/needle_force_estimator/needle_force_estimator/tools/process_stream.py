@@ -319,6 +319,11 @@ def _finish(writer: McapWriter, chunks: McapChunks, partial: Path, name: str, ou
     info = bagio.FileInfo(path=name, starting_time_ns=start if written else 2**63 - 1,
                           duration_ns=end - start if written else 0, message_count=written)
     meta = bagio.BagMetadata(files=(info,), topics=tuple(topics), custom_data=custom_data)
+    _finish_bag(writer, meta, partial, output)
+
+
+def _finish_bag(writer: McapWriter, meta: Any, partial: Path, output: Path) -> None:
+    """rosbag2's metadata record, the MCAP summary, metadata.yaml, then the bag into place."""
     inner = meta.to_yaml().split('\n', 1)[1].replace('\n  ', '\n')[2:]
     writer.add_metadata('rosbag2', {'serialized_metadata': inner.rstrip()})
     writer.finish()
@@ -412,13 +417,7 @@ def write_bag(output: Path, topics: list[tuple[str, str, list[dict[str, Any]], s
                                              type_description_hash=h)
                          for t, k, q, _, h in topics),
             custom_data=dict(custom_data or {}))
-        inner = meta.to_yaml().split('\n', 1)[1].replace('\n  ', '\n')[2:]
-        writer.add_metadata('rosbag2', {'serialized_metadata': inner.rstrip()})
-        writer.finish()
-        meta.write(partial)
-        if output.exists():
-            shutil.rmtree(output)
-        os.replace(partial, output)
+        _finish_bag(writer, meta, partial, output)
     except BaseException:
         shutil.rmtree(partial, ignore_errors=True)
         raise
