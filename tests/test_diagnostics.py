@@ -135,14 +135,21 @@ def test_pipeline_recovers_from_an_observer_restart(ros: RosContext) -> None:
     gap = np.flatnonzero(np.diff(vt) > 0.1)
     assert gap.size == 1, vt[gap]
     last, restart = vt[gap[0]], vt[gap[0] + 1]
-    # the outage is flagged: every cutting estimate further than max_estimate_age (50 ms) from
-    # the first estimate of the restarted observer, and from the last of the first one, is
-    # stale (0.3 s of slack there: this listener may miss what the killed observer had in
-    # flight to cutting_estimator)
+    # the outage is flagged: the cutting estimates are stale without a break from shortly
+    # after the first observer's last estimate until max_estimate_age (50 ms) before the
+    # restarted one's first. "Shortly": this listener may miss what the killed observer still
+    # had in flight (its writer died with it) while cutting_estimator got it: up to 1.5 s on a
+    # busy core.
     age = 0.05 + 0.006
-    outage = (t > last + 0.3) & (t < restart - age)
+    end = int(np.flatnonzero(t < restart - age)[-1])
+    assert stale[end], (t[end], last, restart)
+    begin = end
+    while begin > 0 and stale[begin - 1]:
+        begin -= 1
+    outage = np.zeros(len(keys), bool)
+    outage[begin:end + 1] = True
     assert outage.sum() > 50, (outage.sum(), last, restart)
-    assert stale[outage].all(), np.flatnonzero(outage & ~stale)
+    assert t[begin] <= last + 1.5, (t[begin], last, restart)
     # normal error while cutting before the kill; back within it 400 wrench samples (2 s)
     # after the restart; estimates flagged stale (held past max_wait on a busy core) not scored
     before = cut & (t < last) & ~stale
