@@ -39,7 +39,7 @@ def test_diagnostics_while_running_and_after_the_input_stops(ros: RosContext) ->
         assert first.level == DiagnosticStatus.WARN, first
         assert first.message == 'no sample received yet'
         sim = RosProcess('needle_robot_sim', 'robot_sim', ros_args=[
-            *SIM_TIME, *PORCINE, '-p', 'real_time_factor:=1.0',
+            *SIM_TIME, *PORCINE, *FAST_DIAGNOSTICS, '-p', 'real_time_factor:=1.0',
             '-p', 'wait_for_subscribers:=1', '-p', 'start_delay:=0.5'])
         procs.append(sim)
         # while the robot runs: the input is received, at about its rate
@@ -48,6 +48,10 @@ def test_diagnostics_while_running_and_after_the_input_stops(ros: RosContext) ->
         ros.spin_until(lambda: sim.returncode is not None, 120.0)
         assert sim.returncode == 0, sim.output()
         running = [s for s in _statuses(arrays, joints) if s.message == 'receiving']
+        # robot_sim reports too: what it published, its schedule
+        sim_status = _statuses(arrays, '/needle/robot_sim')
+        assert sim_status, sorted({st.name for a in arrays for st in a.status})
+        assert int(_value(sim_status[-1], 'joint samples published')) > 0
         rates = [float(_value(s, 'rate [Hz]')) for s in running]
         assert max(rates) > 300.0, rates  # 1 kHz of sim time, real time (a busy core slows it)
         assert abs(float(_value(running[-1], 'nominal rate [Hz]')) - 1000.0) < 1.0

@@ -203,6 +203,13 @@ class RobotSimNode(Node):
         self.published = 0
         self.late = 0
         self.finished = False
+        from needle_force_estimator.diagnostics import NodeDiagnostics
+        from needle_force_estimator.ros_support import DropCounter
+        # /diagnostics: no inputs; what it published, its schedule, the simulated time
+        self.diagnostics = NodeDiagnostics(self, {}, DropCounter(self), values=lambda: {
+            'joint samples published': self.published,
+            'late restarts of the real-time schedule': self.late,
+            'simulated time [s]': self.sim.time})
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name='robot_sim', daemon=True)
         guard_parameter_names(self)  # before the run starts: a misspelt name stops here

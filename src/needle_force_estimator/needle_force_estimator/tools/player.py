@@ -100,6 +100,10 @@ class BagPlayerNode(Node):
             self.clock_pub = self.create_publisher(Clock, '/clock', 10)
         self.played = 0
         self.finished = False
+        from ..diagnostics import NodeDiagnostics
+        from ..ros_support import DropCounter
+        self.diagnostics = NodeDiagnostics(self, {}, DropCounter(self), values=lambda: {
+            'messages published': self.played, 'topics': len(self.publishers_by_topic)})
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._play, name='bag_player', daemon=True)
         self._thread.start()

@@ -55,6 +55,12 @@ class BagRecorderNode(Node):
         self.handles: dict[str, bagio.TopicHandle] = {}
         self._subs: list[Any] = []
         self._backlog_warned = 0
+        from ..diagnostics import NodeDiagnostics
+        from ..ros_support import DropCounter
+        # /diagnostics: messages received and lost per topic (the recorder's own account)
+        self.diagnostics = NodeDiagnostics(self, {}, DropCounter(self), values=lambda: {
+            **{f'received {topic}': n for topic, n in sorted(self.received.items())},
+            **{f'lost {topic}': n for topic, n in sorted(self.lost.items())}})
         self._thread = threading.Thread(target=self._write_loop, name='bag_writer', daemon=True)
         self._thread.start()
         # Wall-clock timers: under use_sim_time a ROS-time timer would wait for /clock, and
