@@ -103,6 +103,14 @@ def test_live_run_is_recorded_on_every_entity(tmp_path: Path) -> None:
                                         str(params)], env=env)
         procs = [view, pipeline]
         try:
+            # rerun_view (and this watcher) see needle_pipeline's estimate publishers before
+            # the robot starts: estimates are volatile, what goes out before the match is not
+            # delivered (a fresh clone's first start is slow)
+            wanted = {'velocity': 2, 'friction': 1, 'cutting_force': 2}
+            assert ros.spin_until(lambda: all(
+                watcher.count_publishers(f'/needle/{topic}') >= 1
+                and watcher.count_subscribers(f'/needle/{topic}') >= n
+                for topic, n in wanted.items()), 90.0), view.output() + pipeline.output()
             sim = RosProcess('needle_robot_sim', 'robot_sim', ros_args=SIM_ARGS, env=env)
             procs.append(sim)
             assert ros.spin_until(lambda: sim.returncode is not None, DURATION - 10), (
@@ -145,9 +153,12 @@ def test_live_run_is_recorded_on_every_entity(tmp_path: Path) -> None:
     own = accounting.inputs(pipeline.output())
     assert 'joint_states' in own, pipeline.output()[-2000:]
     pipeline_lost = own['joint_states'].lost / max(1, sum(own['joint_states']))
+    # estimates the pipeline lost, or that never reached rerun_view, may hold the puncture
+    degraded = pipeline_lost > 0.01 or summary['cutting_force'][0] < 0.99 * (published // 5)
     missing = sorted(set(rv.ENTITY_PATHS) - set(stamps)
-                     - ({'/forces/punctures'} if pipeline_lost > 0.01 else set()))
-    assert not missing, f'no rows on {missing}; rows: { {p: len(s) for p, s in stamps.items()} }'
+                     - ({'/forces/punctures'} if degraded else set()))
+    assert not missing, (f'no rows on {missing}; rows: { {p: len(s) for p, s in stamps.items()} }'
+                         f'\nneedle_pipeline: {pipeline.output()[-3000:]}')
     assert set(rv.STATIC_ENTITY_PATHS) <= static, static  # tissue slab estimated from truth
     rows = {p: len(s) for p, s in stamps.items()}
 
@@ -191,7 +202,7 @@ def test_live_run_is_recorded_on_every_entity(tmp_path: Path) -> None:
         assert 0.9 * n_friction <= rows[path] <= n_friction, (path, rows[path], n_friction)
     # the puncture is detected when the pipeline had its inputs around it
     punctures = rows.get('/forces/punctures', 0)
-    assert (1 if pipeline_lost <= 0.01 else 0) <= punctures <= 5, (punctures, own)
+    assert (0 if degraded else 1) <= punctures <= 5, (punctures, own, summary)
     # 3D robot: joint states downsampled to 50 Hz of stamp; events: a few phase changes.
     n_robot = len(np.unique(np.floor(joints * 1e-9 * 50.0)))
     for path in rv.ROBOT_ENTITY_PATHS:
