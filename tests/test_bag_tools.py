@@ -355,7 +355,10 @@ def test_player_third_party_bag(ros: RosContext, name: str) -> None:
         return
     node = ros.node('bt_interop_listener')
     collector = RawCollector(node, {topic: cls for topic, (cls, _) in played.items()})
-    with RosProcess(PKG, 'bag_player', [str(path), '--rate', '0', '--delay', '3']) as player:
+    # the player plays once this listener's subscriptions are matched (a busy core slows
+    # discovery past any fixed delay)
+    with RosProcess(PKG, 'bag_player', [str(path), '--rate', '0', '--wait-for-subscribers',
+                                        '1', '--delay', '1.0']) as player:
         spin_until(ros, lambda: all(collector.count(t) >= n for t, (_, n) in played.items()),
                    30.0, f'the replay\n{player.output()}')
         assert player.wait(20.0) == 0, player.output()

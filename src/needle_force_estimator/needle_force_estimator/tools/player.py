@@ -46,6 +46,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument('--no-clock', action='store_true', help='do not publish /clock')
     parser.add_argument('--delay', type=float, default=0.5,
                         help='seconds to wait before playing (lets subscribers connect)')
+    parser.add_argument('--wait-for-subscribers', type=int, default=0, metavar='N',
+                        help='before the delay, wait (up to 60 s) until a topic played has at '
+                        'least N subscribers, i.e. a listener is connected (0: do not wait)')
     return parser
 
 
@@ -108,8 +111,22 @@ class BagPlayerNode(Node):
         self._thread = threading.Thread(target=self._play, name='bag_player', daemon=True)
         self._thread.start()
 
+    def _subscribed(self) -> bool:
+        wanted = self.args.wait_for_subscribers
+        return any(pub.get_subscription_count() >= wanted
+                   for topic, pub in self.publishers_by_topic.items() if topic != '/clock')
+
     def _play(self) -> None:
         try:
+            deadline = time.monotonic() + 60.0
+            while self.args.wait_for_subscribers > 0 and not self._subscribed():
+                if self._stop.wait(0.05):
+                    return
+                if time.monotonic() > deadline:
+                    self.get_logger().warning(
+                        f'fewer than {self.args.wait_for_subscribers} subscriber(s) after 60 s; '
+                        'playing anyway')
+                    break
             if self._stop.wait(self.args.delay):
                 return
             while not self._stop.is_set():
