@@ -55,10 +55,6 @@ def main() -> int:
     params = ['-p', 'use_sim_time:=true', '--params-file', str(share / 'friction_case1.yaml')]
     stages = ['needle_pipeline'] if args.pipeline else [
         'velocity_observer', 'friction_estimator', 'cutting_estimator']
-    if args.pipeline:
-        from needle_force_estimator.params import pipeline_parameter_file
-        params[-1] = str(pipeline_parameter_file(share / 'friction_case1.yaml',
-                                                 Path(tempfile.mkdtemp()) / 'pipeline.yaml'))
     bag = Path(tempfile.mkdtemp(prefix='soak-')) / 'soak'
     busy = subprocess.Popen([sys.executable, '-c', 'while True: pass']) if args.load else None
     procs = [RosProcess('needle_force_estimator', 'bag_recorder',

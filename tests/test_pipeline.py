@@ -127,16 +127,9 @@ def check_cutting(got: dict[str, dict]) -> None:
     ['velocity_observer', 'friction_estimator', 'cutting_estimator'], ['needle_pipeline']],
     ids=['separate-processes', 'needle_pipeline'])
 def test_cutting_force_follows_truth(ros: RosContext, stages: list[str], tmp_path: Path) -> None:
-    params = PARAMS / 'porcine_tissue.yaml'
-    if stages == ['needle_pipeline']:
-        params = _pipeline_params(params, tmp_path)
-    check_cutting(run_pipeline(ros, stages, PORCINE, params))
+    # needle_pipeline takes the separate nodes' file as it is
+    check_cutting(run_pipeline(ros, stages, PORCINE, PARAMS / 'porcine_tissue.yaml'))
 
-
-def _pipeline_params(node_params: Path, tmp_path: Path) -> Path:
-    """The separate nodes' parameter file rewritten with needle_pipeline's stage prefixes."""
-    from needle_force_estimator.params import pipeline_parameter_file
-    return pipeline_parameter_file(node_params, tmp_path / 'pipeline.yaml')
 
 
 def test_friction_follows_truth_on_identification(ros: RosContext) -> None:

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 from rerun.chunk import RrdReader
-from test_pipeline import PARAMS, _pipeline_params
+from test_pipeline import PARAMS
 
 from needle_force_estimator import rerun_blueprint as rb
 from needle_force_estimator import rerun_views as rv
@@ -77,7 +77,7 @@ def test_live_run_is_recorded_on_every_entity(tmp_path: Path) -> None:
     from needle_msgs.msg import CuttingForce, VelocityEstimate
 
     out = tmp_path / 'live.rrd'
-    params = _pipeline_params(PARAMS / 'porcine_tissue.yaml', tmp_path)
+    params = PARAMS / 'porcine_tissue.yaml'  # needle_pipeline takes the node file as it is
     env = _rerun_env()
     started = time.monotonic()
     last: dict[str, float] = {'cutting_force': -1.0, 'velocity': -1.0}

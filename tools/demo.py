@@ -52,9 +52,6 @@ def main() -> int:
                                 ['-o', str(bag), '-e', '^/needle/'], ros_args=sim_time))
         stages = ['needle_pipeline'] if args.pipeline else [
             'velocity_observer', 'friction_estimator', 'cutting_estimator']
-        if args.pipeline:
-            from needle_force_estimator.params import pipeline_parameter_file
-            params = pipeline_parameter_file(params, bag.with_suffix('.pipeline.yaml'))
         for exe in stages:
             procs.append(RosProcess('needle_force_estimator', exe,
                                     ros_args=[*sim_time, '--params-file', str(params)]))

@@ -539,37 +539,6 @@ PIPELINE_PREFIXES = {'velocity_observer': 'observer', 'friction_estimator': 'fri
                      'cutting_estimator': 'cutting'}
 
 
-def pipeline_parameter_file(node_file: str | Path, out: str | Path) -> Path:
-    """Write the separate nodes' parameter file as one for ``needle_pipeline``.
-
-    Each node's parameters get the stage prefix (``observer.``, ``friction.``, ``cutting.``);
-    ``qos_overrides.*`` entries stay as they are (they name topics, not stages).
-
-    Returns:
-        The written file.
-
-    Raises:
-        ConfigError: If the input cannot be read or has none of the three nodes.
-
-    """
-    merged: dict[str, object] = {}
-    for node, prefix in PIPELINE_PREFIXES.items():
-        try:
-            values = load_parameter_file(node_file, node)
-        except ConfigError as exc:
-            if 'no entry' in str(exc):
-                continue
-            raise
-        for name, value in values.items():
-            merged[name if name.startswith('qos_overrides.') else f'{prefix}.{name}'] = value
-    if not merged:
-        raise ConfigError(f'parameter file {node_file}: no entry for '
-                          + ', '.join(PIPELINE_PREFIXES))
-    path = Path(out)
-    path.write_text(yaml.safe_dump({'/**/needle_pipeline': {'ros__parameters': merged}}))
-    return path
-
-
 #: The suite's node names: a parameter-file section close to one of them is a typo.
 SUITE_NODE_NAMES = ('velocity_observer', 'friction_estimator', 'cutting_estimator',
                     'needle_pipeline', 'robot_sim')
