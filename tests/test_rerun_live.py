@@ -3,7 +3,7 @@
 robot_sim waits for two subscribers of joint_states and wrench (needle_pipeline and rerun_view),
 so the recording holds the whole profile from its first sample. The saved file must pass
 ``rerun rrd verify`` and, read back through Rerun's Python API, hold rows on every time-indexed
-entity of `rerun_views.ENTITY_PATHS`, exactly as many as rerun_view says it received per topic;
+entity of `rerun_entities.ENTITY_PATHS`, exactly as many as rerun_view says it received per topic;
 what it received plus what it counts missing (stamp gaps) spans the run. Best-effort delivery
 may drop samples on a loaded machine, so the bounds on received against published are loose.
 """
@@ -23,6 +23,7 @@ from rerun.chunk import RrdReader
 from test_pipeline import PARAMS
 
 from needle_force_estimator import rerun_blueprint as rb
+from needle_force_estimator import rerun_entities as ent
 from needle_force_estimator import rerun_views as rv
 
 import accounting
@@ -57,7 +58,7 @@ def _read(path: Path) -> tuple[dict[str, np.ndarray], set[str]]:
             static.add(chunk.entity_path)
             continue
         batch = chunk.to_record_batch()
-        column = batch.column(batch.schema.names.index(rv.STAMP_TIMELINE)).cast('int64')
+        column = batch.column(batch.schema.names.index(ent.STAMP_TIMELINE)).cast('int64')
         stamps.setdefault(chunk.entity_path, []).append(np.asarray(column.to_pylist()))
     return {p: np.sort(np.concatenate(v)) for p, v in stamps.items()}, static
 
@@ -155,11 +156,11 @@ def test_live_run_is_recorded_on_every_entity(tmp_path: Path) -> None:
     pipeline_lost = own['joint_states'].lost / max(1, sum(own['joint_states']))
     # estimates the pipeline lost, or that never reached rerun_view, may hold the puncture
     degraded = pipeline_lost > 0.01 or summary['cutting_force'][0] < 0.99 * (published // 5)
-    missing = sorted(set(rv.ENTITY_PATHS) - set(stamps)
+    missing = sorted(set(ent.ENTITY_PATHS) - set(stamps)
                      - ({'/forces/punctures'} if degraded else set()))
     assert not missing, (f'no rows on {missing}; rows: { {p: len(s) for p, s in stamps.items()} }'
                          f'\nneedle_pipeline: {pipeline.output()[-3000:]}')
-    assert set(rv.STATIC_ENTITY_PATHS) <= static, static  # tissue slab estimated from truth
+    assert set(ent.STATIC_ENTITY_PATHS) <= static, static  # tissue slab estimated from truth
     rows = {p: len(s) for p, s in stamps.items()}
 
     # Every message rerun_view says it received is in the recording, on every entity of its
@@ -175,8 +176,8 @@ def test_live_run_is_recorded_on_every_entity(tmp_path: Path) -> None:
         assert repeated == 0, (topic, summary[topic])
         assert len(np.unique(stamps[entity])) == received, topic
         assert received + lost == _span(stamps[entity], rates[topic]), (topic, summary[topic])
-        for path in rv.SOURCE_ENTITIES[topic]:
-            if path.startswith(('/robot/', '/loops/')) or path in rv.EVENT_ENTITY_PATHS:
+        for path in ent.SOURCE_ENTITIES[topic]:
+            if path.startswith(('/robot/', '/loops/')) or path in ent.EVENT_ENTITY_PATHS:
                 continue
             assert rows[path] == received, (path, rows[path], received)
 
@@ -205,7 +206,7 @@ def test_live_run_is_recorded_on_every_entity(tmp_path: Path) -> None:
     assert (0 if degraded else 1) <= punctures <= 5, (punctures, own, summary)
     # 3D robot: joint states downsampled to 50 Hz of stamp; events: a few phase changes.
     n_robot = len(np.unique(np.floor(joints * 1e-9 * 50.0)))
-    for path in rv.ROBOT_ENTITY_PATHS:
+    for path in ent.ROBOT_ENTITY_PATHS:
         assert rows[path] == n_robot, (path, rows[path], n_robot)
     events = rows['/events/estimate'] + rows['/events/truth']
     assert 4 <= events <= 100, events

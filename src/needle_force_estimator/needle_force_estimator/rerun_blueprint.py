@@ -2,7 +2,7 @@
 
 One blueprint for live runs and bags (`build_blueprint`); a bag without some topics leaves out the
 views that would be empty. Every time series view shows one quantity with its unit (the unit of
-each of its entities, `rerun_views.unit_of`, is the one in the view's name), estimate against
+each of its entities, `rerun_entities.unit_of`, is the one in the view's name), estimate against
 truth; their time axes are linked. `VIEWS` lists the views by name with their kind and entity
 paths, for the tests, the docs and the screenshot script (`view_blueprint` lays out one view on
 its own).

@@ -27,43 +27,27 @@ from typing import Any
 import numpy as np
 import rerun as rr
 
-from needle_force_estimator.rerun_entities import (  # re-exported: the catalogue
+from needle_force_estimator.rerun_entities import (
     _INSERTION,
     _JOINTS,
     ENTITY_PATHS,
-    EVENT_ENTITY_PATHS,
     JOINT_ENTITY_PATHS,
     LOG_TIMELINE,
     PHASE_NAMES,
     PLOTS,
-    ROBOT_ENTITY_PATHS,
-    SOURCE_ENTITIES,
     STAMP_TIMELINE,
-    STATIC_ENTITY_PATHS,
-    unit_of,
 )
 from needle_force_estimator.rerun_plots import PlotFrame
 from needle_force_estimator.rerun_robot import load_forward_kinematics, robot_drawing
 
 __all__ = [
     'ANALYTICS_OPT_IN',
-    'ENTITY_PATHS',
-    'EVENT_ENTITY_PATHS',
-    'JOINT_ENTITY_PATHS',
-    'LOG_TIMELINE',
-    'PHASE_NAMES',
-    'PLOTS',
-    'ROBOT_ENTITY_PATHS',
-    'SOURCE_ENTITIES',
-    'STAMP_TIMELINE',
-    'STATIC_ENTITY_PATHS',
     'TRUTH_COLOR',
     'NeedleRerunLogger',
     'TissueSlab',
     'disable_analytics',
     'estimate_surface_offset',
     'log_run',
-    'unit_of',
 ]
 
 

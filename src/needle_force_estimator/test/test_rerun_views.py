@@ -22,6 +22,7 @@ from rerun.chunk import RrdReader  # noqa: E402
 from rerun_fixtures import read_blueprint, synthetic_run, write_run_bag  # noqa: E402
 
 from needle_force_estimator import rerun_blueprint as rb  # noqa: E402
+from needle_force_estimator import rerun_entities as ent  # noqa: E402
 from needle_force_estimator import rerun_views as rv  # noqa: E402
 from needle_force_estimator.tools import rerun_bag, rerun_live  # noqa: E402
 from needle_force_estimator.tools import rerun_view as tool  # noqa: E402
@@ -72,7 +73,7 @@ def read_scalars(path: Path, entity: str) -> np.ndarray:
         names = batch.schema.names
         col = batch.column(names.index('Scalars:scalars')).to_pylist()
         values.append(np.array([v[0] for v in col]))
-        stamps.append(np.array(batch.column(names.index(rv.STAMP_TIMELINE))
+        stamps.append(np.array(batch.column(names.index(ent.STAMP_TIMELINE))
                                .cast('int64').to_pylist()))
     order = np.argsort(np.concatenate(stamps), kind='stable')
     return np.concatenate(values)[order]
@@ -89,7 +90,7 @@ def expected_rows(run: dict[str, dict[str, np.ndarray]]) -> dict[str, int]:
         return int((np.diff(phase, prepend=-1) != 0).sum())
 
     rows: dict[str, int] = {}
-    for path in rv.ENTITY_PATHS:
+    for path in ent.ENTITY_PATHS:
         if path.startswith('/robot/'):
             rows[path] = n_robot
         elif path.startswith('/phase_state/'):
@@ -117,10 +118,10 @@ def run() -> dict[str, dict[str, np.ndarray]]:
 
 
 def test_entity_paths_are_documented_and_unique() -> None:
-    assert len(rv.ENTITY_PATHS) == len(set(rv.ENTITY_PATHS))
-    assert all(p.startswith('/') and desc for p, desc in rv.ENTITY_PATHS.items())
-    covered = {p for paths in rv.SOURCE_ENTITIES.values() for p in paths}
-    assert covered == set(rv.ENTITY_PATHS)
+    assert len(ent.ENTITY_PATHS) == len(set(ent.ENTITY_PATHS))
+    assert all(p.startswith('/') and desc for p, desc in ent.ENTITY_PATHS.items())
+    covered = {p for paths in ent.SOURCE_ENTITIES.values() for p in paths}
+    assert covered == set(ent.ENTITY_PATHS)
 
 
 def test_saved_recording_verifies_and_reads_back(
@@ -138,10 +139,10 @@ def test_saved_recording_verifies_and_reads_back(
     rows, static, timelines = read_rows(path)
     expected = expected_rows(run)
     assert {p: rows.get(p, 0) for p in expected} == expected
-    assert set(rv.STATIC_ENTITY_PATHS) <= static
-    for path_ in rv.ENTITY_PATHS:
+    assert set(ent.STATIC_ENTITY_PATHS) <= static
+    for path_ in ent.ENTITY_PATHS:
         assert expected[path_] > 0, path_
-        assert {rv.STAMP_TIMELINE, rv.LOG_TIMELINE} <= timelines[path_], path_
+        assert {ent.STAMP_TIMELINE, ent.LOG_TIMELINE} <= timelines[path_], path_
     np.testing.assert_allclose(read_scalars(path, '/forces/measured'),
                                run['wrench']['force'][:, 2])
     np.testing.assert_allclose(read_scalars(path, '/forces/truth/cutting'),
@@ -184,24 +185,24 @@ def test_blueprint_of_a_short_recording(tmp_path: Path) -> None:
         if spec.kind == 'time_series':  # one quantity per view, with its unit
             assert name.endswith(f' [{spec.unit}]'), name
             for entity in spec.paths:
-                assert rv.unit_of(entity) == spec.unit, (name, entity)
+                assert ent.unit_of(entity) == spec.unit, (name, entity)
                 assert rows.get(entity, 0) > 0, (name, entity)
                 shown.add(entity)
         elif spec.kind == 'states':
             shown.update(spec.paths)
         else:
-            shown.update(p for p in rv.ENTITY_PATHS if p.startswith(spec.paths[0]))
+            shown.update(p for p in ent.ENTITY_PATHS if p.startswith(spec.paths[0]))
     # every time-indexed entity is in a view, but the numeric phase (shown as states)
-    assert set(rv.ENTITY_PATHS) - shown == {'/phase/estimate', '/phase/truth'}
+    assert set(ent.ENTITY_PATHS) - shown == {'/phase/estimate', '/phase/truth'}
     assert stored['panels'] == {'blueprint_panel': 2, 'selection_panel': 2, 'time_panel': 2}
     # the x-y plots: axes with units, a legend, points of estimate and truth
-    for plot, (x_label, y_label) in rv.PLOTS.items():
+    for plot, (x_label, y_label) in ent.PLOTS.items():
         assert {f'{plot}/axes/{part}' for part in ('frame', 'grid', 'labels', 'legend')} <= static
         labels = static_labels(path, f'{plot}/axes/labels')
         assert labels[-4:] == [x_label, y_label, '', ''] and '[' in x_label and '[' in y_label
         assert static_labels(path, f'{plot}/axes/legend') == ['estimate', 'truth']
         assert rows[f'{plot}/estimate'] > 0 and rows[f'{plot}/truth'] > 0
-    for entity in rv.ROBOT_ENTITY_PATHS:
+    for entity in ent.ROBOT_ENTITY_PATHS:
         assert rows[entity] > 0, entity
     # without the joint states (or the simulator's kinematics) no robot and no joint views
     no_joints = {v.name for v in rb.VIEWS.values() if v.needs == 'joint_states'}
@@ -278,7 +279,7 @@ def test_logger_without_the_simulator_logs_no_robot(tmp_path: Path,
     rec.disconnect()
     rows, _, _ = read_rows(path)
     assert rows['/joints/needle_insertion'] == 500
-    assert not set(rv.ROBOT_ENTITY_PATHS) & set(rows)
+    assert not set(ent.ROBOT_ENTITY_PATHS) & set(rows)
 
 
 def test_unix_time_stamps_use_a_timestamp_timeline(tmp_path: Path) -> None:
@@ -364,10 +365,10 @@ def test_reference_bag_converts_and_verifies(
     rows, static, _ = read_rows(out)
     n_joint, n_wrench = 26970, 5394  # bags/README.md
     for source, n in (('joint_states', n_joint), ('wrench', n_wrench), ('sim/truth', n_wrench)):
-        for path in rv.SOURCE_ENTITIES[source]:
+        for path in ent.SOURCE_ENTITIES[source]:
             if path.startswith('/robot/'):
                 assert 0.045 * n_joint <= rows[path] <= 0.055 * n_joint, (path, rows[path])
-            elif path in rv.EVENT_ENTITY_PATHS:
+            elif path in ent.EVENT_ENTITY_PATHS:
                 assert 1 <= rows[path] <= 100, (path, rows[path])
             else:
                 assert rows[path] == n, (path, rows[path], n)
@@ -391,10 +392,10 @@ def test_bag_without_estimates_reports_each_missing_topic(
     verify(out)
     rows, _, _ = read_rows(out)
     for source in ('joint_states', 'wrench'):
-        for path in rv.SOURCE_ENTITIES[source]:
+        for path in ent.SOURCE_ENTITIES[source]:
             assert rows.get(path, 0) > 0, path
     for source in ('velocity', 'friction', 'cutting_force', 'sim/truth'):
-        for path in rv.SOURCE_ENTITIES[source]:
+        for path in ent.SOURCE_ENTITIES[source]:
             assert path not in rows, path
 
 
@@ -545,7 +546,7 @@ def test_live_source_drains_and_logs_in_batches(tmp_path: Path) -> None:
                                                or wr_pub.get_subscription_count() == 0):
             time.sleep(0.01)  # discovery: poll the graph, bounded by the deadline
         for k in range(n):  # a burst faster than 1 kHz, nothing taken while it is sent
-            js = JointState(name=list(rv._JOINTS), position=[0.0, 0.0, 0.001 * k, 0.0, 0.0])
+            js = JointState(name=list(ent._JOINTS), position=[0.0, 0.0, 0.001 * k, 0.0, 0.0])
             js.header.stamp.sec, js.header.stamp.nanosec = 0, k * 1_000_000
             js_pub.publish(js)
             if k % 5 == 0:

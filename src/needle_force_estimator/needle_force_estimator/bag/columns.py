@@ -17,7 +17,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .errors import BagError
-from .parsers import joint_state_parser, parse_wrench
+from .parsers import _LayoutError, joint_layout, joint_state_parser, parse_wrench
 
 _LE_U32 = struct.Struct('<I')
 _BE_U32 = struct.Struct('>I')
@@ -96,29 +96,12 @@ def _joint_layout(data: bytes, target: bytes) -> tuple[int, int] | None:
     if len(data) < 16 or data[0] != 0 or data[1] != 1:
         return None
     try:
-        (length,) = _LE_U32.unpack_from(data, 12)
-        start = (12 + length + 3) & ~3
-        (count,) = _LE_U32.unpack_from(data, start + 4)
-        pos = start + 4
-        index = -1
-        for i in range(count):
-            pos = (pos + 3) & ~3
-            (size,) = _LE_U32.unpack_from(data, pos + 4)
-            if size == 0 or pos + 8 + size > len(data):
-                return None
-            if index < 0 and size == len(target) and data.startswith(target, pos + 8):
-                index = i
-            pos += 4 + size
-        names_end = (pos + 3) & ~3
-        (npos,) = _LE_U32.unpack_from(data, names_end + 4)
-    except struct.error:
+        layout = joint_layout(data, target)
+    except (_LayoutError, struct.error):
         return None
-    if index < 0 or npos != count:
+    if layout.index < 0 or layout.npos != layout.count or layout.end > len(data):
         return None
-    value_at = ((names_end + 4 + 7) & ~7) + 4 + 8 * index
-    if ((names_end + 4 + 7) & ~7) + 4 + 8 * npos > len(data):
-        return None
-    return names_end + 8, value_at
+    return layout.positions_at + 8, layout.value_at
 
 
 class JointColumns:

@@ -37,12 +37,18 @@ class FileInfo:
 
 
 @dataclass(frozen=True)
-class TopicMetadata:
-    """A topic entry of ``metadata.yaml``.
+class Topic:
+    """A topic: its name and its message type (``typename``, ``pkg/msg/Type``)."""
+
+    name: str
+    typename: str
+
+
+@dataclass(frozen=True)
+class TopicMetadata(Topic):
+    """A topic entry of ``metadata.yaml`` (`Topic` with what the file says of it).
 
     Attributes:
-        name: Topic name.
-        typename: Message type, ``pkg/msg/Type``.
         message_count: Messages on the topic.
         offered_qos_profiles: The publishers' QoS profiles (v9 dicts).
         type_description_hash: RIHS01 hash or ''.
@@ -50,8 +56,6 @@ class TopicMetadata:
 
     """
 
-    name: str
-    typename: str
     message_count: int
     offered_qos_profiles: tuple[Mapping[str, Any], ...] = ()
     type_description_hash: str = ''

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import struct
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -50,36 +50,68 @@ def parse_joint_state(data: bytes, joint: str) -> tuple[int, float] | None:
         return _slow_joint_state(data, joint)
 
 
-def _fast_joint_state(data: bytes, target: bytes) -> tuple[int, float] | None:
-    stamp, u32, f64, _ = _structs(data)
-    size = len(data)
-    sec, nanosec = stamp.unpack_from(data, 4)
-    # Offsets below are relative to the end of the encapsulation header (CDR alignment origin).
+class JointLayout(NamedTuple):
+    """Where the fields of one JointState message lie (byte offsets into its CDR data)."""
+
+    structs: tuple[struct.Struct, ...]  # stamp, u32, f64, 6 f64 of the message's endianness
+    names_at: int  # the name count (after the frame id)
+    positions_at: int  # the position count (after the names)
+    index: int  # the joint's index among the names, -1 if absent
+    count: int  # names
+    npos: int  # positions
+    values_at: int  # the first position value
+
+    @property
+    def value_at(self) -> int:
+        """Offset of the joint's position."""
+        return self.values_at + 8 * self.index
+
+    @property
+    def end(self) -> int:
+        """Offset just past the positions."""
+        return self.values_at + 8 * self.npos
+
+
+def joint_layout(data: bytes, target: bytes) -> JointLayout:
+    """Walk a JointState's frame id and names to the positions; `target` is the NUL-ended name.
+
+    Raises:
+        _LayoutError, struct.error: A layout the fast parsers do not handle.
+
+    """
+    structs = _structs(data)
+    u32 = structs[1]
+    # Offsets are relative to the end of the encapsulation header (CDR alignment origin).
     (length,) = u32.unpack_from(data, 12)
-    pos = 12 + length
-    pos = (pos + 3) & ~3
-    (count,) = u32.unpack_from(data, pos + 4)
-    pos += 4
+    names_at = (12 + length + 3) & ~3
+    (count,) = u32.unpack_from(data, names_at + 4)
+    pos = names_at + 4
     index = -1
     for i in range(count):
         pos = (pos + 3) & ~3
-        (length,) = u32.unpack_from(data, pos + 4)
-        if length == 0 or pos + 8 + length > size:
+        (size,) = u32.unpack_from(data, pos + 4)
+        if size == 0 or pos + 8 + size > len(data):
             raise _LayoutError
-        if index < 0 and length == len(target) and data.startswith(target, pos + 8):
+        if index < 0 and size == len(target) and data.startswith(target, pos + 8):
             index = i
-        pos += 4 + length
-    pos = (pos + 3) & ~3
-    (npos,) = u32.unpack_from(data, pos + 4)
-    pos += 4
-    if npos and npos != count:
+        pos += 4 + size
+    positions_at = (pos + 3) & ~3
+    (npos,) = u32.unpack_from(data, positions_at + 4)
+    return JointLayout(structs, names_at, positions_at, index, count, npos,
+                       ((positions_at + 4 + 7) & ~7) + 4)
+
+
+def _fast_joint_state(data: bytes, target: bytes) -> tuple[int, float] | None:
+    layout = joint_layout(data, target)
+    if layout.npos and layout.npos != layout.count:
         raise _LayoutError  # malformed: positions must match names
-    if index < 0 or index >= npos:
+    if layout.index < 0 or layout.index >= layout.npos:
         return None
-    pos = (pos + 7) & ~7
-    if pos + 4 + 8 * npos > size:
+    if layout.end > len(data):
         raise _LayoutError
-    (value,) = f64.unpack_from(data, pos + 4 + 8 * index)
+    stamp, _, f64, _ = layout.structs
+    sec, nanosec = stamp.unpack_from(data, 4)
+    (value,) = f64.unpack_from(data, layout.value_at)
     return sec * 1_000_000_000 + nanosec, value
 
 
@@ -96,29 +128,14 @@ def joint_state_parser(joint: str) -> Callable[[bytes], tuple[int, float] | None
     def learn(data: bytes) -> None:
         cache[0] = None
         try:
-            stamp, u32, f64, _ = _structs(data)
-            (length,) = u32.unpack_from(data, 12)
-            start = (12 + length + 3) & ~3
-            (count,) = u32.unpack_from(data, start + 4)
-            pos = start + 4
-            index = -1
-            for i in range(count):
-                pos = (pos + 3) & ~3
-                (size,) = u32.unpack_from(data, pos + 4)
-                if size == 0 or pos + 8 + size > len(data):
-                    return
-                if index < 0 and size == len(target) and data.startswith(target, pos + 8):
-                    index = i
-                pos += 4 + size
-            names_end = (pos + 3) & ~3
-            (npos,) = u32.unpack_from(data, names_end + 4)
-            if index < 0 or npos != count:
-                return
-            value_at = ((names_end + 4 + 7) & ~7) + 4 + 8 * index
-            cache[0] = (data[1], data[12:start + 4], data[start + 4:names_end + 8],
-                        stamp, f64, value_at, ((names_end + 4 + 7) & ~7) + 4 + 8 * npos)
+            layout = joint_layout(data, target)
         except (_LayoutError, struct.error, IndexError):
-            cache[0] = None
+            return
+        if layout.index < 0 or layout.npos != layout.count:
+            return
+        names, positions = layout.names_at, layout.positions_at
+        cache[0] = (data[1], data[12:names + 4], data[names + 4:positions + 8],
+                    layout.structs[0], layout.structs[2], layout.value_at, layout.end)
 
     def parse(data: bytes) -> tuple[int, float] | None:
         known = cache[0]

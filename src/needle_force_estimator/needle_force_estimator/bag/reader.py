@@ -26,17 +26,15 @@ from rosbags.typesys.store import Typestore
 
 from .definitions import _new_typestore
 from .errors import BagError, ClosesOnExit, _one_line
-from .metadata import METADATA_VERSION
+from .metadata import METADATA_VERSION, Topic
 from .qos import _qos_from_rosbags
 
 
 @dataclass(frozen=True)
-class TopicInfo:
-    """A topic of a bag being read.
+class TopicInfo(Topic):
+    """A topic of a bag being read (`Topic` with what the reader found).
 
     Attributes:
-        name: Topic name.
-        typename: Message type, ``pkg/msg/Type``.
         count: Messages on the topic.
         qos: Offered QoS profiles as v9 dicts (empty if the bag has none).
         msgdef: Embedded definition text, or None.
@@ -45,8 +43,6 @@ class TopicInfo:
 
     """
 
-    name: str
-    typename: str
     count: int
     qos: list[dict[str, Any]]
     msgdef: str | None
@@ -257,6 +253,18 @@ class BagReader(ClosesOnExit):
             (t['topic_metadata']['name'], t['topic_metadata']['type']): int(t['message_count'])
             for t in info.get('topics_with_message_count') or []
         }
+        def topic_info(conn: Any, count: int) -> TopicInfo:
+            encoding, text = defs.get(conn.msgtype, ('', ''))
+            return TopicInfo(
+                name=conn.topic,
+                typename=conn.msgtype,
+                count=count,
+                qos=_qos_from_rosbags(getattr(conn.ext, 'offered_qos_profiles', [])),
+                msgdef=text or None,
+                msgdef_encoding=encoding,
+                type_hash=conn.digest or '',
+            )
+
         self._topics = {}
         for conn in reader.connections:
             key = (conn.topic, conn.msgtype)
@@ -266,29 +274,12 @@ class BagReader(ClosesOnExit):
                 count = file_counts[key]
             else:
                 count = meta_counts.get(key, conn.msgcount)
-            encoding, text = defs.get(conn.msgtype, ('', ''))
-            self._topics[conn.topic] = TopicInfo(
-                name=conn.topic,
-                typename=conn.msgtype,
-                count=count,
-                qos=_qos_from_rosbags(getattr(conn.ext, 'offered_qos_profiles', [])),
-                msgdef=text or None,
-                msgdef_encoding=encoding,
-                type_hash=conn.digest or '',
-            )
+            self._topics[conn.topic] = topic_info(conn, count)
         for storage in self._storages:
             for conn in storage.connections:
                 if conn.topic not in self._topics:
-                    encoding, text = defs.get(conn.msgtype, ('', ''))
-                    self._topics[conn.topic] = TopicInfo(
-                        name=conn.topic,
-                        typename=conn.msgtype,
-                        count=file_counts.get((conn.topic, conn.msgtype), 0),
-                        qos=_qos_from_rosbags(getattr(conn.ext, 'offered_qos_profiles', [])),
-                        msgdef=text or None,
-                        msgdef_encoding=encoding,
-                        type_hash=conn.digest or '',
-                    )
+                    self._topics[conn.topic] = topic_info(
+                        conn, file_counts.get((conn.topic, conn.msgtype), 0))
 
     def _check(self) -> _RosbagsReader:
         if self._reader is None:
