@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import struct
 from collections.abc import Callable, Iterable, Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -19,24 +19,35 @@ from needle_force_estimator.rerun_views import NeedleRerunLogger
 
 DEFAULT_NAMESPACE = '/needle'
 
+
+class Source(NamedTuple):
+    """A contract topic rerun_view shows: relative name, message type, what its absence costs."""
+
+    topic: str
+    typename: str
+    missing: str
+
+
+#: The contract topics, by source key.
+SOURCES: dict[str, Source] = {
+    'joint_states': Source('joint_states', 'sensor_msgs/msg/JointState',
+                           'no joint series and no 3D robot'),
+    'wrench': Source('wrench', 'geometry_msgs/msg/WrenchStamped',
+                     'no force.z or wrench series'),
+    'velocity': Source('velocity', 'needle_msgs/msg/VelocityEstimate',
+                       'no observer velocities and no friction-velocity loops'),
+    'friction': Source('friction', 'needle_msgs/msg/FrictionEstimate',
+                       'no friction model series and no estimated loops'),
+    'cutting_force': Source(
+        'cutting_force', 'needle_msgs/msg/CuttingForce',
+        'no estimated interaction/cutting/inertial forces, phase or punctures'),
+    'sim/truth': Source('sim/truth', 'needle_msgs/msg/InsertionTruth',
+                        'no ground truth to compare against'),
+}
 #: Contract topics: source key -> (relative topic name, message type).
-TOPICS: dict[str, tuple[str, str]] = {
-    'joint_states': ('joint_states', 'sensor_msgs/msg/JointState'),
-    'wrench': ('wrench', 'geometry_msgs/msg/WrenchStamped'),
-    'velocity': ('velocity', 'needle_msgs/msg/VelocityEstimate'),
-    'friction': ('friction', 'needle_msgs/msg/FrictionEstimate'),
-    'cutting_force': ('cutting_force', 'needle_msgs/msg/CuttingForce'),
-    'sim/truth': ('sim/truth', 'needle_msgs/msg/InsertionTruth'),
-}
+TOPICS: dict[str, tuple[str, str]] = {key: (s.topic, s.typename) for key, s in SOURCES.items()}
 #: What each missing source costs, for the one-line reports.
-MISSING_VIEWS: dict[str, str] = {
-    'joint_states': 'no joint series and no 3D robot',
-    'wrench': 'no force.z or wrench series',
-    'velocity': 'no observer velocities and no friction-velocity loops',
-    'friction': 'no friction model series and no estimated loops',
-    'cutting_force': 'no estimated interaction/cutting/inertial forces, phase or punctures',
-    'sim/truth': 'no ground truth to compare against',
-}
+MISSING_VIEWS: dict[str, str] = {key: s.missing for key, s in SOURCES.items()}
 #: History depth of the live subscriptions (a viewer busy encoding may lag ~1 s of 1 kHz data).
 _JOINTS = ('rcm_yaw', 'rcm_pitch', 'needle_insertion', 'needle_rotation', 'stylet_insertion')
 
