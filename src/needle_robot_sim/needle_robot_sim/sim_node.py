@@ -44,9 +44,12 @@ from needle_force_estimator.ros_support import (
 )
 from needle_msgs.msg import InsertionTruth
 
-from . import simulator as _simulator
 from .kinematics import JOINT_NAMES
+from .profiles import ProfileConfig
+from .robot import EncoderConfig, ForceSensorConfig, NeedleConfig, ServoConfig
+from .sim_config import PRESET_NAMES, SPECS
 from .simulator import SimConfig, SimConfigError, Simulator, load_preset
+from .tissue import TissueConfig
 
 TRUTH_MESSAGE_FIELDS = ('tip_depth', 'needle_velocity', 'needle_acceleration', 'tissue_velocity',
                         'relative_velocity', 'contact_length', 'friction_force', 'cutting_force',
@@ -64,7 +67,7 @@ def docstring_attributes(cls: type) -> dict[str, str]:
     """Return ``{name: description}`` from a Google-style ``Attributes:`` docstring section.
 
     The simulator's physics parameters keep their descriptions in their config classes'
-    docstrings (``simulator._SPECS`` holds their ranges); the estimators' schema is field
+    docstrings (``sim_config.SPECS`` holds their ranges); the estimators' schema is field
     metadata (``needle_force_estimator.params.param``).
     """
     doc = inspect.getdoc(cls) or ''
@@ -123,14 +126,13 @@ class _SimParameters:
 
 def _describe_parameters() -> tuple[dict[str, str], dict[str, tuple[float, float]]]:
     """Descriptions (from the config classes' docstrings) and ranges of the physics parameters."""
-    sections = {'': SimConfig, 'needle': _simulator.NeedleConfig,
-                'servo': _simulator.ServoConfig, 'encoder': _simulator.EncoderConfig,
-                'sensor': _simulator.ForceSensorConfig, 'tissue': _simulator.TissueConfig,
-                'profile': _simulator.ProfileConfig}
+    sections = {'': SimConfig, 'needle': NeedleConfig, 'servo': ServoConfig,
+                'encoder': EncoderConfig, 'sensor': ForceSensorConfig, 'tissue': TissueConfig,
+                'profile': ProfileConfig}
     docs = {section: docstring_attributes(cls) for section, cls in sections.items()}
     descriptions: dict[str, str] = {}
     ranges: dict[str, tuple[float, float]] = {}
-    for name, spec in _simulator._SPECS.items():  # noqa: SLF001 - the simulator's own table
+    for name, spec in SPECS.items():
         text = docs[spec.section].get(spec.attr, name)
         PARAMETER_TEXT[name] = text
         if spec.choices:
@@ -351,7 +353,7 @@ def physics_parameters(preset: str = 'porcine_tissue') -> list[tuple[str, ParamS
     except (SimConfigError, OSError):
         values = {}
     out = []
-    for name, spec in _simulator._SPECS.items():  # noqa: SLF001 - the simulator's own table
+    for name, spec in SPECS.items():
         kind = {'float': 'float', 'int': 'int', 'bool': 'bool', 'vec5': 'list', 'vec3': 'list',
                 'layer': 'list'}.get(spec.kind, 'str')
         entry = ParamSpec(values.get(name, ''), '', PARAMETER_TEXT.get(name, name),
@@ -365,7 +367,7 @@ def physics_parameters(preset: str = 'porcine_tissue') -> list[tuple[str, ParamS
 def help_text() -> str:
     """``robot_sim --help``."""
     summary = (__doc__ or '') + (
-        '\nPresets (-p preset:=NAME): ' + ', '.join(_simulator.PRESET_NAMES)
+        '\nPresets (-p preset:=NAME): ' + ', '.join(PRESET_NAMES)
         + '. Physics defaults below are those of porcine_tissue.')
     preset = ParamSpec('porcine_tissue', '', 'Preset parameter file (name in '
                        'share/needle_robot_sim/config or a YAML path); read-only.',

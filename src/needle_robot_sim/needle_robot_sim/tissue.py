@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from enum import IntEnum
 
 import numpy as np
 from numba import njit
@@ -64,6 +65,11 @@ LOAD_PROFILES = {'uniform': LOAD_UNIFORM, 'right': LOAD_RIGHT, 'isosceles': LOAD
 #: Model III-B (002 eq. 17-19) as the truth, so that identification can be checked to recover
 #: known parameters (issue 10).
 FRICTION_TRUTHS = ('distributed', 'lumped_iii_b')
+#: Columns of the (body, layer) group table, one row per group of elements sharing ``v_rel``:
+#: ``W = sum w_i``, ``S = sum w_i z_i``, the exact update ``z_i <- A + e z_i`` of the step (A
+#: [m], e [-], from :func:`group_friction`) and ``sum w_i z_i`` before the transport of z.
+Group = IntEnum('Group', 'LOAD BRISTLE_LOAD UPDATE_OFFSET UPDATE_DECAY BRISTLE_LOAD_BEFORE',
+                start=0)
 
 
 # ----------------------------------------------------------------------------- closed forms
@@ -293,9 +299,9 @@ def body_residual(
     r = m * (u - u_old) / dt + k * (x_old + u * dt) + c * u - f_ext
     for layer in range(n_layers):
         g = body * n_layers + layer
-        if groups[g, 0] > 0.0:
-            f, _, _ = group_friction(v - u, groups[g, 0], groups[g, 1], groups[g, 4], lp,
-                                     layer, dt)
+        if groups[g, Group.LOAD] > 0.0:
+            f, _, _ = group_friction(v - u, groups[g, Group.LOAD], groups[g, Group.BRISTLE_LOAD],
+                                     groups[g, Group.BRISTLE_LOAD_BEFORE], lp, layer, dt)
             r -= f
     return r
 

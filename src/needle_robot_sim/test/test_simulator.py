@@ -57,8 +57,9 @@ def test_steady_sliding_equals_model_i(v0):
         p['profile.v0'] = abs(v0)
     sim = Simulator(p)
     if v0 < 0:  # reverse the command: retract at constant speed
-        sim._cmd[:, 2] = 2 * sim._cmd[0, 2] - sim._cmd[:, 2]
-        sim._cmd[:, 7] *= -1
+        cmd = sim._arrays.commands  # columns: joint positions 0-4, velocities 5-9
+        cmd[:, 2] = 2 * cmd[0, 2] - cmd[:, 2]
+        cmd[:, 7] *= -1
     rec = sim.run(record=True)
     t = rec.truth
     late = rec.time > 0.6 * sim.duration
@@ -329,3 +330,24 @@ def test_unknown_preset_and_missing_file():
         load_preset('no_such_tissue')
     with pytest.raises(SimConfigError, match='profile.file'):
         Simulator({'profile': 'waypoints', 'profile.file': '/nonexistent.csv'})
+
+
+def test_kernel_layouts_name_every_slot():
+    from numba.core.caching import NullCache
+
+    from needle_robot_sim import sim_kernel as sk
+    names = tuple(member.name.lower() for member in sk.Out)
+    assert names[sk.JOINTS] == JOINT_NAMES
+    assert names[sk.TRUTH] == TRUTH_FIELDS
+    assert (sk.WRENCH.stop - sk.WRENCH.start, sk.TIP_POSITION.stop - sk.TIP_POSITION.start,
+            sk.QUATERNION.stop - sk.QUATERNION.start) == (6, 3, 4)
+    sim = Simulator({'tissue.layer_depths': [0.0, 0.03], 'tissue.bodies': 3})
+    arrays = sim._arrays
+    assert arrays.params.shape == (len(sk.Param),) and arrays.state.shape == (len(sk.State),)
+    assert arrays.bodies.shape == (len(sk.Body), 3)
+    assert arrays.elements.shape == (len(sk.Element), sim.config.elements)
+    assert arrays.groups.shape == (3 * 2, len(ts.Group))
+    assert tuple(arrays.params[sk.Param.RCM_X:sk.Param.RCM_Z + 1]) == sim.config.rcm_position
+    assert arrays.params[sk.Param.NEEDLE_MASS] == sim.config.needle.mass
+    assert sim.tip_pose.quaternion[3] == 1.0  # identity before the first step
+    assert not isinstance(sk.run_block._cache, NullCache)  # cached: later processes load it

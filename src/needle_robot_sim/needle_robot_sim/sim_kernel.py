@@ -1,0 +1,547 @@
+"""The simulator's numba kernel and the flat arrays it works on.
+
+:func:`run_block` advances the whole simulation (servos, tissue, F/T sensor, outputs) by a block
+of steps without allocating; :func:`build_arrays` lays a :class:`SimConfig` and its sampled
+profile out into the arrays it reads and writes. The scalar vectors and tables are indexed by the
+layouts below: each is an ``IntEnum`` whose members are numbered 0, 1, ... in the order of
+their names, so a layout is one ordered list of names; numba reads the members as compile-time
+integer constants, and the kernel is cached (``cache=True``: a second process compiles nothing).
+"""
+
+from __future__ import annotations
+
+import math
+from enum import IntEnum
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from needle_robot_sim import robot as rb
+from needle_robot_sim import tissue as ts
+from needle_robot_sim.kinematics import tip_pose_into
+from needle_robot_sim.profiles import Trajectory
+from needle_robot_sim.sim_config import SimConfig
+from needle_robot_sim.tissue import LOAD_PROFILES, Group
+
+__all__ = [
+    'JOINTS',
+    'NOISE_BLOCK',
+    'QUATERNION',
+    'TIP_POSITION',
+    'TRUTH',
+    'TRUTH_FIELDS',
+    'WRENCH',
+    'Body',
+    'Element',
+    'ElementIndex',
+    'KernelArrays',
+    'Out',
+    'Param',
+    'State',
+    'build_arrays',
+    'run_block',
+]
+
+# ----------------------------------------------------------------------------- layouts
+#: Scalar parameters ``p`` (SI): step [s]; tissue surface offset, thickness, load ramp width [m],
+#: load plateau intensity [1/m] and load profile kind (tissue.LOAD_*); bodies, layers, elements
+#: and element length [m]; tissue motion and tip relaxation flags; stop velocity [m/s]; crack
+#: front tolerance [m]; needle mass [kg], outer diameter [m], tan(bevel / 2), tan(bevel) (0 for
+#: a conical tip: no lateral force), length [m]; servo derivative filter coefficient; F/T bias
+#: drift factor per step and its force / torque increments, white noise, ranges and resolutions
+#: (forces [N], torques [N m]), lateral force fraction; RCM position [m]; the lumped Model III-B
+#: truth's flag, lambda and plateau intensity.
+Param = IntEnum('Param', (
+    'DT SURFACE_OFFSET THICKNESS RAMP_WIDTH LOAD_PLATEAU LOAD_PROFILE BODIES LAYERS ELEMENTS '
+    'ELEMENT_LENGTH TISSUE_MOTION STOP_VELOCITY FRONT_TOLERANCE TIP_RELAXATION NEEDLE_MASS '
+    'OUTER_DIAMETER TAN_HALF_BEVEL TAN_BEVEL NEEDLE_LENGTH DERIVATIVE_ALPHA BIAS_PHI '
+    'BIAS_SIGMA_FORCE BIAS_SIGMA_TORQUE FORCE_NOISE TORQUE_NOISE FORCE_RANGE TORQUE_RANGE '
+    'FORCE_RESOLUTION TORQUE_RESOLUTION LATERAL_FRACTION RCM_X RCM_Y RCM_Z LUMPED_TRUTH '
+    'LUMPED_LAMBDA LUMPED_PLATEAU'), start=0)
+
+#: Scalar state ``s``: deepest point cut so far (material coordinates) [m]; index of the next
+#: layer boundary to rupture; that boundary's SLS force [N] and deflection [m]; tip-zone force
+#: [N], deflection [m] and whether it is loaded; the last step's interaction force [N] (fed
+#: back to the insertion servo); puncture count; samples in the F/T moving-average ring; the
+#: six F/T channel biases (force xyz [N], torque xyz [N m]); the lumped III-B truth's bristle
+#: deflection [m].
+State = IntEnum('State', (
+    'MAX_DEPTH NEXT_BOUNDARY BOUNDARY_FORCE BOUNDARY_DEFLECTION TIP_ZONE_FORCE '
+    'TIP_ZONE_DEFLECTION TIP_ZONE_LOADED INTERACTION_FORCE PUNCTURE_COUNT FILTER_FILL '
+    'BIAS_FORCE_X BIAS_FORCE_Y BIAS_FORCE_Z BIAS_TORQUE_X BIAS_TORQUE_Y BIAS_TORQUE_Z '
+    'LUMPED_BRISTLE'), start=0)
+
+#: Rows of the tissue-body table (one column per body): position [m], velocity [m/s], normal
+#: load of its elements [-], their friction [N], mass [kg], stiffness [N/m], damping [N s/m].
+Body = IntEnum('Body', 'POSITION VELOCITY LOAD FRICTION MASS STIFFNESS DAMPING', start=0)
+
+#: Rows of the element table (one column per friction element): bristle deflection z [m],
+#: normal load w [-], in contact (1) or not (0).
+Element = IntEnum('Element', 'BRISTLE LOAD IN_CONTACT', start=0)
+
+#: Rows of the element index table: the element's (body, layer) group, its body, its layer.
+ElementIndex = IntEnum('ElementIndex', 'GROUP BODY LAYER', start=0)
+
+#: The output row, one per step: encoder positions (JOINT_NAMES order), the F/T wrench, the tip
+#: position and quaternion (x, y, z, w), then the truth (TRUTH_FIELDS, from TIP_DEPTH on).
+Out = IntEnum('Out', (
+    'RCM_YAW RCM_PITCH NEEDLE_INSERTION NEEDLE_ROTATION STYLET_INSERTION '
+    'FORCE_X FORCE_Y FORCE_Z TORQUE_X TORQUE_Y TORQUE_Z TIP_X TIP_Y TIP_Z '
+    'QUAT_X QUAT_Y QUAT_Z QUAT_W '
+    'TIP_DEPTH NEEDLE_VELOCITY NEEDLE_ACCELERATION TISSUE_VELOCITY RELATIVE_VELOCITY '
+    'CONTACT_LENGTH FRICTION_FORCE CUTTING_FORCE PUNCTURE_FORCE INTERACTION_FORCE '
+    'INERTIAL_FORCE PHASE MAX_DEPTH LAYER SATURATED '
+    'PUNCTURE_EVENT PUNCTURE_COUNT FORCE_Z_TRUE COMMANDED_DEPTH TIME'), start=0)
+#: Blocks of the output row.
+JOINTS = slice(Out.RCM_YAW, Out.STYLET_INSERTION + 1)
+WRENCH = slice(Out.FORCE_X, Out.TORQUE_Z + 1)
+TIP_POSITION = slice(Out.TIP_X, Out.TIP_Z + 1)
+QUATERNION = slice(Out.QUAT_X, Out.QUAT_W + 1)
+TRUTH = slice(Out.TIP_DEPTH, len(Out))
+#: Truth fields: InsertionTruth's fields (without header) up to ``saturated``, then extras.
+TRUTH_FIELDS: tuple[str, ...] = tuple(member.name.lower() for member in Out)[TRUTH]
+
+#: Steps per block of noise drawn from the generator.
+NOISE_BLOCK = 4096
+
+
+class KernelArrays(NamedTuple):
+    """The arrays :func:`run_block` reads and writes, in its argument order.
+
+    Attributes:
+        state: scalar state (:class:`State`).
+        joints: joint state table (rows ``robot.J_*``, one column per joint).
+        servo: servo parameter table (rows ``robot.S_*``).
+        elements: element table (rows :class:`Element`, one column per element).
+        element_index: element index table (rows :class:`ElementIndex`).
+        bodies: tissue-body table (rows :class:`Body`).
+        groups: (body, layer) group table (columns ``tissue.Group``).
+        layers: per-layer parameters (columns ``tissue.L_*``).
+        params: scalar parameters (:class:`Param`).
+        commands: commanded joint positions (columns 0-4) and velocities (5-9) per step.
+        noise: standard normal draws of the current noise block (NOISE_BLOCK, 12): bias
+            increments (columns 0-5) and white noise (6-11) per F/T channel.
+        ring: moving-average ring of the F/T samples (filter_window, 6).
+        work: 3x3 rotation scratch.
+        scratch: commanded accelerations (0-4), external joint loads (5-9), the noise-free
+            wrench (10-15).
+        out: the output row (:class:`Out`), the last step's outputs.
+
+    """
+
+    state: np.ndarray
+    joints: np.ndarray
+    servo: np.ndarray
+    elements: np.ndarray
+    element_index: np.ndarray
+    bodies: np.ndarray
+    groups: np.ndarray
+    layers: np.ndarray
+    params: np.ndarray
+    commands: np.ndarray
+    noise: np.ndarray
+    ring: np.ndarray
+    work: np.ndarray
+    scratch: np.ndarray
+    out: np.ndarray
+
+
+def build_arrays(cfg: SimConfig, trajectory: Trajectory) -> KernelArrays:
+    """Lay a configuration and its sampled profile out into the kernel's arrays (at step 0)."""
+    t = cfg.tissue
+    n = cfg.elements
+    nl = t.n_layers
+    nb = t.bodies
+    h = t.thickness / n
+    lp = t.layer_table()
+    centres = (np.arange(n) + 0.5) * h
+    layer = np.searchsorted(np.asarray(t.layer_depths), centres, side='right') - 1
+    body = np.minimum((np.arange(n) * nb) // n, nb - 1)
+    elem_idx = np.ascontiguousarray(
+        np.vstack([body * nl + layer, body, layer]).astype(np.int64))
+    elem = np.zeros((len(Element), n))
+    groups = np.zeros((nb * nl, len(Group)))
+    seg = np.bincount(body, minlength=nb) * h / t.thickness
+    bodies = np.zeros((len(Body), nb))
+    bodies[Body.MASS] = t.mass * seg
+    bodies[Body.STIFFNESS] = t.stiffness * seg
+    bodies[Body.DAMPING] = t.damping * seg
+    kind = LOAD_PROFILES[t.load_profile]
+    ndl = cfg.needle
+    se = cfg.sensor
+    p = np.zeros(len(Param))
+    p[Param.DT] = cfg.dt
+    p[Param.SURFACE_OFFSET] = t.surface_offset
+    p[Param.THICKNESS] = t.thickness
+    p[Param.RAMP_WIDTH] = t.ramp_width
+    p[Param.LOAD_PLATEAU] = ts.plateau_intensity(t.reference_length, t.ramp_width, kind)
+    p[Param.LOAD_PROFILE] = kind
+    p[Param.BODIES], p[Param.LAYERS], p[Param.ELEMENTS], p[Param.ELEMENT_LENGTH] = nb, nl, n, h
+    p[Param.TISSUE_MOTION] = float(t.motion)
+    p[Param.STOP_VELOCITY] = t.stop_velocity
+    p[Param.FRONT_TOLERANCE] = t.front_tolerance
+    p[Param.TIP_RELAXATION] = float(t.tip_relaxation)
+    p[Param.NEEDLE_MASS] = ndl.mass
+    p[Param.OUTER_DIAMETER] = ndl.outer_diameter
+    p[Param.TAN_HALF_BEVEL] = math.tan(0.5 * ndl.bevel_angle)
+    p[Param.TAN_BEVEL] = math.tan(ndl.bevel_angle) if ndl.tip_type == 'bevel' else 0.0
+    p[Param.NEEDLE_LENGTH] = ndl.length
+    p[Param.DERIVATIVE_ALPHA] = 1.0 - math.exp(
+        -2.0 * math.pi * cfg.servo.derivative_cutoff * cfg.dt)
+    if se.bias_time_constant > 0.0:
+        phi = math.exp(-cfg.dt / se.bias_time_constant)
+        p[Param.BIAS_PHI] = phi
+        p[Param.BIAS_SIGMA_FORCE] = se.bias_std * math.sqrt(1.0 - phi * phi)
+    else:
+        p[Param.BIAS_PHI] = 1.0
+        p[Param.BIAS_SIGMA_FORCE] = se.bias_std * math.sqrt(cfg.dt)
+    p[Param.BIAS_SIGMA_TORQUE] = p[Param.BIAS_SIGMA_FORCE] * se.torque_range / se.force_range
+    p[Param.FORCE_NOISE], p[Param.TORQUE_NOISE] = se.force_noise_std, se.torque_noise_std
+    p[Param.FORCE_RANGE], p[Param.TORQUE_RANGE] = se.force_range, se.torque_range
+    p[Param.FORCE_RESOLUTION] = se.force_resolution
+    p[Param.TORQUE_RESOLUTION] = se.torque_resolution
+    p[Param.LATERAL_FRACTION] = se.lateral_fraction
+    p[Param.RCM_X:Param.RCM_Z + 1] = cfg.rcm_position
+    p[Param.LUMPED_TRUTH] = float(t.friction_truth == 'lumped_iii_b')
+    p[Param.LUMPED_LAMBDA] = t.lumped_lambda
+    p[Param.LUMPED_PLATEAU] = ts.plateau_intensity(t.reference_length, t.ramp_width,
+                                                   ts.LOAD_ISOSCELES)
+    # servo table; the needle assembly moves with the insertion carriage
+    sv = cfg.servo
+    servo = np.zeros((rb.N_SERVO_ROWS, 5))
+    servo[rb.S_INERTIA] = sv.inertia
+    servo[rb.S_INERTIA, 2] += ndl.mass
+    servo[rb.S_DAMPING] = sv.damping
+    servo[rb.S_KP], servo[rb.S_KI], servo[rb.S_KD] = sv.kp, sv.ki, sv.kd
+    servo[rb.S_EFFORT] = sv.effort_limit
+    servo[rb.S_QMIN], servo[rb.S_QMAX] = sv.position_min, sv.position_max
+    servo[rb.S_FF] = sv.feedforward
+    servo[rb.S_RES] = cfg.encoder.resolution
+    # commands: positions and velocities of the 5 joints
+    tr = trajectory
+    m = tr.depth.size
+    cmd = np.zeros((m, 10))
+    cmd[:, 0] = cfg.profile.yaw
+    cmd[:, 1] = cfg.profile.pitch
+    cmd[:, 2] = tr.depth + t.surface_offset
+    cmd[:, 3] = tr.rotation
+    if m > 1:
+        cmd[:, 5:10] = np.gradient(cmd[:, 0:5], cfg.dt, axis=0)
+    cmd = np.ascontiguousarray(cmd)
+    joints = np.zeros((rb.N_JOINT_ROWS, 5))
+    joints[rb.J_Q] = np.clip(cmd[0, 0:5], sv.position_min, sv.position_max)
+    for j in range(5):
+        joints[rb.J_ENC, j] = rb.quantize(joints[rb.J_Q, j], servo[rb.S_RES, j])
+    joints[rb.J_ENC_PREV] = joints[rb.J_ENC]
+    # initial tissue state: existing track (pre-cut) and ruptured boundaries
+    s = np.zeros(len(State))
+    track = tr.initial_track_depth
+    s[State.MAX_DEPTH] = max(track, 0.0)
+    if track > 0.0:
+        s[State.NEXT_BOUNDARY] = float(np.sum(np.asarray(t.layer_depths) < track))
+    noise = np.empty((NOISE_BLOCK, 12))
+    ring = np.zeros((se.filter_window, 6))
+    work = np.zeros((3, 3))
+    scratch = np.zeros(16)
+    out = np.zeros(len(Out))
+    out[JOINTS] = joints[rb.J_ENC]
+    out[Out.QUAT_W] = 1.0
+    return KernelArrays(s, joints, servo, elem, elem_idx, bodies, groups, lp, p, cmd, noise,
+                        ring, work, scratch, out)
+
+
+# ----------------------------------------------------------------------------- kernel
+@njit(cache=True)
+def run_block(
+    k0: int, n: int, s: np.ndarray, joints: np.ndarray, servo: np.ndarray, elem: np.ndarray,
+    elem_idx: np.ndarray, bodies: np.ndarray, groups: np.ndarray, lp: np.ndarray,
+    p: np.ndarray, cmd: np.ndarray, noise: np.ndarray, ring: np.ndarray, work: np.ndarray,
+    scratch: np.ndarray, out: np.ndarray, rec: np.ndarray,
+) -> None:
+    """Advance ``n`` steps from step ``k0`` (arrays in :class:`KernelArrays` order).
+
+    ``noise`` must hold the draws of the noise block of steps ``k0 .. k0 + n - 1`` (a block
+    never spans two). After each step ``out`` holds its outputs and, when ``rec`` has rows,
+    ``rec[i]`` a copy of them (``rec`` of shape (n, len(Out)), or (0, len(Out)) for none).
+    """
+    dt = p[Param.DT]
+    n_cmd = cmd.shape[0]
+    nl = int(p[Param.LAYERS])
+    nb = int(p[Param.BODIES])
+    ne = int(p[Param.ELEMENTS])
+    h = p[Param.ELEMENT_LENGTH]
+    thick = p[Param.THICKNESS]
+    vstop = p[Param.STOP_VELOCITY]
+    m_needle = p[Param.NEEDLE_MASS]
+    acc = scratch[0:5]
+    ext = scratch[5:10]
+    true_w = scratch[10:16]
+    rcm = p[Param.RCM_X:Param.RCM_Z + 1]
+    bias = s[State.BIAS_FORCE_X:State.BIAS_TORQUE_Z + 1]
+    z = elem[Element.BRISTLE]
+    load = elem[Element.LOAD]
+    in_contact = elem[Element.IN_CONTACT]
+    group_of = elem_idx[ElementIndex.GROUP]
+    body_of = elem_idx[ElementIndex.BODY]
+    body_x = bodies[Body.POSITION]
+    body_u = bodies[Body.VELOCITY]
+    for i in range(n):
+        k = k0 + i
+        kc = min(k, n_cmd - 1)
+        kn = min(k + 1, n_cmd - 1)
+        for j in range(5):
+            acc[j] = (cmd[kn, 5 + j] - cmd[kc, 5 + j]) / dt
+            ext[j] = 0.0
+        ext[2] = s[State.INTERACTION_FORCE]
+        rb.servo_step(joints, servo, cmd[kc, 0:5], cmd[kc, 5:10], acc, ext,
+                      p[Param.DERIVATIVE_ALPHA], dt)
+        v = joints[rb.J_V, 2]
+        a_needle = joints[rb.J_A, 2]
+        d = joints[rb.J_Q, 2] - p[Param.SURFACE_OFFSET]
+
+        # ---- tip position in tissue material coordinates
+        idx = int(min(max(d, 0.0), thick * (1.0 - 1e-12)) / h)
+        idx = min(max(idx, 0), ne - 1)
+        tb = body_of[idx]
+        dm = d - body_x[tb]
+        vrel_tip = v - body_u[tb]
+
+        # ---- boundary deformation and rupture (SLS, 004 eq. 1)
+        nextb = int(s[State.NEXT_BOUNDARY])
+        event = 0.0
+        deforming = False
+        b_next = lp[nextb, ts.L_DEPTH] if nextb < nl else 1e9
+        if nextb < nl and dm > b_next:
+            x_new = dm - b_next
+            f = ts.sls_step(s[State.BOUNDARY_FORCE], s[State.BOUNDARY_DEFLECTION], x_new,
+                            lp[nextb, ts.L_MU1], lp[nextb, ts.L_MU2], lp[nextb, ts.L_ETA], dt)
+            s[State.BOUNDARY_FORCE] = max(f, 0.0)
+            s[State.BOUNDARY_DEFLECTION] = x_new
+            deforming = True
+            if s[State.BOUNDARY_FORCE] >= lp[nextb, ts.L_PUNCTURE]:
+                nextb += 1
+                s[State.NEXT_BOUNDARY] = nextb
+                s[State.BOUNDARY_FORCE] = 0.0
+                s[State.BOUNDARY_DEFLECTION] = 0.0
+                s[State.MAX_DEPTH] = max(s[State.MAX_DEPTH], dm)
+                s[State.PUNCTURE_COUNT] += 1.0
+                event = 1.0
+                deforming = False
+                b_next = lp[nextb, ts.L_DEPTH] if nextb < nl else 1e9
+        else:
+            s[State.BOUNDARY_FORCE] = 0.0
+            s[State.BOUNDARY_DEFLECTION] = 0.0
+        contact_end = min(dm, b_next, thick)
+        if contact_end < 0.0:
+            contact_end = 0.0
+        in_tissue = nextb >= 1 and dm > 0.0 and dm < thick
+        pos = min(max(contact_end, 0.0), thick)
+        tip_layer = 0
+        for lyr in range(nl):
+            if lp[lyr, ts.L_DEPTH] <= pos:
+                tip_layer = lyr
+
+        # ---- cutting at the crack front (004 eq. 31) and tip-zone relaxation
+        f_cut = 0.0
+        front = (in_tissue and (not deforming)
+                 and dm >= s[State.MAX_DEPTH] - p[Param.FRONT_TOLERANCE])
+        mu1 = lp[tip_layer, ts.L_MU1]
+        mu2 = lp[tip_layer, ts.L_MU2]
+        if front and dm > s[State.MAX_DEPTH] and vrel_tip > vstop:  # advancing into uncut tissue
+            f_cut = ts.cutting_force_kernel(dm - lp[tip_layer, ts.L_DEPTH], lp, tip_layer,
+                                            p[Param.TAN_HALF_BEVEL], p[Param.OUTER_DIAMETER])
+            s[State.MAX_DEPTH] = max(s[State.MAX_DEPTH], dm)
+            s[State.TIP_ZONE_FORCE] = f_cut
+            s[State.TIP_ZONE_DEFLECTION] = f_cut / (mu1 + mu2)
+            s[State.TIP_ZONE_LOADED] = 1.0
+        elif front and s[State.TIP_ZONE_LOADED] > 0.0 and p[Param.TIP_RELAXATION] > 0.0:
+            # the tip still presses the crack front (within front_tolerance: servo dither of
+            # a few encoder counts does not unload it): the tip-zone force relaxes (SLS)
+            f_inf = mu2 * s[State.TIP_ZONE_DEFLECTION]
+            s[State.TIP_ZONE_FORCE] = f_inf + (s[State.TIP_ZONE_FORCE] - f_inf) * math.exp(
+                -dt * mu1 / lp[tip_layer, ts.L_ETA])
+        else:
+            s[State.TIP_ZONE_FORCE] = 0.0
+            s[State.TIP_ZONE_LOADED] = 0.0
+        f_tipzone = s[State.TIP_ZONE_FORCE] if f_cut == 0.0 else 0.0
+        f_punct = s[State.BOUNDARY_FORCE] + f_tipzone
+
+        # ---- contact weights (trapezoidal load, 002 Fig. 3) and group sums
+        for g in range(groups.shape[0]):
+            groups[g, Group.LOAD] = 0.0
+            groups[g, Group.BRISTLE_LOAD] = 0.0
+            groups[g, Group.BRISTLE_LOAD_BEFORE] = 0.0
+        contact_len = 0.0
+        for e in range(ne):
+            lo = e * h
+            cov = contact_end - lo
+            if cov > h:
+                cov = h
+            w = 0.0
+            if cov > 0.0:
+                w = ts.load_intensity(lo + 0.5 * cov, contact_end, p[Param.RAMP_WIDTH],
+                                      int(p[Param.LOAD_PROFILE]), p[Param.LOAD_PLATEAU])
+                w *= cov * lp[elem_idx[ElementIndex.LAYER, e], ts.L_LOAD]
+                contact_len += cov
+            if w > 0.0:
+                if in_contact[e] == 0.0:  # a new element joins the contact with z = 0
+                    z[e] = 0.0
+                    in_contact[e] = 1.0
+                g = group_of[e]
+                groups[g, Group.LOAD] += w
+                groups[g, Group.BRISTLE_LOAD_BEFORE] += w * z[e]
+            else:
+                z[e] = 0.0
+                in_contact[e] = 0.0
+            load[e] = w
+
+        # ---- bristles travel with the shaft (002: z(0) = 0 where shaft enters the contact):
+        # first-order upwind transport of z by the previous step's v_rel, inflow z = 0 at the
+        # entry face (inserting) or at the contact end (retracting). In steady sliding on a
+        # uniform load it reproduces Model I's leading-edge deficit exactly (002 eq. 9).
+        for e in range(ne - 1, -1, -1):
+            if in_contact[e] > 0.0:
+                cr = (v - body_u[body_of[e]]) * dt / h
+                if cr > 0.0:
+                    upstream = z[e - 1] if e > 0 else 0.0
+                    z[e] -= min(cr, 1.0) * (z[e] - upstream)
+        for e in range(ne):
+            if in_contact[e] > 0.0:
+                cr = (v - body_u[body_of[e]]) * dt / h
+                if cr < 0.0:
+                    upstream = z[e + 1] if e + 1 < ne else 0.0
+                    z[e] -= min(-cr, 1.0) * (z[e] - upstream)
+
+        for e in range(ne):
+            if load[e] > 0.0:
+                groups[group_of[e], Group.BRISTLE_LOAD] += load[e] * z[e]
+
+        # ---- tissue bodies (implicit, math.md numerical trap) and friction
+        f_fric = 0.0
+        w_tot = 0.0
+        wu = 0.0
+        for b in range(nb):
+            w_b = 0.0
+            for lyr in range(nl):
+                w_b += groups[b * nl + lyr, Group.LOAD]
+            f_ext = f_cut + f_tipzone if b == tb else 0.0
+            m_b = bodies[Body.MASS, b]
+            k_b = bodies[Body.STIFFNESS, b]
+            c_b = bodies[Body.DAMPING, b]
+            x_old = body_x[b]
+            u_old = body_u[b]
+            if p[Param.TISSUE_MOTION] == 0.0:
+                u = 0.0
+            elif w_b == 0.0:
+                u = (m_b * u_old / dt - k_b * x_old + f_ext) / (m_b / dt + k_b * dt + c_b)
+            else:
+                u = ts.solve_body(v, x_old, u_old, m_b, k_b, c_b, f_ext, b, nl, groups, lp, dt)
+            body_u[b] = u
+            body_x[b] = x_old + u * dt
+            f_b = 0.0
+            for lyr in range(nl):
+                g = b * nl + lyr
+                if groups[g, Group.LOAD] > 0.0:
+                    f, aa, ee = ts.group_friction(
+                        v - u, groups[g, Group.LOAD], groups[g, Group.BRISTLE_LOAD],
+                        groups[g, Group.BRISTLE_LOAD_BEFORE], lp, lyr, dt)
+                    groups[g, Group.UPDATE_OFFSET] = aa
+                    groups[g, Group.UPDATE_DECAY] = ee
+                    f_b += f
+            bodies[Body.LOAD, b] = w_b
+            bodies[Body.FRICTION, b] = f_b
+            f_fric += f_b
+            w_tot += w_b
+            wu += w_b * u
+        for e in range(ne):  # exact bristle update per element (math.md)
+            if load[e] > 0.0:
+                g = group_of[e]
+                z[e] = groups[g, Group.UPDATE_OFFSET] + groups[g, Group.UPDATE_DECAY] * z[e]
+        v_tissue = wu / w_tot if w_tot > 0.0 else 0.0
+        if p[Param.LUMPED_TRUTH] > 0.0:  # friction_truth lumped_iii_b (identifiability tests)
+            s[State.LUMPED_BRISTLE], f_fric = ts.lumped_iii_b_step(
+                s[State.LUMPED_BRISTLE], v - v_tissue, dt, contact_len, lp,
+                p[Param.LUMPED_LAMBDA], p[Param.RAMP_WIDTH], p[Param.LUMPED_PLATEAU])
+        f_int = f_fric + f_cut + f_punct
+        s[State.INTERACTION_FORCE] = f_int
+        f_inertia = m_needle * a_needle
+
+        # ---- phase (needle_msgs/CuttingForce PHASE_*)
+        if deforming:
+            phase = 1.0
+        elif f_cut > 0.0:
+            phase = 2.0
+        elif contact_len > 0.0 or in_tissue:
+            if v > vstop:
+                phase = 3.0
+            elif v < -vstop:
+                phase = 4.0
+            else:
+                phase = 5.0
+        else:
+            phase = 0.0
+
+        # ---- F/T sensor (1 kHz), moving average, wrench
+        f_lat = p[Param.LATERAL_FRACTION] * p[Param.TAN_BEVEL] * (f_cut + f_punct)
+        th = joints[rb.J_Q, 3]
+        true_w[0] = f_lat * math.cos(th)
+        true_w[1] = f_lat * math.sin(th)
+        true_w[2] = f_int + f_inertia
+        true_w[3] = -p[Param.NEEDLE_LENGTH] * true_w[1]
+        true_w[4] = p[Param.NEEDLE_LENGTH] * true_w[0]
+        true_w[5] = 0.0
+        row = k % noise.shape[0]
+        win = ring.shape[0]
+        slot = k % win
+        saturated = 0.0
+        for c in range(6):
+            if c < 3:
+                r, sat = rb.sensor_channel(
+                    true_w[c], bias, c, p[Param.BIAS_PHI], p[Param.BIAS_SIGMA_FORCE],
+                    p[Param.FORCE_NOISE], p[Param.FORCE_RANGE], p[Param.FORCE_RESOLUTION],
+                    noise[row, c], noise[row, 6 + c])
+            else:
+                r, sat = rb.sensor_channel(
+                    true_w[c], bias, c, p[Param.BIAS_PHI], p[Param.BIAS_SIGMA_TORQUE],
+                    p[Param.TORQUE_NOISE], p[Param.TORQUE_RANGE], p[Param.TORQUE_RESOLUTION],
+                    noise[row, c], noise[row, 6 + c])
+            if sat and c == 2:
+                saturated = 1.0
+            ring[slot, c] = r
+        s[State.FILTER_FILL] = min(s[State.FILTER_FILL] + 1.0, win)
+        nfill = int(s[State.FILTER_FILL])
+        for c in range(6):
+            acc_sum = 0.0
+            for q in range(nfill):
+                acc_sum += ring[(slot - q) % win, c]
+            out[Out.FORCE_X + c] = acc_sum / nfill
+
+        # ---- outputs
+        for j in range(5):
+            out[Out.RCM_YAW + j] = joints[rb.J_ENC, j]
+        tip_pose_into(joints[rb.J_Q, :], rcm, work, out[Out.TIP_X:Out.TIP_Z + 1],
+                      out[Out.QUAT_X:Out.QUAT_W + 1])
+        out[Out.TIP_DEPTH] = d
+        out[Out.NEEDLE_VELOCITY] = v
+        out[Out.NEEDLE_ACCELERATION] = a_needle
+        out[Out.TISSUE_VELOCITY] = v_tissue
+        out[Out.RELATIVE_VELOCITY] = v - v_tissue
+        out[Out.CONTACT_LENGTH] = contact_len
+        out[Out.FRICTION_FORCE] = f_fric
+        out[Out.CUTTING_FORCE] = f_cut
+        out[Out.PUNCTURE_FORCE] = f_punct
+        out[Out.INTERACTION_FORCE] = f_int
+        out[Out.INERTIAL_FORCE] = f_inertia
+        out[Out.PHASE] = phase
+        out[Out.MAX_DEPTH] = s[State.MAX_DEPTH]
+        out[Out.LAYER] = tip_layer + 1.0 if in_tissue else 0.0
+        out[Out.SATURATED] = saturated
+        out[Out.PUNCTURE_EVENT] = event
+        out[Out.PUNCTURE_COUNT] = s[State.PUNCTURE_COUNT]
+        out[Out.FORCE_Z_TRUE] = f_int + f_inertia
+        out[Out.COMMANDED_DEPTH] = cmd[kn, 2] - p[Param.SURFACE_OFFSET]
+        out[Out.TIME] = (k + 1) * dt
+        if rec.shape[0] > 0:
+            rec[i, :] = out
+
