@@ -19,7 +19,7 @@ from numba import njit
 
 from needle_robot_sim import robot as rb
 from needle_robot_sim import tissue as ts
-from needle_robot_sim.kinematics import tip_pose_into
+from needle_robot_sim.kinematics import INSERTION, PITCH, ROTATION, YAW, tip_pose_into
 from needle_robot_sim.profiles import Trajectory
 from needle_robot_sim.sim_config import SimConfig
 from needle_robot_sim.tissue import LOAD_PROFILES, Group
@@ -211,7 +211,7 @@ def build_arrays(cfg: SimConfig, trajectory: Trajectory) -> KernelArrays:
     sv = cfg.servo
     servo = np.zeros((rb.N_SERVO_ROWS, 5))
     servo[rb.S_INERTIA] = sv.inertia
-    servo[rb.S_INERTIA, 2] += ndl.mass
+    servo[rb.S_INERTIA, INSERTION] += ndl.mass
     servo[rb.S_DAMPING] = sv.damping
     servo[rb.S_KP], servo[rb.S_KI], servo[rb.S_KD] = sv.kp, sv.ki, sv.kd
     servo[rb.S_EFFORT] = sv.effort_limit
@@ -222,10 +222,10 @@ def build_arrays(cfg: SimConfig, trajectory: Trajectory) -> KernelArrays:
     tr = trajectory
     m = tr.depth.size
     cmd = np.zeros((m, 10))
-    cmd[:, 0] = cfg.profile.yaw
-    cmd[:, 1] = cfg.profile.pitch
-    cmd[:, 2] = tr.depth + t.surface_offset
-    cmd[:, 3] = tr.rotation
+    cmd[:, YAW] = cfg.profile.yaw
+    cmd[:, PITCH] = cfg.profile.pitch
+    cmd[:, INSERTION] = tr.depth + t.surface_offset
+    cmd[:, ROTATION] = tr.rotation
     if m > 1:
         cmd[:, 5:10] = np.gradient(cmd[:, 0:5], cfg.dt, axis=0)
     cmd = np.ascontiguousarray(cmd)
@@ -293,12 +293,12 @@ def run_block(
         for j in range(5):
             acc[j] = (cmd[kn, 5 + j] - cmd[kc, 5 + j]) / dt
             ext[j] = 0.0
-        ext[2] = s[State.INTERACTION_FORCE]
+        ext[INSERTION] = s[State.INTERACTION_FORCE]
         rb.servo_step(joints, servo, cmd[kc, 0:5], cmd[kc, 5:10], acc, ext,
                       p[Param.DERIVATIVE_ALPHA], dt)
-        v = joints[rb.J_V, 2]
-        a_needle = joints[rb.J_A, 2]
-        d = joints[rb.J_Q, 2] - p[Param.SURFACE_OFFSET]
+        v = joints[rb.J_V, INSERTION]
+        a_needle = joints[rb.J_A, INSERTION]
+        d = joints[rb.J_Q, INSERTION] - p[Param.SURFACE_OFFSET]
 
         # ---- tip position in tissue material coordinates
         idx = int(min(max(d, 0.0), thick * (1.0 - 1e-12)) / h)
@@ -484,7 +484,7 @@ def run_block(
 
         # ---- F/T sensor (1 kHz), moving average, wrench
         f_lat = p[Param.LATERAL_FRACTION] * p[Param.TAN_BEVEL] * (f_cut + f_punct)
-        th = joints[rb.J_Q, 3]
+        th = joints[rb.J_Q, ROTATION]
         true_w[0] = f_lat * math.cos(th)
         true_w[1] = f_lat * math.sin(th)
         true_w[2] = f_int + f_inertia
@@ -540,7 +540,7 @@ def run_block(
         out[Out.PUNCTURE_EVENT] = event
         out[Out.PUNCTURE_COUNT] = s[State.PUNCTURE_COUNT]
         out[Out.FORCE_Z_TRUE] = f_int + f_inertia
-        out[Out.COMMANDED_DEPTH] = cmd[kn, 2] - p[Param.SURFACE_OFFSET]
+        out[Out.COMMANDED_DEPTH] = cmd[kn, INSERTION] - p[Param.SURFACE_OFFSET]
         out[Out.TIME] = (k + 1) * dt
         if rec.shape[0] > 0:
             rec[i, :] = out
