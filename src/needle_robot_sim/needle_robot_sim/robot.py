@@ -27,16 +27,21 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from enum import IntEnum
 
 import numpy as np
 from numba import njit
 
-#: Rows of the servo parameter table (one column per joint).
-S_INERTIA, S_DAMPING, S_KP, S_KI, S_KD, S_EFFORT, S_QMIN, S_QMAX, S_FF, S_RES = range(10)
-N_SERVO_ROWS = 10
-#: Rows of the joint state table.
-J_Q, J_V, J_A, J_INT, J_DF, J_ENC, J_ENC_PREV = range(7)
-N_JOINT_ROWS = 7
+#: Rows of the servo parameter table (one column per joint, ServoConfig's fields): reflected
+#: inertia, damping, PID gains, effort limit, position limits, feedforward gain, encoder
+#: resolution.
+ServoParam = IntEnum('ServoParam', (
+    'INERTIA DAMPING KP KI KD EFFORT_LIMIT POSITION_MIN POSITION_MAX FEEDFORWARD RESOLUTION'),
+    start=0)
+#: Rows of the servo state table (one column per joint): true position, velocity and
+#: acceleration, PID integral, filtered encoder velocity, encoder position and its previous value.
+ServoState = IntEnum('ServoState', (
+    'POSITION VELOCITY ACCELERATION INTEGRAL DERIVATIVE ENCODER ENCODER_PREVIOUS'), start=0)
 
 _TWO_PI = 2.0 * math.pi
 
@@ -157,8 +162,8 @@ def servo_step(
     """One PID + motor/load step for the five joints (in place on ``joints``).
 
     Args:
-        joints: joint state table (rows J_*), updated.
-        servo: servo parameter table (rows S_*).
+        joints: servo state table (rows ServoState), updated.
+        servo: servo parameter table (rows ServoParam).
         cmd_pos: commanded positions at the start of the step.
         cmd_vel: commanded velocities.
         cmd_acc: commanded accelerations.
@@ -168,31 +173,33 @@ def servo_step(
 
     """
     for j in range(5):
-        target = min(max(cmd_pos[j], servo[S_QMIN, j]), servo[S_QMAX, j])
-        enc = joints[J_ENC, j]
+        target = min(max(cmd_pos[j], servo[ServoParam.POSITION_MIN, j]),
+                     servo[ServoParam.POSITION_MAX, j])
+        enc = joints[ServoState.ENCODER, j]
         err = target - enc
-        raw_d = (enc - joints[J_ENC_PREV, j]) / dt
-        joints[J_DF, j] += deriv_alpha * (raw_d - joints[J_DF, j])
-        m = servo[S_INERTIA, j]
-        b = servo[S_DAMPING, j]
-        ff = servo[S_FF, j] * (m * cmd_acc[j] + b * cmd_vel[j])
-        integ = joints[J_INT, j] + err * dt
-        u = ff + servo[S_KP, j] * err + servo[S_KI, j] * integ + servo[S_KD, j] * (
-            cmd_vel[j] - joints[J_DF, j]
-        )
-        lim = servo[S_EFFORT, j]
+        raw_d = (enc - joints[ServoState.ENCODER_PREVIOUS, j]) / dt
+        joints[ServoState.DERIVATIVE, j] += deriv_alpha * (
+            raw_d - joints[ServoState.DERIVATIVE, j])
+        m = servo[ServoParam.INERTIA, j]
+        b = servo[ServoParam.DAMPING, j]
+        ff = servo[ServoParam.FEEDFORWARD, j] * (m * cmd_acc[j] + b * cmd_vel[j])
+        integ = joints[ServoState.INTEGRAL, j] + err * dt
+        u = (ff + servo[ServoParam.KP, j] * err + servo[ServoParam.KI, j] * integ
+             + servo[ServoParam.KD, j] * (cmd_vel[j] - joints[ServoState.DERIVATIVE, j]))
+        lim = servo[ServoParam.EFFORT_LIMIT, j]
         if u > lim:
             u = lim
         elif u < -lim:
             u = -lim
         else:
-            joints[J_INT, j] = integ  # clamping anti-windup
-        a = (u - b * joints[J_V, j] - ext[j]) / m
-        joints[J_A, j] = a
-        joints[J_V, j] += a * dt
-        joints[J_Q, j] += joints[J_V, j] * dt
-        joints[J_ENC_PREV, j] = enc
-        joints[J_ENC, j] = quantize(joints[J_Q, j], servo[S_RES, j])
+            joints[ServoState.INTEGRAL, j] = integ  # clamping anti-windup
+        a = (u - b * joints[ServoState.VELOCITY, j] - ext[j]) / m
+        joints[ServoState.ACCELERATION, j] = a
+        joints[ServoState.VELOCITY, j] += a * dt
+        joints[ServoState.POSITION, j] += joints[ServoState.VELOCITY, j] * dt
+        joints[ServoState.ENCODER_PREVIOUS, j] = enc
+        joints[ServoState.ENCODER, j] = quantize(joints[ServoState.POSITION, j],
+                                                 servo[ServoParam.RESOLUTION, j])
 
 
 @njit(cache=True)

@@ -111,13 +111,13 @@ class KernelArrays(NamedTuple):
 
     Attributes:
         state: scalar state (:class:`State`).
-        joints: joint state table (rows ``robot.J_*``, one column per joint).
-        servo: servo parameter table (rows ``robot.S_*``).
+        joints: servo state table (rows ``robot.ServoState``, one column per joint).
+        servo: servo parameter table (rows ``robot.ServoParam``).
         elements: element table (rows :class:`Element`, one column per element).
         element_index: element index table (rows :class:`ElementIndex`).
         bodies: tissue-body table (rows :class:`Body`).
         groups: (body, layer) group table (columns ``tissue.Group``).
-        layers: per-layer parameters (columns ``tissue.L_*``).
+        layers: per-layer parameters (columns ``tissue.Layer``).
         params: scalar parameters (:class:`Param`).
         commands: commanded joint positions (columns 0-4) and velocities (5-9) per step.
         noise: standard normal draws of the current noise block (NOISE_BLOCK, 12): bias
@@ -209,15 +209,16 @@ def build_arrays(cfg: SimConfig, trajectory: Trajectory) -> KernelArrays:
                                                    ts.LOAD_ISOSCELES)
     # servo table; the needle assembly moves with the insertion carriage
     sv = cfg.servo
-    servo = np.zeros((rb.N_SERVO_ROWS, 5))
-    servo[rb.S_INERTIA] = sv.inertia
-    servo[rb.S_INERTIA, INSERTION] += ndl.mass
-    servo[rb.S_DAMPING] = sv.damping
-    servo[rb.S_KP], servo[rb.S_KI], servo[rb.S_KD] = sv.kp, sv.ki, sv.kd
-    servo[rb.S_EFFORT] = sv.effort_limit
-    servo[rb.S_QMIN], servo[rb.S_QMAX] = sv.position_min, sv.position_max
-    servo[rb.S_FF] = sv.feedforward
-    servo[rb.S_RES] = cfg.encoder.resolution
+    servo = np.zeros((len(rb.ServoParam), 5))
+    servo[rb.ServoParam.INERTIA] = sv.inertia
+    servo[rb.ServoParam.INERTIA, INSERTION] += ndl.mass
+    servo[rb.ServoParam.DAMPING] = sv.damping
+    servo[rb.ServoParam.KP], servo[rb.ServoParam.KI], servo[rb.ServoParam.KD] = sv.kp, sv.ki, sv.kd
+    servo[rb.ServoParam.EFFORT_LIMIT] = sv.effort_limit
+    servo[rb.ServoParam.POSITION_MIN] = sv.position_min
+    servo[rb.ServoParam.POSITION_MAX] = sv.position_max
+    servo[rb.ServoParam.FEEDFORWARD] = sv.feedforward
+    servo[rb.ServoParam.RESOLUTION] = cfg.encoder.resolution
     # commands: positions and velocities of the 5 joints
     tr = trajectory
     m = tr.depth.size
@@ -229,11 +230,12 @@ def build_arrays(cfg: SimConfig, trajectory: Trajectory) -> KernelArrays:
     if m > 1:
         cmd[:, 5:10] = np.gradient(cmd[:, 0:5], cfg.dt, axis=0)
     cmd = np.ascontiguousarray(cmd)
-    joints = np.zeros((rb.N_JOINT_ROWS, 5))
-    joints[rb.J_Q] = np.clip(cmd[0, 0:5], sv.position_min, sv.position_max)
+    joints = np.zeros((len(rb.ServoState), 5))
+    joints[rb.ServoState.POSITION] = np.clip(cmd[0, 0:5], sv.position_min, sv.position_max)
     for j in range(5):
-        joints[rb.J_ENC, j] = rb.quantize(joints[rb.J_Q, j], servo[rb.S_RES, j])
-    joints[rb.J_ENC_PREV] = joints[rb.J_ENC]
+        joints[rb.ServoState.ENCODER, j] = rb.quantize(joints[rb.ServoState.POSITION, j],
+                                                       servo[rb.ServoParam.RESOLUTION, j])
+    joints[rb.ServoState.ENCODER_PREVIOUS] = joints[rb.ServoState.ENCODER]
     # initial tissue state: existing track (pre-cut) and ruptured boundaries
     s = np.zeros(len(State))
     track = tr.initial_track_depth
@@ -245,7 +247,7 @@ def build_arrays(cfg: SimConfig, trajectory: Trajectory) -> KernelArrays:
     work = np.zeros((3, 3))
     scratch = np.zeros(16)
     out = np.zeros(len(Out))
-    out[JOINTS] = joints[rb.J_ENC]
+    out[JOINTS] = joints[rb.ServoState.ENCODER]
     out[Out.QUAT_W] = 1.0
     return KernelArrays(s, joints, servo, elem, elem_idx, bodies, groups, lp, p, cmd, noise,
                         ring, work, scratch, out)
@@ -296,9 +298,9 @@ def run_block(
         ext[INSERTION] = s[State.INTERACTION_FORCE]
         rb.servo_step(joints, servo, cmd[kc, 0:5], cmd[kc, 5:10], acc, ext,
                       p[Param.DERIVATIVE_ALPHA], dt)
-        v = joints[rb.J_V, INSERTION]
-        a_needle = joints[rb.J_A, INSERTION]
-        d = joints[rb.J_Q, INSERTION] - p[Param.SURFACE_OFFSET]
+        v = joints[rb.ServoState.VELOCITY, INSERTION]
+        a_needle = joints[rb.ServoState.ACCELERATION, INSERTION]
+        d = joints[rb.ServoState.POSITION, INSERTION] - p[Param.SURFACE_OFFSET]
 
         # ---- tip position in tissue material coordinates
         idx = int(min(max(d, 0.0), thick * (1.0 - 1e-12)) / h)
@@ -311,15 +313,16 @@ def run_block(
         nextb = int(s[State.NEXT_BOUNDARY])
         event = 0.0
         deforming = False
-        b_next = lp[nextb, ts.L_DEPTH] if nextb < nl else 1e9
+        b_next = lp[nextb, ts.Layer.DEPTH] if nextb < nl else 1e9
         if nextb < nl and dm > b_next:
             x_new = dm - b_next
             f = ts.sls_step(s[State.BOUNDARY_FORCE], s[State.BOUNDARY_DEFLECTION], x_new,
-                            lp[nextb, ts.L_MU1], lp[nextb, ts.L_MU2], lp[nextb, ts.L_ETA], dt)
+                            lp[nextb, ts.Layer.MU1], lp[nextb, ts.Layer.MU2],
+                            lp[nextb, ts.Layer.ETA], dt)
             s[State.BOUNDARY_FORCE] = max(f, 0.0)
             s[State.BOUNDARY_DEFLECTION] = x_new
             deforming = True
-            if s[State.BOUNDARY_FORCE] >= lp[nextb, ts.L_PUNCTURE]:
+            if s[State.BOUNDARY_FORCE] >= lp[nextb, ts.Layer.PUNCTURE_FORCE]:
                 nextb += 1
                 s[State.NEXT_BOUNDARY] = nextb
                 s[State.BOUNDARY_FORCE] = 0.0
@@ -328,7 +331,7 @@ def run_block(
                 s[State.PUNCTURE_COUNT] += 1.0
                 event = 1.0
                 deforming = False
-                b_next = lp[nextb, ts.L_DEPTH] if nextb < nl else 1e9
+                b_next = lp[nextb, ts.Layer.DEPTH] if nextb < nl else 1e9
         else:
             s[State.BOUNDARY_FORCE] = 0.0
             s[State.BOUNDARY_DEFLECTION] = 0.0
@@ -339,17 +342,17 @@ def run_block(
         pos = min(max(contact_end, 0.0), thick)
         tip_layer = 0
         for lyr in range(nl):
-            if lp[lyr, ts.L_DEPTH] <= pos:
+            if lp[lyr, ts.Layer.DEPTH] <= pos:
                 tip_layer = lyr
 
         # ---- cutting at the crack front (004 eq. 31) and tip-zone relaxation
         f_cut = 0.0
         front = (in_tissue and (not deforming)
                  and dm >= s[State.MAX_DEPTH] - p[Param.FRONT_TOLERANCE])
-        mu1 = lp[tip_layer, ts.L_MU1]
-        mu2 = lp[tip_layer, ts.L_MU2]
+        mu1 = lp[tip_layer, ts.Layer.MU1]
+        mu2 = lp[tip_layer, ts.Layer.MU2]
         if front and dm > s[State.MAX_DEPTH] and vrel_tip > vstop:  # advancing into uncut tissue
-            f_cut = ts.cutting_force_kernel(dm - lp[tip_layer, ts.L_DEPTH], lp, tip_layer,
+            f_cut = ts.cutting_force_kernel(dm - lp[tip_layer, ts.Layer.DEPTH], lp, tip_layer,
                                             p[Param.TAN_HALF_BEVEL], p[Param.OUTER_DIAMETER])
             s[State.MAX_DEPTH] = max(s[State.MAX_DEPTH], dm)
             s[State.TIP_ZONE_FORCE] = f_cut
@@ -360,7 +363,7 @@ def run_block(
             # a few encoder counts does not unload it): the tip-zone force relaxes (SLS)
             f_inf = mu2 * s[State.TIP_ZONE_DEFLECTION]
             s[State.TIP_ZONE_FORCE] = f_inf + (s[State.TIP_ZONE_FORCE] - f_inf) * math.exp(
-                -dt * mu1 / lp[tip_layer, ts.L_ETA])
+                -dt * mu1 / lp[tip_layer, ts.Layer.ETA])
         else:
             s[State.TIP_ZONE_FORCE] = 0.0
             s[State.TIP_ZONE_LOADED] = 0.0
@@ -382,7 +385,7 @@ def run_block(
             if cov > 0.0:
                 w = ts.load_intensity(lo + 0.5 * cov, contact_end, p[Param.RAMP_WIDTH],
                                       int(p[Param.LOAD_PROFILE]), p[Param.LOAD_PLATEAU])
-                w *= cov * lp[elem_idx[ElementIndex.LAYER, e], ts.L_LOAD]
+                w *= cov * lp[elem_idx[ElementIndex.LAYER, e], ts.Layer.LOAD_SCALE]
                 contact_len += cov
             if w > 0.0:
                 if in_contact[e] == 0.0:  # a new element joins the contact with z = 0
@@ -484,7 +487,7 @@ def run_block(
 
         # ---- F/T sensor (1 kHz), moving average, wrench
         f_lat = p[Param.LATERAL_FRACTION] * p[Param.TAN_BEVEL] * (f_cut + f_punct)
-        th = joints[rb.J_Q, ROTATION]
+        th = joints[rb.ServoState.POSITION, ROTATION]
         true_w[0] = f_lat * math.cos(th)
         true_w[1] = f_lat * math.sin(th)
         true_w[2] = f_int + f_inertia
@@ -519,8 +522,8 @@ def run_block(
 
         # ---- outputs
         for j in range(5):
-            out[Out.RCM_YAW + j] = joints[rb.J_ENC, j]
-        tip_pose_into(joints[rb.J_Q, :], rcm, work, out[Out.TIP_X:Out.TIP_Z + 1],
+            out[Out.RCM_YAW + j] = joints[rb.ServoState.ENCODER, j]
+        tip_pose_into(joints[rb.ServoState.POSITION, :], rcm, work, out[Out.TIP_X:Out.TIP_Z + 1],
                       out[Out.QUAT_X:Out.QUAT_W + 1])
         out[Out.TIP_DEPTH] = d
         out[Out.NEEDLE_VELOCITY] = v

@@ -53,10 +53,11 @@ import numpy as np
 from numba import njit
 from scipy import integrate, special
 
-#: Columns of the per-layer parameter table (one row per layer).
-L_DEPTH, L_SIGMA0, L_SIGMA1, L_SIGMA2, L_MU_S, L_MU_C, L_ALPHA, L_LOAD = range(8)
-L_PUNCTURE, L_MU1, L_MU2, L_ETA, L_ET, L_ER, L_B1, L_B2, L_B3 = range(8, 17)
-N_LAYER_COLUMNS = 17
+#: Columns of the per-layer parameter table (one row per layer): TissueConfig's per-layer
+#: fields of the same names (DEPTH: ``layer_depths``), :meth:`TissueConfig.layer_table`.
+Layer = IntEnum('Layer', (
+    'DEPTH SIGMA0 SIGMA1 SIGMA2 MU_S MU_C ALPHA LOAD_SCALE PUNCTURE_FORCE MU1 MU2 ETA '
+    'CUTTING_ET CUTTING_ER CUTTING_B1 CUTTING_B2 CUTTING_B3'), start=0)
 
 #: Normal-load profile kinds.
 LOAD_UNIFORM, LOAD_RIGHT, LOAD_ISOSCELES = 0, 1, 2
@@ -268,12 +269,12 @@ def group_friction(
         (force [N], A [m], e [-]).
 
     """
-    s0 = lp[layer, L_SIGMA0]
-    s1 = lp[layer, L_SIGMA1]
-    s2 = lp[layer, L_SIGMA2]
+    s0 = lp[layer, Layer.SIGMA0]
+    s1 = lp[layer, Layer.SIGMA1]
+    s2 = lp[layer, Layer.SIGMA2]
     av = abs(v)
-    g = lp[layer, L_MU_C] + (lp[layer, L_MU_S] - lp[layer, L_MU_C]) * math.exp(
-        -lp[layer, L_ALPHA] * av
+    g = lp[layer, Layer.MU_C] + (lp[layer, Layer.MU_S] - lp[layer, Layer.MU_C]) * math.exp(
+        -lp[layer, Layer.ALPHA] * av
     )
     c = s0 * av / g
     cdt = c * dt
@@ -378,10 +379,10 @@ def lumped_iii_b_step(z: float, v: float, dt: float, length: float, lp: np.ndarr
     """
     if length <= 1e-6:
         return 0.0, 0.0
-    s0 = lp[0, L_SIGMA0]
-    mu_s = lp[0, L_MU_S]
-    mu_c = lp[0, L_MU_C]
-    g = mu_c + (mu_s - mu_c) * math.exp(-lp[0, L_ALPHA] * abs(v))
+    s0 = lp[0, Layer.SIGMA0]
+    mu_s = lp[0, Layer.MU_S]
+    mu_c = lp[0, Layer.MU_C]
+    g = mu_c + (mu_s - mu_c) * math.exp(-lp[0, Layer.ALPHA] * abs(v))
     if length <= 2.0 * ramp:
         beta = -2.0 * (lam + 2.0) * (2.0**lam - 1.0) / ((2.0 ** (lam + 1.0) - 1.0) * length)
         load = plateau * length * length / (4.0 * ramp)
@@ -401,19 +402,21 @@ def lumped_iii_b_step(z: float, v: float, dt: float, length: float, lp: np.ndarr
     z_dot = v - c * z_new
     if abs(z_new) >= z_max and z_dot * z_new > 0.0:
         z_dot = 0.0
-    return z_new, load * (s0 * z_new + lp[0, L_SIGMA1] * z_dot + lp[0, L_SIGMA2] * v)
+    return z_new, load * (s0 * z_new + lp[0, Layer.SIGMA1] * z_dot + lp[0, Layer.SIGMA2] * v)
 
 
 @njit(cache=True)
 def cutting_force_kernel(a: float, lp: np.ndarray, layer: int, tan_half: float,
                          outer_diameter: float) -> float:
     """004 eq. 31 for the layer (see :func:`cutting_force`) [N]."""
-    et = lp[layer, L_ET]
+    et = lp[layer, Layer.CUTTING_ET]
     if et <= 0.0:
         return 0.0
-    inner = 2.0 * tan_half * tan_half * math.exp(-lp[layer, L_B1] * (a - lp[layer, L_B2])) / (
-        3.0 * lp[layer, L_B3] * outer_diameter
-    ) - 0.5 / lp[layer, L_ER]
+    b1 = lp[layer, Layer.CUTTING_B1]
+    b2 = lp[layer, Layer.CUTTING_B2]
+    inner = 2.0 * tan_half * tan_half * math.exp(-b1 * (a - b2)) / (
+        3.0 * lp[layer, Layer.CUTTING_B3] * outer_diameter
+    ) - 0.5 / lp[layer, Layer.CUTTING_ER]
     return tan_half / et / (inner * inner)
 
 
@@ -512,9 +515,7 @@ class TissueConfig:
         return len(self.layer_depths)
 
     def layer_table(self) -> np.ndarray:
-        """Per-layer parameter table (rows layers, columns L_*)."""
-        cols = (self.layer_depths, self.sigma0, self.sigma1, self.sigma2, self.mu_s, self.mu_c,
-                self.alpha, self.load_scale, self.puncture_force, self.mu1, self.mu2, self.eta,
-                self.cutting_et, self.cutting_er, self.cutting_b1, self.cutting_b2,
-                self.cutting_b3)
+        """Per-layer parameter table (rows layers, columns :data:`Layer`)."""
+        cols = [getattr(self, 'layer_depths' if c is Layer.DEPTH else c.name.lower())
+                for c in Layer]
         return np.ascontiguousarray(np.array(cols, dtype=float).T)
