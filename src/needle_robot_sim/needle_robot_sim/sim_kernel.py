@@ -280,14 +280,6 @@ def run_block(
     ext = scratch[5:10]
     true_w = scratch[10:16]
     rcm = p[Param.RCM_X:Param.RCM_Z + 1]
-    bias = s[State.BIAS_FORCE_X:State.BIAS_TORQUE_Z + 1]
-    z = elem[Element.BRISTLE]
-    load = elem[Element.LOAD]
-    in_contact = elem[Element.IN_CONTACT]
-    group_of = elem_idx[ElementIndex.GROUP]
-    body_of = elem_idx[ElementIndex.BODY]
-    body_x = bodies[Body.POSITION]
-    body_u = bodies[Body.VELOCITY]
     for i in range(n):
         k = k0 + i
         kc = min(k, n_cmd - 1)
@@ -305,9 +297,9 @@ def run_block(
         # ---- tip position in tissue material coordinates
         idx = int(min(max(d, 0.0), thick * (1.0 - 1e-12)) / h)
         idx = min(max(idx, 0), ne - 1)
-        tb = body_of[idx]
-        dm = d - body_x[tb]
-        vrel_tip = v - body_u[tb]
+        tb = elem_idx[ElementIndex.BODY, idx]
+        dm = d - bodies[Body.POSITION, tb]
+        vrel_tip = v - bodies[Body.VELOCITY, tb]
 
         # ---- boundary deformation and rupture (SLS, 004 eq. 1)
         nextb = int(s[State.NEXT_BOUNDARY])
@@ -388,37 +380,41 @@ def run_block(
                 w *= cov * lp[elem_idx[ElementIndex.LAYER, e], ts.Layer.LOAD_SCALE]
                 contact_len += cov
             if w > 0.0:
-                if in_contact[e] == 0.0:  # a new element joins the contact with z = 0
-                    z[e] = 0.0
-                    in_contact[e] = 1.0
-                g = group_of[e]
+                if elem[Element.IN_CONTACT, e] == 0.0:  # a new element joins with z = 0
+                    elem[Element.BRISTLE, e] = 0.0
+                    elem[Element.IN_CONTACT, e] = 1.0
+                g = elem_idx[ElementIndex.GROUP, e]
                 groups[g, Group.LOAD] += w
-                groups[g, Group.BRISTLE_LOAD_BEFORE] += w * z[e]
+                groups[g, Group.BRISTLE_LOAD_BEFORE] += w * elem[Element.BRISTLE, e]
             else:
-                z[e] = 0.0
-                in_contact[e] = 0.0
-            load[e] = w
+                elem[Element.BRISTLE, e] = 0.0
+                elem[Element.IN_CONTACT, e] = 0.0
+            elem[Element.LOAD, e] = w
 
         # ---- bristles travel with the shaft (002: z(0) = 0 where shaft enters the contact):
         # first-order upwind transport of z by the previous step's v_rel, inflow z = 0 at the
         # entry face (inserting) or at the contact end (retracting). In steady sliding on a
         # uniform load it reproduces Model I's leading-edge deficit exactly (002 eq. 9).
         for e in range(ne - 1, -1, -1):
-            if in_contact[e] > 0.0:
-                cr = (v - body_u[body_of[e]]) * dt / h
+            if elem[Element.IN_CONTACT, e] > 0.0:
+                cr = (v - bodies[Body.VELOCITY, elem_idx[ElementIndex.BODY, e]]) * dt / h
                 if cr > 0.0:
-                    upstream = z[e - 1] if e > 0 else 0.0
-                    z[e] -= min(cr, 1.0) * (z[e] - upstream)
+                    z = elem[Element.BRISTLE, e]
+                    upstream = elem[Element.BRISTLE, e - 1] if e > 0 else 0.0
+                    elem[Element.BRISTLE, e] = z - min(cr, 1.0) * (z - upstream)
         for e in range(ne):
-            if in_contact[e] > 0.0:
-                cr = (v - body_u[body_of[e]]) * dt / h
+            if elem[Element.IN_CONTACT, e] > 0.0:
+                cr = (v - bodies[Body.VELOCITY, elem_idx[ElementIndex.BODY, e]]) * dt / h
                 if cr < 0.0:
-                    upstream = z[e + 1] if e + 1 < ne else 0.0
-                    z[e] -= min(-cr, 1.0) * (z[e] - upstream)
+                    z = elem[Element.BRISTLE, e]
+                    upstream = elem[Element.BRISTLE, e + 1] if e + 1 < ne else 0.0
+                    elem[Element.BRISTLE, e] = z - min(-cr, 1.0) * (z - upstream)
 
         for e in range(ne):
-            if load[e] > 0.0:
-                groups[group_of[e], Group.BRISTLE_LOAD] += load[e] * z[e]
+            w = elem[Element.LOAD, e]
+            if w > 0.0:
+                groups[elem_idx[ElementIndex.GROUP, e], Group.BRISTLE_LOAD] += (
+                    w * elem[Element.BRISTLE, e])
 
         # ---- tissue bodies (implicit, math.md numerical trap) and friction
         f_fric = 0.0
@@ -432,16 +428,16 @@ def run_block(
             m_b = bodies[Body.MASS, b]
             k_b = bodies[Body.STIFFNESS, b]
             c_b = bodies[Body.DAMPING, b]
-            x_old = body_x[b]
-            u_old = body_u[b]
+            x_old = bodies[Body.POSITION, b]
+            u_old = bodies[Body.VELOCITY, b]
             if p[Param.TISSUE_MOTION] == 0.0:
                 u = 0.0
             elif w_b == 0.0:
                 u = (m_b * u_old / dt - k_b * x_old + f_ext) / (m_b / dt + k_b * dt + c_b)
             else:
                 u = ts.solve_body(v, x_old, u_old, m_b, k_b, c_b, f_ext, b, nl, groups, lp, dt)
-            body_u[b] = u
-            body_x[b] = x_old + u * dt
+            bodies[Body.VELOCITY, b] = u
+            bodies[Body.POSITION, b] = x_old + u * dt
             f_b = 0.0
             for lyr in range(nl):
                 g = b * nl + lyr
@@ -458,9 +454,11 @@ def run_block(
             w_tot += w_b
             wu += w_b * u
         for e in range(ne):  # exact bristle update per element (math.md)
-            if load[e] > 0.0:
-                g = group_of[e]
-                z[e] = groups[g, Group.UPDATE_OFFSET] + groups[g, Group.UPDATE_DECAY] * z[e]
+            if elem[Element.LOAD, e] > 0.0:
+                g = elem_idx[ElementIndex.GROUP, e]
+                z = elem[Element.BRISTLE, e]
+                elem[Element.BRISTLE, e] = (groups[g, Group.UPDATE_OFFSET]
+                                            + groups[g, Group.UPDATE_DECAY] * z)
         v_tissue = wu / w_tot if w_tot > 0.0 else 0.0
         if p[Param.LUMPED_TRUTH] > 0.0:  # friction_truth lumped_iii_b (identifiability tests)
             s[State.LUMPED_BRISTLE], f_fric = ts.lumped_iii_b_step(
@@ -501,12 +499,14 @@ def run_block(
         for c in range(6):
             if c < 3:
                 r, sat = rb.sensor_channel(
-                    true_w[c], bias, c, p[Param.BIAS_PHI], p[Param.BIAS_SIGMA_FORCE],
+                    true_w[c], s[State.BIAS_FORCE_X:State.BIAS_TORQUE_Z + 1], c,
+                    p[Param.BIAS_PHI], p[Param.BIAS_SIGMA_FORCE],
                     p[Param.FORCE_NOISE], p[Param.FORCE_RANGE], p[Param.FORCE_RESOLUTION],
                     noise[row, c], noise[row, 6 + c])
             else:
                 r, sat = rb.sensor_channel(
-                    true_w[c], bias, c, p[Param.BIAS_PHI], p[Param.BIAS_SIGMA_TORQUE],
+                    true_w[c], s[State.BIAS_FORCE_X:State.BIAS_TORQUE_Z + 1], c,
+                    p[Param.BIAS_PHI], p[Param.BIAS_SIGMA_TORQUE],
                     p[Param.TORQUE_NOISE], p[Param.TORQUE_RANGE], p[Param.TORQUE_RESOLUTION],
                     noise[row, c], noise[row, 6 + c])
             if sat and c == 2:
