@@ -51,7 +51,9 @@ __all__ = [
     'psi',
     'run',
     'slow_fast_response',
+    'segment_filter',
     'zero_lag',
+    'zero_lag_segment',
 ]
 
 #: Velocity of the offline tools: the live observers' (causal) or forward-backward (zero lag).
@@ -254,26 +256,32 @@ def _biquad_pass(x: FloatArray, b0: float, b1: float, b2: float, a1: float, a2: 
         out[i] = y
 
 
-def _lowpass_filtfilt(x: FloatArray, cutoff: float, step: float, pad: int) -> FloatArray:
+def _lowpass_filtfilt(x: FloatArray, cutoff: float, step: float, pad: int,
+                      exact_start: bool, exact_end: bool) -> FloatArray:
     # Zero-phase second-order Butterworth low-pass (bilinear transform, cutoff [Hz], sample
-    # step [s]) run forward and backward over x extended by odd reflection of pad samples at
-    # each end, as scipy.signal.filtfilt does (without its import cost at start-up).
+    # step [s]) run forward and backward over x. An exact end is extended by odd reflection of
+    # pad samples, as scipy.signal.filtfilt does (without its import cost at start-up); an
+    # inexact end (a window cut out of a longer run) starts its pass in steady state at its
+    # first sample, a transient the caller's margin lets die out (see zero_lag_stream).
     k = math.tan(math.pi * cutoff * step)
     norm = 1.0 / (1.0 + math.sqrt(2.0) * k + k * k)
     b0 = k * k * norm
     a1 = 2.0 * (k * k - 1.0) * norm
     a2 = (1.0 - math.sqrt(2.0) * k + k * k) * norm
     n = x.shape[0]
-    ext = np.empty(n + 2 * pad)
-    for i in range(pad):
+    lo = pad if exact_start else 0
+    hi = pad if exact_end else 0
+    ext = np.empty(n + lo + hi)
+    for i in range(lo):
         ext[i] = 2.0 * x[0] - x[pad - i]
-        ext[n + pad + i] = 2.0 * x[n - 1] - x[n - 2 - i]
-    ext[pad:pad + n] = x
+    for i in range(hi):
+        ext[n + lo + i] = 2.0 * x[n - 1] - x[n - 2 - i]
+    ext[lo:lo + n] = x
     forward = np.empty(ext.shape[0])
     _biquad_pass(ext, b0, 2.0 * b0, b0, a1, a2, forward)
     backward = np.empty(ext.shape[0])
     _biquad_pass(forward[::-1].copy(), b0, 2.0 * b0, b0, a1, a2, backward)
-    return backward[::-1][pad:pad + n].copy()
+    return backward[::-1][lo:lo + n].copy()
 
 
 _COMPILED = compile_family(globals(), ('_hgo_step', '_observer_sample', '_observer_kernel',
@@ -284,7 +292,7 @@ _compiled_kernel = _COMPILED['_observer_kernel']
 
 def warm_up() -> None:
     """Compile (or load from the cache) the batch kernels with short runs."""
-    _filtfilt(np.linspace(0.0, 1.0, 32), 10.0, 1e-3, 8)
+    _filtfilt(np.linspace(0.0, 1.0, 32), 10.0, 1e-3, 8, True, True)
     _compiled_kernel(np.array([0.0, 1e-3]), np.array([0.0, 1e-6]), np.zeros(7),
                      np.array([40.0, 400.0, 9.0, 20.25, 1.0, 0.008, 0.05, 1.0]),
                      np.empty((2, 4)), np.empty(2, np.int8))
@@ -437,6 +445,54 @@ def run(
     return VelocityObserver(config).process(stamps, positions_joint)
 
 
+#: A segment's filter step is the median of its first steps, this many (all of a shorter one):
+#: known a second (at 1 kHz) into the segment, so a stream (:mod:`.zero_lag_stream`) fixes it
+#: as the whole-recording run does.
+STEP_SAMPLES = 1024
+
+
+class SegmentFilter(NamedTuple):
+    """The zero-lag filters of one segment between observer resets."""
+
+    step: float
+    pad: int
+    velocity_cutoff: float
+    acceleration_cutoff: float
+
+
+def segment_filter(stamps: FloatArray, length: int, config: ObserverConfig
+                   ) -> SegmentFilter | None:
+    """The segment's filters from its first ``STEP_SAMPLES + 1`` stamps and its length.
+
+    Returns None for a segment too short to filter (under 16 samples) or sampled too slowly for
+    the cutoff: it keeps the causal values.
+    """
+    if length < 16:
+        return None
+    step = float(np.median(np.diff(stamps[:STEP_SAMPLES + 1])))
+    nyquist = 0.5 / step
+    if not config.zero_lag_cutoff < nyquist:
+        return None
+    pad = min(length - 2, int(3.0 / (config.zero_lag_cutoff * step)) + 1)
+    return SegmentFilter(step, pad, config.zero_lag_cutoff,
+                         min(config.acceleration_cutoff, 0.9 * nyquist))
+
+
+def zero_lag_segment(stamps: FloatArray, positions: FloatArray, filters: SegmentFilter,
+                     exact_start: bool = True, exact_end: bool = True
+                     ) -> tuple[FloatArray, FloatArray]:
+    """Zero-lag velocity and acceleration over (a window of) one segment [s, m -> m/s, m/s^2].
+
+    ``exact_start`` / ``exact_end``: the window begins / ends where the segment does (else it
+    was cut out of it, and its values near that end are a transient).
+    """
+    v = _filtfilt(np.gradient(positions, stamps), filters.velocity_cutoff, filters.step,
+                  filters.pad, exact_start, exact_end)
+    a = _filtfilt(np.gradient(v, stamps), filters.acceleration_cutoff, filters.step,
+                  filters.pad, exact_start, exact_end)
+    return v, a
+
+
 def zero_lag(
     stamps: npt.ArrayLike, positions_joint: npt.ArrayLike, config: ObserverConfig | None = None
 ) -> ObserverRun:
@@ -446,9 +502,10 @@ def zero_lag(
     difference of the positions and ``acceleration`` the central difference of that velocity,
     each filtered forward and backward (as ``scipy.signal.filtfilt``) by a second-order
     Butterworth low-pass (``zero_lag_cutoff`` for the velocity, ``acceleration_cutoff`` for the
-    acceleration) at the segment's median step: zero phase, so no lag at reversals and stops.
-    Each stretch between observer resets (gaps longer than ``reset_gap``) is filtered on its
-    own; one too short to filter keeps the causal values.
+    acceleration) at the median of the segment's first ``STEP_SAMPLES`` steps: zero phase, so
+    no lag at reversals and stops. Each stretch between observer resets (gaps longer than
+    ``reset_gap``) is filtered on its own; one too short to filter keeps the causal values.
+    :class:`.zero_lag_stream.ZeroLagStream` gives the same values piece by piece.
 
     Args:
         stamps: Sample times [s], shape (n,).
@@ -465,21 +522,14 @@ def zero_lag(
     ok = np.flatnonzero(causal.valid)
     velocity = causal.velocity_fast.copy()
     acceleration = causal.acceleration.copy()
-    starts = [k for k, i in enumerate(ok) if causal.reset[i]] + [ok.size]
+    starts = [*np.flatnonzero(causal.reset[ok]).tolist(), ok.size]
     for begin, end in zip(starts[:-1], starts[1:], strict=True):
         rows = ok[begin:end]
-        if rows.size < 16:
-            continue
         t = stamp_array[rows]
-        step = float(np.median(np.diff(t)))
-        nyquist = 0.5 / step
-        if not cfg.zero_lag_cutoff < nyquist:
-            continue
-        pad = min(rows.size - 2, int(3.0 / (cfg.zero_lag_cutoff * step)) + 1)
-        v = _filtfilt(np.gradient(causal.position[rows], t), cfg.zero_lag_cutoff, step, pad)
-        velocity[rows] = v
-        acceleration[rows] = _filtfilt(np.gradient(v, t),
-                                       min(cfg.acceleration_cutoff, 0.9 * nyquist), step, pad)
+        filters = segment_filter(t, rows.size, cfg)
+        if filters is not None:
+            velocity[rows], acceleration[rows] = zero_lag_segment(t, causal.position[rows],
+                                                                  filters)
     return causal._replace(velocity_fast=velocity, acceleration=acceleration)
 
 

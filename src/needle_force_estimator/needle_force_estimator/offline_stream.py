@@ -2,6 +2,9 @@
 
 The observer and friction models are the nodes' stateful cores (their ``process`` continues
 from the state the previous piece left), so pieces give the same values as one whole run. The
+zero-lag velocity comes from :class:`.zero_lag_stream.ZeroLagStream` (equal to the whole run's
+to rounding); it gives a joint sample out once enough later ones are in, so a
+:class:`JointPiece` covers the first ``count`` joint samples not yet covered. The
 cutting stage is :func:`cutting.run` on each ready run of wrench samples with the estimates it
 can reach: a wrench sample at ``t`` is ready once an estimate stamped after ``t + max_wait``
 is in (the later ones cannot change it), and it reads at most the buffer's capacity of earlier
@@ -25,6 +28,7 @@ from .cutting import CuttingEstimator, CuttingSeries, drop_saturated
 from .friction import ContactTracker, FrictionModel, FrictionRun
 from .observer import ObserverRun, VelocityObserver
 from .offline import Configs
+from .zero_lag_stream import ZeroLagStream
 
 
 class NotStreamableError(Exception):
@@ -32,13 +36,14 @@ class NotStreamableError(Exception):
 
 
 class JointPiece(NamedTuple):
-    """Velocity and friction estimates of one piece of joint samples.
+    """Velocity and friction estimates of the next ``count`` joint samples (in input order).
 
     Attributes:
         joint_valid: Per joint sample: True where a velocity estimate was produced.
         velocity: Observer outputs over the accepted samples.
         friction_valid: Per accepted sample: True where friction was produced.
         friction: Friction outputs over the accepted samples.
+        count: Joint samples this piece covers.
 
     """
 
@@ -46,6 +51,7 @@ class JointPiece(NamedTuple):
     velocity: ObserverRun
     friction_valid: npt.NDArray[np.bool_]
     friction: FrictionRun
+    count: int
 
 
 class WrenchPiece(NamedTuple):
@@ -69,17 +75,21 @@ class StreamingEstimator:
 
     Args:
         configs: The three stages' parameters (contact mode ``'fixed'`` or ``'tracked'``).
+        zero_lag: The zero-lag velocity (:func:`observer.zero_lag`) instead of the live
+            observers'.
 
     Raises:
         NotStreamableError: The ``'detected'`` contact mode.
 
     """
 
-    def __init__(self, configs: Configs) -> None:
+    def __init__(self, configs: Configs, *, zero_lag: bool = False) -> None:
         if configs.friction.contact_mode == 'detected':
             raise NotStreamableError('the detected contact mode runs sample by sample')
         self.configs = configs
-        self._observer = VelocityObserver(configs.observer)
+        self._observer: VelocityObserver | ZeroLagStream = (
+            ZeroLagStream(configs.observer) if zero_lag else VelocityObserver(configs.observer))
+        self._joint_t = np.empty(0)  # stamps of the joint samples not yet covered
         self._friction = FrictionModel(configs.friction)
         self._tracker = ContactTracker(configs.friction)
         self.core = CuttingEstimator(configs.cutting)
@@ -100,13 +110,33 @@ class StreamingEstimator:
     def add_joints(self, stamps: npt.ArrayLike, positions: npt.ArrayLike) -> JointPiece:
         """Run the observer and friction over the next joint samples (stamps [s]).
 
+        Returns:
+            The estimates of the joint samples now final: these ones (causal), or the first
+            ones not yet covered that have enough later samples (zero-lag).
+
         Raises:
             NotStreamableError: An accepted stamp does not increase.
 
         """
         t = np.asarray(stamps, dtype=np.float64)
         q = np.asarray(positions, dtype=np.float64)
-        vel = self._observer.process(t, q)
+        if isinstance(self._observer, VelocityObserver):
+            return self._joints(t, self._observer.process(t, q))
+        self._joint_t = np.concatenate([self._joint_t, t])
+        return self._given(self._observer.process(t, q))
+
+    def finish_joints(self) -> JointPiece | None:
+        """The recording ended: the joint samples still waiting (zero-lag), or None."""
+        if isinstance(self._observer, VelocityObserver) or not self._observer.waiting:
+            return None
+        return self._given(self._observer.finish())
+
+    def _given(self, vel: ObserverRun) -> JointPiece:
+        count = vel.valid.shape[0]
+        t, self._joint_t = self._joint_t[:count], self._joint_t[count:]
+        return self._joints(t, vel)
+
+    def _joints(self, t: npt.NDArray[np.float64], vel: ObserverRun) -> JointPiece:
         ok = vel.valid
         vel_ok = ObserverRun(*(column[ok] for column in vel))  # type: ignore[arg-type]
         est_t = t[ok]
@@ -124,7 +154,7 @@ class StreamingEstimator:
                              fr.force[f_ok], fr.contact_length[f_ok]], axis=1)
             self._est_t = np.concatenate([self._est_t, stamps_ok])
             self._est_v = np.concatenate([self._est_v, rows])
-        return JointPiece(ok, vel_ok, f_ok, fr)
+        return JointPiece(ok, vel_ok, f_ok, fr, t.shape[0])
 
     def add_wrenches(self, stamps: npt.ArrayLike, force_z: npt.ArrayLike) -> None:
         """Queue the next wrench samples (stamps [s], force.z [N]).

@@ -280,7 +280,7 @@ def test_zero_lag_filter_equals_scipy_filtfilt(cutoff: float) -> None:
     x = np.cumsum(np.random.default_rng(1).normal(size=5000))
     pad = int(3.0 / (cutoff * 1e-3)) + 1
     b, a = butter(2, cutoff, fs=1000.0)
-    np.testing.assert_allclose(observer._filtfilt(x, cutoff, 1e-3, pad),
+    np.testing.assert_allclose(observer._filtfilt(x, cutoff, 1e-3, pad, True, True),
                                filtfilt(b, a, x, padlen=pad), rtol=0, atol=1e-9)
 
 

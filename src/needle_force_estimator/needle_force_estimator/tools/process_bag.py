@@ -363,14 +363,12 @@ def _process(args: argparse.Namespace) -> int:
     try:
         if args.csv:  # the CSV joins truth and velocity to each row: the whole recording
             raise process_stream.UnstreamableError('--csv')
-        if velocity_method(configs, zero_lag).startswith('zero_lag'):
-            # forward-backward filtering needs the whole recording (the future of each sample)
-            raise process_stream.UnstreamableError('zero-lag velocity')
+        method = velocity_method(configs, zero_lag)
         totals = process_stream.process(
             Path(args.input_bag), output, configs, joint_topic=args.joint_topic,
             wrench_topic=args.wrench_topic, namespace=args.namespace,
             progress=lambda done, total: progress.show('chunks', done, total),
-            custom_data={VELOCITY_KEY: velocity_method(configs, zero_lag)})
+            custom_data={VELOCITY_KEY: method}, zero_lag=method.startswith('zero_lag'))
     except process_stream.UnstreamableError:
         with _gc_paused():  # the whole recording: ~10^5 acyclic objects at a time
             return _process_whole(args, started, progress, configs, output)

@@ -102,15 +102,17 @@ def _qos(text: str) -> list[dict[str, Any]]:
 
 def process(source: Path, output: Path, configs: Configs, *, joint_topic: str,
             wrench_topic: str, namespace: str, progress: Callable[[int, int], None],
-            custom_data: dict[str, str] | None = None) -> Totals:
+            custom_data: dict[str, str] | None = None, zero_lag: bool = False) -> Totals:
     """Stream ``source`` into the bag directory ``output`` (which must not exist).
+
+    ``zero_lag``: the zero-lag velocity (:func:`observer.zero_lag`) instead of the causal one.
 
     Raises:
         UnstreamableError: The input needs the whole-recording path; nothing was written.
 
     """
     try:
-        estimator = StreamingEstimator(configs)
+        estimator = StreamingEstimator(configs, zero_lag=zero_lag)
         chunks = McapChunks(mcap_file(source))
     except (NotStreamableError, ChunkError, OSError) as exc:
         raise UnstreamableError(str(exc)) from None
@@ -211,6 +213,8 @@ def _run(chunks: McapChunks, estimator: StreamingEstimator, partial: Path, outpu
                     state.wrenches(stamps, force, where.log_ns)
                 state.cutting(clock)  # the wrench samples this chunk's estimates made ready
             progress(done, total)
+        state.joints(np.empty(0, dtype=np.int64), np.empty(0), np.empty(0, dtype=np.int64),
+                     clock, final=True)
         state.cutting(clock, final=True)
         if not totals.joint_samples:
             raise bagio.BagError(f'{joint_topic} has no joint {configs.observer.joint!r}')
@@ -236,6 +240,8 @@ class _State:
         self.totals = totals
         self.frames: list[str | None] = [None, None]
         self.pending = (np.empty(0, dtype=np.int64), np.empty(0), np.empty(0, dtype=np.int64))
+        # joint samples the estimator has not given out yet: stamps [ns], log times [ns]
+        self.pending_joints = (np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64))
 
     def _block(self, kind: str, log_ns: np.ndarray, rows: np.ndarray) -> None:
         topic = self.topic[kind]
@@ -243,16 +249,24 @@ class _State:
         self.totals.counts[topic] = self.totals.counts.get(topic, 0) + rows.shape[0]
 
     def joints(self, stamps_ns: np.ndarray, positions: np.ndarray, log_ns: np.ndarray,
-               clock: _Clock) -> None:
+               clock: _Clock, *, final: bool = False) -> None:
         totals = self.totals
         if stamps_ns.size:
             totals.joint_samples += stamps_ns.size
             if totals.first_stamp is None:
                 totals.first_stamp = int(stamps_ns[0])
             totals.last_stamp = int(stamps_ns[-1])
-        piece = self.estimator.add_joints(stamps_ns * 1e-9, positions)
-        totals.dropped += int((~piece.joint_valid).sum())
+        piece = (self.estimator.finish_joints() if final
+                 else self.estimator.add_joints(stamps_ns * 1e-9, positions))
         clock.lap('estimate')
+        if piece is None:
+            return
+        if piece.count != stamps_ns.size or self.pending_joints[0].size:
+            queued = tuple(np.concatenate([a, b]) for a, b in
+                           zip(self.pending_joints, (stamps_ns, log_ns), strict=True))
+            stamps_ns, log_ns = (a[:piece.count] for a in queued)
+            self.pending_joints = tuple(a[piece.count:] for a in queued)  # type: ignore
+        totals.dropped += int((~piece.joint_valid).sum())
         ok = piece.joint_valid
         stamps, logs = stamps_ns[ok], log_ns[ok]
         vel, fr, f_ok = piece.velocity, piece.friction, piece.friction_valid
