@@ -180,9 +180,6 @@ def test_streaming_estimator_equals_offline_estimate(piece, mode):
 def test_streaming_refuses_what_it_cannot_do():
     t_j, q, t_w, fz = _inputs()
     configs = offline.Configs(offline.ObserverConfig(), FrictionConfig(), offline.CuttingConfig())
-    with pytest.raises(NotStreamableError):
-        StreamingEstimator(configs._replace(friction=FrictionConfig(contact_mode='detected',
-                                                                    entry_position=0.0)))
     stream = StreamingEstimator(configs)
     stream.add_joints(t_j[:100], q[:100])
     with pytest.raises(NotStreamableError):

@@ -364,6 +364,9 @@ def _process(args: argparse.Namespace) -> int:
         if args.csv:  # the CSV joins truth and velocity to each row: the whole recording
             raise process_stream.UnstreamableError('--csv')
         method = velocity_method(configs, zero_lag)
+        if configs.friction.contact_mode == 'detected' and not method.startswith('zero_lag'):
+            # the papers' set-up, kept on the per-sample pipeline its recorded outputs came from
+            raise process_stream.UnstreamableError('detected contact mode, causal velocity')
         totals = process_stream.process(
             Path(args.input_bag), output, configs, joint_topic=args.joint_topic,
             wrench_topic=args.wrench_topic, namespace=args.namespace,

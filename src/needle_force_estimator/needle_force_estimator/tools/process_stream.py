@@ -8,10 +8,9 @@ CDR rows, `estimate_cdr`) next to the input chunks of the same time. Memory hold
 and the estimator's window, whatever the recording's length.
 
 Where the input does not allow it (several files, no chunk index, chunks out of time order, a
-topic on several channels, an input topic the run replaces, the 'detected' contact mode, stamps
-that go back, any message the fast parsers refuse), `UnstreamableError` is raised before
-anything is left behind and process_bag takes its whole-recording path (as for ``--csv``),
-whose values these equal.
+topic on several channels, an input topic the run replaces, stamps that go back, any message
+the fast parsers refuse), `UnstreamableError` is raised before anything is left behind and
+process_bag takes its whole-recording path (as for ``--csv``), whose values these equal.
 """
 
 from __future__ import annotations
@@ -213,9 +212,10 @@ def _run(chunks: McapChunks, estimator: StreamingEstimator, partial: Path, outpu
                     state.wrenches(stamps, force, where.log_ns)
                 state.cutting(clock)  # the wrench samples this chunk's estimates made ready
             progress(done, total)
-        state.joints(np.empty(0, dtype=np.int64), np.empty(0), np.empty(0, dtype=np.int64),
-                     clock, final=True)
+        nothing = np.empty(0, dtype=np.int64)
+        state.joints(nothing, np.empty(0), nothing, clock, final=True)  # the last velocities
         state.cutting(clock, final=True)
+        state.joints(nothing, np.empty(0), nothing, clock, final=True)  # those held for a puncture
         if not totals.joint_samples:
             raise bagio.BagError(f'{joint_topic} has no joint {configs.observer.joint!r}')
         _finish(writer, chunks, partial, name, output, outputs, new_ids, hashes, typename,

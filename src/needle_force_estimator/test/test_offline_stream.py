@@ -1,9 +1,11 @@
-"""The zero-lag velocity streamed in pieces equals the whole-recording filter to rounding.
+"""Streamed estimates equal the whole-recording ones: zero-lag to rounding, 'detected' mode.
 
 Compared: :class:`ZeroLagStream` against :func:`observer.zero_lag`, and the streaming
-estimator (zero-lag) against :func:`offline.estimate` (zero-lag) in every estimate field, on a
-reference bag and on a synthetic run with reversals, stops, jittered stamps, rejected samples,
-gaps (observer resets) and a segment too short to filter. The figures are printed (``-s``).
+estimator against :func:`offline.estimate` in every estimate field -- zero-lag, and the
+'detected' contact mode (whose whole-recording path is the per-sample pipeline) with either
+velocity -- on reference bags and on a synthetic run with reversals, stops, jittered stamps,
+rejected samples, gaps (observer resets) and a segment too short to filter. The figures are
+printed (``-s``).
 """
 
 from __future__ import annotations
@@ -25,13 +27,15 @@ from needle_force_estimator.friction import FrictionConfig  # noqa: E402
 from needle_force_estimator.offline_stream import StreamingEstimator  # noqa: E402
 from needle_force_estimator.zero_lag_stream import ZeroLagStream, settle  # noqa: E402
 
-BAG = PKG_DIR.parents[1] / 'bags' / 'insert_12mm_s'
+BAGS = PKG_DIR.parents[1] / 'bags'
+BAG = BAGS / 'insert_12mm_s'
+CONFIG = PKG_DIR / 'config'
 #: Largest difference allowed [m/s, m/s^2, N, m]: rounding (the values are ~1e-2 .. 1).
 TOLERANCE = 1e-12
 
 
-def _bag():
-    with bagio.BagReader(BAG) as reader:
+def _bag(bag=BAG):
+    with bagio.BagReader(bag) as reader:
         t_j, q = bagio.read_joint_states(reader, '/needle/joint_states', 'needle_insertion')
         t_w, force, _ = bagio.read_wrench(reader, '/needle/wrench')
     return t_j, q, t_w, force[:, 2]
@@ -85,8 +89,8 @@ def test_margin_is_where_the_transient_has_died_out():
     assert settle(1.0, 1e-3) > 10_000  # a low cutoff rings longer: a wider margin
 
 
-def _stream_estimates(configs, t_j, q, t_w, fz, piece):
-    stream = StreamingEstimator(configs, zero_lag=True)
+def _stream_estimates(configs, t_j, q, t_w, fz, piece, zero_lag=True):
+    stream = StreamingEstimator(configs, zero_lag=zero_lag)
     joints, cuts, done = [], [], 0
     for k in range(0, t_j.size, piece):
         joints.append(stream.add_joints(t_j[k:k + piece], q[k:k + piece]))
@@ -99,9 +103,34 @@ def _stream_estimates(configs, t_j, q, t_w, fz, piece):
     stream.add_wrenches(t_w[done:], fz[done:])
     if (got := stream.cutting_ready(final=True)) is not None:
         cuts.append(got.cutting)
+    joints.append(stream.finish_joints())  # those held for a puncture ('detected')
     joints = [j for j in joints if j is not None]
     assert sum(j.count for j in joints) == t_j.size
-    return joints, cuts
+    return joints, cuts, stream
+
+
+def _worst_difference(whole, joints, cuts, *, skip=()):
+    """Largest |stream - whole| over every float field; the other fields must be equal."""
+    worst = 0.0
+    assert np.array_equal(np.concatenate([j.joint_valid for j in joints]), whole.joint_valid)
+    assert np.array_equal(np.concatenate([j.friction_valid for j in joints]),
+                          whole.friction_valid)
+    columns = [(f'{group}.{name}', np.concatenate([getattr(getattr(j, group), name)
+                                                  for j in joints]), getattr(expected, name))
+               for group, expected in (('velocity', whole.velocity),
+                                       ('friction', whole.friction))
+               for name in expected._fields]
+    columns += [(f'cutting.{name}', np.concatenate([getattr(c, name) for c in cuts]),
+                 getattr(whole.cutting, name)) for name in whole.cutting._fields]
+    for name, got, want in columns:
+        if name in skip:
+            continue
+        if got.dtype.kind == 'f':
+            assert np.array_equal(np.isnan(got), np.isnan(want)), name
+            worst = max(worst, float(np.nanmax(np.abs(got - want), initial=0.0)))
+        else:  # flags, phases, counts, statuses: equal
+            assert np.array_equal(got, want), name
+    return worst
 
 
 @pytest.mark.parametrize('source', ['bag', 'synthetic'])
@@ -111,27 +140,26 @@ def test_streaming_estimator_equals_whole_recording_estimate(source):
                               FrictionConfig(contact_mode='tracked', entry_position=0.005),
                               offline.CuttingConfig())
     whole = offline.estimate(configs, t_j, q, t_w, fz, zero_lag=True)
-    joints, cuts = _stream_estimates(configs, t_j, q, t_w, fz, 1000)
-    worst = 0.0
-    assert np.array_equal(np.concatenate([j.joint_valid for j in joints]), whole.joint_valid)
-    assert np.array_equal(np.concatenate([j.friction_valid for j in joints]),
-                          whole.friction_valid)
-    for group, expected in (('velocity', whole.velocity), ('friction', whole.friction)):
-        for name in expected._fields:
-            got = np.concatenate([getattr(getattr(j, group), name) for j in joints])
-            want = getattr(expected, name)
-            if got.dtype == bool:
-                assert np.array_equal(got, want), name
-                continue
-            assert np.array_equal(np.isnan(got), np.isnan(want)), name
-            worst = max(worst, float(np.nanmax(np.abs(got - want), initial=0.0)))
-    for name in whole.cutting._fields:
-        got = np.concatenate([getattr(c, name) for c in cuts])
-        want = getattr(whole.cutting, name)
-        if got.dtype.kind == 'f':
-            assert np.array_equal(np.isnan(got), np.isnan(want)), name
-            worst = max(worst, float(np.nanmax(np.abs(got - want), initial=0.0)))
-        else:  # phases, flags, counts, statuses: equal
-            assert np.array_equal(got, want), name
+    joints, cuts, _ = _stream_estimates(configs, t_j, q, t_w, fz, 1000)
+    worst = _worst_difference(whole, joints, cuts)
     print(f'{source}: max |stream - whole| over every estimate field {worst:.3g}')
     assert worst <= TOLERANCE
+
+
+@pytest.mark.parametrize(('bag', 'params', 'zero_lag', 'piece'), [
+    ('insert_12mm_s', 'paper_porcine_tissue.yaml', False, 1000),
+    ('insert_25mm_s', 'paper_porcine_tissue.yaml', True, 37),
+    ('identification_case2', 'porcine_tissue.yaml', True, 4000)])
+def test_detected_mode_streams_as_the_per_sample_pipeline(bag, params, zero_lag, piece):
+    """The entry found by the first puncture takes effect where the live pipeline's does."""
+    t_j, q, t_w, fz = _bag(BAGS / bag)
+    configs = offline.load_configs(CONFIG / params)
+    assert configs.friction.contact_mode == 'detected'
+    whole = offline.estimate(configs, t_j, q, t_w, fz, zero_lag=zero_lag)
+    joints, cuts, stream = _stream_estimates(configs, t_j, q, t_w, fz, piece, zero_lag)
+    assert whole.entry_position is not None
+    assert stream.core.entry_detected_position == whole.entry_position
+    # the per-sample path does not record the friction model's reset flag
+    worst = _worst_difference(whole, joints, cuts, skip=('friction.reset',))
+    print(f'{bag} detected, zero_lag={zero_lag}: max |stream - whole| {worst:.3g}')
+    assert worst <= (TOLERANCE if zero_lag else 0.0)
