@@ -1,17 +1,19 @@
 """Offline processing speed: process_bag end to end as a multiple of real time, and its memory.
 
-For every reference bag (bags/*) a fresh process runs process_bag twice on it (the first run
-pays whatever the JIT compiles; the second is compile-free) and then the bare read of the same
-bag by the same reader (every chunk read, the joint and wrench chunks decompressed and their
-columns decoded, nothing estimated or written). Then a one-hour 1 kHz bag is simulated
-(identification profile, 180 cycles at 0.05 Hz) and process_bag is run on it as a whole
-process, interpreter start included, and twice in one process. Figures: x real time (bag
-duration / wall time; the tool's own summary line for in-process runs), read-only x real time,
-process / read ratio, peak RSS, and the second run's CPU time (on a shared machine wall time
-also counts the other processes' share of the cores).
+For every reference bag (bags/*) and each of three modes -- the default (zero-lag velocity),
+``detected`` (the default with the friction's 'detected' contact mode) and ``--causal`` -- a
+freshly started process runs process_bag twice on it: the first run is the figure of a fresh
+process (it pays numba's start-up on the first kernel call), the second that of a warm one.
+The default mode's process then reads the same bag by the same reader, bare (every chunk read,
+the joint and wrench chunks decompressed and their columns decoded, nothing estimated or
+written). Then a one-hour 1 kHz bag is simulated (identification profile, 180 cycles at
+0.05 Hz) and process_bag is run on it in each mode as a whole process, interpreter start
+included. Figures: x real time (bag duration / wall time; the tool's own summary line for
+in-process runs), bare read x real time, peak RSS. On a shared machine wall time also counts
+the other processes' share of the cores: the load average is printed.
 
     python benchmarks/bench_process_bag.py [--params-file YAML] [--no-hour] [--hour-seconds S]
-        [--keep-hour DIR] [BAG ...]
+        [--keep-hour DIR] [--modes default,detected,causal] [BAG ...]
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ CHILD = r'''
 import contextlib, io, json, re, resource, sys, time
 from pathlib import Path
 from needle_force_estimator.tools import process_bag, process_stream
-bag, out, params = sys.argv[1], sys.argv[2], sys.argv[3:]
+bag, out, read_too, params = sys.argv[1], sys.argv[2], sys.argv[3] == '1', sys.argv[4:]
 runs = []
 for k in range(2):
     buf = io.StringIO()
@@ -43,31 +45,45 @@ for k in range(2):
     m = re.search(r' in ([0-9.]+) s \(([0-9]+)x real time', line)
     runs.append({'code': code, 'seconds': float(m.group(1)), 'x': int(m.group(2)),
                  'cpu': cpu, 'line': line})
-t0 = time.perf_counter()
-joints, wrenches, span = process_stream.read_only(
-    Path(bag), joint_topic='/needle/joint_states', wrench_topic='/needle/wrench',
-    joint='needle_insertion')
-read = time.perf_counter() - t0
+read = span = None
+if read_too:
+    t0 = time.perf_counter()
+    joints, wrenches, span = process_stream.read_only(
+        Path(bag), joint_topic='/needle/joint_states', wrench_topic='/needle/wrench',
+        joint='needle_insertion')
+    read = time.perf_counter() - t0
 print(json.dumps({'runs': runs, 'read_seconds': read, 'span': span,
                   'rss_mb': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
 '''
 
+DETECTED = '/**/friction_estimator:\n  ros__parameters:\n    contact_mode: detected\n'
+MODES = ('default', 'detected', 'causal')
 
-def _child(bag: Path, out: Path, params: list[str]) -> dict:
-    result = subprocess.run([sys.executable, '-c', CHILD, str(bag), str(out), *params],
+
+def _mode_args(mode: str, params: list[str], detected: Path) -> list[str]:
+    if mode == 'detected':
+        return [*params, '--params-file', str(detected)]
+    return [*params, '--causal'] if mode == 'causal' else params
+
+
+def _child(bag: Path, out: Path, params: list[str], read: bool = False) -> dict:
+    result = subprocess.run([sys.executable, '-c', CHILD, str(bag), str(out),
+                             '1' if read else '0', *params],
                             capture_output=True, text=True, check=True)
     return json.loads(result.stdout.strip().splitlines()[-1])
 
 
-def _report(name: str, figures: dict) -> None:
-    first, second = figures['runs']
-    span = figures['span']
-    read_x = span / figures['read_seconds']
-    print(f'{name:<22} {span:8.1f} s  1st run {first["x"]:5d}x ({first["seconds"]:.2f} s)  '
-          f'2nd run {second["x"]:5d}x ({second["seconds"]:.2f} s)  bare read {read_x:6.0f}x  '
-          f'process/read {second["seconds"] / figures["read_seconds"]:4.1f}  '
-          f'peak RSS {figures["rss_mb"]:.0f} MB  (2nd run CPU time {second["cpu"]:.2f} s = '
-          f'{span / second["cpu"]:.0f}x)', flush=True)
+def _report(name: str, by_mode: dict[str, dict]) -> None:
+    """One line per bag: each mode's fresh (1st) and warm (2nd) run, the bare read."""
+    default = by_mode.get('default') or next(iter(by_mode.values()))
+    span = default['span']
+    parts = [f'{name:<22} {span:7.1f} s']
+    for mode, figures in by_mode.items():
+        first, second = figures['runs']
+        parts.append(f'{mode} {first["x"]:4d}x/{second["x"]:4d}x')
+    parts.append(f'bare read {span / default["read_seconds"]:5.0f}x' if span else 'bare read -')
+    parts.append(f'peak RSS {max(f["rss_mb"] for f in by_mode.values()):.0f} MB')
+    print('  '.join(parts), flush=True)
 
 
 def make_long_bag(path: Path, seconds: float) -> float:
@@ -132,14 +148,26 @@ def main() -> None:
     parser.add_argument('--no-hour', action='store_true', help='skip the one-hour bag')
     parser.add_argument('--hour-seconds', type=float, default=3600.0)
     parser.add_argument('--keep-hour', help='make (or reuse) the long bag in this directory')
+    parser.add_argument('--modes', default=','.join(MODES),
+                        help=f'comma-separated, of {", ".join(MODES)}')
     args = parser.parse_args()
     params = ['--params-file', args.params_file] if args.params_file else []
+    modes = [m for m in args.modes.split(',') if m]
+    if not modes or set(modes) - set(MODES):
+        parser.error(f'--modes: of {", ".join(MODES)}')
     bags = [Path(b) for b in args.bags] or sorted(
         p for p in (ROOT / 'bags').iterdir() if (p / 'metadata.yaml').is_file())
     print(f'(machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f})')
+    print('per bag and mode: x real time of process_bag in a fresh process (1st run) / the '
+          "same process's 2nd run, from its summary line", flush=True)
     with tempfile.TemporaryDirectory() as tmp:
+        detected = Path(tmp) / 'detected.yaml'
+        detected.write_text(DETECTED)
         for bag in bags:
-            _report(bag.name, _child(bag, Path(tmp) / bag.name, params))
+            _report(bag.name, {mode: _child(bag, Path(tmp) / bag.name,
+                                            _mode_args(mode, params, detected),
+                                            read=mode == modes[0]) for mode in modes})
+        print(f'(load average {os.getloadavg()[0]:.1f})')
         if args.no_hour:
             return
         where = Path(args.keep_hour) if args.keep_hour else Path(tmp)
@@ -149,12 +177,25 @@ def main() -> None:
             duration = make_long_bag(long_bag, args.hour_seconds)
             print(f'made {long_bag.name}: {duration:.0f} s simulated in '
                   f'{time.perf_counter() - t0:.0f} s', flush=True)
-        figures = _child(long_bag, Path(tmp) / 'long', params)
-        _report(long_bag.name, figures)
-        wall, rss, line = _whole_process(long_bag, Path(tmp) / 'long_whole', params)
-        span = figures['span']
-        print(f'{long_bag.name} as a whole process (interpreter start included): '
-              f'{wall:.2f} s = {span / wall:.0f}x real time, peak RSS {rss:.0f} MB\n  {line}')
+        t0 = time.perf_counter()
+        _, _, span = _read_only(long_bag)
+        read = time.perf_counter() - t0
+        print(f'{long_bag.name}: {span:.0f} s, bare read {span / read:.0f}x real time (in this '
+              'process)', flush=True)
+        for mode in modes:
+            wall, rss, line = _whole_process(long_bag, Path(tmp) / 'long_whole',
+                                             _mode_args(mode, params, detected))
+            print(f'{long_bag.name} {mode} as a whole process (interpreter start included): '
+                  f'{wall:.2f} s = {span / wall:.0f}x real time, peak RSS {rss:.0f} MB\n  {line}',
+                  flush=True)
+        print(f'(load average {os.getloadavg()[0]:.1f})')
+
+
+def _read_only(bag: Path) -> tuple[int, int, float]:
+    from needle_force_estimator.tools import process_stream
+
+    return process_stream.read_only(bag, joint_topic='/needle/joint_states',
+                                    wrench_topic='/needle/wrench', joint='needle_insertion')
 
 
 if __name__ == '__main__':

@@ -1,8 +1,8 @@
 """The JIT compiles once per machine: a second process_bag run adds or rewrites no cache file.
 
-The friction and observer batch kernels are module-level ``njit(cache=True)`` functions; a process
-that finds their cache files beside the installed modules loads them and compiles nothing. The
-test runs ``process_bag`` twice, each in a fresh process, on a reference bag and compares the
+The friction, observer and cutting batch kernels are module-level ``njit(cache=True)`` functions; a
+process that finds their cache files beside the installed modules loads them and compiles nothing.
+The test runs ``process_bag`` twice, each in a fresh process, on a reference bag and compares the
 numba cache directories of the installed estimator modules before and after the second run.
 """
 
@@ -12,7 +12,7 @@ import shutil
 import subprocess
 from pathlib import Path
 
-from needle_force_estimator import friction_kernels, observer
+from needle_force_estimator import cutting_kernel, friction_kernels, observer
 
 ROOT = Path(__file__).resolve().parents[1]
 BAG = ROOT / 'bags' / 'identification_case1'
@@ -23,7 +23,8 @@ def cache_directories() -> set[Path]:
     """Where numba keeps the compiled kernels of the installed modules (as numba locates it)."""
     dirs = set()
     for module, kernel in ((friction_kernels, friction_kernels.KERNEL),
-                           (observer, observer._compiled_kernel)):
+                           (observer, observer._compiled_kernel),
+                           (cutting_kernel, cutting_kernel.KERNEL)):
         cache = getattr(kernel, '_cache', None)
         path = getattr(cache, '_cache_path', None)
         dirs.add(Path(path) if path else Path(module.__file__).parent / '__pycache__')
@@ -49,6 +50,9 @@ def test_second_process_compiles_nothing(tmp_path: Path) -> None:
     run_process_bag(tmp_path / 'first')  # compiles only if the install was not warmed up
     before = snapshot(dirs)
     assert any(name.endswith('.nbc') for name in before), f'no numba cache file in {dirs}'
+    for kernel in ('friction_kernels._kernel-', 'observer._observer_kernel-',
+                   'observer._lowpass_filtfilt-', 'cutting_kernel._cutting_kernel-'):
+        assert any(kernel in name and name.endswith('.nbc') for name in before), kernel
     run_process_bag(tmp_path / 'second')
     after = snapshot(dirs)
     added = sorted(set(after) - set(before))

@@ -41,10 +41,16 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
+from . import cutting_kernel as _ck
 from .estimate_buffer import (
+    _ACCELERATION,
+    _FRICTION,
     _N_VALUES,
+    _POSITION,
+    _VELOCITY_FAST,
     Estimate,
     EstimateBuffer,
+    EstimateColumns,
     EstimateStatus,
     _interpolated,
     _pushed,
@@ -519,6 +525,62 @@ class CuttingEstimator:
             estimate_stale=bool(estimate_stale),
         )
 
+    def update_many(self, stamps: FloatArray, force_z: FloatArray, estimates: EstimateColumns
+                    ) -> tuple[FloatArray, npt.NDArray[np.int64]] | None:
+        """:meth:`update_estimate` over many samples in the compiled kernel (same values).
+
+        Returns:
+            (floats, ints) per sample: the :mod:`.cutting_kernel` ``out_f`` / ``out_i``
+            columns; or None when the moving average is longer than the kernel sums as numpy
+            does (``MAX_SMOOTHING``): call :meth:`update_estimate` per sample then.
+
+        """
+        size = self._smoothing.shape[0]
+        if size > _ck.MAX_SMOOTHING:
+            return None
+        cfg = self._config
+        n = stamps.shape[0]
+        values = estimates.values
+        inputs = np.stack([stamps, force_z, values[:, _POSITION], values[:, _VELOCITY_FAST],
+                           values[:, _ACCELERATION], values[:, _FRICTION], estimates.age],
+                          axis=1)
+        state = np.array([self._last_stamp, self._bias, self._bias_samples, self._tare_target,
+                          self._tare_sum, self._tare_count, self._max_depth,
+                          self._surface_punctured, self._puncture_count, self._smoothing_count,
+                          self._smoothing_next, self._armed, self._trough, self._peak,
+                          self._onset_position, math.nan if self.entry_detected_position is None
+                          else self.entry_detected_position, 0.0, len(self._recent)],
+                         dtype=np.float64)
+        recent = np.empty((len(self._recent) + n + 1, 4))
+        if self._recent:
+            recent[:len(self._recent)] = list(self._recent)
+        params = np.array([cfg.mass, cfg.entry_position, cfg.tare_max_velocity,
+                           cfg.tare_max_force, cfg.stop_velocity, cfg.track_tolerance,
+                           cfg.puncture_min_force, cfg.puncture_drop, cfg.puncture_window,
+                           cfg.puncture_speed_ratio, ONSET_FRACTION])
+        out_f = np.empty((n, 7))
+        out_i = np.empty((n, 5), dtype=np.int64)
+        punctures = np.empty(n)
+        found = _ck.KERNEL(np.ascontiguousarray(inputs), np.ascontiguousarray(estimates.stale),
+                           params, state, self._smoothing, recent, out_f, out_i, punctures)
+        (self._last_stamp, self._bias, self._tare_sum, self._max_depth, self._trough,
+         self._peak, self._onset_position) = (float(state[k]) for k in (
+             _ck._S_LAST_STAMP, _ck._S_BIAS, _ck._S_TARE_SUM, _ck._S_MAX_DEPTH,
+             _ck._S_TROUGH, _ck._S_PEAK, _ck._S_ONSET))
+        (self._bias_samples, self._tare_target, self._tare_count, self._puncture_count,
+         self._smoothing_count, self._smoothing_next) = (int(state[k]) for k in (
+             _ck._S_BIAS_SAMPLES, _ck._S_TARE_TARGET, _ck._S_TARE_COUNT, _ck._S_COUNT,
+             _ck._S_SMOOTH_COUNT, _ck._S_SMOOTH_NEXT))
+        self._surface_punctured = bool(state[_ck._S_PUNCTURED])
+        self._armed = bool(state[_ck._S_ARMED])
+        if self.entry_detected_position is None and not math.isnan(state[_ck._S_ENTRY]):
+            self.entry_detected_position = float(state[_ck._S_ENTRY])
+        head, length = int(state[_ck._S_RECENT_HEAD]), int(state[_ck._S_RECENT_LENGTH])
+        rows = recent[(head + np.arange(length)) % recent.shape[0]].tolist()
+        self._recent = deque(tuple(row) for row in rows)
+        self.puncture_positions.extend(punctures[:found].tolist())
+        return out_f, out_i
+
     def update_estimate(
         self, stamp: float, force_z: float, estimate: Estimate
     ) -> CuttingOutput | None:
@@ -665,23 +727,37 @@ def run(
         status=np.zeros(n, dtype=np.uint8),
         valid=np.zeros(n, dtype=np.bool_),
     )
-    wrench_stamps = t_wrench.tolist()
-    estimates = _interpolated(buffer, config.max_wait, t_wrench, t_est[order],
+    at_wrench = _interpolated(buffer, config.max_wait, t_wrench, t_est[order],
                               np.stack([column[order] for column in columns], axis=1)
                               if order.size else np.empty((0, _N_VALUES)))
-    if estimates is None:
-        estimates = _pushed(buffer, config.max_wait, wrench_stamps, t_est[order],
-                            [column[order] for column in columns])
+    if at_wrench is None:
+        at_wrench = EstimateColumns.of(_pushed(buffer, config.max_wait, t_wrench.tolist(),
+                                               t_est[order], [c[order] for c in columns]))
+    out.status[:] = at_wrench.status
+    batch = core.update_many(t_wrench, f_wrench, at_wrench)
+    if batch is not None:
+        floats, ints = batch
+        ok = ints[:, _ck._I_VALID] == 1
+        out.valid[ok] = True
+        for name, k in (('cutting_force', _ck._F_CUT), ('interaction_force', _ck._F_INTERACTION),
+                        ('inertial_force', _ck._F_INERTIAL), ('friction_force', _ck._F_FRICTION),
+                        ('tip_depth', _ck._F_DEPTH), ('max_depth', _ck._F_MAX_DEPTH),
+                        ('estimate_age', _ck._F_AGE)):
+            getattr(out, name)[ok] = floats[ok, k]
+        for name, k in (('phase', _ck._I_PHASE), ('puncture_detected', _ck._I_DETECTED),
+                        ('puncture_count', _ck._I_COUNT), ('estimate_stale', _ck._I_STALE)):
+            getattr(out, name)[ok] = ints[ok, k]
+        return out
+    wrench_stamps = t_wrench.tolist()
     forces = f_wrench.tolist()
     update = core.update_estimate
     produced: list[int] = []
     results: list[CuttingOutput] = []
-    for i in range(n):
-        result = update(wrench_stamps[i], forces[i], estimates[i])
+    for i, estimate in enumerate(at_wrench.estimates()):
+        result = update(wrench_stamps[i], forces[i], estimate)
         if result is not None:
             produced.append(i)
             results.append(result)
-    out.status[:] = [estimate.status for estimate in estimates]
     if produced:  # one assignment per column (the values cast as element-wise assignment does)
         out.valid[produced] = True
         for name, values in zip(CuttingOutput._fields, zip(*results, strict=True), strict=True):

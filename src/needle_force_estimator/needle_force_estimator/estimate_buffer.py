@@ -28,7 +28,7 @@ from .params import check_int, check_range
 if TYPE_CHECKING:
     from .cutting import CuttingConfig
 
-__all__ = ['Estimate', 'EstimateBuffer', 'EstimateStatus']
+__all__ = ['Estimate', 'EstimateBuffer', 'EstimateColumns', 'EstimateStatus']
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -369,6 +369,42 @@ class EstimateBuffer:
         return self._estimate(later, age, status)
 
 
+class EstimateColumns(NamedTuple):
+    """Estimates at many wrench stamps as columns (the offline batch form of :class:`Estimate`).
+
+    Attributes:
+        values: (n, 6) position, velocity_fast, velocity_slow, acceleration, friction_force,
+            contact_length.
+        age: (n,) [s].
+        status: (n,) :class:`EstimateStatus` values.
+
+    """
+
+    values: FloatArray
+    age: FloatArray
+    status: npt.NDArray[np.int64]
+
+    @classmethod
+    def of(cls, estimates: list[Estimate]) -> EstimateColumns:
+        """Columns of a list of estimates."""
+        return cls(np.array([e[:_N_VALUES] for e in estimates], dtype=np.float64).reshape(
+            -1, _N_VALUES), np.array([e.age for e in estimates], dtype=np.float64),
+            np.array([int(e.status) for e in estimates], dtype=np.int64))
+
+    def estimates(self) -> list[Estimate]:
+        """The estimates, one per row."""
+        members = list(EstimateStatus)
+        return [Estimate(row[_POSITION], row[_VELOCITY_FAST], row[_VELOCITY_SLOW],
+                         row[_ACCELERATION], row[_FRICTION], row[_CONTACT_LENGTH], a, members[st])
+                for row, a, st in zip(self.values.tolist(), self.age.tolist(),
+                                      self.status.tolist(), strict=True)]
+
+    @property
+    def stale(self) -> npt.NDArray[np.bool_]:
+        """Per row: :attr:`Estimate.stale`."""
+        return (self.status == EstimateStatus.STALE) | (self.status == EstimateStatus.MISSING)
+
+
 def _pushed(buffer: EstimateBuffer, max_wait: float, wrench_stamps: list[float],
             stamps: FloatArray, columns: list[FloatArray]) -> list[Estimate]:
     """Return the estimates at the wrench stamps through the live buffer.
@@ -392,7 +428,7 @@ def _pushed(buffer: EstimateBuffer, max_wait: float, wrench_stamps: list[float],
 
 
 def _interpolated(buffer: EstimateBuffer, max_wait: float, t_wrench: FloatArray,
-                  stamps: FloatArray, values: FloatArray) -> list[Estimate] | None:
+                  stamps: FloatArray, values: FloatArray) -> EstimateColumns | None:
     """What :func:`_pushed` returns, computed for all wrench samples at once (numpy).
 
     Only for the common case where each push adds a complete row of its own: finite wrench
@@ -451,7 +487,4 @@ def _interpolated(buffer: EstimateBuffer, max_wait: float, t_wrench: FloatArray,
         lo = values[e_idx[between]]
         hi = values[l_idx[between]]
         rows[between] = lo + weight[between, None] * (hi - lo)
-    members = list(EstimateStatus)
-    return [Estimate(row[_POSITION], row[_VELOCITY_FAST], row[_VELOCITY_SLOW],
-                     row[_ACCELERATION], row[_FRICTION], row[_CONTACT_LENGTH], a, members[st])
-            for row, a, st in zip(rows.tolist(), age.tolist(), status.tolist(), strict=True)]
+    return EstimateColumns(rows, age, status)

@@ -201,21 +201,9 @@ def _observer_kernel(
     # Batch loop over observer_sample. state = [th_f, om_f, th_s, om_s, v_filtered,
     # last_stamp, initialized] (updated in place), gains = [a1f, a2f, a1s, a2s, eps, tau,
     # reset_gap, k], out = (n, 4) position, v_f, v_s, acceleration (SI), flags = status.
-    th_f = state[0]
-    om_f = state[1]
-    th_s = state[2]
-    om_s = state[3]
-    v_filtered = state[4]
-    last_stamp = state[5]
-    initialized = state[6] != 0.0
-    a1f = gains[0]
-    a2f = gains[1]
-    a1s = gains[2]
-    a2s = gains[3]
-    eps = gains[4]
-    tau = gains[5]
-    reset_gap = gains[6]
-    k = gains[7]
+    th_f, om_f, th_s, om_s, v_filtered, last_stamp, started = state
+    initialized = started != 0.0
+    a1f, a2f, a1s, a2s, eps, tau, reset_gap, k = gains
     for i in range(stamps.shape[0]):
         status, th_f, om_f, th_s, om_s, v_filtered, acceleration = _observer_sample(
             th_f, om_f, th_s, om_s, v_filtered, last_stamp, initialized,
@@ -234,13 +222,7 @@ def _observer_kernel(
         out[i, 1] = om_f / k
         out[i, 2] = om_s / k
         out[i, 3] = acceleration / k
-    state[0] = th_f
-    state[1] = om_f
-    state[2] = th_s
-    state[3] = om_s
-    state[4] = v_filtered
-    state[5] = last_stamp
-    state[6] = 1.0 if initialized else 0.0
+    state[:] = (th_f, om_f, th_s, om_s, v_filtered, last_stamp, 1.0 if initialized else 0.0)
 
 
 def _biquad_pass(x: FloatArray, b0: float, b1: float, b2: float, a1: float, a2: float,

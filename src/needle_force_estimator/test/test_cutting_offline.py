@@ -55,7 +55,7 @@ def test_interpolated_equals_pushed(seed, capacity):
     assert fast is not None
     slow = cutting._pushed(EstimateBuffer.from_config(config), config.max_wait,
                            wrench.tolist(), stamps, [values[:, k] for k in range(6)])
-    _same(fast, slow)
+    _same(fast.estimates(), slow)
 
 
 def test_interpolated_refuses_what_it_cannot_mirror():
