@@ -339,15 +339,18 @@ def check_input(args: argparse.Namespace) -> None:
         bagio.BagError: Naming the bag, what is missing and what the bag has.
 
     """
-    with bagio.BagReader(args.input_bag) as reader:
-        if reader.message_count == 0:
-            raise bagio.BagError(f'{args.input_bag}: the bag has no messages')
-        missing = [t for t in (args.joint_topic, args.wrench_topic) if t not in reader.topics]
-        if missing:
-            have = ', '.join(f'{t} ({info.typename})' for t, info in
-                             sorted(reader.topics.items()))
-            raise bagio.BagError(f'{args.input_bag}: no topic {", ".join(missing)} (topics: '
-                                 f'{have or "none"})')
+    listed = process_stream.listed_topics(Path(args.input_bag))
+    if listed is None:
+        with bagio.BagReader(args.input_bag) as reader:
+            listed = reader.message_count, {t: i.typename for t, i in reader.topics.items()}
+    count, topics = listed
+    if count == 0:
+        raise bagio.BagError(f'{args.input_bag}: the bag has no messages')
+    missing = [t for t in (args.joint_topic, args.wrench_topic) if t not in topics]
+    if missing:
+        have = ', '.join(f'{t} ({kind})' for t, kind in sorted(topics.items()))
+        raise bagio.BagError(f'{args.input_bag}: no topic {", ".join(missing)} (topics: '
+                             f'{have or "none"})')
 
 
 def _process(args: argparse.Namespace) -> int:

@@ -42,6 +42,23 @@ class UnstreamableError(Exception):
     """The input needs the whole-recording path (the reason is the message)."""
 
 
+def _information(path: Path) -> dict[str, Any]:
+    """The ``rosbag2_bagfile_information`` of a bag directory's metadata.yaml.
+
+    Raises:
+        UnstreamableError: No readable metadata.yaml.
+
+    """
+    try:
+        with open(path / 'metadata.yaml') as handle:
+            info = yaml.load(handle, Loader=_LOADER)['rosbag2_bagfile_information']
+        if not isinstance(info, dict):
+            raise TypeError('not a mapping')
+        return info
+    except (OSError, yaml.YAMLError, KeyError, TypeError) as exc:
+        raise UnstreamableError(f'metadata: {exc}') from None
+
+
 def mcap_file(path: Path) -> Path:
     """The one MCAP file of a bag directory (or the file itself).
 
@@ -53,17 +70,28 @@ def mcap_file(path: Path) -> Path:
         if path.suffix != '.mcap':
             raise UnstreamableError('not an MCAP file')
         return path
-    try:
-        with open(path / 'metadata.yaml') as handle:
-            info = yaml.load(handle, Loader=_LOADER)['rosbag2_bagfile_information']
-        files = list(info.get('relative_file_paths') or [])
-        storage = info.get('storage_identifier')
-        message_mode = info.get('compression_mode') or ''
-    except (OSError, yaml.YAMLError, KeyError, TypeError) as exc:
-        raise UnstreamableError(f'metadata: {exc}') from None
-    if storage != 'mcap' or len(files) != 1 or message_mode:
+    info = _information(path)
+    files = list(info.get('relative_file_paths') or [])
+    if info.get('storage_identifier') != 'mcap' or len(files) != 1 \
+            or info.get('compression_mode'):
         raise UnstreamableError('not one uncompressed-per-message MCAP file')
     return path / files[0]
+
+
+def listed_topics(path: Path) -> tuple[int, dict[str, str]] | None:
+    """(message count, topic -> type) as a bag directory's metadata.yaml lists them, or None.
+
+    A cheap look before the run (the bag reader's open parses far more).
+    """
+    try:
+        info = _information(path) if path.is_dir() else None
+        if info is None:
+            return None
+        topics = {t['topic_metadata']['name']: t['topic_metadata']['type']
+                  for t in info.get('topics_with_message_count') or []}
+        return int(info['message_count']), topics
+    except (UnstreamableError, KeyError, TypeError, ValueError):
+        return None
 
 
 @dataclass
