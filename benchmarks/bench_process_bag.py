@@ -125,8 +125,10 @@ def make_long_bag(path: Path, seconds: float) -> float:
     return sim.duration
 
 
-def _whole_process(bag: Path, out: Path, params: list[str]) -> tuple[float, float, str]:
-    """process_bag as its own process: wall seconds from spawn to exit, peak RSS [MB], line."""
+def _whole_process(bag: Path, out: Path, params: list[str]
+                   ) -> tuple[float, float, str, float]:
+    """process_bag as its own process: wall seconds from spawn to exit, peak RSS [MB], line,
+    CPU seconds (user + system)."""
     start = time.perf_counter()
     proc = subprocess.Popen([sys.executable, '-m', 'needle_force_estimator.tools.process_bag',
                              str(bag), str(out), '--quiet', '--overwrite', *params],
@@ -138,7 +140,7 @@ def _whole_process(bag: Path, out: Path, params: list[str]) -> tuple[float, floa
     wall = time.perf_counter() - start
     if proc.returncode:
         raise SystemExit(f'process_bag exited {proc.returncode}')
-    return wall, usage.ru_maxrss / 1024, line
+    return wall, usage.ru_maxrss / 1024, line, usage.ru_utime + usage.ru_stime
 
 
 def main() -> None:
@@ -183,11 +185,11 @@ def main() -> None:
         print(f'{long_bag.name}: {span:.0f} s, bare read {span / read:.0f}x real time (in this '
               'process)', flush=True)
         for mode in modes:
-            wall, rss, line = _whole_process(long_bag, Path(tmp) / 'long_whole',
-                                             _mode_args(mode, params, detected))
+            wall, rss, line, cpu = _whole_process(long_bag, Path(tmp) / 'long_whole',
+                                                  _mode_args(mode, params, detected))
             print(f'{long_bag.name} {mode} as a whole process (interpreter start included): '
-                  f'{wall:.2f} s = {span / wall:.0f}x real time, peak RSS {rss:.0f} MB\n  {line}',
-                  flush=True)
+                  f'{wall:.2f} s = {span / wall:.0f}x real time, peak RSS {rss:.0f} MB; CPU '
+                  f'time {cpu:.2f} s = {span / cpu:.0f}x\n  {line}', flush=True)
         print(f'(load average {os.getloadavg()[0]:.1f})')
 
 

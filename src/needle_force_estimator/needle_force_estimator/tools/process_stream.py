@@ -35,6 +35,10 @@ from ..offline_stream import NotStreamableError, StreamingEstimator
 
 _LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
 ESTIMATE_QOS = {'reliability': 'reliable', 'depth': 100}
+#: zstd level of the chunks process_bag writes (the estimates; input chunks are copied as they
+#: are): on velocity/friction rows -3 compresses at 430 MB/s to 1/2.69 and decompresses at
+#: 800 MB/s, against 246 MB/s, 1/2.87 and 360 MB/s at level 1 (one run, loaded machine).
+ESTIMATE_LEVEL = -3
 VELOCITY = 'needle_msgs/msg/VelocityEstimate'
 FRICTION = 'needle_msgs/msg/FrictionEstimate'
 CUTTING = 'needle_msgs/msg/CuttingForce'
@@ -183,7 +187,8 @@ def _run(chunks: McapChunks, estimator: StreamingEstimator, partial: Path, outpu
     partial.mkdir(parents=True)
     name = f'{output.name}_0.mcap'
     writer = McapWriter(partial / name, chunk_size=bagio.DEFAULT_CHUNK_SIZE,
-                        library='needle_force_estimator.bag (process_bag, streamed)', level=1)
+                        library='needle_force_estimator.bag (process_bag, streamed)',
+                        level=ESTIMATE_LEVEL)
     for schema in chunks.schemas.values():
         writer.add_schema(schema)
     for channel in channels.values():
@@ -430,7 +435,8 @@ def write_bag(output: Path, topics: list[tuple[str, str, list[dict[str, Any]], s
     name = f'{output.name}_0.mcap'
     try:
         writer = McapWriter(partial / name, chunk_size=bagio.DEFAULT_CHUNK_SIZE,
-                            library='needle_force_estimator.bag (process_bag, whole)', level=1)
+                            library='needle_force_estimator.bag (process_bag, whole)',
+                            level=ESTIMATE_LEVEL)
         from mcap.records import Channel, Schema
 
         schema_of: dict[str, int] = {}
