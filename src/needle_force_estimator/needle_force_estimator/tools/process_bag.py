@@ -339,15 +339,18 @@ def check_input(args: argparse.Namespace) -> None:
         bagio.BagError: Naming the bag, what is missing and what the bag has.
 
     """
-    with bagio.BagReader(args.input_bag) as reader:
-        if reader.message_count == 0:
-            raise bagio.BagError(f'{args.input_bag}: the bag has no messages')
-        missing = [t for t in (args.joint_topic, args.wrench_topic) if t not in reader.topics]
-        if missing:
-            have = ', '.join(f'{t} ({info.typename})' for t, info in
-                             sorted(reader.topics.items()))
-            raise bagio.BagError(f'{args.input_bag}: no topic {", ".join(missing)} (topics: '
-                                 f'{have or "none"})')
+    listed = process_stream.listed_topics(Path(args.input_bag))
+    if listed is None:
+        with bagio.BagReader(args.input_bag) as reader:
+            listed = reader.message_count, {t: i.typename for t, i in reader.topics.items()}
+    count, topics = listed
+    if count == 0:
+        raise bagio.BagError(f'{args.input_bag}: the bag has no messages')
+    missing = [t for t in (args.joint_topic, args.wrench_topic) if t not in topics]
+    if missing:
+        have = ', '.join(f'{t} ({kind})' for t, kind in sorted(topics.items()))
+        raise bagio.BagError(f'{args.input_bag}: no topic {", ".join(missing)} (topics: '
+                             f'{have or "none"})')
 
 
 def _process(args: argparse.Namespace) -> int:
@@ -363,14 +366,15 @@ def _process(args: argparse.Namespace) -> int:
     try:
         if args.csv:  # the CSV joins truth and velocity to each row: the whole recording
             raise process_stream.UnstreamableError('--csv')
-        if velocity_method(configs, zero_lag).startswith('zero_lag'):
-            # forward-backward filtering needs the whole recording (the future of each sample)
-            raise process_stream.UnstreamableError('zero-lag velocity')
+        method = velocity_method(configs, zero_lag)
+        if configs.friction.contact_mode == 'detected' and not method.startswith('zero_lag'):
+            # the papers' set-up, kept on the per-sample pipeline its recorded outputs came from
+            raise process_stream.UnstreamableError('detected contact mode, causal velocity')
         totals = process_stream.process(
             Path(args.input_bag), output, configs, joint_topic=args.joint_topic,
             wrench_topic=args.wrench_topic, namespace=args.namespace,
             progress=lambda done, total: progress.show('chunks', done, total),
-            custom_data={VELOCITY_KEY: velocity_method(configs, zero_lag)})
+            custom_data={VELOCITY_KEY: method}, zero_lag=method.startswith('zero_lag'))
     except process_stream.UnstreamableError:
         with _gc_paused():  # the whole recording: ~10^5 acyclic objects at a time
             return _process_whole(args, started, progress, configs, output)

@@ -8,10 +8,9 @@ CDR rows, `estimate_cdr`) next to the input chunks of the same time. Memory hold
 and the estimator's window, whatever the recording's length.
 
 Where the input does not allow it (several files, no chunk index, chunks out of time order, a
-topic on several channels, an input topic the run replaces, the 'detected' contact mode, stamps
-that go back, any message the fast parsers refuse), `UnstreamableError` is raised before
-anything is left behind and process_bag takes its whole-recording path (as for ``--csv``),
-whose values these equal.
+topic on several channels, an input topic the run replaces, stamps that go back, any message
+the fast parsers refuse), `UnstreamableError` is raised before anything is left behind and
+process_bag takes its whole-recording path (as for ``--csv``), whose values these equal.
 """
 
 from __future__ import annotations
@@ -36,11 +35,32 @@ from ..offline_stream import NotStreamableError, StreamingEstimator
 
 _LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
 ESTIMATE_QOS = {'reliability': 'reliable', 'depth': 100}
+#: zstd level of the chunks process_bag writes (the estimates; input chunks are copied as they
+#: are): on velocity/friction rows -3 compresses at 430 MB/s to 1/2.69 and decompresses at
+#: 800 MB/s, against 246 MB/s, 1/2.87 and 360 MB/s at level 1 (one run, loaded machine).
+ESTIMATE_LEVEL = -3
 VELOCITY = 'needle_msgs/msg/VelocityEstimate'
 FRICTION = 'needle_msgs/msg/FrictionEstimate'
 CUTTING = 'needle_msgs/msg/CuttingForce'
 class UnstreamableError(Exception):
     """The input needs the whole-recording path (the reason is the message)."""
+
+
+def _information(path: Path) -> dict[str, Any]:
+    """The ``rosbag2_bagfile_information`` of a bag directory's metadata.yaml.
+
+    Raises:
+        UnstreamableError: No readable metadata.yaml.
+
+    """
+    try:
+        with open(path / 'metadata.yaml') as handle:
+            info = yaml.load(handle, Loader=_LOADER)['rosbag2_bagfile_information']
+        if not isinstance(info, dict):
+            raise TypeError('not a mapping')
+        return info
+    except (OSError, yaml.YAMLError, KeyError, TypeError) as exc:
+        raise UnstreamableError(f'metadata: {exc}') from None
 
 
 def mcap_file(path: Path) -> Path:
@@ -54,17 +74,28 @@ def mcap_file(path: Path) -> Path:
         if path.suffix != '.mcap':
             raise UnstreamableError('not an MCAP file')
         return path
-    try:
-        with open(path / 'metadata.yaml') as handle:
-            info = yaml.load(handle, Loader=_LOADER)['rosbag2_bagfile_information']
-        files = list(info.get('relative_file_paths') or [])
-        storage = info.get('storage_identifier')
-        message_mode = info.get('compression_mode') or ''
-    except (OSError, yaml.YAMLError, KeyError, TypeError) as exc:
-        raise UnstreamableError(f'metadata: {exc}') from None
-    if storage != 'mcap' or len(files) != 1 or message_mode:
+    info = _information(path)
+    files = list(info.get('relative_file_paths') or [])
+    if info.get('storage_identifier') != 'mcap' or len(files) != 1 \
+            or info.get('compression_mode'):
         raise UnstreamableError('not one uncompressed-per-message MCAP file')
     return path / files[0]
+
+
+def listed_topics(path: Path) -> tuple[int, dict[str, str]] | None:
+    """(message count, topic -> type) as a bag directory's metadata.yaml lists them, or None.
+
+    A cheap look before the run (the bag reader's open parses far more).
+    """
+    try:
+        info = _information(path) if path.is_dir() else None
+        if info is None:
+            return None
+        topics = {t['topic_metadata']['name']: t['topic_metadata']['type']
+                  for t in info.get('topics_with_message_count') or []}
+        return int(info['message_count']), topics
+    except (UnstreamableError, KeyError, TypeError, ValueError):
+        return None
 
 
 @dataclass
@@ -102,15 +133,17 @@ def _qos(text: str) -> list[dict[str, Any]]:
 
 def process(source: Path, output: Path, configs: Configs, *, joint_topic: str,
             wrench_topic: str, namespace: str, progress: Callable[[int, int], None],
-            custom_data: dict[str, str] | None = None) -> Totals:
+            custom_data: dict[str, str] | None = None, zero_lag: bool = False) -> Totals:
     """Stream ``source`` into the bag directory ``output`` (which must not exist).
+
+    ``zero_lag``: the zero-lag velocity (:func:`observer.zero_lag`) instead of the causal one.
 
     Raises:
         UnstreamableError: The input needs the whole-recording path; nothing was written.
 
     """
     try:
-        estimator = StreamingEstimator(configs)
+        estimator = StreamingEstimator(configs, zero_lag=zero_lag)
         chunks = McapChunks(mcap_file(source))
     except (NotStreamableError, ChunkError, OSError) as exc:
         raise UnstreamableError(str(exc)) from None
@@ -154,7 +187,8 @@ def _run(chunks: McapChunks, estimator: StreamingEstimator, partial: Path, outpu
     partial.mkdir(parents=True)
     name = f'{output.name}_0.mcap'
     writer = McapWriter(partial / name, chunk_size=bagio.DEFAULT_CHUNK_SIZE,
-                        library='needle_force_estimator.bag (process_bag, streamed)', level=1)
+                        library='needle_force_estimator.bag (process_bag, streamed)',
+                        level=ESTIMATE_LEVEL)
     for schema in chunks.schemas.values():
         writer.add_schema(schema)
     for channel in channels.values():
@@ -211,7 +245,10 @@ def _run(chunks: McapChunks, estimator: StreamingEstimator, partial: Path, outpu
                     state.wrenches(stamps, force, where.log_ns)
                 state.cutting(clock)  # the wrench samples this chunk's estimates made ready
             progress(done, total)
+        nothing = np.empty(0, dtype=np.int64)
+        state.joints(nothing, np.empty(0), nothing, clock, final=True)  # the last velocities
         state.cutting(clock, final=True)
+        state.joints(nothing, np.empty(0), nothing, clock, final=True)  # those held for a puncture
         if not totals.joint_samples:
             raise bagio.BagError(f'{joint_topic} has no joint {configs.observer.joint!r}')
         _finish(writer, chunks, partial, name, output, outputs, new_ids, hashes, typename,
@@ -236,6 +273,8 @@ class _State:
         self.totals = totals
         self.frames: list[str | None] = [None, None]
         self.pending = (np.empty(0, dtype=np.int64), np.empty(0), np.empty(0, dtype=np.int64))
+        # joint samples the estimator has not given out yet: stamps [ns], log times [ns]
+        self.pending_joints = (np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64))
 
     def _block(self, kind: str, log_ns: np.ndarray, rows: np.ndarray) -> None:
         topic = self.topic[kind]
@@ -243,16 +282,24 @@ class _State:
         self.totals.counts[topic] = self.totals.counts.get(topic, 0) + rows.shape[0]
 
     def joints(self, stamps_ns: np.ndarray, positions: np.ndarray, log_ns: np.ndarray,
-               clock: _Clock) -> None:
+               clock: _Clock, *, final: bool = False) -> None:
         totals = self.totals
         if stamps_ns.size:
             totals.joint_samples += stamps_ns.size
             if totals.first_stamp is None:
                 totals.first_stamp = int(stamps_ns[0])
             totals.last_stamp = int(stamps_ns[-1])
-        piece = self.estimator.add_joints(stamps_ns * 1e-9, positions)
-        totals.dropped += int((~piece.joint_valid).sum())
+        piece = (self.estimator.finish_joints() if final
+                 else self.estimator.add_joints(stamps_ns * 1e-9, positions))
         clock.lap('estimate')
+        if piece is None:
+            return
+        if piece.count != stamps_ns.size or self.pending_joints[0].size:
+            queued = tuple(np.concatenate([a, b]) for a, b in
+                           zip(self.pending_joints, (stamps_ns, log_ns), strict=True))
+            stamps_ns, log_ns = (a[:piece.count] for a in queued)
+            self.pending_joints = tuple(a[piece.count:] for a in queued)  # type: ignore
+        totals.dropped += int((~piece.joint_valid).sum())
         ok = piece.joint_valid
         stamps, logs = stamps_ns[ok], log_ns[ok]
         vel, fr, f_ok = piece.velocity, piece.friction, piece.friction_valid
@@ -388,7 +435,8 @@ def write_bag(output: Path, topics: list[tuple[str, str, list[dict[str, Any]], s
     name = f'{output.name}_0.mcap'
     try:
         writer = McapWriter(partial / name, chunk_size=bagio.DEFAULT_CHUNK_SIZE,
-                            library='needle_force_estimator.bag (process_bag, whole)', level=1)
+                            library='needle_force_estimator.bag (process_bag, whole)',
+                            level=ESTIMATE_LEVEL)
         from mcap.records import Channel, Schema
 
         schema_of: dict[str, int] = {}

@@ -1,0 +1,165 @@
+"""Streamed estimates equal the whole-recording ones: zero-lag to rounding, 'detected' mode.
+
+Compared: :class:`ZeroLagStream` against :func:`observer.zero_lag`, and the streaming
+estimator against :func:`offline.estimate` in every estimate field -- zero-lag, and the
+'detected' contact mode (whose whole-recording path is the per-sample pipeline) with either
+velocity -- on reference bags and on a synthetic run with reversals, stops, jittered stamps,
+rejected samples, gaps (observer resets) and a segment too short to filter. The figures are
+printed (``-s``).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+PKG_DIR = Path(__file__).resolve().parent.parent
+try:
+    import needle_force_estimator  # noqa: F401  (installed by colcon, or on PYTHONPATH)
+except ImportError:  # run straight from the source tree
+    sys.path.insert(0, str(PKG_DIR))
+
+from needle_force_estimator import bagio, observer, offline  # noqa: E402
+from needle_force_estimator.friction import FrictionConfig  # noqa: E402
+from needle_force_estimator.offline_stream import StreamingEstimator  # noqa: E402
+from needle_force_estimator.zero_lag_stream import ZeroLagStream, settle  # noqa: E402
+
+BAGS = PKG_DIR.parents[1] / 'bags'
+BAG = BAGS / 'insert_12mm_s'
+CONFIG = PKG_DIR / 'config'
+#: Largest difference allowed [m/s, m/s^2, N, m]: rounding (the values are ~1e-2 .. 1).
+TOLERANCE = 1e-12
+
+
+def _bag(bag=BAG):
+    with bagio.BagReader(bag) as reader:
+        t_j, q = bagio.read_joint_states(reader, '/needle/joint_states', 'needle_insertion')
+        t_w, force, _ = bagio.read_wrench(reader, '/needle/wrench')
+    return t_j, q, t_w, force[:, 2]
+
+
+def _synthetic():
+    """Reversals and stops (a sine with holds), jitter, NaN, repeats, gaps, a short segment."""
+    rng = np.random.default_rng(3)
+    t = np.arange(30_000) * 1e-3 + rng.normal(0.0, 2e-5, 30_000)
+    q = 0.02 * np.sin(2 * np.pi * 0.4 * t) * (np.sin(2 * np.pi * 0.1 * t) > -0.3)
+    q += rng.normal(0.0, 2e-6, t.size)
+    q[1234] = np.nan
+    t[5000] = t[4999]  # a repeated stamp: rejected
+    t[12_000:] += 0.2  # a gap: the observers reset
+    t[12_010:] += 0.2  # another: a 10-sample segment, too short to filter
+    t[20_000:] += 0.07
+    wrench_t = t[::5] + 2e-4
+    force = 0.5 * np.sin(2 * np.pi * 0.4 * wrench_t) + rng.normal(0.0, 0.01, wrench_t.size)
+    return t, q, wrench_t, force
+
+
+def _stream_velocity(cfg, t, q, piece):
+    stream = ZeroLagStream(cfg)
+    parts = [stream.process(t[k:k + piece], q[k:k + piece]) for k in range(0, t.size, piece)]
+    parts.append(stream.finish())
+    return observer.ObserverRun(*(np.concatenate(c) for c in zip(*parts, strict=True)))
+
+
+@pytest.mark.parametrize('source', ['bag', 'synthetic'])
+@pytest.mark.parametrize('piece', [13, 997, 4096, 1_000_000])
+def test_stream_equals_whole_recording_velocity(source, piece):
+    t, q, _, _ = _bag() if source == 'bag' else _synthetic()
+    cfg = observer.ObserverConfig()
+    whole = observer.zero_lag(t, q, cfg)
+    got = _stream_velocity(cfg, t, q, piece)
+    for name in ('position', 'velocity_slow', 'reset', 'valid'):  # the causal columns
+        assert np.array_equal(getattr(got, name), getattr(whole, name), equal_nan=True), name
+    diff = {name: float(np.nanmax(np.abs(getattr(got, name) - getattr(whole, name))))
+            for name in ('velocity_fast', 'acceleration')}
+    print(f'{source} piece {piece}: max |stream - whole| {diff}')
+    assert max(diff.values()) <= TOLERANCE
+    assert np.array_equal(np.isnan(got.velocity_fast), np.isnan(whole.velocity_fast))
+    # the filter changed the values (the test compares zero-lag, not causal, values)
+    assert not np.allclose(got.velocity_fast[whole.valid],
+                           observer.run(t, q, cfg).velocity_fast[whole.valid])
+
+
+def test_margin_is_where_the_transient_has_died_out():
+    # pole radius ^ settle <= 1e-20 (80 Hz and 20 Hz at 1 kHz: ~140 and ~530 samples)
+    assert 100 < settle(80.0, 1e-3) < 200 < settle(20.0, 1e-3) < 700
+    assert settle(1.0, 1e-3) > 10_000  # a low cutoff rings longer: a wider margin
+
+
+def _stream_estimates(configs, t_j, q, t_w, fz, piece, zero_lag=True):
+    stream = StreamingEstimator(configs, zero_lag=zero_lag)
+    joints, cuts, done = [], [], 0
+    for k in range(0, t_j.size, piece):
+        joints.append(stream.add_joints(t_j[k:k + piece], q[k:k + piece]))
+        hi = min(t_w.size, (k + piece) // 5)
+        stream.add_wrenches(t_w[done:hi], fz[done:hi])
+        done = max(done, hi)
+        if (got := stream.cutting_ready()) is not None:
+            cuts.append(got.cutting)
+    joints.append(stream.finish_joints())
+    stream.add_wrenches(t_w[done:], fz[done:])
+    if (got := stream.cutting_ready(final=True)) is not None:
+        cuts.append(got.cutting)
+    joints.append(stream.finish_joints())  # those held for a puncture ('detected')
+    joints = [j for j in joints if j is not None]
+    assert sum(j.count for j in joints) == t_j.size
+    return joints, cuts, stream
+
+
+def _worst_difference(whole, joints, cuts, *, skip=()):
+    """Largest |stream - whole| over every float field; the other fields must be equal."""
+    worst = 0.0
+    assert np.array_equal(np.concatenate([j.joint_valid for j in joints]), whole.joint_valid)
+    assert np.array_equal(np.concatenate([j.friction_valid for j in joints]),
+                          whole.friction_valid)
+    columns = [(f'{group}.{name}', np.concatenate([getattr(getattr(j, group), name)
+                                                  for j in joints]), getattr(expected, name))
+               for group, expected in (('velocity', whole.velocity),
+                                       ('friction', whole.friction))
+               for name in expected._fields]
+    columns += [(f'cutting.{name}', np.concatenate([getattr(c, name) for c in cuts]),
+                 getattr(whole.cutting, name)) for name in whole.cutting._fields]
+    for name, got, want in columns:
+        if name in skip:
+            continue
+        if got.dtype.kind == 'f':
+            assert np.array_equal(np.isnan(got), np.isnan(want)), name
+            worst = max(worst, float(np.nanmax(np.abs(got - want), initial=0.0)))
+        else:  # flags, phases, counts, statuses: equal
+            assert np.array_equal(got, want), name
+    return worst
+
+
+@pytest.mark.parametrize('source', ['bag', 'synthetic'])
+def test_streaming_estimator_equals_whole_recording_estimate(source):
+    t_j, q, t_w, fz = _bag() if source == 'bag' else _synthetic()
+    configs = offline.Configs(offline.ObserverConfig(),
+                              FrictionConfig(contact_mode='tracked', entry_position=0.005),
+                              offline.CuttingConfig())
+    whole = offline.estimate(configs, t_j, q, t_w, fz, zero_lag=True)
+    joints, cuts, _ = _stream_estimates(configs, t_j, q, t_w, fz, 1000)
+    worst = _worst_difference(whole, joints, cuts)
+    print(f'{source}: max |stream - whole| over every estimate field {worst:.3g}')
+    assert worst <= TOLERANCE
+
+
+@pytest.mark.parametrize(('bag', 'params', 'zero_lag', 'piece'), [
+    ('insert_12mm_s', 'paper_porcine_tissue.yaml', False, 1000),
+    ('insert_25mm_s', 'paper_porcine_tissue.yaml', True, 37),
+    ('identification_case2', 'porcine_tissue.yaml', True, 4000)])
+def test_detected_mode_streams_as_the_per_sample_pipeline(bag, params, zero_lag, piece):
+    """The entry found by the first puncture takes effect where the live pipeline's does."""
+    t_j, q, t_w, fz = _bag(BAGS / bag)
+    configs = offline.load_configs(CONFIG / params)
+    assert configs.friction.contact_mode == 'detected'
+    whole = offline.estimate(configs, t_j, q, t_w, fz, zero_lag=zero_lag)
+    joints, cuts, stream = _stream_estimates(configs, t_j, q, t_w, fz, piece, zero_lag)
+    assert whole.entry_position is not None
+    assert stream.core.entry_detected_position == whole.entry_position
+    # the per-sample path does not record the friction model's reset flag
+    worst = _worst_difference(whole, joints, cuts, skip=('friction.reset',))
+    print(f'{bag} detected, zero_lag={zero_lag}: max |stream - whole| {worst:.3g}')
+    assert worst <= (TOLERANCE if zero_lag else 0.0)
