@@ -42,8 +42,10 @@ for k in range(2):
         code = process_bag.main([bag, f'{out}/run{k}', '--quiet', '--overwrite', *params])
     cpu = time.process_time() - cpu
     line = buf.getvalue().strip().splitlines()[-1]
-    m = re.search(r' in ([0-9.]+) s \(([0-9]+)x real time', line)
+    m = re.search(r' in ([0-9.]+) s \(([0-9]+)x real time; start-up ([0-9.]+) s, then '
+                  r'([0-9]+)x', line)
     runs.append({'code': code, 'seconds': float(m.group(1)), 'x': int(m.group(2)),
+                 'startup': float(m.group(3)), 'after_startup': int(m.group(4)),
                  'cpu': cpu, 'line': line})
 read = span = None
 if read_too:
@@ -80,7 +82,8 @@ def _report(name: str, by_mode: dict[str, dict]) -> None:
     parts = [f'{name:<22} {span:7.1f} s']
     for mode, figures in by_mode.items():
         first, second = figures['runs']
-        parts.append(f'{mode} {first["x"]:4d}x/{second["x"]:4d}x')
+        parts.append(f'{mode} {first["x"]:4d}x ({first["after_startup"]:4d}x after '
+                     f'{first["startup"]:.2f} s start-up)/{second["x"]:4d}x')
     parts.append(f'bare read {span / default["read_seconds"]:5.0f}x' if span else 'bare read -')
     parts.append(f'peak RSS {max(f["rss_mb"] for f in by_mode.values()):.0f} MB')
     print('  '.join(parts), flush=True)
@@ -160,8 +163,9 @@ def main() -> None:
     bags = [Path(b) for b in args.bags] or sorted(
         p for p in (ROOT / 'bags').iterdir() if (p / 'metadata.yaml').is_file())
     print(f'(machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f})')
-    print('per bag and mode: x real time of process_bag in a fresh process (1st run) / the '
-          "same process's 2nd run, from its summary line", flush=True)
+    print('per bag and mode: x real time of process_bag in a fresh process (1st run; in '
+          "brackets without numba's start-up) / the same process's 2nd run, from its summary "
+          'line', flush=True)
     with tempfile.TemporaryDirectory() as tmp:
         detected = Path(tmp) / 'detected.yaml'
         detected.write_text(DETECTED)

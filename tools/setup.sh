@@ -83,13 +83,11 @@ if [ ! -f "$jit_stamp" ] || [ "$stamp" -nt "$jit_stamp" ]; then
     cd /  # import the installed packages, never the sources of the working directory
     python - <<'PY'
 import numpy as np
-from needle_force_estimator import cutting_kernel, friction_kernels, observer
+from needle_force_estimator import offline
 from needle_robot_sim.kinematics import forward_kinematics
 from needle_robot_sim.simulator import SimConfig, Simulator
 
-friction_kernels.warm_up()
-observer.warm_up()
-cutting_kernel.warm_up()
+offline.load_kernels()
 Simulator(SimConfig()).run(1)
 forward_kinematics(np.zeros(5))
 PY

@@ -18,7 +18,7 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-from . import cutting, friction, observer
+from . import cutting, cutting_kernel, friction, friction_kernels, observer
 from .cutting import CuttingConfig, CuttingSeries
 from .friction import ContactTracker, FrictionConfig
 from .observer import ObserverConfig
@@ -36,6 +36,19 @@ class Configs(NamedTuple):
     observer: ObserverConfig
     friction: FrictionConfig
     cutting: CuttingConfig
+
+
+def load_kernels() -> None:
+    """Load every batch kernel the offline path runs (compile them on a fresh install).
+
+    The first numba kernel call of a process pays numba's own start-up (its type registries and
+    scipy's BLAS, ~0.8 s here) even when the compiled code comes from the cache; the tools call
+    this first so that start-up is a stage of its own in their summaries, and tools/setup.sh
+    calls it to compile the kernels at build time.
+    """
+    friction_kernels.warm_up()
+    observer.warm_up()
+    cutting_kernel.warm_up()
 
 
 def load_configs(path: str | Path | Sequence[str | Path] | None) -> Configs:

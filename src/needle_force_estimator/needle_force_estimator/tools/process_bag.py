@@ -35,7 +35,7 @@ import numpy as np
 
 from .. import bagio
 from ..estimate_cdr import encode
-from ..offline import Configs, Estimates, estimate, load_configs, velocity_method
+from ..offline import Configs, Estimates, estimate, load_configs, load_kernels, velocity_method
 from ..params import ConfigError
 from . import batch, process_stream
 from .process_stream import ESTIMATE_QOS
@@ -354,7 +354,7 @@ def check_input(args: argparse.Namespace) -> None:
 
 
 def _process(args: argparse.Namespace) -> int:
-    started = time.monotonic()
+    begun = time.monotonic()
     progress = _Progress(args.quiet)
     configs = load_configs(args.params_file)
     output = Path(args.output_bag)
@@ -362,6 +362,9 @@ def _process(args: argparse.Namespace) -> int:
         raise bagio.BagError(f'{output}: output exists (use --overwrite to replace it)')
     check_csv_path(args.csv, args.overwrite)
     check_input(args)
+    load_kernels()
+    started = time.monotonic()
+    startup = started - begun
     zero_lag = False if args.causal else None
     try:
         if args.csv:  # the CSV joins truth and velocity to each row: the whole recording
@@ -377,27 +380,31 @@ def _process(args: argparse.Namespace) -> int:
             custom_data={VELOCITY_KEY: method}, zero_lag=method.startswith('zero_lag'))
     except process_stream.UnstreamableError:
         with _gc_paused():  # the whole recording: ~10^5 acyclic objects at a time
-            return _process_whole(args, started, progress, configs, output)
+            return _process_whole(args, started, startup, progress, configs, output)
     seconds = totals.seconds
-    _summary(started, totals.joint_samples, totals.wrench_samples, totals.counts,
+    _summary(started, startup, totals.joint_samples, totals.wrench_samples, totals.counts,
              ((totals.last_stamp or 0) - (totals.first_stamp or 0)) * 1e-9,
              (seconds['read'], seconds['estimate'], seconds['write']), output, totals.dropped)
     return 0
 
 
-def _summary(started: float, joints: int, wrenches: int, counts: dict[str, int], span: float,
-             stages: tuple[float, float, float], output: Path, dropped: int) -> None:
+def _summary(started: float, startup: float, joints: int, wrenches: int,
+             counts: dict[str, int], span: float, stages: tuple[float, float, float],
+             output: Path, dropped: int) -> None:
     elapsed = time.monotonic() - started
+    total = startup + elapsed
     print(f'process_bag: {joints} joint samples, {wrenches} wrench samples -> '
           + ', '.join(f'{n} {name}' for name, n in counts.items())
-          + f' in {elapsed:.2f} s ({span / elapsed:.0f}x real time; read '
-          f'{stages[0]:.2f} s, estimate {stages[1]:.2f} s, write {stages[2]:.2f} s) -> {output}')
+          + f' in {total:.2f} s ({span / total:.0f}x real time; start-up {startup:.2f} s, then '
+          f'{span / elapsed:.0f}x: read {stages[0]:.2f} s, estimate {stages[1]:.2f} s, write '
+          f'{stages[2]:.2f} s) -> {output}')
     if dropped:
         print(f'process_bag: {dropped} samples dropped (non-finite, repeated stamps or no '
               'estimate); see the estimate topics for the rest', file=sys.stderr)
 
 
-def _process_whole(args: argparse.Namespace, started: float, progress: _Progress,
+def _process_whole(args: argparse.Namespace, started: float, startup: float,
+                   progress: _Progress,
                    configs: Configs, output: Path) -> int:
     """The whole recording in memory: any bag (sqlite3, split, replaced topics...)."""
     with bagio.BagReader(args.input_bag, on_warning=lambda text: print(
@@ -446,9 +453,9 @@ def _process_whole(args: argparse.Namespace, started: float, progress: _Progress
     span = (arrays['joint_stamp_ns'][-1] - arrays['joint_stamp_ns'][0]) * 1e-9
     counts = {name: len(s[2]) for name, s in streams.items()}
     dropped = int((~est.joint_valid).sum()) + int((~est.cutting.valid).sum())
-    _summary(started, int(arrays['joint_stamp_ns'].size), int(arrays['wrench_stamp_ns'].size),
-             counts, span, (t_read - started, t_estimate - t_read,
-                            time.monotonic() - t_estimate), output, dropped)
+    stages = (t_read - started, t_estimate - t_read, time.monotonic() - t_estimate)
+    _summary(started, startup, int(arrays['joint_stamp_ns'].size),
+             int(arrays['wrench_stamp_ns'].size), counts, span, stages, output, dropped)
     return 0
 
 
