@@ -10,24 +10,33 @@ from __future__ import annotations
 
 import shutil
 import subprocess
+import sys
 from pathlib import Path
-
-from needle_force_estimator import cutting_kernel, friction_kernels, observer
 
 ROOT = Path(__file__).resolve().parents[1]
 BAG = ROOT / 'bags' / 'identification_case1'
 PARAMS = ROOT / 'src' / 'needle_force_estimator' / 'config' / 'friction_case1.yaml'
 
 
+# Run from / in a fresh interpreter: the installed modules (those process_bag runs), never the
+# sources that pytest's pythonpath puts first in this process.
+_LOCATE = """
+from pathlib import Path
+from needle_force_estimator import cutting_kernel, friction_kernels, observer
+for module, kernel in ((friction_kernels, friction_kernels.KERNEL),
+                       (observer, observer._compiled_kernel),
+                       (cutting_kernel, cutting_kernel.KERNEL)):
+    path = getattr(getattr(kernel, '_cache', None), '_cache_path', None)
+    print(path or Path(module.__file__).parent / '__pycache__')
+"""
+
+
 def cache_directories() -> set[Path]:
     """Where numba keeps the compiled kernels of the installed modules (as numba locates it)."""
-    dirs = set()
-    for module, kernel in ((friction_kernels, friction_kernels.KERNEL),
-                           (observer, observer._compiled_kernel),
-                           (cutting_kernel, cutting_kernel.KERNEL)):
-        cache = getattr(kernel, '_cache', None)
-        path = getattr(cache, '_cache_path', None)
-        dirs.add(Path(path) if path else Path(module.__file__).parent / '__pycache__')
+    result = subprocess.run([sys.executable, '-c', _LOCATE], capture_output=True, text=True,
+                            timeout=120, cwd='/', stdin=subprocess.DEVNULL, check=True)
+    dirs = {Path(line) for line in result.stdout.split()}
+    assert all('install' in d.parts for d in dirs), f'not the installed modules: {dirs}'
     return dirs
 
 
