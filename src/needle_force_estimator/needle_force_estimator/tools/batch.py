@@ -9,9 +9,11 @@ raises is reported by name with its one-line error, and the others go on.
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import os
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -84,6 +86,73 @@ def _client(workers: int | None, scheduler: str | None) -> tuple[Any, Any]:
     return Client(cluster), cluster
 
 
+@contextlib.contextmanager
+def dask_client(workers: int | None = None, scheduler: str | None = None,
+                tasks: int = 1) -> Iterator[Any]:
+    """A Dask client: of a LocalCluster of ``workers`` processes, or of the scheduler given.
+
+    Args:
+        workers: Worker processes of the LocalCluster (default: one per task, at most the
+            machine's cores); ignored with ``scheduler``.
+        scheduler: Address of an existing Dask scheduler (``tcp://host:8786``).
+        tasks: How many tasks will run in parallel at the most (sizes the default cluster).
+
+    Raises:
+        BatchError: The scheduler cannot be reached.
+
+    """
+    if workers is None:
+        workers = max(1, min(tasks, os.cpu_count() or 1))
+    client, cluster = _client(workers, scheduler)
+    try:
+        yield client
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def run_tasks(client: Any, function: Callable[..., Any], items: Sequence[Any],
+              names: Sequence[str], *args: Any, quiet: bool = False,
+              label: str = 'bags') -> list[Outcome]:
+    """Run ``function(item, *args)`` for every item on the client's cluster, in parallel.
+
+    Args:
+        client: A Dask client (`dask_client`).
+        function: A module-level (picklable) function of the item and ``args``.
+        items: The items (bag paths, or anything picklable; Dask futures are passed as values).
+        names: One name per item, for the report of a failed one.
+        args: Further arguments, the same for every item.
+        quiet: No progress bar.
+        label: What the progress bar counts.
+
+    Returns:
+        One outcome per item, in the order of ``items``; an item whose function raised has
+        ``ok`` False and its one-line error (a `BagFailedError`'s message alone; the exception
+        type before any other's).
+
+    """
+    from distributed import as_completed
+    from tqdm import tqdm
+
+    outcomes: dict[int, Outcome] = {}
+    futures = {client.submit(function, item, *args, pure=False, key=f'{label}-{i}-{names[i]}'
+                             ): i for i, item in enumerate(items)}
+    with tqdm(total=len(items), unit=label.rstrip('s') or label, desc=label, disable=quiet,
+              file=sys.stderr) as bar:
+        for future in as_completed(futures):
+            i = futures[future]
+            try:
+                outcomes[i] = Outcome(names[i], True, future.result(), '')
+            except Exception as exc:  # noqa: BLE001 - a failed item is reported, not raised
+                text = ' '.join(str(exc).split()) or type(exc).__name__
+                if not isinstance(exc, BagFailedError):  # a bug: say what raised
+                    text = f'{type(exc).__name__}: {text}'
+                outcomes[i] = Outcome(names[i], False, None, text)
+            bar.update()
+    return [outcomes[i] for i in range(len(items))]
+
+
 def run_bags(function: Callable[..., Any], bags: Sequence[Path], *args: Any,
              workers: int | None = None, scheduler: str | None = None, quiet: bool = False,
              label: str = 'bags') -> list[Outcome]:
@@ -106,34 +175,6 @@ def run_bags(function: Callable[..., Any], bags: Sequence[Path], *args: Any,
         BatchError: The scheduler cannot be reached.
 
     """
-    import os
-
-    from distributed import as_completed
-    from tqdm import tqdm
-
-    if workers is None:
-        workers = max(1, min(len(bags), os.cpu_count() or 1))
-    client, cluster = _client(workers, scheduler)
-    outcomes: dict[int, Outcome] = {}
-    try:
-        futures = {client.submit(function, bag, *args, pure=False, key=f'bag-{i}-{bag_name(bag)}'
-                                 ): i for i, bag in enumerate(bags)}
-        with tqdm(total=len(bags), unit='bag', desc=label, disable=quiet,
-                  file=sys.stderr) as bar:
-            for future in as_completed(futures):
-                i = futures[future]
-                name = bag_name(bags[i])
-                try:
-                    outcomes[i] = Outcome(name, True, future.result(), '')
-                except Exception as exc:  # noqa: BLE001 - a failed bag is reported, not raised
-                    text = ' '.join(str(exc).split()) or type(exc).__name__
-                    if not isinstance(exc, BagFailedError):  # a bug: say what raised
-                        text = f'{type(exc).__name__}: {text}'
-
-                    outcomes[i] = Outcome(name, False, None, text)
-                bar.update()
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
-    return [outcomes[i] for i in range(len(bags))]
+    with dask_client(workers, scheduler, len(bags)) as client:
+        return run_tasks(client, function, bags, [bag_name(b) for b in bags], *args,
+                         quiet=quiet, label=label)
