@@ -111,9 +111,14 @@ def test_pipeline_takes_the_separate_nodes_files(ros: RosContext, tmp_path: Path
             'qos_overrides./needle/joint_states.subscription.depth'])
         assert wait_for_output(proc, 'needle_pipeline: friction.model=III-B*', ros), \
             proc.output()
+    import yaml
+
+    preset = yaml.safe_load((CFG / 'porcine_liver.yaml').read_text())
+    fitted = preset['/**/friction_estimator']['ros__parameters']
     assert values == {
-        'friction.sigma0': 10400.0, 'friction.sigma1': 600.0, 'friction.contact_mode': 'detected',
-        'friction.mu_c': 0.5, 'friction.sigma2': 22.05, 'cutting.mass': 0.013128,
+        'friction.sigma0': fitted['sigma0'], 'friction.sigma1': 600.0,
+        'friction.contact_mode': 'detected', 'friction.mu_c': 0.5,
+        'friction.sigma2': fitted['sigma2'], 'cutting.mass': 0.013128,
         'observer.slow_gains': [9.0, 20.25],
         'qos_overrides./needle/joint_states.subscription.depth': 1000}, proc.output()
 
@@ -165,40 +170,28 @@ def test_bags_readme_replay_gives_good_estimates(ros: RosContext) -> None:
 
 
 def test_porcine_liver_preset_is_its_fit(tmp_path: Path) -> None:
-    """porcine_liver.yaml's mu_c and sigma2 are the fit docs/presets.md describes."""
+    """porcine_liver.yaml's friction and tissue values are the identify fit its comment names."""
+    import re
+
     import yaml
 
-    from needle_force_estimator import bagio
-    from needle_force_estimator.evaluation import columns
-    from needle_force_estimator.friction import normal_load_iii_b, plateau_intensity
-    points = []
-    for bag in ('insert_12mm_s', 'insert_25mm_s'):
-        out = tmp_path / bag
-        # the fit's phases and F_int from the papers' estimator and the live (causal) velocity
-        result = run(EST, 'process_bag', str(BAGS / bag), str(out), '--params-file',
-                     str(CFG / 'paper_porcine_tissue.yaml'), '--causal', '--quiet')
-        assert result.returncode == 0, result.stderr
-        with bagio.BagReader(out) as reader:
-            decode = reader.decoder('needle_msgs/msg/CuttingForce')
-            cut = columns(((0, decode(m.data)) for m in reader.messages(
-                ['/needle/cutting_force'])), ['interaction_force', 'phase', 'tip_depth'])
-            decode = reader.decoder('needle_msgs/msg/VelocityEstimate')
-            speed_all = columns(((0, decode(m.data)) for m in reader.messages(
-                ['/needle/velocity'])), ['velocity_fast'])['velocity_fast']
-        v = speed_all[4::5][:cut['phase'].size]
-        retract = cut['phase'] == CuttingForce.PHASE_RETRACTING
-        speed = np.median(np.abs(v[retract]))
-        steady = retract & (np.abs(np.abs(v) - speed) < 0.05 * speed) & (cut['tip_depth'] > 0.02)
-        intensity = plateau_intensity('III-B', 0.076, 0.0025)
-        load = np.array([normal_load_iii_b(x, 0.0025, intensity)
-                         for x in cut['tip_depth'][steady]])
-        points.append((speed, np.median(np.abs(cut['interaction_force'][steady]) / load)))
-    (v1, y1), (v2, y2) = points
-    slope = (y2 - y1) / (v2 - v1)
-    preset = yaml.safe_load((CFG / 'porcine_liver.yaml').read_text())
-    friction = preset['/**/friction_estimator']['ros__parameters']
-    assert friction['sigma2'] == pytest.approx(slope, abs=0.01)
-    assert friction['mu_c'] == pytest.approx(y1 - slope * v1, abs=0.001)
+    text = (CFG / 'porcine_liver.yaml').read_text()
+    command = re.search(r'#   ros2 run needle_force_estimator identify (.*?)\n#( *\(|[^ ])', text,
+                        re.S)
+    assert command, 'porcine_liver.yaml names no identify command'
+    args = command.group(1).replace('\\\n#', ' ').replace('$CFG', str(CFG)).split()
+    args = [str(ROOT / arg) if arg.startswith('bags/') else arg for arg in args]
+    args[args.index('--output') + 1] = str(tmp_path / 'fitted.yaml')
+    args[args.index('--report') + 1] = str(tmp_path / 'report')
+    result = run(EST, 'identify', *args, '--quiet')
+    assert result.returncode == 0, result.stderr
+    fitted = yaml.safe_load((tmp_path / 'fitted.yaml').read_text())
+    got = fitted['/**/friction_estimator']['ros__parameters']
+    preset = yaml.safe_load(text)['/**/friction_estimator']['ros__parameters']
+    for name in ('sigma0', 'sigma1', 'sigma2', 'mu_c', 'mu_s', 'lambda', 'tissue_stiffness',
+                 'tissue_damping'):
+        assert preset[name] == pytest.approx(got[name], rel=2e-3), name
+    assert preset['alpha'] == got['alpha'] == 0.0
 
 
 # ------------------------------------------------------------------ 2. misspelt names
@@ -298,7 +291,8 @@ def test_ros2_fallback_param_and_topic(ros: RosContext) -> None:
             '--params-file', str(CFG / 'porcine_liver.yaml')]) as proc:
         assert wait_for_output(proc, 'friction_estimator: model=', ros), proc.output()
         got = _shim('param', 'get', '/needle/friction_estimator', 'sigma2')
-        assert got.returncode == 0 and got.stdout.strip() == 'Double value is: 22.05', got
+        # porcine_liver.yaml's fitted sigma2
+        assert got.returncode == 0 and got.stdout.strip() == 'Double value is: 19.91', got
         described = _shim('param', 'describe', '/needle/friction_estimator', 'sigma0')
         assert 'Bristle stiffness sigma0. [N/m] (allowed: > 0)' in described.stdout
         listed = _shim('param', 'list', '/needle/friction_estimator')

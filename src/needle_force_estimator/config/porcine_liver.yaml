@@ -2,16 +2,20 @@
 # bags/insert_1mm_s, insert_12mm_s and insert_25mm_s reference bags (needle_robot_sim's
 # porcine_liver preset). Every number is one a user can get without the simulator's internals:
 # weighed, measured on the specimen, fitted to the bags' encoders and wrench, or published.
-# Friction: Model III-B; mu_c and sigma2 fitted to the steady retraction of insert_12mm_s and
-# insert_25mm_s (friction only: F_int = force.z - m a over the estimator's RETRACTING phase,
-# divided by the III-B normal load F_n(tip_depth), against the retraction speed; the two speeds
-# give F/F_n = 0.826 N at 12.70 mm/s and 1.106 N at 25.39 mm/s -> mu_c 0.546 N,
-# sigma2 22.05 N s/m). See docs/presets.md for the commands.
 # The suite's estimator beyond the papers (issue 15; paper_porcine_liver.yaml is the papers'):
 # bristles driven by the encoder displacement, a Kelvin-Voigt tissue state dragged by the
-# friction, the needle velocity in the velocity terms (zero-lag offline). The tissue's stiffness
-# and damping are needle_robot_sim's porcine_liver tissue.stiffness/damping, standing in for an
-# identification of the tissue (identify does not fit them yet).
+# friction (it also moves the tissue surface, so the contact is the encoder's less x_t), the
+# needle velocity in the velocity terms (zero-lag offline).
+# Friction and tissue (Model III-B, sigma0..lambda, tissue_stiffness, tissue_damping): fitted by
+# identify to the retractions of insert_12mm_s and insert_25mm_s (the tip behind its deepest
+# point: the interaction force is friction only), the model run over the whole bag, with this
+# file as BASE (its mass, contact geometry and options; the starts come from the data):
+#   ros2 run needle_force_estimator identify bags/insert_12mm_s bags/insert_25mm_s \
+#       --params-file $CFG/porcine_liver.yaml --output fitted.yaml --report report \
+#       --tip-free --no-stribeck --model III-B --no-cycles --starts 3
+# (pooled fit RMSE 17.2 mN over 9393 samples). Two constant speeds cannot separate a Stribeck
+# hump from mu_c: none is fitted (mu_s = mu_c, alpha = 0). Karnopp C, B: the earlier straight-
+# line fit of F/F_n against the retraction speed (docs/presets.md).
 /**/velocity_observer:
   ros__parameters:
     joint: needle_insertion
@@ -22,30 +26,25 @@
 /**/friction_estimator:
   ros__parameters:
     model: III-B
-    # presliding (sigma0, sigma1) shows only at reversals, which constant-speed insertions do
-    # not excite: 004 Table II (porcine tissue, the same needle), per unit load as in
-    # porcine_tissue.yaml (x (76 - 2.5) mm)
-    sigma0: 10400.0               # N/m: 0.1415 N/mm^2 x 73.5 mm (004)
-    sigma1: 514.5                 # N s/m: 0.0070 N s/mm^2 x 73.5 mm (004)
-    sigma2: 22.05                 # N s/m: fitted slope of F/F_n against speed (retraction)
-    mu_c: 0.546                   # N: fitted intercept of F/F_n at zero speed (retraction)
-    # constant speeds cannot separate a Stribeck hump from mu_c: none (mu_s = mu_c, so alpha
-    # has no effect)
-    mu_s: 0.546                   # N
-    alpha: 0.0                    # s/m
-    lambda: 5.0                   # 002
+    sigma0: 972.6                 # N/m, fitted (identify, above)
+    sigma1: 32.25                 # N s/m, fitted
+    sigma2: 19.91                 # N s/m, fitted
+    mu_c: 0.5205                  # N, fitted
+    mu_s: 0.5205                  # N, = mu_c (--no-stribeck)
+    alpha: 0                      # s/m (--no-stribeck)
+    lambda: 0.5                   # fitted (its lower bound: beta(L) barely matters here)
     ramp_width: 0.0025            # m, 2.5 mm (002)
-    reference_length: 0.076       # m, F_n(76 mm) = 1 (the normalisation of the fit above)
-    karnopp_coulomb: 0.546        # N, C = mu_c (the same fit)
-    karnopp_viscous: 22.05        # N s/m, B = sigma2 (the same fit)
+    reference_length: 0.076       # m, F_n(76 mm) = 1 (the normalisation of the fit)
+    karnopp_coulomb: 0.546        # N, C: line fit of F/F_n at the retraction speeds
+    karnopp_viscous: 22.05        # N s/m, B: the same line
     contact_mode: detected        # entry = contact onset before the first puncture (cutting_estimator)
     entry_position: 0.0           # m, until the entry is detected
     tissue_thickness: 0.12        # m, the specimen's thickness (measured)
     velocity_source: fast         # the needle velocity: the tissue state supplies the tissue's
     bristle_drive: displacement   # bristles follow the encoder displacement
     displacement_deadband: 2.5e-7 # m, one insertion-encoder count (2 mm lead / 8000 counts)
-    tissue_stiffness: 300.0       # N/m (simulator preset, see above)
-    tissue_damping: 60.0          # N s/m (simulator preset, see above)
+    tissue_stiffness: 359.7       # N/m, fitted (identify, above)
+    tissue_damping: 65.59         # N s/m, fitted
 /**/cutting_estimator:
   ros__parameters:
     mass: 0.044058                # kg, 44.058 g needle A + holder, weighed (002)

@@ -46,7 +46,9 @@ Beyond the papers (issue 15), selected by parameters (defaults: the papers' beha
   the friction, ``k_t x_t + c_t dx_t/dt = F_f``; the tissue velocity over each step is solved
   (Newton) with the friction of the relative motion, so the relative velocity, the moving tissue
   and the relaxation during a hold (the spring pulling the tissue back) follow from it. With
-  ``tissue_engagement='contact'`` the dragged tissue's k_t and c_t scale with L / thickness.
+  ``tissue_engagement='contact'`` the dragged tissue's k_t and c_t scale with L / thickness, and
+  while the tip is inside (L < thickness) the tissue carries its surface: the loaded contact is
+  ``L - x_t`` (a shaft through the slab keeps L: both faces move).
 
 One implementation of each equation (plain module-level scalar ``math`` code in
 :mod:`.friction_kernels`) serves the per-sample :meth:`FrictionModel.update` (run as Python) and

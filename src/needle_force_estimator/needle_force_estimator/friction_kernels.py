@@ -410,12 +410,21 @@ def _sample_displacement(
         if c_t > 0.0:
             x_t = x_t * math.exp(-k_t * dt / c_t)
         return status, 0.0, 0.0, 0.0, x_t, 0.0, y
+    loaded = length
+    if c_t > 0.0 and engaged_length > 0.0 and length < engaged_length:
+        # the tip inside the tissue: its surface moved with the tissue (x_t), so the shaft in
+        # contact is the geometric length less x_t (through a slab both faces move: no change)
+        loaded = length - x_t
+        if loaded > engaged_length:
+            loaded = engaged_length
+        if loaded <= MIN_CONTACT_LENGTH:
+            loaded = MIN_CONTACT_LENGTH
     if model == MODEL_III_A:
-        beta = beta_iii_a(length, lam, ramp_width)
-        load = normal_load_iii_a(length, ramp_width, intensity)
+        beta = beta_iii_a(loaded, lam, ramp_width)
+        load = normal_load_iii_a(loaded, ramp_width, intensity)
     elif model == MODEL_III_B:
-        beta = beta_iii_b(length, lam, ramp_width)
-        load = normal_load_iii_b(length, ramp_width, intensity)
+        beta = beta_iii_b(loaded, lam, ramp_width)
+        load = normal_load_iii_b(loaded, ramp_width, intensity)
     else:
         beta = 0.0
         load = 1.0

@@ -60,6 +60,10 @@ __all__ = [
     'rmse_row',
     'choose_slow_gain',
     'simulate',
+    'tip_free_mask',
+    'fitted_names',
+    'fits_tissue',
+    'TISSUE_PARAMETERS',
     'with_slow_gain',
 ]
 
@@ -89,6 +93,16 @@ MIN_STROKE = 1e-3
 MIN_SPEED = 1e-4
 #: The tip counts as cutting once it is this far [m] beyond the deepest point reached before.
 CUTTING_TOLERANCE = 2e-4
+#: The tip is clear of the crack front this far [m] behind its deepest point (the front's
+#: deformation lets go within ~0.4 mm on the porcine bags' retractions).
+TIP_CLEARANCE = 1e-3
+#: Shortest contact [m] scored by :func:`tip_free_mask` (the load ramp of the entry face).
+MIN_SCORED_CONTACT = 5e-3
+#: Fewest tip-free samples an insertion needs to be identified on them.
+MIN_TIP_FREE_SAMPLES = 100
+#: The tissue state's parameters, fitted with the suite's model (``bristle_drive:
+#: displacement``) on top of the LuGre ones.
+TISSUE_PARAMETERS = ('tissue_stiffness', 'tissue_damping')
 #: Start scatter of the extra starts (factor up to 3 either way, 002's parameters spread less).
 START_SCATTER = math.log(3.0)
 
@@ -154,20 +168,20 @@ def make_recording(name: str, joint_stamps: npt.ArrayLike, joint_positions: npt.
                    mass: float) -> Recording:
     """Run the observer over the joint samples and sample everything at the wrench stamps.
 
+    The velocity is the one ``process_bag`` drives the model with (:func:`zero_lag_velocity`);
+    the contact follows the config's geometry (``'detected'``: tracked from ``entry_position``,
+    :func:`tracked_geometry`).
+
     Raises:
-        IdentificationError: No usable samples, or the ``'detected'`` contact mode (the
-            identification needs the contact geometry: ``'fixed'`` or ``'tracked'``).
+        IdentificationError: No usable samples.
 
     """
-    if friction_config.contact_mode == 'detected':
-        raise IdentificationError(
-            "contact_mode='detected': identify needs the contact geometry; use 'fixed' "
-            "(contact_length) or 'tracked' (entry_position, tissue_thickness)")
     t_joint = np.asarray(joint_stamps, dtype=np.float64)
     q_joint = np.asarray(joint_positions, dtype=np.float64)
     t_wrench = np.asarray(wrench_stamps, dtype=np.float64)
     f_wrench = np.asarray(force_z, dtype=np.float64)
-    vel = observer.run(t_joint, q_joint, observer_config)
+    vel = (observer.zero_lag if zero_lag_velocity(observer_config, friction_config)
+           else observer.run)(t_joint, q_joint, observer_config)
     ok = vel.valid
     if int(ok.sum()) < 2:
         raise IdentificationError(f'{name}: fewer than two usable joint samples')
@@ -182,11 +196,32 @@ def make_recording(name: str, joint_stamps: npt.ArrayLike, joint_positions: npt.
         return np.interp(stamps, t_ok, values[ok])
 
     position = at(vel.position)
-    contact = ContactTracker(friction_config).contact_lengths(position)
+    contact = ContactTracker(tracked_geometry(friction_config)).contact_lengths(position)
     return Recording(name, stamps, position, at(vel.velocity_fast), at(vel.velocity_slow),
                      at(vel.acceleration), f_wrench[keep], np.asarray(contact, dtype=np.float64),
                      float(mass), t_joint, q_joint, observer_config,
                      friction_config.velocity_source)
+
+
+def zero_lag_velocity(observer_config: ObserverConfig, friction_config: FrictionConfig) -> bool:
+    """Whether the fit takes the zero-lag velocity (as process_bag runs the model).
+
+    The suite's model (displacement-driven bristles) with ``offline_velocity: zero_lag``; the
+    papers' models keep the live observers' velocity.
+    """
+    return (friction_config.bristle_drive == 'displacement'
+            and observer_config.offline_velocity == 'zero_lag')
+
+
+def tracked_geometry(config: FrictionConfig) -> FrictionConfig:
+    """The contact geometry identify uses: ``'detected'`` becomes ``'tracked'``.
+
+    Tracked from the config's ``entry_position`` (the tissue surface the user measured; the
+    estimator detects it at run time, the identification needs it from the first sample).
+    """
+    if config.contact_mode != 'detected':
+        return config
+    return replace(config, contact_mode='tracked')
 
 
 def with_slow_gain(recording: Recording, a1s: float) -> Recording:
@@ -212,25 +247,57 @@ def cutting_mask(recording: Recording, friction_config: FrictionConfig) -> BoolA
     the encoder and servo dither) and beyond the first sample's depth (the track to there
     exists). ``'fixed'`` contact has no geometry: no sample is marked.
     """
-    if friction_config.contact_mode != 'tracked':
+    geometry = _track(recording, friction_config)
+    if geometry is None:
         return np.zeros(recording.size, dtype=bool)
-    depth = recording.position - friction_config.entry_position
-    thickness = friction_config.tissue_thickness
-    inside = depth >= 0.0
-    if thickness > 0.0:
-        inside &= depth < thickness
-    reached = np.maximum.accumulate(np.concatenate([[depth[0]], depth[:-1]]))
+    depth, inside, reached = geometry
     at_front = depth >= reached - CUTTING_TOLERANCE
     beyond_start = depth > depth[0] + CUTTING_TOLERANCE
     return inside & at_front & beyond_start & (recording.velocity_fast > 0.0)
 
 
-def check_identification(recording: Recording, friction_config: FrictionConfig) -> None:
+def tip_free_mask(recording: Recording, friction_config: FrictionConfig) -> BoolArray:
+    """Samples whose interaction force is friction only, in a bag with cutting (insertions).
+
+    With the contact geometry (``'tracked'`` or ``'detected'`` from ``entry_position``): the
+    shaft is in the tissue and the tip at least :data:`TIP_CLEARANCE` behind the deepest point
+    reached so far (it cuts nothing and no longer presses the crack front: the retraction), and
+    the contact is longer than :data:`MIN_SCORED_CONTACT`. ``'fixed'`` contact: every sample.
+    """
+    geometry = _track(recording, friction_config)
+    if geometry is None:
+        return np.ones(recording.size, dtype=bool)
+    depth, inside, reached = geometry
+    behind = depth <= np.maximum(reached, depth) - TIP_CLEARANCE
+    return inside & behind & (recording.contact_length > MIN_SCORED_CONTACT)
+
+
+def _track(recording: Recording, friction_config: FrictionConfig
+           ) -> tuple[FloatArray, BoolArray, FloatArray] | None:
+    """(depth beyond the surface, tip inside the tissue, deepest depth before each sample)."""
+    config = tracked_geometry(friction_config)
+    if config.contact_mode != 'tracked':
+        return None
+    depth = recording.position - config.entry_position
+    inside = depth >= 0.0
+    if config.tissue_thickness > 0.0:
+        inside &= depth < config.tissue_thickness
+    reached = np.maximum.accumulate(np.concatenate([[depth[0]], depth[:-1]]))
+    return depth, inside, reached
+
+
+def check_identification(recording: Recording, friction_config: FrictionConfig, *,
+                         tip_free: bool = False) -> None:
     """Refuse a recording that cannot identify friction.
+
+    With ``tip_free`` (an insertion scored on :func:`tip_free_mask`, e.g. its retraction) the
+    shaft may leave the tissue and the tip may cut elsewhere; at least
+    :data:`MIN_TIP_FREE_SAMPLES` samples must be tip-free.
 
     Raises:
         IdentificationError: Without motion (stroke < 1 mm or peak speed < 0.1 mm/s), without a
-            reversal, without contact (L = 0 somewhere), or with cutting.
+            reversal, without contact (L = 0 somewhere), or with cutting (not ``tip_free``);
+            too few tip-free samples (``tip_free``).
 
     """
     name = recording.name
@@ -246,6 +313,13 @@ def check_identification(recording: Recording, friction_config: FrictionConfig) 
     if not (np.any(signs > 0) and np.any(signs < 0)):
         raise IdentificationError(f'{name}: the needle never reverses; identification needs a '
                                   'back-and-forth (sinusoidal) motion')
+    if tip_free:
+        scored = int(tip_free_mask(recording, friction_config).sum())
+        if scored < MIN_TIP_FREE_SAMPLES:
+            raise IdentificationError(
+                f'{name}: {scored} samples with the tip behind its deepest point (the '
+                f'retraction); --tip-free needs >= {MIN_TIP_FREE_SAMPLES}')
+        return
     if np.any(recording.contact_length <= friction.MIN_CONTACT_LENGTH):
         raise IdentificationError(
             f'{name}: the shaft leaves the tissue (contact length 0 with the contact geometry '
@@ -269,9 +343,29 @@ def model_config(base: FrictionConfig, model: str, values: dict[str, float]) -> 
 
 
 def simulate(recording: Recording, config: FrictionConfig) -> FloatArray:
-    """The model's friction trajectory [N] over the recording (the nodes' kernel, z0 = 0)."""
-    run = friction.run(recording.stamps, recording.velocity, recording.contact_length, config)
+    """The model's friction trajectory [N] over the recording (the nodes' kernel, z0 = 0).
+
+    The displacement-driven model takes the encoder position too (its bristles and tissue
+    state follow it).
+    """
+    position = recording.position if config.bristle_drive == 'displacement' else None
+    run = friction.run(recording.stamps, recording.velocity, recording.contact_length, config,
+                       position=position)
     return run.force
+
+
+def fits_tissue(model: str, base: FrictionConfig) -> bool:
+    """Whether the fit of ``model`` includes the tissue state (:data:`TISSUE_PARAMETERS`).
+
+    The suite's dynamic models do (displacement-driven bristles; not Model I or Karnopp).
+    """
+    return base.bristle_drive == 'displacement' and model in ('II', 'III-A', 'III-B')
+
+
+def fitted_names(model: str, base: FrictionConfig) -> tuple[str, ...]:
+    """The parameters a fit of ``model`` over ``base`` returns (node parameter names)."""
+    tissue = TISSUE_PARAMETERS if fits_tissue(model, base) else ()
+    return MODEL_PARAMETERS[model] + tissue
 
 
 @dataclass(frozen=True)
@@ -298,37 +392,44 @@ class Fit:
 
 Segment = tuple[Recording, BoolArray]
 
-# Internal parameter vector: sigma0, [sigma1], sigma2, mu_c, mu_s - mu_c, alpha, [lambda].
+# Internal parameter vector: sigma0, [sigma1], sigma2, mu_c, mu_s - mu_c, alpha, [lambda],
+# [tissue_stiffness, tissue_damping]; a layout is (model, with the tissue state, with the
+# Stribeck hump: without it mu_s = mu_c and alpha = 0 are not fitted).
+Layout = tuple[str, bool, bool]
 
 
-def _layout(model: str) -> tuple[str, ...]:
-    names = ['sigma0'] + (['sigma1'] if model != 'I' else []) + ['sigma2', 'mu_c', 'dmu',
-                                                                  'alpha']
+def _layout(layout: Layout) -> tuple[str, ...]:
+    model, tissue, stribeck = layout
+    names = ['sigma0'] + (['sigma1'] if model != 'I' else []) + ['sigma2', 'mu_c']
+    if stribeck:
+        names += ['dmu', 'alpha']
     if model in ('III-A', 'III-B'):
         names.append('lambda')
+    if tissue:
+        names.extend(TISSUE_PARAMETERS)
     return tuple(names)
 
 
 _LOWER = {'sigma0': 1e-9, 'sigma1': 0.0, 'sigma2': 0.0, 'mu_c': 1e-9, 'dmu': 0.0, 'alpha': 0.0,
-          'lambda': LAMBDA_BOUNDS[0]}
+          'lambda': LAMBDA_BOUNDS[0], 'tissue_stiffness': 0.0, 'tissue_damping': 1e-6}
 _UPPER = {'lambda': LAMBDA_BOUNDS[1]}
 
 
-def _to_values(model: str, x: FloatArray) -> dict[str, float]:
-    named = dict(zip(_layout(model), (float(v) for v in x), strict=True))
-    dmu = named.pop('dmu')
-    named['mu_s'] = named['mu_c'] + dmu
+def _to_values(layout: Layout, x: FloatArray) -> dict[str, float]:
+    named = dict(zip(_layout(layout), (float(v) for v in x), strict=True))
+    named['mu_s'] = named['mu_c'] + named.pop('dmu', 0.0)
+    named.setdefault('alpha', 0.0)
     return named
 
 
-def _to_vector(model: str, values: dict[str, float]) -> FloatArray:
+def _to_vector(layout: Layout, values: dict[str, float]) -> FloatArray:
     named = dict(values)
     named['dmu'] = max(named['mu_s'] - named['mu_c'], 0.0)
-    return np.array([named[name] for name in _layout(model)], dtype=np.float64)
+    return np.array([named[name] for name in _layout(layout)], dtype=np.float64)
 
 
-def _clip(model: str, x: FloatArray) -> FloatArray:
-    names = _layout(model)
+def _clip(layout: Layout, x: FloatArray) -> FloatArray:
+    names = _layout(layout)
     lower = np.array([_LOWER[n] for n in names])
     upper = np.array([_UPPER.get(n, np.inf) for n in names])
     span = np.where(np.isfinite(upper), upper - lower, 0.0)
@@ -374,6 +475,9 @@ def data_start(segments: Sequence[Segment], model: str,
     - lambda: 2.5, the middle of 002's set (the other starts take the rest of the set).
     - With ``base`` (the contact geometry), sigma0 and sigma1 are then refined on a coarse grid
       about those two values (factors 1/30..3 and tau factors 0.01..1) by the Model II error.
+    - The tissue state (:func:`fits_tissue`): it is in series with the bristles, so the same
+      reversal stiffness and swing time start it: ``tissue_stiffness = sigma0``,
+      ``tissue_damping = sigma0 * tau`` (before the refinement).
     """
     v = np.concatenate([rec.velocity[mask] for rec, mask in segments])
     force = np.concatenate([rec.measured_friction[mask] for rec, mask in segments])
@@ -406,7 +510,9 @@ def data_start(segments: Sequence[Segment], model: str,
     sigma0 = float(np.median(stiffness)) if stiffness else level / (0.01 * max(stroke, 1e-6))
     tau = float(np.median(swing)) if swing else stroke / float(np.max(np.abs(v)))
     values = {'sigma0': sigma0, 'sigma1': sigma0 * tau / 2.0, 'sigma2': sigma2,
-              'mu_s': mu_c + dmu, 'mu_c': mu_c, 'alpha': alpha, 'lambda': 2.5}
+              'mu_s': mu_c + dmu, 'mu_c': mu_c, 'alpha': alpha, 'lambda': 2.5,
+              'tissue_stiffness': sigma0, 'tissue_damping': sigma0 * tau}
+    tissue = base is not None and fits_tissue(model, base)
     if base is not None:
         # The bristle damping also swings the force (sigma1 dz/dt ~ 2 sigma1 v after a reversal),
         # so refine (sigma0, sigma1) on a coarse grid about those scales by the Model II error.
@@ -415,32 +521,34 @@ def data_start(segments: Sequence[Segment], model: str,
         for k0 in (1 / 30, 0.1, 0.3, 1.0, 3.0):
             for k1 in (0.01, 0.03, 0.1, 0.3, 1.0):
                 trial = {**values, 'sigma0': sigma0 * k0, 'sigma1': sigma0 * k0 * tau * k1}
-                config = model_config(base, 'II', {n: trial[n] for n in MODEL_PARAMETERS['II']})
+                config = model_config(base, 'II', {n: trial[n] for n in fitted_names('II', base)})
                 cost = sum(float(np.sum((simulate(rec, config)[mask] - m) ** 2))
                            for (rec, mask), m in zip(segments, measured, strict=True))
                 if cost < best:
                     best = cost
                     values.update(sigma0=trial['sigma0'], sigma1=trial['sigma1'])
-    return {name: values[name] for name in MODEL_PARAMETERS[model]}
+    names = MODEL_PARAMETERS[model] + (TISSUE_PARAMETERS if tissue else ())
+    return {name: values[name] for name in names}
 
 
-def _starts(model: str, first: dict[str, float], count: int, seed: int) -> list[FloatArray]:
+def _starts(layout: Layout, first: dict[str, float], count: int, seed: int
+            ) -> list[FloatArray]:
     """``count`` starts: the data start, then scattered copies with lambda over 002's set."""
-    x0 = _to_vector(model, first)
+    x0 = _to_vector(layout, first)
     rng = np.random.default_rng(seed)
-    names = _layout(model)
-    out = [_clip(model, x0)]
+    names = _layout(layout)
+    out = [_clip(layout, x0)]
     for k in range(1, count):
         x = x0 * np.exp(rng.uniform(-START_SCATTER, START_SCATTER, x0.shape))
         if 'lambda' in names:
             x[names.index('lambda')] = LAMBDA_SET[k % len(LAMBDA_SET)]
-        out.append(_clip(model, x))
+        out.append(_clip(layout, x))
     return out
 
 
 def fit_model(segments: Sequence[Segment], model: str, base: FrictionConfig, *,
               starts: Sequence[dict[str, float]] | None = None, n_starts: int = 4,
-              start: dict[str, float] | None = None,
+              start: dict[str, float] | None = None, stribeck: bool = True,
               seed: int = 0, max_nfev: int = 400,
               progress: Callable[[int], None] | None = None) -> Fit:
     """Fit one LuGre-family model (I, II, III-A, III-B) by output error.
@@ -455,6 +563,8 @@ def fit_model(segments: Sequence[Segment], model: str, base: FrictionConfig, *,
         n_starts: Number of starts when ``starts`` is not given.
         start: The data start to scatter (default :func:`data_start`; any superset of the
             model's parameters, e.g. one computed for III-B, serves every model).
+        stribeck: Fit the Stribeck hump (mu_s, alpha); False: ``mu_s = mu_c``, ``alpha = 0``
+            (constant-speed runs cannot separate a hump from mu_c).
         seed: Seed of the scattered starts.
         max_nfev: Simulation budget per start.
         progress: Called with 1 after each start.
@@ -469,20 +579,24 @@ def fit_model(segments: Sequence[Segment], model: str, base: FrictionConfig, *,
     n = sum(int(m.shape[0]) for m in measured)
     if n == 0:
         raise IdentificationError('no samples to fit')
-    names = _layout(model)
+    layout = (model, fits_tissue(model, base), stribeck)
+    names = _layout(layout)
     lower = np.array([_LOWER[name] for name in names])
     upper = np.array([_UPPER.get(name, np.inf) for name in names])
     count = [0]
 
     def residuals(x: FloatArray) -> FloatArray:
         count[0] += 1
-        config = model_config(base, model, _to_values(model, x))
+        config = model_config(base, model, _to_values(layout, x))
         return np.concatenate([simulate(rec, config)[mask] - m
                                for (rec, mask), m in zip(segments, measured, strict=True)])
 
-    vectors = ([_clip(model, _to_vector(model, s)) for s in starts] if starts is not None
-               else _starts(model, {name: (start or data_start(segments, 'III-B', base))[name]
-                                    for name in MODEL_PARAMETERS[model]}, n_starts, seed))
+    if starts is not None:
+        vectors = [_clip(layout, _to_vector(layout, s)) for s in starts]
+    else:
+        first = start or data_start(segments, 'III-B', base)
+        vectors = _starts(layout, {name: first[name] for name in fitted_names(model, base)},
+                          n_starts, seed)
     best = None
     for x0 in vectors:
         scale = np.where(np.abs(x0) > 0.0, np.abs(x0), 1.0)
@@ -498,7 +612,7 @@ def fit_model(segments: Sequence[Segment], model: str, base: FrictionConfig, *,
         if progress is not None:
             progress(1)
     assert best is not None
-    values = _to_values(model, best.x)
+    values = _to_values(layout, best.x)
     return Fit(model, values, math.sqrt(2.0 * best.cost / n), n, len(vectors), count[0])
 
 

@@ -31,6 +31,7 @@ FloatArray = npt.NDArray[np.float64]
 PARAMETER_UNITS: dict[str, str] = {
     'sigma0': 'N/m', 'sigma1': 'N s/m', 'sigma2': 'N s/m', 'mu_s': 'N', 'mu_c': 'N',
     'alpha': 's/m', 'lambda': '-', 'karnopp_coulomb': 'N', 'karnopp_viscous': 'N s/m',
+    'tissue_stiffness': 'N/m', 'tissue_damping': 'N s/m',
 }
 NODE_FRICTION = 'friction_estimator'
 NODE_OBSERVER = 'velocity_observer'

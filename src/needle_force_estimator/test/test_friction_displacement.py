@@ -298,3 +298,26 @@ def test_tissue_engagement_scales_with_the_contact() -> None:
     full = friction.run(stamps, v, 0.038, dataclasses.replace(contact, tissue_engagement='whole'),
                         position=v * stamps)
     assert not np.allclose(full.force, a.force)
+
+
+def test_tissue_surface_moves_with_the_tissue_state() -> None:
+    # tip inside the tissue (L < thickness): the dragged tissue carries its surface, so the
+    # load is F_n(L - x_t) with x_t the tissue displacement before the step; through a slab
+    # (L = thickness) both faces move and the load is F_n(L)
+    cfg = dataclasses.replace(MODEL_II, model='III-B', tissue_stiffness=300.0,
+                              tissue_damping=60.0, tissue_thickness=0.076)
+    intensity = cfg.intensity
+    model = FrictionModel(cfg)
+    for k in range(1, 1500):
+        t = k * 1e-3
+        length = 0.03 + 0.01 * t
+        x_before = model.tissue_displacement
+        out = model.update(t, 0.01, length, position=0.01 * t)
+        assert out is not None
+        assert out.normal_load == pytest.approx(
+            friction.normal_load_iii_b(length - x_before, cfg.ramp_width, intensity), rel=1e-12)
+    assert model.tissue_displacement > 1e-3  # dragged forward by ~F/k_t: the shift matters
+    out = model.update(1.5, 0.01, 0.076, position=0.015)
+    assert out is not None
+    assert out.normal_load == pytest.approx(
+        friction.normal_load_iii_b(0.076, cfg.ramp_width, intensity), rel=1e-12)

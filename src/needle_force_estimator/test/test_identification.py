@@ -111,3 +111,47 @@ def test_slow_gain_choice_prefers_the_velocity_that_drove_the_truth():
     best, table = ident.choose_slow_gain([rec], BASE, grid=[5.0, 50.0, 400.0])
     assert best == 400.0
     assert table[0][1] > table[-1][1]
+
+
+TISSUE_BASE = FrictionConfig(contact_mode='tracked', entry_position=0.0, tissue_thickness=0.12,
+                             velocity_source='fast', bristle_drive='displacement',
+                             tissue_stiffness=1.0, tissue_damping=1.0)
+TISSUE_TRUE = {'sigma0': 2000.0, 'sigma1': 100.0, 'sigma2': 20.0, 'mu_s': 0.5, 'mu_c': 0.5,
+               'alpha': 0.0, 'lambda': 2.0, 'tissue_stiffness': 300.0, 'tissue_damping': 60.0}
+
+
+def test_tissue_state_is_recovered_from_an_insertion_retraction() -> None:
+    """Insert 60 mm (cutting), hold, retract: the fit on the retraction alone (tip behind its
+    deepest point, friction only) recovers the tissue's k_t, c_t and the friction values."""
+    dt = 1e-3
+    t = np.arange(1, 14001) * dt
+    speed = 0.0127
+    t_in, t_hold = 0.06 / speed, 3.0
+    depth = np.where(t < t_in, speed * t,
+                     np.where(t < t_in + t_hold, 0.06,
+                              np.maximum(0.06 - speed * (t - t_in - t_hold), 0.005)))
+    t_wrench = t[4::5]
+    rec = ident.make_recording('insertion', t, depth, t_wrench, np.zeros(t_wrench.size),
+                               observer_config=ObserverConfig(fast_gains=(400.0, 40000.0)),
+                               friction_config=TISSUE_BASE, mass=MASS)
+    truth = ident.simulate(rec, ident.model_config(TISSUE_BASE, 'III-B', TISSUE_TRUE))
+    rng = np.random.default_rng(3)
+    cutting = 0.3 * ident.cutting_mask(rec, TISSUE_BASE)  # a tip force while advancing
+    force_z = truth + cutting + MASS * rec.acceleration + 2e-3 * rng.standard_normal(truth.size)
+    rec = ident.Recording(rec.name, rec.stamps, rec.position, rec.velocity_fast,
+                          rec.velocity_slow, rec.acceleration, force_z, rec.contact_length,
+                          MASS, rec.joint_stamps, rec.joint_positions, rec.observer_config,
+                          'fast')
+    ident.check_identification(rec, TISSUE_BASE, tip_free=True)
+    with pytest.raises(ident.IdentificationError, match='cutting'):
+        ident.check_identification(rec, TISSUE_BASE)
+    free = ident.tip_free_mask(rec, TISSUE_BASE)
+    assert not np.any(free & (cutting > 0))
+    assert free.sum() > 500
+    start = {name: value * (1.4 if k % 2 else 0.7) for k, (name, value)
+             in enumerate(TISSUE_TRUE.items())}
+    fit = ident.fit_model([(rec, free)], 'III-B', TISSUE_BASE, starts=[start], stribeck=False)
+    for name in ('tissue_stiffness', 'tissue_damping', 'mu_c', 'sigma2'):
+        assert fit.values[name] == pytest.approx(TISSUE_TRUE[name], rel=0.05), name
+    assert fit.values['mu_s'] == fit.values['mu_c'] and fit.values['alpha'] == 0.0
+    assert fit.rmse < 3e-3  # the noise level

@@ -70,6 +70,13 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument('--slow-gain', type=float,
                         help='use this a1s instead of choosing it (1/s)')
     parser.add_argument('--no-cycles', action='store_true', help='skip the per-cycle fits')
+    parser.add_argument('--no-stribeck', action='store_true',
+                        help='fit no Stribeck hump (mu_s = mu_c, alpha = 0): constant-speed '
+                        'runs cannot separate one from mu_c')
+    parser.add_argument('--tip-free', action='store_true',
+                        help='insertion bags: fit on the samples whose tip is behind its '
+                        'deepest point (the retraction: friction only); the model runs over the '
+                        'whole bag')
     parser.add_argument('--joint-topic', default='/needle/joint_states')
     parser.add_argument('--wrench-topic', default='/needle/wrench')
     parser.add_argument('--quiet', action='store_true', help='no progress bars')
@@ -170,7 +177,7 @@ def _identify(args: argparse.Namespace) -> int:
             for p in args.bags]
     recordings = _recordings(bags, configs, mass)
     for rec in recordings:
-        ident.check_identification(rec, configs.friction)
+        ident.check_identification(rec, configs.friction, tip_free=args.tip_free)
 
     # -- slow observer (001)
     slow_gains = None
@@ -187,8 +194,11 @@ def _identify(args: argparse.Namespace) -> int:
         slow_gains = [a1s, a1s * a1s / 4.0]
 
     # -- fits: pooled over all bags, then per cycle
-    everything = [(rec, np.ones(rec.size, dtype=bool)) for rec in recordings]
-    cycles = [(rec, mask) for rec in recordings for mask in ident.cycle_masks(rec)]
+    scored = [ident.tip_free_mask(rec, configs.friction) if args.tip_free
+              else np.ones(rec.size, dtype=bool) for rec in recordings]
+    everything = list(zip(recordings, scored, strict=True))
+    cycles = [(rec, mask & free) for rec, free in everything for mask in ident.cycle_masks(rec)
+              if np.any(mask & free)]
     dynamic = [m for m in models if m != 'karnopp']
     per_cycle_fits = 0 if args.no_cycles else len(cycles)
     total = len(dynamic) * (args.starts + per_cycle_fits)
@@ -205,6 +215,7 @@ def _identify(args: argparse.Namespace) -> int:
             bar.set_postfix_str(f'{model} pooled')
             pooled[model] = ident.fit_model(everything, model, configs.friction,
                                             n_starts=args.starts, start=pooled_start,
+                                            stribeck=not args.no_stribeck,
                                             progress=bar.update)
             if args.no_cycles:
                 continue
@@ -214,7 +225,7 @@ def _identify(args: argparse.Namespace) -> int:
             for cycle in cycles:
                 cycle_fits[model].append(ident.fit_model(
                     [cycle], model, configs.friction, starts=[pooled[model].values],
-                    progress=bar.update))
+                    stribeck=not args.no_stribeck, progress=bar.update))
 
     # every section carries the Karnopp fit too: those keys are friction_estimator's
     karnopp = pooled['karnopp'].values if 'karnopp' in pooled else {}
@@ -223,9 +234,9 @@ def _identify(args: argparse.Namespace) -> int:
                     for m in models}
     simulated = {rec.name: {m: _model_force(rec, FrictionConfig.from_parameters(model_params[m]))
                             for m in models} for rec in recordings}
-    rmse = {m: {rec.name: ident.rmse_row(rec.velocity_fast,
-                                         simulated[rec.name][m] - rec.measured_friction)
-                for rec in recordings} for m in models}
+    rmse = {m: {rec.name: ident.rmse_row(rec.velocity_fast, np.where(
+        mask, simulated[rec.name][m] - rec.measured_friction, np.nan))
+                for rec, mask in everything} for m in models}
 
     # -- write (nothing above writes)
     document = rep.fitted_document(base_doc, model_params, models[0], slow_gains)
@@ -317,7 +328,7 @@ def _identify_report(args: argparse.Namespace, recordings: Sequence[ident.Record
                       + ' |', '', '![slow observer](slow_observer.png)', '']
     lines += ['## Parameters (002 Tables 2-4)', '']
     for model in models:
-        names_m = ident.MODEL_PARAMETERS[model]
+        names_m = ident.fitted_names(model, configs.friction)
         lines += [rep.parameter_table(f'Model {model}', names_m, pooled[model].values,
                                       [f.values for f in cycle_fits[model]]), '',
                   f'Pooled fit RMSE {1e3 * pooled[model].rmse:.2f} mN over '
