@@ -19,11 +19,17 @@ options on). Printed per bag and configuration:
   displacement-driven bristle, the truth relative displacement), a scoring device only this
   benchmark uses; its friction RMSE and its all-phase tip RMSE.
 
-Live runs are not started by this script: the "causal" row is the live pipeline's computation on
-the recorded inputs, and ``--demo BAG`` scores a `make demo` recording's own live estimates
-("live" row) beside both presets run offline on its inputs.
+By default everything runs offline: the "causal" row is the live pipeline's computation on the
+recorded inputs, and ``--demo BAG`` scores a `make demo` recording's own live estimates ("live"
+row) beside both presets run offline on its inputs. ``--live`` runs the live pipeline instead:
+``needle_pipeline`` (``use_sim_time``, the configuration written as the three nodes' sections)
+fed by ``bag_player`` in real time (``--wait-for-subscribers 1``), once with the paper and once
+with the new configuration (its live form, the "causal" one), scored from the CuttingForce
+messages that arrived, the offline floor beside each; it takes each bag's duration twice, so
+``--bags`` picks a subset.
 
     python benchmarks/accuracy.py [BAG ...] [--demo bags/demo/porcine_tissue_...]
+    python benchmarks/accuracy.py --live --bags identification_case1 insert_12mm_s
 """
 
 from __future__ import annotations
@@ -167,14 +173,8 @@ NEW_FILES = {'insert_1mm_s': 'porcine_liver.yaml', 'insert_12mm_s': 'porcine_liv
              'insert_25mm_s': 'porcine_liver.yaml'}
 
 
-def live_estimates(path: Path, n_wrench: int) -> offline.Estimates | None:
-    """The estimates a live run recorded in the bag (``/needle/cutting_force``), as Estimates.
-
-    Rows are matched to the wrench samples by stamp; only the fields :func:`score` reads are
-    filled. None when the bag has no estimates.
-    """
-    from needle_force_estimator.cutting import CuttingSeries
-
+def recorded_estimates(path: Path, n_wrench: int) -> offline.Estimates | None:
+    """The estimates a live run recorded in the bag (``/needle/cutting_force``); None if none."""
     with bagio.BagReader(path) as reader:
         if '/needle/cutting_force' not in reader.topics:
             return None
@@ -182,6 +182,18 @@ def live_estimates(path: Path, n_wrench: int) -> offline.Estimates | None:
         decode = reader.decoder('needle_msgs/msg/CuttingForce')
         rows = {msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec: msg
                 for msg in (decode(m.data) for m in reader.messages(['/needle/cutting_force']))}
+    return estimates_of(rows, t_wrench)
+
+
+def estimates_of(rows: dict[int, Any], t_wrench: np.ndarray) -> offline.Estimates:
+    """CuttingForce messages (by stamp [ns]) as Estimates, one row per wrench sample.
+
+    Rows are matched to the wrench samples by stamp; only the fields :func:`score` reads are
+    filled (a wrench sample without an estimate is not valid).
+    """
+    from needle_force_estimator.cutting import CuttingSeries
+
+    n_wrench = t_wrench.size
     keys = np.round(t_wrench * 1e9).astype(np.int64)
     nan = np.full(n_wrench, np.nan)
     cut, fric, inter = nan.copy(), nan.copy(), nan.copy()
@@ -198,6 +210,63 @@ def live_estimates(path: Path, n_wrench: int) -> offline.Estimates | None:
     none: Any = None  # score() reads only the cutting series
     return offline.Estimates(np.zeros(0, dtype=bool), none, np.zeros(0, dtype=bool), none,
                              series, None)
+
+
+def parameter_file(configs: offline.Configs, path: Path) -> Path:
+    """Write a configuration as the three nodes' sections (needle_pipeline takes them)."""
+    import yaml
+
+    nodes = {'velocity_observer': configs.observer, 'friction_estimator': configs.friction,
+             'cutting_estimator': configs.cutting}
+    document = {f'/**/{node}': {'ros__parameters': cfg.to_parameters()}
+                for node, cfg in nodes.items()}
+    path.write_text(yaml.safe_dump(document, sort_keys=False), encoding='utf-8')
+    return path
+
+
+class LiveProbe:
+    """needle_pipeline (ROS time) fed by bag_player in real time; a probe keeps its estimates."""
+
+    def __init__(self, ros: Any, workdir: Path) -> None:
+        """Subscribe to ``/needle/cutting_force`` in ``ros`` (a tests/ros_harness RosContext)."""
+        from needle_msgs.msg import CuttingForce
+
+        from ros_harness import reliable_qos
+
+        self.ros = ros
+        self.workdir = workdir
+        self.rows: dict[int, Any] = {}
+        self.runs = 0
+        node = ros.node('accuracy_probe', namespace='needle')
+        node.create_subscription(CuttingForce, 'cutting_force', self._keep, reliable_qos(50000))
+
+    def _keep(self, msg: Any) -> None:
+        self.rows[msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec] = msg
+
+    def run(self, path: Path, configs: offline.Configs, t_wrench: np.ndarray
+            ) -> tuple[offline.Estimates, str]:
+        """Play the bag once through a fresh pipeline; the estimates and what arrived."""
+        from ros_harness import RosProcess
+
+        self.runs += 1
+        params = parameter_file(configs, self.workdir / f'run{self.runs}.yaml')
+        self.rows = {}
+        ros = self.ros
+        with RosProcess('needle_force_estimator', 'needle_pipeline', ros_args=[
+                '-p', 'use_sim_time:=true', '--params-file', str(params)]) as pipeline:
+            # the player starts once the pipeline subscribes to what it plays
+            with RosProcess('needle_force_estimator', 'bag_player', [
+                    str(path), '--wait-for-subscribers', '1', '--delay', '1.0']) as player:
+                duration = float(t_wrench[-1] - t_wrench[0])
+                if not ros.spin_until(lambda: player.returncode is not None,
+                                      90.0 + 2.0 * duration) or player.returncode != 0:
+                    raise SystemExit(f'accuracy: bag_player failed:\n{player.output()[-2000:]}'
+                                     f'\n{pipeline.output()[-2000:]}')
+            last = -1
+            while len(self.rows) < t_wrench.size and len(self.rows) != last:
+                last = len(self.rows)  # until the pipeline's last estimates arrived
+                ros.spin_for(1.0)
+        return estimates_of(self.rows, t_wrench), f'{len(self.rows)}/{t_wrench.size} estimates'
 
 
 def configure(name: str, label: str) -> offline.Configs:
@@ -229,22 +298,45 @@ def run_config(bag: dict[str, np.ndarray], configs: offline.Configs
     return score(bag, est), floor(bag, configs, est)
 
 
+COLUMNS = ['friction', 'tip all', *(f'tip {p}' for p in PHASES), 'event peak']
+
+
+def row(name: str, label: str, result: dict[str, float], fl: dict[str, float] | None,
+        note: str = '') -> str:
+    """One table line: the errors of a run, the floor beside it."""
+    cells = ''.join(f'{result[c]:>11.1f}' for c in COLUMNS)
+    floor_cells = f'{fl["friction"]:>10.1f}{fl["tip all"]:>10.1f}' if fl is not None else ''
+    return f'{name[-22:]:<22}{label:<7}{cells}{floor_cells}{note}'
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('bags', nargs='*', help='bag names under bags/ (default: all)')
+    parser.add_argument('--bags', dest='subset', nargs='+', default=[], metavar='BAG',
+                        help='bag names under bags/ (the same as the positional names)')
     parser.add_argument('--demo', action='append', default=[], metavar='BAG',
                         help='also score a `make demo` recording (porcine_tissue preset): '
                         'the live estimates it holds, and both presets offline')
+    parser.add_argument('--live', action='store_true',
+                        help='run needle_pipeline fed by bag_player (real time, ROS time) for '
+                        'the paper and the new configuration instead of the offline runs')
     args = parser.parse_args(argv)
-    names = args.bags or ([] if args.demo else
-                          [name for name in BAG_CONFIGS if (ROOT / 'bags' / name).is_dir()])
+    chosen = [*args.bags, *args.subset]
+    unknown = [n for n in chosen if n not in BAG_CONFIGS]
+    if unknown:
+        print(f'accuracy: unknown bag {", ".join(unknown)} (known: {", ".join(BAG_CONFIGS)})',
+              file=sys.stderr)
+        return 2
+    names = chosen or ([] if args.demo else
+                       [name for name in BAG_CONFIGS if (ROOT / 'bags' / name).is_dir()])
     for demo in args.demo:
         key = f'demo:{demo}'
         BAG_CONFIGS[key] = ('paper_porcine_tissue.yaml', {})
         NEW_FILES[key] = 'porcine_tissue.yaml'
         names.append(key)
-    columns = ['friction', 'tip all', *(f'tip {p}' for p in PHASES), 'event peak']
-    header = f'{"bag":<22}{"config":<7}' + ''.join(f'{c.replace("tip ", ""):>11}' for c in columns)
+    if args.live:
+        return live_main(names)
+    header = f'{"bag":<22}{"config":<7}' + ''.join(f'{c.replace("tip ", ""):>11}' for c in COLUMNS)
     header += f'{"floor fr":>10}{"floor tip":>10}'
     print('errors in mN (RMSE; "event peak" = largest tip error within 0.5 s after a reversal '
           'or stop); phases: tip RMSE per truth phase')
@@ -257,15 +349,12 @@ def main(argv: list[str] | None = None) -> int:
         for label in ('paper', 'new', 'causal'):
             result, fl = run_config(bag, configure(name, label))
             results[label] = (result, fl)
-            cells = ''.join(f'{result[c]:>11.1f}' for c in columns)
-            print(f'{name[-22:]:<22}{label:<7}{cells}{fl["friction"]:>10.1f}'
-                  f'{fl["tip all"]:>10.1f}', flush=True)
-        live = live_estimates(path, bag['t_wrench'].size) if name.startswith('demo:') else None
+            print(row(name, label, result, fl), flush=True)
+        live = recorded_estimates(path, bag['t_wrench'].size) if name.startswith('demo:') \
+            else None
         if live is not None:
-            result = score(bag, live)
-            cells = ''.join(f'{result[c]:>11.1f}' for c in columns)
-            print(f'{name[-22:]:<22}{"live":<7}{cells}   (the estimates recorded in the run)',
-                  flush=True)
+            print(row(name, 'live', score(bag, live), None,
+                      '   (the estimates recorded in the run)'), flush=True)
         (paper, _), (new, fl_new), (causal, _) = (results[k] for k in ('paper', 'new', 'causal'))
         ratios.append(f'{name[-22:]:<22}' + ''.join(
             f'{paper[c] / new[c]:>9.1f}x' for c in ('friction', 'tip all', 'event peak'))
@@ -276,6 +365,42 @@ def main(argv: list[str] | None = None) -> int:
           'new / floor (friction)')
     print(f'{"bag":<22}' + ''.join(f'{c:>10}' for c in ('fr', 'tip', 'peak', 'fr live',
                                                         'tip live', 'peak live', 'new/floor')))
+    print('\n'.join(ratios))
+    return 0
+
+
+def live_main(names: list[str]) -> int:
+    """The live runs: needle_pipeline fed by bag_player, paper and new, floor beside each."""
+    import tempfile
+
+    sys.path.insert(0, str(ROOT / 'tests'))
+    from ros_harness import RosContext, isolate_environment
+
+    isolate_environment()
+    header = f'{"bag":<22}{"config":<7}' + ''.join(f'{c.replace("tip ", ""):>11}' for c in COLUMNS)
+    print('live: needle_pipeline (use_sim_time) fed by bag_player in real time; errors in mN as '
+          'offline; "new" is the live (causal) configuration; floor as offline')
+    print(header + f'{"floor fr":>10}{"floor tip":>10}   arrived')
+    ratios = []
+    with tempfile.TemporaryDirectory(prefix='accuracy-live-') as tmp, RosContext() as ros:
+        probe = LiveProbe(ros, Path(tmp))
+        for name in names:
+            path = Path(name[5:]) if name.startswith('demo:') else ROOT / 'bags' / name
+            bag = read_bag(path)
+            results = {}
+            for label, config in (('paper', 'paper'), ('new', 'causal')):
+                configs = configure(name, config)
+                _, fl = run_config(bag, configs)
+                live, arrived = probe.run(path, configs, bag['t_wrench'])
+                result = score(bag, live)
+                results[label] = (result, fl)
+                print(row(name, label, result, fl, f'   {arrived}'), flush=True)
+            (paper, _), (new, fl_new) = results['paper'], results['new']
+            ratios.append(f'{name[-22:]:<22}' + ''.join(
+                f'{paper[c] / new[c]:>9.1f}x' for c in ('friction', 'tip all', 'event peak'))
+                + f'{new["friction"] / fl_new["friction"]:>9.2f}x')
+    print('\nratios paper / new (live); new / floor (friction)')
+    print(f'{"bag":<22}' + ''.join(f'{c:>10}' for c in ('fr', 'tip', 'peak', 'new/floor')))
     print('\n'.join(ratios))
     return 0
 
