@@ -75,6 +75,9 @@ NEW = {'observer': {'offline_velocity': 'zero_lag'},
        'friction': {'bristle_drive': 'displacement', 'velocity_source': 'fast',
                     'displacement_deadband': 2.5e-7}}  # one count of the insertion encoder
 PAPER = {'observer': {'offline_velocity': 'causal'}}
+#: The live form's velocity terms take the encoder velocity (2 ms low-pass: ``velocity_filter``,
+#: as porcine_tissue.yaml / porcine_liver.yaml); offline the zero-lag velocity serves.
+LIVE_VELOCITY_FILTER = 0.002
 EVENT_WINDOW = 0.5       # s after a reversal or stop
 MOVING = 5e-4            # m/s: the needle moves above this speed (truth needle_velocity)
 
@@ -283,7 +286,8 @@ def configure(name: str, label: str) -> offline.Configs:
     extra = PAPER if label == 'paper' else {
         'observer': NEW['observer'] if label == 'new' else PAPER['observer'],
         'friction': {**NEW['friction'], 'tissue_stiffness': k_t, 'tissue_damping': c_t,
-                     'damping_rate': 'velocity' if label == 'new' else 'step'}}
+                     'damping_rate': 'velocity' if label == 'new' else 'step',
+                     'velocity_filter': 0.0 if label == 'new' else LIVE_VELOCITY_FILTER}}
     changed = {}
     for stage in ('observer', 'friction', 'cutting'):
         values = {**overrides.get(stage, {}), **extra.get(stage, {})}

@@ -291,8 +291,11 @@ def test_ros2_fallback_param_and_topic(ros: RosContext) -> None:
             '--params-file', str(CFG / 'porcine_liver.yaml')]) as proc:
         assert wait_for_output(proc, 'friction_estimator: model=', ros), proc.output()
         got = _shim('param', 'get', '/needle/friction_estimator', 'sigma2')
-        # porcine_liver.yaml's fitted sigma2
-        assert got.returncode == 0 and got.stdout.strip() == 'Double value is: 19.91', got
+        import yaml
+
+        preset = yaml.safe_load((CFG / 'porcine_liver.yaml').read_text())
+        sigma2 = preset['/**/friction_estimator']['ros__parameters']['sigma2']
+        assert got.returncode == 0 and got.stdout.strip() == f'Double value is: {sigma2}', got
         described = _shim('param', 'describe', '/needle/friction_estimator', 'sigma0')
         assert 'Bristle stiffness sigma0. [N/m] (allowed: > 0)' in described.stdout
         listed = _shim('param', 'list', '/needle/friction_estimator')

@@ -26,11 +26,11 @@
 /**/friction_estimator:
   ros__parameters:
     model: III-B
-    sigma0: 972.6                 # N/m, fitted (identify, above)
-    sigma1: 32.25                 # N s/m, fitted
-    sigma2: 19.91                 # N s/m, fitted
-    mu_c: 0.5205                  # N, fitted
-    mu_s: 0.5205                  # N, = mu_c (--no-stribeck)
+    sigma0: 973.1                 # N/m, fitted (identify, above)
+    sigma1: 35.39                 # N s/m, fitted
+    sigma2: 19.93                 # N s/m, fitted
+    mu_c: 0.5202                  # N, fitted
+    mu_s: 0.5202                  # N, = mu_c (--no-stribeck)
     alpha: 0                      # s/m (--no-stribeck)
     lambda: 0.5                   # fitted (its lower bound: beta(L) barely matters here)
     ramp_width: 0.0025            # m, 2.5 mm (002)
@@ -43,8 +43,9 @@
     velocity_source: fast         # the needle velocity: the tissue state supplies the tissue's
     bristle_drive: displacement   # bristles follow the encoder displacement
     displacement_deadband: 2.5e-7 # m, one insertion-encoder count (2 mm lead / 8000 counts)
-    tissue_stiffness: 359.7       # N/m, fitted (identify, above)
-    tissue_damping: 65.59         # N s/m, fitted
+    velocity_filter: 0.002        # s: the velocity terms take the encoder velocity (2 ms low-pass)
+    tissue_stiffness: 359.8       # N/m, fitted (identify, above)
+    tissue_damping: 65.9          # N s/m, fitted
 /**/cutting_estimator:
   ros__parameters:
     mass: 0.044058                # kg, 44.058 g needle A + holder, weighed (002)

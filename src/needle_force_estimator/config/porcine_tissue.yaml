@@ -36,6 +36,7 @@
     velocity_source: fast        # the needle velocity: the tissue state supplies the tissue's
     bristle_drive: displacement  # bristles follow the encoder displacement
     displacement_deadband: 2.5e-7  # one insertion-encoder count (2 mm lead / 8000 counts)
+    velocity_filter: 0.002        # s: the velocity terms take the encoder velocity (2 ms low-pass)
     tissue_stiffness: 400.0      # N/m
     tissue_damping: 300.0        # N s/m
 /**/cutting_estimator:

@@ -49,6 +49,10 @@ Beyond the papers (issue 15), selected by parameters (defaults: the papers' beha
   ``tissue_engagement='contact'`` the dragged tissue's k_t and c_t scale with L / thickness, and
   while the tip is inside (L < thickness) the tissue carries its surface: the loaded contact is
   ``L - x_t`` (a shaft through the slab keeps L: both faces move).
+- ``velocity_filter`` > 0: the velocity terms (and the tissue's relative velocity) take the
+  encoder's own velocity, the step's displacement over dt through a first-order low-pass of that
+  time constant (a few ms: a few encoder counts of noise, far less lag than an observer's), instead
+  of the velocity given (the live observers'; offline the zero-lag one is as good).
 
 One implementation of each equation (plain module-level scalar ``math`` code in
 :mod:`.friction_kernels`) serves the per-sample :meth:`FrictionModel.update` (run as Python) and
@@ -324,6 +328,12 @@ class FrictionConfig(ParameterConfig):
                               "new state, 'step' the state's own change over the sample step "
                               '(no velocity lag: the choice for a causal velocity).',
                               choices=DAMPING_RATES)
+    velocity_filter: float = param(0.0, 's', "Time constant of the encoder velocity "
+                                   "('displacement'): > 0, the velocity terms take the encoder "
+                                   'displacement per step through a first-order low-pass of '
+                                   "this time constant instead of the observer's velocity (far "
+                                   'less lag live); 0 = the velocity given.', low=0.0, high=1.0,
+                                   reason="0 = the observer's velocity")
     tissue_engagement: str = param('contact', '', "'contact': k_t and c_t are the whole "
                                    "tissue_thickness's and scale with the contact length (only "
                                    "the tissue along the shaft is dragged); 'whole': constant "
@@ -341,6 +351,11 @@ class FrictionConfig(ParameterConfig):
             raise ConfigError(
                 f'tissue_damping={self.tissue_damping}: the tissue state needs '
                 "bristle_drive='displacement' (set tissue_damping: 0.0 for the papers' models)"
+            )
+        if self.velocity_filter > 0.0 and self.bristle_drive != 'displacement':
+            raise ConfigError(
+                f'velocity_filter={self.velocity_filter}: the encoder velocity needs '
+                "bristle_drive='displacement' (set velocity_filter: 0.0 for the papers' models)"
             )
         check_range('mu_s', self.mu_s, at_least=self.mu_c,
                     reason=f'static friction must be >= mu_c={self.mu_c}')
@@ -418,7 +433,7 @@ class FrictionModel:
             load_sample_displacement()  # at construction (node start), not at the first sample
         engaged = cfg.tissue_thickness if cfg.tissue_engagement == 'contact' else 0.0
         self._tissue_args = (cfg.tissue_stiffness, cfg.tissue_damping, cfg.displacement_deadband,
-                             cfg.damping_rate == 'step', engaged)
+                             cfg.damping_rate == 'step', engaged, cfg.velocity_filter)
         self.reset()
 
     @property
@@ -444,6 +459,7 @@ class FrictionModel:
         self._last_position = 0.0
         self._x_t = 0.0
         self._u = 0.0
+        self._w = 0.0
 
     def update(
         self, stamp: float, relative_velocity: float, contact_length: float,
@@ -480,9 +496,10 @@ class FrictionModel:
 
     def _update_displacement(self, stamp: float, velocity: float, contact_length: float,
                              position: float) -> FrictionOutput | None:
-        status, z, force, load, x_t, u, y = SAMPLE_DISPLACEMENT(
+        status, z, force, load, x_t, u, y, w = SAMPLE_DISPLACEMENT(
             self._z, self._last_stamp, self._initialized, self._last_position, self._x_t,
-            self._u, stamp, velocity, position, contact_length, *self._args, *self._tissue_args,
+            self._u, self._w, stamp, velocity, position, contact_length, *self._args,
+            *self._tissue_args,
         )
         if status == REJECTED:
             return None
@@ -491,9 +508,11 @@ class FrictionModel:
         self._last_position = y
         self._x_t = x_t
         self._u = u
+        self._w = w
         self._initialized = True
+        used = w if self._config.velocity_filter > 0.0 else velocity
         return FrictionOutput(
-            force, z, load, contact_length if contact_length > 0.0 else 0.0, velocity - u
+            force, z, load, contact_length if contact_length > 0.0 else 0.0, used - u
         )
 
     def process(
@@ -569,7 +588,7 @@ class FrictionModel:
             raise ConfigError(f'position must have the shape of stamps {stamps.shape}, got '
                               f'{positions.shape}')
         state = np.array([self._z, self._last_stamp, 1.0 if self._initialized else 0.0,
-                          self._last_position, self._x_t, self._u], dtype=np.float64)
+                          self._last_position, self._x_t, self._u, self._w], dtype=np.float64)
         params = np.array((*self._args, *self._tissue_args), dtype=np.float64)  # bool -> 0/1
         n = stamps.shape[0]
         out = np.empty((n, 4), dtype=np.float64)
@@ -577,7 +596,7 @@ class FrictionModel:
         _COMPILED_DISPLACEMENT(stamps, velocity, positions, lengths, state, params, out, flags)
         self._z, self._last_stamp = float(state[0]), float(state[1])
         self._initialized = bool(state[2] != 0.0)
-        self._last_position, self._x_t, self._u = (float(x) for x in state[3:6])
+        self._last_position, self._x_t, self._u, self._w = (float(x) for x in state[3:7])
         valid = flags != REJECTED
         return FrictionRun(
             force=out[:, 0].copy(),

@@ -181,6 +181,18 @@ def _model_i(
     return z, sigma0 * z
 
 
+def _distribution(model: int, length: float, lam: float, ramp_width: float, intensity: float
+                  ) -> tuple[float, float]:
+    # (beta(L), F_n(L)) of the model's load profile: III-A, III-B; 0 and 1 for Model II.
+    if model == MODEL_III_A:
+        return beta_iii_a(length, lam, ramp_width), normal_load_iii_a(length, ramp_width,
+                                                                      intensity)
+    if model == MODEL_III_B:
+        return beta_iii_b(length, lam, ramp_width), normal_load_iii_b(length, ramp_width,
+                                                                      intensity)
+    return 0.0, 1.0
+
+
 def _bristle_step(
     z: float, v: float, dt: float, beta: float, sigma0: float, g: float, z_max: float
 ) -> tuple[float, float]:
@@ -247,15 +259,7 @@ def _sample(
     if model == MODEL_I:
         z_mean, force = _model_i(v, length, sigma0, mu_s, mu_c, alpha)
         return status, z_mean, force + sigma2 * v, 1.0
-    if model == MODEL_III_A:
-        beta = beta_iii_a(length, lam, ramp_width)
-        load = normal_load_iii_a(length, ramp_width, intensity)
-    elif model == MODEL_III_B:
-        beta = beta_iii_b(length, lam, ramp_width)
-        load = normal_load_iii_b(length, ramp_width, intensity)
-    else:
-        beta = 0.0
-        load = 1.0
+    beta, load = _distribution(model, length, lam, ramp_width, intensity)
     g = stribeck(v, mu_s, mu_c, alpha)
     z, z_dot = _bristle_step(z, v, dt, beta, sigma0, g, mu_s / sigma0)
     # 002 eq. 11/19: F = F_n (sigma0 z + sigma1 dz/dt + sigma2 v).
@@ -353,6 +357,7 @@ def _sample_displacement(
     last_position: float,
     x_t: float,
     u: float,
+    w: float,
     stamp: float,
     v: float,
     position: float,
@@ -374,15 +379,19 @@ def _sample_displacement(
     deadband: float,
     rate_by_step: bool,
     engaged_length: float,
-) -> tuple[int, float, float, float, float, float, float]:
+    velocity_tau: float,
+) -> tuple[int, float, float, float, float, float, float, float]:
     # One sample of the displacement-driven model: returns (status, z, force, normal_load, x_t,
-    # u, y); v is the needle velocity, position the encoder's needle position, y the position
+    # u, y, w); v is the needle velocity, position the encoder's needle position, y the position
     # through a play (backlash) operator of width deadband: a dither within one encoder count
     # is no motion (else each back-step ratchets the bristle state down while the needle holds).
-    # Models I and Karnopp are static: as _sample (no bristle state, no tissue).
+    # With velocity_tau > 0 the velocity terms take w, the step's displacement dy/dt through a
+    # first-order low-pass of time constant velocity_tau (exact for dy/dt held over the step),
+    # instead of v: the encoder's own velocity, with far less lag than an observer's; it starts
+    # at v. Models I and Karnopp are static: as _sample (no bristle state, no tissue).
     if not (math.isfinite(stamp) and math.isfinite(v) and math.isfinite(length)
             and math.isfinite(position)):
-        return REJECTED, z, 0.0, 0.0, x_t, u, last_position
+        return REJECTED, z, 0.0, 0.0, x_t, u, last_position, w
     status = UPDATED
     dt = stamp - last_stamp
     half = 0.5 * deadband
@@ -400,16 +409,22 @@ def _sample_displacement(
         z = 0.0
         x_t = 0.0
         u = 0.0
+        w = v
+    if velocity_tau > 0.0:
+        if dt > 0.0:
+            decay = math.exp(-dt / velocity_tau)
+            w = decay * w + (1.0 - decay) * dx / dt
+        v = w
     if model == MODEL_KARNOPP or model == MODEL_I:
         status_s, z_s, force_s, load_s = _sample(
             0.0, 0.0, True, 0.0, v, length, model, sigma0, sigma1, sigma2, mu_s, mu_c, alpha,
             lam, ramp_width, intensity, coulomb, viscous)
-        return status, z_s, force_s, load_s, 0.0, 0.0, y
+        return status, z_s, force_s, load_s, 0.0, 0.0, y, w
     if length <= MIN_CONTACT_LENGTH:
         # no contact: the bristles let go, the tissue relaxes freely (c_t u + k_t x = 0)
         if c_t > 0.0:
             x_t = x_t * math.exp(-k_t * dt / c_t)
-        return status, 0.0, 0.0, 0.0, x_t, 0.0, y
+        return status, 0.0, 0.0, 0.0, x_t, 0.0, y, w
     loaded = length
     if c_t > 0.0 and engaged_length > 0.0 and length < engaged_length:
         # the tip inside the tissue: its surface moved with the tissue (x_t), so the shaft in
@@ -419,15 +434,7 @@ def _sample_displacement(
             loaded = engaged_length
         if loaded <= MIN_CONTACT_LENGTH:
             loaded = MIN_CONTACT_LENGTH
-    if model == MODEL_III_A:
-        beta = beta_iii_a(loaded, lam, ramp_width)
-        load = normal_load_iii_a(loaded, ramp_width, intensity)
-    elif model == MODEL_III_B:
-        beta = beta_iii_b(loaded, lam, ramp_width)
-        load = normal_load_iii_b(loaded, ramp_width, intensity)
-    else:
-        beta = 0.0
-        load = 1.0
+    beta, load = _distribution(model, loaded, lam, ramp_width, intensity)
     if c_t > 0.0 and engaged_length > 0.0 and length < engaged_length:
         # only the tissue along the shaft is dragged: its stiffness and damping scale with the
         # contact length (k_t, c_t are those of the whole thickness engaged_length)
@@ -436,7 +443,7 @@ def _sample_displacement(
     if c_t <= 0.0:  # rigid tissue: the relative motion is the needle's
         z_new, force = _displacement_force(z, dx, v, dt, rate_by_step, beta, load, sigma0,
                                            sigma1, sigma2, mu_s, mu_c, alpha)
-        return status, z_new, force, load, 0.0, 0.0, y
+        return status, z_new, force, load, 0.0, 0.0, y, w
     # Newton (secant derivative) on the tissue velocity from the previous one; the residual
     # grows with u (the friction falls as the tissue follows the needle), its slope >= c_t.
     r, z_new, force = _tissue_residual(u, z, dx, v, dt, rate_by_step, x_t, k_t, c_t, beta,
@@ -454,7 +461,7 @@ def _sample_displacement(
                                            load, sigma0, sigma1, sigma2, mu_s, mu_c, alpha)
         if abs(step) <= TISSUE_TOLERANCE:
             break
-    return status, z_new, force, load, x_t + u * dt, u, y
+    return status, z_new, force, load, x_t + u * dt, u, y, w
 
 
 def _kernel_displacement(
@@ -468,23 +475,24 @@ def _kernel_displacement(
     flags: npt.NDArray[np.int8],
 ) -> None:
     # Batch loop over _sample_displacement. state = [z, last_stamp, initialized, last_position,
-    # x_t, u] (in place); params = [model, sigma0, sigma1, sigma2, mu_s, mu_c, alpha, lambda, w,
-    # f, C, B, k_t, c_t, deadband, rate_by_step, engaged_length]; out = (n, 4) force,
-    # bristle_state,
-    # normal_load, v - u.
+    # x_t, u, w] (in place); params = [model, sigma0, sigma1, sigma2, mu_s, mu_c, alpha, lambda,
+    # ramp width, f, C, B, k_t, c_t, deadband, rate_by_step, engaged_length, velocity_tau];
+    # out = (n, 4) force, bristle_state, normal_load, relative velocity (the velocity used - u).
     z = state[0]
     last_stamp = state[1]
     initialized = state[2] != 0.0
     last_position = state[3]
     x_t = state[4]
     u = state[5]
+    w = state[6]
     model = int(params[0])
+    encoder = params[17] > 0.0
     for i in range(stamps.shape[0]):
-        status, z, force, load, x_t, u, y = _sample_displacement(
-            z, last_stamp, initialized, last_position, x_t, u, stamps[i], velocities[i],
+        status, z, force, load, x_t, u, y, w = _sample_displacement(
+            z, last_stamp, initialized, last_position, x_t, u, w, stamps[i], velocities[i],
             positions[i], lengths[i], model, params[1], params[2], params[3], params[4],
             params[5], params[6], params[7], params[8], params[9], params[10], params[11],
-            params[12], params[13], params[14], params[15] != 0.0, params[16],
+            params[12], params[13], params[14], params[15] != 0.0, params[16], params[17],
         )
         flags[i] = status
         if status == REJECTED:
@@ -499,19 +507,20 @@ def _kernel_displacement(
         out[i, 0] = force
         out[i, 1] = z
         out[i, 2] = load
-        out[i, 3] = velocities[i] - u
+        out[i, 3] = (w if encoder else velocities[i]) - u
     state[0] = z
     state[1] = last_stamp
     state[2] = 1.0 if initialized else 0.0
     state[3] = last_position
     state[4] = x_t
     state[5] = u
+    state[6] = w
 
 
 #: The compiled family (numba dispatchers; the Python functions without numba).
 _COMPILED = compile_family(globals(), (
     'stribeck', '_sign', '_model_i_shape', 'beta_iii_a', 'beta_iii_b', 'normal_load_iii_a',
-    'normal_load_iii_b', '_model_i', '_bristle_step', '_sample', '_kernel',
+    'normal_load_iii_b', '_model_i', '_distribution', '_bristle_step', '_sample', '_kernel',
     '_displacement_force', '_tissue_residual', '_sample_displacement', '_kernel_displacement'))
 #: The batch kernel, compiled: ``KERNEL(stamps, velocities, lengths, state, params, out, flags)``.
 KERNEL = _COMPILED['_kernel']
@@ -532,9 +541,9 @@ def load_sample_displacement() -> None:
     A node calls it at start: numba loads a cached function at its first call (~0.5 s), which
     at the first sample would hold that sample past its consumers' wait.
     """
-    SAMPLE_DISPLACEMENT(0.0, 0.0, True, 0.0, 0.0, 0.0, 1e-3, 1e-3, 1e-6, 0.05, MODEL_III_B,
-                        1203.0, 374.0, 14.0, 0.788, 0.033, 88.0, 5.0, 0.0025, 14.0, 0.033,
-                        14.0, 300.0, 1000.0, 2.5e-7, False, 0.076)
+    SAMPLE_DISPLACEMENT(0.0, 0.0, True, 0.0, 0.0, 0.0, 0.0, 1e-3, 1e-3, 1e-6, 0.05,
+                        MODEL_III_B, 1203.0, 374.0, 14.0, 0.788, 0.033, 88.0, 5.0, 0.0025, 14.0,
+                        0.033, 14.0, 300.0, 1000.0, 2.5e-7, False, 0.076, 0.002)
 
 
 def warm_up() -> None:
@@ -544,9 +553,9 @@ def warm_up() -> None:
            np.zeros(3), np.array([MODEL_III_B, 1203.0, 374.0, 14.0, 0.788, 0.033, 88.0, 5.0,
                                   0.0025, 14.0, 0.033, 14.0]), out, np.empty(2, np.int8))
     KERNEL_DISPLACEMENT(np.array([0.0, 1e-3]), np.array([1e-3, 1e-3]), np.array([0.0, 1e-6]),
-                        np.array([0.05, 0.05]), np.zeros(6),
+                        np.array([0.05, 0.05]), np.zeros(7),
                         np.array([MODEL_III_B, 1203.0, 374.0, 14.0, 0.788, 0.033, 88.0, 5.0,
                                   0.0025, 14.0, 0.033, 14.0, 300.0, 1000.0, 2.5e-7, 1.0,
-                                  0.076]),
+                                  0.076, 0.002]),
                         np.empty((2, 4)), np.empty(2, np.int8))
     load_sample_displacement()

@@ -218,11 +218,17 @@ def plot_time(path: Path, title: str, stamps: FloatArray, measured: FloatArray,
     ax.plot(t, measured, color='0.4', lw=0.8, label='measured F_int')
     for name, force in models.items():
         ax.plot(t, force, lw=1.0, label=name)
+    _finish_time_plot(plt, fig, ax, path, title, ylabel, ncol=3)
+
+
+def _finish_time_plot(plt: Any, fig: Any, ax: Any, path: Path, title: str, ylabel: str, *,
+                      ncol: int) -> None:
+    """Label, grid, legend and save a plot against time, then close it."""
     ax.set_xlabel('time [s]')
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, ncol=3)
+    ax.legend(fontsize=8, ncol=ncol)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -236,14 +242,7 @@ def plot_residuals(path: Path, title: str, stamps: FloatArray,
     t = stamps - stamps[0]
     for name, error in residuals.items():
         ax.plot(t, 1e3 * error, lw=0.7, label=name)
-    ax.set_xlabel('time [s]')
-    ax.set_ylabel('model - measured [mN]')
-    ax.set_title(title)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, ncol=5)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _finish_time_plot(plt, fig, ax, path, title, 'model - measured [mN]', ncol=5)
 
 
 def plot_slow_gain(path: Path, table: Sequence[tuple[float, float]], best: float) -> None:

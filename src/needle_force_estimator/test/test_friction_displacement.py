@@ -321,3 +321,31 @@ def test_tissue_surface_moves_with_the_tissue_state() -> None:
     assert out is not None
     assert out.normal_load == pytest.approx(
         friction.normal_load_iii_b(0.076, cfg.ramp_width, intensity), rel=1e-12)
+
+
+def test_encoder_velocity_is_a_first_order_lowpass_of_the_displacement() -> None:
+    # from rest at t = 0 (w starts at the given velocity, 0) the needle moves at constant speed
+    # v: the step displacement over dt is v, so w_n = v (1 - exp(-n dt / tau)) exactly
+    tau, v, dt = 0.002, 4e-3, 1e-3
+    cfg = dataclasses.replace(MODEL_II, velocity_filter=tau)
+    stamps = np.arange(0, 200) * dt
+    given = np.zeros(stamps.size)  # the observer's velocity: ignored after the first sample
+    fr = friction.run(stamps, given, 0.076, cfg, position=v * stamps)
+    np.testing.assert_allclose(fr.relative_velocity, v * -np.expm1(-stamps / tau), rtol=1e-12,
+                               atol=1e-15)
+    # the velocity terms take it: the same force as the model fed that velocity directly
+    direct = friction.run(stamps, v * -np.expm1(-stamps / tau), 0.076, MODEL_II,
+                          position=v * stamps)
+    np.testing.assert_allclose(fr.force, direct.force, rtol=1e-12, atol=1e-15)
+    # per sample (the nodes) as in the batch (offline), with the tissue state
+    cfg = dataclasses.replace(cfg, tissue_stiffness=300.0, tissue_damping=100.0)
+    batch = friction.run(stamps, given, 0.076, cfg, position=v * stamps)
+    model = FrictionModel(cfg)
+    for k, t in enumerate(stamps):
+        out = model.update(t, 0.0, 0.076, position=v * t)
+        assert out is not None
+        assert out.force == pytest.approx(batch.force[k], rel=1e-12, abs=1e-15)
+        assert out.relative_velocity == pytest.approx(batch.relative_velocity[k], rel=1e-12,
+                                                      abs=1e-15)
+    with pytest.raises(ConfigError, match='velocity_filter'):
+        dataclasses.replace(MODEL_II, bristle_drive='velocity', velocity_filter=tau)

@@ -149,6 +149,16 @@ def _mass(params_file: str, configs: Configs) -> float:
                       'F_int = force.z - m*a needs it')
 
 
+def _load(params_file: str) -> tuple[Path, Configs, float]:
+    """The parameter file (checked: exists, known keys), its configs and the needle mass."""
+    path = Path(params_file)
+    if not path.is_file():
+        raise ConfigError(f'{path}: no such parameter file')
+    _check_keys(path)
+    configs = load_configs(path)
+    return path, configs, _mass(params_file, configs)
+
+
 def _recordings(bags: Sequence[_Bag], configs: Configs, mass: float) -> list[ident.Recording]:
     return [ident.make_recording(b.name, b.joint_stamps, b.joint_positions, b.wrench_stamps,
                                  b.force_z, observer_config=configs.observer,
@@ -166,12 +176,7 @@ def _identify(args: argparse.Namespace) -> int:
     if args.starts < 1:
         raise ConfigError(f'--starts={args.starts}: must be >= 1')
     models = list(dict.fromkeys(args.model or ident.FIT_MODELS))
-    base_path = Path(args.params_file)
-    if not base_path.is_file():
-        raise ConfigError(f'{base_path}: no such parameter file')
-    _check_keys(base_path)
-    configs = load_configs(base_path)
-    mass = _mass(args.params_file, configs)
+    base_path, configs, mass = _load(args.params_file)
     base_doc = yaml.safe_load(base_path.read_text(encoding='utf-8'))
     bags = [_read_bag(p, configs.observer.joint, args.joint_topic, args.wrench_topic)
             for p in args.bags]
@@ -355,12 +360,7 @@ def _model_sections(path: Path) -> dict[str, FrictionConfig]:
 
 def _predict(args: argparse.Namespace) -> int:
     started = time.monotonic()
-    path = Path(args.params_file)
-    if not path.is_file():
-        raise ConfigError(f'{path}: no such parameter file')
-    _check_keys(path)
-    configs = load_configs(path)
-    mass = _mass(args.params_file, configs)
+    path, configs, mass = _load(args.params_file)
     models = _model_sections(path)
     if args.model:
         missing = [m for m in args.model if m not in models]
