@@ -290,9 +290,7 @@ def _kernel(
         )
         flags[i] = status
         if status == REJECTED:
-            out[i, 0] = math.nan
-            out[i, 1] = math.nan
-            out[i, 2] = math.nan
+            out[i, :] = math.nan
             continue
         last_stamp = stamps[i]
         initialized = True
@@ -496,10 +494,7 @@ def _kernel_displacement(
         )
         flags[i] = status
         if status == REJECTED:
-            out[i, 0] = math.nan
-            out[i, 1] = math.nan
-            out[i, 2] = math.nan
-            out[i, 3] = math.nan
+            out[i, :] = math.nan
             continue
         last_stamp = stamps[i]
         last_position = y
