@@ -11,10 +11,10 @@ options on). Printed per bag and configuration:
   ``cutting_force + puncture_force``: the force on the tip), and over all samples;
 * the largest tip-force error [mN] within 0.5 s after a reversal or a stop of the needle;
 * the new estimator with the live pipeline's causal velocity ("causal": what
-  ``needle_pipeline`` computes when no sample is lost; the pipeline runs the same core). On the
-  Gellan bags (strong Stribeck drop) it takes the bristle damping rate from the state's step
-  (``damping_rate: step``), offline from the zero-lag velocity (``velocity``); the porcine
-  presets keep ``velocity`` for both (measured better there);
+  ``needle_pipeline`` computes when no sample is lost; the pipeline runs the same core). Its
+  velocity terms take the encoder velocity (``velocity_filter`` 2 ms, as the porcine presets):
+  with it the bristle damping rate from the velocity (``damping_rate: velocity``) beats the
+  state's own step on every Gellan bag, so both forms keep ``velocity``;
 * the floor: the same friction model driven by the truth ``relative_velocity`` (and, for the
   displacement-driven bristle, the truth relative displacement), a scoring device only this
   benchmark uses; its friction RMSE and its all-phase tip RMSE.
@@ -286,7 +286,6 @@ def configure(name: str, label: str) -> offline.Configs:
     extra = PAPER if label == 'paper' else {
         'observer': NEW['observer'] if label == 'new' else PAPER['observer'],
         'friction': {**NEW['friction'], 'tissue_stiffness': k_t, 'tissue_damping': c_t,
-                     'damping_rate': 'velocity' if label == 'new' else 'step',
                      'velocity_filter': 0.0 if label == 'new' else LIVE_VELOCITY_FILTER}}
     changed = {}
     for stage in ('observer', 'friction', 'cutting'):
