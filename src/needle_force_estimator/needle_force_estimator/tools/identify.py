@@ -70,6 +70,13 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument('--slow-gain', type=float,
                         help='use this a1s instead of choosing it (1/s)')
     parser.add_argument('--no-cycles', action='store_true', help='skip the per-cycle fits')
+    parser.add_argument('--no-stribeck', action='store_true',
+                        help='fit no Stribeck hump (mu_s = mu_c, alpha = 0): constant-speed '
+                        'runs cannot separate one from mu_c')
+    parser.add_argument('--tip-free', action='store_true',
+                        help='insertion bags: fit on the samples whose tip is behind its '
+                        'deepest point (the retraction: friction only); the model runs over the '
+                        'whole bag')
     parser.add_argument('--joint-topic', default='/needle/joint_states')
     parser.add_argument('--wrench-topic', default='/needle/wrench')
     parser.add_argument('--quiet', action='store_true', help='no progress bars')
@@ -142,6 +149,16 @@ def _mass(params_file: str, configs: Configs) -> float:
                       'F_int = force.z - m*a needs it')
 
 
+def _load(params_file: str) -> tuple[Path, Configs, float]:
+    """The parameter file (checked: exists, known keys), its configs and the needle mass."""
+    path = Path(params_file)
+    if not path.is_file():
+        raise ConfigError(f'{path}: no such parameter file')
+    _check_keys(path)
+    configs = load_configs(path)
+    return path, configs, _mass(params_file, configs)
+
+
 def _recordings(bags: Sequence[_Bag], configs: Configs, mass: float) -> list[ident.Recording]:
     return [ident.make_recording(b.name, b.joint_stamps, b.joint_positions, b.wrench_stamps,
                                  b.force_z, observer_config=configs.observer,
@@ -159,18 +176,13 @@ def _identify(args: argparse.Namespace) -> int:
     if args.starts < 1:
         raise ConfigError(f'--starts={args.starts}: must be >= 1')
     models = list(dict.fromkeys(args.model or ident.FIT_MODELS))
-    base_path = Path(args.params_file)
-    if not base_path.is_file():
-        raise ConfigError(f'{base_path}: no such parameter file')
-    _check_keys(base_path)
-    configs = load_configs(base_path)
-    mass = _mass(args.params_file, configs)
+    base_path, configs, mass = _load(args.params_file)
     base_doc = yaml.safe_load(base_path.read_text(encoding='utf-8'))
     bags = [_read_bag(p, configs.observer.joint, args.joint_topic, args.wrench_topic)
             for p in args.bags]
     recordings = _recordings(bags, configs, mass)
     for rec in recordings:
-        ident.check_identification(rec, configs.friction)
+        ident.check_identification(rec, configs.friction, tip_free=args.tip_free)
 
     # -- slow observer (001)
     slow_gains = None
@@ -187,8 +199,11 @@ def _identify(args: argparse.Namespace) -> int:
         slow_gains = [a1s, a1s * a1s / 4.0]
 
     # -- fits: pooled over all bags, then per cycle
-    everything = [(rec, np.ones(rec.size, dtype=bool)) for rec in recordings]
-    cycles = [(rec, mask) for rec in recordings for mask in ident.cycle_masks(rec)]
+    scored = [ident.tip_free_mask(rec, configs.friction) if args.tip_free
+              else np.ones(rec.size, dtype=bool) for rec in recordings]
+    everything = list(zip(recordings, scored, strict=True))
+    cycles = [(rec, mask & free) for rec, free in everything for mask in ident.cycle_masks(rec)
+              if np.any(mask & free)]
     dynamic = [m for m in models if m != 'karnopp']
     per_cycle_fits = 0 if args.no_cycles else len(cycles)
     total = len(dynamic) * (args.starts + per_cycle_fits)
@@ -205,6 +220,7 @@ def _identify(args: argparse.Namespace) -> int:
             bar.set_postfix_str(f'{model} pooled')
             pooled[model] = ident.fit_model(everything, model, configs.friction,
                                             n_starts=args.starts, start=pooled_start,
+                                            stribeck=not args.no_stribeck,
                                             progress=bar.update)
             if args.no_cycles:
                 continue
@@ -214,7 +230,7 @@ def _identify(args: argparse.Namespace) -> int:
             for cycle in cycles:
                 cycle_fits[model].append(ident.fit_model(
                     [cycle], model, configs.friction, starts=[pooled[model].values],
-                    progress=bar.update))
+                    stribeck=not args.no_stribeck, progress=bar.update))
 
     # every section carries the Karnopp fit too: those keys are friction_estimator's
     karnopp = pooled['karnopp'].values if 'karnopp' in pooled else {}
@@ -223,9 +239,9 @@ def _identify(args: argparse.Namespace) -> int:
                     for m in models}
     simulated = {rec.name: {m: _model_force(rec, FrictionConfig.from_parameters(model_params[m]))
                             for m in models} for rec in recordings}
-    rmse = {m: {rec.name: ident.rmse_row(rec.velocity_fast,
-                                         simulated[rec.name][m] - rec.measured_friction)
-                for rec in recordings} for m in models}
+    rmse = {m: {rec.name: ident.rmse_row(rec.velocity_fast, np.where(
+        mask, simulated[rec.name][m] - rec.measured_friction, np.nan))
+                for rec, mask in everything} for m in models}
 
     # -- write (nothing above writes)
     document = rep.fitted_document(base_doc, model_params, models[0], slow_gains)
@@ -317,7 +333,7 @@ def _identify_report(args: argparse.Namespace, recordings: Sequence[ident.Record
                       + ' |', '', '![slow observer](slow_observer.png)', '']
     lines += ['## Parameters (002 Tables 2-4)', '']
     for model in models:
-        names_m = ident.MODEL_PARAMETERS[model]
+        names_m = ident.fitted_names(model, configs.friction)
         lines += [rep.parameter_table(f'Model {model}', names_m, pooled[model].values,
                                       [f.values for f in cycle_fits[model]]), '',
                   f'Pooled fit RMSE {1e3 * pooled[model].rmse:.2f} mN over '
@@ -344,12 +360,7 @@ def _model_sections(path: Path) -> dict[str, FrictionConfig]:
 
 def _predict(args: argparse.Namespace) -> int:
     started = time.monotonic()
-    path = Path(args.params_file)
-    if not path.is_file():
-        raise ConfigError(f'{path}: no such parameter file')
-    _check_keys(path)
-    configs = load_configs(path)
-    mass = _mass(args.params_file, configs)
+    path, configs, mass = _load(args.params_file)
     models = _model_sections(path)
     if args.model:
         missing = [m for m in args.model if m not in models]
