@@ -83,6 +83,29 @@ def test_identify_writes_the_parameter_file_and_the_report(fitted: Path):
     assert total['III-B'] < 0.5 * total['I'] and total['II'] < 0.5 * total['karnopp']
 
 
+def test_identify_on_a_local_cluster_of_two_workers(fitted: Path, tmp_path: Path):
+    """Bags read and fits run on Dask: the fit of one process; a bad bag left out by name."""
+    folder = tmp_path / 'bags'
+    folder.mkdir()
+    (folder / 'identification_case1').symlink_to(BAGS / 'identification_case1')
+    (folder / 'broken').mkdir()
+    (folder / 'broken' / 'metadata.yaml').write_text('not: a bag\n')
+    out = tmp_path / 'out'
+    result = run_tool(str(folder), '--params-file', str(BASE), '--output',
+                      str(out / 'fitted.yaml'), '--report', str(out / 'report'), '--starts', '2',
+                      '--model', 'III-B', '--no-cycles', '--workers', '2')
+    assert result.returncode == 0, result.stderr
+    assert 'identify: broken:' in result.stderr and '(left out)' in result.stderr
+    assert '1 left out: broken' in result.stdout
+    section = '/**/friction_estimator'
+    ours = yaml.safe_load((out / 'fitted.yaml').read_text())[section]['ros__parameters']
+    theirs = yaml.safe_load((fitted / 'fitted.yaml').read_text())[section]['ros__parameters']
+    lugre = [k for k, v in ours.items()  # the fixture fits Karnopp too
+             if not k.startswith('karnopp') and isinstance(v, float)]
+    assert {'sigma0', 'mu_c'} <= set(lugre)
+    assert {k: ours[k] for k in lugre} == pytest.approx({k: theirs[k] for k in lugre}, rel=1e-9)
+
+
 def test_prediction_reproduces_002s_finding(fitted: Path, predicted: dict):
     table = predicted
     for bag in ('prediction_solid', 'prediction_dashed'):

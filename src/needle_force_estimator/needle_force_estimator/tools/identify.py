@@ -23,6 +23,7 @@ force (truth is used for this scoring mask only).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -49,6 +50,7 @@ from ..friction import MODELS, FrictionConfig  # noqa: E402
 from ..observer import slow_fast_response  # noqa: E402
 from ..offline import Configs, load_configs  # noqa: E402
 from ..params import ConfigError, check_unknown, load_parameter_file  # noqa: E402
+from . import batch  # noqa: E402
 
 TRUTH_TOPIC = '/needle/sim/truth'
 #: a1s candidates: 1 to 400 1/s, factor ~1.5 (001 tuned 9 for gelatin, 22 for agar).
@@ -79,6 +81,13 @@ def _parser() -> argparse.ArgumentParser:
                         'whole bag')
     parser.add_argument('--joint-topic', default='/needle/joint_states')
     parser.add_argument('--wrench-topic', default='/needle/wrench')
+    parser.add_argument('--workers', type=int,
+                        help='read the bags and run the fits in parallel on a Dask LocalCluster '
+                        'of N worker processes (also the default when a folder of bags is '
+                        'named); a bag that cannot be read is reported by name and the fit '
+                        'goes on with the others')
+    parser.add_argument('--scheduler', help='run on the Dask scheduler at ADDRESS '
+                        '(tcp://host:8786) instead of a LocalCluster')
     parser.add_argument('--quiet', action='store_true', help='no progress bars')
     return parser
 
@@ -178,11 +187,78 @@ def _identify(args: argparse.Namespace) -> int:
     models = list(dict.fromkeys(args.model or ident.FIT_MODELS))
     base_path, configs, mass = _load(args.params_file)
     base_doc = yaml.safe_load(base_path.read_text(encoding='utf-8'))
-    bags = [_read_bag(p, configs.observer.joint, args.joint_topic, args.wrench_topic)
-            for p in args.bags]
-    recordings = _recordings(bags, configs, mass)
-    for rec in recordings:
-        ident.check_identification(rec, configs.friction, tip_free=args.tip_free)
+    parallel = (args.workers is not None or args.scheduler is not None
+                or any(Path(p).is_dir() and not batch.is_bag(Path(p)) for p in args.bags))
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError(f'--workers={args.workers}: must be >= 1')
+    paths = [str(p) for p in batch.find_bags(args.bags)] if parallel else list(args.bags)
+    client_context: Any = (batch.dask_client(args.workers, args.scheduler, len(paths))
+                           if parallel else contextlib.nullcontext())
+    with client_context as client:
+        return _fit_and_write(args, started, client, paths, models, base_doc, configs, mass)
+
+
+def _map(client: Any, function: Any, items: Sequence[Any], names: Sequence[str], *extra: Any,
+         quiet: bool, label: str) -> list[batch.Outcome]:
+    """``function(item, *extra)`` for each item: on the Dask client, or here one after another.
+
+    Here an exception propagates; on Dask a failed item comes back as a failed outcome.
+    """
+    if client is not None:
+        return batch.run_tasks(client, function, items, names, *extra, quiet=quiet, label=label)
+    with _progress(len(items), label, quiet) as bar:
+        outcomes = []
+        for item, name in zip(items, names, strict=True):
+            outcomes.append(batch.Outcome(name, True, function(item, *extra), ''))
+            bar.update()
+    return outcomes
+
+
+def _prepare(path: str, configs: Configs, mass: float, topics: tuple[str, str],
+             tip_free: bool) -> ident.Recording:
+    """One bag -> its checked identification recording (module level: a Dask task).
+
+    Raises:
+        batch.BagFailedError: The bag cannot be read or is no identification run.
+
+    """
+    try:
+        bag = _read_bag(path, configs.observer.joint, *topics)
+        rec = _recordings([bag], configs, mass)[0]
+        ident.check_identification(rec, configs.friction, tip_free=tip_free)
+    except (bagio.BagError, ConfigError, ident.IdentificationError) as exc:
+        raise batch.BagFailedError(str(exc)) from None
+    return rec
+
+
+def _fit(task: tuple[Sequence[ident.Segment], str, dict[str, Any]], base: FrictionConfig,
+         stribeck: bool) -> ident.Fit:
+    """One fit: (segments, model, fit_model's options) (module level: a Dask task)."""
+    segments, model, options = task
+    return ident.fit_model(segments, model, base, stribeck=stribeck, **options)
+
+
+def _fits(client: Any, tasks: list[tuple[Sequence[ident.Segment], str, dict[str, Any]]],
+          names: list[str], args: argparse.Namespace, base: FrictionConfig,
+          label: str) -> list[ident.Fit]:
+    outcomes = _map(client, _fit, tasks, names, base, not args.no_stribeck, quiet=args.quiet,
+                    label=label)
+    if failed := [o for o in outcomes if not o.ok]:
+        raise ident.IdentificationError('; '.join(f'{o.name}: {o.error}' for o in failed))
+    return [o.value for o in outcomes]
+
+
+def _fit_and_write(args: argparse.Namespace, started: float, client: Any, paths: list[str],
+                   models: list[str], base_doc: Any, configs: Configs, mass: float) -> int:
+    outcomes = _map(client, _prepare, paths, [batch.bag_name(Path(p)) for p in paths], configs,
+                    mass, (args.joint_topic, args.wrench_topic), args.tip_free,
+                    quiet=args.quiet, label='bags')
+    skipped = [o for o in outcomes if not o.ok]
+    for outcome in skipped:
+        print(f'identify: {outcome.name}: {outcome.error} (left out)', file=sys.stderr)
+    recordings = [o.value for o in outcomes if o.ok]
+    if not recordings:
+        raise ConfigError('no bag could be used (see above)')
 
     # -- slow observer (001)
     slow_gains = None
@@ -205,32 +281,26 @@ def _identify(args: argparse.Namespace) -> int:
     cycles = [(rec, mask & free) for rec, free in everything for mask in ident.cycle_masks(rec)
               if np.any(mask & free)]
     dynamic = [m for m in models if m != 'karnopp']
-    per_cycle_fits = 0 if args.no_cycles else len(cycles)
-    total = len(dynamic) * (args.starts + per_cycle_fits)
     pooled: dict[str, ident.Fit] = {}
     cycle_fits: dict[str, list[ident.Fit]] = {m: [] for m in models}
     pooled_start = ident.data_start(everything, 'III-B', configs.friction)
-    with _progress(total, 'fitting', args.quiet) as bar:
-        for model in models:
-            if model == 'karnopp':
-                pooled[model] = ident.fit_karnopp_model(everything)
-                if not args.no_cycles:
-                    cycle_fits[model] = [ident.fit_karnopp_model([c]) for c in cycles]
-                continue
-            bar.set_postfix_str(f'{model} pooled')
-            pooled[model] = ident.fit_model(everything, model, configs.friction,
-                                            n_starts=args.starts, start=pooled_start,
-                                            stribeck=not args.no_stribeck,
-                                            progress=bar.update)
-            if args.no_cycles:
-                continue
-            bar.set_postfix_str(f'{model} per cycle')
-            # from the pooled optimum: the spread of the cycles about it (a cycle alone may
-            # prefer another, unphysical trade-off of the LuGre parameters)
-            for cycle in cycles:
-                cycle_fits[model].append(ident.fit_model(
-                    [cycle], model, configs.friction, starts=[pooled[model].values],
-                    stribeck=not args.no_stribeck, progress=bar.update))
+    if 'karnopp' in models:  # linear least squares: here, at once
+        pooled['karnopp'] = ident.fit_karnopp_model(everything)
+        if not args.no_cycles:
+            cycle_fits['karnopp'] = [ident.fit_karnopp_model([c]) for c in cycles]
+    # the models' pooled fits are independent of each other, then each cycle's fit starts from
+    # its model's pooled optimum (the spread of the cycles about it: a cycle alone may prefer
+    # another, unphysical trade-off of the LuGre parameters)
+    fits = _fits(client, [(everything, m, {'n_starts': args.starts, 'start': pooled_start})
+                          for m in dynamic], [f'{m} pooled' for m in dynamic], args,
+                 configs.friction, 'pooled fits')
+    pooled.update(zip(dynamic, fits, strict=True))
+    if not args.no_cycles and cycles:
+        tasks = [([cycle], m, {'starts': [pooled[m].values]}) for m in dynamic for cycle in cycles]
+        names = [f'{m} cycle {k + 1}' for m in dynamic for k in range(len(cycles))]
+        fits = _fits(client, tasks, names, args, configs.friction, 'cycle fits')
+        for (_, model, _), fit in zip(tasks, fits, strict=True):
+            cycle_fits[model].append(fit)
 
     # every section carries the Karnopp fit too: those keys are friction_estimator's
     karnopp = pooled['karnopp'].values if 'karnopp' in pooled else {}
@@ -249,7 +319,8 @@ def _identify(args: argparse.Namespace) -> int:
     report = Path(args.report)
     report.mkdir(parents=True, exist_ok=True)
     output.parent.mkdir(parents=True, exist_ok=True)
-    rep.write_document(document, output, _header(args, models[0], slow_gains))
+    rep.write_document(document, output, _header(args, [r.name for r in recordings], models[0],
+                                                         slow_gains))
     lines = _identify_report(args, recordings, models, pooled, cycle_fits, rmse, slow_gains,
                              gain_table, configs)
     for rec in recordings:
@@ -269,7 +340,10 @@ def _identify(args: argparse.Namespace) -> int:
     (report / 'report.md').write_text('\n'.join(lines) + '\n', encoding='utf-8')
     _write_json(report / 'rmse.json', rmse)
     best = min((m for m in models), key=lambda m: pooled[m].rmse)
-    print(f'identify: {len(recordings)} bag(s), {sum(r.size for r in recordings)} samples, '
+    print(f'identify: {len(recordings)} bag(s)'
+          + (f' ({len(skipped)} left out: {", ".join(o.name for o in skipped)})'
+             if skipped else '')
+          + f', {sum(r.size for r in recordings)} samples, '
           f'models {", ".join(models)}; lowest RMSE {best} {1e3 * pooled[best].rmse:.1f} mN'
           + (f'; a1s = {a1s:g} 1/s' if slow_gains else '')
           + f'; {time.monotonic() - started:.1f} s -> {output}, {report / "report.md"}')
@@ -280,9 +354,10 @@ def _model_force(rec: ident.Recording, config: FrictionConfig) -> np.ndarray:
     return ident.simulate(rec, config)
 
 
-def _header(args: argparse.Namespace, primary: str, slow_gains: list[float] | None) -> str:
+def _header(args: argparse.Namespace, bags: Sequence[str], primary: str,
+            slow_gains: list[float] | None) -> str:
     gains = f'slow_gains [{slow_gains[0]:g}, {slow_gains[1]:g}]' if slow_gains else 'observer kept'
-    return (f'Written by identify from {", ".join(Path(b).name for b in args.bags)}\n'
+    return (f'Written by identify from {", ".join(bags)}\n'
             f'(BASE {Path(args.params_file).name}); friction_estimator: Model {primary}; '
             f'{gains}.\n'
             'friction_estimator_<model> sections: the other fitted models, for a node run as\n'
@@ -429,7 +504,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return _predict(args) if args.predict else _identify(args)
     except (bagio.BagError, ConfigError, ident.IdentificationError, OSError,
-            yaml.YAMLError) as exc:
+            yaml.YAMLError, batch.BagFailedError, batch.BatchError) as exc:
         print(f'identify: error: {exc}', file=sys.stderr)
         return 2
 
