@@ -3,8 +3,9 @@
 Every bag under ``bags/`` that carries ``/needle/sim/truth`` is run offline through the estimator
 core that ``process_bag`` runs (:func:`needle_force_estimator.offline.estimate`, the same code,
 with process_bag's default velocity), once with the paper-faithful parameters (``paper_*.yaml``,
-or the paper's case file) and once with the new default (the same file with the new estimator
-options on). Printed per bag and configuration:
+or the paper's case file) and once with the suite's default: the preset identify fitted under the
+suite's model (``gellan_*.yaml`` from the identification bags, ``porcine_liver.yaml``; no
+simulator value enters them). Printed per bag and configuration:
 
 * friction RMSE [mN] (``CuttingForce.friction_force`` against truth ``friction_force``);
 * tip-force RMSE [mN] per truth phase (``CuttingForce.cutting_force`` against truth
@@ -66,18 +67,8 @@ BAG_CONFIGS: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
     'insert_12mm_s': ('paper_porcine_liver.yaml', {}),
     'insert_25mm_s': ('paper_porcine_liver.yaml', {}),
 }
-#: The tissue each bag's phantom is (k_t [N/m], c_t [N s/m]): the values an identification of
-#: the tissue would return (the simulator presets' tissue.stiffness and tissue.damping).
-TISSUE = {'identification': (300.0, 1000.0), 'prediction': (300.0, 1000.0),
-          'velocity': (300.0, 1000.0), 'insert': (300.0, 60.0)}
-#: The new estimator over a paper file (the demo's presets, porcine_tissue.yaml, set the same).
-NEW = {'observer': {'offline_velocity': 'zero_lag'},
-       'friction': {'bristle_drive': 'displacement', 'velocity_source': 'fast',
-                    'displacement_deadband': 2.5e-7}}  # one count of the insertion encoder
+#: The papers' velocity offline too (the published estimator is causal).
 PAPER = {'observer': {'offline_velocity': 'causal'}}
-#: The live form's velocity terms take the encoder velocity (2 ms low-pass: ``velocity_filter``,
-#: as porcine_tissue.yaml / porcine_liver.yaml); offline the zero-lag velocity serves.
-LIVE_VELOCITY_FILTER = 0.002
 EVENT_WINDOW = 0.5       # s after a reversal or stop
 MOVING = 5e-4            # m/s: the needle moves above this speed (truth needle_velocity)
 
@@ -171,8 +162,16 @@ def floor(bag: dict[str, np.ndarray], configs: offline.Configs, est: offline.Est
             'tip all': rms(np.where(cut.valid, tip - tip_truth, np.nan))}
 
 
-#: bags whose new configuration is a preset file of its own (the others: NEW over the paper file)
-NEW_FILES = {'insert_1mm_s': 'porcine_liver.yaml', 'insert_12mm_s': 'porcine_liver.yaml',
+#: The suite's configuration of each bag: a preset fitted by identify under the suite's model
+#: (Gellan: gellan_*.yaml from the identification bags; the insertion bags: porcine_liver.yaml)
+NEW_FILES = {'identification_case1': 'gellan_a_needle_a.yaml',
+             'identification_case2': 'gellan_a_needle_b.yaml',
+             'identification_case3': 'gellan_b_needle_a.yaml',
+             'identification_case4': 'gellan_b_needle_b.yaml',
+             'prediction_solid': 'gellan_a_needle_a.yaml',
+             'prediction_dashed': 'gellan_a_needle_a.yaml',
+             'velocity_modulated': 'gellan_a_needle_a.yaml',
+             'insert_1mm_s': 'porcine_liver.yaml', 'insert_12mm_s': 'porcine_liver.yaml',
              'insert_25mm_s': 'porcine_liver.yaml'}
 
 
@@ -275,21 +274,16 @@ class LiveProbe:
 def configure(name: str, label: str) -> offline.Configs:
     """The paper, new, or new-causal (the live pipeline's velocity) configuration of a bag."""
     file, overrides = BAG_CONFIGS[name]
-    if label != 'paper' and name in NEW_FILES:
+    if label != 'paper':
         configs = offline.load_configs(CONFIG / NEW_FILES[name])
         if label == 'causal':  # the live pipeline's velocity, the preset's damping rate
             configs = configs._replace(
                 observer=dataclasses.replace(configs.observer, offline_velocity='causal'))
         return configs
     configs = offline.load_configs(CONFIG / file)
-    k_t, c_t = TISSUE.get(name.split('_')[0], (0.0, 0.0))
-    extra = PAPER if label == 'paper' else {
-        'observer': NEW['observer'] if label == 'new' else PAPER['observer'],
-        'friction': {**NEW['friction'], 'tissue_stiffness': k_t, 'tissue_damping': c_t,
-                     'velocity_filter': 0.0 if label == 'new' else LIVE_VELOCITY_FILTER}}
     changed = {}
     for stage in ('observer', 'friction', 'cutting'):
-        values = {**overrides.get(stage, {}), **extra.get(stage, {})}
+        values = {**overrides.get(stage, {}), **PAPER.get(stage, {})}
         changed[stage] = dataclasses.replace(getattr(configs, stage), **values)
     return offline.Configs(**changed)
 

@@ -1,0 +1,103 @@
+# The suite's estimator for Gellan gum phantom A with needle B (002 Table 1 case 2): Model III-B
+# friction values and the tissue state's stiffness/damping identified (encoders, wrench and the
+# needle mass only) from the reference bag identification_case2 with the suite's model options:
+#   ros2 run needle_force_estimator identify bags/identification_case2 \
+#       --params-file bags/identify_base_suite_needle_b.yaml --output gellan_a_needle_b.yaml --report report \
+#       --model III-B --no-cycles --starts 3
+# (the papers' values for the papers' estimator: friction_case2.yaml)
+# Written by identify from identification_case2
+# (BASE identify_base_suite_needle_b.yaml); friction_estimator: Model III-B; observer kept.
+# friction_estimator_<model> sections: the other fitted models, for a node run as
+#   --ros-args -r __node:=friction_estimator_model_ii --params-file THIS.yaml
+/**/cutting_estimator:
+  ros__parameters:
+    mass: 0.013128
+/**/friction_estimator:
+  ros__parameters:
+    bristle_drive: displacement
+    contact_mode: tracked
+    displacement_deadband: 2.5e-07
+    entry_position: 0.0
+    ramp_width: 0.0025
+    reference_length: 0.076
+    tissue_thickness: 0.076
+    velocity_filter: 0.002
+    velocity_source: fast
+    model: III-B
+    sigma0: 548.4789220803063
+    sigma1: 255.1208690972261
+    sigma2: 12.430047421252388
+    mu_s: 0.446316788984479
+    mu_c: 1.0000000000000065e-09
+    alpha: 70.86851163152281
+    lambda: 0.5000000000000001
+    karnopp_coulomb: 0.033
+    karnopp_viscous: 14.0
+    contact_length: 0.076
+    tissue_stiffness: 317.0664638109207
+    tissue_damping: 1031.4103031171217
+    damping_rate: velocity
+    tissue_engagement: contact
+/**/velocity_observer:
+  ros__parameters:
+    fast_gains:
+    - 100.0
+    - 2500.0
+    offline_velocity: zero_lag
+/**/friction_estimator_model_iii_b:
+  ros__parameters:
+    model: III-B
+    sigma0: 548.4789220803063
+    sigma1: 255.1208690972261
+    sigma2: 12.430047421252388
+    mu_s: 0.446316788984479
+    mu_c: 1.0000000000000065e-09
+    alpha: 70.86851163152281
+    lambda: 0.5000000000000001
+    ramp_width: 0.0025
+    reference_length: 0.076
+    karnopp_coulomb: 0.033
+    karnopp_viscous: 14.0
+    contact_mode: tracked
+    contact_length: 0.076
+    entry_position: 0.0
+    tissue_thickness: 0.076
+    velocity_source: fast
+    bristle_drive: displacement
+    tissue_stiffness: 317.0664638109207
+    tissue_damping: 1031.4103031171217
+    displacement_deadband: 2.5e-07
+    damping_rate: velocity
+    velocity_filter: 0.002
+    tissue_engagement: contact
+/**/needle_pipeline:
+  ros__parameters:
+    observer.fast_gains:
+    - 100.0
+    - 2500.0
+    observer.offline_velocity: zero_lag
+    friction.bristle_drive: displacement
+    friction.contact_mode: tracked
+    friction.displacement_deadband: 2.5e-07
+    friction.entry_position: 0.0
+    friction.ramp_width: 0.0025
+    friction.reference_length: 0.076
+    friction.tissue_thickness: 0.076
+    friction.velocity_filter: 0.002
+    friction.velocity_source: fast
+    friction.model: III-B
+    friction.sigma0: 548.4789220803063
+    friction.sigma1: 255.1208690972261
+    friction.sigma2: 12.430047421252388
+    friction.mu_s: 0.446316788984479
+    friction.mu_c: 1.0000000000000065e-09
+    friction.alpha: 70.86851163152281
+    friction.lambda: 0.5000000000000001
+    friction.karnopp_coulomb: 0.033
+    friction.karnopp_viscous: 14.0
+    friction.contact_length: 0.076
+    friction.tissue_stiffness: 317.0664638109207
+    friction.tissue_damping: 1031.4103031171217
+    friction.damping_rate: velocity
+    friction.tissue_engagement: contact
+    cutting.mass: 0.013128
