@@ -169,16 +169,17 @@ def test_bags_readme_replay_gives_good_estimates(ros: RosContext) -> None:
     assert _rmse(f_est, f_true) < 0.15  # 77 mN offline; the defaults give 270 mN
 
 
-def test_porcine_liver_preset_is_its_fit(tmp_path: Path) -> None:
-    """porcine_liver.yaml's friction and tissue values are the identify fit its comment names."""
+@pytest.mark.parametrize('preset_file', ['porcine_liver.yaml', 'gellan_a_needle_a.yaml'])
+def test_fitted_preset_is_its_fit(tmp_path: Path, preset_file: str) -> None:
+    """A fitted preset's friction and tissue values are the identify fit its comment names."""
     import re
 
     import yaml
 
-    text = (CFG / 'porcine_liver.yaml').read_text()
+    text = (CFG / preset_file).read_text()
     command = re.search(r'#   ros2 run needle_force_estimator identify (.*?)\n#( *\(|[^ ])', text,
                         re.S)
-    assert command, 'porcine_liver.yaml names no identify command'
+    assert command, f'{preset_file} names no identify command'
     args = command.group(1).replace('\\\n#', ' ').replace('$CFG', str(CFG)).split()
     args = [str(ROOT / arg) if arg.startswith('bags/') else arg for arg in args]
     args[args.index('--output') + 1] = str(tmp_path / 'fitted.yaml')
@@ -188,10 +189,9 @@ def test_porcine_liver_preset_is_its_fit(tmp_path: Path) -> None:
     fitted = yaml.safe_load((tmp_path / 'fitted.yaml').read_text())
     got = fitted['/**/friction_estimator']['ros__parameters']
     preset = yaml.safe_load(text)['/**/friction_estimator']['ros__parameters']
-    for name in ('sigma0', 'sigma1', 'sigma2', 'mu_c', 'mu_s', 'lambda', 'tissue_stiffness',
-                 'tissue_damping'):
-        assert preset[name] == pytest.approx(got[name], rel=2e-3), name
-    assert preset['alpha'] == got['alpha'] == 0.0
+    for name in ('sigma0', 'sigma1', 'sigma2', 'mu_c', 'mu_s', 'alpha', 'lambda',
+                 'tissue_stiffness', 'tissue_damping'):
+        assert preset[name] == pytest.approx(got[name], rel=2e-3, abs=1e-6), name
 
 
 # ------------------------------------------------------------------ 2. misspelt names
