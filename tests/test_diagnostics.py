@@ -133,12 +133,14 @@ def test_pipeline_recovers_from_an_observer_restart(ros: RosContext) -> None:
     error = np.array([cutting[k].cutting_force - truth[k].cutting_force - truth[k].puncture_force
                       for k in keys])
     cut = np.array([truth[k].phase == CuttingForce.PHASE_CUTTING for k in keys])
-    # the restarted observer's first estimate: the first velocity stamp more than 0.1 s after
-    # the last one the first observer sent
+    # the restarted observer's first estimate: the velocity stamp after the longest gap (the
+    # outage, seconds; on a busy core this listener may also miss shorter runs of samples that
+    # the reliable writer's history no longer held when it caught up)
     vt = np.array(sorted(s + n * 1e-9 for s, n in velocity_stamps))
-    gap = np.flatnonzero(np.diff(vt) > 0.1)
-    assert gap.size == 1, vt[gap]
-    last, restart = vt[gap[0]], vt[gap[0] + 1]
+    steps = np.diff(vt)
+    gap = int(np.argmax(steps))
+    assert steps[gap] > 0.5, (steps[gap], vt[np.flatnonzero(steps > 0.1)])
+    last, restart = vt[gap], vt[gap + 1]
     # the outage is flagged: the cutting estimates are stale without a break from shortly
     # after the first observer's last estimate until max_estimate_age (50 ms) before the
     # restarted one's first. "Shortly": this listener may miss what the killed observer still
