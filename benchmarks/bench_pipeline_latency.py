@@ -14,6 +14,7 @@ busy with another process for the whole run.
 from __future__ import annotations
 
 import argparse
+import struct
 import subprocess
 import sys
 from pathlib import Path
@@ -26,6 +27,8 @@ sys.path.insert(0, str(ROOT / 'tests'))
 import accounting  # noqa: E402
 from ros_harness import RosContext, RosProcess, isolate_environment, reliable_qos  # noqa: E402
 
+STAMP = struct.Struct('<iI')  # header stamp after the 4-byte CDR encapsulation header
+
 
 def measure(stages: list[str], seconds: float) -> dict[str, float]:
     """One run; prints its lines and returns p99 [ms] and loss [%] per topic and per node."""
@@ -34,15 +37,18 @@ def measure(stages: list[str], seconds: float) -> dict[str, float]:
         node = ros.node('latency_probe', namespace='needle')
         latency: dict[str, list[float]] = {'velocity': [], 'cutting_force': []}
 
-        def record(topic: str, msg) -> None:
-            now = node.get_clock().now().nanoseconds
-            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-            latency[topic].append((now - stamp) * 1e-6)
+        clock = node.get_clock()
 
-        node.create_subscription(VelocityEstimate, 'velocity',
-                                 lambda m: record('velocity', m), reliable_qos(10000))
-        node.create_subscription(CuttingForce, 'cutting_force',
-                                 lambda m: record('cutting_force', m), reliable_qos(10000))
+        def record(topic: str, data: bytes) -> None:
+            # the stamp straight from the CDR bytes: this probe takes a few microseconds per
+            # message instead of rclpy's message conversion (it shares the cores it measures)
+            sec, nanosec = STAMP.unpack_from(data, 4)
+            latency[topic].append((clock.now().nanoseconds - sec * 1_000_000_000 - nanosec)
+                                  * 1e-6)
+
+        for topic, msg_type in (('velocity', VelocityEstimate), ('cutting_force', CuttingForce)):
+            node.create_subscription(msg_type, topic, lambda m, t=topic: record(t, m),
+                                     reliable_qos(10000), raw=True)
         procs = [RosProcess('needle_force_estimator', exe) for exe in stages]
         # this probe sees the estimators' publishers before the robot starts
         ros.spin_until(lambda: all(node.count_publishers(f'/needle/{t}') >= 1

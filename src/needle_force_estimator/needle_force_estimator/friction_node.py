@@ -11,51 +11,36 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from rclpy.node import Node
-
 from needle_msgs.msg import CuttingForce, FrictionEstimate, VelocityEstimate
 
 from . import diagnostics
-from .conversions import friction_msg, stamp_to_sec
-from .diagnostics import NodeDiagnostics, arrival
+from .conversions import CUTTING, VELOCITY, estimate_sample, friction_cdr
 from .friction import FrictionConfig
-from .input_monitor import InputMonitor
+from .live_node import EstimatorNode
 from .observer import ObserverOutput
 from .pipeline import FrictionStage
-from .ros_support import (
-    ConfigParameters,
-    DropCounter,
-    describe_values,
-    estimate_qos,
-    log_start,
-    warn_unconnected_inputs,
-)
+from .ros_support import ConfigParameters, describe_values, log_start, warn_unconnected_inputs
 
 TOPICS = (('in', 'velocity', 'needle_msgs/msg/VelocityEstimate (reliable)'),
           ('in', 'cutting_force', "needle_msgs/msg/CuttingForce (contact_mode 'detected')"),
           ('out', 'friction', 'needle_msgs/msg/FrictionEstimate (reliable)'))
 KEY_PARAMETERS = ('model', 'contact_mode', 'sigma0', 'sigma1', 'sigma2', 'mu_s', 'mu_c',
                   'alpha', 'entry_position')
+_ENTRY = CUTTING.names.index('entry_position')
 
 
-class FrictionEstimatorNode(Node):
+class FrictionEstimatorNode(EstimatorNode):
     """Thin wrapper: parameters -> :class:`FrictionConfig`, VelocityEstimate -> core -> message."""
 
     def __init__(self, **kwargs: Any) -> None:
         """Declare parameters, create the model, the subscriptions and the publisher."""
-        kwargs.setdefault('namespace', 'needle')
-        super().__init__('friction_estimator', **kwargs)
+        super().__init__('friction_estimator', ['velocity'], **kwargs)
         self.params = ConfigParameters(self, FrictionConfig, on_change=self._reconfigure)
         self.stage = FrictionStage(self.params.config)
-        self.drops = DropCounter(self)
-        self.samples = 0
-        self.velocity_input = InputMonitor('velocity')
-        self.diagnostics = NodeDiagnostics(self, {'velocity': self.velocity_input}, self.drops,
-                                           values=self._status_values)
-        self.publisher = self.create_publisher(FrictionEstimate, 'friction', estimate_qos())
-        sub = self.create_subscription(VelocityEstimate, 'velocity', self._on_velocity,
-                                       estimate_qos())
-        self.create_subscription(CuttingForce, 'cutting_force', self._on_cutting, estimate_qos())
+        self.start_diagnostics(self._status_values)
+        self.publisher = self.output(FrictionEstimate, 'friction')
+        sub = self.subscribe(VelocityEstimate, 'velocity', self._on_velocity, sensor=False)
+        self.subscribe(CuttingForce, 'cutting_force', self._on_cutting, sensor=False)
         log_start(self, 'friction_estimator: ' + describe_values(self.params, KEY_PARAMETERS)
                   + f'; in {sub.topic_name} (depth {sub.qos_profile.depth}), out '
                   f'{self.publisher.topic_name} (depth {self.publisher.qos_profile.depth})')
@@ -71,29 +56,23 @@ class FrictionEstimatorNode(Node):
         return {'model': self.stage.config.model,
                 'tissue entry [m]': 'not detected' if entry is None else entry}
 
-    def _on_velocity(self, msg: VelocityEstimate) -> None:
-        self.velocity_input.observe(stamp_to_sec(msg.header.stamp), arrival())
-        sample = ObserverOutput(msg.position, msg.velocity_fast, msg.velocity_slow,
-                                msg.acceleration, msg.reset)
-        out = self.stage.update(stamp_to_sec(msg.header.stamp), sample)
+    def _on_velocity(self, data: bytes) -> None:
+        token, values = estimate_sample(VELOCITY, data, VelocityEstimate)
+        stamp = self.accept('velocity', token)
+        out = self.stage.update(stamp, ObserverOutput(*values))
         if out is None:
             self.drops.drop('non-finite velocity estimate')
             return
-        self.samples += 1
-        self.publisher.publish(friction_msg(msg.header, self.stage.config.model, out))
+        self.send(self.publisher, 'friction', friction_cdr(token, self.stage.config.model, out))
 
-    def _on_cutting(self, msg: CuttingForce) -> None:
+    def _on_cutting(self, data: bytes) -> None:
         contact = self.stage.contact
-        if (self.stage.config.contact_mode == 'detected' and contact.entry_position is None
-                and math.isfinite(msg.entry_position)):
-            contact.set_entry(msg.entry_position)
-            self.get_logger().info(
-                f'tissue entry detected at insertion position {msg.entry_position:.4f} m')
-
-    def close(self) -> None:
-        """Log what was processed."""
-        self.get_logger().info(f'{self.samples} friction samples; '
-                               f'{self.velocity_input.summary()}; {self.drops.summary()}')
+        if self.stage.config.contact_mode != 'detected' or contact.entry_position is not None:
+            return
+        entry = estimate_sample(CUTTING, data, CuttingForce)[1][_ENTRY]
+        if math.isfinite(entry):
+            contact.set_entry(entry)
+            self.get_logger().info(f'tissue entry detected at insertion position {entry:.4f} m')
 
 
 #: ``friction_estimator --help`` and the entry point (``ros2 run ... friction_estimator``).

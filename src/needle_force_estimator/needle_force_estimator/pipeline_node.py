@@ -16,33 +16,26 @@ from collections.abc import Sequence
 from typing import Any
 
 from geometry_msgs.msg import WrenchStamped
-from rclpy.node import Node
-from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import JointState
-from std_srvs.srv import Trigger
 
-from needle_msgs.msg import CuttingForce, FrictionEstimate, VelocityEstimate
+from needle_msgs.msg import FrictionEstimate, VelocityEstimate
 
 from . import cutting_node, diagnostics, friction_node
-from .conversions import JointIndex, friction_msg, stamp_to_sec, velocity_msg
-from .cutting import CuttingConfig, saturated
-from .diagnostics import NodeDiagnostics, arrival
+from .conversions import JointStateReader, friction_cdr, velocity_cdr
+from .cutting import CuttingConfig
 from .friction import FrictionConfig
-from .input_monitor import InputMonitor
+from .live_node import EstimatorNode
 from .observer import ObserverConfig
 from .params import PIPELINE_PREFIXES, ConfigError, stage_parameters
 from .pipeline import EstimatorPipeline
 from .ros_support import (
     ConfigParameters,
-    DropCounter,
     add_parameter_defaults,
     config_parameters,
     describe_values,
-    estimate_qos,
     format_help,
     log_start,
     params_files,
-    sensor_qos,
     spin,
     warn_unconnected_inputs,
 )
@@ -71,13 +64,7 @@ def node_file_defaults(files: Sequence[str]) -> dict[str, object]:
         out.update({f'{stage}.{name}': value for name, value in staged[stage].items()})
     return out
 
-# (each subscription gets its own copy of the sensor profile: rclpy writes the overrides
-# into the profile object it is given)
-# Input QoS can be set per topic: qos_overrides./needle/joint_states.subscription.depth etc.
-QOS_OVERRIDES = QoSOverridingOptions.with_default_policies()
-
-
-class NeedlePipelineNode(Node):
+class NeedlePipelineNode(EstimatorNode):
     """The three estimators on one executor, stages called in-process."""
 
     def __init__(self, node_params_files: Sequence[str] = (), **kwargs: Any) -> None:
@@ -89,8 +76,7 @@ class NeedlePipelineNode(Node):
             **kwargs: Passed to ``rclpy.node.Node``.
 
         """
-        kwargs.setdefault('namespace', 'needle')
-        super().__init__('needle_pipeline', **kwargs)
+        super().__init__('needle_pipeline', ['joint_states', 'wrench'], **kwargs)
         try:
             add_parameter_defaults(self, node_file_defaults(node_params_files))
         except ConfigError as exc:
@@ -105,26 +91,15 @@ class NeedlePipelineNode(Node):
         self.pipeline = EstimatorPipeline(self.observer_params.config,
                                           self.friction_params.config,
                                           self.cutting_params.config)
-        self.joint = JointIndex(self.observer_params.config.joint)
-        self.drops = DropCounter(self)
-        self.counts = {'velocity': 0, 'friction': 0, 'cutting_force': 0}
-        self.inputs = {topic: InputMonitor(topic) for topic in ('joint_states', 'wrench')}
+        self.reader = JointStateReader(self.observer_params.config.joint)
         self.resets = 0
-        self.last_output: Any = None
-        self.diagnostics = NodeDiagnostics(self, self.inputs, self.drops,
-                                           values=self._status_values)
-        qos = estimate_qos()
-        self.velocity_pub = self.create_publisher(VelocityEstimate, 'velocity', qos)
-        self.friction_pub = self.create_publisher(FrictionEstimate, 'friction', qos)
-        self.cutting_pub = self.create_publisher(CuttingForce, 'cutting_force', qos)
-        joint_sub = self.create_subscription(JointState, 'joint_states', self._on_joint_state,
-                                             sensor_qos(),
-                                             qos_overriding_options=QOS_OVERRIDES)
-        wrench_sub = self.create_subscription(WrenchStamped, 'wrench', self._on_wrench,
-                                              sensor_qos(),
-                                              qos_overriding_options=QOS_OVERRIDES)
-        self.create_service(Trigger, '~/tare', self._on_tare)
-        self.create_timer(0.005, self._flush)
+        self.start_diagnostics(self._status_values)
+        self.velocity_pub = self.output(VelocityEstimate, 'velocity')
+        self.friction_pub = self.output(FrictionEstimate, 'friction')
+        self.cutting = cutting_node.CuttingOutputs(self, self.pipeline.cutting)
+        joint_sub = self.subscribe(JointState, 'joint_states', self._on_joint_state,
+                                   sensor=True)
+        wrench_sub = self.subscribe(WrenchStamped, 'wrench', self._on_wrench, sensor=True)
         files = f' from {", ".join(node_params_files)}' if node_params_files else ''
         log_start(self, 'needle_pipeline: '
                   + describe_values(self.friction_params, friction_node.KEY_PARAMETERS,
@@ -134,7 +109,8 @@ class NeedlePipelineNode(Node):
                   f'{joint_sub.topic_name} (depth {joint_sub.qos_profile.depth}), '
                   f'{wrench_sub.topic_name} (depth {wrench_sub.qos_profile.depth}); out '
                   f'{self.velocity_pub.topic_name}, {self.friction_pub.topic_name}, '
-                  f'{self.cutting_pub.topic_name} (depth {qos.depth})')
+                  f'{self.cutting.publisher.topic_name} '
+                  f'(depth {self.velocity_pub.qos_profile.depth})')
         warn_unconnected_inputs(self, ['joint_states', 'wrench'])
 
     def _reconfigure(self, _config: object) -> None:
@@ -143,7 +119,7 @@ class NeedlePipelineNode(Node):
                                        self.cutting_params.config)
         if observer is not pipeline.observer.config:
             pipeline.observer = type(pipeline.observer)(observer)
-            self.joint = JointIndex(observer.joint)
+            self.reader = JointStateReader(observer.joint)
         if friction is not pipeline.friction.config:
             pipeline.friction.reconfigure(friction)
         if cutting is not pipeline.cutting.config:
@@ -151,64 +127,33 @@ class NeedlePipelineNode(Node):
 
     def _status_values(self) -> dict[str, object]:
         values: dict[str, object] = {'observer resets': self.resets}
-        values.update(cutting_node.cutting_status(self.last_output))
+        values.update(self.cutting.status())
         return values
 
-    def _on_joint_state(self, msg: JointState) -> None:
-        self.inputs['joint_states'].observe(stamp_to_sec(msg.header.stamp), arrival())
-        position = self.joint.position(msg.name, msg.position)
-        if position is None:
-            self.drops.drop(self.joint.problem(msg.name, msg.position))
+    def _on_joint_state(self, data: bytes) -> None:
+        sample = self.joint_sample(self.reader, data)
+        if sample is None:
             return
-        velocity, friction = self.pipeline.on_joint(stamp_to_sec(msg.header.stamp), position)
+        token, stamp, position = sample
+        velocity, friction = self.pipeline.on_joint(stamp, position)
         if velocity is None:
             self.drops.drop('non-finite or repeated joint sample')
             return
         self.resets += velocity.reset
-        self.velocity_pub.publish(velocity_msg(msg.header, self.joint.joint, velocity))
-        self.counts['velocity'] += 1
+        self.send(self.velocity_pub, 'velocity', velocity_cdr(token, self.reader.joint, velocity))
         if friction is None:
             self.drops.drop('friction model refused the velocity sample')
             return
-        self.friction_pub.publish(friction_msg(msg.header, self.pipeline.friction.config.model,
-                                               friction))
-        self.counts['friction'] += 1
+        self.send(self.friction_pub, 'friction',
+                  friction_cdr(token, self.pipeline.friction.config.model, friction))
         if self.pipeline.cutting.pending:
-            self._flush()
+            self.cutting.flush()
 
-    def _on_wrench(self, msg: WrenchStamped) -> None:
-        self.inputs['wrench'].observe(stamp_to_sec(msg.header.stamp), arrival())
-        if saturated(msg.wrench.force.z, self.pipeline.cutting.config.force_range):
-            self.drops.drop('wrench force.z at or beyond force_range (saturated)')
-            return
-        results = self.pipeline.on_wrench(stamp_to_sec(msg.header.stamp), msg.wrench.force.z,
-                                          msg.header, self._now())
-        self.last_output = cutting_node.last_output(results, self.last_output)
-        self.counts['cutting_force'] += cutting_node.publish_results(
-            self, self.cutting_pub, self.pipeline.cutting, results, self.drops)
-
-    def _now(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
-
-    def _flush(self) -> None:
-        if self.pipeline.cutting.pending:
-            results = self.pipeline.cutting.process(self._now())
-            self.last_output = cutting_node.last_output(results, self.last_output)
-            self.counts['cutting_force'] += cutting_node.publish_results(
-                self, self.cutting_pub, self.pipeline.cutting, results, self.drops)
-
-    def _on_tare(self, request: Trigger.Request, response: Trigger.Response
-                 ) -> Trigger.Response:
-        samples = self.pipeline.cutting.estimator.tare()
-        response.success = True
-        response.message = f'tare restarted: averaging the next {samples} samples'
-        return response
-
-    def close(self) -> None:
-        """Log what was processed."""
-        counts = ', '.join(f'{n} {topic}' for topic, n in self.counts.items())
-        received = '; '.join(monitor.summary() for monitor in self.inputs.values())
-        self.get_logger().info(f'published {counts}; {received}; {self.drops.summary()}')
+    def _on_wrench(self, data: bytes) -> None:
+        sample = self.wrench_input(data, self.pipeline.cutting.config.force_range)
+        if sample is not None:
+            token, stamp, force_z = sample
+            self.cutting.publish(self.pipeline.on_wrench(stamp, force_z, token, self.now()))
 
 
 def help_text() -> str:

@@ -35,6 +35,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
 
 from .params import (
     ConfigError,
@@ -477,9 +478,13 @@ def spin(node_factory: Callable[[], Node], args: list[str] | None = None, *,
         print(f'{program}: {exc}', file=sys.stderr)
         return 2
     stop: list[int] = []
+    wake: list[Future] = []
 
     def on_signal(signum: int, _frame: object) -> None:
         stop.append(signum)
+        for future in wake:
+            if not future.done():
+                future.set_result(signum)
         if len(stop) > 1:  # a second Ctrl-C: the user means it
             signal.signal(signal.SIGINT, signal.default_int_handler)
 
@@ -502,10 +507,14 @@ def spin(node_factory: Callable[[], Node], args: list[str] | None = None, *,
         guard_parameter_names(node)
         executor = EventsExecutor()
         executor.add_node(node)
-        # spin_once in a loop rather than spin(): a node ends its own run by setting
-        # ``finished``, a signal by setting ``stop``; the context stays valid until close()
+        # spin in slices rather than spin(): a node ends its own run by setting ``finished``,
+        # a signal by setting ``stop`` (and waking the slice); the context stays valid until
+        # close(). A slice dispatches every event in C++ without returning to Python per
+        # event, as spin_once would (~10 us each at 1 kHz).
+        woken = Future()
+        wake.append(woken)
         while not stop and rclpy.ok() and not getattr(node, 'finished', False):
-            executor.spin_once(timeout_sec=0.1)
+            executor.spin_until_future_complete(woken, timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except SystemExit as exc:

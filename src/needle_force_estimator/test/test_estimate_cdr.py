@@ -38,3 +38,29 @@ def test_encode_equals_serialize(typename: str, frame: str) -> None:
         message = bagio.make_message(typename, values,
                                      header=bagio.make_header(int(stamps[i]), frame))
         assert encoded[i] == bytes(bagio.serialize(message, typename)), (typename, i)
+
+
+@pytest.mark.parametrize('typename', ESTIMATE_TYPES)
+@pytest.mark.parametrize('frame', ['', 'ab', 'ft_sensor'])
+def test_live_codec_equals_serialize(typename: str, frame: str) -> None:
+    """The live nodes' per-message codec: the reference bytes, and back."""
+    from needle_force_estimator.conversions import CUTTING, FRICTION, VELOCITY
+    codec = {c.typename: c for c in (VELOCITY, FRICTION, CUTTING)}[typename]
+    strings = dict(STRINGS, frame_id=frame)
+    sample = {'f8': -0.1234e-3, 'b1': True, 'u1': 3, 'u4': 2**31 + 5}
+    values = {name: strings[name] if kind == 'str' else sample[kind]
+              for name, kind in fields(typename)}
+    message = bagio.make_message(typename, values,
+                                 header=bagio.make_header(12 * 10**9 + 345, frame))
+    reference = bytes(bagio.serialize(message, typename))
+    texts = tuple(strings[name] for name in codec.strings)
+    numbers = tuple(values[name] for name in codec.names)
+    assert codec.encode(12, 345, texts, numbers) == reference
+    assert codec.decode(reference) == (12, 345, texts, numbers)
+    assert codec.decode(b'\x00\x00' + reference[2:]) is None  # big endian: not this path
+
+
+def test_live_codec_refuses_other_field_orders() -> None:
+    from needle_force_estimator.estimate_cdr import MessageCodec
+    with pytest.raises(ValueError, match='fields'):
+        MessageCodec('needle_msgs/msg/VelocityEstimate', ('velocity_fast', 'position'))
