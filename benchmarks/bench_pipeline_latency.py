@@ -3,17 +3,21 @@
 For every estimate the latency is (receive time - header stamp): the stamp is the joint or wrench
 sample's, taken on the same clock when the simulator published it, so it includes the robot_sim
 publish, one or three rclpy hops and the estimator's work. Prints p50/p99/max per topic and the
-samples lost (at this probe, and as each node accounts for its inputs: lost before delivery),
-for the three separate processes and for needle_pipeline; ``--runs N`` repeats each N times and
-prints the spread (min / median / max of the p99 and of the loss), ``--load`` keeps one core
-busy with another process for the whole run.
+samples lost (at this probe, and as each node accounts for its inputs: lost before delivery) and
+each estimator process's CPU time per joint sample, for the three separate processes and for
+needle_pipeline; ``--runs N`` repeats each N times and prints the spread (min / median / max of
+every figure), ``--load`` keeps one core
+busy with another process for the whole run, ``--rt-priority N`` runs the estimator processes
+under ``chrt -f N`` (SCHED_FIFO: a deployment's priority hint; needs CAP_SYS_NICE or root).
 
     python benchmarks/bench_pipeline_latency.py [--seconds 10] [--runs 5] [--load]
+        [--rt-priority N]
 """
 
 from __future__ import annotations
 
 import argparse
+import re
 import struct
 import subprocess
 import sys
@@ -30,7 +34,8 @@ from ros_harness import RosContext, RosProcess, isolate_environment, reliable_qo
 STAMP = struct.Struct('<iI')  # header stamp after the 4-byte CDR encapsulation header
 
 
-def measure(stages: list[str], seconds: float) -> dict[str, float]:
+def measure(stages: list[str], seconds: float, prefix: str | None = None
+            ) -> dict[str, float]:
     """One run; prints its lines and returns p99 [ms] and loss [%] per topic and per node."""
     from needle_msgs.msg import CuttingForce, VelocityEstimate
     with RosContext() as ros:
@@ -49,10 +54,12 @@ def measure(stages: list[str], seconds: float) -> dict[str, float]:
         for topic, msg_type in (('velocity', VelocityEstimate), ('cutting_force', CuttingForce)):
             node.create_subscription(msg_type, topic, lambda m, t=topic: record(t, m),
                                      reliable_qos(10000), raw=True)
-        procs = [RosProcess('needle_force_estimator', exe) for exe in stages]
+        procs = [RosProcess('needle_force_estimator', exe, prefix=prefix) for exe in stages]
         # this probe sees the estimators' publishers before the robot starts
         ros.spin_until(lambda: all(node.count_publishers(f'/needle/{t}') >= 1
                                    for t in ('velocity', 'cutting_force')), 60.0)
+        started = {exe: cpu_seconds(proc.proc.pid) for exe, proc in zip(stages, procs,
+                                                                          strict=False)}
         sim = RosProcess('needle_robot_sim', 'robot_sim', ros_args=[
             '-p', 'preset:=porcine_tissue', '-p', 'profile.depth:=0.05',
             '-p', f'profile.speed:={0.05 / max(seconds - 2.0, 1.0)}',
@@ -63,6 +70,8 @@ def measure(stages: list[str], seconds: float) -> dict[str, float]:
             ros.spin_until(lambda: sim.returncode is not None, 120.0 + seconds)
             ros.spin_for(1.0)
             published = int(sim.output().split('joint samples published')[0].split()[-1])
+            cpu = {exe: cpu_seconds(proc.proc.pid) - started[exe]
+                   for exe, proc in zip(stages, procs, strict=False)}
         finally:
             for proc in procs:
                 proc.stop()
@@ -73,18 +82,41 @@ def measure(stages: list[str], seconds: float) -> dict[str, float]:
         arr = np.array(values)
         lost = expected - arr.size
         p99 = float(np.percentile(arr, 99))
+        figures[f'{topic} p50 [ms]'] = float(np.percentile(arr, 50))
         figures[f'{topic} p99 [ms]'] = p99
         figures[f'{topic} lost at probe [%]'] = 100 * lost / expected
         print(f'  {topic:<14} received {arr.size:>6} (lost {lost}, {100 * lost / expected:.1f} %)'
               f'  latency p50 {np.percentile(arr, 50):6.2f} ms  p99 {p99:6.2f}'
               f' ms  max {arr.max():6.2f} ms')
-    for proc in procs[:-1]:
+    for exe, seconds_used in cpu.items():
+        # CPU time of the process from the robot's start (the node's start-up excluded) per
+        # joint sample: unlike latency, hardly changed by what else runs on the machine
+        per_sample = 1e6 * seconds_used / max(1, published)
+        figures[f'{exe} CPU per joint sample [us]'] = per_sample
+        print(f'  {exe}: {seconds_used:.2f} s CPU, {per_sample:.0f} us per joint sample')
+    for exe, proc in zip(stages, procs, strict=False):
+        # what a node dropped on purpose (counted, e.g. a wrench sample whose estimate never
+        # came within max_wait) is not transport loss: said apart
+        dropped = re.findall(r'(\d+) samples dropped \((.*)\)', proc.output())
+        if dropped:
+            print(f'  {exe} dropped {dropped[-1][0]} samples ({dropped[-1][1]})')
         for topic, account in accounting.inputs(proc.output()).items():
             share = 100 * account.lost / max(1, account.received + account.lost)
-            figures[f'{proc.cmd[3]} {topic} lost [%]'] = share
-            print(f'  {proc.cmd[3]} input {topic}: {account.received} received, '
+            figures[f'{exe} {topic} lost [%]'] = share
+            print(f'  {exe} input {topic}: {account.received} received, '
                   f'{account.lost} lost before delivery ({share:.2f} %)')
     return figures
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a running process [s] (Linux /proc)."""
+    import os
+    try:
+        with open(f'/proc/{pid}/stat') as stat:
+            fields = stat.read().rsplit(')', 1)[1].split()
+    except OSError:
+        return float('nan')
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
 def spread(name: str, runs: list[dict[str, float]]) -> None:
@@ -101,15 +133,19 @@ def main() -> None:
     parser.add_argument('--seconds', type=float, default=10.0)
     parser.add_argument('--runs', type=int, default=1)
     parser.add_argument('--load', action='store_true', help='keep one core busy meanwhile')
+    parser.add_argument('--rt-priority', type=int, metavar='N',
+                        help='run the estimators under chrt -f N (SCHED_FIFO)')
     args = parser.parse_args()
+    prefix = f'chrt -f {args.rt_priority}' if args.rt_priority else None
     isolate_environment()
     busy = subprocess.Popen([sys.executable, '-c', 'while True: pass']) if args.load else None
     try:
         for stages in (['needle_pipeline'],
                        ['velocity_observer', 'friction_estimator', 'cutting_estimator']):
-            runs = [measure(stages, args.seconds) for _ in range(args.runs)]
+            runs = [measure(stages, args.seconds, prefix) for _ in range(args.runs)]
             if args.runs > 1:
-                spread(' + '.join(stages) + (' (one core busy)' if args.load else ''), runs)
+                spread(' + '.join(stages) + (' (one core busy)' if args.load else '')
+                       + (f' ({prefix})' if prefix else ''), runs)
     finally:
         if busy is not None:
             busy.kill()
