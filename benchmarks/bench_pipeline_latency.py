@@ -69,7 +69,12 @@ def measure(stages: list[str], seconds: float, prefix: str | None = None
         try:
             ros.spin_until(lambda: sim.returncode is not None, 120.0 + seconds)
             ros.spin_for(1.0)
-            published = int(sim.output().split('joint samples published')[0].split()[-1])
+            if sim.returncode != 0 or 'joint samples published' not in sim.output():
+                tail = sim.output().strip().splitlines()[-5:]
+                print(f'{" + ".join(stages)}: robot_sim failed ({sim.returncode}), run skipped:'
+                      + ''.join(f'\n    {line}' for line in tail))
+                return {}
+            published = accounting.sim_published(sim.output())[1]
             cpu = {exe: cpu_seconds(proc.proc.pid) - started[exe]
                    for exe, proc in zip(stages, procs, strict=False)}
         finally:
@@ -142,8 +147,9 @@ def main() -> None:
     try:
         for stages in (['needle_pipeline'],
                        ['velocity_observer', 'friction_estimator', 'cutting_estimator']):
-            runs = [measure(stages, args.seconds, prefix) for _ in range(args.runs)]
-            if args.runs > 1:
+            runs = [run for run in (measure(stages, args.seconds, prefix)
+                                    for _ in range(args.runs)) if run]
+            if args.runs > 1 and runs:
                 spread(' + '.join(stages) + (' (one core busy)' if args.load else '')
                        + (f' ({prefix})' if prefix else ''), runs)
     finally:
