@@ -35,6 +35,8 @@ from msg_samples import sample
 from ros_harness import ROOT, RosContext, RosProcess, reliable_qos
 
 PKG = 'needle_force_estimator'
+# play once the test's listener is matched (a busy core slows discovery past any fixed delay)
+LISTENED = ('--wait-for-subscribers', '1', '--delay', '1.0')
 # ../shared beside the repository (as CI lays it out), else the workplace's copy
 _SHARED = next((p for p in (ROOT.parent / 'shared', Path('/work/shared')) if p.is_dir()),
                Path('/work/shared'))
@@ -159,7 +161,7 @@ def test_record_play_round_trip(ros: RosContext, tmp_path: Path) -> None:
 
     node = ros.node('bt_round_trip_listener')
     collector = RawCollector(node, {topic: cls for topic, (cls, _) in sequence.items()})
-    with RosProcess(PKG, 'bag_player', [str(bag), '--rate', '0', '--delay', '3']) as player:
+    with RosProcess(PKG, 'bag_player', [str(bag), '--rate', '0', *LISTENED]) as player:
         spin_until(ros, lambda: all(collector.count(t) >= N for t in sequence), 40.0,
                    f'the replay\n{player.output()}')
         assert player.wait(20.0) == 0, player.output()
@@ -272,7 +274,7 @@ def test_player_rate_topics_remap_clock(ros: RosContext, options_bag: Path) -> N
                              lambda m: clocks.append(m.clock.sec * 10**9 + m.clock.nanosec),
                              reliable_qos(100))
     started = time.monotonic()
-    with RosProcess(PKG, 'bag_player', [str(options_bag), '--rate', '0', '--delay', '3',
+    with RosProcess(PKG, 'bag_player', [str(options_bag), '--rate', '0', *LISTENED,
                                         '--topics', '/bt_opt/a',
                                         '--remap', '/bt_opt/a:=/bt_opt/renamed']) as player:
         spin_until(ros, lambda: collector.count('/bt_opt/renamed') >= 40, 30.0,
@@ -291,7 +293,7 @@ def test_player_start_offset_duration(ros: RosContext, options_bag: Path) -> Non
     """--start-offset 5 --duration 5 plays log times [5 s, 10 s) of the bag: messages 10..19."""
     node = ros.node('bt_offset_listener')
     collector = RawCollector(node, {'/bt_opt/a': String, '/bt_opt/b': String})
-    with RosProcess(PKG, 'bag_player', [str(options_bag), '--rate', '0', '--delay', '3',
+    with RosProcess(PKG, 'bag_player', [str(options_bag), '--rate', '0', *LISTENED,
                                         '--start-offset', '5', '--duration', '5']) as player:
         spin_until(ros, lambda: min(collector.count('/bt_opt/a'),
                                     collector.count('/bt_opt/b')) >= 10, 30.0,
@@ -357,8 +359,7 @@ def test_player_third_party_bag(ros: RosContext, name: str) -> None:
     collector = RawCollector(node, {topic: cls for topic, (cls, _) in played.items()})
     # the player plays once this listener's subscriptions are matched (a busy core slows
     # discovery past any fixed delay)
-    with RosProcess(PKG, 'bag_player', [str(path), '--rate', '0', '--wait-for-subscribers',
-                                        '1', '--delay', '1.0']) as player:
+    with RosProcess(PKG, 'bag_player', [str(path), '--rate', '0', *LISTENED]) as player:
         spin_until(ros, lambda: all(collector.count(t) >= n for t, (_, n) in played.items()),
                    30.0, f'the replay\n{player.output()}')
         assert player.wait(20.0) == 0, player.output()

@@ -147,8 +147,8 @@ def test_bags_readme_replay_gives_good_estimates(ros: RosContext) -> None:
             'install/needle_force_estimator/share/needle_force_estimator/config/'
             'porcine_liver.yaml'], cwd=ROOT) as pipeline:
         assert ros.spin_until(lambda: node.count_publishers('/needle/cutting_force') >= 1, 60.0)
-        player = RosProcess(EST, 'bag_player', ['bags/insert_12mm_s', '--delay', '2.0'],
-                            cwd=ROOT)
+        player = RosProcess(EST, 'bag_player', ['bags/insert_12mm_s', '--wait-for-subscribers',
+                                                 '1', '--delay', '1.0'], cwd=ROOT)
         assert ros.spin_until(lambda: player.returncode is not None, 120.0), player.output()
         assert player.returncode == 0, player.output()
         ros.spin_until(lambda: len(got['cutting_force']) >= len(got['sim/truth']) > 0, 10.0)
@@ -395,7 +395,8 @@ def test_player_no_clock_is_honoured(ros: RosContext) -> None:
         subs = [node.create_subscription(Clock, '/clock', clocks.append, reliable_qos()),
                 node.create_subscription(WrenchStamped, '/needle/wrench', wrenches.append,
                                          reliable_qos())]
-        args = [str(BAGS / 'insert_25mm_s'), '--duration', '3.0', '--delay', '2.0']
+        args = [str(BAGS / 'insert_25mm_s'), '--duration', '3.0', '--wait-for-subscribers', '1',
+                '--delay', '1.0']
         with RosProcess(EST, 'bag_player', args + (['--no-clock'] if no_clock else [])) as p:
             assert ros.spin_until(lambda p=p: p.returncode is not None, 60.0), p.output()
             assert p.returncode == 0, p.output()
