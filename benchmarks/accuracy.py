@@ -239,8 +239,9 @@ class LiveProbe:
         self.workdir = workdir
         self.rows: dict[int, Any] = {}
         self.runs = 0
-        node = ros.node('accuracy_probe', namespace='needle')
-        node.create_subscription(CuttingForce, 'cutting_force', self._keep, reliable_qos(50000))
+        self.node = ros.node('accuracy_probe', namespace='needle')
+        self.node.create_subscription(CuttingForce, 'cutting_force', self._keep,
+                                      reliable_qos(50000))
 
     def _keep(self, msg: Any) -> None:
         self.rows[msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec] = msg
@@ -256,7 +257,11 @@ class LiveProbe:
         ros = self.ros
         with RosProcess('needle_force_estimator', 'needle_pipeline', ros_args=[
                 '-p', 'use_sim_time:=true', '--params-file', str(params)]) as pipeline:
-            # the player starts once the pipeline subscribes to what it plays
+            # the player starts once this probe sees the pipeline's output and the pipeline
+            # subscribes to what it plays (estimates published before either are lost)
+            if not ros.spin_until(
+                    lambda: self.node.count_publishers('/needle/cutting_force') >= 1, 60.0):
+                raise SystemExit(f'accuracy: no needle_pipeline:\n{pipeline.output()[-2000:]}')
             with RosProcess('needle_force_estimator', 'bag_player', [
                     str(path), '--wait-for-subscribers', '1', '--delay', '1.0']) as player:
                 duration = float(t_wrench[-1] - t_wrench[0])
