@@ -141,21 +141,22 @@ def test_pipeline_recovers_from_an_observer_restart(ros: RosContext) -> None:
     gap = int(np.argmax(steps))
     assert steps[gap] > 0.5, (steps[gap], vt[np.flatnonzero(steps > 0.1)])
     last, restart = vt[gap], vt[gap + 1]
-    # the outage is flagged: the cutting estimates are stale without a break from shortly
-    # after the first observer's last estimate until max_estimate_age (50 ms) before the
-    # restarted one's first. "Shortly": this listener may miss what the killed observer still
-    # had in flight (its writer died with it) while cutting_estimator got it: up to 1.5 s on a
-    # busy core.
-    age = 0.05 + 0.006
-    end = int(np.flatnonzero(t < restart - age)[-1])
-    assert stale[end], (t[end], last, restart)
-    begin = end
-    while begin > 0 and stale[begin - 1]:
-        begin -= 1
+    # the outage is flagged: one unbroken run of stale cutting estimates covers it, from shortly
+    # after the first observer's last estimate to about the restarted one's first. "Shortly"
+    # and "about": this listener sees the velocity stream with its own delays -- it may miss
+    # what the killed observer still had in flight (its writer died with it) while
+    # cutting_estimator got it, and it may match the restarted observer later or earlier than
+    # cutting_estimator does: up to 1.5 s on a busy core.
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], stale.astype(np.int8), [0]))))
+    runs = edges.reshape(-1, 2)  # [first, one past the last] of each stale run
+    assert runs.size, 'no cutting estimate was flagged stale'
+    begin, stop = runs[int(np.argmax(runs[:, 1] - runs[:, 0]))]
+    end = stop - 1
     outage = np.zeros(len(keys), bool)
-    outage[begin:end + 1] = True
+    outage[begin:stop] = True
     assert outage.sum() > 50, (outage.sum(), last, restart)
     assert t[begin] <= last + 1.5, (t[begin], last, restart)
+    assert restart - 1.5 <= t[end] <= restart + 1.5, (t[end], last, restart)
     # normal error while cutting before the kill; back within it 400 wrench samples (2 s)
     # after the restart; estimates flagged stale (held past max_wait on a busy core) not scored
     before = cut & (t < last) & ~stale
