@@ -52,17 +52,21 @@ CONFIG = ROOT / 'src' / 'needle_force_estimator' / 'config'
 PHASES = [p.name.lower() for p in Phase]
 
 TRACKED = {'contact_mode': 'tracked', 'entry_position': 0.0, 'tissue_thickness': 0.076}
-#: bag -> (paper parameter file, overrides for that bag's set-up)
+#: a fresh insertion: no shaft inside until the surface is punctured, the entry detected
+DETECTED = {**TRACKED, 'contact_mode': 'detected'}
+#: bag -> (paper parameter file, overrides for that bag's set-up: both configurations)
 BAG_CONFIGS: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
     'identification_case1': ('friction_case1.yaml', {}),
     'identification_case2': ('friction_case2.yaml', {}),
     'identification_case3': ('friction_case3.yaml', {}),
     'identification_case4': ('friction_case4.yaml', {}),
-    # prediction and velocity-modulated: the needle moves inside the 76 mm phantom, whose
-    # surface is at insertion position 0 (the set-up), so the contact length varies
+    # prediction: the needle moves inside the 76 mm phantom, whose surface is at insertion
+    # position 0 (the set-up), so the contact length varies
     'prediction_solid': ('friction_case1.yaml', {'friction': TRACKED}),
     'prediction_dashed': ('friction_case1.yaml', {'friction': TRACKED}),
-    'velocity_modulated': ('friction_case1.yaml', {'friction': TRACKED}),
+    # velocity-modulated: into fresh Gellan from its surface at 0; the tip presses it down
+    # ~18 mm before the puncture, until which no shaft is inside
+    'velocity_modulated': ('friction_case1.yaml', {'friction': DETECTED}),
     'insert_1mm_s': ('paper_porcine_liver.yaml', {}),
     'insert_12mm_s': ('paper_porcine_liver.yaml', {}),
     'insert_25mm_s': ('paper_porcine_liver.yaml', {}),
@@ -282,15 +286,14 @@ def configure(name: str, label: str) -> offline.Configs:
     if label != 'paper':
         configs = offline.load_configs(CONFIG / NEW_FILES[name])
         if label == 'causal':  # the live pipeline's velocity, the preset's damping rate
-            configs = configs._replace(
-                observer=dataclasses.replace(configs.observer, offline_velocity='causal'))
-        return configs
-    configs = offline.load_configs(CONFIG / file)
-    changed = {}
-    for stage in ('observer', 'friction', 'cutting'):
-        values = {**overrides.get(stage, {}), **PAPER.get(stage, {})}
-        changed[stage] = dataclasses.replace(getattr(configs, stage), **values)
-    return offline.Configs(**changed)
+            overrides = {**overrides, 'observer': {'offline_velocity': 'causal'}}
+    else:
+        configs = offline.load_configs(CONFIG / file)
+        overrides = {stage: {**overrides.get(stage, {}), **PAPER.get(stage, {})}
+                     for stage in ('observer', 'friction', 'cutting')}
+    return offline.Configs(**{stage: dataclasses.replace(getattr(configs, stage),
+                                                         **overrides.get(stage, {}))
+                              for stage in ('observer', 'friction', 'cutting')})
 
 
 def run_config(bag: dict[str, np.ndarray], configs: offline.Configs

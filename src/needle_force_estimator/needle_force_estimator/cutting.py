@@ -295,11 +295,17 @@ class CuttingEstimator:
         self._smoothing_next = 0
         self._disarm()
 
-    def _disarm(self) -> None:
+    def _disarm(self, keep_rise: bool = False) -> None:
+        """Stop detecting; ``keep_rise``: keep the trough, peak and onset of the rise so far.
+
+        Before the first puncture a pause or a backward stroke (a velocity-modulated insertion)
+        keeps them: the tissue is still pressed from the same contact onset, which is the entry.
+        """
         self._armed = False
-        self._trough = math.inf
-        self._peak = -math.inf
-        self._onset_position = math.nan
+        if not keep_rise:
+            self._trough = math.inf
+            self._peak = -math.inf
+            self._onset_position = math.nan
         self._recent.clear()
 
     # --- tare -------------------------------------------------------------------------------
@@ -411,13 +417,14 @@ class CuttingEstimator:
         config = self._config
         if not armed:
             if self._armed:
-                self._disarm()
+                self._disarm(keep_rise=self.entry_detected_position is None)
             return False
         if not self._armed:  # contact start, or advancing into uncut tissue again
             self._armed = True
-            self._trough = force
-            self._peak = force
-            self._onset_position = position
+            if not math.isfinite(self._trough):  # a rise kept over a pause goes on
+                self._trough = force
+                self._peak = force
+                self._onset_position = position
         recent = self._recent
         while recent and recent[-1][1] <= force:
             recent.pop()

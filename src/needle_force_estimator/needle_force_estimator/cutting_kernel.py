@@ -92,16 +92,18 @@ def _detect(state: FloatArray, params: FloatArray, recent: FloatArray, stamp: fl
     if not armed:
         if state[_S_ARMED] != 0.0:
             state[_S_ARMED] = 0.0
-            state[_S_TROUGH] = math.inf
-            state[_S_PEAK] = -math.inf
-            state[_S_ONSET] = math.nan
+            if not math.isnan(state[_S_ENTRY]):  # before the first puncture the rise is kept
+                state[_S_TROUGH] = math.inf
+                state[_S_PEAK] = -math.inf
+                state[_S_ONSET] = math.nan
             state[_S_RECENT_LENGTH] = 0.0
         return math.nan
     if state[_S_ARMED] == 0.0:
         state[_S_ARMED] = 1.0
-        state[_S_TROUGH] = force
-        state[_S_PEAK] = force
-        state[_S_ONSET] = position
+        if math.isinf(state[_S_TROUGH]):
+            state[_S_TROUGH] = force
+            state[_S_PEAK] = force
+            state[_S_ONSET] = position
     head = int(state[_S_RECENT_HEAD])
     length = int(state[_S_RECENT_LENGTH])
     while length > 0 and recent[(head + length - 1) % cap, 1] <= force:

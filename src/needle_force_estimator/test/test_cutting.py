@@ -15,6 +15,7 @@ try:  # run from the source tree without colcon (no conftest/pythonpath configur
 except ImportError:  # pragma: no cover - depends on how pytest is started
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from needle_force_estimator import cutting_kernel  # noqa: E402
 from needle_force_estimator.cutting import (  # noqa: E402
     ConfigError,
     CuttingConfig,
@@ -404,6 +405,23 @@ def test_phase_sequence_on_insert_hold_retract_reinsert() -> None:
     assert np.median(cut) == pytest.approx(CUT, abs=0.02)
     assert np.abs(np.median(series.cutting_force[sliding])) < 0.02
     assert not series.estimate_stale.any()
+
+
+@pytest.mark.parametrize('kernel', [True, False])
+def test_entry_survives_a_pause_and_a_backward_stroke_before_the_puncture(
+        kernel: bool, monkeypatch: pytest.MonkeyPatch) -> None:
+    # A velocity-modulated insertion: the tip presses the surface from 0, stops, backs off by
+    # 0.5 mm and presses on to the rupture at 4 mm. The entry is still the surface (0), not
+    # where the needle advanced again (1.5 mm), in the batch kernel and per sample alike.
+    data = _insertion([(0.3, 0.0), (0.8, 0.005), (0.2, 0.0), (0.1, -0.005), (0.2, 0.0),
+                       (1.5, 0.005)])
+    if not kernel:
+        monkeypatch.setattr(cutting_kernel, 'MAX_SMOOTHING', 0)
+    core = CuttingEstimator()
+    series = _run(data, estimator=core)
+    assert series.puncture_detected.sum() == 1
+    assert core.puncture_positions[0] == pytest.approx(PUNCTURE_DEPTH, abs=3e-4)
+    assert core.entry_detected_position == pytest.approx(0.0, abs=5e-4)
 
 
 def test_max_depth_is_monotone_and_tracks_the_deepest_tip() -> None:
