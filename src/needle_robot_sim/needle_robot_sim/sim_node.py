@@ -267,8 +267,6 @@ class RobotSimNode(Node):
                 return
         if self._stop.wait(self.options.start_delay):  # the subscribers' side matches too
             return
-        if not self.sim_time:  # ROS-time stamps start now, not at construction
-            self.base_ns = self.get_clock().now().nanoseconds - int(round(sim.time * 1e9))
         decimation = sim.config.wrench_decimation
         joint = JointState(name=list(JOINT_NAMES))
         wrench = WrenchStamped()
@@ -278,7 +276,11 @@ class RobotSimNode(Node):
         pose = PoseStamped()
         pose.header.frame_id = self.options.base_frame
         clock = Clock()
+        # the schedule and the stamps start at the same instant (a stamp is the time its sample
+        # is due: building the messages above took ~0.5 ms, which every stamp carried before)
         wall0 = time.monotonic()
+        if not self.sim_time:  # ROS-time stamps start now, not at construction
+            self.base_ns = self.get_clock().now().nanoseconds - int(round(sim.time * 1e9))
         sim_t0 = sim.time
         while not sim.done and not self._stop.is_set() and rclpy.ok(context=self.context):
             first_step = sim.step_count
