@@ -4,8 +4,10 @@
 #   2. repairs of the ROS wheels' quirks, inside .venv only;
 #   3. a `ros2` entry point in .venv/bin when no real ros2 command exists;
 #   4. `colcon build` of src/ (honouring colcon.meta) when a source changed;
-#   5. after a build, a JIT warm-up: each numba kernel runs once from the INSTALL space, so its
-#      cache files land beside the installed modules and no user's first run compiles.
+#   5. after a build, the estimator's batch kernels compiled ahead of time (numba.pycc) into an
+#      extension beside the installed modules (the offline tools then never import numba), and a
+#      JIT warm-up: each numba kernel (the simulator's; the estimator's JIT fallback) runs once
+#      from the INSTALL space, so its cache files land there and no user's first run compiles.
 # A second run with nothing changed does no install and no build (a few stamp checks).
 set -euo pipefail
 
@@ -68,10 +70,10 @@ if [ ! -f "$stamp" ] || [ -n "$(find src colcon.meta tools/setup.sh -newer "$sta
   log "built in $(( $(date +%s) - start )) s"
 fi
 
-# --- 5. JIT warm-up ------------------------------------------------------------------
+# --- 5. AOT kernels and JIT warm-up ---------------------------------------------------
 jit_stamp="$root/install/.needle-jit-stamp"
 if [ ! -f "$jit_stamp" ] || [ "$stamp" -nt "$jit_stamp" ]; then
-  log "compiling the numba kernels into the install space (once per build)"
+  log "compiling the estimator's kernels ahead of time and the numba kernels into the install space (once per build)"
   start=$(date +%s)
   (
     # shellcheck disable=SC1091
@@ -81,15 +83,31 @@ if [ ! -f "$jit_stamp" ] || [ "$stamp" -nt "$jit_stamp" ]; then
     source "$root/install/setup.bash"
     set -u
     cd /  # import the installed packages, never the sources of the working directory
-    python - <<'PY'
+    # the extension is built from (and beside) the installed modules; without a C compiler
+    # the estimator runs its kernels on the JIT, warmed up below
+    python - <<'PY' || log "AOT kernels not built: the estimator's kernels run on numba's JIT"
+from pathlib import Path
+
+import needle_force_estimator
+from needle_force_estimator import aot
+
+print(f'[setup] AOT kernels: {aot.build(Path(needle_force_estimator.__file__).parent)}')
+PY
+    NEEDLE_FORCE_ESTIMATOR_NO_AOT=1 python - <<'PY'
 import numpy as np
-from needle_force_estimator import offline
+from needle_force_estimator import jit, offline
 from needle_robot_sim.kinematics import forward_kinematics
 from needle_robot_sim.simulator import SimConfig, Simulator
 
+assert jit.BACKEND == 'jit', jit.BACKEND
 offline.load_kernels()
 Simulator(SimConfig()).run(1)
 forward_kinematics(np.zeros(5))
+PY
+    python - <<'PY'
+from needle_force_estimator import aot, jit
+
+print(f'[setup] estimator kernels: {jit.BACKEND} (AOT extension {aot.status()})')
 PY
   )
   touch "$jit_stamp"

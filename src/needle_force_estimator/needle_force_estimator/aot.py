@@ -1,0 +1,256 @@
+"""The batch kernels compiled ahead of time: one extension built at install, no numba at run.
+
+numba's JIT loads a cached kernel in a fraction of a millisecond, but its first call in a process
+pays numba's own start-up (its type registries, llvmlite, scipy's BLAS check: ~0.3 s on a quiet
+machine, over 1 s on a loaded one). :func:`build` compiles the kernels' entry points listed in
+:data:`ENTRY_POINTS` (from the same function code :func:`.jit.compile_family` compiles, with the
+same calls among them) with ``numba.pycc`` into one C extension, ``_aot_kernels``, beside the
+installed modules (``tools/setup.sh`` step 5). A process that finds it, and finds it built from the
+kernel modules' present sources, runs the kernels from it and never imports numba.
+
+The extension holds a digest of the sources (:data:`SOURCES`) it was built from; :func:`extension`
+compares it with the digest of the files beside it and refuses a stale build (the sources were
+edited after it), so the kernels fall back to the JIT. The AOT functions convert scalar arguments
+as ``float()``/``int()``/``bool()`` do but take an array's memory as it is; the wrappers
+:func:`extension` returns check every array argument's dtype, dimensions, C layout (and, for an
+array the kernel writes, that it is writable) and raise ``TypeError`` naming the argument: a call
+the JIT would have compiled a new specialisation for is an error here, never a wrong result.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import importlib
+import os
+import tempfile
+import warnings
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+
+__all__ = ['ENTRY_POINTS', 'EXTENSION', 'SOURCES', 'Array', 'Signature', 'available', 'build',
+           'extension', 'source_digest', 'status']
+
+#: The extension module's name (in this package).
+EXTENSION = '_aot_kernels'
+#: Module files whose code the extension compiles (their digest is stored in it at build).
+SOURCES = ('friction_kernels.py', 'observer.py', 'cutting_kernel.py', 'jit.py', 'aot.py')
+_DTYPES = {'f8': np.dtype(np.float64), 'i8': np.dtype(np.int64), 'i1': np.dtype(np.int8),
+           'b1': np.dtype(np.bool_)}
+
+
+class Array(NamedTuple):
+    """An array argument: numba dtype code, dimensions, C layout; ``written`` by the kernel."""
+
+    dtype: str
+    ndim: int
+    written: bool = False
+
+    def numba(self) -> str:
+        """The numba type string (C layout), e.g. ``f8[:, ::1]``."""
+        return f"{self.dtype}[{', '.join([':'] * (self.ndim - 1) + ['::1'])}]"
+
+    def accepts(self, value: Any) -> bool:
+        """Whether ``value`` is an array the compiled function reads (and writes) correctly."""
+        return (isinstance(value, np.ndarray) and value.dtype == _DTYPES[self.dtype]
+                and value.ndim == self.ndim and value.flags.c_contiguous
+                and (value.flags.writeable or not self.written))
+
+
+class Signature(NamedTuple):
+    """An exported entry point: numba result type and argument types (scalar codes or Array)."""
+
+    result: str
+    args: tuple[str | Array, ...]
+
+    def numba(self) -> str:
+        """The numba signature string, e.g. ``void(f8[::1], i8)``."""
+        args = ', '.join(a.numba() if isinstance(a, Array) else a for a in self.args)
+        return f'{self.result}({args})'
+
+
+_IN1 = Array('f8', 1)
+_OUT1 = Array('f8', 1, written=True)
+_OUT2 = Array('f8', 2, written=True)
+_FLAGS = Array('i1', 1, written=True)
+_F8 = 'f8'
+
+#: Kernel module -> function -> signature: every compiled function the batch path calls (with
+#: the arrays its callers pass: 1-D float64 inputs, C-contiguous; see friction.py, observer.py,
+#: cutting.py). A family's other functions run as Python in a process that uses the extension.
+ENTRY_POINTS: Mapping[str, Mapping[str, Signature]] = {
+    'friction_kernels': {
+        # stamps, velocities, lengths, state, params, out (n, 3), flags
+        '_kernel': Signature('void', (_IN1, _IN1, _IN1, _OUT1, _IN1, _OUT2, _FLAGS)),
+        # stamps, velocities, positions, lengths, state, params, out (n, 4), flags
+        '_kernel_displacement': Signature('void', (_IN1, _IN1, _IN1, _IN1, _OUT1, _IN1, _OUT2,
+                                                   _FLAGS)),
+        # the live per-sample update: (z, last_stamp, initialized, last_position, x_t, u, w,
+        # stamp, v, position, length, model, 11 model parameters, k_t, c_t, deadband,
+        # rate_by_step, engaged_length, velocity_tau) -> (status, 7 floats)
+        '_sample_displacement': Signature(
+            'Tuple((i8, f8, f8, f8, f8, f8, f8, f8))',
+            (_F8, _F8, 'b1', *[_F8] * 8, 'i8', *[_F8] * 14, 'b1', _F8, _F8)),
+    },
+    'observer': {
+        # stamps, positions, state, gains, out (n, 4), flags
+        '_observer_kernel': Signature('void', (_IN1, _IN1, _OUT1, _IN1, _OUT2, _FLAGS)),
+        # x, cutoff, step, pad, exact_start, exact_end -> filtered x
+        '_lowpass_filtfilt': Signature('f8[::1]', (_IN1, _F8, _F8, 'i8', 'b1', 'b1')),
+    },
+    'cutting_kernel': {
+        # inputs (n, 7), stale, params, state, smoothing ring, recent (m, 4), out_f (n, 7),
+        # out_i (n, 5), punctures -> puncture count
+        '_cutting_kernel': Signature('i8', (Array('f8', 2), Array('b1', 1), _IN1, _OUT1, _OUT1,
+                                            _OUT2, _OUT2, Array('i8', 2, written=True), _OUT1)),
+    },
+}
+
+
+def _symbol(module: str, name: str) -> str:
+    return f'{module}__{name.lstrip("_")}'
+
+
+def source_digest(directory: Path | None = None) -> int:
+    """A 60-bit digest of :data:`SOURCES` in ``directory`` (default: this package's)."""
+    where = directory if directory is not None else Path(__file__).parent
+    digest = hashlib.sha256()
+    for name in SOURCES:
+        digest.update(name.encode() + b'\0' + (where / name).read_bytes() + b'\0')
+    return int(digest.hexdigest()[:15], 16)
+
+
+_STATUS = ['not looked for']
+
+
+@functools.cache
+def _load() -> Any:
+    """The extension module if present and built from the present sources, else None."""
+    try:
+        module = importlib.import_module(f'{__package__}.{EXTENSION}')
+    except ImportError as error:
+        _STATUS[0] = f'absent ({error})'
+        return None
+    built, present = module.source_digest(), source_digest()
+    if built != present:
+        _STATUS[0] = (f'stale: built from sources with digest {built:015x}, present '
+                      f'{present:015x} (re-run tools/setup.sh)')
+        return None
+    _STATUS[0] = f'loaded ({Path(module.__file__).name})'
+    return module
+
+
+def status() -> str:
+    """Whether the extension was loaded, and if not why (absent, stale)."""
+    return _STATUS[0]
+
+
+def _guarded(function: Callable[..., Any], plain: Callable[..., Any],
+             signature: Signature) -> Callable[..., Any]:
+    """``function`` behind a check of its array arguments (see the module docstring)."""
+    names = plain.__code__.co_varnames[:plain.__code__.co_argcount]
+    arrays = [(i, spec) for i, spec in enumerate(signature.args) if isinstance(spec, Array)]
+    count = len(signature.args)
+
+    def call(*args: Any) -> Any:
+        if len(args) != count:
+            raise TypeError(f'{plain.__qualname__}() takes {count} arguments ({len(args)} given)')
+        for i, spec in arrays:
+            if not spec.accepts(args[i]):
+                value = args[i]
+                got = (f'{value.dtype} {value.ndim}-D, '
+                       f"{'C' if value.flags.c_contiguous else 'non-C'}-contiguous"
+                       f"{'' if value.flags.writeable else ', read-only'}"
+                       if isinstance(value, np.ndarray) else type(value).__name__)
+                raise TypeError(
+                    f'{plain.__qualname__}: argument {names[i]!r} must be a '
+                    f"{'writable ' if spec.written else ''}C-contiguous {_DTYPES[spec.dtype]} "
+                    f'array of {spec.ndim} dimension(s) (AOT signature {signature.numba()}), '
+                    f'got {got}')
+        return function(*args)
+
+    call.__name__ = plain.__name__
+    call.__qualname__ = plain.__qualname__
+    call.__doc__ = plain.__doc__
+    return call
+
+
+def available() -> bool:
+    """Whether this process uses the extension: present, not stale, not disabled.
+
+    ``NEEDLE_FORCE_ESTIMATOR_NO_AOT=1`` disables it (the JIT's tests and warm-up).
+    """
+    if os.environ.get('NEEDLE_FORCE_ESTIMATOR_NO_AOT') == '1':
+        _STATUS[0] = 'disabled (NEEDLE_FORCE_ESTIMATOR_NO_AOT=1)'
+        return False
+    return _load() is not None
+
+
+def extension(module: str, namespace: Mapping[str, Any]) -> dict[str, Callable[..., Any]]:
+    """The AOT entry points of a kernel module (name -> checked function); needs :func:`available`.
+
+    Args:
+        module: The kernel module's name in this package, e.g. ``'observer'``.
+        namespace: The module's globals, holding the plain functions (for names in errors).
+
+    """
+    loaded = _load()
+    if loaded is None:
+        raise RuntimeError(f'the AOT kernels are not available: {status()}')
+    return {name: _guarded(getattr(loaded, _symbol(module, name)), namespace[name], signature)
+            for name, signature in ENTRY_POINTS.get(module, {}).items()}
+
+
+def _digest_function(value: int) -> Callable[[], int]:
+    def digest() -> int:
+        return value
+    return digest
+
+
+def build(output_dir: str | Path) -> Path:
+    """Compile :data:`ENTRY_POINTS` into ``output_dir/_aot_kernels*.so`` (numba needed).
+
+    The functions come from the kernel modules' families (:func:`.jit.compile_family`'s lists)
+    compiled by numba as the JIT compiles them; the extension stores :func:`source_digest` of
+    ``output_dir``'s sources, which must be those of this package (the installed modules). The
+    file is written under a temporary name and renamed into place.
+
+    Returns:
+        The extension's path.
+
+    """
+    from numba.core.errors import NumbaPendingDeprecationWarning
+    from numba.pycc import CC
+
+    from . import cutting_kernel, friction_kernels, jit, observer
+
+    out = Path(output_dir)
+    if out.resolve() != Path(__file__).parent.resolve():
+        raise ValueError(f'{out}: the extension must go beside the modules it is built from '
+                         f'({Path(__file__).parent})')
+    modules = {'friction_kernels': friction_kernels, 'observer': observer,
+               'cutting_kernel': cutting_kernel}
+    with warnings.catch_warnings():
+        warnings.simplefilter('ignore', NumbaPendingDeprecationWarning)
+        cc = CC(EXTENSION, source_module=__name__)
+    cc.output_dir = str(out)
+    for module, entries in ENTRY_POINTS.items():
+        namespace = vars(modules[module])
+        family = jit.numba_family(namespace, jit.FAMILIES[namespace['__name__']])
+        for name, signature in entries.items():
+            cc.export(_symbol(module, name), signature.numba())(family[name].py_func)
+    cc.export('source_digest', 'i8()')(_digest_function(source_digest(out)))
+    final = out / cc.output_file
+    with tempfile.NamedTemporaryFile(dir=out, prefix=f'.{EXTENSION}-', suffix='.so',
+                                     delete=False) as temporary:
+        pass
+    try:
+        cc.output_file = Path(temporary.name).name
+        cc.compile()
+        os.replace(temporary.name, final)
+    finally:
+        Path(temporary.name).unlink(missing_ok=True)
+    return final
