@@ -168,7 +168,7 @@ def _guarded(function: Callable[..., Any], plain: Callable[..., Any],
                 raise TypeError(
                     f'{plain.__qualname__}: argument {names[i]!r} must be a '
                     f"{'writable ' if spec.written else ''}C-contiguous {_DTYPES[spec.dtype]} "
-                    f'array of {spec.ndim} dimension(s) (AOT signature {signature.numba()}), '
+                    f'{spec.ndim}-D array (AOT signature {signature.numba()}), '
                     f'got {got}')
         return function(*args)
 
