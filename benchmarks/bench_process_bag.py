@@ -3,7 +3,9 @@
 For every reference bag (bags/*) and each of three modes -- the default (zero-lag velocity),
 ``detected`` (the default with the friction's 'detected' contact mode) and ``--causal`` -- a
 freshly started process runs process_bag twice on it: the first run is the figure of a fresh
-process (it pays numba's start-up on the first kernel call), the second that of a warm one.
+process (its first reads, parses and allocations; on numba's JIT, with no AOT kernels built, also
+numba's start-up at the first kernel call), the second that of a warm one. Each line names the
+kernels the process ran (aot, jit or python: needle_force_estimator.jit.BACKEND).
 The default mode's process then reads the same bag by the same reader, bare (every chunk read,
 the joint and wrench chunks decompressed and their columns decoded, nothing estimated or
 written). Then a one-hour 1 kHz bag is simulated (identification profile, 180 cycles at
@@ -42,10 +44,11 @@ for k in range(2):
         code = process_bag.main([bag, f'{out}/run{k}', '--quiet', '--overwrite', *params])
     cpu = time.process_time() - cpu
     line = buf.getvalue().strip().splitlines()[-1]
-    m = re.search(r' in ([0-9.]+) s \(([0-9]+)x real time; start-up ([0-9.]+) s, then '
-                  r'([0-9]+)x', line)
+    m = re.search(r' in ([0-9.]+) s \(([0-9]+)x real time; start-up ([0-9.]+) s \((\w+) '
+                  r'kernels\), then ([0-9]+)x', line)
     runs.append({'code': code, 'seconds': float(m.group(1)), 'x': int(m.group(2)),
-                 'startup': float(m.group(3)), 'after_startup': int(m.group(4)),
+                 'startup': float(m.group(3)), 'kernels': m.group(4),
+                 'after_startup': int(m.group(5)),
                  'cpu': cpu, 'line': line})
 read = span = None
 if read_too:
@@ -79,7 +82,7 @@ def _report(name: str, by_mode: dict[str, dict]) -> None:
     """One line per bag: each mode's fresh (1st) and warm (2nd) run, the bare read."""
     default = by_mode.get('default') or next(iter(by_mode.values()))
     span = default['span']
-    parts = [f'{name:<22} {span:7.1f} s']
+    parts = [f'{name:<22} {span:7.1f} s  {default["runs"][0]["kernels"]}']
     for mode, figures in by_mode.items():
         first, second = figures['runs']
         parts.append(f'{mode} {first["x"]:4d}x ({first["after_startup"]:4d}x after '
@@ -163,9 +166,9 @@ def main() -> None:
     bags = [Path(b) for b in args.bags] or sorted(
         p for p in (ROOT / 'bags').iterdir() if (p / 'metadata.yaml').is_file())
     print(f'(machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f})')
-    print('per bag and mode: x real time of process_bag in a fresh process (1st run; in '
-          "brackets without numba's start-up) / the same process's 2nd run, from its summary "
-          'line', flush=True)
+    print('per bag: duration, kernels; per mode: x real time of process_bag in a fresh process '
+          '(1st run; in brackets without its start-up stage) / the same process\'s 2nd run, from '
+          'its summary line', flush=True)
     with tempfile.TemporaryDirectory() as tmp:
         detected = Path(tmp) / 'detected.yaml'
         detected.write_text(DETECTED)

@@ -1,13 +1,17 @@
 """The JIT compiles once per machine: a second process_bag run adds or rewrites no cache file.
 
-The friction, observer and cutting batch kernels are module-level ``njit(cache=True)`` functions; a
-process that finds their cache files beside the installed modules loads them and compiles nothing.
-The test runs ``process_bag`` twice, each in a fresh process, on a reference bag and compares the
-numba cache directories of the installed estimator modules before and after the second run.
+The friction, observer and cutting batch kernels run from the AOT extension when it is built
+(test_aot_kernels.py); without it (or with it stale) they are module-level ``njit(cache=True)``
+functions, and a process that finds their cache files beside the installed modules loads them
+and compiles nothing. The test runs ``process_bag`` on that JIT fallback
+(``NEEDLE_FORCE_ESTIMATOR_NO_AOT=1``) twice, each in a fresh process, on a reference bag and
+compares the numba cache directories of the installed estimator modules before and after the
+second run.
 """
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 import sys
@@ -16,13 +20,15 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 BAG = ROOT / 'bags' / 'identification_case1'
 PARAMS = ROOT / 'src' / 'needle_force_estimator' / 'config' / 'friction_case1.yaml'
+JIT_ENV = {**os.environ, 'NEEDLE_FORCE_ESTIMATOR_NO_AOT': '1'}
 
 
 # Run from / in a fresh interpreter: the installed modules (those process_bag runs), never the
 # sources that pytest's pythonpath puts first in this process.
 _LOCATE = """
 from pathlib import Path
-from needle_force_estimator import cutting_kernel, friction_kernels, observer
+from needle_force_estimator import cutting_kernel, friction_kernels, jit, observer
+assert jit.BACKEND == 'jit', jit.BACKEND
 for module, kernel in ((friction_kernels, friction_kernels.KERNEL),
                        (observer, observer._compiled_kernel),
                        (cutting_kernel, cutting_kernel.KERNEL)):
@@ -34,7 +40,8 @@ for module, kernel in ((friction_kernels, friction_kernels.KERNEL),
 def cache_directories() -> set[Path]:
     """Where numba keeps the compiled kernels of the installed modules (as numba locates it)."""
     result = subprocess.run([sys.executable, '-c', _LOCATE], capture_output=True, text=True,
-                            timeout=120, cwd='/', stdin=subprocess.DEVNULL, check=True)
+                            timeout=120, cwd='/', stdin=subprocess.DEVNULL, check=True,
+                            env=JIT_ENV)
     dirs = {Path(line) for line in result.stdout.split()}
     assert all('install' in d.parts for d in dirs), f'not the installed modules: {dirs}'
     return dirs
@@ -50,7 +57,7 @@ def run_process_bag(out: Path) -> None:
     result = subprocess.run(
         [shutil.which('ros2') or 'ros2', 'run', 'needle_force_estimator', 'process_bag',
          str(BAG), str(out), '--params-file', str(PARAMS), '--quiet'],
-        capture_output=True, text=True, timeout=300, stdin=subprocess.DEVNULL)
+        capture_output=True, text=True, timeout=300, stdin=subprocess.DEVNULL, env=JIT_ENV)
     assert result.returncode == 0, result.stderr
 
 

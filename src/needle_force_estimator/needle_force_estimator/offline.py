@@ -41,10 +41,14 @@ class Configs(NamedTuple):
 def load_kernels() -> None:
     """Load every batch kernel the offline path runs (compile them on a fresh install).
 
-    The first numba kernel call of a process pays numba's own start-up (its type registries and
-    scipy's BLAS, ~0.8 s here) even when the compiled code comes from the cache; the tools call
-    this first so that start-up is a stage of its own in their summaries, and tools/setup.sh
-    calls it to compile the kernels at build time.
+    With the AOT extension (:mod:`.aot`, built by tools/setup.sh beside the installed modules)
+    the kernels are in memory once their modules are imported and this only runs them once
+    (well under a millisecond); numba is never imported. On the JIT fallback (no extension, or
+    a stale one: :data:`.jit.BACKEND` ``'jit'``) the first numba kernel call of a process pays
+    numba's own start-up (its type registries, llvmlite, scipy's BLAS: ~0.3 s quiet, over 1 s
+    loaded) even when the compiled code comes from the cache; the tools call this first so
+    whatever start-up there is is a stage of its own in their summaries, and tools/setup.sh
+    calls it (on the JIT) to fill the JIT's cache at build time.
     """
     friction_kernels.warm_up()
     observer.warm_up()

@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from .. import bagio
+from .. import bagio, jit
 from ..estimate_cdr import encode
 from ..offline import Configs, Estimates, estimate, load_configs, load_kernels, velocity_method
 from ..params import ConfigError
@@ -395,9 +395,9 @@ def _summary(started: float, startup: float, joints: int, wrenches: int,
     total = startup + elapsed
     print(f'process_bag: {joints} joint samples, {wrenches} wrench samples -> '
           + ', '.join(f'{n} {name}' for name, n in counts.items())
-          + f' in {total:.2f} s ({span / total:.0f}x real time; start-up {startup:.2f} s, then '
-          f'{span / elapsed:.0f}x: read {stages[0]:.2f} s, estimate {stages[1]:.2f} s, write '
-          f'{stages[2]:.2f} s) -> {output}')
+          + f' in {total:.2f} s ({span / total:.0f}x real time; start-up {startup:.2f} s '
+          f'({jit.BACKEND} kernels), then {span / elapsed:.0f}x: read {stages[0]:.2f} s, '
+          f'estimate {stages[1]:.2f} s, write {stages[2]:.2f} s) -> {output}')
     if dropped:
         print(f'process_bag: {dropped} samples dropped (non-finite, repeated stamps or no '
               'estimate); see the estimate topics for the rest', file=sys.stderr)
