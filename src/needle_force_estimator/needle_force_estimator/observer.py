@@ -442,6 +442,17 @@ class SegmentFilter(NamedTuple):
     acceleration_cutoff: float
 
 
+def _median(values: FloatArray) -> float:
+    # np.median's value (NaN if any value is NaN) without its first call's import of numpy.ma
+    # (~10 ms of a fresh process, a sixth of process_bag on a short bag)
+    n = values.shape[0]
+    half = n // 2
+    part = np.partition(values, (half - 1, half, n - 1))
+    if math.isnan(part[-1]):
+        return math.nan
+    return float(part[half]) if n % 2 else float((part[half - 1] + part[half]) / 2.0)
+
+
 def segment_filter(stamps: FloatArray, length: int, config: ObserverConfig
                    ) -> SegmentFilter | None:
     """The segment's filters from its first ``STEP_SAMPLES + 1`` stamps and its length.
@@ -451,7 +462,7 @@ def segment_filter(stamps: FloatArray, length: int, config: ObserverConfig
     """
     if length < 16:
         return None
-    step = float(np.median(np.diff(stamps[:STEP_SAMPLES + 1])))
+    step = _median(np.diff(stamps[:STEP_SAMPLES + 1]))
     nyquist = 0.5 / step
     if not config.zero_lag_cutoff < nyquist:
         return None
