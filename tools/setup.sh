@@ -85,7 +85,8 @@ if [ ! -f "$jit_stamp" ] || [ "$stamp" -nt "$jit_stamp" ]; then
     cd /  # import the installed packages, never the sources of the working directory
     # the extension is built from (and beside) the installed modules; without a C compiler
     # the estimator runs its kernels on the JIT, warmed up below
-    python - <<'PY' || log "AOT kernels not built: the estimator's kernels run on numba's JIT"
+    python - <<'PY' || log "AOT kernels not built: the estimator's kernels run on numba's JIT" \
+      "(to retry: rm install/.needle-jit-stamp; bash tools/setup.sh)"
 from pathlib import Path
 
 import needle_force_estimator

@@ -134,7 +134,12 @@ def _load() -> Any:
     except ImportError as error:
         _STATUS[0] = f'absent ({error})'
         return None
-    built, present = module.source_digest(), source_digest()
+    try:
+        present = source_digest()
+    except OSError as error:  # a source missing beside the extension: nothing to compare
+        _STATUS[0] = f'unverifiable ({error})'
+        return None
+    built = module.source_digest()
     if built != present:
         _STATUS[0] = (f'stale: built from sources with digest {built:015x}, present '
                       f'{present:015x} (re-run tools/setup.sh)')
@@ -250,6 +255,9 @@ def build(output_dir: str | Path) -> Path:
     try:
         cc.output_file = Path(temporary.name).name
         cc.compile()
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(temporary.name, 0o755 & ~umask)  # readable by all, as the modules beside it
         os.replace(temporary.name, final)
     finally:
         Path(temporary.name).unlink(missing_ok=True)
