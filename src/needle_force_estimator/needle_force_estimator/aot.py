@@ -144,7 +144,7 @@ def _load() -> Any:
         _STATUS[0] = (f'stale: built from sources with digest {built:015x}, present '
                       f'{present:015x} (re-run tools/setup.sh)')
         return None
-    _STATUS[0] = f'loaded ({Path(module.__file__).name})'
+    _STATUS[0] = f'loaded ({Path(module.__file__ or EXTENSION).name})'
     return module
 
 
@@ -246,7 +246,8 @@ def build(output_dir: str | Path) -> Path:
         namespace = vars(modules[module])
         family = jit.numba_family(namespace, jit.FAMILIES[namespace['__name__']])
         for name, signature in entries.items():
-            cc.export(_symbol(module, name), signature.numba())(family[name].py_func)
+            dispatcher: Any = family[name]  # numba's: the Python function it compiles
+            cc.export(_symbol(module, name), signature.numba())(dispatcher.py_func)
     cc.export('source_digest', 'i8()')(_digest_function(source_digest(out)))
     final = out / cc.output_file
     with tempfile.NamedTemporaryFile(dir=out, prefix=f'.{EXTENSION}-', suffix='.so',
