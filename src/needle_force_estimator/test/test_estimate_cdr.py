@@ -64,3 +64,16 @@ def test_live_codec_refuses_other_field_orders() -> None:
     from needle_force_estimator.estimate_cdr import MessageCodec
     with pytest.raises(ValueError, match='fields'):
         MessageCodec('needle_msgs/msg/VelocityEstimate', ('velocity_fast', 'position'))
+
+
+@pytest.mark.parametrize('typename', [*ESTIMATE_TYPES, 'sensor_msgs/msg/JointState',
+                                      'needle_msgs/msg/InsertionTruth'])
+def test_definitions_parse_the_same_without_their_comment_lines(typename: str) -> None:
+    from rosbags.typesys.msg import get_types_from_msg
+
+    from needle_force_estimator.bag import cdr
+    from needle_force_estimator.bag.definitions import message_definition
+    text = message_definition(typename)
+    assert '#' in text  # the definitions are commented: the stripping has work to do
+    full = {key: value[1] for key, value in get_types_from_msg(text, typename).items()}
+    assert cdr._fields(typename) == full

@@ -133,7 +133,12 @@ def rows(buf: np.ndarray) -> list[bytes]:
 def _fields(typename: str) -> dict[str, Any]:
     """The type's field definitions and its dependencies', from its ros2msg definition."""
     full = _full_typename(typename)
-    types = get_types_from_msg(message_definition(full), full)
+    # without its comment lines (a whole line, so no constant's value can lose a '#'): the same
+    # types, parsed in a quarter of the time (rosbags' parser takes ~3 ms for a commented type,
+    # a fresh process_bag parses three)
+    text = '\n'.join(line for line in message_definition(full).splitlines()
+                     if line.strip() and not line.lstrip().startswith('#'))
+    types = get_types_from_msg(text, full)
     return {key: value[1] for key, value in types.items()}
 
 
