@@ -22,11 +22,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
 import os
 import subprocess
 import sys
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -183,7 +185,10 @@ def main() -> None:
         long_bag = where / f'identification_{int(args.hour_seconds)}s'
         if not (long_bag / 'metadata.yaml').is_file():
             t0 = time.perf_counter()
-            duration = make_long_bag(long_bag, args.hour_seconds)
+            # in a process of its own: simulating an hour takes ~0.8 GB, and a child spawned
+            # from a process that size reports that size as its peak RSS (fork before exec)
+            with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context('spawn')) as pool:
+                duration = pool.submit(make_long_bag, long_bag, args.hour_seconds).result()
             print(f'made {long_bag.name}: {duration:.0f} s simulated in '
                   f'{time.perf_counter() - t0:.0f} s', flush=True)
         t0 = time.perf_counter()
