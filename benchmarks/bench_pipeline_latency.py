@@ -11,7 +11,7 @@ busy with another process for the whole run, ``--rt-priority N`` runs the estima
 under ``chrt -f N`` (SCHED_FIFO: a deployment's priority hint; needs CAP_SYS_NICE or root).
 
     python benchmarks/bench_pipeline_latency.py [--seconds 10] [--runs 5] [--load]
-        [--rt-priority N]
+        [--only needle_pipeline|separate] [--rt-priority N]
 """
 
 from __future__ import annotations
@@ -82,6 +82,15 @@ def measure(stages: list[str], seconds: float, prefix: str | None = None
                 proc.stop()
     print(f'{" + ".join(stages)}: {published} joint samples published')
     figures: dict[str, float] = {}
+    # robot_sim keeps its stamps continuous when it falls behind its real-time schedule (it
+    # goes on from then): every later sample's latency carries that lag, which is the robot's
+    # stall, not the estimators' latency. Said, and kept as a figure of the run.
+    behind = [int(ms) for ms in re.findall(r'(\d+) ms behind the real-time schedule',
+                                           sim.output())]
+    figures['robot_sim behind schedule [ms]'] = float(sum(behind))
+    if behind:
+        print(f'  robot_sim fell {sum(behind)} ms behind its real-time schedule ({len(behind)} '
+              'times): the latencies after it include that')
     for topic, values in latency.items():
         expected = published if topic == 'velocity' else published // 5
         arr = np.array(values)
@@ -138,6 +147,8 @@ def main() -> None:
     parser.add_argument('--seconds', type=float, default=10.0)
     parser.add_argument('--runs', type=int, default=1)
     parser.add_argument('--load', action='store_true', help='keep one core busy meanwhile')
+    parser.add_argument('--only', choices=('needle_pipeline', 'separate'),
+                        help='measure one of the two set-ups only')
     parser.add_argument('--rt-priority', type=int, metavar='N',
                         help='run the estimators under chrt -f N (SCHED_FIFO)')
     args = parser.parse_args()
@@ -145,13 +156,20 @@ def main() -> None:
     isolate_environment()
     busy = subprocess.Popen([sys.executable, '-c', 'while True: pass']) if args.load else None
     try:
-        for stages in (['needle_pipeline'],
-                       ['velocity_observer', 'friction_estimator', 'cutting_estimator']):
+        setups = {'needle_pipeline': ['needle_pipeline'],
+                  'separate': ['velocity_observer', 'friction_estimator', 'cutting_estimator']}
+        for name, stages in setups.items():
+            if args.only not in (None, name):
+                continue
             runs = [run for run in (measure(stages, args.seconds, prefix)
                                     for _ in range(args.runs)) if run]
             if args.runs > 1 and runs:
-                spread(' + '.join(stages) + (' (one core busy)' if args.load else '')
-                       + (f' ({prefix})' if prefix else ''), runs)
+                label = (' + '.join(stages) + (' (one core busy)' if args.load else '')
+                         + (f' ({prefix})' if prefix else ''))
+                spread(label, runs)
+                kept = [run for run in runs if not run['robot_sim behind schedule [ms]']]
+                if 0 < len(kept) < len(runs):
+                    spread(f'{label}, the runs robot_sim kept its schedule in', kept)
     finally:
         if busy is not None:
             busy.kill()

@@ -290,7 +290,7 @@ class RobotSimNode(Node):
                 rtf = self.options.real_time_factor
                 if rtf > 0.0:
                     ahead = wall0 + (rec.time[i] - sim_t0) / rtf - time.monotonic()
-                    if ahead > 5e-4:
+                    if ahead > 0.0:  # never before the sample's stamp
                         time.sleep(ahead)
                     elif ahead < -MAX_LAG:
                         # fell behind (a pause, an overloaded machine): go on from now rather
