@@ -302,20 +302,24 @@ class RobotSimNode(Node):
                                 f'{rec.time[i]:.3f} s; continuing from now ({self.late} times)')
                         wall0 -= ahead
                 stamp = _stamp(self.base_ns + int(round(rec.time[i] * 1e9)))
+                tick = (first_step + i + 1) % decimation == 0  # a wrench sample too
+                if tick:
+                    if self.clock_pub is not None:  # /clock at the wrench rate (200 Hz)
+                        clock.clock = stamp
+                        self.clock_pub.publish(clock)
+                    # the wrench first: its estimate waits for this joint sample's anyway, so
+                    # the tip force goes out as soon as that is done
+                    values = rec.wrench[i].tolist()
+                    force, torque = wrench.wrench.force, wrench.wrench.torque
+                    wrench.header.stamp = stamp
+                    force.x, force.y, force.z, torque.x, torque.y, torque.z = values
+                    self.wrench_pub.publish(wrench)
                 joint.header.stamp = stamp
                 joint.position = rec.joint_positions[i].tolist()
                 self.joint_pub.publish(joint)
                 self.published += 1
-                if (first_step + i + 1) % decimation:
+                if not tick:
                     continue
-                if self.clock_pub is not None:  # /clock at the wrench rate (200 Hz)
-                    clock.clock = stamp
-                    self.clock_pub.publish(clock)
-                values = rec.wrench[i].tolist()
-                force, torque = wrench.wrench.force, wrench.wrench.torque
-                wrench.header.stamp = stamp
-                force.x, force.y, force.z, torque.x, torque.y, torque.z = values
-                self.wrench_pub.publish(wrench)
                 truth.header.stamp = stamp
                 for name in TRUTH_MESSAGE_FIELDS:
                     setattr(truth, name, float(rec.truth[name][i]))
