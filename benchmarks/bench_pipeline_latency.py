@@ -89,8 +89,9 @@ def measure(stages: list[str], seconds: float, prefix: str | None = None
                                            sim.output())]
     figures['robot_sim behind schedule [ms]'] = float(sum(behind))
     if behind:
+        where = re.findall(r'behind the real-time schedule at ([0-9.]+) s', sim.output())
         print(f'  robot_sim fell {sum(behind)} ms behind its real-time schedule ({len(behind)} '
-              'times): the latencies after it include that')
+              f'times, at {", ".join(where)} s simulated): the latencies after it include that')
     for topic, values in latency.items():
         expected = published if topic == 'velocity' else published // 5
         arr = np.array(values)
