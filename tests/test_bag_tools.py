@@ -331,6 +331,14 @@ def _interop_expectations(name: str) -> tuple[dict[str, tuple[type, int]], list[
 INTEROP_BAGS = sorted(p.name for p in INTEROP.iterdir() if p.is_dir()) if INTEROP.is_dir() else []
 
 
+def test_interop_bags_are_found_beside_the_repository() -> None:
+    # CI lays ../shared out beside the clone: the third-party replays below must run there,
+    # not skip because the bags were not found
+    if not _SHARED.is_dir():
+        pytest.skip(f'no shared folder ({_SHARED}): a checkout without ../shared')
+    assert len(INTEROP_BAGS) >= 5, f'{INTEROP}: {INTEROP_BAGS}'
+
+
 @pytest.mark.skipif(not INTEROP_BAGS, reason='interop bags not available')
 @pytest.mark.parametrize('name', INTEROP_BAGS)
 def test_player_third_party_bag(ros: RosContext, name: str) -> None:

@@ -292,3 +292,15 @@ def test_frequency_response_arrays_and_errors() -> None:
         slow_fast_response(0.1, T, (40, 400), (9, -1))
     with pytest.raises(ConfigError, match='sample_time'):
         slow_fast_response(0.1, 0.0, (40, 400), (9, 20.25))
+
+
+@pytest.mark.parametrize('n', [16, 17, 1024, 1025])
+def test_segment_step_median_equals_numpy(n: int) -> None:
+    from needle_force_estimator.observer import _median
+    rng = np.random.default_rng(n)
+    for _ in range(50):
+        values = rng.normal(1e-3, 1e-5, n)
+        values[rng.integers(0, n, 3)] = values[0]  # ties
+        assert _median(values) == float(np.median(values))
+    values[n // 3] = np.nan
+    assert math.isnan(_median(values)) and math.isnan(float(np.median(values)))
