@@ -154,6 +154,7 @@ def test_bags_readme_replay_gives_good_estimates(ros: RosContext) -> None:
         ros.spin_until(lambda: len(got['cutting_force']) >= len(got['sim/truth']) > 0, 10.0)
         player.stop()
         assert pipeline.returncode is None, pipeline.output()
+        pipeline_log = pipeline.output()
     keys = sorted(got['cutting_force'].keys() & got['sim/truth'].keys())
     assert len(keys) >= 0.9 * 5394, len(keys)  # best-effort input: a few may drop under load
     truth = [got['sim/truth'][k] for k in keys]
@@ -162,7 +163,12 @@ def test_bags_readme_replay_gives_good_estimates(ros: RosContext) -> None:
     cutting = np.array([t.phase for t in truth]) == CuttingForce.PHASE_CUTTING
     assert cutting.sum() > 500
     # process_bag on the same bag and preset: 84 mN (bags/README.md); live within noise
-    assert _rmse(est[cutting], true[cutting]) < 0.15
+    last = got['cutting_force'][keys[-1]]
+    seen = (f'entry {last.entry_position} m, {last.puncture_count} punctures (truth '
+            f'{truth[-1].max_depth} m deep), '
+            f'{sum(m.estimate_stale for m in got["cutting_force"].values())} stale of '
+            f'{len(got["cutting_force"])}; the pipeline said:\n{pipeline_log[-3000:]}')
+    assert _rmse(est[cutting], true[cutting]) < 0.15, seen
     fkeys = sorted(got['friction'].keys() & got['sim/truth'].keys())
     f_est = np.array([got['friction'][k].force for k in fkeys])
     f_true = np.array([got['sim/truth'][k].friction_force for k in fkeys])
