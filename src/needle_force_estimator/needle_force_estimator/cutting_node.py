@@ -83,6 +83,11 @@ class CuttingOutputs:
         if self.stage.pending:
             self.publish(self.stage.process(self.node.now()))
 
+    def close(self) -> None:
+        """Count the wrench samples still held at shutdown (their estimate never came)."""
+        for _ in range(self.stage.pending):
+            self.node.drops.drop('wrench sample held at shutdown (its estimate never came)')
+
     def status(self) -> dict[str, object]:
         """Key values for /diagnostics: age and staleness of the newest output's estimate."""
         output = self.last_output
@@ -123,6 +128,11 @@ class CuttingEstimatorNode(EstimatorNode):
 
     def _reconfigure(self, config: CuttingConfig) -> None:
         self.stage.reconfigure(config)
+
+    def close(self) -> None:
+        """Count the held wrench samples, then log the summary."""
+        self.cutting.close()
+        super().close()
 
     def _on_velocity(self, data: bytes) -> None:
         token, values = estimate_sample(VELOCITY, data, VelocityEstimate)

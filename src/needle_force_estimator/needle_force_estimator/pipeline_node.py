@@ -125,6 +125,11 @@ class NeedlePipelineNode(EstimatorNode):
         if cutting is not pipeline.cutting.config:
             pipeline.cutting.reconfigure(cutting)
 
+    def close(self) -> None:
+        """Count the held wrench samples, then log the summary."""
+        self.cutting.close()
+        super().close()
+
     def _status_values(self) -> dict[str, object]:
         values: dict[str, object] = {'observer resets': self.resets}
         values.update(self.cutting.status())
