@@ -16,6 +16,13 @@ FAST_DIAGNOSTICS = ['-p', 'diagnostics.period:=0.2', '-p', 'diagnostics.timeout_
                     '-p', 'diagnostics.timeout_error:=2.0']
 
 
+OUTAGE = 1.0  # [s] how long velocity_observer stays down in the restart test
+
+
+def _seconds(stamp: tuple[int, int]) -> float:
+    return stamp[0] + stamp[1] * 1e-9
+
+
 def _statuses(arrays: list[DiagnosticArray], name: str) -> list[DiagnosticStatus]:
     return [status for array in arrays for status in array.status if status.name == name]
 
@@ -116,10 +123,15 @@ def test_pipeline_recovers_from_an_observer_restart(ros: RosContext) -> None:
                                           for m in truth.values()) > 100, 90.0)
         procs['velocity_observer'].proc.kill()
         procs['velocity_observer'].stop()
+        killed = _seconds(max(truth))  # about when it died, in simulated time
         friction_input = '/needle/friction_estimator: input velocity'
         n_before = len(arrays)
         assert ros.spin_until(lambda: any(s.level != DiagnosticStatus.OK for s in _statuses(
             arrays[n_before:], friction_input)), 30.0)
+        # an outage of at least OUTAGE s of simulated time, however fast the node starts again
+        # (0.4 s since its kernels are compiled ahead of time: the outage was once only that)
+        assert ros.spin_until(lambda: _seconds(max(truth)) > killed + OUTAGE, 30.0)
+        spawned = _seconds(max(truth))
         restarted = RosProcess(PKG, 'velocity_observer', ros_args=params)
         ros.spin_until(lambda: sim.returncode is not None, 180.0)
         assert sim.returncode == 0, sim.output()
@@ -128,47 +140,41 @@ def test_pipeline_recovers_from_an_observer_restart(ros: RosContext) -> None:
         for proc in [*procs.values(), *([restarted] if restarted else [])]:
             proc.stop()
     keys = sorted(cutting.keys() & truth.keys())
-    t = np.array([k[0] + k[1] * 1e-9 for k in keys])
+    t = np.array([_seconds(k) for k in keys])
     stale = np.array([cutting[k].estimate_stale for k in keys])
     error = np.array([cutting[k].cutting_force - truth[k].cutting_force - truth[k].puncture_force
                       for k in keys])
     cut = np.array([truth[k].phase == CuttingForce.PHASE_CUTTING for k in keys])
-    # the restarted observer's first estimate: the velocity stamp after the longest gap (the
-    # outage, seconds; on a busy core this listener may also miss shorter runs of samples that
-    # the reliable writer's history no longer held when it caught up)
-    vt = np.array(sorted(s + n * 1e-9 for s, n in velocity_stamps))
-    steps = np.diff(vt)
-    gap = int(np.argmax(steps))
-    assert steps[gap] > 0.5, (steps[gap], vt[np.flatnonzero(steps > 0.1)])
-    last, restart = vt[gap], vt[gap + 1]
+    # nothing was published while the observer was down (what the killed one had in flight
+    # may still arrive just after the kill); after the restart, velocity again
+    vt = np.array(sorted(_seconds(k) for k in velocity_stamps))
+    assert not np.any((vt > killed + 0.5) & (vt < spawned)), vt[(vt > killed) & (vt < spawned)]
+    assert np.any(vt > spawned), (killed, spawned, vt[-5:])
     # the outage is flagged: one unbroken run of stale cutting estimates covers it, from shortly
-    # after the first observer's last estimate to about the restarted one's first. "Shortly"
-    # and "about": this listener sees the velocity stream with its own delays -- it may miss
-    # what the killed observer still had in flight (its writer died with it) while
-    # cutting_estimator got it, and it may match the restarted observer later or earlier than
-    # cutting_estimator does: up to 1.5 s on a busy core.
+    # after the kill until the restarted observer's estimates reach cutting_estimator. Its start
+    # to first estimate is not bounded here but for liveness: the node is ready in ~0.4 s, and
+    # DDS then matched the new participant in 0.4-3.4 s (quiet machine, several runs).
     edges = np.flatnonzero(np.diff(np.concatenate(([0], stale.astype(np.int8), [0]))))
     runs = edges.reshape(-1, 2)  # [first, one past the last] of each stale run
     assert runs.size, 'no cutting estimate was flagged stale'
     begin, stop = runs[int(np.argmax(runs[:, 1] - runs[:, 0]))]
     end = stop - 1
-    outage = np.zeros(len(keys), bool)
-    outage[begin:stop] = True
-    assert outage.sum() > 50, (outage.sum(), last, restart)
-    assert t[begin] <= last + 1.5, (t[begin], last, restart)
-    assert restart - 1.5 <= t[end] <= restart + 1.5, (t[end], last, restart)
+    assert killed - 0.5 <= t[begin] <= killed + 1.5, (t[begin], killed, spawned)
+    assert spawned - 0.01 <= t[end] <= spawned + 6.0, (t[end], killed, spawned)
     # normal error while cutting before the kill; back within it 400 wrench samples (2 s)
-    # after the restart; estimates flagged stale (held past max_wait on a busy core) not scored
-    before = cut & (t < last) & ~stale
+    # after the first fresh estimate; estimates flagged stale (held past max_wait on a busy
+    # core) not scored
+    before = cut & (t < killed - 0.1) & ~stale
     normal = np.sqrt(np.mean(error[before] ** 2))
     assert before.sum() > 50 and normal < 0.3, (before.sum(), normal)
-    back = cut & (t > restart + 400 * 0.005) & ~stale
-    assert back.sum() > 60, (back.sum(), last, restart, t[cut][[0, -1]])
+    back = cut & (t > t[end] + 400 * 0.005) & ~stale
+    assert back.sum() > 60, (back.sum(), t[end], t[cut][[0, -1]])
     recovered = np.sqrt(np.mean(error[back] ** 2))
     assert recovered < max(2.0 * normal, 0.3), (recovered, normal)
     # friction_estimator accounted for the outage of its input as a pause
     account = accounting.inputs(procs['friction_estimator'].output())
     assert 'velocity' in account, procs['friction_estimator'].output()[-2000:]
-    print(f'restart: outage {last:.2f}-{restart:.2f} s, {outage.sum()} stale cutting samples, '
+    print(f'restart: killed at {killed:.2f} s, restarted at {spawned:.2f} s, stale '
+          f'{t[begin]:.2f}-{t[end]:.2f} s ({stop - begin} cutting samples), '
           f'normal RMSE {normal:.3f} N ({before.sum()} samples), after recovery '
           f'{recovered:.3f} N ({back.sum()})')
