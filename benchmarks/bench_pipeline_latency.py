@@ -17,6 +17,7 @@ under ``chrt -f N`` (SCHED_FIFO: a deployment's priority hint; needs CAP_SYS_NIC
 from __future__ import annotations
 
 import argparse
+import gc
 import re
 import struct
 import subprocess
@@ -66,6 +67,12 @@ def measure(stages: list[str], seconds: float, prefix: str | None = None
             '-p', 'profile.hold_time:=0.0', '-p', 'profile.retract:=false',
             '-p', 'wait_for_subscribers:=1', '-p', 'start_delay:=0.5'])
         procs.append(sim)
+        # this probe is the measuring instrument: a full collection of its heap (~30 ms, seen
+        # mid-run) would show up as the pipeline's latency. Nothing it allocates meanwhile is
+        # cyclic, so the collector waits until the run is over.
+        gc.collect()
+        gc.freeze()
+        gc.disable()
         try:
             ros.spin_until(lambda: sim.returncode is not None, 120.0 + seconds)
             ros.spin_for(1.0)
@@ -78,6 +85,8 @@ def measure(stages: list[str], seconds: float, prefix: str | None = None
             cpu = {exe: cpu_seconds(proc.proc.pid) - started[exe]
                    for exe, proc in zip(stages, procs, strict=False)}
         finally:
+            gc.enable()
+            gc.unfreeze()
             for proc in procs:
                 proc.stop()
     print(f'{" + ".join(stages)}: {published} joint samples published')

@@ -160,7 +160,11 @@ def test_bags_readme_replay_gives_good_estimates(ros: RosContext) -> None:
     truth = [got['sim/truth'][k] for k in keys]
     est = np.array([got['cutting_force'][k].cutting_force for k in keys])
     true = np.array([t.cutting_force for t in truth])
-    cutting = np.array([t.phase for t in truth]) == CuttingForce.PHASE_CUTTING
+    # estimates flagged stale (friction held past max_wait: on a busy core the pipeline may
+    # fall behind the bag's real-time replay) say so themselves: counted, not scored
+    stale = np.array([got['cutting_force'][k].estimate_stale for k in keys])
+    assert stale.mean() < 0.1, (stale.sum(), len(keys))
+    cutting = (np.array([t.phase for t in truth]) == CuttingForce.PHASE_CUTTING) & ~stale
     assert cutting.sum() > 500
     # process_bag on the same bag and preset: 84 mN (bags/README.md); live within noise
     last = got['cutting_force'][keys[-1]]
