@@ -24,10 +24,10 @@ By default everything runs offline: the "causal" row is the live pipeline's comp
 recorded inputs, and ``--demo BAG`` scores a `make demo` recording's own live estimates ("live"
 row) beside both presets run offline on its inputs. ``--live`` runs the live pipeline instead:
 ``needle_pipeline`` (``use_sim_time``, the configuration written as the three nodes' sections)
-fed by ``bag_player`` in real time (``--wait-for-subscribers 1``), once with the paper and once
-with the new configuration (its live form, the "causal" one), scored from the CuttingForce
-messages that arrived, the offline floor beside each; it takes each bag's duration twice, so
-``--bags`` picks a subset.
+fed by ``bag_player`` in real time (``--wait-topics`` of the pipeline's inputs), once with the
+paper and once with the new configuration (its live form, the "causal" one), scored from the
+CuttingForce messages that arrived, the offline floor beside each; it takes each bag's duration
+twice, so ``--bags`` picks a subset.
 
     python benchmarks/accuracy.py [BAG ...] [--demo bags/demo/porcine_tissue_...]
     python benchmarks/accuracy.py --live --bags identification_case1 insert_12mm_s
@@ -267,7 +267,8 @@ class LiveProbe:
                     lambda: self.node.count_publishers('/needle/cutting_force') >= 1, 60.0):
                 raise SystemExit(f'accuracy: no needle_pipeline:\n{pipeline.output()[-2000:]}')
             with RosProcess('needle_force_estimator', 'bag_player', [
-                    str(path), '--wait-for-subscribers', '1', '--delay', '1.0']) as player:
+                    str(path), '--wait-topics', '/needle/joint_states', '/needle/wrench',
+                    '--delay', '1.0']) as player:
                 duration = float(t_wrench[-1] - t_wrench[0])
                 if not ros.spin_until(lambda: player.returncode is not None,
                                       90.0 + 2.0 * duration) or player.returncode != 0:

@@ -161,7 +161,8 @@ def test_record_play_round_trip(ros: RosContext, tmp_path: Path) -> None:
 
     node = ros.node('bt_round_trip_listener')
     collector = RawCollector(node, {topic: cls for topic, (cls, _) in sequence.items()})
-    with RosProcess(PKG, 'bag_player', [str(bag), '--rate', '0', *LISTENED]) as player:
+    with RosProcess(PKG, 'bag_player', [str(bag), '--rate', '0', *LISTENED,
+                                        '--wait-topics', *sequence]) as player:
         spin_until(ros, lambda: all(collector.count(t) >= N for t in sequence), 40.0,
                    f'the replay\n{player.output()}')
         assert player.wait(20.0) == 0, player.output()
@@ -294,6 +295,7 @@ def test_player_start_offset_duration(ros: RosContext, options_bag: Path) -> Non
     node = ros.node('bt_offset_listener')
     collector = RawCollector(node, {'/bt_opt/a': String, '/bt_opt/b': String})
     with RosProcess(PKG, 'bag_player', [str(options_bag), '--rate', '0', *LISTENED,
+                                        '--wait-topics', '/bt_opt/a', '/bt_opt/b',
                                         '--start-offset', '5', '--duration', '5']) as player:
         spin_until(ros, lambda: min(collector.count('/bt_opt/a'),
                                     collector.count('/bt_opt/b')) >= 10, 30.0,
@@ -302,6 +304,15 @@ def test_player_start_offset_duration(ros: RosContext, options_bag: Path) -> Non
         ros.spin_for(0.3)
     for topic in ('/bt_opt/a', '/bt_opt/b'):
         assert texts(collector, topic) == [f'{topic} {i}' for i in range(10, 20)]
+
+
+def test_player_wait_topics_must_be_played(options_bag: Path) -> None:
+    """--wait-topics names a topic the player plays; a misspelt one is refused, with a guess."""
+    result = run_tool('bag_player', str(options_bag), '--wait-topics', '/bt_opt/a', '/bt_opt/c')
+    lines = own_lines(result.stdout + result.stderr)
+    assert result.returncode != 0, lines
+    assert any('bag_player: error: --wait-topics /bt_opt/c: not a played topic; did you mean '
+               '/bt_opt/a?' in line or 'did you mean /bt_opt/b?' in line for line in lines), lines
 
 
 def _importable(typename: str) -> bool:
@@ -367,7 +378,8 @@ def test_player_third_party_bag(ros: RosContext, name: str) -> None:
     collector = RawCollector(node, {topic: cls for topic, (cls, _) in played.items()})
     # the player plays once this listener's subscriptions are matched (a busy core slows
     # discovery past any fixed delay)
-    with RosProcess(PKG, 'bag_player', [str(path), '--rate', '0', *LISTENED]) as player:
+    with RosProcess(PKG, 'bag_player', [str(path), '--rate', '0', *LISTENED,
+                                        '--wait-topics', *played]) as player:
         spin_until(ros, lambda: all(collector.count(t) >= n for t, (_, n) in played.items()),
                    30.0, f'the replay\n{player.output()}')
         assert player.wait(20.0) == 0, player.output()

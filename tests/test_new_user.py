@@ -147,8 +147,12 @@ def test_bags_readme_replay_gives_good_estimates(ros: RosContext) -> None:
             'install/needle_force_estimator/share/needle_force_estimator/config/'
             'porcine_liver.yaml'], cwd=ROOT) as pipeline:
         assert ros.spin_until(lambda: node.count_publishers('/needle/cutting_force') >= 1, 60.0)
-        player = RosProcess(EST, 'bag_player', ['bags/insert_12mm_s', '--wait-for-subscribers',
-                                                 '1', '--delay', '1.0'], cwd=ROOT)
+        # the player waits for the pipeline's inputs, not this listener's truth (under load
+        # the pipeline matched them after the player had started: the tare and the entry
+        # then came from the needle already pressing the tissue, entry 10.8 mm)
+        player = RosProcess(EST, 'bag_player', ['bags/insert_12mm_s', '--wait-topics',
+                                                 '/needle/joint_states', '/needle/wrench',
+                                                 '--delay', '1.0'], cwd=ROOT)
         assert ros.spin_until(lambda: player.returncode is not None, 120.0), player.output()
         assert player.returncode == 0, player.output()
         ros.spin_until(lambda: len(got['cutting_force']) >= len(got['sim/truth']) > 0, 10.0)

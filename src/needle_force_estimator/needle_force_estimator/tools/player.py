@@ -49,6 +49,10 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument('--wait-for-subscribers', type=int, default=0, metavar='N',
                         help='before the delay, wait (up to 60 s) until a topic played has at '
                         'least N subscribers, i.e. a listener is connected (0: do not wait)')
+    parser.add_argument('--wait-topics', nargs='+', default=[], metavar='TOPIC',
+                        help='wait until each of these played topics (bag or remapped name) '
+                        'has N subscribers (N of --wait-for-subscribers, else 1), e.g. the '
+                        'inputs of the node under test while another listener has the truth')
     return parser
 
 
@@ -91,6 +95,18 @@ class BagPlayerNode(Node):
             qos = qos_from_dict(info.qos[0] if info.qos else {})
             self.publishers_by_topic[topic] = self.create_publisher(
                 cls, remaps.get(topic, topic), qos)
+        published = {pub.topic_name: topic for topic, pub in self.publishers_by_topic.items()}
+        self.wait_topics = []
+        for name in args.wait_topics:
+            topic = name if name in self.publishers_by_topic else published.get(name)
+            if topic is None:
+                from ..params import closest_name
+                guess = closest_name(name, [*self.publishers_by_topic, *published])
+                raise SystemExit(f'bag_player: error: --wait-topics {name}: not a played topic'
+                                 + (f'; did you mean {guess}?' if guess else ''))
+            self.wait_topics.append(topic)
+        if self.wait_topics and args.wait_for_subscribers <= 0:
+            args.wait_for_subscribers = 1
         self.clock_pub = None
         if args.no_clock and '/clock' in self.publishers_by_topic:
             del self.publishers_by_topic['/clock']  # --no-clock: not the recorded one either
@@ -113,6 +129,9 @@ class BagPlayerNode(Node):
 
     def _subscribed(self) -> bool:
         wanted = self.args.wait_for_subscribers
+        if self.wait_topics:  # each named topic has its listeners
+            return all(self.publishers_by_topic[topic].get_subscription_count() >= wanted
+                       for topic in self.wait_topics)
         return any(pub.get_subscription_count() >= wanted
                    for topic, pub in self.publishers_by_topic.items() if topic != '/clock')
 
