@@ -308,11 +308,11 @@ def test_player_start_offset_duration(ros: RosContext, options_bag: Path) -> Non
 
 def test_player_wait_topics_must_be_played(options_bag: Path) -> None:
     """--wait-topics names a topic the player plays; a misspelt one is refused, with a guess."""
-    result = run_tool('bag_player', str(options_bag), '--wait-topics', '/bt_opt/a', '/bt_opt/c')
+    result = run_tool('bag_player', str(options_bag), '--wait-topics', '/bt_opt/b', '/bt_opt/aa')
     lines = own_lines(result.stdout + result.stderr)
-    assert result.returncode != 0, lines
-    assert any('bag_player: error: --wait-topics /bt_opt/c: not a played topic; did you mean '
-               '/bt_opt/a?' in line or 'did you mean /bt_opt/b?' in line for line in lines), lines
+    assert result.returncode == 2, lines
+    assert ('bag_player: error: --wait-topics /bt_opt/aa: not a played topic; did you mean '
+            '/bt_opt/a?') in lines, lines
 
 
 def _importable(typename: str) -> bool:

@@ -151,14 +151,15 @@ def test_pipeline_recovers_from_an_observer_restart(ros: RosContext) -> None:
     # the outage is flagged: one unbroken run of stale cutting estimates covers it, from shortly
     # after the first observer's last estimate until the restarted one's estimates reach
     # cutting_estimator: not before it was started (OUTAGE after the last estimate), and
-    # within its start-up and DDS matching (a bound for liveness only: ready in ~0.4 s, then
-    # matched by cutting_estimator 1-3.5 s later, and by this listener up to 2.9 s later
-    # still, quiet machine).
+    # within its start-up and DDS matching (a bound for liveness only: the first fresh
+    # estimate came 1.5-3.2 s after the respawn on a quiet machine, up to 4.4 s with a core
+    # busy; this listener matched the new node up to 2.9 s later still).
     edges = np.flatnonzero(np.diff(np.concatenate(([0], stale.astype(np.int8), [0]))))
     runs = edges.reshape(-1, 2)  # [first, one past the last] of each stale run
     assert runs.size, 'no cutting estimate was flagged stale'
     begin, stop = runs[int(np.argmax(runs[:, 1] - runs[:, 0]))]
     end = stop - 1
+    assert stop - begin > 50, (stop - begin, last)
     assert t[begin] <= last + 1.5, (t[begin], last)
     assert last + OUTAGE - 0.01 <= t[end] <= last + OUTAGE + 8.0, (t[end], last)
     # normal error while cutting before the kill; back within it 400 wrench samples (2 s)

@@ -95,18 +95,6 @@ class BagPlayerNode(Node):
             qos = qos_from_dict(info.qos[0] if info.qos else {})
             self.publishers_by_topic[topic] = self.create_publisher(
                 cls, remaps.get(topic, topic), qos)
-        published = {pub.topic_name: topic for topic, pub in self.publishers_by_topic.items()}
-        self.wait_topics = []
-        for name in args.wait_topics:
-            topic = name if name in self.publishers_by_topic else published.get(name)
-            if topic is None:
-                from ..params import closest_name
-                guess = closest_name(name, [*self.publishers_by_topic, *published])
-                raise SystemExit(f'bag_player: error: --wait-topics {name}: not a played topic'
-                                 + (f'; did you mean {guess}?' if guess else ''))
-            self.wait_topics.append(topic)
-        if self.wait_topics and args.wait_for_subscribers <= 0:
-            args.wait_for_subscribers = 1
         self.clock_pub = None
         if args.no_clock and '/clock' in self.publishers_by_topic:
             del self.publishers_by_topic['/clock']  # --no-clock: not the recorded one either
@@ -117,6 +105,9 @@ class BagPlayerNode(Node):
             self.get_logger().info('playing the recorded /clock; not publishing another')
         elif not args.no_clock:
             self.clock_pub = self.create_publisher(Clock, '/clock', 10)
+        self.wait_topics = self._wait_topics(args.wait_topics)
+        # --wait-topics alone waits for one listener on each
+        self.wanted = max(args.wait_for_subscribers, 1 if self.wait_topics else 0)
         self.played = 0
         self.finished = False
         from ..diagnostics import NodeDiagnostics
@@ -127,23 +118,36 @@ class BagPlayerNode(Node):
         self._thread = threading.Thread(target=self._play, name='bag_player', daemon=True)
         self._thread.start()
 
+    def _wait_topics(self, names: list[str]) -> list[str]:
+        """The played topics (bag names) that --wait-topics names by bag or remapped name."""
+        published = {pub.topic_name: topic for topic, pub in self.publishers_by_topic.items()}
+        topics = []
+        for name in names:
+            topic = name if name in self.publishers_by_topic else published.get(name)
+            if topic is None:
+                from ..params import closest_name
+                guess = closest_name(name, [*self.publishers_by_topic, *published])
+                raise SystemExit(f'bag_player: error: --wait-topics {name}: not a played topic'
+                                 + (f'; did you mean {guess}?' if guess else ''))
+            topics.append(topic)
+        return topics
+
     def _subscribed(self) -> bool:
-        wanted = self.args.wait_for_subscribers
         if self.wait_topics:  # each named topic has its listeners
-            return all(self.publishers_by_topic[topic].get_subscription_count() >= wanted
+            return all(self.publishers_by_topic[topic].get_subscription_count() >= self.wanted
                        for topic in self.wait_topics)
-        return any(pub.get_subscription_count() >= wanted
+        return any(pub.get_subscription_count() >= self.wanted
                    for topic, pub in self.publishers_by_topic.items() if topic != '/clock')
 
     def _play(self) -> None:
         try:
             deadline = time.monotonic() + 60.0
-            while self.args.wait_for_subscribers > 0 and not self._subscribed():
+            while self.wanted > 0 and not self._subscribed():
                 if self._stop.wait(0.05):
                     return
                 if time.monotonic() > deadline:
                     self.get_logger().warning(
-                        f'fewer than {self.args.wait_for_subscribers} subscriber(s) after 60 s; '
+                        f'fewer than {self.wanted} subscriber(s) after 60 s; '
                         'playing anyway')
                     break
             if self._stop.wait(self.args.delay):
