@@ -204,6 +204,9 @@ class NeedleRerunLogger:
         self._joint_hist: tuple[np.ndarray, np.ndarray] = (np.empty(0), np.empty(0))
         self._velocity_hist: tuple[np.ndarray, np.ndarray, np.ndarray] = (
             np.empty(0), np.empty(0), np.empty(0))
+        # friction samples (stamp, log time or -1, force) not yet paired with their velocity
+        self._friction_pending: tuple[np.ndarray, np.ndarray, np.ndarray] = (
+            np.empty(0), np.empty(0, np.int64), np.empty(0))
         self._last_phase: dict[str, int] = {}
         self._frames: dict[str, PlotFrame] = {}
         self.set_plot_ranges()
@@ -561,6 +564,7 @@ class NeedleRerunLogger:
         h = self._velocity_hist
         self._velocity_hist = (np.concatenate((h[0], t)), np.concatenate((h[1], vf)),
                                np.concatenate((h[2], vs)))
+        self._log_loops()  # friction samples that came before these velocities
 
     def log_friction_batch(
         self,
@@ -596,19 +600,36 @@ class NeedleRerunLogger:
         self._scalars('/friction/normal_load', indexes, _as_array(normal_load))
         self._scalars('/friction/relative_velocity', indexes, _as_array(relative_velocity))
         self._scalars('/contact_length/estimate', indexes, _as_array(contact_length))
-        # Pair with the velocity sample of the same stamp (friction is per velocity sample).
+        pt, pl, pf = self._friction_pending
+        self._friction_pending = (np.concatenate((pt, t)), np.concatenate(
+            (pl, np.full(len(t), -1, np.int64) if log_ns is None else log_ns)),
+            np.concatenate((pf, f)))
+        self._log_loops()
+
+    def _log_loops(self) -> None:
+        """Pair each friction sample with the velocity sample of its stamp, in the loops.
+
+        Friction is per velocity sample, but a live viewer may take a friction batch before
+        the velocities it came from: unpaired friction samples wait (the newest 5000).
+        """
+        t, log_ns, f = self._friction_pending
         vt, vf, vs = self._velocity_hist
-        if len(vt):
-            order = np.argsort(vt, kind='stable')
-            vt, vf, vs = vt[order], vf[order], vs[order]
-            i = np.clip(np.searchsorted(vt, t), 0, len(vt) - 1)
-            match = np.abs(vt[i] - t) <= 1e-6
-            if match.any():
-                sub = self._select(t, log_ns, match)
-                self._points2d('/loops/slow', 'estimate', sub, vs[i[match]], f[match])
-                self._points2d('/loops/fast', 'estimate', sub, vf[i[match]], f[match])
-            keep = max(0, len(vt) - 5000)
-            self._velocity_hist = (vt[keep:], vf[keep:], vs[keep:])
+        order = np.argsort(vt, kind='stable')
+        vt, vf, vs = vt[order], vf[order], vs[order]
+        if len(t) == 0 or len(vt) == 0:  # nothing to pair yet: a longer velocity history waits
+            self._velocity_hist = (vt[-20000:], vf[-20000:], vs[-20000:])
+            return
+        self._velocity_hist = (vt[-5000:], vf[-5000:], vs[-5000:])  # the newest 5000 kept
+        i = np.clip(np.searchsorted(vt, t), 0, len(vt) - 1)
+        match = np.abs(vt[i] - t) <= 1e-6
+        if match.any():
+            logs = None if np.all(log_ns[match] < 0) else log_ns
+            sub = self._select(t, logs, match)
+            self._points2d('/loops/slow', 'estimate', sub, vs[i[match]], f[match])
+            self._points2d('/loops/fast', 'estimate', sub, vf[i[match]], f[match])
+        wait = ~match
+        wait[:max(0, len(t) - 5000)] = False
+        self._friction_pending = (t[wait], log_ns[wait], f[wait])
 
     def log_cutting_batch(
         self,

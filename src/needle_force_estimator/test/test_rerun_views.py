@@ -578,3 +578,31 @@ def test_live_source_drains_and_logs_in_batches(tmp_path: Path) -> None:
     assert rows['/joints/needle_insertion'] == joints.received
     assert rows['/forces/measured'] == source.accounts['wrench'].received
     assert rows['/robot/needle'] >= 1
+
+
+def test_loops_pair_friction_that_came_before_its_velocity(tmp_path: Path) -> None:
+    """A live viewer may take a friction batch before its velocities: every pair is logged."""
+    path = tmp_path / 'loops.rrd'
+    rec = rr.RecordingStream(tool.APPLICATION_ID)
+    rec.save(path)
+    logger = rv.NeedleRerunLogger(rec)
+    t = np.arange(1, 201) * 1e-3
+    ones = np.ones_like(t)
+
+    def velocity(sl: slice) -> None:
+        logger.log_velocity_batch(t[sl], position=t[sl], velocity_fast=ones[sl],
+                                  velocity_slow=ones[sl], acceleration=0 * t[sl])
+
+    def friction(sl: slice) -> None:
+        logger.log_friction_batch(t[sl], force=ones[sl], bristle_state=0 * t[sl],
+                                  contact_length=t[sl], normal_load=ones[sl],
+                                  relative_velocity=ones[sl])
+    velocity(slice(0, 50))
+    friction(slice(0, 120))  # 70 of these before their velocities
+    velocity(slice(50, 200))
+    friction(slice(120, 200))
+    rec.flush()
+    rec.disconnect()
+    rows, _, _ = read_rows(path)
+    assert rows['/friction/force'] == 200
+    assert rows['/loops/slow/estimate'] == rows['/loops/fast/estimate'] == 200
