@@ -2,7 +2,8 @@
 
 For every estimate the latency is (receive time - header stamp): the stamp is the joint or wrench
 sample's, taken on the same clock when the simulator published it, so it includes the robot_sim
-publish, one or three rclpy hops and the estimator's work. Prints p50/p99/max per topic and the
+publish, one or three rclpy hops and the estimator's work; the robot's joint samples are timed
+too (one hop, no estimator: what the middleware alone takes). Prints p50/p99/max per topic and the
 samples lost (at this probe, and as each node accounts for its inputs: lost before delivery) and
 each estimator process's CPU time per joint sample, for the three separate processes and for
 needle_pipeline; ``--runs N`` repeats each N times and prints the spread (min / median / max of
@@ -33,15 +34,21 @@ import accounting  # noqa: E402
 from ros_harness import RosContext, RosProcess, isolate_environment, reliable_qos  # noqa: E402
 
 STAMP = struct.Struct('<iI')  # header stamp after the 4-byte CDR encapsulation header
+STALL_MS = 20.0  # a latency past this is located in the run (printed)
+#: Topics this probe times: the estimates, and the robot's joint samples (one hop, no estimator)
+TOPICS = ('velocity', 'cutting_force', 'joint_states')
 
 
 def measure(stages: list[str], seconds: float, prefix: str | None = None
             ) -> dict[str, float]:
     """One run; prints its lines and returns p99 [ms] and loss [%] per topic and per node."""
+    from needle_force_estimator.ros_support import sensor_qos
     from needle_msgs.msg import CuttingForce, VelocityEstimate
+    from sensor_msgs.msg import JointState
     with RosContext() as ros:
         node = ros.node('latency_probe', namespace='needle')
-        latency: dict[str, list[float]] = {'velocity': [], 'cutting_force': []}
+        latency: dict[str, list[float]] = {topic: [] for topic in TOPICS}
+        stamps: dict[str, list[int]] = {topic: [] for topic in TOPICS}
 
         clock = node.get_clock()
 
@@ -49,12 +56,19 @@ def measure(stages: list[str], seconds: float, prefix: str | None = None
             # the stamp straight from the CDR bytes: this probe takes a few microseconds per
             # message instead of rclpy's message conversion (it shares the cores it measures)
             sec, nanosec = STAMP.unpack_from(data, 4)
-            latency[topic].append((clock.now().nanoseconds - sec * 1_000_000_000 - nanosec)
-                                  * 1e-6)
+            stamp = sec * 1_000_000_000 + nanosec
+            latency[topic].append((clock.now().nanoseconds - stamp) * 1e-6)
+            stamps[topic].append(stamp)
 
         for topic, msg_type in (('velocity', VelocityEstimate), ('cutting_force', CuttingForce)):
             node.create_subscription(msg_type, topic, lambda m, t=topic: record(t, m),
                                      reliable_qos(10000), raw=True)
+        # the robot's joint samples too (sensor QoS, as the estimators read them): the robot waits
+        # for this probe's match before its first step, so discovery is over when the run starts.
+        # Seen: a run begun before this probe had discovered robot_sim held every estimate for
+        # ~330 ms at this probe until it had (1 run in 6); the estimators were on time
+        node.create_subscription(JointState, 'joint_states',
+                                 lambda m: record('joint_states', m), sensor_qos(10000), raw=True)
         procs = [RosProcess('needle_force_estimator', exe, prefix=prefix) for exe in stages]
         # this probe sees the estimators' publishers before the robot starts
         ros.spin_until(lambda: all(node.count_publishers(f'/needle/{t}') >= 1
@@ -65,7 +79,7 @@ def measure(stages: list[str], seconds: float, prefix: str | None = None
             '-p', 'preset:=porcine_tissue', '-p', 'profile.depth:=0.05',
             '-p', f'profile.speed:={0.05 / max(seconds - 2.0, 1.0)}',
             '-p', 'profile.hold_time:=0.0', '-p', 'profile.retract:=false',
-            '-p', 'wait_for_subscribers:=1', '-p', 'start_delay:=0.5'])
+            '-p', 'wait_for_subscribers:=2', '-p', 'start_delay:=0.5'])  # first stage + probe
         procs.append(sim)
         # this probe is the measuring instrument: a full collection of its heap (~30 ms, seen
         # mid-run) would show up as the pipeline's latency. Nothing it allocates meanwhile is
@@ -101,17 +115,29 @@ def measure(stages: list[str], seconds: float, prefix: str | None = None
         where = re.findall(r'behind the real-time schedule at ([0-9.]+) s', sim.output())
         print(f'  robot_sim fell {sum(behind)} ms behind its real-time schedule ({len(behind)} '
               f'times, at {", ".join(where)} s simulated): the latencies after it include that')
+    begin = min((times[0] for times in stamps.values() if times), default=0)
     for topic, values in latency.items():
-        expected = published if topic == 'velocity' else published // 5
+        expected = published // 5 if topic == 'cutting_force' else published
         arr = np.array(values)
         lost = expected - arr.size
+        figures[f'{topic} lost at probe [%]'] = 100 * lost / expected
+        if not arr.size:
+            figures[f'{topic} p50 [ms]'] = figures[f'{topic} p99 [ms]'] = float('nan')
+            print(f'  {topic:<14} received none of {expected}')
+            continue
         p99 = float(np.percentile(arr, 99))
         figures[f'{topic} p50 [ms]'] = float(np.percentile(arr, 50))
         figures[f'{topic} p99 [ms]'] = p99
-        figures[f'{topic} lost at probe [%]'] = 100 * lost / expected
         print(f'  {topic:<14} received {arr.size:>6} (lost {lost}, {100 * lost / expected:.1f} %)'
               f'  latency p50 {np.percentile(arr, 50):6.2f} ms  p99 {p99:6.2f}'
               f' ms  max {arr.max():6.2f} ms')
+        late = np.flatnonzero(arr > STALL_MS)
+        if late.size:
+            # where in the run: a stall at the probe, in the estimators or in the robot (its
+            # joint samples late too) shows apart
+            at = (np.array(stamps[topic]) - begin) * 1e-9
+            print(f'    {late.size} messages over {STALL_MS:.0f} ms late, stamped '
+                  f'{at[late[0]]:.3f}-{at[late[-1]]:.3f} s into the run')
     for exe, seconds_used in cpu.items():
         # CPU time of the process from the robot's start (the node's start-up excluded) per
         # joint sample: unlike latency, hardly changed by what else runs on the machine
