@@ -2,7 +2,7 @@
 
 For every estimate the latency is (receive time - header stamp): the stamp is the joint or wrench
 sample's, taken on the same clock when the simulator published it, so it includes the robot_sim
-publish, one or three rclpy hops and the estimator's work; the robot's joint samples are timed
+publish, one or three rclpy hops and the estimator's work; the robot's samples are timed
 too (one hop, no estimator: what the middleware alone takes). Prints p50/p99/max per topic and the
 samples lost (at this probe, and as each node accounts for its inputs: lost before delivery) and
 each estimator process's CPU time per joint sample, for the three separate processes and for
@@ -35,8 +35,9 @@ from ros_harness import RosContext, RosProcess, isolate_environment, reliable_qo
 
 STAMP = struct.Struct('<iI')  # header stamp after the 4-byte CDR encapsulation header
 STALL_MS = 20.0  # a latency past this is located in the run (printed)
-#: Topics this probe times: the estimates, and the robot's joint samples (one hop, no estimator)
-TOPICS = ('velocity', 'cutting_force', 'joint_states')
+#: Topics this probe times: the estimates, and the robot's samples (one hop, no estimator)
+TOPICS = ('velocity', 'cutting_force', 'joint_states', 'wrench')
+RATE_DIVIDER = {'cutting_force': 5, 'wrench': 5}  # one wrench sample per 5 joint samples
 
 
 def measure(stages: list[str], seconds: float, prefix: str | None = None
@@ -44,6 +45,7 @@ def measure(stages: list[str], seconds: float, prefix: str | None = None
     """One run; prints its lines and returns p99 [ms] and loss [%] per topic and per node."""
     from needle_force_estimator.ros_support import sensor_qos
     from needle_msgs.msg import CuttingForce, VelocityEstimate
+    from geometry_msgs.msg import WrenchStamped
     from sensor_msgs.msg import JointState
     with RosContext() as ros:
         node = ros.node('latency_probe', namespace='needle')
@@ -63,31 +65,33 @@ def measure(stages: list[str], seconds: float, prefix: str | None = None
         for topic, msg_type in (('velocity', VelocityEstimate), ('cutting_force', CuttingForce)):
             node.create_subscription(msg_type, topic, lambda m, t=topic: record(t, m),
                                      reliable_qos(10000), raw=True)
-        # the robot's joint samples too (sensor QoS, as the estimators read them): the robot waits
+        # the robot's samples too (sensor QoS, as the estimators read them): the robot waits
         # for this probe's match before its first step, so discovery is over when the run starts.
         # Seen: a run begun before this probe had discovered robot_sim held every estimate for
-        # ~330 ms at this probe until it had (1 run in 6); the estimators were on time
-        node.create_subscription(JointState, 'joint_states',
-                                 lambda m: record('joint_states', m), sensor_qos(10000), raw=True)
-        procs = [RosProcess('needle_force_estimator', exe, prefix=prefix) for exe in stages]
-        # this probe sees the estimators' publishers before the robot starts
-        ros.spin_until(lambda: all(node.count_publishers(f'/needle/{t}') >= 1
-                                   for t in ('velocity', 'cutting_force')), 60.0)
-        started = {exe: cpu_seconds(proc.proc.pid) for exe, proc in zip(stages, procs,
-                                                                          strict=False)}
-        sim = RosProcess('needle_robot_sim', 'robot_sim', ros_args=[
-            '-p', 'preset:=porcine_tissue', '-p', 'profile.depth:=0.05',
-            '-p', f'profile.speed:={0.05 / max(seconds - 2.0, 1.0)}',
-            '-p', 'profile.hold_time:=0.0', '-p', 'profile.retract:=false',
-            '-p', 'wait_for_subscribers:=2', '-p', 'start_delay:=0.5'])  # first stage + probe
-        procs.append(sim)
-        # this probe is the measuring instrument: a full collection of its heap (~30 ms, seen
-        # mid-run) would show up as the pipeline's latency. Nothing it allocates meanwhile is
-        # cyclic, so the collector waits until the run is over.
-        gc.collect()
-        gc.freeze()
-        gc.disable()
-        try:
+        # ~330 ms at this probe until it had (5 of 29 runs); the estimators were on time
+        for topic, msg_type in (('joint_states', JointState), ('wrench', WrenchStamped)):
+            node.create_subscription(msg_type, topic, lambda m, t=topic: record(t, m),
+                                     sensor_qos(10000), raw=True)
+        procs: list[RosProcess] = []
+        try:  # every process started is stopped, whatever happens on the way
+            procs += [RosProcess('needle_force_estimator', exe, prefix=prefix) for exe in stages]
+            # this probe sees the estimators' publishers before the robot starts
+            ros.spin_until(lambda: all(node.count_publishers(f'/needle/{t}') >= 1
+                                       for t in ('velocity', 'cutting_force')), 60.0)
+            started = {exe: cpu_seconds(proc.proc.pid) for exe, proc in zip(stages, procs,
+                                                                              strict=False)}
+            sim = RosProcess('needle_robot_sim', 'robot_sim', ros_args=[
+                '-p', 'preset:=porcine_tissue', '-p', 'profile.depth:=0.05',
+                '-p', f'profile.speed:={0.05 / max(seconds - 2.0, 1.0)}',
+                '-p', 'profile.hold_time:=0.0', '-p', 'profile.retract:=false',
+                '-p', 'wait_for_subscribers:=2', '-p', 'start_delay:=0.5'])  # stage + probe
+            procs.append(sim)
+            # this probe is the measuring instrument: a full collection of its heap (~30 ms,
+            # seen mid-run) would show up as the pipeline's latency. Nothing it allocates
+            # meanwhile is cyclic, so the collector waits until the run is over.
+            gc.collect()
+            gc.freeze()
+            gc.disable()
             ros.spin_until(lambda: sim.returncode is not None, 120.0 + seconds)
             ros.spin_for(1.0)
             if sim.returncode != 0 or 'joint samples published' not in sim.output():
@@ -117,7 +121,7 @@ def measure(stages: list[str], seconds: float, prefix: str | None = None
               f'times, at {", ".join(where)} s simulated): the latencies after it include that')
     begin = min((times[0] for times in stamps.values() if times), default=0)
     for topic, values in latency.items():
-        expected = published // 5 if topic == 'cutting_force' else published
+        expected = published // RATE_DIVIDER.get(topic, 1)
         arr = np.array(values)
         lost = expected - arr.size
         figures[f'{topic} lost at probe [%]'] = 100 * lost / expected

@@ -260,8 +260,9 @@ class RobotSimNode(Node):
                   self.wrench_pub.get_subscription_count()) < wanted:
             if time.monotonic() > deadline:
                 self.get_logger().warning(
-                    f'starting with {self.joint_pub.get_subscription_count()} of {wanted} '
-                    f'joint_states subscribers after {self.options.start_timeout:g} s')
+                    f'starting with {self.joint_pub.get_subscription_count()} joint_states and '
+                    f'{self.wrench_pub.get_subscription_count()} wrench subscribers of {wanted} '
+                    f'each after {self.options.start_timeout:g} s')
                 break
             if self._stop.wait(0.05):
                 return
