@@ -43,10 +43,11 @@ RATE_DIVIDER = {'cutting_force': 5, 'wrench': 5}  # one wrench sample per 5 join
 def measure(stages: list[str], seconds: float, prefix: str | None = None
             ) -> dict[str, float]:
     """One run; prints its lines and returns p99 [ms] and loss [%] per topic and per node."""
-    from needle_force_estimator.ros_support import sensor_qos
-    from needle_msgs.msg import CuttingForce, VelocityEstimate
     from geometry_msgs.msg import WrenchStamped
     from sensor_msgs.msg import JointState
+
+    from needle_force_estimator.ros_support import sensor_qos
+    from needle_msgs.msg import CuttingForce, VelocityEstimate
     with RosContext() as ros:
         node = ros.node('latency_probe', namespace='needle')
         latency: dict[str, list[float]] = {topic: [] for topic in TOPICS}
