@@ -112,3 +112,36 @@ def test_same_seed_same_bytes() -> None:
         common = runs[0][topic].keys() & runs[1][topic].keys()
         assert len(common) > 0.95 * len(runs[0][topic]), topic
         assert all(runs[0][topic][k] == runs[1][topic][k] for k in common), topic
+
+
+def test_a_paused_robot_says_what_took_the_time_and_keeps_its_stamps_continuous() -> None:
+    """A stopped process (SIGSTOP: the machine took its core) -> one warning with its timing."""
+    import os
+    import re
+    import signal
+    import time
+    with RosContext() as ros:
+        node = ros.node('pause_listener', namespace='needle')
+        joints: list[JointState] = []
+        node.create_subscription(JointState, 'joint_states', joints.append, reliable_qos(20000))
+        node.create_subscription(WrenchStamped, 'wrench', lambda _m: None, reliable_qos(20000))
+        sim = RosProcess('needle_robot_sim', 'robot_sim',
+                         ros_args=[*SHORT_RUN, '-p', 'real_time_factor:=1.0'])
+        try:
+            assert ros.spin_until(lambda: len(joints) >= 500, 90.0), sim.output()
+            os.killpg(sim.proc.pid, signal.SIGSTOP)
+            time.sleep(0.3)  # the stimulus: a pause of known length, not a wait for a condition
+            os.killpg(sim.proc.pid, signal.SIGCONT)
+            ros.spin_until(lambda: sim.returncode is not None, 60.0)
+            ros.spin_for(0.5)
+            assert sim.returncode == 0, sim.output()
+        finally:
+            sim.stop()
+    warnings = re.findall(r'(\d+) ms behind the real-time schedule at [0-9.]+ s; continuing '
+                          r'from now \(\d+ times; the last \d+ physics steps took [0-9.]+ ms, '
+                          r'publishing the previous sample [0-9.]+ ms\)', sim.output())
+    assert warnings and max(int(ms) for ms in warnings) >= 250, sim.output()
+    # it goes on from then: no burst to catch up, and no gap in the stamps a reader would count
+    # as lost samples
+    stamps = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in joints])
+    assert np.max(np.diff(stamps)) == pytest.approx(1e-3, abs=1e-6)

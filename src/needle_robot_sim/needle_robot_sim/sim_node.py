@@ -18,6 +18,7 @@ are the defaults of every other parameter; parameters given on the command line 
 from __future__ import annotations
 
 import inspect
+import math
 import re
 import threading
 import time
@@ -163,6 +164,8 @@ def _preset_path(preset: str) -> str:
 
 #: Largest lag [s] behind the real-time schedule that is caught up by publishing faster.
 MAX_LAG = 0.05
+#: Shortest wall-clock interval [s] between two 'behind the real-time schedule' warnings.
+WARN_INTERVAL = 1.0
 
 
 def _stamp(ns: int) -> Time:
@@ -283,10 +286,14 @@ class RobotSimNode(Node):
         if not self.sim_time:  # ROS-time stamps start now, not at construction
             self.base_ns = self.get_clock().now().nanoseconds - int(round(sim.time * 1e9))
         sim_t0 = sim.time
+        publish_seconds = 0.0  # the previous sample's publishing (none before the first)
+        warned = -math.inf  # when the last 'behind the schedule' warning was logged
         while not sim.done and not self._stop.is_set() and rclpy.ok(context=self.context):
             first_step = sim.step_count
+            step_started = time.monotonic()
             rec = sim.run(min(decimation, sim.n_steps - first_step), record=True)
             assert rec is not None
+            step_seconds = time.monotonic() - step_started
             for i in range(rec.time.shape[0]):
                 rtf = self.options.real_time_factor
                 if rtf > 0.0:
@@ -297,11 +304,18 @@ class RobotSimNode(Node):
                         # fell behind (a pause, an overloaded machine): go on from now rather
                         # than publishing a burst to catch up, which subscribers would drop
                         self.late += 1
-                        if self.late == 1 or self.late % 100 == 0:
+                        if time.monotonic() - warned >= WARN_INTERVAL:  # said, not flooded
+                            warned = time.monotonic()
+                            # what took the time: this node's own work, or neither (the
+                            # process did not run: the machine, the interpreter)
                             self.get_logger().warning(
                                 f'{-ahead * 1e3:.0f} ms behind the real-time schedule at '
-                                f'{rec.time[i]:.3f} s; continuing from now ({self.late} times)')
+                                f'{rec.time[i]:.3f} s; continuing from now ({self.late} times; '
+                                f'the last {rec.time.shape[0]} physics steps took '
+                                f'{step_seconds * 1e3:.1f} ms, publishing the previous sample '
+                                f'{publish_seconds * 1e3:.1f} ms)')
                         wall0 -= ahead
+                publish_started = time.monotonic()
                 stamp = _stamp(self.base_ns + int(round(rec.time[i] * 1e9)))
                 tick = (first_step + i + 1) % decimation == 0  # a wrench sample too
                 if tick:
@@ -319,6 +333,7 @@ class RobotSimNode(Node):
                 joint.position = rec.joint_positions[i].tolist()
                 self.joint_pub.publish(joint)
                 self.published += 1
+                publish_seconds = time.monotonic() - publish_started
                 if not tick:
                     continue
                 truth.header.stamp = stamp
@@ -334,6 +349,7 @@ class RobotSimNode(Node):
                 (pose.pose.orientation.x, pose.pose.orientation.y, pose.pose.orientation.z,
                  pose.pose.orientation.w) = q.tolist()
                 self.pose_pub.publish(pose)
+                publish_seconds = time.monotonic() - publish_started
 
     def close(self) -> None:
         """Stop the run thread; say how far the run got when it was stopped early."""
