@@ -9,6 +9,7 @@ from sensor_msgs.msg import JointState
 
 from needle_msgs.msg import InsertionTruth
 
+import accounting
 from ros_harness import RosContext, RosProcess, reliable_qos
 
 JOINTS = ['rcm_yaw', 'rcm_pitch', 'needle_insertion', 'needle_rotation', 'stylet_insertion']
@@ -115,7 +116,7 @@ def test_same_seed_same_bytes() -> None:
 
 
 def test_a_paused_robot_says_what_took_the_time_and_keeps_its_stamps_continuous() -> None:
-    """A stopped process (SIGSTOP: the machine took its core) -> one warning with its timing."""
+    """A stopped process (SIGSTOP: the machine took its core) -> a warning with its timing."""
     import os
     import re
     import signal
@@ -142,6 +143,12 @@ def test_a_paused_robot_says_what_took_the_time_and_keeps_its_stamps_continuous(
                           r'publishing the previous sample [0-9.]+ ms\)', sim.output())
     assert warnings and max(int(ms) for ms in warnings) >= 250, sim.output()
     # it goes on from then: no burst to catch up, and no gap in the stamps a reader would count
-    # as lost samples
-    stamps = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in joints])
-    assert np.max(np.diff(stamps)) == pytest.approx(1e-3, abs=1e-6)
+    # as lost samples. The stamps stay on the 1 ms grid and span no more than the samples
+    # published (best-effort transport may drop a sample under load; the pause adds no gap)
+    stamps = np.array([m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+                       for m in joints])
+    steps = np.diff(stamps) / 1e6  # ms
+    assert np.all(np.abs(steps - np.round(steps)) < 1e-3) and np.all(steps >= 1), steps
+    published = accounting.sim_published(sim.output())[1]
+    span_ms = (stamps[-1] - stamps[0]) / 1e6
+    assert span_ms <= published - 1 + 1e-3, (span_ms, published)
