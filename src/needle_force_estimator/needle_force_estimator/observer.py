@@ -95,9 +95,12 @@ class ObserverConfig(ParameterConfig):
                                        low=0.0, low_open=True)
     offline_velocity: str = param('zero_lag', '', "Offline tools only (process_bag): "
                                   "'zero_lag' replaces the fast velocity and the acceleration "
-                                  "by forward-backward (non-causal, zero-phase) estimates, "
-                                  "'causal' keeps the live observers' (the papers'). Live "
-                                  "nodes ignore it.", choices=OFFLINE_VELOCITIES)
+                                  "by forward-backward (non-causal, zero-phase) estimates "
+                                  "and, in the 'detected' contact mode, starts the shaft "
+                                  "contact at the puncture itself instead of at its detection; "
+                                  "'causal' keeps the live observers' (the papers') and the "
+                                  "live entry. Live nodes ignore it.",
+                                  choices=OFFLINE_VELOCITIES)
     zero_lag_cutoff: float = param(80.0, 'Hz', 'Cutoff of the zero-lag velocity and '
                                    'acceleration filters (offline).', low=0.0, low_open=True)
 

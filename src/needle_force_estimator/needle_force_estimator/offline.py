@@ -2,8 +2,13 @@
 
 :func:`estimate` runs observer -> friction -> cutting over joint and wrench arrays in stamp
 order, with the batch kernels (the same compiled recurrences as the nodes' per-sample updates).
-In the ``'detected'`` contact mode the friction depends on a puncture the cutting stage detects
-from that friction, so that mode runs sample by sample through :class:`EstimatorPipeline`.
+In the ``'detected'`` contact mode the friction's contact starts at the first puncture the
+cutting stage detects. With the zero-lag velocity (offline has the future) the stages run twice
+in batch: the puncture is found (from the interaction force, which no friction enters), then the
+friction and the tip force run with the shaft in contact from the puncture itself
+(:func:`puncture_stamp`). With the causal velocity (``--causal``: what the live pipeline computes)
+the contact starts after the detecting sample, as live, and the mode runs sample by sample
+through :class:`EstimatorPipeline`.
 :func:`load_configs` reads the three configs from one ROS 2 parameter file, keyed by node name as
 for the live nodes (or by ``needle_pipeline`` with ``observer.``/``friction.``/``cutting.``
 prefixes).
@@ -100,9 +105,11 @@ def velocity_method(configs: Configs, zero_lag: bool | None = None) -> str:
     """The velocity an offline run uses, as a line for its output's metadata."""
     use = configs.observer.offline_velocity == 'zero_lag' if zero_lag is None else zero_lag
     if use:
+        entry = ('; detected contact from the first puncture itself (non-causal)'
+                 if configs.friction.contact_mode == 'detected' else '')
         return (f'zero_lag: forward-backward (non-causal) velocity and acceleration, '
                 f'{configs.observer.zero_lag_cutoff:g} Hz zero-phase low-pass; slow velocity '
-                'from the causal observer')
+                f'from the causal observer{entry}')
     return 'causal: the live velocity observers (as the nodes)'
 
 
@@ -114,7 +121,9 @@ def estimate(configs: Configs, joint_stamps: npt.ArrayLike, joint_positions: npt
 
     The needle velocity is zero-lag (forward-backward, :func:`observer.zero_lag`) when
     ``zero_lag`` is True, or when it is None and the observer's ``offline_velocity`` is
-    ``'zero_lag'`` (the default); otherwise the live observers' (causal, as the nodes).
+    ``'zero_lag'`` (the default); otherwise the live observers' (causal, as the nodes). The
+    zero-lag run uses the future in the ``'detected'`` contact mode too: the shaft is in
+    contact from the first puncture itself, not from its detection (module docstring).
 
     Args:
         configs: Parameters.
@@ -137,54 +146,67 @@ def estimate(configs: Configs, joint_stamps: npt.ArrayLike, joint_positions: npt
         else zero_lag
     vel = (observer.zero_lag if use_zero_lag else observer.run)(t_joint, q_joint,
                                                                 configs.observer)
-    if configs.friction.contact_mode == 'detected':
-        return _estimate_per_sample(configs, t_joint, q_joint, t_wrench, f_wrench, progress,
-                                    vel if use_zero_lag else None)
+    detected = configs.friction.contact_mode == 'detected'
+    if detected and not use_zero_lag:
+        return _estimate_per_sample(configs, t_joint, q_joint, t_wrench, f_wrench, progress)
     ok = vel.valid
     vel_ok = observer.ObserverRun(*(column[ok] for column in vel))  # type: ignore[arg-type]
     stamps = t_joint[ok]
     v_rel = vel_ok.velocity_slow if configs.friction.velocity_source == 'slow' \
         else vel_ok.velocity_fast
-    contact = ContactTracker(configs.friction).contact_lengths(vel_ok.position)
-    fr = friction.run(stamps, v_rel, contact, configs.friction, position=vel_ok.position)
-    f_ok = fr.valid
-    core = cutting.CuttingEstimator(configs.cutting)
-    cut = cutting.run(configs.cutting, t_wrench, f_wrench, stamps[f_ok], vel_ok.position[f_ok],
-                      vel_ok.velocity_fast[f_ok], vel_ok.velocity_slow[f_ok],
-                      vel_ok.acceleration[f_ok], fr.force[f_ok],
-                      contact_length=fr.contact_length[f_ok], estimator=core)
-    return Estimates(ok, vel_ok, f_ok, fr, cut, core.entry_detected_position)
+    tracker = ContactTracker(configs.friction)
+    contact = tracker.contact_lengths(vel_ok.position)  # 'detected': none until the entry
+
+    def stages(contact: FloatArray) -> tuple[friction.FrictionRun, CuttingSeries,
+                                             cutting.CuttingEstimator]:
+        fr = friction.run(stamps, v_rel, contact, configs.friction, position=vel_ok.position)
+        f_ok = fr.valid
+        core = cutting.CuttingEstimator(configs.cutting)
+        cut = cutting.run(configs.cutting, t_wrench, f_wrench, stamps[f_ok],
+                          vel_ok.position[f_ok], vel_ok.velocity_fast[f_ok],
+                          vel_ok.velocity_slow[f_ok], vel_ok.acceleration[f_ok], fr.force[f_ok],
+                          contact_length=fr.contact_length[f_ok], estimator=core)
+        return fr, cut, core
+
+    fr, cut, core = stages(contact)
+    if detected and core.entry_detected_position is not None:
+        # the puncture (found from the interaction force, which no friction enters) places
+        # the entry; the friction and the tip force are run again with the contact from there
+        tracker.set_entry(core.entry_detected_position)
+        contact = tracker.contact_lengths(vel_ok.position)
+        at = puncture_stamp(t_wrench, cut, configs.cutting.puncture_window)
+        contact[:int(np.searchsorted(stamps, at))] = 0.0
+        fr, cut, core = stages(contact)
+    return Estimates(ok, vel_ok, fr.valid, fr, cut, core.entry_detected_position)
 
 
-class _Replay:
-    """Stands in for the pipeline's observer: returns precomputed (e.g. zero-lag) estimates."""
+def puncture_stamp(wrench_stamps: FloatArray, cut: CuttingSeries, window: float) -> float:
+    """Stamp [s] of the first puncture itself, from a run that detected it.
 
-    def __init__(self, run: observer.ObserverRun) -> None:
-        self._rows = list(zip(*(column.tolist() for column in run[:5]), strict=True))
-        self._valid = run.valid.tolist()
-        self._next = 0
+    The detector declares a puncture once the smoothed interaction force has dropped below its
+    maximum of the last ``window`` seconds (``puncture_window``); the smoothing puts that
+    maximum a few samples late. The puncture is the largest interaction force within
+    ``window`` before the detecting sample: where the tip broke through. Offline the future is
+    known, so the shaft contact starts there instead of after the detection as live.
 
-    def update(self, stamp: float, position_joint: float) -> observer.ObserverOutput | None:
-        i = self._next
-        self._next += 1
-        if not self._valid[i]:
-            return None
-        p, vf, vs, a, reset = self._rows[i]
-        return observer.ObserverOutput(p, vf, vs, a, bool(reset))
+    Args:
+        wrench_stamps: The wrench stamps of ``cut`` [s].
+        cut: Cutting outputs with a puncture counted.
+        window: ``puncture_window`` [s].
+
+    """
+    counted = np.flatnonzero(cut.valid & (cut.puncture_count > 0))
+    detected_at = wrench_stamps[counted[0]]
+    near = np.flatnonzero(cut.valid & (wrench_stamps >= detected_at - window)
+                          & (wrench_stamps <= detected_at))
+    return float(wrench_stamps[near[np.argmax(cut.interaction_force[near])]])
 
 
 def _estimate_per_sample(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
                          t_wrench: FloatArray, f_wrench: FloatArray,
-                         progress: Callable[[int], None] | None,
-                         replay: observer.ObserverRun | None = None) -> Estimates:
-    """The ``'detected'`` contact mode: the live pipeline, sample by sample in stamp order.
-
-    ``replay``: precomputed observer outputs (the zero-lag ones) replayed instead of the live
-    observer's; None = the live observer.
-    """
+                         progress: Callable[[int], None] | None) -> Estimates:
+    """The causal ``'detected'`` contact mode: the live pipeline, sample by sample in order."""
     pipe = EstimatorPipeline(*configs)
-    if replay is not None:
-        pipe.observer = _Replay(replay)  # type: ignore[assignment]
     n, m = t_joint.shape[0], t_wrench.shape[0]
     joint_valid = np.zeros(n, dtype=bool)
     vel_rows: list[tuple[float, ...]] = []

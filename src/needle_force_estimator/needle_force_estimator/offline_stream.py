@@ -29,7 +29,7 @@ from . import cutting
 from .cutting import CuttingEstimator, CuttingSeries, drop_saturated
 from .friction import ContactTracker, FrictionModel, FrictionRun
 from .observer import ObserverRun, VelocityObserver
-from .offline import Configs
+from .offline import Configs, puncture_stamp
 from .zero_lag_stream import ZeroLagStream
 
 
@@ -108,12 +108,16 @@ class StreamingEstimator:
     """Observer -> friction -> cutting over pieces of a recording.
 
     In the ``'detected'`` contact mode the friction takes its entry from the first puncture
-    the cutting stage detects, from the joint sample after the one the live pipeline (and
-    `offline.estimate`) would have processed that wrench sample after. Until that puncture,
-    joint samples that a later wrench sample's puncture could still change are held back (and
-    their friction computed with no contact, as it is while no entry is known); a puncture
-    rolls the friction and the cutting core back to where it takes effect and runs them on
-    from there. Samples are held for at most the wrench stream's lag behind the joints.
+    the cutting stage detects: with the causal velocity from the joint sample after the one
+    the live pipeline (and `offline.estimate`) would have processed that wrench sample after;
+    with the zero-lag velocity from the puncture itself (:func:`.offline.puncture_stamp`, up
+    to ``puncture_window`` before its detection). Until that puncture, joint samples that a
+    later wrench sample's puncture could still change are held back (and their friction
+    computed with no contact, as it is while no entry is known), and with the zero-lag
+    velocity the last ``puncture_window + max_wait`` of wrench samples too; a puncture rolls
+    the friction and the cutting core back to where it takes effect and runs them on from
+    there. Samples are held for at most the wrench stream's lag behind the joints (plus that
+    window).
 
     Args:
         configs: The three stages' parameters.
@@ -143,6 +147,11 @@ class StreamingEstimator:
         # estimates), the friction model as it was before them, and the last one released
         # (stamp, friction produced).
         self._detecting = configs.friction.contact_mode == 'detected'
+        # zero-lag (offline has the future): the contact starts at the puncture itself
+        # (offline.puncture_stamp), so a puncture can change the puncture_window (and the
+        # estimates' max_wait) before its detection too: that much more is held back
+        self._at_puncture = self._detecting and zero_lag
+        self._lookback = configs.cutting.puncture_window + configs.cutting.max_wait
         self._held: list[JointPiece] = []
         self._held_t: list[npt.NDArray[np.float64]] = []
         self._before = copy.deepcopy(self._friction) if self._detecting else None
@@ -277,24 +286,32 @@ class StreamingEstimator:
                 | (wrench_stamp + cfg.max_wait < after)
         return int(np.argmax(ready)) if ready.any() else held.count
 
-    def _punctured(self, first: int, count: int, before: CuttingEstimator, final: bool
-                   ) -> CuttingSeries:
+    def _punctured(self, first: int, count: int, before: CuttingEstimator, final: bool,
+                   probe: CuttingSeries) -> CuttingSeries:
         """The first puncture at queued wrench sample ``first``: the entry takes effect.
 
-        The cutting core goes back to ``before`` and runs to that sample, the friction of the
-        held samples is run again from where it changes, then the rest of the ``count``
-        ready samples are estimated with it.
+        The cutting core goes back to ``before``. Causal: it runs to that sample, the friction
+        of the held samples is run again from the joint sample after it, then the rest of the
+        ``count`` ready samples are estimated with it. Zero-lag: the friction is run again from
+        the puncture itself (``probe``: these samples' first run), then all ``count`` samples.
         """
         entry = self.core.entry_detected_position
         assert entry is not None and self._before is not None
         self.core = before
-        head = self._cut(0, first + 1)
-        split = self._entry_after(float(self._wrench_t[first]), final)
-        self._tracker.set_entry(entry)
         held, stamps = _cat(self._held), np.concatenate(self._held_t)
+        if self._at_puncture:
+            head = None
+            at = puncture_stamp(self._wrench_t[:count], probe,
+                                self.configs.cutting.puncture_window)
+            split = int(np.searchsorted(stamps[held.joint_valid], at))
+        else:
+            head = self._cut(0, first + 1)
+            split = int(held.joint_valid[:self._entry_after(float(self._wrench_t[first]),
+                                                            final)].sum())
+        self._tracker.set_entry(entry)
         vel = held.velocity
         contact = self._tracker.contact_lengths(vel.position)
-        contact[:int(held.joint_valid[:split].sum())] = 0.0
+        contact[:split] = 0.0
         self._friction = self._before
         self._before = None
         fr = self._friction.process(stamps[held.joint_valid], self._v_rel(vel), contact,
@@ -306,6 +323,8 @@ class StreamingEstimator:
         held = held._replace(friction_valid=fr.valid, friction=fr)
         self._push(stamps[held.joint_valid], held)
         self._held, self._held_t = [held], [stamps]
+        if head is None:
+            return self._cut(0, count)
         if first + 1 == count:
             return head
         return _cat_cutting(head, self._cut(first + 1, count))
@@ -353,8 +372,19 @@ class StreamingEstimator:
         counts = cut.puncture_count[cut.valid]
         if before is not None and self.core.entry_detected_position is not None:
             first = int(np.flatnonzero(cut.valid)[np.argmax(counts > 0)])
-            cut = self._punctured(first, count, before, final)
+            cut = self._punctured(first, count, before, final, cut)
             counts = cut.puncture_count[cut.valid]
+        elif before is not None and self._at_puncture and not final:
+            # no puncture yet: give out only the samples a later one cannot change (its
+            # contact starts at most puncture_window before it; estimates reach max_wait)
+            keep = int(np.searchsorted(t[:count], t[count - 1] - self._lookback))
+            if keep < count:
+                self.core = before
+                count = keep
+                if count == 0:
+                    return None
+                cut = self._cut(0, count)
+                counts = cut.puncture_count[cut.valid]
         last = int(np.searchsorted(self._est_t, t[count - 1] + max_wait, side='right'))
         keep = max(0, last - self._history)
         self._est_t, self._est_v = self._est_t[keep:], self._est_v[keep:]

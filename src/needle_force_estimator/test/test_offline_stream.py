@@ -163,3 +163,83 @@ def test_detected_mode_streams_as_the_per_sample_pipeline(bag, params, zero_lag,
     worst = _worst_difference(whole, joints, cuts, skip=('friction.reset',))
     print(f'{bag} detected, zero_lag={zero_lag}: max |stream - whole| {worst:.3g}')
     assert worst <= (TOLERANCE if zero_lag else 0.0)
+
+
+def test_puncture_stamp_is_the_force_maximum_before_the_detection():
+    # the smoothed drop is detected at 0.075 s; the tip broke through at the raw maximum
+    # (0.040 s), within puncture_window (0.05 s) of it; a larger force outside the window and
+    # a refused sample inside it do not count
+    from needle_force_estimator.cutting import CuttingSeries
+
+    stamps = np.arange(20) * 0.005
+    force = np.array([2.0, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.5, 1.4, 1.3, 1.2, 1.1, 1.0,
+                      0.9, 0.8, 0.7, 0.6, 0.5, 0.4])
+    count = (stamps >= 0.075).astype(np.uint32)
+    valid = np.ones(20, dtype=bool)
+    valid[9] = False
+    force[9] = 9.0  # refused: NaN in a real series
+    n = stamps.size
+    nan = np.full(n, np.nan)
+    series = CuttingSeries(nan, force, nan, nan, np.zeros(n, np.uint8), nan, nan,
+                           count == 1, count, nan, np.zeros(n, bool), np.zeros(n, np.uint8),
+                           valid)
+    assert offline.puncture_stamp(stamps, series, 0.05) == pytest.approx(0.040)
+    assert offline.puncture_stamp(stamps, series, 0.02) == pytest.approx(0.055)
+
+
+def _fresh_insertion_configs():
+    """velocity_modulated's suite preset: a fresh insertion, the entry from the puncture."""
+    import dataclasses
+
+    configs = offline.load_configs(CONFIG / 'gellan_a_needle_a.yaml')
+    return offline.Configs(configs.observer,
+                           dataclasses.replace(configs.friction, contact_mode='detected'),
+                           configs.cutting)
+
+
+def test_zero_lag_contact_starts_at_the_puncture_not_at_its_detection():
+    """Offline has the future: the shaft is in contact from the puncture itself.
+
+    velocity_modulated: the surface ruptures at 5.040 s, where the measured force rises (the
+    pressed-down surface springs back along the shaft); the drop is detected 35 ms later. The
+    causal run (the live pipeline's) starts the contact after the detection and reports the
+    springing-back friction as tip force until then.
+    """
+    t_j, q, t_w, fz = _bag(BAGS / 'velocity_modulated')
+    configs = _fresh_insertion_configs()
+    zero_lag = offline.estimate(configs, t_j, q, t_w, fz, zero_lag=True)
+    causal = offline.estimate(configs, t_j, q, t_w, fz, zero_lag=False)
+    detected = float(t_w[np.flatnonzero(zero_lag.cutting.puncture_detected)[0]])
+    at = offline.puncture_stamp(t_w, zero_lag.cutting, configs.cutting.puncture_window)
+
+    def contact_from(est):
+        stamps = t_j[est.joint_valid]
+        return float(stamps[np.argmax(est.friction.contact_length > 0.0)])
+
+    assert detected - configs.cutting.puncture_window <= at < detected
+    assert contact_from(zero_lag) == pytest.approx(at, abs=1e-9)
+    assert contact_from(causal) > detected
+    assert zero_lag.entry_position == causal.entry_position
+    # against the truth: the tip force between the puncture and its detection
+    with bagio.BagReader(BAGS / 'velocity_modulated') as reader:
+        decode = reader.decoder('needle_msgs/msg/InsertionTruth')
+        truth = np.array([(m.cutting_force + m.puncture_force) for m in
+                          (decode(r.data) for r in reader.messages(['/needle/sim/truth']))])
+    window = (t_w >= at) & (t_w < detected)
+    errors = {name: float(np.max(np.abs(est.cutting.cutting_force[window] - truth[window])))
+              for name, est in (('zero_lag', zero_lag), ('causal', causal))}
+    print(f'puncture {at:.3f} s, detected {detected:.3f} s; largest tip-force error between '
+          f'them [N]: {errors}')
+    assert errors['zero_lag'] < 0.5 * errors['causal']
+
+
+@pytest.mark.parametrize('piece', [37, 4000])
+def test_puncture_placed_entry_streams_as_the_whole_recording(piece):
+    t_j, q, t_w, fz = _bag(BAGS / 'velocity_modulated')
+    configs = _fresh_insertion_configs()
+    whole = offline.estimate(configs, t_j, q, t_w, fz, zero_lag=True)
+    joints, cuts, stream = _stream_estimates(configs, t_j, q, t_w, fz, piece, True)
+    assert stream.core.entry_detected_position == whole.entry_position
+    worst = _worst_difference(whole, joints, cuts)
+    print(f'velocity_modulated piece {piece}: max |stream - whole| {worst:.3g}')
+    assert worst <= TOLERANCE
