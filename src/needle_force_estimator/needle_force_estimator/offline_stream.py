@@ -293,7 +293,8 @@ class StreamingEstimator:
         The cutting core goes back to ``before``. Causal: it runs to that sample, the friction
         of the held samples is run again from the joint sample after it, then the rest of the
         ``count`` ready samples are estimated with it. Zero-lag: the friction is run again from
-        the puncture itself (``probe``: these samples' first run), then all ``count`` samples.
+        the puncture itself (``probe``: the first run of these samples, up to the puncture at
+        least), then all ``count`` samples.
         """
         entry = self.core.entry_detected_position
         assert entry is not None and self._before is not None
@@ -301,7 +302,7 @@ class StreamingEstimator:
         held, stamps = _cat(self._held), np.concatenate(self._held_t)
         if self._at_puncture:
             head = None
-            at = puncture_stamp(self._wrench_t[:count], probe,
+            at = puncture_stamp(self._wrench_t[:probe.valid.shape[0]], probe,
                                 self.configs.cutting.puncture_window)
             split = int(np.searchsorted(stamps[held.joint_valid], at))
         else:
@@ -368,23 +369,30 @@ class StreamingEstimator:
             return None
         detecting = self._detecting and self._tracker.entry_position is None
         before = copy.deepcopy(self.core) if detecting else None
-        cut = self._cut(0, count)
+        # zero-lag, no entry yet: the last lookback of samples is only probed for a puncture
+        # (by a copy of the core); they are given out once no later puncture can change them
+        # (its contact starts at most puncture_window before it, estimates reach max_wait)
+        given = count
+        if before is not None and self._at_puncture and not final:
+            given = int(np.searchsorted(t[:count], t[count - 1] - self._lookback))
+        cut = self._cut(0, given) if given else None
+        if given < count and self.core.entry_detected_position is None:
+            kept = self.core
+            self.core = copy.deepcopy(kept)
+            probe = self._cut(given, count)
+            if self.core.entry_detected_position is not None:  # its entry is run below
+                cut = probe if cut is None else _cat_cutting(cut, probe)
+            else:
+                self.core = kept
+                count = given
+                if cut is None:
+                    return None
+        assert cut is not None
         counts = cut.puncture_count[cut.valid]
         if before is not None and self.core.entry_detected_position is not None:
             first = int(np.flatnonzero(cut.valid)[np.argmax(counts > 0)])
             cut = self._punctured(first, count, before, final, cut)
             counts = cut.puncture_count[cut.valid]
-        elif before is not None and self._at_puncture and not final:
-            # no puncture yet: give out only the samples a later one cannot change (its
-            # contact starts at most puncture_window before it; estimates reach max_wait)
-            keep = int(np.searchsorted(t[:count], t[count - 1] - self._lookback))
-            if keep < count:
-                self.core = before
-                count = keep
-                if count == 0:
-                    return None
-                cut = self._cut(0, count)
-                counts = cut.puncture_count[cut.valid]
         last = int(np.searchsorted(self._est_t, t[count - 1] + max_wait, side='right'))
         keep = max(0, last - self._history)
         self._est_t, self._est_v = self._est_t[keep:], self._est_v[keep:]
