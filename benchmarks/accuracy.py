@@ -2,7 +2,8 @@
 
 Every bag under ``bags/`` that carries ``/needle/sim/truth`` is run offline through the estimator
 core that ``process_bag`` runs (:func:`needle_force_estimator.offline.estimate`, the same code,
-with process_bag's default velocity), once with the paper-faithful parameters (``paper_*.yaml``,
+with process_bag's default velocity and, in the ``'detected'`` contact mode, its entry at the
+puncture itself), once with the paper-faithful parameters (``paper_*.yaml``,
 or the paper's case file) and once with the suite's default: the preset identify fitted under the
 suite's model (``gellan_*.yaml`` from the identification bags, ``porcine_liver.yaml``; no
 simulator value enters them). Printed per bag and configuration:
