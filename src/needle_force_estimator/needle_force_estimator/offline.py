@@ -183,11 +183,13 @@ def estimate(configs: Configs, joint_stamps: npt.ArrayLike, joint_positions: npt
 def puncture_stamp(wrench_stamps: FloatArray, cut: CuttingSeries, window: float) -> float:
     """Stamp [s] of the first puncture itself, from a run that detected it.
 
-    The detector declares a puncture once the smoothed interaction force has dropped below its
-    maximum of the last ``window`` seconds (``puncture_window``); the smoothing puts that
-    maximum a few samples late. The puncture is the largest interaction force within
-    ``window`` before the detecting sample: where the tip broke through. Offline the future is
-    known, so the shaft contact starts there instead of after the detection as live.
+    The detector declares a puncture once the smoothed interaction force has dropped enough
+    below its maximum of the last ``window`` seconds (``puncture_window``): up to that long
+    after the rupture. The rupture is a step in the interaction force, down (the tip load
+    lets go) or up (the pressed-down surface springs back along the shaft and drags it): the
+    puncture is the sample after the largest one-sample change within ``window`` up to the
+    detecting sample. Offline the future is known, so the shaft contact starts there instead
+    of after the detection as live.
 
     Args:
         wrench_stamps: The wrench stamps of ``cut`` [s].
@@ -199,7 +201,10 @@ def puncture_stamp(wrench_stamps: FloatArray, cut: CuttingSeries, window: float)
     detected_at = wrench_stamps[counted[0]]
     near = np.flatnonzero(cut.valid & (wrench_stamps >= detected_at - window)
                           & (wrench_stamps <= detected_at))
-    return float(wrench_stamps[near[np.argmax(cut.interaction_force[near])]])
+    if near.size < 2:
+        return float(detected_at)
+    step = np.abs(np.diff(cut.interaction_force[near]))
+    return float(wrench_stamps[near[int(np.argmax(step)) + 1]])
 
 
 def _estimate_per_sample(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,

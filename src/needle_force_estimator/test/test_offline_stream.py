@@ -165,26 +165,34 @@ def test_detected_mode_streams_as_the_per_sample_pipeline(bag, params, zero_lag,
     assert worst <= (TOLERANCE if zero_lag else 0.0)
 
 
-def test_puncture_stamp_is_the_force_maximum_before_the_detection():
-    # the smoothed drop is detected at 0.075 s; the tip broke through at the raw maximum
-    # (0.040 s), within puncture_window (0.05 s) of it; a larger force outside the window and
-    # a refused sample inside it do not count
+def test_puncture_stamp_is_the_step_before_the_detection():
+    # the smoothed drop is detected at 0.075 s; the rupture is the largest one-sample step of
+    # the interaction force within puncture_window (0.05 s) before it, up (a surface springing
+    # back along the shaft) or down (the tip load letting go); a larger step before the window
+    # and a refused sample inside it do not count
     from needle_force_estimator.cutting import CuttingSeries
 
     stamps = np.arange(20) * 0.005
-    force = np.array([2.0, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.5, 1.4, 1.3, 1.2, 1.1, 1.0,
-                      0.9, 0.8, 0.7, 0.6, 0.5, 0.4])
+    up = np.array([2.0, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.5, 1.4, 1.3, 1.2, 1.1, 1.0,
+                   0.9, 0.8, 0.7, 0.6, 0.5, 0.4])
+    down = np.array([2.0, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.01, 1.02, 1.0, 0.3, 0.25,
+                     0.2, 0.15, 0.1, 0.05, 0.0, 0.0, 0.0])
     count = (stamps >= 0.075).astype(np.uint32)
     valid = np.ones(20, dtype=bool)
     valid[9] = False
-    force[9] = 9.0  # refused: NaN in a real series
     n = stamps.size
     nan = np.full(n, np.nan)
-    series = CuttingSeries(nan, force, nan, nan, np.zeros(n, np.uint8), nan, nan,
-                           count == 1, count, nan, np.zeros(n, bool), np.zeros(n, np.uint8),
-                           valid)
-    assert offline.puncture_stamp(stamps, series, 0.05) == pytest.approx(0.040)
-    assert offline.puncture_stamp(stamps, series, 0.02) == pytest.approx(0.055)
+
+    def series(force):
+        force = force.copy()
+        force[9] = 9.0  # refused (NaN in a real series): not a step
+        return CuttingSeries(nan, force, nan, nan, np.zeros(n, np.uint8), nan, nan,
+                             count == 1, count, nan, np.zeros(n, bool), np.zeros(n, np.uint8),
+                             valid)
+
+    assert offline.puncture_stamp(stamps, series(up), 0.05) == pytest.approx(0.040)
+    assert offline.puncture_stamp(stamps, series(down), 0.05) == pytest.approx(0.055)
+    assert offline.puncture_stamp(stamps, series(up), 0.0) == pytest.approx(0.075)
 
 
 def _fresh_insertion_configs():
