@@ -7,6 +7,7 @@
 /**/cutting_estimator:
   ros__parameters:
     mass: 0.013128
+    puncture_step: 0.1          # N: the surface's rupture also as a one-sample step (cutting.py)
 /**/velocity_observer:
   ros__parameters:
     fast_gains: [100.0, 2500.0]   # critically damped a1 = 100: 40 ms lag (Gellan barely moves)

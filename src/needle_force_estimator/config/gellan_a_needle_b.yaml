@@ -12,6 +12,7 @@
 /**/cutting_estimator:
   ros__parameters:
     mass: 0.013128
+    puncture_step: 0.1
 /**/friction_estimator:
   ros__parameters:
     bristle_drive: displacement
@@ -101,3 +102,4 @@
     friction.damping_rate: velocity
     friction.tissue_engagement: contact
     cutting.mass: 0.013128
+    cutting.puncture_step: 0.1

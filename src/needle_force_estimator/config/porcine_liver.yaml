@@ -50,3 +50,5 @@
   ros__parameters:
     mass: 0.044058                # kg, 44.058 g needle A + holder, weighed (002)
     entry_position: 0.0           # m, the tip at the liver surface at insertion position 0
+    puncture_step: 0.1            # N: the surface's rupture also as a one-sample step (the
+                                  # friction that takes over may exceed the tip load: cutting.py)

@@ -43,3 +43,5 @@
   ros__parameters:
     mass: 0.044058                # 44.058 g needle A + holder (002)
     entry_position: 0.0
+    puncture_step: 0.1            # N: the surface's rupture also as a one-sample step (the
+                                  # friction that takes over may exceed the tip load: cutting.py)

@@ -28,6 +28,19 @@ its maximum over the last ``puncture_window`` seconds, while the needle still ad
 than ``puncture_speed_ratio`` times its speed at that maximum (a drop caused by the needle
 stopping is not a puncture). Any motion other than advancing into uncut tissue disarms the
 detector; it re-arms with a new trough.
+
+Beyond 003 (issue 15; off at the default ``puncture_step`` 0, on in the suite's presets): a rupture
+is a discontinuity, so with the same rise and speed conditions the first puncture (the surface)
+is also declared on the sample where the unsmoothed ``force.z - m a`` departs from the line
+through its last two samples by at least ``puncture_step``, either way. The force need not drop:
+where the tip has pressed the surface down, the surface springs back along the shaft as it
+ruptures and the friction that takes over can exceed the tip load that let go (a fresh Gellan
+surface: +0.20 N in one sample). The drop rule then needs the friction to relax first (35 ms in
+bags/velocity_modulated); the step rule fires on the rupture's own sample, where the friction
+estimator's detected contact mode needs it. The bias does not enter the step (a tare between two
+samples is no step). Inside the tissue a step is no sign of a rupture (a tissue body letting go
+of the shaft steps the friction up by 0.2 N in bags/insert_12mm_s at 4.19 s), so later
+punctures keep the drop rule alone.
 """
 
 from __future__ import annotations
@@ -135,6 +148,11 @@ class CuttingConfig(ParameterConfig):
     puncture_speed_ratio: float = param(0.7, '-', 'At the drop the needle must still advance at '
                                         'least this fraction of its speed at the maximum.',
                                         low=0.0, high=1.0)
+    puncture_step: float = param(0.0, 'N', 'The first puncture (the surface) also where the '
+                                 'unsmoothed force.z - m a departs from the line through its '
+                                 'last two samples by at least this, up or down (the rise and '
+                                 'speed conditions as for the drop); 0 = off (003: the drop '
+                                 'only).', low=0.0)
     buffer_capacity: int = param(1000, 'rows', 'Rows of the estimate ring buffer (1000 = 1 s '
                                  'of 1 kHz estimates); read-only at run time.', low=2,
                                  high=10_000_000)
@@ -237,6 +255,7 @@ class CuttingEstimator:
     _armed: bool
     _trough: float
     _peak: float
+    _steps: tuple[float, float, float, float]
 
     def __init__(self, config: CuttingConfig | None = None) -> None:
         """Create an estimator.
@@ -293,6 +312,7 @@ class CuttingEstimator:
         self._smoothing[:] = 0.0
         self._smoothing_count = 0
         self._smoothing_next = 0
+        self._steps = (math.nan, math.nan, math.nan, math.nan)
         self._disarm()
 
     def _disarm(self, keep_rise: bool = False) -> None:
@@ -405,10 +425,24 @@ class CuttingEstimator:
         self._smoothing_count = min(self._smoothing_count + 1, size)
         return float(self._smoothing[: self._smoothing_count].sum()) / self._smoothing_count
 
+    def _step(self, stamp: float, unbiased: float) -> float:
+        """Departure [N] of ``unbiased`` (force.z - m a) from the line through the last two.
+
+        NaN until two samples are known.
+        """
+        t2, f2, t1, f1 = self._steps
+        self._steps = (t1, f1, stamp, unbiased)
+        if not t1 > t2:  # fewer than two samples known (NaN)
+            return math.nan
+        return unbiased - (f1 + (f1 - f2) * (stamp - t1) / (t1 - t2))
+
     def _detect(
-        self, stamp: float, force: float, position: float, velocity: float, armed: bool
+        self, stamp: float, force: float, position: float, velocity: float, armed: bool,
+        step: float = math.nan,
     ) -> bool:
-        """Rise-then-drop puncture detector on the smoothed F_int (003 sec. 4.3).
+        """Rise-then-drop (003 sec. 4.3) or rise-then-step puncture detector.
+
+        ``force`` is the smoothed F_int, ``step`` the unsmoothed force's :meth:`_step`.
 
         Returns:
             True on the sample at which a puncture is detected.
@@ -439,12 +473,15 @@ class CuttingEstimator:
         if force - self._trough <= ONSET_FRACTION * config.puncture_min_force:
             self._onset_position = position  # the rise has not started yet
         _, recent_max, speed_at_max, position_at_max = recent[0]
+        dropped = recent_max - force >= config.puncture_drop
+        stepped = (config.puncture_step > 0.0 and self.entry_detected_position is None
+                   and abs(step) >= config.puncture_step)
         if (
             self._peak - self._trough >= config.puncture_min_force
-            and recent_max - force >= config.puncture_drop
+            and (dropped or stepped)
             and velocity >= config.puncture_speed_ratio * speed_at_max
         ):
-            self.puncture_positions.append(position_at_max)
+            self.puncture_positions.append(position_at_max if dropped else position)
             if self.entry_detected_position is None:
                 self.entry_detected_position = self._onset_position
             self._trough = force  # the next puncture needs a new rise from after this one
@@ -500,7 +537,8 @@ class CuttingEstimator:
         uncut = tip_depth >= self._max_depth - config.track_tolerance
         armed = tip_depth >= 0.0 and advancing and (uncut or not self._surface_punctured)
         smoothed = self._smooth(interaction_force)
-        detected = self._detect(stamp, smoothed, position, velocity, armed)
+        step = self._step(stamp, force_z - inertial_force)
+        detected = self._detect(stamp, smoothed, position, velocity, armed, step)
         if detected:
             self._puncture_count += 1
             self._surface_punctured = True
@@ -556,15 +594,15 @@ class CuttingEstimator:
                           self._surface_punctured, self._puncture_count, self._smoothing_count,
                           self._smoothing_next, self._armed, self._trough, self._peak,
                           self._onset_position, math.nan if self.entry_detected_position is None
-                          else self.entry_detected_position, 0.0, len(self._recent)],
-                         dtype=np.float64)
+                          else self.entry_detected_position, 0.0, len(self._recent),
+                          *self._steps], dtype=np.float64)
         recent = np.empty((len(self._recent) + n + 1, 4))
         if self._recent:
             recent[:len(self._recent)] = list(self._recent)
         params = np.array([cfg.mass, cfg.entry_position, cfg.tare_max_velocity,
                            cfg.tare_max_force, cfg.stop_velocity, cfg.track_tolerance,
                            cfg.puncture_min_force, cfg.puncture_drop, cfg.puncture_window,
-                           cfg.puncture_speed_ratio, ONSET_FRACTION])
+                           cfg.puncture_speed_ratio, ONSET_FRACTION, cfg.puncture_step])
         out_f = np.empty((n, 7))
         out_i = np.empty((n, 5), dtype=np.int64)
         punctures = np.empty(n)
@@ -578,6 +616,9 @@ class CuttingEstimator:
          self._smoothing_count, self._smoothing_next) = (int(state[k]) for k in (
              _ck._S_BIAS_SAMPLES, _ck._S_TARE_TARGET, _ck._S_TARE_COUNT, _ck._S_COUNT,
              _ck._S_SMOOTH_COUNT, _ck._S_SMOOTH_NEXT))
+        t2, f2, t1, f1 = (float(state[k]) for k in (_ck._S_STEP_T2, _ck._S_STEP_F2,
+                                                    _ck._S_STEP_T1, _ck._S_STEP_F1))
+        self._steps = (t2, f2, t1, f1)
         self._surface_punctured = bool(state[_ck._S_PUNCTURED])
         self._armed = bool(state[_ck._S_ARMED])
         if self.entry_detected_position is None and not math.isnan(state[_ck._S_ENTRY]):

@@ -27,11 +27,13 @@ MAX_SMOOTHING = 128
 # state[] entries
 (_S_LAST_STAMP, _S_BIAS, _S_BIAS_SAMPLES, _S_TARE_TARGET, _S_TARE_SUM, _S_TARE_COUNT,
  _S_MAX_DEPTH, _S_PUNCTURED, _S_COUNT, _S_SMOOTH_COUNT, _S_SMOOTH_NEXT, _S_ARMED, _S_TROUGH,
- _S_PEAK, _S_ONSET, _S_ENTRY, _S_RECENT_HEAD, _S_RECENT_LENGTH) = range(18)
-N_STATE = 18
+ _S_PEAK, _S_ONSET, _S_ENTRY, _S_RECENT_HEAD, _S_RECENT_LENGTH,
+ _S_STEP_T2, _S_STEP_F2, _S_STEP_T1, _S_STEP_F1) = range(22)
+N_STATE = 22
 # params[] entries
 (_P_MASS, _P_ENTRY_POSITION, _P_TARE_MAX_VELOCITY, _P_TARE_MAX_FORCE, _P_STOP_VELOCITY,
- _P_TRACK_TOLERANCE, _P_MIN_FORCE, _P_DROP, _P_WINDOW, _P_SPEED_RATIO, _P_ONSET) = range(11)
+ _P_TRACK_TOLERANCE, _P_MIN_FORCE, _P_DROP, _P_WINDOW, _P_SPEED_RATIO, _P_ONSET,
+ _P_STEP) = range(12)
 # out_f[] columns and out_i[] columns
 _F_CUT, _F_INTERACTION, _F_INERTIAL, _F_FRICTION, _F_DEPTH, _F_MAX_DEPTH, _F_AGE = range(7)
 _I_PHASE, _I_DETECTED, _I_COUNT, _I_STALE, _I_VALID = range(5)
@@ -83,11 +85,27 @@ def _collect_tare(state: FloatArray, params: FloatArray, force_z: float, tip_dep
         _finish_tare(state)
 
 
+def _step(state: FloatArray, stamp: float, unbiased: float) -> float:
+    # CuttingEstimator._step: the departure from the line through the last two samples
+    t2 = state[_S_STEP_T2]
+    f2 = state[_S_STEP_F2]
+    t1 = state[_S_STEP_T1]
+    f1 = state[_S_STEP_F1]
+    state[_S_STEP_T2] = t1
+    state[_S_STEP_F2] = f1
+    state[_S_STEP_T1] = stamp
+    state[_S_STEP_F1] = unbiased
+    if not t1 > t2:  # fewer than two samples known (NaN)
+        return math.nan
+    return unbiased - (f1 + (f1 - f2) * (stamp - t1) / (t1 - t2))
+
+
 def _detect(state: FloatArray, params: FloatArray, recent: FloatArray, stamp: float,
-            force: float, position: float, velocity: float, armed: bool) -> float:
-    # The rise-then-drop detector (CuttingEstimator._detect); recent is a ring of rows
-    # (stamp, force, velocity, position). Returns the puncture position (at the recent
-    # maximum), or NaN when there is none.
+            force: float, position: float, velocity: float, armed: bool, step: float) -> float:
+    # The rise-then-drop (or, for the first puncture, rise-then-step) detector
+    # (CuttingEstimator._detect); recent is a ring of rows (stamp, force, velocity, position).
+    # Returns the puncture position (at the recent maximum for a drop, the sample's for a
+    # step), or NaN when there is none.
     cap = recent.shape[0]
     if not armed:
         if state[_S_ARMED] != 0.0:
@@ -128,10 +146,13 @@ def _detect(state: FloatArray, params: FloatArray, recent: FloatArray, stamp: fl
     speed_at_max = recent[head, 2]
     position_at_max = recent[head, 3]
     hit = math.nan
+    dropped = recent_max - force >= params[_P_DROP]
+    stepped = (params[_P_STEP] > 0.0 and math.isnan(state[_S_ENTRY])
+               and abs(step) >= params[_P_STEP])
     if (state[_S_PEAK] - state[_S_TROUGH] >= params[_P_MIN_FORCE]
-            and recent_max - force >= params[_P_DROP]
+            and (dropped or stepped)
             and velocity >= params[_P_SPEED_RATIO] * speed_at_max):
-        hit = position_at_max
+        hit = position_at_max if dropped else position
         if math.isnan(state[_S_ENTRY]):
             state[_S_ENTRY] = state[_S_ONSET]
         state[_S_TROUGH] = force
@@ -183,7 +204,8 @@ def _cutting_kernel(inputs: FloatArray, stale: npt.NDArray[np.bool_], params: Fl
         count = min(int(state[_S_SMOOTH_COUNT]) + 1, size)
         state[_S_SMOOTH_COUNT] = float(count)
         smoothed = _block_sum(smoothing, count) / count
-        hit = _detect(state, params, recent, stamp, smoothed, position, velocity, armed)
+        step = _step(state, stamp, force_z - inertial_force)
+        hit = _detect(state, params, recent, stamp, smoothed, position, velocity, armed, step)
         detected = not math.isnan(hit)
         if detected:
             punctures[found] = hit
@@ -221,7 +243,7 @@ def _cutting_kernel(inputs: FloatArray, stale: npt.NDArray[np.bool_], params: Fl
 
 
 _COMPILED = compile_family(globals(), ('_block_sum', '_finish_tare', '_collect_tare',
-                                       '_detect', '_cutting_kernel'))
+                                       '_step', '_detect', '_cutting_kernel'))
 KERNEL = _COMPILED['_cutting_kernel']
 
 
@@ -229,5 +251,5 @@ def warm_up() -> None:
     """Compile (or load from the cache) the kernel with a short run."""
     inputs = np.zeros((2, 7))
     inputs[:, 0] = (0.0, 0.005)
-    KERNEL(inputs, np.zeros(2, dtype=np.bool_), np.ones(11), np.zeros(N_STATE), np.zeros(5),
+    KERNEL(inputs, np.zeros(2, dtype=np.bool_), np.ones(12), np.zeros(N_STATE), np.zeros(5),
            np.zeros((3, 4)), np.empty((2, 7)), np.empty((2, 5), dtype=np.int64), np.empty(2))

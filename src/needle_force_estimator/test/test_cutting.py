@@ -424,6 +424,68 @@ def test_entry_survives_a_pause_and_a_backward_stroke_before_the_puncture(
     assert core.entry_detected_position == pytest.approx(0.0, abs=5e-4)
 
 
+def _springing_back(seed: int = 7) -> dict[str, np.ndarray]:
+    """A rupture at which the force steps up, as a fresh surface springs back along the shaft.
+
+    5 mm/s from 2 mm outside; the tip presses the surface (150 N/m) to the rupture at 4 mm
+    (0.6 N). There the tip load falls to the cutting force (0.4 N) while the shaft's friction
+    jumps to 0.5 N and relaxes to 0.1 N in 25 ms (growing by 40 N/m with depth): the force
+    steps +0.3 N, then declines. At 12 mm, 0.3 N above the trough, the friction steps +0.2 N
+    once more (a tissue body letting go of the shaft) and stays.
+    """
+    duration = 3.0
+    t_est = np.arange(0.0, duration, ESTIMATE_PERIOD)
+    pos_est = -0.002 + 0.005 * t_est
+    t_w = np.arange(WRENCH_OFFSET, duration - 0.01, WRENCH_PERIOD)
+    position = -0.002 + 0.005 * t_w
+    rupture = (PUNCTURE_DEPTH + 0.002) / 0.005  # [s]
+    after = np.clip(t_w - rupture, 0.0, None)
+    tissue = np.where(position < 0.0, 0.0, 150.0 * np.clip(position, 0.0, None))
+    tissue = np.where(t_w >= rupture, 0.4 + 0.1 + 0.4 * np.exp(-after / 0.025)
+                      + 40.0 * (position - PUNCTURE_DEPTH)  # the friction grows with depth
+                      + np.where(position >= 0.012, 0.2, 0.0), tissue)
+    rng = np.random.default_rng(seed)
+    force = np.array([_noisy(rng, 0.2 + f) for f in tissue])
+    return {'t_est': t_est, 'position': pos_est, 'velocity': np.full_like(t_est, 0.005),
+            'friction': np.zeros_like(t_est), 't_wrench': t_w, 'force_z': force}
+
+
+@pytest.mark.parametrize('kernel', [True, False])
+def test_step_rule_detects_a_rupture_that_steps_the_force_up_on_its_own_sample(
+        kernel: bool, monkeypatch: pytest.MonkeyPatch) -> None:
+    data = _springing_back()
+    if not kernel:
+        monkeypatch.setattr(cutting_kernel, 'MAX_SMOOTHING', 0)
+    rupture = int(np.searchsorted(data['t_wrench'], (PUNCTURE_DEPTH + 0.002) / 0.005))
+    found = {}
+    for step in (0.0, 0.1):
+        core = CuttingEstimator(CuttingConfig(puncture_step=step))
+        series = _run(data, CuttingConfig(puncture_step=step), estimator=core)
+        found[step] = np.flatnonzero(series.puncture_detected)
+        assert core.entry_detected_position == pytest.approx(0.0, abs=5e-4)
+    # 003's drop rule waits for the friction to relax 0.1 N below the smoothed maximum
+    assert found[0.0].size == 1
+    assert found[0.0][0] - rupture >= 5
+    # the step rule: the rupture's own sample; the step inside the tissue (12 mm) is no
+    # puncture, and the drop that follows the rupture does not count it twice
+    assert found[0.1].tolist() == [rupture]
+
+
+def test_step_rule_ignores_noise_and_a_smooth_fast_rise() -> None:
+    # 100 mm/s into a stiff surface: +31 mN a sample, and the noise; a rise, no step
+    config = CuttingConfig(tare_samples=0, puncture_step=0.1)
+    for seed in range(5):
+        rng = np.random.default_rng(seed)
+        core = CuttingEstimator(config)
+        for i in range(400):
+            position = 5e-4 * i
+            out = core.update(i * WRENCH_PERIOD, _noisy(rng, 62.5 * position), position, 0.1,
+                              rng.normal(0.0, 0.05), 0.0)
+            assert out is not None
+            assert not out.puncture_detected
+        assert core.puncture_count == 0
+
+
 def test_max_depth_is_monotone_and_tracks_the_deepest_tip() -> None:
     series = _run(_insertion(INSERT_HOLD_RETRACT))
     assert np.all(np.diff(series.max_depth) >= 0.0)

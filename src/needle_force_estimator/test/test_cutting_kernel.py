@@ -65,9 +65,10 @@ def _state(core: CuttingEstimator) -> str:
 
 @pytest.mark.parametrize('smoothing', [1, 5, 8, 13, 128])
 @pytest.mark.parametrize('pieces', [1, 7])
-def test_kernel_equals_per_sample_updates(smoothing, pieces, monkeypatch):
+@pytest.mark.parametrize('step', [0.0, 0.1])
+def test_kernel_equals_per_sample_updates(smoothing, pieces, step, monkeypatch):
     args = _insertion(np.random.default_rng(smoothing))
-    config = CuttingConfig(puncture_smoothing=smoothing, tare_samples=30)
+    config = CuttingConfig(puncture_smoothing=smoothing, tare_samples=30, puncture_step=step)
     fast_core, slow_core = CuttingEstimator(config), CuttingEstimator(config)
     fast = _run(args, fast_core, pieces)
     slow = _run(args, slow_core, pieces, kernel=False, monkeypatch=monkeypatch)

@@ -195,26 +195,33 @@ def test_puncture_stamp_is_the_step_before_the_detection():
     assert offline.puncture_stamp(stamps, series(up), 0.0) == pytest.approx(0.075)
 
 
-def _fresh_insertion_configs():
+def _fresh_insertion_configs(**cutting):
     """velocity_modulated's suite preset: a fresh insertion, the entry from the puncture."""
     import dataclasses
 
     configs = offline.load_configs(CONFIG / 'gellan_a_needle_a.yaml')
     return offline.Configs(configs.observer,
                            dataclasses.replace(configs.friction, contact_mode='detected'),
-                           configs.cutting)
+                           dataclasses.replace(configs.cutting, **cutting))
+
+
+def _tip_truth(bag):
+    with bagio.BagReader(bag) as reader:
+        decode = reader.decoder('needle_msgs/msg/InsertionTruth')
+        return np.array([(m.cutting_force + m.puncture_force) for m in
+                         (decode(r.data) for r in reader.messages(['/needle/sim/truth']))])
 
 
 def test_zero_lag_contact_starts_at_the_puncture_not_at_its_detection():
     """Offline has the future: the shaft is in contact from the puncture itself.
 
     velocity_modulated: the surface ruptures at 5.040 s, where the measured force rises (the
-    pressed-down surface springs back along the shaft); the drop is detected 35 ms later. The
-    causal run (the live pipeline's) starts the contact after the detection and reports the
-    springing-back friction as tip force until then.
+    pressed-down surface springs back along the shaft); 003's drop rule (``puncture_step`` 0)
+    detects it 35 ms later. The causal run (the live pipeline's) starts the contact after the
+    detection and reports the springing-back friction as tip force until then.
     """
     t_j, q, t_w, fz = _bag(BAGS / 'velocity_modulated')
-    configs = _fresh_insertion_configs()
+    configs = _fresh_insertion_configs(puncture_step=0.0)
     zero_lag = offline.estimate(configs, t_j, q, t_w, fz, zero_lag=True)
     causal = offline.estimate(configs, t_j, q, t_w, fz, zero_lag=False)
     detected = float(t_w[np.flatnonzero(zero_lag.cutting.puncture_detected)[0]])
@@ -229,16 +236,41 @@ def test_zero_lag_contact_starts_at_the_puncture_not_at_its_detection():
     assert contact_from(causal) > detected
     assert zero_lag.entry_position == causal.entry_position
     # against the truth: the tip force between the puncture and its detection
-    with bagio.BagReader(BAGS / 'velocity_modulated') as reader:
-        decode = reader.decoder('needle_msgs/msg/InsertionTruth')
-        truth = np.array([(m.cutting_force + m.puncture_force) for m in
-                          (decode(r.data) for r in reader.messages(['/needle/sim/truth']))])
+    truth = _tip_truth(BAGS / 'velocity_modulated')
     window = (t_w >= at) & (t_w < detected)
     errors = {name: float(np.max(np.abs(est.cutting.cutting_force[window] - truth[window])))
               for name, est in (('zero_lag', zero_lag), ('causal', causal))}
     print(f'puncture {at:.3f} s, detected {detected:.3f} s; largest tip-force error between '
           f'them [N]: {errors}')
     assert errors['zero_lag'] < 0.5 * errors['causal']
+
+
+def test_step_rule_starts_the_causal_contact_at_the_rupture():
+    """The suite's preset (``puncture_step`` 0.1 N) detects the rupture on its own sample.
+
+    The causal (live) contact then starts with the next estimate, where the zero-lag one
+    starts with the drop rule's detection; after the rupture sample the causal tip force is
+    as good as the zero-lag one.
+    """
+    t_j, q, t_w, fz = _bag(BAGS / 'velocity_modulated')
+    drop = offline.estimate(_fresh_insertion_configs(puncture_step=0.0), t_j, q, t_w, fz,
+                            zero_lag=True)
+    rupture = offline.puncture_stamp(t_w, drop.cutting, 0.05)
+    configs = _fresh_insertion_configs()
+    assert configs.cutting.puncture_step == 0.1
+    causal = offline.estimate(configs, t_j, q, t_w, fz, zero_lag=False)
+    first = int(np.flatnonzero(causal.cutting.puncture_detected)[0])
+    assert t_w[first] == rupture
+    assert causal.entry_position == drop.entry_position
+    stamps = t_j[causal.joint_valid]
+    start = float(stamps[np.argmax(causal.friction.contact_length > 0.0)])
+    assert rupture < start <= rupture + 2e-3  # the next joint sample (1 kHz)
+    truth = _tip_truth(BAGS / 'velocity_modulated')
+    window = (t_w > rupture) & (t_w < rupture + 0.035)  # until the drop rule's detection
+    worst = float(np.max(np.abs(causal.cutting.cutting_force[window] - truth[window])))
+    print(f'rupture {rupture:.3f} s detected on its sample, contact from {start:.4f} s; '
+          f'largest causal tip-force error over the next 35 ms: {worst:.3f} N')
+    assert worst < 0.1
 
 
 @pytest.mark.parametrize('piece', [37, 4000])
