@@ -73,7 +73,9 @@ def test_identify_writes_the_parameter_file_and_the_report(fitted: Path):
     assert a2s == pytest.approx(a1s * a1s / 4.0)
     assert doc['/**/needle_pipeline']['ros__parameters']['friction.model'] == 'III-B'
     report = (fitted / 'report' / 'report.md').read_text()
-    for needle in ('Table 5', 'per cycle: mean +- std', 'attenuation', 'Low range'):
+    for needle in ('Table 5', 'per cycle: mean +- std', 'attenuation', 'Low range',
+                   'How well the bags determine the parameters',
+                   '| Model III-B | unit | near-optimal starts'):
         assert needle in report
     for png in ('loops', 'time', 'residuals'):
         assert (fitted / 'report' / f'{png}_identification_case1.png').stat().st_size > 10000

@@ -86,6 +86,16 @@ LAMBDA_SET = (0.5, 1.5, 2.5, 5.0)
 LAMBDA_BOUNDS = (0.5, 5.0)
 #: Samples with |v| >= this fraction of max |v| count as sliding for the static start.
 SLIDING_FRACTION = 0.2
+#: A start whose RMSE is within this fraction of the best start's is near-optimal: the spread of
+#: the near-optimal starts' values shows how well the data determine each parameter.
+NEAR_OPTIMUM = 0.05
+#: A parameter is poorly determined when its near-optimal values span more than this factor
+#: (unless they all stay below ``AT_ZERO`` times its largest starting value: a term the data
+#: put at zero), or its correlation with another parameter at the optimum is beyond
+#: ``STRONG_CORRELATION``.
+WIDE_SPREAD = 2.0
+AT_ZERO = 1e-3
+STRONG_CORRELATION = 0.99
 #: 002 Table 5: low range |v| <= 0.5 v_max.
 LOW_RANGE_FRACTION = 0.5
 #: Least motion an identification recording needs: stroke [m] and peak speed [m/s].
@@ -379,6 +389,15 @@ class Fit:
         samples: Number of fitted samples.
         starts: Number of starts tried.
         evaluations: Model simulations used.
+        spread: Per fitted parameter, (lowest, highest) value over the near-optimal starts
+            (RMSE within :data:`NEAR_OPTIMUM` of the best; the best start alone: both equal).
+        correlation: Per fitted parameter, (the other parameter, their correlation) of the
+            strongest correlation at the optimum, from the Jacobian ``J`` of the residuals
+            (``(J^T J)^-1`` normalised; parameters at a bound left out; empty when fewer than
+            two are free).
+        undetermined: The fitted parameters the data leave open: a near-optimal spread wider
+            than :data:`WIDE_SPREAD` times, or a correlation beyond
+            :data:`STRONG_CORRELATION` (the fit can move both with little change of the error).
 
     """
 
@@ -388,6 +407,42 @@ class Fit:
     samples: int
     starts: int = 1
     evaluations: int = 0
+    spread: dict[str, tuple[float, float]] = field(default_factory=dict)
+    correlation: dict[str, tuple[str, float]] = field(default_factory=dict)
+    undetermined: tuple[str, ...] = ()
+
+
+def _undetermined(spread: dict[str, tuple[float, float]],
+                  correlation: dict[str, tuple[str, float]],
+                  scale: dict[str, float]) -> tuple[str, ...]:
+    """:attr:`Fit.undetermined` from the spread, the correlations and the starts' scales."""
+    out = []
+    for name, (low, high) in spread.items():
+        wide = high > WIDE_SPREAD * low and high > AT_ZERO * scale[name]
+        if wide or abs(correlation.get(name, ('', 0.0))[1]) > STRONG_CORRELATION:
+            out.append(name)
+    return tuple(out)
+
+
+def _correlation(names: Sequence[str], jac: FloatArray, active: npt.NDArray[np.int64]
+                 ) -> dict[str, tuple[str, float]]:
+    """The strongest correlation of each free parameter at the optimum (see :class:`Fit`)."""
+    free = np.flatnonzero(active == 0)
+    if free.size < 2:
+        return {}
+    j = jac[:, free]
+    norms = np.sqrt(np.sum(j * j, axis=0))
+    if not np.all(np.isfinite(norms)) or np.any(norms == 0.0):
+        return {}
+    covariance = np.linalg.pinv((j / norms).T @ (j / norms))  # scale-free (J columns unit)
+    d = np.sqrt(np.clip(np.diag(covariance), 1e-300, None))
+    corr = covariance / np.outer(d, d)
+    np.fill_diagonal(corr, 0.0)
+    out = {}
+    for k, i in enumerate(free.tolist()):
+        other = int(np.argmax(np.abs(corr[k])))
+        out[names[i]] = (names[int(free[other])], float(np.clip(corr[k, other], -1.0, 1.0)))
+    return out
 
 
 Segment = tuple[Recording, BoolArray]
@@ -598,6 +653,7 @@ def fit_model(segments: Sequence[Segment], model: str, base: FrictionConfig, *,
         vectors = _starts(layout, {name: first[name] for name in fitted_names(model, base)},
                           n_starts, seed)
     best = None
+    results = []
     for x0 in vectors:
         scale = np.where(np.abs(x0) > 0.0, np.abs(x0), 1.0)
         if 'dmu' in names:  # dmu may start at 0: scale it like mu_c
@@ -607,13 +663,26 @@ def fit_model(segments: Sequence[Segment], model: str, base: FrictionConfig, *,
         result = least_squares(residuals, x0, bounds=(lower, upper), x_scale=scale,
                                method='trf', max_nfev=max_nfev, xtol=1e-10, ftol=1e-12,
                                gtol=1e-10)
+        results.append(result)
         if best is None or result.cost < best.cost:
             best = result
         if progress is not None:
             progress(1)
     assert best is not None
     values = _to_values(layout, best.x)
-    return Fit(model, values, math.sqrt(2.0 * best.cost / n), n, len(vectors), count[0])
+    rmse = math.sqrt(2.0 * best.cost / n)
+    near = [_to_values(layout, r.x) for r in results
+            if math.sqrt(2.0 * r.cost / n) <= (1.0 + NEAR_OPTIMUM) * rmse]
+    # in the node's names: the internal vector holds dmu = mu_s - mu_c
+    node_names = [('mu_s' if name == 'dmu' else name) for name in names]
+    spread = {name: (min(v[name] for v in near), max(v[name] for v in near))
+              for name in node_names}
+    largest = {name: max(abs(_to_values(layout, x0)[name]) for x0 in vectors)
+               for name in node_names}
+    correlation = _correlation(node_names, np.asarray(best.jac, dtype=np.float64),
+                               np.asarray(best.active_mask))
+    return Fit(model, values, rmse, n, len(vectors), count[0], spread, correlation,
+               _undetermined(spread, correlation, largest))
 
 
 def fit_karnopp_model(segments: Sequence[Segment]) -> Fit:

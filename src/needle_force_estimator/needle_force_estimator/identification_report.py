@@ -143,6 +143,23 @@ def parameter_table(model: str, names: Sequence[str], pooled: Mapping[str, float
     return '\n'.join(lines)
 
 
+def determination_table(model: str, fit: Any) -> str:
+    """Markdown table: how well the data determine each fitted parameter of a pooled fit.
+
+    ``fit`` is an :class:`~needle_force_estimator.identification.Fit`: the near-optimal starts'
+    range, the strongest correlation at the optimum, and whether the parameter is left open.
+    """
+    lines = [f'| {model} | unit | near-optimal starts: lowest .. highest | strongest correlation '
+             '| determined |', '|---|---|---|---|---|']
+    for name, (low, high) in fit.spread.items():
+        other = fit.correlation.get(name)
+        corr = f'{other[1]:+.3f} with {other[0]}' if other else '- (at a bound)'
+        verdict = '**no**' if name in fit.undetermined else 'yes'
+        lines.append(f'| {name} | {PARAMETER_UNITS.get(name, "")} | {_fmt(low)} .. '
+                     f'{_fmt(high)} | {corr} | {verdict} |')
+    return '\n'.join(lines)
+
+
 def rmse_table(rows: Mapping[str, Mapping[str, RmseRow]], columns: Sequence[str]) -> str:
     """002 Table 5's form [mN]: Total / Low range / High range blocks, one row per model."""
     lines = ['| range | model | ' + ' | '.join(columns) + ' |',

@@ -50,6 +50,11 @@ def test_iii_b_recovers_true_parameters_from_starts_50_percent_off(varying):
     for name, value in TRUE.items():
         assert fit.values[name] == pytest.approx(value, rel=0.05), name
     assert fit.rmse < 2.5e-3  # the noise level
+    # every parameter matters here: none is left open, none trades off fully against another
+    assert fit.undetermined == ()
+    assert set(fit.correlation) <= set(TRUE)
+    assert all(abs(r) <= ident.STRONG_CORRELATION for _, r in fit.correlation.values())
+    assert all(low == high for low, high in fit.spread.values())  # one start: its value
 
 
 def test_data_start_is_derived_from_the_data_not_a_preset():
@@ -155,3 +160,10 @@ def test_tissue_state_is_recovered_from_an_insertion_retraction() -> None:
         assert fit.values[name] == pytest.approx(TISSUE_TRUE[name], rel=0.05), name
     assert fit.values['mu_s'] == fit.values['mu_c'] and fit.values['alpha'] == 0.0
     assert fit.rmse < 3e-3  # the noise level
+    # one retraction at one speed: F_f = F_n(L) (mu_c + sigma2 v) while sliding, so the fit
+    # can trade mu_c against sigma2 (it stays near the truth only because it starts there);
+    # the tissue state is determined by the retraction's transient
+    print(f'undetermined: {fit.undetermined}; correlations: {fit.correlation}')
+    assert {'mu_c', 'sigma2'} <= set(fit.undetermined)
+    assert abs(fit.correlation['mu_c'][1]) > ident.STRONG_CORRELATION
+    assert not {'tissue_stiffness', 'tissue_damping'} & set(fit.undetermined)

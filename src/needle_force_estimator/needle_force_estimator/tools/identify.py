@@ -345,6 +345,8 @@ def _fit_and_write(args: argparse.Namespace, started: float, client: Any, paths:
              if skipped else '')
           + f', {sum(r.size for r in recordings)} samples, '
           f'models {", ".join(models)}; lowest RMSE {best} {1e3 * pooled[best].rmse:.1f} mN'
+          + (f' (not determined by these bags: {", ".join(pooled[best].undetermined)})'
+             if best in dynamic and pooled[best].undetermined else '')
           + (f'; a1s = {a1s:g} 1/s' if slow_gains else '')
           + f'; {time.monotonic() - started:.1f} s -> {output}, {report / "report.md"}')
     return 0
@@ -414,6 +416,20 @@ def _identify_report(args: argparse.Namespace, recordings: Sequence[ident.Record
                   f'Pooled fit RMSE {1e3 * pooled[model].rmse:.2f} mN over '
                   f'{pooled[model].samples} samples ({pooled[model].starts} starts, '
                   f'{pooled[model].evaluations} simulations).', '']
+    lines += ['## How well the bags determine the parameters', '',
+              f'Near-optimal starts: those within {100 * ident.NEAR_OPTIMUM:g} % of the best '
+              'RMSE (with one start, or one near-optimal start, both ends are its value). '
+              'Correlation: of the parameter with the one it trades off against most at the '
+              'optimum, from the residuals\' Jacobian (parameters at a bound left out; mu_s '
+              'stands for the hump mu_s - mu_c). A parameter is **not determined** when its '
+              f'near-optimal values differ by more than {ident.WIDE_SPREAD:g} times or its '
+              f'correlation is beyond {ident.STRONG_CORRELATION:g}: other values fit these bags '
+              'as well, and may not predict other motions. Record motion that excites it '
+              '(reversals and holds for sigma0, sigma1 and the tissue state; several speeds '
+              'for sigma2 and the Stribeck hump) or fix it in BASE.', '']
+    for model in models:
+        if pooled[model].spread:
+            lines += [rep.determination_table(f'Model {model}', pooled[model]), '']
     lines += ['## RMSE of the pooled fits (002 Table 5) [mN]', '',
               'Low range: |v_f| <= 0.5 v_max of the bag; high range: the rest.', '',
               rep.rmse_table({m: rmse[m] for m in models}, names), '']
