@@ -32,7 +32,11 @@ detector; it re-arms with a new trough.
 Beyond 003 (issue 15; off at the default ``puncture_step`` 0, on in the suite's presets): a rupture
 is a discontinuity, so with the same rise and speed conditions the first puncture (the surface)
 is also declared on the sample where the unsmoothed ``force.z - m a`` departs from the line
-through its last two samples by at least ``puncture_step``, either way. The force need not drop:
+through its last two samples by at least ``puncture_step``, either way, after a rise of at least
+``puncture_min_force`` (before that sample: a step up would otherwise make its own rise, as where
+the simulator's tip meets the front of an old track again, +0.9 N in one sample in
+bags/prediction_solid at 0.725 s; the sample after a step, which departs from the line through
+the step by about the step again, is no step). The force need not drop:
 where the tip has pressed the surface down, the surface springs back along the shaft as it
 ruptures and the friction that takes over can exceed the tip load that let go (a fresh Gellan
 surface: +0.20 N in one sample). The drop rule then needs the friction to relax first (35 ms in
@@ -255,7 +259,7 @@ class CuttingEstimator:
     _armed: bool
     _trough: float
     _peak: float
-    _steps: tuple[float, float, float, float]
+    _steps: tuple[float, float, float, float, float]
 
     def __init__(self, config: CuttingConfig | None = None) -> None:
         """Create an estimator.
@@ -312,7 +316,7 @@ class CuttingEstimator:
         self._smoothing[:] = 0.0
         self._smoothing_count = 0
         self._smoothing_next = 0
-        self._steps = (math.nan, math.nan, math.nan, math.nan)
+        self._steps = (math.nan, math.nan, math.nan, math.nan, math.nan)
         self._disarm()
 
     def _disarm(self, keep_rise: bool = False) -> None:
@@ -428,13 +432,17 @@ class CuttingEstimator:
     def _step(self, stamp: float, unbiased: float) -> float:
         """Departure [N] of ``unbiased`` (force.z - m a) from the line through the last two.
 
-        NaN until two samples are known.
+        NaN until two samples are known, and on the sample after a departure of at least
+        ``puncture_step``: the line through a step's two samples departs from the next one by
+        about the step again (its echo, no second step).
         """
-        t2, f2, t1, f1 = self._steps
-        self._steps = (t1, f1, stamp, unbiased)
-        if not t1 > t2:  # fewer than two samples known (NaN)
+        t2, f2, t1, f1, previous = self._steps
+        departure = (unbiased - (f1 + (f1 - f2) * (stamp - t1) / (t1 - t2)) if t1 > t2
+                     else math.nan)  # fewer than two samples known (NaN)
+        self._steps = (t1, f1, stamp, unbiased, departure)
+        if abs(previous) >= self._config.puncture_step:
             return math.nan
-        return unbiased - (f1 + (f1 - f2) * (stamp - t1) / (t1 - t2))
+        return departure
 
     def _detect(
         self, stamp: float, force: float, position: float, velocity: float, armed: bool,
@@ -465,6 +473,8 @@ class CuttingEstimator:
         recent.append((stamp, force, velocity, position))
         while recent[0][0] < stamp - config.puncture_window:
             recent.popleft()
+        # the step rule needs the rise before the step (a step up would make its own rise)
+        risen = self._peak - self._trough >= config.puncture_min_force
         if force < self._trough:
             self._trough = force  # a new trough: the rise is measured from here
             self._peak = force
@@ -475,7 +485,7 @@ class CuttingEstimator:
         _, recent_max, speed_at_max, position_at_max = recent[0]
         dropped = recent_max - force >= config.puncture_drop
         stepped = (config.puncture_step > 0.0 and self.entry_detected_position is None
-                   and abs(step) >= config.puncture_step)
+                   and risen and abs(step) >= config.puncture_step)
         if (
             self._peak - self._trough >= config.puncture_min_force
             and (dropped or stepped)
@@ -616,9 +626,9 @@ class CuttingEstimator:
          self._smoothing_count, self._smoothing_next) = (int(state[k]) for k in (
              _ck._S_BIAS_SAMPLES, _ck._S_TARE_TARGET, _ck._S_TARE_COUNT, _ck._S_COUNT,
              _ck._S_SMOOTH_COUNT, _ck._S_SMOOTH_NEXT))
-        t2, f2, t1, f1 = (float(state[k]) for k in (_ck._S_STEP_T2, _ck._S_STEP_F2,
-                                                    _ck._S_STEP_T1, _ck._S_STEP_F1))
-        self._steps = (t2, f2, t1, f1)
+        t2, f2, t1, f1, last = (float(state[k]) for k in (
+            _ck._S_STEP_T2, _ck._S_STEP_F2, _ck._S_STEP_T1, _ck._S_STEP_F1, _ck._S_STEP_LAST))
+        self._steps = (t2, f2, t1, f1, last)
         self._surface_punctured = bool(state[_ck._S_PUNCTURED])
         self._armed = bool(state[_ck._S_ARMED])
         if self.entry_detected_position is None and not math.isnan(state[_ck._S_ENTRY]):

@@ -28,8 +28,8 @@ MAX_SMOOTHING = 128
 (_S_LAST_STAMP, _S_BIAS, _S_BIAS_SAMPLES, _S_TARE_TARGET, _S_TARE_SUM, _S_TARE_COUNT,
  _S_MAX_DEPTH, _S_PUNCTURED, _S_COUNT, _S_SMOOTH_COUNT, _S_SMOOTH_NEXT, _S_ARMED, _S_TROUGH,
  _S_PEAK, _S_ONSET, _S_ENTRY, _S_RECENT_HEAD, _S_RECENT_LENGTH,
- _S_STEP_T2, _S_STEP_F2, _S_STEP_T1, _S_STEP_F1) = range(22)
-N_STATE = 22
+ _S_STEP_T2, _S_STEP_F2, _S_STEP_T1, _S_STEP_F1, _S_STEP_LAST) = range(23)
+N_STATE = 23
 # params[] entries
 (_P_MASS, _P_ENTRY_POSITION, _P_TARE_MAX_VELOCITY, _P_TARE_MAX_FORCE, _P_STOP_VELOCITY,
  _P_TRACK_TOLERANCE, _P_MIN_FORCE, _P_DROP, _P_WINDOW, _P_SPEED_RATIO, _P_ONSET,
@@ -85,19 +85,25 @@ def _collect_tare(state: FloatArray, params: FloatArray, force_z: float, tip_dep
         _finish_tare(state)
 
 
-def _step(state: FloatArray, stamp: float, unbiased: float) -> float:
-    # CuttingEstimator._step: the departure from the line through the last two samples
+def _step(state: FloatArray, params: FloatArray, stamp: float, unbiased: float) -> float:
+    # CuttingEstimator._step: the departure from the line through the last two samples (NaN
+    # after a departure of at least puncture_step: its echo)
     t2 = state[_S_STEP_T2]
     f2 = state[_S_STEP_F2]
     t1 = state[_S_STEP_T1]
     f1 = state[_S_STEP_F1]
+    previous = state[_S_STEP_LAST]
+    departure = math.nan  # fewer than two samples known
+    if t1 > t2:
+        departure = unbiased - (f1 + (f1 - f2) * (stamp - t1) / (t1 - t2))
     state[_S_STEP_T2] = t1
     state[_S_STEP_F2] = f1
     state[_S_STEP_T1] = stamp
     state[_S_STEP_F1] = unbiased
-    if not t1 > t2:  # fewer than two samples known (NaN)
+    state[_S_STEP_LAST] = departure
+    if abs(previous) >= params[_P_STEP]:
         return math.nan
-    return unbiased - (f1 + (f1 - f2) * (stamp - t1) / (t1 - t2))
+    return departure
 
 
 def _detect(state: FloatArray, params: FloatArray, recent: FloatArray, stamp: float,
@@ -135,6 +141,7 @@ def _detect(state: FloatArray, params: FloatArray, recent: FloatArray, stamp: fl
     while recent[head, 0] < stamp - params[_P_WINDOW]:
         head = (head + 1) % cap
         length -= 1
+    risen = state[_S_PEAK] - state[_S_TROUGH] >= params[_P_MIN_FORCE]
     if force < state[_S_TROUGH]:
         state[_S_TROUGH] = force
         state[_S_PEAK] = force
@@ -148,7 +155,7 @@ def _detect(state: FloatArray, params: FloatArray, recent: FloatArray, stamp: fl
     hit = math.nan
     dropped = recent_max - force >= params[_P_DROP]
     stepped = (params[_P_STEP] > 0.0 and math.isnan(state[_S_ENTRY])
-               and abs(step) >= params[_P_STEP])
+               and risen and abs(step) >= params[_P_STEP])
     if (state[_S_PEAK] - state[_S_TROUGH] >= params[_P_MIN_FORCE]
             and (dropped or stepped)
             and velocity >= params[_P_SPEED_RATIO] * speed_at_max):
@@ -204,7 +211,7 @@ def _cutting_kernel(inputs: FloatArray, stale: npt.NDArray[np.bool_], params: Fl
         count = min(int(state[_S_SMOOTH_COUNT]) + 1, size)
         state[_S_SMOOTH_COUNT] = float(count)
         smoothed = _block_sum(smoothing, count) / count
-        step = _step(state, stamp, force_z - inertial_force)
+        step = _step(state, params, stamp, force_z - inertial_force)
         hit = _detect(state, params, recent, stamp, smoothed, position, velocity, armed, step)
         detected = not math.isnan(hit)
         if detected:

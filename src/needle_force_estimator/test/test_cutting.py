@@ -471,6 +471,27 @@ def test_step_rule_detects_a_rupture_that_steps_the_force_up_on_its_own_sample(
     assert found[0.1].tolist() == [rupture]
 
 
+@pytest.mark.parametrize('kernel', [True, False])
+def test_step_rule_needs_the_rise_before_the_step(kernel: bool,
+                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    # The tip meets the front of an old track (the needle already inside, friction 0.1 N): the
+    # force steps +1.5 N in one sample and stays. No rise came before it, so it is no rupture
+    # (the step makes its own 0.3 N rise in the smoothed force), and neither is the sample after
+    # it, which departs from the line through the step by -1.5 N (after a rise, by then).
+    if not kernel:
+        monkeypatch.setattr(cutting_kernel, 'MAX_SMOOTHING', 0)
+    t_est = np.arange(0.0, 1.0, ESTIMATE_PERIOD)
+    pos_est = 0.02 + 0.005 * t_est
+    t_w = np.arange(WRENCH_OFFSET, 0.99, WRENCH_PERIOD)
+    rng = np.random.default_rng(8)
+    force = np.array([_noisy(rng, 0.2 + 0.1 + (1.5 if t >= 0.5 else 0.0)) for t in t_w])
+    data = {'t_est': t_est, 'position': pos_est, 'velocity': np.full_like(t_est, 0.005),
+            'friction': np.zeros_like(t_est), 't_wrench': t_w, 'force_z': force}
+    config = CuttingConfig(puncture_step=0.1, tare_samples=0)
+    series = _run(data, config, estimator=CuttingEstimator(config))
+    assert not series.puncture_detected.any()
+
+
 def test_step_rule_ignores_noise_and_a_smooth_fast_rise() -> None:
     # 100 mm/s into a stiff surface: +31 mN a sample, and the noise; a rise, no step
     config = CuttingConfig(tare_samples=0, puncture_step=0.1)
