@@ -154,9 +154,9 @@ class CuttingConfig(ParameterConfig):
                                         low=0.0, high=1.0)
     puncture_step: float = param(0.0, 'N', 'The first puncture (the surface) also where the '
                                  'unsmoothed force.z - m a departs from the line through its '
-                                 'last two samples by at least this, up or down (the rise and '
-                                 'speed conditions as for the drop); 0 = off (003: the drop '
-                                 'only).', low=0.0)
+                                 'last two samples by at least this, up or down, after the '
+                                 'rise the drop needs and at its speed (not on the sample '
+                                 'after such a step); 0 = off (003: the drop only).', low=0.0)
     buffer_capacity: int = param(1000, 'rows', 'Rows of the estimate ring buffer (1000 = 1 s '
                                  'of 1 kHz estimates); read-only at run time.', low=2,
                                  high=10_000_000)
