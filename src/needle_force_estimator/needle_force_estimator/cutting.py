@@ -446,7 +446,7 @@ class CuttingEstimator:
 
     def _detect(
         self, stamp: float, force: float, position: float, velocity: float, armed: bool,
-        step: float = math.nan,
+        step: float,
     ) -> bool:
         """Rise-then-drop (003 sec. 4.3) or rise-then-step puncture detector.
 

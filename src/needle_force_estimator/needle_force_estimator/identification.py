@@ -652,7 +652,6 @@ def fit_model(segments: Sequence[Segment], model: str, base: FrictionConfig, *,
         first = start or data_start(segments, 'III-B', base)
         vectors = _starts(layout, {name: first[name] for name in fitted_names(model, base)},
                           n_starts, seed)
-    best = None
     results = []
     for x0 in vectors:
         scale = np.where(np.abs(x0) > 0.0, np.abs(x0), 1.0)
@@ -664,11 +663,9 @@ def fit_model(segments: Sequence[Segment], model: str, base: FrictionConfig, *,
                                method='trf', max_nfev=max_nfev, xtol=1e-10, ftol=1e-12,
                                gtol=1e-10)
         results.append(result)
-        if best is None or result.cost < best.cost:
-            best = result
         if progress is not None:
             progress(1)
-    assert best is not None
+    best = min(results, key=lambda r: r.cost)
     values = _to_values(layout, best.x)
     rmse = math.sqrt(2.0 * best.cost / n)
     near = [_to_values(layout, r.x) for r in results
@@ -677,8 +674,8 @@ def fit_model(segments: Sequence[Segment], model: str, base: FrictionConfig, *,
     node_names = [('mu_s' if name == 'dmu' else name) for name in names]
     spread = {name: (min(v[name] for v in near), max(v[name] for v in near))
               for name in node_names}
-    largest = {name: max(abs(_to_values(layout, x0)[name]) for x0 in vectors)
-               for name in node_names}
+    start_values = [_to_values(layout, x0) for x0 in vectors]
+    largest = {name: max(abs(v[name]) for v in start_values) for name in node_names}
     correlation = _correlation(node_names, np.asarray(best.jac, dtype=np.float64),
                                np.asarray(best.active_mask))
     return Fit(model, values, rmse, n, len(vectors), count[0], spread, correlation,
