@@ -19,7 +19,10 @@ simulator value enters them). Printed per bag and configuration:
   state's own step on every Gellan bag, so both forms keep ``velocity``;
 * the floor: the same friction model driven by the truth ``relative_velocity`` (and, for the
   displacement-driven bristle, the truth relative displacement), a scoring device only this
-  benchmark uses; its friction RMSE and its all-phase tip RMSE.
+  benchmark uses; its friction RMSE and its all-phase tip RMSE. The ratio table gives the
+  paper's friction RMSE over the floor's too: the improvement the same model would reach with
+  a perfect relative velocity (below 4x, the 4x target needs more than the velocity: the
+  tissue state, or a model beyond the papers' friction).
 
 By default everything runs offline: the "causal" row is the live pipeline's computation on the
 recorded inputs, and ``--demo BAG`` scores a `make demo` recording's own live estimates ("live"
@@ -367,11 +370,14 @@ def main(argv: list[str] | None = None) -> int:
             f'{paper[c] / new[c]:>9.1f}x' for c in ('friction', 'tip all', 'event peak'))
             + ''.join(f'{paper[c] / causal[c]:>9.1f}x' for c in ('friction', 'tip all',
                                                                  'event peak'))
-            + f'{new["friction"] / fl_new["friction"]:>9.2f}x')
+            + f'{new["friction"] / fl_new["friction"]:>9.2f}x'
+            + f'{paper["friction"] / fl_new["friction"]:>9.1f}x')
     print('\nratios paper / new (offline, zero-lag) and paper / causal (the live velocity); '
-          'new / floor (friction)')
+          'new / floor (friction); paper / floor (friction: the ratio the same model reaches '
+          'with the truth relative velocity)')
     print(f'{"bag":<22}' + ''.join(f'{c:>10}' for c in ('fr', 'tip', 'peak', 'fr live',
-                                                        'tip live', 'peak live', 'new/floor')))
+                                                        'tip live', 'peak live', 'new/floor',
+                                                        'paper/fl')))
     print('\n'.join(ratios))
     return 0
 
@@ -405,9 +411,11 @@ def live_main(names: list[str]) -> int:
             (paper, _), (new, fl_new) = results['paper'], results['new']
             ratios.append(f'{name[-22:]:<22}' + ''.join(
                 f'{paper[c] / new[c]:>9.1f}x' for c in ('friction', 'tip all', 'event peak'))
-                + f'{new["friction"] / fl_new["friction"]:>9.2f}x')
-    print('\nratios paper / new (live); new / floor (friction)')
-    print(f'{"bag":<22}' + ''.join(f'{c:>10}' for c in ('fr', 'tip', 'peak', 'new/floor')))
+                + f'{new["friction"] / fl_new["friction"]:>9.2f}x'
+                + f'{paper["friction"] / fl_new["friction"]:>9.1f}x')
+    print('\nratios paper / new (live); new / floor (friction); paper / floor (friction)')
+    print(f'{"bag":<22}' + ''.join(f'{c:>10}' for c in ('fr', 'tip', 'peak', 'new/floor',
+                                                        'paper/fl')))
     print('\n'.join(ratios))
     return 0
 
