@@ -128,13 +128,20 @@ def test_pipeline_recovers_from_an_observer_restart(ros: RosContext) -> None:
         assert ros.spin_until(lambda: any(s.level != DiagnosticStatus.OK for s in _statuses(
             arrays[n_before:], friction_input)), 30.0)
         # the killed observer's last estimate: once this listener has read the truth well past
-        # it (on a busy core this listener ran 1.2 s behind the robot when it killed)
+        # it (on a busy core this listener ran 1.2 s behind the robot when it killed; with both
+        # cores busy a run of the suite once timed out here after 30 s, cause not recorded:
+        # the waits end as soon as the condition holds, so their bound is generous and a
+        # failure says where the robot and this listener were)
+        def progress() -> str:
+            return (f'truth read to {_seconds(max(truth)):.3f} s, last velocity '
+                    f'{_seconds(max(velocity_stamps)):.3f} s, robot_sim returncode '
+                    f'{sim.returncode}:\n{sim.output()[-2000:]}')
         assert ros.spin_until(lambda: _seconds(max(truth)) > _seconds(max(velocity_stamps))
-                              + 0.5, 30.0)
+                              + 0.5, 120.0), progress()
         last = _seconds(max(velocity_stamps))
         # down for at least OUTAGE s of simulated time, however fast the node starts again
         # (0.4 s since its kernels are compiled ahead of time: the outage was once only that)
-        assert ros.spin_until(lambda: _seconds(max(truth)) > last + OUTAGE, 30.0)
+        assert ros.spin_until(lambda: _seconds(max(truth)) > last + OUTAGE, 120.0), progress()
         restarted = RosProcess(PKG, 'velocity_observer', ros_args=params)
         ros.spin_until(lambda: sim.returncode is not None, 180.0)
         assert sim.returncode == 0, sim.output()
