@@ -44,7 +44,11 @@ bags/velocity_modulated); the step rule fires on the rupture's own sample, where
 estimator's detected contact mode needs it. The bias does not enter the step (a tare between two
 samples is no step). Inside the tissue a step is no sign of a rupture (a tissue body letting go
 of the shaft steps the friction up by 0.2 N in bags/insert_12mm_s at 4.19 s), so later
-punctures keep the drop rule alone.
+punctures keep the drop rule alone. On the rupture's sample found by the step rule, if the
+friction estimate had no shaft contact (the detected contact mode learns the entry from this
+very sample), the tip force is at most the previous sample's: a rupture lets go of the tip load,
+and the rest of the step is the shaft's friction, which the output's friction then carries
+(velocity_modulated live: 0.571 -> 0.367 N error on that sample).
 """
 
 from __future__ import annotations
@@ -61,6 +65,7 @@ import numpy.typing as npt
 from . import cutting_kernel as _ck
 from .estimate_buffer import (
     _ACCELERATION,
+    _CONTACT_LENGTH,
     _FRICTION,
     _N_VALUES,
     _POSITION,
@@ -72,6 +77,7 @@ from .estimate_buffer import (
     _interpolated,
     _pushed,
 )
+from .friction_kernels import MIN_CONTACT_LENGTH
 from .params import ConfigError, ParameterConfig, param
 
 __all__ = [
@@ -156,7 +162,9 @@ class CuttingConfig(ParameterConfig):
                                  'unsmoothed force.z - m a departs from the line through its '
                                  'last two samples by at least this, up or down, after the '
                                  'rise the drop needs and at its speed (not on the sample '
-                                 'after such a step); 0 = off (003: the drop only).', low=0.0)
+                                 'after such a step); there, if the friction had no shaft '
+                                 'contact yet, the tip force is held at most at the previous '
+                                 "sample's; 0 = off (003: the drop only).", low=0.0)
     buffer_capacity: int = param(1000, 'rows', 'Rows of the estimate ring buffer (1000 = 1 s '
                                  'of 1 kHz estimates); read-only at run time.', low=2,
                                  high=10_000_000)
@@ -317,6 +325,8 @@ class CuttingEstimator:
         self._smoothing_count = 0
         self._smoothing_next = 0
         self._steps = (math.nan, math.nan, math.nan, math.nan, math.nan)
+        self._last_tip = math.nan  # the previous output's tip force (the rupture sample's bound)
+        self._by_step = False  # the last detection was the step rule's (not also a drop)
         self._disarm()
 
     def _disarm(self, keep_rise: bool = False) -> None:
@@ -492,6 +502,7 @@ class CuttingEstimator:
             and velocity >= config.puncture_speed_ratio * speed_at_max
         ):
             self.puncture_positions.append(position_at_max if dropped else position)
+            self._by_step = not dropped
             if self.entry_detected_position is None:
                 self.entry_detected_position = self._onset_position
             self._trough = force  # the next puncture needs a new rise from after this one
@@ -512,6 +523,7 @@ class CuttingEstimator:
         *,
         estimate_age: float = 0.0,
         estimate_stale: bool = False,
+        contact_length: float = math.nan,
     ) -> CuttingOutput | None:
         """Process one wrench sample.
 
@@ -525,6 +537,11 @@ class CuttingEstimator:
             estimate_age: Age of the estimate [s], copied to the output.
             estimate_stale: Whether the estimate was stale, copied to the output; a stale sample
                 never counts for the tare.
+            contact_length: The shaft contact L [m] the friction estimate had (NaN: unknown).
+                Where the step rule finds the surface's rupture on this sample and the friction
+                had no contact (it was estimated before the entry was known), the tip force is
+                at most the previous sample's: a rupture lets go of the tip load, so the rise
+                is the shaft's friction (the friction output takes it).
 
         Returns:
             The output, or None if an input is not finite or the stamp does not increase (the
@@ -552,6 +569,11 @@ class CuttingEstimator:
         if detected:
             self._puncture_count += 1
             self._surface_punctured = True
+            if (self._by_step and contact_length <= MIN_CONTACT_LENGTH
+                    and cutting_force > self._last_tip):
+                cutting_force = self._last_tip  # the rupture's sample (update's contact_length)
+                friction_force = interaction_force - cutting_force
+        self._last_tip = cutting_force
 
         if tip_depth < 0.0:
             phase = Phase.OUTSIDE
@@ -597,15 +619,15 @@ class CuttingEstimator:
         n = stamps.shape[0]
         values = estimates.values
         inputs = np.stack([stamps, force_z, values[:, _POSITION], values[:, _VELOCITY_FAST],
-                           values[:, _ACCELERATION], values[:, _FRICTION], estimates.age],
-                          axis=1)
+                           values[:, _ACCELERATION], values[:, _FRICTION], estimates.age,
+                           values[:, _CONTACT_LENGTH]], axis=1)
         state = np.array([self._last_stamp, self._bias, self._bias_samples, self._tare_target,
                           self._tare_sum, self._tare_count, self._max_depth,
                           self._surface_punctured, self._puncture_count, self._smoothing_count,
                           self._smoothing_next, self._armed, self._trough, self._peak,
                           self._onset_position, math.nan if self.entry_detected_position is None
                           else self.entry_detected_position, 0.0, len(self._recent),
-                          *self._steps], dtype=np.float64)
+                          *self._steps, self._last_tip, self._by_step], dtype=np.float64)
         recent = np.empty((len(self._recent) + n + 1, 4))
         if self._recent:
             recent[:len(self._recent)] = list(self._recent)
@@ -629,6 +651,8 @@ class CuttingEstimator:
         t2, f2, t1, f1, last = (float(state[k]) for k in (
             _ck._S_STEP_T2, _ck._S_STEP_F2, _ck._S_STEP_T1, _ck._S_STEP_F1, _ck._S_STEP_LAST))
         self._steps = (t2, f2, t1, f1, last)
+        self._last_tip = float(state[_ck._S_LAST_TIP])
+        self._by_step = bool(state[_ck._S_BY_STEP])
         self._surface_punctured = bool(state[_ck._S_PUNCTURED])
         self._armed = bool(state[_ck._S_ARMED])
         if self.entry_detected_position is None and not math.isnan(state[_ck._S_ENTRY]):
@@ -667,6 +691,7 @@ class CuttingEstimator:
             estimate.friction_force,
             estimate_age=estimate.age,
             estimate_stale=estimate.stale,
+            contact_length=estimate.contact_length,
         )
 
 

@@ -17,6 +17,7 @@ import math
 import numpy as np
 import numpy.typing as npt
 
+from .friction_kernels import MIN_CONTACT_LENGTH
 from .jit import compile_family
 
 FloatArray = npt.NDArray[np.float64]
@@ -28,8 +29,9 @@ MAX_SMOOTHING = 128
 (_S_LAST_STAMP, _S_BIAS, _S_BIAS_SAMPLES, _S_TARE_TARGET, _S_TARE_SUM, _S_TARE_COUNT,
  _S_MAX_DEPTH, _S_PUNCTURED, _S_COUNT, _S_SMOOTH_COUNT, _S_SMOOTH_NEXT, _S_ARMED, _S_TROUGH,
  _S_PEAK, _S_ONSET, _S_ENTRY, _S_RECENT_HEAD, _S_RECENT_LENGTH,
- _S_STEP_T2, _S_STEP_F2, _S_STEP_T1, _S_STEP_F1, _S_STEP_LAST) = range(23)
-N_STATE = 23
+ _S_STEP_T2, _S_STEP_F2, _S_STEP_T1, _S_STEP_F1, _S_STEP_LAST, _S_LAST_TIP,
+ _S_BY_STEP) = range(25)
+N_STATE = 25
 # params[] entries
 (_P_MASS, _P_ENTRY_POSITION, _P_TARE_MAX_VELOCITY, _P_TARE_MAX_FORCE, _P_STOP_VELOCITY,
  _P_TRACK_TOLERANCE, _P_MIN_FORCE, _P_DROP, _P_WINDOW, _P_SPEED_RATIO, _P_ONSET,
@@ -160,6 +162,7 @@ def _detect(state: FloatArray, params: FloatArray, recent: FloatArray, stamp: fl
             and (dropped or stepped)
             and velocity >= params[_P_SPEED_RATIO] * speed_at_max):
         hit = position_at_max if dropped else position
+        state[_S_BY_STEP] = 0.0 if dropped else 1.0
         if math.isnan(state[_S_ENTRY]):
             state[_S_ENTRY] = state[_S_ONSET]
         state[_S_TROUGH] = force
@@ -179,8 +182,8 @@ def _cutting_kernel(inputs: FloatArray, stale: npt.NDArray[np.bool_], params: Fl
                     state: FloatArray, smoothing: FloatArray, recent: FloatArray,
                     out_f: FloatArray, out_i: npt.NDArray[np.int64],
                     punctures: FloatArray) -> int:
-    # inputs (n, 7): stamp, force_z, position, velocity, acceleration, friction, age. Returns
-    # the number of punctures (their positions in punctures[:count]).
+    # inputs (n, 8): stamp, force_z, position, velocity, acceleration, friction, age, contact
+    # length. Returns the number of punctures (their positions in punctures[:count]).
     size = smoothing.shape[0]
     found = 0
     for i in range(inputs.shape[0]):
@@ -201,6 +204,7 @@ def _cutting_kernel(inputs: FloatArray, stale: npt.NDArray[np.bool_], params: Fl
             _collect_tare(state, params, force_z, tip_depth, velocity, stale[i])
         inertial_force = params[_P_MASS] * acceleration
         interaction_force = (force_z - state[_S_BIAS]) - inertial_force
+        cutting_force = interaction_force - friction
         advancing = velocity > params[_P_STOP_VELOCITY]
         uncut = tip_depth >= state[_S_MAX_DEPTH] - params[_P_TRACK_TOLERANCE]
         punctured = state[_S_PUNCTURED] != 0.0
@@ -220,6 +224,11 @@ def _cutting_kernel(inputs: FloatArray, stale: npt.NDArray[np.bool_], params: Fl
             state[_S_COUNT] += 1.0
             state[_S_PUNCTURED] = 1.0
             punctured = True
+            if (state[_S_BY_STEP] != 0.0 and inputs[i, 7] <= MIN_CONTACT_LENGTH
+                    and cutting_force > state[_S_LAST_TIP]):
+                cutting_force = state[_S_LAST_TIP]  # the rupture's sample (CuttingEstimator)
+                friction = interaction_force - cutting_force
+        state[_S_LAST_TIP] = cutting_force
         if tip_depth < 0.0:
             phase = 0  # OUTSIDE
         elif not punctured:
@@ -234,7 +243,7 @@ def _cutting_kernel(inputs: FloatArray, stale: npt.NDArray[np.bool_], params: Fl
             phase = 3  # SLIDING
         if tip_depth > state[_S_MAX_DEPTH]:
             state[_S_MAX_DEPTH] = tip_depth
-        out_f[i, _F_CUT] = interaction_force - friction
+        out_f[i, _F_CUT] = cutting_force
         out_f[i, _F_INTERACTION] = interaction_force
         out_f[i, _F_INERTIAL] = inertial_force
         out_f[i, _F_FRICTION] = friction
@@ -256,7 +265,7 @@ KERNEL = _COMPILED['_cutting_kernel']
 
 def warm_up() -> None:
     """Compile (or load from the cache) the kernel with a short run."""
-    inputs = np.zeros((2, 7))
+    inputs = np.zeros((2, 8))
     inputs[:, 0] = (0.0, 0.005)
     KERNEL(inputs, np.zeros(2, dtype=np.bool_), np.ones(12), np.zeros(N_STATE), np.zeros(5),
            np.zeros((3, 4)), np.empty((2, 7)), np.empty((2, 5), dtype=np.int64), np.empty(2))

@@ -472,6 +472,36 @@ def test_step_rule_detects_a_rupture_that_steps_the_force_up_on_its_own_sample(
 
 
 @pytest.mark.parametrize('kernel', [True, False])
+def test_the_rupture_sample_keeps_the_tip_force_below_the_last_one_without_a_shaft_contact(
+        kernel: bool, monkeypatch: pytest.MonkeyPatch) -> None:
+    # On the rupture's own sample the friction estimate had no shaft yet (the entry is learnt
+    # from this very sample): the +0.3 N step is the shaft's friction, the tip load falls.
+    data = _springing_back()
+    if not kernel:
+        monkeypatch.setattr(cutting_kernel, 'MAX_SMOOTHING', 0)
+    rupture = int(np.searchsorted(data['t_wrench'], (PUNCTURE_DEPTH + 0.002) / 0.005))
+    config = CuttingConfig(puncture_step=0.1)
+    held = _run(data, config, estimator=CuttingEstimator(config))
+    assert held.puncture_detected[rupture]
+    assert held.cutting_force[rupture] == held.cutting_force[rupture - 1]
+    assert held.interaction_force[rupture] - held.cutting_force[rupture - 1] > 0.2
+    assert held.friction_force[rupture] == pytest.approx(
+        held.interaction_force[rupture] - held.cutting_force[rupture], abs=1e-12)
+    # every other sample is F_int - F_f as given
+    others = np.arange(held.cutting_force.size) != rupture
+    np.testing.assert_array_equal(held.cutting_force[others],
+                                  held.interaction_force[others] - held.friction_force[others])
+    # a friction estimate with the shaft in contact is used as it is, and so is a drop's
+    contact = np.full_like(data['t_est'], 0.004)
+    given = _run(data, config, estimator=CuttingEstimator(config), contact_length=contact)
+    assert given.puncture_detected[rupture]
+    assert given.cutting_force[rupture] == given.interaction_force[rupture]
+    drop = CuttingConfig(puncture_step=0.0)
+    series = _run(data, drop, estimator=CuttingEstimator(drop))
+    np.testing.assert_array_equal(series.cutting_force, series.interaction_force)
+
+
+@pytest.mark.parametrize('kernel', [True, False])
 def test_step_rule_needs_the_rise_before_the_step(kernel: bool,
                                                   monkeypatch: pytest.MonkeyPatch) -> None:
     # The tip meets the front of an old track (the needle already inside, friction 0.1 N): the
