@@ -450,13 +450,19 @@ def _springing_back(seed: int = 7) -> dict[str, np.ndarray]:
             'friction': np.zeros_like(t_est), 't_wrench': t_w, 'force_z': force}
 
 
-@pytest.mark.parametrize('kernel', [True, False])
-def test_step_rule_detects_a_rupture_that_steps_the_force_up_on_its_own_sample(
-        kernel: bool, monkeypatch: pytest.MonkeyPatch) -> None:
-    data = _springing_back()
-    if not kernel:
+@pytest.fixture(params=[True, False], ids=['kernel', 'per-sample'])
+def springing_back(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch
+                   ) -> tuple[dict[str, np.ndarray], int]:
+    """:func:`_springing_back` and its rupture's wrench index, run by the kernel or per sample."""
+    if not request.param:
         monkeypatch.setattr(cutting_kernel, 'MAX_SMOOTHING', 0)
-    rupture = int(np.searchsorted(data['t_wrench'], (PUNCTURE_DEPTH + 0.002) / 0.005))
+    data = _springing_back()
+    return data, int(np.searchsorted(data['t_wrench'], (PUNCTURE_DEPTH + 0.002) / 0.005))
+
+
+def test_step_rule_detects_a_rupture_that_steps_the_force_up_on_its_own_sample(
+        springing_back: tuple[dict[str, np.ndarray], int]) -> None:
+    data, rupture = springing_back
     found = {}
     for step in (0.0, 0.1):
         core = CuttingEstimator(CuttingConfig(puncture_step=step))
@@ -471,15 +477,11 @@ def test_step_rule_detects_a_rupture_that_steps_the_force_up_on_its_own_sample(
     assert found[0.1].tolist() == [rupture]
 
 
-@pytest.mark.parametrize('kernel', [True, False])
 def test_the_rupture_sample_keeps_the_tip_force_below_the_last_one_without_a_shaft_contact(
-        kernel: bool, monkeypatch: pytest.MonkeyPatch) -> None:
+        springing_back: tuple[dict[str, np.ndarray], int]) -> None:
     # On the rupture's own sample the friction estimate had no shaft yet (the entry is learnt
     # from this very sample): the +0.3 N step is the shaft's friction, the tip load falls.
-    data = _springing_back()
-    if not kernel:
-        monkeypatch.setattr(cutting_kernel, 'MAX_SMOOTHING', 0)
-    rupture = int(np.searchsorted(data['t_wrench'], (PUNCTURE_DEPTH + 0.002) / 0.005))
+    data, rupture = springing_back
     config = CuttingConfig(puncture_step=0.1)
     held = _run(data, config, estimator=CuttingEstimator(config))
     assert held.puncture_detected[rupture]
