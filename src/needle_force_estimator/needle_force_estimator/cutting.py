@@ -326,7 +326,6 @@ class CuttingEstimator:
         self._smoothing_next = 0
         self._steps = (math.nan, math.nan, math.nan, math.nan, math.nan)
         self._last_tip = math.nan  # the previous output's tip force (the rupture sample's bound)
-        self._by_step = False  # the last detection was the step rule's (not also a drop)
         self._disarm()
 
     def _disarm(self, keep_rise: bool = False) -> None:
@@ -457,20 +456,21 @@ class CuttingEstimator:
     def _detect(
         self, stamp: float, force: float, position: float, velocity: float, armed: bool,
         step: float,
-    ) -> bool:
+    ) -> str | None:
         """Rise-then-drop (003 sec. 4.3) or rise-then-step puncture detector.
 
         ``force`` is the smoothed F_int, ``step`` the unsmoothed force's :meth:`_step`.
 
         Returns:
-            True on the sample at which a puncture is detected.
+            On the sample at which a puncture is detected, the rule that found it: ``'drop'``
+            (also when the step rule fired too) or ``'step'``; else None.
 
         """
         config = self._config
         if not armed:
             if self._armed:
                 self._disarm(keep_rise=self.entry_detected_position is None)
-            return False
+            return None
         if not self._armed:  # contact start, or advancing into uncut tissue again
             self._armed = True
             if not math.isfinite(self._trough):  # a rise kept over a pause goes on
@@ -502,15 +502,14 @@ class CuttingEstimator:
             and velocity >= config.puncture_speed_ratio * speed_at_max
         ):
             self.puncture_positions.append(position_at_max if dropped else position)
-            self._by_step = not dropped
             if self.entry_detected_position is None:
                 self.entry_detected_position = self._onset_position
             self._trough = force  # the next puncture needs a new rise from after this one
             self._peak = force
             recent.clear()
             recent.append((stamp, force, velocity, position))
-            return True
-        return False
+            return 'drop' if dropped else 'step'
+        return None
 
     def update(
         self,
@@ -565,11 +564,12 @@ class CuttingEstimator:
         armed = tip_depth >= 0.0 and advancing and (uncut or not self._surface_punctured)
         smoothed = self._smooth(interaction_force)
         step = self._step(stamp, force_z - inertial_force)
-        detected = self._detect(stamp, smoothed, position, velocity, armed, step)
+        rule = self._detect(stamp, smoothed, position, velocity, armed, step)
+        detected = rule is not None
         if detected:
             self._puncture_count += 1
             self._surface_punctured = True
-            if (self._by_step and contact_length <= MIN_CONTACT_LENGTH
+            if (rule == 'step' and contact_length <= MIN_CONTACT_LENGTH
                     and cutting_force > self._last_tip):
                 cutting_force = self._last_tip  # the rupture's sample (update's contact_length)
                 friction_force = interaction_force - cutting_force
@@ -627,7 +627,7 @@ class CuttingEstimator:
                           self._smoothing_next, self._armed, self._trough, self._peak,
                           self._onset_position, math.nan if self.entry_detected_position is None
                           else self.entry_detected_position, 0.0, len(self._recent),
-                          *self._steps, self._last_tip, self._by_step], dtype=np.float64)
+                          *self._steps, self._last_tip, 0.0], dtype=np.float64)
         recent = np.empty((len(self._recent) + n + 1, 4))
         if self._recent:
             recent[:len(self._recent)] = list(self._recent)
@@ -652,7 +652,6 @@ class CuttingEstimator:
             _ck._S_STEP_T2, _ck._S_STEP_F2, _ck._S_STEP_T1, _ck._S_STEP_F1, _ck._S_STEP_LAST))
         self._steps = (t2, f2, t1, f1, last)
         self._last_tip = float(state[_ck._S_LAST_TIP])
-        self._by_step = bool(state[_ck._S_BY_STEP])
         self._surface_punctured = bool(state[_ck._S_PUNCTURED])
         self._armed = bool(state[_ck._S_ARMED])
         if self.entry_detected_position is None and not math.isnan(state[_ck._S_ENTRY]):
