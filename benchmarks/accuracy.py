@@ -24,6 +24,10 @@ simulator value enters them). Printed per bag and configuration:
   a perfect relative velocity (below 4x, the 4x target needs more than the velocity: the
   tissue state, or a model beyond the papers' friction).
 
+Last, per bag, issue 15's acceptance: "met", or the targets it misses (on the bags with a
+reversal or a stop, paper / new at least 2x friction and tip and 3x event peak live, 4x friction
+and tip offline, new within 1.5x of the floor offline; at least 1x on every bag).
+
 By default everything runs offline: the "causal" row is the live pipeline's computation on the
 recorded inputs, and ``--demo BAG`` scores a `make demo` recording's own live estimates ("live"
 row) beside both presets run offline on its inputs. ``--live`` runs the live pipeline instead:
@@ -319,6 +323,61 @@ def row(name: str, label: str, result: dict[str, float], fl: dict[str, float] | 
     return f'{name[-22:]:<22}{label:<7}{cells}{floor_cells}{note}'
 
 
+RATIO_KEYS = ('friction', 'tip all', 'event peak')
+#: issue 15's acceptance on the bags with a reversal or a stop: paper / new at least these live
+#: (friction, tip all, event peak) and offline (friction, tip all), new within FLOOR_TARGET of
+#: the floor offline, and paper / new at least 1 on every bag
+LIVE_TARGETS = {'friction': 2.0, 'tip all': 2.0, 'event peak': 3.0}
+OFFLINE_TARGETS = {'friction': 4.0, 'tip all': 4.0}
+FLOOR_TARGET = 1.5
+#: one bag's results for the acceptance: name, paper, {'offline'|'live': new}, new's floor
+Check = tuple[str, dict[str, float], dict[str, dict[str, float]], dict[str, float]]
+
+
+def ratio_header(suffixes: list[str]) -> str:
+    """Header of the ratio table: paper / new per run (suffix), then the floor ratios."""
+    cells = [f'{c}{suffix}' for suffix in suffixes for c in ('fr', 'tip', 'peak')]
+    return f'{"bag":<22}' + ''.join(f'{c:>10}' for c in (*cells, 'new/floor', 'paper/fl'))
+
+
+def ratio_line(name: str, paper: dict[str, float], runs: list[dict[str, float]],
+               fl_new: dict[str, float]) -> str:
+    """paper / run for each run (friction, tip, event peak), new / floor and paper / floor."""
+    cells = ''.join(f'{paper[c] / run[c]:>9.1f}x' for run in runs for c in RATIO_KEYS)
+    return (f'{name[-22:]:<22}{cells}{runs[0]["friction"] / fl_new["friction"]:>9.2f}x'
+            f'{paper["friction"] / fl_new["friction"]:>9.1f}x')
+
+
+def shortfalls(paper: dict[str, float], runs: dict[str, dict[str, float]],
+               fl_new: dict[str, float]) -> list[str]:
+    """The acceptance targets one bag misses (issue 15), e.g. ``'live friction 1.5x < 2x'``."""
+    missed = []
+    targeted = paper['events'] > 0  # a reversal or a stop
+    for kind, run in runs.items():
+        targets = LIVE_TARGETS if kind == 'live' else OFFLINE_TARGETS
+        for key in RATIO_KEYS:
+            ratio = paper[key] / run[key]
+            need = targets.get(key, 1.0) if targeted else 1.0
+            if not ratio >= need:
+                missed.append(f'{kind} {key} {ratio:.3f}x < {need:g}x')
+        if kind == 'offline' and targeted:
+            over = run['friction'] / fl_new['friction']
+            if not over <= FLOOR_TARGET:
+                missed.append(f'offline new/floor {over:.3f}x > {FLOOR_TARGET:g}x')
+    return missed
+
+
+def print_acceptance(checks: list[Check], *, offline: bool) -> None:
+    """Issue 15's acceptance per bag: met, or the targets missed."""
+    what = ('offline: paper/new >= 4x (friction, tip), new/floor <= 1.5x; "live" is the causal '
+            'row' if offline else 'live')
+    print(f'\nacceptance (bags with a reversal or stop: live >= 2x friction and tip, >= 3x '
+          f'event peak; {what}; every bag >= 1x)')
+    for name, paper, runs, fl_new in checks:
+        missed = shortfalls(paper, runs, fl_new)
+        print(f'{name[-22:]:<22} ' + ('met' if not missed else 'missed: ' + '; '.join(missed)))
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('bags', nargs='*', help='bag names under bags/ (default: all)')
@@ -352,6 +411,7 @@ def main(argv: list[str] | None = None) -> int:
           'or stop); phases: tip RMSE per truth phase')
     print(header)
     ratios = []
+    checks: list[Check] = []
     for name in names:
         path = Path(name[5:]) if name.startswith('demo:') else ROOT / 'bags' / name
         bag = read_bag(path)
@@ -366,19 +426,14 @@ def main(argv: list[str] | None = None) -> int:
             print(row(name, 'live', score(bag, live), None,
                       '   (the estimates recorded in the run)'), flush=True)
         (paper, _), (new, fl_new), (causal, _) = (results[k] for k in ('paper', 'new', 'causal'))
-        ratios.append(f'{name[-22:]:<22}' + ''.join(
-            f'{paper[c] / new[c]:>9.1f}x' for c in ('friction', 'tip all', 'event peak'))
-            + ''.join(f'{paper[c] / causal[c]:>9.1f}x' for c in ('friction', 'tip all',
-                                                                 'event peak'))
-            + f'{new["friction"] / fl_new["friction"]:>9.2f}x'
-            + f'{paper["friction"] / fl_new["friction"]:>9.1f}x')
+        ratios.append(ratio_line(name, paper, [new, causal], fl_new))
+        checks.append((name, paper, {'offline': new, 'live': causal}, fl_new))
     print('\nratios paper / new (offline, zero-lag) and paper / causal (the live velocity); '
           'new / floor (friction); paper / floor (friction: the ratio the same model reaches '
           'with the truth relative velocity)')
-    print(f'{"bag":<22}' + ''.join(f'{c:>10}' for c in ('fr', 'tip', 'peak', 'fr live',
-                                                        'tip live', 'peak live', 'new/floor',
-                                                        'paper/fl')))
+    print(ratio_header(['', ' live']))
     print('\n'.join(ratios))
+    print_acceptance(checks, offline=True)
     return 0
 
 
@@ -395,6 +450,7 @@ def live_main(names: list[str]) -> int:
           'offline; "new" is the live (causal) configuration; floor as offline')
     print(header + f'{"floor fr":>10}{"floor tip":>10}   arrived')
     ratios = []
+    checks: list[Check] = []
     with tempfile.TemporaryDirectory(prefix='accuracy-live-') as tmp, RosContext() as ros:
         probe = LiveProbe(ros, Path(tmp))
         for name in names:
@@ -409,14 +465,12 @@ def live_main(names: list[str]) -> int:
                 results[label] = (result, fl)
                 print(row(name, label, result, fl, f'   {arrived}'), flush=True)
             (paper, _), (new, fl_new) = results['paper'], results['new']
-            ratios.append(f'{name[-22:]:<22}' + ''.join(
-                f'{paper[c] / new[c]:>9.1f}x' for c in ('friction', 'tip all', 'event peak'))
-                + f'{new["friction"] / fl_new["friction"]:>9.2f}x'
-                + f'{paper["friction"] / fl_new["friction"]:>9.1f}x')
+            ratios.append(ratio_line(name, paper, [new], fl_new))
+            checks.append((name, paper, {'live': new}, fl_new))
     print('\nratios paper / new (live); new / floor (friction); paper / floor (friction)')
-    print(f'{"bag":<22}' + ''.join(f'{c:>10}' for c in ('fr', 'tip', 'peak', 'new/floor',
-                                                        'paper/fl')))
+    print(ratio_header(['']))
     print('\n'.join(ratios))
+    print_acceptance(checks, offline=False)
     return 0
 
 
