@@ -370,7 +370,7 @@ def shortfalls(paper: dict[str, float], runs: dict[str, dict[str, float]],
 def print_acceptance(checks: list[Check], *, offline: bool) -> None:
     """Issue 15's acceptance per bag: met, or the targets missed."""
     what = ('offline: paper/new >= 4x (friction, tip), new/floor <= 1.5x; "live" is the causal '
-            'row' if offline else 'live')
+            'row' if offline else 'scored on the live runs')
     print(f'\nacceptance (bags with a reversal or stop: live >= 2x friction and tip, >= 3x '
           f'event peak; {what}; every bag >= 1x)')
     for name, paper, runs, fl_new in checks:
