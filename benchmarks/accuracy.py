@@ -315,12 +315,18 @@ def run_config(bag: dict[str, np.ndarray], configs: offline.Configs
 COLUMNS = ['friction', 'tip all', *(f'tip {p}' for p in PHASES), 'event peak']
 
 
+def bag_cell(name: str) -> str:
+    """The bag column of every table (21 characters and a space): a demo by its stamp."""
+    text = f'demo {Path(name[5:]).name[-15:]}' if name.startswith('demo:') else name[-21:]
+    return f'{text:<21} '
+
+
 def row(name: str, label: str, result: dict[str, float], fl: dict[str, float] | None,
         note: str = '') -> str:
     """One table line: the errors of a run, the floor beside it."""
     cells = ''.join(f'{result[c]:>11.1f}' for c in COLUMNS)
     floor_cells = f'{fl["friction"]:>10.1f}{fl["tip all"]:>10.1f}' if fl is not None else ''
-    return f'{name[-22:]:<22}{label:<7}{cells}{floor_cells}{note}'
+    return f'{bag_cell(name)}{label:<7}{cells}{floor_cells}{note}'
 
 
 RATIO_KEYS = ('friction', 'tip all', 'event peak')
@@ -344,7 +350,7 @@ def ratio_line(name: str, paper: dict[str, float], runs: list[dict[str, float]],
                fl_new: dict[str, float]) -> str:
     """paper / run for each run (friction, tip, event peak), new / floor and paper / floor."""
     cells = ''.join(f'{paper[c] / run[c]:>9.1f}x' for run in runs for c in RATIO_KEYS)
-    return (f'{name[-22:]:<22}{cells}{runs[0]["friction"] / fl_new["friction"]:>9.2f}x'
+    return (f'{bag_cell(name)}{cells}{runs[0]["friction"] / fl_new["friction"]:>9.2f}x'
             f'{paper["friction"] / fl_new["friction"]:>9.1f}x')
 
 
@@ -375,7 +381,7 @@ def print_acceptance(checks: list[Check], *, offline: bool) -> None:
           f'event peak; {what}; every bag >= 1x)')
     for name, paper, runs, fl_new in checks:
         missed = shortfalls(paper, runs, fl_new)
-        print(f'{name[-22:]:<22} ' + ('met' if not missed else 'missed: ' + '; '.join(missed)))
+        print(bag_cell(name) + ('met' if not missed else 'missed: ' + '; '.join(missed)))
 
 
 def main(argv: list[str] | None = None) -> int:
