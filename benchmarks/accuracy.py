@@ -340,6 +340,11 @@ FLOOR_TARGET = 1.5
 Check = tuple[str, dict[str, float], dict[str, dict[str, float]], dict[str, float]]
 
 
+def ratio(a: float, b: float) -> float:
+    """a / b, NaN where b is 0 (a bag without an event has no event peak)."""
+    return a / b if b else float('nan')
+
+
 def ratio_header(suffixes: list[str]) -> str:
     """Header of the ratio table: paper / new per run (suffix), then the floor ratios."""
     cells = [f'{c}{suffix}' for suffix in suffixes for c in ('fr', 'tip', 'peak')]
@@ -349,9 +354,9 @@ def ratio_header(suffixes: list[str]) -> str:
 def ratio_line(name: str, paper: dict[str, float], runs: list[dict[str, float]],
                fl_new: dict[str, float]) -> str:
     """paper / run for each run (friction, tip, event peak), new / floor and paper / floor."""
-    cells = ''.join(f'{paper[c] / run[c]:>9.1f}x' for run in runs for c in RATIO_KEYS)
-    return (f'{bag_cell(name)}{cells}{runs[0]["friction"] / fl_new["friction"]:>9.2f}x'
-            f'{paper["friction"] / fl_new["friction"]:>9.1f}x')
+    cells = ''.join(f'{ratio(paper[c], run[c]):>9.1f}x' for run in runs for c in RATIO_KEYS)
+    return (f'{bag_cell(name)}{cells}{ratio(runs[0]["friction"], fl_new["friction"]):>9.2f}x'
+            f'{ratio(paper["friction"], fl_new["friction"]):>9.1f}x')
 
 
 def shortfalls(paper: dict[str, float], runs: dict[str, dict[str, float]],
@@ -361,13 +366,13 @@ def shortfalls(paper: dict[str, float], runs: dict[str, dict[str, float]],
     targeted = paper['events'] > 0  # a reversal or a stop
     for kind, run in runs.items():
         targets = LIVE_TARGETS if kind == 'live' else OFFLINE_TARGETS
-        for key in RATIO_KEYS:
-            ratio = paper[key] / run[key]
+        for key in RATIO_KEYS if targeted else RATIO_KEYS[:2]:
+            better = ratio(paper[key], run[key])
             need = targets.get(key, 1.0) if targeted else 1.0
-            if not ratio >= need:
-                missed.append(f'{kind} {key} {ratio:.3f}x < {need:g}x')
+            if not better >= need:
+                missed.append(f'{kind} {key} {better:.3f}x < {need:g}x')
         if kind == 'offline' and targeted:
-            over = run['friction'] / fl_new['friction']
+            over = ratio(run['friction'], fl_new['friction'])
             if not over <= FLOOR_TARGET:
                 missed.append(f'offline new/floor {over:.3f}x > {FLOOR_TARGET:g}x')
     return missed
