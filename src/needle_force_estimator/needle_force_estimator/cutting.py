@@ -627,7 +627,7 @@ class CuttingEstimator:
                           self._smoothing_next, self._armed, self._trough, self._peak,
                           self._onset_position, math.nan if self.entry_detected_position is None
                           else self.entry_detected_position, 0.0, len(self._recent),
-                          *self._steps, self._last_tip, 0.0], dtype=np.float64)
+                          *self._steps, self._last_tip], dtype=np.float64)
         recent = np.empty((len(self._recent) + n + 1, 4))
         if self._recent:
             recent[:len(self._recent)] = list(self._recent)

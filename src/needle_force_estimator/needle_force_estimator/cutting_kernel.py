@@ -29,9 +29,8 @@ MAX_SMOOTHING = 128
 (_S_LAST_STAMP, _S_BIAS, _S_BIAS_SAMPLES, _S_TARE_TARGET, _S_TARE_SUM, _S_TARE_COUNT,
  _S_MAX_DEPTH, _S_PUNCTURED, _S_COUNT, _S_SMOOTH_COUNT, _S_SMOOTH_NEXT, _S_ARMED, _S_TROUGH,
  _S_PEAK, _S_ONSET, _S_ENTRY, _S_RECENT_HEAD, _S_RECENT_LENGTH,
- _S_STEP_T2, _S_STEP_F2, _S_STEP_T1, _S_STEP_F1, _S_STEP_LAST, _S_LAST_TIP,
- _S_BY_STEP) = range(25)  # _S_BY_STEP: this sample's detection was the step rule's (scratch)
-N_STATE = 25
+ _S_STEP_T2, _S_STEP_F2, _S_STEP_T1, _S_STEP_F1, _S_STEP_LAST, _S_LAST_TIP) = range(24)
+N_STATE = 24
 # params[] entries
 (_P_MASS, _P_ENTRY_POSITION, _P_TARE_MAX_VELOCITY, _P_TARE_MAX_FORCE, _P_STOP_VELOCITY,
  _P_TRACK_TOLERANCE, _P_MIN_FORCE, _P_DROP, _P_WINDOW, _P_SPEED_RATIO, _P_ONSET,
@@ -109,11 +108,12 @@ def _step(state: FloatArray, params: FloatArray, stamp: float, unbiased: float) 
 
 
 def _detect(state: FloatArray, params: FloatArray, recent: FloatArray, stamp: float,
-            force: float, position: float, velocity: float, armed: bool, step: float) -> float:
+            force: float, position: float, velocity: float, armed: bool, step: float
+            ) -> tuple[float, bool]:
     # The rise-then-drop (or, for the first puncture, rise-then-step) detector
     # (CuttingEstimator._detect); recent is a ring of rows (stamp, force, velocity, position).
     # Returns the puncture position (at the recent maximum for a drop, the sample's for a
-    # step), or NaN when there is none.
+    # step), or NaN when there is none, and whether the step rule alone found it.
     cap = recent.shape[0]
     if not armed:
         if state[_S_ARMED] != 0.0:
@@ -123,7 +123,7 @@ def _detect(state: FloatArray, params: FloatArray, recent: FloatArray, stamp: fl
                 state[_S_PEAK] = -math.inf
                 state[_S_ONSET] = math.nan
             state[_S_RECENT_LENGTH] = 0.0
-        return math.nan
+        return math.nan, False
     if state[_S_ARMED] == 0.0:
         state[_S_ARMED] = 1.0
         if math.isinf(state[_S_TROUGH]):
@@ -155,6 +155,7 @@ def _detect(state: FloatArray, params: FloatArray, recent: FloatArray, stamp: fl
     speed_at_max = recent[head, 2]
     position_at_max = recent[head, 3]
     hit = math.nan
+    by_step = False
     dropped = recent_max - force >= params[_P_DROP]
     stepped = (params[_P_STEP] > 0.0 and math.isnan(state[_S_ENTRY])
                and risen and abs(step) >= params[_P_STEP])
@@ -162,7 +163,7 @@ def _detect(state: FloatArray, params: FloatArray, recent: FloatArray, stamp: fl
             and (dropped or stepped)
             and velocity >= params[_P_SPEED_RATIO] * speed_at_max):
         hit = position_at_max if dropped else position
-        state[_S_BY_STEP] = 0.0 if dropped else 1.0
+        by_step = not dropped
         if math.isnan(state[_S_ENTRY]):
             state[_S_ENTRY] = state[_S_ONSET]
         state[_S_TROUGH] = force
@@ -175,7 +176,7 @@ def _detect(state: FloatArray, params: FloatArray, recent: FloatArray, stamp: fl
         recent[0, 3] = position
     state[_S_RECENT_HEAD] = float(head)
     state[_S_RECENT_LENGTH] = float(length)
-    return hit
+    return hit, by_step
 
 
 def _cutting_kernel(inputs: FloatArray, stale: npt.NDArray[np.bool_], params: FloatArray,
@@ -216,7 +217,8 @@ def _cutting_kernel(inputs: FloatArray, stale: npt.NDArray[np.bool_], params: Fl
         state[_S_SMOOTH_COUNT] = float(count)
         smoothed = _block_sum(smoothing, count) / count
         step = _step(state, params, stamp, force_z - inertial_force)
-        hit = _detect(state, params, recent, stamp, smoothed, position, velocity, armed, step)
+        hit, by_step = _detect(state, params, recent, stamp, smoothed, position, velocity, armed,
+                               step)
         detected = not math.isnan(hit)
         if detected:
             punctures[found] = hit
@@ -224,7 +226,7 @@ def _cutting_kernel(inputs: FloatArray, stale: npt.NDArray[np.bool_], params: Fl
             state[_S_COUNT] += 1.0
             state[_S_PUNCTURED] = 1.0
             punctured = True
-            if (state[_S_BY_STEP] != 0.0 and inputs[i, 7] <= MIN_CONTACT_LENGTH
+            if (by_step and inputs[i, 7] <= MIN_CONTACT_LENGTH
                     and cutting_force > state[_S_LAST_TIP]):
                 cutting_force = state[_S_LAST_TIP]  # the rupture's sample (CuttingEstimator)
                 friction = interaction_force - cutting_force
