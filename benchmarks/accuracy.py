@@ -64,17 +64,17 @@ TRACKED = {'contact_mode': 'tracked', 'entry_position': 0.0, 'tissue_thickness':
 DETECTED = {**TRACKED, 'contact_mode': 'detected'}
 #: bag -> (paper parameter file, overrides for that bag's set-up: both configurations)
 BAG_CONFIGS: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
-    'identification_case1': ('friction_case1.yaml', {}),
-    'identification_case2': ('friction_case2.yaml', {}),
-    'identification_case3': ('friction_case3.yaml', {}),
-    'identification_case4': ('friction_case4.yaml', {}),
+    'identification_case1': ('paper_case1.yaml', {}),
+    'identification_case2': ('paper_case2.yaml', {}),
+    'identification_case3': ('paper_case3.yaml', {}),
+    'identification_case4': ('paper_case4.yaml', {}),
     # prediction: the needle moves inside the 76 mm phantom, whose surface is at insertion
     # position 0 (the set-up), so the contact length varies
-    'prediction_solid': ('friction_case1.yaml', {'friction': TRACKED}),
-    'prediction_dashed': ('friction_case1.yaml', {'friction': TRACKED}),
+    'prediction_solid': ('paper_case1.yaml', {'friction': TRACKED}),
+    'prediction_dashed': ('paper_case1.yaml', {'friction': TRACKED}),
     # velocity-modulated: into fresh Gellan from its surface at 0; the tip presses it down
     # ~18 mm before the puncture, until which no shaft is inside
-    'velocity_modulated': ('friction_case1.yaml', {'friction': DETECTED}),
+    'velocity_modulated': ('paper_case1.yaml', {'friction': DETECTED}),
     'insert_1mm_s': ('paper_porcine_liver.yaml', {}),
     'insert_12mm_s': ('paper_porcine_liver.yaml', {}),
     'insert_25mm_s': ('paper_porcine_liver.yaml', {}),

@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-PARAMS = ROOT / 'src' / 'needle_force_estimator' / 'config' / 'friction_case1.yaml'
+PARAMS = ROOT / 'src' / 'needle_force_estimator' / 'config' / 'paper_case1.yaml'
 
 FIRST_ESTIMATE = '''
 import numpy as np

@@ -52,7 +52,7 @@ def main() -> int:
     args = parser.parse_args()
     isolate_environment()
     share = ROOT / 'install/needle_force_estimator/share/needle_force_estimator/config'
-    params = ['-p', 'use_sim_time:=true', '--params-file', str(share / 'friction_case1.yaml')]
+    params = ['-p', 'use_sim_time:=true', '--params-file', str(share / 'paper_case1.yaml')]
     stages = ['needle_pipeline'] if args.pipeline else [
         'velocity_observer', 'friction_estimator', 'cutting_estimator']
     bag = Path(tempfile.mkdtemp(prefix='soak-')) / 'soak'

@@ -19,7 +19,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 BAG = ROOT / 'bags' / 'identification_case1'
-PARAMS = ROOT / 'src' / 'needle_force_estimator' / 'config' / 'friction_case1.yaml'
+PARAMS = ROOT / 'src' / 'needle_force_estimator' / 'config' / 'paper_case1.yaml'
 JIT_ENV = {**os.environ, 'NEEDLE_FORCE_ESTIMATOR_NO_AOT': '1'}
 
 

@@ -137,7 +137,7 @@ def test_friction_follows_truth_on_identification(ros: RosContext) -> None:
     got = run_pipeline(ros, ['velocity_observer', 'friction_estimator', 'cutting_estimator'],
                        ['-p', 'preset:=gellan_a_needle_a', '-p', 'profile.frequency:=0.2',
                         '-p', 'profile.amplitude:=0.01', '-p', 'profile.cycles:=1.0'],
-                       PARAMS / 'friction_case1.yaml')
+                       PARAMS / 'paper_case1.yaml')
     est, true, _ = _paired(got, 'friction', 'force', 'friction_force')
     speed, _, _ = _paired(got, 'friction', 'relative_velocity', 'needle_velocity')
     check_accounts(got)

@@ -4,7 +4,7 @@
 #   ros2 run needle_force_estimator identify bags/identification_case2 \
 #       --params-file bags/identify_base_suite_needle_b.yaml --output gellan_a_needle_b.yaml --report report \
 #       --model III-B --no-cycles --starts 3
-# (the papers' values for the papers' estimator: friction_case2.yaml)
+# (the papers' values for the papers' estimator: paper_case2.yaml)
 # Written by identify from identification_case2
 # (BASE identify_base_suite_needle_b.yaml); friction_estimator: Model III-B; observer kept.
 # friction_estimator_<model> sections: the other fitted models, for a node run as

@@ -4,7 +4,7 @@
 #   ros2 run needle_force_estimator identify bags/identification_case4 \
 #       --params-file bags/identify_base_suite_needle_b.yaml --output gellan_b_needle_b.yaml --report report \
 #       --model III-B --no-cycles --starts 3
-# (the papers' values for the papers' estimator: friction_case4.yaml)
+# (the papers' values for the papers' estimator: paper_case4.yaml)
 # Written by identify from identification_case4
 # (BASE identify_base_suite_needle_b.yaml); friction_estimator: Model III-B; observer kept.
 # friction_estimator_<model> sections: the other fitted models, for a node run as

@@ -34,14 +34,17 @@ Edge cases (all outputs stay finite for every finite input):
   clears the state and restarts with dt = 0 (reported as ``reset``). Non-finite stamp, velocity or
   contact length: :meth:`FrictionModel.update` returns ``None`` and leaves the state untouched.
 
-Beyond the papers (issue 15), selected by parameters (defaults: the papers' behaviour):
+The suite's estimator goes beyond the papers and is the default; the papers' estimator is
+``bristle_drive='velocity'`` with ``velocity_source='slow'`` (:data:`PAPER_OPTIONS`, the
+``paper_*.yaml`` presets):
 
-- ``bristle_drive='displacement'``: the bristle state follows the encoder displacement (math.md,
-  displacement form: the exact update with ``v dt`` replaced by the step's displacement), which
-  has no lag at reversals and stops; the velocity only enters g(v), sigma1 dz/dt and sigma2 v.
-  ``displacement_deadband`` passes the position through a play operator one encoder count wide
-  (a servo dither is no motion); ``damping_rate`` takes dz/dt from the velocity or from the
-  state's own step.
+- ``bristle_drive='displacement'`` (default): the bristle state follows the encoder displacement
+  (math.md, displacement form: the exact update with ``v dt`` replaced by the step's
+  displacement), which has no lag at reversals and stops; the velocity only enters g(v),
+  sigma1 dz/dt and sigma2 v. ``displacement_deadband`` passes the position through a play
+  operator one encoder count wide (a servo dither is no motion); by default (< 0) the count is
+  learnt from the data: the smallest nonzero position step seen so far (:class:`EncoderCount`).
+  ``damping_rate`` takes dz/dt from the velocity or from the state's own step.
 - ``tissue_stiffness`` / ``tissue_damping``: the tissue as a massless Kelvin-Voigt body dragged by
   the friction, ``k_t x_t + c_t dx_t/dt = F_f``; the tissue velocity over each step is solved
   (Newton) with the friction of the relative motion, so the relative velocity, the moving tissue
@@ -49,7 +52,7 @@ Beyond the papers (issue 15), selected by parameters (defaults: the papers' beha
   ``tissue_engagement='contact'`` the dragged tissue's k_t and c_t scale with L / thickness, and
   while the tip is inside (L < thickness) the tissue carries its surface: the loaded contact is
   ``L - x_t`` (a shaft through the slab keeps L: both faces move).
-- ``velocity_filter`` > 0: the velocity terms (and the tissue's relative velocity) take the
+- ``velocity_filter`` > 0 (default 2 ms): the velocity terms (and the tissue's relative velocity) take the
   encoder's own velocity, the step's displacement over dt through a first-order low-pass of that
   time constant (a few ms: a few encoder counts of noise, far less lag than an observer's), instead
   of the velocity given (the live observers'; offline the zero-lag one is as good).
@@ -64,7 +67,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
@@ -97,7 +100,9 @@ __all__ = [
     'BRISTLE_DRIVES',
     'CONTACT_MODES',
     'DAMPING_RATES',
+    'PAPER_OPTIONS',
     'ConfigError',
+    'EncoderCount',
     'ContactTracker',
     'FrictionConfig',
     'FrictionModel',
@@ -126,13 +131,25 @@ BoolArray = npt.NDArray[np.bool_]
 #: Accepted values of the ``model`` parameter, in kernel code order.
 MODELS = ('I', 'II', 'III-A', 'III-B', 'karnopp')
 CONTACT_MODES = ('fixed', 'tracked', 'detected')
-VELOCITY_SOURCES = ('slow', 'fast')
-#: What drives the bristle state: the velocity estimate (the papers) or the encoder displacement.
-BRISTLE_DRIVES = ('velocity', 'displacement')
+#: 'auto': 'fast' with displacement-driven bristles, 'slow' (001) with velocity-driven ones.
+VELOCITY_SOURCES = ('auto', 'slow', 'fast')
+#: What drives the bristle state: the velocity estimate (the papers) or the encoder displacement;
+#: 'auto': the displacement once the tissue is known (a tissue state identified, or declared
+#: rigid), else the papers' velocity (:attr:`FrictionConfig.fallback`).
+BRISTLE_DRIVES = ('auto', 'velocity', 'displacement')
 #: Where the bristle damping's dz/dt comes from (displacement drive).
 DAMPING_RATES = ('velocity', 'step')
 #: How much of the tissue body the friction drags: the part along the contact, or all of it.
 TISSUE_ENGAGEMENTS = ('contact', 'whole')
+#: The papers' estimator (001, 002): the bristle state integrates 001's slow-observer velocity,
+#: no encoder velocity, no tissue state. Merged over a config it gives the published model; the
+#: ``paper_*.yaml`` presets carry the same keys.
+PAPER_OPTIONS: dict[str, object] = {'bristle_drive': 'velocity', 'velocity_source': 'slow',
+                                    'velocity_filter': 0.0, 'displacement_deadband': 0.0}
+#: A position step at most this small [m] is no encoder step (float rounding of a count).
+MIN_ENCODER_STEP = 1e-12
+#: Index of the deadband in the displacement kernel's parameter vector (friction_kernels).
+DEADBAND_SLOT = 14
 
 
 
@@ -306,42 +323,66 @@ class FrictionConfig(ParameterConfig):
                                   'tissue surface.')
     tissue_thickness: float = param(0.076, 'm', 'Tissue thickness along the path; '
                                     '0 = semi-infinite.', low=0.0, reason='0 = semi-infinite')
-    velocity_source: str = param('slow', '', "Observer output driving the model: 'slow' (v_s, "
-                                 "relative velocity) or 'fast' (v_f).", choices=VELOCITY_SOURCES)
-    bristle_drive: str = param('velocity', '', "'velocity': the bristle state integrates the "
-                               "velocity estimate (the papers); 'displacement': it follows the "
+    velocity_source: str = param('auto', '', "Observer output driving the model: 'fast' (v_f, "
+                                 "the needle velocity; a tissue state supplies the tissue's), "
+                                 "'slow' (v_s, 001's relative velocity: the papers) or 'auto' "
+                                 "('fast' with bristle_drive 'displacement', else 'slow').",
+                                 choices=VELOCITY_SOURCES)
+    bristle_drive: str = param('auto', '', "'displacement': the bristle state follows the "
                                'encoder displacement (no lag), the velocity enters only g(v), '
-                               'sigma1 dz/dt and sigma2 v (Models II, III-A, III-B).',
+                               "sigma1 dz/dt and sigma2 v (Models II, III-A, III-B); 'velocity': "
+                               "it integrates the velocity estimate (the papers); 'auto': "
+                               "'displacement' when tissue_damping >= 0 (a tissue state "
+                               "identified, or 0 = rigid tissue), else 'velocity' with 001's "
+                               'slow velocity (the tissue may move and no state is known: the '
+                               "papers' estimator is the safe one).",
                                choices=BRISTLE_DRIVES)
     tissue_stiffness: float = param(0.0, 'N/m', 'k_t of the tissue dragged by the friction '
                                     "(massless Kelvin-Voigt body; bristle_drive 'displacement' "
                                     'only).', low=0.0)
-    tissue_damping: float = param(0.0, 'N s/m', 'c_t of that tissue body; 0 = rigid tissue (no '
-                                  'tissue state).', low=0.0, reason='0 = rigid tissue')
-    displacement_deadband: float = param(0.0, 'm', 'Width of the play operator on the encoder '
+    tissue_damping: float = param(-1.0, 'N s/m', 'c_t of that tissue body (identify fits it); '
+                                  '0 = rigid tissue (no tissue state); < 0 = not known (the '
+                                  "default: bristle_drive 'auto' runs the papers' estimator).",
+                                  low=-1.0, reason='-1 = not known, 0 = rigid tissue')
+    displacement_deadband: float = param(-1.0, 'm', 'Width of the play operator on the encoder '
                                          "position that drives the bristles ('displacement'): "
                                          'one encoder count, so a servo dither within it is no '
-                                         'motion; 0 = the raw encoder.', low=0.0, high=0.01,
-                                         reason='0 = the raw encoder position')
+                                         'motion; < 0 = learnt from the data (the smallest '
+                                         'nonzero position step seen so far); 0 = the raw '
+                                         'encoder.', low=-1.0, high=0.01,
+                                         reason='-1 = learnt, 0 = the raw encoder position')
     damping_rate: str = param('velocity', '', "dz/dt of the bristle damping sigma1 dz/dt "
                               "('displacement'): 'velocity' from the velocity estimate at the "
                               "new state, 'step' the state's own change over the sample step "
                               '(no velocity lag: the choice for a causal velocity).',
                               choices=DAMPING_RATES)
-    velocity_filter: float = param(0.0, 's', "Time constant of the encoder velocity "
-                                   "('displacement'): > 0, the velocity terms take the encoder "
-                                   'displacement per step through a first-order low-pass of '
-                                   "this time constant instead of the observer's velocity (far "
-                                   'less lag live); 0 = the velocity given.', low=0.0, high=1.0,
+    velocity_filter: float = param(0.002, 's', "Time constant of the encoder velocity "
+                                   "('displacement' only): > 0, the velocity terms take the "
+                                   'encoder displacement per step through a first-order '
+                                   "low-pass of this time constant instead of the observer's "
+                                   'velocity (far less lag live); 0 = the velocity given.',
+                                   low=0.0, high=1.0,
                                    reason="0 = the observer's velocity")
     tissue_engagement: str = param('contact', '', "'contact': k_t and c_t are the whole "
                                    "tissue_thickness's and scale with the contact length (only "
                                    "the tissue along the shaft is dragged); 'whole': constant "
                                    '(also with tissue_thickness 0).', choices=TISSUE_ENGAGEMENTS)
 
+    #: True when ``bristle_drive: auto`` fell back to the papers' estimator because no tissue
+    #: state is known (``tissue_damping < 0``): the nodes say so at start.
+    fallback: bool = field(default=False, init=False, compare=False, repr=False)
+
     def __post_init__(self) -> None:
-        """Validate and normalise the whole set (raises ConfigError)."""
+        """Validate, resolve the 'auto' options and normalise the whole set (ConfigError)."""
         self.validate_schema()
+        drive = self.bristle_drive
+        if drive == 'auto':
+            drive = 'displacement' if self.tissue_damping >= 0.0 else 'velocity'
+            object.__setattr__(self, 'bristle_drive', drive)
+            object.__setattr__(self, 'fallback', drive == 'velocity')
+        if self.velocity_source == 'auto':
+            object.__setattr__(self, 'velocity_source',
+                               'fast' if drive == 'displacement' else 'slow')
         if self.tissue_stiffness > 0.0 and not self.tissue_damping > 0.0:
             raise ConfigError(
                 f'tissue_damping={self.tissue_damping}: must be > 0 when tissue_stiffness='
@@ -352,11 +393,6 @@ class FrictionConfig(ParameterConfig):
                 f'tissue_damping={self.tissue_damping}: the tissue state needs '
                 "bristle_drive='displacement' (set tissue_damping: 0.0 for the papers' models)"
             )
-        if self.velocity_filter > 0.0 and self.bristle_drive != 'displacement':
-            raise ConfigError(
-                f'velocity_filter={self.velocity_filter}: the encoder velocity needs '
-                "bristle_drive='displacement' (set velocity_filter: 0.0 for the papers' models)"
-            )
         check_range('mu_s', self.mu_s, at_least=self.mu_c,
                     reason=f'static friction must be >= mu_c={self.mu_c}')
         if self.contact_mode == 'fixed' and not self.contact_length > MIN_CONTACT_LENGTH:
@@ -364,6 +400,17 @@ class FrictionConfig(ParameterConfig):
                 f'contact_length={self.contact_length}: must be > {MIN_CONTACT_LENGTH} '
                 "when contact_mode='fixed' (a zero fixed contact gives no friction)"
             )
+
+    @property
+    def notice(self) -> str:
+        """What a node says at start about its estimator ('' for a known tissue)."""
+        if not self.fallback:
+            return ''
+        return ("no tissue state is known (tissue_damping < 0): the tissue may move with the "
+                "needle, so the friction runs the papers' estimator (001's slow velocity, "
+                'velocity-driven bristles); identify fits a tissue state (its output file runs '
+                "the suite's estimator), or set tissue_damping: 0.0 for tissue that does not "
+                'move')
 
     @property
     def model_code(self) -> int:
@@ -410,6 +457,48 @@ class FrictionRun(NamedTuple):
     valid: BoolArray
 
 
+class EncoderCount:
+    """One encoder count learnt from the positions: the smallest nonzero step seen so far.
+
+    The displacement deadband's default (``displacement_deadband < 0``): a quantised encoder's
+    positions move by whole counts, and the smallest step a recording shows (at a reversal, a
+    stop or a servo dither) is one count. Until a step is seen the count is 0 (the raw encoder).
+    Non-finite positions are skipped. The batch form :meth:`learn_batch` gives, per sample, the
+    count the per-sample form :meth:`learn` would have returned there.
+    """
+
+    def __init__(self) -> None:
+        """Start with no step seen."""
+        self.count = 0.0
+        self._last = math.nan
+
+    def learn(self, position: float) -> float:
+        """Take one position [m]; return the count [m] learnt up to and including it."""
+        if math.isfinite(position):
+            step = abs(position - self._last)  # NaN before the first finite position
+            if step > MIN_ENCODER_STEP and (self.count == 0.0 or step < self.count):
+                self.count = step
+            self._last = position
+        return self.count
+
+    def learn_batch(self, positions: FloatArray) -> FloatArray:
+        """:meth:`learn` over an array: the count [m] after each sample (state carried on)."""
+        finite = np.isfinite(positions)
+        if not np.any(finite):
+            return np.full(positions.shape, self.count)
+        index = np.where(finite, np.arange(positions.size), -1)
+        np.maximum.accumulate(index, out=index)  # last finite sample at or before each
+        previous = np.concatenate(([self._last], positions[np.maximum(index, 0)][:-1]))
+        previous[1:][index[:-1] < 0] = self._last  # no finite sample before: the carried one
+        steps = np.abs(positions - previous)
+        steps = np.where(finite & (steps > MIN_ENCODER_STEP), steps, np.inf)
+        start = self.count if self.count > 0.0 else np.inf
+        counts = np.minimum.accumulate(np.concatenate(([start], steps)))[1:]
+        self.count = float(counts[-1]) if np.isfinite(counts[-1]) else 0.0
+        self._last = float(positions[index[-1]]) if index[-1] >= 0 else self._last
+        return np.where(np.isfinite(counts), counts, 0.0)
+
+
 class FrictionModel:
     """A friction model fed sample by sample (:meth:`update`) or in batches (:meth:`process`).
 
@@ -434,6 +523,8 @@ class FrictionModel:
         engaged = cfg.tissue_thickness if cfg.tissue_engagement == 'contact' else 0.0
         self._tissue_args = (cfg.tissue_stiffness, cfg.tissue_damping, cfg.displacement_deadband,
                              cfg.damping_rate == 'step', engaged, cfg.velocity_filter)
+        #: the learnt encoder count (``displacement_deadband < 0``), kept through reset()
+        self._count = EncoderCount() if cfg.displacement_deadband < 0.0 else None
         self.reset()
 
     @property
@@ -445,6 +536,13 @@ class FrictionModel:
     def bristle_state(self) -> float:
         """Current mean bristle deflection z [m]."""
         return self._z
+
+    @property
+    def displacement_deadband(self) -> float:
+        """The deadband [m] in use: the given one, or the encoder count learnt so far."""
+        if self._count is not None:
+            return self._count.count
+        return self._config.displacement_deadband
 
     @property
     def tissue_displacement(self) -> float:
@@ -496,10 +594,13 @@ class FrictionModel:
 
     def _update_displacement(self, stamp: float, velocity: float, contact_length: float,
                              position: float) -> FrictionOutput | None:
+        tissue = self._tissue_args
+        if self._count is not None:
+            k_t, c_t, _, *rest = tissue
+            tissue = (k_t, c_t, self._count.learn(position), *rest)
         status, z, force, load, x_t, u, y, w = SAMPLE_DISPLACEMENT(
             self._z, self._last_stamp, self._initialized, self._last_position, self._x_t,
-            self._u, self._w, stamp, velocity, position, contact_length, *self._args,
-            *self._tissue_args,
+            self._u, self._w, stamp, velocity, position, contact_length, *self._args, *tissue,
         )
         if status == REJECTED:
             return None
@@ -593,7 +694,16 @@ class FrictionModel:
         n = stamps.shape[0]
         out = np.empty((n, 4), dtype=np.float64)
         flags = np.empty(n, dtype=np.int8)
-        _COMPILED_DISPLACEMENT(stamps, velocity, positions, lengths, state, params, out, flags)
+        if self._count is None:
+            _COMPILED_DISPLACEMENT(stamps, velocity, positions, lengths, state, params, out, flags)
+        else:  # the learnt count changes at a few samples: one kernel call per constant run
+            counts = self._count.learn_batch(positions)
+            cuts = np.concatenate(([0], np.flatnonzero(np.diff(counts)) + 1, [n]))
+            for a, b in zip(cuts[:-1], cuts[1:], strict=True):
+                if b > a:
+                    params[DEADBAND_SLOT] = counts[a]
+                    _COMPILED_DISPLACEMENT(stamps[a:b], velocity[a:b], positions[a:b],
+                                           lengths[a:b], state, params, out[a:b], flags[a:b])
         self._z, self._last_stamp = float(state[0]), float(state[1])
         self._initialized = bool(state[2] != 0.0)
         self._last_position, self._x_t, self._u, self._w = (float(x) for x in state[3:7])

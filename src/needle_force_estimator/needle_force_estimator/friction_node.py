@@ -25,7 +25,7 @@ TOPICS = (('in', 'velocity', 'needle_msgs/msg/VelocityEstimate (reliable)'),
           ('in', 'cutting_force', "needle_msgs/msg/CuttingForce (contact_mode 'detected')"),
           ('out', 'friction', 'needle_msgs/msg/FrictionEstimate (reliable)'))
 KEY_PARAMETERS = ('model', 'contact_mode', 'sigma0', 'sigma1', 'sigma2', 'mu_s', 'mu_c',
-                  'alpha', 'entry_position')
+                  'alpha', 'entry_position', 'bristle_drive', 'tissue_damping')
 _ENTRY = CUTTING.names.index('entry_position')
 
 
@@ -44,6 +44,8 @@ class FrictionEstimatorNode(EstimatorNode):
         log_start(self, 'friction_estimator: ' + describe_values(self.params, KEY_PARAMETERS)
                   + f'; in {sub.topic_name} (depth {sub.qos_profile.depth}), out '
                   f'{self.publisher.topic_name} (depth {self.publisher.qos_profile.depth})')
+        if self.params.config.notice:
+            self.get_logger().warning(self.params.config.notice)
         inputs = ['velocity'] + (['cutting_force']
                                  if self.params.config.contact_mode == 'detected' else [])
         warn_unconnected_inputs(self, inputs)

@@ -139,6 +139,9 @@ class Recording:
         joint_positions: Joint positions (joint units).
         observer_config: The observer that produced the velocities.
         velocity_source: ``'slow'`` or ``'fast'``: which velocity drives the models.
+        tip_free: Scored only where the tip is behind its deepest point (:func:`tip_free_mask`):
+            the tip cuts fresh tissue somewhere in the recording (an insertion, or a calibration
+            stroke that goes deeper than its start).
 
     """
 
@@ -155,6 +158,7 @@ class Recording:
     joint_positions: FloatArray = field(repr=False)
     observer_config: ObserverConfig = field(default_factory=ObserverConfig)
     velocity_source: str = 'slow'
+    tip_free: bool = False
 
     @property
     def velocity(self) -> FloatArray:
@@ -328,7 +332,7 @@ def check_identification(recording: Recording, friction_config: FrictionConfig, 
         if scored < MIN_TIP_FREE_SAMPLES:
             raise IdentificationError(
                 f'{name}: {scored} samples with the tip behind its deepest point (the '
-                f'retraction); --tip-free needs >= {MIN_TIP_FREE_SAMPLES}')
+                f'retraction); scoring the tip-free samples needs >= {MIN_TIP_FREE_SAMPLES}')
         return
     if np.any(recording.contact_length <= friction.MIN_CONTACT_LENGTH):
         raise IdentificationError(

@@ -111,6 +111,8 @@ class NeedlePipelineNode(EstimatorNode):
                   f'{self.velocity_pub.topic_name}, {self.friction_pub.topic_name}, '
                   f'{self.cutting.publisher.topic_name} '
                   f'(depth {self.velocity_pub.qos_profile.depth})')
+        if self.friction_params.config.notice:
+            self.get_logger().warning(self.friction_params.config.notice)
         warn_unconnected_inputs(self, ['joint_states', 'wrench'])
 
     def _reconfigure(self, _config: object) -> None:

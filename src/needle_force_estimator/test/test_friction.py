@@ -414,7 +414,7 @@ def test_karnopp_model() -> None:
          r"^contact_length=0\.0: must be > 1e-06 when contact_mode='fixed'"),
         ({'tissue_thickness': -1.0}, r'^tissue_thickness=-1\.0: must be >= 0\.0'),
         ({'velocity_source': 'medium'},
-         r"^velocity_source='medium': must be one of 'slow', 'fast'$"),
+         r"^velocity_source='medium': must be one of 'auto', 'slow', 'fast'$"),
         ({'sigma2': 'x'}, r"^sigma2='x': must be a number$"),
         ({'karnopp_coulomb': -0.1}, r'^karnopp_coulomb=-0\.1: must be >= 0\.0$'),
     ],
@@ -432,7 +432,7 @@ def test_config_round_trip_and_lambda_name() -> None:
     assert FrictionConfig.from_parameters({'karnopp_viscous': -3.0}).karnopp_viscous == -3.0
 
 
-PRESETS = sorted(config_dir().glob('friction_case*.yaml'))
+PRESETS = sorted(config_dir().glob('paper_case*.yaml'))
 
 
 def test_presets_exist() -> None:
@@ -445,7 +445,7 @@ def test_presets_load(path: Path) -> None:
     check_unknown(params, FrictionConfig.parameter_names(), context=path.name)
     cfg = FrictionConfig.from_parameters(params)
     expected_model = {'': 'III-B', '_model_ii': 'II', '_model_i': 'I'}[
-        path.stem[len('friction_caseN'):]
+        path.stem[len('paper_caseN'):]
     ]
     assert cfg.model == expected_model
     assert all(isinstance(params[name], float) for name in ('sigma0', 'sigma2', 'mu_s', 'alpha'))
@@ -454,7 +454,7 @@ def test_presets_load(path: Path) -> None:
 
 
 def test_case1_preset_matches_defaults() -> None:
-    params = load_parameter_file(config_dir() / 'friction_case1.yaml', 'friction_estimator')
+    params = load_parameter_file(config_dir() / 'paper_case1.yaml', 'friction_estimator')
     # the Gellan presets drive the model with the needle velocity (see the file's comment)
     assert FrictionConfig.from_parameters(params) == replace(CASE1, velocity_source='fast')
 

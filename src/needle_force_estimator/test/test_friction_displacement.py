@@ -22,7 +22,8 @@ from needle_force_estimator.params import ConfigError
 
 MODEL_II = FrictionConfig(model='II', sigma0=1344.0, sigma1=463.0, sigma2=16.0, mu_s=0.735,
                           mu_c=0.034, alpha=92.0, contact_mode='fixed', contact_length=0.076,
-                          bristle_drive='displacement')
+                          bristle_drive='displacement', velocity_filter=0.0,
+                          displacement_deadband=0.0)  # the raw encoder and the given velocity
 
 
 def g_of(v: float, cfg: FrictionConfig) -> float:
@@ -181,8 +182,8 @@ def test_displacement_needs_the_position() -> None:
 @pytest.mark.parametrize('changes, text', [
     ({'tissue_damping': 10.0, 'bristle_drive': 'velocity'}, 'bristle_drive'),
     ({'tissue_stiffness': 10.0}, 'tissue_damping'),
-    ({'tissue_damping': -1.0}, 'tissue_damping'),
-    ({'displacement_deadband': -1e-7}, 'displacement_deadband'),
+    ({'tissue_damping': -1.5}, 'tissue_damping'),
+    ({'displacement_deadband': -1.5}, 'displacement_deadband'),
     ({'bristle_drive': 'encoder'}, 'bristle_drive'),
 ])
 def test_new_parameters_are_validated(changes: dict[str, object], text: str) -> None:
@@ -347,5 +348,60 @@ def test_encoder_velocity_is_a_first_order_lowpass_of_the_displacement() -> None
         assert out.force == pytest.approx(batch.force[k], rel=1e-12, abs=1e-15)
         assert out.relative_velocity == pytest.approx(batch.relative_velocity[k], rel=1e-12,
                                                       abs=1e-15)
-    with pytest.raises(ConfigError, match='velocity_filter'):
-        dataclasses.replace(MODEL_II, bristle_drive='velocity', velocity_filter=tau)
+    # the papers' velocity drive takes the velocity given: the encoder velocity filter is unused
+    plain = dataclasses.replace(MODEL_II, bristle_drive='velocity')
+    ramp = v * -np.expm1(-stamps / tau)
+    np.testing.assert_array_equal(
+        friction.run(stamps, ramp, 0.076, dataclasses.replace(plain, velocity_filter=tau)).force,
+        friction.run(stamps, ramp, 0.076, plain).force)
+
+
+def test_the_deadband_is_learnt_as_one_encoder_count() -> None:
+    # the default deadband (< 0): the smallest nonzero position step seen so far, per sample as
+    # in the batch (in chunks too), with a NaN position skipped; a 1 um encoder at 500 Hz
+    count = 1e-6
+    rng = np.random.default_rng(5)
+    stamps = np.arange(4000) * 2e-3
+    position = np.round((0.01 * np.sin(2 * np.pi * 0.25 * stamps)
+                         + 3e-6 * rng.standard_normal(stamps.size)) / count) * count
+    position[50] = np.nan
+    cfg = dataclasses.replace(MODEL_II, model='III-B', displacement_deadband=-1.0,
+                              velocity_filter=0.002)
+    velocity = np.nan_to_num(np.gradient(position, stamps))
+    batch = friction.run(stamps, velocity, 0.05, cfg, position=position)
+    model = FrictionModel(cfg)
+    outs = [model.update(t, vi, 0.05, pi) for t, vi, pi in zip(stamps, velocity, position,
+                                                                strict=True)]
+    force = np.array([o.force if o is not None else np.nan for o in outs])
+    np.testing.assert_array_equal(force, batch.force)
+    assert model.displacement_deadband == pytest.approx(count, rel=1e-6)
+    chunked = FrictionModel(cfg)
+    parts = [chunked.process(stamps[a:a + 333], velocity[a:a + 333], 0.05, position[a:a + 333])
+             for a in range(0, stamps.size, 333)]
+    np.testing.assert_array_equal(np.concatenate([p.force for p in parts]), batch.force)
+    # the learnt count is the given one's result
+    given = friction.run(stamps, velocity, 0.05,
+                         dataclasses.replace(cfg, displacement_deadband=count), position=position)
+    late = stamps > 1.0  # once a one-count step has been seen
+    assert np.nanmax(np.abs(given.force[late] - batch.force[late])) < 1e-3
+    # before any step: the raw encoder
+    counter = friction.EncoderCount()
+    np.testing.assert_allclose(counter.learn_batch(np.array([np.nan, 0.0, 0.0, 2e-6, 3e-6])),
+                               [0.0, 0.0, 0.0, 2e-6, 1e-6], rtol=1e-9)
+
+
+def test_defaults_are_the_suites_estimator_once_the_tissue_is_known() -> None:
+    # no tissue state known (the default): the papers' estimator, said at start; a tissue state
+    # (or rigid tissue, tissue_damping 0) gives the suite's displacement-driven estimator
+    unknown = FrictionConfig()
+    assert (unknown.bristle_drive, unknown.velocity_source, unknown.fallback) == \
+        ('velocity', 'slow', True)
+    assert 'tissue_damping' in unknown.notice
+    for known in (FrictionConfig(tissue_damping=0.0),
+                  FrictionConfig(tissue_stiffness=300.0, tissue_damping=100.0)):
+        assert (known.bristle_drive, known.velocity_source, known.fallback, known.notice) == \
+            ('displacement', 'fast', False, '')
+        assert known.velocity_filter == 0.002 and known.displacement_deadband < 0.0
+    paper = FrictionConfig(**friction.PAPER_OPTIONS)  # type: ignore[arg-type]
+    assert (paper.bristle_drive, paper.velocity_source, paper.fallback) == \
+        ('velocity', 'slow', False)

@@ -132,8 +132,8 @@ def test_load_parameter_file_errors(tmp_path: Path) -> None:
 def test_config_dir_holds_presets() -> None:
     directory = config_dir()
     assert directory.is_dir()
-    assert (directory / 'friction_case1.yaml').is_file()
-    assert (directory / 'observer_gelatin.yaml').is_file()
+    assert (directory / 'paper_case1.yaml').is_file()
+    assert (directory / 'paper_observer_gelatin.yaml').is_file()
 
 
 # --------------------------------------------------------------------------- the schema

@@ -44,13 +44,13 @@ NAMES = ['identification_case1', 'identification_case2', 'identification_case3',
 # before the restructuring (the suite's own defaults, zero-lag offline and the estimator
 # beyond the papers, are scored by benchmarks/accuracy.py and their own tests).
 RUNS = [(name, None) for name in NAMES] + [
-    (f'identification_case{k}', f'friction_case{k}.yaml') for k in (1, 2, 3, 4)] + [
+    (f'identification_case{k}', f'paper_case{k}.yaml') for k in (1, 2, 3, 4)] + [
     (name, 'paper_porcine_tissue.yaml')
     for name in ('insert_12mm_s', 'insert_1mm_s', 'insert_25mm_s')]
 
 
 # The runs whose CSV is compared too (each path, each contact-mode family once or more).
-CSV_RUNS = {'velocity_modulated:defaults', 'identification_case2:friction_case2.yaml',
+CSV_RUNS = {'velocity_modulated:defaults', 'identification_case2:paper_case2.yaml',
             'insert_25mm_s:paper_porcine_tissue.yaml'}
 
 

@@ -8,8 +8,11 @@ r"""``identify``: fit the friction models and the slow observer to bags; ``--pre
 BASE holds what the user knows: the needle mass (``cutting_estimator: mass``), the contact
 geometry (``friction_estimator``: ``contact_mode`` fixed or tracked, ``contact_length`` or
 ``entry_position``/``tissue_thickness``, ``ramp_width``, ``reference_length``) and the observer.
-The bags must hold an identification profile: the needle through the tissue, back-and-forth
-motion, no cutting. FITTED is BASE plus the fitted values under the nodes' own keys (see
+The bags must hold back-and-forth motion with the needle in the tissue. A bag whose tip cuts
+fresh tissue somewhere (an insertion, or a calibration stroke that goes deeper than its start)
+is scored where the tip is behind its deepest point (``--tip-free`` forces that for every bag).
+Without a tissue state in BASE the suite's model fits one (``tissue_stiffness``,
+``tissue_damping``): FITTED then runs the suite's estimator everywhere. FITTED is BASE plus the fitted values under the nodes' own keys (see
 :mod:`needle_force_estimator.identification_report`); it loads unchanged into
 ``friction_estimator``, ``needle_pipeline`` and ``process_bag``. The report directory gets
 ``report.md`` (002 Tables 2-5, or Table 6 with ``--predict``) and PNG plots.
@@ -35,7 +38,7 @@ for _variable in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
     os.environ.setdefault(_variable, '1')
 
 from collections.abc import Sequence  # noqa: E402
-from dataclasses import dataclass  # noqa: E402
+from dataclasses import dataclass, replace  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
@@ -62,13 +65,14 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument('bags', nargs='+', help='rosbag2 directories (MCAP or sqlite3)')
     parser.add_argument('--params-file', required=True,
                         help='BASE.yaml (identify) or FITTED.yaml (--predict)')
-    parser.add_argument('--output', help='FITTED.yaml to write (identify)')
+    parser.add_argument('--output', help='FITTED.yaml to write (required unless --predict)')
     parser.add_argument('--report', required=True, help='report directory')
     parser.add_argument('--predict', action='store_true', help='score FITTED on the bags')
     parser.add_argument('--model', action='append', choices=MODELS,
                         help='model to fit (repeat; default all, III-B first). The first is '
                         "the friction_estimator's model in FITTED")
-    parser.add_argument('--starts', type=int, default=3, help='starts per pooled fit (>= 1)')
+    parser.add_argument('--starts', type=int, default=3,
+                        help='starts per pooled fit (>= 1; default: %(default)s)')
     parser.add_argument('--slow-gain', type=float,
                         help='use this a1s instead of choosing it (1/s)')
     parser.add_argument('--no-cycles', action='store_true', help='skip the per-cycle fits')
@@ -78,9 +82,12 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument('--tip-free', action='store_true',
                         help='insertion bags: fit on the samples whose tip is behind its '
                         'deepest point (the retraction: friction only); the model runs over the '
-                        'whole bag')
-    parser.add_argument('--joint-topic', default='/needle/joint_states')
-    parser.add_argument('--wrench-topic', default='/needle/wrench')
+                        'whole bag. Chosen by itself for a bag whose tip cuts fresh tissue')
+    parser.add_argument('--joint-topic', default='/needle/joint_states',
+                        help='sensor_msgs/JointState topic in the bags (default: %(default)s)')
+    parser.add_argument('--wrench-topic', default='/needle/wrench',
+                        help='geometry_msgs/WrenchStamped topic in the bags (default: '
+                        '%(default)s)')
     parser.add_argument('--workers', type=int,
                         help='read the bags and run the fits in parallel on a Dask LocalCluster '
                         'of N worker processes (also the default when a folder of bags is '
@@ -165,6 +172,10 @@ def _load(params_file: str) -> tuple[Path, Configs, float]:
         raise ConfigError(f'{path}: no such parameter file')
     _check_keys(path)
     configs = load_configs(path)
+    if configs.friction.fallback:  # no tissue state known: the suite's model fits one
+        configs = Configs(configs.observer, FrictionConfig.from_parameters(
+            {**configs.friction.to_parameters(), 'bristle_drive': 'auto',
+             'velocity_source': 'auto', 'tissue_damping': 0.0}), configs.cutting)
     return path, configs, _mass(params_file, configs)
 
 
@@ -225,7 +236,20 @@ def _prepare(path: str, configs: Configs, mass: float, topics: tuple[str, str],
     try:
         bag = _read_bag(path, configs.observer.joint, *topics)
         rec = _recordings([bag], configs, mass)[0]
-        ident.check_identification(rec, configs.friction, tip_free=tip_free)
+        try:
+            ident.check_identification(rec, configs.friction, tip_free=tip_free)
+        except ident.IdentificationError as first:
+            if tip_free:
+                raise
+            # the tip cuts fresh tissue (or the shaft leaves it) somewhere: scored where the
+            # tip is behind its deepest point, if the recording has enough of those samples
+            try:
+                ident.check_identification(rec, configs.friction, tip_free=True)
+            except ident.IdentificationError:
+                raise first from None
+            rec = replace(rec, tip_free=True)
+        else:
+            rec = replace(rec, tip_free=tip_free)
     except (bagio.BagError, ConfigError, ident.IdentificationError) as exc:
         raise batch.BagFailedError(str(exc)) from None
     return rec
@@ -275,7 +299,12 @@ def _fit_and_write(args: argparse.Namespace, started: float, client: Any, paths:
         slow_gains = [a1s, a1s * a1s / 4.0]
 
     # -- fits: pooled over all bags, then per cycle
-    scored = [ident.tip_free_mask(rec, configs.friction) if args.tip_free
+    for rec in recordings:
+        if rec.tip_free and not args.tip_free:
+            print(f'identify: {rec.name}: the tip cuts fresh tissue or the shaft leaves it: '
+                  'scored where the tip is behind its deepest point (as --tip-free)',
+                  file=sys.stderr)
+    scored = [ident.tip_free_mask(rec, configs.friction) if rec.tip_free
               else np.ones(rec.size, dtype=bool) for rec in recordings]
     everything = list(zip(recordings, scored, strict=True))
     cycles = [(rec, mask & free) for rec, free in everything for mask in ident.cycle_masks(rec)

@@ -1,5 +1,5 @@
-# 002 (Asadian, Patel, Kermani 2013) case 1 of Table 1:
-#   needle A (18 GA) + tissue A, f_in = 0.05 Hz, d_in = 25 mm.
+# 002 (Asadian, Patel, Kermani 2013) case 2 of Table 1:
+#   needle B (22 GA) + tissue A, f_in = 0.08 Hz, d_in = 25 mm.
 # Model II, means of Table 3 (Model II), converted to SI (paper units in comments).
 # Identification set-up: the needle passes through a 76 mm Gellan gum phantom, the
 # tip outside it, so the contact length is fixed and F_n(76 mm) = 1.
@@ -14,16 +14,17 @@
 /**/friction_estimator:
   ros__parameters:
     model: II
-    sigma0: 1344.0   # 1.344 N/mm
-    sigma1: 463.0   # 0.463 N s/mm
-    sigma2: 16.0   # 0.016 N s/mm (printed "N s"; with F_n = 1 N it is N s/mm, math.md)
-    mu_s: 0.735   # N
-    mu_c: 0.034   # N
-    alpha: 92.0   # 0.092 s/mm
-    karnopp_coulomb: 0.034   # not tabulated in 002: C = mu_c (sliding asymptote)
-    karnopp_viscous: 16.0   # not tabulated in 002: B = sigma2
+    sigma0: 592.0   # 0.592 N/mm
+    sigma1: 239.0   # 0.239 N s/mm
+    sigma2: 12.0   # 0.012 N s/mm (printed "N s"; with F_n = 1 N it is N s/mm, math.md)
+    mu_s: 0.448   # N
+    mu_c: 0.017   # N
+    alpha: 76.0   # 0.076 s/mm
+    karnopp_coulomb: 0.017   # not tabulated in 002: C = mu_c (sliding asymptote)
+    karnopp_viscous: 12.0   # not tabulated in 002: B = sigma2
     contact_mode: fixed
     contact_length: 0.076   # 76 mm phantom, needle through it
     entry_position: 0.0
     tissue_thickness: 0.076
     velocity_source: fast
+    bristle_drive: velocity   # 002: the bristle state integrates the velocity estimate

@@ -3,7 +3,7 @@
 # Model III-B, means of Table 4 (Model III-B), converted to SI (paper units in comments).
 # Identification set-up: the needle passes through a 76 mm Gellan gum phantom, the
 # tip outside it, so the contact length is fixed and F_n(76 mm) = 1.
-# Other models of this case: friction_case4_model_ii.yaml, friction_case4_model_i.yaml.
+# Other models of this case: paper_case4_model_ii.yaml, paper_case4_model_i.yaml.
 # Gellan gum barely moves with the needle (002: the phantoms were stiff; 001's slow observer was
 # tuned only for the soft gelatin and liver), so the model is driven by the needle velocity from a
 # faster observer than 001's [40, 400] (whose ~0.1 s lag a1/a2 shows in the friction loops):
@@ -31,3 +31,4 @@
     entry_position: 0.0
     tissue_thickness: 0.076
     velocity_source: fast
+    bristle_drive: velocity   # 002: the bristle state integrates the velocity estimate

@@ -1,9 +1,9 @@
-# 002 (Asadian, Patel, Kermani 2013) case 3 of Table 1:
-#   needle A (18 GA) + tissue B, f_in = 0.02 Hz, d_in = 45 mm.
+# 002 (Asadian, Patel, Kermani 2013) case 1 of Table 1:
+#   needle A (18 GA) + tissue A, f_in = 0.05 Hz, d_in = 25 mm.
 # Model III-B, means of Table 4 (Model III-B), converted to SI (paper units in comments).
 # Identification set-up: the needle passes through a 76 mm Gellan gum phantom, the
 # tip outside it, so the contact length is fixed and F_n(76 mm) = 1.
-# Other models of this case: friction_case3_model_ii.yaml, friction_case3_model_i.yaml.
+# Other models of this case: paper_case1_model_ii.yaml, paper_case1_model_i.yaml.
 # Gellan gum barely moves with the needle (002: the phantoms were stiff; 001's slow observer was
 # tuned only for the soft gelatin and liver), so the model is driven by the needle velocity from a
 # faster observer than 001's [40, 400] (whose ~0.1 s lag a1/a2 shows in the friction loops):
@@ -15,19 +15,20 @@
 /**/friction_estimator:
   ros__parameters:
     model: III-B
-    sigma0: 1818.0   # 1.818 N/mm
-    sigma1: 581.0   # 0.581 N s/mm
-    sigma2: 10.0   # 0.010 N s/mm (printed "N s"; with F_n = 1 N it is N s/mm, math.md)
-    mu_s: 0.667   # N
-    mu_c: 0.041   # N
-    alpha: 135.0   # 0.135 s/mm
-    lambda: 5.0   # paper: 5 was best for case 1 (Fig. 6a); not reported for the other cases
+    sigma0: 1203.0   # 1.203 N/mm
+    sigma1: 374.0   # 0.374 N s/mm
+    sigma2: 14.0   # 0.014 N s/mm (printed "N s"; with F_n = 1 N it is N s/mm, math.md)
+    mu_s: 0.788   # N
+    mu_c: 0.033   # N
+    alpha: 88.0   # 0.088 s/mm
+    lambda: 5.0   # paper Fig. 6a: best of {0.5, 1.5, 2.5, 5} for needle A / tissue A
     ramp_width: 0.0025   # w = 2.5 mm (002 sensitivity study)
     reference_length: 0.076   # L_id = 76 mm phantom thickness: F_n(L_id) = 1
-    karnopp_coulomb: 0.041   # not tabulated in 002: C = mu_c (sliding asymptote)
-    karnopp_viscous: 10.0   # not tabulated in 002: B = sigma2
+    karnopp_coulomb: 0.033   # not tabulated in 002: C = mu_c (sliding asymptote)
+    karnopp_viscous: 14.0   # not tabulated in 002: B = sigma2
     contact_mode: fixed
     contact_length: 0.076   # 76 mm phantom, needle through it
     entry_position: 0.0
     tissue_thickness: 0.076
     velocity_source: fast
+    bristle_drive: velocity   # 002: the bristle state integrates the velocity estimate

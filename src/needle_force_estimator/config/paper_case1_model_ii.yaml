@@ -1,6 +1,6 @@
-# 002 (Asadian, Patel, Kermani 2013) case 4 of Table 1:
-#   needle B (22 GA) + tissue B, f_in = 0.05 Hz, d_in = 45 mm.
-# Model I, means of Table 2 (Model I), converted to SI (paper units in comments).
+# 002 (Asadian, Patel, Kermani 2013) case 1 of Table 1:
+#   needle A (18 GA) + tissue A, f_in = 0.05 Hz, d_in = 25 mm.
+# Model II, means of Table 3 (Model II), converted to SI (paper units in comments).
 # Identification set-up: the needle passes through a 76 mm Gellan gum phantom, the
 # tip outside it, so the contact length is fixed and F_n(76 mm) = 1.
 # Gellan gum barely moves with the needle (002: the phantoms were stiff; 001's slow observer was
@@ -13,17 +13,18 @@
 
 /**/friction_estimator:
   ros__parameters:
-    model: I
-    sigma0: 812.0   # 0.812 N/mm
-    sigma1: 0.0   # Model I is static: sigma1 not identified, unused
-    sigma2: 30.0   # 0.030 N s/mm (printed "N s"; with F_n = 1 N it is N s/mm, math.md)
-    mu_s: 0.653   # N
-    mu_c: 0.058   # N
-    alpha: 73.0   # 0.073 s/mm
-    karnopp_coulomb: 0.058   # not tabulated in 002: C = mu_c (sliding asymptote)
-    karnopp_viscous: 30.0   # not tabulated in 002: B = sigma2
+    model: II
+    sigma0: 1344.0   # 1.344 N/mm
+    sigma1: 463.0   # 0.463 N s/mm
+    sigma2: 16.0   # 0.016 N s/mm (printed "N s"; with F_n = 1 N it is N s/mm, math.md)
+    mu_s: 0.735   # N
+    mu_c: 0.034   # N
+    alpha: 92.0   # 0.092 s/mm
+    karnopp_coulomb: 0.034   # not tabulated in 002: C = mu_c (sliding asymptote)
+    karnopp_viscous: 16.0   # not tabulated in 002: B = sigma2
     contact_mode: fixed
     contact_length: 0.076   # 76 mm phantom, needle through it
     entry_position: 0.0
     tissue_thickness: 0.076
     velocity_source: fast
+    bristle_drive: velocity   # 002: the bristle state integrates the velocity estimate
