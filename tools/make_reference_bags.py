@@ -192,6 +192,13 @@ BAGS: tuple[BagSpec, ...] = (
             {'profile': 'velocity_modulated', 'profile.v0': 0.005,
              'profile.modulation_amplitude': 0.0005, 'profile.modulation_frequency': 2.0,
              'profile.travel': 0.06}),
+    BagSpec('calibration_porcine_tissue',
+            'calibration strokes in porcine tissue (the demo\'s): track pierced to 50 mm, '
+            '+-25 mm at 0.05 Hz (retract first: 25-75 mm, short of the layer at 82 mm; the '
+            'first stroke cuts 50-75 mm), 3 cycles',
+            'porcine_tissue', 11,
+            {'profile': 'prediction', 'profile.sequence': 'dashed', 'profile.start_depth': 0.05,
+             'profile.frequency': 0.05, 'profile.amplitude': 0.025, 'profile.cycles': 3.0}),
 )
 BAGS_BY_NAME: dict[str, BagSpec] = {spec.name: spec for spec in BAGS}
 

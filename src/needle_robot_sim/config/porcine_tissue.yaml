@@ -6,11 +6,10 @@
 # needle_robot_sim/robot.py docstrings for their sources).
 /**/robot_sim:
   ros__parameters:
-    # the servo dithers by a few encoder counts (~0.3 mm/s) while holding: below 0.8 mm/s and
-    # within 0.2 mm of the crack front the tip counts as stopped, pressing the front (its force
-    # relaxes, SLS) instead of flickering between cutting and sliding
+    # the servo dithers by a few encoder counts (~0.3 mm/s) while holding: below 0.8 mm/s the
+    # needle counts as stopped, the tip pressing the front (its force relaxes, SLS) instead of
+    # flickering between cutting and sliding
     tissue.stop_velocity: 0.0008
-    tissue.front_tolerance: 0.0002
     tissue.thickness: 0.12             # m, suite's choice (004 inserted ~100 mm)
     tissue.load_profile: isosceles
     tissue.ramp_width: 0.0025          # 2.5 mm (002)

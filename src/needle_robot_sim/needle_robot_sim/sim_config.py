@@ -141,7 +141,6 @@ _TABLE: dict[str, tuple[Any, ...]] = {
     'tissue.damping': ('float', 0.0, 1e6),
     'tissue.motion': ('bool', 0, 1),
     'tissue.stop_velocity': ('float', 0.0, 0.1),
-    'tissue.front_tolerance': ('float', 0.0, 0.01),
     'tissue.tip_relaxation': ('bool', 0, 1),
     'tissue.friction_truth': ('str', 0, 0, ts.FRICTION_TRUTHS),
     'tissue.lumped_lambda': ('float', 0.5, 5.0),

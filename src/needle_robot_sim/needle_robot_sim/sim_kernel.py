@@ -46,15 +46,15 @@ __all__ = [
 # ----------------------------------------------------------------------------- layouts
 #: Scalar parameters ``p`` (SI): step [s]; tissue surface offset, thickness, load ramp width [m],
 #: load plateau intensity [1/m] and load profile kind (tissue.LOAD_*); bodies, layers, elements
-#: and element length [m]; tissue motion and tip relaxation flags; stop velocity [m/s]; crack
-#: front tolerance [m]; needle mass [kg], outer diameter [m], tan(bevel / 2), tan(bevel) (0 for
+#: and element length [m]; tissue motion and tip relaxation flags; stop velocity [m/s]; needle
+#: mass [kg], outer diameter [m], tan(bevel / 2), tan(bevel) (0 for
 #: a conical tip: no lateral force), length [m]; servo derivative filter coefficient; F/T bias
 #: drift factor per step and its force / torque increments, white noise, ranges and resolutions
 #: (forces [N], torques [N m]), lateral force fraction; RCM position [m]; the lumped Model III-B
 #: truth's flag, lambda and plateau intensity.
 Param = IntEnum('Param', (
     'DT SURFACE_OFFSET THICKNESS RAMP_WIDTH LOAD_PLATEAU LOAD_PROFILE BODIES LAYERS ELEMENTS '
-    'ELEMENT_LENGTH TISSUE_MOTION STOP_VELOCITY FRONT_TOLERANCE TIP_RELAXATION NEEDLE_MASS '
+    'ELEMENT_LENGTH TISSUE_MOTION STOP_VELOCITY TIP_RELAXATION NEEDLE_MASS '
     'OUTER_DIAMETER TAN_HALF_BEVEL TAN_BEVEL NEEDLE_LENGTH DERIVATIVE_ALPHA BIAS_PHI '
     'BIAS_SIGMA_FORCE BIAS_SIGMA_TORQUE FORCE_NOISE TORQUE_NOISE FORCE_RANGE TORQUE_RANGE '
     'FORCE_RESOLUTION TORQUE_RESOLUTION LATERAL_FRACTION RCM_X RCM_Y RCM_Z LUMPED_TRUTH '
@@ -65,16 +65,20 @@ Param = IntEnum('Param', (
 #: [N], deflection [m] and whether it is loaded; the last step's interaction force [N] (fed
 #: back to the insertion servo); puncture count; samples in the F/T moving-average ring; the
 #: six F/T channel biases (force xyz [N], torque xyz [N m]); the lumped III-B truth's bristle
-#: deflection [m].
+#: deflection [m]; the tip zone's deflection when the tip last cut [m]; the layer deflection
+#: the cutting tip's load was passed on as [m]; the tip's material depth a step ago [m];
+#: whether the needle stopped with the tip zone loaded (cutting resumes once it gives way).
 State = IntEnum('State', (
     'MAX_DEPTH NEXT_BOUNDARY BOUNDARY_FORCE BOUNDARY_DEFLECTION TIP_ZONE_FORCE '
     'TIP_ZONE_DEFLECTION TIP_ZONE_LOADED INTERACTION_FORCE PUNCTURE_COUNT FILTER_FILL '
     'BIAS_FORCE_X BIAS_FORCE_Y BIAS_FORCE_Z BIAS_TORQUE_X BIAS_TORQUE_Y BIAS_TORQUE_Z '
-    'LUMPED_BRISTLE'), start=0)
+    'LUMPED_BRISTLE TIP_ZONE_BASE BOUNDARY_OFFSET LAST_MATERIAL_DEPTH TIP_ZONE_HELD'), start=0)
 
 #: Rows of the tissue-body table (one column per body): position [m], velocity [m/s], normal
-#: load of its elements [-], their friction [N], mass [kg], stiffness [N/m], damping [N s/m].
-Body = IntEnum('Body', 'POSITION VELOCITY LOAD FRICTION MASS STIFFNESS DAMPING', start=0)
+#: load of its elements [-], their friction [N], mass [kg], stiffness [N/m], damping [N s/m],
+#: the material coordinate of its centre [m] (the node of the tissue's displacement field).
+Body = IntEnum('Body', 'POSITION VELOCITY LOAD FRICTION MASS STIFFNESS DAMPING CENTRE',
+               start=0)
 
 #: Rows of the element table (one column per friction element): bristle deflection z [m],
 #: normal load w [-], in contact (1) or not (0).
@@ -84,7 +88,8 @@ Element = IntEnum('Element', 'BRISTLE LOAD IN_CONTACT', start=0)
 ElementIndex = IntEnum('ElementIndex', 'GROUP BODY LAYER', start=0)
 
 #: The output row, one per step: encoder positions (JOINT_NAMES order), the F/T wrench, the tip
-#: position and quaternion (x, y, z, w), then the truth (TRUTH_FIELDS, from TIP_DEPTH on).
+#: position and quaternion (x, y, z, w), then the truth (TRUTH_FIELDS, from TIP_DEPTH on; the
+#: extras after TIME: the tip's material depth and the tissue's displacement there [m]).
 Out = IntEnum('Out', (
     'RCM_YAW RCM_PITCH NEEDLE_INSERTION NEEDLE_ROTATION STYLET_INSERTION '
     'FORCE_X FORCE_Y FORCE_Z TORQUE_X TORQUE_Y TORQUE_Z TIP_X TIP_Y TIP_Z '
@@ -92,7 +97,8 @@ Out = IntEnum('Out', (
     'TIP_DEPTH NEEDLE_VELOCITY NEEDLE_ACCELERATION TISSUE_VELOCITY RELATIVE_VELOCITY '
     'CONTACT_LENGTH FRICTION_FORCE CUTTING_FORCE PUNCTURE_FORCE INTERACTION_FORCE '
     'INERTIAL_FORCE PHASE MAX_DEPTH LAYER SATURATED '
-    'PUNCTURE_EVENT PUNCTURE_COUNT FORCE_Z_TRUE COMMANDED_DEPTH TIME'), start=0)
+    'PUNCTURE_EVENT PUNCTURE_COUNT FORCE_Z_TRUE COMMANDED_DEPTH TIME '
+    'TIP_MATERIAL_DEPTH TIP_TISSUE_DISPLACEMENT'), start=0)
 #: Blocks of the output row.
 JOINTS = slice(Out.RCM_YAW, Out.STYLET_INSERTION + 1)
 WRENCH = slice(Out.FORCE_X, Out.TORQUE_Z + 1)
@@ -167,6 +173,8 @@ def build_arrays(cfg: SimConfig, trajectory: Trajectory) -> KernelArrays:
     bodies[Body.MASS] = t.mass * seg
     bodies[Body.STIFFNESS] = t.stiffness * seg
     bodies[Body.DAMPING] = t.damping * seg
+    bodies[Body.CENTRE] = [h * 0.5 * (np.flatnonzero(body == b)[0] + np.flatnonzero(body == b)[-1]
+                                      + 1) for b in range(nb)]
     kind = LOAD_PROFILES[t.load_profile]
     ndl = cfg.needle
     se = cfg.sensor
@@ -180,7 +188,6 @@ def build_arrays(cfg: SimConfig, trajectory: Trajectory) -> KernelArrays:
     p[Param.BODIES], p[Param.LAYERS], p[Param.ELEMENTS], p[Param.ELEMENT_LENGTH] = nb, nl, n, h
     p[Param.TISSUE_MOTION] = float(t.motion)
     p[Param.STOP_VELOCITY] = t.stop_velocity
-    p[Param.FRONT_TOLERANCE] = t.front_tolerance
     p[Param.TIP_RELAXATION] = float(t.tip_relaxation)
     p[Param.NEEDLE_MASS] = ndl.mass
     p[Param.OUTER_DIAMETER] = ndl.outer_diameter
@@ -255,6 +262,29 @@ def build_arrays(cfg: SimConfig, trajectory: Trajectory) -> KernelArrays:
 
 # ----------------------------------------------------------------------------- kernel
 @njit(cache=True)
+def material_point(d: float, bodies: np.ndarray, nb: int) -> tuple[float, int, float]:
+    """The material coordinate y [m] at fixed-frame depth ``d``: ``y + x_t(y) = d``.
+
+    The tissue displacement ``x_t`` is the bodies' positions at their centres, linear between
+    them and constant beyond the first and last (one continuous tissue; the map is monotone
+    while no segment is compressed to nothing). Returns ``(y, b, share)``: y lies between the
+    centres of bodies b and b + 1 at ``share`` (0 at b's centre; 0 beyond the end centres).
+    """
+    if nb == 1 or d - bodies[Body.POSITION, 0] <= bodies[Body.CENTRE, 0]:
+        return d - bodies[Body.POSITION, 0], 0, 0.0
+    for b in range(nb - 1):
+        ca = bodies[Body.CENTRE, b]
+        cb = bodies[Body.CENTRE, b + 1]
+        xa = bodies[Body.POSITION, b]
+        xb = bodies[Body.POSITION, b + 1]
+        if d - xb <= cb:
+            slope = (xb - xa) / (cb - ca)
+            y = (d - xa + ca * slope) / (1.0 + slope)
+            return y, b, (y - ca) / (cb - ca)
+    return d - bodies[Body.POSITION, nb - 1], nb - 1, 0.0
+
+
+@njit(cache=True)
 def run_block(
     k0: int, n: int, s: np.ndarray, joints: np.ndarray, servo: np.ndarray, elem: np.ndarray,
     elem_idx: np.ndarray, bodies: np.ndarray, groups: np.ndarray, lp: np.ndarray,
@@ -294,12 +324,14 @@ def run_block(
         a_needle = joints[rb.ServoState.ACCELERATION, INSERTION]
         d = joints[rb.ServoState.POSITION, INSERTION] - p[Param.SURFACE_OFFSET]
 
-        # ---- tip position in tissue material coordinates
-        idx = int(min(max(d, 0.0), thick * (1.0 - 1e-12)) / h)
-        idx = min(max(idx, 0), ne - 1)
-        tb = elem_idx[ElementIndex.BODY, idx]
-        dm = d - bodies[Body.POSITION, tb]
-        vrel_tip = v - bodies[Body.VELOCITY, tb]
+        # ---- tip position in tissue material coordinates: the material point at the tip of
+        # the one continuous displacement field (linear between the bodies' centres), so the
+        # tip's material depth moves with the needle and the tissue, never jumps
+        dm, tb, share = material_point(d, bodies, nb)
+        tb_next = min(tb + 1, nb - 1)
+        x_tip = (1.0 - share) * bodies[Body.POSITION, tb] + share * bodies[Body.POSITION, tb_next]
+        vrel_tip = v - ((1.0 - share) * bodies[Body.VELOCITY, tb]
+                        + share * bodies[Body.VELOCITY, tb_next])
 
         # ---- boundary deformation and rupture (SLS, 004 eq. 1)
         nextb = int(s[State.NEXT_BOUNDARY])
@@ -307,7 +339,16 @@ def run_block(
         deforming = False
         b_next = lp[nextb, ts.Layer.DEPTH] if nextb < nl else 1e9
         if nextb < nl and dm > b_next:
-            x_new = dm - b_next
+            if s[State.BOUNDARY_DEFLECTION] == 0.0 and s[State.TIP_ZONE_LOADED] > 0.0:
+                # the cutting tip meets the layer: the tip's load passes to the layer's
+                # deflection (continuous force), as if it had been pressed by that much
+                s[State.BOUNDARY_OFFSET] = s[State.TIP_ZONE_FORCE] / (
+                    lp[nextb, ts.Layer.MU1] + lp[nextb, ts.Layer.MU2])
+                s[State.BOUNDARY_FORCE] = s[State.TIP_ZONE_FORCE]
+                s[State.BOUNDARY_DEFLECTION] = s[State.BOUNDARY_OFFSET]
+                s[State.TIP_ZONE_FORCE] = 0.0
+                s[State.TIP_ZONE_LOADED] = 0.0
+            x_new = dm - b_next + s[State.BOUNDARY_OFFSET]
             f = ts.sls_step(s[State.BOUNDARY_FORCE], s[State.BOUNDARY_DEFLECTION], x_new,
                             lp[nextb, ts.Layer.MU1], lp[nextb, ts.Layer.MU2],
                             lp[nextb, ts.Layer.ETA], dt)
@@ -319,6 +360,7 @@ def run_block(
                 s[State.NEXT_BOUNDARY] = nextb
                 s[State.BOUNDARY_FORCE] = 0.0
                 s[State.BOUNDARY_DEFLECTION] = 0.0
+                s[State.BOUNDARY_OFFSET] = 0.0
                 s[State.MAX_DEPTH] = max(s[State.MAX_DEPTH], dm)
                 s[State.PUNCTURE_COUNT] += 1.0
                 event = 1.0
@@ -327,6 +369,7 @@ def run_block(
         else:
             s[State.BOUNDARY_FORCE] = 0.0
             s[State.BOUNDARY_DEFLECTION] = 0.0
+            s[State.BOUNDARY_OFFSET] = 0.0
         contact_end = min(dm, b_next, thick)
         if contact_end < 0.0:
             contact_end = 0.0
@@ -337,28 +380,54 @@ def run_block(
             if lp[lyr, ts.Layer.DEPTH] <= pos:
                 tip_layer = lyr
 
-        # ---- cutting at the crack front (004 eq. 31) and tip-zone relaxation
+        # ---- cutting at the crack front (004 eq. 31) and the tip zone (SLS, 004 eq. 1)
+        # The tip zone is an SLS whose deflection follows the material at the tip: base (its
+        # deflection when the tip last cut) plus how far the tip is beyond the cut now. While
+        # the needle advances the tip cuts wherever it is beyond the cut; once it has stopped
+        # with the zone loaded it presses the front (the force relaxes while it is still) and
+        # cuts again only when the needle advances and that force reaches the cutting force;
+        # withdrawing the needle lets go of the front.
         f_cut = 0.0
-        front = (in_tissue and (not deforming)
-                 and dm >= s[State.MAX_DEPTH] - p[Param.FRONT_TOLERANCE])
         mu1 = lp[tip_layer, ts.Layer.MU1]
         mu2 = lp[tip_layer, ts.Layer.MU2]
-        if front and dm > s[State.MAX_DEPTH] and vrel_tip > vstop:  # advancing into uncut tissue
-            f_cut = ts.cutting_force_kernel(dm - lp[tip_layer, ts.Layer.DEPTH], lp, tip_layer,
-                                            p[Param.TAN_HALF_BEVEL], p[Param.OUTER_DIAMETER])
-            s[State.MAX_DEPTH] = max(s[State.MAX_DEPTH], dm)
-            s[State.TIP_ZONE_FORCE] = f_cut
-            s[State.TIP_ZONE_DEFLECTION] = f_cut / (mu1 + mu2)
-            s[State.TIP_ZONE_LOADED] = 1.0
-        elif front and s[State.TIP_ZONE_LOADED] > 0.0 and p[Param.TIP_RELAXATION] > 0.0:
-            # the tip still presses the crack front (within front_tolerance: servo dither of
-            # a few encoder counts does not unload it): the tip-zone force relaxes (SLS)
-            f_inf = mu2 * s[State.TIP_ZONE_DEFLECTION]
-            s[State.TIP_ZONE_FORCE] = f_inf + (s[State.TIP_ZONE_FORCE] - f_inf) * math.exp(
-                -dt * mu1 / lp[tip_layer, ts.Layer.ETA])
-        else:
-            s[State.TIP_ZONE_FORCE] = 0.0
-            s[State.TIP_ZONE_LOADED] = 0.0
+        loaded = s[State.TIP_ZONE_LOADED] > 0.0 and p[Param.TIP_RELAXATION] > 0.0
+        zone = in_tissue and not deforming
+        x_new = s[State.TIP_ZONE_BASE] + dm - s[State.MAX_DEPTH]
+        f_zone = 0.0
+        if zone and loaded and (v >= -vstop or dm > s[State.MAX_DEPTH]) and x_new > 0.0:
+            f_zone = max(ts.sls_step(s[State.TIP_ZONE_FORCE], s[State.TIP_ZONE_DEFLECTION],
+                                     x_new, mu1, mu2, lp[tip_layer, ts.Layer.ETA], dt), 0.0)
+        moving = v > vstop
+        if loaded and not moving:
+            s[State.TIP_ZONE_HELD] = 1.0
+        if zone and dm > s[State.MAX_DEPTH]:
+            f_front = ts.cutting_force_kernel(dm - lp[tip_layer, ts.Layer.DEPTH], lp,
+                                              tip_layer, p[Param.TAN_HALF_BEVEL],
+                                              p[Param.OUTER_DIAMETER])
+            if not loaded or (moving and (s[State.TIP_ZONE_HELD] == 0.0 or f_zone >= f_front)):
+                # into uncut tissue: cutting (after a stop, once the pressed front gives way)
+                s[State.TIP_ZONE_HELD] = 0.0
+                f_cut = f_front
+                x_cut = f_cut / (mu1 + mu2)  # the SLS's instantaneous stiffness mu1 + mu2
+                if loaded:  # the pressed front gives way: the crack runs on with the tip
+                    s[State.MAX_DEPTH] += max(dm - s[State.LAST_MATERIAL_DEPTH], 0.0)
+                    s[State.TIP_ZONE_BASE] = x_cut - (dm - s[State.MAX_DEPTH])
+                else:
+                    s[State.MAX_DEPTH] = dm
+                    s[State.TIP_ZONE_BASE] = x_cut
+                s[State.TIP_ZONE_FORCE] = f_cut
+                s[State.TIP_ZONE_DEFLECTION] = x_cut
+                s[State.TIP_ZONE_LOADED] = 1.0
+        if f_cut == 0.0:
+            if f_zone > 0.0:  # pressing the front or relaxing behind it
+                s[State.TIP_ZONE_FORCE] = f_zone
+                s[State.TIP_ZONE_DEFLECTION] = x_new
+            else:  # backed off, withdrawn or outside: unloaded
+                s[State.TIP_ZONE_FORCE] = 0.0
+                s[State.TIP_ZONE_DEFLECTION] = 0.0
+                s[State.TIP_ZONE_LOADED] = 0.0
+                s[State.TIP_ZONE_HELD] = 0.0
+        s[State.LAST_MATERIAL_DEPTH] = dm
         f_tipzone = s[State.TIP_ZONE_FORCE] if f_cut == 0.0 else 0.0
         f_punct = s[State.BOUNDARY_FORCE] + f_tipzone
 
@@ -424,7 +493,12 @@ def run_block(
             w_b = 0.0
             for lyr in range(nl):
                 w_b += groups[b * nl + lyr, Group.LOAD]
-            f_ext = f_cut + f_tipzone if b == tb else 0.0
+            # the tip force acts on the material at the tip: shared by the two nodes around it
+            f_ext = 0.0
+            if b == tb:
+                f_ext += (1.0 - share) * (f_cut + f_tipzone)
+            if b == tb_next:
+                f_ext += share * (f_cut + f_tipzone)
             m_b = bodies[Body.MASS, b]
             k_b = bodies[Body.STIFFNESS, b]
             c_b = bodies[Body.DAMPING, b]
@@ -545,6 +619,8 @@ def run_block(
         out[Out.FORCE_Z_TRUE] = f_int + f_inertia
         out[Out.COMMANDED_DEPTH] = cmd[kn, INSERTION] - p[Param.SURFACE_OFFSET]
         out[Out.TIME] = (k + 1) * dt
+        out[Out.TIP_MATERIAL_DEPTH] = dm
+        out[Out.TIP_TISSUE_DISPLACEMENT] = x_tip
         if rec.shape[0] > 0:
             rec[i, :] = out
 

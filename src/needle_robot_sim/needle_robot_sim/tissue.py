@@ -449,9 +449,9 @@ class TissueConfig:
         stiffness: total tissue stiffness to ground [N/m].
         damping: total tissue damping to ground [N s/m].
         motion: False keeps the tissue rigid (relative velocity = needle velocity).
-        stop_velocity: |v| below which the needle counts as stopped [m/s].
-        front_tolerance: distance behind the deepest cut point still counted as the crack
-            front [m].
+        stop_velocity: needle speed below which the needle counts as stopped [m/s]: the tip
+            cuts while the needle advances faster; after a stop it presses the front until
+            that force reaches the cutting force.
         tip_relaxation: relax the tip-zone force after a stop (SLS) instead of dropping it.
         friction_truth: ``'distributed'`` (the element model above) or ``'lumped_iii_b'``: the
             friction is the lumped Model III-B of layer 0's parameters with ``lumped_lambda``
@@ -487,7 +487,6 @@ class TissueConfig:
     damping: float = 80.0
     motion: bool = True
     stop_velocity: float = 1.0e-4
-    front_tolerance: float = 5.0e-5
     tip_relaxation: bool = True
     friction_truth: str = 'distributed'
     lumped_lambda: float = 5.0

@@ -117,11 +117,13 @@ def test_relaxation_follows_sls_time_constant():
     tt = rec.time[seg] - rec.time[seg[0] - 1]
     f = t['puncture_force'][seg]
     expected = ts.sls_relaxation(tt, initial_force=f_stop, mu1=34.3, mu2=55.7, eta=66.5)
-    np.testing.assert_allclose(f, expected, rtol=1e-9)
+    # the tip zone's deflection follows the material at the tip: the held servo's dither of a
+    # few micrometres moves it by (mu1 + mu2) * dx, well below a millinewton
+    np.testing.assert_allclose(f, expected, rtol=0, atol=1e-3)
     # 003 eq. 2-4 shape A exp(-b t) + C: b = mu1/eta = 1/1.9388 s (004 Table I tau1)
     b = math.log((f[100] - f_stop * 55.7 / 90.0) / (f[3100] - f_stop * 55.7 / 90.0)) / (
         tt[3100] - tt[100])
-    assert b == pytest.approx(1 / 1.9388, rel=1e-3)
+    assert b == pytest.approx(1 / 1.9388, rel=5e-3)
     # the pre-sliding friction can only creep down during the hold (servo dither: LuGre drift)
     ff = t['friction_force'][seg]
     assert 0.0 < ff[-1] <= ff[0]
