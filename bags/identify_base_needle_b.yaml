@@ -1,14 +1,17 @@
-# BASE for identify on the reference identification bags with needle B (13.128 g, 22 GA, 002):
-# what a user knows before identifying: the needle mass, the contact geometry (the tip beyond
-# the far face of a 76 mm slab whose surface is at insertion position 0) and the observer.
-#   ros2 run needle_force_estimator identify bags/identification_case1 \
-#       --params-file bags/identify_base_needle_a.yaml --output fitted.yaml --report report
+# BASE for identify with the suite's estimator on the reference identification bags, needle B
+# (13.128 g, 22 GA, 002): what a user knows before identifying (the needle mass, the contact geometry: the
+# tip beyond the far face of a 76 mm slab whose surface is at insertion position 0, the
+# observer); the suite's model is the default. identify then fits Model
+# III-B's friction values and the tissue state's stiffness and damping; the presets
+# $CFG/gellan_*_needle_b.yaml were written so (the command is in each).
 /**/cutting_estimator:
   ros__parameters:
     mass: 0.013128
+    puncture_step: 0.1          # N: the surface's rupture also as a one-sample step (cutting.py)
 /**/velocity_observer:
   ros__parameters:
     fast_gains: [100.0, 2500.0]   # critically damped a1 = 100: 40 ms lag (Gellan barely moves)
+    offline_velocity: zero_lag    # process_bag: forward-backward needle velocity (no lag)
 /**/friction_estimator:
   ros__parameters:
     contact_mode: tracked
@@ -16,4 +19,3 @@
     tissue_thickness: 0.076    # 76 mm slab (002)
     ramp_width: 0.0025         # w = 2.5 mm (002)
     reference_length: 0.076    # L_id: F_n(L_id) = 1
-    velocity_source: slow

@@ -28,7 +28,7 @@ from ros_harness import RosContext, RosProcess
 
 ROOT = Path(__file__).resolve().parent.parent
 BAGS = ROOT / 'bags'
-BASE = BAGS / 'identify_base_needle_a.yaml'
+BASE = BAGS / 'identify_base_paper_needle_a.yaml'
 PKG = 'needle_force_estimator'
 
 

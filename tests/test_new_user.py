@@ -183,7 +183,8 @@ def test_bags_readme_replay_gives_good_estimates(ros: RosContext) -> None:
     assert _rmse(f_est, f_true) < 0.15  # 77 mN offline; the defaults give 270 mN
 
 
-@pytest.mark.parametrize('preset_file', ['porcine_liver.yaml', 'gellan_a_needle_a.yaml'])
+@pytest.mark.parametrize('preset_file', ['porcine_liver.yaml', 'porcine_tissue.yaml',
+                                         'gellan_a_needle_a.yaml'])
 def test_fitted_preset_is_its_fit(tmp_path: Path, preset_file: str) -> None:
     """A fitted preset's friction and tissue values are the identify fit its comment names."""
     import re

@@ -128,6 +128,8 @@ class BagSpec:
         preset: needle_robot_sim preset (``config/<preset>.yaml``).
         seed: Simulator noise seed.
         overrides: Parameters over the preset (flat dotted names, SI).
+        joint_decimation: Joint states every this many simulator steps (2: a 500 Hz robot
+            from the 1 kHz physics).
 
     """
 
@@ -136,10 +138,14 @@ class BagSpec:
     preset: str
     seed: int
     overrides: Mapping[str, Any] = field(default_factory=dict)
+    joint_decimation: int = 1
 
     def parameters(self) -> dict[str, Any]:
         """The simulator parameters: preset, then overrides, then the seed."""
-        return {**load_preset(self.preset), **dict(self.overrides), 'seed': self.seed}
+        params = {**load_preset(self.preset), **dict(self.overrides), 'seed': self.seed}
+        if params.get('profile.file'):  # relative to the repository (the bag names it so)
+            params['profile.file'] = str(ROOT / params['profile.file'])
+        return params
 
 
 def _identification(case: int, preset: str, frequency: float, amplitude: float,
@@ -192,13 +198,26 @@ BAGS: tuple[BagSpec, ...] = (
             {'profile': 'velocity_modulated', 'profile.v0': 0.005,
              'profile.modulation_amplitude': 0.0005, 'profile.modulation_frequency': 2.0,
              'profile.travel': 0.06}),
+    BagSpec('insert_12mm_s_500hz',
+            'insert-hold-retract as insert_12mm_s on another robot: joint states at 500 Hz, '
+            'wrench at 100 Hz, a 1 um insertion encoder',
+            'porcine_liver', 12,
+            {'profile': 'insert_hold_retract', 'profile.speed': 0.0127, 'profile.depth': 0.09,
+             'profile.hold_time': 10.0, 'profile.retract': True, 'wrench_decimation': 10,
+             'encoder.resolution': [7.853981633974482e-06, 7.853981633974482e-06, 1e-6,
+                                    3.9269908169872414e-05, 1e-6]},
+            joint_decimation=2),
+    BagSpec('insert_porcine_tissue',
+            "insert-hold-retract into porcine tissue, 004 (the demo's profile): 5 mm/s to "
+            '100 mm through the layer at 82 mm, 5 s hold, retract',
+            'porcine_tissue', 14),
     BagSpec('calibration_porcine_tissue',
-            'calibration strokes in porcine tissue (the demo\'s): track pierced to 50 mm, '
-            '+-25 mm at 0.05 Hz (retract first: 25-75 mm, short of the layer at 82 mm; the '
-            'first stroke cuts 50-75 mm), 3 cycles',
+            "calibration strokes in porcine tissue (the demo's): the needle in a track pierced "
+            'to 75 mm, strokes between 35 and 65 mm at 2.5, 5 and 10 mm/s, no cutting '
+            '(tools/profiles/calibration_porcine_tissue.yaml)',
             'porcine_tissue', 11,
-            {'profile': 'prediction', 'profile.sequence': 'dashed', 'profile.start_depth': 0.05,
-             'profile.frequency': 0.05, 'profile.amplitude': 0.025, 'profile.cycles': 3.0}),
+            {'profile': 'waypoints', 'profile.interpolation': 'pchip',
+             'profile.file': 'tools/profiles/calibration_porcine_tissue.yaml'}),
 )
 BAGS_BY_NAME: dict[str, BagSpec] = {spec.name: spec for spec in BAGS}
 
@@ -271,6 +290,8 @@ def custom_data(spec: BagSpec) -> dict[str, str]:
         'preset': spec.preset,
         'seed': str(spec.seed),
         'overrides': ', '.join(f'{k}={v}' for k, v in spec.overrides.items()),
+        **({'joint_decimation': str(spec.joint_decimation)} if spec.joint_decimation > 1
+           else {}),
         'time_source': 'simulated time from 0 (as robot_sim with use_sim_time:=true)',
     }
 
@@ -312,8 +333,10 @@ def make_bag(spec: BagSpec | str, out_dir: str | Path = DEFAULT_OUT, *,
         write = bag.write
         jh = handles[JOINT_TOPIC]
         w = 0
+        jdec = spec.joint_decimation
         for i, stamp in enumerate(joint_stamps.tolist()):
-            write(jh, stamp, joint_bytes[i * jsize:(i + 1) * jsize])
+            if (i + 1) % jdec == 0:
+                write(jh, stamp, joint_bytes[i * jsize:(i + 1) * jsize])
             if (i + 1) % decimation:
                 continue
             for handle, data, size in slow:  # the node's order: clock, wrench, truth, pose

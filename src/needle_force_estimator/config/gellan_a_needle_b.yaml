@@ -1,12 +1,12 @@
 # The suite's estimator for Gellan gum phantom A with needle B (002 Table 1 case 2): Model III-B
 # friction values and the tissue state's stiffness/damping identified (encoders, wrench and the
-# needle mass only) from the reference bag identification_case2 with the suite's model options:
+# needle mass only) from the reference bag identification_case2 (the suite's model, the default):
 #   ros2 run needle_force_estimator identify bags/identification_case2 \
-#       --params-file bags/identify_base_suite_needle_b.yaml --output gellan_a_needle_b.yaml --report report \
+#       --params-file bags/identify_base_needle_b.yaml --output gellan_a_needle_b.yaml --report report \
 #       --model III-B --no-cycles --starts 3
 # (the papers' values for the papers' estimator: paper_case2.yaml)
 # Written by identify from identification_case2
-# (BASE identify_base_suite_needle_b.yaml); friction_estimator: Model III-B; observer kept.
+# (BASE identify_base_needle_b.yaml); friction_estimator: Model III-B; observer kept.
 # friction_estimator_<model> sections: the other fitted models, for a node run as
 #   --ros-args -r __node:=friction_estimator_model_ii --params-file THIS.yaml
 /**/cutting_estimator:
@@ -15,29 +15,29 @@
     puncture_step: 0.1
 /**/friction_estimator:
   ros__parameters:
-    bristle_drive: displacement
     contact_mode: tracked
-    displacement_deadband: 2.5e-07
     entry_position: 0.0
     ramp_width: 0.0025
     reference_length: 0.076
     tissue_thickness: 0.076
-    velocity_filter: 0.002
-    velocity_source: fast
     model: III-B
-    sigma0: 548.4789220803063
-    sigma1: 255.1208690972261
-    sigma2: 12.430047421252388
-    mu_s: 0.446316788984479
-    mu_c: 1.0000000000000065e-09
-    alpha: 70.86851163152281
+    sigma0: 548.4789159727122
+    sigma1: 255.12086728217585
+    sigma2: 12.430047642847942
+    mu_s: 0.44631678929118795
+    mu_c: 1.0000065567908694e-09
+    alpha: 70.86851262791669
     lambda: 0.5000000000000001
     karnopp_coulomb: 0.033
     karnopp_viscous: 14.0
     contact_length: 0.076
-    tissue_stiffness: 317.0664638109207
-    tissue_damping: 1031.4103031171217
+    velocity_source: fast
+    bristle_drive: displacement
+    tissue_stiffness: 317.066469025195
+    tissue_damping: 1031.4103215283355
+    displacement_deadband: -1.0
     damping_rate: velocity
+    velocity_filter: 0.002
     tissue_engagement: contact
 /**/velocity_observer:
   ros__parameters:
@@ -48,12 +48,12 @@
 /**/friction_estimator_model_iii_b:
   ros__parameters:
     model: III-B
-    sigma0: 548.4789220803063
-    sigma1: 255.1208690972261
-    sigma2: 12.430047421252388
-    mu_s: 0.446316788984479
-    mu_c: 1.0000000000000065e-09
-    alpha: 70.86851163152281
+    sigma0: 548.4789159727122
+    sigma1: 255.12086728217585
+    sigma2: 12.430047642847942
+    mu_s: 0.44631678929118795
+    mu_c: 1.0000065567908694e-09
+    alpha: 70.86851262791669
     lambda: 0.5000000000000001
     ramp_width: 0.0025
     reference_length: 0.076
@@ -65,9 +65,9 @@
     tissue_thickness: 0.076
     velocity_source: fast
     bristle_drive: displacement
-    tissue_stiffness: 317.0664638109207
-    tissue_damping: 1031.4103031171217
-    displacement_deadband: 2.5e-07
+    tissue_stiffness: 317.066469025195
+    tissue_damping: 1031.4103215283355
+    displacement_deadband: -1.0
     damping_rate: velocity
     velocity_filter: 0.002
     tissue_engagement: contact
@@ -77,29 +77,29 @@
     - 100.0
     - 2500.0
     observer.offline_velocity: zero_lag
-    friction.bristle_drive: displacement
     friction.contact_mode: tracked
-    friction.displacement_deadband: 2.5e-07
     friction.entry_position: 0.0
     friction.ramp_width: 0.0025
     friction.reference_length: 0.076
     friction.tissue_thickness: 0.076
-    friction.velocity_filter: 0.002
-    friction.velocity_source: fast
     friction.model: III-B
-    friction.sigma0: 548.4789220803063
-    friction.sigma1: 255.1208690972261
-    friction.sigma2: 12.430047421252388
-    friction.mu_s: 0.446316788984479
-    friction.mu_c: 1.0000000000000065e-09
-    friction.alpha: 70.86851163152281
+    friction.sigma0: 548.4789159727122
+    friction.sigma1: 255.12086728217585
+    friction.sigma2: 12.430047642847942
+    friction.mu_s: 0.44631678929118795
+    friction.mu_c: 1.0000065567908694e-09
+    friction.alpha: 70.86851262791669
     friction.lambda: 0.5000000000000001
     friction.karnopp_coulomb: 0.033
     friction.karnopp_viscous: 14.0
     friction.contact_length: 0.076
-    friction.tissue_stiffness: 317.0664638109207
-    friction.tissue_damping: 1031.4103031171217
+    friction.velocity_source: fast
+    friction.bristle_drive: displacement
+    friction.tissue_stiffness: 317.066469025195
+    friction.tissue_damping: 1031.4103215283355
+    friction.displacement_deadband: -1.0
     friction.damping_rate: velocity
+    friction.velocity_filter: 0.002
     friction.tissue_engagement: contact
     cutting.mass: 0.013128
     cutting.puncture_step: 0.1

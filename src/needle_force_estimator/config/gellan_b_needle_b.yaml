@@ -1,12 +1,12 @@
 # The suite's estimator for Gellan gum phantom B with needle B (002 Table 1 case 4): Model III-B
 # friction values and the tissue state's stiffness/damping identified (encoders, wrench and the
-# needle mass only) from the reference bag identification_case4 with the suite's model options:
+# needle mass only) from the reference bag identification_case4 (the suite's model, the default):
 #   ros2 run needle_force_estimator identify bags/identification_case4 \
-#       --params-file bags/identify_base_suite_needle_b.yaml --output gellan_b_needle_b.yaml --report report \
+#       --params-file bags/identify_base_needle_b.yaml --output gellan_b_needle_b.yaml --report report \
 #       --model III-B --no-cycles --starts 3
 # (the papers' values for the papers' estimator: paper_case4.yaml)
 # Written by identify from identification_case4
-# (BASE identify_base_suite_needle_b.yaml); friction_estimator: Model III-B; observer kept.
+# (BASE identify_base_needle_b.yaml); friction_estimator: Model III-B; observer kept.
 # friction_estimator_<model> sections: the other fitted models, for a node run as
 #   --ros-args -r __node:=friction_estimator_model_ii --params-file THIS.yaml
 /**/cutting_estimator:
@@ -15,29 +15,29 @@
     puncture_step: 0.1
 /**/friction_estimator:
   ros__parameters:
-    bristle_drive: displacement
     contact_mode: tracked
-    displacement_deadband: 2.5e-07
     entry_position: 0.0
     ramp_width: 0.0025
     reference_length: 0.076
     tissue_thickness: 0.076
-    velocity_filter: 0.002
-    velocity_source: fast
     model: III-B
-    sigma0: 778.8669292904099
-    sigma1: 297.328635069168
-    sigma2: 28.325010116830164
-    mu_s: 0.7322041982109262
-    mu_c: 0.010810668199519277
-    alpha: 65.91901747967204
+    sigma0: 778.8669422098303
+    sigma1: 297.32863868250183
+    sigma2: 28.325010075654408
+    mu_s: 0.7322041935355835
+    mu_c: 0.01081064559133086
+    alpha: 65.91901359593768
     lambda: 0.5000000000000001
     karnopp_coulomb: 0.033
     karnopp_viscous: 14.0
     contact_length: 0.076
-    tissue_stiffness: 295.1514882468969
-    tissue_damping: 963.1463683636166
+    velocity_source: fast
+    bristle_drive: displacement
+    tissue_stiffness: 295.15148408333647
+    tissue_damping: 963.1463497206532
+    displacement_deadband: -1.0
     damping_rate: velocity
+    velocity_filter: 0.002
     tissue_engagement: contact
 /**/velocity_observer:
   ros__parameters:
@@ -48,12 +48,12 @@
 /**/friction_estimator_model_iii_b:
   ros__parameters:
     model: III-B
-    sigma0: 778.8669292904099
-    sigma1: 297.328635069168
-    sigma2: 28.325010116830164
-    mu_s: 0.7322041982109262
-    mu_c: 0.010810668199519277
-    alpha: 65.91901747967204
+    sigma0: 778.8669422098303
+    sigma1: 297.32863868250183
+    sigma2: 28.325010075654408
+    mu_s: 0.7322041935355835
+    mu_c: 0.01081064559133086
+    alpha: 65.91901359593768
     lambda: 0.5000000000000001
     ramp_width: 0.0025
     reference_length: 0.076
@@ -65,9 +65,9 @@
     tissue_thickness: 0.076
     velocity_source: fast
     bristle_drive: displacement
-    tissue_stiffness: 295.1514882468969
-    tissue_damping: 963.1463683636166
-    displacement_deadband: 2.5e-07
+    tissue_stiffness: 295.15148408333647
+    tissue_damping: 963.1463497206532
+    displacement_deadband: -1.0
     damping_rate: velocity
     velocity_filter: 0.002
     tissue_engagement: contact
@@ -77,29 +77,29 @@
     - 100.0
     - 2500.0
     observer.offline_velocity: zero_lag
-    friction.bristle_drive: displacement
     friction.contact_mode: tracked
-    friction.displacement_deadband: 2.5e-07
     friction.entry_position: 0.0
     friction.ramp_width: 0.0025
     friction.reference_length: 0.076
     friction.tissue_thickness: 0.076
-    friction.velocity_filter: 0.002
-    friction.velocity_source: fast
     friction.model: III-B
-    friction.sigma0: 778.8669292904099
-    friction.sigma1: 297.328635069168
-    friction.sigma2: 28.325010116830164
-    friction.mu_s: 0.7322041982109262
-    friction.mu_c: 0.010810668199519277
-    friction.alpha: 65.91901747967204
+    friction.sigma0: 778.8669422098303
+    friction.sigma1: 297.32863868250183
+    friction.sigma2: 28.325010075654408
+    friction.mu_s: 0.7322041935355835
+    friction.mu_c: 0.01081064559133086
+    friction.alpha: 65.91901359593768
     friction.lambda: 0.5000000000000001
     friction.karnopp_coulomb: 0.033
     friction.karnopp_viscous: 14.0
     friction.contact_length: 0.076
-    friction.tissue_stiffness: 295.1514882468969
-    friction.tissue_damping: 963.1463683636166
+    friction.velocity_source: fast
+    friction.bristle_drive: displacement
+    friction.tissue_stiffness: 295.15148408333647
+    friction.tissue_damping: 963.1463497206532
+    friction.displacement_deadband: -1.0
     friction.damping_rate: velocity
+    friction.velocity_filter: 0.002
     friction.tissue_engagement: contact
     cutting.mass: 0.013128
     cutting.puncture_step: 0.1

@@ -2,10 +2,10 @@
 # bags/insert_1mm_s, insert_12mm_s and insert_25mm_s reference bags (needle_robot_sim's
 # porcine_liver preset). Every number is one a user can get without the simulator's internals:
 # weighed, measured on the specimen, fitted to the bags' encoders and wrench, or published.
-# The suite's estimator beyond the papers (issue 15; paper_porcine_liver.yaml is the papers'):
-# bristles driven by the encoder displacement, a Kelvin-Voigt tissue state dragged by the
-# friction (it also moves the tissue surface, so the contact is the encoder's less x_t), the
-# needle velocity in the velocity terms (zero-lag offline).
+# The suite's estimator (the defaults once a tissue state is known; paper_porcine_liver.yaml is
+# the papers'): bristles driven by the encoder displacement (deadband: one encoder count, learnt),
+# a Kelvin-Voigt tissue state dragged by the friction (it also moves the tissue surface, so the
+# contact is the encoder's less x_t), the encoder velocity in the velocity terms.
 # Friction and tissue (Model III-B, sigma0..lambda, tissue_stiffness, tissue_damping): fitted by
 # identify to the retractions of insert_12mm_s and insert_25mm_s (the tip behind its deepest
 # point: the interaction force is friction only), the model run over the whole bag, with this
@@ -13,7 +13,7 @@
 #   ros2 run needle_force_estimator identify bags/insert_12mm_s bags/insert_25mm_s \
 #       --params-file $CFG/porcine_liver.yaml --output fitted.yaml --report report \
 #       --tip-free --no-stribeck --model III-B --no-cycles --starts 3
-# (pooled fit RMSE 17.2 mN over 9393 samples). Two constant speeds cannot separate a Stribeck
+# (pooled fit RMSE 14.7 mN over 9393 samples). Two constant speeds cannot separate a Stribeck
 # hump from mu_c: none is fitted (mu_s = mu_c, alpha = 0). Karnopp C, B: the earlier straight-
 # line fit of F/F_n against the retraction speed (docs/presets.md).
 /**/velocity_observer:
@@ -26,11 +26,11 @@
 /**/friction_estimator:
   ros__parameters:
     model: III-B
-    sigma0: 973.1                 # N/m, fitted (identify, above)
-    sigma1: 35.39                 # N s/m, fitted
-    sigma2: 19.93                 # N s/m, fitted
-    mu_c: 0.5202                  # N, fitted
-    mu_s: 0.5202                  # N, = mu_c (--no-stribeck)
+    sigma0: 1033                  # N/m, fitted (identify, above)
+    sigma1: 58.05                 # N s/m, fitted
+    sigma2: 18.92                 # N s/m, fitted
+    mu_c: 0.5229                  # N, fitted
+    mu_s: 0.5229                  # N, = mu_c (--no-stribeck)
     alpha: 0                      # s/m (--no-stribeck)
     lambda: 0.5                   # fitted (its lower bound: beta(L) barely matters here)
     ramp_width: 0.0025            # m, 2.5 mm (002)
@@ -40,12 +40,8 @@
     contact_mode: detected        # entry = contact onset before the first puncture (cutting_estimator)
     entry_position: 0.0           # m, until the entry is detected
     tissue_thickness: 0.12        # m, the specimen's thickness (measured)
-    velocity_source: fast         # the needle velocity: the tissue state supplies the tissue's
-    bristle_drive: displacement   # bristles follow the encoder displacement
-    displacement_deadband: 2.5e-7 # m, one insertion-encoder count (2 mm lead / 8000 counts)
-    velocity_filter: 0.002        # s: the velocity terms take the encoder velocity (2 ms low-pass)
-    tissue_stiffness: 359.8       # N/m, fitted (identify, above)
-    tissue_damping: 65.9          # N s/m, fitted
+    tissue_stiffness: 339.1       # N/m, fitted (identify, above)
+    tissue_damping: 51.53         # N s/m, fitted
 /**/cutting_estimator:
   ros__parameters:
     mass: 0.044058                # kg, 44.058 g needle A + holder, weighed (002)

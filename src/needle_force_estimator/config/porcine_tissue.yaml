@@ -1,47 +1,104 @@
-# Estimator parameters for needle_robot_sim's porcine_tissue preset (004, Khadem et al. 2016):
-# needle A (18 GA) into porcine tissue, insertion through the surface at insertion position 0,
-# tissue 120 mm thick. The friction model is Model III-B with the tissue's own LuGre values per
-# unit load (needle_robot_sim/config/porcine_tissue.yaml: 004 Table II scaled by L_id - w), i.e.
-# a lumped model given the parameters of the distributed truth -- what a perfect identification
-# would return. Used by `make demo`.
-# The suite's estimator, beyond the papers (issue 15; paper_porcine_tissue.yaml is the papers'):
-# the bristle state follows the encoder displacement (no lag), the tissue is a Kelvin-Voigt body
-# dragged by the friction (its stiffness and damping: the preset's tissue.stiffness/damping,
-# what an identification of the tissue returns), the velocity terms use the needle velocity
-# (live: the fast observer; process_bag: zero-lag, forward-backward).
+# The suite's estimator for porcine tissue (004, Khadem et al. 2016: needle_robot_sim's
+# porcine_tissue preset, the demo's) with needle A (18 GA): Model III-B friction values and the
+# tissue state (its structure chosen by the fit: dragged along the contact) identified from the
+# encoders, the wrench and the weighed needle mass only, on the calibration recording
+# bags/calibration_porcine_tissue (strokes in a pierced track, no cutting); BASE holds the mass
+# and the contact geometry:
+#   ros2 run needle_force_estimator identify bags/calibration_porcine_tissue \
+#       --params-file bags/identify_base_porcine_tissue.yaml --output porcine_tissue.yaml \
+#       --report report --model III-B --no-cycles --starts 3
+# (the papers' estimator with 004's published values: paper_porcine_tissue.yaml)
+# Written by identify from calibration_porcine_tissue
+# (BASE identify_base_porcine_tissue.yaml); friction_estimator: Model III-B; observer kept.
+# friction_estimator_<model> sections: the other fitted models, for a node run as
+#   --ros-args -r __node:=friction_estimator_model_ii --params-file THIS.yaml
+/**/cutting_estimator:
+  ros__parameters:
+    entry_position: 0.0
+    mass: 0.044058
+    puncture_step: 0.1
+/**/friction_estimator:
+  ros__parameters:
+    contact_mode: detected
+    entry_position: 0.0
+    model: III-B
+    ramp_width: 0.0025
+    reference_length: 0.076
+    tissue_thickness: 0.12
+    sigma0: 2461.936524974496
+    sigma1: 275.1771188295104
+    sigma2: 19.650893754805256
+    mu_s: 1.1072706903488354
+    mu_c: 0.5354366019013237
+    alpha: 130.4732013514374
+    lambda: 0.5000000000000001
+    karnopp_coulomb: 0.033
+    karnopp_viscous: 14.0
+    contact_length: 0.076
+    velocity_source: fast
+    bristle_drive: displacement
+    tissue_stiffness: 506.9169368894282
+    tissue_damping: 435.2727651284742
+    displacement_deadband: -1.0
+    damping_rate: velocity
+    velocity_filter: 0.002
+    tissue_engagement: contact
 /**/velocity_observer:
   ros__parameters:
     joint: needle_insertion
-    fast_gains: [40.0, 400.0]     # 001
-    slow_gains: [9.0, 20.25]      # 001: a1s = 9 for soft tissue (5 % gelatin), critically damped
-    offline_velocity: zero_lag    # process_bag: forward-backward needle velocity (no lag)
-    zero_lag_cutoff: 80.0         # Hz
-/**/friction_estimator:
+/**/friction_estimator_model_iii_b:
   ros__parameters:
     model: III-B
-    sigma0: 10400.0
-    sigma1: 514.5
-    sigma2: 13.2
-    mu_s: 1.066
-    mu_c: 0.573
-    alpha: 97.4
-    lambda: 5.0
+    sigma0: 2461.936524974496
+    sigma1: 275.1771188295104
+    sigma2: 19.650893754805256
+    mu_s: 1.1072706903488354
+    mu_c: 0.5354366019013237
+    alpha: 130.4732013514374
+    lambda: 0.5000000000000001
     ramp_width: 0.0025
     reference_length: 0.076
-    karnopp_coulomb: 0.573
-    karnopp_viscous: 13.2
-    contact_mode: detected       # entry = contact onset before the first puncture (cutting_estimator)
+    karnopp_coulomb: 0.033
+    karnopp_viscous: 14.0
+    contact_mode: detected
+    contact_length: 0.076
     entry_position: 0.0
     tissue_thickness: 0.12
-    velocity_source: fast        # the needle velocity: the tissue state supplies the tissue's
-    bristle_drive: displacement  # bristles follow the encoder displacement
-    displacement_deadband: 2.5e-7  # one insertion-encoder count (2 mm lead / 8000 counts)
-    velocity_filter: 0.002        # s: the velocity terms take the encoder velocity (2 ms low-pass)
-    tissue_stiffness: 400.0      # N/m
-    tissue_damping: 300.0        # N s/m
-/**/cutting_estimator:
+    velocity_source: fast
+    bristle_drive: displacement
+    tissue_stiffness: 506.9169368894282
+    tissue_damping: 435.2727651284742
+    displacement_deadband: -1.0
+    damping_rate: velocity
+    velocity_filter: 0.002
+    tissue_engagement: contact
+/**/needle_pipeline:
   ros__parameters:
-    mass: 0.044058                # 44.058 g needle A + holder (002)
-    entry_position: 0.0
-    puncture_step: 0.1            # N: the surface's rupture also as a one-sample step (the
-                                  # friction that takes over may exceed the tip load: cutting.py)
+    observer.joint: needle_insertion
+    friction.contact_mode: detected
+    friction.entry_position: 0.0
+    friction.model: III-B
+    friction.ramp_width: 0.0025
+    friction.reference_length: 0.076
+    friction.tissue_thickness: 0.12
+    friction.sigma0: 2461.936524974496
+    friction.sigma1: 275.1771188295104
+    friction.sigma2: 19.650893754805256
+    friction.mu_s: 1.1072706903488354
+    friction.mu_c: 0.5354366019013237
+    friction.alpha: 130.4732013514374
+    friction.lambda: 0.5000000000000001
+    friction.karnopp_coulomb: 0.033
+    friction.karnopp_viscous: 14.0
+    friction.contact_length: 0.076
+    friction.velocity_source: fast
+    friction.bristle_drive: displacement
+    friction.tissue_stiffness: 506.9169368894282
+    friction.tissue_damping: 435.2727651284742
+    friction.displacement_deadband: -1.0
+    friction.damping_rate: velocity
+    friction.velocity_filter: 0.002
+    friction.tissue_engagement: contact
+    cutting.entry_position: 0.0
+    cutting.mass: 0.044058
+    cutting.puncture_step: 0.1

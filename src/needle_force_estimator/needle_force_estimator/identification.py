@@ -371,9 +371,11 @@ def simulate(recording: Recording, config: FrictionConfig) -> FloatArray:
 def fits_tissue(model: str, base: FrictionConfig) -> bool:
     """Whether the fit of ``model`` includes the tissue state (:data:`TISSUE_PARAMETERS`).
 
-    The suite's dynamic models do (displacement-driven bristles; not Model I or Karnopp).
+    The suite's dynamic models do (displacement-driven bristles; not Model I or Karnopp),
+    unless the base declares the tissue rigid (``tissue_damping: 0``).
     """
-    return base.bristle_drive == 'displacement' and model in ('II', 'III-A', 'III-B')
+    return (base.bristle_drive == 'displacement' and model in ('II', 'III-A', 'III-B')
+            and base.tissue_damping != 0.0)
 
 
 def fitted_names(model: str, base: FrictionConfig) -> tuple[str, ...]:

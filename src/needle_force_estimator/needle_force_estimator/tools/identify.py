@@ -83,6 +83,12 @@ def _parser() -> argparse.ArgumentParser:
                         help='insertion bags: fit on the samples whose tip is behind its '
                         'deepest point (the retraction: friction only); the model runs over the '
                         'whole bag. Chosen by itself for a bag whose tip cuts fresh tissue')
+    parser.add_argument('--tissue', choices=('choose', *TISSUE_STRUCTURES), default='choose',
+                        help="the tissue state's structure (the suite's model): 'choose' "
+                        "(default) fits 'rigid' (none), 'contact' (the tissue along the shaft "
+                        "dragged) and 'whole' (dragged as a whole) with the first model and "
+                        'keeps the lowest RMSE (the report compares them); a BASE with a '
+                        'tissue state or tissue_damping 0 keeps its own')
     parser.add_argument('--joint-topic', default='/needle/joint_states',
                         help='sensor_msgs/JointState topic in the bags (default: %(default)s)')
     parser.add_argument('--wrench-topic', default='/needle/wrench',
@@ -174,8 +180,8 @@ def _load(params_file: str) -> tuple[Path, Configs, float]:
     configs = load_configs(path)
     if configs.friction.fallback:  # no tissue state known: the suite's model fits one
         configs = Configs(configs.observer, FrictionConfig.from_parameters(
-            {**configs.friction.to_parameters(), 'bristle_drive': 'auto',
-             'velocity_source': 'auto', 'tissue_damping': 0.0}), configs.cutting)
+            {**configs.friction.to_parameters(), 'bristle_drive': 'displacement',
+             'velocity_source': 'auto'}), configs.cutting)
     return path, configs, _mass(params_file, configs)
 
 
@@ -255,6 +261,28 @@ def _prepare(path: str, configs: Configs, mass: float, topics: tuple[str, str],
     return rec
 
 
+#: The tissue structures identify compares (``--tissue``): the BASE's friction section with
+TISSUE_STRUCTURES = {
+    'rigid': {'tissue_damping': 0.0, 'tissue_stiffness': 0.0},   # no tissue state
+    'contact': {'tissue_engagement': 'contact'},  # the tissue along the shaft dragged
+    'whole': {'tissue_engagement': 'whole'},      # the whole body dragged
+}
+
+
+def _structures(args: argparse.Namespace, base: FrictionConfig,
+                dynamic: Sequence[str]) -> dict[str, FrictionConfig]:
+    """The base of each tissue structure to fit: all of them, or the one ``--tissue`` names.
+
+    Only the suite's model has a tissue state (displacement-driven bristles, a dynamic model);
+    a BASE that gives one (tissue_damping > 0) or declares the tissue rigid (0) is kept.
+    """
+    if (not dynamic or not ident.fits_tissue(dynamic[0], base)
+            or (args.tissue == 'choose' and base.tissue_damping >= 0.0)):
+        return {'base': base}
+    names = list(TISSUE_STRUCTURES) if args.tissue == 'choose' else [args.tissue]
+    return {n: replace(base, **TISSUE_STRUCTURES[n]) for n in names}  # type: ignore[arg-type]
+
+
 def _fit(task: tuple[Sequence[ident.Segment], str, dict[str, Any]], base: FrictionConfig,
          stribeck: bool) -> ident.Fit:
     """One fit: (segments, model, fit_model's options) (module level: a Dask task)."""
@@ -320,9 +348,23 @@ def _fit_and_write(args: argparse.Namespace, started: float, client: Any, paths:
     # the models' pooled fits are independent of each other, then each cycle's fit starts from
     # its model's pooled optimum (the spread of the cycles about it: a cycle alone may prefer
     # another, unphysical trade-off of the LuGre parameters)
+    # the tissue's structure (rigid, dragged along the contact, dragged as a whole): each
+    # fitted with the first dynamic model, the lowest RMSE chosen (BASE may fix it)
+    structures = _structures(args, configs.friction, dynamic)
+    tried: dict[str, ident.Fit] = {}
+    if len(structures) > 1:
+        for name, base in structures.items():
+            tried[name], = _fits(client, [(everything, dynamic[0], {
+                'n_starts': args.starts, 'start': pooled_start})], [f'{dynamic[0]} {name}'],
+                args, base, f'tissue {name}')
+        chosen = min(tried, key=lambda n: tried[n].rmse)
+        configs = Configs(configs.observer, structures[chosen], configs.cutting)
     fits = _fits(client, [(everything, m, {'n_starts': args.starts, 'start': pooled_start})
-                          for m in dynamic], [f'{m} pooled' for m in dynamic], args,
+                          for m in dynamic[1 if tried else 0:]],
+                 [f'{m} pooled' for m in dynamic[1 if tried else 0:]], args,
                  configs.friction, 'pooled fits')
+    if tried:
+        fits = [tried[chosen], *fits]
     pooled.update(zip(dynamic, fits, strict=True))
     if not args.no_cycles and cycles:
         tasks = [([cycle], m, {'starts': [pooled[m].values]}) for m in dynamic for cycle in cycles]
@@ -352,6 +394,18 @@ def _fit_and_write(args: argparse.Namespace, started: float, client: Any, paths:
                                                          slow_gains))
     lines = _identify_report(args, recordings, models, pooled, cycle_fits, rmse, slow_gains,
                              gain_table, configs)
+    if tried:
+        lines += ['## The tissue structure', '',
+                  f'Model {dynamic[0]} fitted with each structure of the tissue state; the lowest '
+                  'RMSE is kept (`--tissue` fixes one).', '',
+                  '| structure | RMSE [mN] | tissue_stiffness [N/m] | tissue_damping [N s/m] | |',
+                  '|---|---|---|---|---|']
+        for name, fit in tried.items():
+            lines.append(f'| {name} | {1e3 * fit.rmse:.1f} | '
+                         f'{fit.values.get("tissue_stiffness", 0.0):.4g} | '
+                         f'{fit.values.get("tissue_damping", 0.0):.4g} | '
+                         f'{"chosen" if name == chosen else ""} |')
+        lines.append('')
     for rec in recordings:
         forces = simulated[rec.name]
         rep.plot_loops(report / f'loops_{rec.name}.png', f'{rec.name}: friction-velocity loops',
@@ -377,6 +431,8 @@ def _fit_and_write(args: argparse.Namespace, started: float, client: Any, paths:
           + (f' (not determined by these bags: {", ".join(pooled[best].undetermined)})'
              if best in dynamic and pooled[best].undetermined else '')
           + (f'; a1s = {a1s:g} 1/s' if slow_gains else '')
+          + (f'; tissue {chosen} ({", ".join(f"{n} {1e3 * f.rmse:.1f} mN" for n, f in tried.items())})'
+             if tried else '')
           + f'; {time.monotonic() - started:.1f} s -> {output}, {report / "report.md"}')
     return 0
 
