@@ -3,10 +3,11 @@
 Every bag under ``bags/`` that carries ``/needle/sim/truth`` is run offline through the estimator
 core that ``process_bag`` runs (:func:`needle_force_estimator.offline.estimate`, the same code,
 with process_bag's default velocity and, in the ``'detected'`` contact mode, its entry at the
-puncture itself), once with the paper-faithful parameters (``paper_*.yaml``) and once with the suite's: the preset
-identify fitted under the suite's model, the default (``gellan_*.yaml`` from the identification
-bags, ``porcine_liver.yaml`` from the insertions' retractions, ``porcine_tissue.yaml`` from the
-calibration strokes; no simulator value enters them). Printed per bag and configuration:
+puncture itself), once with the paper-faithful parameters (``paper_*.yaml``) and once with
+the suite's: the preset identify fitted under the suite's model, the default (``gellan_*.yaml``
+from the identification bags, ``porcine_liver.yaml`` from the insertions' retractions,
+``porcine_tissue.yaml`` from the calibration strokes; no simulator value enters them). Printed
+per bag and configuration:
 
 * friction RMSE [mN] (``CuttingForce.friction_force`` against truth ``friction_force``);
 * tip-force RMSE [mN] per truth phase (``CuttingForce.cutting_force`` against truth

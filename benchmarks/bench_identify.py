@@ -1,4 +1,4 @@
-"""Identification speed: a Model III-B fit on four cycles at 200 Hz (issue 10: <= 10 s).
+"""Identification speed: a Model III-B fit on four cycles at 200 Hz (target: <= 10 s).
 
 Simulates the preset ``gellan_a_needle_a`` (002 Table 1 case 1: 0.05 Hz, 25 mm, its four
 cycles: 80 s of motion, 16 500 wrench samples at 200 Hz) with the simulator core, builds the

@@ -129,13 +129,15 @@ def wait_for_messages(ros: RosContext, topic: str, msg_type: type, count: int, t
 class RosProcess:
     """An executable started through ``ros2 run`` in its own process group, stopped cleanly.
 
-    Output goes to a log file (``self.log_path``) so a full pipe never blocks the child;
-    ``output()`` reads it back for assertions and failure messages.
+    Output goes to a log file (``self.log_path``, in ``log_dir`` or the temporary directory) so
+    a full pipe never blocks the child; ``output()`` reads it back for assertions and failure
+    messages.
     """
 
     def __init__(self, package: str, executable: str, args: Sequence[str] = (),
                  *, ros_args: Sequence[str] = (), env: dict[str, str] | None = None,
-                 cwd: str | Path | None = None, prefix: str | None = None) -> None:
+                 cwd: str | Path | None = None, prefix: str | None = None,
+                 log_dir: str | Path | None = None) -> None:
         ros2 = shutil.which('ros2')
         if ros2 is None:
             raise RuntimeError('no ros2 command on PATH: run `source env.sh` first')
@@ -146,7 +148,8 @@ class RosProcess:
         if ros_args:
             cmd += ['--ros-args', *ros_args]
         self.cmd = cmd
-        fd, name = tempfile.mkstemp(prefix=f'{executable}-', suffix='.log')
+        fd, name = tempfile.mkstemp(prefix=f'{executable}-', suffix='.log',
+                                    dir=None if log_dir is None else str(log_dir))
         self.log_path = Path(name)
         self._log = os.fdopen(fd, 'w')
         self.proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT,

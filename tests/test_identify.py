@@ -1,10 +1,10 @@
 """``identify`` end to end: reference bags -> FITTED -> predict, bad input, FITTED in the nodes.
 
-Acceptance of issue 10: on the reference identification bag (distributed tissue) identify ->
-predict on the prediction bags reproduces 002's finding (Model III-B predicts better than Model
-II, and Model II is no better than Model I), the fitted Model III-B predicts within 25 % of the
-RMSE of the simulator's true lumped parameters, and with the simulator's lumped Model III-B
-truth the fit recovers the true parameters.
+The identification's acceptance: on the reference identification bag (distributed tissue)
+identify -> predict on the prediction bags reproduces 002's finding (Model III-B predicts better
+than Model II, and Model II is no better than Model I), the fitted Model III-B predicts within
+25 % of the RMSE of the simulator's true lumped parameters, and with the simulator's lumped
+Model III-B truth the fit recovers the true parameters.
 """
 
 from __future__ import annotations

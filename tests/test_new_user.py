@@ -1,4 +1,4 @@
-"""A new user's first hour (issue 11), one test group per numbered point.
+"""A new user's first hour, one test group per point a newcomer tripped over.
 
 Each test starts the installed executable the way the README says, makes the mistake a newcomer
 makes, and asserts the one-line message and exit code, or reads the applied values back over the
@@ -239,6 +239,51 @@ def test_misspelt_key_in_node_section_refused_by_pipeline(tmp_path: Path) -> Non
     path.write_text('/**/friction_estimator:\n  ros__parameters:\n    sigma_0: 1000.0\n')
     line = one_line_error(run(EST, 'needle_pipeline', '--ros-args', '--params-file', str(path)))
     assert "sigma_0: unknown parameter of friction_estimator; did you mean 'sigma0'?" in line
+
+
+SHARED = ('/**:\n  ros__parameters:\n    fast_gains: [40.0, 400.0]\n'
+          '    slow_gains: [9.0, 20.25]\n    joint: needle_insertion\n')
+
+
+@pytest.mark.parametrize('executable', ['velocity_observer', 'friction_estimator',
+                                        'cutting_estimator', 'needle_pipeline'])
+def test_a_shared_section_reaches_the_nodes_that_declare_its_keys(
+        ros: RosContext, tmp_path: Path, executable: str) -> None:
+    # one file with a /** section for all nodes, as ROS 2 users keep: each node takes the
+    # names it declares (needle_pipeline: in its stages) and starts; a misspelling still stops
+    path = tmp_path / 'shared.yaml'
+    path.write_text(SHARED)
+    with RosProcess(EST, executable, ros_args=['--params-file', str(path)]) as proc:
+        # the start line comes at the end of the node's construction, after the name checks
+        assert ros.spin_until(lambda: f'{executable}: ' in proc.output()
+                              or proc.returncode is not None, 60.0), proc.output()
+        assert proc.returncode is None, proc.output()
+        if executable == 'velocity_observer':
+            assert 'fast_gains=[40.0, 400.0]*' in proc.output(), proc.output()
+    path.write_text(SHARED + '    sigam0: 5.0\n')
+    line = one_line_error(run(EST, executable, '--ros-args', '--params-file', str(path)))
+    assert "sigam0: unknown parameter" in line and "did you mean 'sigma0'?" in line, line
+
+
+def test_process_bag_takes_a_shared_section(tmp_path: Path) -> None:
+    from needle_force_estimator.offline import load_configs
+
+    path = tmp_path / 'shared.yaml'
+    path.write_text(SHARED)
+    configs = load_configs(path)
+    assert configs.observer.fast_gains == (40.0, 400.0)
+    assert configs.observer.slow_gains == (9.0, 20.25)
+    path.write_text(SHARED + '    sigam0: 5.0\n')
+    line = one_line_error(run(EST, 'process_bag', str(BAGS / 'insert_25mm_s'),
+                              str(tmp_path / 'out'), '--params-file', str(path), '--quiet'))
+    assert "did you mean 'sigma0'?" in line, line
+
+
+def test_a_stage_name_without_its_prefix_is_suggested() -> None:
+    line = one_line_error(run(EST, 'needle_pipeline', '--ros-args', '-p', 'model:=II'))
+    assert "did you mean 'friction.model'?" in line, line
+    line = one_line_error(run(EST, 'needle_pipeline', '--ros-args', '-p', 'sigma0:=5.0'))
+    assert "did you mean 'friction.sigma0'?" in line, line
 
 
 def test_misspelt_parameter_refused_at_run_time(ros: RosContext) -> None:

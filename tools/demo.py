@@ -1,9 +1,12 @@
 """README command 1: the demo pipeline, scored against the simulator's ground truth.
 
 robot_sim (insert-hold-retract into the porcine preset, sim time) -> velocity_observer ->
-friction_estimator (Model III-B) -> cutting_estimator, each a separate ``ros2 run`` process,
-every topic recorded to a bag under ``bags/demo/``; then one table: RMSE and max error of
-velocity, friction and cutting force against the truth, and the samples processed.
+friction_estimator (Model III-B) -> cutting_estimator, each a separate ``ros2 run`` process
+with the suite's estimator (the preset identify fitted from a calibration recording), every
+topic recorded to a bag under ``bags/demo/``; then one table: the RMSE of velocity, friction
+and tip force against the truth, beside what the papers' estimator (``paper_<preset>.yaml``,
+run by ``process_bag`` on the same recorded inputs) gets. The processes' logs go next to the
+bag; the last ``--keep`` runs are kept.
 
     python tools/demo.py [--real-time-factor R] [--pipeline] [--keep N]
 """
@@ -12,10 +15,13 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / 'tests'))
@@ -36,7 +42,10 @@ def main() -> int:
                         'default, is the fastest the four processes keep up with on 2 cores)')
     parser.add_argument('--pipeline', action='store_true',
                         help='run the three estimators as one needle_pipeline process')
-    parser.add_argument('--preset', default='porcine_tissue')
+    parser.add_argument('--preset', default='porcine_tissue',
+                        help='robot_sim preset and estimator preset (default: %(default)s)')
+    parser.add_argument('--keep', type=int, default=3,
+                        help='demo runs kept under bags/demo/ (default: %(default)s)')
     args = parser.parse_args()
     isolate_environment()
     params = _share('needle_force_estimator') / 'config' / f'{args.preset}.yaml'
@@ -44,17 +53,20 @@ def main() -> int:
         print(f'demo: no estimator parameters for preset {args.preset} ({params})')
         return 1
     bag = ROOT / 'bags' / 'demo' / time.strftime(f'{args.preset}_%Y%m%d_%H%M%S')
-    bag.parent.mkdir(parents=True, exist_ok=True)
+    logs = bag.with_suffix('.logs')
+    logs.mkdir(parents=True, exist_ok=True)
     sim_time = ['-p', 'use_sim_time:=true']
     procs: list[RosProcess] = []
     try:
         procs.append(RosProcess('needle_force_estimator', 'bag_recorder',
-                                ['-o', str(bag), '-e', '^/needle/'], ros_args=sim_time))
+                                ['-o', str(bag), '-e', '^/needle/'], ros_args=sim_time,
+                                log_dir=logs))
         stages = ['needle_pipeline'] if args.pipeline else [
             'velocity_observer', 'friction_estimator', 'cutting_estimator']
         for exe in stages:
             procs.append(RosProcess('needle_force_estimator', exe,
-                                    ros_args=[*sim_time, '--params-file', str(params)]))
+                                    ros_args=[*sim_time, '--params-file', str(params)],
+                                    log_dir=logs))
         time.sleep(2.0)
         for proc in procs:
             if proc.returncode is not None:
@@ -65,7 +77,7 @@ def main() -> int:
         sim = RosProcess('needle_robot_sim', 'robot_sim', ros_args=[
             *sim_time, '-p', f'preset:={args.preset}',
             '-p', f'real_time_factor:={args.real_time_factor}', '-p', 'start_delay:=0.5',
-            '-p', 'wait_for_subscribers:=2'])  # the recorder and an estimator
+            '-p', 'wait_for_subscribers:=2'], log_dir=logs)  # the recorder and an estimator
         code = sim.wait(timeout=600)
         print(sim.output().strip().splitlines()[-1])
         if code != 0:
@@ -74,17 +86,32 @@ def main() -> int:
     finally:
         for proc in reversed(procs):
             proc.stop(timeout=60.0)  # the recorder drains its queue before closing the bag
-    for proc in procs:
-        if os.environ.get('NEEDLE_DEMO_VERBOSE'):
+    if os.environ.get('NEEDLE_DEMO_VERBOSE'):
+        for proc in procs:
             print(proc.output())
-        tail = [line for line in proc.output().splitlines()
-                if 'samples' in line or 'published' in line or 'bag_recorder' in line
-                or line.startswith('  /')]
-        print('\n'.join(tail))
+    for proc in procs:  # each node's start line and its summary, in start order
+        lines = [line for line in proc.output().splitlines()
+                 if ('samples' in line or 'published' in line or ' (* = ' in line)
+                 and 'WARN' not in line]
+        for line in lines:
+            print('  ' + line.split(']: ', 1)[-1])
     from needle_force_estimator import evaluation
-    scores = evaluation.score(evaluation.read_topics(str(bag)))
-    print(f'\nEstimates against the ground truth ({bag.relative_to(ROOT)}):')
-    print(evaluation.table(scores))
+    suite = {s_.label: s_ for s_ in evaluation.score(evaluation.read_topics(str(bag)))}
+    paper = _paper_scores(bag, _share('needle_force_estimator') / 'config'
+                          / f'paper_{args.preset}.yaml')
+    print(f'\nEstimates against the ground truth ({bag.relative_to(ROOT)}): RMSE, the suite\'s '
+          "estimator live beside the papers' (process_bag with paper_"
+          f'{args.preset}.yaml on the same recorded inputs); lower is better')
+    print(f'  {"":<30}{"suite (live)":>14}{"papers":>10}{"papers / suite":>16}')
+    for label, ours in suite.items():
+        theirs = paper.get(label)
+        cells = f'{ours.rmse:>14.3f}'
+        if theirs is not None:
+            cells += f'{theirs.rmse:>10.3f}{theirs.rmse / ours.rmse if ours.rmse else 0.0:>15.1f}x'
+        print(f'  {label:<30}{cells}')
+    print('  (friction: the shaft friction; tip force: what the needle tip feels, the cutting '
+          'force and the deformation before a puncture; velocities against the needle\'s and '
+          'the relative velocity)')
     rrd = bag.with_suffix('.rrd')
     res = subprocess.run(['ros2', 'run', 'needle_force_estimator', 'rerun_view', '--bag',
                           str(bag), '--save', str(rrd)], capture_output=True, text=True,
@@ -94,7 +121,35 @@ def main() -> int:
     else:
         print(f'\nrerun_view failed ({res.returncode}): {res.stderr.strip()[-500:]}')
         return 1
+    _keep_last(bag.parent, args.keep)
     return 0
+
+
+def _paper_scores(bag: Path, params: Path) -> dict[str, Any]:
+    """The papers' estimator on the run's recorded inputs (process_bag), scored likewise."""
+    from needle_force_estimator import evaluation
+
+    with tempfile.TemporaryDirectory(prefix='demo-paper-') as tmp:
+        out = Path(tmp) / 'paper'
+        res = subprocess.run(['ros2', 'run', 'needle_force_estimator', 'process_bag', str(bag),
+                              str(out), '--params-file', str(params), '--quiet'],
+                             capture_output=True, text=True, stdin=subprocess.DEVNULL)
+        if res.returncode != 0:
+            print(f'demo: process_bag with {params.name} failed: {res.stderr.strip()[-300:]}')
+            return {}
+        return {s.label: s for s in evaluation.score(evaluation.read_topics(str(out)))}
+
+
+def _keep_last(folder: Path, keep: int) -> None:
+    """Remove all but the newest ``keep`` runs (bag, .rrd, .logs); say what is left."""
+    runs = sorted({p.name.split('.')[0] for p in folder.iterdir()})
+    for old in runs[:max(len(runs) - keep, 0)]:
+        for path in folder.glob(f'{old}*'):
+            shutil.rmtree(path) if path.is_dir() else path.unlink()
+    size = sum(f.stat().st_size for f in folder.rglob('*') if f.is_file())
+    kept = min(len(runs), keep)
+    print(f'{folder.relative_to(ROOT)}/: the last {kept} run(s), {size / 1e6:.0f} MB '
+          f'(python tools/demo.py --keep N)')
 
 
 if __name__ == '__main__':

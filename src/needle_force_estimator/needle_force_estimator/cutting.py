@@ -29,7 +29,7 @@ than ``puncture_speed_ratio`` times its speed at that maximum (a drop caused by 
 stopping is not a puncture). Any motion other than advancing into uncut tissue disarms the
 detector; it re-arms with a new trough.
 
-Beyond 003 (issue 15; off at the default ``puncture_step`` 0, on in the suite's presets): a rupture
+Beyond 003 (off at the default ``puncture_step`` 0, on in the suite's presets): a rupture
 is a discontinuity, so with the same rise and speed conditions the first puncture (the surface)
 is also declared on the sample where the unsmoothed ``force.z - m a`` departs from the line
 through its last two samples by at least ``puncture_step``, either way, after a rise of at least

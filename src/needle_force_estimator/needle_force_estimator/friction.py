@@ -52,10 +52,11 @@ The suite's estimator goes beyond the papers and is the default; the papers' est
   ``tissue_engagement='contact'`` the dragged tissue's k_t and c_t scale with L / thickness, and
   while the tip is inside (L < thickness) the tissue carries its surface: the loaded contact is
   ``L - x_t`` (a shaft through the slab keeps L: both faces move).
-- ``velocity_filter`` > 0 (default 2 ms): the velocity terms (and the tissue's relative velocity) take the
-  encoder's own velocity, the step's displacement over dt through a first-order low-pass of that
-  time constant (a few ms: a few encoder counts of noise, far less lag than an observer's), instead
-  of the velocity given (the live observers'; offline the zero-lag one is as good).
+- ``velocity_filter`` > 0 (default 2 ms): the velocity terms (and the tissue's relative velocity)
+  take the encoder's own velocity, the step's displacement over dt through a first-order low-pass
+  of that time constant (a few ms: a few encoder counts of noise, far less lag than an
+  observer's), instead of the velocity given (the live observers'; offline the zero-lag one is
+  as good).
 
 One implementation of each equation (plain module-level scalar ``math`` code in
 :mod:`.friction_kernels`) serves the per-sample :meth:`FrictionModel.update` (run as Python) and
@@ -596,8 +597,8 @@ class FrictionModel:
                              position: float) -> FrictionOutput | None:
         tissue = self._tissue_args
         if self._count is not None:
-            k_t, c_t, _, *rest = tissue
-            tissue = (k_t, c_t, self._count.learn(position), *rest)
+            k_t, c_t, _, rate_by_step, engaged, tau = tissue
+            tissue = (k_t, c_t, self._count.learn(position), rate_by_step, engaged, tau)
         status, z, force, load, x_t, u, y, w = SAMPLE_DISPLACEMENT(
             self._z, self._last_stamp, self._initialized, self._last_position, self._x_t,
             self._u, self._w, stamp, velocity, position, contact_length, *self._args, *tissue,

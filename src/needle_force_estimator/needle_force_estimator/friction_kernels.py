@@ -303,7 +303,7 @@ def _kernel(
 
 
 # --------------------------------------------------------------------------- displacement drive
-# Beyond the papers (issue 15): the bristle state follows the measured (encoder) displacement,
+# Beyond the papers: the bristle state follows the measured (encoder) displacement,
 # which has no lag; only g(v), sigma1 dz/dt and sigma2 v take a velocity. Optionally the tissue is
 # a massless Kelvin-Voigt body (stiffness k_t, damping c_t) dragged by the friction, so the
 # relative motion is the needle's minus the tissue's.

@@ -420,12 +420,18 @@ class Fit:
 
 def _undetermined(spread: dict[str, tuple[float, float]],
                   correlation: dict[str, tuple[str, float]],
-                  scale: dict[str, float]) -> tuple[str, ...]:
-    """:attr:`Fit.undetermined` from the spread, the correlations and the starts' scales."""
+                  scale: dict[str, float], at_bound: frozenset[str] = frozenset()
+                  ) -> tuple[str, ...]:
+    """:attr:`Fit.undetermined` from the spread, the correlations and the starts' scales.
+
+    A parameter the optimum leaves at a bound is undetermined too: the bound places it there,
+    not the data.
+    """
     out = []
     for name, (low, high) in spread.items():
         wide = high > WIDE_SPREAD * low and high > AT_ZERO * scale[name]
-        if wide or abs(correlation.get(name, ('', 0.0))[1]) > STRONG_CORRELATION:
+        if (wide or name in at_bound
+                or abs(correlation.get(name, ('', 0.0))[1]) > STRONG_CORRELATION):
             out.append(name)
     return tuple(out)
 
@@ -682,10 +688,11 @@ def fit_model(segments: Sequence[Segment], model: str, base: FrictionConfig, *,
               for name in node_names}
     start_values = [_to_values(layout, x0) for x0 in vectors]
     largest = {name: max(abs(v[name]) for v in start_values) for name in node_names}
-    correlation = _correlation(node_names, np.asarray(best.jac, dtype=np.float64),
-                               np.asarray(best.active_mask))
+    active = np.asarray(best.active_mask)
+    correlation = _correlation(node_names, np.asarray(best.jac, dtype=np.float64), active)
+    at_bound = frozenset(node_names[i] for i in np.flatnonzero(active != 0))
     return Fit(model, values, rmse, n, len(vectors), count[0], spread, correlation,
-               _undetermined(spread, correlation, largest))
+               _undetermined(spread, correlation, largest, at_bound))
 
 
 def fit_karnopp_model(segments: Sequence[Segment]) -> Fit:

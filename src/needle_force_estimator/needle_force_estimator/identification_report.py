@@ -154,7 +154,8 @@ def determination_table(model: str, fit: Any) -> str:
     for name, (low, high) in fit.spread.items():
         other = fit.correlation.get(name)
         corr = f'{other[1]:+.3f} with {other[0]}' if other else '- (at a bound)'
-        verdict = '**no**' if name in fit.undetermined else 'yes'
+        verdict = ('yes' if name not in fit.undetermined else
+                   '**no** (at a bound)' if not other and len(fit.correlation) else '**no**')
         lines.append(f'| {name} | {PARAMETER_UNITS.get(name, "")} | {_fmt(low)} .. '
                      f'{_fmt(high)} | {corr} | {verdict} |')
     return '\n'.join(lines)

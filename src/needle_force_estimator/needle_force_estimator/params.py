@@ -403,9 +403,18 @@ def check_hurwitz(name: str, value: object) -> tuple[float, float]:
 
 
 def closest_name(name: str, known: Iterable[str]) -> str | None:
-    """The known name closest to ``name`` (difflib), or None when none is close."""
-    matches = difflib.get_close_matches(name, list(known), n=1, cutoff=0.6)
-    return matches[0] if matches else None
+    """The known name closest to ``name`` (difflib), or None when none is close.
+
+    A prefixed name whose last part is ``name`` (or close to it) counts too: ``model`` ->
+    ``friction.model`` (needle_pipeline's stages).
+    """
+    names = list(known)
+    matches = difflib.get_close_matches(name, names, n=1, cutoff=0.6)
+    if matches:
+        return matches[0]
+    tails = {n.rsplit('.', 1)[-1]: n for n in reversed(names) if '.' in n}
+    matches = difflib.get_close_matches(name.rsplit('.', 1)[-1], list(tails), n=1, cutoff=0.8)
+    return tails[matches[0]] if matches else None
 
 
 def unknown_message(name: str, known: Iterable[str], *, what: str = 'parameter',
@@ -457,6 +466,60 @@ def _flatten(prefix: str, tree: Mapping[str, object], out: dict[str, object]) ->
             out[name] = value
 
 
+def yaml_error(path: Path, error: Exception) -> str:
+    """One line for an unreadable or malformed parameter file.
+
+    ``FILE:LINE:COLUMN: problem`` where the YAML parser marks the place (1-based, as editors
+    count).
+    """
+    mark = getattr(error, 'problem_mark', None) or getattr(error, 'context_mark', None)
+    problem = getattr(error, 'problem', None) or getattr(error, 'strerror', None)
+    if mark is not None:
+        context = getattr(error, 'context', None)
+        text = f'{problem}' + (f' ({context})' if context else '')
+        return f'parameter file {path}:{mark.line + 1}:{mark.column + 1}: {text}'
+    first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+    return f'parameter file {path}: {problem or first}'
+
+
+def _is_wildcard(key: object) -> bool:
+    return str(key).strip() in ('/**', '**')
+
+
+def wildcard_parameters(paths: Sequence[str | Path]) -> dict[str, object]:
+    """The ``/**`` sections' parameters of parameter files, merged in order (flattened)."""
+    out: dict[str, object] = {}
+    for path in paths:
+        document = read_parameter_document(path)
+        for key in document:
+            entry = document[key]
+            if _is_wildcard(key) and isinstance(entry, Mapping) and isinstance(
+                    entry.get('ros__parameters'), Mapping):
+                _flatten('', entry['ros__parameters'], out)
+    return out
+
+
+def wildcard_targets(name: str, known: Mapping[str, Iterable[str]]) -> list[str] | None:
+    """The stages a ``/**`` parameter reaches (None: a misspelling).
+
+    Each stage that declares it (a ``stage.key`` name: that stage); ``[]`` for another node's
+    parameter (close to none of the suite's names); None for a misspelling (close to one of
+    them, but none declares it exactly).
+
+    ROS 2 gives a ``/**`` section to every node and each node takes the names it declares, so
+    one file can serve a whole system; only a name no node of the suite declares is refused.
+    """
+    stage, _, key = name.partition('.')
+    if key and stage in known and key in set(known[stage]):
+        return [stage]
+    targets = [stage for stage, names in known.items() if name in set(names)]
+    if targets:
+        return targets
+    every = {n for names in known.values() for n in names}
+    every |= {f'{stage}.{n}' for stage, names in known.items() for n in names}
+    return None if closest_name(name, every) is not None else []
+
+
 def _matching_keys(document: Mapping[str, object], node_name: str) -> list[str]:
     """Keys of a parameter file that apply to a node, wildcards first (rcl's precedence).
 
@@ -470,7 +533,8 @@ def _matching_keys(document: Mapping[str, object], node_name: str) -> list[str]:
     return wildcard + own
 
 
-def load_parameter_file(path: str | Path, node_name: str) -> dict[str, object]:
+def load_parameter_file(path: str | Path, node_name: str, *,
+                        wildcard: bool = True) -> dict[str, object]:
     """Read a ROS 2 parameter YAML file and return the parameters of one node.
 
     The file has the form ``{node_name: {ros__parameters: {...}}}``. The wildcard key ``/**`` is
@@ -482,6 +546,7 @@ def load_parameter_file(path: str | Path, node_name: str) -> dict[str, object]:
     Args:
         path: The YAML file.
         node_name: Node name, without namespace (e.g. ``'friction_estimator'``).
+        wildcard: Include the ``/**`` sections (False: the node's own sections only).
 
     Returns:
         Parameter name -> value.
@@ -494,12 +559,14 @@ def load_parameter_file(path: str | Path, node_name: str) -> dict[str, object]:
     try:
         document = yaml.safe_load(file_path.read_text(encoding='utf-8'))
     except (OSError, yaml.YAMLError) as error:
-        raise ConfigError(f'parameter file {file_path}: {error}') from error
+        raise ConfigError(yaml_error(file_path, error)) from error
     if not isinstance(document, Mapping):
         raise ConfigError(f'parameter file {file_path}: top level must be a map of node names')
     result: dict[str, object] = {}
     found = False
     for key in _matching_keys(document, node_name):
+        if not wildcard and _is_wildcard(key):
+            continue
         entry = document[key]
         if not isinstance(entry, Mapping) or not isinstance(
             entry.get('ros__parameters'), Mapping
@@ -509,7 +576,7 @@ def load_parameter_file(path: str | Path, node_name: str) -> dict[str, object]:
             )
         _flatten('', entry['ros__parameters'], result)
         found = True
-    if not found:
+    if not found and wildcard:
         raise ConfigError(
             f'parameter file {file_path}: no entry for node {node_name!r} or /** '
             f'(found {", ".join(repr(k) for k in document)})'
@@ -563,8 +630,7 @@ def read_parameter_document(path: str | Path) -> Mapping[str, object]:
     try:
         document = yaml.safe_load(file_path.read_text(encoding='utf-8'))
     except (OSError, yaml.YAMLError) as error:
-        first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
-        raise ConfigError(f'parameter file {file_path}: {first}') from error
+        raise ConfigError(yaml_error(file_path, error)) from error
     if not isinstance(document, Mapping):
         raise ConfigError(f'parameter file {file_path}: top level must be a map of node names')
     for key in document:
@@ -613,15 +679,31 @@ def stage_parameters(paths: Sequence[str | Path],
     for path in paths:
         document = read_parameter_document(path)
         found = False
+        # the /** sections first (every node takes the names it declares), then the pipeline's
+        # own, then the separate nodes' (rcl's precedence)
+        for name, value in wildcard_parameters([path]).items():
+            found = True
+            if is_generic_ros_parameter(name):
+                out[''][name] = value
+                continue
+            if known is None:
+                continue
+            targets = wildcard_targets(name, known)
+            if targets is None:
+                every = [n for names in known.values() for n in names]
+                raise ConfigError(f'parameter file {path}: ' + unknown_message(
+                    name, every, context='any node of the suite (section /**)'))
+            for target in targets:
+                out[target][name.partition('.')[2] if name.partition('.')[0] == target
+                            and name.partition('.')[2] else name] = value
         sections: list[tuple[str, str, dict[str, object]]] = []
-        if _matching_keys(document, 'needle_pipeline'):
+        if [k for k in _matching_keys(document, 'needle_pipeline') if not _is_wildcard(k)]:
             sections.append(('needle_pipeline', '',
-                             load_parameter_file(path, 'needle_pipeline')))
+                             load_parameter_file(path, 'needle_pipeline', wildcard=False)))
         for node, stage in PIPELINE_PREFIXES.items():
-            own = [key for key in _matching_keys(document, node)
-                   if str(key).strip() not in ('/**', '**')]
+            own = [key for key in _matching_keys(document, node) if not _is_wildcard(key)]
             if own:
-                sections.append((node, stage, load_parameter_file(path, node)))
+                sections.append((node, stage, load_parameter_file(path, node, wildcard=False)))
         for node, stage, values in sections:
             found = True
             for name, value in values.items():

@@ -43,6 +43,8 @@ from .params import (
     is_generic_ros_parameter,
     read_parameter_document,
     unknown_message,
+    wildcard_parameters,
+    wildcard_targets,
 )
 
 
@@ -261,6 +263,25 @@ def _declared(node: Node) -> list[str]:
     return sorted(node._parameters)  # noqa: SLF001 - rclpy has no list of declared names
 
 
+def _wildcard_names() -> dict[str, list[str] | None]:
+    """The ``/**`` names of this process's ``--params-file`` files -> the stages taking them.
+
+    As :func:`~.params.wildcard_targets` (None: a misspelling no node declares).
+    """
+    from .cutting import CuttingConfig
+    from .friction import FrictionConfig
+    from .observer import ObserverConfig
+
+    known = {'observer': ObserverConfig.parameter_names(),
+             'friction': FrictionConfig.parameter_names(),
+             'cutting': CuttingConfig.parameter_names()}
+    try:
+        names = wildcard_parameters(params_files(sys.argv))
+    except ConfigError:
+        return {}
+    return {name: wildcard_targets(name, known) for name in names}
+
+
 def guard_parameter_names(node: Node) -> None:
     """Refuse parameter names the node does not declare, naming the closest declared one.
 
@@ -277,8 +298,11 @@ def guard_parameter_names(node: Node) -> None:
     if getattr(node, '_needle_names_guarded', False):
         return
     node_name = node.get_name()
+    shared = _wildcard_names()
     for name in parameter_overrides(node):
         if not node.has_parameter(name) and not is_generic_ros_parameter(name):
+            if name in shared and shared[name] is not None:
+                continue  # a /** name another node of the suite (or of the system) takes
             raise SystemExit(f'{node_name}: '
                              + unknown_message(name, _declared(node), context=node_name))
     original = node.set_parameters_atomically

@@ -1,4 +1,4 @@
-"""The estimator's states beyond the papers (issue 15): displacement-driven bristles, the tissue
+"""The estimator's states beyond the papers: displacement-driven bristles, the tissue
 state, the encoder play operator and the zero-lag offline velocity.
 
 Checked against closed forms (the bristle equation in displacement form, math.md), against the

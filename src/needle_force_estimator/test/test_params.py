@@ -238,3 +238,30 @@ def test_help_text_lists_every_parameter() -> None:
     for stage, cls in pipeline_node.STAGES:
         for name in cls.schema():
             assert f'  {stage}.{name}' in text
+
+
+def test_a_malformed_parameter_file_is_named_with_its_line_and_column(tmp_path) -> None:
+    from needle_force_estimator.params import read_parameter_document
+
+    path = tmp_path / 'bad.yaml'
+    path.write_text('/**/friction_estimator:\n  ros__parameters:\n'
+                    '    fast_gains: [40.0, 400.0\n    model: II\n')
+    with pytest.raises(ConfigError, match=rf'^parameter file {path}:4:10: expected'):
+        read_parameter_document(path)
+
+
+def test_a_shared_section_reaches_the_stages_that_declare_its_keys(tmp_path) -> None:
+    from needle_force_estimator.params import stage_parameters
+
+    known = {'observer': ('fast_gains', 'joint'), 'friction': ('model', 'sigma0'),
+             'cutting': ('mass',)}
+    path = tmp_path / 'shared.yaml'
+    path.write_text('/**:\n  ros__parameters:\n    fast_gains: [40.0, 400.0]\n'
+                    '    friction.model: II\n    preset: porcine_liver\n'
+                    '/**/friction_estimator:\n  ros__parameters:\n    sigma0: 900.0\n')
+    staged = stage_parameters([path], known=known)
+    assert staged['observer'] == {'fast_gains': [40.0, 400.0]}
+    assert staged['friction'] == {'model': 'II', 'sigma0': 900.0}  # preset: another node's
+    path.write_text('/**:\n  ros__parameters:\n    sigam0: 5.0\n')
+    with pytest.raises(ConfigError, match="sigam0: unknown parameter.*did you mean 'sigma0'"):
+        stage_parameters([path], known=known)

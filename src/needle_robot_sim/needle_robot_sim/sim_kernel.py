@@ -330,8 +330,6 @@ def run_block(
         dm, tb, share = material_point(d, bodies, nb)
         tb_next = min(tb + 1, nb - 1)
         x_tip = (1.0 - share) * bodies[Body.POSITION, tb] + share * bodies[Body.POSITION, tb_next]
-        vrel_tip = v - ((1.0 - share) * bodies[Body.VELOCITY, tb]
-                        + share * bodies[Body.VELOCITY, tb_next])
 
         # ---- boundary deformation and rupture (SLS, 004 eq. 1)
         nextb = int(s[State.NEXT_BOUNDARY])

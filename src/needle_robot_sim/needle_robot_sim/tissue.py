@@ -64,7 +64,7 @@ LOAD_UNIFORM, LOAD_RIGHT, LOAD_ISOSCELES = 0, 1, 2
 LOAD_PROFILES = {'uniform': LOAD_UNIFORM, 'right': LOAD_RIGHT, 'isosceles': LOAD_ISOSCELES}
 #: ``tissue.friction_truth``: the distributed elements (default), or the estimators' own lumped
 #: Model III-B (002 eq. 17-19) as the truth, so that identification can be checked to recover
-#: known parameters (issue 10).
+#: known parameters (the identification tests).
 FRICTION_TRUTHS = ('distributed', 'lumped_iii_b')
 #: Columns of the (body, layer) group table, one row per group of elements sharing ``v_rel``:
 #: ``W = sum w_i``, ``S = sum w_i z_i``, the exact update ``z_i <- A + e z_i`` of the step (A

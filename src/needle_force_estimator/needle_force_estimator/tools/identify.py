@@ -12,7 +12,8 @@ The bags must hold back-and-forth motion with the needle in the tissue. A bag wh
 fresh tissue somewhere (an insertion, or a calibration stroke that goes deeper than its start)
 is scored where the tip is behind its deepest point (``--tip-free`` forces that for every bag).
 Without a tissue state in BASE the suite's model fits one (``tissue_stiffness``,
-``tissue_damping``): FITTED then runs the suite's estimator everywhere. FITTED is BASE plus the fitted values under the nodes' own keys (see
+``tissue_damping``, its structure chosen by the fit: ``--tissue``), so FITTED runs the suite's
+estimator everywhere. FITTED is BASE plus the fitted values under the nodes' own keys (see
 :mod:`needle_force_estimator.identification_report`); it loads unchanged into
 ``friction_estimator``, ``needle_pipeline`` and ``process_bag``. The report directory gets
 ``report.md`` (002 Tables 2-5, or Table 6 with ``--predict``) and PNG plots.
@@ -219,14 +220,18 @@ def _map(client: Any, function: Any, items: Sequence[Any], names: Sequence[str],
          quiet: bool, label: str) -> list[batch.Outcome]:
     """``function(item, *extra)`` for each item: on the Dask client, or here one after another.
 
-    Here an exception propagates; on Dask a failed item comes back as a failed outcome.
+    Either way an item that fails with :class:`~.batch.BagFailedError` (a bag that cannot be
+    used) comes back as a failed outcome; any other exception propagates here.
     """
     if client is not None:
         return batch.run_tasks(client, function, items, names, *extra, quiet=quiet, label=label)
     with _progress(len(items), label, quiet) as bar:
         outcomes = []
         for item, name in zip(items, names, strict=True):
-            outcomes.append(batch.Outcome(name, True, function(item, *extra), ''))
+            try:
+                outcomes.append(batch.Outcome(name, True, function(item, *extra), ''))
+            except batch.BagFailedError as exc:
+                outcomes.append(batch.Outcome(name, False, None, str(exc)))
             bar.update()
     return outcomes
 
@@ -306,11 +311,13 @@ def _fit_and_write(args: argparse.Namespace, started: float, client: Any, paths:
                     mass, (args.joint_topic, args.wrench_topic), args.tip_free,
                     quiet=args.quiet, label='bags')
     skipped = [o for o in outcomes if not o.ok]
-    for outcome in skipped:
-        print(f'identify: {outcome.name}: {outcome.error} (left out)', file=sys.stderr)
+    for outcome in skipped:  # one rule, here and on Dask: left out by name, the rest fitted
+        error = outcome.error.removeprefix(f'{outcome.name}: ')
+        print(f'identify: {outcome.name}: {error} (left out)', file=sys.stderr)
     recordings = [o.value for o in outcomes if o.ok]
     if not recordings:
-        raise ConfigError('no bag could be used (see above)')
+        raise ConfigError('no bag could be used: ' + '; '.join(
+            f'{o.name}: {o.error.removeprefix(f"{o.name}: ")}' for o in skipped))
 
     # -- slow observer (001)
     slow_gains = None
@@ -431,7 +438,8 @@ def _fit_and_write(args: argparse.Namespace, started: float, client: Any, paths:
           + (f' (not determined by these bags: {", ".join(pooled[best].undetermined)})'
              if best in dynamic and pooled[best].undetermined else '')
           + (f'; a1s = {a1s:g} 1/s' if slow_gains else '')
-          + (f'; tissue {chosen} ({", ".join(f"{n} {1e3 * f.rmse:.1f} mN" for n, f in tried.items())})'
+          + (f'; tissue {chosen} ('
+             + ', '.join(f'{n} {1e3 * f.rmse:.1f} mN' for n, f in tried.items()) + ')'
              if tried else '')
           + f'; {time.monotonic() - started:.1f} s -> {output}, {report / "report.md"}')
     return 0
@@ -499,8 +507,9 @@ def _identify_report(args: argparse.Namespace, recordings: Sequence[ident.Record
         lines += [rep.parameter_table(f'Model {model}', names_m, pooled[model].values,
                                       [f.values for f in cycle_fits[model]]), '',
                   f'Pooled fit RMSE {1e3 * pooled[model].rmse:.2f} mN over '
-                  f'{pooled[model].samples} samples ({pooled[model].starts} starts, '
-                  f'{pooled[model].evaluations} simulations).', '']
+                  f'{pooled[model].samples} samples ('
+                  + (f'{pooled[model].starts} starts, {pooled[model].evaluations} simulations'
+                     if pooled[model].evaluations else 'linear least squares, 002') + ').', '']
     lines += ['## How well the bags determine the parameters', '',
               f'Near-optimal starts: those within {100 * ident.NEAR_OPTIMUM:g} % of the best '
               'RMSE (with one start, or one near-optimal start, both ends are its value). '

@@ -11,7 +11,10 @@ CDR and written by a separate thread, so a slow disk never blocks the middleware
 reported when it grows and messages the middleware reports lost are counted per topic.
 SIGINT/SIGTERM (or ``--duration``) finish the file and the metadata and print per-topic counts.
 After a SIGKILL everything up to the last finished chunk stays readable; ``--repair BAG``
-rebuilds ``metadata.yaml`` from the ``.mcap`` files.
+rebuilds ``metadata.yaml`` from the ``.mcap`` files. When a ``/clock`` is published (a simulator,
+``bag_player``) and ``use_sim_time`` is not given, the recorder records in that simulated time,
+so the log times and ``starting_time`` match the stamps (``-p use_sim_time:=false`` keeps wall
+clock).
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from typing import Any
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from .. import bagio
 from ..ros_types import message_class, qos_to_dict, recording_qos
@@ -55,6 +59,7 @@ class BagRecorderNode(Node):
         self.handles: dict[str, bagio.TopicHandle] = {}
         self._subs: list[Any] = []
         self._backlog_warned = 0
+        self._clock_checked = False
         from ..diagnostics import NodeDiagnostics
         from ..ros_support import DropCounter
         # /diagnostics: messages received and lost per topic (the recorder's own account)
@@ -98,8 +103,33 @@ class BagRecorderNode(Node):
             return topic != '/rosout' and not topic.endswith('/_service_event')
         return self.pattern is not None and self.pattern.search(topic) is not None
 
+    def _follow_clock(self, topics: list[tuple[str, list[str]]]) -> None:
+        """A /clock published and use_sim_time not given: record in its (simulated) time.
+
+        Otherwise the log times (and the bag's starting_time) would be wall clock while the
+        messages' stamps are simulated. Switched only before the first message; later, warned.
+        """
+        if self._clock_checked or not any(t == '/clock' for t, _ in topics):
+            return
+        if not self.get_publishers_info_by_topic('/clock'):
+            return
+        self._clock_checked = True
+        from ..ros_support import parameter_overrides
+        if 'use_sim_time' in parameter_overrides(self) or self.get_parameter(
+                'use_sim_time').value:
+            return
+        if sum(self.received.values()):
+            self.get_logger().warning('/clock is published but this recorder records wall-clock '
+                                      'time (restart it with -p use_sim_time:=true)')
+            return
+        self.set_parameters([Parameter('use_sim_time', value=True)])
+        self.get_logger().info('/clock is published: recording its (simulated) time '
+                               '(-p use_sim_time:=false records wall-clock time)')
+
     def _discover(self) -> None:
-        for topic, types in self.get_topic_names_and_types():
+        topics = self.get_topic_names_and_types()
+        self._follow_clock(topics)
+        for topic, types in topics:
             if topic in self.handles or topic in self.skipped or not self._wants(topic):
                 continue
             typename = types[0]
