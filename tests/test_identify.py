@@ -200,7 +200,7 @@ def _write_bag(path: Path, *, joint: bool = True, wrench: bool = True,
     return path
 
 
-@pytest.mark.parametrize('case', ['no_wrench', 'no_joint', 'still', 'cutting', 'no_mass',
+@pytest.mark.parametrize('case', ['no_wrench', 'no_joint', 'still', 'one_way', 'no_mass',
                                   'missing', 'typo'])
 def test_bad_input_one_line_exit_2_nothing_written(tmp_path: Path, case: str):
     base = BASE
@@ -211,8 +211,8 @@ def test_bad_input_one_line_exit_2_nothing_written(tmp_path: Path, case: str):
         _write_bag(bag, joint=False)
     elif case == 'still':
         _write_bag(bag, moving=False)
-    elif case == 'cutting':
-        bag = BAGS / 'prediction_solid'
+    elif case == 'one_way':  # an insertion that cuts on and on, never backing off
+        bag = BAGS / 'velocity_modulated'
     elif case in ('no_mass', 'typo'):
         _write_bag(bag)
         doc = yaml.safe_load(BASE.read_text())
@@ -230,10 +230,21 @@ def test_bad_input_one_line_exit_2_nothing_written(tmp_path: Path, case: str):
     lines = [line for line in result.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and lines[0].startswith('identify: error:'), result.stderr
     expected = {'no_wrench': 'no wrench', 'no_joint': 'no joint states', 'still': 'no motion',
-                'cutting': 'cutting', 'no_mass': 'no needle mass', 'missing': 'no such bag',
+                'one_way': 'never reverses', 'no_mass': 'no needle mass', 'missing': 'no such bag',
                 'typo': 'sigma_0=1.0: unknown parameter'}
     assert expected[case] in lines[0]
     assert not (tmp_path / 'out').exists() and not (tmp_path / 'rep').exists()
+
+
+def test_a_bag_whose_tip_cuts_is_scored_where_it_is_free(tmp_path: Path):
+    # prediction_solid's first stroke cuts fresh Gellan: no flag needed, identify scores the
+    # samples with the tip behind its deepest point and says so
+    result = run_tool(str(BAGS / 'prediction_solid'), '--params-file', str(BASE), '--output',
+                      str(tmp_path / 'fitted.yaml'), '--report', str(tmp_path / 'rep'),
+                      '--model', 'II', '--no-cycles', '--starts', '1')
+    assert result.returncode == 0, result.stderr
+    assert ('prediction_solid: the tip cuts fresh tissue or the shaft leaves it: scored where '
+            'the tip is behind its deepest point (as --tip-free)') in result.stderr
 
 
 def test_lumped_iii_b_truth_is_recovered():

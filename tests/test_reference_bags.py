@@ -67,11 +67,13 @@ def test_topics_counts_and_qos(bag):
     steps = round(sim.duration / sim.dt)
     joints = topics[mrb.JOINT_TOPIC].count
     duration_s = reader.duration / 1e9
-    assert abs(joints - duration_s * 1000) <= 1  # 1 kHz over the bag's span
-    assert joints == steps
+    rate = 1000 / spec.joint_decimation  # 1 kHz, or a 500 Hz robot's
+    assert abs(joints - duration_s * rate) <= 1  # over the bag's span
+    assert joints == steps // spec.joint_decimation
     for name in SLOW_TOPICS:
         assert topics[name].count == steps // sim.config.wrench_decimation, name
-    assert reader.start_time == round(sim.dt * 1e9)  # simulated time from 0
+    # simulated time from 0: the first joint state at its first publishing step
+    assert reader.start_time == round(sim.dt * 1e9) * spec.joint_decimation
     assert reader.end_time == steps * round(sim.dt * 1e9)
     for name, _, qos in mrb.TOPICS:
         (offered,) = topics[name].qos
@@ -80,20 +82,22 @@ def test_topics_counts_and_qos(bag):
             mrb.JOINT_TOPIC, mrb.WRENCH_TOPIC, mrb.TRUTH_TOPIC) else 10)
 
 
-def _windows(reader, topic):
+def _windows(spec, reader, topic):
     start, end = reader.start_time, reader.end_time
     mid = (start + end) // 2
-    rate = 1_000_000 if topic == mrb.JOINT_TOPIC else 5_000_000
+    sim = mrb.Simulator(spec.parameters()).config
+    step = round(sim.dt * 1e9)
+    rate = step * (spec.joint_decimation if topic == mrb.JOINT_TOPIC else sim.wrench_decimation)
     for lo in (start, mid, end - SAMPLE * rate):
         yield from reader.messages([topic], start_ns=max(lo, start), stop_ns=lo + SAMPLE * rate)
 
 
 @pytest.mark.parametrize('topic', list(EXPECTED_TYPES))
 def test_sample_decodes(bag, topic):
-    _, reader = bag
+    spec, reader = bag
     n = 0
     last = -1
-    for message in _windows(reader, topic):
+    for message in _windows(spec, reader, topic):
         msg = reader.decode(message)
         assert msg is not None, (topic, message.timestamp_ns)
         stamp = msg.clock if topic == mrb.CLOCK_TOPIC else msg.header.stamp

@@ -68,7 +68,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -369,27 +369,15 @@ class FrictionConfig(ParameterConfig):
                                    "the tissue along the shaft is dragged); 'whole': constant "
                                    '(also with tissue_thickness 0).', choices=TISSUE_ENGAGEMENTS)
 
-    #: True when ``bristle_drive: auto`` fell back to the papers' estimator because no tissue
-    #: state is known (``tissue_damping < 0``): the nodes say so at start.
-    fallback: bool = field(default=False, init=False, compare=False, repr=False)
-
     def __post_init__(self) -> None:
-        """Validate, resolve the 'auto' options and normalise the whole set (ConfigError)."""
+        """Validate and normalise the whole set (raises ConfigError)."""
         self.validate_schema()
-        drive = self.bristle_drive
-        if drive == 'auto':
-            drive = 'displacement' if self.tissue_damping >= 0.0 else 'velocity'
-            object.__setattr__(self, 'bristle_drive', drive)
-            object.__setattr__(self, 'fallback', drive == 'velocity')
-        if self.velocity_source == 'auto':
-            object.__setattr__(self, 'velocity_source',
-                               'fast' if drive == 'displacement' else 'slow')
         if self.tissue_stiffness > 0.0 and not self.tissue_damping > 0.0:
             raise ConfigError(
                 f'tissue_damping={self.tissue_damping}: must be > 0 when tissue_stiffness='
                 f'{self.tissue_stiffness} > 0 (a massless tissue body needs damping)'
             )
-        if self.tissue_damping > 0.0 and self.bristle_drive != 'displacement':
+        if self.tissue_damping > 0.0 and self.drive != 'displacement':
             raise ConfigError(
                 f'tissue_damping={self.tissue_damping}: the tissue state needs '
                 "bristle_drive='displacement' (set tissue_damping: 0.0 for the papers' models)"
@@ -401,6 +389,26 @@ class FrictionConfig(ParameterConfig):
                 f'contact_length={self.contact_length}: must be > {MIN_CONTACT_LENGTH} '
                 "when contact_mode='fixed' (a zero fixed contact gives no friction)"
             )
+
+    @property
+    def drive(self) -> str:
+        """The bristle drive in use: ``bristle_drive``, 'auto' resolved (see :data:`BRISTLE_DRIVES`)."""
+        if self.bristle_drive != 'auto':
+            return self.bristle_drive
+        return 'displacement' if self.tissue_damping >= 0.0 else 'velocity'
+
+    @property
+    def source(self) -> str:
+        """The velocity in use: ``velocity_source``, 'auto' resolved (:data:`VELOCITY_SOURCES`)."""
+        if self.velocity_source != 'auto':
+            return self.velocity_source
+        return 'fast' if self.drive == 'displacement' else 'slow'
+
+    @property
+    def fallback(self) -> bool:
+        """True when ``bristle_drive: auto`` falls back to the papers' estimator: no tissue state
+        is known (``tissue_damping < 0``); the nodes say so at start."""
+        return self.bristle_drive == 'auto' and self.drive == 'velocity'
 
     @property
     def notice(self) -> str:
@@ -518,7 +526,7 @@ class FrictionModel:
             cfg.karnopp_viscous,
         )
         self._sample = SAMPLE
-        self._displacement = cfg.bristle_drive == 'displacement'
+        self._displacement = cfg.drive == 'displacement'
         if self._displacement:
             load_sample_displacement()  # at construction (node start), not at the first sample
         engaged = cfg.tissue_thickness if cfg.tissue_engagement == 'contact' else 0.0

@@ -214,7 +214,7 @@ def make_recording(name: str, joint_stamps: npt.ArrayLike, joint_positions: npt.
     return Recording(name, stamps, position, at(vel.velocity_fast), at(vel.velocity_slow),
                      at(vel.acceleration), f_wrench[keep], np.asarray(contact, dtype=np.float64),
                      float(mass), t_joint, q_joint, observer_config,
-                     friction_config.velocity_source)
+                     friction_config.source)
 
 
 def zero_lag_velocity(observer_config: ObserverConfig, friction_config: FrictionConfig) -> bool:
@@ -223,7 +223,7 @@ def zero_lag_velocity(observer_config: ObserverConfig, friction_config: Friction
     The suite's model (displacement-driven bristles) with ``offline_velocity: zero_lag``; the
     papers' models keep the live observers' velocity.
     """
-    return (friction_config.bristle_drive == 'displacement'
+    return (friction_config.drive == 'displacement'
             and observer_config.offline_velocity == 'zero_lag')
 
 
@@ -362,7 +362,7 @@ def simulate(recording: Recording, config: FrictionConfig) -> FloatArray:
     The displacement-driven model takes the encoder position too (its bristles and tissue
     state follow it).
     """
-    position = recording.position if config.bristle_drive == 'displacement' else None
+    position = recording.position if config.drive == 'displacement' else None
     run = friction.run(recording.stamps, recording.velocity, recording.contact_length, config,
                        position=position)
     return run.force
@@ -374,7 +374,7 @@ def fits_tissue(model: str, base: FrictionConfig) -> bool:
     The suite's dynamic models do (displacement-driven bristles; not Model I or Karnopp),
     unless the base declares the tissue rigid (``tissue_damping: 0``).
     """
-    return (base.bristle_drive == 'displacement' and model in ('II', 'III-A', 'III-B')
+    return (base.drive == 'displacement' and model in ('II', 'III-A', 'III-B')
             and base.tissue_damping != 0.0)
 
 

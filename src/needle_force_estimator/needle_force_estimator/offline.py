@@ -152,7 +152,7 @@ def estimate(configs: Configs, joint_stamps: npt.ArrayLike, joint_positions: npt
     ok = vel.valid
     vel_ok = observer.ObserverRun(*(column[ok] for column in vel))  # type: ignore[arg-type]
     stamps = t_joint[ok]
-    v_rel = vel_ok.velocity_slow if configs.friction.velocity_source == 'slow' \
+    v_rel = vel_ok.velocity_slow if configs.friction.source == 'slow' \
         else vel_ok.velocity_fast
     tracker = ContactTracker(configs.friction)
     contact = tracker.contact_lengths(vel_ok.position)  # 'detected': none until the entry

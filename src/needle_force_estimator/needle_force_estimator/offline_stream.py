@@ -133,7 +133,7 @@ class StreamingEstimator:
         self._joint_t = np.empty(0)  # stamps of the joint samples not yet covered
         self._friction = FrictionModel(configs.friction)
         self._tracker = ContactTracker(configs.friction)
-        self._use_slow = configs.friction.velocity_source == 'slow'
+        self._use_slow = configs.friction.source == 'slow'
         self.core = CuttingEstimator(configs.cutting)
         self._history = 2 * configs.cutting.buffer_capacity + 2
         self._est_t = np.empty(0)

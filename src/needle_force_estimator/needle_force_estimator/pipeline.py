@@ -35,7 +35,7 @@ class FrictionStage:
         self.config = config
         self.model = FrictionModel(config)
         self.contact = ContactTracker(config)
-        self._use_slow = config.velocity_source == 'slow'
+        self._use_slow = config.source == 'slow'
 
     def reconfigure(self, config: FrictionConfig) -> None:
         """Apply new parameters: the model restarts from rest; a detected entry is kept."""
@@ -43,7 +43,7 @@ class FrictionStage:
         self.config = config
         self.model = FrictionModel(config)  # restarts from rest (z = 0) with the new model
         self.contact = ContactTracker(config)
-        self._use_slow = config.velocity_source == 'slow'
+        self._use_slow = config.source == 'slow'
         if entry is not None and config.contact_mode == 'detected':
             self.contact.set_entry(entry)
 

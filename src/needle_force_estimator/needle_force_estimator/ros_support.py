@@ -263,18 +263,26 @@ def _declared(node: Node) -> list[str]:
     return sorted(node._parameters)  # noqa: SLF001 - rclpy has no list of declared names
 
 
+def _stage_names() -> dict[str, tuple[str, ...]]:
+    from .cutting import CuttingConfig
+    from .friction import FrictionConfig
+    from .observer import ObserverConfig
+
+    return {'observer': ObserverConfig.parameter_names(),
+            'friction': FrictionConfig.parameter_names(),
+            'cutting': CuttingConfig.parameter_names()}
+
+
+def _suite_names() -> list[str]:
+    return sorted({n for names in _stage_names().values() for n in names})
+
+
 def _wildcard_names() -> dict[str, list[str] | None]:
     """The ``/**`` names of this process's ``--params-file`` files -> the stages taking them.
 
     As :func:`~.params.wildcard_targets` (None: a misspelling no node declares).
     """
-    from .cutting import CuttingConfig
-    from .friction import FrictionConfig
-    from .observer import ObserverConfig
-
-    known = {'observer': ObserverConfig.parameter_names(),
-             'friction': FrictionConfig.parameter_names(),
-             'cutting': CuttingConfig.parameter_names()}
+    known = _stage_names()
     try:
         names = wildcard_parameters(params_files(sys.argv))
     except ConfigError:
@@ -303,6 +311,9 @@ def guard_parameter_names(node: Node) -> None:
         if not node.has_parameter(name) and not is_generic_ros_parameter(name):
             if name in shared and shared[name] is not None:
                 continue  # a /** name another node of the suite (or of the system) takes
+            if name in shared:  # a /** name no node of the suite declares: a misspelling
+                raise SystemExit(f'{node_name}: ' + unknown_message(
+                    name, _suite_names(), context='any node of the suite (section /**)'))
             raise SystemExit(f'{node_name}: '
                              + unknown_message(name, _declared(node), context=node_name))
     original = node.set_parameters_atomically

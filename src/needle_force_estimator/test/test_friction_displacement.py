@@ -394,14 +394,18 @@ def test_defaults_are_the_suites_estimator_once_the_tissue_is_known() -> None:
     # no tissue state known (the default): the papers' estimator, said at start; a tissue state
     # (or rigid tissue, tissue_damping 0) gives the suite's displacement-driven estimator
     unknown = FrictionConfig()
-    assert (unknown.bristle_drive, unknown.velocity_source, unknown.fallback) == \
+    assert (unknown.bristle_drive, unknown.velocity_source) == ('auto', 'auto')  # as declared
+    assert (unknown.drive, unknown.source, unknown.fallback) == \
         ('velocity', 'slow', True)
     assert 'tissue_damping' in unknown.notice
     for known in (FrictionConfig(tissue_damping=0.0),
                   FrictionConfig(tissue_stiffness=300.0, tissue_damping=100.0)):
-        assert (known.bristle_drive, known.velocity_source, known.fallback, known.notice) == \
+        assert (known.drive, known.source, known.fallback, known.notice) == \
             ('displacement', 'fast', False, '')
         assert known.velocity_filter == 0.002 and known.displacement_deadband < 0.0
     paper = FrictionConfig(**friction.PAPER_OPTIONS)  # type: ignore[arg-type]
-    assert (paper.bristle_drive, paper.velocity_source, paper.fallback) == \
+    # the declared values survive a round trip (a node's parameters, a FITTED file)
+    assert FrictionConfig.from_parameters({**unknown.to_parameters(),
+                                           'tissue_damping': 50.0}).drive == 'displacement'
+    assert (paper.drive, paper.source, paper.fallback) == \
         ('velocity', 'slow', False)

@@ -38,11 +38,11 @@ FIXTURE = Path(__file__).resolve().parent / 'data' / 'process_bag_outputs.json'
 NAMES = ['identification_case1', 'identification_case2', 'identification_case3',
          'identification_case4', 'insert_12mm_s', 'insert_1mm_s', 'insert_25mm_s',
          'prediction_dashed', 'prediction_solid', 'velocity_modulated']
-# Every bag with the defaults; the identification bags with their identified friction (batch
-# kernels, Model III); the insertions with the papers' porcine file ('detected' contact mode,
-# the per-sample pipeline). All with --causal: the papers' velocity, the behaviour recorded
-# before the restructuring (the suite's own defaults, zero-lag offline and the estimator
-# beyond the papers, are scored by benchmarks/accuracy.py and their own tests).
+# Every bag with the defaults (no tissue state known: the papers' estimator, the figures pinned
+# before the defaults became the suite's); the identification bags with the papers' case files
+# (batch kernels, Model III); the insertions with the papers' porcine file ('detected' contact
+# mode, the per-sample pipeline). All with --causal (the suite's estimator, zero-lag offline,
+# is scored by benchmarks/accuracy.py and its own tests).
 RUNS = [(name, None) for name in NAMES] + [
     (f'identification_case{k}', f'paper_case{k}.yaml') for k in (1, 2, 3, 4)] + [
     (name, 'paper_porcine_tissue.yaml')

@@ -311,10 +311,10 @@ def _fit_and_write(args: argparse.Namespace, started: float, client: Any, paths:
                     mass, (args.joint_topic, args.wrench_topic), args.tip_free,
                     quiet=args.quiet, label='bags')
     skipped = [o for o in outcomes if not o.ok]
-    for outcome in skipped:  # one rule, here and on Dask: left out by name, the rest fitted
+    recordings = [o.value for o in outcomes if o.ok]
+    for outcome in skipped if recordings else ():  # one rule, here and on Dask: left out
         error = outcome.error.removeprefix(f'{outcome.name}: ')
         print(f'identify: {outcome.name}: {error} (left out)', file=sys.stderr)
-    recordings = [o.value for o in outcomes if o.ok]
     if not recordings:
         raise ConfigError('no bag could be used: ' + '; '.join(
             f'{o.name}: {o.error.removeprefix(f"{o.name}: ")}' for o in skipped))
@@ -325,7 +325,7 @@ def _fit_and_write(args: argparse.Namespace, started: float, client: Any, paths:
     a1s = args.slow_gain
     if a1s is not None and not a1s > 0.0:
         raise ConfigError(f'--slow-gain={a1s}: must be > 0')
-    if configs.friction.velocity_source == 'slow':
+    if configs.friction.source == 'slow':
         if a1s is None:
             with _progress(len(SLOW_GAIN_GRID), 'a1s', args.quiet) as bar:
                 a1s, gain_table = ident.choose_slow_gain(
@@ -467,7 +467,7 @@ def _identify_report(args: argparse.Namespace, recordings: Sequence[ident.Record
     names = [rec.name for rec in recordings]
     lines = ['# Friction identification', '',
              f'Bags: {", ".join(names)}. BASE: `{args.params_file}`. Output: `{args.output}`.',
-             f'Velocity driving the models: `{configs.friction.velocity_source}`; contact mode '
+             f'Velocity driving the models: `{configs.friction.source}`; contact mode '
              f'`{configs.friction.contact_mode}`; needle mass {recordings[0].mass:g} kg.',
              'Fit: output error of the simulated friction (the nodes\' kernel) against '
              'F_int = force.z - m*a, scipy least_squares under physical bounds, starts from the '
