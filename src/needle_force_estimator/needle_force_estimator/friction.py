@@ -392,7 +392,7 @@ class FrictionConfig(ParameterConfig):
 
     @property
     def drive(self) -> str:
-        """The bristle drive in use: ``bristle_drive``, 'auto' resolved (see :data:`BRISTLE_DRIVES`)."""
+        """The bristle drive in use: ``bristle_drive``, 'auto' resolved (:data:`BRISTLE_DRIVES`)."""
         if self.bristle_drive != 'auto':
             return self.bristle_drive
         return 'displacement' if self.tissue_damping >= 0.0 else 'velocity'
@@ -406,8 +406,10 @@ class FrictionConfig(ParameterConfig):
 
     @property
     def fallback(self) -> bool:
-        """True when ``bristle_drive: auto`` falls back to the papers' estimator: no tissue state
-        is known (``tissue_damping < 0``); the nodes say so at start."""
+        """True when ``bristle_drive: auto`` falls back to the papers' estimator.
+
+        No tissue state is known (``tissue_damping < 0``); the nodes say so at start.
+        """
         return self.bristle_drive == 'auto' and self.drive == 'velocity'
 
     @property
