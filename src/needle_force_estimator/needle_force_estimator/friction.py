@@ -392,7 +392,7 @@ class FrictionConfig(ParameterConfig):
 
     @property
     def drive(self) -> str:
-        """The bristle drive in use: ``bristle_drive``, 'auto' resolved (:data:`BRISTLE_DRIVES`)."""
+        """The bristle drive in use: ``bristle_drive`` with 'auto' resolved."""
         if self.bristle_drive != 'auto':
             return self.bristle_drive
         return 'displacement' if self.tissue_damping >= 0.0 else 'velocity'
