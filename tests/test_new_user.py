@@ -534,3 +534,49 @@ def test_docs_are_in_the_repository_and_generated_tables_current() -> None:
                             '--check'], capture_output=True, text=True, timeout=120)
     assert check.returncode == 0, check.stdout + check.stderr
 
+
+
+@pytest.mark.parametrize(('package', 'executable', 'args', 'expected'), [
+    ('needle_robot_sim', 'robot_sim', ['-p', 'profile.speed:=5.0'],
+     'robot_sim: invalid parameter profile.speed=5.0: must be in [1e-06, 1]'),
+    (EST, 'friction_estimator', ['-p', 'sigma0:=-1.0'],
+     'friction_estimator: invalid parameter sigma0=-1.0: must be > 0'),
+])
+def test_one_error_format_for_a_value_out_of_range(package: str, executable: str,
+                                                  args: list[str], expected: str) -> None:
+    line = one_line_error(run(package, executable, '--ros-args', *args))
+    assert line.startswith(expected), line
+
+
+def test_every_tool_option_has_a_description_and_its_default() -> None:
+    import argparse
+
+    from needle_force_estimator.tools import identify, player, process_bag, recorder, rerun_view
+
+    for parser in (identify._parser(), player._parser(), process_bag._parser(),
+                   recorder._parser(), rerun_view.build_parser()):
+        text = parser.format_help()
+        for action in parser._actions:
+            if isinstance(action, argparse._HelpAction):
+                continue
+            assert action.help, (parser.prog, action.option_strings or action.dest)
+            if action.default not in (None, False, [], (), argparse.SUPPRESS) and \
+                    action.option_strings:
+                assert f'{action.default}' in text, (parser.prog, action.option_strings)
+
+
+def test_robot_sim_help_describes_every_parameter() -> None:
+    from needle_robot_sim.sim_node import help_text, physics_parameters
+
+    text = help_text()
+    assert ':data:' not in text and '``' not in text
+    assert 'inputs\' QoS' not in text  # robot_sim subscribes to nothing
+    for name, spec in physics_parameters():
+        assert spec.description and spec.description != name, name
+        if spec.default == '':
+            assert spec.range_text() != 'non-empty', name
+    for name in ('robot.kp', 'encoder.resolution', 'tissue.mu1', 'profile.yaw'):
+        line = next(line for line in text.splitlines() if line.startswith(f'  {name}'))
+        following = text.splitlines()[text.splitlines().index(line) + 1].strip()
+        assert following and following != name, (name, following)
+    assert '  tissue.eta [N s/m] = ' in text and '  profile.yaw [rad] = ' in text

@@ -187,3 +187,9 @@ def test_regenerates_bit_identically(tmp_path):
     assert made == sorted(p.name for p in committed.iterdir())
     for file in made:
         assert (result.path / file).read_bytes() == (committed / file).read_bytes(), file
+
+
+def test_readme_table_is_current():
+    """bags/README.md's table of the set is what make_reference_bags.py --table prints."""
+    assert mrb.set_table(BAG_DIR) in (BAG_DIR / 'README.md').read_text(), \
+        'bags/README.md is not current: python tools/make_reference_bags.py --table'

@@ -348,13 +348,42 @@ def make_bag(spec: BagSpec | str, out_dir: str | Path = DEFAULT_OUT, *,
                      time.perf_counter() - started)
 
 
+def set_table(out_dir: str | Path = DEFAULT_OUT) -> str:
+    """The bags/README.md table of the set, from the specs and the bags on disk (Markdown)."""
+    import yaml
+
+    lines = ['| bag | scenario / profile | preset | seed | duration [s] | joint states / wrench '
+             'samples | messages | size [MB] |', '|---|---|---|---|---|---|---|---|']
+    total_s = total_n = total_b = 0.0
+    for spec in BAGS:
+        path = Path(out_dir) / spec.name
+        meta = yaml.safe_load((path / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+        counts = {t['topic_metadata']['name']: t['message_count']
+                  for t in meta['topics_with_message_count']}
+        duration = meta['duration']['nanoseconds'] / 1e9 + (
+            meta['starting_time']['nanoseconds_since_epoch'] / 1e9)
+        size = sum(f.stat().st_size for f in path.iterdir() if f.is_file())
+        messages = sum(counts.values())
+        lines.append(f'| `{spec.name}` | {spec.scenario} | `{spec.preset}` | {spec.seed} | '
+                     f'{duration:.3f} | {counts[JOINT_TOPIC]} / {counts[WRENCH_TOPIC]} | '
+                     f'{messages} | {size / 1e6:.2f} |')
+        total_s, total_n, total_b = total_s + duration, total_n + messages, total_b + size
+    lines.append(f'| **total** | | | | {total_s:.3f} | | {int(total_n)} | {total_b / 1e6:.2f} |')
+    return '\n'.join(lines)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Command line: regenerate all (or the named) reference bags and print a summary."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('names', nargs='*', help=f'bags to make (default all: '
                         f'{", ".join(BAGS_BY_NAME)})')
     parser.add_argument('--out', default=str(DEFAULT_OUT), help='parent directory (bags/)')
+    parser.add_argument('--table', action='store_true',
+                        help="print bags/README.md's table of the set (from the bags on disk)")
     args = parser.parse_args(argv)
+    if args.table:
+        print(set_table(args.out))
+        return 0
     unknown = [n for n in args.names if n not in BAGS_BY_NAME]
     if unknown:
         parser.error(f'unknown bag(s) {unknown}; known: {list(BAGS_BY_NAME)}')

@@ -168,6 +168,8 @@ class ParamSpec:
             return 'a1 > 0, a2 > 0'
         if kind == 'nonzero':
             return '!= 0'
+        if kind == 'str' and self.default == '':
+            return "text, '' = none"
         if kind in ('str', 'bool', 'pair'):
             return {'str': 'non-empty', 'bool': 'true/false', 'pair': 'two numbers'}[kind]
         if self.low is None and self.high is None:

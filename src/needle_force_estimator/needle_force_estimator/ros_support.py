@@ -392,8 +392,10 @@ def format_help(executable: str, summary: str,
         unit = f' [{spec.unit}]' if spec.unit else ''
         lines.append(f'  {name}{unit} = {shown!r}, {spec.range_text()}')
         lines.append(f'      {spec.description}')
-    lines += ['', 'Also: use_sim_time (bool, default false); '
-              'qos_overrides./<topic>.subscription.depth etc. for the inputs\' QoS.']
+    inputs = any(direction == 'in' for direction, _, _ in topics)
+    lines += ['', 'Also: use_sim_time (bool, default false)' + (
+        '; qos_overrides./<topic>.subscription.depth etc. for the inputs\' QoS.' if inputs
+        else '.')]
     if extra:
         lines += ['', extra.strip()]
     return '\n'.join(lines) + '\n'

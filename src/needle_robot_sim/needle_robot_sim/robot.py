@@ -110,6 +110,11 @@ class EncoderConfig:
     Defaults: 2000 count/rev encoders with x4 decoding on every motor. RCM joints through 100:1
     harmonic drives: 2 pi / 800000 = 7.854e-6 rad. Insertion and stylet on 2 mm lead screws:
     2e-3 / 8000 = 2.5e-7 m. Needle rotation through a 20:1 gearhead: 2 pi / 160000 = 3.927e-5 rad.
+
+    Attributes:
+        resolution: one encoder count per joint (JOINT_NAMES order) [rad or m]; positions are
+            quantised to it (0 = not quantised).
+
     """
 
     resolution: tuple[float, ...] = (_rot_res(100), _rot_res(100), 2.5e-7, _rot_res(20), 2.5e-7)

@@ -209,17 +209,16 @@ def _flatten(data: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
 
 def _range_text(spec: Spec) -> str:
     if spec.choices:
-        return f'one of {list(spec.choices)}'
+        return 'one of ' + ', '.join(repr(c) for c in spec.choices)
     if spec.kind == 'bool':
         return 'true or false'
-    return f'[{spec.lo:g}, {spec.hi:g}]'
+    return f'in [{spec.lo:g}, {spec.hi:g}]'
 
 
 def _coerce(name: str, spec: Spec, value: Any, n_layers: int) -> Any:
     def bad(detail: str = '') -> SimConfigError:
         extra = f' ({detail})' if detail else ''
-        return SimConfigError(
-            f"parameter '{name}': invalid value {value!r}{extra}; allowed {_range_text(spec)}")
+        return SimConfigError(f'{name}={value!r}: must be {_range_text(spec)}{extra}')
 
     def num(x: Any) -> float:
         if isinstance(x, bool) or not isinstance(x, (int, float, np.integer, np.floating)):
@@ -367,37 +366,35 @@ class SimConfig:
         d = t.layer_depths
         if d[0] != 0.0:
             raise SimConfigError(
-                f"parameter 'tissue.layer_depths': invalid value {list(d)}; the first layer "
-                'must start at 0 (the surface)')
+                f'tissue.layer_depths={list(d)}: the first layer must start at 0 (the surface)')
         if any(b <= a for a, b in zip(d, d[1:], strict=False)) or d[-1] >= t.thickness:
             raise SimConfigError(
-                f"parameter 'tissue.layer_depths': invalid value {list(d)}; allowed increasing "
-                f'depths in [0, tissue.thickness = {t.thickness:g})')
+                f'tissue.layer_depths={list(d)}: must be increasing depths in '
+                f'[0, tissue.thickness = {t.thickness:g})')
         for i, (ms, mc) in enumerate(zip(t.mu_s, t.mu_c, strict=True)):
             if mc > ms:
                 raise SimConfigError(
-                    f"parameter 'tissue.mu_c': invalid value {mc:g} (layer {i}); allowed "
-                    f'[0, tissue.mu_s = {ms:g}]')
+                    f'tissue.mu_c={mc:g}: must be in [0, tissue.mu_s = {ms:g}] (layer {i})')
         lid = t.reference_length
         minimum = 2 * t.ramp_width if t.load_profile == 'isosceles' else t.ramp_width
         if lid <= minimum:
             raise SimConfigError(
-                f"parameter 'tissue.reference_length': invalid value {lid:g}; allowed "
-                f'({minimum:g}, 1] (longer than the load ramps)')
+                f'tissue.reference_length={lid:g}: must be in ({minimum:g}, 1] (longer than '
+                'the load ramps)')
         for j in range(5):
             lo, hi = self.servo.position_min[j], self.servo.position_max[j]
             if lo >= hi:
                 raise SimConfigError(
-                    f"parameter 'robot.position_min': invalid value {lo:g} for joint "
-                    f"'{JOINT_NAMES[j]}'; allowed below robot.position_max = {hi:g}")
+                    f'robot.position_min={lo:g}: must be < robot.position_max = {hi:g} '
+                    f"(joint '{JOINT_NAMES[j]}')")
         if self.profile.name == 'waypoints' and not self.profile.file:
             raise SimConfigError(
-                "parameter 'profile.file': invalid value ''; allowed a CSV or YAML waypoint "
-                "file path (required by profile 'waypoints')")
+                "profile.file='': must be a CSV or YAML waypoint file (profile 'waypoints' "
+                'needs one)')
         if t.thickness / self.elements > 0.01:
             raise SimConfigError(
-                f"parameter 'elements': invalid value {self.elements}; allowed >= "
-                f'{math.ceil(t.thickness / 0.01)} (elements of at most 10 mm)')
+                f'elements={self.elements}: must be >= {math.ceil(t.thickness / 0.01)} '
+                '(elements of at most 10 mm)')
 
 
 def _flat_parameters(params: Mapping[str, Any]) -> dict[str, Any]:
@@ -424,11 +421,11 @@ def load_preset(name_or_path: str | Path) -> dict[str, Any]:
         path = CONFIG_DIR / f'{name_or_path}.yaml'
     if not path.is_file():
         raise SimConfigError(
-            f"parameter 'preset': invalid value {str(name_or_path)!r}; allowed one of "
-            f'{list(PRESET_NAMES)} or a YAML file path')
+            f'preset={str(name_or_path)!r}: must be one of '
+            + ', '.join(repr(n) for n in PRESET_NAMES) + ' or a YAML file path')
     data = yaml.safe_load(path.read_text()) or {}
     if not isinstance(data, Mapping):
-        raise SimConfigError(f"parameter 'preset': {str(path)!r} is not a YAML mapping")
+        raise SimConfigError(f'preset={str(path)!r}: must be a YAML mapping of parameters')
     return _flat_parameters(data)
 
 

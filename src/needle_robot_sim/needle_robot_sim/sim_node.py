@@ -76,15 +76,37 @@ def docstring_attributes(cls: type) -> dict[str, str]:
     if not match:
         return {}
     out: dict[str, str] = {}
-    current = None
+    current: list[str] = []
     for line in match.group(1).splitlines():
-        item = re.match(r'^\s{2,4}([A-Za-z_][\w.]*)(?:\s*\(.*?\))?:\s*(.*)$', line)
+        # one name, or several sharing the text ("kp, ki, kd: PID gains")
+        item = re.match(r'^\s{2,4}([A-Za-z_][\w.]*(?:,\s*[A-Za-z_][\w.]*)*)(?:\s*\(.*?\))?:'
+                        r'\s*(.*)$', line)
         if item:
-            current = item.group(1)
-            out[current] = item.group(2).strip()
+            current = [n.strip() for n in item.group(1).split(',')]
+            for name in current:
+                out[name] = item.group(2).strip()
         elif current and line.strip():
-            out[current] += ' ' + line.strip()
-    return out
+            for name in current:
+                out[name] += ' ' + line.strip()
+    shared = dict(out)
+    for name, text in shared.items():  # "mu1, mu2, eta: ... [N/m, N/m, N s/m]": each its unit
+        group = [n for n, t in shared.items() if t == text]
+        units = re.search(r'\[([^\[\]]+)\]', text)
+        if units and len(group) > 1 and len(parts := units.group(1).split(', ')) == len(group):
+            out[name] = text.replace(units.group(0), f'[{parts[group.index(name)]}]')
+    return {name: _plain(text) for name, text in out.items()}
+
+
+def _plain(text: str) -> str:
+    """Docstring markup as plain text: ``:data:`X``` -> X, double backquotes -> quotes."""
+    text = re.sub(r':\w+:`~?\.?([^`]+)`', r'\1', text)
+    return re.sub(r'``([^`]*)``', r"'\1'", text)
+
+
+def _unit(text: str) -> str:
+    """The unit a description gives in brackets (``[m or rad]``), '' for none."""
+    found = re.search(r'\[([^\[\]]*[A-Za-z/][^\[\]]*)\]', text)
+    return found.group(1) if found and len(found.group(1)) <= 24 else ''
 
 
 @dataclass(frozen=True)
@@ -379,9 +401,13 @@ def physics_parameters(preset: str = 'porcine_tissue') -> list[tuple[str, ParamS
     for name, spec in SPECS.items():
         kind = {'float': 'float', 'int': 'int', 'bool': 'bool', 'vec5': 'list', 'vec3': 'list',
                 'layer': 'list'}.get(spec.kind, 'str')
-        entry = ParamSpec(values.get(name, ''), '', PARAMETER_TEXT.get(name, name),
-                          choices=spec.choices, kind=kind)
-        if kind in ('float', 'int', 'list'):
+        text = PARAMETER_TEXT.get(name, name)
+        text = text.replace(" ('' = none)", '')
+        if spec.kind == 'nanfloat':
+            text += f' (nan = the profile\'s own; else in [{spec.lo:g}, {spec.hi:g}])'
+        entry = ParamSpec(values.get(name, ''), _unit(text), text, choices=spec.choices,
+                          kind=kind if spec.kind != 'nanfloat' else 'float')
+        if kind in ('int', 'list') or spec.kind == 'float':
             entry = replace(entry, low=spec.lo, high=spec.hi)
         out.append((name, entry))
     return out
@@ -389,7 +415,7 @@ def physics_parameters(preset: str = 'porcine_tissue') -> list[tuple[str, ParamS
 
 def help_text() -> str:
     """``robot_sim --help``."""
-    summary = (__doc__ or '') + (
+    summary = _plain(__doc__ or '') + (
         '\nPresets (-p preset:=NAME): ' + ', '.join(PRESET_NAMES)
         + '. Physics defaults below are those of porcine_tissue.')
     preset = ParamSpec('porcine_tissue', '', 'Preset parameter file (name in '

@@ -55,6 +55,7 @@ from ..observer import slow_fast_response  # noqa: E402
 from ..offline import Configs, load_configs  # noqa: E402
 from ..params import ConfigError, check_unknown, load_parameter_file  # noqa: E402
 from . import batch  # noqa: E402
+from .help_format import DefaultsHelpFormatter  # noqa: E402
 
 TRUTH_TOPIC = '/needle/sim/truth'
 #: a1s candidates: 1 to 400 1/s, factor ~1.5 (001 tuned 9 for gelatin, 22 for agar).
@@ -62,7 +63,8 @@ SLOW_GAIN_GRID = tuple(float(f'{v:.3g}') for v in np.geomspace(1.0, 400.0, 16))
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog='identify', description=__doc__.split('\n')[0])
+    parser = argparse.ArgumentParser(prog='identify', description=__doc__.split('\n')[0],
+                                     formatter_class=DefaultsHelpFormatter)
     parser.add_argument('bags', nargs='+', help='rosbag2 directories (MCAP or sqlite3)')
     parser.add_argument('--params-file', required=True,
                         help='BASE.yaml (identify) or FITTED.yaml (--predict)')
@@ -91,7 +93,7 @@ def _parser() -> argparse.ArgumentParser:
                         'keeps the lowest RMSE (the report compares them); a BASE with a '
                         'tissue state or tissue_damping 0 keeps its own')
     parser.add_argument('--joint-topic', default='/needle/joint_states',
-                        help='sensor_msgs/JointState topic in the bags (default: %(default)s)')
+                        help='sensor_msgs/JointState topic in the bags')
     parser.add_argument('--wrench-topic', default='/needle/wrench',
                         help='geometry_msgs/WrenchStamped topic in the bags (default: '
                         '%(default)s)')

@@ -28,13 +28,15 @@ from rosgraph_msgs.msg import Clock
 
 from .. import bagio
 from ..ros_types import message_class, qos_from_dict
+from .help_format import DefaultsHelpFormatter
 
 # Seconds to wait at the end for subscribers to acknowledge the reliable samples.
 ACK_TIMEOUT = 5.0
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog='bag_player', description=__doc__.split('\n')[0])
+    parser = argparse.ArgumentParser(prog='bag_player', description=__doc__.split('\n')[0],
+                                     formatter_class=DefaultsHelpFormatter)
     parser.add_argument('bag', help='rosbag2 directory (MCAP or sqlite3), .mcap or .db3 file')
     parser.add_argument('--rate', type=float, default=1.0, help='playback rate; 0 = max speed')
     parser.add_argument('--loop', action='store_true', help='play again from the start')

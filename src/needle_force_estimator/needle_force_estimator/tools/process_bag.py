@@ -38,6 +38,7 @@ from ..estimate_cdr import encode
 from ..offline import Configs, Estimates, estimate, load_configs, load_kernels, velocity_method
 from ..params import ConfigError
 from . import batch, process_stream
+from .help_format import DefaultsHelpFormatter
 from .process_stream import ESTIMATE_QOS
 
 #: metadata.yaml custom_data key naming the velocity the estimates used (zero-lag or causal).
@@ -45,7 +46,8 @@ VELOCITY_KEY = 'needle_force_estimator.velocity'
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog='process_bag', description=__doc__.split('\n')[0])
+    parser = argparse.ArgumentParser(prog='process_bag', description=__doc__.split('\n')[0],
+                                     formatter_class=DefaultsHelpFormatter)
     parser.add_argument('input_bag', nargs='+', help='rosbag2 directory (MCAP or sqlite3) or '
                         '.mcap file; several, or a folder of bags, for a batch')
     parser.add_argument('output_bag', help='output rosbag2 directory (MCAP); must not exist '
@@ -55,8 +57,10 @@ def _parser() -> argparse.ArgumentParser:
                         'cutting_estimator or needle_pipeline keys); repeat to merge in order')
     parser.add_argument('--csv', help='also write one row per wrench sample to this CSV file '
                         '(columns with units; truth columns when the bag has sim/truth)')
-    parser.add_argument('--joint-topic', default='/needle/joint_states')
-    parser.add_argument('--wrench-topic', default='/needle/wrench')
+    parser.add_argument('--joint-topic', default='/needle/joint_states',
+                        help='sensor_msgs/JointState topic in the bag')
+    parser.add_argument('--wrench-topic', default='/needle/wrench',
+                        help='geometry_msgs/WrenchStamped topic in the bag')
     parser.add_argument('--namespace', default='/needle', help='namespace of the output topics')
     parser.add_argument('--overwrite', '--force', action='store_true',
                         help='replace an existing output bag and CSV file')

@@ -35,6 +35,7 @@ from rclpy.parameter import Parameter
 
 from .. import bagio
 from ..ros_types import message_class, qos_to_dict, recording_qos
+from .help_format import DefaultsHelpFormatter
 
 _STOP = object()
 
@@ -191,7 +192,8 @@ class BagRecorderNode(Node):
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog='bag_recorder', description=__doc__.split('\n')[0])
+    parser = argparse.ArgumentParser(prog='bag_recorder', description=__doc__.split('\n')[0],
+                                     formatter_class=DefaultsHelpFormatter)
     parser.add_argument('topics', nargs='*', help='topics to record')
     parser.add_argument('-o', '--output', help='bag directory to create')
     parser.add_argument('-a', '--all', action='store_true', help='record every topic')

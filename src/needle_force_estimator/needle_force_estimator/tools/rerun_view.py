@@ -40,6 +40,7 @@ from typing import Any
 from needle_force_estimator.rerun_blueprint import build_blueprint
 from needle_force_estimator.rerun_robot import load_forward_kinematics
 from needle_force_estimator.rerun_views import NeedleRerunLogger, disable_analytics
+from needle_force_estimator.tools.help_format import DefaultsHelpFormatter
 from needle_force_estimator.tools.rerun_bag import (
     check_bag_topics,
     log_bag,
@@ -142,7 +143,8 @@ def open_sink(args: argparse.Namespace, blueprint: Any, default_save: str
 def build_parser() -> argparse.ArgumentParser:
     """Build the command-line parser."""
     parser = argparse.ArgumentParser(
-        prog='rerun_view', description='Live needle topics or a bag -> Rerun views.')
+        prog='rerun_view', description='Live needle topics or a bag -> Rerun views.',
+        formatter_class=DefaultsHelpFormatter)
     parser.add_argument('--bag', metavar='BAG', help='read this bag (directory, .mcap, .db3)')
     parser.add_argument('--topics-namespace', default=DEFAULT_NAMESPACE,
                         help=f'namespace of the contract topics (default {DEFAULT_NAMESPACE})')
