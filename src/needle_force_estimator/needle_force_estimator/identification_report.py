@@ -193,6 +193,44 @@ def _pyplot() -> Any:
     return plt
 
 
+#: One look per model, told apart also where two lines coincide (Model I under Karnopp).
+MODEL_STYLES: dict[str, dict[str, Any]] = {
+    'III-B': {'color': 'C0', 'ls': '-', 'lw': 1.3},
+    'III-A': {'color': 'C1', 'ls': (0, (5, 2)), 'lw': 1.2},
+    'II': {'color': 'C2', 'ls': (0, (6, 2, 1, 2)), 'lw': 1.2},
+    'I': {'color': 'C3', 'ls': (0, (1, 1.5)), 'lw': 2.0},
+    'karnopp': {'color': 'C5', 'ls': '-', 'lw': 0.9, 'alpha': 0.8},
+}
+#: The static models (no bristle state): their force at rest is set by the sign of v alone.
+STATIC_MODELS = ('I', 'karnopp')
+#: Their stick band: |v| at most this fraction of the largest |v| (the sign of a velocity
+#: dithering about 0 means nothing: the static friction holds any force within +-C there).
+STICK_FRACTION = 0.01
+
+
+def _style(name: str) -> dict[str, Any]:
+    return MODEL_STYLES.get(name, {'lw': 1.0})
+
+
+def _draw_model(ax: Any, x: FloatArray, name: str, force: FloatArray,
+                velocity: FloatArray | None) -> None:
+    """One model's line; a static model's stick phase as the band it allows, not as chatter.
+
+    Karnopp and Model I give ``+-C`` by the sign of the velocity: at rest, with the velocity
+    dithering about 0, their line would jump between the two.
+    """
+    if name not in STATIC_MODELS or velocity is None:
+        ax.plot(x, force, label=name, **_style(name))
+        return
+    stick = np.abs(velocity) <= STICK_FRACTION * float(np.max(np.abs(velocity)))
+    ax.plot(x, np.where(stick, np.nan, force), label=f'{name} (sliding)', **_style(name))
+    if np.any(stick):
+        level = float(np.median(np.abs(force[stick])))
+        ax.fill_between(x, -level, level, where=stick, color=_style(name)['color'],
+                        alpha=0.12, lw=0,
+                        label=f'{name} at rest: any force within +-{level:.2f} N')
+
+
 def plot_loops(path: Path, title: str, velocity: FloatArray, measured: FloatArray,
                models: Mapping[str, FloatArray]) -> None:
     """Friction-velocity loops, measured vs each model, zoomed near the origin (002 Fig. 6)."""
@@ -202,7 +240,7 @@ def plot_loops(path: Path, title: str, velocity: FloatArray, measured: FloatArra
     for ax, zoom in zip(axes, (False, True), strict=True):
         ax.plot(1e3 * velocity, measured, '.', ms=1.5, color='0.55', label='measured F_int')
         for name, force in models.items():
-            ax.plot(1e3 * velocity, force, lw=1.0, label=name)
+            ax.plot(1e3 * velocity, force, label=name, **_style(name))
         ax.set_xlabel('velocity [mm/s]')
         ax.set_ylabel('friction [N]')
         ax.grid(alpha=0.3)
@@ -223,8 +261,12 @@ def plot_loops(path: Path, title: str, velocity: FloatArray, measured: FloatArra
 
 def plot_time(path: Path, title: str, stamps: FloatArray, measured: FloatArray,
               models: Mapping[str, FloatArray], *, ylabel: str = 'friction [N]',
-              excluded: npt.NDArray[np.bool_] | None = None) -> None:
-    """Force against time, measured vs each model (excluded windows shaded, 002 Fig. 7)."""
+              excluded: npt.NDArray[np.bool_] | None = None,
+              velocity: FloatArray | None = None) -> None:
+    """Force against time, measured vs each model (excluded windows shaded, 002 Fig. 7).
+
+    With the velocity given, Karnopp's stick phase is drawn as the band +-C it allows.
+    """
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(12, 4.5))
     t = stamps - stamps[0]
@@ -235,7 +277,7 @@ def plot_time(path: Path, title: str, stamps: FloatArray, measured: FloatArray,
                        label='cutting (not scored)' if k == 0 else None)
     ax.plot(t, measured, color='0.4', lw=0.8, label='measured F_int')
     for name, force in models.items():
-        ax.plot(t, force, lw=1.0, label=name)
+        _draw_model(ax, t, name, force, velocity)
     _finish_time_plot(plt, fig, ax, path, title, ylabel, ncol=3)
 
 
@@ -259,7 +301,7 @@ def plot_residuals(path: Path, title: str, stamps: FloatArray,
     fig, ax = plt.subplots(figsize=(12, 4.0))
     t = stamps - stamps[0]
     for name, error in residuals.items():
-        ax.plot(t, 1e3 * error, lw=0.7, label=name)
+        ax.plot(t, 1e3 * error, label=name, **{**_style(name), 'lw': 0.8})
     _finish_time_plot(plt, fig, ax, path, title, 'model - measured [mN]', ncol=5)
 
 

@@ -420,7 +420,7 @@ def _fit_and_write(args: argparse.Namespace, started: float, client: Any, paths:
         rep.plot_loops(report / f'loops_{rec.name}.png', f'{rec.name}: friction-velocity loops',
                        rec.velocity, rec.measured_friction, forces)
         rep.plot_time(report / f'time_{rec.name}.png', f'{rec.name}: friction', rec.stamps,
-                      rec.measured_friction, forces)
+                      rec.measured_friction, forces, velocity=rec.velocity)
         rep.plot_residuals(report / f'residuals_{rec.name}.png', f'{rec.name}: residuals',
                            rec.stamps, {m: f - rec.measured_friction for m, f in forces.items()})
         lines += [f'### {rec.name}', '', f'![loops](loops_{rec.name}.png)', '',
@@ -591,7 +591,8 @@ def _predict(args: argparse.Namespace) -> int:
     for rec, excluded, forces in outputs:
         rep.plot_time(report / f'predict_{rec.name}.png',
                       f'{rec.name}: interaction force and predicted friction', rec.stamps,
-                      rec.measured_friction, forces, ylabel='force [N]', excluded=excluded)
+                      rec.measured_friction, forces, ylabel='force [N]', excluded=excluded,
+                      velocity=rec.velocity)
         lines += [f'![{rec.name}](predict_{rec.name}.png)', '']
     (report / 'report.md').write_text('\n'.join(lines) + '\n', encoding='utf-8')
     _write_json(report / 'rmse.json', rows)
