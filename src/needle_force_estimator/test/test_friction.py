@@ -455,8 +455,10 @@ def test_presets_load(path: Path) -> None:
 
 def test_case1_preset_matches_defaults() -> None:
     params = load_parameter_file(config_dir() / 'paper_case1.yaml', 'friction_estimator')
-    # the Gellan presets drive the model with the needle velocity (see the file's comment)
-    assert FrictionConfig.from_parameters(params) == replace(CASE1, velocity_source='fast')
+    # the Gellan presets drive the model with the needle velocity (see the file's comment), the
+    # bristle state integrating it (the papers' estimator, set explicitly)
+    assert FrictionConfig.from_parameters(params) == replace(CASE1, velocity_source='fast',
+                                                             bristle_drive='velocity')
 
 
 # --------------------------------------------------------------------------- contact tracking
