@@ -13,6 +13,7 @@ import contextlib
 import logging
 import os
 import sys
+import tempfile
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -73,7 +74,8 @@ def bag_name(path: Path) -> str:
     return path.stem if path.suffix in ('.mcap', '.db3') else path.name
 
 
-def _client(workers: int | None, scheduler: str | None) -> tuple[Any, Any]:
+def _client(workers: int | None, scheduler: str | None,
+            scratch: str | None = None) -> tuple[Any, Any]:
     from distributed import Client, LocalCluster
 
     if scheduler:
@@ -82,7 +84,8 @@ def _client(workers: int | None, scheduler: str | None) -> tuple[Any, Any]:
         except (OSError, TimeoutError) as exc:
             raise BatchError(f'cannot reach the Dask scheduler at {scheduler}: {exc}') from None
     cluster = LocalCluster(n_workers=workers or 1, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=logging.CRITICAL)
+                           dashboard_address=None, silence_logs=logging.CRITICAL,
+                           local_directory=scratch)
     return Client(cluster), cluster
 
 
@@ -103,13 +106,16 @@ def dask_client(workers: int | None = None, scheduler: str | None = None,
     """
     if workers is None:
         workers = max(1, min(tasks, os.cpu_count() or 1))
-    client, cluster = _client(workers, scheduler)
-    try:
-        yield client
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+    # the workers' scratch space in a directory of this run, removed after it (Dask's default
+    # leaves /tmp/dask-scratch-space behind)
+    with tempfile.TemporaryDirectory(prefix='needle-dask-') as scratch:
+        client, cluster = _client(workers, scheduler, scratch)
+        try:
+            yield client
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
 
 
 def run_tasks(client: Any, function: Callable[..., Any], items: Sequence[Any],
