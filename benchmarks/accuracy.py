@@ -327,9 +327,9 @@ COLUMNS = ['friction', 'tip all', *(f'tip {p}' for p in PHASES), 'event peak']
 
 
 def bag_cell(name: str) -> str:
-    """The bag column of every table (21 characters and a space): a demo by its stamp."""
-    text = f'demo {Path(name[5:]).name[-15:]}' if name.startswith('demo:') else name[-21:]
-    return f'{text:<21} '
+    """The bag column of every table (27 characters and a space): a demo by its stamp."""
+    text = f'demo {Path(name[5:]).name[-15:]}' if name.startswith('demo:') else name[-27:]
+    return f'{text:<27} '
 
 
 def row(name: str, label: str, result: dict[str, float], fl: dict[str, float] | None,
@@ -362,7 +362,7 @@ def ratio(a: float, b: float) -> float:
 def ratio_header(suffixes: list[str]) -> str:
     """Header of the ratio table: paper / new per run (suffix), then the floor ratios."""
     cells = [f'{c}{suffix}' for suffix in suffixes for c in ('fr', 'tip', 'peak')]
-    return f'{"bag":<22}' + ''.join(f'{c:>10}' for c in (*cells, 'new/floor', 'paper/fl'))
+    return f'{"bag":<28}' + ''.join(f'{c:>10}' for c in (*cells, 'new/floor', 'paper/fl'))
 
 
 def ratio_line(name: str, paper: dict[str, float], runs: list[dict[str, float]],
@@ -431,7 +431,7 @@ def main(argv: list[str] | None = None) -> int:
         names.append(key)
     if args.live:
         return live_main(names)
-    header = f'{"bag":<22}{"config":<7}' + ''.join(f'{c.replace("tip ", ""):>11}' for c in COLUMNS)
+    header = f'{"bag":<28}{"config":<7}' + ''.join(f'{c.replace("tip ", ""):>11}' for c in COLUMNS)
     header += f'{"floor fr":>10}{"floor tip":>10}'
     print('errors in mN (RMSE; "event peak" = largest tip error within 0.5 s after a reversal '
           'or stop); phases: tip RMSE per truth phase')
@@ -471,7 +471,7 @@ def live_main(names: list[str]) -> int:
     from ros_harness import RosContext, isolate_environment
 
     isolate_environment()
-    header = f'{"bag":<22}{"config":<7}' + ''.join(f'{c.replace("tip ", ""):>11}' for c in COLUMNS)
+    header = f'{"bag":<28}{"config":<7}' + ''.join(f'{c.replace("tip ", ""):>11}' for c in COLUMNS)
     print('live: needle_pipeline (use_sim_time) fed by bag_player in real time; errors in mN as '
           'offline; "new" is the live (causal) configuration; floor as offline')
     print(header + f'{"floor fr":>10}{"floor tip":>10}   arrived')

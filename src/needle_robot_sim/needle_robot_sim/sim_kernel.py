@@ -384,7 +384,8 @@ def run_block(
         # the needle advances the tip cuts wherever it is beyond the cut; once it has stopped
         # with the zone loaded it presses the front (the force relaxes while it is still) and
         # cuts again only when the needle advances and that force reaches the cutting force;
-        # withdrawing the needle lets go of the front.
+        # withdrawing the needle lets go of the front (and cuts nothing, even where the tissue
+        # dragged back with it brings uncut material to the tip).
         f_cut = 0.0
         mu1 = lp[tip_layer, ts.Layer.MU1]
         mu2 = lp[tip_layer, ts.Layer.MU2]
@@ -402,7 +403,8 @@ def run_block(
             f_front = ts.cutting_force_kernel(dm - lp[tip_layer, ts.Layer.DEPTH], lp,
                                               tip_layer, p[Param.TAN_HALF_BEVEL],
                                               p[Param.OUTER_DIAMETER])
-            if not loaded or (moving and (s[State.TIP_ZONE_HELD] == 0.0 or f_zone >= f_front)):
+            if (v >= -vstop and not loaded) or (
+                    moving and (s[State.TIP_ZONE_HELD] == 0.0 or f_zone >= f_front)):
                 # into uncut tissue: cutting (after a stop, once the pressed front gives way)
                 s[State.TIP_ZONE_HELD] = 0.0
                 f_cut = f_front

@@ -307,17 +307,17 @@ def test_waypoints_yaml(tmp_path):
 
 
 @pytest.mark.parametrize('params, words', [
-    ({'elements': 50}, ["'elements'", '50', '200']),
-    ({'tissue.sigma0': -1.0}, ["'tissue.sigma0'", '-1.0']),
-    ({'profile': 'zigzag'}, ["'profile'", 'zigzag', 'identification']),
-    ({'needle.mass': 'heavy'}, ["'needle.mass'", 'heavy']),
-    ({'tissue.mu_c': 2.0}, ["'tissue.mu_c'", '2']),
+    ({'elements': 50}, ['elements=', '50', '200']),
+    ({'tissue.sigma0': -1.0}, ['tissue.sigma0=', '-1.0']),
+    ({'profile': 'zigzag'}, ['profile=', 'zigzag', 'identification']),
+    ({'needle.mass': 'heavy'}, ['needle.mass=', 'heavy']),
+    ({'tissue.mu_c': 2.0}, ['tissue.mu_c=', '2']),
     ({'tissue.layer_depths': [0.0, 0.05], 'tissue.sigma0': [1.0, 2.0, 3.0]},
-     ["'tissue.sigma0'", 'one per layer']),
-    ({'tissue.layer_depths': [0.01]}, ["'tissue.layer_depths'", 'surface']),
-    ({'profile': 'waypoints'}, ["'profile.file'"]),
+     ['tissue.sigma0=', 'one per layer']),
+    ({'tissue.layer_depths': [0.01]}, ['tissue.layer_depths=', 'surface']),
+    ({'profile': 'waypoints'}, ['profile.file=']),
     ({'tissue.sigmaO': 1.0}, ['unknown', 'tissue.sigmaO']),
-    ({'robot.kp': [1.0, 2.0]}, ["'robot.kp'", '5 values']),
+    ({'robot.kp': [1.0, 2.0]}, ['robot.kp=', '5 values']),
 ])
 def test_bad_config_raises_clear_error(params, words):
     with pytest.raises(SimConfigError) as exc:

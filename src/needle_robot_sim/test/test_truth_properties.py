@@ -122,3 +122,11 @@ def test_liver_hold_relaxes_as_003_measured(speed: float, amplitude: float, rate
     assert b == pytest.approx(rate, rel=0.3)
     # no cutting in the hold: the tip zone relaxes instead
     assert not np.any(truth['phase'][window] == 2)
+
+
+def test_nothing_is_cut_while_the_needle_withdraws(insertion) -> None:
+    name, rec = insertion
+    truth = rec.truth
+    withdrawing = truth['needle_velocity'] < -1e-3
+    assert not np.any(truth['cutting_force'][withdrawing] > 0.0), name
+    assert not np.any(np.diff(truth['max_depth'])[withdrawing[1:]] > 0.0), name
