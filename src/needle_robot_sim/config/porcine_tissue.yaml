@@ -15,10 +15,14 @@
     tissue.ramp_width: 0.0025          # 2.5 mm (002)
     tissue.reference_length: 0.076     # F_n(76 mm) = 1: per-length values x (76 - 2.5) mm
     tissue.layer_depths: [0.0, 0.082]  # second puncture at 82 mm (004 Fig. 9b)
-    tissue.puncture_force: [1.284, 1.0]  # N: 1.284 +- 0.146 N (004); internal: suite's choice
-    tissue.mu1: 34.3                   # 0.0343 N/mm (004 Table I)
-    tissue.mu2: 55.7                   # 0.0557 N/mm
-    tissue.eta: 66.5                   # 0.0665 N s/mm (tau1 = eta/mu1 = 1.9388 s, Table I)
+    tissue.puncture_force: [1.284, 1.3]  # N: 1.284 +- 0.146 N (004); the layer at 82 mm: suite's
+                                       # choice, above the cutting force (0.91 N) so its rupture
+                                       # shows as 004 Fig. 9b's second puncture
+    # SLS of the surface: 004 Table I; of the layer: 4x as stiff (suite's choice: a membrane the
+    # tip presses ~1 mm before it ruptures; the same time constant)
+    tissue.mu1: [34.3, 137.2]          # 0.0343 N/mm (004 Table I)
+    tissue.mu2: [55.7, 222.8]          # 0.0557 N/mm
+    tissue.eta: [66.5, 266.0]          # 0.0665 N s/mm (tau1 = eta/mu1 = 1.9388 s, Table I)
     tissue.cutting_et: 2400.0          # E_T = 2.4e-3 N/mm^2 (004 Table II)
     tissue.cutting_er: 55.7            # E_R = mu2 (004) -> eq. 32: 0.911 N
     tissue.cutting_b1: 70.0            # b1 = 0.07 /mm

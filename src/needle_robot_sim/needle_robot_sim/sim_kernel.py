@@ -399,7 +399,7 @@ def run_block(
         moving = v > vstop
         if loaded and not moving:
             s[State.TIP_ZONE_HELD] = 1.0
-        if zone and dm > s[State.MAX_DEPTH]:
+        if zone and (dm > s[State.MAX_DEPTH] or event > 0.0):  # a rupture cuts on at once
             f_front = ts.cutting_force_kernel(dm - lp[tip_layer, ts.Layer.DEPTH], lp,
                                               tip_layer, p[Param.TAN_HALF_BEVEL],
                                               p[Param.OUTER_DIAMETER])
@@ -494,11 +494,14 @@ def run_block(
             for lyr in range(nl):
                 w_b += groups[b * nl + lyr, Group.LOAD]
             # the tip force acts on the material at the tip: shared by the two nodes around it
+            # (inside the tissue an internal layer's deflection force too; the surface's, before
+            # the first rupture, is 004's needle-against-specimen deflection)
+            f_tip = f_cut + f_tipzone + (s[State.BOUNDARY_FORCE] if nextb >= 1 else 0.0)
             f_ext = 0.0
             if b == tb:
-                f_ext += (1.0 - share) * (f_cut + f_tipzone)
+                f_ext += (1.0 - share) * f_tip
             if b == tb_next:
-                f_ext += share * (f_cut + f_tipzone)
+                f_ext += share * f_tip
             m_b = bodies[Body.MASS, b]
             k_b = bodies[Body.STIFFNESS, b]
             c_b = bodies[Body.DAMPING, b]
