@@ -70,7 +70,7 @@ def test_from_parameters_ignores_other_names() -> None:
 
 @pytest.mark.parametrize(('name', 'a1s'), [('gelatin', 9.0), ('agar', 22.0)])
 def test_presets(name: str, a1s: float) -> None:
-    params = load_parameter_file(config_dir() / f'observer_{name}.yaml', 'velocity_observer')
+    params = load_parameter_file(config_dir() / f'paper_observer_{name}.yaml', 'velocity_observer')
     cfg = ObserverConfig.from_parameters(params)
     assert cfg.slow_gains == (a1s, a1s * a1s / 4.0)
     assert set(params) <= set(ObserverConfig.parameter_names())

@@ -151,7 +151,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--duration', type=float, default=None, metavar='S',
                         help='live mode: stop after S seconds (default: until Ctrl-C)')
     parser.add_argument('--robot-rate', type=float, default=50.0, metavar='HZ',
-                        help='rate of the 3D robot view (default 50 Hz)')
+                        help='rate of the 3D robot view [Hz] (default: %(default)s)')
     add_sink_args(parser)
     return parser
 
