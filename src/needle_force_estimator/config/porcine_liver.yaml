@@ -26,8 +26,8 @@
 /**/friction_estimator:
   ros__parameters:
     model: III-B
-    sigma0: 1040                  # N/m, fitted (identify, above)
-    sigma1: 55.54                 # N s/m, fitted
+    sigma0: 1046                  # N/m, fitted (identify, above)
+    sigma1: 55.8                  # N s/m, fitted
     sigma2: 18.95                 # N s/m, fitted
     mu_c: 0.5227                  # N, fitted
     mu_s: 0.5227                  # N, = mu_c (--no-stribeck)
@@ -40,8 +40,8 @@
     contact_mode: detected        # entry = contact onset before the first puncture (cutting_estimator)
     entry_position: 0.0           # m, until the entry is detected
     tissue_thickness: 0.12        # m, the specimen's thickness (measured)
-    tissue_stiffness: 340.8       # N/m, fitted (identify, above)
-    tissue_damping: 52.01         # N s/m, fitted
+    tissue_stiffness: 340.5       # N/m, fitted (identify, above)
+    tissue_damping: 51.94         # N s/m, fitted
 /**/cutting_estimator:
   ros__parameters:
     mass: 0.044058                # kg, 44.058 g needle A + holder, weighed (002)

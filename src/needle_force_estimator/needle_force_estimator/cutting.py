@@ -25,9 +25,10 @@ uncut tissue the detector tracks the trough (running minimum) since the contact 
 puncture and the peak since that trough. A puncture is declared when the peak has risen at least
 ``puncture_min_force`` above the trough and the force has dropped at least ``puncture_drop`` below
 its maximum over the last ``puncture_window`` seconds, while the needle still advances at no less
-than ``puncture_speed_ratio`` times its speed at that maximum (a drop caused by the needle
-stopping is not a puncture). Any motion other than advancing into uncut tissue disarms the
-detector; it re-arms with a new trough.
+than ``puncture_speed_ratio`` times its speed at that maximum and has covered at least that share
+of the way since it (a drop caused by the needle stopping is not a puncture, though a lagging
+velocity estimate still says "advancing"). Any motion other than advancing into uncut tissue
+disarms the detector; it re-arms with a new trough.
 
 Beyond 003 (off at the default ``puncture_step`` 0, on in the suite's presets): a rupture
 is a discontinuity, so with the same rise and speed conditions the first puncture (the surface)
@@ -492,14 +493,18 @@ class CuttingEstimator:
             self._peak = force
         if force - self._trough <= ONSET_FRACTION * config.puncture_min_force:
             self._onset_position = position  # the rise has not started yet
-        _, recent_max, speed_at_max, position_at_max = recent[0]
+        stamp_at_max, recent_max, speed_at_max, position_at_max = recent[0]
         dropped = recent_max - force >= config.puncture_drop
+        # the needle still advances: at that speed now, and it has covered that share of the
+        # way since the maximum (a lagging velocity estimate still says so as the needle stops)
+        advanced = position - position_at_max >= (
+            config.puncture_speed_ratio * speed_at_max * (stamp - stamp_at_max))
         stepped = (config.puncture_step > 0.0 and self.entry_detected_position is None
                    and risen and abs(step) >= config.puncture_step)
         if (
             self._peak - self._trough >= config.puncture_min_force
             and (dropped or stepped)
-            and velocity >= config.puncture_speed_ratio * speed_at_max
+            and velocity >= config.puncture_speed_ratio * speed_at_max and advanced
         ):
             self.puncture_positions.append(position_at_max if dropped else position)
             if self.entry_detected_position is None:

@@ -159,9 +159,13 @@ def _detect(state: FloatArray, params: FloatArray, recent: FloatArray, stamp: fl
     dropped = recent_max - force >= params[_P_DROP]
     stepped = (params[_P_STEP] > 0.0 and math.isnan(state[_S_ENTRY])
                and risen and abs(step) >= params[_P_STEP])
+    # the needle still advances: at that speed now, and it has covered that share of the way
+    # since the maximum (a lagging velocity estimate still says "advancing" as the needle stops)
+    advanced = position - position_at_max >= (
+        params[_P_SPEED_RATIO] * speed_at_max * (stamp - recent[head, 0]))
     if (state[_S_PEAK] - state[_S_TROUGH] >= params[_P_MIN_FORCE]
             and (dropped or stepped)
-            and velocity >= params[_P_SPEED_RATIO] * speed_at_max):
+            and velocity >= params[_P_SPEED_RATIO] * speed_at_max and advanced):
         hit = position_at_max if dropped else position
         by_step = not dropped
         if math.isnan(state[_S_ENTRY]):

@@ -17,7 +17,9 @@
     # internal layers: 003 Fig. 16 shows major internal punctures (vessels, capsule boundaries);
     # two boundaries at 35 and 65 mm, suite's choice of depths
     tissue.layer_depths: [0.0, 0.035, 0.065]
-    tissue.puncture_force: [0.72, 0.25, 0.25]   # N: surface 0.72 N at 1.016 mm/s (003 Table 4); internal: suite's choice
+    # N: surface 0.72 N at 1.016 mm/s (003 Table 4); internal: suite's choice, above the cutting
+    # force (0.36 N) so that their ruptures show as 003's internal "major punctures" (Fig. 11, 16)
+    tissue.puncture_force: [0.72, 0.7, 0.7]
     # SLS: tau = eta/mu1 = 0.922 s = 1/1.0841 s, the relaxation rate of 003 eq. 2; mu2 = 42 N/m
     # puts the 0.72 N puncture near 17 mm (003 Table 7 uses a 17 mm displacement). mu1 chosen.
     tissue.mu1: 100.0                  # N/m
