@@ -484,6 +484,17 @@ def yaml_error(path: Path, error: Exception) -> str:
     return f'parameter file {path}: {problem or first}'
 
 
+def _read_map(file_path: Path) -> Mapping[str, object]:
+    """A parameter file's YAML document, which must be a map of node sections (ConfigError)."""
+    try:
+        document = yaml.safe_load(file_path.read_text(encoding='utf-8'))
+    except (OSError, yaml.YAMLError) as error:
+        raise ConfigError(yaml_error(file_path, error)) from error
+    if not isinstance(document, Mapping):
+        raise ConfigError(f'parameter file {file_path}: top level must be a map of node names')
+    return document
+
+
 def _is_wildcard(key: object) -> bool:
     return str(key).strip() in ('/**', '**')
 
@@ -558,12 +569,7 @@ def load_parameter_file(path: str | Path, node_name: str, *,
 
     """
     file_path = Path(path)
-    try:
-        document = yaml.safe_load(file_path.read_text(encoding='utf-8'))
-    except (OSError, yaml.YAMLError) as error:
-        raise ConfigError(yaml_error(file_path, error)) from error
-    if not isinstance(document, Mapping):
-        raise ConfigError(f'parameter file {file_path}: top level must be a map of node names')
+    document = _read_map(file_path)
     result: dict[str, object] = {}
     found = False
     for key in _matching_keys(document, node_name):
@@ -629,12 +635,7 @@ def read_parameter_document(path: str | Path) -> Mapping[str, object]:
     file_path = Path(path)
     if not file_path.is_file():
         raise ConfigError(f'parameter file {file_path}: no such file')
-    try:
-        document = yaml.safe_load(file_path.read_text(encoding='utf-8'))
-    except (OSError, yaml.YAMLError) as error:
-        raise ConfigError(yaml_error(file_path, error)) from error
-    if not isinstance(document, Mapping):
-        raise ConfigError(f'parameter file {file_path}: top level must be a map of node names')
+    document = _read_map(file_path)
     for key in document:
         name = str(key).strip().strip('/').rsplit('/', 1)[-1]
         if name in ('**', '*') or name in SUITE_NODE_NAMES:
