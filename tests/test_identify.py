@@ -10,6 +10,7 @@ Model III-B truth the fit recovers the true parameters.
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -234,6 +235,30 @@ def test_bad_input_one_line_exit_2_nothing_written(tmp_path: Path, case: str):
                 'typo': 'sigma_0=1.0: unknown parameter'}
     assert expected[case] in lines[0]
     assert not (tmp_path / 'out').exists() and not (tmp_path / 'rep').exists()
+
+
+def test_identify_and_process_bag_leave_nothing_outside_their_outputs(tmp_path: Path):
+    # Dask's worker scratch space (by default /tmp/dask-scratch-space) goes into a directory of
+    # the run that is removed after it; process_bag writes its output bag only
+    scratch = tmp_path / 'tmp'
+    scratch.mkdir()
+    env = {**os.environ, 'TMPDIR': str(scratch)}
+    ros2 = shutil.which('ros2') or 'ros2'
+    result = subprocess.run(
+        [ros2, 'run', PKG, 'identify', str(BAGS / 'identification_case1'), '--params-file',
+         str(BASE), '--output', str(tmp_path / 'out' / 'fitted.yaml'), '--report',
+         str(tmp_path / 'out' / 'report'), '--model', 'II', '--no-cycles', '--starts', '1',
+         '--workers', '2', '--quiet'], capture_output=True, text=True, timeout=600, env=env,
+        stdin=subprocess.DEVNULL)
+    assert result.returncode == 0, result.stderr
+    result = subprocess.run(
+        [ros2, 'run', PKG, 'process_bag', str(BAGS / 'insert_25mm_s'),
+         str(tmp_path / 'out' / 'processed'), '--quiet'], capture_output=True, text=True,
+        timeout=600, env=env, stdin=subprocess.DEVNULL)
+    assert result.returncode == 0, result.stderr
+    assert sorted(p.name for p in scratch.iterdir()) == []
+    assert sorted(p.name for p in (tmp_path / 'out').iterdir()) == [
+        'fitted.yaml', 'processed', 'report']
 
 
 def test_a_bag_whose_tip_cuts_is_scored_where_it_is_free(tmp_path: Path):

@@ -83,10 +83,13 @@ def _client(workers: int | None, scheduler: str | None,
             return Client(scheduler, timeout='10s'), None
         except (OSError, TimeoutError) as exc:
             raise BatchError(f'cannot reach the Dask scheduler at {scheduler}: {exc}') from None
-    cluster = LocalCluster(n_workers=workers or 1, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=logging.CRITICAL,
-                           local_directory=scratch)
-    return Client(cluster), cluster
+    import dask
+
+    with dask.config.set({'temporary-directory': scratch}):
+        cluster = LocalCluster(n_workers=workers or 1, threads_per_worker=1, processes=True,
+                               dashboard_address=None, silence_logs=logging.CRITICAL,
+                               local_directory=scratch)
+        return Client(cluster), cluster
 
 
 @contextlib.contextmanager
