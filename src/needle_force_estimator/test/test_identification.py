@@ -167,3 +167,20 @@ def test_tissue_state_is_recovered_from_an_insertion_retraction() -> None:
     assert {'mu_c', 'sigma2'} <= set(fit.undetermined)
     assert abs(fit.correlation['mu_c'][1]) > ident.STRONG_CORRELATION
     assert not {'tissue_stiffness', 'tissue_damping'} & set(fit.undetermined)
+
+
+def test_a_parameter_at_a_bound_is_not_determined() -> None:
+    # the bound places it there, not the data: the report says "no (at a bound)"
+    from needle_force_estimator.identification import Fit, _undetermined
+    from needle_force_estimator.identification_report import determination_table
+
+    spread = {'mu_c': (1e-9, 1e-9), 'sigma0': (1000.0, 1010.0), 'sigma1': (300.0, 310.0)}
+    correlation = {'sigma0': ('sigma1', 0.5), 'sigma1': ('sigma0', 0.5)}
+    scale = {'mu_c': 0.03, 'sigma0': 1000.0, 'sigma1': 300.0}
+    open_ = _undetermined(spread, correlation, scale, frozenset({'mu_c'}))
+    assert open_ == ('mu_c',)
+    fit = Fit('III-B', {'mu_c': 1e-9, 'sigma0': 1005.0, 'sigma1': 305.0}, 0.01, 100,
+              spread=spread, correlation=correlation, undetermined=open_)
+    table = determination_table('Model III-B', fit)
+    assert '| mu_c | N | 1e-09 .. 1e-09 | - (at a bound) | **no** (at a bound) |' in table
+    assert '| sigma0 |' in table and table.count('| yes |') == 2
