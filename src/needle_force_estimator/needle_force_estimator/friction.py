@@ -395,14 +395,15 @@ class FrictionConfig(ParameterConfig):
         """The bristle drive in use: ``bristle_drive`` with 'auto' resolved."""
         if self.bristle_drive != 'auto':
             return self.bristle_drive
-        return 'displacement' if self.tissue_damping >= 0.0 else 'velocity'
+        return 'displacement' if self.tissue_damping >= 0.0 else str(
+            PAPER_OPTIONS['bristle_drive'])
 
     @property
     def source(self) -> str:
         """The velocity in use: ``velocity_source``, 'auto' resolved (:data:`VELOCITY_SOURCES`)."""
         if self.velocity_source != 'auto':
             return self.velocity_source
-        return 'fast' if self.drive == 'displacement' else 'slow'
+        return 'fast' if self.drive == 'displacement' else str(PAPER_OPTIONS['velocity_source'])
 
     @property
     def fallback(self) -> bool:

@@ -27,7 +27,7 @@ from . import cutting, cutting_kernel, friction, friction_kernels, observer
 from .cutting import CuttingConfig, CuttingSeries
 from .friction import ContactTracker, FrictionConfig
 from .observer import ObserverConfig
-from .params import stage_parameters
+from .params import ParameterConfig, stage_parameters
 from .pipeline import EstimatorPipeline
 
 FloatArray = npt.NDArray[np.float64]
@@ -60,6 +60,16 @@ def load_kernels() -> None:
     cutting_kernel.warm_up()
 
 
+#: The estimator's stages in pipeline order: name (needle_pipeline's parameter prefix), config.
+STAGES: tuple[tuple[str, type[ParameterConfig]], ...] = (('observer', ObserverConfig),
+                                        ('friction', FrictionConfig), ('cutting', CuttingConfig))
+
+
+def stage_names() -> dict[str, tuple[str, ...]]:
+    """Stage -> the parameter names it declares (what a parameter file may give it)."""
+    return {stage: cls.parameter_names() for stage, cls in STAGES}
+
+
 def load_configs(path: str | Path | Sequence[str | Path] | None) -> Configs:
     """Read the three configs from ROS 2 parameter files, merged in order (defaults elsewhere).
 
@@ -71,10 +81,7 @@ def load_configs(path: str | Path | Sequence[str | Path] | None) -> Configs:
     if path is None:
         return Configs(ObserverConfig(), FrictionConfig(), CuttingConfig())
     paths = [path] if isinstance(path, (str, Path)) else list(path)
-    values = stage_parameters(paths, known={
-        'observer': ObserverConfig.parameter_names(),
-        'friction': FrictionConfig.parameter_names(),
-        'cutting': CuttingConfig.parameter_names()})
+    values = stage_parameters(paths, known=stage_names())
     return Configs(ObserverConfig.from_parameters(values['observer']),
                    FrictionConfig.from_parameters(values['friction']),
                    CuttingConfig.from_parameters(values['cutting']))

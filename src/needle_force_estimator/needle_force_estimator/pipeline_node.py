@@ -26,6 +26,7 @@ from .cutting import CuttingConfig
 from .friction import FrictionConfig
 from .live_node import EstimatorNode
 from .observer import ObserverConfig
+from .offline import STAGES, stage_names
 from .params import PIPELINE_PREFIXES, ConfigError, stage_parameters
 from .pipeline import EstimatorPipeline
 from .ros_support import (
@@ -47,7 +48,6 @@ TOPICS = (('in', 'joint_states', 'sensor_msgs/msg/JointState (sensor QoS)'),
           ('out', 'cutting_force', 'needle_msgs/msg/CuttingForce (reliable)'),
           ('srv', '~/tare', 'std_srvs/srv/Trigger: restart the F/T bias tare'),
           diagnostics.TOPIC)
-STAGES = (('observer', ObserverConfig), ('friction', FrictionConfig), ('cutting', CuttingConfig))
 
 
 def node_file_defaults(files: Sequence[str]) -> dict[str, object]:
@@ -57,8 +57,7 @@ def node_file_defaults(files: Sequence[str]) -> dict[str, object]:
         ConfigError: A misspelt section or a parameter no stage declares (closest name given).
 
     """
-    staged = stage_parameters(files, known={stage: cls.parameter_names()
-                                            for stage, cls in STAGES}, require_entry=False)
+    staged = stage_parameters(files, known=stage_names(), require_entry=False)
     out: dict[str, object] = dict(staged[''])
     for stage in PIPELINE_PREFIXES.values():
         out.update({f'{stage}.{name}': value for name, value in staged[stage].items()})

@@ -264,13 +264,9 @@ def _declared(node: Node) -> list[str]:
 
 
 def _stage_names() -> dict[str, tuple[str, ...]]:
-    from .cutting import CuttingConfig
-    from .friction import FrictionConfig
-    from .observer import ObserverConfig
+    from .offline import stage_names  # the estimator's stages (no ROS)
 
-    return {'observer': ObserverConfig.parameter_names(),
-            'friction': FrictionConfig.parameter_names(),
-            'cutting': CuttingConfig.parameter_names()}
+    return stage_names()
 
 
 def _suite_names() -> list[str]:
