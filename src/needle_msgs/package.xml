@@ -3,7 +3,7 @@
 <package format="3">
   <name>needle_msgs</name>
   <version>0.1.0</version>
-  <description>Messages of the needle-insertion force-estimation suite: velocity, friction and cutting-force estimates and the simulator's ground truth.</description>
+  <description>Messages of the needle-insertion force-estimation suite: velocity, friction and cutting-force estimates the simulator's ground truth, the insertion controller's status and its Insert action.</description>
   <maintainer email="maintainers@needle-force.dev">Needle suite maintainers</maintainer>
   <license>Apache-2.0</license>
 
@@ -11,6 +11,8 @@
   <buildtool_depend>rosidl_default_generators</buildtool_depend>
 
   <depend>std_msgs</depend>
+  <depend>builtin_interfaces</depend>
+  <depend>action_msgs</depend>
 
   <exec_depend>rosidl_default_runtime</exec_depend>
 
