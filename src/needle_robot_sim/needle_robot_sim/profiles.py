@@ -1,4 +1,4 @@
-"""The six insertion profiles, sampled at the physics step.
+"""The insertion profiles, sampled at the physics step.
 
 Every profile yields the commanded tip depth d(t) (m beyond the tissue surface; the simulator
 adds ``tissue.surface_offset`` to get the ``needle_insertion`` joint) and needle rotation, plus
@@ -24,6 +24,8 @@ the pre-cut track depth at t = 0. All have a finite duration.
 6. ``waypoints``: a CSV (columns time, insertion[, rotation], optional header) or YAML file
    (a list of ``{time, insertion, rotation}`` or a mapping of equal-length lists); insertion is
    the ``needle_insertion`` joint value [m]; linear or PCHIP interpolation.
+7. ``commanded``: no profile: the robot holds its start pose (tip at ``start_depth``, default
+   -5 mm) until commands move it (:mod:`commands`); it runs until stopped (infinite duration).
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ PROFILE_NAMES: tuple[str, ...] = (
     'stop_and_rotate',
     'velocity_modulated',
     'waypoints',
+    'commanded',
 )
 
 
@@ -282,6 +285,10 @@ def build_profile(
             w = 2 * np.pi * cfg.modulation_frequency
             parts.append(start + cfg.v0 * t + cfg.modulation_amplitude * np.sin(w * t))
             rot_parts.append(np.zeros(t.size))
+    elif name == 'commanded':
+        start = -0.005 if math.isnan(cfg.start_depth) else cfg.start_depth
+        return Trajectory(np.zeros(1), np.array([start]), np.zeros(1), math.inf,
+                          max(start, 0.0))
     elif name == 'waypoints':
         tw, qw, rw = _read_waypoints(cfg.file)
         t = np.arange(0, int(math.floor((tw[-1] - tw[0]) / dt + 1e-9)) + 1) * dt + tw[0]

@@ -19,6 +19,7 @@ import numpy as np
 import yaml
 
 from needle_robot_sim import tissue as ts
+from needle_robot_sim.commands import CommandConfig
 from needle_robot_sim.kinematics import JOINT_NAMES
 from needle_robot_sim.profiles import PROFILE_NAMES, ProfileConfig
 from needle_robot_sim.robot import (
@@ -85,7 +86,7 @@ class Spec(NamedTuple):
 
 #: Section of each name prefix; the attribute is the rest of the name, except in _PLACES.
 _SECTIONS = {'': '', 'needle': 'needle', 'robot': 'servo', 'encoder': 'encoder', 'ft': 'sensor',
-             'tissue': 'tissue', 'profile': 'profile'}
+             'tissue': 'tissue', 'profile': 'profile', 'command': 'command'}
 _PLACES = {'robot.rcm_position': ('', 'rcm_position'), 'profile': ('profile', 'name')}
 #: Per-layer tissue parameters (kind ``layer``: one value per layer of
 #: ``tissue.layer_depths``, or one for all): attribute -> (lo, hi).
@@ -173,6 +174,10 @@ _TABLE: dict[str, tuple[Any, ...]] = {
     'profile.interpolation': ('str', 0, 0, ('linear', 'pchip')),
     'profile.yaw': ('float', -math.pi, math.pi),
     'profile.pitch': ('float', -math.pi, math.pi),
+    'command.velocity_limit': ('vec5', 1e-6, 100.0),
+    'command.acceleration_limit': ('vec5', 1e-4, 1e4),
+    'command.timeout': ('float', 1e-3, 60.0),
+    'command.path_tolerance': ('float', 0.0, 1.0),
 }
 
 
@@ -276,7 +281,7 @@ class SimConfig:
         wrench_decimation: steps per wrench sample (5: 200 Hz at 1 kHz).
         exit_at_end: the node stops at the end of the profile.
         rcm_position: RCM position in the world frame [m].
-        needle, servo, encoder, sensor, tissue, profile: sub-configurations.
+        needle, servo, encoder, sensor, tissue, profile, command: sub-configurations.
 
     """
 
@@ -292,6 +297,7 @@ class SimConfig:
     sensor: ForceSensorConfig = field(default_factory=ForceSensorConfig)
     tissue: TissueConfig = field(default_factory=TissueConfig)
     profile: ProfileConfig = field(default_factory=ProfileConfig)
+    command: CommandConfig = field(default_factory=CommandConfig)
 
     @classmethod
     def from_parameters(cls, params: Mapping[str, Any], *, strict: bool = True) -> SimConfig:
@@ -317,7 +323,8 @@ class SimConfig:
             depths = [depths]
         n_layers = len(depths) if isinstance(depths, (list, tuple)) and depths else 1
         sections: dict[str, dict[str, Any]] = {
-            s: {} for s in ('', 'needle', 'servo', 'encoder', 'sensor', 'tissue', 'profile')}
+            s: {} for s in ('', 'needle', 'servo', 'encoder', 'sensor', 'tissue', 'profile',
+                            'command')}
         for name, spec in SPECS.items():
             if name in flat:
                 sections[spec.section][spec.attr] = _coerce(name, spec, flat[name], n_layers)
@@ -337,6 +344,7 @@ class SimConfig:
             sensor=ForceSensorConfig(**sections['sensor']),
             tissue=TissueConfig(**sections['tissue']),
             profile=ProfileConfig(**sections['profile']),
+            command=CommandConfig(**sections['command']),
         )
         cfg.validate()
         return cfg
@@ -348,7 +356,8 @@ class SimConfig:
     def to_parameters(self) -> dict[str, Any]:
         """Flat dotted parameter dictionary (round-trips through :meth:`from_parameters`)."""
         objs = {'': self, 'needle': self.needle, 'servo': self.servo, 'encoder': self.encoder,
-                'sensor': self.sensor, 'tissue': self.tissue, 'profile': self.profile}
+                'sensor': self.sensor, 'tissue': self.tissue, 'profile': self.profile,
+                'command': self.command}
         out: dict[str, Any] = {}
         for name, spec in SPECS.items():
             value = getattr(objs[spec.section], spec.attr)

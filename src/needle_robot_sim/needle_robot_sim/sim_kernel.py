@@ -25,6 +25,7 @@ from needle_robot_sim.sim_config import SimConfig
 from needle_robot_sim.tissue import LOAD_PROFILES, Group
 
 __all__ = [
+    'COMMAND_RING_ROWS',
     'JOINTS',
     'NOISE_BLOCK',
     'QUATERNION',
@@ -51,14 +52,16 @@ __all__ = [
 #: a conical tip: no lateral force), length [m]; servo derivative filter coefficient; F/T bias
 #: drift factor per step and its force / torque increments, white noise, ranges and resolutions
 #: (forces [N], torques [N m]), lateral force fraction; RCM position [m]; the lumped Model III-B
-#: truth's flag, lambda and plateau intensity.
+#: truth's flag, lambda and plateau intensity; whether ``cmd`` is a ring of rows indexed by the
+#: step modulo its length, written ahead of the kernel (the commanded mode), rather than the
+#: whole profile.
 Param = IntEnum('Param', (
     'DT SURFACE_OFFSET THICKNESS RAMP_WIDTH LOAD_PLATEAU LOAD_PROFILE BODIES LAYERS ELEMENTS '
     'ELEMENT_LENGTH TISSUE_MOTION STOP_VELOCITY TIP_RELAXATION NEEDLE_MASS '
     'OUTER_DIAMETER TAN_HALF_BEVEL TAN_BEVEL NEEDLE_LENGTH DERIVATIVE_ALPHA BIAS_PHI '
     'BIAS_SIGMA_FORCE BIAS_SIGMA_TORQUE FORCE_NOISE TORQUE_NOISE FORCE_RANGE TORQUE_RANGE '
     'FORCE_RESOLUTION TORQUE_RESOLUTION LATERAL_FRACTION RCM_X RCM_Y RCM_Z LUMPED_TRUTH '
-    'LUMPED_LAMBDA LUMPED_PLATEAU'), start=0)
+    'LUMPED_LAMBDA LUMPED_PLATEAU COMMAND_RING'), start=0)
 
 #: Scalar state ``s``: deepest point cut so far (material coordinates) [m]; index of the next
 #: layer boundary to rupture; that boundary's SLS force [N] and deflection [m]; tip-zone force
@@ -110,6 +113,9 @@ TRUTH_FIELDS: tuple[str, ...] = tuple(member.name.lower() for member in Out)[TRU
 
 #: Steps per block of noise drawn from the generator.
 NOISE_BLOCK = 4096
+#: Rows of the commanded mode's command ring: a block of steps (at most a noise block) and the
+#: row before it.
+COMMAND_RING_ROWS = NOISE_BLOCK + 1
 
 
 class KernelArrays(NamedTuple):
@@ -236,6 +242,9 @@ def build_arrays(cfg: SimConfig, trajectory: Trajectory) -> KernelArrays:
     cmd[:, ROTATION] = tr.rotation
     if m > 1:
         cmd[:, 5:10] = np.gradient(cmd[:, 0:5], cfg.dt, axis=0)
+    if cfg.profile.name == 'commanded':  # a ring the commander writes ahead of the kernel
+        cmd = np.repeat(cmd[:1], COMMAND_RING_ROWS, axis=0)
+        p[Param.COMMAND_RING] = 1.0
     cmd = np.ascontiguousarray(cmd)
     joints = np.zeros((len(rb.ServoState), 5))
     joints[rb.ServoState.POSITION] = np.clip(cmd[0, 0:5], sv.position_min, sv.position_max)
@@ -299,6 +308,7 @@ def run_block(
     """
     dt = p[Param.DT]
     n_cmd = cmd.shape[0]
+    cmd_ring = p[Param.COMMAND_RING] > 0.0
     nl = int(p[Param.LAYERS])
     nb = int(p[Param.BODIES])
     ne = int(p[Param.ELEMENTS])
@@ -312,8 +322,12 @@ def run_block(
     rcm = p[Param.RCM_X:Param.RCM_Z + 1]
     for i in range(n):
         k = k0 + i
-        kc = min(k, n_cmd - 1)
-        kn = min(k + 1, n_cmd - 1)
+        if cmd_ring:
+            kc = k % n_cmd
+            kn = (k + 1) % n_cmd
+        else:
+            kc = min(k, n_cmd - 1)
+            kn = min(k + 1, n_cmd - 1)
         for j in range(5):
             acc[j] = (cmd[kn, 5 + j] - cmd[kc, 5 + j]) / dt
             ext[j] = 0.0

@@ -9,6 +9,18 @@ Publishes (relative names; default namespace ``/needle``):
 - ``tip_pose`` (geometry_msgs/PoseStamped, frame ``rcm``) with every wrench sample;
 - ``/clock`` (rosgraph_msgs/Clock) with every wrench sample when ``use_sim_time`` is true.
 
+With ``profile:=commanded`` the robot holds its start pose and follows commands (see
+needle_robot_sim.commands for the semantics):
+
+- ``joint_trajectory`` (trajectory_msgs/JointTrajectory): knots for all five joints or a subset
+  by name, interpolated; a new trajectory replaces the running one at its start time;
+- ``insertion_velocity`` (geometry_msgs/TwistStamped): ``twist.linear.z`` = insertion velocity
+  along the needle axis [m/s, + into tissue], ``twist.angular.z`` = needle rotation rate
+  [rad/s], the other components zero; held for ``command.timeout``, then the robot stops;
+- it publishes ``joint_commands`` (sensor_msgs/JointState, positions and velocities of the
+  servos' reference) with every wrench sample. Refused and clipped commands are logged and
+  counted on /diagnostics.
+
 Stamps: with ``use_sim_time`` the simulated time (starting at 0); otherwise the ROS time at start
 plus the simulated time. ``real_time_factor`` paces the run (1 = real time, 0 = as fast as
 possible). ``preset`` picks a parameter file of ``share/needle_robot_sim/config`` whose values
@@ -28,12 +40,13 @@ from typing import Any
 
 import rclpy
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import PoseStamped, WrenchStamped
+from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
 
 from needle_force_estimator.params import ParameterConfig, ParamSpec, param
 from needle_force_estimator.ros_support import (
@@ -45,6 +58,7 @@ from needle_force_estimator.ros_support import (
 )
 from needle_msgs.msg import InsertionTruth
 
+from .commands import CommandConfig, Outcome, TrajectoryPoint
 from .kinematics import JOINT_NAMES
 from .profiles import ProfileConfig
 from .robot import EncoderConfig, ForceSensorConfig, NeedleConfig, ServoConfig
@@ -61,7 +75,12 @@ TOPICS = (('out', 'joint_states', 'sensor_msgs/msg/JointState, 1 kHz, encoder po
           ('out', 'wrench', 'geometry_msgs/msg/WrenchStamped, 200 Hz, frame ft_sensor'),
           ('out', 'sim/truth', 'needle_msgs/msg/InsertionTruth, with every wrench sample'),
           ('out', 'tip_pose', 'geometry_msgs/msg/PoseStamped, frame rcm'),
-          ('out', '/clock', 'rosgraph_msgs/msg/Clock, when use_sim_time is true'))
+          ('out', '/clock', 'rosgraph_msgs/msg/Clock, when use_sim_time is true'),
+          ('in', 'joint_trajectory', 'trajectory_msgs/msg/JointTrajectory, profile commanded'),
+          ('in', 'insertion_velocity', 'geometry_msgs/msg/TwistStamped, profile commanded: '
+           'linear.z [m/s], angular.z [rad/s]'),
+          ('out', 'joint_commands', 'sensor_msgs/msg/JointState, profile commanded: the '
+           'reference'))
 
 
 def docstring_attributes(cls: type) -> dict[str, str]:
@@ -151,7 +170,7 @@ def _describe_parameters() -> tuple[dict[str, str], dict[str, tuple[float, float
     """Descriptions (from the config classes' docstrings) and ranges of the physics parameters."""
     sections = {'': SimConfig, 'needle': NeedleConfig, 'servo': ServoConfig,
                 'encoder': EncoderConfig, 'sensor': ForceSensorConfig, 'tissue': TissueConfig,
-                'profile': ProfileConfig}
+                'profile': ProfileConfig, 'command': CommandConfig}
     docs = {section: docstring_attributes(cls) for section, cls in sections.items()}
     descriptions: dict[str, str] = {}
     ranges: dict[str, tuple[float, float]] = {}
@@ -236,13 +255,25 @@ class RobotSimNode(Node):
         self.diagnostics = NodeDiagnostics(self, {}, DropCounter(self), values=lambda: {
             'joint samples published': self.published,
             'late restarts of the real-time schedule': self.late,
-            'simulated time [s]': self.sim.time})
+            'simulated time [s]': self.sim.time, **self._command_counts()})
+        self.command_pub = None
+        self._clip_warned = -math.inf
+        if self.sim.commander is not None:  # profile commanded: the command interfaces
+            command_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+            self.create_subscription(JointTrajectory, 'joint_trajectory', self._on_trajectory,
+                                     command_qos)
+            self.create_subscription(TwistStamped, 'insertion_velocity', self._on_velocity,
+                                     command_qos)
+            self.command_pub = self.create_publisher(JointState, 'joint_commands', sensor_qos)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name='robot_sim', daemon=True)
         guard_parameter_names(self)  # before the run starts: a misspelt name stops here
+        length = ('until stopped, following commands on joint_trajectory and '
+                  'insertion_velocity' if self.sim.commander is not None
+                  else f'{self.sim.duration:.1f} s')
         self.get_logger().info(
             f'preset {preset}: profile {self.sim.config.profile.name}, '
-            f'{self.sim.duration:.1f} s, {self.sim.config.elements} elements, seed '
+            f'{length}, {self.sim.config.elements} elements, seed '
             f'{self.sim.config.seed}, real_time_factor {self.options.real_time_factor:g}; '
             f'publishing {self.joint_pub.topic_name}, {self.wrench_pub.topic_name}, '
             f'{self.truth_pub.topic_name}, {self.pose_pub.topic_name}'
@@ -251,6 +282,54 @@ class RobotSimNode(Node):
 
     def _on_run_options(self, options: RunOptions) -> None:
         self.options = options
+
+    # -- commands (profile commanded)
+    def _command_counts(self) -> dict[str, int]:
+        commander = self.sim.commander
+        if commander is None:
+            return {}
+        return {f'commands: {name}': count for name, count in commander.counts.items()}
+
+    def _command_time(self, stamp: Time) -> float:
+        """A command's stamp as simulated time [s]; a zero stamp means now."""
+        ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+        return self.sim.time if ns == 0 else (ns - self.base_ns) * 1e-9
+
+    def _report(self, what: str, outcome: Outcome) -> None:
+        if not outcome.accepted:
+            self.get_logger().warning(f'{what} {outcome.message}')
+        elif outcome.message:
+            self._warn_clip(f'{what} {outcome.message}')
+
+    def _warn_clip(self, text: str) -> None:
+        if time.monotonic() - self._clip_warned >= WARN_INTERVAL:  # said, not flooded
+            self._clip_warned = time.monotonic()
+            self.get_logger().warning(text + ' (clips are counted on /diagnostics)')
+
+    def _on_trajectory(self, msg: JointTrajectory) -> None:
+        assert self.sim.commander is not None
+        points = [TrajectoryPoint(p.time_from_start.sec + p.time_from_start.nanosec * 1e-9,
+                                  list(p.positions), list(p.velocities), list(p.accelerations))
+                  for p in msg.points]
+        now = self.sim.time
+        outcome = self.sim.commander.trajectory(list(msg.joint_names), points,
+                                                self._command_time(msg.header.stamp), now)
+        self._report(f'joint_trajectory of {len(points)} points:', outcome)
+
+    def _on_velocity(self, msg: TwistStamped) -> None:
+        assert self.sim.commander is not None
+        t = msg.twist
+        others = (t.linear.x, t.linear.y, t.angular.x, t.angular.y)
+        if any(v != 0.0 for v in others):
+            self.sim.commander.counts['refused'] += 1
+            self.get_logger().warning(
+                'insertion_velocity refused: only twist.linear.z (insertion) and '
+                f'twist.angular.z (needle rotation) may be set; got linear '
+                f'({t.linear.x:g}, {t.linear.y:g}, {t.linear.z:g}), angular '
+                f'({t.angular.x:g}, {t.angular.y:g}, {t.angular.z:g})')
+            return
+        outcome = self.sim.commander.velocity(t.linear.z, t.angular.z, self.sim.time)
+        self._report('insertion_velocity', outcome)
 
     def _run(self) -> None:
         started = time.monotonic()
@@ -302,6 +381,7 @@ class RobotSimNode(Node):
         pose = PoseStamped()
         pose.header.frame_id = self.options.base_frame
         clock = Clock()
+        commanded = JointState(name=list(JOINT_NAMES))
         # the schedule and the stamps start at the same instant (a stamp is the time its sample
         # is due: building the messages above took ~0.5 ms, which every stamp carried before)
         wall0 = time.monotonic()
@@ -371,7 +451,16 @@ class RobotSimNode(Node):
                 (pose.pose.orientation.x, pose.pose.orientation.y, pose.pose.orientation.z,
                  pose.pose.orientation.w) = q.tolist()
                 self.pose_pub.publish(pose)
+                if self.command_pub is not None:
+                    commanded.header.stamp = stamp
+                    ref = rec.commands[i]
+                    commanded.position = ref[0:5].tolist()
+                    commanded.velocity = ref[5:10].tolist()
+                    self.command_pub.publish(commanded)
                 publish_seconds = time.monotonic() - publish_started
+            if sim.commander is not None:
+                for text in sim.commander.take_messages():
+                    self._warn_clip(text)
 
     def close(self) -> None:
         """Stop the run thread; say how far the run got when it was stopped early."""

@@ -13,6 +13,10 @@ Each step (``dt``, default 1 ms = the joint-state rate):
 4. encoders, tip pose and the truth record are written into one preallocated output array
    (``joint_positions``, ``wrench``, ``tip_pose`` and ``truth`` are views of it).
 
+With ``profile: commanded`` there is no profile: :attr:`Simulator.commander` (:mod:`commands`)
+takes trajectories and velocity set-points and writes the servos' reference ahead of each
+block of steps; the run has no end.
+
 The whole step runs in one numba kernel (:mod:`sim_kernel`); noise comes from a
 ``numpy.random.Generator`` seeded by ``seed`` in blocks, so equal seeds and parameters give
 bit-identical outputs. The configuration (:class:`SimConfig`, presets, parameter names) is
@@ -24,8 +28,12 @@ from __future__ import annotations
 from collections.abc import Iterator, Mapping
 from typing import Any, NamedTuple
 
+import math
+import sys
+
 import numpy as np
 
+from needle_robot_sim.commands import Commander
 from needle_robot_sim.kinematics import JOINT_NAMES
 from needle_robot_sim.profiles import ProfileError, Trajectory, build_profile
 from needle_robot_sim.sim_config import (
@@ -41,6 +49,7 @@ from needle_robot_sim.sim_kernel import (
     NOISE_BLOCK,
     QUATERNION,
     TIP_POSITION,
+    Param,
     TRUTH,
     TRUTH_FIELDS,
     WRENCH,
@@ -135,6 +144,8 @@ class Recording(NamedTuple):
         wrench: sensor wrench (n, 6) (force xyz, torque xyz; every step, decimate for 200 Hz).
         tip_position: (n, 3); tip_quaternion: (n, 4).
         truth: dict of TRUTH_FIELDS -> (n,) arrays.
+        commands: the servos' reference at the step end times (n, 10): joint positions
+            (JOINT_NAMES order), then their velocities.
 
     """
 
@@ -144,6 +155,7 @@ class Recording(NamedTuple):
     tip_position: np.ndarray
     tip_quaternion: np.ndarray
     truth: dict[str, np.ndarray]
+    commands: np.ndarray
 
 
 class Simulator:
@@ -160,7 +172,8 @@ class Simulator:
         wrench: F/T reading (force xyz [N], torque xyz [N m]) (view).
         tip_pose: :class:`TipPose` views.
         truth: :class:`Truth` view.
-        trajectory: the sampled profile.
+        trajectory: the sampled profile (commanded: the start pose, infinite duration).
+        commander: the :class:`Commander` of ``profile: commanded``, else None.
 
     """
 
@@ -178,6 +191,11 @@ class Simulator:
         self.duration = self.trajectory.duration
         self._rng = np.random.Generator(np.random.PCG64(cfg.seed))
         self._arrays = build_arrays(cfg, self.trajectory)
+        self.commander: Commander | None = None
+        if self._arrays.params[Param.COMMAND_RING] > 0.0:
+            self.commander = Commander(cfg.command, cfg.servo.position_min,
+                                       cfg.servo.position_max, cfg.dt,
+                                       self._arrays.commands[0, 0:5])
         self._out = self._arrays.out
         self.joint_positions = self._out[JOINTS]
         self.wrench = self._out[WRENCH]
@@ -209,10 +227,12 @@ class Simulator:
 
     @property
     def n_steps(self) -> int:
-        """Number of steps in the profile's duration."""
+        """Number of steps in the profile's duration (commanded: ``sys.maxsize``)."""
+        if math.isinf(self.duration):
+            return sys.maxsize
         return int(round(self.duration / self.dt))
 
-    def _advance(self, n: int, rec: np.ndarray) -> None:
+    def _advance(self, n: int, rec: np.ndarray, commands: np.ndarray | None = None) -> None:
         done = 0
         while done < n:
             k = self._k
@@ -220,7 +240,15 @@ class Simulator:
                 self._rng.standard_normal(out=self._arrays.noise)
             chunk = min(n - done, NOISE_BLOCK - k % NOISE_BLOCK)
             target = rec[done:done + chunk] if rec.shape[0] else rec
+            if self.commander is not None:
+                self.commander.fill(self._arrays.commands, k, chunk)
             run_block(k, chunk, *self._arrays, target)
+            if commands is not None:  # the reference rows of steps k+1 .. k+chunk
+                rows = np.arange(k + 1, k + chunk + 1)
+                table = self._arrays.commands
+                rows = rows % table.shape[0] if self.commander is not None else np.minimum(
+                    rows, table.shape[0] - 1)
+                commands[done:done + chunk] = table[rows]
             self._k += chunk
             done += chunk
 
@@ -229,6 +257,8 @@ class Simulator:
         k = self._k
         if k % NOISE_BLOCK == 0:
             self._rng.standard_normal(out=self._arrays.noise)
+        if self.commander is not None:
+            self.commander.fill(self._arrays.commands, k, 1)
         run_block(k, 1, *self._arrays, self._no_rec)
         self._k = k + 1
 
@@ -236,7 +266,7 @@ class Simulator:
         """Advance ``n_steps`` steps (default: to the end of the profile).
 
         Args:
-            n_steps: number of steps.
+            n_steps: number of steps (required with ``profile: commanded``: it has no end).
             record: return every step's outputs.
 
         Returns:
@@ -244,14 +274,19 @@ class Simulator:
 
         """
         if n_steps is None:
+            if self.commander is not None:
+                raise SimConfigError('profile commanded: Simulator.run needs n_steps (the '
+                                     'commanded run has no end)')
             n_steps = max(0, self.n_steps - self._k)
         rec = np.zeros((n_steps, len(Out))) if record else self._no_rec
-        self._advance(n_steps, rec)
+        commands = np.zeros((n_steps, 10)) if record else None
+        self._advance(n_steps, rec, commands)
         if not record:
             return None
+        assert commands is not None
         truth = {name: rec[:, TRUTH.start + i] for i, name in enumerate(TRUTH_FIELDS)}
         return Recording(rec[:, Out.TIME], rec[:, JOINTS], rec[:, WRENCH], rec[:, TIP_POSITION],
-                         rec[:, QUATERNION], truth)
+                         rec[:, QUATERNION], truth, commands)
 
     def samples(self) -> Iterator[Simulator]:
         """Step to the end of the profile, yielding the simulator at each wrench sample."""
