@@ -25,11 +25,10 @@ bit-identical outputs. The configuration (:class:`SimConfig`, presets, parameter
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping
-from typing import Any, NamedTuple
-
 import math
 import sys
+from collections.abc import Iterator, Mapping
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -49,11 +48,11 @@ from needle_robot_sim.sim_kernel import (
     NOISE_BLOCK,
     QUATERNION,
     TIP_POSITION,
-    Param,
     TRUTH,
     TRUTH_FIELDS,
     WRENCH,
     Out,
+    Param,
     build_arrays,
     run_block,
 )
