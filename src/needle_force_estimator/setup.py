@@ -31,6 +31,7 @@ setup(
             'process_bag = needle_force_estimator.tools.process_bag:main',
             'rerun_view = needle_force_estimator.tools.rerun_view:main',
             'identify = needle_force_estimator.tools.identify:main',
+            'insertion_controller = needle_force_estimator.insertion_controller_node:main',
         ],
     },
 )

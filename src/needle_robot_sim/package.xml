@@ -14,6 +14,7 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>needle_msgs</exec_depend>
   <!-- the rclpy helpers the suite's nodes share (ros_support) -->
   <exec_depend>needle_force_estimator</exec_depend>

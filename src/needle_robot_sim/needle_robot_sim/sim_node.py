@@ -466,7 +466,13 @@ class RobotSimNode(Node):
         """Stop the run thread; say how far the run got when it was stopped early."""
         self._stop.set()
         self._thread.join(timeout=5.0)
-        if not self.sim.done:
+        if self.sim.commander is not None:
+            counts = ', '.join(f'{n} {name}' for name, n in self.sim.commander.counts.items())
+            self.get_logger().info(
+                f'stopped at {self.sim.time:.3f} s simulated; {self.published} joint samples '
+                f'published, {self.late} late restarts of the real-time schedule; commands: '
+                f'{counts}')
+        elif not self.sim.done:
             self.get_logger().info(
                 f'stopped early at {self.sim.time:.3f} s of {self.sim.duration:.1f} s simulated; '
                 f'{self.published} joint samples published, {self.late} late restarts of the '
