@@ -65,11 +65,12 @@ class ControllerConfig(ParameterConfig):
     follow_time: float = param(0.5, 's', 'By this time after a goal\'s start the needle must '
                                'have moved a quarter of speed * follow_time, else the goal '
                                'stops (ROBOT_NOT_FOLLOWING).', low=0.01, high=60.0)
-    rest_velocity: float = param(5e-4, 'm/s', 'Below this speed (the velocity estimate) for '
-                                 'rest_time, the needle is at rest.', low=0.0, low_open=True,
-                                 high=1.0)
-    rest_time: float = param(0.02, 's', 'How long the needle stays below rest_velocity to be '
-                             'at rest.', low=0.0, high=10.0)
+    rest_velocity: float = param(5e-4, 'm/s', 'The needle is at rest once its position (the '
+                                 'velocity estimate\'s) stays within rest_velocity * rest_time '
+                                 'for rest_time.', low=0.0, low_open=True, high=1.0)
+    rest_time: float = param(0.02, 's', 'How long the needle stays within that band to be at '
+                             'rest (the result reports the band\'s start).', low=0.001,
+                             high=10.0)
     rest_timeout: float = param(2.0, 's', 'Longest wait for the needle at rest after a stop; '
                                 'the result then reports no rest (NaN).', low=0.0, high=60.0)
 
@@ -169,7 +170,8 @@ class Insertion:
         self.rest_stamp = math.nan  # when the needle came to rest after the stop
         self.rest_position = math.nan
         self.finished = False  # at rest, or the wait for it ran out
-        self._slow_since = math.nan
+        self._still_since = math.nan  # since when the position stayed in the rest band
+        self._still_position = math.nan
         self._followed = False
 
     @property
@@ -188,7 +190,10 @@ class Insertion:
         return self.position - self.start_position
 
     def on_velocity(self, stamp: float, position: float, velocity: float) -> bool:
-        """Take a velocity estimate; True when it finishes the goal (the needle at rest)."""
+        """Take a velocity estimate; True when it finishes the goal (the needle at rest).
+
+        ``velocity`` is reported in the feedback; rest is judged on ``position``.
+        """
         if not (math.isfinite(position) and math.isfinite(velocity)):
             return False
         if math.isnan(self.start_position):
@@ -196,12 +201,13 @@ class Insertion:
         self.position, self.velocity = position, velocity
         if self.stop is None or self.finished:
             return False
-        if abs(velocity) >= self.config.rest_velocity:
-            self._slow_since = math.nan
-        elif math.isnan(self._slow_since):
-            self._slow_since = stamp
-        if not math.isnan(self._slow_since) and stamp - self._slow_since >= self.config.rest_time:
-            self.rest_stamp, self.rest_position = stamp, position
+        # at rest: the position stays within rest_velocity * rest_time for rest_time (the
+        # encoder itself: an observer's velocity lags the stop by its time constant)
+        band = self.config.rest_velocity * max(self.config.rest_time, 1e-3)
+        if math.isnan(self._still_since) or abs(position - self._still_position) > band:
+            self._still_since, self._still_position = stamp, position
+        if stamp - self._still_since >= self.config.rest_time:
+            self.rest_stamp, self.rest_position = self._still_since, self._still_position
             self.finished = True
         elif not math.isnan(self.stop.stamp) and stamp - self.stop.stamp > (
                 self.config.rest_timeout):
