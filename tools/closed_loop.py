@@ -76,7 +76,7 @@ def _stamp(msg: Any) -> float:
 
 
 def insert_until_puncture(speed: float, *, preset: str = 'porcine_tissue',
-                          params: Path, record: Path | None = None,
+                          params: Path, seed: int = 0, record: Path | None = None,
                           log_dir: Path | None = None, timeout: float = 120.0) -> Reaction:
     """One live run (see the module docstring); raises RuntimeError when a step fails."""
     from needle_msgs.action import Insert
@@ -96,6 +96,7 @@ def insert_until_puncture(speed: float, *, preset: str = 'porcine_tissue',
         procs.append(RosProcess('needle_robot_sim', 'robot_sim', ros_args=[
             '-p', f'preset:={preset}', '-p', 'profile:=commanded',
             '-p', f'profile.start_depth:={START_DEPTH}', '-p', 'start_delay:=0.5',
+            '-p', f'seed:={seed}',
             '-p', f'wait_for_subscribers:={2 if record is not None else 1}'], log_dir=log_dir))
         with RosContext() as ros:
             node = ros.node('closed_loop_probe')
@@ -115,8 +116,14 @@ def insert_until_puncture(speed: float, *, preset: str = 'porcine_tissue',
             if not ros.spin_until(lambda: len(cutting) >= 100, 60.0):
                 raise RuntimeError('no cutting-force estimates within 60 s')
             goal = Insert.Goal(speed=speed, stop_after_punctures=1, max_travel=0.06)
-            sent = client.send_goal_async(goal)
-            if not ros.spin_until(sent.done, 10.0) or not sent.result().accepted:
+            for _attempt in range(10):  # until the controller has discovered the robot
+                sent = client.send_goal_async(goal)
+                if not ros.spin_until(sent.done, 10.0):
+                    raise RuntimeError('no answer to the Insert goal within 10 s')
+                if sent.result().accepted:
+                    break
+                ros.spin_for(0.5)
+            else:
                 controller = procs[-2].output().strip().splitlines()
                 raise RuntimeError('the Insert goal was not accepted: '
                                    + (controller[-1] if controller else ''))

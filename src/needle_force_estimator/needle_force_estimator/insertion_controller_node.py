@@ -71,6 +71,7 @@ class _Active:
         self.insertion = insertion
         self.done = done
         self.started = True  # the next status carries EVENT_START
+        self.stop_reported = False  # a status carried EVENT_STOP
 
 
 class InsertionControllerNode(EstimatorNode):
@@ -177,6 +178,8 @@ class InsertionControllerNode(EstimatorNode):
     def _finish(self, active: _Active) -> None:
         if self.active is active:
             self.active = None
+            self._publish_status(active.insertion.last_stamp, active.insertion,
+                                 InsertionStatus.EVENT_END)
         if not active.done.done():
             active.done.set_result(True)
 
@@ -199,33 +202,30 @@ class InsertionControllerNode(EstimatorNode):
         if active is None:
             return
         insertion = active.insertion
-        was_running = insertion.running
         insertion.on_cutting(stamp, values[_TIP_DEPTH], values[_TIP_FORCE], int(values[_PHASE]),
                              self._punctures)
         self._command(insertion.command)
         event = InsertionStatus.EVENT_NONE
         if active.started:
             event, active.started = InsertionStatus.EVENT_START, False
-        if was_running and not insertion.running:
-            event = InsertionStatus.EVENT_STOP
-            assert insertion.stop is not None
+        elif insertion.stop is not None and not active.stop_reported:
+            event, active.stop_reported = InsertionStatus.EVENT_STOP, True
             self.get_logger().info(f'stopping: {insertion.stop.message}')
-        elif insertion.finished:
-            event = InsertionStatus.EVENT_AT_REST
-        self._publish_status(token[0] * 1_000_000_000 + token[1], insertion, event)
+        self._publish_status(insertion.last_stamp, insertion, event)
         active.handle.publish_feedback(Insert.Feedback(
             position=insertion.position, velocity=insertion.velocity, depth=insertion.depth,
             tip_force=insertion.tip_force, phase=insertion.phase,
             puncture_count=insertion.punctures))
 
-    def _publish_status(self, stamp_ns: int, insertion: Insertion, event: int) -> None:
+    def _publish_status(self, stamp: float, insertion: Insertion, event: int) -> None:
         msg = InsertionStatus(active=insertion.running, event=event,
                               reason=int(insertion.stop.reason) if insertion.stop else 0,
                               commanded_velocity=insertion.command,
                               position=insertion.position, velocity=insertion.velocity,
                               depth=insertion.depth, tip_force=insertion.tip_force,
                               puncture_count=insertion.punctures)
-        msg.header.stamp = ns_to_stamp(stamp_ns)
+        if math.isfinite(stamp):
+            msg.header.stamp = ns_to_stamp(int(round(stamp * 1e9)))
         self.status_pub.publish(msg)
         self.published['insertion/status'] += 1
 

@@ -4,14 +4,15 @@
 uint8 EVENT_NONE=0
 uint8 EVENT_START=1
 uint8 EVENT_STOP=2
-uint8 EVENT_AT_REST=3
+uint8 EVENT_END=3
 
 # stamp = the estimate's (CuttingForce) stamp
 std_msgs/Header header
 # True while a goal is being executed.
 bool active
-# EVENT_START on a goal's first sample, EVENT_STOP on the decision to stop, EVENT_AT_REST when
-# the needle came to rest after it; EVENT_NONE otherwise.
+# EVENT_START on a goal's first sample, EVENT_STOP on the decision to stop, EVENT_END when the
+# goal ended (the needle at rest after the stop, the wait for rest ran out, or preempted);
+# EVENT_NONE otherwise.
 uint8 event
 # Insert.action's REASON_* of the stop (0 before any stop).
 uint8 reason
