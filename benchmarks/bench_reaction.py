@@ -24,6 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT / 'tests'), str(ROOT / 'tools')]
 
 import closed_loop  # noqa: E402
+
 from ros_harness import isolate_environment  # noqa: E402
 
 
@@ -47,8 +48,8 @@ def main() -> int:
         reaction = closed_loop.insert_until_puncture(speed, preset=args.preset, params=params,
                                                      seed=seed)
         tqdm.write(f'{speed * 1e3:6.2f} mm/s seed {seed}: {reaction.reason}, rupture at '
-                   f'{reaction.rupture_depth * 1e3:.2f} mm, at rest {reaction.rest_depth * 1e3:.2f}'
-                   f' mm, {reaction.total * 1e3:.0f} ms after it (the result: '
+                   f'{reaction.rupture_depth * 1e3:.2f} mm, at rest '
+                   f'{reaction.rest_depth * 1e3:.2f} mm, {reaction.total * 1e3:.0f} ms after it (the result: '
                    f'{reaction.result_time_to_rest * 1e3:.0f} ms from the decision)')
         reactions.append(reaction)
     print(f'\nInsert "stop after the first puncture" on {args.preset}, live at real time: from '

@@ -19,7 +19,6 @@ and ``benchmarks/bench_reaction.py`` (several).
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -79,10 +78,11 @@ def insert_until_puncture(speed: float, *, preset: str = 'porcine_tissue',
                           params: Path, seed: int = 0, record: Path | None = None,
                           log_dir: Path | None = None, timeout: float = 120.0) -> Reaction:
     """One live run (see the module docstring); raises RuntimeError when a step fails."""
-    from needle_msgs.action import Insert
-    from needle_msgs.msg import CuttingForce, InsertionTruth
     from rclpy.action import ActionClient
     from sensor_msgs.msg import JointState
+
+    from needle_msgs.action import Insert
+    from needle_msgs.msg import CuttingForce, InsertionTruth
 
     procs: list[RosProcess] = []
     try:
@@ -103,12 +103,15 @@ def insert_until_puncture(speed: float, *, preset: str = 'porcine_tissue',
             truth: list[tuple[float, float, int, float]] = []
             cutting: list[tuple[float, int]] = []
             reference: list[tuple[float, float]] = []
-            node.create_subscription(InsertionTruth, '/needle/sim/truth', lambda m: truth.append(
-                (_stamp(m), m.tip_depth, m.layer, m.needle_velocity)), reliable_qos())
-            node.create_subscription(CuttingForce, '/needle/cutting_force', lambda m: cutting.append(
-                (_stamp(m), m.puncture_count)), reliable_qos())
-            node.create_subscription(JointState, '/needle/joint_commands', lambda m: reference.append(
-                (_stamp(m), m.velocity[2])), reliable_qos())
+            node.create_subscription(
+                InsertionTruth, '/needle/sim/truth', lambda m: truth.append(
+                    (_stamp(m), m.tip_depth, m.layer, m.needle_velocity)), reliable_qos())
+            node.create_subscription(
+                CuttingForce, '/needle/cutting_force', lambda m: cutting.append(
+                    (_stamp(m), m.puncture_count)), reliable_qos())
+            node.create_subscription(
+                JointState, '/needle/joint_commands', lambda m: reference.append(
+                    (_stamp(m), m.velocity[2])), reliable_qos())
             client = ActionClient(node, Insert, '/needle/insert')
             if not client.wait_for_server(timeout_sec=30.0):
                 raise RuntimeError('no /needle/insert action server')

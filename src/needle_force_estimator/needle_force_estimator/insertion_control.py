@@ -259,8 +259,8 @@ class Insertion:
         ``stamp``: of the estimate that triggered it (default: the newest cutting-force one).
         """
         if self.stop is None:
-            self.stop = Stop(reason, message, self.last_stamp if stamp is None else stamp, self.position, self.depth, self.tip_force,
-                             self.punctures)
+            self.stop = Stop(reason, message, self.last_stamp if stamp is None else stamp,
+                             self.position, self.depth, self.tip_force, self.punctures)
             if reason == StopReason.PREEMPTED:
                 self.finished = True  # the next goal commands the robot from here on
         return self.stop
