@@ -49,7 +49,8 @@ def main() -> int:
                                                      seed=seed)
         tqdm.write(f'{speed * 1e3:6.2f} mm/s seed {seed}: {reaction.reason}, rupture at '
                    f'{reaction.rupture_depth * 1e3:.2f} mm, at rest '
-                   f'{reaction.rest_depth * 1e3:.2f} mm, {reaction.total * 1e3:.0f} ms after it (the result: '
+                   f'{reaction.rest_depth * 1e3:.2f} mm, {reaction.total * 1e3:.0f} ms after it '
+                   '(the result: '
                    f'{reaction.result_time_to_rest * 1e3:.0f} ms from the decision)')
         reactions.append(reaction)
     print(f'\nInsert "stop after the first puncture" on {args.preset}, live at real time: from '
