@@ -70,6 +70,7 @@ class Rig:
         self.velocity_pub = self.node.create_publisher(TwistStamped, 'insertion_velocity',
                                                        reliable_qos(10))
         self.client = ActionClient(self.node, Insert, 'insert')
+        self.bag = Path()
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
@@ -110,18 +111,21 @@ class Rig:
 
 
 @pytest.fixture(scope='module')
-def rig() -> Iterator[Rig]:
+def rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Rig]:
+    bag = tmp_path_factory.mktemp('commanded') / 'run'
     procs = [
+        RosProcess('needle_force_estimator', 'bag_recorder', ['-o', str(bag), '-e', '^/needle/']),
         RosProcess('needle_force_estimator', 'needle_pipeline',
                    ros_args=['--params-file', _share_config('porcine_tissue.yaml')]),
         RosProcess('needle_force_estimator', 'insertion_controller'),
         RosProcess('needle_robot_sim', 'robot_sim', ros_args=[
             '-p', 'preset:=porcine_tissue', '-p', 'profile:=commanded',
             '-p', f'profile.start_depth:={closed_loop.START_DEPTH}',
-            '-p', 'start_delay:=0.5', '-p', 'wait_for_subscribers:=2'])]
+            '-p', 'start_delay:=0.5', '-p', 'wait_for_subscribers:=3'])]
     try:
         with RosContext() as ros:
             rig = Rig(ros, procs)
+            rig.bag = bag
             assert ros.spin_until(lambda: len(rig.joints) > 500 and rig.diagnostics, 90.0), (
                 procs[-1].output()[-2000:])
             yield rig
@@ -162,7 +166,7 @@ def test_bad_goals_are_rejected(rig: Rig) -> None:
     assert not handle.accepted
     handle = rig.send_goal(Insert.Goal(speed=math.nan), timeout=0.0)
     assert not handle.accepted
-    log = rig.procs[1].output()
+    log = rig.procs[2].output()
     assert 'Insert goal rejected: speed 0.5 m/s must be in (0, 0.03]' in log
     assert 'not finite' in log
 
@@ -170,7 +174,7 @@ def test_bad_goals_are_rejected(rig: Rig) -> None:
 def test_cancel_stops_the_needle(rig: Rig) -> None:
     start = rig.position()
     handle = rig.send_goal(Insert.Goal(speed=0.01, depth=0.05))
-    assert handle.accepted, rig.procs[1].output()[-1000:]
+    assert handle.accepted, rig.procs[2].output()[-1000:]
     assert rig.ros.spin_until(lambda: rig.position() > start + 0.002, 10.0)
     cancel = handle.cancel_goal_async()
     assert rig.ros.spin_until(cancel.done, 10.0)
@@ -236,9 +240,11 @@ def test_the_velocity_set_point_stops_after_the_timeout(rig: Rig) -> None:
     while time.monotonic() < end:
         rig.velocity_pub.publish(msg)
         rig.ros.spin_for(0.02)
-    last_sent = _stamp(rig.reference[-1])  # the robot's time (ROS time) when the last went out
-    assert rig.ros.spin_until(lambda: rig.still(0.1), 10.0)
-    assert rig.position() < start - 0.001
+    # the last one's time on the robot's clock (ROS time: the robot stamps ROS time at start plus
+    # its simulated time, never ahead of the wall clock)
+    last_sent = rig.node.get_clock().now().nanoseconds * 1e-9
+    assert rig.ros.spin_until(lambda: rig.position() < start - 0.001 and rig.still(0.1),
+                              10.0), (rig.position() - start, rig.procs[3].output()[-1500:])
     # stopped by its command timeout (0.1 s) and a 5 ms deceleration, not by a new command
     moving = [_stamp(m) for m in rig.reference if abs(m.velocity[INSERTION]) > 0.0]
     assert moving[-1] - last_sent < 0.1 + 0.005 + 0.1, moving[-1] - last_sent
@@ -265,7 +271,7 @@ def test_bad_commands_are_refused_and_counted(rig: Rig) -> None:
     assert rig.wait_counted('refused', refused + 4) == refused + 4
     rig.ros.spin_for(0.3)
     assert rig.still(0.3) and abs(rig.position() - start) < 2.5e-6  # nothing moved
-    log = rig.procs[2].output()
+    log = rig.procs[3].output()
     assert 'non-finite value in positions' in log
     assert 'later than the point before' in log
     assert 'outside the joint limits' in log
@@ -275,3 +281,26 @@ def test_bad_commands_are_refused_and_counted(rig: Rig) -> None:
     clipped = rig.counted('clipped')
     rig.velocity_pub.publish(fast)
     assert rig.wait_counted('clipped', clipped + 1) == clipped + 1
+
+
+def test_the_run_is_recorded_and_process_bag_ignores_the_commands(rig: Rig) -> None:
+    from rosbags.rosbag2 import Reader
+
+    assert rig.procs[0].stop() == 0, rig.procs[0].output()[-2000:]
+    with Reader(rig.bag) as reader:
+        recorded = {c.topic: c.msgcount for c in reader.connections}
+    for topic in ('/needle/joint_commands', '/needle/insertion_velocity',
+                  '/needle/insertion/status', '/needle/sim/truth', '/needle/cutting_force'):
+        assert recorded.get(topic, 0) > 0, recorded
+    assert not [t for t in recorded if '/_action/' in t]  # hidden: not recorded unless asked
+    out = rig.bag.parent / 'processed'
+    with RosProcess('needle_force_estimator', 'process_bag', [
+            str(rig.bag), str(out), '--params-file', _share_config('porcine_tissue.yaml'),
+            '--quiet']) as proc:
+        assert proc.wait(timeout=120) == 0, proc.output()[-2000:]
+    with Reader(out) as reader:
+        processed = {c.topic: c.msgcount for c in reader.connections}
+    for topic in ('/needle/joint_commands', '/needle/insertion_velocity',
+                  '/needle/insertion/status'):
+        assert processed[topic] == recorded[topic]  # copied as they were
+    assert processed['/needle/velocity'] == recorded['/needle/joint_states']

@@ -9,8 +9,10 @@ Each topic is subscribed as its publishers offer (reliable only when all of them
 publisher matches) and its offered QoS goes into ``metadata.yaml``. Messages are received as raw
 CDR and written by a separate thread, so a slow disk never blocks the middleware; the backlog is
 reported when it grows and messages the middleware reports lost are counted per topic.
-SIGINT/SIGTERM (or ``--duration``) finish the file and the metadata and print per-topic counts.
-After a SIGKILL everything up to the last finished chunk stays readable; ``--repair BAG``
+Hidden topics (a name part starting with ``_``: actions' ``_action/*``) are recorded when
+named, or with ``--include-hidden-topics``; the insertion controller's ``insertion/status``
+carries its goals' feedback and results as a plain topic. SIGINT/SIGTERM (or ``--duration``)
+finish the file and the metadata and print per-topic counts. After a SIGKILL everything up to the last finished chunk stays readable; ``--repair BAG``
 rebuilds ``metadata.yaml`` from the ``.mcap`` files. When a ``/clock`` is published (a simulator,
 ``bag_player``) and ``use_sim_time`` is not given, the recorder records in that simulated time,
 so the log times and ``starting_time`` match the stamps (``-p use_sim_time:=false`` keeps wall
@@ -100,6 +102,9 @@ class BagRecorderNode(Node):
     def _wants(self, topic: str) -> bool:
         if topic in self.wanted:
             return True
+        hidden = any(part.startswith('_') for part in topic.split('/'))
+        if hidden and not self.args.include_hidden_topics:
+            return False  # as rosbag2: an action's _action/* topics, say, only when asked
         if self.args.all:  # as `ros2 bag record -a`: no logging, no service events
             return topic != '/rosout' and not topic.endswith('/_service_event')
         return self.pattern is not None and self.pattern.search(topic) is not None
@@ -198,6 +203,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument('-o', '--output', help='bag directory to create')
     parser.add_argument('-a', '--all', action='store_true', help='record every topic')
     parser.add_argument('-e', '--regex', help='record topics matching this regular expression')
+    parser.add_argument('--include-hidden-topics', action='store_true',
+                        help='-a and -e also record hidden topics (a name part starting with '
+                        "'_', e.g. an action's _action/status), as ros2 bag record's flag")
     parser.add_argument('--max-bag-size', type=int, default=0, help='split after BYTES')
     parser.add_argument('--max-bag-duration', type=float, default=0.0, help='split after S')
     parser.add_argument('--no-compression', action='store_true', help='no zstd chunks')
