@@ -189,9 +189,9 @@ def table(reactions: Sequence[Reaction]) -> str:
     for speed in sorted({r.speed for r in reactions}):
         runs = [r for r in reactions if r.speed == speed]
 
-        def cell(values: Sequence[float], scale: float) -> str:
+        def cell(values: Sequence[float], scale: float, digits: int = 0) -> str:
             arr = np.asarray(values) * scale
-            return f'{np.median(arr):8.1f}/{np.max(arr):<8.1f}'
+            return f'{np.median(arr):8.{digits}f}/{np.max(arr):<8.{digits}f}'
 
         lines.append(
             f'{speed * 1e3:>10.2f} {len(runs):>4} | {cell([r.detection for r in runs], 1e3)} '

@@ -9,6 +9,15 @@ run by ``process_bag`` on the same recorded inputs) gets. The processes' logs go
 bag; the last ``--keep`` runs are kept.
 
     python tools/demo.py [--real-time-factor R] [--pipeline] [--keep N]
+
+``--closed-loop`` runs the second demo instead: robot_sim ``profile:=commanded`` ->
+needle_pipeline -> insertion_controller, and the Insert goal "stop after the first puncture"
+at 1, 5, 12.7 and 25 mm/s, one live run each (the 12.7 mm/s one recorded under
+``bags/demo/``); it prints how long and how far the needle went on after the true rupture, to
+the detected puncture and to rest (``tools/closed_loop.py``; ``benchmarks/bench_reaction.py``
+repeats each speed).
+
+    python tools/demo.py --closed-loop [--preset P] [--keep N]
 """
 
 from __future__ import annotations
@@ -46,12 +55,17 @@ def main() -> int:
                         help='robot_sim preset and estimator preset (default: %(default)s)')
     parser.add_argument('--keep', type=int, default=3,
                         help='demo runs kept under bags/demo/ (default: %(default)s)')
+    parser.add_argument('--closed-loop', action='store_true',
+                        help='the second demo: the Insert action stopping at the first '
+                        'puncture, at four speeds, and its reaction figures')
     args = parser.parse_args()
     isolate_environment()
     params = _share('needle_force_estimator') / 'config' / f'{args.preset}.yaml'
     if not params.is_file():
         print(f'demo: no estimator parameters for preset {args.preset} ({params})')
         return 1
+    if args.closed_loop:
+        return _closed_loop(args.preset, params, args.keep)
     bag = ROOT / 'bags' / 'demo' / time.strftime(f'{args.preset}_%Y%m%d_%H%M%S')
     logs = bag.with_suffix('.logs')
     logs.mkdir(parents=True, exist_ok=True)
@@ -122,6 +136,36 @@ def main() -> int:
         print(f'\nrerun_view failed ({res.returncode}): {res.stderr.strip()[-500:]}')
         return 1
     _keep_last(bag.parent, args.keep)
+    return 0
+
+
+def _closed_loop(preset: str, params: Path, keep: int) -> int:
+    """The second demo: Insert "stop after the first puncture" at four speeds, live."""
+    sys.path.insert(0, str(ROOT / 'tools'))
+    import closed_loop
+
+    bag = ROOT / 'bags' / 'demo' / time.strftime(f'closed_loop_{preset}_%Y%m%d_%H%M%S')
+    logs = bag.with_suffix('.logs')
+    logs.mkdir(parents=True, exist_ok=True)
+    reactions = []
+    for speed in (0.001, 0.005, 0.0127, 0.025):
+        print(f'demo: Insert at {speed * 1e3:g} mm/s, stop after the first puncture '
+              f'({preset})', flush=True)
+        try:
+            reaction = closed_loop.insert_until_puncture(
+                speed, preset=preset, params=params, log_dir=logs,
+                record=bag if speed == 0.0127 else None)
+        except RuntimeError as exc:
+            print(f'demo: {exc} (logs: {logs.relative_to(ROOT)})')
+            return 1
+        print(f'  result {reaction.reason}: {reaction.message}; true rupture at '
+              f'{reaction.rupture_depth * 1e3:.2f} mm, at rest {reaction.rest_depth * 1e3:.2f} mm')
+        reactions.append(reaction)
+    print('\nFrom the true rupture (simulator truth) to the detected puncture (detection), to '
+          "the robot's reference slowing (command) and to the needle at rest (stopping):")
+    print(closed_loop.table(reactions))
+    print(f'\nRecorded (12.7 mm/s): {bag.relative_to(ROOT)} (rerun_view --bag, process_bag)')
+    _keep_last(bag.parent, keep)
     return 0
 
 
