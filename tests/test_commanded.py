@@ -47,7 +47,11 @@ def _share_config(name: str) -> str:
 
 
 class Rig:
-    """The processes and a probe node: truth, reference, joint states, status, diagnostics."""
+    """The processes and a probe node: truth, reference, status, diagnostics.
+
+    The needle's position is the truth's (200 Hz, the true position, not the encoder's): a
+    probe taking the 1 kHz joint states in Python falls seconds behind on a busy machine.
+    """
 
     def __init__(self, ros: RosContext, procs: list[RosProcess]) -> None:
         self.ros = ros
@@ -55,13 +59,11 @@ class Rig:
         self.node = ros.node('commanded_probe', namespace='needle')
         self.truth: list[Any] = []
         self.reference: list[Any] = []
-        self.joints: list[Any] = []
         self.status: list[Any] = []
         self.diagnostics: dict[str, str] = {}
         qos = reliable_qos(20000)
         self.node.create_subscription(InsertionTruth, 'sim/truth', self.truth.append, qos)
         self.node.create_subscription(JointState, 'joint_commands', self.reference.append, qos)
-        self.node.create_subscription(JointState, 'joint_states', self.joints.append, qos)
         self.node.create_subscription(InsertionStatus, 'insertion/status', self.status.append,
                                       qos)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
@@ -77,8 +79,14 @@ class Rig:
             if 'robot_sim' in status.name:
                 self.diagnostics = {kv.key: kv.value for kv in status.values}
 
+    @property
+    def surface_offset(self) -> float:
+        """needle_insertion joint - true tip depth (the preset's tissue.surface_offset)."""
+        return float(self.reference[0].position[INSERTION] - self.truth[0].tip_depth)
+
     def position(self) -> float:
-        return float(self.joints[-1].position[INSERTION])
+        """The needle_insertion joint's true position [m]."""
+        return float(self.truth[-1].tip_depth) + self.surface_offset
 
     def counted(self, key: str) -> int:
         return int(self.diagnostics.get(f'commands: {key}', '-1'))
@@ -104,10 +112,10 @@ class Rig:
         return future.result()
 
     def still(self, seconds: float = 0.2) -> bool:
-        """The encoder did not move over the last ``seconds`` of joint states."""
-        end = _stamp(self.joints[-1])
-        recent = [m.position[INSERTION] for m in self.joints if _stamp(m) > end - seconds]
-        return len(recent) > 10 and max(recent) - min(recent) < 2.5e-6
+        """The needle did not move over the last ``seconds`` of the truth (within 1 um)."""
+        end = _stamp(self.truth[-1])
+        recent = [m.tip_depth for m in self.truth if _stamp(m) > end - seconds]
+        return len(recent) > 10 and max(recent) - min(recent) < 1e-6
 
 
 @pytest.fixture(scope='module')
@@ -121,12 +129,13 @@ def rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Rig]:
         RosProcess('needle_robot_sim', 'robot_sim', ros_args=[
             '-p', 'preset:=porcine_tissue', '-p', 'profile:=commanded',
             '-p', f'profile.start_depth:={closed_loop.START_DEPTH}',
-            '-p', 'start_delay:=0.5', '-p', 'wait_for_subscribers:=3'])]
+            '-p', 'start_delay:=0.5', '-p', 'wait_for_subscribers:=2'])]  # recorder, pipeline
     try:
         with RosContext() as ros:
             rig = Rig(ros, procs)
             rig.bag = bag
-            assert ros.spin_until(lambda: len(rig.joints) > 500 and rig.diagnostics, 90.0), (
+            assert ros.spin_until(lambda: len(rig.truth) > 100 and rig.reference
+                                  and rig.diagnostics, 90.0), (
                 procs[-1].output()[-2000:])
             yield rig
     finally:
@@ -206,7 +215,7 @@ def test_insert_stops_after_the_first_puncture(rig: Rig) -> None:
     assert abs(truth[-1, 3]) < closed_loop.REST_SPEED
     # stopped within a few millimetres past the true rupture (measured: ~0.1 mm at 12.7 mm/s)
     assert 0.0 <= rest_depth - rupture_depth < 0.003, (rupture_depth, rest_depth)
-    assert result.rest_position == pytest.approx(rig.position(), abs=5e-5)
+    assert result.rest_position == pytest.approx(rig.position(), abs=2e-5)
 
 
 def test_a_trajectory_is_followed_within_the_servo_error(rig: Rig) -> None:
@@ -220,15 +229,16 @@ def test_a_trajectory_is_followed_within_the_servo_error(rig: Rig) -> None:
     rig.trajectory_pub.publish(msg)
     assert rig.ros.spin_until(lambda: abs(rig.position() - (start - 0.015)) < 2e-5
                               and rig.still(0.1), 20.0), rig.position() - start
+    offset = rig.surface_offset
     reference = {_stamp(m): m.position[INSERTION] for m in rig.reference if _stamp(m) > since}
-    joints = {_stamp(m): m.position[INSERTION] for m in rig.joints if _stamp(m) > since}
-    common = sorted(set(reference) & set(joints))
+    actual = {_stamp(m): m.tip_depth + offset for m in rig.truth if _stamp(m) > since}
+    common = sorted(set(reference) & set(actual))
     assert len(common) > 200
-    error = np.array([joints[t] - reference[t] for t in common])
+    error = np.array([actual[t] - reference[t] for t in common])
     moving = np.abs(np.diff([reference[t] for t in common])) > 0
     assert moving.sum() > 100  # it really moved along the trajectory
     assert np.max(np.abs(error)) < 5e-4  # the 20 Hz servo through the tissue's drag
-    assert rig.joints[-1].position[3] == pytest.approx(0.3, abs=1e-3)
+    assert rig.reference[-1].position[3] == pytest.approx(0.3)  # the rotation too
     assert rig.counted('clipped') == 0 and rig.wait_counted('trajectories', 1) == 1
 
 
@@ -270,7 +280,7 @@ def test_bad_commands_are_refused_and_counted(rig: Rig) -> None:
     rig.velocity_pub.publish(sideways)
     assert rig.wait_counted('refused', refused + 4) == refused + 4
     rig.ros.spin_for(0.3)
-    assert rig.still(0.3) and abs(rig.position() - start) < 2.5e-6  # nothing moved
+    assert rig.still(0.3) and abs(rig.position() - start) < 1e-6  # nothing moved
     log = rig.procs[3].output()
     assert 'non-finite value in positions' in log
     assert 'later than the point before' in log
@@ -304,3 +314,18 @@ def test_the_run_is_recorded_and_process_bag_ignores_the_commands(rig: Rig) -> N
                   '/needle/insertion/status'):
         assert processed[topic] == recorded[topic]  # copied as they were
     assert processed['/needle/velocity'] == recorded['/needle/joint_states']
+    # Rerun: commanded against actual insertion, the controller's events
+    from rerun.chunk import RrdReader
+
+    rrd = rig.bag.parent / 'run.rrd'
+    with RosProcess('needle_force_estimator', 'rerun_view',
+                    ['--bag', str(rig.bag), '--save', str(rrd)]) as proc:
+        assert proc.wait(timeout=120) == 0, proc.output()[-2000:]
+    rows: dict[str, int] = {}
+    for chunk in RrdReader(rrd).stream():
+        if not chunk.is_static:
+            rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + chunk.num_rows
+    assert rows.get('/position/commanded') == recorded['/needle/joint_commands']
+    assert rows.get('/velocity/commanded') == recorded['/needle/insertion/status']
+    assert rows.get('/events/controller', 0) >= 6  # two goals: start, stop, end each
+

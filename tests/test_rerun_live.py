@@ -156,7 +156,8 @@ def test_live_run_is_recorded_on_every_entity(tmp_path: Path) -> None:
     pipeline_lost = own['joint_states'].lost / max(1, sum(own['joint_states']))
     # estimates the pipeline lost, or that never reached rerun_view, may hold the puncture
     degraded = pipeline_lost > 0.01 or summary['cutting_force'][0] < 0.99 * (published // 5)
-    missing = sorted(set(ent.ENTITY_PATHS) - set(stamps)
+    commanded = {p for source in ent.OPTIONAL_SOURCES for p in ent.SOURCE_ENTITIES[source]}
+    missing = sorted(set(ent.ENTITY_PATHS) - set(stamps) - commanded  # a profile, no commands
                      - ({'/forces/punctures'} if degraded else set()))
     assert not missing, (f'no rows on {missing}; rows: { {p: len(s) for p, s in stamps.items()} }'
                          f'\nneedle_pipeline: {pipeline.output()[-3000:]}')

@@ -15,6 +15,7 @@ __all__ = [
     'PHASE_NAMES',
     'PLOTS',
     'ROBOT_ENTITY_PATHS',
+    'OPTIONAL_SOURCES',
     'SOURCE_ENTITIES',
     'STAMP_TIMELINE',
     'STATIC_ENTITY_PATHS',
@@ -99,6 +100,13 @@ ENTITY_PATHS: dict[str, str] = {
     '/cutting_vs_depth/estimate': 'cutting force F_c [N] against tip depth [mm] '
                                   '(cutting_force)',
     '/cutting_vs_depth/truth': 'true cutting force [N] against true tip depth [mm] (sim/truth)',
+    # The robot's reference and the insertion controller (robot_sim profile:=commanded)
+    '/position/commanded': "commanded needle_insertion position, the servos' reference [m] "
+                           '(joint_commands)',
+    '/velocity/commanded': 'insertion velocity the insertion controller commands [m/s] '
+                           '(insertion/status)',
+    '/events/controller': 'text log: Insert goals started, stopped (why) and ended [-] '
+                          '(insertion/status)',
     # Events
     '/events/estimate': 'text log: estimated phase changes and punctures [-] (cutting_force)',
     '/events/truth': 'text log: true phase changes [-] (sim/truth)',
@@ -118,7 +126,8 @@ ROBOT_ENTITY_PATHS: tuple[str, ...] = tuple(p for p in ENTITY_PATHS if p.startsw
 
 #: Entities with rows only at events (phase changes, punctures), not one per sample.
 EVENT_ENTITY_PATHS: tuple[str, ...] = ('/events/estimate', '/events/truth', '/forces/punctures',
-                                       '/phase_state/estimate', '/phase_state/truth')
+                                       '/phase_state/estimate', '/phase_state/truth',
+                                       '/events/controller')
 
 #: Static entities: world frame, RCM point, tissue slab, the plots' axes.
 STATIC_ENTITY_PATHS: dict[str, str] = {
@@ -145,7 +154,12 @@ SOURCE_ENTITIES: dict[str, tuple[str, ...]] = {
                                                                 '/phase', '/cutting')))
     + ('/forces/punctures', '/events/estimate'),
     'sim/truth': tuple(p for p in ENTITY_PATHS if '/truth' in p),
+    'joint_commands': ('/position/commanded',),
+    'insertion/status': ('/velocity/commanded', '/events/controller'),
 }
+#: Sources only a commanded run has (robot_sim profile:=commanded, insertion_controller): their
+#: absence from a bag or the graph is not reported.
+OPTIONAL_SOURCES: tuple[str, ...] = ('joint_commands', 'insertion/status')
 
 
 def unit_of(path: str) -> str:

@@ -37,6 +37,7 @@ from needle_force_estimator.rerun_entities import (
     PLOTS,
     STAMP_TIMELINE,
 )
+from needle_force_estimator.insertion_control import StopReason
 from needle_force_estimator.rerun_plots import PlotFrame
 from needle_force_estimator.rerun_robot import load_forward_kinematics, robot_drawing
 
@@ -57,6 +58,9 @@ TRUTH_COLOR = (200, 200, 200)
 TRUTH_ALPHA = 150
 MEASURED_COLOR = (255, 160, 30)
 PUNCTURE_COLOR = (255, 0, 255)
+#: What was commanded (the robot's reference, the controller's velocity): dashed-looking thin
+#: white, so the actual motion shows against it.
+COMMAND_COLOR = (250, 250, 250)
 _COLORS = {
     'interaction': (70, 150, 255), 'friction': (60, 200, 60), 'cutting': (240, 70, 70),
     'inertial': (190, 130, 240), 'fast': (70, 150, 255), 'slow': (0, 210, 210),
@@ -329,6 +333,8 @@ class NeedleRerunLogger:
             return rr.SeriesLines(names=leaf, widths=2.0,
                                   colors=[_JOINT_COLORS[_JOINTS.index(leaf)]])
         names = {'/forces/measured': 'measured force.z',
+                 '/position/commanded': 'commanded (reference)',
+                 '/velocity/commanded': 'commanded (controller)',
                  '/forces/estimate/friction': "estimate (cutting's)",
                  '/friction/force': 'estimate (model)', '/velocity/fast': 'v_f estimate',
                  '/velocity/slow': 'v_s estimate',
@@ -336,9 +342,11 @@ class NeedleRerunLogger:
                  '/position/insertion': 'observer position', '/friction/bristle_state': 'z',
                  '/friction/normal_load': 'F_n(L)'}
         colors = {'/forces/measured': MEASURED_COLOR, '/forces/estimate/friction': (170, 230, 90),
+                  '/position/commanded': COMMAND_COLOR, '/velocity/commanded': COMMAND_COLOR,
                   '/friction/force': _COLORS['friction']}
         color = colors.get(path, _COLORS.get(leaf, _COLORS['estimate']))
-        width = 1.0 if path == '/forces/measured' else 2.0  # over the estimate, which shows
+        width = 1.0 if path in ('/forces/measured', '/position/commanded',
+                                '/velocity/commanded') else 2.0  # thin over what it is about
         return rr.SeriesLines(names=names.get(path, 'estimate'), widths=width, colors=[color])
 
     def _log_tissue(self, slab: TissueSlab) -> None:
@@ -742,6 +750,61 @@ class NeedleRerunLogger:
         self._maybe_tissue(t, depth)
 
 
+    def log_commands_batch(self, stamps: Any, positions: Any, *,
+                           log_times_ns: Any | None = None) -> None:
+        """Log the robot's reference (sensor_msgs/JointState ``joint_commands``).
+
+        Args:
+            stamps: header stamps [s].
+            positions: (N, 5) commanded joint positions, contract joint order [m or rad].
+            log_times_ns: log times [ns since the Unix epoch], or None.
+
+        """
+        t = _as_array(stamps)
+        if len(t) == 0:
+            return
+        indexes = self._indexes(t, None if log_times_ns is None else _as_array(log_times_ns,
+                                                                                np.int64))
+        self._scalars('/position/commanded', indexes,
+                      np.ascontiguousarray(_as_array(positions).reshape(len(t), -1)[:, _INSERTION]))
+
+    def log_controller_batch(self, stamps: Any, *, commanded_velocity: Any, event: Any,
+                             reason: Any, log_times_ns: Any | None = None) -> None:
+        """Log the insertion controller's status (needle_msgs/InsertionStatus fields).
+
+        Args:
+            stamps: header stamps [s].
+            commanded_velocity: the insertion velocity commanded [m/s].
+            event: EVENT_* values (start, stop, end; 0 none).
+            reason: the stop's REASON_* (Insert action) values.
+            log_times_ns: log times [ns since the Unix epoch], or None.
+
+        """
+        t = _as_array(stamps)
+        if len(t) == 0:
+            return
+        log_ns = None if log_times_ns is None else _as_array(log_times_ns, np.int64)
+        self._scalars('/velocity/commanded', self._indexes(t, log_ns),
+                      _as_array(commanded_velocity))
+        events, reasons = _as_array(event, np.int64), _as_array(reason, np.int64)
+        rows = np.flatnonzero(events > 0)
+        if not len(rows):
+            return
+        texts, levels = [], []
+        for i in rows:
+            why = (StopReason(reasons[i]).name if reasons[i] in StopReason._value2member_map_
+                   else str(reasons[i]))
+            text, level = {1: ('Insert goal started', 'INFO'),
+                           2: (f'Insert STOP: {why}', 'WARN'),
+                           3: (f'Insert goal ended ({why})', 'INFO')}.get(
+                               int(events[i]), (f'event {events[i]}', 'INFO'))
+            texts.append(f'{self._clock(t[i])}  controller: {text}')
+            levels.append(level)
+        self._send('/events/controller',
+                   self._indexes(t[rows], None if log_ns is None else log_ns[rows]),
+                   rr.TextLog.columns(text=texts, level=levels), len(rows))
+
+
 def log_run(logger: NeedleRerunLogger, run: Mapping[str, Mapping[str, np.ndarray]]) -> None:
     """Log a whole run (as `synthetic_run` returns, any subset of sources) in column batches."""
     methods: dict[str, Callable[..., None]] = {
@@ -751,6 +814,8 @@ def log_run(logger: NeedleRerunLogger, run: Mapping[str, Mapping[str, np.ndarray
         'friction': logger.log_friction_batch,
         'cutting_force': logger.log_cutting_batch,
         'sim/truth': logger.log_truth_batch,
+        'joint_commands': logger.log_commands_batch,
+        'insertion/status': logger.log_controller_batch,
     }
     for source, method in methods.items():  # wrench before robot, velocity before friction
         if source in run:

@@ -92,6 +92,11 @@ def synthetic_run(
     punct = np.zeros(len(tw), dtype=bool)
     entry = np.flatnonzero(np.diff((depth_w >= 0).astype(int)) > 0)
     punct[entry + 1] = True
+    commanded = np.zeros((len(tw), len(_JOINTS)))  # the robot's reference, a step ahead
+    commanded[:, _INSERTION] = insertion(tw + 5e-3)
+    event = np.zeros(len(tw), dtype=np.int64)
+    event[[0, len(tw) // 2, min(len(tw) // 2 + 10, len(tw) - 1)]] = (1, 2, 3)  # start, stop, end
+    reason = np.where(np.arange(len(tw)) >= len(tw) // 2, 2, 0).astype(np.int64)  # PUNCTURE
     rng = np.random.default_rng(0)
     force = np.zeros((len(tw), 3))
     force[:, 2] = interaction + inertial + rng.normal(0.0, 0.01, len(tw))
@@ -115,6 +120,11 @@ def synthetic_run(
                       'friction_force': fric_w, 'cutting_force': cutting,
                       'puncture_force': puncture, 'interaction_force': interaction,
                       'inertial_force': inertial, 'phase': phase},
+        'joint_commands': {'stamps': start + tw, 'log_times_ns': log_ns(tw),
+                           'positions': commanded},
+        'insertion/status': {'stamps': start + tw, 'log_times_ns': log_ns(tw),
+                             'commanded_velocity': np.where(reason == 0, 5e-3, 0.0),
+                             'event': event, 'reason': reason},
     }
 
 
@@ -140,7 +150,7 @@ def write_run_bag(path: str | os.PathLike[str], run: dict[str, dict[str, np.ndar
             name = topic_name(namespace, relative)
             writer.add_topic(name, typename)
             for i, stamp in enumerate(arrays['stamps']):
-                if source == 'joint_states':
+                if source in ('joint_states', 'joint_commands'):
                     msg = bagio.make_message(typename, header=header(stamp), name=list(_JOINTS),
                                              position=[float(x) for x in arrays['positions'][i]])
                 elif source == 'wrench':

@@ -102,6 +102,10 @@ def expected_rows(run: dict[str, dict[str, np.ndarray]]) -> dict[str, int]:
             rows[path] = changes(run['cutting_force']['phase']) + punctures
         elif path == '/events/truth':
             rows[path] = changes(run['sim/truth']['phase'])
+        elif path == '/events/controller':
+            rows[path] = int((run['insertion/status']['event'] > 0).sum())
+        elif path == '/position/commanded':
+            rows[path] = len(run['joint_commands']['stamps'])
         elif path.startswith(('/joints/', '/velocity/fast', '/velocity/slow', '/friction/',
                               '/position/', '/acceleration/estimate', '/contact_length/estimate',
                               '/loops/slow/estimate', '/loops/fast/estimate')):

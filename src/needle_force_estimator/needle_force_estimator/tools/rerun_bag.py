@@ -18,6 +18,7 @@ from needle_force_estimator.rerun_views import NeedleRerunLogger
 from needle_force_estimator.tools.rerun_decode import (
     LOG_ORDER,
     MISSING_VIEWS,
+    SOURCES,
     TOPICS,
     LazyDecoder,
     Messages,
@@ -47,6 +48,8 @@ def check_bag_topics(
     for source, (relative, typename) in TOPICS.items():
         name = topic_name(namespace, relative)
         info = topics.get(name)
+        if info is None and SOURCES[source].optional:
+            continue  # only a commanded run has it: nothing to report
         if info is None:
             print(f'rerun_view: missing topic {name} ({typename}): {MISSING_VIEWS[source]}',
                   file=stream)

@@ -26,6 +26,7 @@ class Source(NamedTuple):
     topic: str
     typename: str
     missing: str
+    optional: bool = False
 
 
 #: The contract topics, by source key.
@@ -43,6 +44,11 @@ SOURCES: dict[str, Source] = {
         'no estimated interaction/cutting/inertial forces, phase or punctures'),
     'sim/truth': Source('sim/truth', 'needle_msgs/msg/InsertionTruth',
                         'no ground truth to compare against'),
+    # only a commanded run has these (robot_sim profile:=commanded, insertion_controller)
+    'joint_commands': Source('joint_commands', 'sensor_msgs/msg/JointState',
+                             'no commanded insertion', optional=True),
+    'insertion/status': Source('insertion/status', 'needle_msgs/msg/InsertionStatus',
+                               'no commanded velocity or controller events', optional=True),
 }
 #: Contract topics: source key -> (relative topic name, message type).
 TOPICS: dict[str, tuple[str, str]] = {key: (s.topic, s.typename) for key, s in SOURCES.items()}
@@ -258,6 +264,7 @@ _FIELDS: dict[str, tuple[str, ...]] = {
     'sim/truth': ('tip_depth', 'needle_velocity', 'needle_acceleration', 'relative_velocity',
                   'contact_length', 'friction_force', 'cutting_force', 'puncture_force',
                   'interaction_force', 'inertial_force', 'phase'),
+    'insertion/status': ('commanded_velocity', 'event', 'reason'),
 }
 
 
@@ -270,7 +277,8 @@ def _stamps(cols: dict[str, np.ndarray]) -> np.ndarray:
 
 #: Order in which a window's sources are logged: wrench before the robot (axial arrow),
 #: velocity before friction (loops).
-LOG_ORDER = ('wrench', 'joint_states', 'velocity', 'friction', 'cutting_force', 'sim/truth')
+LOG_ORDER = ('wrench', 'joint_states', 'velocity', 'friction', 'cutting_force', 'sim/truth',
+             'joint_commands', 'insertion/status')
 
 
 class LazyDecoder:
@@ -305,15 +313,16 @@ def decode_source(store: Any, source: str, msgs: Messages, decode: Callable[[byt
         t = _stamps(cols)
         six = np.column_stack([cols[w] for w in wanted[2:]])
         return t, {'force': six[:, :3], 'torque': six[:, 3:]}
-    if source == 'joint_states':
+    if source in ('joint_states', 'joint_commands'):
         t, positions, keep = _joint_columns(store, msgs, decode)
         t[~keep] = np.nan
         return t, {'positions': positions}
     cols = decode_columns(store, typename, msgs, stamp_fields + _FIELDS[source], decode)
     t = _stamps(cols)
     values: dict[str, np.ndarray] = dict(cols)
-    if 'phase' in values:
-        values['phase'] = np.nan_to_num(values['phase'], nan=0).astype(np.int64)
+    for name in ('phase', 'event', 'reason'):
+        if name in values:
+            values[name] = np.nan_to_num(values[name], nan=0).astype(np.int64)
     if 'puncture_detected' in values:
         values['puncture_detected'] = np.nan_to_num(values['puncture_detected']) > 0
     return t, values
@@ -324,17 +333,19 @@ def log_source(logger: NeedleRerunLogger, source: str, t: np.ndarray,
     """Log what `decode_source` returned (stamps [s], columns, log times [ns])."""
     if source == 'wrench':
         logger.log_wrench_batch(t, values['force'], values['torque'], log_times_ns=log_ns)
-    elif source == 'joint_states':
+    elif source in ('joint_states', 'joint_commands'):
+        log = (logger.log_joint_states_batch if source == 'joint_states'
+               else logger.log_commands_batch)
         keep = np.isfinite(t)
         if keep.all():
-            logger.log_joint_states_batch(t, values['positions'], log_times_ns=log_ns)
+            log(t, values['positions'], log_times_ns=log_ns)
         elif keep.any():
-            logger.log_joint_states_batch(t[keep], values['positions'][keep],
-                                          log_times_ns=log_ns[keep])
+            log(t[keep], values['positions'][keep], log_times_ns=log_ns[keep])
     else:
         methods: dict[str, Callable[..., None]] = {
             'velocity': logger.log_velocity_batch, 'friction': logger.log_friction_batch,
-            'cutting_force': logger.log_cutting_batch, 'sim/truth': logger.log_truth_batch}
+            'cutting_force': logger.log_cutting_batch, 'sim/truth': logger.log_truth_batch,
+            'insertion/status': logger.log_controller_batch}
         methods[source](t, log_times_ns=log_ns, **values)
 
 

@@ -31,6 +31,7 @@ from needle_force_estimator.tools.rerun_decode import (
     DEFAULT_NAMESPACE,
     LOG_ORDER,
     MISSING_VIEWS,
+    SOURCES,
     TOPICS,
     Messages,
     decode_source,
@@ -130,6 +131,7 @@ class LiveSource:
             from needle_msgs.msg import (
                 CuttingForce,
                 FrictionEstimate,
+                InsertionStatus,
                 InsertionTruth,
                 VelocityEstimate,
             )
@@ -140,7 +142,9 @@ class LiveSource:
             types.update({'velocity': (VelocityEstimate, reliable),
                           'friction': (FrictionEstimate, reliable),
                           'cutting_force': (CuttingForce, reliable),
-                          'sim/truth': (InsertionTruth, reliable)})
+                          'sim/truth': (InsertionTruth, reliable),
+                          'joint_commands': (JointState, reliable),
+                          'insertion/status': (InsertionStatus, reliable)})
         self._subs: dict[str, Any] = {}
         for source, (msg_type, qos) in types.items():
             self._subs[source] = self.node.create_subscription(
@@ -208,6 +212,8 @@ class LiveSource:
         lines = []
         for source, account in self.accounts.items():
             name = topic_name(self.namespace, TOPICS[source][0])
+            if account.received == 0 and SOURCES[source].optional:
+                continue  # only a commanded run has it
             if account.received == 0:
                 lines.append(f'no messages on {name} ({TOPICS[source][1]}): '
                              f'{MISSING_VIEWS[source]}')
