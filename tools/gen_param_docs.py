@@ -50,6 +50,7 @@ def render() -> str:
     """The whole page."""
     from needle_force_estimator.cutting import CuttingConfig
     from needle_force_estimator.friction import FrictionConfig
+    from needle_force_estimator.insertion_control import ControllerConfig
     from needle_force_estimator.observer import ObserverConfig
     from needle_force_estimator.ros_support import config_parameters
     from needle_robot_sim.sim_node import RunOptions, physics_parameters
@@ -74,7 +75,10 @@ def render() -> str:
              '`friction`.'),
             ('cutting_estimator', CuttingConfig,
              'Inputs `wrench`, `velocity`, `friction`; output `cutting_force`; service `~/tare`. '
-             '`buffer_capacity` is read-only at run time.')):
+             '`buffer_capacity` is read-only at run time.'),
+            ('insertion_controller', ControllerConfig,
+             'Inputs `velocity`, `cutting_force`; output `insertion_velocity` (to the robot), '
+             '`insertion/status`; serves the `insert` action (needle_msgs/action/Insert).')):
         lines += [f'## {node}', '', text, '', *table(config_parameters('', cls)), '']
     lines += ['## needle_pipeline', '',
               'The three tables above with the stage prefix: `observer.<name>`, '
