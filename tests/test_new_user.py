@@ -570,7 +570,7 @@ def test_robot_sim_help_describes_every_parameter() -> None:
 
     text = help_text()
     assert ':data:' not in text and '``' not in text
-    assert 'inputs\' QoS' not in text  # robot_sim subscribes to nothing
+    assert 'inputs\' QoS' not in text  # its command inputs (cmd) take no QoS overrides
     for name, spec in physics_parameters():
         assert spec.description and spec.description != name, name
         if spec.default == '':

@@ -76,8 +76,8 @@ TOPICS = (('out', 'joint_states', 'sensor_msgs/msg/JointState, 1 kHz, encoder po
           ('out', 'sim/truth', 'needle_msgs/msg/InsertionTruth, with every wrench sample'),
           ('out', 'tip_pose', 'geometry_msgs/msg/PoseStamped, frame rcm'),
           ('out', '/clock', 'rosgraph_msgs/msg/Clock, when use_sim_time is true'),
-          ('in', 'joint_trajectory', 'trajectory_msgs/msg/JointTrajectory, profile commanded'),
-          ('in', 'insertion_velocity', 'geometry_msgs/msg/TwistStamped, profile commanded: '
+          ('cmd', 'joint_trajectory', 'trajectory_msgs/msg/JointTrajectory, profile commanded'),
+          ('cmd', 'insertion_velocity', 'geometry_msgs/msg/TwistStamped, profile commanded: '
            'linear.z [m/s], angular.z [rad/s]'),
           ('out', 'joint_commands', 'sensor_msgs/msg/JointState, profile commanded: the '
            'reference'))
