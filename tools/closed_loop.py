@@ -8,7 +8,10 @@ at real time), what happened after the true rupture:
 - detection: the true rupture (the truth's layer index steps) -> the cutting estimate that
   counts the puncture (its wrench sample's stamp);
 - command: that estimate -> the robot's reference starting to slow (``joint_commands``): the
-  estimate's publication, the controller, the command's hop and the robot's next block;
+  estimate's publication, the controller, the command's hop and the robot's next block; of it,
+  ``latency`` is the estimate's age when the controller sent the zero velocity (its stamp on the
+  controller's clock minus the estimate's stamp: the robot's publication, the pipeline, the
+  controller), the rest the robot's wait for its next block of steps;
 - stopping: the reference slowing -> the needle at rest (the truth's needle velocity below
   0.1 mm/s): deceleration at the acceleration limit and the servo settling against the tissue;
 
@@ -40,6 +43,7 @@ class Reaction(NamedTuple):
         speed: the goal's speed [m/s].
         reason: the result's REASON_* name; message: its text.
         detection, command, stopping: the three delays (module docstring); total = their sum.
+        latency: the part of ``command`` until the controller sent the stop (module docstring).
         travel_detection, travel_command, travel_stopping: the needle's travel over each.
         rupture_depth: true tip depth at the rupture; rest_depth: at rest.
         result_time_to_rest: what the action result says (its own estimate of rest).
@@ -52,6 +56,7 @@ class Reaction(NamedTuple):
     detection: float
     command: float
     stopping: float
+    latency: float
     travel_detection: float
     travel_command: float
     travel_stopping: float
@@ -78,6 +83,7 @@ def insert_until_puncture(speed: float, *, preset: str = 'porcine_tissue',
                           params: Path, seed: int = 0, record: Path | None = None,
                           log_dir: Path | None = None, timeout: float = 120.0) -> Reaction:
     """One live run (see the module docstring); raises RuntimeError when a step fails."""
+    from geometry_msgs.msg import TwistStamped
     from rclpy.action import ActionClient
     from sensor_msgs.msg import JointState
 
@@ -103,6 +109,7 @@ def insert_until_puncture(speed: float, *, preset: str = 'porcine_tissue',
             truth: list[tuple[float, float, int, float]] = []
             cutting: list[tuple[float, int]] = []
             reference: list[tuple[float, float]] = []
+            commands: list[tuple[float, float]] = []
             node.create_subscription(
                 InsertionTruth, '/needle/sim/truth', lambda m: truth.append(
                     (_stamp(m), m.tip_depth, m.layer, m.needle_velocity)), reliable_qos())
@@ -112,6 +119,9 @@ def insert_until_puncture(speed: float, *, preset: str = 'porcine_tissue',
             node.create_subscription(
                 JointState, '/needle/joint_commands', lambda m: reference.append(
                     (_stamp(m), m.velocity[2])), reliable_qos())
+            node.create_subscription(
+                TwistStamped, '/needle/insertion_velocity', lambda m: commands.append(
+                    (_stamp(m), m.twist.linear.z)), reliable_qos())
             client = ActionClient(node, Insert, '/needle/insert')
             if not client.wait_for_server(timeout_sec=30.0):
                 raise RuntimeError('no /needle/insert action server')
@@ -136,7 +146,7 @@ def insert_until_puncture(speed: float, *, preset: str = 'porcine_tissue',
             result = result_future.result().result
             settled = _stamp_of_last(truth) + 0.2
             ros.spin_until(lambda: _stamp_of_last(truth) > settled, 5.0)
-            return _reaction(speed, result, truth, cutting, reference)
+            return _reaction(speed, result, truth, cutting, reference, commands)
     finally:
         for proc in reversed(procs):
             proc.stop(timeout=30.0)
@@ -147,8 +157,8 @@ def _stamp_of_last(samples: Sequence[tuple[Any, ...]]) -> float:
 
 
 def _reaction(speed: float, result: Any, truth: list[tuple[float, float, int, float]],
-              cutting: list[tuple[float, int]], reference: list[tuple[float, float]]
-              ) -> Reaction:
+              cutting: list[tuple[float, int]], reference: list[tuple[float, float]],
+              commands: list[tuple[float, float]]) -> Reaction:
     from needle_msgs.action import Insert
 
     reasons = {getattr(Insert.Result, n): n[len('REASON_'):] for n in dir(Insert.Result)
@@ -167,6 +177,8 @@ def _reaction(speed: float, result: Any, truth: list[tuple[float, float, int, fl
     full = t_ref[:, 1].max()
     slowing = t_ref[(t_ref[:, 0] > t_detect) & (t_ref[:, 1] < full - 1e-9), 0]
     t_command = slowing[0] if slowing.size else math.nan
+    zeros = [t for t, v in commands if v == 0.0 and t > t_detect]
+    latency = zeros[0] - t_detect if zeros else math.nan
     resting = t_truth[(t_truth[:, 0] > t_command) & (np.abs(t_truth[:, 3]) < REST_SPEED)]
     t_rest, depth_rest = (resting[0, 0], resting[0, 1]) if resting.size else (math.nan,
                                                                                math.nan)
@@ -175,17 +187,18 @@ def _reaction(speed: float, result: Any, truth: list[tuple[float, float, int, fl
         return float(np.interp(t, t_truth[:, 0], t_truth[:, 1]))
 
     return Reaction(speed, reason, result.message, t_detect - t_rupture, t_command - t_detect,
-                    t_rest - t_command, depth_at(t_detect) - depth_rupture,
+                    t_rest - t_command, latency, depth_at(t_detect) - depth_rupture,
                     depth_at(t_command) - depth_at(t_detect), depth_rest - depth_at(t_command),
                     depth_rupture, depth_rest, result.time_to_rest)
 
 
 def table(reactions: Sequence[Reaction]) -> str:
     """Median and worst per speed: delays [ms] and travels [mm] from the true rupture."""
-    lines = [f'{"speed":>10} {"runs":>4} | {"detection":>17} {"command":>17} {"stopping":>17} '
-             f'{"rupture->rest":>17} | {"travel to rest":>17}',
+    lines = [f'{"speed":>10} {"runs":>4} | {"detection":>17} {"command":>17} '
+             f'{"(of it: latency)":>17} {"stopping":>17} {"rupture->rest":>17} | '
+             f'{"travel to rest":>17}',
              f'{"[mm/s]":>10} {"":>4} | {"ms, median/worst":>17} {"":>17} {"":>17} {"":>17} '
-             f'| {"mm, median/worst":>17}']
+             f'{"":>17} | {"mm, median/worst":>17}']
     for speed in sorted({r.speed for r in reactions}):
         runs = [r for r in reactions if r.speed == speed]
 
@@ -195,6 +208,7 @@ def table(reactions: Sequence[Reaction]) -> str:
 
         lines.append(
             f'{speed * 1e3:>10.2f} {len(runs):>4} | {cell([r.detection for r in runs], 1e3)} '
-            f'{cell([r.command for r in runs], 1e3)} {cell([r.stopping for r in runs], 1e3)} '
+            f'{cell([r.command for r in runs], 1e3)} {cell([r.latency for r in runs], 1e3, 1)} '
+            f'{cell([r.stopping for r in runs], 1e3)} '
             f'{cell([r.total for r in runs], 1e3)} | {cell([r.travel for r in runs], 1e3)}')
     return '\n'.join(lines)
