@@ -7,8 +7,9 @@ EST := src/needle_force_estimator/needle_force_estimator
 SIM := src/needle_robot_sim/needle_robot_sim
 CORES := $(addprefix $(EST)/,observer.py friction.py cutting.py params.py pipeline.py \
 	offline.py estimate_cdr.py estimate_buffer.py input_monitor.py friction_kernels.py jit.py aot.py identification.py identification_report.py rerun_views.py rerun_entities.py \
-	rerun_blueprint.py rerun_plots.py rerun_robot.py) \
-	$(addprefix $(SIM)/,kinematics.py tissue.py robot.py profiles.py sim_config.py sim_kernel.py simulator.py)
+	rerun_blueprint.py rerun_plots.py rerun_robot.py insertion_control.py) \
+	$(addprefix $(SIM)/,kinematics.py tissue.py robot.py profiles.py sim_config.py sim_kernel.py simulator.py \
+	commands.py)
 
 .PHONY: help setup build demo test test-under-load lint unit integration bench screenshots clean
 

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 import rerun as rr
 
+from needle_force_estimator.insertion_control import StopReason
 from needle_force_estimator.rerun_entities import (
     _INSERTION,
     _JOINTS,
@@ -37,7 +38,6 @@ from needle_force_estimator.rerun_entities import (
     PLOTS,
     STAMP_TIMELINE,
 )
-from needle_force_estimator.insertion_control import StopReason
 from needle_force_estimator.rerun_plots import PlotFrame
 from needle_force_estimator.rerun_robot import load_forward_kinematics, robot_drawing
 
@@ -765,8 +765,8 @@ class NeedleRerunLogger:
             return
         indexes = self._indexes(t, None if log_times_ns is None else _as_array(log_times_ns,
                                                                                 np.int64))
-        self._scalars('/position/commanded', indexes,
-                      np.ascontiguousarray(_as_array(positions).reshape(len(t), -1)[:, _INSERTION]))
+        insertion = _as_array(positions).reshape(len(t), -1)[:, _INSERTION]
+        self._scalars('/position/commanded', indexes, np.ascontiguousarray(insertion))
 
     def log_controller_batch(self, stamps: Any, *, commanded_velocity: Any, event: Any,
                              reason: Any, log_times_ns: Any | None = None) -> None:

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
+import numpy.typing as npt
 
 from needle_robot_sim.kinematics import INSERTION, JOINT_NAMES, ROTATION
 
@@ -155,8 +156,8 @@ class Commander:
 
     """
 
-    def __init__(self, config: CommandConfig, position_min: Sequence[float],
-                 position_max: Sequence[float], dt: float, start: Sequence[float]) -> None:
+    def __init__(self, config: CommandConfig, position_min: npt.ArrayLike,
+                 position_max: npt.ArrayLike, dt: float, start: npt.ArrayLike) -> None:
         """Hold ``start``; no command yet."""
         self.config = config
         self.dt = dt

@@ -12,8 +12,9 @@ reported when it grows and messages the middleware reports lost are counted per 
 Hidden topics (a name part starting with ``_``: actions' ``_action/*``) are recorded when
 named, or with ``--include-hidden-topics``; the insertion controller's ``insertion/status``
 carries its goals' feedback and results as a plain topic. SIGINT/SIGTERM (or ``--duration``)
-finish the file and the metadata and print per-topic counts. After a SIGKILL everything up to the last finished chunk stays readable; ``--repair BAG``
-rebuilds ``metadata.yaml`` from the ``.mcap`` files. When a ``/clock`` is published (a simulator,
+finish the file and the metadata and print per-topic counts. After a SIGKILL everything up to
+the last finished chunk stays readable; ``--repair BAG`` rebuilds ``metadata.yaml`` from the
+``.mcap`` files. When a ``/clock`` is published (a simulator,
 ``bag_player``) and ``use_sim_time`` is not given, the recorder records in that simulated time,
 so the log times and ``starting_time`` match the stamps (``-p use_sim_time:=false`` keeps wall
 clock).
