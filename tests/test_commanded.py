@@ -198,6 +198,25 @@ def test_cancel_stops_the_needle(rig: Rig) -> None:
     assert InsertionStatus.EVENT_START in events and InsertionStatus.EVENT_STOP in events
 
 
+def test_a_new_goal_preempts_the_running_one(rig: Rig) -> None:
+    start = rig.position()
+    first = rig.send_goal(Insert.Goal(speed=0.01, depth=0.05))
+    assert first.accepted
+    assert rig.ros.spin_until(lambda: rig.position() > start + 0.001, 10.0)
+    second = rig.send_goal(Insert.Goal(speed=0.005, timeout=0.3))
+    assert second.accepted
+    preempted = rig.result(first)
+    assert preempted.status == GoalStatus.STATUS_ABORTED
+    assert preempted.result.reason == Insert.Result.REASON_PREEMPTED
+    finished = rig.result(second)
+    assert finished.status == GoalStatus.STATUS_SUCCEEDED
+    assert finished.result.reason == Insert.Result.REASON_TIMEOUT, finished.result
+    rig.ros.spin_for(0.3)
+    assert rig.still()
+    # the second goal drove on at its own speed: 5 mm/s for 0.3 s after the first's travel
+    assert 0.001 + 0.001 < rig.position() - start < 0.006
+
+
 def test_insert_stops_after_the_first_puncture(rig: Rig) -> None:
     handle = rig.send_goal(Insert.Goal(speed=0.0127, stop_after_punctures=1, max_travel=0.05))
     assert handle.accepted

@@ -36,18 +36,10 @@ from rclpy.task import Future
 from needle_msgs.action import Insert
 from needle_msgs.msg import CuttingForce, InsertionStatus, VelocityEstimate
 
-from . import diagnostics
+from . import diagnostics, ros_support
 from .conversions import CUTTING, VELOCITY, estimate_sample, ns_to_stamp
-from .insertion_control import (
-    COMPLETED,
-    ControllerConfig,
-    Goal,
-    Insertion,
-    StopReason,
-    check_goal,
-)
+from .insertion_control import COMPLETED, ControllerConfig, Goal, Insertion, StopReason, check_goal
 from .live_node import EstimatorNode
-from .ros_support import ConfigParameters, describe_values, log_start, warn_unconnected_inputs
 
 TOPICS = (('in', 'velocity', 'needle_msgs/msg/VelocityEstimate (reliable)'),
           ('in', 'cutting_force', 'needle_msgs/msg/CuttingForce (reliable)'),
@@ -80,7 +72,7 @@ class InsertionControllerNode(EstimatorNode):
     def __init__(self, **kwargs: Any) -> None:
         """Declare parameters; create the subscriptions, publishers, action server, timer."""
         super().__init__('insertion_controller', ['velocity', 'cutting_force'], **kwargs)
-        self.params = ConfigParameters(self, ControllerConfig)
+        self.params = ros_support.ConfigParameters(self, ControllerConfig)
         self.command_pub = self.create_publisher(
             TwistStamped, 'insertion_velocity',
             QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
@@ -101,10 +93,10 @@ class InsertionControllerNode(EstimatorNode):
             cancel_callback=self._on_cancel)
         self.create_timer(0.02, self._watch)
         self.start_diagnostics(self._status)
-        log_start(self, 'insertion_controller: ' + describe_values(
+        ros_support.log_start(self, 'insertion_controller: ' + ros_support.describe_values(
             self.params, ControllerConfig.parameter_names()) + f'; action {self.get_namespace()}'
             f'/insert, commands {self.command_pub.topic_name}')
-        warn_unconnected_inputs(self, ['velocity', 'cutting_force'])
+        ros_support.warn_unconnected_inputs(self, ['velocity', 'cutting_force'])
 
     # -- goals
     def _on_goal(self, request: Insert.Goal) -> GoalResponse:

@@ -6,16 +6,11 @@ import math
 
 import pytest
 
-from needle_force_estimator.insertion_control import (
-    COMPLETED,
-    ControllerConfig,
-    Goal,
-    Insertion,
-    StopReason,
-    check_goal,
-)
+from needle_force_estimator import insertion_control as control
 from needle_msgs.action import Insert
 
+ControllerConfig, Goal, Insertion = control.ControllerConfig, control.Goal, control.Insertion
+StopReason, check_goal = control.StopReason, control.check_goal
 CONFIG = ControllerConfig()
 
 
@@ -60,7 +55,7 @@ def test_stop_after_the_first_puncture() -> None:
     assert insertion.finished  # at rest: the position still for rest_time
     assert insertion.time_to_rest == pytest.approx(0.0, abs=2e-3)  # it stopped at once
     assert insertion.rest_position == pytest.approx(insertion.stop.position, abs=1e-5)
-    assert StopReason.PUNCTURE in COMPLETED
+    assert StopReason.PUNCTURE in control.COMPLETED
 
 
 def test_punctures_count_from_the_goals_start() -> None:

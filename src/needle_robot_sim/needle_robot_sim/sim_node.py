@@ -75,12 +75,14 @@ TOPICS = (('out', 'joint_states', 'sensor_msgs/msg/JointState, 1 kHz, encoder po
           ('out', 'wrench', 'geometry_msgs/msg/WrenchStamped, 200 Hz, frame ft_sensor'),
           ('out', 'sim/truth', 'needle_msgs/msg/InsertionTruth, with every wrench sample'),
           ('out', 'tip_pose', 'geometry_msgs/msg/PoseStamped, frame rcm'),
-          ('out', '/clock', 'rosgraph_msgs/msg/Clock, when use_sim_time is true'),
-          ('cmd', 'joint_trajectory', 'trajectory_msgs/msg/JointTrajectory, profile commanded'),
-          ('cmd', 'insertion_velocity', 'geometry_msgs/msg/TwistStamped, profile commanded: '
-           'linear.z [m/s], angular.z [rad/s]'),
-          ('out', 'joint_commands', 'sensor_msgs/msg/JointState, profile commanded: the '
-           'reference'))
+          ('out', '/clock', 'rosgraph_msgs/msg/Clock, when use_sim_time is true'))
+#: With profile commanded only: the commands in, the servos' reference out.
+TOPICS += tuple(('cmd' if name != 'joint_commands' else 'out', name, f'{kind}, profile commanded'
+                 + detail) for name, kind, detail in (
+    ('joint_trajectory', 'trajectory_msgs/msg/JointTrajectory', ''),
+    ('insertion_velocity', 'geometry_msgs/msg/TwistStamped', ': linear.z [m/s], angular.z '
+     '[rad/s]'),
+    ('joint_commands', 'sensor_msgs/msg/JointState', ': the reference')))
 
 
 def docstring_attributes(cls: type) -> dict[str, str]:
