@@ -129,27 +129,44 @@ def insert_until_puncture(speed: float, *, preset: str = 'porcine_tissue',
             if not ros.spin_until(lambda: len(cutting) >= 100, 60.0):
                 raise RuntimeError('no cutting-force estimates within 60 s')
             goal = Insert.Goal(speed=speed, stop_after_punctures=1, max_travel=0.06)
-            for _attempt in range(10):  # until the controller has discovered the robot
-                sent = client.send_goal_async(goal)
-                if not ros.spin_until(sent.done, 10.0):
-                    raise RuntimeError('no answer to the Insert goal within 10 s')
-                if sent.result().accepted:
-                    break
-                ros.spin_for(0.5)
-            else:
-                controller = procs[-2].output().strip().splitlines()
-                raise RuntimeError('the Insert goal was not accepted: '
-                                   + (controller[-1] if controller else ''))
-            result_future = sent.result().get_result_async()
-            if not ros.spin_until(result_future.done, timeout):
-                raise RuntimeError(f'no Insert result within {timeout:g} s')
-            result = result_future.result().result
+            result = run_goal(ros, client, goal, timeout=timeout,
+                              log=lambda: procs[-2].output())
             settled = _stamp_of_last(truth) + 0.2
             ros.spin_until(lambda: _stamp_of_last(truth) > settled, 5.0)
             return _reaction(speed, result, truth, cutting, reference, commands)
     finally:
         for proc in reversed(procs):
             proc.stop(timeout=30.0)
+
+
+def run_goal(ros: RosContext, client: Any, goal: Any, *, timeout: float = 120.0,
+             attempts: int = 10, log: Any = None) -> Any:
+    """Send an Insert ``goal`` and wait for its result (the result message).
+
+    Sent again while the controller rejects it because it has not discovered the robot yet, and
+    while the result is ROBOT_NOT_FOLLOWING (the needle barely moved): DDS matches the two ends of
+    a topic separately, and on a busy machine the robot may take a second or two to match the
+    controller's commands after the controller matched it (the goal stops safely meanwhile).
+    """
+    from needle_msgs.action import Insert
+
+    for _attempt in range(attempts):
+        sent = client.send_goal_async(goal)
+        if not ros.spin_until(sent.done, 10.0):
+            raise RuntimeError('no answer to the Insert goal within 10 s')
+        if not sent.result().accepted:
+            ros.spin_for(0.5)
+            continue
+        result_future = sent.result().get_result_async()
+        if not ros.spin_until(result_future.done, timeout):
+            raise RuntimeError(f'no Insert result within {timeout:g} s')
+        result = result_future.result().result
+        if result.reason != Insert.Result.REASON_ROBOT_NOT_FOLLOWING:
+            return result
+        ros.spin_for(0.5)
+    lines = (log() if log is not None else '').strip().splitlines()
+    raise RuntimeError(f'the Insert goal did not run in {attempts} attempts: '
+                       + (lines[-1] if lines else ''))
 
 
 def _stamp_of_last(samples: Sequence[tuple[Any, ...]]) -> float:
