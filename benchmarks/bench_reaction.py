@@ -44,9 +44,15 @@ def main() -> int:
     reactions = []
     from tqdm import tqdm
     runs = [(speed, seed) for speed in args.speeds for seed in range(args.runs)]
+    failed: list[str] = []
     for speed, seed in tqdm(runs, desc='insertions', unit='run'):
-        reaction = closed_loop.insert_until_puncture(speed, preset=args.preset, params=params,
-                                                     seed=seed)
+        try:
+            reaction = closed_loop.insert_until_puncture(speed, preset=args.preset,
+                                                         params=params, seed=seed)
+        except RuntimeError as exc:  # said and counted, the other runs go on
+            failed.append(f'{speed * 1e3:g} mm/s seed {seed}: {exc}')
+            tqdm.write(failed[-1])
+            continue
         tqdm.write(f'{speed * 1e3:6.2f} mm/s seed {seed}: {reaction.reason}, rupture at '
                    f'{reaction.rupture_depth * 1e3:.2f} mm, at rest '
                    f'{reaction.rest_depth * 1e3:.2f} mm, {reaction.total * 1e3:.0f} ms after it '
@@ -56,7 +62,10 @@ def main() -> int:
     print(f'\nInsert "stop after the first puncture" on {args.preset}, live at real time: from '
           'the true rupture')
     print(closed_loop.table(reactions))
-    return 0
+    if failed:
+        print(f'{len(failed)} of {len(runs)} runs did not reach a puncture stop:')
+        print('\n'.join(f'  {line}' for line in failed))
+    return 1 if failed else 0
 
 
 if __name__ == '__main__':

@@ -58,10 +58,12 @@ class ControllerConfig(ParameterConfig):
     max_travel: float = param(0.12, 'm', 'Needle travel from a goal\'s start after which '
                               'every goal stops (a goal\'s own max_travel may be smaller).',
                               low=0.0, low_open=True, high=1.0)
-    estimate_timeout: float = param(0.1, 's', 'A running goal stops (ESTIMATES_LOST) when no '
+    estimate_timeout: float = param(0.25, 's', 'A running goal stops (ESTIMATES_LOST) when no '
                                     'cutting-force estimate arrived for this long (steady '
-                                    'clock); a goal is rejected without a recent one.',
-                                    low=0.001, high=10.0)
+                                    'clock); a goal is rejected without a recent one. Shorter '
+                                    'stalls pause the needle: the commands go out with the '
+                                    'estimates, and the robot holds after its own command '
+                                    'timeout.', low=0.001, high=10.0)
     follow_time: float = param(0.5, 's', 'By this time after a goal\'s start the needle must '
                                'have moved a quarter of speed * follow_time, else the goal '
                                'stops (ROBOT_NOT_FOLLOWING).', low=0.01, high=60.0)
