@@ -11,7 +11,9 @@ at real time), what happened after the true rupture:
   estimate's publication, the controller, the command's hop and the robot's next block; of it,
   ``latency`` is the estimate's age when the controller sent the zero velocity (its stamp on the
   controller's clock minus the estimate's stamp: the robot's publication, the pipeline, the
-  controller), the rest the robot's wait for its next block of steps;
+  controller), the rest the robot's wait for its next block of steps (the robot stamps ROS
+  time at its start plus simulated time: after a late restart of its real-time schedule its
+  stamps trail the wall clock, and ``latency`` reads that much too long);
 - stopping: the reference slowing -> the needle at rest (the truth's needle velocity below
   0.1 mm/s): deceleration at the acceleration limit and the servo settling against the tissue;
 
@@ -227,5 +229,5 @@ def table(reactions: Sequence[Reaction]) -> str:
             f'{speed * 1e3:>10.2f} {len(runs):>4} | {cell([r.detection for r in runs], 1e3)} '
             f'{cell([r.command for r in runs], 1e3)} {cell([r.latency for r in runs], 1e3, 1)} '
             f'{cell([r.stopping for r in runs], 1e3)} '
-            f'{cell([r.total for r in runs], 1e3)} | {cell([r.travel for r in runs], 1e3)}')
+            f'{cell([r.total for r in runs], 1e3)} | {cell([r.travel for r in runs], 1e3, 2)}')
     return '\n'.join(lines)
