@@ -17,7 +17,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / 'src' / 'needle_
 
 import numpy as np  # noqa: E402
 
-from needle_force_estimator import bagio  # noqa: E402
+from needle_force_estimator import bag as bagio  # noqa: E402
 from needle_force_estimator.bag.columns import JointColumns, locate  # noqa: E402
 from needle_force_estimator.bag.mcap_chunks import McapChunks  # noqa: E402
 

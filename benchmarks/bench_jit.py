@@ -26,7 +26,7 @@ PARAMS = ROOT / 'src' / 'needle_force_estimator' / 'config' / 'paper_case1.yaml'
 
 FIRST_ESTIMATE = '''
 import numpy as np
-from needle_force_estimator import offline
+from needle_force_estimator.offline import whole_bag as offline
 configs = offline.load_configs({params!r})
 t = np.arange(100) * 1e-3
 est = offline.estimate(configs, t, 1e-3 * t, t[::5], np.zeros(20))
@@ -37,8 +37,8 @@ print('first-estimate', flush=True)
 SPLIT = '''
 import time
 t0 = time.perf_counter()
-from needle_force_estimator import friction_kernels, observer
-from needle_force_estimator.tools import process_bag
+from needle_force_estimator.core import friction_kernels, observer
+from needle_force_estimator.cli import process_bag
 t1 = time.perf_counter()
 friction_kernels.warm_up()
 observer.warm_up()

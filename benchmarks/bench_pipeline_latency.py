@@ -46,7 +46,7 @@ def measure(stages: list[str], seconds: float, prefix: str | None = None
     from geometry_msgs.msg import WrenchStamped
     from sensor_msgs.msg import JointState
 
-    from needle_force_estimator.ros_support import sensor_qos
+    from needle_common.ros_support import sensor_qos
     from needle_msgs.msg import CuttingForce, VelocityEstimate
     with RosContext() as ros:
         node = ros.node('latency_probe', namespace='needle')

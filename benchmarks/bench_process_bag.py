@@ -36,7 +36,8 @@ ROOT = Path(__file__).resolve().parents[1]
 CHILD = r'''
 import contextlib, io, json, re, resource, sys, time
 from pathlib import Path
-from needle_force_estimator.tools import process_bag, process_stream
+from needle_force_estimator.cli import process_bag
+from needle_force_estimator.offline import process as process_stream
 bag, out, read_too, params = sys.argv[1], sys.argv[2], sys.argv[3] == '1', sys.argv[4:]
 runs = []
 for k in range(2):
@@ -100,7 +101,7 @@ def make_long_bag(path: Path, seconds: float) -> float:
     import make_reference_bags as ref
     import numpy as np
 
-    from needle_force_estimator.bagio import BagWriter
+    from needle_force_estimator.bag import BagWriter
     from needle_robot_sim.simulator import Simulator, load_preset
 
     cycles = round(seconds * 0.05)
@@ -206,7 +207,7 @@ def main() -> None:
 
 
 def _read_only(bag: Path) -> tuple[int, int, float]:
-    from needle_force_estimator.tools import process_stream
+    from needle_force_estimator.offline.whole_bag import process as process_stream
 
     return process_stream.read_only(bag, joint_topic='/needle/joint_states',
                                     wrench_topic='/needle/wrench', joint='needle_insertion')

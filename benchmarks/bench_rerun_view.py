@@ -31,8 +31,10 @@ sys.path.insert(0, str(ROOT / 'src' / 'needle_force_estimator' / 'test'))  # rer
 import rerun as rr  # noqa: E402
 from rerun_fixtures import synthetic_run, write_run_bag  # noqa: E402
 
-from needle_force_estimator import bagio, rerun_blueprint, rerun_views  # noqa: E402
-from needle_force_estimator.tools import rerun_view as tool  # noqa: E402
+from needle_force_estimator import bag as bagio  # noqa: E402
+from needle_force_estimator.cli import rerun_view as tool  # noqa: E402
+from needle_force_estimator.rerun import blueprint as rerun_blueprint  # noqa: E402
+from needle_force_estimator.rerun import views as rerun_views  # noqa: E402
 
 rerun_views.disable_analytics()  # CI=1 (unless NEEDLE_RERUN_ANALYTICS=1) for any child
 REFERENCE_BAGS = [ROOT / 'bags' / 'insert_12mm_s']
@@ -117,7 +119,7 @@ def live_capacity(n_joint: int = 5000) -> None:
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
 
-    from needle_force_estimator.tools.rerun_live import LiveSource
+    from needle_force_estimator.rerun.live import LiveSource
 
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     ctx = rclpy.Context()

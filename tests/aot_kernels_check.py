@@ -24,8 +24,9 @@ from typing import Any
 
 import numpy as np
 
-from needle_force_estimator import aot, cutting_kernel, friction, friction_kernels, jit, observer
-from needle_force_estimator.tools import process_bag
+from needle_force_estimator.cli import process_bag
+from needle_force_estimator.compiled import aot, jit
+from needle_force_estimator.core import cutting_kernel, friction, friction_kernels, observer
 
 MODULES = {'friction_kernels': friction_kernels, 'observer': observer,
            'cutting_kernel': cutting_kernel}

@@ -52,8 +52,9 @@ def test_aot_entry_points_equal_jit_and_python_bit_for_bit(tmp_path: Path) -> No
 _OFFLINE = """
 import json, sys
 import numpy as np
-from needle_force_estimator import aot, friction_kernels, jit
-from needle_force_estimator.tools import process_bag
+from needle_force_estimator.compiled import aot, jit
+from needle_force_estimator.core import friction_kernels
+from needle_force_estimator.cli import process_bag
 code = process_bag.main([sys.argv[1], sys.argv[2], '--quiet'])
 try:
     friction_kernels.KERNEL(np.arange(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(12),
@@ -82,7 +83,8 @@ def test_process_bag_on_the_aot_kernels_never_imports_numba(tmp_path: Path) -> N
 _BACKEND = """
 import json, sys
 import needle_force_estimator
-from needle_force_estimator import aot, friction_kernels, jit, observer
+from needle_force_estimator.compiled import aot, jit
+from needle_force_estimator.core import friction_kernels, observer
 print(json.dumps({'file': needle_force_estimator.__file__, 'backend': jit.BACKEND,
                   'status': aot.status(), 'kernel': type(friction_kernels.KERNEL).__name__,
                   'filtfilt': type(observer._filtfilt).__name__,
@@ -93,7 +95,7 @@ print(json.dumps({'file': needle_force_estimator.__file__, 'backend': jit.BACKEN
 def test_a_stale_extension_is_refused(tmp_path: Path) -> None:
     installed = Path(fresh('import needle_force_estimator as p; print(p.__file__)')).parent
     assert 'install' in installed.parts, installed
-    assert any(installed.glob('_aot_kernels*.so')), f'no extension in {installed}'
+    assert any(installed.glob('compiled/_aot_kernels*.so')), f'no extension in {installed}'
     copy = tmp_path / 'site' / 'needle_force_estimator'
     shutil.copytree(installed, copy, ignore=shutil.ignore_patterns('__pycache__'))
     env = {**os.environ, 'PYTHONPATH': f'{tmp_path / "site"}{os.pathsep}'
@@ -101,7 +103,7 @@ def test_a_stale_extension_is_refused(tmp_path: Path) -> None:
     same = json.loads(fresh(_BACKEND, env=env))
     assert Path(same['file']).parent == copy
     assert (same['backend'], same['numba']) == ('aot', False), same['status']
-    with (copy / 'friction_kernels.py').open('a') as source:
+    with (copy / 'core' / 'friction_kernels.py').open('a') as source:
         source.write('\n# edited after the build\n')
     stale = json.loads(fresh(_BACKEND, env=env))
     assert stale['status'].startswith('stale'), stale['status']

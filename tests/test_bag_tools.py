@@ -28,7 +28,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
 
-from needle_force_estimator import bagio
+from needle_force_estimator import bag as bagio
 from needle_msgs.msg import CuttingForce, FrictionEstimate, VelocityEstimate
 
 from msg_samples import sample
@@ -316,13 +316,13 @@ def test_player_wait_topics_must_be_played(options_bag: Path) -> None:
 
 
 def _importable(typename: str) -> bool:
-    from needle_force_estimator.ros_types import message_class
+    from needle_common.ros_types import message_class
     return message_class(typename) is not None
 
 
 def _interop_expectations(name: str) -> tuple[dict[str, tuple[type, int]], list[str]]:
     """Topics that must arrive (class, count), and the skip warnings (one per type) expected."""
-    from needle_force_estimator.ros_types import message_class
+    from needle_common.ros_types import message_class
     with bagio.BagReader(INTEROP / name, on_warning=lambda text: None) as reader:
         problems = reader.undecodable_types()
         undecodable = {t for u in problems for t in u.topics}

@@ -20,10 +20,11 @@ import pytest
 import yaml
 from rclpy.parameter_client import AsyncParameterClient
 
-from needle_force_estimator import bagio, friction
-from needle_force_estimator import identification as ident
-from needle_force_estimator.friction import FrictionConfig
-from needle_force_estimator.observer import ObserverConfig
+from needle_force_estimator import bag as bagio
+from needle_force_estimator.core import friction
+from needle_force_estimator.core.friction import FrictionConfig
+from needle_force_estimator.core.observer import ObserverConfig
+from needle_force_estimator.identify import fit as ident
 
 from ros_harness import RosContext, RosProcess
 

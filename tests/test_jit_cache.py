@@ -27,7 +27,8 @@ JIT_ENV = {**os.environ, 'NEEDLE_FORCE_ESTIMATOR_NO_AOT': '1'}
 # sources that pytest's pythonpath puts first in this process.
 _LOCATE = """
 from pathlib import Path
-from needle_force_estimator import cutting_kernel, friction_kernels, jit, observer
+from needle_force_estimator.core import cutting_kernel, friction_kernels, observer
+from needle_force_estimator.compiled import jit
 assert jit.BACKEND == 'jit', jit.BACKEND
 for module, kernel in ((friction_kernels, friction_kernels.KERNEL),
                        (observer, observer._compiled_kernel),

@@ -266,7 +266,7 @@ def test_a_shared_section_reaches_the_nodes_that_declare_its_keys(
 
 
 def test_process_bag_takes_a_shared_section(tmp_path: Path) -> None:
-    from needle_force_estimator.offline import load_configs
+    from needle_force_estimator.offline.whole_bag import load_configs
 
     path = tmp_path / 'shared.yaml'
     path.write_text(SHARED)
@@ -322,7 +322,7 @@ def test_help_lists_topics_and_every_parameter(executable: str) -> None:
         if executable == 'robot_sim':
             assert 'profile.speed' in text and 'real_time_factor [-] = 1.0' in text
             continue
-        from needle_force_estimator import pipeline_node
+        from needle_force_estimator.ros import pipeline_node
         stages = (pipeline_node.STAGES if executable == 'needle_pipeline' else
                   [('', {'velocity_observer': pipeline_node.ObserverConfig,
                          'friction_estimator': pipeline_node.FrictionConfig,
@@ -551,7 +551,7 @@ def test_one_error_format_for_a_value_out_of_range(package: str, executable: str
 def test_every_tool_option_has_a_description_and_its_default() -> None:
     import argparse
 
-    from needle_force_estimator.tools import identify, player, process_bag, recorder, rerun_view
+    from needle_force_estimator.cli import identify, player, process_bag, recorder, rerun_view
 
     for parser in (identify._parser(), player._parser(), process_bag._parser(),
                    recorder._parser(), rerun_view.build_parser()):

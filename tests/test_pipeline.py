@@ -155,8 +155,8 @@ def test_friction_follows_truth_on_identification(ros: RosContext) -> None:
 
 
 def test_bad_parameters_are_refused_and_kept(ros: RosContext) -> None:
-    from needle_force_estimator.friction_node import FrictionEstimatorNode
-    from needle_force_estimator.observer_node import VelocityObserverNode
+    from needle_force_estimator.ros.friction_node import FrictionEstimatorNode
+    from needle_force_estimator.ros.observer_node import VelocityObserverNode
     observer = ros.add(VelocityObserverNode(context=ros.context))
     result = observer.set_parameters([Parameter('slow_gains', value=[9.0, -1.0])])[0]
     assert not result.successful
@@ -176,7 +176,7 @@ def test_bad_parameters_are_refused_and_kept(ros: RosContext) -> None:
 def test_tare_service(ros: RosContext) -> None:
     from std_srvs.srv import Trigger
 
-    from needle_force_estimator.cutting_node import CuttingEstimatorNode
+    from needle_force_estimator.ros.cutting_node import CuttingEstimatorNode
     node = ros.add(CuttingEstimatorNode(context=ros.context,
                                         parameter_overrides=[Parameter('tare_samples',
                                                                        value=20)]))

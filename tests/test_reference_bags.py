@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from needle_force_estimator.bagio import BagReader, make_message, serialize
+from needle_force_estimator.bag import BagReader, make_message, serialize
 
 ROOT = Path(__file__).resolve().parent.parent
 BAG_DIR = ROOT / 'bags'

@@ -22,9 +22,9 @@ import numpy as np
 from rerun.chunk import RrdReader
 from test_pipeline import PARAMS
 
-from needle_force_estimator import rerun_blueprint as rb
-from needle_force_estimator import rerun_entities as ent
-from needle_force_estimator import rerun_views as rv
+from needle_force_estimator.rerun import blueprint as rb
+from needle_force_estimator.rerun import entities as ent
+from needle_force_estimator.rerun import views as rv
 
 import accounting
 from ros_harness import RosContext, RosProcess, reliable_qos

@@ -95,7 +95,7 @@ def main() -> int:
                  and 'WARN' not in line]
         for line in lines:
             print('  ' + line.split(']: ', 1)[-1])
-    from needle_force_estimator import evaluation
+    from needle_force_estimator.offline import evaluation
     suite = {s_.label: s_ for s_ in evaluation.score(evaluation.read_topics(str(bag)))}
     paper = _paper_scores(bag, _share('needle_force_estimator') / 'config'
                           / f'paper_{args.preset}.yaml')
@@ -127,7 +127,7 @@ def main() -> int:
 
 def _paper_scores(bag: Path, params: Path) -> dict[str, Any]:
     """The papers' estimator on the run's recorded inputs (process_bag), scored likewise."""
-    from needle_force_estimator import evaluation
+    from needle_force_estimator.offline import evaluation
 
     with tempfile.TemporaryDirectory(prefix='demo-paper-') as tmp:
         out = Path(tmp) / 'paper'

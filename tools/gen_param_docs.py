@@ -5,7 +5,7 @@
     python tools/gen_param_docs.py --check    # exit 1 when the file is not current
 
 The estimators' tables come from their config dataclasses' field metadata
-(``needle_force_estimator.params.param``: unit, range, description, default); robot_sim's from
+(``needle_common.params.param``: unit, range, description, default); robot_sim's from
 ``RunOptions`` (the same) and the simulator's parameter table (ranges) with the descriptions of
 its config classes and the defaults of the ``porcine_tissue`` preset. Run it in the suite's
 environment (``source env.sh``) after changing a parameter.
@@ -48,10 +48,10 @@ def table(rows: Iterable[tuple[str, object]]) -> list[str]:
 
 def render() -> str:
     """The whole page."""
-    from needle_force_estimator.cutting import CuttingConfig
-    from needle_force_estimator.friction import FrictionConfig
-    from needle_force_estimator.observer import ObserverConfig
-    from needle_force_estimator.ros_support import config_parameters
+    from needle_common.ros_support import config_parameters
+    from needle_force_estimator.core.cutting import CuttingConfig
+    from needle_force_estimator.core.friction import FrictionConfig
+    from needle_force_estimator.core.observer import ObserverConfig
     from needle_robot_sim.sim_node import RunOptions, physics_parameters
 
     lines = [

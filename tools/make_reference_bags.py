@@ -49,9 +49,9 @@ for _pkg in ('needle_robot_sim', 'needle_force_estimator'):
     if str(ROOT / 'src' / _pkg) not in sys.path:
         sys.path.insert(0, str(ROOT / 'src' / _pkg))
 
+from needle_force_estimator.bag import BagWriter  # noqa: E402
 from needle_force_estimator.bag.cdr import Layout, compile_layout, derive  # noqa: E402
 from needle_force_estimator.bag.cdr import encode_columns as _encode_columns  # noqa: E402
-from needle_force_estimator.bagio import BagWriter  # noqa: E402
 from needle_robot_sim.kinematics import JOINT_NAMES  # noqa: E402
 from needle_robot_sim.simulator import Simulator, load_preset  # noqa: E402
 

@@ -89,14 +89,15 @@ if [ ! -f "$jit_stamp" ] || [ "$stamp" -nt "$jit_stamp" ]; then
       "(to retry: rm install/.needle-jit-stamp; bash tools/setup.sh)"
 from pathlib import Path
 
-import needle_force_estimator
-from needle_force_estimator import aot
+from needle_force_estimator import compiled
+from needle_force_estimator.compiled import aot_build
 
-print(f'[setup] AOT kernels: {aot.build(Path(needle_force_estimator.__file__).parent)}')
+print(f'[setup] AOT kernels: {aot_build.build(Path(compiled.__file__).parent)}')
 PY
     NEEDLE_FORCE_ESTIMATOR_NO_AOT=1 python - <<'PY'
 import numpy as np
-from needle_force_estimator import jit, offline
+from needle_force_estimator.compiled import jit
+from needle_force_estimator.offline import whole_bag as offline
 from needle_robot_sim.kinematics import forward_kinematics
 from needle_robot_sim.simulator import SimConfig, Simulator
 
@@ -106,7 +107,7 @@ Simulator(SimConfig()).run(1)
 forward_kinematics(np.zeros(5))
 PY
     python - <<'PY'
-from needle_force_estimator import aot, jit
+from needle_force_estimator.compiled import aot, jit
 
 print(f'[setup] estimator kernels: {jit.BACKEND} (AOT extension {aot.status()})')
 PY

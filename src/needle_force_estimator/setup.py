@@ -22,15 +22,19 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'velocity_observer = needle_force_estimator.observer_node:main',
-            'friction_estimator = needle_force_estimator.friction_node:main',
-            'cutting_estimator = needle_force_estimator.cutting_node:main',
-            'needle_pipeline = needle_force_estimator.pipeline_node:main',
-            'bag_recorder = needle_force_estimator.tools.recorder:main',
-            'bag_player = needle_force_estimator.tools.player:main',
-            'process_bag = needle_force_estimator.tools.process_bag:main',
-            'rerun_view = needle_force_estimator.tools.rerun_view:main',
-            'identify = needle_force_estimator.tools.identify:main',
+            'velocity_observer = needle_force_estimator.ros.observer_node:main',
+            'friction_estimator = needle_force_estimator.ros.friction_node:main',
+            'cutting_estimator = needle_force_estimator.ros.cutting_node:main',
+            'needle_pipeline = needle_force_estimator.ros.pipeline_node:main',
+            'bag_recorder = needle_force_estimator.cli.recorder:main',
+            'bag_player = needle_force_estimator.cli.player:main',
+            'process_bag = needle_force_estimator.cli.process_bag:main',
+            'rerun_view = needle_force_estimator.cli.rerun_view:main',
+            'identify = needle_force_estimator.cli.identify:main',
+        ],
+        # the estimator's stages and their parameters, for every node's /** check (needle_common)
+        'needle_common.parameter_stages': [
+            'estimator = needle_force_estimator.offline.whole_bag:stage_names',
         ],
     },
 )

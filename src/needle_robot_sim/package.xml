@@ -15,8 +15,8 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>needle_msgs</exec_depend>
-  <!-- the rclpy helpers the suite's nodes share (ros_support) -->
-  <exec_depend>needle_force_estimator</exec_depend>
+  <!-- the parameter schema, node plumbing, diagnostics and robot geometry the suite shares -->
+  <exec_depend>needle_common</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

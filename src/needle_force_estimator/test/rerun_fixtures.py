@@ -12,12 +12,7 @@ from typing import Any
 import numpy as np
 from rerun.chunk import RrdReader
 
-from needle_force_estimator.tools.rerun_decode import (
-    _FIELDS,
-    DEFAULT_NAMESPACE,
-    TOPICS,
-    topic_name,
-)
+from needle_force_estimator.rerun.decode import _FIELDS, DEFAULT_NAMESPACE, TOPICS, topic_name
 
 _JOINTS: tuple[str, ...] = (
     'rcm_yaw', 'rcm_pitch', 'needle_insertion', 'needle_rotation', 'stylet_insertion',
@@ -128,7 +123,7 @@ def write_run_bag(path: str | os.PathLike[str], run: dict[str, dict[str, np.ndar
         namespace: Namespace of the topics.
 
     """
-    from needle_force_estimator import bagio
+    from needle_force_estimator import bag as bagio
 
     def header(stamp: float) -> Any:
         return bagio.make_header(int(round(stamp * 1e9)))

@@ -13,17 +13,17 @@ try:
 except ImportError:
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from needle_force_estimator import offline  # noqa: E402
-from needle_force_estimator.conversions import JointIndex  # noqa: E402
-from needle_force_estimator.cutting import (  # noqa: E402
+from needle_common.params import ConfigError  # noqa: E402
+from needle_force_estimator.core.cutting import (  # noqa: E402
     CuttingConfig,
     drop_saturated,
     saturated,
 )
-from needle_force_estimator.friction import FrictionConfig  # noqa: E402
-from needle_force_estimator.observer import ObserverConfig, VelocityObserver  # noqa: E402
-from needle_force_estimator.params import ConfigError  # noqa: E402
-from needle_force_estimator.pipeline import EstimatorPipeline  # noqa: E402
+from needle_force_estimator.core.friction import FrictionConfig  # noqa: E402
+from needle_force_estimator.core.observer import ObserverConfig, VelocityObserver  # noqa: E402
+from needle_force_estimator.core.pipeline import EstimatorPipeline  # noqa: E402
+from needle_force_estimator.offline import whole_bag as offline  # noqa: E402
+from needle_force_estimator.ros.conversions import JointIndex  # noqa: E402
 
 
 def _run(n: int = 3000) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

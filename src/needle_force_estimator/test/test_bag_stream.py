@@ -17,12 +17,13 @@ try:
 except ImportError:  # run straight from the source tree
     sys.path.insert(0, str(PKG_DIR))
 
-from needle_force_estimator import bagio, offline  # noqa: E402
+from needle_force_estimator import bag as bagio  # noqa: E402
 from needle_force_estimator.bag.columns import JointColumns, WrenchColumns, locate  # noqa: E402
 from needle_force_estimator.bag.mcap_chunks import McapChunks, McapWriter  # noqa: E402
-from needle_force_estimator.estimate_cdr import encode_array  # noqa: E402
-from needle_force_estimator.friction import FrictionConfig  # noqa: E402
-from needle_force_estimator.offline_stream import (  # noqa: E402
+from needle_force_estimator.core.friction import FrictionConfig  # noqa: E402
+from needle_force_estimator.offline import whole_bag as offline  # noqa: E402
+from needle_force_estimator.offline.estimate_cdr import encode_array  # noqa: E402
+from needle_force_estimator.offline.stream import (  # noqa: E402
     NotStreamableError,
     StreamingEstimator,
 )

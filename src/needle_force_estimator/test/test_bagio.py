@@ -27,9 +27,13 @@ try:
 except ImportError:  # run straight from the source tree
     sys.path.insert(0, str(PKG_DIR))
 
-from needle_force_estimator import bagio  # noqa: E402
-from needle_force_estimator.bag import parsers  # noqa: E402
-from needle_force_estimator.bagio import BagError, BagReader, BagWriter  # noqa: E402
+from needle_force_estimator import bag as bagio  # noqa: E402
+from needle_force_estimator.bag import (  # noqa: E402
+    BagError,
+    BagReader,
+    BagWriter,
+    parsers,  # noqa: E402
+)
 
 # ../shared beside the repository (as CI lays it out), else the workplace's copy
 _SHARED = next((p for p in (Path(__file__).resolve().parents[3] / 'shared', Path('/work/shared'))
@@ -413,7 +417,7 @@ def test_rerun_mcap_check_passes(tmp_path):
 CHILD = textwrap.dedent("""
     import sys, time
     sys.path.insert(0, {pkg!r})
-    from needle_force_estimator import bagio
+    from needle_force_estimator import bag as bagio
     bag = bagio.BagWriter({path!r}, chunk_size=2048, max_bag_size=40_000)
     topic = bag.add_topic('/needle/wrench', 'geometry_msgs/msg/WrenchStamped')
     i = 0

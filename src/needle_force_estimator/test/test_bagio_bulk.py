@@ -19,8 +19,8 @@ try:
 except ImportError:  # run straight from the source tree
     sys.path.insert(0, str(PKG_DIR))
 
-from needle_force_estimator import bagio  # noqa: E402
-from needle_force_estimator.bagio import BagError, BagWriter  # noqa: E402
+from needle_force_estimator import bag as bagio  # noqa: E402
+from needle_force_estimator.bag import BagError, BagWriter  # noqa: E402
 
 RERUN = Path(sys.executable).parent / 'rerun'
 RERUN_ENV = {**os.environ, 'RERUN_ANALYTICS_ENABLED': 'false', 'CI': '1'}

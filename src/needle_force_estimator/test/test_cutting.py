@@ -15,8 +15,9 @@ try:  # run from the source tree without colcon (no conftest/pythonpath configur
 except ImportError:  # pragma: no cover - depends on how pytest is started
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from needle_force_estimator import cutting_kernel  # noqa: E402
-from needle_force_estimator.cutting import (  # noqa: E402
+from needle_common.params import ConfigError as ParamsConfigError  # noqa: E402
+from needle_force_estimator.core import cutting_kernel  # noqa: E402
+from needle_force_estimator.core.cutting import (  # noqa: E402
     ConfigError,
     CuttingConfig,
     CuttingError,
@@ -27,7 +28,6 @@ from needle_force_estimator.cutting import (  # noqa: E402
     Phase,
     run,
 )
-from needle_force_estimator.params import ConfigError as ParamsConfigError  # noqa: E402
 
 ESTIMATE_PERIOD = 1e-3  # 1 kHz velocity/friction estimates (ros-contract.md)
 WRENCH_PERIOD = 5e-3  # 200 Hz wrench
@@ -680,7 +680,7 @@ def test_reconfigure_keeps_the_track_and_the_bias() -> None:
 
 @pytest.mark.parametrize(('name', 'mass'), [('needle_a', 0.044058), ('needle_b', 0.013128)])
 def test_mass_presets_load(name: str, mass: float) -> None:
-    from needle_force_estimator.params import config_dir, load_parameter_file
+    from needle_common.params import config_dir, load_parameter_file
 
     parameters = load_parameter_file(config_dir() / f'{name}.yaml', 'cutting_estimator')
     config = CuttingConfig.from_parameters(parameters)

@@ -20,8 +20,9 @@ try:
 except ImportError:
     sys.path.insert(0, str(PKG_DIR))
 
-from needle_force_estimator import bagio, cutting, cutting_kernel, observer  # noqa: E402
-from needle_force_estimator.cutting import CuttingConfig, CuttingEstimator  # noqa: E402
+from needle_force_estimator import bag as bagio  # noqa: E402
+from needle_force_estimator.core import cutting, cutting_kernel, observer  # noqa: E402
+from needle_force_estimator.core.cutting import CuttingConfig, CuttingEstimator  # noqa: E402
 
 BAG = PKG_DIR.parents[1] / 'bags' / 'insert_25mm_s'
 

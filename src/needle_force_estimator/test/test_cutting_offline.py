@@ -13,8 +13,8 @@ try:
 except ImportError:
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from needle_force_estimator import cutting  # noqa: E402
-from needle_force_estimator.cutting import CuttingConfig, EstimateBuffer  # noqa: E402
+from needle_force_estimator.core import cutting  # noqa: E402
+from needle_force_estimator.core.cutting import CuttingConfig, EstimateBuffer  # noqa: E402
 
 
 def _same(a: list, b: list) -> None:

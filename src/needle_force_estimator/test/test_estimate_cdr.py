@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from needle_force_estimator import bagio
-from needle_force_estimator.estimate_cdr import ESTIMATE_TYPES, encode, fields
+from needle_force_estimator import bag as bagio
+from needle_force_estimator.offline.estimate_cdr import ESTIMATE_TYPES, encode, fields
 
 STRINGS = {'frame_id': 'ft_sensor', 'joint': 'needle_insertion', 'model': 'III-B'}
 
@@ -44,7 +44,7 @@ def test_encode_equals_serialize(typename: str, frame: str) -> None:
 @pytest.mark.parametrize('frame', ['', 'ab', 'ft_sensor'])
 def test_live_codec_equals_serialize(typename: str, frame: str) -> None:
     """The live nodes' per-message codec: the reference bytes, and back."""
-    from needle_force_estimator.conversions import CUTTING, FRICTION, VELOCITY
+    from needle_force_estimator.ros.conversions import CUTTING, FRICTION, VELOCITY
     codec = {c.typename: c for c in (VELOCITY, FRICTION, CUTTING)}[typename]
     strings = dict(STRINGS, frame_id=frame)
     sample = {'f8': -0.1234e-3, 'b1': True, 'u1': 3, 'u4': 2**31 + 5}
@@ -61,7 +61,7 @@ def test_live_codec_equals_serialize(typename: str, frame: str) -> None:
 
 
 def test_live_codec_refuses_other_field_orders() -> None:
-    from needle_force_estimator.estimate_cdr import MessageCodec
+    from needle_force_estimator.offline.estimate_cdr import MessageCodec
     with pytest.raises(ValueError, match='fields'):
         MessageCodec('needle_msgs/msg/VelocityEstimate', ('velocity_fast', 'position'))
 

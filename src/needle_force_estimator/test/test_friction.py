@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 from scipy.integrate import quad, solve_ivp
 
-from needle_force_estimator import friction as fr
-from needle_force_estimator.friction import (
+from needle_common.params import ConfigError, check_unknown, config_dir, load_parameter_file
+from needle_force_estimator.core import friction as fr
+from needle_force_estimator.core.friction import (
     MIN_CONTACT_LENGTH,
     ContactTracker,
     FrictionConfig,
@@ -26,12 +27,6 @@ from needle_force_estimator.friction import (
     plateau_intensity,
     run,
     stribeck,
-)
-from needle_force_estimator.params import (
-    ConfigError,
-    check_unknown,
-    config_dir,
-    load_parameter_file,
 )
 
 W = 0.0025

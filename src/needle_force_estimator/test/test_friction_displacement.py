@@ -16,9 +16,9 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
-from needle_force_estimator import friction, observer
-from needle_force_estimator.friction import FrictionConfig, FrictionModel
-from needle_force_estimator.params import ConfigError
+from needle_common.params import ConfigError
+from needle_force_estimator.core import friction, observer
+from needle_force_estimator.core.friction import FrictionConfig, FrictionModel
 
 MODEL_II = FrictionConfig(model='II', sigma0=1344.0, sigma1=463.0, sigma2=16.0, mu_s=0.735,
                           mu_c=0.034, alpha=92.0, contact_mode='fixed', contact_length=0.076,
@@ -252,8 +252,8 @@ def test_damping_rate_by_step_closed_form() -> None:
 
 
 def test_offline_detected_mode_replays_the_zero_lag_velocity() -> None:
-    from needle_force_estimator import offline
-    from needle_force_estimator.cutting import CuttingConfig
+    from needle_force_estimator.core.cutting import CuttingConfig
+    from needle_force_estimator.offline import whole_bag as offline
 
     stamps = np.arange(1, 3001) * 1e-3
     position = np.round((0.004 * stamps - 0.002) / 2.5e-7) * 2.5e-7

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from needle_force_estimator import friction
-from needle_force_estimator import identification as ident
-from needle_force_estimator.friction import FrictionConfig
-from needle_force_estimator.observer import ObserverConfig
+from needle_force_estimator.core import friction
+from needle_force_estimator.core.friction import FrictionConfig
+from needle_force_estimator.core.observer import ObserverConfig
+from needle_force_estimator.identify import fit as ident
 
 BASE = FrictionConfig(contact_mode='tracked', entry_position=0.0, tissue_thickness=0.076,
                       velocity_source='fast')
@@ -171,8 +171,8 @@ def test_tissue_state_is_recovered_from_an_insertion_retraction() -> None:
 
 def test_a_parameter_at_a_bound_is_not_determined() -> None:
     # the bound places it there, not the data: the report says "no (at a bound)"
-    from needle_force_estimator.identification import Fit, _undetermined
-    from needle_force_estimator.identification_report import determination_table
+    from needle_force_estimator.identify.fit import Fit, _undetermined
+    from needle_force_estimator.identify.report import determination_table
 
     spread = {'mu_c': (1e-9, 1e-9), 'sigma0': (1000.0, 1010.0), 'sigma1': (300.0, 310.0)}
     correlation = {'sigma0': ('sigma1', 0.5), 'sigma1': ('sigma0', 0.5)}

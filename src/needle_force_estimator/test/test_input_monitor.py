@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from needle_force_estimator.input_monitor import (
+from needle_common.input_monitor import (
     DiagnosticsConfig,
     InputCounts,
     InputMonitor,
@@ -13,7 +13,7 @@ from needle_force_estimator.input_monitor import (
     StampVerdict,
     input_level,
 )
-from needle_force_estimator.params import ConfigError
+from needle_common.params import ConfigError
 
 
 def _feed(monitor: InputMonitor, stamps) -> list[StampVerdict]:

@@ -11,7 +11,7 @@ from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 
-from needle_force_estimator.conversions import JointStateReader, token_sec, wrench_sample
+from needle_force_estimator.ros.conversions import JointStateReader, token_sec, wrench_sample
 
 JOINTS = ['rcm_yaw', 'rcm_pitch', 'needle_insertion', 'needle_rotation', 'stylet_insertion']
 

@@ -8,14 +8,14 @@ import numpy as np
 import numpy.typing as npt
 import pytest
 
-from needle_force_estimator.observer import (
+from needle_common.params import ConfigError, config_dir, load_parameter_file
+from needle_force_estimator.core.observer import (
     ObserverConfig,
     VelocityObserver,
     psi,
     run,
     slow_fast_response,
 )
-from needle_force_estimator.params import ConfigError, config_dir, load_parameter_file
 
 T = 1e-3
 
@@ -296,7 +296,7 @@ def test_frequency_response_arrays_and_errors() -> None:
 
 @pytest.mark.parametrize('n', [16, 17, 1024, 1025])
 def test_segment_step_median_equals_numpy(n: int) -> None:
-    from needle_force_estimator.observer import _median
+    from needle_force_estimator.core.observer import _median
     rng = np.random.default_rng(n)
     for _ in range(50):
         values = rng.normal(1e-3, 1e-5, n)

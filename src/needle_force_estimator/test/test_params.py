@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from needle_force_estimator.params import (
+from needle_common.params import (
     ConfigError,
     as_float,
     as_float_pair,
@@ -141,9 +141,9 @@ def test_config_dir_holds_presets() -> None:
 
 def test_schema_is_the_one_source_of_ranges() -> None:
     """Validation, descriptor ranges and range text come from the same field metadata."""
-    from needle_force_estimator.cutting import CuttingConfig
-    from needle_force_estimator.friction import FrictionConfig
-    from needle_force_estimator.observer import ObserverConfig
+    from needle_force_estimator.core.cutting import CuttingConfig
+    from needle_force_estimator.core.friction import FrictionConfig
+    from needle_force_estimator.core.observer import ObserverConfig
 
     cutting = CuttingConfig.schema()
     assert cutting['max_wait'].ros_range() == (0.0, 1.0)
@@ -172,7 +172,7 @@ def test_schema_is_the_one_source_of_ranges() -> None:
 
 
 def test_check_unknown_names_the_closest() -> None:
-    from needle_force_estimator.params import closest_name, unknown_message
+    from needle_common.params import closest_name, unknown_message
 
     assert closest_name('modle', ['model', 'mass']) == 'model'
     assert closest_name('xyz', ['model']) is None
@@ -183,8 +183,8 @@ def test_check_unknown_names_the_closest() -> None:
 
 
 def test_stage_parameters_merge_in_order(tmp_path: Path) -> None:
-    from needle_force_estimator.offline import load_configs
-    from needle_force_estimator.params import stage_parameters
+    from needle_common.params import stage_parameters
+    from needle_force_estimator.offline.whole_bag import load_configs
 
     first = tmp_path / 'a.yaml'
     first.write_text('/**/friction_estimator:\n  ros__parameters:\n    model: II\n'
@@ -204,7 +204,7 @@ def test_stage_parameters_merge_in_order(tmp_path: Path) -> None:
 
 
 def test_stage_parameters_refuse_misspellings(tmp_path: Path) -> None:
-    from needle_force_estimator.offline import load_configs
+    from needle_force_estimator.offline.whole_bag import load_configs
 
     section = tmp_path / 'section.yaml'
     section.write_text('/**/cuting_estimator:\n  ros__parameters:\n    mass: 0.02\n')
@@ -230,7 +230,7 @@ def test_stage_parameters_refuse_misspellings(tmp_path: Path) -> None:
 
 def test_help_text_lists_every_parameter() -> None:
     pytest.importorskip('rclpy')
-    from needle_force_estimator import friction_node, pipeline_node
+    from needle_force_estimator.ros import friction_node, pipeline_node
 
     text = friction_node.help_text()
     assert 'sigma0 [N/m] = 1203.0, > 0' in text and 'in   velocity' in text
@@ -241,7 +241,7 @@ def test_help_text_lists_every_parameter() -> None:
 
 
 def test_a_malformed_parameter_file_is_named_with_its_line_and_column(tmp_path) -> None:
-    from needle_force_estimator.params import read_parameter_document
+    from needle_common.params import read_parameter_document
 
     path = tmp_path / 'bad.yaml'
     path.write_text('/**/friction_estimator:\n  ros__parameters:\n'
@@ -251,7 +251,7 @@ def test_a_malformed_parameter_file_is_named_with_its_line_and_column(tmp_path) 
 
 
 def test_a_shared_section_reaches_the_stages_that_declare_its_keys(tmp_path) -> None:
-    from needle_force_estimator.params import stage_parameters
+    from needle_common.params import stage_parameters
 
     known = {'observer': ('fast_gains', 'joint'), 'friction': ('model', 'sigma0'),
              'cutting': ('mass',)}

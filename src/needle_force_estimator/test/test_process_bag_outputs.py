@@ -28,8 +28,8 @@ try:
 except ImportError:  # run straight from the source tree
     sys.path.insert(0, str(PKG_DIR))
 
-from needle_force_estimator.bagio import BagReader  # noqa: E402
-from needle_force_estimator.tools import process_bag  # noqa: E402
+from needle_force_estimator.bag import BagReader  # noqa: E402
+from needle_force_estimator.cli import process_bag  # noqa: E402
 
 ROOT = PKG_DIR.parents[1]
 BAGS = ROOT / 'bags'

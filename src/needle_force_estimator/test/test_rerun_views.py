@@ -21,11 +21,12 @@ import rerun as rr  # noqa: E402
 from rerun.chunk import RrdReader  # noqa: E402
 from rerun_fixtures import read_blueprint, synthetic_run, write_run_bag  # noqa: E402
 
-from needle_force_estimator import rerun_blueprint as rb  # noqa: E402
-from needle_force_estimator import rerun_entities as ent  # noqa: E402
-from needle_force_estimator import rerun_views as rv  # noqa: E402
-from needle_force_estimator.tools import rerun_bag, rerun_live  # noqa: E402
-from needle_force_estimator.tools import rerun_view as tool  # noqa: E402
+from needle_force_estimator.cli import rerun_view as tool  # noqa: E402
+from needle_force_estimator.rerun import bag_source as rerun_bag  # noqa: E402
+from needle_force_estimator.rerun import blueprint as rb  # noqa: E402
+from needle_force_estimator.rerun import entities as ent  # noqa: E402
+from needle_force_estimator.rerun import live as rerun_live  # noqa: E402
+from needle_force_estimator.rerun import views as rv  # noqa: E402
 
 RERUN = Path(sys.executable).parent / 'rerun'
 REFERENCE_BAG = PKG_DIR.parent.parent / 'bags' / 'insert_12mm_s'
@@ -219,7 +220,7 @@ def test_blueprint_of_a_short_recording(tmp_path: Path) -> None:
 
 
 def test_plot_frame_axes_and_growth() -> None:
-    from needle_force_estimator.rerun_plots import PlotFrame, nice_limits
+    from needle_force_estimator.rerun.plots import PlotFrame, nice_limits
 
     assert nice_limits(-0.3, 4.2) == (-1.0, 5.0, 1.0)
     assert nice_limits(0.0, 96.0) == (0.0, 100.0, 20.0)
@@ -241,7 +242,7 @@ def test_plot_frame_axes_and_growth() -> None:
 
 
 def test_robot_drawing_keeps_the_output_link_on_the_needle_axis() -> None:
-    from needle_force_estimator.rerun_robot import robot_drawing
+    from needle_force_estimator.rerun.robot import robot_drawing
     from needle_robot_sim.kinematics import forward_kinematics
 
     for q in ([0.0, 0.0, 0.05, 0.0, 0.0], [0.4, -0.3, 0.08, 1.0, 0.0], [-1.0, 0.5, 0.0, 0, 0]):
@@ -261,25 +262,20 @@ def test_robot_drawing_keeps_the_output_link_on_the_needle_axis() -> None:
         np.testing.assert_allclose(drawing.carriage[0].mean(axis=0), pose.base, atol=1e-12)
 
 
-def test_logger_without_the_simulator_logs_no_robot(tmp_path: Path,
-                                                    monkeypatch: pytest.MonkeyPatch) -> None:
-    import needle_force_estimator.rerun_robot as robot
+def test_robot_view_needs_no_simulator(monkeypatch: pytest.MonkeyPatch) -> None:
+    from needle_common.robot_geometry import needle_axis
+    from needle_robot_sim.kinematics import forward_kinematics
 
-    monkeypatch.setitem(sys.modules, 'needle_robot_sim.kinematics', None)  # import fails
-    assert robot.load_forward_kinematics() is None
-    monkeypatch.setattr(rv, 'load_forward_kinematics', robot.load_forward_kinematics)
-    path = tmp_path / 'nosim.rrd'
-    rec = rr.RecordingStream(tool.APPLICATION_ID)
-    rec.save(path)
-    logger = rv.NeedleRerunLogger(rec)
-    assert not logger.robot_available
-    logger.warm_up()
-    rv.log_run(logger, synthetic_run(0.5))
-    rec.flush()
-    rec.disconnect()
-    rows, _, _ = read_rows(path)
-    assert rows['/joints/needle_insertion'] == 500
-    assert not set(ent.ROBOT_ENTITY_PATHS) & set(rows)
+    for q in ([0.0, 0.0, 0.05, 0.0, 0.0], [0.4, -0.3, 0.08, 1.0, 0.0], [-1.0, 0.5, 0.0, 0, 0]):
+        shared, simulated = needle_axis(q, rcm=[0.1, 0.0, 0.2]), forward_kinematics(
+            q, rcm=[0.1, 0.0, 0.2])
+        for name in ('direction', 'tip', 'base'):
+            np.testing.assert_allclose(getattr(shared, name), getattr(simulated, name),
+                                       rtol=0, atol=1e-15)
+    monkeypatch.setitem(sys.modules, 'needle_robot_sim', None)  # import fails
+    monkeypatch.setitem(sys.modules, 'needle_robot_sim.kinematics', None)
+    logger = rv.NeedleRerunLogger(rr.RecordingStream(tool.APPLICATION_ID))
+    assert logger.robot_available
 
 
 def test_unix_time_stamps_use_a_timestamp_timeline(tmp_path: Path) -> None:
@@ -321,7 +317,7 @@ def test_bag_to_rrd_through_the_cli(
 def test_mcap_chunks_read_directly_match_bagio(
     run: dict[str, dict[str, np.ndarray]], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from needle_force_estimator import bagio
+    from needle_force_estimator import bag as bagio
 
     bag = tmp_path / 'bag'
     write_run_bag(bag, run)
@@ -418,7 +414,7 @@ def test_missing_bag_is_a_clear_error(tmp_path: Path, capsys: pytest.CaptureFixt
 
 
 def test_columnar_decoding_matches_the_decoder_on_mixed_layouts() -> None:
-    from needle_force_estimator import bagio
+    from needle_force_estimator import bag as bagio
 
     typename = 'needle_msgs/msg/FrictionEstimate'
     datas = [

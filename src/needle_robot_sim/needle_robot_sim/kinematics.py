@@ -26,17 +26,15 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-#: Joint names in the order of every joint array (ros-contract.md, Joint states).
-JOINT_NAMES: tuple[str, ...] = (
-    'rcm_yaw',
-    'rcm_pitch',
-    'needle_insertion',
-    'needle_rotation',
-    'stylet_insertion',
+# the joint names and order, shared with the estimator's views (re-exported here)
+from needle_common.robot_geometry import (  # noqa: F401
+    INSERTION,
+    JOINT_NAMES,
+    PITCH,
+    ROTATION,
+    STYLET,
+    YAW,
 )
-
-#: Index of each joint in the joint arrays.
-YAW, PITCH, INSERTION, ROTATION, STYLET = range(5)
 
 
 class NeedlePose(NamedTuple):

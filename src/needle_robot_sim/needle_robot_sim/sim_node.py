@@ -35,8 +35,8 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from needle_force_estimator.params import ParameterConfig, ParamSpec, param
-from needle_force_estimator.ros_support import (
+from needle_common.params import ParameterConfig, ParamSpec, param
+from needle_common.ros_support import (
     ConfigParameters,
     config_parameters,
     format_help,
@@ -69,7 +69,7 @@ def docstring_attributes(cls: type) -> dict[str, str]:
 
     The simulator's physics parameters keep their descriptions in their config classes'
     docstrings (``sim_config.SPECS`` holds their ranges); the estimators' schema is field
-    metadata (``needle_force_estimator.params.param``).
+    metadata (``needle_common.params.param``).
     """
     doc = inspect.getdoc(cls) or ''
     match = re.search(r'^Attributes:\s*\n(.*?)(?:\n\S|\Z)', doc, re.S | re.M)
@@ -230,8 +230,8 @@ class RobotSimNode(Node):
         self.published = 0
         self.late = 0
         self.finished = False
-        from needle_force_estimator.diagnostics import NodeDiagnostics
-        from needle_force_estimator.ros_support import DropCounter
+        from needle_common.diagnostics import NodeDiagnostics
+        from needle_common.ros_support import DropCounter
         # /diagnostics: no inputs; what it published, its schedule, the simulated time
         self.diagnostics = NodeDiagnostics(self, {}, DropCounter(self), values=lambda: {
             'joint samples published': self.published,

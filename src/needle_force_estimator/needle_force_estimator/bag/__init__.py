@@ -12,6 +12,65 @@
 - `mcap_chunks`: an indexed MCAP file chunk by chunk, and a writer over mcap's public records.
 - `columns`: JointState / WrenchStamped columns decoded from a chunk with numpy.
 
-`needle_force_estimator.bagio` re-exports the public API, so ``from needle_force_estimator
-import bagio`` keeps working.
+The package re-exports the public API (``from needle_force_estimator import bag``;
+``bag.BagReader``, ``bag.BagWriter``, ...).
+
+A bag is a rosbag2 directory holding ``metadata.yaml`` (layout version 9, as ROS 2 Jazzy writes
+it) and ``<dirname>_<n>.mcap`` files (profile ``ros2``, ``ros2msg`` schemas with every nested
+definition, CDR messages, zstd chunks, chunk index and summary), so ``ros2 bag info``, the
+``rosbags`` library, the ``mcap`` readers and Foxglove open it. The reader also opens bags from a
+stock ``ros2 bag record`` of Humble and later (metadata versions 4-9, MCAP or sqlite3).
+
+Times on the bag API are integer nanoseconds (as rosbag2 stores them); the array helpers for the
+offline processor return seconds.
 """
+
+from __future__ import annotations
+
+from .definitions import NEEDLE_PACKAGE, message_definition, type_hash, typestore
+from .errors import BagError
+from .messages import make_header, make_message, needle_message, serialize
+from .metadata import METADATA_VERSION, ROS_DISTRO, BagMetadata, FileInfo, TopicMetadata
+from .parsers import (
+    joint_state_parser,
+    parse_joint_state,
+    parse_wrench,
+    read_joint_states,
+    read_wrench,
+)
+from .qos import normalize_qos, qos_to_yaml
+from .reader import BagMessage, BagReader, TopicInfo, UndecodableType
+from .repair import repair
+from .writer import DEFAULT_CHUNK_SIZE, BagWriter, TopicHandle
+
+__all__ = [
+    'DEFAULT_CHUNK_SIZE',
+    'METADATA_VERSION',
+    'NEEDLE_PACKAGE',
+    'ROS_DISTRO',
+    'BagError',
+    'BagMessage',
+    'BagMetadata',
+    'BagReader',
+    'BagWriter',
+    'FileInfo',
+    'TopicHandle',
+    'TopicInfo',
+    'TopicMetadata',
+    'UndecodableType',
+    'make_header',
+    'make_message',
+    'message_definition',
+    'needle_message',
+    'normalize_qos',
+    'joint_state_parser',
+    'parse_joint_state',
+    'parse_wrench',
+    'qos_to_yaml',
+    'read_joint_states',
+    'read_wrench',
+    'repair',
+    'serialize',
+    'type_hash',
+    'typestore',
+]

@@ -1,0 +1,825 @@
+"""LuGre-family needle-tissue friction models (002; math.md "LuGre family").
+
+Models (``model`` parameter):
+
+- ``'I'``: static quasi-steady LuGre, uniform load over the contact length L (002 eq. 9), F_n = 1.
+- ``'II'``: point (lumped) LuGre, F_n = 1 (002 eq. 13).
+- ``'III-A'`` / ``'III-B'``: distributed LuGre with a right / isosceles trapezoidal normal-load
+  intensity of ramp width w (002 eq. 16-19): the mean state gets the term ``beta(L) v z`` and the
+  load is ``F_n(L)``, scaled so that ``F_n(reference_length) = 1`` as in the identification.
+- ``'karnopp'``: ``F = C sign(v) + B v`` (the paper's static benchmark).
+
+The dynamic models use the exact update of the linear z equation over a step with v held
+(math.md): with ``c = sigma0 |v| / g(v) - beta v``::
+
+    z <- z exp(-c dt) + v dt (1 - exp(-c dt)) / (c dt)        (= z + v dt for c = 0)
+
+written with ``expm1`` so that it is accurate for every c, including c -> 0 and c < 0. The
+force uses the derivative at the end of the step, ``dz/dt = v - c z``.
+
+Edge cases (all outputs stay finite for every finite input):
+
+- Contact: when ``contact_length <= MIN_CONTACT_LENGTH`` (needle outside the tissue, negative
+  lengths included) there is no contact: force, normal load and bristle state are 0 and the state
+  is cleared (the bristles relax when the shaft leaves the tissue). beta ~ 1/L is never evaluated
+  there.
+- ``c < 0`` (III-B retracting, III-A inserting, at contact lengths below ~(lambda+1) g/sigma0,
+  a few mm): the averaged lumped equation has no stable equilibrium and z would grow
+  exponentially. The state is clamped to ``|z| <= mu_s / sigma0``: the LuGre invariant set,
+  which bounds every bristle of the distributed model and hence also their load-weighted mean
+  (002 eq. 10). While clamped and pushed outward, ``dz/dt = 0``. The growth exponent over one
+  step is capped (``MAX_GROWTH_EXPONENT``) so a huge dt cannot overflow before the clamp.
+- ``v = 0``: c = 0, the state is held, ``F = F_n sigma0 z``.
+- Time: the first sample after construction/``reset()`` has dt = 0; a stamp going backwards
+  clears the state and restarts with dt = 0 (reported as ``reset``). Non-finite stamp, velocity or
+  contact length: :meth:`FrictionModel.update` returns ``None`` and leaves the state untouched.
+
+The suite's estimator goes beyond the papers and is the default; the papers' estimator is
+``bristle_drive='velocity'`` with ``velocity_source='slow'`` (:data:`PAPER_OPTIONS`, the
+``paper_*.yaml`` presets):
+
+- ``bristle_drive='displacement'`` (default): the bristle state follows the encoder displacement
+  (math.md, displacement form: the exact update with ``v dt`` replaced by the step's
+  displacement), which has no lag at reversals and stops; the velocity only enters g(v),
+  sigma1 dz/dt and sigma2 v. ``displacement_deadband`` passes the position through a play
+  operator one encoder count wide (a servo dither is no motion); by default (< 0) the count is
+  learnt from the data: the smallest nonzero position step seen so far (:class:`EncoderCount`).
+  ``damping_rate`` takes dz/dt from the velocity or from the state's own step.
+- ``tissue_stiffness`` / ``tissue_damping``: the tissue as a massless Kelvin-Voigt body dragged by
+  the friction, ``k_t x_t + c_t dx_t/dt = F_f``; the tissue velocity over each step is solved
+  (Newton) with the friction of the relative motion, so the relative velocity, the moving tissue
+  and the relaxation during a hold (the spring pulling the tissue back) follow from it. With
+  ``tissue_engagement='contact'`` the dragged tissue's k_t and c_t scale with L / thickness, and
+  while the tip is inside (L < thickness) the tissue carries its surface: the loaded contact is
+  ``L - x_t`` (a shaft through the slab keeps L: both faces move).
+- ``velocity_filter`` > 0 (default 2 ms): the velocity terms (and the tissue's relative velocity)
+  take the encoder's own velocity, the step's displacement over dt through a first-order low-pass
+  of that time constant (a few ms: a few encoder counts of noise, far less lag than an
+  observer's), instead of the velocity given (the live observers'; offline the zero-lag one is
+  as good).
+
+One implementation of each equation (plain module-level scalar ``math`` code in
+:mod:`.friction_kernels`) serves the per-sample :meth:`FrictionModel.update` (run as Python) and
+the batch :func:`run` (the same source compiled once per machine with numba, cached on disk, when
+numba is importable).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+import numpy.typing as npt
+
+from needle_common.params import ConfigError, ParameterConfig, check_range, param
+
+from ..compiled.jit import COMPILED
+from .friction_kernels import KERNEL as _COMPILED_KERNEL
+from .friction_kernels import KERNEL_DISPLACEMENT as _COMPILED_DISPLACEMENT
+from .friction_kernels import (
+    MAX_GROWTH_EXPONENT,
+    MIN_CONTACT_LENGTH,
+    MODEL_I_SPLIT,
+    REJECTED,
+    RESET,
+    SAMPLE,
+    SAMPLE_DISPLACEMENT,
+    _bristle_step,
+    _sign,
+    beta_iii_a,
+    beta_iii_b,
+    load_sample_displacement,
+    normal_load_iii_a,
+    normal_load_iii_b,
+    stribeck,
+)
+
+__all__ = [
+    'COMPILED',
+    'BRISTLE_DRIVES',
+    'CONTACT_MODES',
+    'DAMPING_RATES',
+    'PAPER_OPTIONS',
+    'ConfigError',
+    'EncoderCount',
+    'ContactTracker',
+    'FrictionConfig',
+    'FrictionModel',
+    'FrictionOutput',
+    'FrictionRun',
+    'MAX_GROWTH_EXPONENT',
+    'MIN_CONTACT_LENGTH',
+    'MODELS',
+    'TISSUE_ENGAGEMENTS',
+    'VELOCITY_SOURCES',
+    'beta_iii_a',
+    'beta_iii_b',
+    'fit_karnopp',
+    'model_i_force',
+    'model_ii_steady_state',
+    'normal_load_iii_a',
+    'normal_load_iii_b',
+    'plateau_intensity',
+    'run',
+    'stribeck',
+]
+
+FloatArray = npt.NDArray[np.float64]
+BoolArray = npt.NDArray[np.bool_]
+
+#: Accepted values of the ``model`` parameter, in kernel code order.
+MODELS = ('I', 'II', 'III-A', 'III-B', 'karnopp')
+CONTACT_MODES = ('fixed', 'tracked', 'detected')
+#: 'auto': 'fast' with displacement-driven bristles, 'slow' (001) with velocity-driven ones.
+VELOCITY_SOURCES = ('auto', 'slow', 'fast')
+#: What drives the bristle state: the velocity estimate (the papers) or the encoder displacement;
+#: 'auto': the displacement once the tissue is known (a tissue state identified, or declared
+#: rigid), else the papers' velocity (:attr:`FrictionConfig.fallback`).
+BRISTLE_DRIVES = ('auto', 'velocity', 'displacement')
+#: Where the bristle damping's dz/dt comes from (displacement drive).
+DAMPING_RATES = ('velocity', 'step')
+#: How much of the tissue body the friction drags: the part along the contact, or all of it.
+TISSUE_ENGAGEMENTS = ('contact', 'whole')
+#: The papers' estimator (001, 002): the bristle state integrates 001's slow-observer velocity,
+#: no encoder velocity, no tissue state. Merged over a config it gives the published model; the
+#: ``paper_*.yaml`` presets carry the same keys.
+PAPER_OPTIONS: dict[str, object] = {'bristle_drive': 'velocity', 'velocity_source': 'slow',
+                                    'velocity_filter': 0.0, 'displacement_deadband': 0.0}
+#: A position step at most this small [m] is no encoder step (float rounding of a count).
+MIN_ENCODER_STEP = 1e-12
+#: Index of the deadband in the displacement kernel's parameter vector (friction_kernels).
+DEADBAND_SLOT = 14
+
+
+
+
+
+class _Python(NamedTuple):
+    """The composed model functions as plain Python (the per-sample path; tests call them)."""
+
+    model_i: Callable[..., tuple[float, float]]
+    bristle_step: Callable[..., tuple[float, float]]
+    sample: Callable[..., tuple[int, float, float, float]]
+
+
+_PY = _Python(MODEL_I_SPLIT, _bristle_step, SAMPLE)
+
+
+# --------------------------------------------------------------------------- public helpers
+
+
+def plateau_intensity(model: str, reference_length: float, ramp_width: float) -> float:
+    """Plateau intensity f [1/m] such that ``F_n(reference_length) = 1``.
+
+    Args:
+        model: One of :data:`MODELS`; models other than III-A/III-B have F_n = 1 and give 1.0.
+        reference_length: Identification contact length L_id [m] (> 0).
+        ramp_width: w [m] (> 0).
+
+    Returns:
+        f [1/m] (1.0 for models with a constant load).
+
+    """
+    if model == 'III-A':
+        return 1.0 / normal_load_iii_a(reference_length, ramp_width, 1.0)
+    if model == 'III-B':
+        return 1.0 / normal_load_iii_b(reference_length, ramp_width, 1.0)
+    return 1.0
+
+
+def model_i_force(
+    v: float,
+    contact_length: float,
+    sigma0: float,
+    sigma2: float,
+    mu_s: float,
+    mu_c: float,
+    alpha: float,
+    *,
+    normal_load: float = 1.0,
+) -> float:
+    """Model I (static quasi-steady LuGre, uniform load), 002 eq. 9.
+
+    ``F = F_n (sign(v) g [1 - g/(sigma0 L) (1 - exp(-sigma0 L/g))] + sigma2 v)``
+
+    Args:
+        v: Relative velocity [m/s].
+        contact_length: L [m] (> 0; the limit L -> 0 gives ``F_n sigma2 v``).
+        sigma0: Bristle stiffness [N/m].
+        sigma2: Viscous coefficient [N s/m].
+        mu_s: Static friction [N].
+        mu_c: Coulomb friction [N].
+        alpha: Stribeck decay [s/m].
+        normal_load: F_n [-].
+
+    Returns:
+        Friction force [N].
+
+    """
+    _, force = MODEL_I_SPLIT(v, contact_length, sigma0, mu_s, mu_c, alpha)
+    return normal_load * (force + sigma2 * v)
+
+
+def model_ii_steady_state(
+    v: float,
+    sigma2: float,
+    mu_s: float,
+    mu_c: float,
+    alpha: float,
+    *,
+    normal_load: float = 1.0,
+) -> float:
+    """Steady-state force of Model II at constant v: ``F_n (sign(v) g(v) + sigma2 v)``.
+
+    Args:
+        v: Relative velocity [m/s].
+        sigma2: Viscous coefficient [N s/m].
+        mu_s: Static friction [N].
+        mu_c: Coulomb friction [N].
+        alpha: Stribeck decay [s/m].
+        normal_load: F_n [-].
+
+    Returns:
+        Friction force [N].
+
+    """
+    return normal_load * (_sign(v) * stribeck(v, mu_s, mu_c, alpha) + sigma2 * v)
+
+
+def fit_karnopp(v: npt.ArrayLike, force: npt.ArrayLike) -> tuple[float, float]:
+    """Least-squares fit of the Karnopp benchmark ``F = C sign(v) + B v`` (002).
+
+    Non-finite samples are ignored.
+
+    Args:
+        v: Relative velocities [m/s].
+        force: Friction forces [N].
+
+    Returns:
+        ``(C [N], B [N s/m])``.
+
+    Raises:
+        ConfigError: If the inputs differ in shape or leave fewer than two usable samples.
+
+    """
+    velocity = np.asarray(v, dtype=np.float64).ravel()
+    measured = np.asarray(force, dtype=np.float64).ravel()
+    if velocity.shape != measured.shape:
+        raise ConfigError(
+            f'fit_karnopp: v and force must have one length, got {velocity.size} and '
+            f'{measured.size}'
+        )
+    keep = np.isfinite(velocity) & np.isfinite(measured)
+    velocity = velocity[keep]
+    measured = measured[keep]
+    design = np.column_stack([np.sign(velocity), velocity])
+    if velocity.size < 2 or np.linalg.matrix_rank(design) < 2:
+        raise ConfigError(
+            f'fit_karnopp: {velocity.size} usable samples; need at least two with distinct, '
+            'non-zero velocities'
+        )
+    solution, *_ = np.linalg.lstsq(design, measured, rcond=None)
+    return float(solution[0]), float(solution[1])
+
+
+# --------------------------------------------------------------------------- configuration
+
+@dataclass(frozen=True)
+class FrictionConfig(ParameterConfig):
+    """Parameters of the friction estimator node (``friction_estimator``).
+
+    Defaults: Model III-B, 002 Table 4 case 1 (needle A, tissue A), lambda = 5, w = 2.5 mm,
+    identification through a 76 mm phantom. The paper does not tabulate its Karnopp fit; the
+    default ``C = mu_c``, ``B = sigma2`` is the sliding asymptote of the same curve. Each
+    field's unit, range and description are its :func:`~.params.param` schema entry
+    (``FrictionConfig.schema()``; tabulated in ``docs/parameters.md``).
+    """
+
+    model: str = param('III-B', '', 'Friction model.', choices=MODELS)
+    sigma0: float = param(1203.0, 'N/m', 'Bristle stiffness sigma0.', low=0.0, low_open=True)
+    sigma1: float = param(374.0, 'N s/m', 'Bristle damping sigma1.', low=0.0)
+    sigma2: float = param(14.0, 'N s/m', 'Viscous coefficient sigma2.', low=0.0)
+    mu_s: float = param(0.788, 'N', 'Normalised static friction (>= mu_c).', low=0.0)
+    mu_c: float = param(0.033, 'N', 'Normalised Coulomb friction.', low=0.0, low_open=True,
+                        reason='g(v) >= mu_c divides sigma0 |v|')
+    alpha: float = param(88.0, 's/m', 'Stribeck decay.', low=0.0)
+    shape_exponent: float = param(5.0, '-', 'lambda of the load profile psi = zeta^lambda.',
+                                  low=0.0, low_open=True, name='lambda')
+    ramp_width: float = param(0.0025, 'm', 'Ramp width w of the load profile.',
+                              low=0.0, low_open=True)
+    reference_length: float = param(0.076, 'm', 'L_id: contact length at which F_n = 1 '
+                                    '(III-A, III-B).', low=0.0, low_open=True)
+    karnopp_coulomb: float = param(0.033, 'N', 'Coulomb level C of the Karnopp model.', low=0.0)
+    # any sign: a least-squares fit over a strong Stribeck drop can give B < 0 (002)
+    karnopp_viscous: float = param(14.0, 'N s/m', 'Viscous slope B of the Karnopp model '
+                                   '(any sign).')
+    contact_mode: str = param('fixed', '', "'fixed' (contact_length), 'tracked' (from the "
+                              "position and entry_position) or 'detected' (entry from the first "
+                              'puncture the cutting estimator reports).', choices=CONTACT_MODES)
+    contact_length: float = param(0.076, 'm', "Contact length in 'fixed' mode "
+                                  "(> 1e-6 m when 'fixed').", low=0.0)
+    entry_position: float = param(0.0, 'm', 'Insertion position at which the tip reaches the '
+                                  'tissue surface.')
+    tissue_thickness: float = param(0.076, 'm', 'Tissue thickness along the path; '
+                                    '0 = semi-infinite.', low=0.0, reason='0 = semi-infinite')
+    velocity_source: str = param('auto', '', "Observer output driving the model: 'fast' (v_f, "
+                                 "the needle velocity; a tissue state supplies the tissue's), "
+                                 "'slow' (v_s, 001's relative velocity: the papers) or 'auto' "
+                                 "('fast' with bristle_drive 'displacement', else 'slow').",
+                                 choices=VELOCITY_SOURCES)
+    bristle_drive: str = param('auto', '', "'displacement': the bristle state follows the "
+                               'encoder displacement (no lag), the velocity enters only g(v), '
+                               "sigma1 dz/dt and sigma2 v (Models II, III-A, III-B); 'velocity': "
+                               "it integrates the velocity estimate (the papers); 'auto': "
+                               "'displacement' when tissue_damping >= 0 (a tissue state "
+                               "identified, or 0 = rigid tissue), else 'velocity' with 001's "
+                               'slow velocity (the tissue may move and no state is known: the '
+                               "papers' estimator is the safe one).",
+                               choices=BRISTLE_DRIVES)
+    tissue_stiffness: float = param(0.0, 'N/m', 'k_t of the tissue dragged by the friction '
+                                    "(massless Kelvin-Voigt body; bristle_drive 'displacement' "
+                                    'only).', low=0.0)
+    tissue_damping: float = param(-1.0, 'N s/m', 'c_t of that tissue body (identify fits it); '
+                                  '0 = rigid tissue (no tissue state); < 0 = not known (the '
+                                  "default: bristle_drive 'auto' runs the papers' estimator).",
+                                  low=-1.0, reason='-1 = not known, 0 = rigid tissue')
+    displacement_deadband: float = param(-1.0, 'm', 'Width of the play operator on the encoder '
+                                         "position that drives the bristles ('displacement'): "
+                                         'one encoder count, so a servo dither within it is no '
+                                         'motion; < 0 = learnt from the data (the smallest '
+                                         'nonzero position step seen so far); 0 = the raw '
+                                         'encoder.', low=-1.0, high=0.01,
+                                         reason='-1 = learnt, 0 = the raw encoder position')
+    damping_rate: str = param('velocity', '', "dz/dt of the bristle damping sigma1 dz/dt "
+                              "('displacement'): 'velocity' from the velocity estimate at the "
+                              "new state, 'step' the state's own change over the sample step "
+                              '(no velocity lag: the choice for a causal velocity).',
+                              choices=DAMPING_RATES)
+    velocity_filter: float = param(0.002, 's', "Time constant of the encoder velocity "
+                                   "('displacement' only): > 0, the velocity terms take the "
+                                   'encoder displacement per step through a first-order '
+                                   "low-pass of this time constant instead of the observer's "
+                                   'velocity (far less lag live); 0 = the velocity given.',
+                                   low=0.0, high=1.0,
+                                   reason="0 = the observer's velocity")
+    tissue_engagement: str = param('contact', '', "'contact': k_t and c_t are the whole "
+                                   "tissue_thickness's and scale with the contact length (only "
+                                   "the tissue along the shaft is dragged); 'whole': constant "
+                                   '(also with tissue_thickness 0).', choices=TISSUE_ENGAGEMENTS)
+
+    def __post_init__(self) -> None:
+        """Validate and normalise the whole set (raises ConfigError)."""
+        self.validate_schema()
+        if self.tissue_stiffness > 0.0 and not self.tissue_damping > 0.0:
+            raise ConfigError(
+                f'tissue_damping={self.tissue_damping}: must be > 0 when tissue_stiffness='
+                f'{self.tissue_stiffness} > 0 (a massless tissue body needs damping)'
+            )
+        if self.tissue_damping > 0.0 and self.drive != 'displacement':
+            raise ConfigError(
+                f'tissue_damping={self.tissue_damping}: the tissue state needs '
+                "bristle_drive='displacement' (set tissue_damping: 0.0 for the papers' models)"
+            )
+        check_range('mu_s', self.mu_s, at_least=self.mu_c,
+                    reason=f'static friction must be >= mu_c={self.mu_c}')
+        if self.contact_mode == 'fixed' and not self.contact_length > MIN_CONTACT_LENGTH:
+            raise ConfigError(
+                f'contact_length={self.contact_length}: must be > {MIN_CONTACT_LENGTH} '
+                "when contact_mode='fixed' (a zero fixed contact gives no friction)"
+            )
+
+    @property
+    def drive(self) -> str:
+        """The bristle drive in use: ``bristle_drive`` with 'auto' resolved."""
+        if self.bristle_drive != 'auto':
+            return self.bristle_drive
+        return 'displacement' if self.tissue_damping >= 0.0 else str(
+            PAPER_OPTIONS['bristle_drive'])
+
+    @property
+    def source(self) -> str:
+        """The velocity in use: ``velocity_source``, 'auto' resolved (:data:`VELOCITY_SOURCES`)."""
+        if self.velocity_source != 'auto':
+            return self.velocity_source
+        return 'fast' if self.drive == 'displacement' else str(PAPER_OPTIONS['velocity_source'])
+
+    @property
+    def fallback(self) -> bool:
+        """True when ``bristle_drive: auto`` falls back to the papers' estimator.
+
+        No tissue state is known (``tissue_damping < 0``); the nodes say so at start.
+        """
+        return self.bristle_drive == 'auto' and self.drive == 'velocity'
+
+    @property
+    def notice(self) -> str:
+        """What a node says at start about its estimator ('' for a known tissue)."""
+        if not self.fallback:
+            return ''
+        return ("no tissue state is known (tissue_damping < 0): the tissue may move with the "
+                "needle, so the friction runs the papers' estimator (001's slow velocity, "
+                'velocity-driven bristles); identify fits a tissue state (its output file runs '
+                "the suite's estimator), or set tissue_damping: 0.0 for tissue that does not "
+                'move')
+
+    @property
+    def model_code(self) -> int:
+        """Index of the model in :data:`MODELS` (the kernel's model code)."""
+        return MODELS.index(self.model)
+
+    @property
+    def intensity(self) -> float:
+        """Plateau intensity f [1/m] giving ``F_n(reference_length) = 1``."""
+        return plateau_intensity(self.model, self.reference_length, self.ramp_width)
+
+
+# --------------------------------------------------------------------------- runtime classes
+
+
+class FrictionOutput(NamedTuple):
+    """One friction sample.
+
+    Attributes:
+        force: Friction force F_f [N], with the sign of the motion it resists.
+        bristle_state: Mean bristle deflection z [m].
+        normal_load: Normalised normal load F_n [-].
+        contact_length: Contact length L [m] used.
+        relative_velocity: Relative velocity v [m/s] used.
+
+    """
+
+    force: float
+    bristle_state: float
+    normal_load: float
+    contact_length: float
+    relative_velocity: float
+
+
+class FrictionRun(NamedTuple):
+    """Batch friction output, one entry per input sample (NaN where ``valid`` is False)."""
+
+    force: FloatArray
+    bristle_state: FloatArray
+    normal_load: FloatArray
+    contact_length: FloatArray
+    relative_velocity: FloatArray
+    reset: BoolArray
+    valid: BoolArray
+
+
+class EncoderCount:
+    """One encoder count learnt from the positions: the smallest nonzero step seen so far.
+
+    The displacement deadband's default (``displacement_deadband < 0``): a quantised encoder's
+    positions move by whole counts, and the smallest step a recording shows (at a reversal, a
+    stop or a servo dither) is one count. Until a step is seen the count is 0 (the raw encoder).
+    Non-finite positions are skipped. The batch form :meth:`learn_batch` gives, per sample, the
+    count the per-sample form :meth:`learn` would have returned there.
+    """
+
+    def __init__(self) -> None:
+        """Start with no step seen."""
+        self.count = 0.0
+        self._last = math.nan
+
+    def learn(self, position: float) -> float:
+        """Take one position [m]; return the count [m] learnt up to and including it."""
+        if math.isfinite(position):
+            step = abs(position - self._last)  # NaN before the first finite position
+            if step > MIN_ENCODER_STEP and (self.count == 0.0 or step < self.count):
+                self.count = step
+            self._last = position
+        return self.count
+
+    def learn_batch(self, positions: FloatArray) -> FloatArray:
+        """:meth:`learn` over an array: the count [m] after each sample (state carried on)."""
+        finite = np.isfinite(positions)
+        if not np.any(finite):
+            return np.full(positions.shape, self.count)
+        index = np.where(finite, np.arange(positions.size), -1)
+        np.maximum.accumulate(index, out=index)  # last finite sample at or before each
+        previous = np.concatenate(([self._last], positions[np.maximum(index, 0)][:-1]))
+        previous[1:][index[:-1] < 0] = self._last  # no finite sample before: the carried one
+        steps = np.abs(positions - previous)
+        steps = np.where(finite & (steps > MIN_ENCODER_STEP), steps, np.inf)
+        start = self.count if self.count > 0.0 else np.inf
+        counts = np.minimum.accumulate(np.concatenate(([start], steps)))[1:]
+        self.count = float(counts[-1]) if np.isfinite(counts[-1]) else 0.0
+        self._last = float(positions[index[-1]]) if index[-1] >= 0 else self._last
+        return np.where(np.isfinite(counts), counts, 0.0)
+
+
+class FrictionModel:
+    """A friction model fed sample by sample (:meth:`update`) or in batches (:meth:`process`).
+
+    Args:
+        config: Model parameters.
+
+    """
+
+    def __init__(self, config: FrictionConfig | None = None) -> None:
+        """Create a model at rest (z = 0) waiting for its first sample."""
+        self._config = config if config is not None else FrictionConfig()
+        cfg = self._config
+        self._args = (
+            cfg.model_code, cfg.sigma0, cfg.sigma1, cfg.sigma2, cfg.mu_s, cfg.mu_c, cfg.alpha,
+            cfg.shape_exponent, cfg.ramp_width, cfg.intensity, cfg.karnopp_coulomb,
+            cfg.karnopp_viscous,
+        )
+        self._sample = SAMPLE
+        self._displacement = cfg.drive == 'displacement'
+        if self._displacement:
+            load_sample_displacement()  # at construction (node start), not at the first sample
+        engaged = cfg.tissue_thickness if cfg.tissue_engagement == 'contact' else 0.0
+        self._tissue_args = (cfg.tissue_stiffness, cfg.tissue_damping, cfg.displacement_deadband,
+                             cfg.damping_rate == 'step', engaged, cfg.velocity_filter)
+        #: the learnt encoder count (``displacement_deadband < 0``), kept through reset()
+        self._count = EncoderCount() if cfg.displacement_deadband < 0.0 else None
+        self.reset()
+
+    @property
+    def config(self) -> FrictionConfig:
+        """The model's parameters."""
+        return self._config
+
+    @property
+    def bristle_state(self) -> float:
+        """Current mean bristle deflection z [m]."""
+        return self._z
+
+    @property
+    def displacement_deadband(self) -> float:
+        """The deadband [m] in use: the given one, or the encoder count learnt so far."""
+        if self._count is not None:
+            return self._count.count
+        return self._config.displacement_deadband
+
+    @property
+    def tissue_displacement(self) -> float:
+        """Current tissue displacement x_t [m] (0 without a tissue state)."""
+        return self._x_t
+
+    def reset(self) -> None:
+        """Clear the state; the next sample starts with z = 0 and dt = 0."""
+        self._z = 0.0
+        self._last_stamp = 0.0
+        self._initialized = False
+        self._last_position = 0.0
+        self._x_t = 0.0
+        self._u = 0.0
+        self._w = 0.0
+
+    def update(
+        self, stamp: float, relative_velocity: float, contact_length: float,
+        position: float = math.nan,
+    ) -> FrictionOutput | None:
+        """Advance the model to ``stamp`` with the velocity held since the previous sample.
+
+        Args:
+            stamp: Sample time [s].
+            relative_velocity: Needle-tissue relative velocity v [m/s] (the needle velocity
+                with ``bristle_drive='displacement'``: the tissue state removes the tissue's).
+            contact_length: Shaft length in contact L [m] (see :class:`ContactTracker`).
+            position: Encoder insertion position [m]; drives the bristle state with
+                ``bristle_drive='displacement'`` (unused otherwise).
+
+        Returns:
+            The estimate, or ``None`` if an input is NaN/inf (state untouched).
+
+        """
+        if self._displacement:
+            return self._update_displacement(stamp, relative_velocity, contact_length, position)
+        status, z, force, load = self._sample(
+            self._z, self._last_stamp, self._initialized, stamp, relative_velocity,
+            contact_length, *self._args,
+        )
+        if status == REJECTED:
+            return None
+        self._z = z
+        self._last_stamp = stamp
+        self._initialized = True
+        return FrictionOutput(
+            force, z, load, contact_length if contact_length > 0.0 else 0.0, relative_velocity
+        )
+
+    def _update_displacement(self, stamp: float, velocity: float, contact_length: float,
+                             position: float) -> FrictionOutput | None:
+        tissue = self._tissue_args
+        if self._count is not None:
+            k_t, c_t, _, rate_by_step, engaged, tau = tissue
+            tissue = (k_t, c_t, self._count.learn(position), rate_by_step, engaged, tau)
+        status, z, force, load, x_t, u, y, w = SAMPLE_DISPLACEMENT(
+            self._z, self._last_stamp, self._initialized, self._last_position, self._x_t,
+            self._u, self._w, stamp, velocity, position, contact_length, *self._args, *tissue,
+        )
+        if status == REJECTED:
+            return None
+        self._z = z
+        self._last_stamp = stamp
+        self._last_position = y
+        self._x_t = x_t
+        self._u = u
+        self._w = w
+        self._initialized = True
+        used = w if self._config.velocity_filter > 0.0 else velocity
+        return FrictionOutput(
+            force, z, load, contact_length if contact_length > 0.0 else 0.0, used - u
+        )
+
+    def process(
+        self,
+        stamps: npt.ArrayLike,
+        relative_velocity: npt.ArrayLike,
+        contact_length: npt.ArrayLike,
+        position: npt.ArrayLike | None = None,
+    ) -> FrictionRun:
+        """Process a batch, continuing from (and updating) the current state.
+
+        Args:
+            stamps: Sample times [s], shape (n,).
+            relative_velocity: v [m/s], shape (n,).
+            contact_length: L [m], shape (n,) or a scalar (broadcast).
+            position: Encoder insertion position [m], shape (n,) (``bristle_drive=
+                'displacement'``: required; ignored otherwise).
+
+        Returns:
+            Arrays identical to calling :meth:`update` per sample.
+
+        Raises:
+            ConfigError: If the shapes do not match, or the position is missing where needed.
+
+        """
+        stamp_array = np.ascontiguousarray(stamps, dtype=np.float64)
+        velocity_array = np.ascontiguousarray(relative_velocity, dtype=np.float64)
+        length_array = np.ascontiguousarray(
+            np.broadcast_to(np.asarray(contact_length, dtype=np.float64), stamp_array.shape)
+            if np.ndim(contact_length) == 0
+            else contact_length,
+            dtype=np.float64,
+        )
+        if (
+            stamp_array.ndim != 1
+            or velocity_array.shape != stamp_array.shape
+            or length_array.shape != stamp_array.shape
+        ):
+            raise ConfigError(
+                'stamps, relative_velocity and contact_length must be 1-D arrays of one length, '
+                f'got shapes {stamp_array.shape}, {velocity_array.shape}, {length_array.shape}'
+            )
+        if self._displacement:
+            if position is None:
+                raise ConfigError("bristle_drive='displacement' needs the encoder position")
+            return self._process_displacement(stamp_array, velocity_array, length_array,
+                                              np.ascontiguousarray(position, dtype=np.float64))
+        state = np.array(
+            [self._z, self._last_stamp, 1.0 if self._initialized else 0.0], dtype=np.float64
+        )
+        params = np.array(self._args, dtype=np.float64)
+        n = stamp_array.shape[0]
+        out = np.empty((n, 3), dtype=np.float64)
+        flags = np.empty(n, dtype=np.int8)
+        _COMPILED_KERNEL(stamp_array, velocity_array, length_array, state, params, out, flags)
+        self._z = float(state[0])
+        self._last_stamp = float(state[1])
+        self._initialized = bool(state[2] != 0.0)
+        valid = flags != REJECTED
+        return FrictionRun(
+            force=out[:, 0].copy(),
+            bristle_state=out[:, 1].copy(),
+            normal_load=out[:, 2].copy(),
+            contact_length=np.where(valid, np.maximum(length_array, 0.0), np.nan),
+            relative_velocity=np.where(valid, velocity_array, np.nan),
+            reset=flags == RESET,
+            valid=valid,
+        )
+
+    def _process_displacement(self, stamps: FloatArray, velocity: FloatArray,
+                              lengths: FloatArray, positions: FloatArray) -> FrictionRun:
+        if positions.shape != stamps.shape:
+            raise ConfigError(f'position must have the shape of stamps {stamps.shape}, got '
+                              f'{positions.shape}')
+        state = np.array([self._z, self._last_stamp, 1.0 if self._initialized else 0.0,
+                          self._last_position, self._x_t, self._u, self._w], dtype=np.float64)
+        params = np.array((*self._args, *self._tissue_args), dtype=np.float64)  # bool -> 0/1
+        n = stamps.shape[0]
+        out = np.empty((n, 4), dtype=np.float64)
+        flags = np.empty(n, dtype=np.int8)
+        if self._count is None:
+            _COMPILED_DISPLACEMENT(stamps, velocity, positions, lengths, state, params, out, flags)
+        else:  # the learnt count changes at a few samples: one kernel call per constant run
+            counts = self._count.learn_batch(positions)
+            cuts = np.concatenate(([0], np.flatnonzero(np.diff(counts)) + 1, [n]))
+            for a, b in zip(cuts[:-1], cuts[1:], strict=True):
+                if b > a:
+                    params[DEADBAND_SLOT] = counts[a]
+                    _COMPILED_DISPLACEMENT(stamps[a:b], velocity[a:b], positions[a:b],
+                                           lengths[a:b], state, params, out[a:b], flags[a:b])
+        self._z, self._last_stamp = float(state[0]), float(state[1])
+        self._initialized = bool(state[2] != 0.0)
+        self._last_position, self._x_t, self._u, self._w = (float(x) for x in state[3:7])
+        valid = flags != REJECTED
+        return FrictionRun(
+            force=out[:, 0].copy(),
+            bristle_state=out[:, 1].copy(),
+            normal_load=out[:, 2].copy(),
+            contact_length=np.where(valid, np.maximum(lengths, 0.0), np.nan),
+            relative_velocity=out[:, 3].copy(),
+            reset=flags == RESET,
+            valid=valid,
+        )
+
+
+def run(
+    stamps: npt.ArrayLike,
+    relative_velocity: npt.ArrayLike,
+    contact_length: npt.ArrayLike,
+    config: FrictionConfig | None = None,
+    position: npt.ArrayLike | None = None,
+) -> FrictionRun:
+    """Run a fresh friction model over a recording (batch version of :meth:`~.update`).
+
+    Args:
+        stamps: Sample times [s], shape (n,).
+        relative_velocity: v [m/s], shape (n,).
+        contact_length: L [m], shape (n,) or scalar.
+        config: Model parameters (defaults if omitted).
+        position: Encoder insertion position [m] (``bristle_drive='displacement'``).
+
+    Returns:
+        Arrays identical to calling :meth:`FrictionModel.update` per sample.
+
+    """
+    return FrictionModel(config).process(stamps, relative_velocity, contact_length, position)
+
+
+class ContactTracker:
+    """Shaft length in contact with the tissue, from the insertion position.
+
+    - ``'fixed'``: always ``contact_length`` (the identification set-up: the needle passes
+      through a phantom of known thickness).
+    - ``'tracked'``: ``L = clip(position - entry_position, 0, tissue_thickness)``, the cap only
+      when ``tissue_thickness > 0`` (the tip has left through the far face; L stays at the
+      thickness until it re-enters on retraction).
+    - ``'detected'``: as ``'tracked'`` with the entry position set at run time by
+      :meth:`set_entry` (e.g. when the cutting estimator detects the puncture); 0 until then.
+
+    Args:
+        config: Friction parameters (the contact fields are used).
+
+    """
+
+    def __init__(self, config: FrictionConfig | None = None) -> None:
+        """Create a tracker; in ``'detected'`` mode no entry is known yet."""
+        self._config = config if config is not None else FrictionConfig()
+        self._mode = self._config.contact_mode
+        self._thickness = self._config.tissue_thickness
+        self._entry: float | None = (
+            None if self._mode == 'detected' else self._config.entry_position
+        )
+
+    @property
+    def entry_position(self) -> float | None:
+        """Insertion position [m] of the tissue surface, ``None`` while undetected."""
+        return self._entry
+
+    def set_entry(self, position: float) -> None:
+        """Set the insertion position [m] at which the tip entered the tissue.
+
+        Raises:
+            ConfigError: If the position is not finite.
+
+        """
+        self._entry = check_range('entry_position', position)
+
+    def clear_entry(self) -> None:
+        """Forget a detected entry (``'detected'`` mode: contact is 0 again until set)."""
+        if self._mode == 'detected':
+            self._entry = None
+
+    def contact_length(self, position: float) -> float:
+        """Return the contact length L [m] at an insertion position [m] (NaN if not finite)."""
+        if self._mode == 'fixed':
+            return self._config.contact_length
+        if not math.isfinite(position):
+            return math.nan
+        if self._entry is None:
+            return 0.0
+        length = position - self._entry
+        if length < 0.0:
+            return 0.0
+        if self._thickness > 0.0 and length > self._thickness:
+            return self._thickness
+        return length
+
+    def contact_lengths(self, positions: npt.ArrayLike) -> FloatArray:
+        """Vectorised :meth:`contact_length` (with the current entry) over positions [m]."""
+        position_array = np.asarray(positions, dtype=np.float64)
+        if self._mode == 'fixed':
+            return np.full(position_array.shape, self._config.contact_length)
+        if self._entry is None:
+            return np.where(np.isfinite(position_array), 0.0, np.nan)
+        upper = self._thickness if self._thickness > 0.0 else np.inf
+        return np.clip(position_array - self._entry, 0.0, upper)

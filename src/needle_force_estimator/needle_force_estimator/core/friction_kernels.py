@@ -1,0 +1,556 @@
+"""Scalar equations and batch kernel of the LuGre-family friction models (see :mod:`.friction`).
+
+Plain module-level functions: run as they are by the per-sample path of the papers' models
+(:meth:`.friction.FrictionModel.update`), and compiled once by numba (:mod:`.jit`, cached on disk)
+for the batch kernels :data:`KERNEL`, :data:`KERNEL_DISPLACEMENT` and the per-sample
+displacement-driven update :data:`SAMPLE_DISPLACEMENT`. One source for all.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import numpy.typing as npt
+
+from ..compiled.jit import compile_family
+
+FloatArray = npt.NDArray[np.float64]
+
+#: Contact lengths [m] at or below this mean "no contact" (1 um: far below any real contact).
+MIN_CONTACT_LENGTH = 1e-6
+#: Largest exponential growth exp(|c| dt) applied in one step when c < 0 (the clamp takes over).
+MAX_GROWTH_EXPONENT = 50.0
+
+# Model codes, in the order of friction.MODELS.
+MODEL_I = 0
+MODEL_II = 1
+MODEL_III_A = 2
+MODEL_III_B = 3
+MODEL_KARNOPP = 4
+
+# Sample status codes.
+REJECTED = 0
+UPDATED = 1
+RESET = 2
+
+# Below this sigma0 L / g the Model I shape factor uses its series (avoids cancellation).
+_SERIES_LIMIT = 1e-4
+
+# --------------------------------------------------------------------------- leaf equations
+
+
+def stribeck(v: float, mu_s: float, mu_c: float, alpha: float) -> float:
+    """Stribeck curve g(v) = mu_c + (mu_s - mu_c) exp(-alpha |v|), gamma = 1 (math.md).
+
+    Args:
+        v: Relative velocity [m/s].
+        mu_s: Normalised static friction [N].
+        mu_c: Normalised Coulomb friction [N].
+        alpha: Stribeck decay [s/m].
+
+    Returns:
+        g(v) [N].
+
+    """
+    return mu_c + (mu_s - mu_c) * math.exp(-alpha * abs(v))
+
+
+def beta_iii_a(contact_length: float, lam: float, ramp_width: float) -> float:
+    """Distribution term beta_1(L) of Model III-A (right trapezoid), 002 eq. 16 (corrected).
+
+    ``(lambda+2) / ((lambda+1) L)`` for ``L <= w``, ``(lambda+2) w^lambda / ((lambda+2)
+    L^(lambda+1) - w^(lambda+1))`` beyond (evaluated with ``r = w/L``, no overflow).
+
+    Args:
+        contact_length: L [m]; L <= 0 returns 0 (no contact).
+        lam: Shape exponent lambda of psi = zeta^lambda [-].
+        ramp_width: w [m].
+
+    Returns:
+        beta_1 [1/m].
+
+    """
+    if contact_length <= 0.0:
+        return 0.0
+    if contact_length <= ramp_width:
+        return (lam + 2.0) / ((lam + 1.0) * contact_length)
+    r = ramp_width / contact_length
+    return (lam + 2.0) * math.pow(r, lam) / (
+        contact_length * ((lam + 2.0) - math.pow(r, lam + 1.0))
+    )
+
+
+def beta_iii_b(contact_length: float, lam: float, ramp_width: float) -> float:
+    """Distribution term beta_2(L) of Model III-B (isosceles trapezoid), 002 eq. 17.
+
+    ``-2(lambda+2)(2^lambda-1) / ((2^(lambda+1)-1) L)`` for ``L <= 2w``, and
+    ``-(lambda+2) ((L-w)^(lambda+1) + w^(lambda+1) - L^(lambda+1)) / ((L-w)^(lambda+2) +
+    w^(lambda+2) - L^(lambda+2))`` beyond, evaluated with ``r = w/L`` and ``expm1``/``log1p``
+    (no cancellation for L >> w).
+
+    Args:
+        contact_length: L [m]; L <= 0 returns 0 (no contact).
+        lam: Shape exponent lambda [-].
+        ramp_width: w [m].
+
+    Returns:
+        beta_2 [1/m] (negative).
+
+    """
+    if contact_length <= 0.0:
+        return 0.0
+    if contact_length <= 2.0 * ramp_width:
+        return (
+            -2.0 * (lam + 2.0) * (math.pow(2.0, lam) - 1.0)
+            / ((math.pow(2.0, lam + 1.0) - 1.0) * contact_length)
+        )
+    r = ramp_width / contact_length
+    log_rest = math.log1p(-r)
+    numerator = math.expm1((lam + 1.0) * log_rest) + math.pow(r, lam + 1.0)
+    denominator = math.expm1((lam + 2.0) * log_rest) + math.pow(r, lam + 2.0)
+    return -(lam + 2.0) / contact_length * numerator / denominator
+
+
+def normal_load_iii_a(contact_length: float, ramp_width: float, intensity: float) -> float:
+    """Total normal load F_n(L) of the right trapezoid (III-A): ``f L^2/(2w)``, then ``f(L-w/2)``.
+
+    Args:
+        contact_length: L [m]; L <= 0 gives 0.
+        ramp_width: w [m].
+        intensity: Plateau intensity f [1/m] (normalised load per length).
+
+    Returns:
+        F_n [-] (normalised; 1 at the identification length).
+
+    """
+    if contact_length <= 0.0:
+        return 0.0
+    if contact_length <= ramp_width:
+        return intensity * contact_length * contact_length / (2.0 * ramp_width)
+    return intensity * (contact_length - 0.5 * ramp_width)
+
+
+def normal_load_iii_b(contact_length: float, ramp_width: float, intensity: float) -> float:
+    """Total normal load F_n(L) of the isosceles trapezoid (III-B): ``f L^2/(4w)``, ``f(L-w)``.
+
+    Args:
+        contact_length: L [m]; L <= 0 gives 0.
+        ramp_width: w [m].
+        intensity: Plateau intensity f [1/m].
+
+    Returns:
+        F_n [-].
+
+    """
+    if contact_length <= 0.0:
+        return 0.0
+    if contact_length <= 2.0 * ramp_width:
+        return intensity * contact_length * contact_length / (4.0 * ramp_width)
+    return intensity * (contact_length - ramp_width)
+
+
+def _model_i_shape(x: float) -> float:
+    """Model I bracket ``1 - (1 - exp(-x)) / x`` for x = sigma0 L / g >= 0 (0 at x = 0)."""
+    if x <= 0.0:
+        return 0.0
+    if x < _SERIES_LIMIT:
+        return x * (0.5 - x / 6.0)
+    return 1.0 + math.expm1(-x) / x
+
+
+def _sign(v: float) -> float:
+    """Sign of v, 0 at v = 0."""
+    if v > 0.0:
+        return 1.0
+    if v < 0.0:
+        return -1.0
+    return 0.0
+
+
+# --------------------------------------------------------------------------- composed kernels
+
+
+def _model_i(
+    v: float, length: float, sigma0: float, mu_s: float, mu_c: float, alpha: float
+) -> tuple[float, float]:
+    # 002 eq. 9 with F_n = 1, split as (mean bristle state z, force without sigma2 v):
+    # z = sign(v) g/sigma0 [1 - g/(sigma0 L) (1 - exp(-sigma0 L/g))], F = sigma0 z.
+    g = stribeck(v, mu_s, mu_c, alpha)
+    z = _sign(v) * g / sigma0 * _model_i_shape(sigma0 * length / g)
+    return z, sigma0 * z
+
+
+def _distribution(model: int, length: float, lam: float, ramp_width: float, intensity: float
+                  ) -> tuple[float, float]:
+    # (beta(L), F_n(L)) of the model's load profile: III-A, III-B; 0 and 1 for Model II.
+    if model == MODEL_III_A:
+        return beta_iii_a(length, lam, ramp_width), normal_load_iii_a(length, ramp_width,
+                                                                      intensity)
+    if model == MODEL_III_B:
+        return beta_iii_b(length, lam, ramp_width), normal_load_iii_b(length, ramp_width,
+                                                                      intensity)
+    return 0.0, 1.0
+
+
+def _bristle_step(
+    z: float, v: float, dt: float, beta: float, sigma0: float, g: float, z_max: float
+) -> tuple[float, float]:
+    # Exact update of dz/dt = v - c z, c = sigma0 |v|/g - beta v, v held over dt (math.md);
+    # returns (z, dz/dt at the end of the step). |z| <= z_max (LuGre invariant set).
+    c = sigma0 * abs(v) / g - beta * v
+    x = c * dt
+    if x < -MAX_GROWTH_EXPONENT:
+        x = -MAX_GROWTH_EXPONENT
+        dt = x / c
+    if x == 0.0:
+        z_new = z + v * dt
+    else:
+        z_new = z * math.exp(-x) - v * dt * math.expm1(-x) / x
+    if z_new > z_max:
+        z_new = z_max
+        z_dot = v - c * z_new
+        if z_dot > 0.0:  # held at the bound, not pushed through it
+            z_dot = 0.0
+    elif z_new < -z_max:
+        z_new = -z_max
+        z_dot = v - c * z_new
+        if z_dot < 0.0:
+            z_dot = 0.0
+    else:
+        z_dot = v - c * z_new
+    return z_new, z_dot
+
+
+def _sample(
+    z: float,
+    last_stamp: float,
+    initialized: bool,
+    stamp: float,
+    v: float,
+    length: float,
+    model: int,
+    sigma0: float,
+    sigma1: float,
+    sigma2: float,
+    mu_s: float,
+    mu_c: float,
+    alpha: float,
+    lam: float,
+    ramp_width: float,
+    intensity: float,
+    coulomb: float,
+    viscous: float,
+) -> tuple[int, float, float, float]:
+    # One friction sample: returns (status, z, force, normal_load); status 0 = rejected
+    # (z returned unchanged), 1 = updated, 2 = (re)started with dt = 0.
+    if not (math.isfinite(stamp) and math.isfinite(v) and math.isfinite(length)):
+        return REJECTED, z, 0.0, 0.0
+    status = UPDATED
+    dt = stamp - last_stamp
+    if not initialized or dt < 0.0:
+        status = RESET
+        dt = 0.0
+        z = 0.0
+    if length <= MIN_CONTACT_LENGTH:
+        return status, 0.0, 0.0, 0.0
+    if model == MODEL_KARNOPP:
+        return status, 0.0, coulomb * _sign(v) + viscous * v, 1.0
+    if model == MODEL_I:
+        z_mean, force = _model_i(v, length, sigma0, mu_s, mu_c, alpha)
+        return status, z_mean, force + sigma2 * v, 1.0
+    beta, load = _distribution(model, length, lam, ramp_width, intensity)
+    g = stribeck(v, mu_s, mu_c, alpha)
+    z, z_dot = _bristle_step(z, v, dt, beta, sigma0, g, mu_s / sigma0)
+    # 002 eq. 11/19: F = F_n (sigma0 z + sigma1 dz/dt + sigma2 v).
+    return status, z, load * (sigma0 * z + sigma1 * z_dot + sigma2 * v), load
+
+
+def _kernel(
+    stamps: FloatArray,
+    velocities: FloatArray,
+    lengths: FloatArray,
+    state: FloatArray,
+    params: FloatArray,
+    out: FloatArray,
+    flags: npt.NDArray[np.int8],
+) -> None:
+    # Batch loop over sample. state = [z, last_stamp, initialized] (in place); params =
+    # [model, sigma0, sigma1, sigma2, mu_s, mu_c, alpha, lambda, w, f, C, B];
+    # out = (n, 3) force, bristle_state, normal_load; flags = status.
+    z = state[0]
+    last_stamp = state[1]
+    initialized = state[2] != 0.0
+    model = int(params[0])
+    for i in range(stamps.shape[0]):
+        status, z, force, load = _sample(
+            z, last_stamp, initialized, stamps[i], velocities[i], lengths[i], model,
+            params[1], params[2], params[3], params[4], params[5], params[6], params[7],
+            params[8], params[9], params[10], params[11],
+        )
+        flags[i] = status
+        if status == REJECTED:
+            out[i, :] = math.nan
+            continue
+        last_stamp = stamps[i]
+        initialized = True
+        out[i, 0] = force
+        out[i, 1] = z
+        out[i, 2] = load
+    state[0] = z
+    state[1] = last_stamp
+    state[2] = 1.0 if initialized else 0.0
+
+
+# --------------------------------------------------------------------------- displacement drive
+# Beyond the papers: the bristle state follows the measured (encoder) displacement,
+# which has no lag; only g(v), sigma1 dz/dt and sigma2 v take a velocity. Optionally the tissue is
+# a massless Kelvin-Voigt body (stiffness k_t, damping c_t) dragged by the friction, so the
+# relative motion is the needle's minus the tissue's.
+
+#: Newton iterations of the tissue-velocity solve (converges in 2-4 on the reference bags).
+TISSUE_ITERATIONS = 30
+#: Tissue-velocity tolerance [m/s] of the solve.
+TISSUE_TOLERANCE = 1e-12
+
+
+def _displacement_force(
+    z: float, dr: float, vr: float, dt: float, rate_by_step: bool, beta: float, load: float,
+    sigma0: float, sigma1: float, sigma2: float, mu_s: float, mu_c: float, alpha: float,
+) -> tuple[float, float]:
+    # Bristle state over a relative displacement dr (math.md, displacement form): the exact
+    # update of dz/dx = 1 - (sigma0 sgn(dx)/g - beta) z with g held, i.e. the velocity update
+    # with v dt = dr; then F = F_n (sigma0 z + sigma1 dz/dt + sigma2 v) with dz/dt the state's
+    # own change over the step (rate_by_step, dt > 0: no velocity lag) or from the velocity vr
+    # at the new state. Returns (z, force).
+    g = stribeck(vr, mu_s, mu_c, alpha)
+    z_max = mu_s / sigma0
+    z_new, _ = _bristle_step(z, dr, 1.0, beta, sigma0, g, z_max)
+    if rate_by_step and dt > 0.0:
+        z_dot = (z_new - z) / dt
+    else:
+        z_dot = vr - (sigma0 * abs(vr) / g - beta * vr) * z_new
+        if (z_new >= z_max and z_dot > 0.0) or (z_new <= -z_max and z_dot < 0.0):
+            z_dot = 0.0  # held at the bound, not pushed through it
+    return z_new, load * (sigma0 * z_new + sigma1 * z_dot + sigma2 * vr)
+
+
+def _tissue_residual(
+    u: float, z: float, dx: float, v: float, dt: float, rate_by_step: bool, x_t: float,
+    k_t: float, c_t: float, beta: float, load: float, sigma0: float, sigma1: float,
+    sigma2: float, mu_s: float, mu_c: float, alpha: float,
+) -> tuple[float, float, float]:
+    # Massless Kelvin-Voigt tissue moving at u over the step: k_t (x_t + u dt) + c_t u = F_f,
+    # F_f driven by the relative displacement dx - u dt and velocity v - u.
+    # Returns (residual [N], z, force).
+    z_new, force = _displacement_force(z, dx - u * dt, v - u, dt, rate_by_step, beta, load,
+                                       sigma0, sigma1, sigma2, mu_s, mu_c, alpha)
+    return k_t * (x_t + u * dt) + c_t * u - force, z_new, force
+
+
+def _sample_displacement(
+    z: float,
+    last_stamp: float,
+    initialized: bool,
+    last_position: float,
+    x_t: float,
+    u: float,
+    w: float,
+    stamp: float,
+    v: float,
+    position: float,
+    length: float,
+    model: int,
+    sigma0: float,
+    sigma1: float,
+    sigma2: float,
+    mu_s: float,
+    mu_c: float,
+    alpha: float,
+    lam: float,
+    ramp_width: float,
+    intensity: float,
+    coulomb: float,
+    viscous: float,
+    k_t: float,
+    c_t: float,
+    deadband: float,
+    rate_by_step: bool,
+    engaged_length: float,
+    velocity_tau: float,
+) -> tuple[int, float, float, float, float, float, float, float]:
+    # One sample of the displacement-driven model: returns (status, z, force, normal_load, x_t,
+    # u, y, w); v is the needle velocity, position the encoder's needle position, y the position
+    # through a play (backlash) operator of width deadband: a dither within one encoder count
+    # is no motion (else each back-step ratchets the bristle state down while the needle holds).
+    # With velocity_tau > 0 the velocity terms take w, the step's displacement dy/dt through a
+    # first-order low-pass of time constant velocity_tau (exact for dy/dt held over the step),
+    # instead of v: the encoder's own velocity, with far less lag than an observer's; it starts
+    # at v. Models I and Karnopp are static: as _sample (no bristle state, no tissue).
+    if not (math.isfinite(stamp) and math.isfinite(v) and math.isfinite(length)
+            and math.isfinite(position)):
+        return REJECTED, z, 0.0, 0.0, x_t, u, last_position, w
+    status = UPDATED
+    dt = stamp - last_stamp
+    half = 0.5 * deadband
+    y = last_position
+    if position > y + half:
+        y = position - half
+    elif position < y - half:
+        y = position + half
+    dx = y - last_position
+    if not initialized or dt < 0.0:
+        status = RESET
+        dt = 0.0
+        dx = 0.0
+        y = position
+        z = 0.0
+        x_t = 0.0
+        u = 0.0
+        w = v
+    if velocity_tau > 0.0:
+        if dt > 0.0:
+            decay = math.exp(-dt / velocity_tau)
+            w = decay * w + (1.0 - decay) * dx / dt
+        v = w
+    if model == MODEL_KARNOPP or model == MODEL_I:
+        status_s, z_s, force_s, load_s = _sample(
+            0.0, 0.0, True, 0.0, v, length, model, sigma0, sigma1, sigma2, mu_s, mu_c, alpha,
+            lam, ramp_width, intensity, coulomb, viscous)
+        return status, z_s, force_s, load_s, 0.0, 0.0, y, w
+    if length <= MIN_CONTACT_LENGTH:
+        # no contact: the bristles let go, the tissue relaxes freely (c_t u + k_t x = 0)
+        if c_t > 0.0:
+            x_t = x_t * math.exp(-k_t * dt / c_t)
+        return status, 0.0, 0.0, 0.0, x_t, 0.0, y, w
+    loaded = length
+    if c_t > 0.0 and engaged_length > 0.0 and length < engaged_length:
+        # the tip inside the tissue: its surface moved with the tissue (x_t), so the shaft in
+        # contact is the geometric length less x_t (through a slab both faces move: no change)
+        loaded = length - x_t
+        if loaded > engaged_length:
+            loaded = engaged_length
+        if loaded <= MIN_CONTACT_LENGTH:
+            loaded = MIN_CONTACT_LENGTH
+    beta, load = _distribution(model, loaded, lam, ramp_width, intensity)
+    if c_t > 0.0 and engaged_length > 0.0 and length < engaged_length:
+        # only the tissue along the shaft is dragged: its stiffness and damping scale with the
+        # contact length (k_t, c_t are those of the whole thickness engaged_length)
+        k_t = k_t * length / engaged_length
+        c_t = c_t * length / engaged_length
+    if c_t <= 0.0:  # rigid tissue: the relative motion is the needle's
+        z_new, force = _displacement_force(z, dx, v, dt, rate_by_step, beta, load, sigma0,
+                                           sigma1, sigma2, mu_s, mu_c, alpha)
+        return status, z_new, force, load, 0.0, 0.0, y, w
+    # Newton (secant derivative) on the tissue velocity from the previous one; the residual
+    # grows with u (the friction falls as the tissue follows the needle), its slope >= c_t.
+    r, z_new, force = _tissue_residual(u, z, dx, v, dt, rate_by_step, x_t, k_t, c_t, beta,
+                                       load, sigma0, sigma1, sigma2, mu_s, mu_c, alpha)
+    for _ in range(TISSUE_ITERATIONS):
+        h = 1e-7 + 1e-6 * abs(u)
+        r_h, _, _ = _tissue_residual(u + h, z, dx, v, dt, rate_by_step, x_t, k_t, c_t, beta,
+                                     load, sigma0, sigma1, sigma2, mu_s, mu_c, alpha)
+        slope = (r_h - r) / h
+        if slope < c_t + 1e-12:  # a safeguard: the residual's slope is >= c_t
+            slope = c_t + 1e-12
+        step = r / slope
+        u = u - step
+        r, z_new, force = _tissue_residual(u, z, dx, v, dt, rate_by_step, x_t, k_t, c_t, beta,
+                                           load, sigma0, sigma1, sigma2, mu_s, mu_c, alpha)
+        if abs(step) <= TISSUE_TOLERANCE:
+            break
+    return status, z_new, force, load, x_t + u * dt, u, y, w
+
+
+def _kernel_displacement(
+    stamps: FloatArray,
+    velocities: FloatArray,
+    positions: FloatArray,
+    lengths: FloatArray,
+    state: FloatArray,
+    params: FloatArray,
+    out: FloatArray,
+    flags: npt.NDArray[np.int8],
+) -> None:
+    # Batch loop over _sample_displacement. state = [z, last_stamp, initialized, last_position,
+    # x_t, u, w] (in place); params = [model, sigma0, sigma1, sigma2, mu_s, mu_c, alpha, lambda,
+    # ramp width, f, C, B, k_t, c_t, deadband, rate_by_step, engaged_length, velocity_tau];
+    # out = (n, 4) force, bristle_state, normal_load, relative velocity (the velocity used - u).
+    z = state[0]
+    last_stamp = state[1]
+    initialized = state[2] != 0.0
+    last_position = state[3]
+    x_t = state[4]
+    u = state[5]
+    w = state[6]
+    model = int(params[0])
+    encoder = params[17] > 0.0
+    for i in range(stamps.shape[0]):
+        status, z, force, load, x_t, u, y, w = _sample_displacement(
+            z, last_stamp, initialized, last_position, x_t, u, w, stamps[i], velocities[i],
+            positions[i], lengths[i], model, params[1], params[2], params[3], params[4],
+            params[5], params[6], params[7], params[8], params[9], params[10], params[11],
+            params[12], params[13], params[14], params[15] != 0.0, params[16], params[17],
+        )
+        flags[i] = status
+        if status == REJECTED:
+            out[i, :] = math.nan
+            continue
+        last_stamp = stamps[i]
+        last_position = y
+        initialized = True
+        out[i, 0] = force
+        out[i, 1] = z
+        out[i, 2] = load
+        out[i, 3] = (w if encoder else velocities[i]) - u
+    state[0] = z
+    state[1] = last_stamp
+    state[2] = 1.0 if initialized else 0.0
+    state[3] = last_position
+    state[4] = x_t
+    state[5] = u
+    state[6] = w
+
+
+#: The compiled family (numba dispatchers; the Python functions without numba).
+_COMPILED = compile_family(globals(), (
+    'stribeck', '_sign', '_model_i_shape', 'beta_iii_a', 'beta_iii_b', 'normal_load_iii_a',
+    'normal_load_iii_b', '_model_i', '_distribution', '_bristle_step', '_sample', '_kernel',
+    '_displacement_force', '_tissue_residual', '_sample_displacement', '_kernel_displacement'))
+#: The batch kernel, compiled: ``KERNEL(stamps, velocities, lengths, state, params, out, flags)``.
+KERNEL = _COMPILED['_kernel']
+#: The displacement-driven batch kernel, compiled (see :func:`_kernel_displacement`).
+KERNEL_DISPLACEMENT = _COMPILED['_kernel_displacement']
+#: The per-sample function of the papers' models, plain Python (no dispatch overhead).
+SAMPLE = _sample
+#: The per-sample displacement-driven function, compiled: its tissue solve iterates, and a
+#: compiled call (~7 us) beats the Python one (~40 us) despite the dispatch.
+SAMPLE_DISPLACEMENT = _COMPILED['_sample_displacement']
+#: Model I split as (mean bristle state z, force without sigma2 v), plain Python.
+MODEL_I_SPLIT = _model_i
+
+
+def load_sample_displacement() -> None:
+    """Load (or compile) the compiled per-sample update now, not at the first live sample.
+
+    A node calls it at start: numba loads a cached function at its first call (~0.5 s), which
+    at the first sample would hold that sample past its consumers' wait.
+    """
+    SAMPLE_DISPLACEMENT(0.0, 0.0, True, 0.0, 0.0, 0.0, 0.0, 1e-3, 1e-3, 1e-6, 0.05,
+                        MODEL_III_B, 1203.0, 374.0, 14.0, 0.788, 0.033, 88.0, 5.0, 0.0025, 14.0,
+                        0.033, 14.0, 300.0, 1000.0, 2.5e-7, False, 0.076, 0.002)
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) the batch kernels with a two-sample run."""
+    out = np.empty((2, 3))
+    KERNEL(np.array([0.0, 1e-3]), np.array([1e-3, 1e-3]), np.array([0.05, 0.05]),
+           np.zeros(3), np.array([MODEL_III_B, 1203.0, 374.0, 14.0, 0.788, 0.033, 88.0, 5.0,
+                                  0.0025, 14.0, 0.033, 14.0]), out, np.empty(2, np.int8))
+    KERNEL_DISPLACEMENT(np.array([0.0, 1e-3]), np.array([1e-3, 1e-3]), np.array([0.0, 1e-6]),
+                        np.array([0.05, 0.05]), np.zeros(7),
+                        np.array([MODEL_III_B, 1203.0, 374.0, 14.0, 0.788, 0.033, 88.0, 5.0,
+                                  0.0025, 14.0, 0.033, 14.0, 300.0, 1000.0, 2.5e-7, 1.0,
+                                  0.076, 0.002]),
+                        np.empty((2, 4)), np.empty(2, np.int8))
+    load_sample_displacement()

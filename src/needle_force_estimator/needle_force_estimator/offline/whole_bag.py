@@ -1,0 +1,292 @@
+"""Offline estimation over whole recordings: the nodes' cores applied to arrays (no rclpy).
+
+:func:`estimate` runs observer -> friction -> cutting over joint and wrench arrays in stamp
+order, with the batch kernels (the same compiled recurrences as the nodes' per-sample updates).
+In the ``'detected'`` contact mode the friction's contact starts at the first puncture the
+cutting stage detects. With the zero-lag velocity (offline has the future) the stages run twice
+in batch: the puncture is found (from the interaction force, which no friction enters), then the
+friction and the tip force run with the shaft in contact from the puncture itself
+(:func:`puncture_stamp`). With the causal velocity (``--causal``: what the live pipeline computes)
+the contact starts after the detecting sample, as live, and the mode runs sample by sample
+through :class:`EstimatorPipeline`.
+:func:`load_configs` reads the three configs from one ROS 2 parameter file, keyed by node name as
+for the live nodes (or by ``needle_pipeline`` with ``observer.``/``friction.``/``cutting.``
+prefixes).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+import numpy.typing as npt
+
+from needle_common.params import ParameterConfig, stage_parameters
+
+from ..core import cutting, cutting_kernel, friction, friction_kernels, observer
+from ..core.cutting import CuttingConfig, CuttingSeries
+from ..core.friction import ContactTracker, FrictionConfig
+from ..core.observer import ObserverConfig
+from ..core.pipeline import EstimatorPipeline
+
+FloatArray = npt.NDArray[np.float64]
+NODE_NAMES = {'observer': 'velocity_observer', 'friction': 'friction_estimator',
+              'cutting': 'cutting_estimator'}
+
+
+class Configs(NamedTuple):
+    """The three stages' parameters."""
+
+    observer: ObserverConfig
+    friction: FrictionConfig
+    cutting: CuttingConfig
+
+
+def load_kernels() -> None:
+    """Load every batch kernel the offline path runs (compile them on a fresh install).
+
+    With the AOT extension (:mod:`.aot`, built by tools/setup.sh beside the installed modules)
+    the kernels are in memory once their modules are imported and this only runs them once
+    (well under a millisecond); numba is never imported. On the JIT fallback (no extension, or
+    a stale one: :data:`.jit.BACKEND` ``'jit'``) the first numba kernel call of a process pays
+    numba's own start-up (its type registries, llvmlite, scipy's BLAS: ~0.3 s quiet, over 1 s
+    loaded) even when the compiled code comes from the cache; the tools call this first so
+    whatever start-up there is is a stage of its own in their summaries, and tools/setup.sh
+    calls it (on the JIT) to fill the JIT's cache at build time.
+    """
+    friction_kernels.warm_up()
+    observer.warm_up()
+    cutting_kernel.warm_up()
+
+
+#: The estimator's stages in pipeline order: name (needle_pipeline's parameter prefix), config.
+STAGES: tuple[tuple[str, type[ParameterConfig]], ...] = (('observer', ObserverConfig),
+                                        ('friction', FrictionConfig), ('cutting', CuttingConfig))
+
+
+def stage_names() -> dict[str, tuple[str, ...]]:
+    """Stage -> the parameter names it declares (what a parameter file may give it)."""
+    return {stage: cls.parameter_names() for stage, cls in STAGES}
+
+
+def load_configs(path: str | Path | Sequence[str | Path] | None) -> Configs:
+    """Read the three configs from ROS 2 parameter files, merged in order (defaults elsewhere).
+
+    Raises:
+        ConfigError: Unreadable file, no entry for any of the nodes, a misspelt section or a
+            parameter no node declares (naming the closest name), or invalid values.
+
+    """
+    if path is None:
+        return Configs(ObserverConfig(), FrictionConfig(), CuttingConfig())
+    paths = [path] if isinstance(path, (str, Path)) else list(path)
+    values = stage_parameters(paths, known=stage_names())
+    return Configs(ObserverConfig.from_parameters(values['observer']),
+                   FrictionConfig.from_parameters(values['friction']),
+                   CuttingConfig.from_parameters(values['cutting']))
+
+
+class Estimates(NamedTuple):
+    """Estimates for a recording.
+
+    Attributes:
+        joint_valid: Per joint sample: True where a velocity estimate was produced.
+        velocity: Observer outputs (arrays over the accepted joint samples).
+        friction_valid: Per accepted velocity sample: True where friction was produced.
+        friction: Friction outputs over the accepted velocity samples.
+        cutting: Cutting outputs, one row per wrench sample (``valid`` marks produced rows).
+        entry_position: Detected tissue entry [m] (first puncture), or None.
+
+    """
+
+    joint_valid: npt.NDArray[np.bool_]
+    velocity: observer.ObserverRun
+    friction_valid: npt.NDArray[np.bool_]
+    friction: friction.FrictionRun
+    cutting: CuttingSeries
+    entry_position: float | None
+
+
+def velocity_method(configs: Configs, zero_lag: bool | None = None) -> str:
+    """The velocity an offline run uses, as a line for its output's metadata."""
+    use = configs.observer.offline_velocity == 'zero_lag' if zero_lag is None else zero_lag
+    if use:
+        entry = ('; detected contact from the first puncture itself (non-causal)'
+                 if configs.friction.contact_mode == 'detected' else '')
+        return (f'zero_lag: forward-backward (non-causal) velocity and acceleration, '
+                f'{configs.observer.zero_lag_cutoff:g} Hz zero-phase low-pass; slow velocity '
+                f'from the causal observer{entry}')
+    return 'causal: the live velocity observers (as the nodes)'
+
+
+def estimate(configs: Configs, joint_stamps: npt.ArrayLike, joint_positions: npt.ArrayLike,
+             wrench_stamps: npt.ArrayLike, force_z: npt.ArrayLike, *,
+             progress: Callable[[int], None] | None = None,
+             zero_lag: bool | None = None) -> Estimates:
+    """Run the three stages over a recording.
+
+    The needle velocity is zero-lag (forward-backward, :func:`observer.zero_lag`) when
+    ``zero_lag`` is True, or when it is None and the observer's ``offline_velocity`` is
+    ``'zero_lag'`` (the default); otherwise the live observers' (causal, as the nodes). The
+    zero-lag run uses the future in the ``'detected'`` contact mode too: the shaft is in
+    contact from the first puncture itself, not from its detection (module docstring).
+
+    Args:
+        configs: Parameters.
+        joint_stamps: Joint-state stamps [s], in order.
+        joint_positions: The observed joint's positions (joint units).
+        wrench_stamps: Wrench stamps [s], in order.
+        force_z: ``force.z`` [N].
+        progress: Called with the number of joint samples done (per-sample path only).
+        zero_lag: Velocity choice (see above); None = the observer config's.
+
+    Returns:
+        The estimates.
+
+    """
+    t_joint = np.asarray(joint_stamps, dtype=np.float64)
+    q_joint = np.asarray(joint_positions, dtype=np.float64)
+    t_wrench = np.asarray(wrench_stamps, dtype=np.float64)
+    f_wrench = cutting.drop_saturated(force_z, configs.cutting.force_range)
+    use_zero_lag = configs.observer.offline_velocity == 'zero_lag' if zero_lag is None \
+        else zero_lag
+    vel = (observer.zero_lag if use_zero_lag else observer.run)(t_joint, q_joint,
+                                                                configs.observer)
+    detected = configs.friction.contact_mode == 'detected'
+    if detected and not use_zero_lag:
+        return _estimate_per_sample(configs, t_joint, q_joint, t_wrench, f_wrench, progress)
+    ok = vel.valid
+    vel_ok = observer.ObserverRun(*(column[ok] for column in vel))  # type: ignore[arg-type]
+    stamps = t_joint[ok]
+    v_rel = vel_ok.velocity_slow if configs.friction.source == 'slow' \
+        else vel_ok.velocity_fast
+    tracker = ContactTracker(configs.friction)
+    contact = tracker.contact_lengths(vel_ok.position)  # 'detected': none until the entry
+
+    def stages(contact: FloatArray) -> tuple[friction.FrictionRun, CuttingSeries,
+                                             cutting.CuttingEstimator]:
+        fr = friction.run(stamps, v_rel, contact, configs.friction, position=vel_ok.position)
+        f_ok = fr.valid
+        core = cutting.CuttingEstimator(configs.cutting)
+        cut = cutting.run(configs.cutting, t_wrench, f_wrench, stamps[f_ok],
+                          vel_ok.position[f_ok], vel_ok.velocity_fast[f_ok],
+                          vel_ok.velocity_slow[f_ok], vel_ok.acceleration[f_ok], fr.force[f_ok],
+                          contact_length=fr.contact_length[f_ok], estimator=core)
+        return fr, cut, core
+
+    fr, cut, core = stages(contact)
+    if detected and core.entry_detected_position is not None:
+        # the puncture (found from the interaction force, which no friction enters) places
+        # the entry; the friction and the tip force are run again with the contact from there
+        tracker.set_entry(core.entry_detected_position)
+        contact = tracker.contact_lengths(vel_ok.position)
+        at = puncture_stamp(t_wrench, cut, configs.cutting.puncture_window)
+        contact[:int(np.searchsorted(stamps, at))] = 0.0
+        fr, cut, core = stages(contact)
+    return Estimates(ok, vel_ok, fr.valid, fr, cut, core.entry_detected_position)
+
+
+def puncture_stamp(wrench_stamps: FloatArray, cut: CuttingSeries, window: float) -> float:
+    """Stamp [s] of the first puncture itself, from a run that detected it.
+
+    The detector declares a puncture once the smoothed interaction force has dropped enough
+    below its maximum of the last ``window`` seconds (``puncture_window``): up to that long
+    after the rupture. The rupture is a step in the interaction force, down (the tip load
+    lets go) or up (the pressed-down surface springs back along the shaft and drags it): the
+    puncture is the sample after the largest one-sample change within ``window`` up to the
+    detecting sample. Offline the future is known, so the shaft contact starts there instead
+    of after the detection as live.
+
+    Args:
+        wrench_stamps: The wrench stamps of ``cut`` [s].
+        cut: Cutting outputs with a puncture counted.
+        window: ``puncture_window`` [s].
+
+    """
+    counted = np.flatnonzero(cut.valid & (cut.puncture_count > 0))
+    detected_at = wrench_stamps[counted[0]]
+    near = np.flatnonzero(cut.valid & (wrench_stamps >= detected_at - window)
+                          & (wrench_stamps <= detected_at))
+    if near.size < 2:
+        return float(detected_at)
+    step = np.abs(np.diff(cut.interaction_force[near]))
+    return float(wrench_stamps[near[int(np.argmax(step)) + 1]])
+
+
+def _estimate_per_sample(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
+                         t_wrench: FloatArray, f_wrench: FloatArray,
+                         progress: Callable[[int], None] | None) -> Estimates:
+    """The causal ``'detected'`` contact mode: the live pipeline, sample by sample in order."""
+    pipe = EstimatorPipeline(*configs)
+    n, m = t_joint.shape[0], t_wrench.shape[0]
+    joint_valid = np.zeros(n, dtype=bool)
+    vel_rows: list[tuple[float, ...]] = []
+    fr_rows: list[tuple[float, ...]] = []
+    fr_valid: list[bool] = []
+    cut_rows: dict[int, tuple[object, ...]] = {}
+    wrench_index = 0
+
+    def take(results: list) -> None:
+        for result in results:
+            if result.output is not None:
+                cut_rows[result.token] = (*result.output, int(result.status))
+
+    max_wait = configs.cutting.max_wait
+    tolerance = configs.cutting.stamp_tolerance
+    for i in range(n):
+        velocity, fric = pipe.on_joint(float(t_joint[i]), float(q_joint[i]))
+        if velocity is not None:
+            joint_valid[i] = True
+            vel_rows.append(tuple(velocity))
+            fr_valid.append(fric is not None)
+            fr_rows.append(tuple(fric) + (False, True) if fric is not None
+                           else (np.nan,) * 5 + (False, False))
+        # As the live cutting_estimator with no latency: a wrench sample goes out as soon as an
+        # estimate at or after its stamp is in, or once its wait ran out before the next one.
+        # Its puncture (and so the friction's detected entry) then counts from the next joint
+        # sample on, as in the live run; waiting for the deadline instead delayed the entry.
+        ready = t_joint[i] + tolerance if fric is not None else -np.inf
+        horizon = t_joint[i + 1] if i + 1 < n else np.inf
+        while wrench_index < m and (t_wrench[wrench_index] <= ready
+                                    or t_wrench[wrench_index] + max_wait < horizon):
+            take(pipe.on_wrench(float(t_wrench[wrench_index]), float(f_wrench[wrench_index]),
+                                wrench_index, None))
+            wrench_index += 1
+        if progress is not None and i % 10000 == 0:
+            progress(i)
+    while wrench_index < m:
+        take(pipe.on_wrench(float(t_wrench[wrench_index]), float(f_wrench[wrench_index]),
+                            wrench_index, None))
+        wrench_index += 1
+    take(pipe.cutting.process(None))
+    vel_cols = np.array(vel_rows, dtype=np.float64).reshape(-1, 5)
+    velocity_run = observer.ObserverRun(vel_cols[:, 0], vel_cols[:, 1], vel_cols[:, 2],
+                                    vel_cols[:, 3], vel_cols[:, 4].astype(bool),
+                                    np.ones(vel_cols.shape[0], dtype=bool))
+    fr_cols = np.array(fr_rows, dtype=np.float64).reshape(-1, 7)
+    fr = friction.FrictionRun(fr_cols[:, 0], fr_cols[:, 1], fr_cols[:, 2], fr_cols[:, 3],
+                              fr_cols[:, 4], fr_cols[:, 5].astype(bool),
+                              fr_cols[:, 6].astype(bool))
+    return Estimates(joint_valid, velocity_run, np.array(fr_valid, dtype=bool), fr,
+                     _series(cut_rows, m), pipe.cutting.estimator.entry_detected_position)
+
+
+def _series(rows: dict[int, tuple[object, ...]], m: int) -> CuttingSeries:
+    """Cutting rows (by wrench index) -> a CuttingSeries with NaN where nothing was produced."""
+    floats = np.full((m, 8), np.nan)
+    phase = np.zeros(m, dtype=np.uint8)
+    punct = np.zeros(m, dtype=bool)
+    count = np.zeros(m, dtype=np.uint32)
+    stale = np.zeros(m, dtype=bool)
+    status = np.zeros(m, dtype=np.uint8)
+    valid = np.zeros(m, dtype=bool)
+    for j, row in rows.items():
+        (cut_f, inter, inert, fric, ph, depth, maxd, pd, pc, age, st, stat) = row
+        floats[j] = (cut_f, inter, inert, fric, depth, maxd, age, 0.0)
+        phase[j], count[j], status[j] = int(ph), int(pc), int(stat)  # type: ignore[call-overload]
+        punct[j], stale[j], valid[j] = bool(pd), bool(st), True
+    return CuttingSeries(floats[:, 0], floats[:, 1], floats[:, 2], floats[:, 3], phase,
+                         floats[:, 4], floats[:, 5], punct, count, floats[:, 6], stale, status,
+                         valid)

@@ -1,0 +1,91 @@
+"""``friction_estimator``: friction model (I, II, III-A, III-B, Karnopp) per velocity sample.
+
+Subscribes ``velocity`` (``needle_msgs/VelocityEstimate``), publishes ``friction``
+(``needle_msgs/FrictionEstimate``) with the velocity sample's stamp. In ``contact_mode:=detected``
+it also subscribes ``cutting_force`` and takes the tissue entry from the first puncture the
+cutting estimator detects.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from needle_common import diagnostics
+from needle_common.ros_support import (
+    ConfigParameters,
+    describe_values,
+    log_start,
+    warn_unconnected_inputs,
+)
+from needle_msgs.msg import CuttingForce, FrictionEstimate, VelocityEstimate
+
+from ..core.friction import FrictionConfig
+from ..core.observer import ObserverOutput
+from ..core.pipeline import FrictionStage
+from .conversions import CUTTING, VELOCITY, estimate_sample, friction_cdr
+from .live_node import EstimatorNode
+
+TOPICS = (('in', 'velocity', 'needle_msgs/msg/VelocityEstimate (reliable)'),
+          ('in', 'cutting_force', "needle_msgs/msg/CuttingForce (contact_mode 'detected')"),
+          ('out', 'friction', 'needle_msgs/msg/FrictionEstimate (reliable)'))
+KEY_PARAMETERS = ('model', 'contact_mode', 'sigma0', 'sigma1', 'sigma2', 'mu_s', 'mu_c',
+                  'alpha', 'entry_position', 'bristle_drive', 'tissue_damping')
+_ENTRY = CUTTING.names.index('entry_position')
+
+
+class FrictionEstimatorNode(EstimatorNode):
+    """Thin wrapper: parameters -> :class:`FrictionConfig`, VelocityEstimate -> core -> message."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        """Declare parameters, create the model, the subscriptions and the publisher."""
+        super().__init__('friction_estimator', ['velocity'], **kwargs)
+        self.params = ConfigParameters(self, FrictionConfig, on_change=self._reconfigure)
+        self.stage = FrictionStage(self.params.config)
+        self.start_diagnostics(self._status_values)
+        self.publisher = self.output(FrictionEstimate, 'friction')
+        sub = self.subscribe(VelocityEstimate, 'velocity', self._on_velocity, sensor=False)
+        self.subscribe(CuttingForce, 'cutting_force', self._on_cutting, sensor=False)
+        log_start(self, 'friction_estimator: ' + describe_values(self.params, KEY_PARAMETERS)
+                  + f'; in {sub.topic_name} (depth {sub.qos_profile.depth}), out '
+                  f'{self.publisher.topic_name} (depth {self.publisher.qos_profile.depth})')
+        if self.params.config.notice:
+            self.get_logger().warning(self.params.config.notice)
+        inputs = ['velocity'] + (['cutting_force']
+                                 if self.params.config.contact_mode == 'detected' else [])
+        warn_unconnected_inputs(self, inputs)
+
+    def _reconfigure(self, config: FrictionConfig) -> None:
+        self.stage.reconfigure(config)
+
+    def _status_values(self) -> dict[str, object]:
+        entry = self.stage.contact.entry_position
+        return {'model': self.stage.config.model,
+                'tissue entry [m]': 'not detected' if entry is None else entry}
+
+    def _on_velocity(self, data: bytes) -> None:
+        token, values = estimate_sample(VELOCITY, data, VelocityEstimate)
+        stamp = self.accept('velocity', token)
+        out = self.stage.update(stamp, ObserverOutput(*values))
+        if out is None:
+            self.drops.drop('non-finite velocity estimate')
+            return
+        self.send(self.publisher, 'friction', friction_cdr(token, self.stage.config.model, out))
+
+    def _on_cutting(self, data: bytes) -> None:
+        contact = self.stage.contact
+        if self.stage.config.contact_mode != 'detected' or contact.entry_position is not None:
+            return
+        entry = estimate_sample(CUTTING, data, CuttingForce)[1][_ENTRY]
+        if math.isfinite(entry):
+            contact.set_entry(entry)
+            self.get_logger().info(f'tissue entry detected at insertion position {entry:.4f} m')
+
+
+#: ``friction_estimator --help`` and the entry point (``ros2 run ... friction_estimator``).
+help_text, main = diagnostics.node_entry('friction_estimator', __doc__, TOPICS, FrictionConfig,
+                                         FrictionEstimatorNode)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,183 @@
+"""``needle_pipeline``: observer -> friction -> cutting in one node, one process, one executor.
+
+Same topics, parameters and outputs as the three separate nodes (``velocity``, ``friction``,
+``cutting_force``), but the stages call each other directly (no middleware hop between them), for
+the lowest latency. Parameters carry the stage prefix: ``observer.fast_gains``,
+``friction.model``, ``cutting.mass``. ``--params-file`` takes the separate nodes' files as they
+are (sections ``/**/velocity_observer``, ``/**/friction_estimator``, ``/**/cutting_estimator``
+map onto the prefixed names) as well as this node's own prefixed form; repeated files merge in
+order, and a prefixed value (``-p friction.model:=II``, a ``needle_pipeline`` section) wins.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+from geometry_msgs.msg import WrenchStamped
+from sensor_msgs.msg import JointState
+
+from needle_common import diagnostics
+from needle_common.params import PIPELINE_PREFIXES, ConfigError, stage_parameters
+from needle_common.ros_support import (
+    ConfigParameters,
+    add_parameter_defaults,
+    config_parameters,
+    describe_values,
+    format_help,
+    log_start,
+    params_files,
+    spin,
+    warn_unconnected_inputs,
+)
+from needle_msgs.msg import FrictionEstimate, VelocityEstimate
+
+from ..core.cutting import CuttingConfig
+from ..core.friction import FrictionConfig
+from ..core.observer import ObserverConfig
+from ..core.pipeline import EstimatorPipeline
+from ..offline.whole_bag import STAGES, stage_names
+from . import cutting_node, friction_node
+from .conversions import JointStateReader, friction_cdr, velocity_cdr
+from .live_node import EstimatorNode
+
+TOPICS = (('in', 'joint_states', 'sensor_msgs/msg/JointState (sensor QoS)'),
+          ('in', 'wrench', 'geometry_msgs/msg/WrenchStamped (sensor QoS)'),
+          ('out', 'velocity', 'needle_msgs/msg/VelocityEstimate (reliable)'),
+          ('out', 'friction', 'needle_msgs/msg/FrictionEstimate (reliable)'),
+          ('out', 'cutting_force', 'needle_msgs/msg/CuttingForce (reliable)'),
+          ('srv', '~/tare', 'std_srvs/srv/Trigger: restart the F/T bias tare'),
+          diagnostics.TOPIC)
+
+
+def node_file_defaults(files: Sequence[str]) -> dict[str, object]:
+    """The separate nodes' sections of ``files`` as this node's prefixed parameters.
+
+    Raises:
+        ConfigError: A misspelt section or a parameter no stage declares (closest name given).
+
+    """
+    staged = stage_parameters(files, known=stage_names(), require_entry=False)
+    out: dict[str, object] = dict(staged[''])
+    for stage in PIPELINE_PREFIXES.values():
+        out.update({f'{stage}.{name}': value for name, value in staged[stage].items()})
+    return out
+
+class NeedlePipelineNode(EstimatorNode):
+    """The three estimators on one executor, stages called in-process."""
+
+    def __init__(self, node_params_files: Sequence[str] = (), **kwargs: Any) -> None:
+        """Declare the three stages' parameters, create the pipeline and the endpoints.
+
+        Args:
+            node_params_files: Parameter files whose separate-node sections give the stages'
+                start values (``main`` passes the ``--params-file`` paths of the command line).
+            **kwargs: Passed to ``rclpy.node.Node``.
+
+        """
+        super().__init__('needle_pipeline', ['joint_states', 'wrench'], **kwargs)
+        try:
+            add_parameter_defaults(self, node_file_defaults(node_params_files))
+        except ConfigError as exc:
+            raise SystemExit(f'needle_pipeline: {exc}') from None
+        self.observer_params = ConfigParameters(self, ObserverConfig, prefix='observer',
+                                                on_change=self._reconfigure)
+        self.friction_params = ConfigParameters(self, FrictionConfig, prefix='friction',
+                                                on_change=self._reconfigure)
+        self.cutting_params = ConfigParameters(self, CuttingConfig, prefix='cutting',
+                                               on_change=self._reconfigure,
+                                               read_only=cutting_node.READ_ONLY)
+        self.pipeline = EstimatorPipeline(self.observer_params.config,
+                                          self.friction_params.config,
+                                          self.cutting_params.config)
+        self.reader = JointStateReader(self.observer_params.config.joint)
+        self.resets = 0
+        self.start_diagnostics(self._status_values)
+        self.velocity_pub = self.output(VelocityEstimate, 'velocity')
+        self.friction_pub = self.output(FrictionEstimate, 'friction')
+        self.cutting = cutting_node.CuttingOutputs(self, self.pipeline.cutting)
+        joint_sub = self.subscribe(JointState, 'joint_states', self._on_joint_state,
+                                   sensor=True)
+        wrench_sub = self.subscribe(WrenchStamped, 'wrench', self._on_wrench, sensor=True)
+        files = f' from {", ".join(node_params_files)}' if node_params_files else ''
+        log_start(self, 'needle_pipeline: '
+                  + describe_values(self.friction_params, friction_node.KEY_PARAMETERS,
+                                    legend=False) + ', '
+                  + describe_values(self.cutting_params, cutting_node.KEY_PARAMETERS)
+                  .removesuffix(')') + f'{files}); in '
+                  f'{joint_sub.topic_name} (depth {joint_sub.qos_profile.depth}), '
+                  f'{wrench_sub.topic_name} (depth {wrench_sub.qos_profile.depth}); out '
+                  f'{self.velocity_pub.topic_name}, {self.friction_pub.topic_name}, '
+                  f'{self.cutting.publisher.topic_name} '
+                  f'(depth {self.velocity_pub.qos_profile.depth})')
+        if self.friction_params.config.notice:
+            self.get_logger().warning(self.friction_params.config.notice)
+        warn_unconnected_inputs(self, ['joint_states', 'wrench'])
+
+    def _reconfigure(self, _config: object) -> None:
+        pipeline = self.pipeline
+        observer, friction, cutting = (self.observer_params.config, self.friction_params.config,
+                                       self.cutting_params.config)
+        if observer is not pipeline.observer.config:
+            pipeline.observer = type(pipeline.observer)(observer)
+            self.reader = JointStateReader(observer.joint)
+        if friction is not pipeline.friction.config:
+            pipeline.friction.reconfigure(friction)
+        if cutting is not pipeline.cutting.config:
+            pipeline.cutting.reconfigure(cutting)
+
+    def close(self) -> None:
+        """Count the held wrench samples, then log the summary."""
+        self.cutting.close()
+        super().close()
+
+    def _status_values(self) -> dict[str, object]:
+        values: dict[str, object] = {'observer resets': self.resets}
+        values.update(self.cutting.status())
+        return values
+
+    def _on_joint_state(self, data: bytes) -> None:
+        sample = self.joint_sample(self.reader, data)
+        if sample is None:
+            return
+        token, stamp, position = sample
+        velocity, friction = self.pipeline.on_joint(stamp, position)
+        if velocity is None:
+            self.drops.drop('non-finite or repeated joint sample')
+            return
+        self.resets += velocity.reset
+        self.send(self.velocity_pub, 'velocity', velocity_cdr(token, self.reader.joint, velocity))
+        if friction is None:
+            self.drops.drop('friction model refused the velocity sample')
+            return
+        self.send(self.friction_pub, 'friction',
+                  friction_cdr(token, self.pipeline.friction.config.model, friction))
+        if self.pipeline.cutting.pending:
+            self.cutting.flush()
+
+    def _on_wrench(self, data: bytes) -> None:
+        sample = self.wrench_input(data, self.pipeline.cutting.config.force_range)
+        if sample is not None:
+            token, stamp, force_z = sample
+            self.cutting.publish(self.pipeline.on_wrench(stamp, force_z, token, self.now()))
+
+
+def help_text() -> str:
+    """``needle_pipeline --help``."""
+    parameters = [item for stage, cls in STAGES for item in config_parameters(stage, cls)]
+    parameters += diagnostics.help_parameters()
+    return format_help('needle_pipeline', __doc__ or '', TOPICS, parameters, extra=(
+        'example: needle_pipeline --ros-args -p use_sim_time:=true --params-file '
+        'share/needle_force_estimator/config/porcine_liver.yaml'))
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``ros2 run needle_force_estimator needle_pipeline``."""
+    files = params_files(sys.argv if args is None else args)
+    return spin(lambda: NeedlePipelineNode(node_params_files=files), args,
+                help_text=help_text)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
