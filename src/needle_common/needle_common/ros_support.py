@@ -39,15 +39,8 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
-from .params import (
-    ConfigError,
-    ParamSpec,
-    is_generic_ros_parameter,
-    read_parameter_document,
-    unknown_message,
-    wildcard_parameters,
-    wildcard_targets,
-)
+from .param_files import read_parameter_document, wildcard_parameters, wildcard_targets
+from .params import ConfigError, ParamSpec, is_generic_ros_parameter, unknown_message
 
 
 class _Config(Protocol):

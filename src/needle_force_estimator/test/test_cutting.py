@@ -680,7 +680,7 @@ def test_reconfigure_keeps_the_track_and_the_bias() -> None:
 
 @pytest.mark.parametrize(('name', 'mass'), [('needle_a', 0.044058), ('needle_b', 0.013128)])
 def test_mass_presets_load(name: str, mass: float) -> None:
-    from needle_common.params import config_dir, load_parameter_file
+    from needle_common.param_files import config_dir, load_parameter_file
 
     parameters = load_parameter_file(config_dir() / f'{name}.yaml', 'cutting_estimator')
     config = CuttingConfig.from_parameters(parameters)

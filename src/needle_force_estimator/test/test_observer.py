@@ -8,7 +8,8 @@ import numpy as np
 import numpy.typing as npt
 import pytest
 
-from needle_common.params import ConfigError, config_dir, load_parameter_file
+from needle_common.param_files import config_dir, load_parameter_file
+from needle_common.params import ConfigError
 from needle_force_estimator.core.observer import (
     ObserverConfig,
     VelocityObserver,

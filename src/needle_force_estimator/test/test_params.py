@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from needle_common.param_files import config_dir, load_parameter_file
 from needle_common.params import (
     ConfigError,
     as_float,
@@ -17,8 +18,6 @@ from needle_common.params import (
     check_nonzero,
     check_range,
     check_unknown,
-    config_dir,
-    load_parameter_file,
 )
 
 
@@ -183,7 +182,7 @@ def test_check_unknown_names_the_closest() -> None:
 
 
 def test_stage_parameters_merge_in_order(tmp_path: Path) -> None:
-    from needle_common.params import stage_parameters
+    from needle_common.param_files import stage_parameters
     from needle_force_estimator.offline.whole_bag import load_configs
 
     first = tmp_path / 'a.yaml'
@@ -241,7 +240,7 @@ def test_help_text_lists_every_parameter() -> None:
 
 
 def test_a_malformed_parameter_file_is_named_with_its_line_and_column(tmp_path) -> None:
-    from needle_common.params import read_parameter_document
+    from needle_common.param_files import read_parameter_document
 
     path = tmp_path / 'bad.yaml'
     path.write_text('/**/friction_estimator:\n  ros__parameters:\n'
@@ -251,7 +250,7 @@ def test_a_malformed_parameter_file_is_named_with_its_line_and_column(tmp_path) 
 
 
 def test_a_shared_section_reaches_the_stages_that_declare_its_keys(tmp_path) -> None:
-    from needle_common.params import stage_parameters
+    from needle_common.param_files import stage_parameters
 
     known = {'observer': ('fast_gains', 'joint'), 'friction': ('model', 'sigma0'),
              'cutting': ('mass',)}

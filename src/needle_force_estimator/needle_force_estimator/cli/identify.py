@@ -47,7 +47,8 @@ import numpy as np  # noqa: E402
 import yaml  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
-from needle_common.params import ConfigError, check_unknown, load_parameter_file  # noqa: E402
+from needle_common.param_files import load_parameter_file  # noqa: E402
+from needle_common.params import ConfigError, check_unknown  # noqa: E402
 
 from .. import bag as bagio  # noqa: E402
 from ..core.friction import MODELS, FrictionConfig  # noqa: E402

@@ -22,7 +22,7 @@ import numpy as np
 import numpy.typing as npt
 import yaml
 
-from needle_common.params import PIPELINE_PREFIXES
+from needle_common.param_files import PIPELINE_PREFIXES
 
 from .fit import RmseRow
 

@@ -23,7 +23,8 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-from needle_common.params import ParameterConfig, stage_parameters
+from needle_common.param_files import stage_parameters
+from needle_common.params import ParameterConfig
 
 from ..core import cutting, cutting_kernel, friction, friction_kernels, observer
 from ..core.cutting import CuttingConfig, CuttingSeries

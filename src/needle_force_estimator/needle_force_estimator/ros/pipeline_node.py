@@ -19,7 +19,8 @@ from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
 
 from needle_common import diagnostics
-from needle_common.params import PIPELINE_PREFIXES, ConfigError, stage_parameters
+from needle_common.param_files import PIPELINE_PREFIXES, stage_parameters
+from needle_common.params import ConfigError
 from needle_common.ros_support import (
     ConfigParameters,
     add_parameter_defaults,
