@@ -56,7 +56,7 @@ from scipy.integrate import cumulative_trapezoid
 
 from needle_force_estimator import bag as bagio
 from needle_force_estimator.core import friction
-from needle_force_estimator.core.cutting import Phase
+from needle_force_estimator.core.cutting_config import Phase
 from needle_force_estimator.offline import whole_bag as offline
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -218,7 +218,7 @@ def estimates_of(rows: dict[int, Any], t_wrench: np.ndarray) -> offline.Estimate
     Rows are matched to the wrench samples by stamp; only the fields :func:`score` reads are
     filled (a wrench sample without an estimate is not valid).
     """
-    from needle_force_estimator.core.cutting import CuttingSeries
+    from needle_force_estimator.core.cutting_batch import CuttingSeries
 
     n_wrench = t_wrench.size
     keys = np.round(t_wrench * 1e9).astype(np.int64)

@@ -14,7 +14,7 @@ except ImportError:
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from needle_common.params import ConfigError  # noqa: E402
-from needle_force_estimator.core.cutting import (  # noqa: E402
+from needle_force_estimator.core.cutting_config import (  # noqa: E402
     CuttingConfig,
     drop_saturated,
     saturated,

@@ -15,18 +15,20 @@ try:  # run from the source tree without colcon (no conftest/pythonpath configur
 except ImportError:  # pragma: no cover - depends on how pytest is started
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from needle_common.params import ConfigError  # noqa: E402
 from needle_common.params import ConfigError as ParamsConfigError  # noqa: E402
 from needle_force_estimator.core import cutting_kernel  # noqa: E402
-from needle_force_estimator.core.cutting import (  # noqa: E402
-    ConfigError,
+from needle_force_estimator.core.cutting import CuttingEstimator  # noqa: E402
+from needle_force_estimator.core.cutting_batch import run  # noqa: E402
+from needle_force_estimator.core.cutting_config import (  # noqa: E402
     CuttingConfig,
     CuttingError,
-    CuttingEstimator,
     CuttingOutput,
+    Phase,
+)
+from needle_force_estimator.core.estimate_buffer import (  # noqa: E402
     EstimateBuffer,
     EstimateStatus,
-    Phase,
-    run,
 )
 
 ESTIMATE_PERIOD = 1e-3  # 1 kHz velocity/friction estimates (ros-contract.md)

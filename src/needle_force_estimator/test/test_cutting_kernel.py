@@ -1,6 +1,6 @@
 """The compiled cutting kernel (offline batch path) equals the live per-sample form, bit for bit.
 
-``cutting.run`` with the kernel against the same run with the kernel switched off (the
+``cutting_batch.run`` with the kernel against the same run with the kernel switched off (the
 per-sample :meth:`CuttingEstimator.update_estimate` loop): every output column and the
 estimator's state after it (bias, punctures, entry, the detector's queue), in one call and in
 pieces, over moving averages of several lengths (numpy's pairwise sum has 8 accumulators).
@@ -21,8 +21,10 @@ except ImportError:
     sys.path.insert(0, str(PKG_DIR))
 
 from needle_force_estimator import bag as bagio  # noqa: E402
-from needle_force_estimator.core import cutting, cutting_kernel, observer  # noqa: E402
-from needle_force_estimator.core.cutting import CuttingConfig, CuttingEstimator  # noqa: E402
+from needle_force_estimator.core import cutting_batch, cutting_kernel, observer  # noqa: E402
+from needle_force_estimator.core.cutting import CuttingEstimator  # noqa: E402
+from needle_force_estimator.core.cutting_config import CuttingConfig  # noqa: E402
+from needle_force_estimator.core.estimate_buffer import EstimateColumns  # noqa: E402
 
 BAG = PKG_DIR.parents[1] / 'bags' / 'insert_25mm_s'
 
@@ -50,11 +52,11 @@ def _run(args, estimator, pieces=1, *, kernel=True, monkeypatch=None):
     tw, force = args[0], args[1]
     cuts = []
     for part in np.array_split(np.arange(tw.size), pieces):
-        cuts.append(cutting.run(estimator.config, tw[part], force[part], *args[2:],
+        cuts.append(cutting_batch.run(estimator.config, tw[part], force[part], *args[2:],
                                 estimator=estimator))
     if not kernel:
         monkeypatch.undo()
-    return cutting.CuttingSeries(*(np.concatenate(c) for c in zip(*cuts, strict=True)))
+    return cutting_batch.CuttingSeries(*(np.concatenate(c) for c in zip(*cuts, strict=True)))
 
 
 def _state(core: CuttingEstimator) -> str:
@@ -101,5 +103,5 @@ def test_kernel_on_a_reference_bag(monkeypatch):
 def test_longer_moving_average_takes_the_per_sample_path():
     config = CuttingConfig(puncture_smoothing=cutting_kernel.MAX_SMOOTHING + 1)
     core = CuttingEstimator(config)
-    columns = cutting.EstimateColumns(np.zeros((1, 6)), np.zeros(1), np.zeros(1, dtype=np.int64))
+    columns = EstimateColumns(np.zeros((1, 6)), np.zeros(1), np.zeros(1, dtype=np.int64))
     assert core.update_many(np.ones(1), np.ones(1), columns) is None

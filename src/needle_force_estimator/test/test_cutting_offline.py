@@ -13,8 +13,13 @@ try:
 except ImportError:
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from needle_force_estimator.core import cutting  # noqa: E402
-from needle_force_estimator.core.cutting import CuttingConfig, EstimateBuffer  # noqa: E402
+from needle_force_estimator.core import cutting_batch  # noqa: E402
+from needle_force_estimator.core.cutting_config import CuttingConfig  # noqa: E402
+from needle_force_estimator.core.estimate_buffer import (  # noqa: E402
+    EstimateBuffer,
+    interpolated_estimates,
+    pushed_estimates,
+)
 
 
 def _same(a: list, b: list) -> None:
@@ -50,11 +55,11 @@ def test_interpolated_equals_pushed(seed, capacity):
     m = int(rng.integers(0, 400))
     stamps, values, wrench = _case(rng, m, int(rng.integers(0, 200)), rate=1000.0,
                                    jitter=0.9, gaps=bool(seed % 2))
-    fast = cutting._interpolated(EstimateBuffer.from_config(config), config.max_wait, wrench,
+    fast = interpolated_estimates(EstimateBuffer.from_config(config), config.max_wait, wrench,
                                  stamps, values if m else np.empty((0, 6)))
     assert fast is not None
-    slow = cutting._pushed(EstimateBuffer.from_config(config), config.max_wait,
-                           wrench.tolist(), stamps, [values[:, k] for k in range(6)])
+    slow = pushed_estimates(EstimateBuffer.from_config(config), config.max_wait,
+                            wrench.tolist(), stamps, [values[:, k] for k in range(6)])
     _same(fast.estimates(), slow)
 
 
@@ -63,12 +68,12 @@ def test_interpolated_refuses_what_it_cannot_mirror():
     buffer = EstimateBuffer.from_config(config)
     values = np.zeros((3, 6))
     wrench = np.array([1.0])
-    assert cutting._interpolated(buffer, 0.02, wrench, np.array([1.0, 1.0 + 1e-7, 2.0]),
+    assert interpolated_estimates(buffer, 0.02, wrench, np.array([1.0, 1.0 + 1e-7, 2.0]),
                                  values) is None  # merged rows
     values[1, 2] = np.nan
-    assert cutting._interpolated(buffer, 0.02, wrench, np.array([1.0, 1.5, 2.0]),
+    assert interpolated_estimates(buffer, 0.02, wrench, np.array([1.0, 1.5, 2.0]),
                                  values) is None  # refused push
-    assert cutting._interpolated(buffer, 0.02, np.array([np.nan]), np.array([1.0, 1.5, 2.0]),
+    assert interpolated_estimates(buffer, 0.02, np.array([np.nan]), np.array([1.0, 1.5, 2.0]),
                                  np.zeros((3, 6))) is None
 
 
@@ -81,9 +86,9 @@ def test_run_equals_the_pushing_loop(seed, monkeypatch):
     args = (config, wrench, rng.normal(size=600), stamps, position, *values[:, 1:5].T)
     if seed == 3:
         args[4][100] = np.nan  # a refused estimate: the pushing loop runs
-    fast = cutting.run(*args, contact_length=values[:, 5])
-    monkeypatch.setattr(cutting, '_interpolated', lambda *a: None)
-    slow = cutting.run(*args, contact_length=values[:, 5])
+    fast = cutting_batch.run(*args, contact_length=values[:, 5])
+    monkeypatch.setattr(cutting_batch, 'interpolated_estimates', lambda *a: None)
+    slow = cutting_batch.run(*args, contact_length=values[:, 5])
     for a, b in zip(fast, slow, strict=True):
         assert a.dtype == b.dtype
         assert a.tobytes() == b.tobytes()

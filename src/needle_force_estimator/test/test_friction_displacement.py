@@ -252,7 +252,7 @@ def test_damping_rate_by_step_closed_form() -> None:
 
 
 def test_offline_detected_mode_replays_the_zero_lag_velocity() -> None:
-    from needle_force_estimator.core.cutting import CuttingConfig
+    from needle_force_estimator.core.cutting_config import CuttingConfig
     from needle_force_estimator.offline import whole_bag as offline
 
     stamps = np.arange(1, 3001) * 1e-3

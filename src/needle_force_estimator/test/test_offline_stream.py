@@ -172,7 +172,7 @@ def test_puncture_stamp_is_the_step_before_the_detection():
     # the interaction force within puncture_window (0.05 s) before it, up (a surface springing
     # back along the shaft) or down (the tip load letting go); a larger step before the window
     # and a refused sample inside it do not count
-    from needle_force_estimator.core.cutting import CuttingSeries
+    from needle_force_estimator.core.cutting_batch import CuttingSeries
 
     stamps = np.arange(20) * 0.005
     up = np.array([2.0, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.5, 1.4, 1.3, 1.2, 1.1, 1.0,

@@ -1,228 +1,45 @@
-"""Tip cutting force from the axial wrench, the velocity estimate and the friction estimate.
+"""The cutting estimator per wrench sample: :class:`CuttingEstimator` (no rclpy).
 
-For every wrench sample (math.md, Conventions)::
+For every wrench sample (docs/models.md, Cutting force)::
 
     F_int = (force.z - bias) - m*a        # interaction force: Newton on the needle assembly
     F_c   = F_int - F_f                   # cutting force: interaction minus shaft friction
 
-with ``a`` and ``F_f`` interpolated to the wrench stamp. ``F_c`` is reported in every phase (it is
-the estimate), but it only means a cutting force while the tip advances into uncut tissue
-(``PHASE_CUTTING``); in the other phases it should be ~0 and what remains is model error (and,
-while ``PHASE_DEFORMING``, the surface deformation force before rupture).
-
-The estimate alignment lives in :mod:`estimate_buffer` (:class:`EstimateBuffer`: the
-velocity/friction estimates at a wrench stamp, with a status; re-exported here). This module is
-the per-wrench-sample physics, :class:`CuttingEstimator`: F/T bias tare, ``F_int``, ``F_c``,
-phase classification, puncture detection and the deepest point reached.
-
-:func:`run` applies the same two objects to whole arrays (offline processing), so offline and live
-results are the same code.
-
-Puncture detection (003 sec. 4.3: "the point at which the force suddenly drops after rising"; a
-puncture event is "a rise in the force and then a sudden drop", 003 Fig. 11 and 16): ``F_int`` is
-smoothed with a moving average of ``puncture_smoothing`` samples; while the tip advances into
-uncut tissue the detector tracks the trough (running minimum) since the contact start or the last
-puncture and the peak since that trough. A puncture is declared when the peak has risen at least
-``puncture_min_force`` above the trough and the force has dropped at least ``puncture_drop`` below
-its maximum over the last ``puncture_window`` seconds, while the needle still advances at no less
-than ``puncture_speed_ratio`` times its speed at that maximum and has covered at least that share
-of the way since it (a drop caused by the needle stopping is not a puncture, though a lagging
-velocity estimate still says "advancing"). Any motion other than advancing into uncut tissue
-disarms the detector; it re-arms with a new trough.
-
-Beyond 003 (off at the default ``puncture_step`` 0, on in the suite's presets): a rupture
-is a discontinuity, so with the same rise and speed conditions the first puncture (the surface)
-is also declared on the sample where the unsmoothed ``force.z - m a`` departs from the line
-through its last two samples by at least ``puncture_step``, either way, after a rise of at least
-``puncture_min_force`` (before that sample: a step up would otherwise make its own rise, as where
-the simulator's tip meets the front of an old track again, +0.9 N in one sample in
-bags/prediction_solid at 0.725 s; the sample after a step, which departs from the line through
-the step by about the step again, is no step). The force need not drop:
-where the tip has pressed the surface down, the surface springs back along the shaft as it
-ruptures and the friction that takes over can exceed the tip load that let go (a fresh Gellan
-surface: +0.20 N in one sample). The drop rule then needs the friction to relax first (35 ms in
-bags/velocity_modulated); the step rule fires on the rupture's own sample, where the friction
-estimator's detected contact mode needs it. The bias does not enter the step (a tare between two
-samples is no step). Inside the tissue a step is no sign of a rupture (a tissue body letting go
-of the shaft steps the friction up by 0.2 N in bags/insert_12mm_s at 4.19 s), so later
-punctures keep the drop rule alone. On the rupture's sample found by the step rule, if the
-friction estimate had no shaft contact (the detected contact mode learns the entry from this
-very sample), the tip force is at most the previous sample's: a rupture lets go of the tip load,
-and the rest of the step is the shaft's friction, which the output's friction then carries
-(velocity_modulated live: 0.571 -> 0.367 N error on that sample).
+with ``a`` and ``F_f`` the velocity/friction estimates at the wrench stamp
+(:class:`~.estimate_buffer.EstimateBuffer`). ``F_c`` is reported in every phase (it is the
+estimate), but it only means a cutting force while the tip advances into uncut tissue
+(``PHASE_CUTTING``). The estimator does the F/T bias tare, ``F_int``, ``F_c``, the phase
+classification, puncture detection (003 sec. 4.3's drop rule and the suite's step rule, both
+described with their evidence in docs/models.md, Puncture detection) and the deepest point
+reached. Its configuration is :mod:`.cutting_config`; :mod:`.cutting_batch` runs the same object
+over whole arrays.
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
-from enum import IntEnum
-from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
 
-from needle_common.params import ConfigError, ParameterConfig, param
-
 from . import cutting_kernel as _ck
+from .cutting_config import ONSET_FRACTION, CuttingConfig, CuttingError, CuttingOutput, Phase
 from .estimate_buffer import (
-    _ACCELERATION,
-    _CONTACT_LENGTH,
-    _FRICTION,
-    _N_VALUES,
-    _POSITION,
-    _VELOCITY_FAST,
+    ACCELERATION,
+    CONTACT_LENGTH,
+    FRICTION,
+    POSITION,
+    VELOCITY_FAST,
     Estimate,
-    EstimateBuffer,
     EstimateColumns,
     EstimateStatus,
-    _interpolated,
-    _pushed,
 )
 from .friction_kernels import MIN_CONTACT_LENGTH
 
-__all__ = [
-    'ConfigError',
-    'CuttingConfig',
-    'CuttingError',
-    'CuttingEstimator',
-    'CuttingOutput',
-    'CuttingSeries',
-    'Estimate',
-    'EstimateBuffer',
-    'EstimateStatus',
-    'Phase',
-    'run',
-]
+__all__ = ['CuttingEstimator']
 
 FloatArray = npt.NDArray[np.float64]
-
-#: The contact onset is where the smoothed force was still within this fraction of
-#: ``puncture_min_force`` above its trough (20 mN at the default 0.2 N: above the smoothed noise).
-ONSET_FRACTION = 0.1
-
-
-class CuttingError(ValueError):
-    """A cutting-core call was made in a state that does not allow it."""
-
-
-class Phase(IntEnum):
-    """Insertion phase; the values are ``needle_msgs/CuttingForce`` ``PHASE_*`` constants."""
-
-    OUTSIDE = 0
-    DEFORMING = 1
-    CUTTING = 2
-    SLIDING = 3
-    RETRACTING = 4
-    STOPPED = 5
-
-
-@dataclass(frozen=True)
-class CuttingConfig(ParameterConfig):
-    """Parameters of the cutting estimator node (``cutting_estimator``); SI units.
-
-    Each field's unit, range and description are its :func:`~.params.param` schema entry
-    (``CuttingConfig.schema()``; tabulated in ``docs/parameters.md``).
-    """
-
-    mass: float = param(0.044058, 'kg', 'Mass m of the needle assembly beyond the F/T sensor '
-                        '(needle + holder); 0.044058 (18 GA, needle A) and 0.013128 (22 GA, '
-                        'needle B) in the presets (002).', low=0.0, high=10.0, low_open=True)
-    tare_samples: int = param(50, 'samples', 'force.z samples averaged into the F/T bias, at '
-                              'start and on every ~/tare request; 0 = no automatic tare at '
-                              'start.', low=0)
-    tare_max_velocity: float = param(1e-3, 'm/s', 'A sample counts for the tare only while '
-                                     '|v_f| is at most this (and the tip is outside the tissue).',
-                                     low=0.0)
-    tare_max_force: float = param(0.05, 'N', 'Largest deviation of a tare sample from the mean '
-                                  'so far; a larger one restarts the tare.', low=0.0,
-                                  low_open=True)
-    max_wait: float = param(0.02, 's', 'How long past its stamp a wrench sample may wait for '
-                            'an estimate at or after that stamp.', low=0.0, high=1.0)
-    max_estimate_age: float = param(0.05, 's', 'An estimate further than this from the wrench '
-                                    'stamp is stale.', low=0.0, high=10.0, low_open=True)
-    entry_position: float = param(0.0, 'm', 'Insertion position at which the tip reaches the '
-                                  'tissue surface; tip_depth = position - entry_position.')
-    stop_velocity: float = param(2e-4, 'm/s', '|v_f| at or below this is "stopped".',
-                                 low=0.0, low_open=True)
-    track_tolerance: float = param(5e-5, 'm', 'The tip counts as advancing into uncut tissue '
-                                   'while tip_depth >= max_depth - track_tolerance.', low=0.0)
-    puncture_min_force: float = param(0.2, 'N', 'Rise of the smoothed F_int above its trough '
-                                      'needed before a drop can be a puncture.', low=0.0,
-                                      low_open=True)
-    puncture_drop: float = param(0.1, 'N', 'Drop below the recent maximum that makes a '
-                                 'puncture.', low=0.0, low_open=True)
-    puncture_window: float = param(0.05, 's', 'The drop must happen within this time of the '
-                                   'maximum.', low=0.0, low_open=True)
-    puncture_smoothing: int = param(5, 'samples', 'Length of the moving average on F_int used '
-                                    'by the puncture detector.', low=1, high=10000)
-    puncture_speed_ratio: float = param(0.7, '-', 'At the drop the needle must still advance at '
-                                        'least this fraction of its speed at the maximum.',
-                                        low=0.0, high=1.0)
-    puncture_step: float = param(0.0, 'N', 'The first puncture (the surface) also where the '
-                                 'unsmoothed force.z - m a departs from the line through its '
-                                 'last two samples by at least this, up or down, after the '
-                                 'rise the drop needs and at its speed (not on the sample '
-                                 'after such a step); there, if the friction had no shaft '
-                                 'contact yet, the tip force is held at most at the previous '
-                                 "sample's; 0 = off (003: the drop only).", low=0.0)
-    buffer_capacity: int = param(1000, 'rows', 'Rows of the estimate ring buffer (1000 = 1 s '
-                                 'of 1 kHz estimates); read-only at run time.', low=2,
-                                 high=10_000_000)
-    stamp_tolerance: float = param(1e-6, 's', 'Two stamps closer than this are the same stamp.',
-                                   low=0.0, high=1e-3)
-    force_range: float = param(9.0, 'N', "The F/T sensor's calibrated force range (ATI SI-9: "
-                               '9 N, the simulated sensor\'s): a force.z reading at or beyond '
-                               'it is saturated (or garbage, e.g. 1e9 N) and is dropped, '
-                               'counted, like a non-finite one.', low=0.0, low_open=True)
-
-    def __post_init__(self) -> None:
-        """Validate and normalise every field (raises ConfigError)."""
-        self.validate_schema()
-
-
-def saturated(force_z: float, force_range: float) -> bool:
-    """True when a force.z reading [N] is at or beyond the sensor's range (not a measurement)."""
-    return abs(force_z) >= force_range
-
-
-def drop_saturated(force_z: npt.ArrayLike, force_range: float) -> FloatArray:
-    """force.z [N] with saturated readings replaced by NaN: every path drops them as non-finite."""
-    values = np.asarray(force_z, dtype=np.float64)
-    return np.where(np.abs(values) >= force_range, np.nan, values)
-
-
-class CuttingOutput(NamedTuple):
-    """One cutting-force sample: the ``needle_msgs/CuttingForce`` fields except the header.
-
-    Attributes:
-        cutting_force: F_c = F_int - F_f [N] (~0 outside PHASE_CUTTING).
-        interaction_force: F_int = (force.z - bias) - m*a [N].
-        inertial_force: m*a [N].
-        friction_force: F_f [N] used.
-        phase: Insertion phase.
-        tip_depth: position - entry_position [m]; negative outside.
-        max_depth: Deepest tip depth so far [m] (>= 0; tissue beyond it is uncut).
-        puncture_detected: True on the sample at which a puncture was detected.
-        puncture_count: Punctures detected since start (or :meth:`CuttingEstimator.reset`).
-        estimate_age: Age of the newest estimate used [s] (see :class:`Estimate`).
-        estimate_stale: True when the estimate was stale.
-
-    """
-
-    cutting_force: float
-    interaction_force: float
-    inertial_force: float
-    friction_force: float
-    phase: Phase
-    tip_depth: float
-    max_depth: float
-    puncture_detected: bool
-    puncture_count: int
-    estimate_age: float
-    estimate_stale: bool
-
 
 class CuttingEstimator:
     """Per-wrench-sample cutting-force estimator (tare, F_int, F_c, phase, punctures).
@@ -624,9 +441,9 @@ class CuttingEstimator:
         cfg = self._config
         n = stamps.shape[0]
         values = estimates.values
-        inputs = np.stack([stamps, force_z, values[:, _POSITION], values[:, _VELOCITY_FAST],
-                           values[:, _ACCELERATION], values[:, _FRICTION], estimates.age,
-                           values[:, _CONTACT_LENGTH]], axis=1)
+        inputs = np.stack([stamps, force_z, values[:, POSITION], values[:, VELOCITY_FAST],
+                           values[:, ACCELERATION], values[:, FRICTION], estimates.age,
+                           values[:, CONTACT_LENGTH]], axis=1)
         state = np.array([self._last_stamp, self._bias, self._bias_samples, self._tare_target,
                           self._tare_sum, self._tare_count, self._max_depth,
                           self._surface_punctured, self._puncture_count, self._smoothing_count,
@@ -698,156 +515,3 @@ class CuttingEstimator:
             estimate_stale=estimate.stale,
             contact_length=estimate.contact_length,
         )
-
-
-class CuttingSeries(NamedTuple):
-    """Batch result of :func:`run`: one entry per wrench sample.
-
-    Rows the estimator refused (``valid`` False) hold NaN floats, phase 0 and False flags.
-
-    Attributes:
-        cutting_force: F_c [N].
-        interaction_force: F_int [N].
-        inertial_force: m*a [N].
-        friction_force: F_f [N].
-        phase: Phase values (uint8).
-        tip_depth: [m].
-        max_depth: [m].
-        puncture_detected: bool.
-        puncture_count: uint32.
-        estimate_age: [s].
-        estimate_stale: bool.
-        status: :class:`EstimateStatus` of the interpolated estimate (uint8).
-        valid: False where the sample was refused (NaN input, missing estimate).
-
-    """
-
-    cutting_force: FloatArray
-    interaction_force: FloatArray
-    inertial_force: FloatArray
-    friction_force: FloatArray
-    phase: npt.NDArray[np.uint8]
-    tip_depth: FloatArray
-    max_depth: FloatArray
-    puncture_detected: npt.NDArray[np.bool_]
-    puncture_count: npt.NDArray[np.uint32]
-    estimate_age: FloatArray
-    estimate_stale: npt.NDArray[np.bool_]
-    status: npt.NDArray[np.uint8]
-    valid: npt.NDArray[np.bool_]
-
-
-def run(
-    config: CuttingConfig,
-    wrench_stamp: npt.ArrayLike,
-    force_z: npt.ArrayLike,
-    estimate_stamp: npt.ArrayLike,
-    position: npt.ArrayLike,
-    velocity_fast: npt.ArrayLike,
-    velocity_slow: npt.ArrayLike,
-    acceleration: npt.ArrayLike,
-    friction_force: npt.ArrayLike,
-    *,
-    contact_length: npt.ArrayLike | None = None,
-    estimator: CuttingEstimator | None = None,
-) -> CuttingSeries:
-    """Run the cutting estimator over whole recordings (offline), with the live code path.
-
-    Estimates are pushed into an :class:`EstimateBuffer` in stamp order; before each wrench
-    sample at ``t`` every estimate stamped up to ``t + max_wait`` is pushed (those a live node
-    would have waited for, with zero transport latency), then :meth:`EstimateBuffer.interpolate`
-    (never WAIT offline) and :meth:`CuttingEstimator.update_estimate` are called.
-
-    Args:
-        config: Parameters.
-        wrench_stamp: Wrench stamps [s], increasing, shape (N,).
-        force_z: ``force.z`` [N], shape (N,).
-        estimate_stamp: Estimate stamps [s], shape (M,).
-        position: Insertion position [m], shape (M,).
-        velocity_fast: v_f [m/s], shape (M,).
-        velocity_slow: v_s [m/s], shape (M,).
-        acceleration: a [m/s^2], shape (M,).
-        friction_force: F_f [N], shape (M,).
-        contact_length: L [m], shape (M,); zeros when None.
-        estimator: Estimator to run (its state carries over and is left at the end state, e.g.
-            for ``entry_detected_position``); a new one from ``config`` when None.
-
-    Returns:
-        The outputs, one row per wrench sample.
-
-    Raises:
-        ValueError: If array shapes disagree.
-
-    """
-    t_wrench = np.asarray(wrench_stamp, dtype=np.float64)
-    f_wrench = np.asarray(force_z, dtype=np.float64)
-    t_est = np.asarray(estimate_stamp, dtype=np.float64)
-    columns = [
-        np.asarray(column, dtype=np.float64)
-        for column in (position, velocity_fast, velocity_slow, acceleration, friction_force)
-    ]
-    columns.append(
-        np.zeros_like(t_est)
-        if contact_length is None
-        else np.asarray(contact_length, dtype=np.float64)
-    )
-    if t_wrench.shape != f_wrench.shape or t_wrench.ndim != 1:
-        raise ValueError(f'wrench_stamp {t_wrench.shape} and force_z {f_wrench.shape} differ')
-    for column in columns:
-        if column.shape != t_est.shape or t_est.ndim != 1:
-            raise ValueError(f'estimate arrays must all have shape {t_est.shape}')
-    order = np.argsort(t_est, kind='stable')
-    core = estimator if estimator is not None else CuttingEstimator(config)
-    buffer = EstimateBuffer.from_config(config)
-    n = t_wrench.shape[0]
-    out = CuttingSeries(
-        cutting_force=np.full(n, np.nan),
-        interaction_force=np.full(n, np.nan),
-        inertial_force=np.full(n, np.nan),
-        friction_force=np.full(n, np.nan),
-        phase=np.zeros(n, dtype=np.uint8),
-        tip_depth=np.full(n, np.nan),
-        max_depth=np.full(n, np.nan),
-        puncture_detected=np.zeros(n, dtype=np.bool_),
-        puncture_count=np.zeros(n, dtype=np.uint32),
-        estimate_age=np.full(n, np.nan),
-        estimate_stale=np.zeros(n, dtype=np.bool_),
-        status=np.zeros(n, dtype=np.uint8),
-        valid=np.zeros(n, dtype=np.bool_),
-    )
-    at_wrench = _interpolated(buffer, config.max_wait, t_wrench, t_est[order],
-                              np.stack([column[order] for column in columns], axis=1)
-                              if order.size else np.empty((0, _N_VALUES)))
-    if at_wrench is None:
-        at_wrench = EstimateColumns.of(_pushed(buffer, config.max_wait, t_wrench.tolist(),
-                                               t_est[order], [c[order] for c in columns]))
-    out.status[:] = at_wrench.status
-    batch = core.update_many(t_wrench, f_wrench, at_wrench)
-    if batch is not None:
-        floats, ints = batch
-        ok = ints[:, _ck._I_VALID] == 1
-        out.valid[ok] = True
-        for name, k in (('cutting_force', _ck._F_CUT), ('interaction_force', _ck._F_INTERACTION),
-                        ('inertial_force', _ck._F_INERTIAL), ('friction_force', _ck._F_FRICTION),
-                        ('tip_depth', _ck._F_DEPTH), ('max_depth', _ck._F_MAX_DEPTH),
-                        ('estimate_age', _ck._F_AGE)):
-            getattr(out, name)[ok] = floats[ok, k]
-        for name, k in (('phase', _ck._I_PHASE), ('puncture_detected', _ck._I_DETECTED),
-                        ('puncture_count', _ck._I_COUNT), ('estimate_stale', _ck._I_STALE)):
-            getattr(out, name)[ok] = ints[ok, k]
-        return out
-    wrench_stamps = t_wrench.tolist()
-    forces = f_wrench.tolist()
-    update = core.update_estimate
-    produced: list[int] = []
-    results: list[CuttingOutput] = []
-    for i, estimate in enumerate(at_wrench.estimates()):
-        result = update(wrench_stamps[i], forces[i], estimate)
-        if result is not None:
-            produced.append(i)
-            results.append(result)
-    if produced:  # one assignment per column (the values cast as element-wise assignment does)
-        out.valid[produced] = True
-        for name, values in zip(CuttingOutput._fields, zip(*results, strict=True), strict=True):
-            getattr(out, name)[produced] = values
-    return out

@@ -2,7 +2,7 @@
 
 :meth:`cutting.CuttingEstimator.update` is the live (per-sample, Python) form; this is the same
 recurrence, step for step and in the same float operations, over whole arrays for
-:func:`cutting.run`, compiled once per machine by numba and cached on disk (:mod:`.jit`). The
+:func:`cutting_batch.run`, compiled once per machine by numba and cached on disk (:mod:`.jit`). The
 moving average sums as numpy's pairwise sum does (8 accumulators; windows up to
 ``MAX_SMOOTHING`` samples), so the values are bit for bit those of the live form
 (``test_cutting_kernel``). The estimator's state goes in and comes back out through arrays:

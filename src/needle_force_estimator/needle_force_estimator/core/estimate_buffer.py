@@ -8,9 +8,10 @@ same stamp (:meth:`EstimateBuffer.push_friction`) separately, in either order, o
 :meth:`EstimateBuffer.interpolate` returns the estimate at a wrench stamp with a status
 (:class:`EstimateStatus`): interpolated, wait (retry later), held, stale, missing.
 
-Offline, :func:`_pushed` emulates the live wait (every estimate up to ``t + max_wait`` pushed
-before the wrench sample at ``t``) through the buffer itself, and :func:`_interpolated` computes
-the same for all samples at once with numpy; ``cutting.run`` uses them. This module holds the
+Offline, :func:`pushed_estimates` emulates the live wait (every estimate up to
+``t + max_wait`` pushed before the wrench sample at ``t``) through the buffer itself, and
+:func:`interpolated_estimates` computes the same for all samples at once with numpy;
+``cutting_batch.run`` uses them. This module holds the
 alignment; :mod:`cutting` the physics (tare, interaction and cutting force, phases, punctures).
 """
 
@@ -26,15 +27,17 @@ import numpy.typing as npt
 from needle_common.params import check_int, check_range
 
 if TYPE_CHECKING:
-    from .cutting import CuttingConfig
+    from .cutting_config import CuttingConfig
 
-__all__ = ['Estimate', 'EstimateBuffer', 'EstimateColumns', 'EstimateStatus']
+__all__ = ['ACCELERATION', 'CONTACT_LENGTH', 'FRICTION', 'N_VALUES', 'POSITION', 'VELOCITY_FAST',
+           'VELOCITY_SLOW', 'Estimate', 'EstimateBuffer', 'EstimateColumns', 'EstimateStatus',
+           'interpolated_estimates', 'pushed_estimates']
 
 FloatArray = npt.NDArray[np.float64]
 
 # Columns of the buffer's value matrix.
-_POSITION, _VELOCITY_FAST, _VELOCITY_SLOW, _ACCELERATION, _FRICTION, _CONTACT_LENGTH = range(6)
-_N_VALUES = 6
+POSITION, VELOCITY_FAST, VELOCITY_SLOW, ACCELERATION, FRICTION, CONTACT_LENGTH = range(6)
+N_VALUES = 6
 
 
 class EstimateStatus(IntEnum):
@@ -92,18 +95,18 @@ class Estimate(NamedTuple):
         return self.status in (EstimateStatus.STALE, EstimateStatus.MISSING)
 
 
-_NO_VALUES = np.full(_N_VALUES, np.nan)
+_NO_VALUES = np.full(N_VALUES, np.nan)
 
 
 def _make_estimate(values: FloatArray, age: float, status: EstimateStatus) -> Estimate:
     """Build an :class:`Estimate` from a row of the buffer's value matrix."""
     return Estimate(
-        position=float(values[_POSITION]),
-        velocity_fast=float(values[_VELOCITY_FAST]),
-        velocity_slow=float(values[_VELOCITY_SLOW]),
-        acceleration=float(values[_ACCELERATION]),
-        friction_force=float(values[_FRICTION]),
-        contact_length=float(values[_CONTACT_LENGTH]),
+        position=float(values[POSITION]),
+        velocity_fast=float(values[VELOCITY_FAST]),
+        velocity_slow=float(values[VELOCITY_SLOW]),
+        acceleration=float(values[ACCELERATION]),
+        friction_force=float(values[FRICTION]),
+        contact_length=float(values[CONTACT_LENGTH]),
         age=age,
         status=status,
     )
@@ -152,7 +155,7 @@ class EstimateBuffer:
         self._max_age = check_range('max_estimate_age', max_estimate_age, greater_than=0.0)
         self._tolerance = check_range('stamp_tolerance', stamp_tolerance, at_least=0.0)
         self._stamps = np.full(self._capacity, np.nan)
-        self._values = np.full((self._capacity, _N_VALUES), np.nan)
+        self._values = np.full((self._capacity, N_VALUES), np.nan)
         self._has_velocity = np.zeros(self._capacity, dtype=np.bool_)
         self._has_friction = np.zeros(self._capacity, dtype=np.bool_)
         self._head = 0  # physical index of the next row to write
@@ -252,10 +255,10 @@ class EstimateBuffer:
         if index < 0:
             return False
         row = self._values[index]
-        row[_POSITION] = position
-        row[_VELOCITY_FAST] = velocity_fast
-        row[_VELOCITY_SLOW] = velocity_slow
-        row[_ACCELERATION] = acceleration
+        row[POSITION] = position
+        row[VELOCITY_FAST] = velocity_fast
+        row[VELOCITY_SLOW] = velocity_slow
+        row[ACCELERATION] = acceleration
         self._has_velocity[index] = True
         return True
 
@@ -276,8 +279,8 @@ class EstimateBuffer:
         index = self._row_for(stamp)
         if index < 0:
             return False
-        self._values[index, _FRICTION] = friction_force
-        self._values[index, _CONTACT_LENGTH] = contact_length
+        self._values[index, FRICTION] = friction_force
+        self._values[index, CONTACT_LENGTH] = contact_length
         self._has_friction[index] = True
         return True
 
@@ -387,15 +390,15 @@ class EstimateColumns(NamedTuple):
     @classmethod
     def of(cls, estimates: list[Estimate]) -> EstimateColumns:
         """Columns of a list of estimates."""
-        return cls(np.array([e[:_N_VALUES] for e in estimates], dtype=np.float64).reshape(
-            -1, _N_VALUES), np.array([e.age for e in estimates], dtype=np.float64),
+        return cls(np.array([e[:N_VALUES] for e in estimates], dtype=np.float64).reshape(
+            -1, N_VALUES), np.array([e.age for e in estimates], dtype=np.float64),
             np.array([int(e.status) for e in estimates], dtype=np.int64))
 
     def estimates(self) -> list[Estimate]:
         """The estimates, one per row."""
         members = list(EstimateStatus)
-        return [Estimate(row[_POSITION], row[_VELOCITY_FAST], row[_VELOCITY_SLOW],
-                         row[_ACCELERATION], row[_FRICTION], row[_CONTACT_LENGTH], a, members[st])
+        return [Estimate(row[POSITION], row[VELOCITY_FAST], row[VELOCITY_SLOW],
+                         row[ACCELERATION], row[FRICTION], row[CONTACT_LENGTH], a, members[st])
                 for row, a, st in zip(self.values.tolist(), self.age.tolist(),
                                       self.status.tolist(), strict=True)]
 
@@ -405,7 +408,7 @@ class EstimateColumns(NamedTuple):
         return (self.status == EstimateStatus.STALE) | (self.status == EstimateStatus.MISSING)
 
 
-def _pushed(buffer: EstimateBuffer, max_wait: float, wrench_stamps: list[float],
+def pushed_estimates(buffer: EstimateBuffer, max_wait: float, wrench_stamps: list[float],
             stamps: FloatArray, columns: list[FloatArray]) -> list[Estimate]:
     """Return the estimates at the wrench stamps through the live buffer.
 
@@ -427,9 +430,9 @@ def _pushed(buffer: EstimateBuffer, max_wait: float, wrench_stamps: list[float],
     return out
 
 
-def _interpolated(buffer: EstimateBuffer, max_wait: float, t_wrench: FloatArray,
+def interpolated_estimates(buffer: EstimateBuffer, max_wait: float, t_wrench: FloatArray,
                   stamps: FloatArray, values: FloatArray) -> EstimateColumns | None:
-    """What :func:`_pushed` returns, computed for all wrench samples at once (numpy).
+    """What :func:`pushed_estimates` returns, computed for all wrench samples at once (numpy).
 
     Only for the common case where each push adds a complete row of its own: finite wrench
     stamps, finite estimates with stamps increasing by more than the stamp tolerance (no
@@ -468,7 +471,7 @@ def _interpolated(buffer: EstimateBuffer, max_wait: float, t_wrench: FloatArray,
         nearest = np.minimum(t_wrench - t_e, t_l - t_wrench)
     age = np.full(n, np.nan)
     status = np.full(n, int(EstimateStatus.MISSING), dtype=np.int64)
-    rows = np.full((n, _N_VALUES), np.nan)
+    rows = np.full((n, N_VALUES), np.nan)
     # Held: the earlier one with nothing later, or the oldest when all are later.
     held_e = has_earlier & ~exact & ~has_later
     held_l = ~has_earlier & has_later

@@ -17,7 +17,9 @@ from collections import deque
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
-from .cutting import CuttingConfig, CuttingEstimator, CuttingOutput, EstimateBuffer, EstimateStatus
+from .cutting import CuttingEstimator
+from .cutting_config import CuttingConfig, CuttingOutput
+from .estimate_buffer import EstimateBuffer, EstimateStatus
 from .friction import ContactTracker, FrictionConfig, FrictionModel, FrictionOutput
 from .observer import ObserverConfig, ObserverOutput, VelocityObserver
 

@@ -5,8 +5,8 @@ from the state the previous piece left), so pieces give the same values as one w
 zero-lag velocity comes from :class:`.zero_lag_stream.ZeroLagStream` (equal to the whole run's
 to rounding); it gives a joint sample out once enough later ones are in, so a
 :class:`JointPiece` covers the first ``count`` joint samples not yet covered. The
-cutting stage is :func:`cutting.run` on each ready run of wrench samples with the estimates it
-can reach: a wrench sample at ``t`` is ready once an estimate stamped after ``t + max_wait``
+cutting stage is ``core.cutting_batch.run`` on each ready run of wrench samples with the
+estimates it can reach: a wrench sample at ``t`` is ready once an estimate stamped after ``t + max_wait``
 is in (the later ones cannot change it), and it reads at most the buffer's capacity of earlier
 estimates, so a window of twice that many before it gives the values of the whole run.
 
@@ -25,8 +25,10 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-from ..core import cutting
-from ..core.cutting import CuttingEstimator, CuttingSeries, drop_saturated
+from ..core import cutting_batch
+from ..core.cutting import CuttingEstimator
+from ..core.cutting_batch import CuttingSeries
+from ..core.cutting_config import drop_saturated
 from ..core.friction import ContactTracker, FrictionModel, FrictionRun
 from ..core.observer import ObserverRun, VelocityObserver
 from .whole_bag import Configs, puncture_stamp
@@ -416,6 +418,6 @@ class StreamingEstimator:
         first = int(np.searchsorted(stamps, t[lo] + self.configs.cutting.max_wait,
                                     side='right'))
         s0 = max(0, first - self._history)
-        return cutting.run(self.configs.cutting, t[lo:hi], self._wrench_f[lo:hi],
+        return cutting_batch.run(self.configs.cutting, t[lo:hi], self._wrench_f[lo:hi],
                            stamps[s0:], *(values[s0:, k] for k in range(5)),
                            contact_length=values[s0:, 5], estimator=self.core)

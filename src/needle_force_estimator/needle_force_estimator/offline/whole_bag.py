@@ -26,8 +26,9 @@ import numpy.typing as npt
 from needle_common.param_files import stage_parameters
 from needle_common.params import ParameterConfig
 
-from ..core import cutting, cutting_kernel, friction, friction_kernels, observer
-from ..core.cutting import CuttingConfig, CuttingSeries
+from ..core import cutting, cutting_batch, cutting_kernel, friction, friction_kernels, observer
+from ..core.cutting_batch import CuttingSeries
+from ..core.cutting_config import CuttingConfig
 from ..core.friction import ContactTracker, FrictionConfig
 from ..core.observer import ObserverConfig
 from ..core.pipeline import EstimatorPipeline
@@ -171,7 +172,7 @@ def estimate(configs: Configs, joint_stamps: npt.ArrayLike, joint_positions: npt
         fr = friction.run(stamps, v_rel, contact, configs.friction, position=vel_ok.position)
         f_ok = fr.valid
         core = cutting.CuttingEstimator(configs.cutting)
-        cut = cutting.run(configs.cutting, t_wrench, f_wrench, stamps[f_ok],
+        cut = cutting_batch.run(configs.cutting, t_wrench, f_wrench, stamps[f_ok],
                           vel_ok.position[f_ok], vel_ok.velocity_fast[f_ok],
                           vel_ok.velocity_slow[f_ok], vel_ok.acceleration[f_ok], fr.force[f_ok],
                           contact_length=fr.contact_length[f_ok], estimator=core)

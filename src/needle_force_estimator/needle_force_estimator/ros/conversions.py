@@ -20,7 +20,7 @@ from std_msgs.msg import Header
 
 from needle_msgs.msg import CuttingForce, FrictionEstimate, VelocityEstimate
 
-from ..core.cutting import CuttingOutput
+from ..core.cutting_config import CuttingOutput
 from ..core.friction import FrictionOutput
 from ..core.observer import ObserverOutput
 from ..offline.estimate_cdr import MessageCodec

@@ -26,7 +26,7 @@ from needle_common.ros_support import (
 )
 from needle_msgs.msg import CuttingForce, FrictionEstimate, VelocityEstimate
 
-from ..core.cutting import CuttingConfig
+from ..core.cutting_config import CuttingConfig
 from ..core.pipeline import CuttingResult, CuttingStage
 from .conversions import FRICTION, VELOCITY, cutting_cdr, estimate_sample
 from .live_node import EstimatorNode

@@ -23,7 +23,7 @@ from needle_common.diagnostics import NodeDiagnostics, arrival
 from needle_common.input_monitor import InputMonitor
 from needle_common.ros_support import DropCounter, estimate_qos, sensor_qos
 
-from ..core.cutting import saturated
+from ..core.cutting_config import saturated
 from .conversions import JointStateReader, Token, token_sec, wrench_sample
 
 # Input QoS can be set per topic: qos_overrides./needle/joint_states.subscription.depth etc.

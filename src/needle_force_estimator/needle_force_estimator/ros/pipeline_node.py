@@ -34,7 +34,7 @@ from needle_common.ros_support import (
 )
 from needle_msgs.msg import FrictionEstimate, VelocityEstimate
 
-from ..core.cutting import CuttingConfig
+from ..core.cutting_config import CuttingConfig
 from ..core.friction import FrictionConfig
 from ..core.observer import ObserverConfig
 from ..core.pipeline import EstimatorPipeline
