@@ -6,9 +6,10 @@ zero-lag velocity comes from :class:`.zero_lag_stream.ZeroLagStream` (equal to t
 to rounding); it gives a joint sample out once enough later ones are in, so a
 :class:`JointPiece` covers the first ``count`` joint samples not yet covered. The
 cutting stage is ``core.cutting_batch.run`` on each ready run of wrench samples with the
-estimates it can reach: a wrench sample at ``t`` is ready once an estimate stamped after ``t + max_wait``
-is in (the later ones cannot change it), and it reads at most the buffer's capacity of earlier
-estimates, so a window of twice that many before it gives the values of the whole run.
+estimates it can reach: a wrench sample at ``t`` is ready once an estimate stamped after
+``t + max_wait`` is in (the later ones cannot change it), and it reads at most the buffer's
+capacity of earlier estimates, so a window of twice that many before it gives the values of the
+whole run.
 
 That holds when estimate stamps increase and wrench stamps do not decrease (as in any
 recording of a running robot). Otherwise :class:`NotStreamableError` is raised and the caller runs
