@@ -19,7 +19,7 @@ from needle_force_estimator.core.cutting_config import (  # noqa: E402
     drop_saturated,
     saturated,
 )
-from needle_force_estimator.core.friction import FrictionConfig  # noqa: E402
+from needle_force_estimator.core.friction_config import FrictionConfig  # noqa: E402
 from needle_force_estimator.core.observer import ObserverConfig, VelocityObserver  # noqa: E402
 from needle_force_estimator.core.pipeline import EstimatorPipeline  # noqa: E402
 from needle_force_estimator.offline import whole_bag as offline  # noqa: E402

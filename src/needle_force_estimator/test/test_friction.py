@@ -13,10 +13,9 @@ from scipy.integrate import quad, solve_ivp
 from needle_common.param_files import config_dir, load_parameter_file
 from needle_common.params import ConfigError, check_unknown
 from needle_force_estimator.core import friction as fr
+from needle_force_estimator.core.contact import ContactTracker
 from needle_force_estimator.core.friction import (
     MIN_CONTACT_LENGTH,
-    ContactTracker,
-    FrictionConfig,
     FrictionModel,
     beta_iii_a,
     beta_iii_b,
@@ -25,10 +24,10 @@ from needle_force_estimator.core.friction import (
     model_ii_steady_state,
     normal_load_iii_a,
     normal_load_iii_b,
-    plateau_intensity,
     run,
     stribeck,
 )
+from needle_force_estimator.core.friction_config import MODELS, FrictionConfig, plateau_intensity
 
 W = 0.0025
 LAMBDAS = (0.5, 1.5, 2.5, 5.0)
@@ -247,7 +246,7 @@ def test_batch_equals_per_sample() -> None:
     v[[10, 20]] = np.nan
     length[30] = np.inf
     stamps[3000:] -= 2.0
-    for model in fr.MODELS:
+    for model in MODELS:
         cfg = _config(model=model, contact_mode='tracked')
         batch = run(stamps, v, length, cfg)
         friction = FrictionModel(cfg)
@@ -313,7 +312,7 @@ def test_no_contact_clears_state() -> None:
         assert model.bristle_state == 0.0
 
 
-@pytest.mark.parametrize('model', fr.MODELS)
+@pytest.mark.parametrize('model', MODELS)
 def test_adversarial_inputs_stay_finite_and_bounded(model: str) -> None:
     cfg = _config(model=model, contact_mode='tracked')
     bound = cfg.mu_s / cfg.sigma0

@@ -18,7 +18,8 @@ from scipy.optimize import brentq
 
 from needle_common.params import ConfigError
 from needle_force_estimator.core import friction, observer
-from needle_force_estimator.core.friction import FrictionConfig, FrictionModel
+from needle_force_estimator.core.friction import FrictionModel
+from needle_force_estimator.core.friction_config import PAPER_OPTIONS, FrictionConfig
 
 MODEL_II = FrictionConfig(model='II', sigma0=1344.0, sigma1=463.0, sigma2=16.0, mu_s=0.735,
                           mu_c=0.034, alpha=92.0, contact_mode='fixed', contact_length=0.076,
@@ -403,7 +404,7 @@ def test_defaults_are_the_suites_estimator_once_the_tissue_is_known() -> None:
         assert (known.drive, known.source, known.fallback, known.notice) == \
             ('displacement', 'fast', False, '')
         assert known.velocity_filter == 0.002 and known.displacement_deadband < 0.0
-    paper = FrictionConfig(**friction.PAPER_OPTIONS)  # type: ignore[arg-type]
+    paper = FrictionConfig(**PAPER_OPTIONS)  # type: ignore[arg-type]
     # the declared values survive a round trip (a node's parameters, a FITTED file)
     assert FrictionConfig.from_parameters({**unknown.to_parameters(),
                                            'tissue_damping': 50.0}).drive == 'displacement'

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from needle_force_estimator.core import friction
-from needle_force_estimator.core.friction import FrictionConfig
+from needle_force_estimator.core.contact import ContactTracker
+from needle_force_estimator.core.friction_config import FrictionConfig
 from needle_force_estimator.core.observer import ObserverConfig
 from needle_force_estimator.identify import fit as ident
 
@@ -106,7 +106,7 @@ def test_bad_recordings_are_refused(varying):
         ident.check_identification(
             ident.Recording(moving.name, moving.stamps, moving.position, moving.velocity_fast,
                             moving.velocity_slow, moving.acceleration, moving.force_z,
-                            friction.ContactTracker(outside).contact_lengths(moving.position),
+                            ContactTracker(outside).contact_lengths(moving.position),
                             MASS, moving.joint_stamps, moving.joint_positions), outside)
 
 

@@ -24,7 +24,7 @@ except ImportError:  # run straight from the source tree
 
 from needle_force_estimator import bag as bagio  # noqa: E402
 from needle_force_estimator.core import observer  # noqa: E402
-from needle_force_estimator.core.friction import FrictionConfig  # noqa: E402
+from needle_force_estimator.core.friction_config import FrictionConfig  # noqa: E402
 from needle_force_estimator.offline import whole_bag as offline  # noqa: E402
 from needle_force_estimator.offline.stream import StreamingEstimator  # noqa: E402
 from needle_force_estimator.offline.zero_lag_stream import ZeroLagStream, settle  # noqa: E402

@@ -74,9 +74,16 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-from needle_common.params import ConfigError, ParameterConfig, check_range, param
+from needle_common.params import ConfigError
 
 from ..compiled.jit import COMPILED
+from .friction_config import (
+    DEADBAND_SLOT,
+    MIN_ENCODER_STEP,
+    FrictionConfig,
+    FrictionOutput,
+    FrictionRun,
+)
 from .friction_kernels import KERNEL as _COMPILED_KERNEL
 from .friction_kernels import KERNEL_DISPLACEMENT as _COMPILED_DISPLACEMENT
 from .friction_kernels import (
@@ -87,34 +94,23 @@ from .friction_kernels import (
     RESET,
     SAMPLE,
     SAMPLE_DISPLACEMENT,
-    _bristle_step,
-    _sign,
     beta_iii_a,
     beta_iii_b,
+    bristle_step,
     load_sample_displacement,
     normal_load_iii_a,
     normal_load_iii_b,
+    sign_of,
     stribeck,
 )
 
 __all__ = [
     'COMPILED',
-    'BRISTLE_DRIVES',
-    'CONTACT_MODES',
-    'DAMPING_RATES',
-    'PAPER_OPTIONS',
     'ConfigError',
     'EncoderCount',
-    'ContactTracker',
-    'FrictionConfig',
     'FrictionModel',
-    'FrictionOutput',
-    'FrictionRun',
     'MAX_GROWTH_EXPONENT',
     'MIN_CONTACT_LENGTH',
-    'MODELS',
-    'TISSUE_ENGAGEMENTS',
-    'VELOCITY_SOURCES',
     'beta_iii_a',
     'beta_iii_b',
     'fit_karnopp',
@@ -122,40 +118,12 @@ __all__ = [
     'model_ii_steady_state',
     'normal_load_iii_a',
     'normal_load_iii_b',
-    'plateau_intensity',
     'run',
     'stribeck',
 ]
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
-
-#: Accepted values of the ``model`` parameter, in kernel code order.
-MODELS = ('I', 'II', 'III-A', 'III-B', 'karnopp')
-CONTACT_MODES = ('fixed', 'tracked', 'detected')
-#: 'auto': 'fast' with displacement-driven bristles, 'slow' (001) with velocity-driven ones.
-VELOCITY_SOURCES = ('auto', 'slow', 'fast')
-#: What drives the bristle state: the velocity estimate (the papers) or the encoder displacement;
-#: 'auto': the displacement once the tissue is known (a tissue state identified, or declared
-#: rigid), else the papers' velocity (:attr:`FrictionConfig.fallback`).
-BRISTLE_DRIVES = ('auto', 'velocity', 'displacement')
-#: Where the bristle damping's dz/dt comes from (displacement drive).
-DAMPING_RATES = ('velocity', 'step')
-#: How much of the tissue body the friction drags: the part along the contact, or all of it.
-TISSUE_ENGAGEMENTS = ('contact', 'whole')
-#: The papers' estimator (001, 002): the bristle state integrates 001's slow-observer velocity,
-#: no encoder velocity, no tissue state. Merged over a config it gives the published model; the
-#: ``paper_*.yaml`` presets carry the same keys.
-PAPER_OPTIONS: dict[str, object] = {'bristle_drive': 'velocity', 'velocity_source': 'slow',
-                                    'velocity_filter': 0.0, 'displacement_deadband': 0.0}
-#: A position step at most this small [m] is no encoder step (float rounding of a count).
-MIN_ENCODER_STEP = 1e-12
-#: Index of the deadband in the displacement kernel's parameter vector (friction_kernels).
-DEADBAND_SLOT = 14
-
-
-
-
 
 class _Python(NamedTuple):
     """The composed model functions as plain Python (the per-sample path; tests call them)."""
@@ -165,29 +133,10 @@ class _Python(NamedTuple):
     sample: Callable[..., tuple[int, float, float, float]]
 
 
-_PY = _Python(MODEL_I_SPLIT, _bristle_step, SAMPLE)
+_PY = _Python(MODEL_I_SPLIT, bristle_step, SAMPLE)
 
 
 # --------------------------------------------------------------------------- public helpers
-
-
-def plateau_intensity(model: str, reference_length: float, ramp_width: float) -> float:
-    """Plateau intensity f [1/m] such that ``F_n(reference_length) = 1``.
-
-    Args:
-        model: One of :data:`MODELS`; models other than III-A/III-B have F_n = 1 and give 1.0.
-        reference_length: Identification contact length L_id [m] (> 0).
-        ramp_width: w [m] (> 0).
-
-    Returns:
-        f [1/m] (1.0 for models with a constant load).
-
-    """
-    if model == 'III-A':
-        return 1.0 / normal_load_iii_a(reference_length, ramp_width, 1.0)
-    if model == 'III-B':
-        return 1.0 / normal_load_iii_b(reference_length, ramp_width, 1.0)
-    return 1.0
 
 
 def model_i_force(
@@ -246,7 +195,7 @@ def model_ii_steady_state(
         Friction force [N].
 
     """
-    return normal_load * (_sign(v) * stribeck(v, mu_s, mu_c, alpha) + sigma2 * v)
+    return normal_load * (sign_of(v) * stribeck(v, mu_s, mu_c, alpha) + sigma2 * v)
 
 
 def fit_karnopp(v: npt.ArrayLike, force: npt.ArrayLike) -> tuple[float, float]:
@@ -288,188 +237,6 @@ def fit_karnopp(v: npt.ArrayLike, force: npt.ArrayLike) -> tuple[float, float]:
 # --------------------------------------------------------------------------- configuration
 
 @dataclass(frozen=True)
-class FrictionConfig(ParameterConfig):
-    """Parameters of the friction estimator node (``friction_estimator``).
-
-    Defaults: Model III-B, 002 Table 4 case 1 (needle A, tissue A), lambda = 5, w = 2.5 mm,
-    identification through a 76 mm phantom. The paper does not tabulate its Karnopp fit; the
-    default ``C = mu_c``, ``B = sigma2`` is the sliding asymptote of the same curve. Each
-    field's unit, range and description are its :func:`~.params.param` schema entry
-    (``FrictionConfig.schema()``; tabulated in ``docs/parameters.md``).
-    """
-
-    model: str = param('III-B', '', 'Friction model.', choices=MODELS)
-    sigma0: float = param(1203.0, 'N/m', 'Bristle stiffness sigma0.', low=0.0, low_open=True)
-    sigma1: float = param(374.0, 'N s/m', 'Bristle damping sigma1.', low=0.0)
-    sigma2: float = param(14.0, 'N s/m', 'Viscous coefficient sigma2.', low=0.0)
-    mu_s: float = param(0.788, 'N', 'Normalised static friction (>= mu_c).', low=0.0)
-    mu_c: float = param(0.033, 'N', 'Normalised Coulomb friction.', low=0.0, low_open=True,
-                        reason='g(v) >= mu_c divides sigma0 |v|')
-    alpha: float = param(88.0, 's/m', 'Stribeck decay.', low=0.0)
-    shape_exponent: float = param(5.0, '-', 'lambda of the load profile psi = zeta^lambda.',
-                                  low=0.0, low_open=True, name='lambda')
-    ramp_width: float = param(0.0025, 'm', 'Ramp width w of the load profile.',
-                              low=0.0, low_open=True)
-    reference_length: float = param(0.076, 'm', 'L_id: contact length at which F_n = 1 '
-                                    '(III-A, III-B).', low=0.0, low_open=True)
-    karnopp_coulomb: float = param(0.033, 'N', 'Coulomb level C of the Karnopp model.', low=0.0)
-    # any sign: a least-squares fit over a strong Stribeck drop can give B < 0 (002)
-    karnopp_viscous: float = param(14.0, 'N s/m', 'Viscous slope B of the Karnopp model '
-                                   '(any sign).')
-    contact_mode: str = param('fixed', '', "'fixed' (contact_length), 'tracked' (from the "
-                              "position and entry_position) or 'detected' (entry from the first "
-                              'puncture the cutting estimator reports).', choices=CONTACT_MODES)
-    contact_length: float = param(0.076, 'm', "Contact length in 'fixed' mode "
-                                  "(> 1e-6 m when 'fixed').", low=0.0)
-    entry_position: float = param(0.0, 'm', 'Insertion position at which the tip reaches the '
-                                  'tissue surface.')
-    tissue_thickness: float = param(0.076, 'm', 'Tissue thickness along the path; '
-                                    '0 = semi-infinite.', low=0.0, reason='0 = semi-infinite')
-    velocity_source: str = param('auto', '', "Observer output driving the model: 'fast' (v_f, "
-                                 "the needle velocity; a tissue state supplies the tissue's), "
-                                 "'slow' (v_s, 001's relative velocity: the papers) or 'auto' "
-                                 "('fast' with bristle_drive 'displacement', else 'slow').",
-                                 choices=VELOCITY_SOURCES)
-    bristle_drive: str = param('auto', '', "'displacement': the bristle state follows the "
-                               'encoder displacement (no lag), the velocity enters only g(v), '
-                               "sigma1 dz/dt and sigma2 v (Models II, III-A, III-B); 'velocity': "
-                               "it integrates the velocity estimate (the papers); 'auto': "
-                               "'displacement' when tissue_damping >= 0 (a tissue state "
-                               "identified, or 0 = rigid tissue), else 'velocity' with 001's "
-                               'slow velocity (the tissue may move and no state is known: the '
-                               "papers' estimator is the safe one).",
-                               choices=BRISTLE_DRIVES)
-    tissue_stiffness: float = param(0.0, 'N/m', 'k_t of the tissue dragged by the friction '
-                                    "(massless Kelvin-Voigt body; bristle_drive 'displacement' "
-                                    'only).', low=0.0)
-    tissue_damping: float = param(-1.0, 'N s/m', 'c_t of that tissue body (identify fits it); '
-                                  '0 = rigid tissue (no tissue state); < 0 = not known (the '
-                                  "default: bristle_drive 'auto' runs the papers' estimator).",
-                                  low=-1.0, reason='-1 = not known, 0 = rigid tissue')
-    displacement_deadband: float = param(-1.0, 'm', 'Width of the play operator on the encoder '
-                                         "position that drives the bristles ('displacement'): "
-                                         'one encoder count, so a servo dither within it is no '
-                                         'motion; < 0 = learnt from the data (the smallest '
-                                         'nonzero position step seen so far); 0 = the raw '
-                                         'encoder.', low=-1.0, high=0.01,
-                                         reason='-1 = learnt, 0 = the raw encoder position')
-    damping_rate: str = param('velocity', '', "dz/dt of the bristle damping sigma1 dz/dt "
-                              "('displacement'): 'velocity' from the velocity estimate at the "
-                              "new state, 'step' the state's own change over the sample step "
-                              '(no velocity lag: the choice for a causal velocity).',
-                              choices=DAMPING_RATES)
-    velocity_filter: float = param(0.002, 's', "Time constant of the encoder velocity "
-                                   "('displacement' only): > 0, the velocity terms take the "
-                                   'encoder displacement per step through a first-order '
-                                   "low-pass of this time constant instead of the observer's "
-                                   'velocity (far less lag live); 0 = the velocity given.',
-                                   low=0.0, high=1.0,
-                                   reason="0 = the observer's velocity")
-    tissue_engagement: str = param('contact', '', "'contact': k_t and c_t are the whole "
-                                   "tissue_thickness's and scale with the contact length (only "
-                                   "the tissue along the shaft is dragged); 'whole': constant "
-                                   '(also with tissue_thickness 0).', choices=TISSUE_ENGAGEMENTS)
-
-    def __post_init__(self) -> None:
-        """Validate and normalise the whole set (raises ConfigError)."""
-        self.validate_schema()
-        if self.tissue_stiffness > 0.0 and not self.tissue_damping > 0.0:
-            raise ConfigError(
-                f'tissue_damping={self.tissue_damping}: must be > 0 when tissue_stiffness='
-                f'{self.tissue_stiffness} > 0 (a massless tissue body needs damping)'
-            )
-        if self.tissue_damping > 0.0 and self.drive != 'displacement':
-            raise ConfigError(
-                f'tissue_damping={self.tissue_damping}: the tissue state needs '
-                "bristle_drive='displacement' (set tissue_damping: 0.0 for the papers' models)"
-            )
-        check_range('mu_s', self.mu_s, at_least=self.mu_c,
-                    reason=f'static friction must be >= mu_c={self.mu_c}')
-        if self.contact_mode == 'fixed' and not self.contact_length > MIN_CONTACT_LENGTH:
-            raise ConfigError(
-                f'contact_length={self.contact_length}: must be > {MIN_CONTACT_LENGTH} '
-                "when contact_mode='fixed' (a zero fixed contact gives no friction)"
-            )
-
-    @property
-    def drive(self) -> str:
-        """The bristle drive in use: ``bristle_drive`` with 'auto' resolved."""
-        if self.bristle_drive != 'auto':
-            return self.bristle_drive
-        return 'displacement' if self.tissue_damping >= 0.0 else str(
-            PAPER_OPTIONS['bristle_drive'])
-
-    @property
-    def source(self) -> str:
-        """The velocity in use: ``velocity_source``, 'auto' resolved (:data:`VELOCITY_SOURCES`)."""
-        if self.velocity_source != 'auto':
-            return self.velocity_source
-        return 'fast' if self.drive == 'displacement' else str(PAPER_OPTIONS['velocity_source'])
-
-    @property
-    def fallback(self) -> bool:
-        """True when ``bristle_drive: auto`` falls back to the papers' estimator.
-
-        No tissue state is known (``tissue_damping < 0``); the nodes say so at start.
-        """
-        return self.bristle_drive == 'auto' and self.drive == 'velocity'
-
-    @property
-    def notice(self) -> str:
-        """What a node says at start about its estimator ('' for a known tissue)."""
-        if not self.fallback:
-            return ''
-        return ("no tissue state is known (tissue_damping < 0): the tissue may move with the "
-                "needle, so the friction runs the papers' estimator (001's slow velocity, "
-                'velocity-driven bristles); identify fits a tissue state (its output file runs '
-                "the suite's estimator), or set tissue_damping: 0.0 for tissue that does not "
-                'move')
-
-    @property
-    def model_code(self) -> int:
-        """Index of the model in :data:`MODELS` (the kernel's model code)."""
-        return MODELS.index(self.model)
-
-    @property
-    def intensity(self) -> float:
-        """Plateau intensity f [1/m] giving ``F_n(reference_length) = 1``."""
-        return plateau_intensity(self.model, self.reference_length, self.ramp_width)
-
-
-# --------------------------------------------------------------------------- runtime classes
-
-
-class FrictionOutput(NamedTuple):
-    """One friction sample.
-
-    Attributes:
-        force: Friction force F_f [N], with the sign of the motion it resists.
-        bristle_state: Mean bristle deflection z [m].
-        normal_load: Normalised normal load F_n [-].
-        contact_length: Contact length L [m] used.
-        relative_velocity: Relative velocity v [m/s] used.
-
-    """
-
-    force: float
-    bristle_state: float
-    normal_load: float
-    contact_length: float
-    relative_velocity: float
-
-
-class FrictionRun(NamedTuple):
-    """Batch friction output, one entry per input sample (NaN where ``valid`` is False)."""
-
-    force: FloatArray
-    bristle_state: FloatArray
-    normal_load: FloatArray
-    contact_length: FloatArray
-    relative_velocity: FloatArray
-    reset: BoolArray
-    valid: BoolArray
-
-
 class EncoderCount:
     """One encoder count learnt from the positions: the smallest nonzero step seen so far.
 
@@ -753,73 +520,3 @@ def run(
 
     """
     return FrictionModel(config).process(stamps, relative_velocity, contact_length, position)
-
-
-class ContactTracker:
-    """Shaft length in contact with the tissue, from the insertion position.
-
-    - ``'fixed'``: always ``contact_length`` (the identification set-up: the needle passes
-      through a phantom of known thickness).
-    - ``'tracked'``: ``L = clip(position - entry_position, 0, tissue_thickness)``, the cap only
-      when ``tissue_thickness > 0`` (the tip has left through the far face; L stays at the
-      thickness until it re-enters on retraction).
-    - ``'detected'``: as ``'tracked'`` with the entry position set at run time by
-      :meth:`set_entry` (e.g. when the cutting estimator detects the puncture); 0 until then.
-
-    Args:
-        config: Friction parameters (the contact fields are used).
-
-    """
-
-    def __init__(self, config: FrictionConfig | None = None) -> None:
-        """Create a tracker; in ``'detected'`` mode no entry is known yet."""
-        self._config = config if config is not None else FrictionConfig()
-        self._mode = self._config.contact_mode
-        self._thickness = self._config.tissue_thickness
-        self._entry: float | None = (
-            None if self._mode == 'detected' else self._config.entry_position
-        )
-
-    @property
-    def entry_position(self) -> float | None:
-        """Insertion position [m] of the tissue surface, ``None`` while undetected."""
-        return self._entry
-
-    def set_entry(self, position: float) -> None:
-        """Set the insertion position [m] at which the tip entered the tissue.
-
-        Raises:
-            ConfigError: If the position is not finite.
-
-        """
-        self._entry = check_range('entry_position', position)
-
-    def clear_entry(self) -> None:
-        """Forget a detected entry (``'detected'`` mode: contact is 0 again until set)."""
-        if self._mode == 'detected':
-            self._entry = None
-
-    def contact_length(self, position: float) -> float:
-        """Return the contact length L [m] at an insertion position [m] (NaN if not finite)."""
-        if self._mode == 'fixed':
-            return self._config.contact_length
-        if not math.isfinite(position):
-            return math.nan
-        if self._entry is None:
-            return 0.0
-        length = position - self._entry
-        if length < 0.0:
-            return 0.0
-        if self._thickness > 0.0 and length > self._thickness:
-            return self._thickness
-        return length
-
-    def contact_lengths(self, positions: npt.ArrayLike) -> FloatArray:
-        """Vectorised :meth:`contact_length` (with the current entry) over positions [m]."""
-        position_array = np.asarray(positions, dtype=np.float64)
-        if self._mode == 'fixed':
-            return np.full(position_array.shape, self._config.contact_length)
-        if self._entry is None:
-            return np.where(np.isfinite(position_array), 0.0, np.nan)
-        upper = self._thickness if self._thickness > 0.0 else np.inf
-        return np.clip(position_array - self._entry, 0.0, upper)

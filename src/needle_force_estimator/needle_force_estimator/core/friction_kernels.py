@@ -22,7 +22,7 @@ MIN_CONTACT_LENGTH = 1e-6
 #: Largest exponential growth exp(|c| dt) applied in one step when c < 0 (the clamp takes over).
 MAX_GROWTH_EXPONENT = 50.0
 
-# Model codes, in the order of friction.MODELS.
+# Model codes, in the order of friction_config.MODELS.
 MODEL_I = 0
 MODEL_II = 1
 MODEL_III_A = 2
@@ -159,7 +159,7 @@ def _model_i_shape(x: float) -> float:
     return 1.0 + math.expm1(-x) / x
 
 
-def _sign(v: float) -> float:
+def sign_of(v: float) -> float:
     """Sign of v, 0 at v = 0."""
     if v > 0.0:
         return 1.0
@@ -177,7 +177,7 @@ def _model_i(
     # 002 eq. 9 with F_n = 1, split as (mean bristle state z, force without sigma2 v):
     # z = sign(v) g/sigma0 [1 - g/(sigma0 L) (1 - exp(-sigma0 L/g))], F = sigma0 z.
     g = stribeck(v, mu_s, mu_c, alpha)
-    z = _sign(v) * g / sigma0 * _model_i_shape(sigma0 * length / g)
+    z = sign_of(v) * g / sigma0 * _model_i_shape(sigma0 * length / g)
     return z, sigma0 * z
 
 
@@ -193,9 +193,10 @@ def _distribution(model: int, length: float, lam: float, ramp_width: float, inte
     return 0.0, 1.0
 
 
-def _bristle_step(
+def bristle_step(
     z: float, v: float, dt: float, beta: float, sigma0: float, g: float, z_max: float
 ) -> tuple[float, float]:
+    """One step of the bristle state: ``(z, dz/dt)`` at its end (math.md, exact update)."""
     # Exact update of dz/dt = v - c z, c = sigma0 |v|/g - beta v, v held over dt (math.md);
     # returns (z, dz/dt at the end of the step). |z| <= z_max (LuGre invariant set).
     c = sigma0 * abs(v) / g - beta * v
@@ -255,13 +256,13 @@ def _sample(
     if length <= MIN_CONTACT_LENGTH:
         return status, 0.0, 0.0, 0.0
     if model == MODEL_KARNOPP:
-        return status, 0.0, coulomb * _sign(v) + viscous * v, 1.0
+        return status, 0.0, coulomb * sign_of(v) + viscous * v, 1.0
     if model == MODEL_I:
         z_mean, force = _model_i(v, length, sigma0, mu_s, mu_c, alpha)
         return status, z_mean, force + sigma2 * v, 1.0
     beta, load = _distribution(model, length, lam, ramp_width, intensity)
     g = stribeck(v, mu_s, mu_c, alpha)
-    z, z_dot = _bristle_step(z, v, dt, beta, sigma0, g, mu_s / sigma0)
+    z, z_dot = bristle_step(z, v, dt, beta, sigma0, g, mu_s / sigma0)
     # 002 eq. 11/19: F = F_n (sigma0 z + sigma1 dz/dt + sigma2 v).
     return status, z, load * (sigma0 * z + sigma1 * z_dot + sigma2 * v), load
 
@@ -325,7 +326,7 @@ def _displacement_force(
     # at the new state. Returns (z, force).
     g = stribeck(vr, mu_s, mu_c, alpha)
     z_max = mu_s / sigma0
-    z_new, _ = _bristle_step(z, dr, 1.0, beta, sigma0, g, z_max)
+    z_new, _ = bristle_step(z, dr, 1.0, beta, sigma0, g, z_max)
     if rate_by_step and dt > 0.0:
         z_dot = (z_new - z) / dt
     else:
@@ -514,8 +515,8 @@ def _kernel_displacement(
 
 #: The compiled family (numba dispatchers; the Python functions without numba).
 _COMPILED = compile_family(globals(), (
-    'stribeck', '_sign', '_model_i_shape', 'beta_iii_a', 'beta_iii_b', 'normal_load_iii_a',
-    'normal_load_iii_b', '_model_i', '_distribution', '_bristle_step', '_sample', '_kernel',
+    'stribeck', 'sign_of', '_model_i_shape', 'beta_iii_a', 'beta_iii_b', 'normal_load_iii_a',
+    'normal_load_iii_b', '_model_i', '_distribution', 'bristle_step', '_sample', '_kernel',
     '_displacement_force', '_tissue_residual', '_sample_displacement', '_kernel_displacement'))
 #: The batch kernel, compiled: ``KERNEL(stamps, velocities, lengths, state, params, out, flags)``.
 KERNEL = _COMPILED['_kernel']

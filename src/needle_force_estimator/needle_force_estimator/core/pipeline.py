@@ -17,10 +17,12 @@ from collections import deque
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
+from .contact import ContactTracker
 from .cutting import CuttingEstimator
 from .cutting_config import CuttingConfig, CuttingOutput
 from .estimate_buffer import EstimateBuffer, EstimateStatus
-from .friction import ContactTracker, FrictionConfig, FrictionModel, FrictionOutput
+from .friction import FrictionModel
+from .friction_config import FrictionConfig, FrictionOutput
 from .observer import ObserverConfig, ObserverOutput, VelocityObserver
 
 

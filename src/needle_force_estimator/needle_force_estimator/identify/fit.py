@@ -4,8 +4,9 @@ Pure core of the ``identify`` tool (no rclpy). The data of one bag become a :cla
 the joint positions go through the existing observer core (:func:`observer.run`, as the offline
 path of ``process_bag`` does), and at every wrench sample it holds the needle velocity ``v_f``,
 the slow-observer velocity ``v_s``, the acceleration estimate ``a``, the contact length from the
-friction config's contact geometry (:class:`friction.ContactTracker`) and the measured friction
-``F_int = force.z - m*a`` (math.md, Conventions; the tip is outside the tissue, so no cutting).
+friction config's contact geometry (:class:`~..core.contact.ContactTracker`) and the measured
+friction ``F_int = force.z - m*a`` (math.md, Conventions; the tip is outside the tissue, so no
+cutting).
 
 Fitting (math.md "Identification and scoring"): output error. The model's friction trajectory is
 simulated from the measured motion with the existing friction core (:func:`friction.run`, the
@@ -38,7 +39,8 @@ from scipy.optimize import least_squares, nnls
 from needle_common.params import ConfigError
 
 from ..core import friction, observer
-from ..core.friction import ContactTracker, FrictionConfig
+from ..core.contact import ContactTracker
+from ..core.friction_config import FrictionConfig
 from ..core.observer import ObserverConfig
 
 __all__ = [

@@ -27,10 +27,12 @@ import numpy as np
 import numpy.typing as npt
 
 from ..core import cutting_batch
+from ..core.contact import ContactTracker
 from ..core.cutting import CuttingEstimator
 from ..core.cutting_batch import CuttingSeries
 from ..core.cutting_config import drop_saturated
-from ..core.friction import ContactTracker, FrictionModel, FrictionRun
+from ..core.friction import FrictionModel
+from ..core.friction_config import FrictionRun
 from ..core.observer import ObserverRun, VelocityObserver
 from .whole_bag import Configs, puncture_stamp
 from .zero_lag_stream import ZeroLagStream

@@ -27,9 +27,10 @@ from needle_common.param_files import stage_parameters
 from needle_common.params import ParameterConfig
 
 from ..core import cutting, cutting_batch, cutting_kernel, friction, friction_kernels, observer
+from ..core.contact import ContactTracker
 from ..core.cutting_batch import CuttingSeries
 from ..core.cutting_config import CuttingConfig
-from ..core.friction import ContactTracker, FrictionConfig
+from ..core.friction_config import FrictionConfig, FrictionRun
 from ..core.observer import ObserverConfig
 from ..core.pipeline import EstimatorPipeline
 
@@ -106,7 +107,7 @@ class Estimates(NamedTuple):
     joint_valid: npt.NDArray[np.bool_]
     velocity: observer.ObserverRun
     friction_valid: npt.NDArray[np.bool_]
-    friction: friction.FrictionRun
+    friction: FrictionRun
     cutting: CuttingSeries
     entry_position: float | None
 
@@ -167,7 +168,7 @@ def estimate(configs: Configs, joint_stamps: npt.ArrayLike, joint_positions: npt
     tracker = ContactTracker(configs.friction)
     contact = tracker.contact_lengths(vel_ok.position)  # 'detected': none until the entry
 
-    def stages(contact: FloatArray) -> tuple[friction.FrictionRun, CuttingSeries,
+    def stages(contact: FloatArray) -> tuple[FrictionRun, CuttingSeries,
                                              cutting.CuttingEstimator]:
         fr = friction.run(stamps, v_rel, contact, configs.friction, position=vel_ok.position)
         f_ok = fr.valid
@@ -268,7 +269,7 @@ def _estimate_per_sample(configs: Configs, t_joint: FloatArray, q_joint: FloatAr
                                     vel_cols[:, 3], vel_cols[:, 4].astype(bool),
                                     np.ones(vel_cols.shape[0], dtype=bool))
     fr_cols = np.array(fr_rows, dtype=np.float64).reshape(-1, 7)
-    fr = friction.FrictionRun(fr_cols[:, 0], fr_cols[:, 1], fr_cols[:, 2], fr_cols[:, 3],
+    fr = FrictionRun(fr_cols[:, 0], fr_cols[:, 1], fr_cols[:, 2], fr_cols[:, 3],
                               fr_cols[:, 4], fr_cols[:, 5].astype(bool),
                               fr_cols[:, 6].astype(bool))
     return Estimates(joint_valid, velocity_run, np.array(fr_valid, dtype=bool), fr,

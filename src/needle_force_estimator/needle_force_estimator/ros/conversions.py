@@ -21,7 +21,7 @@ from std_msgs.msg import Header
 from needle_msgs.msg import CuttingForce, FrictionEstimate, VelocityEstimate
 
 from ..core.cutting_config import CuttingOutput
-from ..core.friction import FrictionOutput
+from ..core.friction_config import FrictionOutput
 from ..core.observer import ObserverOutput
 from ..offline.estimate_cdr import MessageCodec
 

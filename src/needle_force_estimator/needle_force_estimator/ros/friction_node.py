@@ -20,7 +20,7 @@ from needle_common.ros_support import (
 )
 from needle_msgs.msg import CuttingForce, FrictionEstimate, VelocityEstimate
 
-from ..core.friction import FrictionConfig
+from ..core.friction_config import FrictionConfig
 from ..core.observer import ObserverOutput
 from ..core.pipeline import FrictionStage
 from .conversions import CUTTING, VELOCITY, estimate_sample, friction_cdr

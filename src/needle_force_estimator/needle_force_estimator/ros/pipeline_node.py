@@ -35,7 +35,7 @@ from needle_common.ros_support import (
 from needle_msgs.msg import FrictionEstimate, VelocityEstimate
 
 from ..core.cutting_config import CuttingConfig
-from ..core.friction import FrictionConfig
+from ..core.friction_config import FrictionConfig
 from ..core.observer import ObserverConfig
 from ..core.pipeline import EstimatorPipeline
 from ..offline.whole_bag import STAGES, stage_names
