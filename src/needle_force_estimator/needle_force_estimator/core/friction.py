@@ -68,7 +68,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -234,9 +233,6 @@ def fit_karnopp(v: npt.ArrayLike, force: npt.ArrayLike) -> tuple[float, float]:
     return float(solution[0]), float(solution[1])
 
 
-# --------------------------------------------------------------------------- configuration
-
-@dataclass(frozen=True)
 class EncoderCount:
     """One encoder count learnt from the positions: the smallest nonzero step seen so far.
 

@@ -9,6 +9,7 @@ are in :mod:`.friction` and described in ``docs/models.md``.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -80,6 +81,7 @@ def plateau_intensity(model: str, reference_length: float, ramp_width: float) ->
     return 1.0
 
 
+@dataclass(frozen=True)
 class FrictionConfig(ParameterConfig):
     """Parameters of the friction estimator node (``friction_estimator``).
 
