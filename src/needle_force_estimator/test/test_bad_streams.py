@@ -20,7 +20,8 @@ from needle_force_estimator.core.cutting_config import (  # noqa: E402
     saturated,
 )
 from needle_force_estimator.core.friction_config import FrictionConfig  # noqa: E402
-from needle_force_estimator.core.observer import ObserverConfig, VelocityObserver  # noqa: E402
+from needle_force_estimator.core.observer import VelocityObserver  # noqa: E402
+from needle_force_estimator.core.observer_config import ObserverConfig  # noqa: E402
 from needle_force_estimator.core.pipeline import EstimatorPipeline  # noqa: E402
 from needle_force_estimator.offline import whole_bag as offline  # noqa: E402
 from needle_force_estimator.ros.conversions import JointIndex  # noqa: E402

@@ -10,13 +10,8 @@ import pytest
 
 from needle_common.param_files import config_dir, load_parameter_file
 from needle_common.params import ConfigError
-from needle_force_estimator.core.observer import (
-    ObserverConfig,
-    VelocityObserver,
-    psi,
-    run,
-    slow_fast_response,
-)
+from needle_force_estimator.core.observer import VelocityObserver, psi, run, slow_fast_response
+from needle_force_estimator.core.observer_config import ObserverConfig
 
 T = 1e-3
 

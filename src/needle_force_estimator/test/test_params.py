@@ -142,7 +142,7 @@ def test_schema_is_the_one_source_of_ranges() -> None:
     """Validation, descriptor ranges and range text come from the same field metadata."""
     from needle_force_estimator.core.cutting_config import CuttingConfig
     from needle_force_estimator.core.friction_config import FrictionConfig
-    from needle_force_estimator.core.observer import ObserverConfig
+    from needle_force_estimator.core.observer_config import ObserverConfig
 
     cutting = CuttingConfig.schema()
     assert cutting['max_wait'].ros_range() == (0.0, 1.0)

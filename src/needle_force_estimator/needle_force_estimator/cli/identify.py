@@ -148,7 +148,7 @@ def _read_bag(path: str, joint: str, joint_topic: str, wrench_topic: str) -> _Ba
 def _check_keys(params_file: str | Path) -> None:
     """Refuse a key no node declares (a misspelt parameter must not be silently ignored)."""
     from ..core.cutting_config import CuttingConfig
-    from ..core.observer import ObserverConfig
+    from ..core.observer_config import ObserverConfig
 
     known = {'velocity_observer': ObserverConfig.parameter_names(),
              'friction_estimator': FrictionConfig.parameter_names(),

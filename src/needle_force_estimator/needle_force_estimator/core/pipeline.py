@@ -23,7 +23,8 @@ from .cutting_config import CuttingConfig, CuttingOutput
 from .estimate_buffer import EstimateBuffer, EstimateStatus
 from .friction import FrictionModel
 from .friction_config import FrictionConfig, FrictionOutput
-from .observer import ObserverConfig, ObserverOutput, VelocityObserver
+from .observer import VelocityObserver
+from .observer_config import ObserverConfig, ObserverOutput
 
 
 class FrictionStage:

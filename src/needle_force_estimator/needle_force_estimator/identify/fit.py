@@ -41,7 +41,7 @@ from needle_common.params import ConfigError
 from ..core import friction, observer
 from ..core.contact import ContactTracker
 from ..core.friction_config import FrictionConfig
-from ..core.observer import ObserverConfig
+from ..core.observer_config import ObserverConfig
 
 __all__ = [
     'DYNAMIC_MODELS',

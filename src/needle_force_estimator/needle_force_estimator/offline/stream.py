@@ -33,7 +33,8 @@ from ..core.cutting_batch import CuttingSeries
 from ..core.cutting_config import drop_saturated
 from ..core.friction import FrictionModel
 from ..core.friction_config import FrictionRun
-from ..core.observer import ObserverRun, VelocityObserver
+from ..core.observer import VelocityObserver
+from ..core.observer_config import ObserverRun
 from .whole_bag import Configs, puncture_stamp
 from .zero_lag_stream import ZeroLagStream
 

@@ -31,7 +31,7 @@ from ..core.contact import ContactTracker
 from ..core.cutting_batch import CuttingSeries
 from ..core.cutting_config import CuttingConfig
 from ..core.friction_config import FrictionConfig, FrictionRun
-from ..core.observer import ObserverConfig
+from ..core.observer_config import ObserverConfig
 from ..core.pipeline import EstimatorPipeline
 
 FloatArray = npt.NDArray[np.float64]

@@ -27,13 +27,12 @@ import numpy.typing as npt
 
 from ..core.observer import (
     STEP_SAMPLES,
-    ObserverConfig,
-    ObserverRun,
     SegmentFilter,
     VelocityObserver,
     segment_filter,
     zero_lag_segment,
 )
+from ..core.observer_config import ObserverConfig, ObserverRun
 
 FloatArray = npt.NDArray[np.float64]
 

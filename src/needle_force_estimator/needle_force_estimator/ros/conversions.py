@@ -22,7 +22,7 @@ from needle_msgs.msg import CuttingForce, FrictionEstimate, VelocityEstimate
 
 from ..core.cutting_config import CuttingOutput
 from ..core.friction_config import FrictionOutput
-from ..core.observer import ObserverOutput
+from ..core.observer_config import ObserverOutput
 from ..offline.estimate_cdr import MessageCodec
 
 #: A sample's header: ``(sec, nanosec, frame_id)``.

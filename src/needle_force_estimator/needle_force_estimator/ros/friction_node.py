@@ -21,7 +21,7 @@ from needle_common.ros_support import (
 from needle_msgs.msg import CuttingForce, FrictionEstimate, VelocityEstimate
 
 from ..core.friction_config import FrictionConfig
-from ..core.observer import ObserverOutput
+from ..core.observer_config import ObserverOutput
 from ..core.pipeline import FrictionStage
 from .conversions import CUTTING, VELOCITY, estimate_sample, friction_cdr
 from .live_node import EstimatorNode

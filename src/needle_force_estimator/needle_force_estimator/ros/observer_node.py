@@ -20,7 +20,8 @@ from needle_common.ros_support import (
 )
 from needle_msgs.msg import VelocityEstimate
 
-from ..core.observer import ObserverConfig, VelocityObserver
+from ..core.observer import VelocityObserver
+from ..core.observer_config import ObserverConfig
 from .conversions import JointStateReader, velocity_cdr
 from .live_node import EstimatorNode
 

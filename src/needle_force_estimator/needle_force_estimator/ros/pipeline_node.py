@@ -36,7 +36,7 @@ from needle_msgs.msg import FrictionEstimate, VelocityEstimate
 
 from ..core.cutting_config import CuttingConfig
 from ..core.friction_config import FrictionConfig
-from ..core.observer import ObserverConfig
+from ..core.observer_config import ObserverConfig
 from ..core.pipeline import EstimatorPipeline
 from ..offline.whole_bag import STAGES, stage_names
 from . import cutting_node, friction_node
