@@ -27,9 +27,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--starts', type=int, default=3, help='starts of the timed fit')
     args = parser.parse_args()
+    from needle_force_estimator import identify as ident
     from needle_force_estimator.core.friction_config import FrictionConfig
     from needle_force_estimator.core.observer_config import ObserverConfig
-    from needle_force_estimator.identify import fit as ident
     from needle_robot_sim.simulator import Simulator, load_preset
 
     sim = Simulator({**load_preset(PRESET), 'seed': 1})

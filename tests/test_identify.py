@@ -21,10 +21,10 @@ import yaml
 from rclpy.parameter_client import AsyncParameterClient
 
 from needle_force_estimator import bag as bagio
+from needle_force_estimator import identify as ident
 from needle_force_estimator.core import friction
 from needle_force_estimator.core.friction_config import FrictionConfig
 from needle_force_estimator.core.observer_config import ObserverConfig
-from needle_force_estimator.identify import fit as ident
 
 from ros_harness import RosContext, RosProcess
 

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from needle_force_estimator import identify as ident
 from needle_force_estimator.core.contact import ContactTracker
 from needle_force_estimator.core.friction_config import FrictionConfig
 from needle_force_estimator.core.observer_config import ObserverConfig
-from needle_force_estimator.identify import fit as ident
 
 BASE = FrictionConfig(contact_mode='tracked', entry_position=0.0, tissue_thickness=0.076,
                       velocity_source='fast')

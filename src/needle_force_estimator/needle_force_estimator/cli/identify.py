@@ -51,9 +51,9 @@ from needle_common.param_files import load_parameter_file  # noqa: E402
 from needle_common.params import ConfigError, check_unknown  # noqa: E402
 
 from .. import bag as bagio  # noqa: E402
+from .. import identify as ident  # noqa: E402
 from ..core.friction_config import MODELS, FrictionConfig  # noqa: E402
 from ..core.observer import slow_fast_response  # noqa: E402
-from ..identify import fit as ident  # noqa: E402
 from ..identify import report as rep  # noqa: E402
 from ..offline import batch  # noqa: E402
 from ..offline.whole_bag import Configs, load_configs  # noqa: E402

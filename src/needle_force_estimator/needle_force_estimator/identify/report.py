@@ -24,7 +24,7 @@ import yaml
 
 from needle_common.param_files import PIPELINE_PREFIXES
 
-from .fit import RmseRow
+from .recording import RmseRow
 
 FloatArray = npt.NDArray[np.float64]
 
