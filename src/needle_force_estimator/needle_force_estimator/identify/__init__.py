@@ -3,9 +3,11 @@
 - `recording`: one bag's data made ready (velocities, contact, measured friction), the masks of
   the scored samples, the strokes.
 - `fit`: trajectory least squares over the friction core, starts, spread, correlations.
+- `report`: the report's tables and plots; `report_text`: FITTED's header and report.md's text.
+- `workflow`: what ``identify`` runs: an `IdentifyRequest` in, an `IdentifyResult` out.
 
-The package re-exports both modules' public API (``from needle_force_estimator import identify``).
-- `report`: the report's tables and plots.
+The package re-exports the public API of `recording` and `fit`
+(``from needle_force_estimator import identify``).
 """
 
 from .fit import (

@@ -45,7 +45,7 @@ def model_node_name(model: str) -> str:
     return f'{NODE_FRICTION}_model_' + model.lower().replace('-', '_')
 
 
-def _node_key(document: Mapping[str, Any], node: str) -> str | None:
+def node_key(document: Mapping[str, Any], node: str) -> str | None:
     """The document's key for a node (``node``, ``/node``, ``/**/node``, ``/ns/node``)."""
     for key in document:
         name = str(key).strip()
@@ -55,7 +55,7 @@ def _node_key(document: Mapping[str, Any], node: str) -> str | None:
 
 
 def _section(document: dict[str, Any], node: str) -> dict[str, Any]:
-    key = _node_key(document, node)
+    key = node_key(document, node)
     if key is None:
         key = f'/**/{node}'
         document[key] = {'ros__parameters': {}}
@@ -94,7 +94,7 @@ def fitted_document(base: Mapping[str, Any], model_parameters: Mapping[str, Mapp
         document[f'/**/{model_node_name(model)}'] = {'ros__parameters': _plain(dict(values))}
     pipeline: dict[str, Any] = {}
     for node, prefix in PIPELINE_PREFIXES.items():
-        key = _node_key(document, node)
+        key = node_key(document, node)
         if key is None:
             continue
         for name, value in document[key].get('ros__parameters', {}).items():

@@ -1,0 +1,104 @@
+"""The text ``identify`` writes: FITTED.yaml's header and report.md's sections (no rclpy).
+
+The tables themselves are :mod:`.report`'s; the values come from :mod:`.fit`'s fits over
+:mod:`.recording`'s recordings.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from ..core.observer import slow_fast_response
+from ..offline.whole_bag import Configs
+from . import fit as ident
+from . import recording
+from . import report as rep
+
+__all__ = ['fitted_header', 'identify_report']
+
+
+def fitted_header(params_file: str, bags: Sequence[str], primary: str,
+                  slow_gains: list[float] | None) -> str:
+    """FITTED.yaml's header: where its values come from, how to run the other models."""
+    gains = f'slow_gains [{slow_gains[0]:g}, {slow_gains[1]:g}]' if slow_gains else 'observer kept'
+    return (f'Written by identify from {", ".join(bags)}\n'
+            f'(BASE {Path(params_file).name}); friction_estimator: Model {primary}; '
+            f'{gains}.\n'
+            'friction_estimator_<model> sections: the other fitted models, for a node run as\n'
+            '  --ros-args -r __node:=friction_estimator_model_ii --params-file THIS.yaml')
+
+
+def identify_report(params_file: str, output: str | None, starts: int,
+                    recordings: Sequence[recording.Recording], models: Sequence[str],
+                    pooled: dict[str, ident.Fit], cycle_fits: dict[str, list[ident.Fit]],
+                    rmse: dict[str, dict[str, recording.RmseRow]],
+                    slow_gains: list[float] | None, gain_table: list[tuple[float, float]],
+                    configs: Configs) -> list[str]:
+    """report.md's sections up to the per-bag plots, as lines."""
+    names = [rec.name for rec in recordings]
+    lines = ['# Friction identification', '',
+             f'Bags: {", ".join(names)}. BASE: `{params_file}`. Output: `{output}`.',
+             f'Velocity driving the models: `{configs.friction.source}`; contact mode '
+             f'`{configs.friction.contact_mode}`; needle mass {recordings[0].mass:g} kg.',
+             'Fit: output error of the simulated friction (the nodes\' kernel) against '
+             'F_int = force.z - m*a, scipy least_squares under physical bounds, starts from the '
+             f'data ({starts} starts). Pooled = all bags at once: the values written to the '
+             'parameter file; per cycle = each motion cycle fitted alone from the pooled values '
+             '(mean +- std over the cycles, as 002 Tables 2-4).', '']
+    if slow_gains:
+        response = []
+        for rec in recordings:
+            period = float(np.median(np.diff(rec.joint_stamps)))
+            frequency = recording.excitation_frequency(rec)
+            gain, phase = slow_fast_response(frequency, period, rec.observer_config.fast_gains,
+                                             slow_gains)
+            response.append(f'| {rec.name} | {frequency:.4g} | {1.0 - gain:.4f} | '
+                            f'{-np.degrees(phase):.3f} |')
+        lines += ['## Slow observer (001)', '',
+                  f'a1s = {slow_gains[0]:g} 1/s, a2s = a1s^2/4 = {slow_gains[1]:g} 1/s^2: the '
+                  'value '
+                  'of the grid whose v_s lets Model II match the measured friction best (a loop '
+                  'that tissue motion widens around the origin cannot be matched by a LuGre model '
+                  "of the relative velocity: 001's loop centred on the origin).", '',
+                  *(['The best a1s is the top of the grid: the tissue barely moves (v_s follows '
+                     'the '
+                     'needle velocity, no tissue-motion compensation needed).', '']
+                    if gain_table and slow_gains[0] >= max(a for a, _ in gain_table) else []),
+                  '| bag | excitation [Hz] | attenuation 1 - abs(H) | phase delay [deg] |',
+                  '|---|---|---|---|', *response, '']
+        if gain_table:
+            lines += ['| a1s [1/s] | ' + ' | '.join(f'{a:g}' for a, _ in gain_table) + ' |',
+                      '|---|' + '---|' * len(gain_table),
+                      '| Model II RMSE [mN] | '
+                      + ' | '.join(f'{1e3 * r:.1f}' for _, r in gain_table)
+                      + ' |', '', '![slow observer](slow_observer.png)', '']
+    lines += ['## Parameters (002 Tables 2-4)', '']
+    for model in models:
+        names_m = ident.fitted_names(model, configs.friction)
+        lines += [rep.parameter_table(f'Model {model}', names_m, pooled[model].values,
+                                      [f.values for f in cycle_fits[model]]), '',
+                  f'Pooled fit RMSE {1e3 * pooled[model].rmse:.2f} mN over '
+                  f'{pooled[model].samples} samples ('
+                  + (f'{pooled[model].starts} starts, {pooled[model].evaluations} simulations'
+                     if pooled[model].evaluations else 'linear least squares, 002') + ').', '']
+    lines += ['## How well the bags determine the parameters', '',
+              f'Near-optimal starts: those within {100 * ident.NEAR_OPTIMUM:g} % of the best '
+              'RMSE (with one start, or one near-optimal start, both ends are its value). '
+              'Correlation: of the parameter with the one it trades off against most at the '
+              'optimum, from the residuals\' Jacobian (parameters at a bound left out; mu_s '
+              'stands for the hump mu_s - mu_c). A parameter is **not determined** when its '
+              f'near-optimal values differ by more than {ident.WIDE_SPREAD:g} times or its '
+              f'correlation is beyond {ident.STRONG_CORRELATION:g}: other values fit these bags '
+              'as well, and may not predict other motions. Record motion that excites it '
+              '(reversals and holds for sigma0, sigma1 and the tissue state; several speeds '
+              'for sigma2 and the Stribeck hump) or fix it in BASE.', '']
+    for model in models:
+        if pooled[model].spread:
+            lines += [rep.determination_table(f'Model {model}', pooled[model]), '']
+    lines += ['## RMSE of the pooled fits (002 Table 5) [mN]', '',
+              'Low range: |v_f| <= 0.5 v_max of the bag; high range: the rest.', '',
+              rep.rmse_table({m: rmse[m] for m in models}, names), '']
+    return lines
