@@ -21,6 +21,7 @@ import rerun as rr  # noqa: E402
 from rerun.chunk import RrdReader  # noqa: E402
 from rerun_fixtures import read_blueprint, synthetic_run, write_run_bag  # noqa: E402
 
+from needle_common.robot_geometry import JOINT_NAMES  # noqa: E402
 from needle_force_estimator.cli import rerun_view as tool  # noqa: E402
 from needle_force_estimator.rerun import bag_source as rerun_bag  # noqa: E402
 from needle_force_estimator.rerun import blueprint as rb  # noqa: E402
@@ -542,7 +543,7 @@ def test_live_source_drains_and_logs_in_batches(tmp_path: Path) -> None:
                                                or wr_pub.get_subscription_count() == 0):
             time.sleep(0.01)  # discovery: poll the graph, bounded by the deadline
         for k in range(n):  # a burst faster than 1 kHz, nothing taken while it is sent
-            js = JointState(name=list(ent._JOINTS), position=[0.0, 0.0, 0.001 * k, 0.0, 0.0])
+            js = JointState(name=list(JOINT_NAMES), position=[0.0, 0.0, 0.001 * k, 0.0, 0.0])
             js.header.stamp.sec, js.header.stamp.nanosec = 0, k * 1_000_000
             js_pub.publish(js)
             if k % 5 == 0:

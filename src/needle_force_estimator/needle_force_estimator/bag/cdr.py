@@ -27,7 +27,7 @@ import numpy.typing as npt
 from rosbags.interfaces import Nodetype
 from rosbags.typesys import get_types_from_msg
 
-from .definitions import _full_typename, message_definition
+from .definitions import full_typename, message_definition
 from .errors import BagError
 
 Layout = Sequence[tuple[str, str, Any]]
@@ -132,7 +132,7 @@ def rows(buf: np.ndarray) -> list[bytes]:
 @functools.cache
 def _fields(typename: str) -> dict[str, Any]:
     """The type's field definitions and its dependencies', from its ros2msg definition."""
-    full = _full_typename(typename)
+    full = full_typename(typename)
     # without its comment lines (a whole line, so no constant's value can lose a '#'): the same
     # types, parsed in a quarter of the time (rosbags' parser takes ~3 ms for a commented type,
     # a fresh process_bag parses three)
@@ -200,5 +200,5 @@ def derive(typename: str, *, strings: Mapping[str, Any] | None = None,
             else:
                 raise BagError(f'{typename}.{name}: no fixed layout for arrays')
 
-    walk(_full_typename(typename), '')
+    walk(full_typename(typename), '')
     return out

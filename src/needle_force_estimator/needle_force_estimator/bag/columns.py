@@ -17,7 +17,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .errors import BagError
-from .parsers import _LayoutError, joint_layout, joint_state_parser, parse_wrench
+from .parsers import LayoutError, joint_layout, joint_state_parser, parse_wrench
 
 _LE_U32 = struct.Struct('<I')
 _BE_U32 = struct.Struct('>I')
@@ -97,7 +97,7 @@ def _joint_layout(data: bytes, target: bytes) -> tuple[int, int] | None:
         return None
     try:
         layout = joint_layout(data, target)
-    except (_LayoutError, struct.error):
+    except (LayoutError, struct.error):
         return None
     if layout.index < 0 or layout.npos != layout.count or layout.end > len(data):
         return None

@@ -72,7 +72,7 @@ def _needle_types() -> dict[str, Any]:
     return types
 
 
-def _new_typestore() -> Typestore:
+def new_typestore() -> Typestore:
     """Build a fresh Jazzy typestore with the needle_msgs types registered."""
     store = get_typestore(Stores.ROS2_JAZZY)
     if types := _needle_types():
@@ -88,7 +88,7 @@ def typestore() -> Typestore:
         The cached typestore. Do not register bag-specific types in it (BagReader keeps its own).
 
     """
-    return _new_typestore()
+    return new_typestore()
 
 
 def _split_typename(typename: str) -> tuple[str, str, str]:
@@ -101,7 +101,8 @@ def _split_typename(typename: str) -> tuple[str, str, str]:
     raise BagError(f'type name {typename!r} is not of the form pkg/msg/Type')
 
 
-def _full_typename(typename: str) -> str:
+def full_typename(typename: str) -> str:
+    """``pkg/msg/Type`` for ``pkg/msg/Type`` or ``pkg/Type`` (BagError otherwise)."""
     pkg, ns, name = _split_typename(typename)
     return f'{pkg}/{ns}/{name}'
 
@@ -124,7 +125,7 @@ def _single_msg_text(typename: str, store: Typestore | None) -> str:
     if (path := _interface_file(typename, '.msg')) is not None:
         return path.read_text()
     store = store or typestore()  # built only when a file is missing (it takes ~0.2 s)
-    full = _full_typename(typename)
+    full = full_typename(typename)
     if full not in store.fielddefs:
         raise BagError(f'no definition for message type {full!r}')
     text, _ = store.gendefhash(full, {}, ros_version=2)
@@ -170,7 +171,7 @@ def message_definition(typename: str, *, store: Typestore | None = None) -> str:
                 result += f'\n{_DELIMITER}\nMSG: {dep}\n' + append(dep, depth - 1)
         return result
 
-    return append(_full_typename(typename), 50)
+    return append(full_typename(typename), 50)
 
 
 def type_hash(typename: str, *, store: Typestore | None = None) -> str:
@@ -187,7 +188,7 @@ def type_hash(typename: str, *, store: Typestore | None = None) -> str:
         ``RIHS01_<sha256 hex>``, or '' if the type is unknown.
 
     """
-    full = _full_typename(typename)
+    full = full_typename(typename)
     if (path := _interface_file(full, '.json')) is not None:
         try:
             for entry in json.loads(path.read_text()).get('type_hashes', []):

@@ -9,7 +9,8 @@ class BagError(Exception):
     """Any failure of the bag layer: missing, unreadable, corrupt, unsupported bags, bad input."""
 
 
-def _one_line(exc: BaseException) -> str:
+def one_line(exc: BaseException) -> str:
+    """An exception's text on one line (its type name if it has none)."""
     return ' '.join(str(exc).split()) or type(exc).__name__
 
 

@@ -11,7 +11,7 @@ from rosbags.interfaces import Nodetype
 from rosbags.serde import SerdeError
 from rosbags.typesys.store import Typestore
 
-from .definitions import NEEDLE_PACKAGE, _full_typename, typestore
+from .definitions import NEEDLE_PACKAGE, full_typename, typestore
 from .errors import BagError
 
 _DTYPES = {
@@ -98,7 +98,7 @@ def make_message(typename: str, values: Mapping[str, Any] | None = None, /, **fi
 
     """
     store = typestore()
-    full = _full_typename(typename)
+    full = full_typename(typename)
     if full not in store.types:
         raise BagError(f'unknown message type {full!r}')
     return _build(full, {**(values or {}), **fields}, store, full)
@@ -144,7 +144,7 @@ def serialize(message: Any, typename: str, *, little_endian: bool = True) -> byt
         BagError: Unknown type or a value that does not fit it.
 
     """
-    full = _full_typename(typename)
+    full = full_typename(typename)
     if isinstance(message, Mapping):
         message = make_message(full, message)
     try:

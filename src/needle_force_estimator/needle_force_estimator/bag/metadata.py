@@ -14,7 +14,7 @@ from .qos import qos_to_yaml
 
 METADATA_VERSION = 9
 ROS_DISTRO = 'jazzy'
-_INT64_MAX = 2**63 - 1
+INT64_MAX = 2**63 - 1
 _PLAIN_YAML = re.compile(r'^[A-Za-z0-9_/][A-Za-z0-9_/.\-]*$')
 
 
@@ -82,7 +82,7 @@ class BagMetadata:
     def starting_time_ns(self) -> int:
         """First log time [ns]; rosbag2's INT64_MAX for an empty bag."""
         starts = [f.starting_time_ns for f in self.files if f.message_count]
-        return min(starts) if starts else _INT64_MAX
+        return min(starts) if starts else INT64_MAX
 
     @property
     def duration_ns(self) -> int:

@@ -9,25 +9,25 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from .definitions import typestore
-from .errors import BagError, _one_line
+from .errors import BagError, one_line
 from .reader import BagReader
 
 _LE = (struct.Struct('<iI'), struct.Struct('<I'), struct.Struct('<d'), struct.Struct('<6d'))
 _BE = (struct.Struct('>iI'), struct.Struct('>I'), struct.Struct('>d'), struct.Struct('>6d'))
 
 
-class _LayoutError(Exception):
+class LayoutError(Exception):
     """The fast parser met a layout it does not handle; fall back to rosbags."""
 
 
 def _structs(data: bytes) -> tuple[struct.Struct, ...]:
     if len(data) < 16 or data[0] != 0:
-        raise _LayoutError
+        raise LayoutError
     if data[1] == 1:
         return _LE
     if data[1] == 0:
         return _BE
-    raise _LayoutError
+    raise LayoutError
 
 
 def parse_joint_state(data: bytes, joint: str) -> tuple[int, float] | None:
@@ -46,7 +46,7 @@ def parse_joint_state(data: bytes, joint: str) -> tuple[int, float] | None:
     """
     try:
         return _fast_joint_state(data, joint.encode() + b'\0')
-    except (_LayoutError, struct.error, IndexError):
+    except (LayoutError, struct.error, IndexError):
         return _slow_joint_state(data, joint)
 
 
@@ -76,7 +76,7 @@ def joint_layout(data: bytes, target: bytes) -> JointLayout:
     """Walk a JointState's frame id and names to the positions; `target` is the NUL-ended name.
 
     Raises:
-        _LayoutError, struct.error: A layout the fast parsers do not handle.
+        LayoutError, struct.error: A layout the fast parsers do not handle.
 
     """
     structs = _structs(data)
@@ -91,7 +91,7 @@ def joint_layout(data: bytes, target: bytes) -> JointLayout:
         pos = (pos + 3) & ~3
         (size,) = u32.unpack_from(data, pos + 4)
         if size == 0 or pos + 8 + size > len(data):
-            raise _LayoutError
+            raise LayoutError
         if index < 0 and size == len(target) and data.startswith(target, pos + 8):
             index = i
         pos += 4 + size
@@ -104,11 +104,11 @@ def joint_layout(data: bytes, target: bytes) -> JointLayout:
 def _fast_joint_state(data: bytes, target: bytes) -> tuple[int, float] | None:
     layout = joint_layout(data, target)
     if layout.npos and layout.npos != layout.count:
-        raise _LayoutError  # malformed: positions must match names
+        raise LayoutError  # malformed: positions must match names
     if layout.index < 0 or layout.index >= layout.npos:
         return None
     if layout.end > len(data):
-        raise _LayoutError
+        raise LayoutError
     stamp, _, f64, _ = layout.structs
     sec, nanosec = stamp.unpack_from(data, 4)
     (value,) = f64.unpack_from(data, layout.value_at)
@@ -129,7 +129,7 @@ def joint_state_parser(joint: str) -> Callable[[bytes], tuple[int, float] | None
         cache[0] = None
         try:
             layout = joint_layout(data, target)
-        except (_LayoutError, struct.error, IndexError):
+        except (LayoutError, struct.error, IndexError):
             return
         if layout.index < 0 or layout.npos != layout.count:
             return
@@ -159,7 +159,7 @@ def _slow_joint_state(data: bytes, joint: str) -> tuple[int, float] | None:
     try:
         msg = typestore().deserialize_cdr(data, 'sensor_msgs/msg/JointState')
     except Exception as exc:  # noqa: BLE001 - report as the module's error
-        raise BagError(f'not a sensor_msgs/msg/JointState message ({_one_line(exc)})') from None
+        raise BagError(f'not a sensor_msgs/msg/JointState message ({one_line(exc)})') from None
     stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
     if len(msg.name) != len(msg.position):
         return None  # which name goes with which position is not known: refused (as live)
@@ -186,14 +186,14 @@ def parse_wrench(data: bytes) -> tuple[int, tuple[float, float, float, float, fl
         (length,) = u32.unpack_from(data, 12)
         pos = (12 + length + 7) & ~7
         if pos + 4 + 48 > len(data):
-            raise _LayoutError
+            raise LayoutError
         return sec * 1_000_000_000 + nanosec, six.unpack_from(data, pos + 4)
-    except (_LayoutError, struct.error):
+    except (LayoutError, struct.error):
         pass
     try:
         msg = typestore().deserialize_cdr(data, 'geometry_msgs/msg/WrenchStamped')
     except Exception as exc:  # noqa: BLE001 - report as the module's error
-        raise BagError(f'not a geometry_msgs/msg/WrenchStamped ({_one_line(exc)})') from None
+        raise BagError(f'not a geometry_msgs/msg/WrenchStamped ({one_line(exc)})') from None
     f, t = msg.wrench.force, msg.wrench.torque
     return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec, (
         f.x, f.y, f.z, t.x, t.y, t.z,
@@ -235,7 +235,7 @@ def read_joint_states(
         data = msg.data
         try:
             result = fast(data, target)
-        except (_LayoutError, struct.error, IndexError):
+        except (LayoutError, struct.error, IndexError):
             result = _slow_joint_state(data, joint)
         if result is not None:
             stamps.append(result[0])

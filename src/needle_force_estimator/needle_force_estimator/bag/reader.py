@@ -24,10 +24,10 @@ from rosbags.typesys import (
 )
 from rosbags.typesys.store import Typestore
 
-from .definitions import _new_typestore
-from .errors import BagError, ClosesOnExit, _one_line
+from .definitions import new_typestore
+from .errors import BagError, ClosesOnExit, one_line
 from .metadata import METADATA_VERSION, Topic
-from .qos import _qos_from_rosbags
+from .qos import qos_from_rosbags
 
 
 @dataclass(frozen=True)
@@ -100,7 +100,7 @@ def _load_metadata_yaml(directory: Path) -> dict[str, Any]:
     except OSError as exc:
         raise BagError(f'{meta_path}: cannot read: {exc.strerror}') from None
     except (yaml.YAMLError, TypeError, KeyError, ValueError) as exc:
-        raise BagError(f'{meta_path}: invalid rosbag2 metadata ({_one_line(exc)})') from None
+        raise BagError(f'{meta_path}: invalid rosbag2 metadata ({one_line(exc)})') from None
     if version > METADATA_VERSION:
         raise BagError(f'{directory}: metadata version {version} is newer than supported (9)')
     if storage_id not in ('mcap', 'sqlite3'):
@@ -215,7 +215,7 @@ class BagReader(ClosesOnExit):
         self._decoders.clear()
 
     def _open_error(self, exc: BaseException) -> str:
-        text = _one_line(exc)
+        text = one_line(exc)
         if 'magic' in text.lower() or 'truncated' in text.lower() or 'footer' in text.lower():
             return (
                 f'{self.path}: unreadable or corrupt MCAP file ({text}); '
@@ -259,7 +259,7 @@ class BagReader(ClosesOnExit):
                 name=conn.topic,
                 typename=conn.msgtype,
                 count=count,
-                qos=_qos_from_rosbags(getattr(conn.ext, 'offered_qos_profiles', [])),
+                qos=qos_from_rosbags(getattr(conn.ext, 'offered_qos_profiles', [])),
                 msgdef=text or None,
                 msgdef_encoding=encoding,
                 type_hash=conn.digest or '',
@@ -489,12 +489,12 @@ class BagReader(ClosesOnExit):
         except (BagError, GeneratorExit):
             raise
         except Exception as exc:  # noqa: BLE001 - corrupt storage surfaces as one BagError
-            raise BagError(f'{self.path}: unreadable data ({_one_line(exc)})') from None
+            raise BagError(f'{self.path}: unreadable data ({one_line(exc)})') from None
 
     # -- decoding --------------------------------------------------------------------------
     def _typestore(self) -> Typestore:
         if self._store is None:
-            self._store = _new_typestore()
+            self._store = new_typestore()
         return self._store
 
     def _warn(self, text: str) -> None:
@@ -570,7 +570,7 @@ class BagReader(ClosesOnExit):
                     "its embedded definition is a service event schema (.srv text with '---') "
                     'that cannot be parsed'
                 )
-            return f'its embedded definition cannot be parsed ({_one_line(exc)[:100]})'
+            return f'its embedded definition cannot be parsed ({one_line(exc)[:100]})'
         if typename not in types:
             return 'its embedded definition does not define it'
         conflicts = sorted(
@@ -583,7 +583,7 @@ class BagReader(ClosesOnExit):
                 store.register(missing)
                 store.get_msgdef(typename)
             except (TypesysError, KeyError) as exc:
-                return f'its embedded definition is incomplete ({_one_line(exc)})'
+                return f'its embedded definition is incomplete ({one_line(exc)})'
             return None
         # The embedded definition disagrees with Jazzy's: let the data decide.
         data = self._first_data(typename)
@@ -641,7 +641,7 @@ class BagReader(ClosesOnExit):
                 try:
                     return store.deserialize_cdr(data, typename)
                 except Exception as exc:  # noqa: BLE001 - reported, message dropped
-                    self._report(typename, f'a message does not decode ({_one_line(exc)})')
+                    self._report(typename, f'a message does not decode ({one_line(exc)})')
                     return None
 
             fn = decode

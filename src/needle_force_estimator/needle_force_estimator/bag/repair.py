@@ -16,9 +16,9 @@ from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType, Writer
 
 from .errors import BagError
-from .metadata import _INT64_MAX, BagMetadata, FileInfo, TopicMetadata
+from .metadata import INT64_MAX, BagMetadata, FileInfo, TopicMetadata
 from .qos import normalize_qos
-from .writer import DEFAULT_CHUNK_SIZE, _Sink
+from .writer import DEFAULT_CHUNK_SIZE, Sink
 
 
 def _file_index(path: Path) -> tuple[int, str]:
@@ -68,7 +68,7 @@ def _rewrite_mcap(
 ) -> None:
     tmp = path.with_name(path.name + '.repairing')
     tmp.unlink(missing_ok=True)
-    sink = _Sink(tmp)
+    sink = Sink(tmp)
     try:
         writer = Writer(sink, compression=CompressionType.ZSTD, chunk_size=DEFAULT_CHUNK_SIZE)
         writer.start(profile='ros2', library='needle_force_estimator.bagio repair')
@@ -162,7 +162,7 @@ def repair(path: str | os.PathLike[str], *, keep_damaged: bool = True) -> BagMet
         infos.append(
             FileInfo(
                 path=file.name,
-                starting_time_ns=min(times) if times else _INT64_MAX,
+                starting_time_ns=min(times) if times else INT64_MAX,
                 duration_ns=max(times) - min(times) if times else 0,
                 message_count=len(times),
             )

@@ -11,16 +11,16 @@ from typing import Any
 import numpy as np
 from mcap.writer import CompressionType, Writer
 
-from .definitions import _full_typename, message_definition, type_hash
+from .definitions import full_typename, message_definition, type_hash
 from .errors import BagError, ClosesOnExit
-from .metadata import _INT64_MAX, BagMetadata, FileInfo, TopicMetadata
+from .metadata import INT64_MAX, BagMetadata, FileInfo, TopicMetadata
 from .qos import normalize_qos, qos_to_yaml
 
 # rosbag2's default MCAP chunk size (rosbag2_storage_mcap, 768 KiB).
 DEFAULT_CHUNK_SIZE = 786432
 
 
-class _Sink:
+class Sink:
     """Unbuffered output for the mcap writer: every write reaches the OS (survives SIGKILL)."""
 
     def __init__(self, path: Path) -> None:
@@ -28,6 +28,7 @@ class _Sink:
         self.size = 0
 
     def write(self, data: bytes | memoryview) -> int:
+        """Write all of ``data``; return its length."""
         view = memoryview(data)
         while view:
             written = self._fh.write(view)
@@ -36,12 +37,15 @@ class _Sink:
         return len(data)
 
     def tell(self) -> int:
+        """Bytes written."""
         return self.size
 
     def flush(self) -> None:
+        """Nothing to flush: every write reached the OS."""
         pass
 
     def close(self) -> None:
+        """Close the file."""
         self._fh.close()
 
 
@@ -68,7 +72,7 @@ class TopicHandle:
 @dataclass
 class _OpenFile:
     name: str
-    sink: _Sink
+    sink: Sink
     writer: Writer
     channels: dict[str, int]
     schemas: dict[str, int]
@@ -85,7 +89,7 @@ def _ns_array(values: Any, n: int, what: str) -> np.ndarray:
     if arr.dtype.kind == 'i':
         return arr.astype(np.int64)
     if arr.dtype.kind == 'u':
-        if n and arr.max() > _INT64_MAX:
+        if n and arr.max() > INT64_MAX:
             return np.array([int(v) for v in arr.tolist()], dtype=object)
         return arr.astype(np.int64)
     ints = [int(v) for v in (arr.tolist() if arr.dtype != object else arr)]
@@ -226,7 +230,7 @@ class BagWriter(ClosesOnExit):
         self._check_open()
         if not name.startswith('/'):
             raise BagError(f'topic name {name!r} must be absolute (start with "/")')
-        typename = _full_typename(typename)
+        typename = full_typename(typename)
         if (have := self._topics.get(name)) is not None:
             if have.typename != typename:
                 raise BagError(f'topic {name} already added with type {have.typename}')
@@ -273,7 +277,7 @@ class BagWriter(ClosesOnExit):
         if name not in self._topics:
             raise BagError(f'topic {name!r} was not added to the bag')
         timestamp_ns = int(timestamp_ns)
-        if not 0 <= timestamp_ns <= _INT64_MAX:
+        if not 0 <= timestamp_ns <= INT64_MAX:
             raise BagError(f'timestamp {timestamp_ns} ns is out of range')
         if len(data) < 4 or data[0] != 0 or data[1] > 0x0B:
             raise BagError(f'data for {name} is not CDR (bad encapsulation header)')
@@ -361,8 +365,8 @@ class BagWriter(ClosesOnExit):
             if name not in self._topics:
                 raise BagError(f'topic {name!r} was not added to the bag')
         times = _ns_array(timestamps_ns, n, 'timestamp')
-        if n and (times.min() < 0 or times.max() > _INT64_MAX):
-            bad = times[(times < 0) | (times > _INT64_MAX)][0]
+        if n and (times.min() < 0 or times.max() > INT64_MAX):
+            bad = times[(times < 0) | (times > INT64_MAX)][0]
             raise BagError(f'timestamp {int(bad)} ns is out of range')
         if publish_times_ns is None:
             publish = times
@@ -415,7 +419,7 @@ class BagWriter(ClosesOnExit):
         index = len(self._closed_files)
         name = f'{self.path.name}_{index}.mcap'
         try:
-            sink = _Sink(self.path / name)
+            sink = Sink(self.path / name)
         except OSError as exc:
             raise BagError(f'{self.path / name}: cannot create: {exc.strerror}') from None
         writer = Writer(sink, chunk_size=self._chunk_size, compression=self._compression)
@@ -443,7 +447,7 @@ class BagWriter(ClosesOnExit):
     def _file_info(self, current: _OpenFile) -> FileInfo:
         return FileInfo(
             path=current.name,
-            starting_time_ns=current.start_ns if current.count else _INT64_MAX,
+            starting_time_ns=current.start_ns if current.count else INT64_MAX,
             duration_ns=current.end_ns - current.start_ns if current.count else 0,
             message_count=current.count,
         )

@@ -15,6 +15,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from needle_common.robot_geometry import JOINT_NAMES
 from needle_force_estimator.rerun.views import NeedleRerunLogger
 
 DEFAULT_NAMESPACE = '/needle'
@@ -48,8 +49,6 @@ SOURCES: dict[str, Source] = {
 TOPICS: dict[str, tuple[str, str]] = {key: (s.topic, s.typename) for key, s in SOURCES.items()}
 #: What each missing source costs, for the one-line reports.
 MISSING_VIEWS: dict[str, str] = {key: s.missing for key, s in SOURCES.items()}
-#: History depth of the live subscriptions (a viewer busy encoding may lag ~1 s of 1 kHz data).
-_JOINTS = ('rcm_yaw', 'rcm_pitch', 'needle_insertion', 'needle_rotation', 'stylet_insertion')
 
 
 def topic_name(namespace: str, relative: str) -> str:
@@ -359,8 +358,8 @@ def _joint_columns(
         f'position[{i}]' for i in range(n_names))
     cols = decode_columns(store, typename, msgs, wanted, _joint_fallback(decode, names))
     t = _stamps(cols)
-    positions = np.zeros((len(msgs), len(_JOINTS)))
-    for j, joint in enumerate(_JOINTS):
+    positions = np.zeros((len(msgs), len(JOINT_NAMES)))
+    for j, joint in enumerate(JOINT_NAMES):
         if joint in index:
             positions[:, j] = cols[f'position[{index[joint]}]']
     keep = np.isfinite(t) & np.isfinite(positions).all(axis=1)

@@ -7,7 +7,7 @@ The one place for these facts: the logger (`views`) writes these entities, the b
 
 from __future__ import annotations
 
-from needle_common.robot_geometry import INSERTION, JOINT_NAMES
+from needle_common.robot_geometry import JOINT_NAMES
 
 __all__ = [
     'ENTITY_PATHS',
@@ -33,14 +33,11 @@ PHASE_NAMES: tuple[str, ...] = (
     'outside', 'deforming', 'cutting', 'sliding', 'retracting', 'stopped',
 )
 
-# Joint names in JointState order (docs/contract.md, Joint states): the robot's shared geometry.
-_JOINTS: tuple[str, ...] = JOINT_NAMES
-_INSERTION = INSERTION
 
 #: Per-joint position series, ``/joints/<name>``.
 JOINT_ENTITY_PATHS: dict[str, str] = {
     f'/joints/{name}': f'joint position {name} [{"m" if "insertion" in name else "rad"}]'
-    for name in _JOINTS
+    for name in JOINT_NAMES
 }
 
 #: The x-y plots: origin -> (x axis title, y axis title), in display units.

@@ -27,9 +27,8 @@ from typing import Any
 import numpy as np
 import rerun as rr
 
+from needle_common.robot_geometry import INSERTION, JOINT_NAMES
 from needle_force_estimator.rerun.entities import (
-    _INSERTION,
-    _JOINTS,
     ENTITY_PATHS,
     JOINT_ENTITY_PATHS,
     LOG_TIMELINE,
@@ -327,7 +326,7 @@ class NeedleRerunLogger:
             return rr.SeriesLines(names=name, widths=1.0, colors=[(*color, TRUTH_ALPHA)])
         if path.startswith('/joints/'):
             return rr.SeriesLines(names=leaf, widths=2.0,
-                                  colors=[_JOINT_COLORS[_JOINTS.index(leaf)]])
+                                  colors=[_JOINT_COLORS[JOINT_NAMES.index(leaf)]])
         names = {'/forces/measured': 'measured force.z',
                  '/forces/estimate/friction': "estimate (cutting's)",
                  '/friction/force': 'estimate (model)', '/velocity/fast': 'v_f estimate',
@@ -451,7 +450,7 @@ class NeedleRerunLogger:
 
         """
         t = _as_array(stamps)
-        q = np.asarray(positions, dtype=np.float64).reshape(len(t), len(_JOINTS))
+        q = np.asarray(positions, dtype=np.float64).reshape(len(t), len(JOINT_NAMES))
         log_ns = None if log_times_ns is None else _as_array(log_times_ns, np.int64)
         if len(t) == 0:
             return
@@ -460,7 +459,7 @@ class NeedleRerunLogger:
             self._scalars(path, indexes, q[:, j])
         keep = max(0, len(self._joint_hist[0]) + len(t) - 20000)
         self._joint_hist = (np.concatenate((self._joint_hist[0], t))[keep:],
-                            np.concatenate((self._joint_hist[1], q[:, _INSERTION]))[keep:])
+                            np.concatenate((self._joint_hist[1], q[:, INSERTION]))[keep:])
         # Downsample: the first sample in each 1/robot_rate bin of the stamp.
         bins = np.floor(t * self.robot_rate)
         first = np.flatnonzero(np.diff(bins, prepend=self._robot_bin) > 0)
@@ -494,7 +493,7 @@ class NeedleRerunLogger:
     def warm_up(self) -> None:
         """Run the forward kinematics once (numba loads its compiled code), if there."""
         if self._fk is not None:
-            self._fk(np.zeros(len(_JOINTS)), needle_length=self.needle_length, rcm=self.rcm)
+            self._fk(np.zeros(len(JOINT_NAMES)), needle_length=self.needle_length, rcm=self.rcm)
 
     def _force_at(self, stamps: np.ndarray) -> np.ndarray:
         ws, fz = self._wrench_hist
