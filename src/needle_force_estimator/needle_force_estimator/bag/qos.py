@@ -82,7 +82,7 @@ def qos_to_yaml(profiles: Sequence[Mapping[str, Any]]) -> str:
 
 
 def qos_from_rosbags(qos: Sequence[Any]) -> list[dict[str, Any]]:
-    """rosbags' QoS profiles as normalised rosbag2 (metadata v9) dicts."""
+    """The QoS profiles rosbags read, as normalised rosbag2 (metadata v9) dicts."""
     out = []
     for item in dump_qos_v9(list(qos)):
         try:
