@@ -30,7 +30,7 @@ from __future__ import annotations
 from .definitions import NEEDLE_PACKAGE, message_definition, type_hash, typestore
 from .errors import BagError
 from .messages import make_header, make_message, needle_message, serialize
-from .metadata import METADATA_VERSION, ROS_DISTRO, BagMetadata, FileInfo, TopicMetadata
+from .metadata import METADATA_VERSION, ROS_DISTRO, BagMetadata, FileInfo, TopicInfo, TopicMetadata
 from .parsers import (
     joint_state_parser,
     parse_joint_state,
@@ -39,7 +39,7 @@ from .parsers import (
     read_wrench,
 )
 from .qos import normalize_qos, qos_to_yaml
-from .reader import BagMessage, BagReader, TopicInfo, UndecodableType
+from .reader import BagMessage, BagReader, UndecodableType
 from .repair import repair
 from .writer import DEFAULT_CHUNK_SIZE, BagWriter, TopicHandle
 

@@ -13,6 +13,7 @@ from typing import Any
 
 from rosbags.typesys import (
     Stores,
+    get_types_from_idl,
     get_types_from_msg,
     get_typestore,
 )
@@ -200,3 +201,35 @@ def type_hash(typename: str, *, store: Typestore | None = None) -> str:
     if full not in store.fielddefs:
         return ''
     return store.hash_rihs01(full)
+
+
+def types_from_definition(encoding: str, text: str, typename: str) -> dict[str, Any]:
+    """The types an embedded definition (``ros2msg`` or ``ros2idl`` text) defines."""
+    if encoding == 'ros2idl':
+        return dict(get_types_from_idl(text))
+    return dict(get_types_from_msg(text, typename))
+
+
+def same_fields(store: Typestore, name: str, fields: Any) -> bool:
+    """Whether a store's definition of ``name`` has these fields (names compared case-blind)."""
+    have = store.fielddefs[name][1]
+    return [(n.lower(), d) for n, d in have] == [(n.lower(), d) for n, d in fields[1]]
+
+
+def decodes(store: Typestore, data: bytes, typename: str) -> bool:
+    """Whether CDR ``data`` decodes as ``typename`` with ``store``'s definitions."""
+    try:
+        store.deserialize_cdr(data, typename)
+    except Exception:  # noqa: BLE001 - any failure means "does not decode"
+        return False
+    return True
+
+
+def older_distro_hint(typename: str, data: bytes) -> str:
+    """Which older distro's definition decodes ``data``, as a hint for an error message."""
+    for name in ('ROS2_IRON', 'ROS2_HUMBLE', 'ROS2_FOXY'):
+        older = get_typestore(getattr(Stores, name))
+        if typename in older.fielddefs and decodes(older, data, typename):
+            distro = name.split('_', 1)[1].capitalize()
+            return f' (it decodes with {distro}\'s: the type changed between distros)'
+    return ' (the type may have changed between distros)'

@@ -10,6 +10,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import yaml
+
+from .errors import BagError, one_line
 from .qos import qos_to_yaml
 
 METADATA_VERSION = 9
@@ -151,3 +154,72 @@ class BagMetadata:
         tmp = directory / 'metadata.yaml.tmp'
         tmp.write_text(self.to_yaml())
         os.replace(tmp, directory / 'metadata.yaml')
+
+
+@dataclass(frozen=True)
+class TopicInfo(Topic):
+    """A topic of a bag being read (`Topic` with what the reader found).
+
+    Attributes:
+        count: Messages on the topic.
+        qos: Offered QoS profiles as v9 dicts (empty if the bag has none).
+        msgdef: Embedded definition text, or None.
+        msgdef_encoding: ``ros2msg``, ``ros2idl`` or ''.
+        type_hash: RIHS01 hash recorded in the bag, or ''.
+
+    """
+
+    count: int
+    qos: list[dict[str, Any]]
+    msgdef: str | None
+    msgdef_encoding: str = ''
+    type_hash: str = ''
+
+
+def read_metadata_yaml(directory: Path) -> dict[str, Any]:
+    """A bag's ``metadata.yaml``, checked first for the one-line errors rosbags gives less clearly.
+
+    Raises:
+        BagError: No or unreadable metadata, a newer version, an unsupported storage or
+            serialization format.
+
+    """
+    meta_path = directory / 'metadata.yaml'
+    if not meta_path.is_file():
+        storage = sorted(p.name for p in directory.iterdir() if p.suffix in ('.mcap', '.db3'))
+        if any(name.endswith('.mcap') for name in storage):
+            raise BagError(
+                f'{directory}: no metadata.yaml (found {", ".join(storage)}); '
+                'rebuild it with `ros2 run needle_force_estimator bag_recorder --repair '
+                f'{directory}`'
+            )
+        raise BagError(f'{directory}: not a rosbag2 bag (no metadata.yaml)')
+    try:
+        data = yaml.safe_load(meta_path.read_text())
+        info = data['rosbag2_bagfile_information']
+        version = int(info['version'])
+        storage_id = str(info['storage_identifier'])
+        topics = info.get('topics_with_message_count') or []
+    except OSError as exc:
+        raise BagError(f'{meta_path}: cannot read: {exc.strerror}') from None
+    except (yaml.YAMLError, TypeError, KeyError, ValueError) as exc:
+        raise BagError(f'{meta_path}: invalid rosbag2 metadata ({one_line(exc)})') from None
+    if version > METADATA_VERSION:
+        raise BagError(f'{directory}: metadata version {version} is newer than supported (9)')
+    if storage_id not in ('mcap', 'sqlite3'):
+        raise BagError(f'{directory}: storage {storage_id!r} is not supported (mcap, sqlite3)')
+    bad = sorted(
+        {
+            (t['topic_metadata'].get('serialization_format', ''), t['topic_metadata']['name'])
+            for t in topics
+            if t['topic_metadata'].get('serialization_format', 'cdr') != 'cdr'
+        }
+    )
+    if bad:
+        formats = sorted({fmt for fmt, _ in bad})
+        names = ', '.join(name for _, name in bad)
+        raise BagError(
+            f'{directory}: serialization format {", ".join(map(repr, formats))} is not '
+            f'supported (only cdr) on {names}'
+        )
+    return info

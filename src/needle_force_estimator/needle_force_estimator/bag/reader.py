@@ -12,42 +12,25 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
-import yaml
 from rosbags.interfaces import MessageDefinitionFormat
 from rosbags.rosbag2 import Reader as _RosbagsReader
 from rosbags.typesys import (
     Stores,
     TypesysError,
-    get_types_from_idl,
-    get_types_from_msg,
     get_typestore,
 )
 from rosbags.typesys.store import Typestore
 
-from .definitions import new_typestore
+from .definitions import (
+    decodes,
+    new_typestore,
+    older_distro_hint,
+    same_fields,
+    types_from_definition,
+)
 from .errors import BagError, ClosesOnExit, one_line
-from .metadata import METADATA_VERSION, Topic
+from .metadata import TopicInfo, read_metadata_yaml
 from .qos import qos_from_rosbags
-
-
-@dataclass(frozen=True)
-class TopicInfo(Topic):
-    """A topic of a bag being read (`Topic` with what the reader found).
-
-    Attributes:
-        count: Messages on the topic.
-        qos: Offered QoS profiles as v9 dicts (empty if the bag has none).
-        msgdef: Embedded definition text, or None.
-        msgdef_encoding: ``ros2msg``, ``ros2idl`` or ''.
-        type_hash: RIHS01 hash recorded in the bag, or ''.
-
-    """
-
-    count: int
-    qos: list[dict[str, Any]]
-    msgdef: str | None
-    msgdef_encoding: str = ''
-    type_hash: str = ''
 
 
 class BagMessage(NamedTuple):
@@ -77,60 +60,6 @@ class UndecodableType:
     def __str__(self) -> str:
         """Return the one-line warning text."""
         return f'{", ".join(self.topics)} ({self.typename}): {self.reason}'
-
-
-def _load_metadata_yaml(directory: Path) -> dict[str, Any]:
-    """Pre-validate ``metadata.yaml`` to give one-line errors rosbags would give less clearly."""
-    meta_path = directory / 'metadata.yaml'
-    if not meta_path.is_file():
-        storage = sorted(p.name for p in directory.iterdir() if p.suffix in ('.mcap', '.db3'))
-        if any(name.endswith('.mcap') for name in storage):
-            raise BagError(
-                f'{directory}: no metadata.yaml (found {", ".join(storage)}); '
-                'rebuild it with `ros2 run needle_force_estimator bag_recorder --repair '
-                f'{directory}`'
-            )
-        raise BagError(f'{directory}: not a rosbag2 bag (no metadata.yaml)')
-    try:
-        data = yaml.safe_load(meta_path.read_text())
-        info = data['rosbag2_bagfile_information']
-        version = int(info['version'])
-        storage_id = str(info['storage_identifier'])
-        topics = info.get('topics_with_message_count') or []
-    except OSError as exc:
-        raise BagError(f'{meta_path}: cannot read: {exc.strerror}') from None
-    except (yaml.YAMLError, TypeError, KeyError, ValueError) as exc:
-        raise BagError(f'{meta_path}: invalid rosbag2 metadata ({one_line(exc)})') from None
-    if version > METADATA_VERSION:
-        raise BagError(f'{directory}: metadata version {version} is newer than supported (9)')
-    if storage_id not in ('mcap', 'sqlite3'):
-        raise BagError(f'{directory}: storage {storage_id!r} is not supported (mcap, sqlite3)')
-    bad = sorted(
-        {
-            (t['topic_metadata'].get('serialization_format', ''), t['topic_metadata']['name'])
-            for t in topics
-            if t['topic_metadata'].get('serialization_format', 'cdr') != 'cdr'
-        }
-    )
-    if bad:
-        formats = sorted({fmt for fmt, _ in bad})
-        names = ', '.join(name for _, name in bad)
-        raise BagError(
-            f'{directory}: serialization format {", ".join(map(repr, formats))} is not '
-            f'supported (only cdr) on {names}'
-        )
-    return info
-
-
-def _typesdict_from_msgdef(encoding: str, text: str, typename: str) -> dict[str, Any]:
-    if encoding == 'ros2idl':
-        return dict(get_types_from_idl(text))
-    return dict(get_types_from_msg(text, typename))
-
-
-def _same_fields(store: Typestore, name: str, fields: Any) -> bool:
-    have = store.fielddefs[name][1]
-    return [(n.lower(), d) for n, d in have] == [(n.lower(), d) for n, d in fields[1]]
 
 
 class BagReader(ClosesOnExit):
@@ -191,7 +120,7 @@ class BagReader(ClosesOnExit):
             raise BagError(f'{self.path}: no such bag (path does not exist)')
         info: dict[str, Any] = {}
         if self.path.is_dir():
-            info = _load_metadata_yaml(self.path)
+            info = read_metadata_yaml(self.path)
             self._version = int(info['version'])
             self._storage_id = str(info['storage_identifier'])
             self._ros_distro = str(info.get('ros_distro') or '')
@@ -519,13 +448,6 @@ class BagReader(ClosesOnExit):
                     return msg.data
         return None
 
-    def _decodes(self, store: Typestore, data: bytes, typename: str) -> bool:
-        try:
-            store.deserialize_cdr(data, typename)
-        except Exception:  # noqa: BLE001 - any failure means "does not decode"
-            return False
-        return True
-
     def _resolve(self, typename: str) -> str | None:
         """Decide once whether a type decodes; return the reason if not."""
         if typename in self._status:
@@ -539,8 +461,8 @@ class BagReader(ClosesOnExit):
             reason = 'unknown type and the bag holds no definition for it'
         else:
             data = self._first_data(typename)
-            if data is not None and not self._decodes(store, data, typename):
-                reason = 'does not decode with the ROS 2 Jazzy definition' + self._older(
+            if data is not None and not decodes(store, data, typename):
+                reason = 'does not decode with the ROS 2 Jazzy definition' + older_distro_hint(
                     typename, data
                 )
         self._status[typename] = reason
@@ -548,22 +470,14 @@ class BagReader(ClosesOnExit):
             self._report(typename, reason)
         return reason
 
-    def _older(self, typename: str, data: bytes) -> str:
-        for name in ('ROS2_IRON', 'ROS2_HUMBLE', 'ROS2_FOXY'):
-            older = get_typestore(getattr(Stores, name))
-            if typename in older.fielddefs and self._decodes(older, data, typename):
-                distro = name.split('_', 1)[1].capitalize()
-                return f' (it decodes with {distro}\'s: the type changed between distros)'
-        return ' (the type may have changed between distros)'
-
     def _resolve_embedded(self, store: Typestore, typename: str, info: TopicInfo) -> str | None:
         assert info.msgdef is not None
         try:
-            types = _typesdict_from_msgdef(info.msgdef_encoding, info.msgdef, typename)
+            types = types_from_definition(info.msgdef_encoding, info.msgdef, typename)
         except Exception as exc:  # noqa: BLE001 - rosbags' parser raises several types
             if typename in store.fielddefs:
                 data = self._first_data(typename)
-                if data is None or self._decodes(store, data, typename):
+                if data is None or decodes(store, data, typename):
                     return None
             if '/srv/' in typename and '\n---' in info.msgdef:
                 return (
@@ -575,7 +489,7 @@ class BagReader(ClosesOnExit):
             return 'its embedded definition does not define it'
         conflicts = sorted(
             n for n, fields in types.items() if n in store.fielddefs
-            and not _same_fields(store, n, fields)
+            and not same_fields(store, n, fields)
         )
         missing = {n: f for n, f in types.items() if n not in store.fielddefs}
         if not conflicts:
@@ -594,10 +508,10 @@ class BagReader(ClosesOnExit):
             base = {n: (store.fielddefs[n][0], store.fielddefs[n][1]) for n in store.fielddefs}
             base.update(types)
             bag_store.register(base)
-            embedded_ok = self._decodes(bag_store, data, typename)
+            embedded_ok = decodes(bag_store, data, typename)
         except Exception:  # noqa: BLE001 - an embedded definition that does not build
             embedded_ok = False
-        jazzy_ok = self._decodes(store, data, typename)
+        jazzy_ok = decodes(store, data, typename)
         changed = ', '.join(conflicts)
         if jazzy_ok and not embedded_ok:
             self._warn(
