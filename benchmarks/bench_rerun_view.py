@@ -33,10 +33,11 @@ from rerun_fixtures import synthetic_run, write_run_bag  # noqa: E402
 
 from needle_force_estimator import bag as bagio  # noqa: E402
 from needle_force_estimator.cli import rerun_view as tool  # noqa: E402
+from needle_force_estimator.rerun import analytics  # noqa: E402
 from needle_force_estimator.rerun import blueprint as rerun_blueprint  # noqa: E402
 from needle_force_estimator.rerun import views as rerun_views  # noqa: E402
 
-rerun_views.disable_analytics()  # CI=1 (unless NEEDLE_RERUN_ANALYTICS=1) for any child
+analytics.disable_analytics()  # CI=1 (unless NEEDLE_RERUN_ANALYTICS=1) for any child
 REFERENCE_BAGS = [ROOT / 'bags' / 'insert_12mm_s']
 
 

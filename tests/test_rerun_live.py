@@ -22,9 +22,9 @@ import numpy as np
 from rerun.chunk import RrdReader
 from test_pipeline import PARAMS
 
+from needle_force_estimator.rerun import analytics
 from needle_force_estimator.rerun import blueprint as rb
 from needle_force_estimator.rerun import entities as ent
-from needle_force_estimator.rerun import views as rv
 
 import accounting
 from ros_harness import RosContext, RosProcess, reliable_qos
@@ -46,7 +46,7 @@ SUMMARY = re.compile(r'rerun_view: /needle/(\S+): (\d+) received, (\d+) missing 
 
 def _rerun_env() -> dict[str, str]:
     """This process's environment with Rerun analytics off (CI=1, see disable_analytics)."""
-    return rv.disable_analytics(dict(os.environ))
+    return analytics.disable_analytics(dict(os.environ))
 
 
 def _read(path: Path) -> tuple[dict[str, np.ndarray], set[str]]:

@@ -123,8 +123,8 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
 
     from needle_force_estimator.cli.rerun_view import APPLICATION_ID
+    from needle_force_estimator.rerun.analytics import disable_analytics
     from needle_force_estimator.rerun.blueprint import VIEWS, build_blueprint, view_blueprint
-    from needle_force_estimator.rerun.views import disable_analytics
 
     env = disable_analytics(dict(os.environ))
     bag = args.bag or newest_demo_bag()

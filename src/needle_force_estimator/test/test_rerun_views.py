@@ -23,6 +23,7 @@ from rerun_fixtures import read_blueprint, synthetic_run, write_run_bag  # noqa:
 
 from needle_common.robot_geometry import JOINT_NAMES  # noqa: E402
 from needle_force_estimator.cli import rerun_view as tool  # noqa: E402
+from needle_force_estimator.rerun import analytics  # noqa: E402
 from needle_force_estimator.rerun import bag_source as rerun_bag  # noqa: E402
 from needle_force_estimator.rerun import blueprint as rb  # noqa: E402
 from needle_force_estimator.rerun import entities as ent  # noqa: E402
@@ -39,7 +40,7 @@ ROBOT_RATE = 50.0
 
 def rerun_env() -> dict[str, str]:
     """Environment for the rerun CLI with analytics off."""
-    return rv.disable_analytics(dict(os.environ))
+    return analytics.disable_analytics(dict(os.environ))
 
 
 def verify(path: Path) -> None:
@@ -481,12 +482,12 @@ def test_cli_flags() -> None:
 
 
 def test_analytics_are_off_for_children(tmp_path: Path) -> None:
-    env = rv.disable_analytics({})
+    env = analytics.disable_analytics({})
     assert env == {'CI': '1'}
-    assert rv.disable_analytics({'CI': 'true'}) == {'CI': 'true'}
-    assert rv.disable_analytics({'FORCE_RERUN_ANALYTICS': '1'}) == {'CI': '1'}
-    opted_in = {rv.ANALYTICS_OPT_IN: '1', 'FORCE_RERUN_ANALYTICS': '1'}
-    assert rv.disable_analytics(dict(opted_in)) == opted_in
+    assert analytics.disable_analytics({'CI': 'true'}) == {'CI': 'true'}
+    assert analytics.disable_analytics({'FORCE_RERUN_ANALYTICS': '1'}) == {'CI': '1'}
+    opted_in = {analytics.ANALYTICS_OPT_IN: '1', 'FORCE_RERUN_ANALYTICS': '1'}
+    assert analytics.disable_analytics(dict(opted_in)) == opted_in
     rec = rr.RecordingStream(tool.APPLICATION_ID)
     rec.save(tmp_path / 'a.rrd')
     rec.log('/x', rr.Scalars([1.0]))
@@ -494,10 +495,11 @@ def test_analytics_are_off_for_children(tmp_path: Path) -> None:
     rec.disconnect()
     # `rrd verify` does start the analytics pipeline when nothing turns it off
     child = {k: v for k, v in os.environ.items()
-             if k not in ('CI', 'FORCE_RERUN_ANALYTICS', rv.ANALYTICS_OPT_IN)}
+             if k not in ('CI', 'FORCE_RERUN_ANALYTICS', analytics.ANALYTICS_OPT_IN)}
     result = subprocess.run([str(RERUN), 'rrd', 'verify', str(tmp_path / 'a.rrd')],
                             capture_output=True, text=True, timeout=60, check=False,
-                            env={**rv.disable_analytics(child), 'RUST_LOG': 're_analytics=debug'})
+                            env={**analytics.disable_analytics(child),
+                                 'RUST_LOG': 're_analytics=debug'})
     assert result.returncode == 0, result.stderr
     assert 'Analytics disabled on CI' in result.stderr
     assert 'initialized analytics pipeline' not in result.stderr

@@ -19,7 +19,7 @@ Sinks: ``--save FILE.rrd``; ``--connect [URL]`` (a running viewer; default
 ``--bind`` when a display exists, else ``--save <bag name or needle_<time>>.rrd``
 (``--headless`` forces the file). The SDK's own ``serve_grpc``/``spawn`` always bind 0.0.0.0,
 so the network sinks run the ``rerun`` CLI with ``--bind`` instead. Rerun analytics are turned
-off (`rerun_views.disable_analytics`: ``CI=1`` for this process and its children, unless
+off (`rerun.analytics.disable_analytics`: ``CI=1`` for this process and its children, unless
 ``NEEDLE_RERUN_ANALYTICS=1``).
 """
 
@@ -38,6 +38,7 @@ from pathlib import Path
 from typing import Any
 
 from needle_force_estimator.cli.help_format import DefaultsHelpFormatter
+from needle_force_estimator.rerun.analytics import disable_analytics
 from needle_force_estimator.rerun.bag_source import check_bag_topics, log_bag, read_mcap_messages
 from needle_force_estimator.rerun.blueprint import build_blueprint
 from needle_force_estimator.rerun.decode import (
@@ -50,7 +51,7 @@ from needle_force_estimator.rerun.decode import (
 )
 from needle_force_estimator.rerun.live import LiveSource, run_live
 from needle_force_estimator.rerun.robot import load_forward_kinematics
-from needle_force_estimator.rerun.views import NeedleRerunLogger, disable_analytics
+from needle_force_estimator.rerun.views import NeedleRerunLogger
 
 APPLICATION_ID = 'needle_force_estimator'
 DEFAULT_CONNECT_URL = 'rerun+http://127.0.0.1:9876/proxy'

@@ -3,7 +3,7 @@
 Pure core (no rclpy): the ``rerun_view`` tool feeds `NeedleRerunLogger` plain arrays, from live
 topics or from a bag, and everything goes through column batches
 (`rerun.RecordingStream.send_columns`, one per entity and batch). The views that show it are laid
-out by `needle_force_estimator.rerun_blueprint.build_blueprint`.
+out by `.blueprint.build_blueprint`.
 
 Timelines (`STAMP_TIMELINE`, `LOG_TIMELINE`): the message ``header.stamp`` (a duration from zero
 for simulated time, a timestamp when the stamps are Unix time) and the log time (bag record time,
@@ -11,147 +11,48 @@ or reception time live). Rerun's own automatic ``log_time``/``log_tick`` are tur
 recording so that ``log_time`` is only ours.
 
 Every entity path the logger writes is listed, with its meaning and unit, in `ENTITY_PATHS`
-(time-indexed) and `STATIC_ENTITY_PATHS`. One visual language throughout: estimates in colour,
-the simulator's truth in light grey (`TRUTH_COLOR`), the measured force in orange, detected
-punctures as magenta crosses; the x-y plots (`rerun_plots`) draw their own axes with units.
+(time-indexed) and `STATIC_ENTITY_PATHS`. One visual language throughout (`.style`): estimates
+in colour, the simulator's truth in light grey, the measured force in orange, detected punctures
+as magenta crosses; the x-y plots (`.plots`) draw their own axes with units. The column
+plumbing is `.columns`, the tissue slab `.tissue`.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
-from datetime import datetime, timezone
 from typing import Any
 
 import numpy as np
 import rerun as rr
 
 from needle_common.robot_geometry import INSERTION, JOINT_NAMES
+from needle_force_estimator.rerun.columns import RecordingColumns
 from needle_force_estimator.rerun.entities import (
     ENTITY_PATHS,
     JOINT_ENTITY_PATHS,
-    LOG_TIMELINE,
-    PHASE_NAMES,
     PLOTS,
-    STAMP_TIMELINE,
 )
 from needle_force_estimator.rerun.plots import PlotFrame
 from needle_force_estimator.rerun.robot import load_forward_kinematics, robot_drawing
+from needle_force_estimator.rerun.style import (
+    ARROW_SCALE,
+    COLORS,
+    MEASURED_COLOR,
+    MM,
+    TRUTH_COLOR,
+    series_style,
+)
+from needle_force_estimator.rerun.tissue import TissueSlab, estimate_surface_offset
 
-__all__ = [
-    'ANALYTICS_OPT_IN',
-    'TRUTH_COLOR',
-    'NeedleRerunLogger',
-    'TissueSlab',
-    'disable_analytics',
-    'estimate_surface_offset',
-    'log_run',
-]
-
-
-#: Colour of the simulator's truth, everywhere (thin light-grey lines, grey points); the
-#: time series draw it translucent, over the estimates.
-TRUTH_COLOR = (200, 200, 200)
-TRUTH_ALPHA = 150
-MEASURED_COLOR = (255, 160, 30)
-PUNCTURE_COLOR = (255, 0, 255)
-_COLORS = {
-    'interaction': (70, 150, 255), 'friction': (60, 200, 60), 'cutting': (240, 70, 70),
-    'inertial': (190, 130, 240), 'fast': (70, 150, 255), 'slow': (0, 210, 210),
-    'relative_velocity': (240, 200, 0), 'estimate': (70, 150, 255),
-    'bristle_state': (60, 200, 60), 'normal_load': (60, 200, 60), 'insertion': (0, 210, 210),
-}
-_JOINT_COLORS = [(240, 70, 70), (60, 200, 60), (70, 150, 255), (240, 200, 0), (190, 130, 240)]
-_MM = 1e3  # the x-y plots draw velocities and depths in mm(/s)
-#: The force arrow in the 3D view [m/N].
-ARROW_SCALE = 0.05
-
-
-#: Set to ``1`` to let the rerun processes the suite starts send Rerun's usage analytics.
-ANALYTICS_OPT_IN = 'NEEDLE_RERUN_ANALYTICS'
-
-
-def disable_analytics(env: dict[str, str] | None = None) -> dict[str, str]:
-    """Turn off Rerun's anonymous usage analytics for this process and the processes it starts.
-
-    In rerun 0.41 the analytics pipeline (in the ``rerun`` CLI and viewer; the Python logging
-    SDK itself sends none) is skipped when the environment variable ``CI`` is set (any value)
-    and ``FORCE_RERUN_ANALYTICS`` is not, or when the user config
-    (``$XDG_CONFIG_HOME/rerun/analytics.json``, ``rerun analytics disable``) says
-    ``analytics_enabled: false``. ``RERUN_ANALYTICS_ENABLED`` is not read by this version. So we
-    set ``CI=1`` (keeping an existing value), drop ``FORCE_RERUN_ANALYTICS``, and leave the
-    user's config alone. With ``NEEDLE_RERUN_ANALYTICS=1`` in ``env`` nothing is changed: the
-    user's own Rerun config (``rerun analytics enable|disable``) decides.
-
-    Args:
-        env: Environment to update; `os.environ` by default.
-
-    Returns:
-        The updated environment.
-
-    """
-    import os
-
-    target: Any = os.environ if env is None else env
-    if target.get(ANALYTICS_OPT_IN, '').strip() == '1':
-        return target
-    target.setdefault('CI', '1')
-    target.pop('FORCE_RERUN_ANALYTICS', None)
-    return target
-
-
-@dataclass(frozen=True)
-class TissueSlab:
-    """Tissue slab drawn in the 3D view (world frame, origin at the RCM, z up).
-
-    Attributes:
-        surface_offset: distance from the RCM down to the tissue surface [m].
-        thickness: slab thickness [m].
-        width: lateral extent of the drawn slab [m].
-
-    """
-
-    surface_offset: float
-    thickness: float = 0.12
-    width: float = 0.15
-
-
-def estimate_surface_offset(
-    insertion_stamps: np.ndarray,
-    insertion: np.ndarray,
-    depth_stamps: np.ndarray,
-    tip_depth: np.ndarray,
-) -> float | None:
-    """Distance RCM -> tissue surface along the needle from insertion and tip-depth samples.
-
-    ``tip_depth = insertion - surface_offset`` (ros-contract.md, InsertionTruth), so the offset
-    is the median of ``insertion(t) - tip_depth(t)`` at the depth stamps.
-
-    Args:
-        insertion_stamps: stamps of the insertion samples [s], increasing.
-        insertion: needle_insertion joint positions [m].
-        depth_stamps: stamps of the tip-depth samples [s].
-        tip_depth: tip depths [m].
-
-    Returns:
-        The offset [m], or None without overlapping samples.
-
-    """
-    if len(insertion_stamps) < 2 or len(depth_stamps) == 0:
-        return None
-    inside = (depth_stamps >= insertion_stamps[0]) & (depth_stamps <= insertion_stamps[-1])
-    if not inside.any():
-        return None
-    q = np.interp(depth_stamps[inside], insertion_stamps, insertion)
-    return float(np.median(q - tip_depth[inside]))
+__all__ = ['NeedleRerunLogger', 'log_run']
 
 
 def _as_array(values: Any, dtype: Any = np.float64) -> np.ndarray:
     return np.asarray(values, dtype=dtype).reshape(-1)
 
 
-class NeedleRerunLogger:
+class NeedleRerunLogger(RecordingColumns):
     """Log a needle insertion's messages as plain arrays to a Rerun recording.
 
     Each message kind has a batch method (``log_<kind>_batch``: arrays, one `send_columns` per
@@ -183,9 +84,7 @@ class NeedleRerunLogger:
             stamps_are_unix_time: Stamp timeline as a timestamp (True) or a duration (False);
                 None decides from the first stamp (>= 1e8 s means Unix time).
             forward_kinematics: ``f(q, needle_length=, rcm=) -> pose`` with ``.tip``, ``.base``
-                and ``.direction``; ``needle_robot_sim.kinematics.forward_kinematics`` by
-                default, imported here: without the simulator installed, no 3D robot is logged
-                (`robot_available` is False).
+                and ``.direction``; ``needle_common.robot_geometry.needle_axis`` by default.
 
         """
         self.recording = recording
@@ -216,7 +115,7 @@ class NeedleRerunLogger:
 
     @property
     def robot_available(self) -> bool:
-        """Whether the forward kinematics (the simulator package) are there for the 3D robot."""
+        """Whether there are forward kinematics for the 3D robot (always, by default)."""
         return self._fk is not None
 
     def set_plot_ranges(self, *, velocity: float = 0.005, friction: float = 0.5,
@@ -235,11 +134,11 @@ class NeedleRerunLogger:
         """
         for plot in ('/loops/slow', '/loops/fast'):
             x, y = PLOTS[plot]
-            v = abs(velocity) * _MM
+            v = abs(velocity) * MM
             self._frames[plot] = PlotFrame(x, y, (-v, v), (-abs(friction), abs(friction)),
                                            symmetric=True)
         x, y = PLOTS['/cutting_vs_depth']
-        self._frames['/cutting_vs_depth'] = PlotFrame(x, y, (0.0, abs(depth) * _MM),
+        self._frames['/cutting_vs_depth'] = PlotFrame(x, y, (0.0, abs(depth) * MM),
                                                       (min(0.0, -0.1 * abs(cutting)),
                                                        abs(cutting)))
         self._frame_versions: dict[str, int] = {}
@@ -276,9 +175,9 @@ class NeedleRerunLogger:
             if path.startswith(('/robot/', '/loops/', '/cutting_vs_depth/', '/events',
                                 '/phase_state/')):
                 continue
-            rec.log(path, self._series_style(path), static=True)
+            rec.log(path, series_style(path), static=True)
         for plot in PLOTS:
-            estimate_color = _COLORS['cutting' if plot.startswith('/cutting') else 'friction']
+            estimate_color = COLORS['cutting' if plot.startswith('/cutting') else 'friction']
             rec.log(f'{plot}/estimate', rr.Points2D.from_fields(
                 radii=rr.Radius.ui_points(1.5), colors=[estimate_color], draw_order=20.0),
                 static=True)
@@ -288,57 +187,6 @@ class NeedleRerunLogger:
             self._log_axes(plot)
         if self._tissue is not None:
             self._log_tissue(self._tissue)
-
-    def _log_axes(self, plot: str) -> None:
-        frame = self._frames[plot]
-        if self._frame_versions.get(plot) == frame.version:
-            return
-        self._frame_versions[plot] = frame.version
-        rec = self.recording
-        lines, grid = frame.axes_geometry()
-        rec.log(f'{plot}/axes/frame', rr.LineStrips2D(lines, radii=rr.Radius.ui_points(1.0),
-                                                      colors=[(170, 170, 170)], draw_order=5.0),
-                static=True)
-        rec.log(f'{plot}/axes/grid', rr.LineStrips2D(grid, radii=rr.Radius.ui_points(0.5),
-                                                     colors=[(75, 75, 80)], draw_order=1.0),
-                static=True)
-        pos, text = frame.tick_labels()
-        rec.log(f'{plot}/axes/labels', rr.Points2D(pos, labels=text, radii=0.0,
-                                                   colors=[(230, 230, 230)], show_labels=True,
-                                                   draw_order=30.0), static=True)
-        estimate_color = _COLORS['cutting' if plot.startswith('/cutting') else 'friction']
-        rec.log(f'{plot}/axes/legend', rr.Points2D(
-            frame.legend_positions(2), labels=['estimate', 'truth'],
-            colors=[estimate_color, TRUTH_COLOR], radii=rr.Radius.ui_points(4.0),
-            show_labels=True, draw_order=30.0), static=True)
-
-    def _series_style(self, path: str) -> Any:
-        if path == '/forces/punctures':
-            return rr.SeriesPoints(markers='cross', marker_sizes=10.0, names='puncture detected',
-                                   colors=[PUNCTURE_COLOR])
-        if path in ('/wrench/force', '/wrench/torque'):
-            return rr.SeriesLines(names=['x', 'y', 'z'], widths=2.0,
-                                  colors=[(240, 70, 70), (60, 200, 60), (70, 150, 255)])
-        leaf = path.rsplit('/', 1)[1]
-        if '/truth' in path:
-            name = 'truth deformation' if leaf == 'puncture' else 'truth'
-            color = (140, 140, 140) if leaf == 'puncture' else TRUTH_COLOR
-            return rr.SeriesLines(names=name, widths=1.0, colors=[(*color, TRUTH_ALPHA)])
-        if path.startswith('/joints/'):
-            return rr.SeriesLines(names=leaf, widths=2.0,
-                                  colors=[_JOINT_COLORS[JOINT_NAMES.index(leaf)]])
-        names = {'/forces/measured': 'measured force.z',
-                 '/forces/estimate/friction': "estimate (cutting's)",
-                 '/friction/force': 'estimate (model)', '/velocity/fast': 'v_f estimate',
-                 '/velocity/slow': 'v_s estimate',
-                 '/friction/relative_velocity': 'friction model input',
-                 '/position/insertion': 'observer position', '/friction/bristle_state': 'z',
-                 '/friction/normal_load': 'F_n(L)'}
-        colors = {'/forces/measured': MEASURED_COLOR, '/forces/estimate/friction': (170, 230, 90),
-                  '/friction/force': _COLORS['friction']}
-        color = colors.get(path, _COLORS.get(leaf, _COLORS['estimate']))
-        width = 1.0 if path == '/forces/measured' else 2.0  # over the estimate, which shows
-        return rr.SeriesLines(names=names.get(path, 'estimate'), widths=width, colors=[color])
 
     def _log_tissue(self, slab: TissueSlab) -> None:
         top = self.rcm[2] - slab.surface_offset
@@ -351,83 +199,6 @@ class NeedleRerunLogger:
         )
         self._tissue = slab
         self._tissue_logged = True
-
-    # -- helpers -------------------------------------------------------------------------------
-    def _indexes(self, stamps: np.ndarray, log_times_ns: np.ndarray | None) -> list[Any]:
-        if self._unix is None:
-            self._unix = bool(len(stamps) and stamps[0] >= 1e8)
-        key = 'timestamp' if self._unix else 'duration'
-        indexes: list[Any] = [rr.TimeColumn(STAMP_TIMELINE, **{key: stamps})]
-        if log_times_ns is not None:
-            ns = np.asarray(log_times_ns, dtype=np.int64).reshape(-1)
-            indexes.append(rr.TimeColumn(LOG_TIMELINE, timestamp=ns.astype('datetime64[ns]')))
-        return indexes
-
-    def _send(self, path: str, indexes: list[Any], columns: Any, n: int) -> None:
-        self.recording.send_columns(path, indexes=indexes, columns=columns)
-        self.rows[path] = self.rows.get(path, 0) + n
-
-    def _scalars(self, path: str, indexes: list[Any], values: np.ndarray) -> None:
-        n = values.shape[0]
-        if n == 0:
-            return
-        cols = rr.Scalars.columns(scalars=values)
-        if values.ndim == 2:
-            cols = cols.partition([values.shape[1]] * n)
-        self._send(path, indexes, cols, n)
-
-    def _select(self, stamps: np.ndarray, log_ns: np.ndarray | None,
-                mask: np.ndarray) -> list[Any]:
-        return self._indexes(stamps[mask], None if log_ns is None else log_ns[mask])
-
-    def _events(self, source: str, stamps: np.ndarray, log_ns: np.ndarray | None,
-                phase: np.ndarray, punctures: np.ndarray | None, label: str) -> None:
-        if len(phase) == 0:
-            return
-        previous = self._last_phase.get(source, -1)
-        change = np.flatnonzero(np.diff(phase, prepend=previous) != 0)
-        self._last_phase[source] = int(phase[-1])
-        names = [PHASE_NAMES[p] if 0 <= p < len(PHASE_NAMES) else str(p) for p in phase[change]]
-        if len(change):
-            self._send(f'/phase_state/{source}',
-                       self._indexes(stamps[change], None if log_ns is None else log_ns[change]),
-                       rr.StateChange.columns(state=names), len(change))
-        rows: list[tuple[int, str, str]] = [
-            (int(i), f'{label}: phase -> {name}', 'INFO') for i, name in zip(change, names,
-                                                                           strict=True)]
-        if punctures is not None:
-            for i in np.flatnonzero(punctures):
-                rows.append((int(i), f'{label}: PUNCTURE detected', 'WARN'))
-        if not rows:
-            return
-        rows.sort(key=lambda r: r[0])
-        idx = np.array([r[0] for r in rows])
-        rows = [(i, f'{self._clock(stamps[i])}  {text}', level) for i, text, level in rows]
-        indexes = self._indexes(stamps[idx], None if log_ns is None else log_ns[idx])
-        # one entity per source: the viewer's text log mixes up the levels of rows from
-        # chunks that overlap in time
-        self._send(f'/events/{source}', indexes,
-                   rr.TextLog.columns(text=[r[1] for r in rows], level=[r[2] for r in rows]),
-                   len(rows))
-
-    def _clock(self, stamp: float) -> str:
-        """A stamp as the events table shows it: seconds, or UTC time of day (Unix stamps)."""
-        if self._unix:
-            t = datetime.fromtimestamp(float(stamp), tz=timezone.utc)
-            return t.strftime('%H:%M:%S.%f')[:-3]
-        return f'{stamp:8.3f} s'
-
-    def _points2d(self, plot: str, kind: str, indexes: list[Any], x: np.ndarray,
-                  y: np.ndarray) -> None:
-        """Points of an x-y plot: ``x`` [m or m/s] drawn in mm(/s), ``y`` [N]."""
-        if len(x) == 0:
-            return
-        frame = self._frames[plot]
-        xd = x * _MM
-        if frame.include(xd, y):
-            self._log_axes(plot)
-        self._send(f'{plot}/{kind}', indexes, rr.Points2D.columns(positions=frame.canvas(xd, y)),
-                   len(x))
 
     def _maybe_tissue(self, stamps: np.ndarray, tip_depth: np.ndarray) -> None:
         if self._tissue_logged:
