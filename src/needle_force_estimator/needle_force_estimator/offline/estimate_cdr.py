@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from .bag.cdr import Layout, compile_layout, derive, encode_columns, header, rows
+from ..bag.cdr import Layout, compile_layout, derive, encode_columns, header, rows
 
 __all__ = ['ESTIMATE_TYPES', 'Layout', 'MessageCodec', 'compile_layout', 'encode',
            'encode_array', 'encode_columns', 'fields', 'header', 'rows']
