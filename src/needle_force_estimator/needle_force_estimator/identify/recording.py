@@ -22,9 +22,16 @@ from ..core.friction_config import FrictionConfig
 from ..core.observer_config import ObserverConfig
 
 __all__ = [
+    'CUTTING_TOLERANCE',
     'IdentificationError',
+    'LOW_RANGE_FRACTION',
+    'MIN_SCORED_CONTACT',
+    'MIN_SPEED',
+    'MIN_STROKE',
+    'MIN_TIP_FREE_SAMPLES',
     'Recording',
     'RmseRow',
+    'TIP_CLEARANCE',
     'check_identification',
     'cutting_mask',
     'cycle_masks',

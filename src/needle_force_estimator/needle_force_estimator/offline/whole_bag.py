@@ -29,7 +29,7 @@ from needle_common.params import ParameterConfig
 from ..core import cutting, cutting_batch, cutting_kernel, friction, friction_kernels, observer
 from ..core.contact import ContactTracker
 from ..core.cutting_batch import CuttingSeries
-from ..core.cutting_config import CuttingConfig
+from ..core.cutting_config import CuttingConfig, drop_saturated
 from ..core.friction_config import FrictionConfig, FrictionRun
 from ..core.observer_config import ObserverConfig
 from ..core.pipeline import EstimatorPipeline
@@ -152,7 +152,7 @@ def estimate(configs: Configs, joint_stamps: npt.ArrayLike, joint_positions: npt
     t_joint = np.asarray(joint_stamps, dtype=np.float64)
     q_joint = np.asarray(joint_positions, dtype=np.float64)
     t_wrench = np.asarray(wrench_stamps, dtype=np.float64)
-    f_wrench = cutting.drop_saturated(force_z, configs.cutting.force_range)
+    f_wrench = drop_saturated(force_z, configs.cutting.force_range)
     use_zero_lag = configs.observer.offline_velocity == 'zero_lag' if zero_lag is None \
         else zero_lag
     vel = (observer.zero_lag if use_zero_lag else observer.run)(t_joint, q_joint,
