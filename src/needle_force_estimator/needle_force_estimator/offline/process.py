@@ -3,14 +3,15 @@
 Each input chunk is copied to the output as it is stored (no decompression or recompression
 of the topics that pass through); the chunks that hold joint states or wrenches are also
 decompressed and their columns decoded with numpy (`bag.columns`), fed to the streaming
-estimator (`offline_stream`), and the estimates written as chunks of their own (fixed-layout
-CDR rows, `estimate_cdr`) next to the input chunks of the same time. Memory holds one chunk
+estimator (`.stream`), and the estimates written as chunks of their own (fixed-layout
+CDR rows, `.estimate_cdr`) next to the input chunks of the same time. Memory holds one chunk
 and the estimator's window, whatever the recording's length.
 
 Where the input does not allow it (several files, no chunk index, chunks out of time order, a
 topic on several channels, an input topic the run replaces, stamps that go back, any message
-the fast parsers refuse), `UnstreamableError` is raised before anything is left behind and
-process_bag takes its whole-recording path (as for ``--csv``), whose values these equal.
+the fast parsers refuse), `.stream.NotStreamableError` (the streamed path's one error) is
+raised before anything is left behind and process_bag takes its whole-recording path
+(`.whole_process`, as for ``--csv``), whose values these equal.
 """
 
 from __future__ import annotations
@@ -42,15 +43,13 @@ ESTIMATE_LEVEL = -3
 VELOCITY = 'needle_msgs/msg/VelocityEstimate'
 FRICTION = 'needle_msgs/msg/FrictionEstimate'
 CUTTING = 'needle_msgs/msg/CuttingForce'
-class UnstreamableError(Exception):
-    """The input needs the whole-recording path (the reason is the message)."""
 
 
 def _information(path: Path) -> dict[str, Any]:
     """The ``rosbag2_bagfile_information`` of a bag directory's metadata.yaml.
 
     Raises:
-        UnstreamableError: No readable metadata.yaml.
+        NotStreamableError: No readable metadata.yaml.
 
     """
     try:
@@ -60,25 +59,25 @@ def _information(path: Path) -> dict[str, Any]:
             raise TypeError('not a mapping')
         return info
     except (OSError, yaml.YAMLError, KeyError, TypeError) as exc:
-        raise UnstreamableError(f'metadata: {exc}') from None
+        raise NotStreamableError(f'metadata: {exc}') from None
 
 
 def mcap_file(path: Path) -> Path:
     """The one MCAP file of a bag directory (or the file itself).
 
     Raises:
-        UnstreamableError: Not a single-file MCAP bag.
+        NotStreamableError: Not a single-file MCAP bag.
 
     """
     if path.is_file():
         if path.suffix != '.mcap':
-            raise UnstreamableError('not an MCAP file')
+            raise NotStreamableError('not an MCAP file')
         return path
     info = _information(path)
     files = list(info.get('relative_file_paths') or [])
     if info.get('storage_identifier') != 'mcap' or len(files) != 1 \
             or info.get('compression_mode'):
-        raise UnstreamableError('not one uncompressed-per-message MCAP file')
+        raise NotStreamableError('not one uncompressed-per-message MCAP file')
     return path / files[0]
 
 
@@ -94,7 +93,7 @@ def listed_topics(path: Path) -> tuple[int, dict[str, str]] | None:
         topics = {t['topic_metadata']['name']: t['topic_metadata']['type']
                   for t in info.get('topics_with_message_count') or []}
         return int(info['message_count']), topics
-    except (UnstreamableError, KeyError, TypeError, ValueError):
+    except (NotStreamableError, KeyError, TypeError, ValueError):
         return None
 
 
@@ -139,14 +138,14 @@ def process(source: Path, output: Path, configs: Configs, *, joint_topic: str,
     ``zero_lag``: the zero-lag velocity (:func:`observer.zero_lag`) instead of the causal one.
 
     Raises:
-        UnstreamableError: The input needs the whole-recording path; nothing was written.
+        NotStreamableError: The input needs the whole-recording path; nothing was written.
 
     """
     try:
         estimator = StreamingEstimator(configs, zero_lag=zero_lag)
         chunks = McapChunks(mcap_file(source))
     except (NotStreamableError, ChunkError, OSError) as exc:
-        raise UnstreamableError(str(exc)) from None
+        raise NotStreamableError(str(exc)) from None
     partial = output.parent / f'.{output.name}.partial-{os.getpid()}'
     try:
         with chunks:
@@ -154,7 +153,7 @@ def process(source: Path, output: Path, configs: Configs, *, joint_topic: str,
                         wrench_topic, namespace, progress, custom_data or {})
     except (NotStreamableError, ChunkError, bagio.BagError) as exc:
         shutil.rmtree(partial, ignore_errors=True)
-        raise UnstreamableError(str(exc)) from None
+        raise NotStreamableError(str(exc)) from None
     except BaseException:
         shutil.rmtree(partial, ignore_errors=True)
         raise
@@ -167,21 +166,22 @@ def _run(chunks: McapChunks, estimator: StreamingEstimator, partial: Path, outpu
     by_topic: dict[str, int] = {}
     for cid, channel in channels.items():
         if channel.topic in by_topic or channel.schema_id not in chunks.schemas:
-            raise UnstreamableError(f'topic {channel.topic} on several channels or without schema')
+            raise NotStreamableError(
+                f'topic {channel.topic} on several channels or without schema')
         by_topic[channel.topic] = cid
     ns = namespace.rstrip('/')
     outputs = {f'{ns}/velocity': VELOCITY, f'{ns}/friction': FRICTION,
                f'{ns}/cutting_force': CUTTING}
     if set(outputs) & set(by_topic):
-        raise UnstreamableError('the input has estimate topics this run replaces')
+        raise NotStreamableError('the input has estimate topics this run replaces')
     if joint_topic not in by_topic or wrench_topic not in by_topic:
-        raise UnstreamableError('topics missing')
+        raise NotStreamableError('topics missing')
     typename = {cid: chunks.schemas[c.schema_id].name for cid, c in channels.items()}
     if typename[by_topic[joint_topic]] != 'sensor_msgs/msg/JointState' \
             or typename[by_topic[wrench_topic]] != 'geometry_msgs/msg/WrenchStamped':
-        raise UnstreamableError('joint or wrench topic of another type')
+        raise NotStreamableError('joint or wrench topic of another type')
     if not chunks.time_ordered():
-        raise UnstreamableError('chunks are not in log-time order')
+        raise NotStreamableError('chunks are not in log-time order')
     totals = Totals()
     clock = _Clock(totals)
     partial.mkdir(parents=True)
@@ -389,17 +389,17 @@ def read_only(source: Path, *, joint_topic: str, wrench_topic: str, joint: str
     stamps [s]).
 
     Raises:
-        UnstreamableError: The input is not a bag `process` streams.
+        NotStreamableError: The input is not a bag `process` streams.
 
     """
     try:
         chunks = McapChunks(mcap_file(source))
     except (ChunkError, OSError) as exc:
-        raise UnstreamableError(str(exc)) from None
+        raise NotStreamableError(str(exc)) from None
     with chunks:
         ids = {c.topic: cid for cid, c in chunks.channels.items()}
         if joint_topic not in ids or wrench_topic not in ids:
-            raise UnstreamableError('topics missing')
+            raise NotStreamableError('topics missing')
         jid, wid = ids[joint_topic], ids[wrench_topic]
         joints, wrenches = JointColumns(joint), WrenchColumns()
         n_joint = n_wrench = 0

@@ -40,7 +40,7 @@ from .zero_lag_stream import ZeroLagStream
 
 
 class NotStreamableError(Exception):
-    """This recording (or contact mode) needs the whole-run estimate."""
+    """This recording, contact mode or bag needs the whole-recording path (reason: the text)."""
 
 
 class JointPiece(NamedTuple):

@@ -1,0 +1,299 @@
+"""The ``process_bag`` workflow: a :class:`ProcessRequest` in, a :class:`ProcessResult` out.
+
+:func:`run` processes one bag: it reads the parameters, checks the inputs before anything is
+written, and decides once which velocity (:class:`Velocity`) and which path
+(:class:`ProcessPath`) the run takes: the chunk-streamed path (:mod:`.process`) unless the CSV
+is wanted or the ``detected`` contact mode runs on the causal velocity, in which cases, and when
+the streamed path refuses the bag, the whole-recording path (:mod:`.whole_process`).
+:func:`run_batch` processes many bags in parallel on Dask (:mod:`.batch`). Neither prints its
+result: the CLI (``cli.process_bag``) does.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import enum
+import io
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import NamedTuple
+
+from needle_common.params import ConfigError
+
+from .. import bag as bagio
+from ..compiled import jit
+from . import batch
+from . import process as streamed
+from .stream import NotStreamableError
+from .whole_bag import Configs, load_configs, load_kernels, velocity_method
+from .whole_process import check_csv_path, gc_paused, process_whole
+
+__all__ = ['VELOCITY_KEY', 'BatchResult', 'ProcessPath', 'ProcessRequest', 'ProcessResult',
+           'Velocity', 'check_input', 'choose_path', 'process_one', 'run', 'run_batch']
+
+#: metadata.yaml custom_data key naming the velocity the estimates used (zero-lag or causal).
+VELOCITY_KEY = 'needle_force_estimator.velocity'
+
+
+class Velocity(enum.Enum):
+    """The needle velocity an offline run uses."""
+
+    #: Forward-backward (non-causal), what live cannot have.
+    ZERO_LAG = 'zero_lag'
+    #: The live observers' (causal), as the nodes compute it.
+    CAUSAL = 'causal'
+
+    @classmethod
+    def of(cls, configs: Configs, *, causal: bool) -> Velocity:
+        """``--causal``, else the observer's ``offline_velocity``."""
+        if causal or configs.observer.offline_velocity != 'zero_lag':
+            return cls.CAUSAL
+        return cls.ZERO_LAG
+
+
+class ProcessPath(enum.Enum):
+    """How a bag is processed."""
+
+    #: Chunk by chunk, never the whole recording in memory (single-file MCAP bags).
+    STREAMED = 'streamed'
+    #: The whole recording in memory: any bag, the CSV, the papers' detected set-up.
+    WHOLE = 'whole'
+
+
+@dataclass(frozen=True)
+class ProcessRequest:
+    """What to process: the ``process_bag`` options, typed.
+
+    Attributes:
+        input_bag: The bag (rosbag2 directory or ``.mcap`` file).
+        output_bag: The output bag directory (must not exist unless ``overwrite``).
+        params_file: ROS 2 parameter files, merged in order; None: the defaults.
+        csv: Also write one row per wrench sample to this CSV file.
+        joint_topic: ``sensor_msgs/JointState`` topic in the bag.
+        wrench_topic: ``geometry_msgs/WrenchStamped`` topic in the bag.
+        namespace: Namespace of the output estimate topics.
+        overwrite: Replace an existing output bag and CSV file.
+        quiet: No progress output.
+        causal: The live observers' causal velocity instead of the params file's choice.
+        workers: Batch: LocalCluster worker processes; None: one per bag, at most the cores.
+        scheduler: Batch: address of an existing Dask scheduler.
+
+    """
+
+    input_bag: str
+    output_bag: str
+    params_file: Sequence[str] | None = None
+    csv: str | None = None
+    joint_topic: str = '/needle/joint_states'
+    wrench_topic: str = '/needle/wrench'
+    namespace: str = '/needle'
+    overwrite: bool = False
+    quiet: bool = False
+    causal: bool = False
+    workers: int | None = None
+    scheduler: str | None = None
+
+
+class ProcessResult(NamedTuple):
+    """What a run did.
+
+    Attributes:
+        path: The path the run took.
+        velocity: The velocity the estimates used.
+        output: The output bag.
+        summary: One line: samples in, messages out, speed, stage times, output.
+        dropped: A line on the samples without an estimate, or '' when there are none.
+
+    """
+
+    path: ProcessPath
+    velocity: Velocity
+    output: Path
+    summary: str
+    dropped: str
+
+
+class BatchResult(NamedTuple):
+    """What a batch did.
+
+    Attributes:
+        bags: Per bag, in order: (done, its summary lines or the error line).
+        summary: One line: bags, done, failed, output folder.
+        failed: Bags that failed.
+
+    """
+
+    bags: list[tuple[bool, str]]
+    summary: str
+    failed: int
+
+
+class _Progress:
+    """A one-line progress display on stderr (a bar when stderr is a terminal)."""
+
+    def __init__(self, quiet: bool) -> None:
+        self.quiet = quiet
+        self.tty = sys.stderr.isatty()
+        self._last = 0.0
+
+    def show(self, stage: str, done: int, total: int) -> None:
+        if self.quiet:
+            return
+        now = time.monotonic()
+        if done < total and now - self._last < (0.2 if self.tty else 5.0):
+            return
+        self._last = now
+        fraction = done / total if total else 1.0
+        bar = '#' * int(30 * fraction)
+        end = '\r' if self.tty and done < total else '\n'
+        print(f'{stage:<10} [{bar:<30}] {100 * fraction:5.1f}% ({done}/{total})', end=end,
+              file=sys.stderr, flush=True)
+
+
+def check_input(request: ProcessRequest) -> None:
+    """Refuse, before anything is written, a bag with no messages or without the inputs.
+
+    Raises:
+        bagio.BagError: Naming the bag, what is missing and what the bag has.
+
+    """
+    listed = streamed.listed_topics(Path(request.input_bag))
+    if listed is None:
+        with bagio.BagReader(request.input_bag) as reader:
+            listed = reader.message_count, {t: i.typename for t, i in reader.topics.items()}
+    count, topics = listed
+    if count == 0:
+        raise bagio.BagError(f'{request.input_bag}: the bag has no messages')
+    missing = [t for t in (request.joint_topic, request.wrench_topic) if t not in topics]
+    if missing:
+        have = ', '.join(f'{t} ({kind})' for t, kind in sorted(topics.items()))
+        raise bagio.BagError(f'{request.input_bag}: no topic {", ".join(missing)} (topics: '
+                             f'{have or "none"})')
+
+
+def choose_path(request: ProcessRequest, configs: Configs, velocity: Velocity) -> ProcessPath:
+    """The path a bag takes (the streamed one may still refuse a bag: then the whole one)."""
+    if request.csv:  # the CSV joins truth and velocity to each row: the whole recording
+        return ProcessPath.WHOLE
+    if configs.friction.contact_mode == 'detected' and velocity is Velocity.CAUSAL:
+        # the papers' set-up, kept on the per-sample pipeline its recorded outputs came from
+        return ProcessPath.WHOLE
+    return ProcessPath.STREAMED
+
+
+def run(request: ProcessRequest) -> ProcessResult:
+    """Process one bag into ``request.output_bag`` (and the CSV).
+
+    Raises:
+        bagio.BagError: An unreadable bag, one without the inputs, an existing output.
+        ConfigError: Bad parameter files.
+        OSError: A CSV path that cannot be written.
+
+    """
+    begun = time.monotonic()
+    progress = _Progress(request.quiet)
+    configs = load_configs(request.params_file)
+    output = Path(request.output_bag)
+    if output.exists() and not request.overwrite:
+        raise bagio.BagError(f'{output}: output exists (use --overwrite to replace it)')
+    check_csv_path(request.csv, request.overwrite)
+    check_input(request)
+    load_kernels()
+    started = time.monotonic()
+    startup = started - begun
+    velocity = Velocity.of(configs, causal=request.causal)
+    zero_lag = velocity is Velocity.ZERO_LAG
+    custom_data = {VELOCITY_KEY: velocity_method(configs, zero_lag)}
+    path = choose_path(request, configs, velocity)
+    if path is ProcessPath.STREAMED:
+        try:
+            totals = streamed.process(
+                Path(request.input_bag), output, configs, joint_topic=request.joint_topic,
+                wrench_topic=request.wrench_topic, namespace=request.namespace,
+                progress=lambda done, total: progress.show('chunks', done, total),
+                custom_data=custom_data, zero_lag=zero_lag)
+        except NotStreamableError:
+            path = ProcessPath.WHOLE
+        else:
+            seconds = totals.seconds
+            summary, dropped = _summary(
+                started, startup, totals.joint_samples, totals.wrench_samples, totals.counts,
+                ((totals.last_stamp or 0) - (totals.first_stamp or 0)) * 1e-9,
+                (seconds['read'], seconds['estimate'], seconds['write']), output,
+                totals.dropped)
+            return ProcessResult(path, velocity, output, summary, dropped)
+    with gc_paused():  # the whole recording: ~10^5 acyclic objects at a time
+        whole = process_whole(
+            request.input_bag, output, configs, joint_topic=request.joint_topic,
+            wrench_topic=request.wrench_topic, namespace=request.namespace,
+            csv_path=request.csv, zero_lag=zero_lag, custom_data=custom_data,
+            progress=progress.show, started=started)
+    summary, dropped = _summary(started, startup, whole.joint_samples, whole.wrench_samples,
+                                whole.counts, whole.span, whole.stages, output, whole.dropped)
+    return ProcessResult(path, velocity, output, summary, dropped)
+
+
+def _summary(started: float, startup: float, joints: int, wrenches: int,
+             counts: dict[str, int], span: float, stages: tuple[float, float, float],
+             output: Path, dropped: int) -> tuple[str, str]:
+    elapsed = time.monotonic() - started
+    total = startup + elapsed
+    line = (f'process_bag: {joints} joint samples, {wrenches} wrench samples -> '
+            + ', '.join(f'{n} {name}' for name, n in counts.items())
+            + f' in {total:.2f} s ({span / total:.0f}x real time; start-up {startup:.2f} s '
+            f'({jit.BACKEND} kernels), then {span / elapsed:.0f}x: read {stages[0]:.2f} s, '
+            f'estimate {stages[1]:.2f} s, write {stages[2]:.2f} s) -> {output}')
+    note = (f'process_bag: {dropped} samples dropped (non-finite, repeated stamps or no '
+            'estimate); see the estimate topics for the rest') if dropped else ''
+    return line, note
+
+
+def process_one(bag: Path, out_dir: Path, request: ProcessRequest) -> str:
+    """Process one bag of a batch into ``out_dir/<bag name>``; returns its summary line(s).
+
+    Raises:
+        batch.BagFailedError: The bag cannot be processed (the one-line reason).
+
+    """
+    name = batch.bag_name(bag)
+    one = dataclasses.replace(request, input_bag=str(bag), output_bag=str(out_dir / name),
+                              quiet=True,
+                              csv=str(Path(request.csv) / f'{name}.csv') if request.csv
+                              else None)
+    err = io.StringIO()
+    try:
+        with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
+            result = run(one)
+    except (bagio.BagError, ConfigError, OSError) as exc:
+        raise batch.BagFailedError(str(exc)) from None
+    dropped = f'{result.dropped}\n' if result.dropped else ''
+    return f'{result.summary}\n{err.getvalue()}{dropped}'.strip()
+
+
+def run_batch(request: ProcessRequest, bags: list[Path]) -> BatchResult:
+    """Process every bag into the folder ``request.output_bag`` (CSVs into ``request.csv``).
+
+    Raises:
+        batch.BatchError: Bad options or a Dask failure.
+
+    """
+    out_dir = Path(request.output_bag)
+    if request.workers is not None and request.workers < 1:
+        raise batch.BatchError('--workers must be at least 1')
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if request.csv:
+        Path(request.csv).mkdir(parents=True, exist_ok=True)
+    outcomes = batch.run_bags(process_one, bags, out_dir, request, workers=request.workers,
+                              scheduler=request.scheduler, quiet=request.quiet,
+                              label='process_bag')
+    failed = [o for o in outcomes if not o.ok]
+    summary = (f'process_bag: {len(outcomes)} bags, {len(outcomes) - len(failed)} done, '
+               f'{len(failed)} failed' + (f' ({", ".join(o.name for o in failed)})' if failed
+                                          else '') + f' -> {out_dir}')
+    return BatchResult([(True, str(o.value)) if o.ok else
+                        (False, f'process_bag: error: {o.name}: {o.error}') for o in outcomes],
+                       summary, len(failed))
