@@ -5,9 +5,13 @@ ENV := source env.sh &&
 # The pure cores (numpy/scipy, no rclpy) are type-checked; nodes and tools are linted.
 EST := src/needle_force_estimator/needle_force_estimator
 SIM := src/needle_robot_sim/needle_robot_sim
-CORES := $(addprefix $(EST)/,observer.py friction.py cutting.py params.py pipeline.py \
-	offline.py estimate_cdr.py estimate_buffer.py input_monitor.py friction_kernels.py jit.py aot.py identification.py identification_report.py rerun_views.py rerun_entities.py \
-	rerun_blueprint.py rerun_plots.py rerun_robot.py) \
+COMMON := src/needle_common/needle_common
+CORES := $(wildcard $(EST)/core/*.py) $(wildcard $(EST)/compiled/*.py) \
+	$(addprefix $(EST)/offline/,whole_bag.py estimate_cdr.py workflow.py) \
+	$(addprefix $(EST)/identify/,fit.py recording.py report.py report_text.py workflow.py) \
+	$(addprefix $(EST)/rerun/,views.py columns.py style.py tissue.py analytics.py entities.py \
+	blueprint.py plots.py robot.py) \
+	$(addprefix $(COMMON)/,params.py param_files.py input_monitor.py robot_geometry.py) \
 	$(addprefix $(SIM)/,kinematics.py tissue.py robot.py profiles.py sim_config.py sim_kernel.py simulator.py)
 
 .PHONY: help setup build demo test test-under-load lint unit integration bench screenshots clean

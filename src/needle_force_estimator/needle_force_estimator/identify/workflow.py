@@ -297,7 +297,7 @@ def _fit(task: tuple[Sequence[ident.Segment], str, dict[str, Any]], base: Fricti
     return ident.fit_model(segments, model, base, stribeck=stribeck, **options)
 
 
-def _fits(client: Any, tasks: list[tuple[Sequence[ident.Segment], str, dict[str, Any]]],
+def _fits(client: Any, tasks: Sequence[tuple[Sequence[ident.Segment], str, dict[str, Any]]],
           names: list[str], request: IdentifyRequest, base: FrictionConfig,
           label: str) -> list[ident.Fit]:
     outcomes = _map(client, _fit, tasks, names, base, not request.no_stribeck, quiet=request.quiet,
@@ -396,6 +396,7 @@ def _fit_and_write(request: IdentifyRequest, started: float, client: Any, paths:
 
     # -- write (nothing above writes)
     document = rep.fitted_document(base_doc, model_params, models[0], slow_gains)
+    assert request.output is not None  # run() refuses a request without one
     output = Path(request.output)
     report = Path(request.report)
     report.mkdir(parents=True, exist_ok=True)
