@@ -7,4 +7,5 @@
 - `ros_types`: message classes and QoS profiles between the ROS graph and bag metadata.
 - `ros2_graph`: the ``ros2 param``/``ros2 topic`` commands of the ``ros2`` fallback.
 - `robot_geometry`: the robot's joint names and needle pose, as data both packages read.
+- `arrays`: the numpy.typing array types (`FloatArray`, `BoolArray`, `IntArray`).
 """

@@ -24,10 +24,11 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
+from .arrays import FloatArray
+
 __all__ = ['INSERTION', 'JOINT_NAMES', 'NEEDLE_LENGTH', 'PITCH', 'ROTATION', 'STYLET', 'YAW',
            'NeedleAxis', 'needle_axis']
 
-FloatArray = npt.NDArray[np.float64]
 
 #: Joint names in the order of every joint array (docs/contract.md, Joint states).
 JOINT_NAMES: tuple[str, ...] = (

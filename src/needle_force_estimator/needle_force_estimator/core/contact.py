@@ -10,13 +10,12 @@ import math
 import numpy as np
 import numpy.typing as npt
 
+from needle_common.arrays import FloatArray
 from needle_common.params import check_range
 
 from .friction_config import FrictionConfig
 
 __all__ = ['ContactTracker']
-
-FloatArray = npt.NDArray[np.float64]
 
 
 class ContactTracker:

@@ -23,6 +23,8 @@ from collections import deque
 import numpy as np
 import numpy.typing as npt
 
+from needle_common.arrays import FloatArray
+
 from . import cutting_kernel as _ck
 from .cutting_config import ONSET_FRACTION, CuttingConfig, CuttingError, CuttingOutput, Phase
 from .estimate_buffer import (
@@ -39,7 +41,6 @@ from .friction_kernels import MIN_CONTACT_LENGTH
 
 __all__ = ['CuttingEstimator']
 
-FloatArray = npt.NDArray[np.float64]
 
 class CuttingEstimator:
     """Per-wrench-sample cutting-force estimator (tare, F_int, F_c, phase, punctures).

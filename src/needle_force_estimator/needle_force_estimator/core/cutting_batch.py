@@ -13,6 +13,8 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
+from needle_common.arrays import FloatArray
+
 from . import cutting_kernel as _ck
 from .cutting import CuttingEstimator
 from .cutting_config import CuttingConfig, CuttingError, CuttingOutput
@@ -25,8 +27,6 @@ from .estimate_buffer import (
 )
 
 __all__ = ['CuttingSeries', 'run']
-
-FloatArray = npt.NDArray[np.float64]
 
 
 class CuttingSeries(NamedTuple):

@@ -16,12 +16,12 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
+from needle_common.arrays import FloatArray
 from needle_common.params import ParameterConfig, param
 
 __all__ = ['ONSET_FRACTION', 'CuttingConfig', 'CuttingError', 'CuttingOutput', 'Phase',
            'drop_saturated', 'saturated']
 
-FloatArray = npt.NDArray[np.float64]
 
 #: The contact onset is where the smoothed force was still within this fraction of
 #: ``puncture_min_force`` above its trough (20 mN at the default 0.2 N: above the smoothed noise).

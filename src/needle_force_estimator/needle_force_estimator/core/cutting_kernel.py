@@ -17,10 +17,10 @@ import math
 import numpy as np
 import numpy.typing as npt
 
+from needle_common.arrays import FloatArray
+
 from ..compiled.jit import compile_family
 from .friction_kernels import MIN_CONTACT_LENGTH
-
-FloatArray = npt.NDArray[np.float64]
 
 #: Longest moving average the kernel sums as numpy does (its pairwise block); longer: Python.
 MAX_SMOOTHING = 128

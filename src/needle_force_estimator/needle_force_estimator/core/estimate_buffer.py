@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 import numpy.typing as npt
 
+from needle_common.arrays import FloatArray
 from needle_common.params import check_int, check_range
 
 if TYPE_CHECKING:
@@ -33,7 +34,6 @@ __all__ = ['ACCELERATION', 'CONTACT_LENGTH', 'FRICTION', 'N_VALUES', 'POSITION',
            'VELOCITY_SLOW', 'Estimate', 'EstimateBuffer', 'EstimateColumns', 'EstimateStatus',
            'interpolated_estimates', 'pushed_estimates']
 
-FloatArray = npt.NDArray[np.float64]
 
 # Columns of the buffer's value matrix.
 POSITION, VELOCITY_FAST, VELOCITY_SLOW, ACCELERATION, FRICTION, CONTACT_LENGTH = range(6)

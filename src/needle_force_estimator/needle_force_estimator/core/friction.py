@@ -73,6 +73,7 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
+from needle_common.arrays import FloatArray
 from needle_common.params import ConfigError
 
 from ..compiled.jit import COMPILED
@@ -121,8 +122,6 @@ __all__ = [
     'stribeck',
 ]
 
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
 
 class _Python(NamedTuple):
     """The composed model functions as plain Python (the per-sample path; tests call them)."""

@@ -12,9 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import NamedTuple
 
-import numpy as np
-import numpy.typing as npt
-
+from needle_common.arrays import BoolArray, FloatArray
 from needle_common.params import ConfigError, ParameterConfig, check_range, param
 
 from .friction_kernels import MIN_CONTACT_LENGTH, normal_load_iii_a, normal_load_iii_b
@@ -35,8 +33,6 @@ __all__ = [
     'plateau_intensity',
 ]
 
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
 
 #: Accepted values of the ``model`` parameter, in kernel code order.
 MODELS = ('I', 'II', 'III-A', 'III-B', 'karnopp')

@@ -13,9 +13,9 @@ import math
 import numpy as np
 import numpy.typing as npt
 
-from ..compiled.jit import compile_family
+from needle_common.arrays import FloatArray
 
-FloatArray = npt.NDArray[np.float64]
+from ..compiled.jit import compile_family
 
 #: Contact lengths [m] at or below this mean "no contact" (1 um: far below any real contact).
 MIN_CONTACT_LENGTH = 1e-6

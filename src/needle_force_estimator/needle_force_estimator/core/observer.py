@@ -36,6 +36,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import numpy.typing as npt
 
+from needle_common.arrays import FloatArray
 from needle_common.params import ConfigError, check_hurwitz, check_range
 
 from ..compiled.jit import COMPILED, compile_family
@@ -53,8 +54,6 @@ __all__ = [
     'zero_lag_segment',
 ]
 
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
 
 # Status codes returned by the kernel.
 _REJECTED = 0

@@ -11,18 +11,13 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
-import numpy as np
-import numpy.typing as npt
-
+from needle_common.arrays import BoolArray, FloatArray
 from needle_common.params import ParameterConfig, param
 
 __all__ = ['OFFLINE_VELOCITIES', 'ObserverConfig', 'ObserverOutput', 'ObserverRun']
 
 #: Velocity of the offline tools: the live observers' (causal) or forward-backward (zero lag).
 OFFLINE_VELOCITIES = ('zero_lag', 'causal')
-
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
 
 
 @dataclass(frozen=True)

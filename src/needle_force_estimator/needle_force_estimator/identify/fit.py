@@ -30,6 +30,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.optimize import least_squares, nnls
 
+from needle_common.arrays import BoolArray, FloatArray
 from needle_common.params import ConfigError
 
 from ..core import friction
@@ -62,8 +63,6 @@ __all__ = [
     'simulate',
 ]
 
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
 
 #: Fitted parameters of each model (node parameter names).
 MODEL_PARAMETERS: dict[str, tuple[str, ...]] = {

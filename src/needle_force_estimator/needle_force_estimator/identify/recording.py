@@ -16,6 +16,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import numpy.typing as npt
 
+from needle_common.arrays import BoolArray, FloatArray
+
 from ..core import friction, observer
 from ..core.contact import ContactTracker
 from ..core.friction_config import FrictionConfig
@@ -44,8 +46,6 @@ __all__ = [
     'zero_lag_velocity',
 ]
 
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
 
 #: 002 Table 5: low range |v| <= 0.5 v_max.
 LOW_RANGE_FRACTION = 0.5

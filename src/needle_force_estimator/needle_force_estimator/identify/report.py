@@ -22,11 +22,10 @@ import numpy as np
 import numpy.typing as npt
 import yaml
 
+from needle_common.arrays import FloatArray
 from needle_common.param_files import PIPELINE_PREFIXES
 
 from .recording import RmseRow
-
-FloatArray = npt.NDArray[np.float64]
 
 #: Units and paper-style scale of each fitted parameter for the tables.
 PARAMETER_UNITS: dict[str, str] = {

@@ -12,11 +12,11 @@ from collections.abc import Iterable, Mapping
 from typing import Any, NamedTuple
 
 import numpy as np
-import numpy.typing as npt
+
+from needle_common.arrays import FloatArray
 
 from .. import bag as bagio
 
-FloatArray = npt.NDArray[np.float64]
 PHASE_CUTTING = 2
 #: CuttingForce / InsertionTruth phase values and names (needle_msgs' PHASE_* constants).
 PHASES = ('outside', 'deforming', 'cutting', 'sliding', 'retracting', 'stopped')

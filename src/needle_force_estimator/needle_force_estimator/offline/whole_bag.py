@@ -23,6 +23,7 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
+from needle_common.arrays import FloatArray
 from needle_common.param_files import stage_parameters
 from needle_common.params import ParameterConfig
 
@@ -34,7 +35,6 @@ from ..core.friction_config import FrictionConfig, FrictionRun
 from ..core.observer_config import ObserverConfig
 from ..core.pipeline import EstimatorPipeline
 
-FloatArray = npt.NDArray[np.float64]
 NODE_NAMES = {'observer': 'velocity_observer', 'friction': 'friction_estimator',
               'cutting': 'cutting_estimator'}
 

@@ -25,6 +25,8 @@ import math
 import numpy as np
 import numpy.typing as npt
 
+from needle_common.arrays import FloatArray
+
 from ..core.observer import (
     STEP_SAMPLES,
     SegmentFilter,
@@ -33,8 +35,6 @@ from ..core.observer import (
     zero_lag_segment,
 )
 from ..core.observer_config import ObserverConfig, ObserverRun
-
-FloatArray = npt.NDArray[np.float64]
 
 #: Relative size to which a filter's start-up transient decays within its settle length.
 SETTLED = 1e-20
