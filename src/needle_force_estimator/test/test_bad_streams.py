@@ -8,12 +8,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from needle_common.params import ConfigError
+
 try:
     import needle_force_estimator  # noqa: F401
 except ImportError:
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from needle_common.params import ConfigError  # noqa: E402
 from needle_force_estimator.core.cutting_config import (  # noqa: E402
     CuttingConfig,
     drop_saturated,

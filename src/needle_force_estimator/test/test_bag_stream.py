@@ -17,7 +17,7 @@ try:
 except ImportError:  # run straight from the source tree
     sys.path.insert(0, str(PKG_DIR))
 
-from needle_force_estimator import bag as bagio  # noqa: E402
+import needle_force_estimator.bag as bagio  # noqa: E402
 from needle_force_estimator.bag.columns import JointColumns, WrenchColumns, locate  # noqa: E402
 from needle_force_estimator.bag.mcap_chunks import McapChunks, McapWriter  # noqa: E402
 from needle_force_estimator.core.friction_config import FrictionConfig  # noqa: E402

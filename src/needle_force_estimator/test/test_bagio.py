@@ -28,12 +28,7 @@ except ImportError:  # run straight from the source tree
     sys.path.insert(0, str(PKG_DIR))
 
 from needle_force_estimator import bag as bagio  # noqa: E402
-from needle_force_estimator.bag import (  # noqa: E402
-    BagError,
-    BagReader,
-    BagWriter,
-    parsers,  # noqa: E402
-)
+from needle_force_estimator.bag import BagError, BagReader, BagWriter, parsers  # noqa: E402
 
 # ../shared beside the repository (as CI lays it out), else the workplace's copy
 _SHARED = next((p for p in (Path(__file__).resolve().parents[3] / 'shared', Path('/work/shared'))

@@ -11,13 +11,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from needle_common import diagnostics
-from needle_common.ros_support import (
-    ConfigParameters,
-    describe_values,
-    log_start,
-    warn_unconnected_inputs,
-)
+from needle_common import diagnostics, ros_support
 from needle_msgs.msg import CuttingForce, FrictionEstimate, VelocityEstimate
 
 from ..core.friction_config import FrictionConfig
@@ -40,20 +34,22 @@ class FrictionEstimatorNode(EstimatorNode):
     def __init__(self, **kwargs: Any) -> None:
         """Declare parameters, create the model, the subscriptions and the publisher."""
         super().__init__('friction_estimator', ['velocity'], **kwargs)
-        self.params = ConfigParameters(self, FrictionConfig, on_change=self._reconfigure)
+        self.params = ros_support.ConfigParameters(self, FrictionConfig,
+                                                   on_change=self._reconfigure)
         self.stage = FrictionStage(self.params.config)
         self.start_diagnostics(self._status_values)
         self.publisher = self.output(FrictionEstimate, 'friction')
         sub = self.subscribe(VelocityEstimate, 'velocity', self._on_velocity, sensor=False)
         self.subscribe(CuttingForce, 'cutting_force', self._on_cutting, sensor=False)
-        log_start(self, 'friction_estimator: ' + describe_values(self.params, KEY_PARAMETERS)
-                  + f'; in {sub.topic_name} (depth {sub.qos_profile.depth}), out '
-                  f'{self.publisher.topic_name} (depth {self.publisher.qos_profile.depth})')
+        ros_support.log_start(
+            self, 'friction_estimator: ' + ros_support.describe_values(self.params, KEY_PARAMETERS)
+            + f'; in {sub.topic_name} (depth {sub.qos_profile.depth}), out '
+            f'{self.publisher.topic_name} (depth {self.publisher.qos_profile.depth})')
         if self.params.config.notice:
             self.get_logger().warning(self.params.config.notice)
         inputs = ['velocity'] + (['cutting_force']
                                  if self.params.config.contact_mode == 'detected' else [])
-        warn_unconnected_inputs(self, inputs)
+        ros_support.warn_unconnected_inputs(self, inputs)
 
     def _reconfigure(self, config: FrictionConfig) -> None:
         self.stage.reconfigure(config)
