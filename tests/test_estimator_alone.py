@@ -1,4 +1,4 @@
-"""A workspace with only needle_msgs and needle_force_estimator: the estimator needs no simulator.
+"""A workspace without the simulator: the estimator runs on needle_msgs and needle_common alone.
 
 Built with colcon into a temporary install space (nothing of needle_robot_sim on any path), it
 runs ``process_bag`` on a reference bag and ``needle_pipeline``, which starts, answers ``--help``
@@ -27,7 +27,7 @@ def estimator_only(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
     work = tmp_path_factory.mktemp('alone')
     src = work / 'src'
     src.mkdir()
-    for package in ('needle_msgs', 'needle_force_estimator'):
+    for package in ('needle_msgs', 'needle_common', 'needle_force_estimator'):
         shutil.copytree(ROOT / 'src' / package, src / package,
                         ignore=shutil.ignore_patterns('__pycache__', '*.nbi', '*.nbc'))
     installed = str(ROOT / 'install')

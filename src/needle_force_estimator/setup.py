@@ -13,6 +13,9 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
+        # the estimator's stages and their parameters, for every node's /** check (needle_common)
+        ('share/ament_index/resource_index/needle_parameter_stages',
+         ['resource/needle_parameter_stages/' + package_name]),
     ],
     install_requires=['setuptools'],
     zip_safe=False,
@@ -31,10 +34,6 @@ setup(
             'process_bag = needle_force_estimator.cli.process_bag:main',
             'rerun_view = needle_force_estimator.cli.rerun_view:main',
             'identify = needle_force_estimator.cli.identify:main',
-        ],
-        # the estimator's stages and their parameters, for every node's /** check (needle_common)
-        'needle_common.parameter_stages': [
-            'estimator = needle_force_estimator.offline.whole_bag:stage_names',
         ],
     },
 )

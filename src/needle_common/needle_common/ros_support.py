@@ -16,7 +16,7 @@ it starts).
 from __future__ import annotations
 
 import functools
-import importlib.metadata
+import importlib
 import signal
 import sys
 from collections import Counter
@@ -258,17 +258,23 @@ def _declared(node: Node) -> list[str]:
     return sorted(node._parameters)  # noqa: SLF001 - rclpy has no list of declared names
 
 
-#: Entry-point group of the functions naming the suite's stages and their parameters: a package
-#: that runs stages (the estimator) registers one, so any node of the suite knows what a ``/**``
-#: section may hold without importing that package.
-STAGE_ENTRY_POINTS = 'needle_common.parameter_stages'
+#: ament resource type naming the suite's stages: a package that runs stages (the estimator)
+#: installs one resource holding ``module:function``, a function returning stage -> parameter
+#: names, so any node of the suite knows what a ``/**`` section may hold without importing it.
+STAGE_RESOURCE = 'needle_parameter_stages'
 
 
 @functools.cache
 def _stage_names() -> dict[str, tuple[str, ...]]:
+    try:
+        from ament_index_python.resources import get_resource, get_resources
+    except ImportError:  # no ament environment: no stages known
+        return {}
     names: dict[str, tuple[str, ...]] = {}
-    for entry in importlib.metadata.entry_points(group=STAGE_ENTRY_POINTS):
-        names.update(entry.load()())
+    for package in sorted(get_resources(STAGE_RESOURCE)):
+        content, _ = get_resource(STAGE_RESOURCE, package)
+        module, _, function = content.strip().partition(':')
+        names.update(getattr(importlib.import_module(module), function)())
     return names
 
 

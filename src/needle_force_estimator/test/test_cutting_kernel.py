@@ -52,8 +52,9 @@ def _run(args, estimator, pieces=1, *, kernel=True, monkeypatch=None):
     tw, force = args[0], args[1]
     cuts = []
     for part in np.array_split(np.arange(tw.size), pieces):
-        cuts.append(cutting_batch.run(estimator.config, tw[part], force[part], *args[2:],
-                                estimator=estimator))
+        cuts.append(cutting_batch.run(estimator.config, tw[part], force[part],
+                                      cutting_batch.EstimateSeries(*args[2:]),
+                                      estimator=estimator))
     if not kernel:
         monkeypatch.undo()
     return cutting_batch.CuttingSeries(*(np.concatenate(c) for c in zip(*cuts, strict=True)))

@@ -86,9 +86,10 @@ def test_run_equals_the_pushing_loop(seed, monkeypatch):
     args = (config, wrench, rng.normal(size=600), stamps, position, *values[:, 1:5].T)
     if seed == 3:
         args[4][100] = np.nan  # a refused estimate: the pushing loop runs
-    fast = cutting_batch.run(*args, contact_length=values[:, 5])
+    estimates = cutting_batch.EstimateSeries(*args[3:], values[:, 5])
+    fast = cutting_batch.run(*args[:3], estimates)
     monkeypatch.setattr(cutting_batch, 'interpolated_estimates', lambda *a: None)
-    slow = cutting_batch.run(*args, contact_length=values[:, 5])
+    slow = cutting_batch.run(*args[:3], estimates)
     for a, b in zip(fast, slow, strict=True):
         assert a.dtype == b.dtype
         assert a.tobytes() == b.tobytes()

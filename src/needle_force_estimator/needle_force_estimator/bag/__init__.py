@@ -13,7 +13,8 @@
 - `columns`: JointState / WrenchStamped columns decoded from a chunk with numpy.
 
 The package re-exports the public API (``from needle_force_estimator import bag``;
-``bag.BagReader``, ``bag.BagWriter``, ...).
+``bag.BagReader``, ``bag.BagWriter``, ...), each name imported on first use, so a process that
+needs one module (a live node: the CDR codec) loads only that one.
 
 A bag is a rosbag2 directory holding ``metadata.yaml`` (layout version 9, as ROS 2 Jazzy writes
 it) and ``<dirname>_<n>.mcap`` files (profile ``ros2``, ``ros2msg`` schemas with every nested
@@ -27,21 +28,65 @@ offline processor return seconds.
 
 from __future__ import annotations
 
-from .definitions import NEEDLE_PACKAGE, message_definition, type_hash, typestore
-from .errors import BagError
-from .messages import make_header, make_message, needle_message, serialize
-from .metadata import METADATA_VERSION, ROS_DISTRO, BagMetadata, FileInfo, TopicInfo, TopicMetadata
-from .parsers import (
-    joint_state_parser,
-    parse_joint_state,
-    parse_wrench,
-    read_joint_states,
-    read_wrench,
-)
-from .qos import normalize_qos, qos_to_yaml
-from .reader import BagMessage, BagReader, UndecodableType
-from .repair import repair
-from .writer import DEFAULT_CHUNK_SIZE, BagWriter, TopicHandle
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from .definitions import NEEDLE_PACKAGE, message_definition, type_hash, typestore
+    from .errors import BagError
+    from .messages import make_header, make_message, needle_message, serialize
+    from .metadata import (
+        METADATA_VERSION,
+        ROS_DISTRO,
+        BagMetadata,
+        FileInfo,
+        TopicInfo,
+        TopicMetadata,
+    )
+    from .parsers import (
+        joint_state_parser,
+        parse_joint_state,
+        parse_wrench,
+        read_joint_states,
+        read_wrench,
+    )
+    from .qos import normalize_qos, qos_to_yaml
+    from .reader import BagMessage, BagReader, UndecodableType
+    from .repair import repair
+    from .writer import DEFAULT_CHUNK_SIZE, BagWriter, TopicHandle
+
+#: Re-exported name -> the module that defines it.
+_EXPORTS = {
+    'BagError': 'errors',
+    'BagMessage': 'reader',
+    'BagMetadata': 'metadata',
+    'BagReader': 'reader',
+    'BagWriter': 'writer',
+    'DEFAULT_CHUNK_SIZE': 'writer',
+    'FileInfo': 'metadata',
+    'METADATA_VERSION': 'metadata',
+    'NEEDLE_PACKAGE': 'definitions',
+    'ROS_DISTRO': 'metadata',
+    'TopicHandle': 'writer',
+    'TopicInfo': 'metadata',
+    'TopicMetadata': 'metadata',
+    'UndecodableType': 'reader',
+    'joint_state_parser': 'parsers',
+    'make_header': 'messages',
+    'make_message': 'messages',
+    'message_definition': 'definitions',
+    'needle_message': 'messages',
+    'normalize_qos': 'qos',
+    'parse_joint_state': 'parsers',
+    'parse_wrench': 'parsers',
+    'qos_to_yaml': 'qos',
+    'read_joint_states': 'parsers',
+    'read_wrench': 'parsers',
+    'repair': 'repair',
+    'serialize': 'messages',
+    'type_hash': 'definitions',
+    'typestore': 'definitions',
+}
 
 __all__ = [
     'DEFAULT_CHUNK_SIZE',
@@ -74,3 +119,17 @@ __all__ = [
     'type_hash',
     'typestore',
 ]
+
+
+def __getattr__(name: str) -> Any:
+    """A re-exported name, imported from its module on first use."""
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
+    value = getattr(importlib.import_module(f'.{module}', __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_EXPORTS})

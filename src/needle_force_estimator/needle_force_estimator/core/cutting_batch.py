@@ -26,7 +26,7 @@ from .estimate_buffer import (
     pushed_estimates,
 )
 
-__all__ = ['CuttingSeries', 'run']
+__all__ = ['CuttingSeries', 'EstimateSeries', 'run']
 
 
 class CuttingSeries(NamedTuple):
@@ -66,20 +66,32 @@ class CuttingSeries(NamedTuple):
     valid: npt.NDArray[np.bool_]
 
 
-def run(
-    config: CuttingConfig,
-    wrench_stamp: npt.ArrayLike,
-    force_z: npt.ArrayLike,
-    estimate_stamp: npt.ArrayLike,
-    position: npt.ArrayLike,
-    velocity_fast: npt.ArrayLike,
-    velocity_slow: npt.ArrayLike,
-    acceleration: npt.ArrayLike,
-    friction_force: npt.ArrayLike,
-    *,
-    contact_length: npt.ArrayLike | None = None,
-    estimator: CuttingEstimator | None = None,
-) -> CuttingSeries:
+class EstimateSeries(NamedTuple):
+    """The velocity/friction estimates :func:`run` aligns to the wrench samples, shape (M,) each.
+
+    Attributes:
+        stamp: Estimate stamps [s].
+        position: Insertion position [m].
+        velocity_fast: v_f [m/s].
+        velocity_slow: v_s [m/s].
+        acceleration: a [m/s^2].
+        friction_force: F_f [N].
+        contact_length: L [m]; zeros when None.
+
+    """
+
+    stamp: npt.ArrayLike
+    position: npt.ArrayLike
+    velocity_fast: npt.ArrayLike
+    velocity_slow: npt.ArrayLike
+    acceleration: npt.ArrayLike
+    friction_force: npt.ArrayLike
+    contact_length: npt.ArrayLike | None = None
+
+
+def run(config: CuttingConfig, wrench_stamp: npt.ArrayLike, force_z: npt.ArrayLike,
+        estimates: EstimateSeries, *, estimator: CuttingEstimator | None = None
+        ) -> CuttingSeries:
     """Run the cutting estimator over whole recordings (offline), with the live code path.
 
     Estimates are pushed into an :class:`EstimateBuffer` in stamp order; before each wrench
@@ -91,13 +103,7 @@ def run(
         config: Parameters.
         wrench_stamp: Wrench stamps [s], increasing, shape (N,).
         force_z: ``force.z`` [N], shape (N,).
-        estimate_stamp: Estimate stamps [s], shape (M,).
-        position: Insertion position [m], shape (M,).
-        velocity_fast: v_f [m/s], shape (M,).
-        velocity_slow: v_s [m/s], shape (M,).
-        acceleration: a [m/s^2], shape (M,).
-        friction_force: F_f [N], shape (M,).
-        contact_length: L [m], shape (M,); zeros when None.
+        estimates: The velocity/friction estimates, in any stamp order.
         estimator: Estimator to run (its state carries over and is left at the end state, e.g.
             for ``entry_detected_position``); a new one from ``config`` when None.
 
@@ -110,15 +116,16 @@ def run(
     """
     t_wrench = np.asarray(wrench_stamp, dtype=np.float64)
     f_wrench = np.asarray(force_z, dtype=np.float64)
-    t_est = np.asarray(estimate_stamp, dtype=np.float64)
+    t_est = np.asarray(estimates.stamp, dtype=np.float64)
     columns = [
         np.asarray(column, dtype=np.float64)
-        for column in (position, velocity_fast, velocity_slow, acceleration, friction_force)
+        for column in (estimates.position, estimates.velocity_fast, estimates.velocity_slow,
+                       estimates.acceleration, estimates.friction_force)
     ]
     columns.append(
         np.zeros_like(t_est)
-        if contact_length is None
-        else np.asarray(contact_length, dtype=np.float64)
+        if estimates.contact_length is None
+        else np.asarray(estimates.contact_length, dtype=np.float64)
     )
     if t_wrench.shape != f_wrench.shape or t_wrench.ndim != 1:
         raise CuttingError(f'wrench_stamp {t_wrench.shape} and force_z {f_wrench.shape} differ')

@@ -423,5 +423,6 @@ class StreamingEstimator:
                                     side='right'))
         s0 = max(0, first - self._history)
         return cutting_batch.run(self.configs.cutting, t[lo:hi], self._wrench_f[lo:hi],
-                           stamps[s0:], *(values[s0:, k] for k in range(5)),
-                           contact_length=values[s0:, 5], estimator=self.core)
+                                 cutting_batch.EstimateSeries(
+                                     stamps[s0:], *(values[s0:, k] for k in range(6))),
+                                 estimator=self.core)

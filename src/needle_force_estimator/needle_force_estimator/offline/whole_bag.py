@@ -173,10 +173,11 @@ def estimate(configs: Configs, joint_stamps: npt.ArrayLike, joint_positions: npt
         fr = friction.run(stamps, v_rel, contact, configs.friction, position=vel_ok.position)
         f_ok = fr.valid
         core = cutting.CuttingEstimator(configs.cutting)
-        cut = cutting_batch.run(configs.cutting, t_wrench, f_wrench, stamps[f_ok],
-                          vel_ok.position[f_ok], vel_ok.velocity_fast[f_ok],
-                          vel_ok.velocity_slow[f_ok], vel_ok.acceleration[f_ok], fr.force[f_ok],
-                          contact_length=fr.contact_length[f_ok], estimator=core)
+        estimates = cutting_batch.EstimateSeries(
+            stamps[f_ok], vel_ok.position[f_ok], vel_ok.velocity_fast[f_ok],
+            vel_ok.velocity_slow[f_ok], vel_ok.acceleration[f_ok], fr.force[f_ok],
+            fr.contact_length[f_ok])
+        cut = cutting_batch.run(configs.cutting, t_wrench, f_wrench, estimates, estimator=core)
         return fr, cut, core
 
     fr, cut, core = stages(contact)
