@@ -19,7 +19,7 @@ from needle_common.params import ConfigError  # noqa: E402
 from needle_common.params import ConfigError as ParamsConfigError  # noqa: E402
 from needle_force_estimator.core import cutting_kernel  # noqa: E402
 from needle_force_estimator.core.cutting import CuttingEstimator  # noqa: E402
-from needle_force_estimator.core.cutting_batch import run  # noqa: E402
+from needle_force_estimator.core.cutting_batch import EstimateSeries, run  # noqa: E402
 from needle_force_estimator.core.cutting_config import (  # noqa: E402
     CuttingConfig,
     CuttingError,
@@ -369,8 +369,9 @@ def _run(data: dict[str, np.ndarray], config: CuttingConfig | None = None, **kwa
     config = config if config is not None else CuttingConfig()
     zero = np.zeros_like(data['t_est'])
     return run(
-        config, data['t_wrench'], data['force_z'], data['t_est'], data['position'],
-        data['velocity'], data['velocity'], zero, data['friction'], **kwargs,
+        config, data['t_wrench'], data['force_z'], EstimateSeries(
+            data['t_est'], data['position'], data['velocity'], data['velocity'], zero,
+            data['friction'], kwargs.pop('contact_length', None)), **kwargs,
     )
 
 
@@ -620,9 +621,9 @@ def test_batch_equals_live_per_sample_processing() -> None:
     acceleration = np.sin(data['t_est'])  # exercise the inertial term too
     contact = np.maximum(data['position'], 0.0)
     batch = run(
-        config, data['t_wrench'], data['force_z'], data['t_est'], data['position'],
-        data['velocity'], 0.5 * data['velocity'], acceleration, data['friction'],
-        contact_length=contact,
+        config, data['t_wrench'], data['force_z'], EstimateSeries(
+            data['t_est'], data['position'], data['velocity'], 0.5 * data['velocity'],
+            acceleration, data['friction'], contact),
     )
     assert (batch.status == EstimateStatus.STALE).any()
     assert (batch.status == EstimateStatus.HELD).any()
