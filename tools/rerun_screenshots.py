@@ -122,9 +122,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
 
-    from needle_force_estimator.rerun_blueprint import VIEWS, build_blueprint, view_blueprint
-    from needle_force_estimator.rerun_views import disable_analytics
-    from needle_force_estimator.tools.rerun_view import APPLICATION_ID
+    from needle_force_estimator.cli.rerun_view import APPLICATION_ID
+    from needle_force_estimator.rerun.analytics import disable_analytics
+    from needle_force_estimator.rerun.blueprint import VIEWS, build_blueprint, view_blueprint
 
     env = disable_analytics(dict(os.environ))
     bag = args.bag or newest_demo_bag()
@@ -146,7 +146,7 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         rrd = Path(tmp) / 'demo.rrd'
         print(f'rerun_screenshots: {bag} -> {rrd}', flush=True)
-        subprocess.run([sys.executable, '-m', 'needle_force_estimator.tools.rerun_view',
+        subprocess.run([sys.executable, '-m', 'needle_force_estimator.cli.rerun_view',
                         '--bag', str(bag), '--save', str(rrd)], check=True, env=env)
         xvfb, display = start_xvfb('1920x1080')
         park_pointer(display)

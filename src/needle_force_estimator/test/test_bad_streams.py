@@ -8,22 +8,24 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from needle_common.params import ConfigError
+
 try:
     import needle_force_estimator  # noqa: F401
 except ImportError:
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from needle_force_estimator import offline  # noqa: E402
-from needle_force_estimator.conversions import JointIndex  # noqa: E402
-from needle_force_estimator.cutting import (  # noqa: E402
+from needle_force_estimator.core.cutting_config import (  # noqa: E402
     CuttingConfig,
     drop_saturated,
     saturated,
 )
-from needle_force_estimator.friction import FrictionConfig  # noqa: E402
-from needle_force_estimator.observer import ObserverConfig, VelocityObserver  # noqa: E402
-from needle_force_estimator.params import ConfigError  # noqa: E402
-from needle_force_estimator.pipeline import EstimatorPipeline  # noqa: E402
+from needle_force_estimator.core.friction_config import FrictionConfig  # noqa: E402
+from needle_force_estimator.core.observer import VelocityObserver  # noqa: E402
+from needle_force_estimator.core.observer_config import ObserverConfig  # noqa: E402
+from needle_force_estimator.core.pipeline import EstimatorPipeline  # noqa: E402
+from needle_force_estimator.offline import whole_bag as offline  # noqa: E402
+from needle_force_estimator.ros.conversions import JointIndex  # noqa: E402
 
 
 def _run(n: int = 3000) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -15,19 +15,21 @@ try:  # run from the source tree without colcon (no conftest/pythonpath configur
 except ImportError:  # pragma: no cover - depends on how pytest is started
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from needle_force_estimator import cutting_kernel  # noqa: E402
-from needle_force_estimator.cutting import (  # noqa: E402
-    ConfigError,
+from needle_common.params import ConfigError  # noqa: E402
+from needle_common.params import ConfigError as ParamsConfigError  # noqa: E402
+from needle_force_estimator.core import cutting_kernel  # noqa: E402
+from needle_force_estimator.core.cutting import CuttingEstimator  # noqa: E402
+from needle_force_estimator.core.cutting_batch import EstimateSeries, run  # noqa: E402
+from needle_force_estimator.core.cutting_config import (  # noqa: E402
     CuttingConfig,
     CuttingError,
-    CuttingEstimator,
     CuttingOutput,
+    Phase,
+)
+from needle_force_estimator.core.estimate_buffer import (  # noqa: E402
     EstimateBuffer,
     EstimateStatus,
-    Phase,
-    run,
 )
-from needle_force_estimator.params import ConfigError as ParamsConfigError  # noqa: E402
 
 ESTIMATE_PERIOD = 1e-3  # 1 kHz velocity/friction estimates (ros-contract.md)
 WRENCH_PERIOD = 5e-3  # 200 Hz wrench
@@ -367,8 +369,9 @@ def _run(data: dict[str, np.ndarray], config: CuttingConfig | None = None, **kwa
     config = config if config is not None else CuttingConfig()
     zero = np.zeros_like(data['t_est'])
     return run(
-        config, data['t_wrench'], data['force_z'], data['t_est'], data['position'],
-        data['velocity'], data['velocity'], zero, data['friction'], **kwargs,
+        config, data['t_wrench'], data['force_z'], EstimateSeries(
+            data['t_est'], data['position'], data['velocity'], data['velocity'], zero,
+            data['friction'], kwargs.pop('contact_length', None)), **kwargs,
     )
 
 
@@ -618,9 +621,9 @@ def test_batch_equals_live_per_sample_processing() -> None:
     acceleration = np.sin(data['t_est'])  # exercise the inertial term too
     contact = np.maximum(data['position'], 0.0)
     batch = run(
-        config, data['t_wrench'], data['force_z'], data['t_est'], data['position'],
-        data['velocity'], 0.5 * data['velocity'], acceleration, data['friction'],
-        contact_length=contact,
+        config, data['t_wrench'], data['force_z'], EstimateSeries(
+            data['t_est'], data['position'], data['velocity'], 0.5 * data['velocity'],
+            acceleration, data['friction'], contact),
     )
     assert (batch.status == EstimateStatus.STALE).any()
     assert (batch.status == EstimateStatus.HELD).any()
@@ -680,7 +683,7 @@ def test_reconfigure_keeps_the_track_and_the_bias() -> None:
 
 @pytest.mark.parametrize(('name', 'mass'), [('needle_a', 0.044058), ('needle_b', 0.013128)])
 def test_mass_presets_load(name: str, mass: float) -> None:
-    from needle_force_estimator.params import config_dir, load_parameter_file
+    from needle_common.param_files import config_dir, load_parameter_file
 
     parameters = load_parameter_file(config_dir() / f'{name}.yaml', 'cutting_estimator')
     config = CuttingConfig.from_parameters(parameters)

@@ -16,9 +16,10 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
-from needle_force_estimator import friction, observer
-from needle_force_estimator.friction import FrictionConfig, FrictionModel
-from needle_force_estimator.params import ConfigError
+from needle_common.params import ConfigError
+from needle_force_estimator.core import friction, observer
+from needle_force_estimator.core.friction import FrictionModel
+from needle_force_estimator.core.friction_config import PAPER_OPTIONS, FrictionConfig
 
 MODEL_II = FrictionConfig(model='II', sigma0=1344.0, sigma1=463.0, sigma2=16.0, mu_s=0.735,
                           mu_c=0.034, alpha=92.0, contact_mode='fixed', contact_length=0.076,
@@ -252,8 +253,8 @@ def test_damping_rate_by_step_closed_form() -> None:
 
 
 def test_offline_detected_mode_replays_the_zero_lag_velocity() -> None:
-    from needle_force_estimator import offline
-    from needle_force_estimator.cutting import CuttingConfig
+    from needle_force_estimator.core.cutting_config import CuttingConfig
+    from needle_force_estimator.offline import whole_bag as offline
 
     stamps = np.arange(1, 3001) * 1e-3
     position = np.round((0.004 * stamps - 0.002) / 2.5e-7) * 2.5e-7
@@ -403,7 +404,7 @@ def test_defaults_are_the_suites_estimator_once_the_tissue_is_known() -> None:
         assert (known.drive, known.source, known.fallback, known.notice) == \
             ('displacement', 'fast', False, '')
         assert known.velocity_filter == 0.002 and known.displacement_deadband < 0.0
-    paper = FrictionConfig(**friction.PAPER_OPTIONS)  # type: ignore[arg-type]
+    paper = FrictionConfig(**PAPER_OPTIONS)  # type: ignore[arg-type]
     # the declared values survive a round trip (a node's parameters, a FITTED file)
     assert FrictionConfig.from_parameters({**unknown.to_parameters(),
                                            'tissue_damping': 50.0}).drive == 'displacement'

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from needle_force_estimator import insertion_control as control
+from needle_force_estimator.control import insertion as control
 from needle_msgs.action import Insert
 
 ControllerConfig, Goal, Insertion = control.ControllerConfig, control.Goal, control.Insertion

@@ -21,11 +21,14 @@ import rerun as rr  # noqa: E402
 from rerun.chunk import RrdReader  # noqa: E402
 from rerun_fixtures import read_blueprint, synthetic_run, write_run_bag  # noqa: E402
 
-from needle_force_estimator import rerun_blueprint as rb  # noqa: E402
-from needle_force_estimator import rerun_entities as ent  # noqa: E402
-from needle_force_estimator import rerun_views as rv  # noqa: E402
-from needle_force_estimator.tools import rerun_bag, rerun_live  # noqa: E402
-from needle_force_estimator.tools import rerun_view as tool  # noqa: E402
+from needle_common.robot_geometry import JOINT_NAMES  # noqa: E402
+from needle_force_estimator.cli import rerun_view as tool  # noqa: E402
+from needle_force_estimator.rerun import analytics  # noqa: E402
+from needle_force_estimator.rerun import bag_source as rerun_bag  # noqa: E402
+from needle_force_estimator.rerun import blueprint as rb  # noqa: E402
+from needle_force_estimator.rerun import entities as ent  # noqa: E402
+from needle_force_estimator.rerun import live as rerun_live  # noqa: E402
+from needle_force_estimator.rerun import views as rv  # noqa: E402
 
 RERUN = Path(sys.executable).parent / 'rerun'
 REFERENCE_BAG = PKG_DIR.parent.parent / 'bags' / 'insert_12mm_s'
@@ -37,7 +40,7 @@ ROBOT_RATE = 50.0
 
 def rerun_env() -> dict[str, str]:
     """Environment for the rerun CLI with analytics off."""
-    return rv.disable_analytics(dict(os.environ))
+    return analytics.disable_analytics(dict(os.environ))
 
 
 def verify(path: Path) -> None:
@@ -223,7 +226,7 @@ def test_blueprint_of_a_short_recording(tmp_path: Path) -> None:
 
 
 def test_plot_frame_axes_and_growth() -> None:
-    from needle_force_estimator.rerun_plots import PlotFrame, nice_limits
+    from needle_force_estimator.rerun.plots import PlotFrame, nice_limits
 
     assert nice_limits(-0.3, 4.2) == (-1.0, 5.0, 1.0)
     assert nice_limits(0.0, 96.0) == (0.0, 100.0, 20.0)
@@ -245,7 +248,7 @@ def test_plot_frame_axes_and_growth() -> None:
 
 
 def test_robot_drawing_keeps_the_output_link_on_the_needle_axis() -> None:
-    from needle_force_estimator.rerun_robot import robot_drawing
+    from needle_force_estimator.rerun.robot import robot_drawing
     from needle_robot_sim.kinematics import forward_kinematics
 
     for q in ([0.0, 0.0, 0.05, 0.0, 0.0], [0.4, -0.3, 0.08, 1.0, 0.0], [-1.0, 0.5, 0.0, 0, 0]):
@@ -265,25 +268,20 @@ def test_robot_drawing_keeps_the_output_link_on_the_needle_axis() -> None:
         np.testing.assert_allclose(drawing.carriage[0].mean(axis=0), pose.base, atol=1e-12)
 
 
-def test_logger_without_the_simulator_logs_no_robot(tmp_path: Path,
-                                                    monkeypatch: pytest.MonkeyPatch) -> None:
-    import needle_force_estimator.rerun_robot as robot
+def test_robot_view_needs_no_simulator(monkeypatch: pytest.MonkeyPatch) -> None:
+    from needle_common.robot_geometry import needle_axis
+    from needle_robot_sim.kinematics import forward_kinematics
 
-    monkeypatch.setitem(sys.modules, 'needle_robot_sim.kinematics', None)  # import fails
-    assert robot.load_forward_kinematics() is None
-    monkeypatch.setattr(rv, 'load_forward_kinematics', robot.load_forward_kinematics)
-    path = tmp_path / 'nosim.rrd'
-    rec = rr.RecordingStream(tool.APPLICATION_ID)
-    rec.save(path)
-    logger = rv.NeedleRerunLogger(rec)
-    assert not logger.robot_available
-    logger.warm_up()
-    rv.log_run(logger, synthetic_run(0.5))
-    rec.flush()
-    rec.disconnect()
-    rows, _, _ = read_rows(path)
-    assert rows['/joints/needle_insertion'] == 500
-    assert not set(ent.ROBOT_ENTITY_PATHS) & set(rows)
+    for q in ([0.0, 0.0, 0.05, 0.0, 0.0], [0.4, -0.3, 0.08, 1.0, 0.0], [-1.0, 0.5, 0.0, 0, 0]):
+        shared, simulated = needle_axis(q, rcm=[0.1, 0.0, 0.2]), forward_kinematics(
+            q, rcm=[0.1, 0.0, 0.2])
+        for name in ('direction', 'tip', 'base'):
+            np.testing.assert_allclose(getattr(shared, name), getattr(simulated, name),
+                                       rtol=0, atol=1e-15)
+    monkeypatch.setitem(sys.modules, 'needle_robot_sim', None)  # import fails
+    monkeypatch.setitem(sys.modules, 'needle_robot_sim.kinematics', None)
+    logger = rv.NeedleRerunLogger(rr.RecordingStream(tool.APPLICATION_ID))
+    assert logger.robot_available
 
 
 def test_unix_time_stamps_use_a_timestamp_timeline(tmp_path: Path) -> None:
@@ -325,7 +323,7 @@ def test_bag_to_rrd_through_the_cli(
 def test_mcap_chunks_read_directly_match_bagio(
     run: dict[str, dict[str, np.ndarray]], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from needle_force_estimator import bagio
+    from needle_force_estimator import bag as bagio
 
     bag = tmp_path / 'bag'
     write_run_bag(bag, run)
@@ -422,7 +420,7 @@ def test_missing_bag_is_a_clear_error(tmp_path: Path, capsys: pytest.CaptureFixt
 
 
 def test_columnar_decoding_matches_the_decoder_on_mixed_layouts() -> None:
-    from needle_force_estimator import bagio
+    from needle_force_estimator import bag as bagio
 
     typename = 'needle_msgs/msg/FrictionEstimate'
     datas = [
@@ -488,12 +486,12 @@ def test_cli_flags() -> None:
 
 
 def test_analytics_are_off_for_children(tmp_path: Path) -> None:
-    env = rv.disable_analytics({})
+    env = analytics.disable_analytics({})
     assert env == {'CI': '1'}
-    assert rv.disable_analytics({'CI': 'true'}) == {'CI': 'true'}
-    assert rv.disable_analytics({'FORCE_RERUN_ANALYTICS': '1'}) == {'CI': '1'}
-    opted_in = {rv.ANALYTICS_OPT_IN: '1', 'FORCE_RERUN_ANALYTICS': '1'}
-    assert rv.disable_analytics(dict(opted_in)) == opted_in
+    assert analytics.disable_analytics({'CI': 'true'}) == {'CI': 'true'}
+    assert analytics.disable_analytics({'FORCE_RERUN_ANALYTICS': '1'}) == {'CI': '1'}
+    opted_in = {analytics.ANALYTICS_OPT_IN: '1', 'FORCE_RERUN_ANALYTICS': '1'}
+    assert analytics.disable_analytics(dict(opted_in)) == opted_in
     rec = rr.RecordingStream(tool.APPLICATION_ID)
     rec.save(tmp_path / 'a.rrd')
     rec.log('/x', rr.Scalars([1.0]))
@@ -501,10 +499,11 @@ def test_analytics_are_off_for_children(tmp_path: Path) -> None:
     rec.disconnect()
     # `rrd verify` does start the analytics pipeline when nothing turns it off
     child = {k: v for k, v in os.environ.items()
-             if k not in ('CI', 'FORCE_RERUN_ANALYTICS', rv.ANALYTICS_OPT_IN)}
+             if k not in ('CI', 'FORCE_RERUN_ANALYTICS', analytics.ANALYTICS_OPT_IN)}
     result = subprocess.run([str(RERUN), 'rrd', 'verify', str(tmp_path / 'a.rrd')],
                             capture_output=True, text=True, timeout=60, check=False,
-                            env={**rv.disable_analytics(child), 'RUST_LOG': 're_analytics=debug'})
+                            env={**analytics.disable_analytics(child),
+                                 'RUST_LOG': 're_analytics=debug'})
     assert result.returncode == 0, result.stderr
     assert 'Analytics disabled on CI' in result.stderr
     assert 'initialized analytics pipeline' not in result.stderr
@@ -550,7 +549,7 @@ def test_live_source_drains_and_logs_in_batches(tmp_path: Path) -> None:
                                                or wr_pub.get_subscription_count() == 0):
             time.sleep(0.01)  # discovery: poll the graph, bounded by the deadline
         for k in range(n):  # a burst faster than 1 kHz, nothing taken while it is sent
-            js = JointState(name=list(ent._JOINTS), position=[0.0, 0.0, 0.001 * k, 0.0, 0.0])
+            js = JointState(name=list(JOINT_NAMES), position=[0.0, 0.0, 0.001 * k, 0.0, 0.0])
             js.header.stamp.sec, js.header.stamp.nanosec = 0, k * 1_000_000
             js_pub.publish(js)
             if k % 5 == 0:

@@ -13,6 +13,7 @@ from typing import Any
 
 from rosbags.typesys import (
     Stores,
+    get_types_from_idl,
     get_types_from_msg,
     get_typestore,
 )
@@ -72,7 +73,7 @@ def _needle_types() -> dict[str, Any]:
     return types
 
 
-def _new_typestore() -> Typestore:
+def new_typestore() -> Typestore:
     """Build a fresh Jazzy typestore with the needle_msgs types registered."""
     store = get_typestore(Stores.ROS2_JAZZY)
     if types := _needle_types():
@@ -88,7 +89,7 @@ def typestore() -> Typestore:
         The cached typestore. Do not register bag-specific types in it (BagReader keeps its own).
 
     """
-    return _new_typestore()
+    return new_typestore()
 
 
 def _split_typename(typename: str) -> tuple[str, str, str]:
@@ -101,7 +102,8 @@ def _split_typename(typename: str) -> tuple[str, str, str]:
     raise BagError(f'type name {typename!r} is not of the form pkg/msg/Type')
 
 
-def _full_typename(typename: str) -> str:
+def full_typename(typename: str) -> str:
+    """``pkg/msg/Type`` for ``pkg/msg/Type`` or ``pkg/Type`` (BagError otherwise)."""
     pkg, ns, name = _split_typename(typename)
     return f'{pkg}/{ns}/{name}'
 
@@ -124,7 +126,7 @@ def _single_msg_text(typename: str, store: Typestore | None) -> str:
     if (path := _interface_file(typename, '.msg')) is not None:
         return path.read_text()
     store = store or typestore()  # built only when a file is missing (it takes ~0.2 s)
-    full = _full_typename(typename)
+    full = full_typename(typename)
     if full not in store.fielddefs:
         raise BagError(f'no definition for message type {full!r}')
     text, _ = store.gendefhash(full, {}, ros_version=2)
@@ -170,7 +172,7 @@ def message_definition(typename: str, *, store: Typestore | None = None) -> str:
                 result += f'\n{_DELIMITER}\nMSG: {dep}\n' + append(dep, depth - 1)
         return result
 
-    return append(_full_typename(typename), 50)
+    return append(full_typename(typename), 50)
 
 
 def type_hash(typename: str, *, store: Typestore | None = None) -> str:
@@ -187,7 +189,7 @@ def type_hash(typename: str, *, store: Typestore | None = None) -> str:
         ``RIHS01_<sha256 hex>``, or '' if the type is unknown.
 
     """
-    full = _full_typename(typename)
+    full = full_typename(typename)
     if (path := _interface_file(full, '.json')) is not None:
         try:
             for entry in json.loads(path.read_text()).get('type_hashes', []):
@@ -199,3 +201,35 @@ def type_hash(typename: str, *, store: Typestore | None = None) -> str:
     if full not in store.fielddefs:
         return ''
     return store.hash_rihs01(full)
+
+
+def types_from_definition(encoding: str, text: str, typename: str) -> dict[str, Any]:
+    """The types an embedded definition (``ros2msg`` or ``ros2idl`` text) defines."""
+    if encoding == 'ros2idl':
+        return dict(get_types_from_idl(text))
+    return dict(get_types_from_msg(text, typename))
+
+
+def same_fields(store: Typestore, name: str, fields: Any) -> bool:
+    """Whether a store's definition of ``name`` has these fields (names compared case-blind)."""
+    have = store.fielddefs[name][1]
+    return [(n.lower(), d) for n, d in have] == [(n.lower(), d) for n, d in fields[1]]
+
+
+def decodes(store: Typestore, data: bytes, typename: str) -> bool:
+    """Whether CDR ``data`` decodes as ``typename`` with ``store``'s definitions."""
+    try:
+        store.deserialize_cdr(data, typename)
+    except Exception:  # noqa: BLE001 - any failure means "does not decode"
+        return False
+    return True
+
+
+def older_distro_hint(typename: str, data: bytes) -> str:
+    """Which older distro's definition decodes ``data``, as a hint for an error message."""
+    for name in ('ROS2_IRON', 'ROS2_HUMBLE', 'ROS2_FOXY'):
+        older = get_typestore(getattr(Stores, name))
+        if typename in older.fielddefs and decodes(older, data, typename):
+            distro = name.split('_', 1)[1].capitalize()
+            return f' (it decodes with {distro}\'s: the type changed between distros)'
+    return ' (the type may have changed between distros)'
