@@ -14,7 +14,7 @@ CORES := $(wildcard $(EST)/core/*.py) $(wildcard $(EST)/compiled/*.py) \
 	$(addprefix $(COMMON)/,params.py param_files.py input_monitor.py robot_geometry.py) \
 	$(wildcard $(EST)/control/*.py) \
 	$(addprefix $(SIM)/,kinematics.py tissue.py robot.py profiles.py sim_config.py sim_kernel.py simulator.py \
-	commands.py)
+	commands.py sim_arrays.py)
 
 .PHONY: help setup build demo test test-under-load lint unit integration bench screenshots clean
 

@@ -21,9 +21,9 @@ FORBIDDEN = {
 }
 MAX_LINES = 600
 MAX_MODULES = 12
-#: Modules left as they are for now: the simulator's step kernel is being extended (the commanded
-#: mode); it is split when that lands.
-LONG_FOR_NOW = {'needle_robot_sim/needle_robot_sim/sim_kernel.py'}
+#: Modules left long for now (none: the simulator's step kernel and its array layouts were split
+#: once the commanded mode landed).
+LONG_FOR_NOW: set[str] = set()
 
 
 def modules(package: str) -> dict[str, Path]:
