@@ -165,6 +165,7 @@ def test_a_goal_for_a_robot_playing_a_profile_is_rejected(ros: RosContext) -> No
         assert not sent.result().accepted
         assert 'no robot subscribes to /needle/insertion_velocity' in procs[0].output()
         assert not got  # nothing was commanded
+        client.destroy()  # else its node stays on the graph after the test
     finally:
         for proc in procs:
             proc.stop()

@@ -135,6 +135,7 @@ def insert_until_puncture(speed: float, *, preset: str = 'porcine_tissue',
                               log=lambda: procs[-2].output())
             settled = _stamp_of_last(truth) + 0.2
             ros.spin_until(lambda: _stamp_of_last(truth) > settled, 5.0)
+            client.destroy()
             return _reaction(speed, result, truth, cutting, reference, commands)
     finally:
         for proc in reversed(procs):
