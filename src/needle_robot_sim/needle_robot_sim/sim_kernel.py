@@ -2,8 +2,8 @@
 
 :func:`run_block` advances the simulation by a block of steps without allocating, on the flat
 arrays :func:`sim_arrays.build_arrays` lays out (their layouts, ``IntEnum`` members numba reads
-as compile-time integer constants, are :mod:`sim_arrays`', re-exported here). The kernel is
-cached (``cache=True``: a second process compiles nothing).
+as compile-time integer constants, are :mod:`sim_arrays`'). The kernel is cached
+(``cache=True``: a second process compiles nothing).
 """
 
 from __future__ import annotations
@@ -17,45 +17,16 @@ from needle_robot_sim import robot as rb
 from needle_robot_sim import tissue as ts
 from needle_robot_sim.kinematics import INSERTION, ROTATION, tip_pose_into
 from needle_robot_sim.sim_arrays import (
-    COMMAND_RING_ROWS,
-    JOINTS,
-    NOISE_BLOCK,
-    QUATERNION,
-    TIP_POSITION,
-    TRUTH,
-    TRUTH_FIELDS,
-    WRENCH,
     Body,
     Element,
     ElementIndex,
-    KernelArrays,
     Out,
     Param,
     State,
-    build_arrays,
 )
 from needle_robot_sim.tissue import Group
 
-__all__ = [
-    'COMMAND_RING_ROWS',
-    'JOINTS',
-    'NOISE_BLOCK',
-    'QUATERNION',
-    'TIP_POSITION',
-    'TRUTH',
-    'TRUTH_FIELDS',
-    'WRENCH',
-    'Body',
-    'Element',
-    'ElementIndex',
-    'KernelArrays',
-    'Out',
-    'Param',
-    'State',
-    'build_arrays',
-    'material_point',
-    'run_block',
-]
+__all__ = ['material_point', 'run_block']
 
 
 # ----------------------------------------------------------------------------- kernel

@@ -35,15 +35,7 @@ import numpy as np
 from needle_robot_sim.commands import Commander
 from needle_robot_sim.kinematics import JOINT_NAMES
 from needle_robot_sim.profiles import ProfileError, Trajectory, build_profile
-from needle_robot_sim.sim_config import (
-    PRESET_NAMES,
-    SimConfig,
-    SimConfigError,
-    load_preset,
-    parameter_names,
-    replace_config,
-)
-from needle_robot_sim.sim_kernel import (
+from needle_robot_sim.sim_arrays import (
     JOINTS,
     NOISE_BLOCK,
     QUATERNION,
@@ -54,8 +46,16 @@ from needle_robot_sim.sim_kernel import (
     Out,
     Param,
     build_arrays,
-    run_block,
 )
+from needle_robot_sim.sim_config import (
+    PRESET_NAMES,
+    SimConfig,
+    SimConfigError,
+    load_preset,
+    parameter_names,
+    replace_config,
+)
+from needle_robot_sim.sim_kernel import run_block
 
 __all__ = [
     'JOINT_NAMES',

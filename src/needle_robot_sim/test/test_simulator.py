@@ -337,7 +337,8 @@ def test_unknown_preset_and_missing_file():
 def test_kernel_layouts_name_every_slot():
     from numba.core.caching import NullCache
 
-    from needle_robot_sim import sim_kernel as sk
+    from needle_robot_sim import sim_arrays as sk
+    from needle_robot_sim.sim_kernel import run_block
     names = tuple(member.name.lower() for member in sk.Out)
     assert names[sk.JOINTS] == JOINT_NAMES
     assert names[sk.TRUTH] == TRUTH_FIELDS
@@ -352,4 +353,4 @@ def test_kernel_layouts_name_every_slot():
     assert tuple(arrays.params[sk.Param.RCM_X:sk.Param.RCM_Z + 1]) == sim.config.rcm_position
     assert arrays.params[sk.Param.NEEDLE_MASS] == sim.config.needle.mass
     assert sim.tip_pose.quaternion[3] == 1.0  # identity before the first step
-    assert not isinstance(sk.run_block._cache, NullCache)  # cached: later processes load it
+    assert not isinstance(run_block._cache, NullCache)  # cached: later processes load it
