@@ -300,12 +300,6 @@ class Commander:
                      None if path.acc is None else path.acc[:, sel])
 
     # -- the reference
-    @property
-    def reference(self) -> tuple[np.ndarray, np.ndarray]:
-        """The last row written: commanded positions and velocities (copies)."""
-        with self._lock:
-            return self._pos.copy(), self._vel.copy()
-
     def fill(self, cmd: np.ndarray, k: int, n: int) -> None:
         """Write the reference rows of steps k+1 .. k+n into the ring ``cmd`` (rows mod size).
 
