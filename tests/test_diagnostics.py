@@ -164,7 +164,12 @@ def test_pipeline_recovers_from_an_observer_restart(ros: RosContext) -> None:
     edges = np.flatnonzero(np.diff(np.concatenate(([0], stale.astype(np.int8), [0]))))
     runs = edges.reshape(-1, 2)  # [first, one past the last] of each stale run
     assert runs.size, 'no cutting estimate was flagged stale'
-    begin, stop = runs[int(np.argmax(runs[:, 1] - runs[:, 0]))]
+    # the outage's run is the one that holds the middle of the outage (the observer was down
+    # then for certain); not the longest: a busy core can flag a longer run of estimates held
+    # past max_wait later in the run (seen under load: a run from 28.4 s, the outage at 11.1 s)
+    middle = int(np.searchsorted(t, last + 0.5 * OUTAGE))
+    assert middle < t.size and stale[middle], ('not stale in the outage', last, runs)
+    begin, stop = next((int(b), int(e)) for b, e in runs if b <= middle < e)
     end = stop - 1
     assert stop - begin > 50, (stop - begin, last)
     assert t[begin] <= last + 1.5, (t[begin], last)
