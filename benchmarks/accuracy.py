@@ -72,6 +72,8 @@ BAG_CONFIGS: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
     'identification_case2': ('paper_case2.yaml', {}),
     'identification_case3': ('paper_case3.yaml', {}),
     'identification_case4': ('paper_case4.yaml', {}),
+    # a slab that does not move, scored with the physical values alone (the defaults' choice)
+    'identification_rigid': ('paper_case1.yaml', {}),
     # prediction: the needle moves inside the 76 mm phantom, whose surface is at insertion
     # position 0 (the set-up), so the contact length varies
     'prediction_solid': ('paper_case1.yaml', {'friction': TRACKED}),
@@ -191,6 +193,8 @@ NEW_FILES = {'identification_case1': 'gellan_a_needle_a.yaml',
              'identification_case2': 'gellan_a_needle_b.yaml',
              'identification_case3': 'gellan_b_needle_a.yaml',
              'identification_case4': 'gellan_b_needle_b.yaml',
+             # the physical values alone: CONFIG / an absolute path is that path
+             'identification_rigid': str(ROOT / 'bags' / 'physical_case1.yaml'),
              'prediction_solid': 'gellan_a_needle_a.yaml',
              'prediction_dashed': 'gellan_a_needle_a.yaml',
              'velocity_modulated': 'gellan_a_needle_a.yaml',

@@ -186,6 +186,12 @@ BAGS: tuple[BagSpec, ...] = (
     _identification(2, 'gellan_a_needle_b', 0.08, 0.025, 2.0),
     _identification(3, 'gellan_b_needle_a', 0.02, 0.045, 1.5),
     _identification(4, 'gellan_b_needle_b', 0.05, 0.045, 2.0),
+    BagSpec('identification_rigid',
+            'identification motion as case 1 in a Gellan slab that does not move (tissue '
+            'stiffness 100 kN/m: 10 um under 1 N): the tissue choice of the defaults',
+            'gellan_a_needle_a', 15,
+            {'profile': 'identification', 'profile.frequency': 0.05,
+             'profile.amplitude': 0.025, 'profile.cycles': 2.0, 'tissue.stiffness': 1e5}),
     _prediction('solid', 5),
     _prediction('dashed', 6),
     _insert('1mm_s', 0.001016, 7, retract=False),

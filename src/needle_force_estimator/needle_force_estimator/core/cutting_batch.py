@@ -26,7 +26,7 @@ from .estimate_buffer import (
     pushed_estimates,
 )
 
-__all__ = ['CuttingSeries', 'EstimateSeries', 'run']
+__all__ = ['CuttingSeries', 'EstimateSeries', 'estimates_at', 'run']
 
 
 class CuttingSeries(NamedTuple):
@@ -116,25 +116,10 @@ def run(config: CuttingConfig, wrench_stamp: npt.ArrayLike, force_z: npt.ArrayLi
     """
     t_wrench = np.asarray(wrench_stamp, dtype=np.float64)
     f_wrench = np.asarray(force_z, dtype=np.float64)
-    t_est = np.asarray(estimates.stamp, dtype=np.float64)
-    columns = [
-        np.asarray(column, dtype=np.float64)
-        for column in (estimates.position, estimates.velocity_fast, estimates.velocity_slow,
-                       estimates.acceleration, estimates.friction_force)
-    ]
-    columns.append(
-        np.zeros_like(t_est)
-        if estimates.contact_length is None
-        else np.asarray(estimates.contact_length, dtype=np.float64)
-    )
     if t_wrench.shape != f_wrench.shape or t_wrench.ndim != 1:
         raise CuttingError(f'wrench_stamp {t_wrench.shape} and force_z {f_wrench.shape} differ')
-    for column in columns:
-        if column.shape != t_est.shape or t_est.ndim != 1:
-            raise CuttingError(f'estimate arrays must all have shape {t_est.shape}')
-    order = np.argsort(t_est, kind='stable')
+    at_wrench = estimates_at(config, t_wrench, estimates)
     core = estimator if estimator is not None else CuttingEstimator(config)
-    buffer = EstimateBuffer.from_config(config)
     n = t_wrench.shape[0]
     out = CuttingSeries(
         cutting_force=np.full(n, np.nan),
@@ -151,12 +136,6 @@ def run(config: CuttingConfig, wrench_stamp: npt.ArrayLike, force_z: npt.ArrayLi
         status=np.zeros(n, dtype=np.uint8),
         valid=np.zeros(n, dtype=np.bool_),
     )
-    at_wrench = interpolated_estimates(buffer, config.max_wait, t_wrench, t_est[order],
-                              np.stack([column[order] for column in columns], axis=1)
-                              if order.size else np.empty((0, N_VALUES)))
-    if at_wrench is None:
-        at_wrench = EstimateColumns.of(pushed_estimates(buffer, config.max_wait, t_wrench.tolist(),
-                                               t_est[order], [c[order] for c in columns]))
     out.status[:] = at_wrench.status
     batch = core.update_many(t_wrench, f_wrench, at_wrench)
     if batch is not None:
@@ -187,3 +166,37 @@ def run(config: CuttingConfig, wrench_stamp: npt.ArrayLike, force_z: npt.ArrayLi
         for name, values in zip(CuttingOutput._fields, zip(*results, strict=True), strict=True):
             getattr(out, name)[produced] = values
     return out
+
+
+def estimates_at(config: CuttingConfig, wrench_stamp: npt.ArrayLike, estimates: EstimateSeries
+                 ) -> EstimateColumns:
+    """The estimates at the wrench stamps as a live cutting stage reads them (see :func:`run`).
+
+    Raises:
+        CuttingError: If the estimate arrays differ in shape.
+
+    """
+    t_wrench = np.asarray(wrench_stamp, dtype=np.float64)
+    t_est = np.asarray(estimates.stamp, dtype=np.float64)
+    columns = [
+        np.asarray(column, dtype=np.float64)
+        for column in (estimates.position, estimates.velocity_fast, estimates.velocity_slow,
+                       estimates.acceleration, estimates.friction_force)
+    ]
+    columns.append(
+        np.zeros_like(t_est)
+        if estimates.contact_length is None
+        else np.asarray(estimates.contact_length, dtype=np.float64)
+    )
+    for column in columns:
+        if column.shape != t_est.shape or t_est.ndim != 1:
+            raise CuttingError(f'estimate arrays must all have shape {t_est.shape}')
+    order = np.argsort(t_est, kind='stable')
+    buffer = EstimateBuffer.from_config(config)
+    at_wrench = interpolated_estimates(buffer, config.max_wait, t_wrench, t_est[order],
+                                       np.stack([column[order] for column in columns], axis=1)
+                                       if order.size else np.empty((0, N_VALUES)))
+    if at_wrench is None:
+        at_wrench = EstimateColumns.of(pushed_estimates(
+            buffer, config.max_wait, t_wrench.tolist(), t_est[order], [c[order] for c in columns]))
+    return at_wrench

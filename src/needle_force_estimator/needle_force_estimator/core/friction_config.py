@@ -9,7 +9,7 @@ are in :mod:`.friction` and described in ``docs/models.md``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import NamedTuple
 
 from needle_common.arrays import BoolArray, FloatArray
@@ -159,6 +159,22 @@ class FrictionConfig(ParameterConfig):
                                    "tissue_thickness's and scale with the contact length (only "
                                    "the tissue along the shaft is dragged); 'whole': constant "
                                    '(also with tissue_thickness 0).', choices=TISSUE_ENGAGEMENTS)
+    still_tissue_samples: int = param(10, 'samples', 'With no tissue state known '
+                                      '(tissue_damping < 0, bristle_drive auto): tip-free '
+                                      'wrench samples (the shaft sliding in its track) after '
+                                      "which needle_pipeline and process_bag take the rigid-"
+                                      "tissue model (the suite's) when it fits them better "
+                                      "than the papers' (still_tissue_ratio); 0 = never (the "
+                                      "papers' estimator throughout).", low=0)
+    tip_free_margin: float = param(0.01, 'm', 'For that choice the tip counts as free (the '
+                                   'force all friction) this far behind the deepest point it '
+                                   'reached: its tip zone lets go and the dragged tissue '
+                                   'settles within it.', low=0.0)
+    still_tissue_ratio: float = param(0.5, '', "The rigid-tissue model is taken while its "
+                                      'mean squared residual over the tip-free samples is '
+                                      "below this share of the papers' model's, and left "
+                                      'when it is above theirs.', low=0.0, high=1.0,
+                                      low_open=True, high_open=True)
 
     def __post_init__(self) -> None:
         """Validate and normalise the whole set (raises ConfigError)."""
@@ -209,11 +225,28 @@ class FrictionConfig(ParameterConfig):
         """What a node says at start about its estimator ('' for a known tissue)."""
         if not self.fallback:
             return ''
-        return ("no tissue state is known (tissue_damping < 0): the tissue may move with the "
-                "needle, so the friction runs the papers' estimator (001's slow velocity, "
-                'velocity-driven bristles); identify fits a tissue state (its output file runs '
+        if self.still_tissue_samples == 0:
+            choice = ("the friction runs the papers' estimator (001's slow velocity, "
+                      'velocity-driven bristles)')
+        else:
+            choice = ("the friction starts with the papers' estimator (001's slow velocity, "
+                      'velocity-driven bristles) and takes the rigid-tissue model once '
+                      f'{self.still_tissue_samples} tip-free samples show it fits better '
+                      '(needle_pipeline and process_bag, which see the wrench; '
+                      'friction_estimator alone keeps the papers\')')
+        return ('no tissue state is known (tissue_damping < 0): the tissue may move with the '
+                f'needle, so {choice}; identify fits a tissue state (its output file runs '
                 "the suite's estimator), or set tissue_damping: 0.0 for tissue that does not "
                 'move')
+
+    @property
+    def chooses_tissue(self) -> bool:
+        """True when the pipeline chooses between the papers' and the rigid-tissue model."""
+        return self.fallback and self.still_tissue_samples > 0
+
+    def still_tissue(self) -> FrictionConfig:
+        """The rigid-tissue candidate of a tissue not known: ``tissue_damping`` 0."""
+        return replace(self, tissue_damping=0.0)
 
     @property
     def model_code(self) -> int:

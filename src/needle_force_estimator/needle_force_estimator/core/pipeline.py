@@ -5,6 +5,9 @@
   estimate is not in yet (live nodes only; offline every estimate is already there).
 * :class:`EstimatorPipeline`: observer -> friction -> cutting in one object, the core of
   ``needle_pipeline`` and of ``process_bag``'s per-sample path.
+* :class:`TissueChoice` (and :func:`choose_still`, its array form): with no tissue state known,
+  the papers' friction model or the rigid tissue's, chosen by their residuals where the tip is
+  free.
 
 A *token* travels with each wrench sample (the node's message header) so outputs go out stamped
 with their input's stamp, in input order.
@@ -17,12 +20,18 @@ from collections import deque
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
+import numpy as np
+import numpy.typing as npt
+
+from needle_common.arrays import FloatArray
+
 from .contact import ContactTracker
 from .cutting import CuttingEstimator
 from .cutting_config import CuttingConfig, CuttingOutput
-from .estimate_buffer import EstimateBuffer, EstimateStatus
+from .estimate_buffer import Estimate, EstimateBuffer, EstimateStatus
 from .friction import FrictionModel
 from .friction_config import FrictionConfig, FrictionOutput
+from .friction_kernels import MIN_CONTACT_LENGTH
 from .observer import VelocityObserver
 from .observer_config import ObserverConfig, ObserverOutput
 
@@ -30,33 +39,164 @@ from .observer_config import ObserverConfig, ObserverOutput
 class FrictionStage:
     """Friction estimate for each velocity sample (``friction_estimator``'s core).
 
+    With no tissue state known (:attr:`FrictionConfig.chooses_tissue`) it runs two models: the
+    papers' (the default's fallback) and the rigid tissue's (:meth:`FrictionConfig.
+    still_tissue`); :attr:`still` says which one :meth:`update` returns (the pipeline sets it
+    from its :class:`TissueChoice`; alone, as ``friction_estimator``, it stays False).
+
     Args:
         config: Friction parameters (model, contact mode, velocity source).
 
     """
 
     def __init__(self, config: FrictionConfig) -> None:
-        """Create the model and the contact tracker."""
-        self.config = config
-        self.model = FrictionModel(config)
+        """Create the model(s) and the contact tracker."""
         self.contact = ContactTracker(config)
+        self._configure(config)
+
+    def _configure(self, config: FrictionConfig) -> None:
+        self.config = config
+        self.model = FrictionModel(config)  # from rest (z = 0)
         self._use_slow = config.source == 'slow'
+        self.still_model = FrictionModel(config.still_tissue()) if config.chooses_tissue \
+            else None
+        self.still = False
+        #: the last sample's outputs of the model and of the rigid-tissue one (None: refused,
+        #: or no such model)
+        self.papers_output: FrictionOutput | None = None
+        self.still_output: FrictionOutput | None = None
 
     def reconfigure(self, config: FrictionConfig) -> None:
         """Apply new parameters: the model restarts from rest; a detected entry is kept."""
         entry = self.contact.entry_position
-        self.config = config
-        self.model = FrictionModel(config)  # restarts from rest (z = 0) with the new model
         self.contact = ContactTracker(config)
-        self._use_slow = config.source == 'slow'
+        self._configure(config)
         if entry is not None and config.contact_mode == 'detected':
             self.contact.set_entry(entry)
 
     def update(self, stamp: float, velocity: ObserverOutput) -> FrictionOutput | None:
         """Friction at a velocity sample, or None if the model refused it (non-finite input)."""
         v_rel = velocity.velocity_slow if self._use_slow else velocity.velocity_fast
-        return self.model.update(stamp, v_rel, self.contact.contact_length(velocity.position),
-                                 velocity.position)
+        contact = self.contact.contact_length(velocity.position)
+        output = self.model.update(stamp, v_rel, contact, velocity.position)
+        self.papers_output = output
+        if self.still_model is None:
+            return output
+        self.still_output = self.still_model.update(stamp, velocity.velocity_fast, contact,
+                                                    velocity.position)
+        return self.still_output if self.still and output is not None else output
+
+
+def tip_free(valid: npt.ArrayLike, stale: npt.ArrayLike, contact_length: npt.ArrayLike,
+             velocity: npt.ArrayLike, tip_depth: npt.ArrayLike, max_depth: npt.ArrayLike,
+             friction: FrictionConfig, cutting: CuttingConfig) -> npt.NDArray[np.bool_]:
+    """Wrench samples whose force is friction only: the shaft moving with the tip free.
+
+    In contact, moving (``|v_f| > stop_velocity``), and the tip either ``tip_free_margin``
+    behind the deepest point it reached (it cuts and presses nothing there: the tip zone has
+    let go, and tissue dragged along has not brought uncut material to it) or through the far
+    face (``tip_depth`` beyond ``tissue_thickness``), so ``F_int`` is the friction and the
+    inertia's error. Fresh estimates only.
+    """
+    depth = np.asarray(tip_depth)
+    margin = friction.tip_free_margin
+    through = (depth > friction.tissue_thickness + cutting.track_tolerance) \
+        if friction.tissue_thickness > 0.0 else False
+    return (np.asarray(valid, dtype=bool) & ~np.asarray(stale, dtype=bool)
+            & (np.asarray(contact_length) > MIN_CONTACT_LENGTH)
+            & (np.abs(np.asarray(velocity)) > cutting.stop_velocity)
+            & ((depth < np.asarray(max_depth) - margin) | through))
+
+
+class TissueChoice:
+    """The friction model of a tissue nobody identified: the papers' or the rigid tissue's.
+
+    With no tissue state known the tissue may move with the needle, and the suite's
+    displacement-driven model without a tissue state is then worse than the papers' (up to 2x
+    on dragged tissue); on tissue that does not move it is 10x better. Where the tip is free
+    (:func:`tip_free`) the interaction force is all friction, so each model's residual there is
+    its friction error. The estimate starts with the papers' model; once
+    ``still_tissue_samples`` tip-free samples are in, the rigid-tissue model is taken while its
+    sum of squared residuals is below ``still_tissue_ratio`` times the papers', and left when
+    it exceeds theirs. :meth:`update` (per sample) and :func:`choose_still` (arrays) give the
+    same choice bit for bit.
+
+    Args:
+        friction: Friction parameters (``still_tissue_samples``, ``still_tissue_ratio``).
+        cutting: Cutting parameters (``stop_velocity``, ``track_tolerance``).
+
+    """
+
+    def __init__(self, friction: FrictionConfig, cutting: CuttingConfig) -> None:
+        """Start with the papers' model and no evidence."""
+        self._friction = friction
+        self._cutting = cutting
+        self.still = False
+        self.samples = 0
+        self.papers_squares = 0.0
+        self.still_squares = 0.0
+
+    def update(self, output: CuttingOutput, estimate: Estimate,
+               still_friction: float) -> CuttingOutput:
+        """Take one cutting output (made with the papers' friction); return the chosen one.
+
+        Args:
+            output: The cutting estimator's output at a wrench sample.
+            estimate: The estimate it used (its velocity and contact length).
+            still_friction: The rigid-tissue model's friction at that wrench stamp [N].
+
+        """
+        still_residual = output.interaction_force - still_friction
+        if (tip_free(True, estimate.stale, estimate.contact_length, estimate.velocity_fast,
+                     output.tip_depth, output.max_depth, self._friction, self._cutting)
+                and math.isfinite(still_residual) and math.isfinite(output.cutting_force)):
+            self.samples += 1
+            self.papers_squares += output.cutting_force * output.cutting_force
+            self.still_squares += still_residual * still_residual
+            if self.samples >= self._friction.still_tissue_samples and \
+                    self.still_squares < self._friction.still_tissue_ratio * self.papers_squares:
+                self.still = True
+            elif self.still_squares > self.papers_squares:
+                self.still = False
+        if not self.still:
+            return output
+        return output._replace(friction_force=still_friction, cutting_force=still_residual)
+
+
+def choose_still(friction: FrictionConfig, cutting: CuttingConfig, *, valid: npt.ArrayLike,
+                 stale: npt.ArrayLike, contact_length: npt.ArrayLike, velocity: npt.ArrayLike,
+                 tip_depth: npt.ArrayLike, max_depth: npt.ArrayLike,
+                 interaction_force: FloatArray, papers_cutting_force: FloatArray,
+                 still_friction: FloatArray, causal: bool = True) -> npt.NDArray[np.bool_]:
+    """:class:`TissueChoice` over whole arrays: per wrench sample, True where it is still.
+
+    ``causal``: as the live pipeline makes it, sample by sample (bit for bit); otherwise
+    (offline, which has the future) once, from every tip-free sample of the recording, for all
+    of it.
+    """
+    papers = np.asarray(papers_cutting_force, dtype=np.float64)
+    still_residual = np.asarray(interaction_force, dtype=np.float64) - np.asarray(
+        still_friction, dtype=np.float64)
+    with np.errstate(invalid='ignore'):
+        free = tip_free(valid, stale, contact_length, velocity, tip_depth, max_depth,
+                        friction, cutting) & np.isfinite(still_residual) & np.isfinite(papers)
+    n = papers.shape[0]
+    if not free.any():
+        return np.zeros(n, dtype=bool)
+    samples = np.cumsum(free)
+    papers_squares = np.cumsum(np.where(free, papers * papers, 0.0))
+    still_squares = np.cumsum(np.where(free, still_residual * still_residual, 0.0))
+    take = free & (samples >= friction.still_tissue_samples) & (
+        still_squares < friction.still_tissue_ratio * papers_squares)
+    if not causal:
+        return np.full(n, bool(samples[-1] >= friction.still_tissue_samples
+                               and still_squares[-1] < friction.still_tissue_ratio
+                               * papers_squares[-1]))
+    leave = free & ~take & (still_squares > papers_squares)
+    index = np.arange(n)
+    last_take = np.maximum.accumulate(np.where(take, index, -1))
+    last_leave = np.maximum.accumulate(np.where(leave, index, -1))
+    return last_take > last_leave
 
 
 class CuttingResult(NamedTuple):
@@ -134,6 +274,11 @@ class CuttingStage:
 class EstimatorPipeline:
     """Observer -> friction -> cutting in one object (``needle_pipeline``, ``process_bag``).
 
+    With no tissue state known it also makes the :class:`TissueChoice`: the papers' friction
+    goes into the cutting stage's buffer, the rigid tissue's into a second one alike, and each
+    cutting output comes out with the chosen model's friction (the friction stage follows the
+    choice from the next sample on).
+
     Args:
         observer: Observer parameters.
         friction: Friction parameters.
@@ -147,6 +292,18 @@ class EstimatorPipeline:
         self.observer = VelocityObserver(observer)
         self.friction = FrictionStage(friction)
         self.cutting = CuttingStage(cutting, on_entry=self._entry_detected)
+        self._choice_for(friction)
+
+    def _choice_for(self, friction: FrictionConfig) -> None:
+        self.choice = TissueChoice(friction, self.cutting.config) if friction.chooses_tissue \
+            else None
+        self._still_buffer = EstimateBuffer.from_config(self.cutting.config) \
+            if self.choice is not None else None
+
+    def reconfigure_friction(self, config: FrictionConfig) -> None:
+        """New friction parameters: the model(s) and the tissue choice start again."""
+        self.friction.reconfigure(config)
+        self._choice_for(config)
 
     def _entry_detected(self, position: float) -> None:
         if self.friction.config.contact_mode == 'detected':
@@ -160,9 +317,17 @@ class EstimatorPipeline:
             return None, None
         friction = self.friction.update(stamp, velocity)
         if friction is not None:
+            papers = friction.force
+            still = self.friction.still_output
+            if self._still_buffer is not None and still is not None \
+                    and self.friction.papers_output is not None:
+                papers = self.friction.papers_output.force  # the cutting buffer: the papers'
+                self._still_buffer.push(stamp, velocity.position, velocity.velocity_fast,
+                                        velocity.velocity_slow, velocity.acceleration,
+                                        still.force, still.contact_length)
             self.cutting.buffer.push(stamp, velocity.position, velocity.velocity_fast,
                                      velocity.velocity_slow, velocity.acceleration,
-                                     friction.force, friction.contact_length)
+                                     papers, friction.contact_length)
         return velocity, friction
 
     def on_wrench(self, stamp: float, force_z: float, token: Any,
@@ -171,4 +336,15 @@ class EstimatorPipeline:
         if not (math.isfinite(stamp) and math.isfinite(force_z)):
             return [CuttingResult(token, stamp, None, EstimateStatus.MISSING)]
         self.cutting.add_wrench(stamp, force_z, token)
-        return self.cutting.process(now)
+        results = self.cutting.process(now)
+        if self.choice is None or self._still_buffer is None:
+            return results
+        chosen = []
+        for result in results:
+            if result.output is not None:
+                estimate = self._still_buffer.interpolate(result.stamp, now=now)
+                result = result._replace(output=self.choice.update(
+                    result.output, estimate, estimate.friction_force))
+            chosen.append(result)
+        self.friction.still = self.choice.still
+        return chosen

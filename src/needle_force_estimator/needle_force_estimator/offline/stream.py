@@ -133,6 +133,11 @@ class StreamingEstimator:
     """
 
     def __init__(self, configs: Configs, *, zero_lag: bool = False) -> None:
+        if configs.friction.chooses_tissue:
+            # the choice between the papers' model and the rigid tissue's runs both over the
+            # recording (whole_bag.estimate); it is not streamed
+            raise NotStreamableError('no tissue state is known: the tissue choice runs on the '
+                                     'whole recording')
         self.configs = configs
         self._observer: VelocityObserver | ZeroLagStream = (
             ZeroLagStream(configs.observer) if zero_lag else VelocityObserver(configs.observer))

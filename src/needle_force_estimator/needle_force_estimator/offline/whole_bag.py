@@ -31,9 +31,10 @@ from ..core import cutting, cutting_batch, cutting_kernel, friction, friction_ke
 from ..core.contact import ContactTracker
 from ..core.cutting_batch import CuttingSeries
 from ..core.cutting_config import CuttingConfig, drop_saturated
+from ..core.estimate_buffer import CONTACT_LENGTH, FRICTION, VELOCITY_FAST
 from ..core.friction_config import FrictionConfig, FrictionRun
 from ..core.observer_config import ObserverConfig
-from ..core.pipeline import EstimatorPipeline
+from ..core.pipeline import EstimatorPipeline, choose_still
 
 NODE_NAMES = {'observer': 'velocity_observer', 'friction': 'friction_estimator',
               'cutting': 'cutting_estimator'}
@@ -189,7 +190,44 @@ def estimate(configs: Configs, joint_stamps: npt.ArrayLike, joint_positions: npt
         at = puncture_stamp(t_wrench, cut, configs.cutting.puncture_window)
         contact[:int(np.searchsorted(stamps, at))] = 0.0
         fr, cut, core = stages(contact)
+    if configs.friction.chooses_tissue:
+        fr, cut = _choose_tissue(configs, stamps, vel_ok, contact, t_wrench, fr, cut,
+                                 causal=not use_zero_lag)
     return Estimates(ok, vel_ok, fr.valid, fr, cut, core.entry_detected_position)
+
+
+def _choose_tissue(configs: Configs, stamps: FloatArray, vel: observer.ObserverRun,
+                   contact: FloatArray, t_wrench: FloatArray, fr: FrictionRun,
+                   cut: CuttingSeries, *, causal: bool) -> tuple[FrictionRun, CuttingSeries]:
+    """:class:`~.pipeline.TissueChoice` over the arrays.
+
+    The rigid-tissue model runs over the same samples; its friction at the wrench stamps is
+    read as the cutting stage reads the papers'. Causal (the live pipeline's velocity): as
+    :class:`EstimatorPipeline` makes it, each friction sample following the choice made at the
+    wrench samples stamped before it; zero-lag (non-causal already): once, from the whole
+    recording.
+    """
+    still_fr = friction.run(stamps, vel.velocity_fast, contact, configs.friction.still_tissue(),
+                            position=vel.position)
+    both = fr.valid & still_fr.valid
+    at_wrench = cutting_batch.estimates_at(configs.cutting, t_wrench, cutting_batch.EstimateSeries(
+        stamps[both], vel.position[both], vel.velocity_fast[both], vel.velocity_slow[both],
+        vel.acceleration[both], still_fr.force[both], still_fr.contact_length[both]))
+    still_friction = at_wrench.values[:, FRICTION]
+    still = choose_still(configs.friction, configs.cutting, valid=cut.valid,
+                         stale=at_wrench.stale, contact_length=at_wrench.values[:, CONTACT_LENGTH],
+                         velocity=at_wrench.values[:, VELOCITY_FAST], tip_depth=cut.tip_depth,
+                         max_depth=cut.max_depth, interaction_force=cut.interaction_force,
+                         papers_cutting_force=cut.cutting_force, still_friction=still_friction,
+                         causal=causal)
+    cut = cut._replace(friction_force=np.where(still, still_friction, cut.friction_force),
+                       cutting_force=np.where(still, cut.interaction_force - still_friction,
+                                              cut.cutting_force))
+    before = np.searchsorted(t_wrench, stamps, side='left') - 1
+    at_joint = np.where(before >= 0, still[np.maximum(before, 0)], False) & both
+    fr = FrictionRun(*(np.where(at_joint, b, a) if a.dtype != bool else a
+                       for a, b in zip(fr, still_fr, strict=True)))
+    return fr, cut
 
 
 def puncture_stamp(wrench_stamps: FloatArray, cut: CuttingSeries, window: float) -> float:

@@ -124,7 +124,7 @@ class NeedlePipelineNode(EstimatorNode):
             pipeline.observer = type(pipeline.observer)(observer)
             self.reader = JointStateReader(observer.joint)
         if friction is not pipeline.friction.config:
-            pipeline.friction.reconfigure(friction)
+            pipeline.reconfigure_friction(friction)
         if cutting is not pipeline.cutting.config:
             pipeline.cutting.reconfigure(cutting)
 
