@@ -15,10 +15,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from needle_force_estimator.core.cutting_batch import CuttingSeries
 from needle_force_estimator.core.cutting_config import CuttingConfig, CuttingOutput, Phase
-from needle_force_estimator.core.estimate_buffer import Estimate, EstimateStatus
 from needle_force_estimator.core.friction_config import FrictionConfig
-from needle_force_estimator.core.pipeline import TissueChoice, choose_still, tip_free
+from needle_force_estimator.core.pipeline import (
+    TissueChoice,
+    friction_choice,
+    merge_choice,
+    tip_free,
+)
 from needle_force_estimator.offline import whole_bag as offline
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -28,46 +33,43 @@ import accuracy  # noqa: E402
 CUTTING = CuttingConfig()
 
 
-def _stream(seed: int, n: int, papers_rms: float, still_rms: float
-            ) -> dict[str, np.ndarray]:
-    """Wrench samples, about half of them tip-free, with residuals of the given sizes."""
+def _runs(seed: int, n: int, papers_rms: float, still_rms: float
+          ) -> tuple[CuttingSeries, CuttingSeries]:
+    """Wrench samples of a run with each model, about half tip-free, residuals of these sizes."""
     rng = np.random.default_rng(seed)
     interaction = rng.normal(0.3, 0.1, n)
-    free_like = rng.random(n) < 0.5
-    return {
-        'valid': rng.random(n) < 0.95, 'stale': rng.random(n) < 0.02,
-        'contact_length': np.where(rng.random(n) < 0.9, 0.05, 0.0),
-        'velocity': np.where(rng.random(n) < 0.9, rng.choice([-1.0, 1.0], n) * 0.01, 0.0),
-        'tip_depth': np.where(free_like, 0.03, 0.06), 'max_depth': np.full(n, 0.06),
-        'interaction_force': interaction,
-        'papers_cutting_force': rng.normal(0.0, papers_rms, n),
-        'still_friction': interaction - rng.normal(0.0, still_rms, n),
-    }
+    in_contact = rng.random(n) < 0.9
+    papers_friction = np.where(in_contact, interaction - rng.normal(0.0, papers_rms, n), 0.0)
+    still_friction = np.where(in_contact, interaction - rng.normal(0.0, still_rms, n), 0.0)
+    valid = rng.random(n) < 0.95
+    depth = np.where(rng.random(n) < 0.5, 0.03, 0.06)
+
+    def run(friction: np.ndarray) -> CuttingSeries:
+        zeros = np.zeros(n)
+        return CuttingSeries(interaction - friction, interaction, zeros, friction,
+                             np.full(n, Phase.SLIDING, dtype=np.uint8), depth, np.full(n, 0.06),
+                             zeros.astype(bool), zeros.astype(np.uint32), zeros,
+                             rng.random(n) < 0.02, zeros.astype(np.uint8), valid)
+    papers = run(papers_friction)
+    return papers, run(still_friction)._replace(estimate_stale=papers.estimate_stale)
 
 
-def _per_sample(friction: FrictionConfig, arrays: dict[str, np.ndarray]) -> np.ndarray:
+def _per_sample(friction: FrictionConfig, papers: CuttingSeries, still: CuttingSeries
+                ) -> np.ndarray:
     choice = TissueChoice(friction, CUTTING)
-    still = []
-    for i in range(arrays['valid'].size):
-        if not arrays['valid'][i]:  # the live stage only sees produced outputs
-            still.append(choice.still)
-            continue
-        papers = float(arrays['papers_cutting_force'][i])
-        output = CuttingOutput(papers, float(arrays['interaction_force'][i]), 0.0,
-                               float(arrays['interaction_force'][i]) - papers, Phase.SLIDING,
-                               float(arrays['tip_depth'][i]), float(arrays['max_depth'][i]),
-                               False, 0, 0.0, bool(arrays['stale'][i]))
-        status = EstimateStatus.STALE if arrays['stale'][i] else EstimateStatus.OK
-        estimate = Estimate(0.0, float(arrays['velocity'][i]), 0.0, 0.0, 0.0,
-                            float(arrays['contact_length'][i]), 0.0, status)
-        chosen = choice.update(output, estimate, float(arrays['still_friction'][i]))
-        still.append(choice.still)
-        if choice.still:  # the chosen output carries the rigid tissue's friction
-            assert chosen.friction_force == arrays['still_friction'][i]
-            assert chosen.cutting_force == output.interaction_force - chosen.friction_force
-        else:
-            assert chosen is output
-    return np.array(still)
+    chosen = []
+    for i in range(papers.valid.size):
+        if papers.valid[i]:  # the live stage only sees produced outputs
+            output = CuttingOutput(*(column[i].item() for column in papers[:11]))
+            out = choice.update(output, bool(papers.estimate_stale[i]),
+                                float(still.friction_force[i]))
+            if choice.still and still.friction_force[i] != 0.0:
+                assert (out.friction_force, out.cutting_force) == (
+                    still.friction_force[i], still.cutting_force[i])
+            elif not choice.still:
+                assert out is output
+        chosen.append(choice.still)
+    return np.array(chosen)
 
 
 @pytest.mark.parametrize(('papers_rms', 'still_rms', 'expect'),
@@ -75,40 +77,52 @@ def _per_sample(friction: FrictionConfig, arrays: dict[str, np.ndarray]) -> np.n
 def test_the_choice_per_sample_is_the_choice_over_arrays(papers_rms: float, still_rms: float,
                                                           expect: bool) -> None:
     friction = FrictionConfig()
-    arrays = _stream(3, 2000, papers_rms, still_rms)
-    batch = choose_still(friction, CUTTING, **arrays)
-    np.testing.assert_array_equal(_per_sample(friction, arrays), batch)
-    assert batch[-1] == expect  # a tenth of the residual: taken; ten times or alike: not
-    # offline, non-causal: one choice for the whole recording, the one its evidence gives
-    whole = choose_still(friction, CUTTING, causal=False, **arrays)
-    assert whole.all() if expect else not whole.any()
-    # never: still_tissue_samples 0 is a config that makes no choice at all
+    papers, still = _runs(3, 2000, papers_rms, still_rms)
+    chosen = TissueChoice(friction, CUTTING).choose(papers, still)
+    np.testing.assert_array_equal(_per_sample(friction, papers, still), chosen)
+    assert chosen[-1] == expect  # a tenth of the residual: taken; ten times or alike: not
+    # in pieces, the state carried on: the same choice
+    choice = TissueChoice(friction, CUTTING)
+    parts = [choice.choose(*(CuttingSeries(*(c[a:a + 317] for c in run))
+                             for run in (papers, still))) for a in range(0, 2000, 317)]
+    np.testing.assert_array_equal(np.concatenate(parts), chosen)
+    merged = merge_choice(papers, still, chosen)
+    np.testing.assert_array_equal(merged.friction_force,
+                                  np.where(chosen, still.friction_force, papers.friction_force))
+    # still_tissue_samples 0: no choice at all (the papers' estimator throughout)
     assert not FrictionConfig(still_tissue_samples=0).chooses_tissue
+    assert FrictionConfig().chooses_tissue and not FrictionConfig(
+        tissue_damping=0.0).chooses_tissue
 
 
 def test_the_choice_waits_for_its_samples_and_leaves_a_worse_model() -> None:
     friction = FrictionConfig(still_tissue_samples=100)
-    first = _stream(4, 600, 0.2, 0.02)   # the rigid model fits ...
-    then = _stream(5, 4000, 0.02, 0.2)   # ... then it does not (the tissue began to move)
-    arrays = {k: np.concatenate([first[k], then[k]]) for k in first}
-    still = choose_still(friction, CUTTING, **arrays)
-    free = tip_free(arrays['valid'], arrays['stale'], arrays['contact_length'],
-                    arrays['velocity'], arrays['tip_depth'], arrays['max_depth'], friction,
-                    CUTTING)
-    taken = int(np.argmax(still))
+    first = _runs(4, 600, 0.2, 0.02)   # the rigid model fits ...
+    then = _runs(5, 4000, 0.02, 0.2)   # ... then it does not (the tissue began to move)
+    papers, still = (CuttingSeries(*(np.concatenate(c) for c in zip(a, b, strict=True)))
+                     for a, b in zip(first, then, strict=True))
+    chosen = TissueChoice(friction, CUTTING).choose(papers, still)
+    free = tip_free(papers.valid, papers.estimate_stale, papers.tip_depth, papers.max_depth,
+                    papers.friction_force, still.friction_force, friction, CUTTING)
+    taken = int(np.argmax(chosen))
     assert np.cumsum(free)[taken] == 100  # at the 100th tip-free sample, not before
-    assert still[599] and not still[-1]  # and left once its squares exceed the papers'
-    np.testing.assert_array_equal(_per_sample(friction, arrays), still)
+    assert chosen[599] and not chosen[-1]  # and left once its squares exceed the papers'
+    np.testing.assert_array_equal(_per_sample(friction, papers, still), chosen)
 
 
 def test_the_tip_is_free_behind_its_margin_or_through_the_far_face() -> None:
     friction = FrictionConfig(tissue_thickness=0.076, tip_free_margin=0.01)
-    depth = np.array([0.05, 0.0505, 0.0395, 0.08, 0.03, 0.03, 0.03])
-    free = tip_free([True] * 7, [False] * 5 + [True, False], [0.05] * 6 + [0.0],
-                    [0.01] * 7, depth, [0.05] * 7, friction, CUTTING)
+    depth = np.array([0.05, 0.0405, 0.0395, 0.08, 0.03, 0.03, 0.03])
+    free = tip_free([True] * 7, [False] * 5 + [True, False], depth, [0.05] * 7,
+                    [0.1] * 6 + [0.0], [0.1] * 6 + [0.0], friction, CUTTING)
     # at the deepest point, within the margin: not; 10.5 mm behind: free; through the far
-    # face: free; stale or out of contact: not
+    # face: free; stale or out of contact (both frictions 0): not
     np.testing.assert_array_equal(free, [False, False, True, True, True, False, False])
+    # each friction sample follows the choice at the last wrench sample stamped before it
+    np.testing.assert_array_equal(
+        friction_choice(np.array([1.0, 2.0, 3.0]), np.array([False, True, False]),
+                        np.array([0.5, 1.0, 1.5, 2.5, 3.5]), before=True),
+        [True, True, False, True, False])
 
 
 def _rmse(name: str, configs: offline.Configs, *, zero_lag: bool) -> float:

@@ -5,9 +5,9 @@
   estimate is not in yet (live nodes only; offline every estimate is already there).
 * :class:`EstimatorPipeline`: observer -> friction -> cutting in one object, the core of
   ``needle_pipeline`` and of ``process_bag``'s per-sample path.
-* :class:`TissueChoice` (and :func:`choose_still`, its array form): with no tissue state known,
-  the papers' friction model or the rigid tissue's, chosen by their residuals where the tip is
-  free.
+* :class:`TissueChoice`: with no tissue state known, the papers' friction model or the rigid
+  tissue's, chosen by their residuals where the tip is free (per sample, and over the outputs
+  of a run with each model).
 
 A *token* travels with each wrench sample (the node's message header) so outputs go out stamped
 with their input's stamp, in input order.
@@ -27,11 +27,11 @@ from needle_common.arrays import FloatArray
 
 from .contact import ContactTracker
 from .cutting import CuttingEstimator
+from .cutting_batch import CuttingSeries
 from .cutting_config import CuttingConfig, CuttingOutput
-from .estimate_buffer import Estimate, EstimateBuffer, EstimateStatus
+from .estimate_buffer import EstimateBuffer, EstimateStatus
 from .friction import FrictionModel
-from .friction_config import FrictionConfig, FrictionOutput
-from .friction_kernels import MIN_CONTACT_LENGTH
+from .friction_config import FrictionConfig, FrictionOutput, FrictionRun
 from .observer import VelocityObserver
 from .observer_config import ObserverConfig, ObserverOutput
 
@@ -87,25 +87,24 @@ class FrictionStage:
         return self.still_output if self.still and output is not None else output
 
 
-def tip_free(valid: npt.ArrayLike, stale: npt.ArrayLike, contact_length: npt.ArrayLike,
-             velocity: npt.ArrayLike, tip_depth: npt.ArrayLike, max_depth: npt.ArrayLike,
-             friction: FrictionConfig, cutting: CuttingConfig) -> npt.NDArray[np.bool_]:
-    """Wrench samples whose force is friction only: the shaft moving with the tip free.
+def tip_free(valid: npt.ArrayLike, stale: npt.ArrayLike, tip_depth: npt.ArrayLike,
+             max_depth: npt.ArrayLike, papers_friction: npt.ArrayLike,
+             still_friction: npt.ArrayLike, friction: FrictionConfig,
+             cutting: CuttingConfig) -> npt.NDArray[np.bool_]:
+    """Wrench samples whose force is friction only: the shaft in contact with the tip free.
 
-    In contact, moving (``|v_f| > stop_velocity``), and the tip either ``tip_free_margin``
-    behind the deepest point it reached (it cuts and presses nothing there: the tip zone has
-    let go, and tissue dragged along has not brought uncut material to it) or through the far
-    face (``tip_depth`` beyond ``tissue_thickness``), so ``F_int`` is the friction and the
-    inertia's error. Fresh estimates only.
+    In contact (either model's friction is not 0: out of contact both are exactly 0), and the
+    tip either ``tip_free_margin`` behind the deepest point it reached (it cuts and presses
+    nothing there: its tip zone has let go, and tissue dragged along has not brought uncut
+    material to it) or through the far face (``tip_depth`` beyond ``tissue_thickness``), so
+    ``F_int`` is the friction and the inertia's error. Fresh estimates only.
     """
     depth = np.asarray(tip_depth)
-    margin = friction.tip_free_margin
     through = (depth > friction.tissue_thickness + cutting.track_tolerance) \
         if friction.tissue_thickness > 0.0 else False
     return (np.asarray(valid, dtype=bool) & ~np.asarray(stale, dtype=bool)
-            & (np.asarray(contact_length) > MIN_CONTACT_LENGTH)
-            & (np.abs(np.asarray(velocity)) > cutting.stop_velocity)
-            & ((depth < np.asarray(max_depth) - margin) | through))
+            & ((np.asarray(papers_friction) != 0.0) | (np.asarray(still_friction) != 0.0))
+            & ((depth < np.asarray(max_depth) - friction.tip_free_margin) | through))
 
 
 class TissueChoice:
@@ -114,16 +113,18 @@ class TissueChoice:
     With no tissue state known the tissue may move with the needle, and the suite's
     displacement-driven model without a tissue state is then worse than the papers' (up to 2x
     on dragged tissue); on tissue that does not move it is 10x better. Where the tip is free
-    (:func:`tip_free`) the interaction force is all friction, so each model's residual there is
-    its friction error. The estimate starts with the papers' model; once
+    (:func:`tip_free`) the interaction force is all friction, so each model's residual there
+    (its tip force) is its friction error. The estimate starts with the papers' model; once
     ``still_tissue_samples`` tip-free samples are in, the rigid-tissue model is taken while its
     sum of squared residuals is below ``still_tissue_ratio`` times the papers', and left when
-    it exceeds theirs. :meth:`update` (per sample) and :func:`choose_still` (arrays) give the
-    same choice bit for bit.
+    it exceeds theirs. Causal: each wrench sample's choice uses that sample and the ones
+    before it. :meth:`update` (a sample) and :meth:`choose` (arrays, continuing) give the same
+    choice bit for bit.
 
     Args:
-        friction: Friction parameters (``still_tissue_samples``, ``still_tissue_ratio``).
-        cutting: Cutting parameters (``stop_velocity``, ``track_tolerance``).
+        friction: Friction parameters (``still_tissue_samples``, ``still_tissue_ratio``,
+            ``tip_free_margin``, ``tissue_thickness``).
+        cutting: Cutting parameters (``track_tolerance``).
 
     """
 
@@ -136,19 +137,19 @@ class TissueChoice:
         self.papers_squares = 0.0
         self.still_squares = 0.0
 
-    def update(self, output: CuttingOutput, estimate: Estimate,
+    def update(self, output: CuttingOutput, estimate_stale: bool,
                still_friction: float) -> CuttingOutput:
         """Take one cutting output (made with the papers' friction); return the chosen one.
 
         Args:
             output: The cutting estimator's output at a wrench sample.
-            estimate: The estimate it used (its velocity and contact length).
+            estimate_stale: Whether its estimate was stale.
             still_friction: The rigid-tissue model's friction at that wrench stamp [N].
 
         """
         still_residual = output.interaction_force - still_friction
-        if (tip_free(True, estimate.stale, estimate.contact_length, estimate.velocity_fast,
-                     output.tip_depth, output.max_depth, self._friction, self._cutting)
+        if (tip_free(True, estimate_stale, output.tip_depth, output.max_depth,
+                     output.friction_force, still_friction, self._friction, self._cutting)
                 and math.isfinite(still_residual) and math.isfinite(output.cutting_force)):
             self.samples += 1
             self.papers_squares += output.cutting_force * output.cutting_force
@@ -158,45 +159,68 @@ class TissueChoice:
                 self.still = True
             elif self.still_squares > self.papers_squares:
                 self.still = False
-        if not self.still:
-            return output
+        if not self.still or (output.friction_force == 0.0 and still_friction == 0.0):
+            return output  # (out of contact both are 0: the papers' output is the same)
         return output._replace(friction_force=still_friction, cutting_force=still_residual)
 
+    def choose(self, papers: CuttingSeries, still: CuttingSeries) -> npt.NDArray[np.bool_]:
+        """:meth:`update` over the outputs of a run with each model: True where it is still.
 
-def choose_still(friction: FrictionConfig, cutting: CuttingConfig, *, valid: npt.ArrayLike,
-                 stale: npt.ArrayLike, contact_length: npt.ArrayLike, velocity: npt.ArrayLike,
-                 tip_depth: npt.ArrayLike, max_depth: npt.ArrayLike,
-                 interaction_force: FloatArray, papers_cutting_force: FloatArray,
-                 still_friction: FloatArray, causal: bool = True) -> npt.NDArray[np.bool_]:
-    """:class:`TissueChoice` over whole arrays: per wrench sample, True where it is still.
+        The two runs differ only in the friction (and so the tip force); the state carries on
+        to the next call.
+        """
+        papers_residual = papers.cutting_force
+        still_residual = still.cutting_force
+        with np.errstate(invalid='ignore'):
+            free = tip_free(papers.valid & still.valid, papers.estimate_stale, papers.tip_depth,
+                            papers.max_depth, papers.friction_force, still.friction_force,
+                            self._friction, self._cutting) & np.isfinite(still_residual) \
+                & np.isfinite(papers_residual)
+        n = free.shape[0]
+        if not free.any():
+            return np.full(n, self.still)
+        samples = self.samples + np.cumsum(free)
+        papers_squares = np.cumsum(np.concatenate((
+            [self.papers_squares], np.where(free, papers_residual * papers_residual, 0.0))))[1:]
+        still_squares = np.cumsum(np.concatenate((
+            [self.still_squares], np.where(free, still_residual * still_residual, 0.0))))[1:]
+        take = free & (samples >= self._friction.still_tissue_samples) & (
+            still_squares < self._friction.still_tissue_ratio * papers_squares)
+        leave = free & ~take & (still_squares > papers_squares)
+        index = np.arange(n)
+        last_take = np.maximum.accumulate(np.where(take, index, -1))
+        last_leave = np.maximum.accumulate(np.where(leave, index, -1))
+        chosen = np.where((last_take < 0) & (last_leave < 0), self.still, last_take > last_leave)
+        self.samples = int(samples[-1])
+        self.papers_squares = float(papers_squares[-1])
+        self.still_squares = float(still_squares[-1])
+        self.still = bool(chosen[-1])
+        return chosen
 
-    ``causal``: as the live pipeline makes it, sample by sample (bit for bit); otherwise
-    (offline, which has the future) once, from every tip-free sample of the recording, for all
-    of it.
+
+def merge_choice(papers: CuttingSeries, still: CuttingSeries,
+                 chosen: npt.NDArray[np.bool_]) -> CuttingSeries:
+    """The cutting outputs of the chosen model per wrench sample."""
+    return CuttingSeries(*(np.where(chosen, b, a) for a, b in zip(papers, still, strict=True)))
+
+
+def friction_choice(wrench_stamps: FloatArray, chosen: npt.NDArray[np.bool_],
+                    friction_stamps: FloatArray, before: bool = False) -> npt.NDArray[np.bool_]:
+    """Per friction sample: the choice after the last wrench sample stamped before it.
+
+    (As the live pipeline publishes it: a friction sample goes out before the wrench samples
+    its estimate completes.) ``before``: the choice carried in from earlier pieces.
     """
-    papers = np.asarray(papers_cutting_force, dtype=np.float64)
-    still_residual = np.asarray(interaction_force, dtype=np.float64) - np.asarray(
-        still_friction, dtype=np.float64)
-    with np.errstate(invalid='ignore'):
-        free = tip_free(valid, stale, contact_length, velocity, tip_depth, max_depth,
-                        friction, cutting) & np.isfinite(still_residual) & np.isfinite(papers)
-    n = papers.shape[0]
-    if not free.any():
-        return np.zeros(n, dtype=bool)
-    samples = np.cumsum(free)
-    papers_squares = np.cumsum(np.where(free, papers * papers, 0.0))
-    still_squares = np.cumsum(np.where(free, still_residual * still_residual, 0.0))
-    take = free & (samples >= friction.still_tissue_samples) & (
-        still_squares < friction.still_tissue_ratio * papers_squares)
-    if not causal:
-        return np.full(n, bool(samples[-1] >= friction.still_tissue_samples
-                               and still_squares[-1] < friction.still_tissue_ratio
-                               * papers_squares[-1]))
-    leave = free & ~take & (still_squares > papers_squares)
-    index = np.arange(n)
-    last_take = np.maximum.accumulate(np.where(take, index, -1))
-    last_leave = np.maximum.accumulate(np.where(leave, index, -1))
-    return last_take > last_leave
+    index = np.searchsorted(wrench_stamps, friction_stamps, side='left') - 1
+    return np.where(index >= 0, chosen[np.maximum(index, 0)] if chosen.size else before, before)
+
+
+def merge_friction(papers: FrictionRun, still: FrictionRun,
+                   chosen: npt.NDArray[np.bool_]) -> FrictionRun:
+    """The friction outputs of the chosen model per sample (where both produced one)."""
+    use = chosen & papers.valid & still.valid
+    return FrictionRun(*(np.where(use, b, a) if a.dtype != np.bool_ else a
+                         for a, b in zip(papers, still, strict=True)))
 
 
 class CuttingResult(NamedTuple):
@@ -344,7 +368,7 @@ class EstimatorPipeline:
             if result.output is not None:
                 estimate = self._still_buffer.interpolate(result.stamp, now=now)
                 result = result._replace(output=self.choice.update(
-                    result.output, estimate, estimate.friction_force))
+                    result.output, result.output.estimate_stale, estimate.friction_force))
             chosen.append(result)
         self.friction.still = self.choice.still
         return chosen

@@ -32,6 +32,7 @@ from ..bag.columns import JointColumns, WrenchColumns, frame_id, locate
 from ..bag.mcap_chunks import ChunkError, McapChunks, McapWriter
 from .estimate_cdr import encode_array
 from .stream import NotStreamableError, StreamingEstimator
+from .tissue_stream import ChoosingStream
 from .whole_bag import Configs
 
 _LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
@@ -142,7 +143,9 @@ def process(source: Path, output: Path, configs: Configs, *, joint_topic: str,
 
     """
     try:
-        estimator = StreamingEstimator(configs, zero_lag=zero_lag)
+        estimator: StreamingEstimator | ChoosingStream = (
+            ChoosingStream if configs.friction.chooses_tissue else StreamingEstimator)(
+                configs, zero_lag=zero_lag)
         chunks = McapChunks(mcap_file(source))
     except (NotStreamableError, ChunkError, OSError) as exc:
         raise NotStreamableError(str(exc)) from None
@@ -159,8 +162,8 @@ def process(source: Path, output: Path, configs: Configs, *, joint_topic: str,
         raise
 
 
-def _run(chunks: McapChunks, estimator: StreamingEstimator, partial: Path, output: Path,
-         configs: Configs, joint_topic: str, wrench_topic: str, namespace: str,
+def _run(chunks: McapChunks, estimator: StreamingEstimator | ChoosingStream, partial: Path,
+         output: Path, configs: Configs, joint_topic: str, wrench_topic: str, namespace: str,
          progress: Callable[[int, int], None], custom_data: dict[str, str]) -> Totals:
     channels = chunks.channels
     by_topic: dict[str, int] = {}
@@ -263,8 +266,9 @@ def _run(chunks: McapChunks, estimator: StreamingEstimator, partial: Path, outpu
 class _State:
     """The estimator, the pending wrench samples and the writer of the estimate topics."""
 
-    def __init__(self, estimator: StreamingEstimator, configs: Configs, writer: McapWriter,
-                 ids: dict[str, int], outputs: dict[str, str], totals: Totals) -> None:
+    def __init__(self, estimator: StreamingEstimator | ChoosingStream, configs: Configs,
+                 writer: McapWriter, ids: dict[str, int], outputs: dict[str, str],
+                 totals: Totals) -> None:
         self.estimator = estimator
         self.configs = configs
         self.writer = writer

@@ -78,7 +78,14 @@ class WrenchPiece(NamedTuple):
     entry_position: npt.NDArray[np.float64]
 
 
-def _cat(pieces: list[JointPiece]) -> JointPiece:
+def empty_piece() -> JointPiece:
+    """A piece of no joint samples."""
+    nothing, no = np.empty(0), np.empty(0, dtype=bool)
+    return JointPiece(no, ObserverRun(nothing, nothing, nothing, nothing, no, no), no,
+                      FrictionRun(nothing, nothing, nothing, nothing, nothing, no, no), 0)
+
+
+def cat_pieces(pieces: list[JointPiece]) -> JointPiece:
     """One piece from consecutive ones."""
     first = pieces[0]
     if len(pieces) == 1:
@@ -92,7 +99,7 @@ def _cat(pieces: list[JointPiece]) -> JointPiece:
                       sum(p.count for p in pieces))
 
 
-def _split(piece: JointPiece, count: int) -> tuple[JointPiece, JointPiece]:
+def split_piece(piece: JointPiece, count: int) -> tuple[JointPiece, JointPiece]:
     """The first ``count`` joint samples of a piece, and the rest."""
     m = int(piece.joint_valid[:count].sum())
 
@@ -133,11 +140,6 @@ class StreamingEstimator:
     """
 
     def __init__(self, configs: Configs, *, zero_lag: bool = False) -> None:
-        if configs.friction.chooses_tissue:
-            # the choice between the papers' model and the rigid tissue's runs both over the
-            # recording (whole_bag.estimate); it is not streamed
-            raise NotStreamableError('no tissue state is known: the tissue choice runs on the '
-                                     'whole recording')
         self.configs = configs
         self._observer: VelocityObserver | ZeroLagStream = (
             ZeroLagStream(configs.observer) if zero_lag else VelocityObserver(configs.observer))
@@ -248,8 +250,8 @@ class StreamingEstimator:
             self._held.append(piece)
             self._held_t.append(t)
         if not self._held:
-            return _split(self._empty_piece(), 0)[0]
-        held, stamps = _cat(self._held), np.concatenate(self._held_t)
+            return empty_piece()
+        held, stamps = cat_pieces(self._held), np.concatenate(self._held_t)
         count = held.count
         if self._detecting and self._tracker.entry_position is None and not self._ended:
             # a puncture at a wrench sample not estimated yet (at t_k or later) changes the
@@ -258,7 +260,7 @@ class StreamingEstimator:
                 - self.configs.cutting.stamp_tolerance
             free = (stamps < bound) | ~held.joint_valid
             count = int(np.argmin(free)) if not free.all() else count
-        out, rest = _split(held, count)
+        out, rest = split_piece(held, count)
         self._held = [rest] if rest.count else []
         self._held_t = [stamps[count:]] if rest.count else []
         if count and self._before is not None and self._tracker.entry_position is None:
@@ -270,12 +272,6 @@ class StreamingEstimator:
                 self._released = (float(stamps[valid[-1]]), bool(out.friction_valid[-1]))
         return out
 
-    @staticmethod
-    def _empty_piece() -> JointPiece:
-        nothing, no = np.empty(0), np.empty(0, dtype=bool)
-        return JointPiece(no, ObserverRun(nothing, nothing, nothing, nothing, no, no), no,
-                          FrictionRun(nothing, nothing, nothing, nothing, nothing, no, no), 0)
-
     def _entry_after(self, wrench_stamp: float, final: bool) -> int:
         """Held samples before the first one a puncture at this wrench stamp changes.
 
@@ -283,7 +279,7 @@ class StreamingEstimator:
         an estimate at or after its stamp, or after which its wait has run out; the entry
         counts from the next joint sample on.
         """
-        held = _cat(self._held)
+        held = cat_pieces(self._held)
         stamps = np.concatenate(self._held_t)
         cfg = self.configs.cutting
         produced = np.zeros(held.count, dtype=bool)
@@ -310,7 +306,7 @@ class StreamingEstimator:
         entry = self.core.entry_detected_position
         assert entry is not None and self._before is not None
         self.core = before
-        held, stamps = _cat(self._held), np.concatenate(self._held_t)
+        held, stamps = cat_pieces(self._held), np.concatenate(self._held_t)
         if self._at_puncture:
             head = None
             at = puncture_stamp(self._wrench_t[:probe.valid.shape[0]], probe,

@@ -17,6 +17,7 @@ prefixes).
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import NamedTuple
 
@@ -31,10 +32,15 @@ from ..core import cutting, cutting_batch, cutting_kernel, friction, friction_ke
 from ..core.contact import ContactTracker
 from ..core.cutting_batch import CuttingSeries
 from ..core.cutting_config import CuttingConfig, drop_saturated
-from ..core.estimate_buffer import CONTACT_LENGTH, FRICTION, VELOCITY_FAST
 from ..core.friction_config import FrictionConfig, FrictionRun
 from ..core.observer_config import ObserverConfig
-from ..core.pipeline import EstimatorPipeline, choose_still
+from ..core.pipeline import (
+    EstimatorPipeline,
+    TissueChoice,
+    friction_choice,
+    merge_choice,
+    merge_friction,
+)
 
 NODE_NAMES = {'observer': 'velocity_observer', 'friction': 'friction_estimator',
               'cutting': 'cutting_estimator'}
@@ -161,6 +167,8 @@ def estimate(configs: Configs, joint_stamps: npt.ArrayLike, joint_positions: npt
     detected = configs.friction.contact_mode == 'detected'
     if detected and not use_zero_lag:
         return _estimate_per_sample(configs, t_joint, q_joint, t_wrench, f_wrench, progress)
+    if configs.friction.chooses_tissue:
+        return _choose_tissue(configs, t_joint, q_joint, t_wrench, force_z, use_zero_lag)
     ok = vel.valid
     vel_ok = observer.ObserverRun(*(column[ok] for column in vel))  # type: ignore[arg-type]
     stamps = t_joint[ok]
@@ -190,44 +198,26 @@ def estimate(configs: Configs, joint_stamps: npt.ArrayLike, joint_positions: npt
         at = puncture_stamp(t_wrench, cut, configs.cutting.puncture_window)
         contact[:int(np.searchsorted(stamps, at))] = 0.0
         fr, cut, core = stages(contact)
-    if configs.friction.chooses_tissue:
-        fr, cut = _choose_tissue(configs, stamps, vel_ok, contact, t_wrench, fr, cut,
-                                 causal=not use_zero_lag)
     return Estimates(ok, vel_ok, fr.valid, fr, cut, core.entry_detected_position)
 
 
-def _choose_tissue(configs: Configs, stamps: FloatArray, vel: observer.ObserverRun,
-                   contact: FloatArray, t_wrench: FloatArray, fr: FrictionRun,
-                   cut: CuttingSeries, *, causal: bool) -> tuple[FrictionRun, CuttingSeries]:
-    """:class:`~.pipeline.TissueChoice` over the arrays.
+def _choose_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
+                   t_wrench: FloatArray, force_z: npt.ArrayLike, zero_lag: bool) -> Estimates:
+    """No tissue state known: a run with the papers' model and one with the rigid tissue's.
 
-    The rigid-tissue model runs over the same samples; its friction at the wrench stamps is
-    read as the cutting stage reads the papers'. Causal (the live pipeline's velocity): as
-    :class:`EstimatorPipeline` makes it, each friction sample following the choice made at the
-    wrench samples stamped before it; zero-lag (non-causal already): once, from the whole
-    recording.
+    Merged by the :class:`~.pipeline.TissueChoice`, as the live pipeline makes it.
     """
-    still_fr = friction.run(stamps, vel.velocity_fast, contact, configs.friction.still_tissue(),
-                            position=vel.position)
-    both = fr.valid & still_fr.valid
-    at_wrench = cutting_batch.estimates_at(configs.cutting, t_wrench, cutting_batch.EstimateSeries(
-        stamps[both], vel.position[both], vel.velocity_fast[both], vel.velocity_slow[both],
-        vel.acceleration[both], still_fr.force[both], still_fr.contact_length[both]))
-    still_friction = at_wrench.values[:, FRICTION]
-    still = choose_still(configs.friction, configs.cutting, valid=cut.valid,
-                         stale=at_wrench.stale, contact_length=at_wrench.values[:, CONTACT_LENGTH],
-                         velocity=at_wrench.values[:, VELOCITY_FAST], tip_depth=cut.tip_depth,
-                         max_depth=cut.max_depth, interaction_force=cut.interaction_force,
-                         papers_cutting_force=cut.cutting_force, still_friction=still_friction,
-                         causal=causal)
-    cut = cut._replace(friction_force=np.where(still, still_friction, cut.friction_force),
-                       cutting_force=np.where(still, cut.interaction_force - still_friction,
-                                              cut.cutting_force))
-    before = np.searchsorted(t_wrench, stamps, side='left') - 1
-    at_joint = np.where(before >= 0, still[np.maximum(before, 0)], False) & both
-    fr = FrictionRun(*(np.where(at_joint, b, a) if a.dtype != bool else a
-                       for a, b in zip(fr, still_fr, strict=True)))
-    return fr, cut
+    papers = estimate(configs._replace(friction=replace(configs.friction,
+                                                        still_tissue_samples=0)),
+                      t_joint, q_joint, t_wrench, force_z, zero_lag=zero_lag)
+    still = estimate(configs._replace(friction=configs.friction.still_tissue()),
+                     t_joint, q_joint, t_wrench, force_z, zero_lag=zero_lag)
+    chosen = TissueChoice(configs.friction, configs.cutting).choose(papers.cutting,
+                                                                     still.cutting)
+    stamps = t_joint[papers.joint_valid]
+    at_friction = friction_choice(t_wrench, chosen, stamps)
+    return papers._replace(friction=merge_friction(papers.friction, still.friction, at_friction),
+                           cutting=merge_choice(papers.cutting, still.cutting, chosen))
 
 
 def puncture_stamp(wrench_stamps: FloatArray, cut: CuttingSeries, window: float) -> float:
