@@ -201,7 +201,8 @@ class TissueChoice:
 def merge_choice(papers: CuttingSeries, still: CuttingSeries,
                  chosen: npt.NDArray[np.bool_]) -> CuttingSeries:
     """The cutting outputs of the chosen model per wrench sample."""
-    return CuttingSeries(*(np.where(chosen, b, a) for a, b in zip(papers, still, strict=True)))
+    columns: list[Any] = [np.where(chosen, b, a) for a, b in zip(papers, still, strict=True)]
+    return CuttingSeries(*columns)
 
 
 def friction_choice(wrench_stamps: FloatArray, chosen: npt.NDArray[np.bool_],
@@ -219,8 +220,9 @@ def merge_friction(papers: FrictionRun, still: FrictionRun,
                    chosen: npt.NDArray[np.bool_]) -> FrictionRun:
     """The friction outputs of the chosen model per sample (where both produced one)."""
     use = chosen & papers.valid & still.valid
-    return FrictionRun(*(np.where(use, b, a) if a.dtype != np.bool_ else a
-                         for a, b in zip(papers, still, strict=True)))
+    columns: list[Any] = [np.where(use, b, a) if a.dtype != np.bool_ else a
+                          for a, b in zip(papers, still, strict=True)]
+    return FrictionRun(*columns)
 
 
 class CuttingResult(NamedTuple):
