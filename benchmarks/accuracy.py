@@ -18,6 +18,9 @@ per bag and configuration:
   velocity terms take the encoder velocity (``velocity_filter`` 2 ms, as the porcine presets):
   with it the bristle damping rate from the velocity (``damping_rate: velocity``) beats the
   state's own step on every Gellan bag, so both forms keep ``velocity``;
+* the physical values alone ("values"): the papers' friction values, contact geometry and
+  needle mass with every option the suite's default, what a user who knows only the physics
+  gets (no tissue state: the tissue choice between the papers' model and the rigid tissue's);
 * the floor: the same friction model driven by the truth ``relative_velocity`` (and, for the
   displacement-driven bristle, the truth relative displacement), a scoring device only this
   benchmark uses; its friction RMSE and its all-phase tip RMSE. The ratio table gives the
@@ -306,9 +309,27 @@ class LiveProbe:
         return estimates_of(self.rows, t_wrench), f'{len(self.rows)}/{t_wrench.size} estimates'
 
 
+#: What a user who knows only the physics writes: the friction model and values, the contact
+#: geometry, the needle mass (the "values" row: everything else the defaults)
+PHYSICAL = {'friction': ('model', 'sigma0', 'sigma1', 'sigma2', 'mu_s', 'mu_c', 'alpha',
+                         'shape_exponent', 'ramp_width', 'reference_length', 'karnopp_coulomb',
+                         'karnopp_viscous', 'contact_mode', 'contact_length', 'entry_position',
+                         'tissue_thickness'),
+            'cutting': ('mass',)}
+
+
 def configure(name: str, label: str) -> offline.Configs:
-    """The paper, new, or new-causal (the live pipeline's velocity) configuration of a bag."""
+    """The paper, new, new-causal (the live pipeline's velocity) or physical-values-alone
+    ("values": the papers' physical values, the suite's defaults) configuration of a bag."""
     file, overrides = BAG_CONFIGS[name]
+    if label == 'values':
+        paper = offline.load_configs(CONFIG / file)
+        physical = {stage: {key: getattr(getattr(paper, stage), key)
+                            for key in PHYSICAL.get(stage, ())}
+                    for stage in ('observer', 'friction', 'cutting')}
+        return offline.Configs(**{stage: type(getattr(paper, stage))(**{
+            **physical[stage], **overrides.get(stage, {})})
+            for stage in ('observer', 'friction', 'cutting')})
     if label != 'paper':
         configs = offline.load_configs(CONFIG / NEW_FILES[name])
         if label == 'causal':  # the live pipeline's velocity, the preset's damping rate
@@ -448,7 +469,7 @@ def main(argv: list[str] | None = None) -> int:
         path = Path(name[5:]) if name.startswith('demo:') else ROOT / 'bags' / name
         bag = read_bag(path)
         results = {}
-        for label in ('paper', 'new', 'causal'):
+        for label in ('paper', 'new', 'causal', 'values'):
             result, fl = run_config(bag, configure(name, label))
             results[label] = (result, fl)
             print(row(name, label, result, fl), flush=True)

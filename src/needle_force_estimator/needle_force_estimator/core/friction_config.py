@@ -134,7 +134,9 @@ class FrictionConfig(ParameterConfig):
                                     'only).', low=0.0)
     tissue_damping: float = param(-1.0, 'N s/m', 'c_t of that tissue body (identify fits it); '
                                   '0 = rigid tissue (no tissue state); < 0 = not known (the '
-                                  "default: bristle_drive 'auto' runs the papers' estimator).",
+                                  "default: bristle_drive 'auto' runs the papers' estimator, "
+                                  "and the pipeline's tissue choice may take the rigid "
+                                  "tissue's: still_tissue_samples).",
                                   low=-1.0, reason='-1 = not known, 0 = rigid tissue')
     displacement_deadband: float = param(-1.0, 'm', 'Width of the play operator on the encoder '
                                          "position that drives the bristles ('displacement'): "
@@ -161,7 +163,8 @@ class FrictionConfig(ParameterConfig):
                                    '(also with tissue_thickness 0).', choices=TISSUE_ENGAGEMENTS)
     still_tissue_samples: int = param(10, 'samples', 'With no tissue state known '
                                       '(tissue_damping < 0, bristle_drive auto): tip-free '
-                                      'wrench samples (the shaft sliding in its track) after '
+                                      'wrench samples (in contact, tip_free_margin behind the '
+                                      'deepest point or through the far face) after '
                                       "which needle_pipeline and process_bag take the rigid-"
                                       "tissue model (the suite's) when it fits them better "
                                       "than the papers' (still_tissue_ratio); 0 = never (the "
