@@ -10,6 +10,7 @@ printed (``-s``).
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -27,6 +28,7 @@ from needle_force_estimator.core import observer  # noqa: E402
 from needle_force_estimator.core.friction_config import FrictionConfig  # noqa: E402
 from needle_force_estimator.offline import whole_bag as offline  # noqa: E402
 from needle_force_estimator.offline.stream import StreamingEstimator  # noqa: E402
+from needle_force_estimator.offline.tissue_stream import ChoosingStream  # noqa: E402
 from needle_force_estimator.offline.zero_lag_stream import ZeroLagStream, settle  # noqa: E402
 
 BAGS = PKG_DIR.parents[1] / 'bags'
@@ -91,8 +93,8 @@ def test_margin_is_where_the_transient_has_died_out():
     assert settle(1.0, 1e-3) > 10_000  # a low cutoff rings longer: a wider margin
 
 
-def _stream_estimates(configs, t_j, q, t_w, fz, piece, zero_lag=True):
-    stream = StreamingEstimator(configs, zero_lag=zero_lag)
+def _stream_estimates(configs, t_j, q, t_w, fz, piece, zero_lag=True, kind=StreamingEstimator):
+    stream = kind(configs, zero_lag=zero_lag)
     joints, cuts, done = [], [], 0
     for k in range(0, t_j.size, piece):
         joints.append(stream.add_joints(t_j[k:k + piece], q[k:k + piece]))
@@ -146,6 +148,32 @@ def test_streaming_estimator_equals_whole_recording_estimate(source):
     worst = _worst_difference(whole, joints, cuts)
     print(f'{source}: max |stream - whole| over every estimate field {worst:.3g}')
     assert worst <= TOLERANCE
+
+
+@pytest.mark.parametrize(('source', 'zero_lag', 'piece'), [
+    ('identification_rigid', True, 1000), ('identification_rigid', False, 333),
+    ('identification_case3', True, 4000), ('synthetic', True, 777)])
+def test_the_tissue_choice_streams_as_the_whole_recording(source, zero_lag, piece):
+    """No tissue state known: the two models and the choice between them, piece by piece."""
+    t_j, q, t_w, fz = _synthetic() if source == 'synthetic' else _bag(BAGS / source)
+    configs = offline.load_configs(BAGS / 'physical_case1.yaml')
+    if source == 'synthetic':  # a shaft inside, the tip behind its deepest point
+        configs = configs._replace(friction=dataclasses.replace(
+            configs.friction, contact_mode='tracked', entry_position=-0.03))
+    assert configs.friction.chooses_tissue
+    whole = offline.estimate(configs, t_j, q, t_w, fz, zero_lag=zero_lag)
+    joints, cuts, _ = _stream_estimates(configs, t_j, q, t_w, fz, piece, zero_lag,
+                                        kind=ChoosingStream)
+    worst = _worst_difference(whole, joints, cuts)
+    papers = offline.estimate(configs._replace(friction=dataclasses.replace(
+        configs.friction, still_tissue_samples=0)), t_j, q, t_w, fz, zero_lag=zero_lag)
+    changed = np.mean(whole.cutting.friction_force != papers.cutting.friction_force)
+    print(f'{source}: max |stream - whole| {worst:.3g}; rigid tissue taken on '
+          f'{changed:.0%} of the wrench samples')
+    assert worst <= TOLERANCE
+    # the choice was made: the rigid tissue's friction on most of the samples (the synthetic
+    # force fits neither model: about a seventh)
+    assert changed > (0.9 if source.startswith('identification') else 0.05)
 
 
 @pytest.mark.parametrize(('bag', 'params', 'zero_lag', 'piece'), [
