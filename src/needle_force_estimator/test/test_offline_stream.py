@@ -162,8 +162,14 @@ def test_the_tissue_choice_streams_as_the_whole_recording(source, zero_lag, piec
             configs.friction, contact_mode='tracked', entry_position=-0.03))
     assert configs.friction.chooses_tissue
     whole = offline.estimate(configs, t_j, q, t_w, fz, zero_lag=zero_lag)
-    joints, cuts, _ = _stream_estimates(configs, t_j, q, t_w, fz, piece, zero_lag,
-                                        kind=ChoosingStream)
+    joints, cuts, stream = _stream_estimates(configs, t_j, q, t_w, fz, piece, zero_lag,
+                                             kind=ChoosingStream)
+    if zero_lag:  # one model for the whole recording: the second pass streams it
+        still = stream.choice.whole_recording
+        assert whole.tissue_choice.startswith('whole recording: the ' + (
+            "rigid tissue's" if still else "papers'"))
+        joints, cuts, _ = _stream_estimates(offline.choice_configs(configs)[int(still)], t_j,
+                                            q, t_w, fz, piece, zero_lag)
     worst = _worst_difference(whole, joints, cuts)
     papers = offline.estimate(configs._replace(friction=dataclasses.replace(
         configs.friction, still_tissue_samples=0)), t_j, q, t_w, fz, zero_lag=zero_lag)
@@ -171,9 +177,8 @@ def test_the_tissue_choice_streams_as_the_whole_recording(source, zero_lag, piec
     print(f'{source}: max |stream - whole| {worst:.3g}; rigid tissue taken on '
           f'{changed:.0%} of the wrench samples')
     assert worst <= TOLERANCE
-    # the choice was made: the rigid tissue's friction on most of the samples (the synthetic
-    # force fits neither model: about a seventh)
-    assert changed > (0.9 if source.startswith('identification') else 0.05)
+    if source == 'identification_rigid':  # the slab does not move: the rigid tissue's model
+        assert changed > 0.9
 
 
 @pytest.mark.parametrize(('bag', 'params', 'zero_lag', 'piece'), [

@@ -38,7 +38,8 @@ FIXTURE = Path(__file__).resolve().parent / 'data' / 'process_bag_outputs.json'
 NAMES = ['identification_case1', 'identification_case2', 'identification_case3',
          'identification_case4', 'insert_12mm_s', 'insert_1mm_s', 'insert_25mm_s',
          'prediction_dashed', 'prediction_solid', 'velocity_modulated']
-# Every bag with the defaults (no tissue state known: the papers' estimator, the figures pinned
+# Every bag with the defaults (no tissue state known: the tissue choice, causal, between the
+# papers' estimator and the rigid tissue's; on the liver bags the papers', the figures pinned
 # before the defaults became the suite's); the identification bags with the papers' case files
 # (batch kernels, Model III); the insertions with the papers' porcine file ('detected' contact
 # mode, the per-sample pipeline). All with --causal (the suite's estimator, zero-lag offline,
@@ -138,3 +139,36 @@ def test_output_metadata_names_the_velocity(extra, method, tmp_path):
                              *extra]) == 0
     info = yaml.safe_load((out / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     assert info['custom_data']['needle_force_estimator.velocity'].startswith(method)
+
+
+def test_the_tissue_choice_is_recorded_and_the_same_on_both_paths(tmp_path, capsys):
+    """Physical values only, zero-lag: the streamed path (two passes) and the whole one (the
+    CSV forces it) take the rigid tissue's model for the slab that does not move, say so in
+    the summary and in metadata.yaml, and write the same estimates."""
+    import yaml
+
+    estimates = {}
+    for path, extra in (('streamed', []), ('whole', ['--csv', str(tmp_path / 'rows.csv')])):
+        out = tmp_path / path
+        assert process_bag.main([str(BAGS / 'identification_rigid'), str(out),
+                                 '--params-file', str(BAGS / 'physical_case1.yaml'),
+                                 *extra]) == 0
+        summary = capsys.readouterr().out
+        assert "tissue choice: whole recording: the rigid tissue's model" in summary, summary
+        info = yaml.safe_load((out / 'metadata.yaml').read_text())[
+            'rosbag2_bagfile_information']
+        line = info['custom_data']['needle_force_estimator.tissue_choice']
+        assert line.startswith("whole recording: the rigid tissue's model"), line
+        with open(out / f'{path}_0.mcap', 'rb') as handle:
+            assert make_reader(handle).get_header().library.endswith(f'(process_bag, {path})')
+        with BagReader(out) as reader:
+            decode = reader.decoder('needle_msgs/msg/CuttingForce')
+            estimates[path] = np.array([
+                (m.timestamp_ns, msg.friction_force, msg.cutting_force)
+                for m in reader.messages(['/needle/cutting_force'])
+                for msg in (decode(m.data),)])
+    # the zero-lag velocity streams equal to the whole recording's to rounding
+    streamed, whole = estimates['streamed'], estimates['whole']
+    assert streamed.shape == whole.shape and streamed.shape[0] == 8300
+    np.testing.assert_array_equal(streamed[:, 0], whole[:, 0])
+    np.testing.assert_allclose(streamed[:, 1:], whole[:, 1:], rtol=0.0, atol=1e-9)

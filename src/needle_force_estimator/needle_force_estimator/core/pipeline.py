@@ -117,9 +117,12 @@ class TissueChoice:
     (its tip force) is its friction error. The estimate starts with the papers' model; once
     ``still_tissue_samples`` tip-free samples are in, the rigid-tissue model is taken while its
     sum of squared residuals is below ``still_tissue_ratio`` times the papers', and left when
-    it exceeds theirs. Causal: each wrench sample's choice uses that sample and the ones
-    before it. :meth:`update` (a sample) and :meth:`choose` (arrays, continuing) give the same
-    choice bit for bit.
+    it exceeds theirs. Causal (live, and ``--causal`` offline): each wrench sample's choice
+    uses that sample and the ones before it; :meth:`update` (a sample) and :meth:`choose`
+    (arrays, continuing) give the same choice bit for bit. Offline with the zero-lag velocity
+    (non-causal already) one model serves the whole recording, the one all its evidence
+    chooses (:attr:`whole_recording`): the retraction's evidence then serves the insertion
+    before it.
 
     Args:
         friction: Friction parameters (``still_tissue_samples``, ``still_tissue_ratio``,
@@ -162,6 +165,25 @@ class TissueChoice:
         if not self.still or (output.friction_force == 0.0 and still_friction == 0.0):
             return output  # (out of contact both are 0: the papers' output is the same)
         return output._replace(friction_force=still_friction, cutting_force=still_residual)
+
+    @property
+    def whole_recording(self) -> bool:
+        """The choice for a whole recording from all its evidence (offline, non-causal).
+
+        True (the rigid tissue's model throughout) when ``still_tissue_samples`` tip-free
+        samples were seen and the rigid model's sum of squared residuals over them is below
+        ``still_tissue_ratio`` times the papers'.
+        """
+        return (self.samples >= self._friction.still_tissue_samples
+                and self.still_squares < self._friction.still_tissue_ratio
+                * self.papers_squares)
+
+    def summary(self) -> str:
+        """The evidence in a line: samples and each model's tip-free residual RMS [mN]."""
+        n = max(self.samples, 1)
+        return (f'{self.samples} tip-free samples, residual RMS papers\' model '
+                f'{1e3 * math.sqrt(self.papers_squares / n):.1f} mN, rigid tissue\'s '
+                f'{1e3 * math.sqrt(self.still_squares / n):.1f} mN')
 
     def choose(self, papers: CuttingSeries, still: CuttingSeries) -> npt.NDArray[np.bool_]:
         """:meth:`update` over the outputs of a run with each model: True where it is still.

@@ -33,7 +33,13 @@ from ..bag.mcap_chunks import ChunkError, McapChunks, McapWriter
 from .estimate_cdr import encode_array
 from .stream import NotStreamableError, StreamingEstimator
 from .tissue_stream import ChoosingStream
-from .whole_bag import Configs
+from .whole_bag import (
+    TISSUE_CHOICE_KEY,
+    Configs,
+    causal_line,
+    choice_configs,
+    whole_recording_line,
+)
 
 _LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
 ESTIMATE_QOS = {'reliability': 'reliable', 'depth': 100}
@@ -142,6 +148,7 @@ def process(source: Path, output: Path, configs: Configs, *, joint_topic: str,
         NotStreamableError: The input needs the whole-recording path; nothing was written.
 
     """
+    custom_data = {} if custom_data is None else custom_data  # the choice is recorded in it
     try:
         estimator: StreamingEstimator | ChoosingStream = (
             ChoosingStream if configs.friction.chooses_tissue else StreamingEstimator)(
@@ -152,8 +159,18 @@ def process(source: Path, output: Path, configs: Configs, *, joint_topic: str,
     partial = output.parent / f'.{output.name}.partial-{os.getpid()}'
     try:
         with chunks:
+            if isinstance(estimator, ChoosingStream) and zero_lag:
+                # the tissue choice for the whole recording: a first pass gathers the
+                # evidence (nothing written), the second streams the model it chooses
+                _run(chunks, estimator, partial, output, configs, joint_topic, wrench_topic,
+                     namespace, progress, custom_data, dry=True)
+                choice = estimator.choice
+                still = choice.whole_recording
+                estimator = StreamingEstimator(choice_configs(configs)[1 if still else 0],
+                                               zero_lag=True)
+                custom_data[TISSUE_CHOICE_KEY] = whole_recording_line(still, choice)
             return _run(chunks, estimator, partial, output, configs, joint_topic,
-                        wrench_topic, namespace, progress, custom_data or {})
+                        wrench_topic, namespace, progress, custom_data)
     except (NotStreamableError, ChunkError, bagio.BagError) as exc:
         shutil.rmtree(partial, ignore_errors=True)
         raise NotStreamableError(str(exc)) from None
@@ -164,7 +181,9 @@ def process(source: Path, output: Path, configs: Configs, *, joint_topic: str,
 
 def _run(chunks: McapChunks, estimator: StreamingEstimator | ChoosingStream, partial: Path,
          output: Path, configs: Configs, joint_topic: str, wrench_topic: str, namespace: str,
-         progress: Callable[[int, int], None], custom_data: dict[str, str]) -> Totals:
+         progress: Callable[[int, int], None], custom_data: dict[str, str], *,
+         dry: bool = False) -> Totals:
+    """Stream the chunks through the estimator into ``output`` (``dry``: estimate only)."""
     channels = chunks.channels
     by_topic: dict[str, int] = {}
     for cid, channel in channels.items():
@@ -187,11 +206,15 @@ def _run(chunks: McapChunks, estimator: StreamingEstimator | ChoosingStream, par
         raise NotStreamableError('chunks are not in log-time order')
     totals = Totals()
     clock = _Clock(totals)
-    partial.mkdir(parents=True)
     name = f'{output.name}_0.mcap'
-    writer = McapWriter(partial / name, chunk_size=bagio.DEFAULT_CHUNK_SIZE,
-                        library='needle_force_estimator.bag (process_bag, streamed)',
-                        level=ESTIMATE_LEVEL)
+    writer: McapWriter | _NoWriter
+    if dry:
+        writer = _NoWriter()
+    else:
+        partial.mkdir(parents=True)
+        writer = McapWriter(partial / name, chunk_size=bagio.DEFAULT_CHUNK_SIZE,
+                            library='needle_force_estimator.bag (process_bag, streamed)',
+                            level=ESTIMATE_LEVEL)
     for schema in chunks.schemas.values():
         writer.add_schema(schema)
     for channel in channels.values():
@@ -254,8 +277,11 @@ def _run(chunks: McapChunks, estimator: StreamingEstimator | ChoosingStream, par
         state.joints(nothing, np.empty(0), nothing, clock, final=True)  # those held for a puncture
         if not totals.joint_samples:
             raise bagio.BagError(f'{joint_topic} has no joint {configs.observer.joint!r}')
-        _finish(writer, chunks, partial, name, output, outputs, new_ids, hashes, typename,
-                custom_data)
+        if isinstance(estimator, ChoosingStream) and not dry:
+            custom_data[TISSUE_CHOICE_KEY] = causal_line(estimator.share, estimator.choice)
+        if isinstance(writer, McapWriter):
+            _finish(writer, chunks, partial, name, output, outputs, new_ids, hashes, typename,
+                    custom_data)
         clock.lap('write')
     except BaseException:
         writer.close()
@@ -263,11 +289,30 @@ def _run(chunks: McapChunks, estimator: StreamingEstimator | ChoosingStream, par
     return totals
 
 
+class _NoWriter:
+    """The writer of a pass that only estimates (the tissue choice's evidence): writes nothing."""
+
+    def add_schema(self, schema: Any) -> None:
+        """Nothing."""
+
+    def add_channel(self, channel: Any) -> None:
+        """Nothing."""
+
+    def copy_chunk(self, chunk: Any) -> None:
+        """Nothing."""
+
+    def add_block(self, channel_id: int, log_ns: np.ndarray, rows: np.ndarray) -> None:
+        """Nothing."""
+
+    def close(self) -> None:
+        """Nothing."""
+
+
 class _State:
     """The estimator, the pending wrench samples and the writer of the estimate topics."""
 
     def __init__(self, estimator: StreamingEstimator | ChoosingStream, configs: Configs,
-                 writer: McapWriter, ids: dict[str, int], outputs: dict[str, str],
+                 writer: McapWriter | _NoWriter, ids: dict[str, int], outputs: dict[str, str],
                  totals: Totals) -> None:
         self.estimator = estimator
         self.configs = configs

@@ -3,15 +3,16 @@
 :class:`ChoosingStream` has :class:`.stream.StreamingEstimator`'s interface and runs two of
 them on the same pieces, one with the papers' friction model and one with the rigid tissue's
 (:meth:`FrictionConfig.still_tissue`); each wrench piece comes out with the model the
-:class:`~..core.pipeline.TissueChoice` chose per sample, as `offline.estimate` merges its two
-runs. A friction sample follows the choice after the last wrench sample stamped before it, so
-joint samples are held until the wrench samples before them are decided (at most the wrench
-stream's lag behind the joints plus ``max_wait``).
+:class:`~..core.pipeline.TissueChoice` chose per sample (causal), as `offline.estimate` merges
+its two runs with the causal velocity. With the zero-lag velocity a first pass through it
+gathers the evidence (:attr:`ChoosingStream.choice`) and a second one streams the model it
+chooses for the whole recording (:func:`.process.process`). A friction sample follows the
+choice after the last wrench sample stamped before it, so joint samples are held until the
+wrench samples before them are decided (at most the wrench stream's lag behind the joints plus
+``max_wait``).
 """
 
 from __future__ import annotations
-
-from dataclasses import replace
 
 import numpy as np
 import numpy.typing as npt
@@ -26,7 +27,7 @@ from .stream import (
     empty_piece,
     split_piece,
 )
-from .whole_bag import Configs
+from .whole_bag import Configs, choice_configs
 
 
 class ChoosingStream:
@@ -41,17 +42,23 @@ class ChoosingStream:
     def __init__(self, configs: Configs, *, zero_lag: bool = False) -> None:
         """Create both estimators and the choice."""
         self.configs = configs
-        self._papers = StreamingEstimator(configs._replace(friction=replace(
-            configs.friction, still_tissue_samples=0)), zero_lag=zero_lag)
-        self._still = StreamingEstimator(configs._replace(
-            friction=configs.friction.still_tissue()), zero_lag=zero_lag)
-        self._choice = TissueChoice(configs.friction, configs.cutting)
+        papers, still = choice_configs(configs)
+        self._papers = StreamingEstimator(papers, zero_lag=zero_lag)
+        self._still = StreamingEstimator(still, zero_lag=zero_lag)
+        #: the choice and its evidence so far
+        self.choice = TissueChoice(configs.friction, configs.cutting)
         self._joint_t = np.empty(0)  # stamps of the joint samples given, not yet released
         self._held: list[tuple[JointPiece, JointPiece]] = []
         self._wrench_t = np.empty(0)  # stamps of the wrench samples given, not yet decided
         self._decided_t = -np.inf  # stamp of the last decided wrench sample
         self._decided: tuple[np.ndarray, np.ndarray] = (np.empty(0), np.empty(0, dtype=bool))
         self._ended = False
+        self._counts = (0, 0)  # wrench samples with the rigid tissue's model, all
+
+    @property
+    def share(self) -> float:
+        """The share of the wrench samples so far that had the rigid tissue's model."""
+        return self._counts[0] / self._counts[1] if self._counts[1] else 0.0
 
     @property
     def pending(self) -> int:
@@ -89,7 +96,8 @@ class ChoosingStream:
             return None
         if papers is None or still is None or papers.count != still.count:
             raise NotStreamableError('the two friction models made different wrench pieces')
-        chosen = self._choice.choose(papers.cutting, still.cutting)
+        chosen = self.choice.choose(papers.cutting, still.cutting)
+        self._counts = (self._counts[0] + int(chosen.sum()), self._counts[1] + chosen.size)
         stamps, self._wrench_t = self._wrench_t[:papers.count], self._wrench_t[papers.count:]
         if stamps.size:
             self._decided_t = float(stamps[-1])

@@ -42,6 +42,10 @@ from ..core.pipeline import (
     merge_friction,
 )
 
+#: metadata.yaml custom_data key: which friction model the tissue choice took (no tissue state
+#: known), and on what evidence.
+TISSUE_CHOICE_KEY = 'needle_force_estimator.tissue_choice'
+
 NODE_NAMES = {'observer': 'velocity_observer', 'friction': 'friction_estimator',
               'cutting': 'cutting_estimator'}
 
@@ -108,6 +112,8 @@ class Estimates(NamedTuple):
         friction: Friction outputs over the accepted velocity samples.
         cutting: Cutting outputs, one row per wrench sample (``valid`` marks produced rows).
         entry_position: Detected tissue entry [m] (first puncture), or None.
+        tissue_choice: With no tissue state known, which friction model the tissue choice
+            took and on what evidence ('' otherwise).
 
     """
 
@@ -117,6 +123,7 @@ class Estimates(NamedTuple):
     friction: FrictionRun
     cutting: CuttingSeries
     entry_position: float | None
+    tissue_choice: str = ''
 
 
 def velocity_method(configs: Configs, zero_lag: bool | None = None) -> str:
@@ -205,19 +212,43 @@ def _choose_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
                    t_wrench: FloatArray, force_z: npt.ArrayLike, zero_lag: bool) -> Estimates:
     """No tissue state known: a run with the papers' model and one with the rigid tissue's.
 
-    Merged by the :class:`~.pipeline.TissueChoice`, as the live pipeline makes it.
+    The :class:`~.pipeline.TissueChoice` between them: with the zero-lag velocity one of the
+    two for the whole recording (:attr:`~.pipeline.TissueChoice.whole_recording`), with the
+    causal one merged per sample as the live pipeline makes it.
     """
-    papers = estimate(configs._replace(friction=replace(configs.friction,
-                                                        still_tissue_samples=0)),
-                      t_joint, q_joint, t_wrench, force_z, zero_lag=zero_lag)
-    still = estimate(configs._replace(friction=configs.friction.still_tissue()),
-                     t_joint, q_joint, t_wrench, force_z, zero_lag=zero_lag)
-    chosen = TissueChoice(configs.friction, configs.cutting).choose(papers.cutting,
-                                                                     still.cutting)
+    papers_configs, still_configs = choice_configs(configs)
+    papers = estimate(papers_configs, t_joint, q_joint, t_wrench, force_z, zero_lag=zero_lag)
+    still = estimate(still_configs, t_joint, q_joint, t_wrench, force_z, zero_lag=zero_lag)
+    choice = TissueChoice(configs.friction, configs.cutting)
+    chosen = choice.choose(papers.cutting, still.cutting)
+    if zero_lag:
+        whole = choice.whole_recording
+        return (still if whole else papers)._replace(
+            tissue_choice=whole_recording_line(whole, choice))
     stamps = t_joint[papers.joint_valid]
     at_friction = friction_choice(t_wrench, chosen, stamps)
     return papers._replace(friction=merge_friction(papers.friction, still.friction, at_friction),
-                           cutting=merge_choice(papers.cutting, still.cutting, chosen))
+                           cutting=merge_choice(papers.cutting, still.cutting, chosen),
+                           tissue_choice=causal_line(float(chosen.mean()) if chosen.size
+                                                     else 0.0, choice))
+
+
+def causal_line(share: float, choice: TissueChoice) -> str:
+    """What the causal tissue choice took, for the output's metadata."""
+    return (f"causal, per sample: the rigid tissue's model on {share:.0%} of the wrench samples "
+            f'({choice.summary()})')
+
+
+def whole_recording_line(still: bool, choice: TissueChoice) -> str:
+    """What the tissue choice took for a whole recording, for the output's metadata."""
+    model = "the rigid tissue's model" if still else "the papers' model"
+    return f'whole recording: {model} ({choice.summary()})'
+
+
+def choice_configs(configs: Configs) -> tuple[Configs, Configs]:
+    """The two candidates of the tissue choice: the papers' model, the rigid tissue's."""
+    return (configs._replace(friction=replace(configs.friction, still_tissue_samples=0)),
+            configs._replace(friction=configs.friction.still_tissue()))
 
 
 def puncture_stamp(wrench_stamps: FloatArray, cut: CuttingSeries, window: float) -> float:

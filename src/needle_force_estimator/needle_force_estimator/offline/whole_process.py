@@ -25,7 +25,7 @@ import numpy as np
 from .. import bag as bagio
 from .estimate_cdr import encode
 from .process import ESTIMATE_QOS, write_bag
-from .whole_bag import Configs, Estimates, estimate
+from .whole_bag import TISSUE_CHOICE_KEY, Configs, Estimates, estimate
 
 __all__ = ['PHASE_NAMES', 'TRUTH_COLUMNS', 'Progress', 'WholeRun', 'check_csv_path', 'csv_truth',
            'gc_paused', 'process_whole', 'write_csv']
@@ -332,6 +332,8 @@ def process_whole(input_bag: str, output: Path, configs: Configs, *, joint_topic
                    arrays['wrench_stamp_ns'] * 1e-9, arrays['force_z'], zero_lag=zero_lag)
     streams = _estimate_streams(configs, est, arrays, (joint_frame, wrench_frame),
                                 namespace)
+    if est.tissue_choice:
+        custom_data[TISSUE_CHOICE_KEY] = est.tissue_choice  # the caller's summary says it too
     t_estimate = time.monotonic()
     replaced = set(streams) & set(topics)
     if replaced:

@@ -29,7 +29,7 @@ from ..compiled import jit
 from . import batch
 from . import process as streamed
 from .stream import NotStreamableError
-from .whole_bag import Configs, load_configs, load_kernels, velocity_method
+from .whole_bag import TISSUE_CHOICE_KEY, Configs, load_configs, load_kernels, velocity_method
 from .whole_process import check_csv_path, gc_paused, process_whole
 
 __all__ = ['VELOCITY_KEY', 'BatchResult', 'ProcessPath', 'ProcessRequest', 'ProcessResult',
@@ -225,7 +225,8 @@ def run(request: ProcessRequest) -> ProcessResult:
                 ((totals.last_stamp or 0) - (totals.first_stamp or 0)) * 1e-9,
                 (seconds['read'], seconds['estimate'], seconds['write']), output,
                 totals.dropped)
-            return ProcessResult(path, velocity, output, summary, dropped)
+            return ProcessResult(path, velocity, output, _with_choice(summary, custom_data),
+                                 dropped)
     with gc_paused():  # the whole recording: ~10^5 acyclic objects at a time
         whole = process_whole(
             request.input_bag, output, configs, joint_topic=request.joint_topic,
@@ -234,7 +235,13 @@ def run(request: ProcessRequest) -> ProcessResult:
             progress=progress.show, started=started)
     summary, dropped = _summary(started, startup, whole.joint_samples, whole.wrench_samples,
                                 whole.counts, whole.span, whole.stages, output, whole.dropped)
-    return ProcessResult(path, velocity, output, summary, dropped)
+    return ProcessResult(path, velocity, output, _with_choice(summary, custom_data), dropped)
+
+
+def _with_choice(summary: str, custom_data: dict[str, str]) -> str:
+    """The summary, and the tissue choice's line when one was made (no tissue state known)."""
+    choice = custom_data.get(TISSUE_CHOICE_KEY)
+    return f'{summary}\nprocess_bag: tissue choice: {choice}' if choice else summary
 
 
 def _summary(started: float, startup: float, joints: int, wrenches: int,
