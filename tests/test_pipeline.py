@@ -154,6 +154,29 @@ def test_friction_follows_truth_on_identification(ros: RosContext) -> None:
     assert np.corrcoef(est, true)[0, 1] > 0.95
 
 
+def test_physical_values_alone_learn_that_the_slab_does_not_move(ros: RosContext) -> None:
+    """needle_pipeline with the friction values only (no tissue state) on a slab that stays.
+
+    The tissue choice takes the rigid tissue's model from the samples where the tip is through
+    the far face, and says so; the papers' estimator (the fallback) is ~10x worse there.
+    """
+    got = run_pipeline(ros, ['needle_pipeline'],
+                       ['-p', 'preset:=gellan_a_needle_a', '-p', 'tissue.stiffness:=100000.0',
+                        '-p', 'profile.frequency:=0.2', '-p', 'profile.amplitude:=0.01',
+                        '-p', 'profile.cycles:=1.0'],
+                       ROOT / 'bags' / 'physical_case1.yaml')
+    check_accounts(got)
+    log = got['logs']['needle_pipeline']
+    assert "tissue choice: the rigid tissue's model from" in log, log[-3000:]
+    est, true, _ = _paired(got, 'cutting_force', 'friction_force', 'friction_force')
+    speed, _, _ = _paired(got, 'friction', 'relative_velocity', 'needle_velocity')
+    assert est.size > 500, est.size
+    rmse = np.sqrt(np.mean((est - true) ** 2))
+    print(f'rigid slab, physical values alone, live: friction RMSE {1e3 * rmse:.1f} mN '
+          f'({est.size} wrench samples)')
+    assert rmse < 0.06, rmse
+
+
 def test_bad_parameters_are_refused_and_kept(ros: RosContext) -> None:
     from needle_force_estimator.ros.friction_node import FrictionEstimatorNode
     from needle_force_estimator.ros.observer_node import VelocityObserverNode

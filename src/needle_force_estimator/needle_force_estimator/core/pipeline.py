@@ -223,7 +223,8 @@ class TissueChoice:
 def merge_choice(papers: CuttingSeries, still: CuttingSeries,
                  chosen: npt.NDArray[np.bool_]) -> CuttingSeries:
     """The cutting outputs of the chosen model per wrench sample."""
-    columns: list[Any] = [np.where(chosen, b, a) for a, b in zip(papers, still, strict=True)]
+    columns: list[Any] = [np.where(chosen, np.asarray(b), np.asarray(a))
+                          for a, b in zip(papers, still, strict=True)]
     return CuttingSeries(*columns)
 
 
@@ -384,6 +385,10 @@ class EstimatorPipeline:
         if not (math.isfinite(stamp) and math.isfinite(force_z)):
             return [CuttingResult(token, stamp, None, EstimateStatus.MISSING)]
         self.cutting.add_wrench(stamp, force_z, token)
+        return self.process(now)
+
+    def process(self, now: float | None) -> list[CuttingResult]:
+        """Every queued wrench sample now ready (:meth:`CuttingStage.process`), chosen."""
         results = self.cutting.process(now)
         if self.choice is None or self._still_buffer is None:
             return results

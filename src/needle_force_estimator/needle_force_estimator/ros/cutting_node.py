@@ -10,6 +10,7 @@ restarts the F/T bias tare.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 from geometry_msgs.msg import WrenchStamped
@@ -52,13 +53,17 @@ class CuttingOutputs:
     Args:
         node: The node.
         stage: The cutting stage (reconfigured in place; never replaced).
+        process: Processes the held wrench samples (default: the stage's ``process``).
 
     """
 
-    def __init__(self, node: EstimatorNode, stage: CuttingStage) -> None:
+    def __init__(self, node: EstimatorNode, stage: CuttingStage,
+                 process: Callable[[float | None], list[CuttingResult]] | None = None) -> None:
         """Create the publisher, the tare service and the timer that ends waits."""
         self.node = node
         self.stage = stage
+        #: what processes the held samples: the stage's own, or the pipeline's (tissue choice)
+        self.process = process if process is not None else stage.process
         self.last_output: Any = None
         self.publisher: Publisher = node.output(CuttingForce, 'cutting_force')
         node.create_service(Trigger, '~/tare', self._on_tare)
@@ -81,7 +86,7 @@ class CuttingOutputs:
     def flush(self) -> None:
         """Emit the held wrench samples whose estimate arrived or whose wait ran out."""
         if self.stage.pending:
-            self.publish(self.stage.process(self.node.now()))
+            self.publish(self.process(self.node.now()))
 
     def close(self) -> None:
         """Count the wrench samples still held at shutdown (their estimate never came)."""

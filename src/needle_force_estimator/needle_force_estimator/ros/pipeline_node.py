@@ -12,7 +12,7 @@ order, and a prefixed value (``-p friction.model:=II``, a ``needle_pipeline`` se
 from __future__ import annotations
 
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from geometry_msgs.msg import WrenchStamped
@@ -37,7 +37,7 @@ from needle_msgs.msg import FrictionEstimate, VelocityEstimate
 from ..core.cutting_config import CuttingConfig
 from ..core.friction_config import FrictionConfig
 from ..core.observer_config import ObserverConfig
-from ..core.pipeline import EstimatorPipeline
+from ..core.pipeline import CuttingResult, EstimatorPipeline
 from ..offline.whole_bag import STAGES, stage_names
 from . import cutting_node, friction_node
 from .conversions import JointStateReader, friction_cdr, velocity_cdr
@@ -97,7 +97,8 @@ class NeedlePipelineNode(EstimatorNode):
         self.start_diagnostics(self._status_values)
         self.velocity_pub = self.output(VelocityEstimate, 'velocity')
         self.friction_pub = self.output(FrictionEstimate, 'friction')
-        self.cutting = cutting_node.CuttingOutputs(self, self.pipeline.cutting)
+        self.cutting = cutting_node.CuttingOutputs(self, self.pipeline.cutting,
+                                                   process=self._process)
         joint_sub = self.subscribe(JointState, 'joint_states', self._on_joint_state,
                                    sensor=True)
         wrench_sub = self.subscribe(WrenchStamped, 'wrench', self._on_wrench, sensor=True)
@@ -136,6 +137,10 @@ class NeedlePipelineNode(EstimatorNode):
     def _status_values(self) -> dict[str, object]:
         values: dict[str, object] = {'observer resets': self.resets}
         values.update(self.cutting.status())
+        choice = self.pipeline.choice
+        if choice is not None:
+            values['tissue choice'] = (f"{'rigid tissue' if choice.still else 'papers'}: "
+                                       f'{choice.summary()}')
         return values
 
     def _on_joint_state(self, data: bytes) -> None:
@@ -161,7 +166,25 @@ class NeedlePipelineNode(EstimatorNode):
         sample = self.wrench_input(data, self.pipeline.cutting.config.force_range)
         if sample is not None:
             token, stamp, force_z = sample
-            self.cutting.publish(self.pipeline.on_wrench(stamp, force_z, token, self.now()))
+            self.cutting.publish(self._saying_the_choice(
+                lambda: self.pipeline.on_wrench(stamp, force_z, token, self.now())))
+
+    def _process(self, now: float | None) -> list[CuttingResult]:
+        """The held wrench samples now ready (the cutting outputs' timer)."""
+        return self._saying_the_choice(lambda: self.pipeline.process(now))
+
+    def _saying_the_choice(self, run: Callable[[], list[CuttingResult]]
+                           ) -> list[CuttingResult]:
+        """Run the pipeline's wrench step; say so when the tissue choice changes in it."""
+        choice = self.pipeline.choice
+        before = choice.still if choice is not None else False
+        results = run()
+        if choice is not None and choice.still != before:
+            model = "the rigid tissue's model" if choice.still else "the papers' model"
+            stamp = next((r.stamp for r in reversed(results) if r.output is not None), 0.0)
+            self.get_logger().info(f'tissue choice: {model} from {stamp:.3f} s '
+                                   f'({choice.summary()})')
+        return results
 
 
 def help_text() -> str:
