@@ -32,6 +32,16 @@
     tissue.cutting_b1: 70.0            # 004 Table II
     tissue.cutting_b2: 0.0051
     tissue.cutting_b3: 500000000.0
+    # a slow crack presses the tissue ahead beyond the cutting force before it gives way (003
+    # sec. 4.5: more internal punctures at slow speed, more compression to relax in the hold):
+    # Q exp(-v/v_c) at crack speed v, the excess of 003 Table 4's rupture force over 25.4 mm/s's
+    # (0.19 N at 1.016 mm/s, 0.01 N at 12.7 mm/s: Q = 0.245 N, v_c = 4 mm/s)
+    tissue.slow_crack_compression: 0.245     # N
+    tissue.slow_crack_speed: 0.004           # m/s
+    tissue.slow_crack_length: 0.01           # m, suite's choice (003 Fig. 16: ten internal
+                                             # punctures in an insertion, ~ one per 10 mm here)
+    tissue.slow_crack_relaxation_time: 0.5   # s, suite's choice: with the tip zone's SLS the
+                                             # 1.016 mm/s hold decays at ~0.8 1/s (003 eq. 2)
     # friction: 003 gives no LuGre values; liver-like (002: viscous, little Stribeck) with a
     # level giving ~1 N total at 90 mm as in 003's relaxation steady state (C ~ 1 N, eq. 2-4)
     tissue.sigma0: 2000.0              # N/m

@@ -50,14 +50,16 @@ __all__ = [
 #: (forces [N], torques [N m]), lateral force fraction; RCM position [m]; the lumped Model III-B
 #: truth's flag, lambda and plateau intensity; whether ``cmd`` is a ring of rows indexed by the
 #: step modulo its length, written ahead of the kernel (the commanded mode), rather than the
-#: whole profile.
+#: whole profile; the slow crack's compression [N] (0: none), its speed scale [m/s], build-up
+#: length [m] and relaxation time [s].
 Param = IntEnum('Param', (
     'DT SURFACE_OFFSET THICKNESS RAMP_WIDTH LOAD_PLATEAU LOAD_PROFILE BODIES LAYERS ELEMENTS '
     'ELEMENT_LENGTH TISSUE_MOTION STOP_VELOCITY TIP_RELAXATION NEEDLE_MASS '
     'OUTER_DIAMETER TAN_HALF_BEVEL TAN_BEVEL NEEDLE_LENGTH DERIVATIVE_ALPHA BIAS_PHI '
     'BIAS_SIGMA_FORCE BIAS_SIGMA_TORQUE FORCE_NOISE TORQUE_NOISE FORCE_RANGE TORQUE_RANGE '
     'FORCE_RESOLUTION TORQUE_RESOLUTION LATERAL_FRACTION RCM_X RCM_Y RCM_Z LUMPED_TRUTH '
-    'LUMPED_LAMBDA LUMPED_PLATEAU COMMAND_RING'), start=0)
+    'LUMPED_LAMBDA LUMPED_PLATEAU COMMAND_RING SLOW_CRACK_COMPRESSION SLOW_CRACK_SPEED '
+    'SLOW_CRACK_LENGTH SLOW_CRACK_RELAXATION_TIME'), start=0)
 
 #: Scalar state ``s``: deepest point cut so far (material coordinates) [m]; index of the next
 #: layer boundary to rupture; that boundary's SLS force [N] and deflection [m]; tip-zone force
@@ -66,12 +68,14 @@ Param = IntEnum('Param', (
 #: six F/T channel biases (force xyz [N], torque xyz [N m]); the lumped III-B truth's bristle
 #: deflection [m]; the tip zone's deflection when the tip last cut [m]; the layer deflection
 #: the cutting tip's load was passed on as [m]; the tip's material depth a step ago [m];
-#: whether the needle stopped with the tip zone loaded (cutting resumes once it gives way).
+#: whether the needle stopped with the tip zone loaded (cutting resumes once it gives way); the
+#: compression force of the tissue ahead of a slow crack [N].
 State = IntEnum('State', (
     'MAX_DEPTH NEXT_BOUNDARY BOUNDARY_FORCE BOUNDARY_DEFLECTION TIP_ZONE_FORCE '
     'TIP_ZONE_DEFLECTION TIP_ZONE_LOADED INTERACTION_FORCE PUNCTURE_COUNT FILTER_FILL '
     'BIAS_FORCE_X BIAS_FORCE_Y BIAS_FORCE_Z BIAS_TORQUE_X BIAS_TORQUE_Y BIAS_TORQUE_Z '
-    'LUMPED_BRISTLE TIP_ZONE_BASE BOUNDARY_OFFSET LAST_MATERIAL_DEPTH TIP_ZONE_HELD'), start=0)
+    'LUMPED_BRISTLE TIP_ZONE_BASE BOUNDARY_OFFSET LAST_MATERIAL_DEPTH TIP_ZONE_HELD '
+    'CRACK_COMPRESSION'), start=0)
 
 #: Rows of the tissue-body table (one column per body): position [m], velocity [m/s], normal
 #: load of its elements [-], their friction [N], mass [kg], stiffness [N/m], damping [N s/m],
@@ -216,6 +220,10 @@ def build_arrays(cfg: SimConfig, trajectory: Trajectory) -> KernelArrays:
     p[Param.LUMPED_LAMBDA] = t.lumped_lambda
     p[Param.LUMPED_PLATEAU] = ts.plateau_intensity(t.reference_length, t.ramp_width,
                                                    ts.LOAD_ISOSCELES)
+    p[Param.SLOW_CRACK_COMPRESSION] = t.slow_crack_compression
+    p[Param.SLOW_CRACK_SPEED] = t.slow_crack_speed
+    p[Param.SLOW_CRACK_LENGTH] = t.slow_crack_length
+    p[Param.SLOW_CRACK_RELAXATION_TIME] = t.slow_crack_relaxation_time
     # servo table; the needle assembly moves with the insertion carriage
     sv = cfg.servo
     servo = np.zeros((len(rb.ServoParam), 5))

@@ -173,6 +173,7 @@ def run_block(
         moving = v > vstop
         if loaded and not moving:
             s[State.TIP_ZONE_HELD] = 1.0
+        cut_before = s[State.MAX_DEPTH]
         if zone and (dm > s[State.MAX_DEPTH] or event > 0.0):  # a rupture cuts on at once
             f_front = ts.cutting_force_kernel(dm - lp[tip_layer, ts.Layer.DEPTH], lp,
                                               tip_layer, p[Param.TAN_HALF_BEVEL],
@@ -204,6 +205,29 @@ def run_block(
         s[State.LAST_MATERIAL_DEPTH] = dm
         f_tipzone = s[State.TIP_ZONE_FORCE] if f_cut == 0.0 else 0.0
         f_punct = s[State.BOUNDARY_FORCE] + f_tipzone
+
+        # ---- compression of the tissue ahead of a slow crack (003 Table 4, sec. 4.5): a slow
+        # crack does not run smoothly, the tip presses the tissue ahead beyond the cutting force
+        # before it gives way (003's rupture force falls with speed, its internal punctures are
+        # more frequent at 1 mm/s); the mean extra force tends to Q exp(-v_crack / v_c) over a
+        # crack advance, is held while the crack runs, relaxes (Maxwell) once it stops and is
+        # let go with the tip zone
+        q = s[State.CRACK_COMPRESSION]
+        if p[Param.SLOW_CRACK_COMPRESSION] > 0.0:
+            if f_cut > 0.0:
+                u_tip = ((1.0 - share) * bodies[Body.VELOCITY, tb]
+                         + share * bodies[Body.VELOCITY, tb_next])
+                target = p[Param.SLOW_CRACK_COMPRESSION] * math.exp(
+                    -max(v - u_tip, 0.0) / p[Param.SLOW_CRACK_SPEED])
+                q += (target - q) * -math.expm1(
+                    -(s[State.MAX_DEPTH] - cut_before) / p[Param.SLOW_CRACK_LENGTH])
+            elif s[State.TIP_ZONE_LOADED] > 0.0 or deforming:
+                if not moving:
+                    q *= math.exp(-dt / p[Param.SLOW_CRACK_RELAXATION_TIME])
+            else:
+                q = 0.0
+            s[State.CRACK_COMPRESSION] = q
+            f_punct += q
 
         # ---- contact weights (trapezoidal load, 002 Fig. 3) and group sums
         for g in range(groups.shape[0]):
@@ -271,6 +295,8 @@ def run_block(
             # (inside the tissue an internal layer's deflection force too; the surface's, before
             # the first rupture, is 004's needle-against-specimen deflection)
             f_tip = f_cut + f_tipzone + (s[State.BOUNDARY_FORCE] if nextb >= 1 else 0.0)
+            if q != 0.0:
+                f_tip += q
             f_ext = 0.0
             if b == tb:
                 f_ext += (1.0 - share) * f_tip

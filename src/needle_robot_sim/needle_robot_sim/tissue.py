@@ -39,6 +39,15 @@ The ground truth is deliberately richer than the estimators' lumped models (math
   under held displacement, ``F(t) = F0 (rho + (1 - rho) exp(-t mu1/eta))`` with
   ``rho = mu2/(mu1 + mu2)`` (the shape of 003 eq. 2-4, ``y = A exp(-b t) + C``); the tissue
   bodies add their own slower creep of the friction.
+* **Compression ahead of a slow crack** (003 Table 4, sec. 4.5; off unless
+  ``slow_crack_compression`` > 0): a slow crack does not run smoothly; the tip presses the
+  tissue ahead beyond the cutting force before it gives way (003's rupture force is higher at
+  1.016 mm/s than at 12.7 and 25.4 mm/s, its internal punctures more frequent). The mean extra
+  force ``q`` tends to ``Q exp(-v_crack / v_c)`` over a crack advance ``l``
+  (``dq = (Q exp(-v/v_c) - q) da / l``), is held while the needle advances, relaxes as a
+  Maxwell element (``q exp(-t / tau)``) while it is held and is let go with the tip zone. So
+  only a slow insertion ends with much compression to relax (003 eq. 2-4: a = 0.38 N at
+  1.016 mm/s, 0.19-0.21 N faster). It is part of the truth's puncture (deformation) force.
 
 All quantities SI. The numba kernels here are called by :mod:`needle_robot_sim.simulator`.
 """
@@ -458,6 +467,14 @@ class TissueConfig:
             (:func:`lumped_iii_b_step`; with ``motion`` True the tissue bodies still move under
             the distributed friction, so set ``motion: false`` for an exact lumped truth).
         lumped_lambda: lambda of the lumped truth [-], in [0.5, 5].
+        slow_crack_compression: compression force of the tissue ahead of a crack that barely
+            moves [N]: a slow crack presses the tissue beyond the cutting force before it gives
+            way (003 Table 4, sec. 4.5); at crack speed v it tends to this times
+            ``exp(-v / slow_crack_speed)`` and relaxes once the crack stops (0: none).
+        slow_crack_speed: crack speed over which that compression falls by 1/e [m/s].
+        slow_crack_length: crack advance over which the compression builds up [m].
+        slow_crack_relaxation_time: relaxation time of that compression once the crack stops
+            [s].
         layer_depths: start depth of each layer [m]; the first is 0 (the surface).
         sigma0: bristle stiffness per unit load [N/m].
         sigma1: bristle damping per unit load [N s/m].
@@ -490,6 +507,10 @@ class TissueConfig:
     tip_relaxation: bool = True
     friction_truth: str = 'distributed'
     lumped_lambda: float = 5.0
+    slow_crack_compression: float = 0.0
+    slow_crack_speed: float = 0.004
+    slow_crack_length: float = 0.01
+    slow_crack_relaxation_time: float = 0.5
     layer_depths: tuple[float, ...] = (0.0,)
     sigma0: tuple[float, ...] = (1203.0,)
     sigma1: tuple[float, ...] = (374.0,)

@@ -4,7 +4,8 @@ The tissue bodies are nodes of one displacement field along the path (linear bet
 centres), so the tip's material depth, the cut length, the contact length and the tip force
 move with the needle and the tissue and never jump because of the discretisation; after the
 needle stops, the tip zone relaxes (SLS) and cutting resumes only when the needle advances into
-uncut tissue. Every figure here is measured from the simulator core (no ROS).
+uncut tissue; a slow crack ends with more compression to relax. Every figure here is measured
+from the simulator core (no ROS).
 """
 
 from __future__ import annotations
@@ -102,8 +103,9 @@ def test_force_balance_on_every_sample(insertion) -> None:
 
 
 #: 003 eqs. 2-4 (Fig. 21): the held needle's force after insertions into porcine liver at
-#: 1.016, 12.7 and 25.4 mm/s decays as a exp(-b t) + c with these a [N] and b [1/s].
-HOLDS_003 = [(0.0127, 0.19, 0.99), (0.0254, 0.21, 0.82)]
+#: 1.016, 12.7 and 25.4 mm/s decays as a exp(-b t) + c with these a [N] and b [1/s] (003's
+#: numbers; the slow hold's larger a is the compression ahead of the slow crack, tissue.py).
+HOLDS_003 = [(0.001016, 0.3799, 1.0841), (0.0127, 0.1886, 0.9865), (0.0254, 0.2056, 0.8150)]
 
 
 @pytest.mark.parametrize(('speed', 'amplitude', 'rate'), HOLDS_003)
