@@ -13,7 +13,7 @@
 #   ros2 run needle_force_estimator identify bags/insert_12mm_s bags/insert_25mm_s \
 #       --params-file $CFG/porcine_liver.yaml --output fitted.yaml --report report \
 #       --tip-free --no-stribeck --model III-B --no-cycles --starts 3
-# (pooled fit RMSE 13.2 mN over 9393 samples). Two constant speeds cannot separate a Stribeck
+# (pooled fit RMSE 13.3 mN over 9393 samples). Two constant speeds cannot separate a Stribeck
 # hump from mu_c: none is fitted (mu_s = mu_c, alpha = 0). Karnopp C, B: the earlier straight-
 # line fit of F/F_n against the retraction speed (docs/presets.md).
 /**/velocity_observer:
@@ -26,9 +26,9 @@
 /**/friction_estimator:
   ros__parameters:
     model: III-B
-    sigma0: 1046                  # N/m, fitted (identify, above)
-    sigma1: 55.8                  # N s/m, fitted
-    sigma2: 18.95                 # N s/m, fitted
+    sigma0: 1048                  # N/m, fitted (identify, above)
+    sigma1: 56.61                 # N s/m, fitted
+    sigma2: 18.94                 # N s/m, fitted
     mu_c: 0.5227                  # N, fitted
     mu_s: 0.5227                  # N, = mu_c (--no-stribeck)
     alpha: 0                      # s/m (--no-stribeck)
@@ -40,8 +40,8 @@
     contact_mode: detected        # entry = contact onset before the first puncture (cutting_estimator)
     entry_position: 0.0           # m, until the entry is detected
     tissue_thickness: 0.12        # m, the specimen's thickness (measured)
-    tissue_stiffness: 340.5       # N/m, fitted (identify, above)
-    tissue_damping: 51.94         # N s/m, fitted
+    tissue_stiffness: 339.9       # N/m, fitted (identify, above)
+    tissue_damping: 51.62         # N s/m, fitted
 /**/cutting_estimator:
   ros__parameters:
     mass: 0.044058                # kg, 44.058 g needle A + holder, weighed (002)
