@@ -210,8 +210,8 @@ def run_block(
         # crack does not run smoothly, the tip presses the tissue ahead beyond the cutting force
         # before it gives way (003's rupture force falls with speed, its internal punctures are
         # more frequent at 1 mm/s); the mean extra force tends to Q exp(-v_crack / v_c) over a
-        # crack advance, is held while the crack runs, relaxes (Maxwell) once it stops and is
-        # let go with the tip zone
+        # crack advance l, is held while the needle advances (cutting or pressing a layer),
+        # relaxes (Maxwell, tau) while it is held and is let go with the tip zone
         q = s[State.CRACK_COMPRESSION]
         if p[Param.SLOW_CRACK_COMPRESSION] > 0.0:
             if f_cut > 0.0:
@@ -219,8 +219,8 @@ def run_block(
                          + share * bodies[Body.VELOCITY, tb_next])
                 target = p[Param.SLOW_CRACK_COMPRESSION] * math.exp(
                     -max(v - u_tip, 0.0) / p[Param.SLOW_CRACK_SPEED])
-                q += (target - q) * -math.expm1(
-                    -(s[State.MAX_DEPTH] - cut_before) / p[Param.SLOW_CRACK_LENGTH])
+                advance = max(s[State.MAX_DEPTH] - cut_before, 0.0)
+                q += (target - q) * -math.expm1(-advance / p[Param.SLOW_CRACK_LENGTH])
             elif s[State.TIP_ZONE_LOADED] > 0.0 or deforming:
                 if not moving:
                     q *= math.exp(-dt / p[Param.SLOW_CRACK_RELAXATION_TIME])
