@@ -161,3 +161,14 @@ def test_physical_values_alone_keep_the_papers_estimator_on_dragged_liver() -> N
     for zero_lag in (True, False):
         assert _rmse('insert_12mm_s', configs, zero_lag=zero_lag) == _rmse(
             'insert_12mm_s', configs._replace(friction=papers), zero_lag=zero_lag)
+
+
+def test_no_rigid_estimate_at_a_stamp_keeps_the_papers_output() -> None:
+    # the rigid tissue's estimate missing at a stamp (NaN): the output is the papers', never NaN
+    choice = TissueChoice(FrictionConfig(), CUTTING)
+    choice.still = True
+    output = CuttingOutput(0.1, 0.5, 0.0, 0.4, Phase.SLIDING, 0.03, 0.06, False, 0, 0.0, False)
+    assert choice.update(output, False, float('nan')) is output
+    assert choice.samples == 0  # and it is no evidence
+    chosen = choice.update(output, False, 0.45)
+    assert (chosen.friction_force, chosen.cutting_force) == (0.45, 0.5 - 0.45)

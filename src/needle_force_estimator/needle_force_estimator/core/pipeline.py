@@ -134,7 +134,8 @@ class TissueChoice:
     def __init__(self, friction: FrictionConfig, cutting: CuttingConfig) -> None:
         """Start with the papers' model and no evidence."""
         self._friction = friction
-        self._cutting = cutting
+        #: the cutting parameters it reads (``track_tolerance``)
+        self.cutting = cutting
         self.still = False
         self.samples = 0
         self.papers_squares = 0.0
@@ -152,7 +153,7 @@ class TissueChoice:
         """
         still_residual = output.interaction_force - still_friction
         if (tip_free(True, estimate_stale, output.tip_depth, output.max_depth,
-                     output.friction_force, still_friction, self._friction, self._cutting)
+                     output.friction_force, still_friction, self._friction, self.cutting)
                 and math.isfinite(still_residual) and math.isfinite(output.cutting_force)):
             self.samples += 1
             self.papers_squares += output.cutting_force * output.cutting_force
@@ -162,8 +163,10 @@ class TissueChoice:
                 self.still = True
             elif self.still_squares > self.papers_squares:
                 self.still = False
-        if not self.still or (output.friction_force == 0.0 and still_friction == 0.0):
-            return output  # (out of contact both are 0: the papers' output is the same)
+        if not self.still or not math.isfinite(still_friction) or (
+                output.friction_force == 0.0 and still_friction == 0.0):
+            # (no rigid-tissue estimate at this stamp: the papers'; out of contact both are 0)
+            return output
         return output._replace(friction_force=still_friction, cutting_force=still_residual)
 
     @property
@@ -196,7 +199,7 @@ class TissueChoice:
         with np.errstate(invalid='ignore'):
             free = tip_free(papers.valid & still.valid, papers.estimate_stale, papers.tip_depth,
                             papers.max_depth, papers.friction_force, still.friction_force,
-                            self._friction, self._cutting) & np.isfinite(still_residual) \
+                            self._friction, self.cutting) & np.isfinite(still_residual) \
                 & np.isfinite(papers_residual)
         n = free.shape[0]
         if not free.any():
@@ -353,6 +356,15 @@ class EstimatorPipeline:
         """New friction parameters: the model(s) and the tissue choice start again."""
         self.friction.reconfigure(config)
         self._choice_for(config)
+
+    def reconfigure_cutting(self, config: CuttingConfig) -> None:
+        """New cutting parameters, the state kept as :meth:`CuttingStage.reconfigure` keeps it.
+
+        The tissue choice keeps its evidence and takes the new ``track_tolerance``.
+        """
+        self.cutting.reconfigure(config)
+        if self.choice is not None:
+            self.choice.cutting = config
 
     def _entry_detected(self, position: float) -> None:
         if self.friction.config.contact_mode == 'detected':

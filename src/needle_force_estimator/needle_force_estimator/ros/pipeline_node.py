@@ -127,7 +127,7 @@ class NeedlePipelineNode(EstimatorNode):
         if friction is not pipeline.friction.config:
             pipeline.reconfigure_friction(friction)
         if cutting is not pipeline.cutting.config:
-            pipeline.cutting.reconfigure(cutting)
+            pipeline.reconfigure_cutting(cutting)
 
     def close(self) -> None:
         """Count the held wrench samples, then log the summary."""
