@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from rclpy.parameter_client import AsyncParameterClient
+from test_new_user import get_parameters
 
 from needle_force_estimator import bag as bagio
 from needle_force_estimator import identify as ident
@@ -147,15 +147,6 @@ def test_fitted_file_loads_into_process_bag(fitted: Path, tmp_path: Path):
         assert reader.topics['/needle/friction'].count == 41500
 
 
-def _parameters(ros: RosContext, node: str, names: list[str]) -> list:
-    probe = ros.node('identify_probe')
-    client = AsyncParameterClient(probe, node)
-    assert ros.spin_until(lambda: client.services_are_ready(), 60.0), f'{node}: no services'
-    future = client.get_parameters(names)
-    assert ros.spin_until(future.done, 30.0)
-    return [value for value in future.result().values]
-
-
 @pytest.mark.parametrize(('executable', 'node', 'names', 'remap'), [
     ('friction_estimator', '/needle/friction_estimator', ['model', 'sigma0'], []),
     ('friction_estimator', '/needle/friction_estimator_model_ii', ['model', 'sigma0'],
@@ -169,10 +160,12 @@ def test_fitted_file_loads_into_the_nodes(ros: RosContext, fitted: Path, executa
     expected = doc[f'/**/{section}']['ros__parameters']
     with RosProcess(PKG, executable,
                     ros_args=[*remap, '--params-file', str(fitted / 'fitted.yaml')]) as proc:
-        values = _parameters(ros, node, names)
+        # the node's get_parameters service, asked again if a request is lost (a busy core:
+        # the service was discovered and one request went unanswered for 30 s)
+        values = get_parameters(ros, node, names)
         assert proc.returncode is None, proc.output()
-    assert values[0].string_value == expected['model']
-    assert values[1].double_value == pytest.approx(expected['sigma0'])
+    assert values[names[0]] == expected['model']
+    assert values[names[1]] == pytest.approx(expected['sigma0'])
 
 
 def _write_bag(path: Path, *, joint: bool = True, wrench: bool = True,
