@@ -125,7 +125,10 @@ def rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Rig]:
         RosProcess('needle_force_estimator', 'bag_recorder', ['-o', str(bag), '-e', '^/needle/']),
         RosProcess('needle_force_estimator', 'needle_pipeline',
                    ros_args=['--params-file', _share_config('porcine_tissue.yaml')]),
-        RosProcess('needle_force_estimator', 'insertion_controller'),
+        # a pause of the estimates over estimate_timeout (0.25 s) ends a goal; on a busy core
+        # a goal once did not move the needle for 10 s: the rig allows a 1 s pause
+        RosProcess('needle_force_estimator', 'insertion_controller',
+                   ros_args=['-p', 'estimate_timeout:=1.0']),
         RosProcess('needle_robot_sim', 'robot_sim', ros_args=[
             '-p', 'preset:=porcine_tissue', '-p', 'profile:=commanded',
             '-p', f'profile.start_depth:={closed_loop.START_DEPTH}',
@@ -185,7 +188,9 @@ def test_cancel_stops_the_needle(rig: Rig) -> None:
     start = rig.position()
     handle = rig.send_goal(Insert.Goal(speed=0.01, depth=0.05))
     assert handle.accepted, rig.procs[2].output()[-1000:]
-    assert rig.ros.spin_until(lambda: rig.position() > start + 0.002, 10.0)
+    assert rig.ros.spin_until(lambda: rig.position() > start + 0.002, 10.0), (
+        rig.position() - start, [m.event for m in rig.status], rig.procs[2].output()[-3000:],
+        rig.procs[3].output()[-2000:])
     cancel = handle.cancel_goal_async()
     assert rig.ros.spin_until(cancel.done, 10.0)
     response = rig.result(handle)
