@@ -98,9 +98,16 @@ class Rig:
     def send_goal(self, goal: Insert.Goal, timeout: float = 20.0) -> Any:
         """Send ``goal`` (again while the controller has not discovered the robot yet)."""
         deadline = time.monotonic() + timeout
+        assert self.ros.spin_until(self.client.server_is_ready, 60.0), 'no Insert server'
+        unanswered = 0
         while True:
             sent = self.client.send_goal_async(goal)
-            assert self.ros.spin_until(sent.done, 10.0), 'no answer to the goal'
+            if not self.ros.spin_until(sent.done, 10.0):
+                # a request sent while the server is being matched can be lost (seen in a
+                # clean-clone run: the rig's first goal, no answer in 10 s): send it again
+                unanswered += 1
+                assert unanswered < 3, 'no answer to the goal'
+                continue
             handle = sent.result()
             if handle.accepted or time.monotonic() > deadline:
                 return handle
