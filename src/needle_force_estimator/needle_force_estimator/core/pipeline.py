@@ -49,8 +49,9 @@ class FrictionStage:
 
     """
 
-    def __init__(self, config: FrictionConfig) -> None:
-        """Create the model(s) and the contact tracker."""
+    def __init__(self, config: FrictionConfig, *, choosing: bool = False) -> None:
+        """Create the model(s) and the contact tracker (``choosing``: the pipeline's choice)."""
+        self._choosing = choosing
         self.contact = ContactTracker(config)
         self._configure(config)
 
@@ -58,7 +59,8 @@ class FrictionStage:
         self.config = config
         self.model = FrictionModel(config)  # from rest (z = 0)
         self._use_slow = config.source == 'slow'
-        self.still_model = FrictionModel(config.still_tissue()) if config.chooses_tissue \
+        self.still_model = FrictionModel(config.still_tissue()) \
+            if self._choosing and config.chooses_tissue \
             else None
         self.still = False
         #: the last sample's outputs of the model and of the rigid-tissue one (None: refused,
@@ -342,7 +344,7 @@ class EstimatorPipeline:
                  cutting: CuttingConfig) -> None:
         """Create the three stages."""
         self.observer = VelocityObserver(observer)
-        self.friction = FrictionStage(friction)
+        self.friction = FrictionStage(friction, choosing=True)
         self.cutting = CuttingStage(cutting, on_entry=self._entry_detected)
         self._choice_for(friction)
 
