@@ -92,6 +92,8 @@ BAG_CONFIGS: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
     # porcine tissue: the demo's profile, and the calibration strokes (the needle starts in a
     # pierced track from the surface at 0: the contact is tracked, nothing to detect)
     'insert_porcine_tissue': ('paper_porcine_tissue.yaml', {}),
+    # a firmer porcine tissue, scored with the physical values alone (the defaults' choice)
+    'insert_porcine_firm': ('paper_porcine_tissue.yaml', {}),
     'calibration_porcine_tissue': ('paper_porcine_tissue.yaml', {'friction': {
         **TRACKED, 'tissue_thickness': 0.12}}),
 }
@@ -204,6 +206,7 @@ NEW_FILES = {'identification_case1': 'gellan_a_needle_a.yaml',
              'insert_1mm_s': 'porcine_liver.yaml', 'insert_12mm_s': 'porcine_liver.yaml',
              'insert_25mm_s': 'porcine_liver.yaml', 'insert_12mm_s_500hz': 'porcine_liver.yaml',
              'insert_porcine_tissue': 'porcine_tissue.yaml',
+             'insert_porcine_firm': str(ROOT / 'bags' / 'physical_porcine_tissue.yaml'),
              'calibration_porcine_tissue': 'porcine_tissue.yaml'}
 
 

@@ -217,6 +217,11 @@ BAGS: tuple[BagSpec, ...] = (
             "insert-hold-retract into porcine tissue, 004 (the demo's profile): 5 mm/s to "
             '100 mm through the layer at 82 mm, 5 s hold, retract',
             'porcine_tissue', 14),
+    BagSpec('insert_porcine_firm',
+            'insert-hold-retract as insert_porcine_tissue into a firmer porcine tissue '
+            '(tissue stiffness 8 kN/m, 20x the preset: the needle drags it 0.4 mm, not 8): '
+            'the tissue choice of the defaults on an insertion',
+            'porcine_tissue', 16, {'tissue.stiffness': 8000.0}),
     BagSpec('calibration_porcine_tissue',
             "calibration strokes in porcine tissue (the demo's): the needle in a track pierced "
             'to 75 mm, strokes between 35 and 65 mm at 2.5, 5 and 10 mm/s, no cutting '

@@ -1,9 +1,12 @@
 """The defaults' tissue choice: the papers' friction model or the rigid tissue's, from the data.
 
 With no tissue state known the estimator starts with the papers' model and takes the rigid
-tissue's where the tip-free residuals show it fits better. Scored against the simulator's truth
-on two reference bags the suite ships: a slab that does not move (``identification_rigid``) and
-liver that the needle drags (``insert_12mm_s``), with the physical friction values only.
+tissue's where its tip force shows it fits better: its residuals where the tip is free, its
+excess over what a tip can do where the tip is behind the deepest point. Scored against the
+simulator's truth on reference bags the suite ships, with the physical friction values only: a
+slab that does not move (``identification_rigid``), a firm porcine tissue that the needle drags
+0.4 mm (``insert_porcine_firm``), and liver and porcine tissue that it drags millimetres
+(``insert_12mm_s``, ``insert_porcine_tissue``).
 """
 
 from __future__ import annotations
@@ -21,7 +24,9 @@ from needle_force_estimator.core.friction_config import FrictionConfig
 from needle_force_estimator.core.pipeline import (
     TissueChoice,
     friction_choice,
+    in_contact,
     merge_choice,
+    tip_bound_excess,
     tip_free,
 )
 from needle_force_estimator.offline import whole_bag as offline
@@ -35,14 +40,15 @@ CUTTING = CuttingConfig()
 
 def _runs(seed: int, n: int, papers_rms: float, still_rms: float
           ) -> tuple[CuttingSeries, CuttingSeries]:
-    """Wrench samples of a run with each model, about half tip-free, residuals of these sizes."""
+    """Wrench samples of a run with each model, about half tip-free, a quarter behind the
+    deepest point (bounded), residuals of these sizes."""
     rng = np.random.default_rng(seed)
     interaction = rng.normal(0.3, 0.1, n)
     in_contact = rng.random(n) < 0.9
     papers_friction = np.where(in_contact, interaction - rng.normal(0.0, papers_rms, n), 0.0)
     still_friction = np.where(in_contact, interaction - rng.normal(0.0, still_rms, n), 0.0)
     valid = rng.random(n) < 0.95
-    depth = np.where(rng.random(n) < 0.5, 0.03, 0.06)
+    depth = rng.choice([0.03, 0.055, 0.06], n, p=[0.5, 0.25, 0.25])
 
     def run(friction: np.ndarray) -> CuttingSeries:
         zeros = np.zeros(n)
@@ -104,8 +110,11 @@ def test_the_choice_waits_for_its_samples_and_leaves_a_worse_model() -> None:
     chosen = TissueChoice(friction, CUTTING).choose(papers, still)
     free = tip_free(papers.valid, papers.estimate_stale, papers.tip_depth, papers.max_depth,
                     papers.friction_force, still.friction_force, friction, CUTTING)
+    behind = in_contact(papers.valid, papers.estimate_stale, papers.friction_force,
+                        still.friction_force) & ~free & (
+        papers.tip_depth < papers.max_depth - CUTTING.track_tolerance)
     taken = int(np.argmax(chosen))
-    assert np.cumsum(free)[taken] == 100  # at the 100th tip-free sample, not before
+    assert np.cumsum(free | behind)[taken] == 100  # at the 100th sample counted, not before
     assert chosen[599] and not chosen[-1]  # and left once its squares exceed the papers'
     np.testing.assert_array_equal(_per_sample(friction, papers, still), chosen)
 
@@ -123,6 +132,30 @@ def test_the_tip_is_free_behind_its_margin_or_through_the_far_face() -> None:
         friction_choice(np.array([1.0, 2.0, 3.0]), np.array([False, True, False]),
                         np.array([0.5, 1.0, 1.5, 2.5, 3.5]), before=True),
         [True, True, False, True, False])
+
+
+def test_the_tip_force_bounds() -> None:
+    # never negative; behind the deepest point not above its value there (a negative one
+    # counts as 0; none yet: no upper bound); at or ahead of it no upper bound
+    tip = np.array([-0.2, 0.5, 0.5, 0.5, 0.05, 0.2])
+    backing = np.array([True, True, False, True, True, True])
+    reference = np.array([0.3, 0.3, 0.3, np.nan, -0.1, 0.3])
+    np.testing.assert_allclose(tip_bound_excess(tip, backing, reference),
+                               [-0.2, 0.2, 0.0, 0.0, 0.05, 0.0], atol=1e-15)
+    # the per-sample choice: the reference is the tip force at the last deepest sample
+    friction = FrictionConfig(still_tissue_samples=1)
+    choice = TissueChoice(friction, CUTTING)
+
+    def sample(depth: float, interaction: float, papers: float, still: float) -> None:
+        choice.update(CuttingOutput(interaction - papers, interaction, 0.0, papers,
+                                    Phase.SLIDING, depth, 0.06, False, 0, 0.0, False),
+                      False, still)
+    sample(0.06, 1.0, 0.7, 0.7)     # at the deepest point: both tip forces 0.3
+    sample(0.0599, 0.2, -0.5, -0.5)  # backing out: tip 0.7, 0.4 above 0.3, for both
+    assert choice.samples == 1 and choice.papers_squares == pytest.approx(0.16)
+    sample(0.059, 0.0, 0.8, -0.5)    # the papers' turns late: -0.8; the rigid's 0.5
+    assert choice.papers_squares == pytest.approx(0.16 + 0.64)
+    assert choice.still_squares == pytest.approx(0.16 + 0.04) and choice.still
 
 
 def _rmse(name: str, configs: offline.Configs, *, zero_lag: bool) -> float:
@@ -161,6 +194,23 @@ def test_physical_values_alone_keep_the_papers_estimator_on_dragged_liver() -> N
     for zero_lag in (True, False):
         assert _rmse('insert_12mm_s', configs, zero_lag=zero_lag) == _rmse(
             'insert_12mm_s', configs._replace(friction=papers), zero_lag=zero_lag)
+
+
+def test_physical_values_alone_learn_the_firm_tissue_from_the_reversal() -> None:
+    # porcine tissue 20x firmer than the preset's (the needle drags it 0.4 mm): on the steady
+    # retraction both models fit alike (tip-free ratio 1.02); at the reversal the papers'
+    # friction turns late and leaves a negative tip force, so the choice takes the rigid
+    # tissue's: friction 64.2 mN against the papers' 118.3 (floor 15.5), measured
+    configs = offline.load_configs(ROOT / 'bags' / 'physical_porcine_tissue.yaml')
+    assert configs.friction.chooses_tissue
+    papers = configs._replace(friction=dataclasses.replace(configs.friction,
+                                                           still_tissue_samples=0))
+    chosen = _rmse('insert_porcine_firm', configs, zero_lag=True)
+    assert chosen < 0.7 * _rmse('insert_porcine_firm', papers, zero_lag=True)
+    # on the preset's tissue (dragged 8 mm) the rigid tissue's turns early and leaves a tip
+    # force that rises as the needle backs out: the papers' estimator, bit for bit
+    assert _rmse('insert_porcine_tissue', configs, zero_lag=True) == _rmse(
+        'insert_porcine_tissue', papers, zero_lag=True)
 
 
 def test_no_rigid_estimate_at_a_stamp_keeps_the_papers_output() -> None:

@@ -162,19 +162,23 @@ class FrictionConfig(ParameterConfig):
                                    "the tissue along the shaft is dragged); 'whole': constant "
                                    '(also with tissue_thickness 0).', choices=TISSUE_ENGAGEMENTS)
     still_tissue_samples: int = param(10, 'samples', 'With no tissue state known '
-                                      '(tissue_damping < 0, bristle_drive auto): tip-free '
-                                      'wrench samples (in contact, tip_free_margin behind the '
-                                      'deepest point or through the far face) after '
-                                      "which needle_pipeline and process_bag take the rigid-"
-                                      "tissue model (the suite's) when it fits them better "
-                                      "than the papers' (still_tissue_ratio); 0 = never (the "
-                                      "papers' estimator throughout).", low=0)
+                                      '(tissue_damping < 0, bristle_drive auto): samples of '
+                                      'evidence (in contact with the tip free: tip_free_margin '
+                                      'behind the deepest point or through the far face; or '
+                                      'the tip behind the deepest point, its force bounded) '
+                                      "after which needle_pipeline and process_bag take the "
+                                      "rigid-tissue model (the suite's) when it fits them "
+                                      "better than the papers' (still_tissue_ratio); 0 = never "
+                                      "(the papers' estimator throughout).", low=0)
     tip_free_margin: float = param(0.01, 'm', 'For that choice the tip counts as free (the '
                                    'force all friction) this far behind the deepest point it '
                                    'reached: its tip zone lets go and the dragged tissue '
-                                   'settles within it.', low=0.0)
+                                   'settles within it. Nearer, the tip force is bounded: not '
+                                   'negative, not above its value at the deepest point.',
+                                   low=0.0)
     still_tissue_ratio: float = param(0.5, '', "The rigid-tissue model is taken while its "
-                                      'mean squared residual over the tip-free samples is '
+                                      'sum of squares over the evidence (tip force where the '
+                                      'tip is free, its excess over the bounds elsewhere) is '
                                       "below this share of the papers' model's, and left "
                                       'when it is above theirs.', low=0.0, high=1.0,
                                       low_open=True, high_open=True)
@@ -234,7 +238,7 @@ class FrictionConfig(ParameterConfig):
         else:
             choice = ("the friction starts with the papers' estimator (001's slow velocity, "
                       'velocity-driven bristles) and takes the rigid-tissue model once '
-                      f'{self.still_tissue_samples} tip-free samples show it fits better '
+                      f'{self.still_tissue_samples} samples of evidence show it fits better '
                       '(needle_pipeline and process_bag, which see the wrench; '
                       'friction_estimator alone keeps the papers\')')
         return ('no tissue state is known (tissue_damping < 0): the tissue may move with the '

@@ -6,8 +6,8 @@
 * :class:`EstimatorPipeline`: observer -> friction -> cutting in one object, the core of
   ``needle_pipeline`` and of ``process_bag``'s per-sample path.
 * :class:`TissueChoice`: with no tissue state known, the papers' friction model or the rigid
-  tissue's, chosen by their residuals where the tip is free (per sample, and over the outputs
-  of a run with each model).
+  tissue's, chosen by their tip forces where the tip is free or its force bounded (per
+  sample, and over the outputs of a run with each model).
 
 A *token* travels with each wrench sample (the node's message header) so outputs go out stamped
 with their input's stamp, in input order.
@@ -89,24 +89,54 @@ class FrictionStage:
         return self.still_output if self.still and output is not None else output
 
 
+def in_contact(valid: npt.ArrayLike, stale: npt.ArrayLike, papers_friction: npt.ArrayLike,
+               still_friction: npt.ArrayLike) -> npt.NDArray[np.bool_]:
+    """Fresh wrench samples with the shaft in contact: the tissue choice's evidence.
+
+    In contact: either model's friction is not 0 (out of contact both are exactly 0).
+    """
+    return (np.asarray(valid, dtype=bool) & ~np.asarray(stale, dtype=bool)
+            & ((np.asarray(papers_friction) != 0.0) | (np.asarray(still_friction) != 0.0)))
+
+
 def tip_free(valid: npt.ArrayLike, stale: npt.ArrayLike, tip_depth: npt.ArrayLike,
              max_depth: npt.ArrayLike, papers_friction: npt.ArrayLike,
              still_friction: npt.ArrayLike, friction: FrictionConfig,
              cutting: CuttingConfig) -> npt.NDArray[np.bool_]:
     """Wrench samples whose force is friction only: the shaft in contact with the tip free.
 
-    In contact (either model's friction is not 0: out of contact both are exactly 0), and the
-    tip either ``tip_free_margin`` behind the deepest point it reached (it cuts and presses
-    nothing there: its tip zone has let go, and tissue dragged along has not brought uncut
-    material to it) or through the far face (``tip_depth`` beyond ``tissue_thickness``), so
-    ``F_int`` is the friction and the inertia's error. Fresh estimates only.
+    In contact (:func:`in_contact`), and the tip either ``tip_free_margin`` behind the deepest
+    point it reached (it cuts and presses nothing there: its tip zone has let go, and tissue
+    dragged along has not brought uncut material to it) or through the far face
+    (``tip_depth`` beyond ``tissue_thickness``), so ``F_int`` is the friction and the inertia's
+    error. Fresh estimates only.
     """
     depth = np.asarray(tip_depth)
     through = (depth > friction.tissue_thickness + cutting.track_tolerance) \
         if friction.tissue_thickness > 0.0 else False
-    return (np.asarray(valid, dtype=bool) & ~np.asarray(stale, dtype=bool)
-            & ((np.asarray(papers_friction) != 0.0) | (np.asarray(still_friction) != 0.0))
+    return (in_contact(valid, stale, papers_friction, still_friction)
             & ((depth < np.asarray(max_depth) - friction.tip_free_margin) | through))
+
+
+def tip_bound_excess(tip: npt.ArrayLike, backing: npt.ArrayLike,
+                     reference: npt.ArrayLike) -> FloatArray:
+    """How far a tip force lies outside what a tip can do, where the tip is not free [N].
+
+    A tip force is never negative (the tissue at the tip resists the needle; it does not pull
+    it in), and while the needle backs out of the deepest point (``backing``) its tip zone
+    unloads: the force is not above the one at the deepest point (``reference``, NaN: none
+    yet; a negative one counts as 0). A friction model that turns too late at a reversal
+    (the papers' on tissue that does not move) leaves a negative tip force; one that turns
+    too early (the rigid tissue's on dragged tissue) leaves a tip force that rises as the
+    needle backs out. The rest of the error hides in the tip force, so this is a lower bound
+    of the model's error there.
+    """
+    tip = np.asarray(tip, dtype=float)
+    reference = np.asarray(reference, dtype=float)
+    with np.errstate(invalid='ignore'):
+        above = np.where(np.asarray(backing, dtype=bool) & np.isfinite(reference),
+                         np.maximum(tip - np.maximum(reference, 0.0), 0.0), 0.0)
+        return np.where(tip < 0.0, tip, above)
 
 
 class TissueChoice:
@@ -114,17 +144,26 @@ class TissueChoice:
 
     With no tissue state known the tissue may move with the needle, and the suite's
     displacement-driven model without a tissue state is then worse than the papers' (up to 2x
-    on dragged tissue); on tissue that does not move it is 10x better. Where the tip is free
-    (:func:`tip_free`) the interaction force is all friction, so each model's residual there
-    (its tip force) is its friction error. The estimate starts with the papers' model; once
-    ``still_tissue_samples`` tip-free samples are in, the rigid-tissue model is taken while its
-    sum of squared residuals is below ``still_tissue_ratio`` times the papers', and left when
-    it exceeds theirs. Causal (live, and ``--causal`` offline): each wrench sample's choice
-    uses that sample and the ones before it; :meth:`update` (a sample) and :meth:`choose`
-    (arrays, continuing) give the same choice bit for bit. Offline with the zero-lag velocity
-    (non-causal already) one model serves the whole recording, the one all its evidence
-    chooses (:attr:`whole_recording`): the retraction's evidence then serves the insertion
-    before it.
+    on dragged tissue); on tissue that does not move it is 10x better. Each model is scored by
+    its tip force, where the tip force is known or bounded:
+
+    * where the tip is free (:func:`tip_free`) the interaction force is all friction, so the
+      tip force is the friction error: its square counts;
+    * elsewhere in contact the tip force is bounded (:func:`tip_bound_excess`): never
+      negative, and while the needle backs out of the deepest point (``track_tolerance``
+      behind it, until the tip is free) not above its value at the deepest point; the square
+      of the excess counts. This holds the reversal at the end of an insertion, where the two
+      models differ most and the tip is not yet free.
+
+    The samples counted are the tip-free ones and the backing-out ones. The estimate starts
+    with the papers' model; once ``still_tissue_samples`` samples are in, the rigid-tissue
+    model is taken while its sum of squares is below ``still_tissue_ratio`` times the
+    papers', and left when it exceeds theirs. Causal (live, and ``--causal`` offline): each
+    wrench sample's choice uses that sample and the ones before it; :meth:`update` (a sample)
+    and :meth:`choose` (arrays, continuing) give the same choice bit for bit. Offline with the
+    zero-lag velocity (non-causal already) one model serves the whole recording, the one all
+    its evidence chooses (:attr:`whole_recording`): the retraction's evidence then serves the
+    insertion before it.
 
     Args:
         friction: Friction parameters (``still_tissue_samples``, ``still_tissue_ratio``,
@@ -139,9 +178,14 @@ class TissueChoice:
         #: the cutting parameters it reads (``track_tolerance``)
         self.cutting = cutting
         self.still = False
+        #: samples counted, and of them the tip-free ones
         self.samples = 0
+        self.free_samples = 0
         self.papers_squares = 0.0
         self.still_squares = 0.0
+        #: each model's tip force at the last sample at the deepest point (NaN: none yet)
+        self.papers_reference = math.nan
+        self.still_reference = math.nan
 
     def update(self, output: CuttingOutput, estimate_stale: bool,
                still_friction: float) -> CuttingOutput:
@@ -154,29 +198,48 @@ class TissueChoice:
 
         """
         still_residual = output.interaction_force - still_friction
-        if (tip_free(True, estimate_stale, output.tip_depth, output.max_depth,
-                     output.friction_force, still_friction, self._friction, self.cutting)
-                and math.isfinite(still_residual) and math.isfinite(output.cutting_force)):
-            self.samples += 1
-            self.papers_squares += output.cutting_force * output.cutting_force
-            self.still_squares += still_residual * still_residual
-            if self.samples >= self._friction.still_tissue_samples and \
-                    self.still_squares < self._friction.still_tissue_ratio * self.papers_squares:
-                self.still = True
-            elif self.still_squares > self.papers_squares:
-                self.still = False
+        papers_residual = output.cutting_force
+        if (math.isfinite(still_residual) and math.isfinite(papers_residual)
+                and not estimate_stale
+                and (output.friction_force != 0.0 or still_friction != 0.0)):
+            if tip_free(True, False, output.tip_depth, output.max_depth, output.friction_force,
+                        still_friction, self._friction, self.cutting):
+                self.samples += 1
+                self.free_samples += 1
+                self._add(papers_residual, still_residual)
+            else:
+                backing = output.tip_depth < output.max_depth - self.cutting.track_tolerance
+                papers_excess, still_excess = (float(e) for e in tip_bound_excess(
+                    (papers_residual, still_residual), backing,
+                    (self.papers_reference, self.still_reference)))
+                if output.tip_depth >= output.max_depth:
+                    self.papers_reference = papers_residual
+                    self.still_reference = still_residual
+                if backing:
+                    self.samples += 1
+                self._add(papers_excess, still_excess)
         if not self.still or not math.isfinite(still_friction) or (
                 output.friction_force == 0.0 and still_friction == 0.0):
             # (no rigid-tissue estimate at this stamp: the papers'; out of contact both are 0)
             return output
         return output._replace(friction_force=still_friction, cutting_force=still_residual)
 
+    def _add(self, papers_error: float, still_error: float) -> None:
+        """One sample's errors into the sums, and the choice they make."""
+        self.papers_squares += papers_error * papers_error
+        self.still_squares += still_error * still_error
+        if self.samples >= self._friction.still_tissue_samples and \
+                self.still_squares < self._friction.still_tissue_ratio * self.papers_squares:
+            self.still = True
+        elif self.still_squares > self.papers_squares:
+            self.still = False
+
     @property
     def whole_recording(self) -> bool:
         """The choice for a whole recording from all its evidence (offline, non-causal).
 
-        True (the rigid tissue's model throughout) when ``still_tissue_samples`` tip-free
-        samples were seen and the rigid model's sum of squared residuals over them is below
+        True (the rigid tissue's model throughout) when ``still_tissue_samples`` samples were
+        counted and the rigid model's sum of squares over the evidence is below
         ``still_tissue_ratio`` times the papers'.
         """
         return (self.samples >= self._friction.still_tissue_samples
@@ -184,9 +247,11 @@ class TissueChoice:
                 * self.papers_squares)
 
     def summary(self) -> str:
-        """The evidence in a line: samples and each model's tip-free residual RMS [mN]."""
+        """The evidence in a line: samples and each model's error RMS over them [mN]."""
         n = max(self.samples, 1)
-        return (f'{self.samples} tip-free samples, residual RMS papers\' model '
+        return (f'{self.samples} samples ({self.free_samples} tip-free, '
+                f'{self.samples - self.free_samples} behind the deepest point), error RMS '
+                f'papers\' model '
                 f'{1e3 * math.sqrt(self.papers_squares / n):.1f} mN, rigid tissue\'s '
                 f'{1e3 * math.sqrt(self.still_squares / n):.1f} mN')
 
@@ -198,29 +263,52 @@ class TissueChoice:
         """
         papers_residual = papers.cutting_force
         still_residual = still.cutting_force
+        n = papers_residual.shape[0]
         with np.errstate(invalid='ignore'):
-            free = tip_free(papers.valid & still.valid, papers.estimate_stale, papers.tip_depth,
-                            papers.max_depth, papers.friction_force, still.friction_force,
-                            self._friction, self.cutting) & np.isfinite(still_residual) \
-                & np.isfinite(papers_residual)
-        n = free.shape[0]
-        if not free.any():
+            scored = in_contact(papers.valid & still.valid, papers.estimate_stale,
+                                papers.friction_force, still.friction_force) \
+                & np.isfinite(still_residual) & np.isfinite(papers_residual)
+            free = scored & tip_free(True, False, papers.tip_depth, papers.max_depth,
+                                     papers.friction_force, still.friction_force,
+                                     self._friction, self.cutting)
+            bounded = scored & ~free
+            backing = bounded & (papers.tip_depth
+                                 < papers.max_depth - self.cutting.track_tolerance)
+            deepest = bounded & (papers.tip_depth >= papers.max_depth)
+        if not scored.any():
             return np.full(n, self.still)
-        samples = self.samples + np.cumsum(free)
-        papers_squares = np.cumsum(np.concatenate((
-            [self.papers_squares], np.where(free, papers_residual * papers_residual, 0.0))))[1:]
-        still_squares = np.cumsum(np.concatenate((
-            [self.still_squares], np.where(free, still_residual * still_residual, 0.0))))[1:]
-        take = free & (samples >= self._friction.still_tissue_samples) & (
-            still_squares < self._friction.still_tissue_ratio * papers_squares)
-        leave = free & ~take & (still_squares > papers_squares)
         index = np.arange(n)
+        # the reference a sample sees: the last deepest sample before it (or the carried one)
+        last_deepest = np.maximum.accumulate(np.where(deepest, index, -1))
+        before = np.concatenate(([-1], last_deepest[:-1]))
+        errors = []
+        for residual, carried in ((papers_residual, self.papers_reference),
+                                  (still_residual, self.still_reference)):
+            reference = np.where(before >= 0, residual[np.maximum(before, 0)], carried)
+            error = np.where(free, residual,
+                             np.where(bounded, tip_bound_excess(residual, backing, reference),
+                                      0.0))
+            errors.append(error)
+        counted = free | backing
+        samples = self.samples + np.cumsum(counted)
+        papers_squares = np.cumsum(np.concatenate((
+            [self.papers_squares], np.where(scored, errors[0] * errors[0], 0.0))))[1:]
+        still_squares = np.cumsum(np.concatenate((
+            [self.still_squares], np.where(scored, errors[1] * errors[1], 0.0))))[1:]
+        take = scored & (samples >= self._friction.still_tissue_samples) & (
+            still_squares < self._friction.still_tissue_ratio * papers_squares)
+        leave = scored & ~take & (still_squares > papers_squares)
         last_take = np.maximum.accumulate(np.where(take, index, -1))
         last_leave = np.maximum.accumulate(np.where(leave, index, -1))
         chosen = np.where((last_take < 0) & (last_leave < 0), self.still, last_take > last_leave)
         self.samples = int(samples[-1])
+        self.free_samples += int(np.count_nonzero(free))
         self.papers_squares = float(papers_squares[-1])
         self.still_squares = float(still_squares[-1])
+        if deepest.any():
+            last = int(last_deepest[-1])
+            self.papers_reference = float(papers_residual[last])
+            self.still_reference = float(still_residual[last])
         self.still = bool(chosen[-1])
         return chosen
 
