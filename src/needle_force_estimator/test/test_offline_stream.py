@@ -94,7 +94,7 @@ def test_margin_is_where_the_transient_has_died_out():
 
 
 def _stream_estimates(configs, t_j, q, t_w, fz, piece, zero_lag=True, kind=StreamingEstimator):
-    stream = kind(configs, zero_lag=zero_lag)
+    stream = kind(configs) if kind is ChoosingStream else kind(configs, zero_lag=zero_lag)
     joints, cuts, done = [], [], 0
     for k in range(0, t_j.size, piece):
         joints.append(stream.add_joints(t_j[k:k + piece], q[k:k + piece]))
@@ -162,14 +162,13 @@ def test_the_tissue_choice_streams_as_the_whole_recording(source, zero_lag, piec
             configs.friction, contact_mode='tracked', entry_position=-0.03))
     assert configs.friction.chooses_tissue
     whole = offline.estimate(configs, t_j, q, t_w, fz, zero_lag=zero_lag)
-    joints, cuts, stream = _stream_estimates(configs, t_j, q, t_w, fz, piece, zero_lag,
-                                             kind=ChoosingStream)
-    if zero_lag:  # one model for the whole recording: the second pass streams it
-        still = stream.choice.whole_recording
-        assert whole.tissue_choice.startswith('whole recording: the ' + (
-            "rigid tissue's" if still else "papers'"))
-        joints, cuts, _ = _stream_estimates(offline.choice_configs(configs)[int(still)], t_j,
-                                            q, t_w, fz, piece, zero_lag)
+    if zero_lag:  # one model for the whole recording, found by the search: streamed
+        found, chosen = offline.search_tissue(configs, t_j, q, t_w, fz)
+        assert found.tissue_choice == whole.tissue_choice
+        joints, cuts, _ = _stream_estimates(chosen, t_j, q, t_w, fz, piece, zero_lag)
+    else:
+        joints, cuts, _ = _stream_estimates(configs, t_j, q, t_w, fz, piece, zero_lag,
+                                            kind=ChoosingStream)
     worst = _worst_difference(whole, joints, cuts)
     papers = offline.estimate(configs._replace(friction=dataclasses.replace(
         configs.friction, still_tissue_samples=0)), t_j, q, t_w, fz, zero_lag=zero_lag)

@@ -178,9 +178,11 @@ def test_physical_values_alone_give_the_rigid_slab_the_suites_estimator(zero_lag
     assert chosen < 1.3 * 18.7 and papers > 5.0 * chosen, (chosen, papers)
 
 
-def test_physical_values_alone_keep_the_papers_estimator_on_dragged_liver() -> None:
-    # the liver moves with the needle: the rigid model's residuals are 5x the papers' on the
-    # retraction, so the choice keeps the papers' estimator (bit for bit)
+def test_physical_values_alone_find_the_liver_moving() -> None:
+    # the liver moves with the needle: live (causal) the rigid model's excess at the reversal
+    # is 20x the papers', so the choice keeps the papers' estimator (bit for bit); offline
+    # (zero-lag) the search finds a tissue state that fits it: 24.4 mN against the papers'
+    # 41.5 (floor 21.9), measured
     configs = offline.load_configs([ROOT / 'src' / 'needle_force_estimator' / 'config' / f
                                     for f in ('paper_porcine_liver.yaml',)])
     physical = dataclasses.replace(
@@ -190,26 +192,32 @@ def test_physical_values_alone_keep_the_papers_estimator_on_dragged_liver() -> N
             'entry_position', 'tissue_thickness')})
     configs = configs._replace(friction=physical, observer=type(configs.observer)())
     assert physical.chooses_tissue
-    papers = dataclasses.replace(physical, still_tissue_samples=0)
-    for zero_lag in (True, False):
-        assert _rmse('insert_12mm_s', configs, zero_lag=zero_lag) == _rmse(
-            'insert_12mm_s', configs._replace(friction=papers), zero_lag=zero_lag)
+    papers = configs._replace(friction=dataclasses.replace(physical, still_tissue_samples=0))
+    assert _rmse('insert_12mm_s', configs, zero_lag=False) == _rmse(
+        'insert_12mm_s', papers, zero_lag=False)
+    found = _rmse('insert_12mm_s', configs, zero_lag=True)
+    assert found < 1.25 * 21.9 and found < 0.7 * _rmse('insert_12mm_s', papers, zero_lag=True)
 
 
-def test_physical_values_alone_learn_the_firm_tissue_from_the_reversal() -> None:
+def test_physical_values_alone_find_the_firm_tissue() -> None:
     # porcine tissue 20x firmer than the preset's (the needle drags it 0.4 mm): on the steady
     # retraction both models fit alike (tip-free ratio 1.02); at the reversal the papers'
-    # friction turns late and leaves a negative tip force, so the choice takes the rigid
-    # tissue's: friction 64.2 mN against the papers' 118.3 (floor 15.5), measured
+    # friction turns late and leaves a negative tip force, so the live choice takes the
+    # rigid tissue's (86.3 mN against 118.1, measured); offline the search finds the tissue
+    # state: 18.7 mN (floor 15.5)
     configs = offline.load_configs(ROOT / 'bags' / 'physical_porcine_tissue.yaml')
     assert configs.friction.chooses_tissue
     papers = configs._replace(friction=dataclasses.replace(configs.friction,
                                                            still_tissue_samples=0))
-    chosen = _rmse('insert_porcine_firm', configs, zero_lag=True)
-    assert chosen < 0.7 * _rmse('insert_porcine_firm', papers, zero_lag=True)
+    live = _rmse('insert_porcine_firm', configs, zero_lag=False)
+    assert live < 0.8 * _rmse('insert_porcine_firm', papers, zero_lag=False)
+    assert _rmse('insert_porcine_firm', configs, zero_lag=True) < 1.25 * 15.5
     # on the preset's tissue (dragged 8 mm) the rigid tissue's turns early and leaves a tip
-    # force that rises as the needle backs out: the papers' estimator, bit for bit
-    assert _rmse('insert_porcine_tissue', configs, zero_lag=True) == _rmse(
+    # force that rises as the needle backs out: live the papers' estimator, bit for bit; the
+    # search finds a tissue state 1.5x better than the papers' (81.2 against 127.1 mN)
+    assert _rmse('insert_porcine_tissue', configs, zero_lag=False) == _rmse(
+        'insert_porcine_tissue', papers, zero_lag=False)
+    assert _rmse('insert_porcine_tissue', configs, zero_lag=True) < 0.7 * _rmse(
         'insert_porcine_tissue', papers, zero_lag=True)
 
 

@@ -26,6 +26,7 @@ __all__ = [
     'MODELS',
     'PAPER_OPTIONS',
     'TISSUE_ENGAGEMENTS',
+    'TISSUE_SEARCHES',
     'VELOCITY_SOURCES',
     'FrictionConfig',
     'FrictionOutput',
@@ -47,6 +48,9 @@ BRISTLE_DRIVES = ('auto', 'velocity', 'displacement')
 DAMPING_RATES = ('velocity', 'step')
 #: How much of the tissue body the friction drags: the part along the contact, or all of it.
 TISSUE_ENGAGEMENTS = ('contact', 'whole')
+#: What the zero-lag tissue choice tries beside the papers' model (:attr:`FrictionConfig.
+#: tissue_search`)
+TISSUE_SEARCHES = ('grid', 'rigid')
 #: The papers' estimator (001, 002): the bristle state integrates 001's slow-observer velocity,
 #: no encoder velocity, no tissue state. Merged over a config it gives the published model; the
 #: ``paper_*.yaml`` presets carry the same keys.
@@ -183,6 +187,14 @@ class FrictionConfig(ParameterConfig):
                                       'when it is above theirs.', low=0.0, high=1.0,
                                       low_open=True, high_open=True)
 
+    tissue_search: str = param('grid', '', 'With no tissue state known, offline with the '
+                               "zero-lag velocity (process_bag's default): 'grid' tries the "
+                               'rigid tissue and 60 tissue states (k_t 100-30000 N/m, c_t/k_t '
+                               '0.03-3 s, either engagement) and takes the one the evidence '
+                               "fits best; 'rigid' only the rigid tissue (61x less work). "
+                               'Live and --causal the choice is between the papers\' model '
+                               "and the rigid tissue's.", choices=TISSUE_SEARCHES)
+
     def __post_init__(self) -> None:
         """Validate and normalise the whole set (raises ConfigError)."""
         self.validate_schema()
@@ -239,8 +251,10 @@ class FrictionConfig(ParameterConfig):
             choice = ("the friction starts with the papers' estimator (001's slow velocity, "
                       'velocity-driven bristles) and takes the rigid-tissue model once '
                       f'{self.still_tissue_samples} samples of evidence show it fits better '
-                      '(needle_pipeline and process_bag, which see the wrench; '
-                      'friction_estimator alone keeps the papers\')')
+                      '(needle_pipeline and process_bag --causal, which see the wrench; '
+                      'friction_estimator alone keeps the papers\'); process_bag with the '
+                      'zero-lag velocity takes the model that fits the whole recording best '
+                      f'(tissue_search: {self.tissue_search})')
         return ('no tissue state is known (tissue_damping < 0): the tissue may move with the '
                 f'needle, so {choice}; identify fits a tissue state (its output file runs '
                 "the suite's estimator), or set tissue_damping: 0.0 for tissue that does not "

@@ -246,13 +246,13 @@ class TissueChoice:
                 and self.still_squares < self._friction.still_tissue_ratio
                 * self.papers_squares)
 
-    def summary(self) -> str:
+    def summary(self, candidate: str = "rigid tissue's") -> str:
         """The evidence in a line: samples and each model's error RMS over them [mN]."""
         n = max(self.samples, 1)
         return (f'{self.samples} samples ({self.free_samples} tip-free, '
                 f'{self.samples - self.free_samples} behind the deepest point), error RMS '
                 f'papers\' model '
-                f'{1e3 * math.sqrt(self.papers_squares / n):.1f} mN, rigid tissue\'s '
+                f'{1e3 * math.sqrt(self.papers_squares / n):.1f} mN, {candidate} '
                 f'{1e3 * math.sqrt(self.still_squares / n):.1f} mN')
 
     def choose(self, papers: CuttingSeries, still: CuttingSeries) -> npt.NDArray[np.bool_]:

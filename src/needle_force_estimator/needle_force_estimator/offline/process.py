@@ -32,13 +32,12 @@ from ..bag.columns import JointColumns, WrenchColumns, frame_id, locate
 from ..bag.mcap_chunks import ChunkError, McapChunks, McapWriter
 from .estimate_cdr import encode_array
 from .stream import NotStreamableError, StreamingEstimator
-from .tissue_stream import ChoosingStream
+from .tissue_stream import ChoosingStream, RecordingGather
 from .whole_bag import (
     TISSUE_CHOICE_KEY,
     Configs,
     causal_line,
-    choice_configs,
-    whole_recording_line,
+    search_tissue,
 )
 
 _LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
@@ -139,36 +138,48 @@ def _qos(text: str) -> list[dict[str, Any]]:
 
 def process(source: Path, output: Path, configs: Configs, *, joint_topic: str,
             wrench_topic: str, namespace: str, progress: Callable[[int, int], None],
-            custom_data: dict[str, str] | None = None, zero_lag: bool = False) -> Totals:
+            custom_data: dict[str, str] | None = None, zero_lag: bool = False,
+            search_progress: Callable[[int, int], None] | None = None) -> Totals:
     """Stream ``source`` into the bag directory ``output`` (which must not exist).
 
     ``zero_lag``: the zero-lag velocity (:func:`observer.zero_lag`) instead of the causal one.
+    ``search_progress(done, total)``: after each candidate of the zero-lag tissue choice.
 
     Raises:
         NotStreamableError: The input needs the whole-recording path; nothing was written.
 
     """
     custom_data = {} if custom_data is None else custom_data  # the choice is recorded in it
+    searching = configs.friction.chooses_tissue and zero_lag
     try:
-        estimator: StreamingEstimator | ChoosingStream = (
-            ChoosingStream if configs.friction.chooses_tissue else StreamingEstimator)(
-                configs, zero_lag=zero_lag)
+        estimator: StreamingEstimator | ChoosingStream | RecordingGather = (
+            RecordingGather() if searching
+            else ChoosingStream(configs) if configs.friction.chooses_tissue
+            else StreamingEstimator(configs, zero_lag=zero_lag))
         chunks = McapChunks(mcap_file(source))
     except (NotStreamableError, ChunkError, OSError) as exc:
         raise NotStreamableError(str(exc)) from None
     partial = output.parent / f'.{output.name}.partial-{os.getpid()}'
     try:
         with chunks:
-            if isinstance(estimator, ChoosingStream) and zero_lag:
-                # the tissue choice for the whole recording: a first pass gathers the
-                # evidence (nothing written), the second streams the model it chooses
-                _run(chunks, estimator, partial, output, configs, joint_topic, wrench_topic,
-                     namespace, progress, custom_data, dry=True)
-                choice = estimator.choice
-                still = choice.whole_recording
-                estimator = StreamingEstimator(choice_configs(configs)[1 if still else 0],
-                                               zero_lag=True)
-                custom_data[TISSUE_CHOICE_KEY] = whole_recording_line(still, choice)
+            if isinstance(estimator, RecordingGather):
+                # the tissue choice for the whole recording: a first pass gathers the needle
+                # joint and the wrench (nothing written), the search runs its candidates
+                # over them, the second pass streams the model it chose
+                first = _run(chunks, estimator, partial, output, configs, joint_topic,
+                             wrench_topic, namespace, progress, custom_data, dry=True)
+                begun = time.monotonic()
+                found, chosen = search_tissue(configs, *estimator.arrays(),
+                                              progress=search_progress)
+                first.seconds['estimate'] += time.monotonic() - begun
+                custom_data[TISSUE_CHOICE_KEY] = found.tissue_choice
+                del found
+                totals = _run(chunks, StreamingEstimator(chosen, zero_lag=True), partial,
+                              output, configs, joint_topic, wrench_topic, namespace, progress,
+                              custom_data)
+                for stage, seconds in first.seconds.items():
+                    totals.seconds[stage] += seconds
+                return totals
             return _run(chunks, estimator, partial, output, configs, joint_topic,
                         wrench_topic, namespace, progress, custom_data)
     except (NotStreamableError, ChunkError, bagio.BagError) as exc:
@@ -179,7 +190,8 @@ def process(source: Path, output: Path, configs: Configs, *, joint_topic: str,
         raise
 
 
-def _run(chunks: McapChunks, estimator: StreamingEstimator | ChoosingStream, partial: Path,
+def _run(chunks: McapChunks, estimator: StreamingEstimator | ChoosingStream | RecordingGather,
+         partial: Path,
          output: Path, configs: Configs, joint_topic: str, wrench_topic: str, namespace: str,
          progress: Callable[[int, int], None], custom_data: dict[str, str], *,
          dry: bool = False) -> Totals:
@@ -311,7 +323,8 @@ class _NoWriter:
 class _State:
     """The estimator, the pending wrench samples and the writer of the estimate topics."""
 
-    def __init__(self, estimator: StreamingEstimator | ChoosingStream, configs: Configs,
+    def __init__(self, estimator: StreamingEstimator | ChoosingStream | RecordingGather,
+                 configs: Configs,
                  writer: McapWriter | _NoWriter, ids: dict[str, int], outputs: dict[str, str],
                  totals: Totals) -> None:
         self.estimator = estimator

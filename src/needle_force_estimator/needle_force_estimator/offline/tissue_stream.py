@@ -1,15 +1,18 @@
 """The tissue choice over a recording that arrives in pieces (no tissue state known).
 
 :class:`ChoosingStream` has :class:`.stream.StreamingEstimator`'s interface and runs two of
-them on the same pieces, one with the papers' friction model and one with the rigid tissue's
-(:meth:`FrictionConfig.still_tissue`); each wrench piece comes out with the model the
-:class:`~..core.pipeline.TissueChoice` chose per sample (causal), as `offline.estimate` merges
-its two runs with the causal velocity. With the zero-lag velocity a first pass through it
-gathers the evidence (:attr:`ChoosingStream.choice`) and a second one streams the model it
-chooses for the whole recording (:func:`.process.process`). A friction sample follows the
-choice after the last wrench sample stamped before it, so joint samples are held until the
-wrench samples before them are decided (at most the wrench stream's lag behind the joints plus
-``max_wait``).
+them on the same pieces with the causal velocity, one with the papers' friction model and one
+with the rigid tissue's (:meth:`FrictionConfig.still_tissue`); each wrench piece comes out with
+the model the :class:`~..core.pipeline.TissueChoice` chose per sample, as `offline.estimate`
+merges its two runs with the causal velocity. A friction sample follows the choice after the
+last wrench sample stamped before it, so joint samples are held until the wrench samples before
+them are decided (at most the wrench stream's lag behind the joints plus ``max_wait``).
+
+With the zero-lag velocity the choice is one model for the whole recording, found by
+:func:`.whole_bag.search_tissue` over the whole recording's needle joint and wrench:
+:class:`RecordingGather` takes them from a first pass (:func:`.process.process`), which writes
+nothing; the second pass streams the model found. The search holds those four columns (32
+bytes per joint and wrench sample pair) and two candidates' estimates in memory.
 """
 
 from __future__ import annotations
@@ -35,16 +38,15 @@ class ChoosingStream:
 
     Args:
         configs: The three stages' parameters (``configs.friction.chooses_tissue``).
-        zero_lag: The zero-lag velocity instead of the live observers'.
 
     """
 
-    def __init__(self, configs: Configs, *, zero_lag: bool = False) -> None:
-        """Create both estimators and the choice."""
+    def __init__(self, configs: Configs) -> None:
+        """Create both estimators (the causal velocity) and the choice."""
         self.configs = configs
         papers, still = choice_configs(configs)
-        self._papers = StreamingEstimator(papers, zero_lag=zero_lag)
-        self._still = StreamingEstimator(still, zero_lag=zero_lag)
+        self._papers = StreamingEstimator(papers)
+        self._still = StreamingEstimator(still)
         #: the choice and its evidence so far
         self.choice = TissueChoice(configs.friction, configs.cutting)
         self._joint_t = np.empty(0)  # stamps of the joint samples given, not yet released
@@ -131,3 +133,40 @@ class ChoosingStream:
         at = friction_choice(wrench_t, chosen, accepted, before=False)
         return papers_out._replace(friction=merge_friction(papers_out.friction,
                                                            still_out.friction, at))
+
+
+class RecordingGather:
+    """The first pass of the zero-lag tissue choice: keeps the inputs, estimates nothing.
+
+    It takes what a :class:`.stream.StreamingEstimator` is given (the needle joint's samples,
+    the wrench's ``force.z``) and gives out no estimates; :meth:`arrays` returns them whole.
+    """
+
+    def __init__(self) -> None:
+        """No samples yet."""
+        self._joints: list[tuple[np.ndarray, np.ndarray]] = []
+        self._wrenches: list[tuple[np.ndarray, np.ndarray]] = []
+        self.pending = 0
+
+    def add_joints(self, stamps: npt.ArrayLike, positions: npt.ArrayLike) -> None:
+        """Keep joint samples (stamps [s], positions)."""
+        self._joints.append((np.array(stamps, dtype=np.float64),
+                             np.array(positions, dtype=np.float64)))
+
+    def finish_joints(self) -> None:
+        """Nothing held back."""
+
+    def add_wrenches(self, stamps: npt.ArrayLike, force_z: npt.ArrayLike) -> None:
+        """Keep wrench samples (stamps [s], ``force.z`` [N])."""
+        self._wrenches.append((np.array(stamps, dtype=np.float64),
+                               np.array(force_z, dtype=np.float64)))
+
+    def cutting_ready(self, *, final: bool = False) -> None:
+        """No estimates."""
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Joint stamps, joint positions, wrench stamps, ``force.z``: all given, in order."""
+        def join(parts: list[tuple[np.ndarray, np.ndarray]], k: int) -> np.ndarray:
+            return np.concatenate([part[k] for part in parts]) if parts else np.empty(0)
+        return (join(self._joints, 0), join(self._joints, 1), join(self._wrenches, 0),
+                join(self._wrenches, 1))

@@ -32,7 +32,7 @@ from ..core import cutting, cutting_batch, cutting_kernel, friction, friction_ke
 from ..core.contact import ContactTracker
 from ..core.cutting_batch import CuttingSeries
 from ..core.cutting_config import CuttingConfig, drop_saturated
-from ..core.friction_config import FrictionConfig, FrictionRun
+from ..core.friction_config import TISSUE_ENGAGEMENTS, FrictionConfig, FrictionRun
 from ..core.observer_config import ObserverConfig
 from ..core.pipeline import (
     EstimatorPipeline,
@@ -210,21 +210,20 @@ def estimate(configs: Configs, joint_stamps: npt.ArrayLike, joint_positions: npt
 
 def _choose_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
                    t_wrench: FloatArray, force_z: npt.ArrayLike, zero_lag: bool) -> Estimates:
-    """No tissue state known: a run with the papers' model and one with the rigid tissue's.
+    """No tissue state known: the tissue choice.
 
-    The :class:`~.pipeline.TissueChoice` between them: with the zero-lag velocity one of the
-    two for the whole recording (:attr:`~.pipeline.TissueChoice.whole_recording`), with the
-    causal one merged per sample as the live pipeline makes it.
+    With the zero-lag velocity the model the whole recording's evidence fits best
+    (:func:`search_tissue`); with the causal one a run with the papers' model and one with the
+    rigid tissue's, merged per sample by the :class:`~.pipeline.TissueChoice` as the live
+    pipeline makes it.
     """
+    if zero_lag:
+        return search_tissue(configs, t_joint, q_joint, t_wrench, force_z)[0]
     papers_configs, still_configs = choice_configs(configs)
     papers = estimate(papers_configs, t_joint, q_joint, t_wrench, force_z, zero_lag=zero_lag)
     still = estimate(still_configs, t_joint, q_joint, t_wrench, force_z, zero_lag=zero_lag)
     choice = TissueChoice(configs.friction, configs.cutting)
     chosen = choice.choose(papers.cutting, still.cutting)
-    if zero_lag:
-        whole = choice.whole_recording
-        return (still if whole else papers)._replace(
-            tissue_choice=whole_recording_line(whole, choice))
     stamps = t_joint[papers.joint_valid]
     at_friction = friction_choice(t_wrench, chosen, stamps)
     return papers._replace(friction=merge_friction(papers.friction, still.friction, at_friction),
@@ -239,16 +238,93 @@ def causal_line(share: float, choice: TissueChoice) -> str:
             f'({choice.summary()})')
 
 
-def whole_recording_line(still: bool, choice: TissueChoice) -> str:
-    """What the tissue choice took for a whole recording, for the output's metadata."""
-    model = "the rigid tissue's model" if still else "the papers' model"
-    return f'whole recording: {model} ({choice.summary()})'
+def whole_recording_line(chosen: FrictionConfig | None, choice: TissueChoice) -> str:
+    """What the tissue choice took for a whole recording, for the output's metadata.
+
+    ``chosen``: the candidate taken (None: the papers' model); ``choice``: the evidence of the
+    best candidate against the papers' model.
+    """
+    model = "the papers' model" if chosen is None else tissue_name(chosen)
+    return f'whole recording: {model} ({choice.summary("the best candidate")})'
+
+
+def tissue_name(friction_config: FrictionConfig) -> str:
+    """A candidate of the tissue choice in words, with the parameters that declare it."""
+    if friction_config.tissue_stiffness <= 0.0:
+        return "the rigid tissue's model (tissue_damping: 0.0)"
+    return (f'the tissue state tissue_stiffness: {friction_config.tissue_stiffness:g}, '
+            f'tissue_damping: {friction_config.tissue_damping:g}, tissue_engagement: '
+            f'{friction_config.tissue_engagement}')
 
 
 def choice_configs(configs: Configs) -> tuple[Configs, Configs]:
-    """The two candidates of the tissue choice: the papers' model, the rigid tissue's."""
+    """The two candidates of the causal tissue choice: the papers' model, the rigid tissue's."""
     return (configs._replace(friction=replace(configs.friction, still_tissue_samples=0)),
             configs._replace(friction=configs.friction.still_tissue()))
+
+
+#: The tissue states the zero-lag tissue choice tries beside the rigid tissue
+#: (``tissue_search: grid``): stiffness k_t [N/m] x time constant c_t / k_t [s] x engagement,
+#: a grid wide enough for the reference tissues (Gellan 300 N/m and 3.3 s, liver 300 N/m and
+#: 0.2 s, porcine tissue 400 N/m and 0.75 s, a firm one 8 kN/m and 0.04 s).
+SEARCH_STIFFNESSES = (100.0, 300.0, 1000.0, 3000.0, 10000.0, 30000.0)
+SEARCH_TIME_CONSTANTS = (0.03, 0.1, 0.3, 1.0, 3.0)
+#: The rigid tissue's model is kept unless a tissue state's sum of squares is below this share
+#: of its own (the simpler model, two parameters fewer, where the evidence does not tell them
+#: apart: on a slab that does not move the stiffest states fit it as well)
+SEARCH_PARSIMONY = 0.9
+
+
+def tissue_candidates(friction_config: FrictionConfig) -> list[FrictionConfig]:
+    """The suite's models the zero-lag tissue choice tries: the rigid tissue's first."""
+    rigid = friction_config.still_tissue()
+    if friction_config.tissue_search == 'rigid':
+        return [rigid]
+    return [rigid] + [replace(rigid, tissue_stiffness=k, tissue_damping=k * tau,
+                              tissue_engagement=engagement)
+                      for k in SEARCH_STIFFNESSES for tau in SEARCH_TIME_CONSTANTS
+                      for engagement in TISSUE_ENGAGEMENTS]
+
+
+def search_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
+                  t_wrench: FloatArray, force_z: npt.ArrayLike,
+                  progress: Callable[[int, int], None] | None = None
+                  ) -> tuple[Estimates, Configs]:
+    """The zero-lag tissue choice: the model the whole recording's evidence fits best.
+
+    Each candidate (:func:`tissue_candidates`) runs over the whole recording with the zero-lag
+    velocity and is scored against the papers' model by a :class:`~.pipeline.TissueChoice`
+    (its tip force where the tip is free, its excess over the tip's bounds behind the deepest
+    point). The candidate with the smallest sum of squares is taken if it passes
+    :attr:`~.pipeline.TissueChoice.whole_recording` (enough samples, below
+    ``still_tissue_ratio`` of the papers'), the rigid tissue's unless a tissue state fits
+    better by :data:`SEARCH_PARSIMONY`; else the papers' model. Returns its estimates
+    (the choice in :attr:`Estimates.tissue_choice`) and its configuration.
+    ``progress(done, total)`` after each candidate.
+    """
+    papers = estimate(choice_configs(configs)[0], t_joint, q_joint, t_wrench, force_z,
+                      zero_lag=True)
+    candidates = tissue_candidates(configs.friction)
+    best: tuple[float, FrictionConfig, Estimates, TissueChoice] | None = None
+    for done, candidate in enumerate(candidates, start=1):
+        run = estimate(configs._replace(friction=candidate), t_joint, q_joint, t_wrench,
+                       force_z, zero_lag=True)
+        choice = TissueChoice(configs.friction, configs.cutting)
+        choice.choose(papers.cutting, run.cutting)
+        # (the rigid tissue's comes first: a tissue state must beat it by the parsimony share)
+        score = choice.still_squares * (SEARCH_PARSIMONY if done == 1 else 1.0)
+        if best is None or score < best[0]:
+            best = (score, candidate, run, choice)
+        if progress is not None:
+            progress(done, len(candidates))
+    assert best is not None  # (the rigid tissue's is always a candidate)
+    _, candidate, run, choice = best
+    if choice.whole_recording:
+        return (run._replace(tissue_choice=whole_recording_line(candidate, choice)),
+                configs._replace(friction=candidate))
+    return (papers._replace(tissue_choice=whole_recording_line(None, choice)),
+            choice_configs(configs)[0])
+
 
 
 def puncture_stamp(wrench_stamps: FloatArray, cut: CuttingSeries, window: float) -> float:

@@ -215,7 +215,8 @@ def run(request: ProcessRequest) -> ProcessResult:
                 Path(request.input_bag), output, configs, joint_topic=request.joint_topic,
                 wrench_topic=request.wrench_topic, namespace=request.namespace,
                 progress=lambda done, total: progress.show('chunks', done, total),
-                custom_data=custom_data, zero_lag=zero_lag)
+                custom_data=custom_data, zero_lag=zero_lag,
+                search_progress=lambda done, total: progress.show('search', done, total))
         except NotStreamableError:
             path = ProcessPath.WHOLE
         else:
