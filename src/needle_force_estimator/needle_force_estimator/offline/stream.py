@@ -78,6 +78,18 @@ class WrenchPiece(NamedTuple):
     entry_position: npt.NDArray[np.float64]
 
 
+def check_wrench_stamps(stamps: npt.NDArray[np.float64], last: float) -> float:
+    """The last of a non-empty piece of wrench stamps that follows the stamp ``last``.
+
+    Raises:
+        NotStreamableError: A stamp is not finite or decreases (the whole path takes it).
+
+    """
+    if not (np.isfinite(stamps).all() and stamps[0] >= last and (np.diff(stamps) >= 0).all()):
+        raise NotStreamableError('wrench stamps are not finite and non-decreasing')
+    return float(stamps[-1])
+
+
 def empty_piece() -> JointPiece:
     """A piece of no joint samples."""
     nothing, no = np.empty(0), np.empty(0, dtype=bool)
@@ -349,9 +361,7 @@ class StreamingEstimator:
         t = np.asarray(stamps, dtype=np.float64)
         if not t.size:
             return
-        if not (np.isfinite(t).all() and t[0] >= self._last_wrench and (np.diff(t) >= 0).all()):
-            raise NotStreamableError('wrench stamps are not finite and non-decreasing')
-        self._last_wrench = float(t[-1])
+        self._last_wrench = check_wrench_stamps(t, self._last_wrench)
         self._wrench_t = np.concatenate([self._wrench_t, t])
         self._wrench_f = np.concatenate([self._wrench_f, drop_saturated(
             force_z, self.configs.cutting.force_range)])

@@ -27,6 +27,7 @@ from .stream import (
     StreamingEstimator,
     WrenchPiece,
     cat_pieces,
+    check_wrench_stamps,
     empty_piece,
     split_piece,
 )
@@ -146,6 +147,7 @@ class RecordingGather:
         """No samples yet."""
         self._joints: list[tuple[np.ndarray, np.ndarray]] = []
         self._wrenches: list[tuple[np.ndarray, np.ndarray]] = []
+        self._last_wrench = -np.inf
         self.pending = 0
 
     def add_joints(self, stamps: npt.ArrayLike, positions: npt.ArrayLike) -> None:
@@ -157,9 +159,16 @@ class RecordingGather:
         """Nothing held back."""
 
     def add_wrenches(self, stamps: npt.ArrayLike, force_z: npt.ArrayLike) -> None:
-        """Keep wrench samples (stamps [s], ``force.z`` [N])."""
-        self._wrenches.append((np.array(stamps, dtype=np.float64),
-                               np.array(force_z, dtype=np.float64)))
+        """Keep wrench samples (stamps [s], ``force.z`` [N]).
+
+        Raises:
+            NotStreamableError: A stamp is not finite or decreases (as the streamed estimator).
+
+        """
+        t = np.array(stamps, dtype=np.float64)
+        if t.size:
+            self._last_wrench = check_wrench_stamps(t, self._last_wrench)
+            self._wrenches.append((t, np.array(force_z, dtype=np.float64)))
 
     def cutting_ready(self, *, final: bool = False) -> None:
         """No estimates."""
