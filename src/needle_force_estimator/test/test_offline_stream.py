@@ -163,8 +163,8 @@ def test_the_tissue_choice_streams_as_the_whole_recording(source, zero_lag, piec
     assert configs.friction.chooses_tissue
     whole = offline.estimate(configs, t_j, q, t_w, fz, zero_lag=zero_lag)
     if zero_lag:  # one model for the whole recording, found by the search: streamed
-        found, chosen = offline.search_tissue(configs, t_j, q, t_w, fz)
-        assert found.tissue_choice == whole.tissue_choice
+        chosen, line, _ = offline.search_tissue(configs, t_j, q, t_w, fz, keep=False)
+        assert line == whole.tissue_choice
         joints, cuts, _ = _stream_estimates(chosen, t_j, q, t_w, fz, piece, zero_lag)
     else:
         joints, cuts, _ = _stream_estimates(configs, t_j, q, t_w, fz, piece, zero_lag,

@@ -169,11 +169,10 @@ def process(source: Path, output: Path, configs: Configs, *, joint_topic: str,
                 first = _run(chunks, estimator, partial, output, configs, joint_topic,
                              wrench_topic, namespace, progress, custom_data, dry=True)
                 begun = time.monotonic()
-                found, chosen = search_tissue(configs, *estimator.arrays(),
-                                              progress=search_progress)
+                chosen, line, _ = search_tissue(configs, *estimator.arrays(), keep=False,
+                                                progress=search_progress)
                 first.seconds['estimate'] += time.monotonic() - begun
-                custom_data[TISSUE_CHOICE_KEY] = found.tissue_choice
-                del found
+                custom_data[TISSUE_CHOICE_KEY] = line
                 totals = _run(chunks, StreamingEstimator(chosen, zero_lag=True), partial,
                               output, configs, joint_topic, wrench_topic, namespace, progress,
                               custom_data)

@@ -218,7 +218,9 @@ def _choose_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
     pipeline makes it.
     """
     if zero_lag:
-        return search_tissue(configs, t_joint, q_joint, t_wrench, force_z)[0]
+        found = search_tissue(configs, t_joint, q_joint, t_wrench, force_z)[2]
+        assert found is not None
+        return found
     papers_configs, still_configs = choice_configs(configs)
     papers = estimate(papers_configs, t_joint, q_joint, t_wrench, force_z, zero_lag=zero_lag)
     still = estimate(still_configs, t_joint, q_joint, t_wrench, force_z, zero_lag=zero_lag)
@@ -287,9 +289,9 @@ def tissue_candidates(friction_config: FrictionConfig) -> list[FrictionConfig]:
 
 
 def search_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
-                  t_wrench: FloatArray, force_z: npt.ArrayLike,
+                  t_wrench: FloatArray, force_z: npt.ArrayLike, *, keep: bool = True,
                   progress: Callable[[int, int], None] | None = None
-                  ) -> tuple[Estimates, Configs]:
+                  ) -> tuple[Configs, str, Estimates | None]:
     """The zero-lag tissue choice: the model the whole recording's evidence fits best.
 
     Each candidate (:func:`tissue_candidates`) runs over the whole recording with the zero-lag
@@ -298,33 +300,41 @@ def search_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
     point). The candidate with the smallest sum of squares is taken if it passes
     :attr:`~.pipeline.TissueChoice.whole_recording` (enough samples, below
     ``still_tissue_ratio`` of the papers'), the rigid tissue's unless a tissue state fits
-    better by :data:`SEARCH_PARSIMONY`; else the papers' model. Returns its estimates
-    (the choice in :attr:`Estimates.tissue_choice`) and its configuration.
-    ``progress(done, total)`` after each candidate.
+    better by :data:`SEARCH_PARSIMONY`; else the papers' model. ``progress(done, total)``
+    after each candidate.
+
+    Returns:
+        The configuration taken, the choice in a line (for the metadata), and its estimates
+        (the line in :attr:`Estimates.tissue_choice`; None unless ``keep``: then one
+        candidate's estimates at a time are in memory, not also the best one's).
+
     """
-    papers = estimate(choice_configs(configs)[0], t_joint, q_joint, t_wrench, force_z,
-                      zero_lag=True)
+    papers_configs = choice_configs(configs)[0]
+    papers_run = estimate(papers_configs, t_joint, q_joint, t_wrench, force_z, zero_lag=True)
+    papers = papers_run.cutting
+    papers_kept = papers_run if keep else None
+    del papers_run
     candidates = tissue_candidates(configs.friction)
-    best: tuple[float, FrictionConfig, Estimates, TissueChoice] | None = None
+    best: tuple[float, FrictionConfig, Estimates | None, TissueChoice] | None = None
     for done, candidate in enumerate(candidates, start=1):
         run = estimate(configs._replace(friction=candidate), t_joint, q_joint, t_wrench,
                        force_z, zero_lag=True)
         choice = TissueChoice(configs.friction, configs.cutting)
-        choice.choose(papers.cutting, run.cutting)
+        choice.choose(papers, run.cutting)
         # (the rigid tissue's comes first: a tissue state must beat it by the parsimony share)
         score = choice.still_squares * (SEARCH_PARSIMONY if done == 1 else 1.0)
         if best is None or score < best[0]:
-            best = (score, candidate, run, choice)
+            best = (score, candidate, run if keep else None, choice)
+        del run
         if progress is not None:
             progress(done, len(candidates))
     assert best is not None  # (the rigid tissue's is always a candidate)
-    _, candidate, run, choice = best
-    if choice.whole_recording:
-        return (run._replace(tissue_choice=whole_recording_line(candidate, choice)),
-                configs._replace(friction=candidate))
-    return (papers._replace(tissue_choice=whole_recording_line(None, choice)),
-            choice_configs(configs)[0])
-
+    _, candidate, found, choice = best
+    taken = choice.whole_recording
+    line = whole_recording_line(candidate if taken else None, choice)
+    estimates = found if taken else papers_kept
+    return (configs._replace(friction=candidate if taken else papers_configs.friction), line,
+            None if estimates is None else estimates._replace(tissue_choice=line))
 
 
 def puncture_stamp(wrench_stamps: FloatArray, cut: CuttingSeries, window: float) -> float:
