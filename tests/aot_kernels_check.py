@@ -3,8 +3,9 @@
 ``python aot_kernels_check.py BAG OUT_DIR PARAMS_FILE`` runs ``process_bag`` on BAG in four
 set-ups (the default zero-lag stream; ``--causal``; PARAMS_FILE, the displacement drive with a
 tissue; PARAMS_FILE in the 'detected' contact mode with the causal velocity, the per-sample
-pipeline), recording every call the offline path makes to a compiled entry point
-(:data:`needle_force_estimator.aot.ENTRY_POINTS`) with copies of its arguments, and adds friction
+pipeline), recording the calls the offline path makes to a compiled entry point
+(:data:`needle_force_estimator.aot.ENTRY_POINTS`) with copies of their arguments (the first
+:data:`KEEP` per entry point and set-up), and adds friction
 kernel calls with the model switched to each of the five. It then replays each recorded call
 through the AOT function, the numba JIT version of the same function (:func:`jit.numba_family`,
 loaded from the install's cache) and the plain Python function, and prints one JSON line: per
@@ -40,11 +41,19 @@ CALL_SITES = {
     ('cutting_kernel', '_cutting_kernel'): (cutting_kernel, 'KERNEL'),
 }
 RECORDED: dict[tuple[str, str], list[tuple[Any, ...]]] = {key: [] for key in CALL_SITES}
+#: calls recorded per entry point and set-up: the default one's tissue search runs the friction
+#: kernel for 61 candidates, which the first ones represent (the rigid tissue's, tissue states)
+KEEP = 12
+SETUP = [0]
+KEPT: dict[tuple[tuple[str, str], int], int] = {}
 
 
 def recorder(key: tuple[str, str], function: Callable[..., Any]) -> Callable[..., Any]:
     def call(*args: Any) -> Any:
-        RECORDED[key].append(copy.deepcopy(args))
+        kept = KEPT.get((key, SETUP[0]), 0)
+        if kept < KEEP:
+            KEPT[key, SETUP[0]] = kept + 1
+            RECORDED[key].append(copy.deepcopy(args))
         return function(*args)
     return call
 
@@ -91,6 +100,7 @@ def main() -> None:
     for k, extra in enumerate(([], ['--causal'], ['--params-file', params],
                                ['--params-file', params, '--params-file', str(detected),
                                 '--causal'])):
+        SETUP[0] = k
         assert process_bag.main([bag, str(out / f'run{k}'), '--quiet', *extra]) == 0, extra
     assert 'numba' not in sys.modules, 'the AOT runs imported numba'
     assert not compare([np.ones(3)], [np.array([1.0, 1.0, np.nextafter(1.0, 2.0)])])[0]

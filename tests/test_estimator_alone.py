@@ -64,7 +64,7 @@ def test_process_bag_runs_without_the_simulator(estimator_only: dict[str, str],
     assert check.returncode != 0, 'needle_robot_sim importable in the estimator-only shell'
     result = _ros2(estimator_only, 'needle_force_estimator', 'process_bag',
                    str(ROOT / 'bags' / 'identification_case1'), str(tmp_path / 'out'),
-                   '--quiet', timeout=300)
+                   '--quiet', '--causal', timeout=300)  # (the zero-lag search: elsewhere)
     assert result.returncode == 0, result.stdout + result.stderr
     assert (tmp_path / 'out' / 'metadata.yaml').is_file()
 

@@ -213,12 +213,10 @@ def test_physical_values_alone_find_the_firm_tissue() -> None:
     assert live < 0.8 * _rmse('insert_porcine_firm', papers, zero_lag=False)
     assert _rmse('insert_porcine_firm', configs, zero_lag=True) < 1.25 * 15.5
     # on the preset's tissue (dragged 8 mm) the rigid tissue's turns early and leaves a tip
-    # force that rises as the needle backs out: live the papers' estimator, bit for bit; the
-    # search finds a tissue state 1.5x better than the papers' (81.2 against 127.1 mN)
+    # force that rises as the needle backs out: live the papers' estimator, bit for bit (the
+    # search offline finds a tissue state there: 81.2 against 127.1 mN, accuracy.py)
     assert _rmse('insert_porcine_tissue', configs, zero_lag=False) == _rmse(
         'insert_porcine_tissue', papers, zero_lag=False)
-    assert _rmse('insert_porcine_tissue', configs, zero_lag=True) < 0.7 * _rmse(
-        'insert_porcine_tissue', papers, zero_lag=True)
 
 
 def test_no_rigid_estimate_at_a_stamp_keeps_the_papers_output() -> None:
