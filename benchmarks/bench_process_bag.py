@@ -46,7 +46,8 @@ for k in range(2):
     with contextlib.redirect_stdout(buf):
         code = process_bag.main([bag, f'{out}/run{k}', '--quiet', '--overwrite', *params])
     cpu = time.process_time() - cpu
-    line = buf.getvalue().strip().splitlines()[-1]
+    # (the summary line: a tissue choice's line may follow it)
+    line = next(text for text in buf.getvalue().splitlines() if 'x real time' in text)
     m = re.search(r' in ([0-9.]+) s \(([0-9]+)x real time; start-up ([0-9.]+) s \((\w+) '
                   r'kernels\), then ([0-9]+)x', line)
     runs.append({'code': code, 'seconds': float(m.group(1)), 'x': int(m.group(2)),

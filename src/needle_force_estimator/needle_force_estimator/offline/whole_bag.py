@@ -275,6 +275,12 @@ SEARCH_TIME_CONSTANTS = (0.03, 0.1, 0.3, 1.0, 3.0)
 #: of its own (the simpler model, two parameters fewer, where the evidence does not tell them
 #: apart: on a slab that does not move the stiffest states fit it as well)
 SEARCH_PARSIMONY = 0.9
+#: The search's first round runs every candidate on every SEARCH_STRIDE-th joint sample (the
+#: wrench samples all: the evidence is theirs); the SEARCH_VERIFIED best of it and the rigid
+#: tissue's run again on every joint sample, and that second round chooses. (A stride of 4 or
+#: 5 picked the same model as the full rate on every reference bag, 10 not on two.)
+SEARCH_STRIDE = 4
+SEARCH_VERIFIED = 4
 
 
 def tissue_candidates(friction_config: FrictionConfig) -> list[FrictionConfig]:
@@ -294,14 +300,16 @@ def search_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
                   ) -> tuple[Configs, str, Estimates | None]:
     """The zero-lag tissue choice: the model the whole recording's evidence fits best.
 
-    Each candidate (:func:`tissue_candidates`) runs over the whole recording with the zero-lag
+    Each candidate (:func:`tissue_candidates`) runs over the recording with the zero-lag
     velocity and is scored against the papers' model by a :class:`~.pipeline.TissueChoice`
     (its tip force where the tip is free, its excess over the tip's bounds behind the deepest
-    point). The candidate with the smallest sum of squares is taken if it passes
+    point): first on thinned joint samples, then the best of those and the rigid tissue's on
+    all of them (:data:`SEARCH_STRIDE`, :data:`SEARCH_VERIFIED`). The candidate with the
+    smallest sum of squares is taken if it passes
     :attr:`~.pipeline.TissueChoice.whole_recording` (enough samples, below
     ``still_tissue_ratio`` of the papers'), the rigid tissue's unless a tissue state fits
     better by :data:`SEARCH_PARSIMONY`; else the papers' model. ``progress(done, total)``
-    after each candidate.
+    after each run.
 
     Returns:
         The configuration taken, the choice in a line (for the metadata), and its estimates
@@ -315,26 +323,39 @@ def search_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
     papers_kept = papers_run if keep else None
     del papers_run
     candidates = tissue_candidates(configs.friction)
-    best: tuple[float, FrictionConfig, Estimates | None, TissueChoice] | None = None
-    for done, candidate in enumerate(candidates, start=1):
-        run = estimate(configs._replace(friction=candidate), t_joint, q_joint, t_wrench,
-                       force_z, zero_lag=True)
+    thinned = len(candidates) > SEARCH_VERIFIED + 1
+    total = (len(candidates) + SEARCH_VERIFIED + 1) if thinned else len(candidates)
+    done = 0
+
+    def scored(index: int, stride: int) -> tuple[float, TissueChoice, Estimates]:
+        nonlocal done
+        run = estimate(configs._replace(friction=candidates[index]), t_joint[::stride],
+                       q_joint[::stride], t_wrench, force_z, zero_lag=True)
         choice = TissueChoice(configs.friction, configs.cutting)
         choice.choose(papers, run.cutting)
-        # (the rigid tissue's comes first: a tissue state must beat it by the parsimony share)
-        score = choice.still_squares * (SEARCH_PARSIMONY if done == 1 else 1.0)
-        if best is None or score < best[0]:
-            best = (score, candidate, run if keep else None, choice)
-        del run
+        done += 1
         if progress is not None:
-            progress(done, len(candidates))
+            progress(done, total)
+        # (the rigid tissue's is candidate 0: a tissue state must beat it by the parsimony)
+        return choice.still_squares * (SEARCH_PARSIMONY if index == 0 else 1.0), choice, run
+
+    verified = list(range(len(candidates)))
+    if thinned:
+        first = sorted((scored(k, SEARCH_STRIDE)[0], k) for k in range(len(candidates)))
+        verified = sorted({0, *(k for _, k in first[:SEARCH_VERIFIED])})
+    best: tuple[float, int, Estimates | None, TissueChoice] | None = None
+    for k in verified:
+        score, choice, run = scored(k, 1)
+        if best is None or score < best[0]:
+            best = (score, k, run if keep else None, choice)
+        del run
     assert best is not None  # (the rigid tissue's is always a candidate)
-    _, candidate, found, choice = best
+    _, k, found, choice = best
     taken = choice.whole_recording
-    line = whole_recording_line(candidate if taken else None, choice)
+    line = whole_recording_line(candidates[k] if taken else None, choice)
     estimates = found if taken else papers_kept
-    return (configs._replace(friction=candidate if taken else papers_configs.friction), line,
-            None if estimates is None else estimates._replace(tissue_choice=line))
+    return (configs._replace(friction=candidates[k] if taken else papers_configs.friction),
+            line, None if estimates is None else estimates._replace(tissue_choice=line))
 
 
 def puncture_stamp(wrench_stamps: FloatArray, cut: CuttingSeries, window: float) -> float:
