@@ -301,7 +301,7 @@ def _run(chunks: McapChunks, estimator: StreamingEstimator | ChoosingStream | Re
 
 
 class _NoWriter:
-    """The writer of a pass that only reads (the tissue search gathers its inputs): writes nothing."""
+    """The writer of a pass that only reads (the tissue search gathers its inputs)."""
 
     def add_schema(self, schema: Any) -> None:
         """Nothing."""
