@@ -191,7 +191,7 @@ class FrictionConfig(ParameterConfig):
                                "zero-lag velocity (process_bag's default): 'grid' tries the "
                                'rigid tissue and 60 tissue states (k_t 100-30000 N/m, c_t/k_t '
                                '0.03-3 s, either engagement) and takes the one the evidence '
-                               "fits best; 'rigid' only the rigid tissue (61x less work). "
+                               "fits best; 'rigid' only the rigid tissue (7x faster). "
                                'Live and --causal the choice is between the papers\' model '
                                "and the rigid tissue's.", choices=TISSUE_SEARCHES)
 
