@@ -200,8 +200,7 @@ class TissueChoice:
         still_residual = output.interaction_force - still_friction
         papers_residual = output.cutting_force
         if (math.isfinite(still_residual) and math.isfinite(papers_residual)
-                and not estimate_stale
-                and (output.friction_force != 0.0 or still_friction != 0.0)):
+                and in_contact(True, estimate_stale, output.friction_force, still_friction)):
             if tip_free(True, False, output.tip_depth, output.max_depth, output.friction_force,
                         still_friction, self._friction, self.cutting):
                 self.samples += 1
