@@ -140,7 +140,7 @@ def _whole_process(bag: Path, out: Path, params: list[str]
     """process_bag as its own process: wall seconds from spawn to exit, peak RSS [MB], line,
     CPU seconds (user + system)."""
     start = time.perf_counter()
-    proc = subprocess.Popen([sys.executable, '-m', 'needle_force_estimator.tools.process_bag',
+    proc = subprocess.Popen([sys.executable, '-m', 'needle_force_estimator.cli.process_bag',
                              str(bag), str(out), '--quiet', '--overwrite', *params],
                             stdout=subprocess.PIPE, text=True)
     assert proc.stdout is not None
@@ -208,7 +208,7 @@ def main() -> None:
 
 
 def _read_only(bag: Path) -> tuple[int, int, float]:
-    from needle_force_estimator.offline.whole_bag import process as process_stream
+    from needle_force_estimator.offline import process as process_stream
 
     return process_stream.read_only(bag, joint_topic='/needle/joint_states',
                                     wrench_topic='/needle/wrench', joint='needle_insertion')
