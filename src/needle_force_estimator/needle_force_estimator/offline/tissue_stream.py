@@ -11,8 +11,8 @@ them are decided (at most the wrench stream's lag behind the joints plus ``max_w
 With the zero-lag velocity the choice is one model for the whole recording, found by
 :func:`.whole_bag.search_tissue` over the whole recording's needle joint and wrench:
 :class:`RecordingGather` takes them from a first pass (:func:`.process.process`), which writes
-nothing; the second pass streams the model found. The search holds those four columns (32
-bytes per joint and wrench sample pair) and two candidates' estimates in memory.
+nothing; the second pass streams the model found. The search holds those four columns and one
+candidate's whole-recording estimates at a time in memory (1.27 GB for an hour at 1 kHz).
 """
 
 from __future__ import annotations
@@ -148,7 +148,6 @@ class RecordingGather:
         self._joints: list[tuple[np.ndarray, np.ndarray]] = []
         self._wrenches: list[tuple[np.ndarray, np.ndarray]] = []
         self._last_wrench = -np.inf
-        self.pending = 0
 
     def add_joints(self, stamps: npt.ArrayLike, positions: npt.ArrayLike) -> None:
         """Keep joint samples (stamps [s], positions)."""

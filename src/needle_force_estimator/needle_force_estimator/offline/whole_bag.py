@@ -324,7 +324,8 @@ def search_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
     del papers_run
     candidates = tissue_candidates(configs.friction)
     thinned = len(candidates) > SEARCH_VERIFIED + 1
-    total = (len(candidates) + SEARCH_VERIFIED + 1) if thinned else len(candidates)
+    # (runs: every candidate thinned, then at most the verified ones and the rigid tissue's)
+    total = len(candidates) + (SEARCH_VERIFIED + 1 if thinned else 0)
     done = 0
 
     def scored(index: int, stride: int) -> tuple[float, TissueChoice, Estimates]:
@@ -343,6 +344,7 @@ def search_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
     if thinned:
         first = sorted((scored(k, SEARCH_STRIDE)[0], k) for k in range(len(candidates)))
         verified = sorted({0, *(k for _, k in first[:SEARCH_VERIFIED])})
+        total = len(candidates) + len(verified)
     best: tuple[float, int, Estimates | None, TissueChoice] | None = None
     for k in verified:
         score, choice, run = scored(k, 1)
