@@ -1,8 +1,9 @@
 """The defaults' tissue choice: the papers' friction model or the rigid tissue's, from the data.
 
-With no tissue state known the estimator starts with the papers' model and takes the rigid
-tissue's where its tip force shows it fits better: its residuals where the tip is free, its
-excess over what a tip can do where the tip is behind the deepest point. Scored against the
+With no tissue state known the estimator runs the rigid tissue's model until the needle first
+backs out, then the papers' model, and takes the rigid tissue's where its tip force shows it
+fits better: its residuals where the tip is free, its excess over what a tip can do where the
+tip is behind the deepest point. Scored against the
 simulator's truth on reference bags the suite ships, with the physical friction values only: a
 slab that does not move (``identification_rigid``), a firm porcine tissue that the needle drags
 0.4 mm (``insert_porcine_firm``), and liver and porcine tissue that it drags millimetres
@@ -113,8 +114,14 @@ def test_the_choice_waits_for_its_samples_and_leaves_a_worse_model() -> None:
     behind = in_contact(papers.valid, papers.estimate_stale, papers.friction_force,
                         still.friction_force) & ~free & (
         papers.tip_depth < papers.max_depth - CUTTING.track_tolerance)
-    taken = int(np.argmax(chosen))
-    assert np.cumsum(free | behind)[taken] == 100  # at the 100th sample counted, not before
+    # the rigid model serves until the first sample in contact behind the deepest point, ...
+    backed = int(np.argmax(in_contact(papers.valid & still.valid, papers.estimate_stale,
+                                      papers.friction_force, still.friction_force)
+                           & (papers.tip_depth < papers.max_depth - friction.backing_margin)))
+    assert chosen[:backed].all() and not chosen[backed]
+    # ... then the papers' until the evidence takes it again: at the 100th sample counted
+    taken = backed + int(np.argmax(chosen[backed:]))
+    assert np.cumsum(free | behind)[taken] == 100
     assert chosen[599] and not chosen[-1]  # and left once its squares exceed the papers'
     np.testing.assert_array_equal(_per_sample(friction, papers, still), chosen)
 
@@ -165,6 +172,47 @@ def _rmse(name: str, configs: offline.Configs, *, zero_lag: bool) -> float:
     return accuracy.score(bag, est)['friction']
 
 
+def _papers_after_the_reversal(name: str, configs: offline.Configs) -> None:
+    """Causal on a tissue that moves: the rigid tissue's model until the needle first backs
+    out, the papers' from there to the end (the evidence never takes the rigid one)."""
+    bag = accuracy.read_bag(ROOT / 'bags' / name)
+    args = (bag['t_joint'], bag['q_joint'], bag['t_wrench'], bag['force_z'])
+    chosen = offline.estimate(configs, *args, zero_lag=False).cutting
+    papers, rigid = (offline.estimate(c, *args, zero_lag=False).cutting
+                     for c in offline.choice_configs(configs))
+    backed = int(np.argmax(in_contact(papers.valid & rigid.valid, papers.estimate_stale,
+                                      papers.friction_force, rigid.friction_force)
+                           & (papers.tip_depth
+                              < papers.max_depth - configs.friction.backing_margin)))
+    assert 0 < backed and rigid.friction_force[:backed].any()
+    np.testing.assert_array_equal(chosen.friction_force[:backed], rigid.friction_force[:backed])
+    np.testing.assert_array_equal(chosen.friction_force[backed:], papers.friction_force[backed:])
+
+
+def test_the_rigid_model_serves_until_the_needle_first_backs_out() -> None:
+    # advancing at the deepest point, then a hold whose position noise stays within the
+    # margin: the rigid tissue's (no evidence yet); the first sample the margin behind: the
+    # papers'; advancing again later does not bring the rigid one back without evidence
+    friction = FrictionConfig()
+    margin = friction.backing_margin
+    depth = np.concatenate((np.linspace(0.01, 0.05, 50), 0.05 - 0.4 * margin * (
+        np.arange(50) % 2), [0.05 - 2.0 * margin], np.linspace(0.0499, 0.06, 20)))
+    n = depth.size
+    max_depth = np.maximum.accumulate(depth)
+    zeros = np.zeros(n)
+
+    def run(friction_force: float) -> CuttingSeries:
+        return CuttingSeries(0.5 - np.full(n, friction_force), np.full(n, 0.5), zeros,
+                             np.full(n, friction_force), np.full(n, Phase.CUTTING, np.uint8),
+                             depth, max_depth, zeros.astype(bool), zeros.astype(np.uint32),
+                             zeros, zeros.astype(bool), zeros.astype(np.uint8),
+                             np.ones(n, dtype=bool))
+    papers, still = run(0.4), run(0.3)
+    chosen = TissueChoice(friction, CUTTING).choose(papers, still)
+    np.testing.assert_array_equal(chosen, np.arange(n) < 100)
+    np.testing.assert_array_equal(_per_sample(friction, papers, still), chosen)
+
+
 @pytest.mark.parametrize('zero_lag', [True, False])
 def test_physical_values_alone_give_the_rigid_slab_the_suites_estimator(zero_lag: bool) -> None:
     # the defaults + 002's case-1 values on a slab that does not move: within 1.3x of the floor
@@ -193,8 +241,9 @@ def test_physical_values_alone_find_the_liver_moving() -> None:
     configs = configs._replace(friction=physical, observer=type(configs.observer)())
     assert physical.chooses_tissue
     papers = configs._replace(friction=dataclasses.replace(physical, still_tissue_samples=0))
-    assert _rmse('insert_12mm_s', configs, zero_lag=False) == _rmse(
-        'insert_12mm_s', papers, zero_lag=False)
+    _papers_after_the_reversal('insert_12mm_s', configs)
+    assert _rmse('insert_12mm_s', configs, zero_lag=False) < 0.9 * _rmse(
+        'insert_12mm_s', papers, zero_lag=False)  # 35.8 against 41.5 mN, measured
     found = _rmse('insert_12mm_s', configs, zero_lag=True)
     assert found < 1.25 * 21.9 and found < 0.7 * _rmse('insert_12mm_s', papers, zero_lag=True)
 
@@ -203,7 +252,7 @@ def test_physical_values_alone_find_the_firm_tissue() -> None:
     # porcine tissue 20x firmer than the preset's (the needle drags it 0.4 mm): on the steady
     # retraction both models fit alike (tip-free ratio 1.02); at the reversal the papers'
     # friction turns late and leaves a negative tip force, so the live choice takes the
-    # rigid tissue's (86.3 mN against 118.1, measured); offline the search finds the tissue
+    # rigid tissue's (72.2 mN against 118.1, measured); offline the search finds the tissue
     # state: 18.7 mN (floor 15.5)
     configs = offline.load_configs(ROOT / 'bags' / 'physical_porcine_tissue.yaml')
     assert configs.friction.chooses_tissue
@@ -213,16 +262,18 @@ def test_physical_values_alone_find_the_firm_tissue() -> None:
     assert live < 0.8 * _rmse('insert_porcine_firm', papers, zero_lag=False)
     assert _rmse('insert_porcine_firm', configs, zero_lag=True) < 1.25 * 15.5
     # on the preset's tissue (dragged 8 mm) the rigid tissue's turns early and leaves a tip
-    # force that rises as the needle backs out: live the papers' estimator, bit for bit (the
-    # search offline finds a tissue state there: 81.2 against 127.1 mN, accuracy.py)
-    assert _rmse('insert_porcine_tissue', configs, zero_lag=False) == _rmse(
+    # force that rises as the needle backs out: live the papers' estimator from the reversal
+    # on, bit for bit (the search offline finds a tissue state there: 81.2 against 127.1 mN,
+    # accuracy.py); before it the rigid tissue's holds the hold (119.5 against 127.0 mN)
+    _papers_after_the_reversal('insert_porcine_tissue', configs)
+    assert _rmse('insert_porcine_tissue', configs, zero_lag=False) < _rmse(
         'insert_porcine_tissue', papers, zero_lag=False)
 
 
 def test_no_rigid_estimate_at_a_stamp_keeps_the_papers_output() -> None:
     # the rigid tissue's estimate missing at a stamp (NaN): the output is the papers', never NaN
     choice = TissueChoice(FrictionConfig(), CUTTING)
-    choice.still = True
+    choice.evidence_still = True
     output = CuttingOutput(0.1, 0.5, 0.0, 0.4, Phase.SLIDING, 0.03, 0.06, False, 0, 0.0, False)
     assert choice.update(output, False, float('nan')) is output
     assert choice.samples == 0  # and it is no evidence

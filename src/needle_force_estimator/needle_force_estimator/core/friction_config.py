@@ -186,6 +186,16 @@ class FrictionConfig(ParameterConfig):
                                       "below this share of the papers' model's, and left "
                                       'when it is above theirs.', low=0.0, high=1.0,
                                       low_open=True, high_open=True)
+    backing_margin: float = param(5e-6, 'm', 'For that choice (needle_pipeline, process_bag '
+                                  '--causal) the rigid-tissue model serves until the tip first '
+                                  'lies this far behind the deepest point it reached (the '
+                                  'needle backs out: the reversal, where a tissue that moves '
+                                  'and one that does not part) or the first evidence is in; '
+                                  "from then on the evidence's choice, starting with the "
+                                  "papers'. Before it the papers' velocity-driven bristles "
+                                  'climb to static friction in a hold, the rigid-tissue model '
+                                  'holds the deflection. A few encoder counts, above the '
+                                  'position noise of a hold.', low=0.0)
 
     tissue_search: str = param('grid', '', 'With no tissue state known, offline with the '
                                "zero-lag velocity (process_bag's default): 'grid' tries the "
@@ -248,9 +258,11 @@ class FrictionConfig(ParameterConfig):
             choice = ("the friction runs the papers' estimator (001's slow velocity, "
                       'velocity-driven bristles)')
         else:
-            choice = ("the friction starts with the papers' estimator (001's slow velocity, "
-                      'velocity-driven bristles) and takes the rigid-tissue model once '
-                      f'{self.still_tissue_samples} samples of evidence show it fits better '
+            choice = ("the friction runs the rigid-tissue model until the needle first "
+                      "backs out (backing_margin), then the papers' estimator (001's slow "
+                      'velocity, velocity-driven bristles), and takes the rigid-tissue model '
+                      f'again once {self.still_tissue_samples} samples of evidence show it fits '
+                      'better '
                       '(needle_pipeline and process_bag --causal, which see the wrench; '
                       'friction_estimator alone keeps the papers\'); process_bag with the '
                       'zero-lag velocity takes the model that fits the whole recording best '

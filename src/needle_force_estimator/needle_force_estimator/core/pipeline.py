@@ -155,10 +155,16 @@ class TissueChoice:
       of the excess counts. This holds the reversal at the end of an insertion, where the two
       models differ most and the tip is not yet free.
 
-    The samples counted are the tip-free ones and the backing-out ones. The estimate starts
-    with the papers' model; once ``still_tissue_samples`` samples are in, the rigid-tissue
-    model is taken while its sum of squares is below ``still_tissue_ratio`` times the
-    papers', and left when it exceeds theirs. Causal (live, and ``--causal`` offline): each
+    The samples counted are the tip-free ones and the backing-out ones. Until the needle
+    first backs out of the deepest point (the tip ``backing_margin`` behind it, in contact) or
+    the first sample is counted, the rigid-tissue model serves: before the first reversal a
+    tissue that moves and one that does not give the same sliding friction, and in a hold the
+    papers' velocity-driven bristles climb to static friction while the rigid-tissue model
+    holds the deflection (on every reference bag it is at least as good there, in a hold 3-8x
+    better). From then on the evidence chooses, starting with the papers' model: once
+    ``still_tissue_samples`` samples are in, the rigid-tissue model is taken while its sum of
+    squares is below ``still_tissue_ratio`` times the papers', and left when it exceeds
+    theirs. Causal (live, and ``--causal`` offline): each
     wrench sample's choice uses that sample and the ones before it; :meth:`update` (a sample)
     and :meth:`choose` (arrays, continuing) give the same choice bit for bit. Offline with the
     zero-lag velocity (non-causal already) one model serves the whole recording, the one all
@@ -167,17 +173,20 @@ class TissueChoice:
 
     Args:
         friction: Friction parameters (``still_tissue_samples``, ``still_tissue_ratio``,
-            ``tip_free_margin``, ``tissue_thickness``).
+            ``backing_margin``, ``tip_free_margin``, ``tissue_thickness``).
         cutting: Cutting parameters (``track_tolerance``).
 
     """
 
     def __init__(self, friction: FrictionConfig, cutting: CuttingConfig) -> None:
-        """Start with the papers' model and no evidence."""
+        """Start with the rigid-tissue model until the first reversal, and no evidence."""
         self._friction = friction
         #: the cutting parameters it reads (``track_tolerance``)
         self.cutting = cutting
-        self.still = False
+        #: the evidence's choice (from the first reversal or evidence on)
+        self.evidence_still = False
+        #: whether the needle has backed out of the deepest point, or evidence was counted
+        self.backed = False
         #: samples counted, and of them the tip-free ones
         self.samples = 0
         self.free_samples = 0
@@ -201,6 +210,8 @@ class TissueChoice:
         papers_residual = output.cutting_force
         if (math.isfinite(still_residual) and math.isfinite(papers_residual)
                 and in_contact(True, estimate_stale, output.friction_force, still_friction)):
+            if output.tip_depth < output.max_depth - self._friction.backing_margin:
+                self.backed = True
             if tip_free(True, False, output.tip_depth, output.max_depth, output.friction_force,
                         still_friction, self._friction, self.cutting):
                 self.samples += 1
@@ -217,11 +228,17 @@ class TissueChoice:
                 if backing:
                     self.samples += 1
                 self._add(papers_excess, still_excess)
+            self.backed = self.backed or self.samples > 0
         if not self.still or not math.isfinite(still_friction) or (
                 output.friction_force == 0.0 and still_friction == 0.0):
             # (no rigid-tissue estimate at this stamp: the papers'; out of contact both are 0)
             return output
         return output._replace(friction_force=still_friction, cutting_force=still_residual)
+
+    @property
+    def still(self) -> bool:
+        """Whether the rigid-tissue model serves now (the next sample's friction too)."""
+        return self.evidence_still or not self.backed
 
     def _add(self, papers_error: float, still_error: float) -> None:
         """One sample's errors into the sums, and the choice they make."""
@@ -229,9 +246,9 @@ class TissueChoice:
         self.still_squares += still_error * still_error
         if self.samples >= self._friction.still_tissue_samples and \
                 self.still_squares < self._friction.still_tissue_ratio * self.papers_squares:
-            self.still = True
+            self.evidence_still = True
         elif self.still_squares > self.papers_squares:
-            self.still = False
+            self.evidence_still = False
 
     @property
     def whole_recording(self) -> bool:
@@ -274,6 +291,8 @@ class TissueChoice:
             backing = bounded & (papers.tip_depth
                                  < papers.max_depth - self.cutting.track_tolerance)
             deepest = bounded & (papers.tip_depth >= papers.max_depth)
+            behind = scored & (papers.tip_depth
+                               < papers.max_depth - self._friction.backing_margin)
         if not scored.any():
             return np.full(n, self.still)
         index = np.arange(n)
@@ -299,7 +318,11 @@ class TissueChoice:
         leave = scored & ~take & (still_squares > papers_squares)
         last_take = np.maximum.accumulate(np.where(take, index, -1))
         last_leave = np.maximum.accumulate(np.where(leave, index, -1))
-        chosen = np.where((last_take < 0) & (last_leave < 0), self.still, last_take > last_leave)
+        chosen = np.where((last_take < 0) & (last_leave < 0), self.evidence_still,
+                          last_take > last_leave)
+        backed = self.backed | (np.cumsum(behind | (samples > 0)) > 0)
+        self.backed = bool(backed[-1])
+        self.evidence_still = bool(chosen[-1])
         self.samples = int(samples[-1])
         self.free_samples += int(np.count_nonzero(free))
         self.papers_squares = float(papers_squares[-1])
@@ -308,8 +331,7 @@ class TissueChoice:
             last = int(last_deepest[-1])
             self.papers_reference = float(papers_residual[last])
             self.still_reference = float(still_residual[last])
-        self.still = bool(chosen[-1])
-        return chosen
+        return chosen | ~backed
 
 
 def merge_choice(papers: CuttingSeries, still: CuttingSeries,
