@@ -61,21 +61,26 @@ def _runs(seed: int, n: int, papers_rms: float, still_rms: float
     return papers, run(still_friction)._replace(estimate_stale=papers.estimate_stale)
 
 
-def _per_sample(friction: FrictionConfig, papers: CuttingSeries, still: CuttingSeries
-                ) -> np.ndarray:
-    choice = TissueChoice(friction, CUTTING)
+def _two(friction: FrictionConfig) -> TissueChoice:
+    """The choice between the papers' model and the rigid tissue's alone."""
+    return TissueChoice(friction, CUTTING, [friction.still_tissue()])
+
+
+def _per_sample(choice: TissueChoice, papers: CuttingSeries,
+                candidates: list[CuttingSeries]) -> np.ndarray:
     chosen = []
     for i in range(papers.valid.size):
         if papers.valid[i]:  # the live stage only sees produced outputs
             output = CuttingOutput(*(column[i].item() for column in papers[:11]))
             out = choice.update(output, bool(papers.estimate_stale[i]),
-                                float(still.friction_force[i]))
-            if choice.still and still.friction_force[i] != 0.0:
+                                [float(c.friction_force[i]) for c in candidates])
+            if choice.still and candidates[choice.chosen].friction_force[i] != 0.0:
+                served = candidates[choice.chosen]
                 assert (out.friction_force, out.cutting_force) == (
-                    still.friction_force[i], still.cutting_force[i])
+                    served.friction_force[i], served.cutting_force[i])
             elif not choice.still:
                 assert out is output
-        chosen.append(choice.still)
+        chosen.append(choice.chosen)
     return np.array(chosen)
 
 
@@ -85,21 +90,54 @@ def test_the_choice_per_sample_is_the_choice_over_arrays(papers_rms: float, stil
                                                           expect: bool) -> None:
     friction = FrictionConfig()
     papers, still = _runs(3, 2000, papers_rms, still_rms)
-    chosen = TissueChoice(friction, CUTTING).choose(papers, still)
-    np.testing.assert_array_equal(_per_sample(friction, papers, still), chosen)
-    assert chosen[-1] == expect  # a tenth of the residual: taken; ten times or alike: not
+    chosen = _two(friction).choose(papers, [still])
+    np.testing.assert_array_equal(_per_sample(_two(friction), papers, [still]), chosen)
+    assert chosen[-1] == (0 if expect else -1)  # a tenth of the residual: taken; else not
     # in pieces, the state carried on: the same choice
-    choice = TissueChoice(friction, CUTTING)
-    parts = [choice.choose(*(CuttingSeries(*(c[a:a + 317] for c in run))
-                             for run in (papers, still))) for a in range(0, 2000, 317)]
+    choice = _two(friction)
+    parts = [choice.choose(CuttingSeries(*(c[a:a + 317] for c in papers)),
+                           [CuttingSeries(*(c[a:a + 317] for c in still))])
+             for a in range(0, 2000, 317)]
     np.testing.assert_array_equal(np.concatenate(parts), chosen)
-    merged = merge_choice(papers, still, chosen)
+    merged = merge_choice(papers, [still], chosen)
     np.testing.assert_array_equal(merged.friction_force,
-                                  np.where(chosen, still.friction_force, papers.friction_force))
+                                  np.where(chosen == 0, still.friction_force,
+                                           papers.friction_force))
     # still_tissue_samples 0: no choice at all (the papers' estimator throughout)
     assert not FrictionConfig(still_tissue_samples=0).chooses_tissue
     assert FrictionConfig().chooses_tissue and not FrictionConfig(
         tissue_damping=0.0).chooses_tissue
+
+
+def test_the_choice_among_candidates_takes_the_best() -> None:
+    # three candidates (the first the rigid tissue's, weighted by the parsimony): the one
+    # with the smallest residuals serves, per sample and over arrays alike, in pieces too
+    friction = FrictionConfig()
+    runs = [_runs(6, 3000, 0.2, rms) for rms in (0.1, 0.02, 0.05)]
+    papers = runs[0][0]
+    candidates = [still for _, still in runs]
+    configs = [friction.still_tissue(), *(dataclasses.replace(
+        friction, tissue_stiffness=k, tissue_damping=k) for k in (300.0, 3000.0))]
+    chosen = TissueChoice(friction, CUTTING, configs).choose(papers, candidates)
+    assert chosen[-1] == 1 and set(np.unique(chosen)) <= {-1, 0, 1, 2}
+    np.testing.assert_array_equal(
+        _per_sample(TissueChoice(friction, CUTTING, configs), papers, candidates), chosen)
+    choice = TissueChoice(friction, CUTTING, configs)
+    parts = [choice.choose(CuttingSeries(*(c[a:a + 401] for c in papers)),
+                           [CuttingSeries(*(c[a:a + 401] for c in run)) for run in candidates])
+             for a in range(0, 3000, 401)]
+    np.testing.assert_array_equal(np.concatenate(parts), chosen)
+    assert 'tissue_stiffness: 300,' in choice.summary()
+    merged = merge_choice(papers, candidates, chosen)
+    np.testing.assert_array_equal(merged.cutting_force, np.select(
+        [chosen == i for i in range(3)], [c.cutting_force for c in candidates],
+        papers.cutting_force))
+    # the live default: the rigid tissue's and 12 tissue states, a decade apart
+    live = TissueChoice(friction, CUTTING).candidates
+    assert len(live) == 13 and live[0].tissue_damping == 0.0
+    assert sorted({c.tissue_stiffness for c in live[1:]}) == [300.0, 3000.0, 30000.0]
+    assert len(TissueChoice(dataclasses.replace(friction, tissue_search='rigid'),
+                            CUTTING).candidates) == 1
 
 
 def test_the_choice_waits_for_its_samples_and_leaves_a_worse_model() -> None:
@@ -108,7 +146,7 @@ def test_the_choice_waits_for_its_samples_and_leaves_a_worse_model() -> None:
     then = _runs(5, 4000, 0.02, 0.2)   # ... then it does not (the tissue began to move)
     papers, still = (CuttingSeries(*(np.concatenate(c) for c in zip(a, b, strict=True)))
                      for a, b in zip(first, then, strict=True))
-    chosen = TissueChoice(friction, CUTTING).choose(papers, still)
+    chosen = _two(friction).choose(papers, [still])
     free = tip_free(papers.valid, papers.estimate_stale, papers.tip_depth, papers.max_depth,
                     papers.friction_force, still.friction_force, friction, CUTTING)
     behind = in_contact(papers.valid, papers.estimate_stale, papers.friction_force,
@@ -118,12 +156,13 @@ def test_the_choice_waits_for_its_samples_and_leaves_a_worse_model() -> None:
     backed = int(np.argmax(in_contact(papers.valid & still.valid, papers.estimate_stale,
                                       papers.friction_force, still.friction_force)
                            & (papers.tip_depth < papers.max_depth - friction.backing_margin)))
-    assert chosen[:backed].all() and not chosen[backed]
+    assert (chosen[:backed] == 0).all() and chosen[backed] == -1
     # ... then the papers' until the evidence takes it again: at the 100th sample counted
-    taken = backed + int(np.argmax(chosen[backed:]))
+    taken = backed + int(np.argmax(chosen[backed:] >= 0))
     assert np.cumsum(free | behind)[taken] == 100
-    assert chosen[599] and not chosen[-1]  # and left once its squares exceed the papers'
-    np.testing.assert_array_equal(_per_sample(friction, papers, still), chosen)
+    # and left once its squares are no longer below still_tissue_ratio of the papers'
+    assert chosen[599] == 0 and chosen[-1] == -1
+    np.testing.assert_array_equal(_per_sample(_two(friction), papers, [still]), chosen)
 
 
 def test_the_tip_is_free_behind_its_margin_or_through_the_far_face() -> None:
@@ -136,9 +175,9 @@ def test_the_tip_is_free_behind_its_margin_or_through_the_far_face() -> None:
     np.testing.assert_array_equal(free, [False, False, True, True, True, False, False])
     # each friction sample follows the choice at the last wrench sample stamped before it
     np.testing.assert_array_equal(
-        friction_choice(np.array([1.0, 2.0, 3.0]), np.array([False, True, False]),
-                        np.array([0.5, 1.0, 1.5, 2.5, 3.5]), before=True),
-        [True, True, False, True, False])
+        friction_choice(np.array([1.0, 2.0, 3.0]), np.array([-1, 3, -1]),
+                        np.array([0.5, 1.0, 1.5, 2.5, 3.5]), before=2),
+        [2, 2, -1, 3, -1])
 
 
 def test_the_tip_force_bounds() -> None:
@@ -151,18 +190,18 @@ def test_the_tip_force_bounds() -> None:
                                [-0.2, 0.2, 0.0, 0.0, 0.05, 0.0], atol=1e-15)
     # the per-sample choice: the reference is the tip force at the last deepest sample
     friction = FrictionConfig(still_tissue_samples=1)
-    choice = TissueChoice(friction, CUTTING)
+    choice = _two(friction)
 
     def sample(depth: float, interaction: float, papers: float, still: float) -> None:
         choice.update(CuttingOutput(interaction - papers, interaction, 0.0, papers,
                                     Phase.SLIDING, depth, 0.06, False, 0, 0.0, False),
-                      False, still)
+                      False, [still])
     sample(0.06, 1.0, 0.7, 0.7)     # at the deepest point: both tip forces 0.3
     sample(0.0599, 0.2, -0.5, -0.5)  # backing out: tip 0.7, 0.4 above 0.3, for both
     assert choice.samples == 1 and choice.papers_squares == pytest.approx(0.16)
     sample(0.059, 0.0, 0.8, -0.5)    # the papers' turns late: -0.8; the rigid's 0.5
     assert choice.papers_squares == pytest.approx(0.16 + 0.64)
-    assert choice.still_squares == pytest.approx(0.16 + 0.04) and choice.still
+    assert choice.squares[0] == pytest.approx(0.16 + 0.04) and choice.chosen == 0
 
 
 def _rmse(name: str, configs: offline.Configs, *, zero_lag: bool) -> float:
@@ -173,13 +212,17 @@ def _rmse(name: str, configs: offline.Configs, *, zero_lag: bool) -> float:
 
 
 def _papers_after_the_reversal(name: str, configs: offline.Configs) -> None:
-    """Causal on a tissue that moves: the rigid tissue's model until the needle first backs
-    out, the papers' from there to the end (the evidence never takes the rigid one)."""
+    """Causal on a tissue that moves, the rigid tissue's the only candidate (``tissue_search:
+    rigid``): the rigid tissue's model until the needle first backs out, the papers' from there
+    to the end (the evidence never takes the rigid one)."""
+    configs = configs._replace(friction=dataclasses.replace(configs.friction,
+                                                            tissue_search='rigid'))
     bag = accuracy.read_bag(ROOT / 'bags' / name)
     args = (bag['t_joint'], bag['q_joint'], bag['t_wrench'], bag['force_z'])
     chosen = offline.estimate(configs, *args, zero_lag=False).cutting
+    papers_configs, candidates = offline.choice_configs(configs)
     papers, rigid = (offline.estimate(c, *args, zero_lag=False).cutting
-                     for c in offline.choice_configs(configs))
+                     for c in (papers_configs, candidates[0]))
     backed = int(np.argmax(in_contact(papers.valid & rigid.valid, papers.estimate_stale,
                                       papers.friction_force, rigid.friction_force)
                            & (papers.tip_depth
@@ -208,9 +251,9 @@ def test_the_rigid_model_serves_until_the_needle_first_backs_out() -> None:
                              zeros, zeros.astype(bool), zeros.astype(np.uint8),
                              np.ones(n, dtype=bool))
     papers, still = run(0.4), run(0.3)
-    chosen = TissueChoice(friction, CUTTING).choose(papers, still)
-    np.testing.assert_array_equal(chosen, np.arange(n) < 100)
-    np.testing.assert_array_equal(_per_sample(friction, papers, still), chosen)
+    chosen = _two(friction).choose(papers, [still])
+    np.testing.assert_array_equal(chosen, np.where(np.arange(n) < 100, 0, -1))
+    np.testing.assert_array_equal(_per_sample(_two(friction), papers, [still]), chosen)
 
 
 @pytest.mark.parametrize('zero_lag', [True, False])
@@ -228,9 +271,10 @@ def test_physical_values_alone_give_the_rigid_slab_the_suites_estimator(zero_lag
 
 def test_physical_values_alone_find_the_liver_moving() -> None:
     # the liver moves with the needle: live (causal) the rigid model's excess at the reversal
-    # is 20x the papers', so the choice keeps the papers' estimator (bit for bit); offline
-    # (zero-lag) the search finds a tissue state that fits it: 24.4 mN against the papers'
-    # 41.5 (floor 21.9), measured
+    # is 20x the papers', so with the rigid tissue's alone the choice keeps the papers'
+    # estimator from the reversal on (bit for bit); with the live grid a tissue state takes
+    # over there (28.4 mN against the papers' 41.5, measured); offline (zero-lag) the search
+    # finds a tissue state that fits it: 24.4 mN (floor 21.9), measured
     configs = offline.load_configs([ROOT / 'src' / 'needle_force_estimator' / 'config' / f
                                     for f in ('paper_porcine_liver.yaml',)])
     physical = dataclasses.replace(
@@ -242,8 +286,8 @@ def test_physical_values_alone_find_the_liver_moving() -> None:
     assert physical.chooses_tissue
     papers = configs._replace(friction=dataclasses.replace(physical, still_tissue_samples=0))
     _papers_after_the_reversal('insert_12mm_s', configs)
-    assert _rmse('insert_12mm_s', configs, zero_lag=False) < 0.9 * _rmse(
-        'insert_12mm_s', papers, zero_lag=False)  # 35.8 against 41.5 mN, measured
+    assert _rmse('insert_12mm_s', configs, zero_lag=False) < 0.8 * _rmse(
+        'insert_12mm_s', papers, zero_lag=False)
     found = _rmse('insert_12mm_s', configs, zero_lag=True)
     assert found < 1.25 * 21.9 and found < 0.7 * _rmse('insert_12mm_s', papers, zero_lag=True)
 
@@ -252,7 +296,7 @@ def test_physical_values_alone_find_the_firm_tissue() -> None:
     # porcine tissue 20x firmer than the preset's (the needle drags it 0.4 mm): on the steady
     # retraction both models fit alike (tip-free ratio 1.02); at the reversal the papers'
     # friction turns late and leaves a negative tip force, so the live choice takes the
-    # rigid tissue's (72.2 mN against 118.1, measured); offline the search finds the tissue
+    # suite's models (64.1 mN against 118.1, measured); offline the search finds the tissue
     # state: 18.7 mN (floor 15.5)
     configs = offline.load_configs(ROOT / 'bags' / 'physical_porcine_tissue.yaml')
     assert configs.friction.chooses_tissue
@@ -262,20 +306,19 @@ def test_physical_values_alone_find_the_firm_tissue() -> None:
     assert live < 0.8 * _rmse('insert_porcine_firm', papers, zero_lag=False)
     assert _rmse('insert_porcine_firm', configs, zero_lag=True) < 1.25 * 15.5
     # on the preset's tissue (dragged 8 mm) the rigid tissue's turns early and leaves a tip
-    # force that rises as the needle backs out: live the papers' estimator from the reversal
-    # on, bit for bit (the search offline finds a tissue state there: 81.2 against 127.1 mN,
-    # accuracy.py); before it the rigid tissue's holds the hold (119.5 against 127.0 mN)
+    # force that rises as the needle backs out: with the rigid tissue's alone, live the
+    # papers' estimator from the reversal on, bit for bit; with the live grid a tissue state
+    # from the reversal on: 73.5 mN against 127.0, measured (the search offline: 81.2)
     _papers_after_the_reversal('insert_porcine_tissue', configs)
-    assert _rmse('insert_porcine_tissue', configs, zero_lag=False) < _rmse(
+    assert _rmse('insert_porcine_tissue', configs, zero_lag=False) < 0.7 * _rmse(
         'insert_porcine_tissue', papers, zero_lag=False)
 
 
 def test_no_rigid_estimate_at_a_stamp_keeps_the_papers_output() -> None:
     # the rigid tissue's estimate missing at a stamp (NaN): the output is the papers', never NaN
-    choice = TissueChoice(FrictionConfig(), CUTTING)
-    choice.evidence_still = True
-    output = CuttingOutput(0.1, 0.5, 0.0, 0.4, Phase.SLIDING, 0.03, 0.06, False, 0, 0.0, False)
-    assert choice.update(output, False, float('nan')) is output
+    choice = _two(FrictionConfig())
+    output = CuttingOutput(0.1, 0.5, 0.0, 0.4, Phase.SLIDING, 0.05, 0.05, False, 0, 0.0, False)
+    assert choice.update(output, False, [float('nan')]) is output
     assert choice.samples == 0  # and it is no evidence
-    chosen = choice.update(output, False, 0.45)
+    chosen = choice.update(output, False, [0.45])  # (at the deepest point: the rigid's)
     assert (chosen.friction_force, chosen.cutting_force) == (0.45, 0.5 - 0.45)

@@ -95,9 +95,6 @@ class Estimate(NamedTuple):
         return self.status in (EstimateStatus.STALE, EstimateStatus.MISSING)
 
 
-_NO_VALUES = np.full(N_VALUES, np.nan)
-
-
 def _make_estimate(values: FloatArray, age: float, status: EstimateStatus) -> Estimate:
     """Build an :class:`Estimate` from a row of the buffer's value matrix."""
     return Estimate(
@@ -136,6 +133,7 @@ class EstimateBuffer:
         max_wait: float = 0.02,
         max_estimate_age: float = 0.05,
         stamp_tolerance: float = 1e-6,
+        extra: int = 0,
     ) -> None:
         """Create an empty buffer.
 
@@ -145,6 +143,8 @@ class EstimateBuffer:
             max_estimate_age: Largest distance [s] between the wrench stamp and the nearest
                 estimate before the estimate is stale.
             stamp_tolerance: Stamps closer than this [s] are the same stamp.
+            extra: Further values per row, given to :meth:`push` and interpolated with the
+                rest (:meth:`interpolate_extra`): the tissue choice's candidate frictions.
 
         Raises:
             ConfigError: If a value is out of range.
@@ -155,20 +155,22 @@ class EstimateBuffer:
         self._max_age = check_range('max_estimate_age', max_estimate_age, greater_than=0.0)
         self._tolerance = check_range('stamp_tolerance', stamp_tolerance, at_least=0.0)
         self._stamps = np.full(self._capacity, np.nan)
-        self._values = np.full((self._capacity, N_VALUES), np.nan)
+        self._values = np.full((self._capacity, N_VALUES + extra), np.nan)
+        self._no_values = np.full(N_VALUES + extra, np.nan)
         self._has_velocity = np.zeros(self._capacity, dtype=np.bool_)
         self._has_friction = np.zeros(self._capacity, dtype=np.bool_)
         self._head = 0  # physical index of the next row to write
         self._count = 0
 
     @classmethod
-    def from_config(cls, config: CuttingConfig) -> EstimateBuffer:
+    def from_config(cls, config: CuttingConfig, extra: int = 0) -> EstimateBuffer:
         """Create a buffer with the capacity, wait and age limits of a config."""
         return cls(
             config.buffer_capacity,
             max_wait=config.max_wait,
             max_estimate_age=config.max_estimate_age,
             stamp_tolerance=config.stamp_tolerance,
+            extra=extra,
         )
 
     def __len__(self) -> int:
@@ -293,8 +295,11 @@ class EstimateBuffer:
         acceleration: float,
         friction_force: float,
         contact_length: float,
+        extra: npt.ArrayLike | None = None,
     ) -> bool:
         """Store a complete estimate (both halves) at ``stamp``.
+
+        ``extra``: the further values (as many as the buffer has).
 
         Returns:
             True if stored, False if refused (non-finite value or too old).
@@ -305,6 +310,9 @@ class EstimateBuffer:
             return False
         if not self.push_friction(stamp, friction_force, contact_length):
             return False
+        if extra is not None:
+            index = self._row_for(stamp)
+            self._values[index, N_VALUES:] = extra
         return self.push_velocity(stamp, *values)
 
     def _complete(self, index: int) -> bool:
@@ -319,11 +327,19 @@ class EstimateBuffer:
                 return float(self._stamps[index])
         return None
 
-    def _estimate(self, index: int, age: float, status: EstimateStatus) -> Estimate:
-        return _make_estimate(self._values[index], age, status)
-
     def interpolate(self, stamp: float, *, now: float | None = None) -> Estimate:
-        """Return the estimate at a wrench stamp.
+        """Return the estimate at a wrench stamp (:meth:`_interpolated`)."""
+        return _make_estimate(*self._interpolated(stamp, now))
+
+    def interpolate_extra(self, stamp: float, *, now: float | None = None
+                          ) -> tuple[Estimate, FloatArray]:
+        """The estimate at a wrench stamp and the further values there (NaN: none)."""
+        values, age, status = self._interpolated(stamp, now)
+        return _make_estimate(values, age, status), values[N_VALUES:].copy()
+
+    def _interpolated(self, stamp: float, now: float | None
+                      ) -> tuple[FloatArray, float, EstimateStatus]:
+        """Return the estimate's values at a wrench stamp, its age and status.
 
         Args:
             stamp: Wrench stamp [s].
@@ -332,7 +348,7 @@ class EstimateBuffer:
                 stamp is in, the status is WAIT. None: decide now, never WAIT (offline).
 
         Returns:
-            The estimate, its age and status (see :class:`EstimateStatus`).
+            The row of values, the age and the status (see :class:`EstimateStatus`).
 
         """
         later = -1  # complete row closest after the stamp
@@ -347,29 +363,29 @@ class EstimateBuffer:
             later = index
         if earlier < 0 and later < 0:
             if now is not None and now < stamp + self._max_wait:
-                return _make_estimate(_NO_VALUES, math.nan, EstimateStatus.WAIT)
-            return _make_estimate(_NO_VALUES, math.nan, EstimateStatus.MISSING)
+                return self._no_values, math.nan, EstimateStatus.WAIT
+            return self._no_values, math.nan, EstimateStatus.MISSING
         if earlier >= 0:
             t_earlier = float(self._stamps[earlier])
             if abs(stamp - t_earlier) <= self._tolerance:
-                return self._estimate(earlier, stamp - t_earlier, EstimateStatus.OK)
+                return self._values[earlier], stamp - t_earlier, EstimateStatus.OK
             if later < 0:
                 if now is not None and now < stamp + self._max_wait:
-                    return self._estimate(earlier, stamp - t_earlier, EstimateStatus.WAIT)
+                    return self._values[earlier], stamp - t_earlier, EstimateStatus.WAIT
                 age = stamp - t_earlier
                 status = EstimateStatus.HELD if age <= self._max_age else EstimateStatus.STALE
-                return self._estimate(earlier, age, status)
+                return self._values[earlier], age, status
             t_later = float(self._stamps[later])
             weight = (stamp - t_earlier) / (t_later - t_earlier)
             lo = self._values[earlier]
             hi = self._values[later]
             nearest = min(stamp - t_earlier, t_later - stamp)
             status = EstimateStatus.OK if nearest <= self._max_age else EstimateStatus.STALE
-            return _make_estimate(lo + weight * (hi - lo), stamp - t_later, status)
+            return lo + weight * (hi - lo), stamp - t_later, status
         # The wrench is older than every complete estimate: hold the oldest one.
         age = stamp - float(self._stamps[later])
         status = EstimateStatus.HELD if -age <= self._max_age else EstimateStatus.STALE
-        return self._estimate(later, age, status)
+        return self._values[later], age, status
 
 
 class EstimateColumns(NamedTuple):

@@ -5,9 +5,9 @@
   estimate is not in yet (live nodes only; offline every estimate is already there).
 * :class:`EstimatorPipeline`: observer -> friction -> cutting in one object, the core of
   ``needle_pipeline`` and of ``process_bag``'s per-sample path.
-* :class:`TissueChoice`: with no tissue state known, the papers' friction model or the rigid
-  tissue's, chosen by their tip forces where the tip is free or its force bounded (per
-  sample, and over the outputs of a run with each model).
+* :class:`TissueChoice`: with no tissue state known, the papers' friction model or one of the
+  suite's (the rigid tissue's, tissue states), chosen by their tip forces where the tip is
+  free or its force bounded (per sample, and over the outputs of a run with each model).
 
 A *token* travels with each wrench sample (the node's message header) so outputs go out stamped
 with their input's stamp, in input order.
@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -34,15 +34,18 @@ from .friction import FrictionModel
 from .friction_config import FrictionConfig, FrictionOutput, FrictionRun
 from .observer import VelocityObserver
 from .observer_config import ObserverConfig, ObserverOutput
+from .tissue_candidates import SEARCH_PARSIMONY, tissue_candidates, tissue_name
 
 
 class FrictionStage:
     """Friction estimate for each velocity sample (``friction_estimator``'s core).
 
-    With no tissue state known (:attr:`FrictionConfig.chooses_tissue`) it runs two models: the
-    papers' (the default's fallback) and the rigid tissue's (:meth:`FrictionConfig.
-    still_tissue`); :attr:`still` says which one :meth:`update` returns (the pipeline sets it
-    from its :class:`TissueChoice`; alone, as ``friction_estimator``, it stays False).
+    With no tissue state known (:attr:`FrictionConfig.chooses_tissue`) and ``choosing`` (the
+    pipeline) it also runs the tissue choice's candidates beside the papers' model (the
+    default's fallback): the rigid tissue's and the live grid of tissue states
+    (:func:`~.tissue_candidates.tissue_candidates`); :attr:`chosen` says which one
+    :meth:`update` returns (-1: the papers'; the pipeline sets it from its
+    :class:`TissueChoice`; alone, as ``friction_estimator``, there are no candidates).
 
     Args:
         config: Friction parameters (model, contact mode, velocity source).
@@ -59,14 +62,13 @@ class FrictionStage:
         self.config = config
         self.model = FrictionModel(config)  # from rest (z = 0)
         self._use_slow = config.source == 'slow'
-        self.still_model = FrictionModel(config.still_tissue()) \
-            if self._choosing and config.chooses_tissue \
-            else None
-        self.still = False
-        #: the last sample's outputs of the model and of the rigid-tissue one (None: refused,
-        #: or no such model)
+        self.candidates = [FrictionModel(c) for c in tissue_candidates(config, live=True)] \
+            if self._choosing and config.chooses_tissue else []
+        self.chosen = -1
+        #: the last sample's outputs of the papers' model and of each candidate (None:
+        #: refused)
         self.papers_output: FrictionOutput | None = None
-        self.still_output: FrictionOutput | None = None
+        self.candidate_outputs: list[FrictionOutput | None] = []
 
     def reconfigure(self, config: FrictionConfig) -> None:
         """Apply new parameters: the model restarts from rest; a detected entry is kept."""
@@ -82,21 +84,35 @@ class FrictionStage:
         contact = self.contact.contact_length(velocity.position)
         output = self.model.update(stamp, v_rel, contact, velocity.position)
         self.papers_output = output
-        if self.still_model is None:
+        if not self.candidates:
             return output
-        self.still_output = self.still_model.update(stamp, velocity.velocity_fast, contact,
-                                                    velocity.position)
-        return self.still_output if self.still and output is not None else output
+        self.candidate_outputs = [model.update(stamp, velocity.velocity_fast, contact,
+                                               velocity.position)
+                                  for model in self.candidates]
+        chosen = self.candidate_outputs[self.chosen] if self.chosen >= 0 else None
+        return chosen if chosen is not None and output is not None else output
 
 
-def in_contact(valid: npt.ArrayLike, stale: npt.ArrayLike, papers_friction: npt.ArrayLike,
-               still_friction: npt.ArrayLike) -> npt.NDArray[np.bool_]:
+def in_contact(valid: npt.ArrayLike, stale: npt.ArrayLike,
+               *frictions: npt.ArrayLike) -> npt.NDArray[np.bool_]:
     """Fresh wrench samples with the shaft in contact: the tissue choice's evidence.
 
-    In contact: either model's friction is not 0 (out of contact both are exactly 0).
+    In contact: any model's friction (``frictions``: one per model) is not 0 (out of contact
+    all are exactly 0).
     """
-    return (np.asarray(valid, dtype=bool) & ~np.asarray(stale, dtype=bool)
-            & ((np.asarray(papers_friction) != 0.0) | (np.asarray(still_friction) != 0.0)))
+    touching = np.asarray(frictions[0]) != 0.0
+    for other in frictions[1:]:
+        touching = touching | (np.asarray(other) != 0.0)
+    return np.asarray(valid, dtype=bool) & ~np.asarray(stale, dtype=bool) & touching
+
+
+def _free_depth(tip_depth: npt.ArrayLike, max_depth: npt.ArrayLike, friction: FrictionConfig,
+                cutting: CuttingConfig) -> npt.NDArray[np.bool_]:
+    """The tip free by its depth: ``tip_free_margin`` behind the deepest point, or through."""
+    depth = np.asarray(tip_depth)
+    through = (depth > friction.tissue_thickness + cutting.track_tolerance) \
+        if friction.tissue_thickness > 0.0 else False
+    return np.asarray((depth < np.asarray(max_depth) - friction.tip_free_margin) | through)
 
 
 def tip_free(valid: npt.ArrayLike, stale: npt.ArrayLike, tip_depth: npt.ArrayLike,
@@ -111,11 +127,8 @@ def tip_free(valid: npt.ArrayLike, stale: npt.ArrayLike, tip_depth: npt.ArrayLik
     (``tip_depth`` beyond ``tissue_thickness``), so ``F_int`` is the friction and the inertia's
     error. Fresh estimates only.
     """
-    depth = np.asarray(tip_depth)
-    through = (depth > friction.tissue_thickness + cutting.track_tolerance) \
-        if friction.tissue_thickness > 0.0 else False
     return (in_contact(valid, stale, papers_friction, still_friction)
-            & ((depth < np.asarray(max_depth) - friction.tip_free_margin) | through))
+            & _free_depth(tip_depth, max_depth, friction, cutting))
 
 
 def tip_bound_excess(tip: npt.ArrayLike, backing: npt.ArrayLike,
@@ -140,153 +153,184 @@ def tip_bound_excess(tip: npt.ArrayLike, backing: npt.ArrayLike,
 
 
 class TissueChoice:
-    """The friction model of a tissue nobody identified: the papers' or the rigid tissue's.
+    """The friction model of a tissue nobody identified: the papers' or one of the suite's.
 
     With no tissue state known the tissue may move with the needle, and the suite's
     displacement-driven model without a tissue state is then worse than the papers' (up to 2x
-    on dragged tissue); on tissue that does not move it is 10x better. Each model is scored by
-    its tip force, where the tip force is known or bounded:
+    on dragged tissue); on tissue that does not move it is 10x better. The candidates
+    (``candidates``; by default :func:`~.tissue_candidates.tissue_candidates` live: the rigid
+    tissue's and 12 tissue states) run beside the papers' model, and each is scored by its tip
+    force, where the tip force is known or bounded:
 
     * where the tip is free (:func:`tip_free`) the interaction force is all friction, so the
       tip force is the friction error: its square counts;
     * elsewhere in contact the tip force is bounded (:func:`tip_bound_excess`): never
       negative, and while the needle backs out of the deepest point (``track_tolerance``
       behind it, until the tip is free) not above its value at the deepest point; the square
-      of the excess counts. This holds the reversal at the end of an insertion, where the two
+      of the excess counts. This holds the reversal at the end of an insertion, where the
       models differ most and the tip is not yet free.
 
     The samples counted are the tip-free ones and the backing-out ones. Until the needle
     first backs out of the deepest point (the tip ``backing_margin`` behind it, in contact) or
-    the first sample is counted, the rigid-tissue model serves: before the first reversal a
-    tissue that moves and one that does not give the same sliding friction, and in a hold the
-    papers' velocity-driven bristles climb to static friction while the rigid-tissue model
-    holds the deflection (on every reference bag it is at least as good there, in a hold 3-8x
-    better). From then on the evidence chooses, starting with the papers' model: once
-    ``still_tissue_samples`` samples are in, the rigid-tissue model is taken while its sum of
-    squares is below ``still_tissue_ratio`` times the papers', and left when it exceeds
-    theirs. Causal (live, and ``--causal`` offline): each
-    wrench sample's choice uses that sample and the ones before it; :meth:`update` (a sample)
-    and :meth:`choose` (arrays, continuing) give the same choice bit for bit. Offline with the
-    zero-lag velocity (non-causal already) one model serves the whole recording, the one all
-    its evidence chooses (:attr:`whole_recording`): the retraction's evidence then serves the
-    insertion before it.
+    the first sample is counted, the rigid-tissue model (candidate 0) serves: before the first
+    reversal a tissue that moves and one that does not give the same sliding friction, and in
+    a hold the papers' velocity-driven bristles climb to static friction while the
+    rigid-tissue model holds the deflection (on every reference bag it is at least as good
+    there, in a hold 3-8x better). From then on the evidence chooses: once
+    ``still_tissue_samples`` samples are in, the candidate with the smallest sum of squares
+    (the rigid tissue's weighted by :data:`~.tissue_candidates.SEARCH_PARSIMONY`) serves while
+    its sum is below ``still_tissue_ratio`` times the papers'; else the papers' model. The
+    choice at a sample is a function of the sums so far. Causal (live, and ``--causal``
+    offline): each wrench sample's choice uses that sample and the ones before it;
+    :meth:`update` (a sample) and :meth:`choose` (arrays, continuing) give the same choice bit
+    for bit. Offline with the zero-lag velocity (non-causal already) one model serves the
+    whole recording, the one all its evidence chooses (:attr:`whole_recording`, one candidate
+    per choice): the retraction's evidence then serves the insertion before it.
 
     Args:
         friction: Friction parameters (``still_tissue_samples``, ``still_tissue_ratio``,
             ``backing_margin``, ``tip_free_margin``, ``tissue_thickness``).
         cutting: Cutting parameters (``track_tolerance``).
+        candidates: The candidates' friction parameters (None: the live ones).
 
     """
 
-    def __init__(self, friction: FrictionConfig, cutting: CuttingConfig) -> None:
+    def __init__(self, friction: FrictionConfig, cutting: CuttingConfig,
+                 candidates: Sequence[FrictionConfig] | None = None) -> None:
         """Start with the rigid-tissue model until the first reversal, and no evidence."""
         self._friction = friction
         #: the cutting parameters it reads (``track_tolerance``)
         self.cutting = cutting
-        #: the evidence's choice (from the first reversal or evidence on)
-        self.evidence_still = False
+        #: the candidates' friction parameters, the rigid tissue's first
+        self.candidates = list(tissue_candidates(friction, live=True) if candidates is None
+                               else candidates)
+        count = len(self.candidates)
+        #: the model serving now: -1 the papers', i the candidate i
+        self.chosen = 0
         #: whether the needle has backed out of the deepest point, or evidence was counted
         self.backed = False
         #: samples counted, and of them the tip-free ones
         self.samples = 0
         self.free_samples = 0
+        #: sums of squares: the papers' model's, each candidate's
         self.papers_squares = 0.0
-        self.still_squares = 0.0
+        self.squares = np.zeros(count)
         #: each model's tip force at the last sample at the deepest point (NaN: none yet)
         self.papers_reference = math.nan
-        self.still_reference = math.nan
+        self.references = np.full(count, math.nan)
+        self._rank = np.ones(count)
+        self._rank[0] = SEARCH_PARSIMONY
+
+    @property
+    def still(self) -> bool:
+        """Whether one of the suite's models serves now (not the papers')."""
+        return self.chosen >= 0
 
     def update(self, output: CuttingOutput, estimate_stale: bool,
-               still_friction: float) -> CuttingOutput:
+               frictions: npt.ArrayLike) -> CuttingOutput:
         """Take one cutting output (made with the papers' friction); return the chosen one.
 
         Args:
             output: The cutting estimator's output at a wrench sample.
             estimate_stale: Whether its estimate was stale.
-            still_friction: The rigid-tissue model's friction at that wrench stamp [N].
+            frictions: Each candidate's friction at that wrench stamp [N].
 
         """
-        still_residual = output.interaction_force - still_friction
+        frictions = np.asarray(frictions, dtype=float)
+        residuals = output.interaction_force - frictions
         papers_residual = output.cutting_force
-        if (math.isfinite(still_residual) and math.isfinite(papers_residual)
-                and in_contact(True, estimate_stale, output.friction_force, still_friction)):
+        if (np.isfinite(residuals).all() and math.isfinite(papers_residual)
+                and in_contact(True, estimate_stale, output.friction_force, *frictions)):
             if output.tip_depth < output.max_depth - self._friction.backing_margin:
                 self.backed = True
-            if tip_free(True, False, output.tip_depth, output.max_depth, output.friction_force,
-                        still_friction, self._friction, self.cutting):
+            if _free_depth(output.tip_depth, output.max_depth, self._friction, self.cutting):
                 self.samples += 1
                 self.free_samples += 1
-                self._add(papers_residual, still_residual)
+                self._add(papers_residual, residuals)
             else:
                 backing = output.tip_depth < output.max_depth - self.cutting.track_tolerance
-                papers_excess, still_excess = (float(e) for e in tip_bound_excess(
-                    (papers_residual, still_residual), backing,
-                    (self.papers_reference, self.still_reference)))
+                papers_excess = float(tip_bound_excess(papers_residual, backing,
+                                                       self.papers_reference))
+                excess = tip_bound_excess(residuals, backing, self.references)
                 if output.tip_depth >= output.max_depth:
                     self.papers_reference = papers_residual
-                    self.still_reference = still_residual
+                    self.references = residuals
                 if backing:
                     self.samples += 1
-                self._add(papers_excess, still_excess)
+                self._add(papers_excess, excess)
             self.backed = self.backed or self.samples > 0
-        if not self.still or not math.isfinite(still_friction) or (
-                output.friction_force == 0.0 and still_friction == 0.0):
-            # (no rigid-tissue estimate at this stamp: the papers'; out of contact both are 0)
+            self.chosen = self._decision() if self.backed else 0
+        chosen = self.chosen
+        if chosen < 0 or not math.isfinite(frictions[chosen]) or (
+                output.friction_force == 0.0 and frictions[chosen] == 0.0):
+            # (no candidate estimate at this stamp: the papers'; out of contact all are 0)
             return output
-        return output._replace(friction_force=still_friction, cutting_force=still_residual)
+        return output._replace(friction_force=float(frictions[chosen]),
+                               cutting_force=float(residuals[chosen]))
+
+    def _add(self, papers_error: float, errors: FloatArray) -> None:
+        """One sample's errors into the sums."""
+        self.papers_squares += papers_error * papers_error
+        self.squares = self.squares + errors * errors
+
+    def _decision(self) -> int:
+        """The evidence's choice from the sums so far (-1: the papers')."""
+        if self.samples < self._friction.still_tissue_samples:
+            return -1
+        best = int(np.argmin(self.squares * self._rank))
+        return best if self.squares[best] < self._friction.still_tissue_ratio \
+            * self.papers_squares else -1
 
     @property
-    def still(self) -> bool:
-        """Whether the rigid-tissue model serves now (the next sample's friction too)."""
-        return self.evidence_still or not self.backed
-
-    def _add(self, papers_error: float, still_error: float) -> None:
-        """One sample's errors into the sums, and the choice they make."""
-        self.papers_squares += papers_error * papers_error
-        self.still_squares += still_error * still_error
-        if self.samples >= self._friction.still_tissue_samples and \
-                self.still_squares < self._friction.still_tissue_ratio * self.papers_squares:
-            self.evidence_still = True
-        elif self.still_squares > self.papers_squares:
-            self.evidence_still = False
+    def best(self) -> int:
+        """The candidate with the smallest (ranked) sum of squares so far."""
+        return int(np.argmin(self.squares * self._rank))
 
     @property
     def whole_recording(self) -> bool:
         """The choice for a whole recording from all its evidence (offline, non-causal).
 
-        True (the rigid tissue's model throughout) when ``still_tissue_samples`` samples were
-        counted and the rigid model's sum of squares over the evidence is below
-        ``still_tissue_ratio`` times the papers'.
+        True (:attr:`best` throughout) when ``still_tissue_samples`` samples were counted
+        and its sum of squares over the evidence is below ``still_tissue_ratio`` times the
+        papers'.
         """
-        return (self.samples >= self._friction.still_tissue_samples
-                and self.still_squares < self._friction.still_tissue_ratio
-                * self.papers_squares)
+        return self._decision() >= 0
 
-    def summary(self, candidate: str = "rigid tissue's") -> str:
-        """The evidence in a line: samples and each model's error RMS over them [mN]."""
+    def summary(self, candidate: str | None = None) -> str:
+        """The evidence in a line: samples, the error RMS over them [mN].
+
+        Of the papers' model and of the best candidate (named ``candidate``, else by its
+        parameters).
+        """
         n = max(self.samples, 1)
+        best = self.best
+        name = tissue_name(self.candidates[best]) if candidate is None else candidate
         return (f'{self.samples} samples ({self.free_samples} tip-free, '
                 f'{self.samples - self.free_samples} behind the deepest point), error RMS '
                 f'papers\' model '
-                f'{1e3 * math.sqrt(self.papers_squares / n):.1f} mN, {candidate} '
-                f'{1e3 * math.sqrt(self.still_squares / n):.1f} mN')
+                f'{1e3 * math.sqrt(self.papers_squares / n):.1f} mN, {name} '
+                f'{1e3 * math.sqrt(self.squares[best] / n):.1f} mN')
 
-    def choose(self, papers: CuttingSeries, still: CuttingSeries) -> npt.NDArray[np.bool_]:
-        """:meth:`update` over the outputs of a run with each model: True where it is still.
+    def choose(self, papers: CuttingSeries, candidates: Sequence[CuttingSeries]
+               ) -> npt.NDArray[np.int64]:
+        """:meth:`update` over the outputs of a run with each model: the model per sample.
 
-        The two runs differ only in the friction (and so the tip force); the state carries on
-        to the next call.
+        -1: the papers', i: candidate i. The runs differ only in the friction (and so the tip
+        force); the state carries on to the next call.
         """
         papers_residual = papers.cutting_force
-        still_residual = still.cutting_force
+        residuals = np.array([c.cutting_force for c in candidates]).reshape(
+            len(candidates), -1)
         n = papers_residual.shape[0]
+        valid = papers.valid.copy()
+        for c in candidates:
+            valid &= c.valid
         with np.errstate(invalid='ignore'):
-            scored = in_contact(papers.valid & still.valid, papers.estimate_stale,
-                                papers.friction_force, still.friction_force) \
-                & np.isfinite(still_residual) & np.isfinite(papers_residual)
-            free = scored & tip_free(True, False, papers.tip_depth, papers.max_depth,
-                                     papers.friction_force, still.friction_force,
-                                     self._friction, self.cutting)
+            scored = in_contact(valid, papers.estimate_stale, papers.friction_force,
+                                *(c.friction_force for c in candidates)) \
+                & np.isfinite(residuals).all(axis=0) & np.isfinite(papers_residual)
+            free = scored & _free_depth(papers.tip_depth, papers.max_depth, self._friction,
+                                        self.cutting)
             bounded = scored & ~free
             backing = bounded & (papers.tip_depth
                                  < papers.max_depth - self.cutting.track_tolerance)
@@ -294,71 +338,84 @@ class TissueChoice:
             behind = scored & (papers.tip_depth
                                < papers.max_depth - self._friction.backing_margin)
         if not scored.any():
-            return np.full(n, self.still)
+            return np.full(n, self.chosen, dtype=np.int64)
         index = np.arange(n)
         # the reference a sample sees: the last deepest sample before it (or the carried one)
         last_deepest = np.maximum.accumulate(np.where(deepest, index, -1))
         before = np.concatenate(([-1], last_deepest[:-1]))
-        errors = []
-        for residual, carried in ((papers_residual, self.papers_reference),
-                                  (still_residual, self.still_reference)):
-            reference = np.where(before >= 0, residual[np.maximum(before, 0)], carried)
-            error = np.where(free, residual,
-                             np.where(bounded, tip_bound_excess(residual, backing, reference),
-                                      0.0))
-            errors.append(error)
+        seen = before >= 0
+        at = np.maximum(before, 0)
+
+        def errors(residual: FloatArray, carried: FloatArray) -> FloatArray:
+            reference = np.where(seen, residual[..., at], carried)
+            return np.where(free, residual, np.where(
+                bounded, tip_bound_excess(residual, backing, reference), 0.0))
+        papers_error = errors(papers_residual, np.asarray(self.papers_reference))
+        candidate_errors = errors(residuals, self.references[:, None])
         counted = free | backing
         samples = self.samples + np.cumsum(counted)
         papers_squares = np.cumsum(np.concatenate((
-            [self.papers_squares], np.where(scored, errors[0] * errors[0], 0.0))))[1:]
-        still_squares = np.cumsum(np.concatenate((
-            [self.still_squares], np.where(scored, errors[1] * errors[1], 0.0))))[1:]
-        take = scored & (samples >= self._friction.still_tissue_samples) & (
-            still_squares < self._friction.still_tissue_ratio * papers_squares)
-        leave = scored & ~take & (still_squares > papers_squares)
-        last_take = np.maximum.accumulate(np.where(take, index, -1))
-        last_leave = np.maximum.accumulate(np.where(leave, index, -1))
-        chosen = np.where((last_take < 0) & (last_leave < 0), self.evidence_still,
-                          last_take > last_leave)
+            [self.papers_squares], np.where(scored, papers_error * papers_error, 0.0))))[1:]
+        squares = np.cumsum(np.concatenate((
+            self.squares[:, None], np.where(scored, candidate_errors * candidate_errors, 0.0)),
+            axis=1), axis=1)[:, 1:]
+        best = np.argmin(squares * self._rank[:, None], axis=0)
+        evidence = np.where((samples >= self._friction.still_tissue_samples)
+                            & (squares[best, index] < self._friction.still_tissue_ratio
+                               * papers_squares), best, -1)
         backed = self.backed | (np.cumsum(behind | (samples > 0)) > 0)
+        chosen = np.where(backed, evidence, 0)
+        # (before the first scored sample of this call the carried choice stands)
+        first = int(np.argmax(scored))
+        chosen[:first] = self.chosen
         self.backed = bool(backed[-1])
-        self.evidence_still = bool(chosen[-1])
         self.samples = int(samples[-1])
         self.free_samples += int(np.count_nonzero(free))
         self.papers_squares = float(papers_squares[-1])
-        self.still_squares = float(still_squares[-1])
+        self.squares = squares[:, -1].copy()
         if deepest.any():
             last = int(last_deepest[-1])
             self.papers_reference = float(papers_residual[last])
-            self.still_reference = float(still_residual[last])
-        return chosen | ~backed
+            self.references = residuals[:, last].copy()
+        self.chosen = int(chosen[-1])
+        return chosen.astype(np.int64)
 
 
-def merge_choice(papers: CuttingSeries, still: CuttingSeries,
-                 chosen: npt.NDArray[np.bool_]) -> CuttingSeries:
-    """The cutting outputs of the chosen model per wrench sample."""
-    columns: list[Any] = [np.where(chosen, np.asarray(b), np.asarray(a))
-                          for a, b in zip(papers, still, strict=True)]
+def merge_choice(papers: CuttingSeries, candidates: Sequence[CuttingSeries],
+                 chosen: npt.NDArray[np.int64]) -> CuttingSeries:
+    """The cutting outputs of the chosen model per wrench sample (-1: the papers')."""
+    columns: list[Any] = []
+    for j, column in enumerate(papers):
+        merged = np.asarray(column)
+        for i, candidate in enumerate(candidates):
+            merged = np.where(chosen == i, np.asarray(candidate[j]), merged)
+        columns.append(merged)
     return CuttingSeries(*columns)
 
 
-def friction_choice(wrench_stamps: FloatArray, chosen: npt.NDArray[np.bool_],
-                    friction_stamps: FloatArray, before: bool = False) -> npt.NDArray[np.bool_]:
+def friction_choice(wrench_stamps: FloatArray, chosen: npt.NDArray[np.int64],
+                    friction_stamps: FloatArray, before: int = 0) -> npt.NDArray[np.int64]:
     """Per friction sample: the choice after the last wrench sample stamped before it.
 
     (As the live pipeline publishes it: a friction sample goes out before the wrench samples
-    its estimate completes.) ``before``: the choice carried in from earlier pieces.
+    its estimate completes.) ``before``: the choice carried in from earlier pieces (at the
+    start, the rigid tissue's: candidate 0).
     """
     index = np.searchsorted(wrench_stamps, friction_stamps, side='left') - 1
     return np.where(index >= 0, chosen[np.maximum(index, 0)] if chosen.size else before, before)
 
 
-def merge_friction(papers: FrictionRun, still: FrictionRun,
-                   chosen: npt.NDArray[np.bool_]) -> FrictionRun:
+def merge_friction(papers: FrictionRun, candidates: Sequence[FrictionRun],
+                   chosen: npt.NDArray[np.int64]) -> FrictionRun:
     """The friction outputs of the chosen model per sample (where both produced one)."""
-    use = chosen & papers.valid & still.valid
-    columns: list[Any] = [np.where(use, b, a) if a.dtype != np.bool_ else a
-                          for a, b in zip(papers, still, strict=True)]
+    columns: list[Any] = []
+    for j, column in enumerate(papers):
+        merged = column
+        if column.dtype != np.bool_:
+            for i, candidate in enumerate(candidates):
+                merged = np.where((chosen == i) & papers.valid & candidate.valid,
+                                  candidate[j], merged)
+        columns.append(merged)
     return FrictionRun(*columns)
 
 
@@ -438,7 +495,8 @@ class EstimatorPipeline:
     """Observer -> friction -> cutting in one object (``needle_pipeline``, ``process_bag``).
 
     With no tissue state known it also makes the :class:`TissueChoice`: the papers' friction
-    goes into the cutting stage's buffer, the rigid tissue's into a second one alike, and each
+    goes into the cutting stage's buffer, the candidates' into a second one alike (one
+    interpolation gives them all at a wrench stamp), and each
     cutting output comes out with the chosen model's friction (the friction stage follows the
     choice from the next sample on).
 
@@ -460,8 +518,12 @@ class EstimatorPipeline:
     def _choice_for(self, friction: FrictionConfig) -> None:
         self.choice = TissueChoice(friction, self.cutting.config) if friction.chooses_tissue \
             else None
-        self._still_buffer = EstimateBuffer.from_config(self.cutting.config) \
+        #: the candidates' frictions beside the velocity estimates (the rigid tissue's in
+        #: the friction column, every candidate's in the extra ones)
+        self._candidate_buffer = EstimateBuffer.from_config(
+            self.cutting.config, extra=len(self.choice.candidates)) \
             if self.choice is not None else None
+        self.friction.chosen = self.choice.chosen if self.choice is not None else -1
 
     def reconfigure_friction(self, config: FrictionConfig) -> None:
         """New friction parameters: the model(s) and the tissue choice start again."""
@@ -490,13 +552,14 @@ class EstimatorPipeline:
         friction = self.friction.update(stamp, velocity)
         if friction is not None:
             papers = friction.force
-            still = self.friction.still_output
-            if self._still_buffer is not None and still is not None \
-                    and self.friction.papers_output is not None:
+            outputs = self.friction.candidate_outputs
+            if self._candidate_buffer is not None and self.friction.papers_output is not None \
+                    and outputs and all(o is not None for o in outputs):
                 papers = self.friction.papers_output.force  # the cutting buffer: the papers'
-                self._still_buffer.push(stamp, velocity.position, velocity.velocity_fast,
-                                        velocity.velocity_slow, velocity.acceleration,
-                                        still.force, still.contact_length)
+                forces = [o.force for o in outputs if o is not None]
+                self._candidate_buffer.push(stamp, velocity.position, velocity.velocity_fast,
+                                            velocity.velocity_slow, velocity.acceleration,
+                                            forces[0], friction.contact_length, extra=forces)
             self.cutting.buffer.push(stamp, velocity.position, velocity.velocity_fast,
                                      velocity.velocity_slow, velocity.acceleration,
                                      papers, friction.contact_length)
@@ -513,14 +576,14 @@ class EstimatorPipeline:
     def process(self, now: float | None) -> list[CuttingResult]:
         """Every queued wrench sample now ready (:meth:`CuttingStage.process`), chosen."""
         results = self.cutting.process(now)
-        if self.choice is None or self._still_buffer is None:
+        if self.choice is None or self._candidate_buffer is None:
             return results
         chosen = []
         for result in results:
             if result.output is not None:
-                estimate = self._still_buffer.interpolate(result.stamp, now=now)
+                frictions = self._candidate_buffer.interpolate_extra(result.stamp, now=now)[1]
                 result = result._replace(output=self.choice.update(
-                    result.output, result.output.estimate_stale, estimate.friction_force))
+                    result.output, result.output.estimate_stale, frictions))
             chosen.append(result)
-        self.friction.still = self.choice.still
+        self.friction.chosen = self.choice.chosen
         return chosen

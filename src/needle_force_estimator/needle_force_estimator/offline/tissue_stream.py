@@ -1,10 +1,11 @@
 """The tissue choice over a recording that arrives in pieces (no tissue state known).
 
-:class:`ChoosingStream` has :class:`.stream.StreamingEstimator`'s interface and runs two of
-them on the same pieces with the causal velocity, one with the papers' friction model and one
-with the rigid tissue's (:meth:`FrictionConfig.still_tissue`); each wrench piece comes out with
-the model the :class:`~..core.pipeline.TissueChoice` chose per sample, as `offline.estimate`
-merges its two runs with the causal velocity. A friction sample follows the choice after the
+:class:`ChoosingStream` has :class:`.stream.StreamingEstimator`'s interface and runs one of
+them per model on the same pieces with the causal velocity: the papers' friction model and
+each live candidate (the rigid tissue's and the live tissue states,
+:func:`~..core.tissue_candidates.tissue_candidates`); each wrench piece comes out with the model
+the :class:`~..core.pipeline.TissueChoice` chose per sample, as `offline.estimate` merges its
+runs with the causal velocity. A friction sample follows the choice after the
 last wrench sample stamped before it, so joint samples are held until the wrench samples before
 them are decided (at most the wrench stream's lag behind the joints plus ``max_wait``).
 
@@ -35,7 +36,7 @@ from .whole_bag import Configs, choice_configs
 
 
 class ChoosingStream:
-    """Two streaming estimators and the choice between them (see the module docstring).
+    """Streaming estimators for each model and the choice between them (module docstring).
 
     Args:
         configs: The three stages' parameters (``configs.friction.chooses_tissue``).
@@ -43,24 +44,28 @@ class ChoosingStream:
     """
 
     def __init__(self, configs: Configs) -> None:
-        """Create both estimators (the causal velocity) and the choice."""
+        """Create the estimators (the causal velocity) and the choice."""
         self.configs = configs
-        papers, still = choice_configs(configs)
+        papers, candidates = choice_configs(configs)
         self._papers = StreamingEstimator(papers)
-        self._still = StreamingEstimator(still)
+        self._candidates = [StreamingEstimator(c) for c in candidates]
         #: the choice and its evidence so far
         self.choice = TissueChoice(configs.friction, configs.cutting)
         self._joint_t = np.empty(0)  # stamps of the joint samples given, not yet released
-        self._held: list[tuple[JointPiece, JointPiece]] = []
+        self._held: list[list[JointPiece]] = []  # per piece: the papers', each candidate's
         self._wrench_t = np.empty(0)  # stamps of the wrench samples given, not yet decided
         self._decided_t = -np.inf  # stamp of the last decided wrench sample
-        self._decided: tuple[np.ndarray, np.ndarray] = (np.empty(0), np.empty(0, dtype=bool))
+        self._decided: tuple[np.ndarray, np.ndarray] = (np.empty(0), np.empty(0, dtype=np.int64))
         self._ended = False
-        self._counts = (0, 0)  # wrench samples with the rigid tissue's model, all
+        self._counts = (0, 0)  # wrench samples with one of the suite's models, all
+
+    @property
+    def _all(self) -> list[StreamingEstimator]:
+        return [self._papers, *self._candidates]
 
     @property
     def share(self) -> float:
-        """The share of the wrench samples so far that had the rigid tissue's model."""
+        """The share of the wrench samples so far that had one of the suite's models."""
         return self._counts[0] / self._counts[1] if self._counts[1] else 0.0
 
     @property
@@ -69,38 +74,39 @@ class ChoosingStream:
         return self._papers.pending
 
     def add_joints(self, stamps: npt.ArrayLike, positions: npt.ArrayLike) -> JointPiece:
-        """Run both estimators over the next joint samples; the decided ones come out."""
+        """Run every estimator over the next joint samples; the decided ones come out."""
         self._joint_t = np.concatenate([self._joint_t, np.asarray(stamps, dtype=np.float64)])
-        self._hold(self._papers.add_joints(stamps, positions),
-                   self._still.add_joints(stamps, positions))
+        self._hold([e.add_joints(stamps, positions) for e in self._all])
         return self._release()
 
     def finish_joints(self) -> JointPiece | None:
-        """The joint samples either estimator held back, once the wrench samples decide them."""
-        papers, still = self._papers.finish_joints(), self._still.finish_joints()
-        if papers is not None and still is not None:
-            self._hold(papers, still)
+        """The joint samples an estimator held back, once the wrench samples decide them."""
+        pieces = [e.finish_joints() for e in self._all]
+        if all(p is not None for p in pieces):
+            self._hold([p for p in pieces if p is not None])
         piece = self._release()
         return piece if piece.count or self._ended else None
 
     def add_wrenches(self, stamps: npt.ArrayLike, force_z: npt.ArrayLike) -> None:
-        """Queue wrench samples for both estimators."""
+        """Queue wrench samples for every estimator."""
         self._wrench_t = np.concatenate([self._wrench_t, np.asarray(stamps, dtype=np.float64)])
-        self._papers.add_wrenches(stamps, force_z)
-        self._still.add_wrenches(stamps, force_z)
+        for e in self._all:
+            e.add_wrenches(stamps, force_z)
 
     def cutting_ready(self, *, final: bool = False) -> WrenchPiece | None:
-        """The wrench samples both estimators have estimated, with the chosen model's values."""
-        papers = self._papers.cutting_ready(final=final)
-        still = self._still.cutting_ready(final=final)
+        """The wrench samples every estimator has estimated, with the chosen model's values."""
+        pieces = [e.cutting_ready(final=final) for e in self._all]
         if final:
             self._ended = True
-        if papers is None and still is None:
+        if all(p is None for p in pieces):
             return None
-        if papers is None or still is None or papers.count != still.count:
-            raise NotStreamableError('the two friction models made different wrench pieces')
-        chosen = self.choice.choose(papers.cutting, still.cutting)
-        self._counts = (self._counts[0] + int(chosen.sum()), self._counts[1] + chosen.size)
+        papers = pieces[0]
+        if papers is None or any(p is None or p.count != papers.count for p in pieces):
+            raise NotStreamableError('the friction models made different wrench pieces')
+        candidates = [p.cutting for p in pieces[1:] if p is not None]
+        chosen = self.choice.choose(papers.cutting, candidates)
+        self._counts = (self._counts[0] + int(np.count_nonzero(chosen >= 0)),
+                        self._counts[1] + chosen.size)
         stamps, self._wrench_t = self._wrench_t[:papers.count], self._wrench_t[papers.count:]
         if stamps.size:
             self._decided_t = float(stamps[-1])
@@ -108,32 +114,34 @@ class ChoosingStream:
         keep = max(stamps.size, 1)
         self._decided = (np.concatenate([self._decided[0], stamps])[-keep - 1:],
                          np.concatenate([self._decided[1], chosen])[-keep - 1:])
-        return papers._replace(cutting=merge_choice(papers.cutting, still.cutting, chosen))
+        return papers._replace(cutting=merge_choice(papers.cutting, candidates, chosen))
 
-    def _hold(self, papers: JointPiece, still: JointPiece) -> None:
-        if papers.count != still.count:
-            raise NotStreamableError('the two friction models made different joint pieces')
-        if papers.count:
-            self._held.append((papers, still))
+    def _hold(self, pieces: list[JointPiece]) -> None:
+        if any(p.count != pieces[0].count for p in pieces):
+            raise NotStreamableError('the friction models made different joint pieces')
+        if pieces[0].count:
+            self._held.append(pieces)
 
     def _release(self) -> JointPiece:
         """The held joint samples stamped at or before the last decided wrench sample."""
-        papers = cat_pieces([p for p, _ in self._held]) if self._held else None
-        if papers is None:
+        if not self._held:
             return empty_piece()
-        still = cat_pieces([s for _, s in self._held])
+        joined = [cat_pieces([held[k] for held in self._held])
+                  for k in range(len(self._held[0]))]
+        papers = joined[0]
         stamps = self._joint_t[:papers.count]
         count = papers.count if self._ended else int(np.searchsorted(
             stamps, self._decided_t, side='right'))
-        (papers_out, papers_rest), (still_out, still_rest) = (split_piece(papers, count),
-                                                              split_piece(still, count))
-        self._held = [(papers_rest, still_rest)] if papers_rest.count else []
+        split = [split_piece(piece, count) for piece in joined]
+        rest = [r for _, r in split]
+        self._held = [rest] if rest[0].count else []
         self._joint_t = self._joint_t[count:]
+        papers_out = split[0][0]
         accepted = stamps[:count][papers_out.joint_valid]
         wrench_t, chosen = self._decided
-        at = friction_choice(wrench_t, chosen, accepted, before=False)
-        return papers_out._replace(friction=merge_friction(papers_out.friction,
-                                                           still_out.friction, at))
+        at = friction_choice(wrench_t, chosen, accepted)
+        return papers_out._replace(friction=merge_friction(
+            papers_out.friction, [out.friction for out, _ in split[1:]], at))
 
 
 class RecordingGather:

@@ -32,7 +32,7 @@ from ..core import cutting, cutting_batch, cutting_kernel, friction, friction_ke
 from ..core.contact import ContactTracker
 from ..core.cutting_batch import CuttingSeries
 from ..core.cutting_config import CuttingConfig, drop_saturated
-from ..core.friction_config import TISSUE_ENGAGEMENTS, FrictionConfig, FrictionRun
+from ..core.friction_config import FrictionConfig, FrictionRun
 from ..core.observer_config import ObserverConfig
 from ..core.pipeline import (
     EstimatorPipeline,
@@ -41,6 +41,7 @@ from ..core.pipeline import (
     merge_choice,
     merge_friction,
 )
+from ..core.tissue_candidates import SEARCH_PARSIMONY, tissue_candidates, tissue_name
 
 #: metadata.yaml custom_data key: which friction model the tissue choice took (no tissue state
 #: known), and on what evidence.
@@ -213,31 +214,35 @@ def _choose_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
     """No tissue state known: the tissue choice.
 
     With the zero-lag velocity the model the whole recording's evidence fits best
-    (:func:`search_tissue`); with the causal one a run with the papers' model and one with the
-    rigid tissue's, merged per sample by the :class:`~.pipeline.TissueChoice` as the live
-    pipeline makes it.
+    (:func:`search_tissue`); with the causal one a run with the papers' model and one with each
+    live candidate (the rigid tissue's, the live tissue states), merged per sample by the
+    :class:`~.pipeline.TissueChoice` as the live pipeline makes it.
     """
     if zero_lag:
         found = search_tissue(configs, t_joint, q_joint, t_wrench, force_z)[2]
         assert found is not None
         return found
-    papers_configs, still_configs = choice_configs(configs)
+    papers_configs, candidate_configs = choice_configs(configs)
     papers = estimate(papers_configs, t_joint, q_joint, t_wrench, force_z, zero_lag=zero_lag)
-    still = estimate(still_configs, t_joint, q_joint, t_wrench, force_z, zero_lag=zero_lag)
+    runs = [estimate(c, t_joint, q_joint, t_wrench, force_z, zero_lag=zero_lag)
+            for c in candidate_configs]
     choice = TissueChoice(configs.friction, configs.cutting)
-    chosen = choice.choose(papers.cutting, still.cutting)
+    chosen = choice.choose(papers.cutting, [run.cutting for run in runs])
     stamps = t_joint[papers.joint_valid]
     at_friction = friction_choice(t_wrench, chosen, stamps)
-    return papers._replace(friction=merge_friction(papers.friction, still.friction, at_friction),
-                           cutting=merge_choice(papers.cutting, still.cutting, chosen),
-                           tissue_choice=causal_line(float(chosen.mean()) if chosen.size
-                                                     else 0.0, choice))
+    return papers._replace(
+        friction=merge_friction(papers.friction, [run.friction for run in runs], at_friction),
+        cutting=merge_choice(papers.cutting, [run.cutting for run in runs], chosen),
+        tissue_choice=causal_line(float(np.mean(chosen >= 0)) if chosen.size else 0.0,
+                                  choice))
 
 
 def causal_line(share: float, choice: TissueChoice) -> str:
     """What the causal tissue choice took, for the output's metadata."""
-    return (f"causal, per sample: the rigid tissue's model on {share:.0%} of the wrench samples "
-            f'({choice.summary()})')
+    at_end = "the papers' model" if choice.chosen < 0 else tissue_name(
+        choice.candidates[choice.chosen])
+    return (f"causal, per sample: the suite's models on {share:.0%} of the wrench samples, "
+            f'at the end {at_end} ({choice.summary()})')
 
 
 def whole_recording_line(chosen: FrictionConfig | None, choice: TissueChoice) -> str:
@@ -250,48 +255,19 @@ def whole_recording_line(chosen: FrictionConfig | None, choice: TissueChoice) ->
     return f'whole recording: {model} ({choice.summary("the best candidate")})'
 
 
-def tissue_name(friction_config: FrictionConfig) -> str:
-    """A candidate of the tissue choice in words, with the parameters that declare it."""
-    if friction_config.tissue_stiffness <= 0.0:
-        return "the rigid tissue's model (tissue_damping: 0.0)"
-    return (f'the tissue state tissue_stiffness: {friction_config.tissue_stiffness:g}, '
-            f'tissue_damping: {friction_config.tissue_damping:g}, tissue_engagement: '
-            f'{friction_config.tissue_engagement}')
-
-
-def choice_configs(configs: Configs) -> tuple[Configs, Configs]:
-    """The two candidates of the causal tissue choice: the papers' model, the rigid tissue's."""
+def choice_configs(configs: Configs) -> tuple[Configs, list[Configs]]:
+    """The models of the causal tissue choice: the papers', and each live candidate."""
     return (configs._replace(friction=replace(configs.friction, still_tissue_samples=0)),
-            configs._replace(friction=configs.friction.still_tissue()))
+            [configs._replace(friction=c)
+             for c in tissue_candidates(configs.friction, live=True)])
 
 
-#: The tissue states the zero-lag tissue choice tries beside the rigid tissue
-#: (``tissue_search: grid``): stiffness k_t [N/m] x time constant c_t / k_t [s] x engagement,
-#: a grid wide enough for the reference tissues (Gellan 300 N/m and 3.3 s, liver 300 N/m and
-#: 0.2 s, porcine tissue 400 N/m and 0.75 s, a firm one 8 kN/m and 0.04 s).
-SEARCH_STIFFNESSES = (100.0, 300.0, 1000.0, 3000.0, 10000.0, 30000.0)
-SEARCH_TIME_CONSTANTS = (0.03, 0.1, 0.3, 1.0, 3.0)
-#: The rigid tissue's model is kept unless a tissue state's sum of squares is below this share
-#: of its own (the simpler model, two parameters fewer, where the evidence does not tell them
-#: apart: on a slab that does not move the stiffest states fit it as well)
-SEARCH_PARSIMONY = 0.9
 #: The search's first round runs every candidate on every SEARCH_STRIDE-th joint sample (the
 #: wrench samples all: the evidence is theirs); the SEARCH_VERIFIED best of it and the rigid
 #: tissue's run again on every joint sample, and that second round chooses. (A stride of 4 or
 #: 5 picked the same model as the full rate on every reference bag, 10 not on two.)
 SEARCH_STRIDE = 4
 SEARCH_VERIFIED = 4
-
-
-def tissue_candidates(friction_config: FrictionConfig) -> list[FrictionConfig]:
-    """The suite's models the zero-lag tissue choice tries: the rigid tissue's first."""
-    rigid = friction_config.still_tissue()
-    if friction_config.tissue_search == 'rigid':
-        return [rigid]
-    return [rigid] + [replace(rigid, tissue_stiffness=k, tissue_damping=k * tau,
-                              tissue_engagement=engagement)
-                      for k in SEARCH_STIFFNESSES for tau in SEARCH_TIME_CONSTANTS
-                      for engagement in TISSUE_ENGAGEMENTS]
 
 
 def search_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
@@ -332,13 +308,13 @@ def search_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
         nonlocal done
         run = estimate(configs._replace(friction=candidates[index]), t_joint[::stride],
                        q_joint[::stride], t_wrench, force_z, zero_lag=True)
-        choice = TissueChoice(configs.friction, configs.cutting)
-        choice.choose(papers, run.cutting)
+        choice = TissueChoice(configs.friction, configs.cutting, [candidates[index]])
+        choice.choose(papers, [run.cutting])
         done += 1
         if progress is not None:
             progress(done, total)
         # (the rigid tissue's is candidate 0: a tissue state must beat it by the parsimony)
-        return choice.still_squares * (SEARCH_PARSIMONY if index == 0 else 1.0), choice, run
+        return float(choice.squares[0]) * (SEARCH_PARSIMONY if index == 0 else 1.0), choice, run
 
     verified = list(range(len(candidates)))
     if thinned:

@@ -37,7 +37,8 @@ from needle_msgs.msg import FrictionEstimate, VelocityEstimate
 from ..core.cutting_config import CuttingConfig
 from ..core.friction_config import FrictionConfig
 from ..core.observer_config import ObserverConfig
-from ..core.pipeline import CuttingResult, EstimatorPipeline
+from ..core.pipeline import CuttingResult, EstimatorPipeline, TissueChoice
+from ..core.tissue_candidates import tissue_name
 from ..offline.whole_bag import STAGES, stage_names
 from . import cutting_node, friction_node
 from .conversions import JointStateReader, friction_cdr, velocity_cdr
@@ -139,8 +140,7 @@ class NeedlePipelineNode(EstimatorNode):
         values.update(self.cutting.status())
         choice = self.pipeline.choice
         if choice is not None:
-            values['tissue choice'] = (f"{'rigid tissue' if choice.still else 'papers'}: "
-                                       f'{choice.summary()}')
+            values['tissue choice'] = f'{serving(choice)}: {choice.summary()}'
         return values
 
     def _on_joint_state(self, data: bytes) -> None:
@@ -177,14 +177,20 @@ class NeedlePipelineNode(EstimatorNode):
                            ) -> list[CuttingResult]:
         """Run the pipeline's wrench step; say so when the tissue choice changes in it."""
         choice = self.pipeline.choice
-        before = choice.still if choice is not None else False
+        before = choice.chosen if choice is not None else -1
         results = run()
-        if choice is not None and choice.still != before:
-            model = "the rigid tissue's model" if choice.still else "the papers' model"
+        if choice is not None and choice.chosen != before:
+            model = serving(choice)
             stamp = next((r.stamp for r in reversed(results) if r.output is not None), 0.0)
             self.get_logger().info(f'tissue choice: {model} from {stamp:.3f} s '
                                    f'({choice.summary()})')
         return results
+
+
+def serving(choice: TissueChoice) -> str:
+    """The model the tissue choice serves now, in words."""
+    return "the papers' model" if choice.chosen < 0 else tissue_name(
+        choice.candidates[choice.chosen])
 
 
 def help_text() -> str:
