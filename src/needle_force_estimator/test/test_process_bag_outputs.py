@@ -38,12 +38,11 @@ FIXTURE = Path(__file__).resolve().parent / 'data' / 'process_bag_outputs.json'
 NAMES = ['identification_case1', 'identification_case2', 'identification_case3',
          'identification_case4', 'insert_12mm_s', 'insert_1mm_s', 'insert_25mm_s',
          'prediction_dashed', 'prediction_solid', 'velocity_modulated']
-# Every bag with the defaults (no tissue state known: the tissue choice, causal, between the
-# papers' estimator and the rigid tissue's; on the liver bags the papers', the figures pinned
-# before the defaults became the suite's); the identification bags with the papers' case files
-# (batch kernels, Model III); the insertions with the papers' porcine file ('detected' contact
-# mode, the per-sample pipeline). All with --causal (the suite's estimator, zero-lag offline,
-# is scored by benchmarks/accuracy.py and its own tests).
+# Every bag with the defaults (no tissue state known: the tissue choice, causal, among the
+# papers' estimator, the rigid tissue's and the live tissue states); the identification bags
+# with the papers' case files (batch kernels, Model III); the insertions with the papers'
+# porcine file ('detected' contact mode, the per-sample pipeline). All with --causal (the
+# suite's estimator, zero-lag offline, is scored by benchmarks/accuracy.py and its own tests).
 RUNS = [(name, None) for name in NAMES] + [
     (f'identification_case{k}', f'paper_case{k}.yaml') for k in (1, 2, 3, 4)] + [
     (name, 'paper_porcine_tissue.yaml')

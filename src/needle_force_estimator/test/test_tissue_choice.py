@@ -24,13 +24,12 @@ from needle_force_estimator.core.cutting_config import CuttingConfig, CuttingOut
 from needle_force_estimator.core.friction_config import FrictionConfig
 from needle_force_estimator.core.pipeline import (
     TissueChoice,
-    friction_choice,
     in_contact,
-    merge_choice,
     tip_bound_excess,
     tip_free,
 )
 from needle_force_estimator.offline import whole_bag as offline
+from needle_force_estimator.offline.whole_bag import friction_choice, merge_choice
 
 ROOT = Path(__file__).resolve().parents[3]
 sys.path.insert(0, str(ROOT / 'benchmarks'))

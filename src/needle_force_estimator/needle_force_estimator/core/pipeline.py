@@ -31,10 +31,16 @@ from .cutting_batch import CuttingSeries
 from .cutting_config import CuttingConfig, CuttingOutput
 from .estimate_buffer import EstimateBuffer, EstimateStatus
 from .friction import FrictionModel
-from .friction_config import FrictionConfig, FrictionOutput, FrictionRun
+from .friction_config import (
+    SEARCH_PARSIMONY,
+    SWITCH_SHARE,
+    FrictionConfig,
+    FrictionOutput,
+    tissue_candidates,
+    tissue_name,
+)
 from .observer import VelocityObserver
 from .observer_config import ObserverConfig, ObserverOutput
-from .tissue_candidates import SEARCH_PARSIMONY, tissue_candidates, tissue_name
 
 
 class FrictionStage:
@@ -43,7 +49,7 @@ class FrictionStage:
     With no tissue state known (:attr:`FrictionConfig.chooses_tissue`) and ``choosing`` (the
     pipeline) it also runs the tissue choice's candidates beside the papers' model (the
     default's fallback): the rigid tissue's and the live grid of tissue states
-    (:func:`~.tissue_candidates.tissue_candidates`); :attr:`chosen` says which one
+    (:func:`~.friction_config.tissue_candidates`); :attr:`chosen` says which one
     :meth:`update` returns (-1: the papers'; the pipeline sets it from its
     :class:`TissueChoice`; alone, as ``friction_estimator``, there are no candidates).
 
@@ -158,7 +164,7 @@ class TissueChoice:
     With no tissue state known the tissue may move with the needle, and the suite's
     displacement-driven model without a tissue state is then worse than the papers' (up to 2x
     on dragged tissue); on tissue that does not move it is 10x better. The candidates
-    (``candidates``; by default :func:`~.tissue_candidates.tissue_candidates` live: the rigid
+    (``candidates``; by default :func:`~.friction_config.tissue_candidates` live: the rigid
     tissue's and 12 tissue states) run beside the papers' model, and each is scored by its tip
     force, where the tip force is known or bounded:
 
@@ -178,9 +184,10 @@ class TissueChoice:
     rigid-tissue model holds the deflection (on every reference bag it is at least as good
     there, in a hold 3-8x better). From then on the evidence chooses: once
     ``still_tissue_samples`` samples are in, the candidate with the smallest sum of squares
-    (the rigid tissue's weighted by :data:`~.tissue_candidates.SEARCH_PARSIMONY`) serves while
-    its sum is below ``still_tissue_ratio`` times the papers'; else the papers' model. The
-    choice at a sample is a function of the sums so far. Causal (live, and ``--causal``
+    (the rigid tissue's weighted by :data:`~.friction_config.SEARCH_PARSIMONY`) serves if its
+    sum is below ``still_tissue_ratio`` times the papers'; else the papers' model. The one
+    serving stays while its sum is below that, unless another's (weighted) is below
+    :data:`~.friction_config.SWITCH_SHARE` of its own. Causal (live, and ``--causal``
     offline): each wrench sample's choice uses that sample and the ones before it;
     :meth:`update` (a sample) and :meth:`choose` (arrays, continuing) give the same choice bit
     for bit. Offline with the zero-lag velocity (non-causal already) one model serves the
@@ -207,6 +214,8 @@ class TissueChoice:
         count = len(self.candidates)
         #: the model serving now: -1 the papers', i the candidate i
         self.chosen = 0
+        #: the evidence's choice (serving once the needle has backed out)
+        self.evidence = -1
         #: whether the needle has backed out of the deepest point, or evidence was counted
         self.backed = False
         #: samples counted, and of them the tip-free ones
@@ -259,7 +268,8 @@ class TissueChoice:
                     self.samples += 1
                 self._add(papers_excess, excess)
             self.backed = self.backed or self.samples > 0
-            self.chosen = self._decision() if self.backed else 0
+            self.evidence = self._decide(self.evidence)
+            self.chosen = self.evidence if self.backed else 0
         chosen = self.chosen
         if chosen < 0 or not math.isfinite(frictions[chosen]) or (
                 output.friction_force == 0.0 and frictions[chosen] == 0.0):
@@ -273,13 +283,22 @@ class TissueChoice:
         self.papers_squares += papers_error * papers_error
         self.squares = self.squares + errors * errors
 
-    def _decision(self) -> int:
-        """The evidence's choice from the sums so far (-1: the papers')."""
+    def _decide(self, current: int) -> int:
+        """The evidence's choice from the sums so far (-1: the papers'), ``current`` serving.
+
+        The candidate with the smallest weighted sum of squares if its sum is below
+        ``still_tissue_ratio`` of the papers'; the serving one stays while its own is, unless
+        the best one's is below :data:`~.friction_config.SWITCH_SHARE` of it.
+        """
         if self.samples < self._friction.still_tissue_samples:
             return -1
-        best = int(np.argmin(self.squares * self._rank))
-        return best if self.squares[best] < self._friction.still_tissue_ratio \
-            * self.papers_squares else -1
+        ranked = self.squares * self._rank
+        best = int(np.argmin(ranked))
+        limit = self._friction.still_tissue_ratio * self.papers_squares
+        if current >= 0 and self.squares[current] < limit \
+                and not ranked[best] < SWITCH_SHARE * ranked[current]:
+            return current
+        return best if self.squares[best] < limit else -1
 
     @property
     def best(self) -> int:
@@ -294,7 +313,7 @@ class TissueChoice:
         and its sum of squares over the evidence is below ``still_tissue_ratio`` times the
         papers'.
         """
-        return self._decision() >= 0
+        return self._decide(-1) >= 0
 
     def summary(self, candidate: str | None = None) -> str:
         """The evidence in a line: samples, the error RMS over them [mN].
@@ -359,15 +378,13 @@ class TissueChoice:
         squares = np.cumsum(np.concatenate((
             self.squares[:, None], np.where(scored, candidate_errors * candidate_errors, 0.0)),
             axis=1), axis=1)[:, 1:]
-        best = np.argmin(squares * self._rank[:, None], axis=0)
-        evidence = np.where((samples >= self._friction.still_tissue_samples)
-                            & (squares[best, index] < self._friction.still_tissue_ratio
-                               * papers_squares), best, -1)
+        evidence = self._decisions(scored, samples, papers_squares, squares)
         backed = self.backed | (np.cumsum(behind | (samples > 0)) > 0)
         chosen = np.where(backed, evidence, 0)
         # (before the first scored sample of this call the carried choice stands)
         first = int(np.argmax(scored))
         chosen[:first] = self.chosen
+        self.evidence = int(evidence[-1])
         self.backed = bool(backed[-1])
         self.samples = int(samples[-1])
         self.free_samples += int(np.count_nonzero(free))
@@ -381,42 +398,30 @@ class TissueChoice:
         return chosen.astype(np.int64)
 
 
-def merge_choice(papers: CuttingSeries, candidates: Sequence[CuttingSeries],
-                 chosen: npt.NDArray[np.int64]) -> CuttingSeries:
-    """The cutting outputs of the chosen model per wrench sample (-1: the papers')."""
-    columns: list[Any] = []
-    for j, column in enumerate(papers):
-        merged = np.asarray(column)
-        for i, candidate in enumerate(candidates):
-            merged = np.where(chosen == i, np.asarray(candidate[j]), merged)
-        columns.append(merged)
-    return CuttingSeries(*columns)
-
-
-def friction_choice(wrench_stamps: FloatArray, chosen: npt.NDArray[np.int64],
-                    friction_stamps: FloatArray, before: int = 0) -> npt.NDArray[np.int64]:
-    """Per friction sample: the choice after the last wrench sample stamped before it.
-
-    (As the live pipeline publishes it: a friction sample goes out before the wrench samples
-    its estimate completes.) ``before``: the choice carried in from earlier pieces (at the
-    start, the rigid tissue's: candidate 0).
-    """
-    index = np.searchsorted(wrench_stamps, friction_stamps, side='left') - 1
-    return np.where(index >= 0, chosen[np.maximum(index, 0)] if chosen.size else before, before)
-
-
-def merge_friction(papers: FrictionRun, candidates: Sequence[FrictionRun],
-                   chosen: npt.NDArray[np.int64]) -> FrictionRun:
-    """The friction outputs of the chosen model per sample (where both produced one)."""
-    columns: list[Any] = []
-    for j, column in enumerate(papers):
-        merged = column
-        if column.dtype != np.bool_:
-            for i, candidate in enumerate(candidates):
-                merged = np.where((chosen == i) & papers.valid & candidate.valid,
-                                  candidate[j], merged)
-        columns.append(merged)
-    return FrictionRun(*columns)
+    def _decisions(self, scored: npt.NDArray[np.bool_], samples: npt.NDArray[np.int64],
+                   papers_squares: FloatArray, squares: FloatArray) -> npt.NDArray[np.int64]:
+        """:meth:`_decide` at each scored row from the running sums, carried between."""
+        ranked = squares * self._rank[:, None]
+        index = np.arange(samples.size)
+        best = np.argmin(ranked, axis=0)
+        limit = self._friction.still_tissue_ratio * papers_squares
+        ready = samples >= self._friction.still_tissue_samples
+        best_ok = squares[best, index] < limit
+        switch = SWITCH_SHARE * ranked  # (the serving one's, per row)
+        best_ranked = ranked[best, index]
+        out = np.empty(samples.size, dtype=np.int64)
+        current = self.evidence
+        rows = np.flatnonzero(scored)
+        for i in rows.tolist():
+            if not ready[i]:
+                current = -1
+            elif not (current >= 0 and squares[current, i] < limit[i]
+                      and not best_ranked[i] < switch[current, i]):
+                current = int(best[i]) if best_ok[i] else -1
+            out[i] = current
+        # unscored rows carry the choice before them
+        last = np.maximum.accumulate(np.where(scored, index, -1))
+        return np.where(last >= 0, out[np.maximum(last, 0)], self.evidence)
 
 
 class CuttingResult(NamedTuple):

@@ -3,7 +3,7 @@
 :class:`ChoosingStream` has :class:`.stream.StreamingEstimator`'s interface and runs one of
 them per model on the same pieces with the causal velocity: the papers' friction model and
 each live candidate (the rigid tissue's and the live tissue states,
-:func:`~..core.tissue_candidates.tissue_candidates`); each wrench piece comes out with the model
+:func:`~..core.friction_config.tissue_candidates`); each wrench piece comes out with the model
 the :class:`~..core.pipeline.TissueChoice` chose per sample, as `offline.estimate` merges its
 runs with the causal velocity. A friction sample follows the choice after the
 last wrench sample stamped before it, so joint samples are held until the wrench samples before
@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from ..core.pipeline import TissueChoice, friction_choice, merge_choice, merge_friction
+from ..core.pipeline import TissueChoice
 from .stream import (
     JointPiece,
     NotStreamableError,
@@ -32,7 +32,7 @@ from .stream import (
     empty_piece,
     split_piece,
 )
-from .whole_bag import Configs, choice_configs
+from .whole_bag import Configs, choice_configs, friction_choice, merge_choice, merge_friction
 
 
 class ChoosingStream:

@@ -19,7 +19,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -32,16 +32,15 @@ from ..core import cutting, cutting_batch, cutting_kernel, friction, friction_ke
 from ..core.contact import ContactTracker
 from ..core.cutting_batch import CuttingSeries
 from ..core.cutting_config import CuttingConfig, drop_saturated
-from ..core.friction_config import FrictionConfig, FrictionRun
-from ..core.observer_config import ObserverConfig
-from ..core.pipeline import (
-    EstimatorPipeline,
-    TissueChoice,
-    friction_choice,
-    merge_choice,
-    merge_friction,
+from ..core.friction_config import (
+    SEARCH_PARSIMONY,
+    FrictionConfig,
+    FrictionRun,
+    tissue_candidates,
+    tissue_name,
 )
-from ..core.tissue_candidates import SEARCH_PARSIMONY, tissue_candidates, tissue_name
+from ..core.observer_config import ObserverConfig
+from ..core.pipeline import EstimatorPipeline, TissueChoice
 
 #: metadata.yaml custom_data key: which friction model the tissue choice took (no tissue state
 #: known), and on what evidence.
@@ -235,6 +234,44 @@ def _choose_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
         cutting=merge_choice(papers.cutting, [run.cutting for run in runs], chosen),
         tissue_choice=causal_line(float(np.mean(chosen >= 0)) if chosen.size else 0.0,
                                   choice))
+
+
+def merge_choice(papers: CuttingSeries, candidates: Sequence[CuttingSeries],
+                 chosen: npt.NDArray[np.int64]) -> CuttingSeries:
+    """The cutting outputs of the chosen model per wrench sample (-1: the papers')."""
+    columns: list[Any] = []
+    for j, column in enumerate(papers):
+        merged = np.asarray(column)
+        for i, candidate in enumerate(candidates):
+            merged = np.where(chosen == i, np.asarray(candidate[j]), merged)
+        columns.append(merged)
+    return CuttingSeries(*columns)
+
+
+def friction_choice(wrench_stamps: FloatArray, chosen: npt.NDArray[np.int64],
+                    friction_stamps: FloatArray, before: int = 0) -> npt.NDArray[np.int64]:
+    """Per friction sample: the choice after the last wrench sample stamped before it.
+
+    (As the live pipeline publishes it: a friction sample goes out before the wrench samples
+    its estimate completes.) ``before``: the choice carried in from earlier pieces (at the
+    start, the rigid tissue's: candidate 0).
+    """
+    index = np.searchsorted(wrench_stamps, friction_stamps, side='left') - 1
+    return np.where(index >= 0, chosen[np.maximum(index, 0)] if chosen.size else before, before)
+
+
+def merge_friction(papers: FrictionRun, candidates: Sequence[FrictionRun],
+                   chosen: npt.NDArray[np.int64]) -> FrictionRun:
+    """The friction outputs of the chosen model per sample (where both produced one)."""
+    columns: list[Any] = []
+    for j, column in enumerate(papers):
+        merged = column
+        if column.dtype != np.bool_:
+            for i, candidate in enumerate(candidates):
+                merged = np.where((chosen == i) & papers.valid & candidate.valid,
+                                  candidate[j], merged)
+        columns.append(merged)
+    return FrictionRun(*columns)
 
 
 def causal_line(share: float, choice: TissueChoice) -> str:

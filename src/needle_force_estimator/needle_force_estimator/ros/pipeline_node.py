@@ -35,10 +35,9 @@ from needle_common.ros_support import (
 from needle_msgs.msg import FrictionEstimate, VelocityEstimate
 
 from ..core.cutting_config import CuttingConfig
-from ..core.friction_config import FrictionConfig
+from ..core.friction_config import FrictionConfig, tissue_name
 from ..core.observer_config import ObserverConfig
 from ..core.pipeline import CuttingResult, EstimatorPipeline, TissueChoice
-from ..core.tissue_candidates import tissue_name
 from ..offline.whole_bag import STAGES, stage_names
 from . import cutting_node, friction_node
 from .conversions import JointStateReader, friction_cdr, velocity_cdr
@@ -175,11 +174,15 @@ class NeedlePipelineNode(EstimatorNode):
 
     def _saying_the_choice(self, run: Callable[[], list[CuttingResult]]
                            ) -> list[CuttingResult]:
-        """Run the pipeline's wrench step; say so when the tissue choice changes in it."""
+        """Run the pipeline's wrench step; say so when the tissue choice changes in it.
+
+        (Or when its evidence takes over: the needle first backs out, or the first sample
+        counts.)
+        """
         choice = self.pipeline.choice
-        before = choice.chosen if choice is not None else -1
+        before = (choice.backed, choice.chosen) if choice is not None else None
         results = run()
-        if choice is not None and choice.chosen != before:
+        if choice is not None and (choice.backed, choice.chosen) != before:
             model = serving(choice)
             stamp = next((r.stamp for r in reversed(results) if r.output is not None), 0.0)
             self.get_logger().info(f'tissue choice: {model} from {stamp:.3f} s '
