@@ -12,7 +12,7 @@ busy with another process for the whole run, ``--rt-priority N`` runs the estima
 under ``chrt -f N`` (SCHED_FIFO: a deployment's priority hint; needs CAP_SYS_NICE or root).
 
     python benchmarks/bench_pipeline_latency.py [--seconds 10] [--runs 5] [--load]
-        [--only needle_pipeline|separate] [--rt-priority N]
+        [--only needle_pipeline|separate] [--rt-priority N] [--param NAME:=VALUE]
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ import re
 import struct
 import subprocess
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -40,7 +41,8 @@ TOPICS = ('velocity', 'cutting_force', 'joint_states', 'wrench')
 RATE_DIVIDER = {'cutting_force': 5, 'wrench': 5}  # one wrench sample per 5 joint samples
 
 
-def measure(stages: list[str], seconds: float, prefix: str | None = None
+def measure(stages: list[str], seconds: float, prefix: str | None = None,
+            params: Sequence[str] = ()
             ) -> dict[str, float]:
     """One run; prints its lines and returns p99 [ms] and loss [%] per topic and per node."""
     from geometry_msgs.msg import WrenchStamped
@@ -75,7 +77,9 @@ def measure(stages: list[str], seconds: float, prefix: str | None = None
                                      sensor_qos(10000), raw=True)
         procs: list[RosProcess] = []
         try:  # every process started is stopped, whatever happens on the way
-            procs += [RosProcess('needle_force_estimator', exe, prefix=prefix) for exe in stages]
+            procs += [RosProcess('needle_force_estimator', exe, prefix=prefix,
+                                 ros_args=[a for p in params for a in ('-p', p)])
+                      for exe in stages]
             # this probe sees the estimators' publishers before the robot starts
             ros.spin_until(lambda: all(node.count_publishers(f'/needle/{t}') >= 1
                                        for t in ('velocity', 'cutting_force')), 60.0)
@@ -192,6 +196,9 @@ def main() -> None:
                         help='measure one of the two set-ups only')
     parser.add_argument('--rt-priority', type=int, metavar='N',
                         help='run the estimators under chrt -f N (SCHED_FIFO)')
+    parser.add_argument('--param', action='append', default=[], metavar='NAME:=VALUE',
+                        help='a parameter for every estimator process (e.g. '
+                             'friction.tissue_search:=rigid for needle_pipeline)')
     args = parser.parse_args()
     prefix = f'chrt -f {args.rt_priority}' if args.rt_priority else None
     isolate_environment()
@@ -202,7 +209,7 @@ def main() -> None:
         for name, stages in setups.items():
             if args.only not in (None, name):
                 continue
-            runs = [run for run in (measure(stages, args.seconds, prefix)
+            runs = [run for run in (measure(stages, args.seconds, prefix, args.param)
                                     for _ in range(args.runs)) if run]
             if args.runs > 1 and runs:
                 label = (' + '.join(stages) + (' (one core busy)' if args.load else '')
