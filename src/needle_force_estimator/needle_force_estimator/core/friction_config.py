@@ -267,7 +267,7 @@ class FrictionConfig(ParameterConfig):
                       "backs out (backing_margin), then the papers' estimator (001's slow "
                       f'velocity, velocity-driven bristles), or, once {self.still_tissue_samples} '
                       f'samples of evidence are in, the one of {states} that fits them best '
-                      'where it fits them better '
+                      "if it fits them clearly better than the papers' "
                       '(needle_pipeline and process_bag --causal, which see the wrench; '
                       'friction_estimator alone keeps the papers\'); process_bag with the '
                       'zero-lag velocity takes the model that fits the whole recording best '
