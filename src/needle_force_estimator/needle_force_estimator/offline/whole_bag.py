@@ -223,15 +223,21 @@ def _choose_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
         return found
     papers_configs, candidate_configs = choice_configs(configs)
     papers = estimate(papers_configs, t_joint, q_joint, t_wrench, force_z, zero_lag=zero_lag)
-    runs = [estimate(c, t_joint, q_joint, t_wrench, force_z, zero_lag=zero_lag)
-            for c in candidate_configs]
+    # (each candidate's velocity is the papers' run's: only its friction and cutting are kept)
+    cuttings: list[CuttingSeries] = []
+    frictions: list[FrictionRun] = []
+    for candidate in candidate_configs:
+        run = estimate(candidate, t_joint, q_joint, t_wrench, force_z, zero_lag=zero_lag)
+        cuttings.append(run.cutting)
+        frictions.append(run.friction)
+        del run
     choice = TissueChoice(configs.friction, configs.cutting)
-    chosen = choice.choose(papers.cutting, [run.cutting for run in runs])
+    chosen = choice.choose(papers.cutting, cuttings)
     stamps = t_joint[papers.joint_valid]
     at_friction = friction_choice(t_wrench, chosen, stamps)
     return papers._replace(
-        friction=merge_friction(papers.friction, [run.friction for run in runs], at_friction),
-        cutting=merge_choice(papers.cutting, [run.cutting for run in runs], chosen),
+        friction=merge_friction(papers.friction, frictions, at_friction),
+        cutting=merge_choice(papers.cutting, cuttings, chosen),
         tissue_choice=causal_line(float(np.mean(chosen >= 0)) if chosen.size else 0.0,
                                   choice))
 
