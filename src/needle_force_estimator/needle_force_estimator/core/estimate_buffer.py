@@ -276,15 +276,19 @@ class EstimateBuffer:
             True if stored, False if refused (non-finite value or too old).
 
         """
+        return self._friction_row(stamp, friction_force, contact_length) >= 0
+
+    def _friction_row(self, stamp: float, friction_force: float, contact_length: float) -> int:
+        """:meth:`push_friction`; returns the row's storage index (-1: refused)."""
         if not (math.isfinite(friction_force) and math.isfinite(contact_length)):
-            return False
+            return -1
         index = self._row_for(stamp)
         if index < 0:
-            return False
+            return -1
         self._values[index, FRICTION] = friction_force
         self._values[index, CONTACT_LENGTH] = contact_length
         self._has_friction[index] = True
-        return True
+        return index
 
     def push(
         self,
@@ -308,10 +312,10 @@ class EstimateBuffer:
         values = (position, velocity_fast, velocity_slow, acceleration)
         if not all(map(math.isfinite, values)):
             return False
-        if not self.push_friction(stamp, friction_force, contact_length):
+        index = self._friction_row(stamp, friction_force, contact_length)
+        if index < 0:
             return False
         if extra is not None:
-            index = self._row_for(stamp)
             self._values[index, N_VALUES:] = extra
         return self.push_velocity(stamp, *values)
 

@@ -106,9 +106,7 @@ def in_contact(valid: npt.ArrayLike, stale: npt.ArrayLike,
     In contact: any model's friction (``frictions``: one per model) is not 0 (out of contact
     all are exactly 0).
     """
-    touching = np.asarray(frictions[0]) != 0.0
-    for other in frictions[1:]:
-        touching = touching | (np.asarray(other) != 0.0)
+    touching = np.logical_or.reduce([np.asarray(f) != 0.0 for f in frictions])
     return np.asarray(valid, dtype=bool) & ~np.asarray(stale, dtype=bool) & touching
 
 
@@ -284,16 +282,11 @@ class TissueChoice:
         self.squares = self.squares + errors * errors
 
     def _decide(self, current: int) -> int:
-        """The evidence's choice from the sums so far (-1: the papers'), ``current`` serving.
-
-        The candidate with the smallest weighted sum of squares if its sum is below
-        ``still_tissue_ratio`` of the papers'; the serving one stays while its own is, unless
-        the best one's is below :data:`~.friction_config.SWITCH_SHARE` of it.
-        """
+        """The evidence's choice (-1: the papers'), ``current`` serving: the class's rule."""
         if self.samples < self._friction.still_tissue_samples:
             return -1
         ranked = self.squares * self._rank
-        best = int(np.argmin(ranked))
+        best = self.best
         limit = self._friction.still_tissue_ratio * self.papers_squares
         if current >= 0 and self.squares[current] < limit \
                 and not ranked[best] < SWITCH_SHARE * ranked[current]:
@@ -337,6 +330,31 @@ class TissueChoice:
         -1: the papers', i: candidate i. The runs differ only in the friction (and so the tip
         force); the state carries on to the next call.
         """
+        rows = self._accumulate(papers, candidates)
+        if rows is None:
+            return np.full(papers.cutting_force.shape[0], self.chosen, dtype=np.int64)
+        scored, samples, papers_squares, squares, behind = rows
+        evidence = self._decisions(scored, samples, papers_squares, squares)
+        backed = self.backed | (np.cumsum(behind | (samples > 0)) > 0)
+        chosen = np.where(backed, evidence, 0)
+        # (before the first scored sample of this call the carried choice stands)
+        chosen[:int(np.argmax(scored))] = self.chosen
+        self.evidence = int(evidence[-1])
+        self.backed = bool(backed[-1])
+        self.chosen = int(chosen[-1])
+        return chosen.astype(np.int64)
+
+    def score(self, papers: CuttingSeries, candidates: Sequence[CuttingSeries]) -> None:
+        """The runs' evidence into the sums, no choice per sample (the zero-lag search)."""
+        self._accumulate(papers, candidates)
+
+    def _accumulate(self, papers: CuttingSeries, candidates: Sequence[CuttingSeries]
+                    ) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.int64], FloatArray,
+                               FloatArray, npt.NDArray[np.bool_]] | None:
+        """The runs' evidence into the sums; per row: scored, samples, sums, backed out.
+
+        (None: no row scored.)
+        """
         papers_residual = papers.cutting_force
         residuals = np.array([c.cutting_force for c in candidates]).reshape(
             len(candidates), -1)
@@ -357,7 +375,7 @@ class TissueChoice:
             behind = scored & (papers.tip_depth
                                < papers.max_depth - self._friction.backing_margin)
         if not scored.any():
-            return np.full(n, self.chosen, dtype=np.int64)
+            return None
         index = np.arange(n)
         # the reference a sample sees: the last deepest sample before it (or the carried one)
         last_deepest = np.maximum.accumulate(np.where(deepest, index, -1))
@@ -371,21 +389,12 @@ class TissueChoice:
                 bounded, tip_bound_excess(residual, backing, reference), 0.0))
         papers_error = errors(papers_residual, np.asarray(self.papers_reference))
         candidate_errors = errors(residuals, self.references[:, None])
-        counted = free | backing
-        samples = self.samples + np.cumsum(counted)
+        samples = self.samples + np.cumsum(free | backing)
         papers_squares = np.cumsum(np.concatenate((
             [self.papers_squares], np.where(scored, papers_error * papers_error, 0.0))))[1:]
         squares = np.cumsum(np.concatenate((
             self.squares[:, None], np.where(scored, candidate_errors * candidate_errors, 0.0)),
             axis=1), axis=1)[:, 1:]
-        evidence = self._decisions(scored, samples, papers_squares, squares)
-        backed = self.backed | (np.cumsum(behind | (samples > 0)) > 0)
-        chosen = np.where(backed, evidence, 0)
-        # (before the first scored sample of this call the carried choice stands)
-        first = int(np.argmax(scored))
-        chosen[:first] = self.chosen
-        self.evidence = int(evidence[-1])
-        self.backed = bool(backed[-1])
         self.samples = int(samples[-1])
         self.free_samples += int(np.count_nonzero(free))
         self.papers_squares = float(papers_squares[-1])
@@ -394,9 +403,7 @@ class TissueChoice:
             last = int(last_deepest[-1])
             self.papers_reference = float(papers_residual[last])
             self.references = residuals[:, last].copy()
-        self.chosen = int(chosen[-1])
-        return chosen.astype(np.int64)
-
+        return scored, samples, papers_squares, squares, behind
 
     def _decisions(self, scored: npt.NDArray[np.bool_], samples: npt.NDArray[np.int64],
                    papers_squares: FloatArray, squares: FloatArray) -> npt.NDArray[np.int64]:
@@ -407,8 +414,7 @@ class TissueChoice:
         limit = self._friction.still_tissue_ratio * papers_squares
         ready = samples >= self._friction.still_tissue_samples
         best_ok = squares[best, index] < limit
-        switch = SWITCH_SHARE * ranked  # (the serving one's, per row)
-        best_ranked = ranked[best, index]
+        switch, best_ranked = SWITCH_SHARE * ranked, ranked[best, index]
         out = np.empty(samples.size, dtype=np.int64)
         current = self.evidence
         rows = np.flatnonzero(scored)

@@ -352,7 +352,7 @@ def search_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
         run = estimate(configs._replace(friction=candidates[index]), t_joint[::stride],
                        q_joint[::stride], t_wrench, force_z, zero_lag=True)
         choice = TissueChoice(configs.friction, configs.cutting, [candidates[index]])
-        choice.choose(papers, [run.cutting])
+        choice.score(papers, [run.cutting])
         done += 1
         if progress is not None:
             progress(done, total)
