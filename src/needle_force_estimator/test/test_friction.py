@@ -13,9 +13,9 @@ from scipy.integrate import quad, solve_ivp
 from needle_common.param_files import config_dir, load_parameter_file
 from needle_common.params import ConfigError, check_unknown
 from needle_force_estimator.core import friction as fr
-from needle_force_estimator.core.contact import ContactTracker
 from needle_force_estimator.core.friction import (
     MIN_CONTACT_LENGTH,
+    ContactTracker,
     FrictionModel,
     beta_iii_a,
     beta_iii_b,

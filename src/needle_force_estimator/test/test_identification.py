@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from needle_force_estimator import identify as ident
-from needle_force_estimator.core.contact import ContactTracker
+from needle_force_estimator.core.friction import ContactTracker
 from needle_force_estimator.core.friction_config import FrictionConfig
 from needle_force_estimator.core.observer_config import ObserverConfig
 

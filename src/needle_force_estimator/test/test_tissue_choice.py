@@ -22,9 +22,12 @@ import pytest
 from needle_force_estimator.core.cutting_batch import CuttingSeries
 from needle_force_estimator.core.cutting_config import CuttingConfig, CuttingOutput, Phase
 from needle_force_estimator.core.friction_config import FrictionConfig
-from needle_force_estimator.core.pipeline import (
+from needle_force_estimator.core.tissue_choice import (
+    AVERAGE,
     TissueChoice,
     in_contact,
+    mean_friction,
+    model_weights,
     tip_bound_excess,
     tip_free,
 )
@@ -67,20 +70,40 @@ def _two(friction: FrictionConfig) -> TissueChoice:
 
 def _per_sample(choice: TissueChoice, papers: CuttingSeries,
                 candidates: list[CuttingSeries]) -> np.ndarray:
+    """The choice per sample (:meth:`TissueChoice.update`); what it served checked against
+    :func:`merge_choice` of the choice over arrays (the mean's weights to rounding)."""
     chosen = []
+    served = np.full((2, papers.valid.size), np.nan)
     for i in range(papers.valid.size):
         if papers.valid[i]:  # the live stage only sees produced outputs
             output = CuttingOutput(*(column[i].item() for column in papers[:11]))
             out = choice.update(output, bool(papers.estimate_stale[i]),
                                 [float(c.friction_force[i]) for c in candidates])
-            if choice.still and candidates[choice.chosen].friction_force[i] != 0.0:
-                served = candidates[choice.chosen]
-                assert (out.friction_force, out.cutting_force) == (
-                    served.friction_force[i], served.cutting_force[i])
-            elif not choice.still:
+            served[:, i] = out.friction_force, out.cutting_force
+            if choice.chosen == -1:
                 assert out is output
         chosen.append(choice.chosen)
+    arrays = TissueChoice(choice._friction, CUTTING, choice.candidates)
+    merged = merge_choice(papers, candidates, arrays.choose(papers, candidates), arrays.averaged)
+    valid = papers.valid
+    np.testing.assert_allclose(served[:, valid], np.array(
+        [merged.friction_force[valid], merged.cutting_force[valid]]), rtol=1e-12, atol=1e-15)
     return np.array(chosen)
+
+
+def test_the_mean_weighs_each_model_by_its_evidence() -> None:
+    # S**(-n/2), normalised; the rank scales the candidates' sums; even before any sample
+    rank = np.array([0.9, 1.0])
+    np.testing.assert_allclose(model_weights(1.0, [1.0, 4.0], 0, rank)[:, 0], [1 / 3] * 3)
+    expected = np.array([1.0, 0.9 ** -1, 4.0 ** -1])
+    np.testing.assert_allclose(model_weights(1.0, [1.0, 4.0], 2, rank)[:, 0],
+                               expected / expected.sum())
+    # per column; a zero sum takes it all (shared among the zeros), a large n as good as
+    w = model_weights([1.0, 0.0], [[2.0, 0.0], [3.0, 5.0]], [400, 3], rank)
+    np.testing.assert_allclose(w[:, 0], [1.0, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(w[:, 1], [0.5, 0.5, 0.0], atol=1e-12)
+    np.testing.assert_allclose(mean_friction(w, [1.0, 2.0], [[3.0, 4.0], [5.0, 6.0]]),
+                               [1.0, 3.0])
 
 
 @pytest.mark.parametrize(('papers_rms', 'still_rms', 'expect'),
@@ -98,7 +121,8 @@ def test_the_choice_per_sample_is_the_choice_over_arrays(papers_rms: float, stil
                            [CuttingSeries(*(c[a:a + 317] for c in still))])
              for a in range(0, 2000, 317)]
     np.testing.assert_array_equal(np.concatenate(parts), chosen)
-    merged = merge_choice(papers, [still], chosen)
+    assert (chosen == AVERAGE).sum() > 0  # after backing out, before the samples are in
+    merged = merge_choice(papers, [still], chosen)  # (no weights: not the mean)
     np.testing.assert_array_equal(merged.friction_force,
                                   np.where(chosen == 0, still.friction_force,
                                            papers.friction_force))
@@ -118,7 +142,7 @@ def test_the_choice_among_candidates_takes_the_best() -> None:
     configs = [friction.still_tissue(), *(dataclasses.replace(
         friction, tissue_stiffness=k, tissue_damping=k) for k in (300.0, 3000.0))]
     chosen = TissueChoice(friction, CUTTING, configs).choose(papers, candidates)
-    assert chosen[-1] == 1 and set(np.unique(chosen)) <= {-1, 0, 1, 2}
+    assert chosen[-1] == 1 and set(np.unique(chosen)) <= {AVERAGE, -1, 0, 1, 2}
     np.testing.assert_array_equal(
         _per_sample(TissueChoice(friction, CUTTING, configs), papers, candidates), chosen)
     choice = TissueChoice(friction, CUTTING, configs)
@@ -131,6 +155,17 @@ def test_the_choice_among_candidates_takes_the_best() -> None:
     np.testing.assert_array_equal(merged.cutting_force, np.select(
         [chosen == i for i in range(3)], [c.cutting_force for c in candidates],
         papers.cutting_force))
+    # while the samples are too few, the models' mean weighted by S**(-n/2)
+    chosen = (fresh := TissueChoice(friction, CUTTING, configs)).choose(papers, candidates)
+    window = np.flatnonzero(chosen == AVERAGE)
+    assert window.size and fresh.averaged is not None
+    np.testing.assert_allclose(fresh.averaged[:, window].sum(axis=0), 1.0)
+    averaged = merge_choice(papers, candidates, chosen, fresh.averaged)
+    forces = np.array([papers.friction_force, *(c.friction_force for c in candidates)])
+    np.testing.assert_allclose(averaged.friction_force[window], np.sum(
+        fresh.averaged[:, window] * forces[:, window], axis=0))
+    np.testing.assert_allclose(averaged.cutting_force[window], averaged.interaction_force[window]
+                               - averaged.friction_force[window])
     # the live default: the rigid tissue's and 12 tissue states, a decade apart
     live = TissueChoice(friction, CUTTING).candidates
     assert len(live) == 13 and live[0].tissue_damping == 0.0
@@ -155,8 +190,8 @@ def test_the_choice_waits_for_its_samples_and_leaves_a_worse_model() -> None:
     backed = int(np.argmax(in_contact(papers.valid & still.valid, papers.estimate_stale,
                                       papers.friction_force, still.friction_force)
                            & (papers.tip_depth < papers.max_depth - friction.backing_margin)))
-    assert (chosen[:backed] == 0).all() and chosen[backed] == -1
-    # ... then the papers' until the evidence takes it again: at the 100th sample counted
+    assert (chosen[:backed] == 0).all() and chosen[backed] == AVERAGE
+    # ... then the models' mean until the evidence takes it again: at the 100th sample counted
     taken = backed + int(np.argmax(chosen[backed:] >= 0))
     assert np.cumsum(free | behind)[taken] == 100
     # and left once its squares are no longer below still_tissue_ratio of the papers'
@@ -175,8 +210,16 @@ def test_the_tip_is_free_behind_its_margin_or_through_the_far_face() -> None:
     # each friction sample follows the choice at the last wrench sample stamped before it
     np.testing.assert_array_equal(
         friction_choice(np.array([1.0, 2.0, 3.0]), np.array([-1, 3, -1]),
-                        np.array([0.5, 1.0, 1.5, 2.5, 3.5]), before=2),
+                        np.array([0.5, 1.0, 1.5, 2.5, 3.5]), before=(2, None))[0],
         [2, 2, -1, 3, -1])
+    # and, where the mean serves, the weights of that wrench sample (before: the carried)
+    weights = np.array([[np.nan, 0.2], [np.nan, 0.8]])
+    at, rows = friction_choice(np.array([1.0, 2.0]), np.array([0, AVERAGE]),
+                               np.array([0.5, 1.5, 2.5]), weights,
+                               before=(AVERAGE, np.array([0.6, 0.4])))
+    np.testing.assert_array_equal(at, [AVERAGE, 0, AVERAGE])
+    assert rows is not None
+    np.testing.assert_array_equal(rows[:, [0, 2]], [[0.6, 0.2], [0.4, 0.8]])
 
 
 def test_the_tip_force_bounds() -> None:
@@ -210,10 +253,11 @@ def _rmse(name: str, configs: offline.Configs, *, zero_lag: bool) -> float:
     return accuracy.score(bag, est)['friction']
 
 
-def _papers_after_the_reversal(name: str, configs: offline.Configs) -> None:
+def _papers_after_the_reversal(name: str, configs: offline.Configs) -> float:
     """Causal on a tissue that moves, the rigid tissue's the only candidate (``tissue_search:
-    rigid``): the rigid tissue's model until the needle first backs out, the papers' from there
-    to the end (the evidence never takes the rigid one)."""
+    rigid``): the rigid tissue's model until the needle first backs out, the two models' mean
+    until ``still_tissue_samples`` are counted, the papers' from there to the end (the
+    evidence never takes the rigid one). Returns the papers' friction RMSE [mN], causal."""
     configs = configs._replace(friction=dataclasses.replace(configs.friction,
                                                             tissue_search='rigid'))
     bag = accuracy.read_bag(ROOT / 'bags' / name)
@@ -228,13 +272,25 @@ def _papers_after_the_reversal(name: str, configs: offline.Configs) -> None:
                               < papers.max_depth - configs.friction.backing_margin)))
     assert 0 < backed and rigid.friction_force[:backed].any()
     np.testing.assert_array_equal(chosen.friction_force[:backed], rigid.friction_force[:backed])
-    np.testing.assert_array_equal(chosen.friction_force[backed:], papers.friction_force[backed:])
+    choice = TissueChoice(configs.friction, configs.cutting, candidates=[candidates[0].friction])
+    window = choice.choose(papers, [rigid]) == AVERAGE
+    decided = backed + int(np.argmax(~window[backed:]))
+    assert window[backed] and not window[decided:].any()
+    low, high = (np.minimum(papers.friction_force, rigid.friction_force),
+                 np.maximum(papers.friction_force, rigid.friction_force))
+    assert (low[window] - 1e-12 <= chosen.friction_force[window]).all()
+    assert (chosen.friction_force[window] <= high[window] + 1e-12).all()
+    np.testing.assert_array_equal(chosen.friction_force[decided:],
+                                  papers.friction_force[decided:])
+    return accuracy.rms(np.where(papers.valid, papers.friction_force - bag['friction_force'],
+                                 np.nan))
 
 
 def test_the_rigid_model_serves_until_the_needle_first_backs_out() -> None:
     # advancing at the deepest point, then a hold whose position noise stays within the
-    # margin: the rigid tissue's (no evidence yet); the first sample the margin behind: the
-    # papers'; advancing again later does not bring the rigid one back without evidence
+    # margin: the rigid tissue's (no evidence yet); from the first sample the margin behind:
+    # the models' mean (no sample counted to choose by); advancing again later does not bring
+    # the rigid one back without evidence
     friction = FrictionConfig()
     margin = friction.backing_margin
     depth = np.concatenate((np.linspace(0.01, 0.05, 50), 0.05 - 0.4 * margin * (
@@ -251,7 +307,7 @@ def test_the_rigid_model_serves_until_the_needle_first_backs_out() -> None:
                              np.ones(n, dtype=bool))
     papers, still = run(0.4), run(0.3)
     chosen = _two(friction).choose(papers, [still])
-    np.testing.assert_array_equal(chosen, np.where(np.arange(n) < 100, 0, -1))
+    np.testing.assert_array_equal(chosen, np.where(np.arange(n) < 100, 0, AVERAGE))
     np.testing.assert_array_equal(_per_sample(_two(friction), papers, [still]), chosen)
 
 
@@ -284,9 +340,8 @@ def test_physical_values_alone_find_the_liver_moving() -> None:
     configs = configs._replace(friction=physical, observer=type(configs.observer)())
     assert physical.chooses_tissue
     papers = configs._replace(friction=dataclasses.replace(physical, still_tissue_samples=0))
-    _papers_after_the_reversal('insert_12mm_s', configs)
-    assert _rmse('insert_12mm_s', configs, zero_lag=False) < 0.8 * _rmse(
-        'insert_12mm_s', papers, zero_lag=False)
+    papers_rmse = _papers_after_the_reversal('insert_12mm_s', configs)
+    assert _rmse('insert_12mm_s', configs, zero_lag=False) < 0.8 * papers_rmse
     found = _rmse('insert_12mm_s', configs, zero_lag=True)
     assert found < 1.25 * 21.9 and found < 0.7 * _rmse('insert_12mm_s', papers, zero_lag=True)
 
@@ -294,23 +349,19 @@ def test_physical_values_alone_find_the_liver_moving() -> None:
 def test_physical_values_alone_find_the_firm_tissue() -> None:
     # porcine tissue 20x firmer than the preset's (the needle drags it 0.4 mm): on the steady
     # retraction both models fit alike (tip-free ratio 1.02); at the reversal the papers'
-    # friction turns late and leaves a negative tip force, so the live choice takes the
-    # suite's models (64.1 mN against 118.1, measured); offline the search finds the tissue
-    # state: 18.7 mN (floor 15.5)
+    # friction turns late and the rigid tissue's overshoots; the models' mean serves until the
+    # evidence chooses, then the suite's models: live within 2.5x of the floor (15.5 mN; 28.2
+    # measured, the papers' 118.1); offline the search finds the tissue state: 18.7 mN
     configs = offline.load_configs(ROOT / 'bags' / 'physical_porcine_tissue.yaml')
     assert configs.friction.chooses_tissue
-    papers = configs._replace(friction=dataclasses.replace(configs.friction,
-                                                           still_tissue_samples=0))
-    live = _rmse('insert_porcine_firm', configs, zero_lag=False)
-    assert live < 0.8 * _rmse('insert_porcine_firm', papers, zero_lag=False)
+    assert _rmse('insert_porcine_firm', configs, zero_lag=False) < 2.5 * 15.5
     assert _rmse('insert_porcine_firm', configs, zero_lag=True) < 1.25 * 15.5
     # on the preset's tissue (dragged 8 mm) the rigid tissue's turns early and leaves a tip
     # force that rises as the needle backs out: with the rigid tissue's alone, live the
-    # papers' estimator from the reversal on, bit for bit; with the live grid a tissue state
-    # from the reversal on: 73.5 mN against 127.0, measured (the search offline: 81.2)
-    _papers_after_the_reversal('insert_porcine_tissue', configs)
-    assert _rmse('insert_porcine_tissue', configs, zero_lag=False) < 0.7 * _rmse(
-        'insert_porcine_tissue', papers, zero_lag=False)
+    # papers' estimator once the evidence is in, bit for bit; with the live grid a tissue
+    # state: 64.7 mN against 127.0, measured (the search offline: 81.2)
+    papers_rmse = _papers_after_the_reversal('insert_porcine_tissue', configs)
+    assert _rmse('insert_porcine_tissue', configs, zero_lag=False) < 0.7 * papers_rmse
 
 
 def test_no_rigid_estimate_at_a_stamp_keeps_the_papers_output() -> None:

@@ -303,7 +303,7 @@ class FrictionConfig(ParameterConfig):
 # offline with the zero-lag velocity the whole grid, searched for the one model that fits the
 # recording (offline.whole_bag.search_tissue); live and --causal every other stiffness and
 # time constant of it, run side by side with the papers' model and chosen per sample
-# (pipeline.TissueChoice). tissue_search: rigid tries the rigid tissue's alone, in both.
+# (tissue_choice.TissueChoice). tissue_search: rigid tries the rigid tissue's alone, in both.
 
 #: The tissue states beside the rigid tissue: stiffness k_t [N/m] x time constant c_t / k_t
 #: [s] x engagement, a grid wide enough for the reference tissues (Gellan 300 N/m and 3.3 s,

@@ -3,7 +3,7 @@
 The joint positions go through the observer core (:func:`~..core.observer.run`, as the offline
 path of ``process_bag`` does); at every wrench sample a recording holds the needle velocity
 ``v_f``, the slow-observer velocity ``v_s``, the acceleration estimate ``a``, the contact length
-from the friction config's contact geometry (:class:`~..core.contact.ContactTracker`) and the
+from the friction config's contact geometry (:class:`~..core.friction.ContactTracker`) and the
 measured friction ``F_int = force.z - m*a`` (math.md, Conventions). The masks say which samples
 are scored (the tip clear of fresh tissue), the cycles which samples make each stroke.
 """
@@ -19,7 +19,7 @@ import numpy.typing as npt
 from needle_common.arrays import BoolArray, FloatArray
 
 from ..core import friction, observer
-from ..core.contact import ContactTracker
+from ..core.friction import ContactTracker
 from ..core.friction_config import FrictionConfig
 from ..core.observer_config import ObserverConfig
 

@@ -27,11 +27,10 @@ import numpy as np
 import numpy.typing as npt
 
 from ..core import cutting_batch
-from ..core.contact import ContactTracker
 from ..core.cutting import CuttingEstimator
 from ..core.cutting_batch import CuttingSeries
 from ..core.cutting_config import drop_saturated
-from ..core.friction import FrictionModel
+from ..core.friction import ContactTracker, FrictionModel
 from ..core.friction_config import FrictionRun
 from ..core.observer import VelocityObserver
 from ..core.observer_config import ObserverRun

@@ -4,7 +4,7 @@
 them per model on the same pieces with the causal velocity: the papers' friction model and
 each live candidate (the rigid tissue's and the live tissue states,
 :func:`~..core.friction_config.tissue_candidates`); each wrench piece comes out with the model
-the :class:`~..core.pipeline.TissueChoice` chose per sample, as `offline.estimate` merges its
+the :class:`~..core.tissue_choice.TissueChoice` chose per sample, as `offline.estimate` merges its
 runs with the causal velocity. A friction sample follows the choice after the
 last wrench sample stamped before it, so joint samples are held until the wrench samples before
 them are decided (at most the wrench stream's lag behind the joints plus ``max_wait``).
@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from ..core.pipeline import TissueChoice
+from ..core.tissue_choice import TissueChoice
 from .stream import (
     JointPiece,
     NotStreamableError,
@@ -56,6 +56,10 @@ class ChoosingStream:
         self._wrench_t = np.empty(0)  # stamps of the wrench samples given, not yet decided
         self._decided_t = -np.inf  # stamp of the last decided wrench sample
         self._decided: tuple[np.ndarray, np.ndarray] = (np.empty(0), np.empty(0, dtype=np.int64))
+        # the models' weights at those wrench samples (None: none had the mean), and the
+        # choice and weights before them
+        self._decided_weights: np.ndarray | None = None
+        self._before: tuple[int, np.ndarray | None] = (0, None)
         self._ended = False
         self._counts = (0, 0)  # wrench samples with one of the suite's models, all
 
@@ -112,9 +116,31 @@ class ChoosingStream:
             self._decided_t = float(stamps[-1])
         # the decided wrench samples a held friction sample may still need (the last before it)
         keep = max(stamps.size, 1)
-        self._decided = (np.concatenate([self._decided[0], stamps])[-keep - 1:],
-                         np.concatenate([self._decided[1], chosen])[-keep - 1:])
-        return papers._replace(cutting=merge_choice(papers.cutting, candidates, chosen))
+        self._decide_rows(stamps, chosen, self.choice.averaged, keep + 1)
+        return papers._replace(cutting=merge_choice(papers.cutting, candidates, chosen,
+                                                    self.choice.averaged))
+
+    def _decide_rows(self, stamps: np.ndarray, chosen: np.ndarray,
+                     weights: np.ndarray | None, keep: int) -> None:
+        """Keep the last ``keep`` decided wrench samples (stamps, choice, weights)."""
+        models = len(self._candidates) + 1
+        old_t, old_chosen = self._decided
+        old_w = self._decided_weights
+        if old_w is None and weights is None:
+            all_w = None
+        else:
+            all_w = np.concatenate([
+                old_w if old_w is not None else np.full((models, old_t.size), np.nan),
+                weights if weights is not None else np.full((models, stamps.size), np.nan)],
+                axis=1)
+        all_t = np.concatenate([old_t, stamps])
+        all_chosen = np.concatenate([old_chosen, chosen])
+        drop = max(all_t.size - keep, 0)
+        if drop:
+            self._before = (int(all_chosen[drop - 1]),
+                            all_w[:, drop - 1].copy() if all_w is not None else None)
+        self._decided = (all_t[drop:], all_chosen[drop:])
+        self._decided_weights = all_w[:, drop:] if all_w is not None else None
 
     def _hold(self, pieces: list[JointPiece]) -> None:
         if any(p.count != pieces[0].count for p in pieces):
@@ -139,9 +165,10 @@ class ChoosingStream:
         papers_out = split[0][0]
         accepted = stamps[:count][papers_out.joint_valid]
         wrench_t, chosen = self._decided
-        at = friction_choice(wrench_t, chosen, accepted)
+        at, weights = friction_choice(wrench_t, chosen, accepted, self._decided_weights,
+                                      self._before)
         return papers_out._replace(friction=merge_friction(
-            papers_out.friction, [out.friction for out, _ in split[1:]], at))
+            papers_out.friction, [out.friction for out, _ in split[1:]], at, weights))
 
 
 class RecordingGather:

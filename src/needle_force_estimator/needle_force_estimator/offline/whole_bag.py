@@ -29,9 +29,9 @@ from needle_common.param_files import stage_parameters
 from needle_common.params import ParameterConfig
 
 from ..core import cutting, cutting_batch, cutting_kernel, friction, friction_kernels, observer
-from ..core.contact import ContactTracker
 from ..core.cutting_batch import CuttingSeries
 from ..core.cutting_config import CuttingConfig, drop_saturated
+from ..core.friction import ContactTracker
 from ..core.friction_config import (
     SEARCH_PARSIMONY,
     FrictionConfig,
@@ -40,7 +40,8 @@ from ..core.friction_config import (
     tissue_name,
 )
 from ..core.observer_config import ObserverConfig
-from ..core.pipeline import EstimatorPipeline, TissueChoice
+from ..core.pipeline import EstimatorPipeline
+from ..core.tissue_choice import AVERAGE, TissueChoice, mean_friction
 
 #: metadata.yaml custom_data key: which friction model the tissue choice took (no tissue state
 #: known), and on what evidence.
@@ -215,7 +216,7 @@ def _choose_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
     With the zero-lag velocity the model the whole recording's evidence fits best
     (:func:`search_tissue`); with the causal one a run with the papers' model and one with each
     live candidate (the rigid tissue's, the live tissue states), merged per sample by the
-    :class:`~.pipeline.TissueChoice` as the live pipeline makes it.
+    :class:`~..core.tissue_choice.TissueChoice` as the live pipeline makes it.
     """
     if zero_lag:
         found = search_tissue(configs, t_joint, q_joint, t_wrench, force_z)[2]
@@ -234,41 +235,74 @@ def _choose_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
     choice = TissueChoice(configs.friction, configs.cutting)
     chosen = choice.choose(papers.cutting, cuttings)
     stamps = t_joint[papers.joint_valid]
-    at_friction = friction_choice(t_wrench, chosen, stamps)
     return papers._replace(
-        friction=merge_friction(papers.friction, frictions, at_friction),
-        cutting=merge_choice(papers.cutting, cuttings, chosen),
+        friction=merge_friction(papers.friction, frictions,
+                                *friction_choice(t_wrench, chosen, stamps, choice.averaged)),
+        cutting=merge_choice(papers.cutting, cuttings, chosen, choice.averaged),
         tissue_choice=causal_line(float(np.mean(chosen >= 0)) if chosen.size else 0.0,
                                   choice))
 
 
 def merge_choice(papers: CuttingSeries, candidates: Sequence[CuttingSeries],
-                 chosen: npt.NDArray[np.int64]) -> CuttingSeries:
-    """The cutting outputs of the chosen model per wrench sample (-1: the papers')."""
+                 chosen: npt.NDArray[np.int64],
+                 weights: FloatArray | None = None) -> CuttingSeries:
+    """The cutting outputs of the chosen model per wrench sample (-1: the papers').
+
+    Where the mean serves (:data:`~..core.tissue_choice.AVERAGE`; ``weights``: the models'
+    weights per sample, :attr:`TissueChoice.averaged`) the friction is the models' mean and
+    the tip force the interaction force less it; the rest is the papers'.
+    """
     columns: list[Any] = []
     for j, column in enumerate(papers):
         merged = np.asarray(column)
         for i, candidate in enumerate(candidates):
             merged = np.where(chosen == i, np.asarray(candidate[j]), merged)
         columns.append(merged)
-    return CuttingSeries(*columns)
+    merged_series = CuttingSeries(*columns)
+    average = chosen == AVERAGE
+    if weights is None or not average.any():
+        return merged_series
+    mean = mean_friction(weights[:, average], papers.friction_force[average],
+                         [c.friction_force[average] for c in candidates])
+    friction_force = merged_series.friction_force.copy()
+    cutting_force = merged_series.cutting_force.copy()
+    friction_force[average] = mean
+    cutting_force[average] = merged_series.interaction_force[average] - mean
+    return merged_series._replace(friction_force=friction_force, cutting_force=cutting_force)
 
 
 def friction_choice(wrench_stamps: FloatArray, chosen: npt.NDArray[np.int64],
-                    friction_stamps: FloatArray, before: int = 0) -> npt.NDArray[np.int64]:
+                    friction_stamps: FloatArray, weights: FloatArray | None = None,
+                    before: tuple[int, FloatArray | None] = (0, None)
+                    ) -> tuple[npt.NDArray[np.int64], FloatArray | None]:
     """Per friction sample: the choice after the last wrench sample stamped before it.
 
     (As the live pipeline publishes it: a friction sample goes out before the wrench samples
-    its estimate completes.) ``before``: the choice carried in from earlier pieces (at the
-    start, the rigid tissue's: candidate 0).
+    its estimate completes.) With the choice's weights per wrench sample (``weights``, for
+    the mean) also theirs per friction sample. ``before``: the choice and its weights carried
+    in from earlier pieces (at the start, the rigid tissue's: candidate 0).
     """
     index = np.searchsorted(wrench_stamps, friction_stamps, side='left') - 1
-    return np.where(index >= 0, chosen[np.maximum(index, 0)] if chosen.size else before, before)
+    first = index < 0
+    at = np.maximum(index, 0)
+    out = np.where(first, before[0], chosen[at] if chosen.size else before[0])
+    if not (out == AVERAGE).any():
+        return out, None
+    rows = weights[:, at] if weights is not None and chosen.size \
+        else np.full((0 if before[1] is None else before[1].size, out.size), np.nan)
+    if before[1] is not None:
+        rows = np.where(first, before[1][:, None], rows)
+    return out, rows
 
 
 def merge_friction(papers: FrictionRun, candidates: Sequence[FrictionRun],
-                   chosen: npt.NDArray[np.int64]) -> FrictionRun:
-    """The friction outputs of the chosen model per sample (where both produced one)."""
+                   chosen: npt.NDArray[np.int64],
+                   weights: FloatArray | None = None) -> FrictionRun:
+    """The friction outputs of the chosen model per sample (where both produced one).
+
+    Where the mean serves (``weights`` as :func:`friction_choice` gives them) the force is
+    the models' mean; the rest is the papers'.
+    """
     columns: list[Any] = []
     for j, column in enumerate(papers):
         merged = column
@@ -277,13 +311,21 @@ def merge_friction(papers: FrictionRun, candidates: Sequence[FrictionRun],
                 merged = np.where((chosen == i) & papers.valid & candidate.valid,
                                   candidate[j], merged)
         columns.append(merged)
-    return FrictionRun(*columns)
+    run = FrictionRun(*columns)
+    average = (chosen == AVERAGE) & papers.valid
+    for candidate in candidates:
+        average &= candidate.valid
+    if weights is None or not average.any():
+        return run
+    force = run.force.copy()
+    force[average] = mean_friction(weights[:, average], papers.force[average],
+                                   [c.force[average] for c in candidates])
+    return run._replace(force=force)
 
 
 def causal_line(share: float, choice: TissueChoice) -> str:
     """What the causal tissue choice took, for the output's metadata."""
-    at_end = "the papers' model" if choice.chosen < 0 else tissue_name(
-        choice.candidates[choice.chosen])
+    at_end = choice.serving
     return (f"causal, per sample: the suite's models on {share:.0%} of the wrench samples, "
             f'at the end {at_end} ({choice.summary()})')
 
@@ -320,12 +362,12 @@ def search_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
     """The zero-lag tissue choice: the model the whole recording's evidence fits best.
 
     Each candidate (:func:`tissue_candidates`) runs over the recording with the zero-lag
-    velocity and is scored against the papers' model by a :class:`~.pipeline.TissueChoice`
-    (its tip force where the tip is free, its excess over the tip's bounds behind the deepest
-    point): first on thinned joint samples, then the best of those and the rigid tissue's on
-    all of them (:data:`SEARCH_STRIDE`, :data:`SEARCH_VERIFIED`). The candidate with the
-    smallest sum of squares is taken if it passes
-    :attr:`~.pipeline.TissueChoice.whole_recording` (enough samples, below
+    velocity and is scored against the papers' model by a
+    :class:`~..core.tissue_choice.TissueChoice` (its tip force where the tip is free, its
+    excess over the tip's bounds behind the deepest point): first on thinned joint samples,
+    then the best of those and the rigid tissue's on all of them (:data:`SEARCH_STRIDE`,
+    :data:`SEARCH_VERIFIED`). The candidate with the smallest sum of squares is taken if it
+    passes :attr:`~..core.tissue_choice.TissueChoice.whole_recording` (enough samples, below
     ``still_tissue_ratio`` of the papers'), the rigid tissue's unless a tissue state fits
     better by :data:`SEARCH_PARSIMONY`; else the papers' model. ``progress(done, total)``
     after each run.

@@ -35,9 +35,9 @@ from needle_common.ros_support import (
 from needle_msgs.msg import FrictionEstimate, VelocityEstimate
 
 from ..core.cutting_config import CuttingConfig
-from ..core.friction_config import FrictionConfig, tissue_name
+from ..core.friction_config import FrictionConfig
 from ..core.observer_config import ObserverConfig
-from ..core.pipeline import CuttingResult, EstimatorPipeline, TissueChoice
+from ..core.pipeline import CuttingResult, EstimatorPipeline
 from ..offline.whole_bag import STAGES, stage_names
 from . import cutting_node, friction_node
 from .conversions import JointStateReader, friction_cdr, velocity_cdr
@@ -139,7 +139,7 @@ class NeedlePipelineNode(EstimatorNode):
         values.update(self.cutting.status())
         choice = self.pipeline.choice
         if choice is not None:
-            values['tissue choice'] = f'{serving(choice)}: {choice.summary()}'
+            values['tissue choice'] = f'{choice.serving}: {choice.summary()}'
         return values
 
     def _on_joint_state(self, data: bytes) -> None:
@@ -183,17 +183,11 @@ class NeedlePipelineNode(EstimatorNode):
         before = (choice.backed, choice.chosen) if choice is not None else None
         results = run()
         if choice is not None and (choice.backed, choice.chosen) != before:
-            model = serving(choice)
+            model = choice.serving
             stamp = next((r.stamp for r in reversed(results) if r.output is not None), 0.0)
             self.get_logger().info(f'tissue choice: {model} from {stamp:.3f} s '
                                    f'({choice.summary()})')
         return results
-
-
-def serving(choice: TissueChoice) -> str:
-    """The model the tissue choice serves now, in words."""
-    return "the papers' model" if choice.chosen < 0 else tissue_name(
-        choice.candidates[choice.chosen])
 
 
 def help_text() -> str:
