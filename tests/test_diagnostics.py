@@ -111,10 +111,12 @@ def test_pipeline_recovers_from_an_observer_restart(ros: RosContext) -> None:
         assert ros.spin_until(lambda: all(node.count_publishers(f'/needle/{topic}') >= 1
                                           for topic in ('velocity', 'friction',
                                                         'cutting_force')), 60.0)
-        # a slow, deep insertion: long enough for the restart to happen while cutting
+        # a slow, deep insertion: long enough for the restart to happen while cutting (no
+        # retraction: nothing after the cutting is scored)
         sim = RosProcess('needle_robot_sim', 'robot_sim', ros_args=[
             *SIM_TIME, '-p', 'preset:=porcine_tissue', '-p', 'profile.depth:=0.1',
             '-p', 'profile.speed:=0.005', '-p', 'profile.hold_time:=0.5',
+            '-p', 'profile.retract:=false',
             '-p', 'real_time_factor:=1.0', '-p', 'wait_for_subscribers:=1',
             '-p', 'start_delay:=0.5'])
         procs['robot_sim'] = sim

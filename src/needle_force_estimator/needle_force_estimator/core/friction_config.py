@@ -170,10 +170,12 @@ class FrictionConfig(ParameterConfig):
                                       'evidence (in contact with the tip free: tip_free_margin '
                                       'behind the deepest point or through the far face; or '
                                       'the tip behind the deepest point, its force bounded) '
-                                      "after which needle_pipeline and process_bag take the "
-                                      "rigid-tissue model (the suite's) when it fits them "
-                                      "better than the papers' (still_tissue_ratio); 0 = never "
-                                      "(the papers' estimator throughout).", low=0)
+                                      "after which needle_pipeline and process_bag choose the "
+                                      "suite's model that fits them best when it fits them "
+                                      "better than the papers' (still_tissue_ratio; before, "
+                                      "once the needle backed out, the models' mean weighted "
+                                      "by the evidence); 0 = never (the papers' estimator "
+                                      "throughout).", low=0)
     tip_free_margin: float = param(0.01, 'm', 'For that choice the tip counts as free (the '
                                    'force all friction) this far behind the deepest point it '
                                    'reached: its tip zone lets go and the dragged tissue '
@@ -264,10 +266,12 @@ class FrictionConfig(ParameterConfig):
             states = ("the rigid-tissue model and 12 tissue states" if self.tissue_search
                       == 'grid' else 'the rigid-tissue model')
             choice = ("the friction runs the rigid-tissue model until the needle first "
-                      "backs out (backing_margin), then the papers' estimator (001's slow "
-                      f'velocity, velocity-driven bristles), or, once {self.still_tissue_samples} '
-                      f'samples of evidence are in, the one of {states} that fits them best '
-                      "if it fits them clearly better than the papers' "
+                      "backs out (backing_margin), then the mean of the papers' estimator "
+                      "(001's slow velocity, velocity-driven bristles) and "
+                      f'{states}, each weighted by its evidence, and once '
+                      f'{self.still_tissue_samples} samples of evidence are in, the one of '
+                      "them that fits them best if it fits them clearly better than the papers' "
+                      "(else the papers') "
                       '(needle_pipeline and process_bag --causal, which see the wrench; '
                       'friction_estimator alone keeps the papers\'); process_bag with the '
                       'zero-lag velocity takes the model that fits the whole recording best '
