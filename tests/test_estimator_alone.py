@@ -1,8 +1,10 @@
 """A workspace without the simulator: the estimator runs on needle_msgs and needle_common alone.
 
-Built with colcon into a temporary install space (nothing of needle_robot_sim on any path), it
-runs ``process_bag`` on a reference bag and ``needle_pipeline``, which starts, answers ``--help``
-and stops cleanly on SIGINT.
+needle_common and needle_force_estimator built with colcon into a temporary install space over
+an underlay that holds needle_msgs alone (the suite's own install of it: its message
+generation is the slow part of a build, and it is not what is tested); nothing of
+needle_robot_sim on any path. It runs ``process_bag`` on a reference bag and
+``needle_pipeline``, which starts, answers ``--help`` and stops cleanly on SIGINT.
 """
 
 from __future__ import annotations
@@ -27,16 +29,24 @@ def estimator_only(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
     work = tmp_path_factory.mktemp('alone')
     src = work / 'src'
     src.mkdir()
-    for package in ('needle_msgs', 'needle_common', 'needle_force_estimator'):
+    for package in ('needle_common', 'needle_force_estimator'):
         shutil.copytree(ROOT / 'src' / package, src / package,
                         ignore=shutil.ignore_patterns('__pycache__', '*.nbi', '*.nbc'))
     installed = str(ROOT / 'install')
+    # the underlay: a folder of its own (in the suite's install colcon would chain it all)
+    messages = work / 'underlay' / 'needle_msgs'
+    messages.parent.mkdir()
+    messages.symlink_to(ROOT / 'install' / 'needle_msgs', target_is_directory=True)
     env = {key: os.pathsep.join(entry for entry in value.split(os.pathsep)
                                 if installed not in entry and 'needle_robot_sim' not in entry)
            for key, value in os.environ.items()}
-    env['AMENT_PREFIX_PATH'] = str(VENV)
+    env['LD_LIBRARY_PATH'] = os.pathsep.join(
+        [str(messages / 'lib'), *filter(None, [env.get('LD_LIBRARY_PATH')])])
+    env['AMENT_PREFIX_PATH'] = os.pathsep.join((str(messages), str(VENV)))
+    env['CMAKE_PREFIX_PATH'] = str(messages)
     env.pop('COLCON_PREFIX_PATH', None)
-    env.pop('PYTHONPATH', None)
+    env['PYTHONPATH'] = str(messages / 'lib' / f'python{sys.version_info.major}.'
+                            f'{sys.version_info.minor}' / 'site-packages')
     build = subprocess.run(
         ['colcon', 'build', '--base-paths', 'src', '--event-handlers', 'console_cohesion-',
          '--cmake-args', '-DBUILD_TESTING=OFF'],
@@ -47,6 +57,7 @@ def estimator_only(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
                           check=True).stdout.decode()
     shell = dict(item.split('=', 1) for item in dump.split('\0') if '=' in item)
     assert 'needle_robot_sim' not in shell.get('AMENT_PREFIX_PATH', '')
+    assert installed not in shell.get('PYTHONPATH', '')  # the estimator is this build's
     assert not (work / 'install' / 'needle_robot_sim').exists()
     shell['CI'] = '1'
     return shell
