@@ -147,7 +147,13 @@ def rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Rig]:
             assert ros.spin_until(lambda: len(rig.truth) > 100 and rig.reference
                                   and rig.diagnostics, 90.0), (
                 procs[-1].output()[-2000:])
-            yield rig
+            try:
+                yield rig
+            finally:
+                # else its node stays on the graph for the rest of the run (a later test's
+                # `ros2 topic list` found its /needle/insert/_action topics and returned
+                # before the node that test had started was discovered)
+                rig.client.destroy()
     finally:
         for proc in reversed(procs):
             proc.stop()
@@ -195,7 +201,9 @@ def test_cancel_stops_the_needle(rig: Rig) -> None:
     start = rig.position()
     handle = rig.send_goal(Insert.Goal(speed=0.01, depth=0.05))
     assert handle.accepted, rig.procs[2].output()[-1000:]
-    assert rig.ros.spin_until(lambda: rig.position() > start + 0.002, 10.0), (
+    # (a liveness bound: with one core busy the needle once had not moved 2 mm in 10 s,
+    # the controller running the goal throughout)
+    assert rig.ros.spin_until(lambda: rig.position() > start + 0.002, 30.0), (
         rig.position() - start, [m.event for m in rig.status], rig.procs[2].output()[-3000:],
         rig.procs[3].output()[-2000:])
     cancel = handle.cancel_goal_async()
@@ -215,7 +223,7 @@ def test_a_new_goal_preempts_the_running_one(rig: Rig) -> None:
     start = rig.position()
     first = rig.send_goal(Insert.Goal(speed=0.01, depth=0.05))
     assert first.accepted
-    assert rig.ros.spin_until(lambda: rig.position() > start + 0.001, 10.0)
+    assert rig.ros.spin_until(lambda: rig.position() > start + 0.001, 30.0)
     second = rig.send_goal(Insert.Goal(speed=0.005, timeout=0.3))
     assert second.accepted
     preempted = rig.result(first)
