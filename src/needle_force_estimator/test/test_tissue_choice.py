@@ -112,7 +112,7 @@ def test_the_choice_per_sample_is_the_choice_over_arrays(papers_rms: float, stil
                                                           expect: bool) -> None:
     friction = FrictionConfig()
     papers, still = _runs(3, 2000, papers_rms, still_rms)
-    chosen = _two(friction).choose(papers, [still])
+    chosen = (two := _two(friction)).choose(papers, [still])
     np.testing.assert_array_equal(_per_sample(_two(friction), papers, [still]), chosen)
     assert chosen[-1] == (0 if expect else -1)  # a tenth of the residual: taken; else not
     # in pieces, the state carried on: the same choice
@@ -122,10 +122,13 @@ def test_the_choice_per_sample_is_the_choice_over_arrays(papers_rms: float, stil
              for a in range(0, 2000, 317)]
     np.testing.assert_array_equal(np.concatenate(parts), chosen)
     assert (chosen == AVERAGE).sum() > 0  # after backing out, before the samples are in
-    merged = merge_choice(papers, [still], chosen)  # (no weights: not the mean)
-    np.testing.assert_array_equal(merged.friction_force,
+    merged = merge_choice(papers, [still], chosen, two.averaged)
+    kept = chosen != AVERAGE  # (the mean's rows: test_the_choice_among_candidates_...)
+    np.testing.assert_array_equal(merged.friction_force[kept],
                                   np.where(chosen == 0, still.friction_force,
-                                           papers.friction_force))
+                                           papers.friction_force)[kept])
+    with pytest.raises(ValueError, match='no weights'):  # the mean's rows need its weights
+        merge_choice(papers, [still], chosen)
     # still_tissue_samples 0: no choice at all (the papers' estimator throughout)
     assert not FrictionConfig(still_tissue_samples=0).chooses_tissue
     assert FrictionConfig().chooses_tissue and not FrictionConfig(
@@ -141,7 +144,7 @@ def test_the_choice_among_candidates_takes_the_best() -> None:
     candidates = [still for _, still in runs]
     configs = [friction.still_tissue(), *(dataclasses.replace(
         friction, tissue_stiffness=k, tissue_damping=k) for k in (300.0, 3000.0))]
-    chosen = TissueChoice(friction, CUTTING, configs).choose(papers, candidates)
+    chosen = (whole := TissueChoice(friction, CUTTING, configs)).choose(papers, candidates)
     assert chosen[-1] == 1 and set(np.unique(chosen)) <= {AVERAGE, -1, 0, 1, 2}
     np.testing.assert_array_equal(
         _per_sample(TissueChoice(friction, CUTTING, configs), papers, candidates), chosen)
@@ -151,10 +154,11 @@ def test_the_choice_among_candidates_takes_the_best() -> None:
              for a in range(0, 3000, 401)]
     np.testing.assert_array_equal(np.concatenate(parts), chosen)
     assert 'tissue_stiffness: 300,' in choice.summary()
-    merged = merge_choice(papers, candidates, chosen)
-    np.testing.assert_array_equal(merged.cutting_force, np.select(
+    merged = merge_choice(papers, candidates, chosen, whole.averaged)
+    kept = chosen != AVERAGE
+    np.testing.assert_array_equal(merged.cutting_force[kept], np.select(
         [chosen == i for i in range(3)], [c.cutting_force for c in candidates],
-        papers.cutting_force))
+        papers.cutting_force)[kept])
     # while the samples are too few, the models' mean weighted by S**(-n/2)
     chosen = (fresh := TissueChoice(friction, CUTTING, configs)).choose(papers, candidates)
     window = np.flatnonzero(chosen == AVERAGE)

@@ -89,8 +89,10 @@ class FrictionStage:
                                                velocity.position)
                                   for model in self.candidates]
         outputs = self.candidate_outputs
-        forces = [o.force for o in outputs if o is not None]
-        if self.chosen == AVERAGE and output is not None and len(forces) == len(outputs):
+        if self.chosen == AVERAGE:
+            forces = [o.force for o in outputs if o is not None]
+            if output is None or len(forces) < len(outputs):
+                return output
             return output._replace(force=float(mean_friction(
                 self.weights[:, None], output.force, forces)[0]))
         chosen = outputs[self.chosen] if self.chosen >= 0 else None

@@ -291,7 +291,10 @@ class TissueChoice:
         self.squares = self.squares + errors * errors
 
     def _decide(self, current: int) -> int:
-        """The evidence's choice (-1: the papers'), ``current`` serving: the class's rule."""
+        """The evidence's choice (-1: the papers'; AVERAGE: too few samples): the class's rule.
+
+        ``current``: the one serving.
+        """
         if self.samples < self._friction.still_tissue_samples:
             return AVERAGE
         ranked = self.squares * self._rank

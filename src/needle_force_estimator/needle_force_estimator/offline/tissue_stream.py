@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from ..core.tissue_choice import TissueChoice
+from ..core.tissue_choice import AVERAGE, TissueChoice
 from .stream import (
     JointPiece,
     NotStreamableError,
@@ -56,10 +56,9 @@ class ChoosingStream:
         self._wrench_t = np.empty(0)  # stamps of the wrench samples given, not yet decided
         self._decided_t = -np.inf  # stamp of the last decided wrench sample
         self._decided: tuple[np.ndarray, np.ndarray] = (np.empty(0), np.empty(0, dtype=np.int64))
-        # the models' weights at those wrench samples (None: none had the mean), and the
-        # choice and weights before them
+        # the models' weights at those wrench samples (None: none had the mean)
         self._decided_weights: np.ndarray | None = None
-        self._before: tuple[int, np.ndarray | None] = (0, None)
+        self._released_t = -np.inf  # stamp of the last joint sample released
         self._ended = False
         self._counts = (0, 0)  # wrench samples with one of the suite's models, all
 
@@ -114,33 +113,18 @@ class ChoosingStream:
         stamps, self._wrench_t = self._wrench_t[:papers.count], self._wrench_t[papers.count:]
         if stamps.size:
             self._decided_t = float(stamps[-1])
-        # the decided wrench samples a held friction sample may still need (the last before it)
-        keep = max(stamps.size, 1)
-        self._decide_rows(stamps, chosen, self.choice.averaged, keep + 1)
-        return papers._replace(cutting=merge_choice(papers.cutting, candidates, chosen,
-                                                    self.choice.averaged))
-
-    def _decide_rows(self, stamps: np.ndarray, chosen: np.ndarray,
-                     weights: np.ndarray | None, keep: int) -> None:
-        """Keep the last ``keep`` decided wrench samples (stamps, choice, weights)."""
-        models = len(self._candidates) + 1
+        # the decided wrench samples the held friction samples may still need
+        weights = self.choice.averaged
         old_t, old_chosen = self._decided
-        old_w = self._decided_weights
-        if old_w is None and weights is None:
-            all_w = None
-        else:
-            all_w = np.concatenate([
-                old_w if old_w is not None else np.full((models, old_t.size), np.nan),
-                weights if weights is not None else np.full((models, stamps.size), np.nan)],
+        if weights is not None or self._decided_weights is not None:
+            self._decided_weights = np.concatenate(
+                [w if w is not None else np.full((len(self._all), n), np.nan)
+                 for w, n in ((self._decided_weights, old_t.size), (weights, stamps.size))],
                 axis=1)
-        all_t = np.concatenate([old_t, stamps])
-        all_chosen = np.concatenate([old_chosen, chosen])
-        drop = max(all_t.size - keep, 0)
-        if drop:
-            self._before = (int(all_chosen[drop - 1]),
-                            all_w[:, drop - 1].copy() if all_w is not None else None)
-        self._decided = (all_t[drop:], all_chosen[drop:])
-        self._decided_weights = all_w[:, drop:] if all_w is not None else None
+        self._decided = (np.concatenate([old_t, stamps]), np.concatenate([old_chosen, chosen]))
+        self._trim_decided()
+        return papers._replace(cutting=merge_choice(papers.cutting, candidates, chosen,
+                                                    weights))
 
     def _hold(self, pieces: list[JointPiece]) -> None:
         if any(p.count != pieces[0].count for p in pieces):
@@ -165,10 +149,25 @@ class ChoosingStream:
         papers_out = split[0][0]
         accepted = stamps[:count][papers_out.joint_valid]
         wrench_t, chosen = self._decided
-        at, weights = friction_choice(wrench_t, chosen, accepted, self._decided_weights,
-                                      self._before)
+        at, weights = friction_choice(wrench_t, chosen, accepted, self._decided_weights)
+        if count:
+            self._released_t = float(stamps[count - 1])
+            self._trim_decided()
         return papers_out._replace(friction=merge_friction(
             papers_out.friction, [out.friction for out, _ in split[1:]], at, weights))
+
+    def _trim_decided(self) -> None:
+        """Drop the decided wrench samples no later friction sample needs.
+
+        (A friction sample takes the last wrench sample stamped before it, and every later one
+        is stamped after the last released.)
+        """
+        wrench_t, chosen = self._decided
+        done = max(int(np.searchsorted(wrench_t, self._released_t, side='left')) - 1, 0)
+        self._decided = (wrench_t[done:], chosen[done:])
+        if self._decided_weights is not None:
+            self._decided_weights = self._decided_weights[:, done:] \
+                if (chosen[done:] == AVERAGE).any() else None
 
 
 class RecordingGather:

@@ -258,17 +258,25 @@ def merge_choice(papers: CuttingSeries, candidates: Sequence[CuttingSeries],
         for i, candidate in enumerate(candidates):
             merged = np.where(chosen == i, np.asarray(candidate[j]), merged)
         columns.append(merged)
-    merged_series = CuttingSeries(*columns)
+    series = CuttingSeries(*columns)
     average = chosen == AVERAGE
-    if weights is None or not average.any():
-        return merged_series
-    mean = mean_friction(weights[:, average], papers.friction_force[average],
-                         [c.friction_force[average] for c in candidates])
-    friction_force = merged_series.friction_force.copy()
-    cutting_force = merged_series.cutting_force.copy()
-    friction_force[average] = mean
-    cutting_force[average] = merged_series.interaction_force[average] - mean
-    return merged_series._replace(friction_force=friction_force, cutting_force=cutting_force)
+    friction_force = _with_mean(series.friction_force, average, weights,
+                                papers.friction_force, [c.friction_force for c in candidates])
+    return series._replace(friction_force=friction_force, cutting_force=np.where(
+        average, series.interaction_force - friction_force, series.cutting_force))
+
+
+def _with_mean(column: FloatArray, average: npt.NDArray[np.bool_], weights: FloatArray | None,
+               papers: FloatArray, candidates: Sequence[FloatArray]) -> FloatArray:
+    """``column`` with the models' mean (:func:`mean_friction`) at the rows ``average``."""
+    if not average.any():
+        return column
+    if weights is None:
+        raise ValueError('the mean serves at some samples, but no weights were given')
+    out = column.copy()
+    out[average] = mean_friction(weights[:, average], papers[average],
+                                 [c[average] for c in candidates])
+    return out
 
 
 def friction_choice(wrench_stamps: FloatArray, chosen: npt.NDArray[np.int64],
@@ -286,13 +294,14 @@ def friction_choice(wrench_stamps: FloatArray, chosen: npt.NDArray[np.int64],
     first = index < 0
     at = np.maximum(index, 0)
     out = np.where(first, before[0], chosen[at] if chosen.size else before[0])
+    carried = before[1]
     if not (out == AVERAGE).any():
         return out, None
-    rows = weights[:, at] if weights is not None and chosen.size \
-        else np.full((0 if before[1] is None else before[1].size, out.size), np.nan)
-    if before[1] is not None:
-        rows = np.where(first, before[1][:, None], rows)
-    return out, rows
+    if weights is None or not chosen.size:  # (the mean only where it was carried in)
+        assert carried is not None, 'the mean carried in without its weights'
+        return out, np.repeat(carried[:, None], out.size, axis=1)
+    rows = weights[:, at]
+    return out, rows if carried is None else np.where(first, carried[:, None], rows)
 
 
 def merge_friction(papers: FrictionRun, candidates: Sequence[FrictionRun],
@@ -315,12 +324,8 @@ def merge_friction(papers: FrictionRun, candidates: Sequence[FrictionRun],
     average = (chosen == AVERAGE) & papers.valid
     for candidate in candidates:
         average &= candidate.valid
-    if weights is None or not average.any():
-        return run
-    force = run.force.copy()
-    force[average] = mean_friction(weights[:, average], papers.force[average],
-                                   [c.force[average] for c in candidates])
-    return run._replace(force=force)
+    return run._replace(force=_with_mean(run.force, average, weights, papers.force,
+                                         [c.force for c in candidates]))
 
 
 def causal_line(share: float, choice: TissueChoice) -> str:
