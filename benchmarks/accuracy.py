@@ -166,6 +166,13 @@ def score(bag: dict[str, np.ndarray], est: offline.Estimates) -> dict[str, float
             peak = max(peak, float(err.max()))
     out['event peak'] = peak * 1e3
     out['events'] = float(events.size)
+    # the 1-sigma bands: the share of the in-contact samples whose truth lies within 2 sigma
+    contact = cut.valid & (bag['contact_length'] > 0.0)
+    for key, error, std in (('cover fr', cut.friction_force - bag['friction_force'],
+                             cut.friction_force_std),
+                            ('cover tip', tip_error, cut.cutting_force_std)):
+        inside = np.abs(error[contact]) <= 2.0 * std[contact]
+        out[key] = 100.0 * float(np.mean(inside)) if inside.size else float('nan')
     return out
 
 
@@ -325,8 +332,11 @@ def configure(name: str, label: str) -> offline.Configs:
     """The paper, new, new-causal (the live pipeline's velocity) or physical-values-alone
     ("values": the papers' physical values, the suite's defaults) configuration of a bag."""
     file, overrides = BAG_CONFIGS[name]
-    if label == 'values':
+    if label in ('values', 'vcausal'):
         paper = offline.load_configs(CONFIG / file)
+        if label == 'vcausal':  # the physical values with the live pipeline's velocity
+            overrides = {**overrides, 'observer': {**overrides.get('observer', {}),
+                                                   'offline_velocity': 'causal'}}
         physical = {stage: {key: getattr(getattr(paper, stage), key)
                             for key in PHYSICAL.get(stage, ())}
                     for stage in ('observer', 'friction', 'cutting')}
@@ -367,7 +377,8 @@ def row(name: str, label: str, result: dict[str, float], fl: dict[str, float] | 
     """One table line: the errors of a run, the floor beside it."""
     cells = ''.join(f'{result[c]:>11.1f}' for c in COLUMNS)
     floor_cells = f'{fl["friction"]:>10.1f}{fl["tip all"]:>10.1f}' if fl is not None else ''
-    return f'{bag_cell(name)}{label:<7}{cells}{floor_cells}{note}'
+    cover = f'{result.get("cover fr", np.nan):>9.0f}%{result.get("cover tip", np.nan):>8.0f}%'
+    return f'{bag_cell(name)}{label:<7}{cells}{floor_cells}{cover}{note}'
 
 
 RATIO_KEYS = ('friction', 'tip all', 'event peak')
@@ -462,7 +473,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.live:
         return live_main(names)
     header = f'{"bag":<28}{"config":<7}' + ''.join(f'{c.replace("tip ", ""):>11}' for c in COLUMNS)
-    header += f'{"floor fr":>10}{"floor tip":>10}'
+    header += f'{"floor fr":>10}{"floor tip":>10}{"2sd fr":>10}{"2sd tip":>9}'
     print('errors in mN (RMSE; "event peak" = largest tip error within 0.5 s after a reversal '
           'or stop); phases: tip RMSE per truth phase')
     print(header)
@@ -472,7 +483,7 @@ def main(argv: list[str] | None = None) -> int:
         path = Path(name[5:]) if name.startswith('demo:') else ROOT / 'bags' / name
         bag = read_bag(path)
         results = {}
-        for label in ('paper', 'new', 'causal', 'values'):
+        for label in ('paper', 'new', 'causal', 'values', 'vcausal'):
             result, fl = run_config(bag, configure(name, label))
             results[label] = (result, fl)
             print(row(name, label, result, fl), flush=True)

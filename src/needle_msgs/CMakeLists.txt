@@ -13,6 +13,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/CuttingForce.msg"
   "msg/InsertionTruth.msg"
   "msg/InsertionStatus.msg"
+  "msg/TissueEstimate.msg"
   "action/Insert.action"
   DEPENDENCIES std_msgs builtin_interfaces action_msgs
 )

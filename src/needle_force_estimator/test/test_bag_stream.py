@@ -155,7 +155,7 @@ def test_streaming_estimator_equals_offline_estimate(piece, mode):
     t_j, q, t_w, fz = _inputs()
     # (one friction model: the tissue choice streams through tissue_stream, tested there)
     configs = offline.Configs(offline.ObserverConfig(), FrictionConfig(
-        contact_mode=mode, contact_length=0.02, still_tissue_samples=0), offline.CuttingConfig())
+        contact_mode=mode, contact_length=0.02, tissue_search='none'), offline.CuttingConfig())
     whole = offline.estimate(configs, t_j, q, t_w, fz, zero_lag=False)  # it streams causal
     stream = StreamingEstimator(configs)
     vel, cut, entry, done = [], [], [], 0

@@ -188,7 +188,7 @@ def test_output_has_every_cutting_force_message_field() -> None:
     fields = [
         'cutting_force', 'interaction_force', 'inertial_force', 'friction_force', 'phase',
         'tip_depth', 'max_depth', 'puncture_detected', 'puncture_count', 'estimate_age',
-        'estimate_stale',
+        'estimate_stale', 'friction_force_std', 'cutting_force_std',
     ]
     assert list(CuttingOutput._fields) == fields
     assert [p.value for p in Phase] == [0, 1, 2, 3, 4, 5]
@@ -664,7 +664,8 @@ def test_batch_equals_live_per_sample_processing() -> None:
     for i, out in live.items():
         assert out is not None
         for name, value in zip(CuttingOutput._fields, out, strict=True):
-            assert getattr(batch, name)[i] == pytest.approx(value, abs=1e-12, rel=0), (i, name)
+            assert getattr(batch, name)[i] == pytest.approx(value, abs=1e-12, rel=0,
+                                                            nan_ok=True), (i, name)
 
 
 def test_reconfigure_keeps_the_track_and_the_bias() -> None:

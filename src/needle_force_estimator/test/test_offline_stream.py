@@ -171,7 +171,7 @@ def test_the_tissue_choice_streams_as_the_whole_recording(source, zero_lag, piec
                                             kind=ChoosingStream)
     worst = _worst_difference(whole, joints, cuts)
     papers = offline.estimate(configs._replace(friction=dataclasses.replace(
-        configs.friction, still_tissue_samples=0)), t_j, q, t_w, fz, zero_lag=zero_lag)
+        configs.friction, tissue_search='none')), t_j, q, t_w, fz, zero_lag=zero_lag)
     changed = np.mean(whole.cutting.friction_force != papers.cutting.friction_force)
     print(f'{source}: max |stream - whole| {worst:.3g}; rigid tissue taken on '
           f'{changed:.0%} of the wrench samples')
@@ -196,7 +196,9 @@ def test_detected_mode_streams_as_the_per_sample_pipeline(bag, params, zero_lag,
     # the per-sample path does not record the friction model's reset flag
     worst = _worst_difference(whole, joints, cuts, skip=('friction.reset',))
     print(f'{bag} detected, zero_lag={zero_lag}: max |stream - whole| {worst:.3g}')
-    assert worst <= (TOLERANCE if zero_lag else 0.0)
+    # (the per-sample path equal bit for bit but the 1-sigma, whose decaying sums the stream
+    # forms in closed form: equal to rounding)
+    assert worst <= TOLERANCE
 
 
 def test_puncture_stamp_is_the_step_before_the_detection():
@@ -222,7 +224,7 @@ def test_puncture_stamp_is_the_step_before_the_detection():
         force[9] = 9.0  # refused (NaN in a real series): not a step
         return CuttingSeries(nan, force, nan, nan, np.zeros(n, np.uint8), nan, nan,
                              count == 1, count, nan, np.zeros(n, bool), np.zeros(n, np.uint8),
-                             valid)
+                             valid, nan, nan)
 
     assert offline.puncture_stamp(stamps, series(up), 0.05) == pytest.approx(0.040)
     assert offline.puncture_stamp(stamps, series(down), 0.05) == pytest.approx(0.055)

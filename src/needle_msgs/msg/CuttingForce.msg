@@ -47,3 +47,11 @@ float64 estimate_age
 
 # True when no estimate within the allowed age was available (friction/inertia held).
 bool estimate_stale
+
+# 1-sigma of friction_force [N]: the tissue hypotheses' spread plus the model-error floor
+# (0 out of contact).
+float64 friction_force_std
+
+# 1-sigma of cutting_force [N]: friction_force_std with the learnt noise of the interaction
+# force (force.z - m*a) added in quadrature.
+float64 cutting_force_std

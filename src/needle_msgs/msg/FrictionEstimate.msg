@@ -22,3 +22,7 @@ float64 normal_load
 
 # Needle-tissue relative velocity driving the model [m/s].
 float64 relative_velocity
+
+# 1-sigma of force [N]: the tissue hypotheses' spread about their weighted mean plus the
+# model-error floor (model_error_floor); 0 out of contact.
+float64 force_std

@@ -48,6 +48,9 @@ class CuttingSeries(NamedTuple):
         estimate_stale: bool.
         status: :class:`EstimateStatus` of the interpolated estimate (uint8).
         valid: False where the sample was refused (NaN input, missing estimate).
+        friction_force_std: 1-sigma of ``friction_force`` [N] (NaN until the tissue bank,
+            :mod:`.tissue_bank`, has run over the series).
+        cutting_force_std: 1-sigma of ``cutting_force`` [N] (the same).
 
     """
 
@@ -64,6 +67,8 @@ class CuttingSeries(NamedTuple):
     estimate_stale: npt.NDArray[np.bool_]
     status: npt.NDArray[np.uint8]
     valid: npt.NDArray[np.bool_]
+    friction_force_std: FloatArray
+    cutting_force_std: FloatArray
 
 
 class EstimateSeries(NamedTuple):
@@ -135,6 +140,8 @@ def run(config: CuttingConfig, wrench_stamp: npt.ArrayLike, force_z: npt.ArrayLi
         estimate_stale=np.zeros(n, dtype=np.bool_),
         status=np.zeros(n, dtype=np.uint8),
         valid=np.zeros(n, dtype=np.bool_),
+        friction_force_std=np.full(n, np.nan),
+        cutting_force_std=np.full(n, np.nan),
     )
     out.status[:] = at_wrench.status
     batch = core.update_many(t_wrench, f_wrench, at_wrench)

@@ -9,6 +9,8 @@ model and the puncture detector are described in ``docs/models.md`` (Cutting for
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass
 from enum import IntEnum
 from typing import NamedTuple
@@ -133,6 +135,9 @@ class CuttingOutput(NamedTuple):
         puncture_count: Punctures detected since start (or :meth:`CuttingEstimator.reset`).
         estimate_age: Age of the newest estimate used [s] (see :class:`Estimate`).
         estimate_stale: True when the estimate was stale.
+        friction_force_std: 1-sigma of ``friction_force`` [N] (:mod:`.tissue_bank`; NaN until
+            the bank has seen the sample).
+        cutting_force_std: 1-sigma of ``cutting_force`` [N] (the same, with the noise).
 
     """
 
@@ -147,3 +152,5 @@ class CuttingOutput(NamedTuple):
     puncture_count: int
     estimate_age: float
     estimate_stale: bool
+    friction_force_std: float = math.nan
+    cutting_force_std: float = math.nan

@@ -76,7 +76,7 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-from needle_common.arrays import FloatArray
+from needle_common.arrays import BoolArray, FloatArray
 from needle_common.params import ConfigError, check_range
 
 from ..compiled.jit import COMPILED
@@ -438,7 +438,8 @@ class FrictionModel:
         self._last_stamp = stamp
         self._initialized = True
         return FrictionOutput(
-            force, z, load, contact_length if contact_length > 0.0 else 0.0, relative_velocity
+            force, z, load, contact_length if contact_length > 0.0 else 0.0, relative_velocity,
+            self._config.force_std(force)
         )
 
     def _update_displacement(self, stamp: float, velocity: float, contact_length: float,
@@ -462,7 +463,8 @@ class FrictionModel:
         self._initialized = True
         used = w if self._config.velocity_filter > 0.0 else velocity
         return FrictionOutput(
-            force, z, load, contact_length if contact_length > 0.0 else 0.0, used - u
+            force, z, load, contact_length if contact_length > 0.0 else 0.0, used - u,
+            self._config.force_std(force)
         )
 
     def process(
@@ -530,7 +532,13 @@ class FrictionModel:
             relative_velocity=np.where(valid, velocity_array, np.nan),
             reset=flags == RESET,
             valid=valid,
+            force_std=self._force_std(out[:, 0], valid),
         )
+
+    def _force_std(self, force: FloatArray, valid: BoolArray) -> FloatArray:
+        """:meth:`FrictionConfig.force_std` per sample (NaN where refused)."""
+        return np.where(valid, np.where(force != 0.0, self._config.model_error_floor, 0.0),
+                        np.nan)
 
     def _process_displacement(self, stamps: FloatArray, velocity: FloatArray,
                               lengths: FloatArray, positions: FloatArray) -> FrictionRun:
@@ -565,6 +573,7 @@ class FrictionModel:
             relative_velocity=out[:, 3].copy(),
             reset=flags == RESET,
             valid=valid,
+            force_std=self._force_std(out[:, 0], valid),
         )
 
 

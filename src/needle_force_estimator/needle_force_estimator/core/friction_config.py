@@ -48,9 +48,8 @@ BRISTLE_DRIVES = ('auto', 'velocity', 'displacement')
 DAMPING_RATES = ('velocity', 'step')
 #: How much of the tissue body the friction drags: the part along the contact, or all of it.
 TISSUE_ENGAGEMENTS = ('contact', 'whole')
-#: What the zero-lag tissue choice tries beside the papers' model (:attr:`FrictionConfig.
-#: tissue_search`)
-TISSUE_SEARCHES = ('grid', 'rigid')
+#: The tissue bank's hypotheses beside the papers' model (:attr:`FrictionConfig.tissue_search`)
+TISSUE_SEARCHES = ('grid', 'rigid', 'none')
 #: The papers' estimator (001, 002): the bristle state integrates 001's slow-observer velocity,
 #: no encoder velocity, no tissue state. Merged over a config it gives the published model; the
 #: ``paper_*.yaml`` presets carry the same keys.
@@ -139,8 +138,8 @@ class FrictionConfig(ParameterConfig):
     tissue_damping: float = param(-1.0, 'N s/m', 'c_t of that tissue body (identify fits it); '
                                   '0 = rigid tissue (no tissue state); < 0 = not known (the '
                                   "default: bristle_drive 'auto' runs the papers' estimator, "
-                                  "and the pipeline's tissue choice may take the rigid "
-                                  "tissue's: still_tissue_samples).",
+                                  "and the pipeline weighs it against the rigid tissue's and "
+                                  "tissue states: tissue_search).",
                                   low=-1.0, reason='-1 = not known, 0 = rigid tissue')
     displacement_deadband: float = param(-1.0, 'm', 'Width of the play operator on the encoder '
                                          "position that drives the bristles ('displacement'): "
@@ -165,50 +164,29 @@ class FrictionConfig(ParameterConfig):
                                    "tissue_thickness's and scale with the contact length (only "
                                    "the tissue along the shaft is dragged); 'whole': constant "
                                    '(also with tissue_thickness 0).', choices=TISSUE_ENGAGEMENTS)
-    still_tissue_samples: int = param(10, 'samples', 'With no tissue state known '
-                                      '(tissue_damping < 0, bristle_drive auto): samples of '
-                                      'evidence (in contact with the tip free: tip_free_margin '
-                                      'behind the deepest point or through the far face; or '
-                                      'the tip behind the deepest point, its force bounded) '
-                                      "after which needle_pipeline and process_bag choose the "
-                                      "suite's model that fits them best when it fits them "
-                                      "better than the papers' (still_tissue_ratio; before, "
-                                      "once the needle backed out, the models' mean weighted "
-                                      "by the evidence); 0 = never (the papers' estimator "
-                                      "throughout).", low=0)
-    tip_free_margin: float = param(0.01, 'm', 'For that choice the tip counts as free (the '
-                                   'force all friction) this far behind the deepest point it '
-                                   'reached: its tip zone lets go and the dragged tissue '
-                                   'settles within it. Nearer, the tip force is bounded: not '
-                                   'negative, not above its value at the deepest point.',
-                                   low=0.0)
-    still_tissue_ratio: float = param(0.5, '', "The rigid-tissue model is taken while its "
-                                      'sum of squares over the evidence (tip force where the '
-                                      'tip is free, its excess over the bounds elsewhere) is '
-                                      "below this share of the papers' model's, and left "
-                                      'when it is above theirs.', low=0.0, high=1.0,
-                                      low_open=True, high_open=True)
-    backing_margin: float = param(5e-6, 'm', 'For that choice (needle_pipeline, process_bag '
-                                  '--causal) the rigid-tissue model serves until the tip first '
-                                  'lies this far behind the deepest point it reached (the '
-                                  'needle backs out: the reversal, where a tissue that moves '
-                                  'and one that does not part) or the first evidence is in; '
-                                  "from then on the evidence's choice, starting with the "
-                                  "papers'. Before it the papers' velocity-driven bristles "
-                                  'climb to static friction in a hold, the rigid-tissue model '
-                                  'holds the deflection. A few encoder counts, above the '
-                                  'position noise of a hold.', low=0.0)
-
-    tissue_search: str = param('grid', '', 'With no tissue state known, offline with the '
-                               "zero-lag velocity (process_bag's default): 'grid' tries the "
-                               'rigid tissue and 60 tissue states (k_t 100-30000 N/m, c_t/k_t '
-                               '0.03-3 s, either engagement) and takes the one the evidence '
-                               "fits best; 'rigid' only the rigid tissue (7x faster). "
-                               "Live and --causal: 'grid' runs the rigid tissue's and 12 "
-                               'tissue states (k_t 300, 3000, 30000 N/m, c_t/k_t 0.1 and 1 s, '
-                               "either engagement) beside the papers' model and takes per "
-                               "sample the one the evidence so far fits best; 'rigid' the "
-                               "rigid tissue's alone.", choices=TISSUE_SEARCHES)
+    tip_free_margin: float = param(0.01, 'm', 'With no tissue state known, the tissue '
+                                   "bank's evidence counts the tip as free (the force all "
+                                   'friction) this far behind the deepest point it reached: '
+                                   'the extent of the tip zone, which lets go as the needle '
+                                   'backs out. Nearer, the tip force is only bounded (not '
+                                   'negative; while backing out, not above its value at the '
+                                   'deepest point).', low=0.0)
+    tissue_memory: float = param(5.0, 's', "Memory time of the tissue bank's evidence: each "
+                                 "sample's log-likelihood decays as exp(-t / tissue_memory), so "
+                                 'the posterior follows a tissue that changes (a new layer); '
+                                 '0 = no forgetting (the whole recording counts).', low=0.0)
+    model_error_floor: float = param(0.02, 'N', "The friction models' own error, beside the "
+                                     "wrench noise learnt from the data: the tissue bank's "
+                                     'error scale is sqrt(noise^2 + floor^2), and each '
+                                     "estimate's 1-sigma includes it.", low=0.0, low_open=True)
+    tissue_search: str = param('grid', '', "With no tissue state known, the tissue bank's "
+                               "hypotheses beside the papers' model: 'grid' the rigid tissue "
+                               'and Kelvin-Voigt tissue states (live and --causal 12: k_t 300, '
+                               '3000, 30000 N/m x c_t/k_t 0.1, 1 s x either engagement; offline '
+                               'with the zero-lag velocity 60: k_t 100-30000 N/m x 0.03-3 s, '
+                               "the most likely refined); 'rigid' the rigid tissue alone; "
+                               "'none' no bank (the papers' estimator throughout).",
+                               choices=TISSUE_SEARCHES)
 
     def __post_init__(self) -> None:
         """Validate and normalise the whole set (raises ConfigError)."""
@@ -259,23 +237,19 @@ class FrictionConfig(ParameterConfig):
         """What a node says at start about its estimator ('' for a known tissue)."""
         if not self.fallback:
             return ''
-        if self.still_tissue_samples == 0:
+        if not self.chooses_tissue:
             choice = ("the friction runs the papers' estimator (001's slow velocity, "
-                      'velocity-driven bristles)')
+                      'velocity-driven bristles; tissue_search: none)')
         else:
-            states = ("the rigid-tissue model and 12 tissue states" if self.tissue_search
-                      == 'grid' else 'the rigid-tissue model')
-            choice = ("the friction runs the rigid-tissue model until the needle first "
-                      "backs out (backing_margin), then the mean of the papers' estimator "
-                      "(001's slow velocity, velocity-driven bristles) and "
-                      f'{states}, each weighted by its evidence, and once '
-                      f'{self.still_tissue_samples} samples of evidence are in, the one of '
-                      "them that fits them best if it fits them clearly better than the papers' "
-                      "(else the papers') "
-                      '(needle_pipeline and process_bag --causal, which see the wrench; '
-                      'friction_estimator alone keeps the papers\'); process_bag with the '
-                      'zero-lag velocity takes the model that fits the whole recording best '
-                      f'(tissue_search: {self.tissue_search})')
+            states = ("the rigid-tissue model and Kelvin-Voigt tissue states"
+                      if self.tissue_search == 'grid' else 'the rigid-tissue model')
+            memory = (f'{self.tissue_memory:g} s of memory' if self.tissue_memory > 0.0
+                      else 'no forgetting')
+            choice = ("needle_pipeline and process_bag weigh a bank of tissue hypotheses, the "
+                      f"papers' estimator and {states}, by the likelihood of their tip forces "
+                      f'({memory}, error scale the learnt wrench noise and model_error_floor '
+                      f'{self.model_error_floor:g} N) and publish the posterior mean with '
+                      "its 1-sigma; friction_estimator alone keeps the papers'")
         return ('no tissue state is known (tissue_damping < 0): the tissue may move with the '
                 f'needle, so {choice}; identify fits a tissue state (its output file runs '
                 "the suite's estimator), or set tissue_damping: 0.0 for tissue that does not "
@@ -283,12 +257,16 @@ class FrictionConfig(ParameterConfig):
 
     @property
     def chooses_tissue(self) -> bool:
-        """True when the pipeline chooses between the papers' and the rigid-tissue model."""
-        return self.fallback and self.still_tissue_samples > 0
+        """True when the pipeline runs the tissue bank (no tissue state known)."""
+        return self.fallback and self.tissue_search != 'none'
 
     def still_tissue(self) -> FrictionConfig:
         """The rigid-tissue candidate of a tissue not known: ``tissue_damping`` 0."""
         return replace(self, tissue_damping=0.0)
+
+    def force_std(self, force: float) -> float:
+        """A friction estimate's 1-sigma [N] with one model: the floor in contact, else 0."""
+        return self.model_error_floor if force != 0.0 else 0.0
 
     @property
     def model_code(self) -> int:
@@ -301,13 +279,13 @@ class FrictionConfig(ParameterConfig):
         return plateau_intensity(self.model, self.reference_length, self.ramp_width)
 
 
-# --------------------------------------------------------------------------- the tissue choice's
-# candidates: the suite's models it tries when no tissue state is known, the rigid tissue's
+# --------------------------------------------------------------------------- the tissue bank's
+# hypotheses beside the papers' model when no tissue state is known: the rigid tissue's
 # (tissue_damping 0) first, then Kelvin-Voigt tissue states on a grid (tissue_search: grid):
-# offline with the zero-lag velocity the whole grid, searched for the one model that fits the
-# recording (offline.whole_bag.search_tissue); live and --causal every other stiffness and
-# time constant of it, run side by side with the papers' model and chosen per sample
-# (tissue_choice.TissueChoice). tissue_search: rigid tries the rigid tissue's alone, in both.
+# offline with the zero-lag velocity the whole grid, the most likely over the whole recording
+# taken (offline.whole_bag.search_tissue); live and --causal every other stiffness and time
+# constant of it, weighted per sample (tissue_bank.TissueBank). tissue_search: rigid, the
+# rigid tissue's alone; none, no bank.
 
 #: The tissue states beside the rigid tissue: stiffness k_t [N/m] x time constant c_t / k_t
 #: [s] x engagement, a grid wide enough for the reference tissues (Gellan 300 N/m and 3.3 s,
@@ -318,14 +296,6 @@ SEARCH_TIME_CONSTANTS = (0.03, 0.1, 0.3, 1.0, 3.0)
 #: apart, 300-30000 N/m and 0.1-1 s (12 states with both engagements)
 LIVE_STIFFNESSES = SEARCH_STIFFNESSES[1::2]
 LIVE_TIME_CONSTANTS = SEARCH_TIME_CONSTANTS[1::2]
-#: The rigid tissue's model is kept unless a tissue state's sum of squares is below this share
-#: of its own (the simpler model, two parameters fewer, where the evidence does not tell them
-#: apart: on a slab that does not move the stiffest states fit it as well)
-SEARCH_PARSIMONY = 0.9
-#: Live, a candidate replaces the one serving once its (weighted) sum of squares is below this
-#: share of the serving one's: near-equal models (on a slab that does not move, the rigid
-#: tissue's and the stiffest states) do not take turns
-SWITCH_SHARE = 0.8
 
 
 def tissue_candidates(friction_config: FrictionConfig, *, live: bool = False
@@ -339,6 +309,8 @@ def tissue_candidates(friction_config: FrictionConfig, *, live: bool = False
 
     """
     rigid = friction_config.still_tissue()
+    if friction_config.tissue_search == 'none':
+        return []
     if friction_config.tissue_search == 'rigid':
         return [rigid]
     stiffnesses, time_constants = ((LIVE_STIFFNESSES, LIVE_TIME_CONSTANTS) if live
@@ -378,10 +350,15 @@ class FrictionOutput(NamedTuple):
     normal_load: float
     contact_length: float
     relative_velocity: float
+    force_std: float = 0.0
 
 
 class FrictionRun(NamedTuple):
-    """Batch friction output, one entry per input sample (NaN where ``valid`` is False)."""
+    """Batch friction output, one entry per input sample (NaN where ``valid`` is False).
+
+    ``force_std``: the force's 1-sigma [N] (:meth:`FrictionConfig.force_std`; the tissue
+    bank's where it runs).
+    """
 
     force: FloatArray
     bristle_state: FloatArray
@@ -390,3 +367,4 @@ class FrictionRun(NamedTuple):
     relative_velocity: FloatArray
     reset: BoolArray
     valid: BoolArray
+    force_std: FloatArray

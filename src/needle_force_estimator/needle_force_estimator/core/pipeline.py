@@ -6,9 +6,9 @@
 * :class:`EstimatorPipeline`: observer -> friction -> cutting in one object, the core of
   ``needle_pipeline`` and of ``process_bag``'s per-sample path.
 
-With no tissue state known the pipeline runs the :class:`~.tissue_choice.TissueChoice`: the
-papers' friction model or one of the suite's (the rigid tissue's, tissue states), chosen by
-their tip forces where the tip is free or its force bounded.
+With no tissue state known the pipeline runs the :class:`~.tissue_bank.TissueBank`: the
+papers' friction model and the suite's (the rigid tissue's, tissue states) side by side,
+weighted by the likelihood of their tip forces; the posterior mean serves, with its 1-sigma.
 
 A *token* travels with each wrench sample (the node's message header) so outputs go out stamped
 with their input's stamp, in input order.
@@ -30,19 +30,18 @@ from .friction import ContactTracker, FrictionModel
 from .friction_config import FrictionConfig, FrictionOutput, tissue_candidates
 from .observer import VelocityObserver
 from .observer_config import ObserverConfig, ObserverOutput
-from .tissue_choice import AVERAGE, TissueChoice, mean_friction
+from .tissue_bank import TissueBank
 
 
 class FrictionStage:
     """Friction estimate for each velocity sample (``friction_estimator``'s core).
 
     With no tissue state known (:attr:`FrictionConfig.chooses_tissue`) and ``choosing`` (the
-    pipeline) it also runs the tissue choice's candidates beside the papers' model (the
-    default's fallback): the rigid tissue's and the live grid of tissue states
-    (:func:`~.friction_config.tissue_candidates`); :attr:`chosen` says which one
-    :meth:`update` returns (-1: the papers'; :data:`~.tissue_choice.AVERAGE`: the mean with
-    :attr:`weights`; the pipeline sets both from its :class:`~.tissue_choice.TissueChoice`;
-    alone, as ``friction_estimator``, there are no candidates).
+    pipeline) it also runs the tissue bank's hypotheses beside the papers' model: the rigid
+    tissue's and the live grid of tissue states (:func:`~.friction_config.tissue_candidates`),
+    and :meth:`update` returns their mean under :attr:`weights` (the papers' first; the
+    pipeline sets them from its :class:`~.tissue_bank.TissueBank`) with its 1-sigma. Alone,
+    as ``friction_estimator``, there are no candidates.
 
     Args:
         config: Friction parameters (model, contact mode, velocity source).
@@ -50,7 +49,7 @@ class FrictionStage:
     """
 
     def __init__(self, config: FrictionConfig, *, choosing: bool = False) -> None:
-        """Create the model(s) and the contact tracker (``choosing``: the pipeline's choice)."""
+        """Create the model(s) and the contact tracker (``choosing``: the pipeline's bank)."""
         self._choosing = choosing
         self.contact = ContactTracker(config)
         self._configure(config)
@@ -61,8 +60,7 @@ class FrictionStage:
         self._use_slow = config.source == 'slow'
         self.candidates = [FrictionModel(c) for c in tissue_candidates(config, live=True)] \
             if self._choosing and config.chooses_tissue else []
-        self.chosen = -1
-        #: the models' weights while :attr:`chosen` is the mean (the papers' first)
+        #: the hypotheses' weights (the papers' first), as the bank last gave them
         self.weights = np.ones(len(self.candidates) + 1) / (len(self.candidates) + 1)
         #: the last sample's outputs of the papers' model and of each candidate (None:
         #: refused)
@@ -88,15 +86,15 @@ class FrictionStage:
         self.candidate_outputs = [model.update(stamp, velocity.velocity_fast, contact,
                                                velocity.position)
                                   for model in self.candidates]
-        outputs = self.candidate_outputs
-        if self.chosen == AVERAGE:
-            forces = [o.force for o in outputs if o is not None]
-            if output is None or len(forces) < len(outputs):
-                return output
-            return output._replace(force=float(mean_friction(
-                self.weights[:, None], output.force, forces)[0]))
-        chosen = outputs[self.chosen] if self.chosen >= 0 else None
-        return chosen if chosen is not None and output is not None else output
+        forces = [o.force for o in self.candidate_outputs if o is not None]
+        if output is None or len(forces) < len(self.candidates):
+            return output
+        all_forces = np.array([output.force, *forces])
+        mean = float(self.weights @ all_forces)
+        touching = bool((all_forces != 0.0).any())
+        variance = float(self.weights @ (all_forces - mean) ** 2) \
+            + self.config.model_error_floor ** 2 if touching else 0.0
+        return output._replace(force=mean, force_std=math.sqrt(variance))
 
 
 class CuttingResult(NamedTuple):
@@ -115,13 +113,18 @@ class CuttingStage:
         config: Cutting parameters (``max_wait``, ``max_estimate_age``, mass, ...).
         on_entry: Called once with the insertion position of the first detected puncture
             (the friction stage's ``'detected'`` contact mode takes its entry from it).
+        bank: A bank of one hypothesis that gives each output its 1-sigma (the
+            ``cutting_estimator`` node's; None: the owner weighs the outputs, as
+            :class:`EstimatorPipeline` does).
 
     """
 
     def __init__(self, config: CuttingConfig,
-                 on_entry: Callable[[float], None] | None = None) -> None:
+                 on_entry: Callable[[float], None] | None = None, *,
+                 bank: TissueBank | None = None) -> None:
         """Create the buffer and the estimator."""
         self.config = config
+        self.bank = bank
         self.buffer = EstimateBuffer.from_config(config)
         self.estimator = CuttingEstimator(config)
         self._pending: deque[tuple[float, float, Any]] = deque()
@@ -163,6 +166,8 @@ class CuttingStage:
             output = None
             if estimate.status is not EstimateStatus.MISSING:
                 output = self.estimator.update_estimate(stamp, force_z, estimate)
+                if output is not None and self.bank is not None:
+                    output = self.bank.update(stamp, output, output.estimate_stale, ())
             results.append(CuttingResult(token, stamp, output, estimate.status))
             if (not self._entry_reported and self._on_entry is not None
                     and self.estimator.entry_detected_position is not None):
@@ -174,11 +179,12 @@ class CuttingStage:
 class EstimatorPipeline:
     """Observer -> friction -> cutting in one object (``needle_pipeline``, ``process_bag``).
 
-    With no tissue state known it also makes the :class:`TissueChoice`: the papers' friction
-    goes into the cutting stage's buffer, the candidates' into a second one alike (one
-    interpolation gives them all at a wrench stamp), and each
-    cutting output comes out with the chosen model's friction (the friction stage follows the
-    choice from the next sample on).
+    Each cutting output goes through the :class:`TissueBank`. With no tissue state known the
+    papers' friction goes into the cutting stage's buffer, the candidates' into a second one
+    alike (one interpolation gives them all at a wrench stamp), and each cutting output comes
+    out with the posterior mean's friction and its 1-sigma (the friction stage takes the
+    weights from the next sample on); with a known tissue the bank has one hypothesis and
+    gives the 1-sigma only.
 
     Args:
         observer: Observer parameters.
@@ -193,33 +199,30 @@ class EstimatorPipeline:
         self.observer = VelocityObserver(observer)
         self.friction = FrictionStage(friction, choosing=True)
         self.cutting = CuttingStage(cutting, on_entry=self._entry_detected)
-        self._choice_for(friction)
+        self._bank_for(friction)
 
-    def _choice_for(self, friction: FrictionConfig) -> None:
-        self.choice = TissueChoice(friction, self.cutting.config) if friction.chooses_tissue \
-            else None
+    def _bank_for(self, friction: FrictionConfig) -> None:
+        #: the tissue bank (one hypothesis when the tissue is known)
+        self.bank = TissueBank(friction, self.cutting.config)
         #: the candidates' frictions beside the velocity estimates (the rigid tissue's in
         #: the friction column, every candidate's in the extra ones)
         self._candidate_buffer = EstimateBuffer.from_config(
-            self.cutting.config, extra=len(self.choice.candidates)) \
-            if self.choice is not None else None
-        self.friction.chosen = self.choice.chosen if self.choice is not None else -1
-        if self.choice is not None:
-            self.friction.weights = self.choice.weights
+            self.cutting.config, extra=len(self.bank.candidates)) \
+            if self.bank.candidates else None
+        self.friction.weights = self.bank.weights
 
     def reconfigure_friction(self, config: FrictionConfig) -> None:
-        """New friction parameters: the model(s) and the tissue choice start again."""
+        """New friction parameters: the model(s) and the tissue bank start again."""
         self.friction.reconfigure(config)
-        self._choice_for(config)
+        self._bank_for(config)
 
     def reconfigure_cutting(self, config: CuttingConfig) -> None:
         """New cutting parameters, the state kept as :meth:`CuttingStage.reconfigure` keeps it.
 
-        The tissue choice keeps its evidence and takes the new ``track_tolerance``.
+        The tissue bank keeps its evidence and takes the new ``track_tolerance``.
         """
         self.cutting.reconfigure(config)
-        if self.choice is not None:
-            self.choice.cutting = config
+        self.bank.cutting = config
 
     def _entry_detected(self, position: float) -> None:
         if self.friction.config.contact_mode == 'detected':
@@ -256,16 +259,15 @@ class EstimatorPipeline:
         return self.process(now)
 
     def process(self, now: float | None) -> list[CuttingResult]:
-        """Every queued wrench sample now ready (:meth:`CuttingStage.process`), chosen."""
+        """Every queued wrench sample now ready (:meth:`CuttingStage.process`), weighed."""
         results = self.cutting.process(now)
-        if self.choice is None or self._candidate_buffer is None:
-            return results
-        chosen = []
+        weighed = []
         for result in results:
             if result.output is not None:
-                frictions = self._candidate_buffer.interpolate_extra(result.stamp, now=now)[1]
-                result = result._replace(output=self.choice.update(
-                    result.output, result.output.estimate_stale, frictions))
-            chosen.append(result)
-        self.friction.chosen, self.friction.weights = self.choice.chosen, self.choice.weights
-        return chosen
+                frictions = self._candidate_buffer.interpolate_extra(result.stamp, now=now)[1] \
+                    if self._candidate_buffer is not None else ()
+                result = result._replace(output=self.bank.update(
+                    result.stamp, result.output, result.output.estimate_stale, frictions))
+            weighed.append(result)
+        self.friction.weights = self.bank.weights
+        return weighed

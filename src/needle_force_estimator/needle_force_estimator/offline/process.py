@@ -289,7 +289,7 @@ def _run(chunks: McapChunks, estimator: StreamingEstimator | ChoosingStream | Re
         if not totals.joint_samples:
             raise bagio.BagError(f'{joint_topic} has no joint {configs.observer.joint!r}')
         if isinstance(estimator, ChoosingStream) and not dry:
-            custom_data[TISSUE_CHOICE_KEY] = causal_line(estimator.share, estimator.choice)
+            custom_data[TISSUE_CHOICE_KEY] = causal_line(estimator.bank)
         if isinstance(writer, McapWriter):
             _finish(writer, chunks, partial, name, output, outputs, new_ids, hashes, typename,
                     custom_data)
@@ -373,7 +373,8 @@ class _State:
         self._block(FRICTION, logs[f_ok], encode_array(FRICTION, {
             'force': fr.force[f_ok], 'bristle_state': fr.bristle_state[f_ok],
             'contact_length': fr.contact_length[f_ok], 'normal_load': fr.normal_load[f_ok],
-            'relative_velocity': fr.relative_velocity[f_ok]}, stamps[f_ok],
+            'relative_velocity': fr.relative_velocity[f_ok], 'force_std': fr.force_std[f_ok]},
+            stamps[f_ok],
             {'frame_id': frame, 'model': self.configs.friction.model}))
         clock.lap('write')
 
@@ -401,7 +402,9 @@ class _State:
             'tip_depth': cut.tip_depth[ok], 'max_depth': cut.max_depth[ok],
             'puncture_detected': cut.puncture_detected[ok],
             'puncture_count': cut.puncture_count[ok], 'entry_position': piece.entry_position,
-            'estimate_age': cut.estimate_age[ok], 'estimate_stale': cut.estimate_stale[ok]},
+            'estimate_age': cut.estimate_age[ok], 'estimate_stale': cut.estimate_stale[ok],
+            'friction_force_std': cut.friction_force_std[ok],
+            'cutting_force_std': cut.cutting_force_std[ok]},
             stamps[ok], {'frame_id': self.frames[1] or ''}))
         clock.lap('write')
 

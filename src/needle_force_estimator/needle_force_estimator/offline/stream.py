@@ -34,6 +34,7 @@ from ..core.friction import ContactTracker, FrictionModel
 from ..core.friction_config import FrictionRun
 from ..core.observer import VelocityObserver
 from ..core.observer_config import ObserverRun
+from ..core.tissue_bank import TissueBank
 from .whole_bag import Configs, puncture_stamp
 from .zero_lag_stream import ZeroLagStream
 
@@ -93,7 +94,7 @@ def empty_piece() -> JointPiece:
     """A piece of no joint samples."""
     nothing, no = np.empty(0), np.empty(0, dtype=bool)
     return JointPiece(no, ObserverRun(nothing, nothing, nothing, nothing, no, no), no,
-                      FrictionRun(nothing, nothing, nothing, nothing, nothing, no, no), 0)
+                      FrictionRun(nothing, nothing, nothing, nothing, nothing, no, no, nothing), 0)
 
 
 def cat_pieces(pieces: list[JointPiece]) -> JointPiece:
@@ -152,6 +153,7 @@ class StreamingEstimator:
 
     def __init__(self, configs: Configs, *, zero_lag: bool = False) -> None:
         self.configs = configs
+        self._bank = TissueBank(configs.friction, configs.cutting, [])
         self._observer: VelocityObserver | ZeroLagStream = (
             ZeroLagStream(configs.observer) if zero_lag else VelocityObserver(configs.observer))
         self._joint_t = np.empty(0)  # stamps of the joint samples not yet covered
@@ -423,6 +425,8 @@ class StreamingEstimator:
                     entry[hit[0]:] = position
         elif position is not None:
             entry[:] = position
+        # the 1-sigma of the one model (a bank of one hypothesis, continuing)
+        cut = self._bank.merge(cut, self._bank.run(t[:count], cut, []))
         return WrenchPiece(count, cut, entry)
 
     def _cut(self, lo: int, hi: int) -> CuttingSeries:

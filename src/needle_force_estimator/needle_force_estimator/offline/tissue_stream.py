@@ -1,15 +1,16 @@
-"""The tissue choice over a recording that arrives in pieces (no tissue state known).
+"""The tissue bank over a recording that arrives in pieces (no tissue state known).
 
 :class:`ChoosingStream` has :class:`.stream.StreamingEstimator`'s interface and runs one of
 them per model on the same pieces with the causal velocity: the papers' friction model and
 each live candidate (the rigid tissue's and the live tissue states,
-:func:`~..core.friction_config.tissue_candidates`); each wrench piece comes out with the model
-the :class:`~..core.tissue_choice.TissueChoice` chose per sample, as `offline.estimate` merges its
-runs with the causal velocity. A friction sample follows the choice after the
-last wrench sample stamped before it, so joint samples are held until the wrench samples before
-them are decided (at most the wrench stream's lag behind the joints plus ``max_wait``).
+:func:`~..core.friction_config.tissue_candidates`); each wrench piece comes out with the
+posterior mean of the :class:`~..core.tissue_bank.TissueBank` and its 1-sigma, as
+``offline.whole_bag.estimate`` weighs its runs with the causal velocity. A friction sample
+takes the weights after the last wrench sample stamped before it, so joint samples are held
+until the wrench samples before them are weighed (at most the wrench stream's lag behind the
+joints plus ``max_wait``).
 
-With the zero-lag velocity the choice is one model for the whole recording, found by
+With the zero-lag velocity one hypothesis serves the whole recording, found by
 :func:`.whole_bag.search_tissue` over the whole recording's needle joint and wrench:
 :class:`RecordingGather` takes them from a first pass (:func:`.process.process`), which writes
 nothing; the second pass streams the model found. The search holds those four columns and one
@@ -21,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from ..core.tissue_choice import AVERAGE, TissueChoice
+from ..core.tissue_bank import TissueBank
 from .stream import (
     JointPiece,
     NotStreamableError,
@@ -32,11 +33,11 @@ from .stream import (
     empty_piece,
     split_piece,
 )
-from .whole_bag import Configs, choice_configs, friction_choice, merge_choice, merge_friction
+from .whole_bag import Configs, bank_prior, choice_configs, friction_weights, weigh_friction
 
 
 class ChoosingStream:
-    """Streaming estimators for each model and the choice between them (module docstring).
+    """Streaming estimators for each model and the bank's weights (module docstring).
 
     Args:
         configs: The three stages' parameters (``configs.friction.chooses_tissue``).
@@ -44,32 +45,27 @@ class ChoosingStream:
     """
 
     def __init__(self, configs: Configs) -> None:
-        """Create the estimators (the causal velocity) and the choice."""
+        """Create the estimators (the causal velocity) and the bank."""
         self.configs = configs
         papers, candidates = choice_configs(configs)
         self._papers = StreamingEstimator(papers)
         self._candidates = [StreamingEstimator(c) for c in candidates]
-        #: the choice and its evidence so far
-        self.choice = TissueChoice(configs.friction, configs.cutting)
+        #: the bank and its evidence so far
+        self.bank = TissueBank(configs.friction, configs.cutting)
         self._joint_t = np.empty(0)  # stamps of the joint samples given, not yet released
         self._held: list[list[JointPiece]] = []  # per piece: the papers', each candidate's
-        self._wrench_t = np.empty(0)  # stamps of the wrench samples given, not yet decided
-        self._decided_t = -np.inf  # stamp of the last decided wrench sample
-        self._decided: tuple[np.ndarray, np.ndarray] = (np.empty(0), np.empty(0, dtype=np.int64))
-        # the models' weights at those wrench samples (None: none had the mean)
-        self._decided_weights: np.ndarray | None = None
+        self._wrench_t = np.empty(0)  # stamps of the wrench samples given, not yet weighed
+        self._decided_t = -np.inf  # stamp of the last weighed wrench sample
+        # the weighed wrench samples' stamps and weights a held friction sample may need
+        self._decided: tuple[np.ndarray, np.ndarray] = (
+            np.empty(0), np.empty((self.bank.size, 0)))
+        self._before = bank_prior(self.bank)  # the weights before the first of those
         self._released_t = -np.inf  # stamp of the last joint sample released
         self._ended = False
-        self._counts = (0, 0)  # wrench samples with one of the suite's models, all
 
     @property
     def _all(self) -> list[StreamingEstimator]:
         return [self._papers, *self._candidates]
-
-    @property
-    def share(self) -> float:
-        """The share of the wrench samples so far that had one of the suite's models."""
-        return self._counts[0] / self._counts[1] if self._counts[1] else 0.0
 
     @property
     def pending(self) -> int:
@@ -77,13 +73,13 @@ class ChoosingStream:
         return self._papers.pending
 
     def add_joints(self, stamps: npt.ArrayLike, positions: npt.ArrayLike) -> JointPiece:
-        """Run every estimator over the next joint samples; the decided ones come out."""
+        """Run every estimator over the next joint samples; the weighed ones come out."""
         self._joint_t = np.concatenate([self._joint_t, np.asarray(stamps, dtype=np.float64)])
         self._hold([e.add_joints(stamps, positions) for e in self._all])
         return self._release()
 
     def finish_joints(self) -> JointPiece | None:
-        """The joint samples an estimator held back, once the wrench samples decide them."""
+        """The joint samples an estimator held back, once the wrench samples weigh them."""
         pieces = [e.finish_joints() for e in self._all]
         if all(p is not None for p in pieces):
             self._hold([p for p in pieces if p is not None])
@@ -97,7 +93,7 @@ class ChoosingStream:
             e.add_wrenches(stamps, force_z)
 
     def cutting_ready(self, *, final: bool = False) -> WrenchPiece | None:
-        """The wrench samples every estimator has estimated, with the chosen model's values."""
+        """The wrench samples every estimator has estimated, with the posterior mean."""
         pieces = [e.cutting_ready(final=final) for e in self._all]
         if final:
             self._ended = True
@@ -107,24 +103,15 @@ class ChoosingStream:
         if papers is None or any(p is None or p.count != papers.count for p in pieces):
             raise NotStreamableError('the friction models made different wrench pieces')
         candidates = [p.cutting for p in pieces[1:] if p is not None]
-        chosen = self.choice.choose(papers.cutting, candidates)
-        self._counts = (self._counts[0] + int(np.count_nonzero(chosen >= 0)),
-                        self._counts[1] + chosen.size)
         stamps, self._wrench_t = self._wrench_t[:papers.count], self._wrench_t[papers.count:]
+        weighed = self.bank.run(stamps, papers.cutting, candidates)
         if stamps.size:
             self._decided_t = float(stamps[-1])
-        # the decided wrench samples the held friction samples may still need
-        weights = self.choice.averaged
-        old_t, old_chosen = self._decided
-        if weights is not None or self._decided_weights is not None:
-            self._decided_weights = np.concatenate(
-                [w if w is not None else np.full((len(self._all), n), np.nan)
-                 for w, n in ((self._decided_weights, old_t.size), (weights, stamps.size))],
-                axis=1)
-        self._decided = (np.concatenate([old_t, stamps]), np.concatenate([old_chosen, chosen]))
+        old_t, old_w = self._decided
+        self._decided = (np.concatenate([old_t, stamps]),
+                         np.concatenate([old_w, weighed.weights], axis=1))
         self._trim_decided()
-        return papers._replace(cutting=merge_choice(papers.cutting, candidates, chosen,
-                                                    weights))
+        return papers._replace(cutting=self.bank.merge(papers.cutting, weighed))
 
     def _hold(self, pieces: list[JointPiece]) -> None:
         if any(p.count != pieces[0].count for p in pieces):
@@ -133,7 +120,7 @@ class ChoosingStream:
             self._held.append(pieces)
 
     def _release(self) -> JointPiece:
-        """The held joint samples stamped at or before the last decided wrench sample."""
+        """The held joint samples stamped at or before the last weighed wrench sample."""
         if not self._held:
             return empty_piece()
         joined = [cat_pieces([held[k] for held in self._held])
@@ -148,26 +135,26 @@ class ChoosingStream:
         self._joint_t = self._joint_t[count:]
         papers_out = split[0][0]
         accepted = stamps[:count][papers_out.joint_valid]
-        wrench_t, chosen = self._decided
-        at, weights = friction_choice(wrench_t, chosen, accepted, self._decided_weights)
+        wrench_t, weights = self._decided
+        at = friction_weights(wrench_t, weights, accepted, self._before)
         if count:
             self._released_t = float(stamps[count - 1])
             self._trim_decided()
-        return papers_out._replace(friction=merge_friction(
-            papers_out.friction, [out.friction for out, _ in split[1:]], at, weights))
+        return papers_out._replace(friction=weigh_friction(
+            papers_out.friction, [out.friction for out, _ in split[1:]], at,
+            self.configs.friction.model_error_floor))
 
     def _trim_decided(self) -> None:
-        """Drop the decided wrench samples no later friction sample needs.
+        """Drop the weighed wrench samples no later friction sample needs.
 
         (A friction sample takes the last wrench sample stamped before it, and every later one
         is stamped after the last released.)
         """
-        wrench_t, chosen = self._decided
+        wrench_t, weights = self._decided
         done = max(int(np.searchsorted(wrench_t, self._released_t, side='left')) - 1, 0)
-        self._decided = (wrench_t[done:], chosen[done:])
-        if self._decided_weights is not None:
-            self._decided_weights = self._decided_weights[:, done:] \
-                if (chosen[done:] == AVERAGE).any() else None
+        if done:
+            self._before = weights[:, done - 1].copy()
+        self._decided = (wrench_t[done:], weights[:, done:])
 
 
 class RecordingGather:

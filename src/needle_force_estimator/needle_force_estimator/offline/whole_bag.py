@@ -32,19 +32,13 @@ from ..core import cutting, cutting_batch, cutting_kernel, friction, friction_ke
 from ..core.cutting_batch import CuttingSeries
 from ..core.cutting_config import CuttingConfig, drop_saturated
 from ..core.friction import ContactTracker
-from ..core.friction_config import (
-    SEARCH_PARSIMONY,
-    FrictionConfig,
-    FrictionRun,
-    tissue_candidates,
-    tissue_name,
-)
+from ..core.friction_config import FrictionConfig, FrictionRun, tissue_candidates
 from ..core.observer_config import ObserverConfig
 from ..core.pipeline import EstimatorPipeline
-from ..core.tissue_choice import AVERAGE, TissueChoice, mean_friction
+from ..core.tissue_bank import TissueBank, hypothesis_name, log_prior
 
-#: metadata.yaml custom_data key: which friction model the tissue choice took (no tissue state
-#: known), and on what evidence.
+#: metadata.yaml custom_data key: what the tissue bank found (no tissue state known), and on
+#: what evidence.
 TISSUE_CHOICE_KEY = 'needle_force_estimator.tissue_choice'
 
 NODE_NAMES = {'observer': 'velocity_observer', 'friction': 'friction_estimator',
@@ -113,8 +107,8 @@ class Estimates(NamedTuple):
         friction: Friction outputs over the accepted velocity samples.
         cutting: Cutting outputs, one row per wrench sample (``valid`` marks produced rows).
         entry_position: Detected tissue entry [m] (first puncture), or None.
-        tissue_choice: With no tissue state known, which friction model the tissue choice
-            took and on what evidence ('' otherwise).
+        tissue_choice: With no tissue state known, what the tissue bank found and on what
+            evidence ('' otherwise).
 
     """
 
@@ -206,17 +200,28 @@ def estimate(configs: Configs, joint_stamps: npt.ArrayLike, joint_positions: npt
         at = puncture_stamp(t_wrench, cut, configs.cutting.puncture_window)
         contact[:int(np.searchsorted(stamps, at))] = 0.0
         fr, cut, core = stages(contact)
-    return Estimates(ok, vel_ok, fr.valid, fr, cut, core.entry_detected_position)
+    return Estimates(ok, vel_ok, fr.valid, fr, with_uncertainty(configs, t_wrench, cut),
+                     core.entry_detected_position)
+
+
+def with_uncertainty(configs: Configs, wrench_stamps: FloatArray, cut: CuttingSeries,
+                     bank: TissueBank | None = None) -> CuttingSeries:
+    """The cutting outputs of one model with their 1-sigma (a bank of that one hypothesis).
+
+    ``bank``: the one to continue (a stream's); a new one when None.
+    """
+    bank = bank if bank is not None else TissueBank(configs.friction, configs.cutting, [])
+    return bank.merge(cut, bank.run(wrench_stamps, cut, []))
 
 
 def _choose_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
                    t_wrench: FloatArray, force_z: npt.ArrayLike, zero_lag: bool) -> Estimates:
-    """No tissue state known: the tissue choice.
+    """No tissue state known: the tissue bank.
 
-    With the zero-lag velocity the model the whole recording's evidence fits best
+    With the zero-lag velocity the hypothesis the whole recording's likelihood favours
     (:func:`search_tissue`); with the causal one a run with the papers' model and one with each
-    live candidate (the rigid tissue's, the live tissue states), merged per sample by the
-    :class:`~..core.tissue_choice.TissueChoice` as the live pipeline makes it.
+    live candidate (the rigid tissue's, the live tissue states), weighed per sample by the
+    :class:`~..core.tissue_bank.TissueBank` as the live pipeline weighs them.
     """
     if zero_lag:
         found = search_tissue(configs, t_joint, q_joint, t_wrench, force_z)[2]
@@ -232,130 +237,86 @@ def _choose_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
         cuttings.append(run.cutting)
         frictions.append(run.friction)
         del run
-    choice = TissueChoice(configs.friction, configs.cutting)
-    chosen = choice.choose(papers.cutting, cuttings)
+    bank = TissueBank(configs.friction, configs.cutting)
+    weighed = bank.run(t_wrench, papers.cutting, cuttings)
     stamps = t_joint[papers.joint_valid]
+    weights = friction_weights(t_wrench, weighed.weights, stamps, bank_prior(bank))
     return papers._replace(
-        friction=merge_friction(papers.friction, frictions,
-                                *friction_choice(t_wrench, chosen, stamps, choice.averaged)),
-        cutting=merge_choice(papers.cutting, cuttings, chosen, choice.averaged),
-        tissue_choice=causal_line(float(np.mean(chosen >= 0)) if chosen.size else 0.0,
-                                  choice))
+        friction=weigh_friction(papers.friction, frictions, weights,
+                                configs.friction.model_error_floor),
+        cutting=bank.merge(papers.cutting, weighed),
+        tissue_choice=causal_line(bank))
 
 
-def merge_choice(papers: CuttingSeries, candidates: Sequence[CuttingSeries],
-                 chosen: npt.NDArray[np.int64],
-                 weights: FloatArray | None = None) -> CuttingSeries:
-    """The cutting outputs of the chosen model per wrench sample (-1: the papers').
-
-    Where the mean serves (:data:`~..core.tissue_choice.AVERAGE`; ``weights``: the models'
-    weights per sample, :attr:`TissueChoice.averaged`) the friction is the models' mean and
-    the tip force the interaction force less it; the rest is the papers'.
-    """
-    columns: list[Any] = []
-    for j, column in enumerate(papers):
-        merged = np.asarray(column)
-        for i, candidate in enumerate(candidates):
-            merged = np.where(chosen == i, np.asarray(candidate[j]), merged)
-        columns.append(merged)
-    series = CuttingSeries(*columns)
-    average = chosen == AVERAGE
-    friction_force = _with_mean(series.friction_force, average, weights,
-                                papers.friction_force, [c.friction_force for c in candidates])
-    return series._replace(friction_force=friction_force, cutting_force=np.where(
-        average, series.interaction_force - friction_force, series.cutting_force))
+def bank_prior(bank: TissueBank) -> FloatArray:
+    """The weights before any evidence (what a friction sample before every wrench takes)."""
+    return np.asarray(np.exp(bank.log_prior - bank.log_prior.max())
+                      / np.exp(bank.log_prior - bank.log_prior.max()).sum())
 
 
-def _with_mean(column: FloatArray, average: npt.NDArray[np.bool_], weights: FloatArray | None,
-               papers: FloatArray, candidates: Sequence[FloatArray]) -> FloatArray:
-    """``column`` with the models' mean (:func:`mean_friction`) at the rows ``average``."""
-    if not average.any():
-        return column
-    if weights is None:
-        raise ValueError('the mean serves at some samples, but no weights were given')
-    out = column.copy()
-    out[average] = mean_friction(weights[:, average], papers[average],
-                                 [c[average] for c in candidates])
-    return out
-
-
-def friction_choice(wrench_stamps: FloatArray, chosen: npt.NDArray[np.int64],
-                    friction_stamps: FloatArray, weights: FloatArray | None = None,
-                    before: tuple[int, FloatArray | None] = (0, None)
-                    ) -> tuple[npt.NDArray[np.int64], FloatArray | None]:
-    """Per friction sample: the choice after the last wrench sample stamped before it.
+def friction_weights(wrench_stamps: FloatArray, weights: FloatArray,
+                     friction_stamps: FloatArray, before: FloatArray) -> FloatArray:
+    """Per friction sample: the bank's weights after the last wrench sample stamped before it.
 
     (As the live pipeline publishes it: a friction sample goes out before the wrench samples
-    its estimate completes.) With the choice's weights per wrench sample (``weights``, for
-    the mean) also theirs per friction sample. ``before``: the choice and its weights carried
-    in from earlier pieces (at the start, the rigid tissue's: candidate 0).
+    its estimate completes.) ``weights``: hypotheses x wrench samples; ``before``: the weights
+    carried in (a friction sample before every wrench sample of the piece takes them).
     """
     index = np.searchsorted(wrench_stamps, friction_stamps, side='left') - 1
     first = index < 0
-    at = np.maximum(index, 0)
-    out = np.where(first, before[0], chosen[at] if chosen.size else before[0])
-    carried = before[1]
-    if not (out == AVERAGE).any():
-        return out, None
-    if weights is None or not chosen.size:  # (the mean only where it was carried in)
-        assert carried is not None, 'the mean carried in without its weights'
-        return out, np.repeat(carried[:, None], out.size, axis=1)
-    rows = weights[:, at]
-    return out, rows if carried is None else np.where(first, carried[:, None], rows)
+    rows = weights[:, np.maximum(index, 0)] if weights.shape[1] else \
+        np.repeat(before[:, None], index.size, axis=1)
+    return np.where(first[None, :], before[:, None], rows)
 
 
-def merge_friction(papers: FrictionRun, candidates: Sequence[FrictionRun],
-                   chosen: npt.NDArray[np.int64],
-                   weights: FloatArray | None = None) -> FrictionRun:
-    """The friction outputs of the chosen model per sample (where both produced one).
+def weigh_friction(papers: FrictionRun, candidates: Sequence[FrictionRun],
+                   weights: FloatArray, floor: float) -> FrictionRun:
+    """The friction outputs with the hypotheses' mean force under ``weights`` and its 1-sigma.
 
-    Where the mean serves (``weights`` as :func:`friction_choice` gives them) the force is
-    the models' mean; the rest is the papers'.
+    ``weights``: hypotheses (the papers' first) x friction samples; where a hypothesis has no
+    output the papers' stands. The other columns are the papers' model's.
     """
-    columns: list[Any] = []
-    for j, column in enumerate(papers):
-        merged = column
-        if column.dtype != np.bool_:
-            for i, candidate in enumerate(candidates):
-                merged = np.where((chosen == i) & papers.valid & candidate.valid,
-                                  candidate[j], merged)
-        columns.append(merged)
-    run = FrictionRun(*columns)
-    average = (chosen == AVERAGE) & papers.valid
-    for candidate in candidates:
-        average &= candidate.valid
-    return run._replace(force=_with_mean(run.force, average, weights, papers.force,
-                                         [c.force for c in candidates]))
+    forces = np.vstack([papers.force, *(c.force for c in candidates)])
+    valid = papers.valid.copy()
+    for c in candidates:
+        valid &= c.valid
+    safe = np.where(valid[None, :], forces, 0.0)
+    mean = (weights * safe).sum(axis=0)
+    spread = (weights * (safe - mean) ** 2).sum(axis=0)
+    touching = (safe != 0.0).any(axis=0)
+    std = np.sqrt(np.where(touching, spread + floor * floor, 0.0))
+    return papers._replace(force=np.where(valid, mean, papers.force),
+                           force_std=np.where(valid, std, papers.force_std))
 
 
-def causal_line(share: float, choice: TissueChoice) -> str:
-    """What the causal tissue choice took, for the output's metadata."""
-    at_end = choice.serving
-    return (f"causal, per sample: the suite's models on {share:.0%} of the wrench samples, "
-            f'at the end {at_end} ({choice.summary()})')
+def causal_line(bank: TissueBank) -> str:
+    """What the causal tissue bank found, for the output's metadata."""
+    return f'causal, per sample: the posterior mean of the tissue bank ({bank.summary()})'
 
 
-def whole_recording_line(chosen: FrictionConfig | None, choice: TissueChoice) -> str:
-    """What the tissue choice took for a whole recording, for the output's metadata.
+def whole_recording_line(chosen: FrictionConfig | None, bank: TissueBank, scores: FloatArray,
+                         refined: str = '') -> str:
+    """What the zero-lag tissue bank took for a whole recording, for the output's metadata.
 
-    ``chosen``: the candidate taken (None: the papers' model); ``choice``: the evidence of the
-    best candidate against the papers' model.
+    ``chosen``: the hypothesis taken (None: the papers' model); ``scores``: the log
+    posterior of the papers' model and of the one taken.
     """
-    model = "the papers' model" if chosen is None else tissue_name(chosen)
-    return f'whole recording: {model} ({choice.summary("the best candidate")})'
+    return (f'whole recording: {hypothesis_name(chosen)}{refined}, the most likely of the '
+            f'tissue bank (log posterior {scores[1]:.1f} against the papers\' model '
+            f'{scores[0]:.1f}; {bank.summary()})')
 
 
 def choice_configs(configs: Configs) -> tuple[Configs, list[Configs]]:
-    """The models of the causal tissue choice: the papers', and each live candidate."""
-    return (configs._replace(friction=replace(configs.friction, still_tissue_samples=0)),
+    """The tissue bank's models: the papers', and each live candidate."""
+    return (configs._replace(friction=replace(configs.friction, tissue_search='none')),
             [configs._replace(friction=c)
              for c in tissue_candidates(configs.friction, live=True)])
 
 
 #: The search's first round runs every candidate on every SEARCH_STRIDE-th joint sample (the
-#: wrench samples all: the evidence is theirs); the SEARCH_VERIFIED best of it and the rigid
-#: tissue's run again on every joint sample, and that second round chooses. (A stride of 4 or
-#: 5 picked the same model as the full rate on every reference bag, 10 not on two.)
+#: wrench samples all: the evidence is theirs); the SEARCH_VERIFIED most likely of it and the
+#: rigid tissue's run again on every joint sample, and that second round chooses. (A stride of
+#: 4 or 5 picked the same model as the full rate on every reference bag, 10 not on two.)
 SEARCH_STRIDE = 4
 SEARCH_VERIFIED = 4
 
@@ -364,21 +325,17 @@ def search_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
                   t_wrench: FloatArray, force_z: npt.ArrayLike, *, keep: bool = True,
                   progress: Callable[[int, int], None] | None = None
                   ) -> tuple[Configs, str, Estimates | None]:
-    """The zero-lag tissue choice: the model the whole recording's evidence fits best.
+    """The zero-lag tissue bank: the hypothesis the whole recording's likelihood favours.
 
     Each candidate (:func:`tissue_candidates`) runs over the recording with the zero-lag
-    velocity and is scored against the papers' model by a
-    :class:`~..core.tissue_choice.TissueChoice` (its tip force where the tip is free, its
-    excess over the tip's bounds behind the deepest point): first on thinned joint samples,
-    then the best of those and the rigid tissue's on all of them (:data:`SEARCH_STRIDE`,
-    :data:`SEARCH_VERIFIED`). The candidate with the smallest sum of squares is taken if it
-    passes :attr:`~..core.tissue_choice.TissueChoice.whole_recording` (enough samples, below
-    ``still_tissue_ratio`` of the papers'), the rigid tissue's unless a tissue state fits
-    better by :data:`SEARCH_PARSIMONY`; else the papers' model. ``progress(done, total)``
-    after each run.
+    velocity, and the :class:`~..core.tissue_bank.TissueBank`'s summed log-likelihood (no
+    forgetting) plus its log prior scores it against the papers' model: first on thinned
+    joint samples, then the most likely of those and the rigid tissue's on all of them
+    (:data:`SEARCH_STRIDE`, :data:`SEARCH_VERIFIED`). The most likely hypothesis serves the
+    whole recording. ``progress(done, total)`` after each run.
 
     Returns:
-        The configuration taken, the choice in a line (for the metadata), and its estimates
+        The configuration taken, the finding in a line (for the metadata), and its estimates
         (the line in :attr:`Estimates.tissue_choice`; None unless ``keep``: then one
         candidate's estimates at a time are in memory, not also the best one's).
 
@@ -389,38 +346,41 @@ def search_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
     papers_kept = papers_run if keep else None
     del papers_run
     candidates = tissue_candidates(configs.friction)
+    prior = log_prior(candidates)
     thinned = len(candidates) > SEARCH_VERIFIED + 1
     # (runs: every candidate thinned, then at most the verified ones and the rigid tissue's)
     total = len(candidates) + (SEARCH_VERIFIED + 1 if thinned else 0)
     done = 0
+    papers_score = np.nan
 
-    def scored(index: int, stride: int) -> tuple[float, TissueChoice, Estimates]:
-        nonlocal done
+    def scored(index: int, stride: int) -> tuple[float, TissueBank, Estimates]:
+        nonlocal done, papers_score
         run = estimate(configs._replace(friction=candidates[index]), t_joint[::stride],
                        q_joint[::stride], t_wrench, force_z, zero_lag=True)
-        choice = TissueChoice(configs.friction, configs.cutting, [candidates[index]])
-        choice.score(papers, [run.cutting])
+        bank = TissueBank(configs.friction, configs.cutting, [candidates[index]])
+        evidence = bank.log_likelihood(t_wrench, papers, [run.cutting])
+        papers_score = float(prior[0] + evidence[0])
         done += 1
         if progress is not None:
             progress(done, total)
-        # (the rigid tissue's is candidate 0: a tissue state must beat it by the parsimony)
-        return float(choice.squares[0]) * (SEARCH_PARSIMONY if index == 0 else 1.0), choice, run
+        return float(prior[index + 1] + evidence[1]), bank, run
 
     verified = list(range(len(candidates)))
     if thinned:
-        first = sorted((scored(k, SEARCH_STRIDE)[0], k) for k in range(len(candidates)))
+        first = sorted((-scored(k, SEARCH_STRIDE)[0], k) for k in range(len(candidates)))
         verified = sorted({0, *(k for _, k in first[:SEARCH_VERIFIED])})
         total = len(candidates) + len(verified)
-    best: tuple[float, int, Estimates | None, TissueChoice] | None = None
+    best: tuple[float, int, Estimates | None, TissueBank] | None = None
     for k in verified:
-        score, choice, run = scored(k, 1)
-        if best is None or score < best[0]:
-            best = (score, k, run if keep else None, choice)
+        score, bank, run = scored(k, 1)
+        if best is None or score > best[0]:
+            best = (score, k, run if keep else None, bank)
         del run
     assert best is not None  # (the rigid tissue's is always a candidate)
-    _, k, found, choice = best
-    taken = choice.whole_recording
-    line = whole_recording_line(candidates[k] if taken else None, choice)
+    score, k, found, bank = best
+    taken = score > papers_score
+    line = whole_recording_line(candidates[k] if taken else None, bank,
+                                np.array([papers_score, score]))
     estimates = found if taken else papers_kept
     return (configs._replace(friction=candidates[k] if taken else papers_configs.friction),
             line, None if estimates is None else estimates._replace(tissue_choice=line))
@@ -480,7 +440,7 @@ def _estimate_per_sample(configs: Configs, t_joint: FloatArray, q_joint: FloatAr
             vel_rows.append(tuple(velocity))
             fr_valid.append(fric is not None)
             fr_rows.append(tuple(fric) + (False, True) if fric is not None
-                           else (np.nan,) * 5 + (False, False))
+                           else (np.nan,) * 6 + (False, False))
         # As the live cutting_estimator with no latency: a wrench sample goes out as soon as an
         # estimate at or after its stamp is in, or once its wait ran out before the next one.
         # Its puncture (and so the friction's detected entry) then counts from the next joint
@@ -503,17 +463,17 @@ def _estimate_per_sample(configs: Configs, t_joint: FloatArray, q_joint: FloatAr
     velocity_run = observer.ObserverRun(vel_cols[:, 0], vel_cols[:, 1], vel_cols[:, 2],
                                     vel_cols[:, 3], vel_cols[:, 4].astype(bool),
                                     np.ones(vel_cols.shape[0], dtype=bool))
-    fr_cols = np.array(fr_rows, dtype=np.float64).reshape(-1, 7)
+    fr_cols = np.array(fr_rows, dtype=np.float64).reshape(-1, 8)
     fr = FrictionRun(fr_cols[:, 0], fr_cols[:, 1], fr_cols[:, 2], fr_cols[:, 3],
-                              fr_cols[:, 4], fr_cols[:, 5].astype(bool),
-                              fr_cols[:, 6].astype(bool))
+                     fr_cols[:, 4], fr_cols[:, 6].astype(bool), fr_cols[:, 7].astype(bool),
+                     fr_cols[:, 5])
     return Estimates(joint_valid, velocity_run, np.array(fr_valid, dtype=bool), fr,
                      _series(cut_rows, m), pipe.cutting.estimator.entry_detected_position)
 
 
 def _series(rows: dict[int, tuple[object, ...]], m: int) -> CuttingSeries:
     """Cutting rows (by wrench index) -> a CuttingSeries with NaN where nothing was produced."""
-    floats = np.full((m, 8), np.nan)
+    floats = np.full((m, 9), np.nan)
     phase = np.zeros(m, dtype=np.uint8)
     punct = np.zeros(m, dtype=bool)
     count = np.zeros(m, dtype=np.uint32)
@@ -521,10 +481,10 @@ def _series(rows: dict[int, tuple[object, ...]], m: int) -> CuttingSeries:
     status = np.zeros(m, dtype=np.uint8)
     valid = np.zeros(m, dtype=bool)
     for j, row in rows.items():
-        (cut_f, inter, inert, fric, ph, depth, maxd, pd, pc, age, st, stat) = row
-        floats[j] = (cut_f, inter, inert, fric, depth, maxd, age, 0.0)
+        (cut_f, inter, inert, fric, ph, depth, maxd, pd, pc, age, st, f_std, c_std, stat) = row
+        floats[j] = (cut_f, inter, inert, fric, depth, maxd, age, f_std, c_std)
         phase[j], count[j], status[j] = int(ph), int(pc), int(stat)  # type: ignore[call-overload]
         punct[j], stale[j], valid[j] = bool(pd), bool(st), True
     return CuttingSeries(floats[:, 0], floats[:, 1], floats[:, 2], floats[:, 3], phase,
                          floats[:, 4], floats[:, 5], punct, count, floats[:, 6], stale, status,
-                         valid)
+                         valid, floats[:, 7], floats[:, 8])

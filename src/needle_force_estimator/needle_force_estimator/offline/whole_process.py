@@ -110,7 +110,8 @@ def _estimate_streams(configs: Configs, est: Estimates, arrays: dict[str, np.nda
     friction = encode('needle_msgs/msg/FrictionEstimate', {
         'force': fr.force[fr_ok], 'bristle_state': fr.bristle_state[fr_ok],
         'contact_length': fr.contact_length[fr_ok], 'normal_load': fr.normal_load[fr_ok],
-        'relative_velocity': fr.relative_velocity[fr_ok]}, stamps[fr_ok],
+        'relative_velocity': fr.relative_velocity[fr_ok], 'force_std': fr.force_std[fr_ok]},
+        stamps[fr_ok],
         {'frame_id': frames[0], 'model': configs.friction.model})
     cut = est.cutting
     c_ok = cut.valid
@@ -125,7 +126,9 @@ def _estimate_streams(configs: Configs, est: Estimates, arrays: dict[str, np.nda
         'phase': cut.phase[c_ok], 'tip_depth': cut.tip_depth[c_ok],
         'max_depth': cut.max_depth[c_ok], 'puncture_detected': cut.puncture_detected[c_ok],
         'puncture_count': cut.puncture_count[c_ok], 'entry_position': entry,
-        'estimate_age': cut.estimate_age[c_ok], 'estimate_stale': cut.estimate_stale[c_ok]},
+        'estimate_age': cut.estimate_age[c_ok], 'estimate_stale': cut.estimate_stale[c_ok],
+        'friction_force_std': cut.friction_force_std[c_ok],
+        'cutting_force_std': cut.cutting_force_std[c_ok]},
         arrays['wrench_stamp_ns'][c_ok], {'frame_id': frames[1]})
     ns = namespace.rstrip('/')
     return {f'{ns}/velocity': ('needle_msgs/msg/VelocityEstimate', logs, velocity),

@@ -88,7 +88,7 @@ def friction_msg(header: Header, model: str, out: FrictionOutput) -> FrictionEst
     return FrictionEstimate(header=header, model=model, force=out.force,
                             bristle_state=out.bristle_state, contact_length=out.contact_length,
                             normal_load=out.normal_load,
-                            relative_velocity=out.relative_velocity)
+                            relative_velocity=out.relative_velocity, force_std=out.force_std)
 
 
 def cutting_msg(header: Header, out: CuttingOutput, entry_position: float | None) -> CuttingForce:
@@ -100,7 +100,9 @@ def cutting_msg(header: Header, out: CuttingOutput, entry_position: float | None
                         puncture_detected=bool(out.puncture_detected),
                         puncture_count=int(out.puncture_count),
                         entry_position=math.nan if entry_position is None else entry_position,
-                        estimate_age=out.estimate_age, estimate_stale=bool(out.estimate_stale))
+                        estimate_age=out.estimate_age, estimate_stale=bool(out.estimate_stale),
+                        friction_force_std=out.friction_force_std,
+                        cutting_force_std=out.cutting_force_std)
 
 
 # --------------------------------------------------------------------------- CDR bytes
@@ -109,11 +111,12 @@ def cutting_msg(header: Header, out: CuttingOutput, entry_position: float | None
 VELOCITY = MessageCodec('needle_msgs/msg/VelocityEstimate', (
     'position', 'velocity_fast', 'velocity_slow', 'acceleration', 'reset'))
 FRICTION = MessageCodec('needle_msgs/msg/FrictionEstimate', (
-    'force', 'bristle_state', 'contact_length', 'normal_load', 'relative_velocity'))
+    'force', 'bristle_state', 'contact_length', 'normal_load', 'relative_velocity',
+    'force_std'))
 CUTTING = MessageCodec('needle_msgs/msg/CuttingForce', (
     'cutting_force', 'interaction_force', 'inertial_force', 'friction_force', 'phase',
     'tip_depth', 'max_depth', 'puncture_detected', 'puncture_count', 'entry_position',
-    'estimate_age', 'estimate_stale'))
+    'estimate_age', 'estimate_stale', 'friction_force_std', 'cutting_force_std'))
 
 _CDR_LE = b'\x00\x01'
 _HEADER = struct.Struct('<iII')  # stamp sec, nanosec, frame_id length
@@ -226,7 +229,7 @@ def friction_cdr(token: Token, model: str, out: FrictionOutput) -> bytes:
     """:func:`friction_msg` as CDR bytes."""
     return FRICTION.encode(token[0], token[1], (token[2], model), (
         out.force, out.bristle_state, out.contact_length, out.normal_load,
-        out.relative_velocity))
+        out.relative_velocity, out.force_std))
 
 
 def cutting_cdr(token: Token, out: CuttingOutput, entry_position: float | None) -> bytes:
@@ -235,4 +238,4 @@ def cutting_cdr(token: Token, out: CuttingOutput, entry_position: float | None) 
         out.cutting_force, out.interaction_force, out.inertial_force, out.friction_force,
         int(out.phase), out.tip_depth, out.max_depth, out.puncture_detected,
         int(out.puncture_count), math.nan if entry_position is None else entry_position,
-        out.estimate_age, out.estimate_stale))
+        out.estimate_age, out.estimate_stale, out.friction_force_std, out.cutting_force_std))

@@ -28,7 +28,9 @@ from needle_common.ros_support import (
 from needle_msgs.msg import CuttingForce, FrictionEstimate, VelocityEstimate
 
 from ..core.cutting_config import CuttingConfig
+from ..core.friction_config import FrictionConfig
 from ..core.pipeline import CuttingResult, CuttingStage
+from ..core.tissue_bank import TissueBank
 from .conversions import FRICTION, VELOCITY, cutting_cdr, estimate_sample
 from .live_node import EstimatorNode
 
@@ -119,7 +121,8 @@ class CuttingEstimatorNode(EstimatorNode):
         super().__init__('cutting_estimator', ['wrench', 'velocity', 'friction'], **kwargs)
         self.params = ConfigParameters(self, CuttingConfig, on_change=self._reconfigure,
                                        read_only=READ_ONLY)
-        self.stage = CuttingStage(self.params.config)
+        self.stage = CuttingStage(self.params.config, bank=TissueBank(
+            FrictionConfig(), self.params.config, []))
         self.cutting = CuttingOutputs(self, self.stage)
         self.start_diagnostics(self.cutting.status)
         self.subscribe(VelocityEstimate, 'velocity', self._on_velocity, sensor=False)
