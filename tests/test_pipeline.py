@@ -158,9 +158,9 @@ def test_friction_follows_truth_on_identification(ros: RosContext) -> None:
 def test_physical_values_alone_learn_that_the_slab_does_not_move(ros: RosContext) -> None:
     """needle_pipeline with the friction values only (no tissue state) on a slab that stays.
 
-    The tissue choice takes the rigid tissue's model (or the stiffest tissue state) from the
-    samples where the tip is through the far face, and says so; the papers' estimator (the
-    fallback) is ~10x worse there.
+    The tissue bank's leading hypothesis becomes the rigid tissue's model (or the stiffest
+    tissue state) from the samples where the tip is through the far face, and the node says
+    so; the papers' estimator (the fallback) is ~10x worse there.
     """
     got = run_pipeline(ros, ['needle_pipeline'],
                        ['-p', 'preset:=gellan_a_needle_a', '-p', 'tissue.stiffness:=100000.0',
@@ -171,7 +171,7 @@ def test_physical_values_alone_learn_that_the_slab_does_not_move(ros: RosContext
     log = got['logs']['needle_pipeline']
     # the last model it says it took: the rigid tissue's, or the stiffest tissue state (30 kN/m,
     # 30 um under 1 N), which fits a slab that does not move as well
-    said = re.findall(r'tissue choice: (the .*?) from \d', log)
+    said = re.findall(r'tissue estimate at [0-9.]+ s: leading (the .*?) at weight', log)
     assert said and (said[-1].startswith("the rigid tissue's model")
                      or 'tissue_stiffness: 30000,' in said[-1]), log[-3000:]
     est, true, _ = _paired(got, 'cutting_force', 'friction_force', 'friction_force')

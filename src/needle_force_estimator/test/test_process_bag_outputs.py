@@ -30,6 +30,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import re
 import sys
 from pathlib import Path
 from typing import Any
@@ -158,7 +159,7 @@ def run_outputs(name: str, params: str | None, tmp: Path, *, csv: bool = True
     fields: dict[str, dict[str, list[Any]]] = {}
     stamps: dict[str, tuple[list[int], list[int]]] = {}
     with BagReader(out) as reader:
-        decoders = {c.topic: reader.decoder(c.msgtype) for c in reader.connections}
+        decoders = {t: reader.decoder(info.typename) for t, info in reader.topics.items()}
         for msg in reader.messages():
             counts[msg.topic] = counts.get(msg.topic, 0) + 1
             if msg.topic not in ESTIMATE_TOPICS:
@@ -290,8 +291,9 @@ def test_output_metadata_names_the_velocity(extra, method, tmp_path):
 
 def test_the_tissue_choice_is_recorded_and_the_same_on_both_paths(tmp_path, capsys):
     """Physical values only, zero-lag: the streamed path (two passes) and the whole one (the
-    CSV forces it) take the rigid tissue's model for the slab that does not move, say so in
-    the summary and in metadata.yaml, and write the same estimates."""
+    CSV forces it) take a rigid tissue for the slab that does not move (the rigid tissue's
+    model, or a tissue state so stiff that the friction moves it less than an encoder count),
+    say so in the summary and in metadata.yaml, and write the same estimates."""
     import yaml
 
     estimates = {}
@@ -301,11 +303,16 @@ def test_the_tissue_choice_is_recorded_and_the_same_on_both_paths(tmp_path, caps
                                  '--params-file', str(BAGS / 'physical_case1.yaml'),
                                  *extra]) == 0
         summary = capsys.readouterr().out
-        assert "tissue choice: whole recording: the rigid tissue's model" in summary, summary
+        assert 'tissue bank: whole recording: ' in summary, summary
         info = yaml.safe_load((out / 'metadata.yaml').read_text())[
             'rosbag2_bagfile_information']
         line = info['custom_data']['needle_force_estimator.tissue_choice']
-        assert line.startswith("whole recording: the rigid tissue's model"), line
+        assert line in summary
+        taken = line.split(', the most likely')[0]
+        rigid = "the rigid tissue's model" in taken
+        stiffness = re.search(r'tissue_stiffness: ([0-9.e+]+)', taken)
+        # (0.3 N of friction moves a 10 kN/m tissue 30 um: a few encoder counts)
+        assert rigid or (stiffness is not None and float(stiffness.group(1)) >= 1e4), line
         with open(out / f'{path}_0.mcap', 'rb') as handle:
             assert make_reader(handle).get_header().library.endswith(f'(process_bag, {path})')
         with BagReader(out) as reader:

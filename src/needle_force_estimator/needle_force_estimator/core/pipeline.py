@@ -30,7 +30,7 @@ from .friction import ContactTracker, FrictionModel
 from .friction_config import FrictionConfig, FrictionOutput, tissue_candidates
 from .observer import VelocityObserver
 from .observer_config import ObserverConfig, ObserverOutput
-from .tissue_bank import TissueBank
+from .tissue_bank import TissueBank, TissueEstimate
 
 
 class FrictionStage:
@@ -176,6 +176,10 @@ class CuttingStage:
         return results
 
 
+#: The live tissue estimate goes out at most once per this period of the wrench stamps [s].
+TISSUE_ESTIMATE_PERIOD = 0.1
+
+
 class EstimatorPipeline:
     """Observer -> friction -> cutting in one object (``needle_pipeline``, ``process_bag``).
 
@@ -210,6 +214,18 @@ class EstimatorPipeline:
             self.cutting.config, extra=len(self.bank.candidates)) \
             if self.bank.candidates else None
         self.friction.weights = self.bank.weights
+        self._estimate_stamp = -math.inf
+
+    def tissue_estimate(self, stamp: float) -> TissueEstimate | None:
+        """The bank's tissue estimate, when it weighs tissue hypotheses and one is due.
+
+        Due once :data:`TISSUE_ESTIMATE_PERIOD` of wrench stamps has passed since the last
+        (``stamp``: the newest wrench stamp processed).
+        """
+        if not self.bank.candidates or stamp < self._estimate_stamp + TISSUE_ESTIMATE_PERIOD:
+            return None
+        self._estimate_stamp = stamp
+        return self.bank.estimate()
 
     def reconfigure_friction(self, config: FrictionConfig) -> None:
         """New friction parameters: the model(s) and the tissue bank start again."""

@@ -435,13 +435,17 @@ class TissueBank:
                               self.noise.sigma, self.size)
 
     def summary(self) -> str:
-        """The evidence in a line: samples, the leading hypothesis, its weight, the errors."""
+        """The evidence in a line: the leading hypothesis, its weight, the samples, errors."""
+        lead = self.leading
+        return (f'leading {hypothesis_name(self.config_of(lead))} at weight '
+                f'{self.weights[lead]:.2f} of {self.size} hypotheses; {self.evidence_line()}')
+
+    def evidence_line(self) -> str:
+        """The samples and each model's error where it is known (the tip free), in words."""
         lead = self.leading
         n = max(self.free_samples, 1)
-        return (f'{self.samples} samples in contact ({self.free_samples} with the tip free), '
-                f'leading {hypothesis_name(self.config_of(lead))} at weight '
-                f'{self.weights[lead]:.2f} of {self.size} hypotheses; tip force RMS where the '
-                f"tip is free (all friction error there): papers' model "
-                f'{1e3 * math.sqrt(self.free_squares[0] / n):.1f} mN, leading '
-                f'{1e3 * math.sqrt(self.free_squares[lead] / n):.1f} mN; wrench noise '
-                f'{1e3 * self.noise.sigma:.1f} mN')
+        return (f'{self.samples} wrench samples in contact, {self.free_samples} with the tip '
+                f'free, where the tip force is all friction error: its RMS '
+                f"{1e3 * math.sqrt(self.free_squares[0] / n):.1f} mN with the papers' model, "
+                f'{1e3 * math.sqrt(self.free_squares[lead] / n):.1f} mN with the leading one; '
+                f'wrench noise {1e3 * self.noise.sigma:.1f} mN')

@@ -295,15 +295,16 @@ def causal_line(bank: TissueBank) -> str:
 
 
 def whole_recording_line(chosen: FrictionConfig | None, bank: TissueBank, scores: FloatArray,
-                         refined: str = '') -> str:
+                         hypotheses: int) -> str:
     """What the zero-lag tissue bank took for a whole recording, for the output's metadata.
 
-    ``chosen``: the hypothesis taken (None: the papers' model); ``scores``: the log
-    posterior of the papers' model and of the one taken.
+    ``chosen``: the hypothesis taken (None: the papers' model); ``bank``: the one that scored
+    it beside the papers' model; ``scores``: the log posterior of the papers' model and of
+    the one taken; ``hypotheses``: how many were tried.
     """
-    return (f'whole recording: {hypothesis_name(chosen)}{refined}, the most likely of the '
-            f'tissue bank (log posterior {scores[1]:.1f} against the papers\' model '
-            f'{scores[0]:.1f}; {bank.summary()})')
+    return (f'whole recording: {hypothesis_name(chosen)}, the most likely of '
+            f"{hypotheses} tissue hypotheses (log posterior {scores[1]:.1f}, the papers' model "
+            f'{scores[0]:.1f}; {bank.evidence_line()})')
 
 
 def choice_configs(configs: Configs) -> tuple[Configs, list[Configs]]:
@@ -380,7 +381,7 @@ def search_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
     score, k, found, bank = best
     taken = score > papers_score
     line = whole_recording_line(candidates[k] if taken else None, bank,
-                                np.array([papers_score, score]))
+                                np.array([papers_score, score]), len(candidates) + 1)
     estimates = found if taken else papers_kept
     return (configs._replace(friction=candidates[k] if taken else papers_configs.friction),
             line, None if estimates is None else estimates._replace(tissue_choice=line))

@@ -240,9 +240,9 @@ def run(request: ProcessRequest) -> ProcessResult:
 
 
 def _with_choice(summary: str, custom_data: dict[str, str]) -> str:
-    """The summary, and the tissue choice's line when one was made (no tissue state known)."""
+    """The summary, and the tissue bank's line when it ran (no tissue state known)."""
     choice = custom_data.get(TISSUE_CHOICE_KEY)
-    return f'{summary}\nprocess_bag: tissue choice: {choice}' if choice else summary
+    return f'{summary}\nprocess_bag: tissue bank: {choice}' if choice else summary
 
 
 def _summary(started: float, startup: float, joints: int, wrenches: int,

@@ -19,10 +19,12 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 
 from needle_msgs.msg import CuttingForce, FrictionEstimate, VelocityEstimate
+from needle_msgs.msg import TissueEstimate as TissueEstimateMsg
 
 from ..core.cutting_config import CuttingOutput
 from ..core.friction_config import FrictionOutput
 from ..core.observer_config import ObserverOutput
+from ..core.tissue_bank import TissueEstimate
 from ..offline.estimate_cdr import MessageCodec
 
 #: A sample's header: ``(sec, nanosec, frame_id)``.
@@ -89,6 +91,16 @@ def friction_msg(header: Header, model: str, out: FrictionOutput) -> FrictionEst
                             bristle_state=out.bristle_state, contact_length=out.contact_length,
                             normal_load=out.normal_load,
                             relative_velocity=out.relative_velocity, force_std=out.force_std)
+
+
+def tissue_msg(token: Token, estimate: TissueEstimate) -> TissueEstimateMsg:
+    """A ``TissueEstimate`` stamped with the wrench sample's token."""
+    return TissueEstimateMsg(
+        header=Header(stamp=Time(sec=token[0], nanosec=token[1]), frame_id=token[2]),
+        hypothesis=estimate.hypothesis, stiffness=estimate.stiffness, damping=estimate.damping,
+        engagement=estimate.engagement, weight=estimate.weight,
+        effective_samples=estimate.effective_samples, noise=estimate.noise,
+        hypotheses=estimate.hypotheses)
 
 
 def cutting_msg(header: Header, out: CuttingOutput, entry_position: float | None) -> CuttingForce:

@@ -12,7 +12,7 @@ order, and a prefixed value (``-p friction.model:=II``, a ``needle_pipeline`` se
 from __future__ import annotations
 
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 from geometry_msgs.msg import WrenchStamped
@@ -32,7 +32,7 @@ from needle_common.ros_support import (
     spin,
     warn_unconnected_inputs,
 )
-from needle_msgs.msg import FrictionEstimate, VelocityEstimate
+from needle_msgs.msg import FrictionEstimate, TissueEstimate, VelocityEstimate
 
 from ..core.cutting_config import CuttingConfig
 from ..core.friction_config import FrictionConfig
@@ -40,7 +40,7 @@ from ..core.observer_config import ObserverConfig
 from ..core.pipeline import CuttingResult, EstimatorPipeline
 from ..offline.whole_bag import STAGES, stage_names
 from . import cutting_node, friction_node
-from .conversions import JointStateReader, friction_cdr, velocity_cdr
+from .conversions import JointStateReader, friction_cdr, tissue_msg, velocity_cdr
 from .live_node import EstimatorNode
 
 TOPICS = (('in', 'joint_states', 'sensor_msgs/msg/JointState (sensor QoS)'),
@@ -48,6 +48,8 @@ TOPICS = (('in', 'joint_states', 'sensor_msgs/msg/JointState (sensor QoS)'),
           ('out', 'velocity', 'needle_msgs/msg/VelocityEstimate (reliable)'),
           ('out', 'friction', 'needle_msgs/msg/FrictionEstimate (reliable)'),
           ('out', 'cutting_force', 'needle_msgs/msg/CuttingForce (reliable)'),
+          ('out', 'tissue_estimate', 'needle_msgs/msg/TissueEstimate (reliable; at most '
+           '10 Hz of the wrench stamps, while the tissue bank weighs tissue hypotheses)'),
           ('srv', '~/tare', 'std_srvs/srv/Trigger: restart the F/T bias tare'),
           diagnostics.TOPIC)
 
@@ -94,9 +96,11 @@ class NeedlePipelineNode(EstimatorNode):
                                           self.cutting_params.config)
         self.reader = JointStateReader(self.observer_params.config.joint)
         self.resets = 0
+        self._leading = ''  # the tissue estimate's leading hypothesis last logged
         self.start_diagnostics(self._status_values)
         self.velocity_pub = self.output(VelocityEstimate, 'velocity')
         self.friction_pub = self.output(FrictionEstimate, 'friction')
+        self.tissue_pub = self.output(TissueEstimate, 'tissue_estimate')
         self.cutting = cutting_node.CuttingOutputs(self, self.pipeline.cutting,
                                                    process=self._process)
         joint_sub = self.subscribe(JointState, 'joint_states', self._on_joint_state,
@@ -111,7 +115,7 @@ class NeedlePipelineNode(EstimatorNode):
                   f'{joint_sub.topic_name} (depth {joint_sub.qos_profile.depth}), '
                   f'{wrench_sub.topic_name} (depth {wrench_sub.qos_profile.depth}); out '
                   f'{self.velocity_pub.topic_name}, {self.friction_pub.topic_name}, '
-                  f'{self.cutting.publisher.topic_name} '
+                  f'{self.cutting.publisher.topic_name}, {self.tissue_pub.topic_name} '
                   f'(depth {self.velocity_pub.qos_profile.depth})')
         if self.friction_params.config.notice:
             self.get_logger().warning(self.friction_params.config.notice)
@@ -137,9 +141,12 @@ class NeedlePipelineNode(EstimatorNode):
     def _status_values(self) -> dict[str, object]:
         values: dict[str, object] = {'observer resets': self.resets}
         values.update(self.cutting.status())
-        choice = self.pipeline.choice
-        if choice is not None:
-            values['tissue choice'] = f'{choice.serving}: {choice.summary()}'
+        bank = self.pipeline.bank
+        if bank.candidates:
+            estimate = bank.estimate()
+            values['tissue estimate'] = (f'{estimate.hypothesis} (weight {estimate.weight:.2f}, '
+                                         f'{estimate.effective_samples:.0f} effective samples)')
+            values['tissue bank'] = bank.summary()
         return values
 
     def _on_joint_state(self, data: bytes) -> None:
@@ -165,28 +172,26 @@ class NeedlePipelineNode(EstimatorNode):
         sample = self.wrench_input(data, self.pipeline.cutting.config.force_range)
         if sample is not None:
             token, stamp, force_z = sample
-            self.cutting.publish(self._saying_the_choice(
-                lambda: self.pipeline.on_wrench(stamp, force_z, token, self.now())))
+            self.cutting.publish(self._saying_the_tissue(
+                self.pipeline.on_wrench(stamp, force_z, token, self.now())))
 
     def _process(self, now: float | None) -> list[CuttingResult]:
         """The held wrench samples now ready (the cutting outputs' timer)."""
-        return self._saying_the_choice(lambda: self.pipeline.process(now))
+        return self._saying_the_tissue(self.pipeline.process(now))
 
-    def _saying_the_choice(self, run: Callable[[], list[CuttingResult]]
-                           ) -> list[CuttingResult]:
-        """Run the pipeline's wrench step; say so when the tissue choice changes in it.
-
-        (Or when its evidence takes over: the needle first backs out, or the first sample
-        counts.)
-        """
-        choice = self.pipeline.choice
-        before = (choice.backed, choice.chosen) if choice is not None else None
-        results = run()
-        if choice is not None and (choice.backed, choice.chosen) != before:
-            model = choice.serving
-            stamp = next((r.stamp for r in reversed(results) if r.output is not None), 0.0)
-            self.get_logger().info(f'tissue choice: {model} from {stamp:.3f} s '
-                                   f'({choice.summary()})')
+    def _saying_the_tissue(self, results: list[CuttingResult]) -> list[CuttingResult]:
+        """Publish the live tissue estimate when one is due; log when its leader changes."""
+        last = next((r for r in reversed(results) if r.output is not None), None)
+        if last is None:
+            return results
+        estimate = self.pipeline.tissue_estimate(last.stamp)
+        if estimate is not None:
+            self.tissue_pub.publish(tissue_msg(last.token, estimate))
+            self.published['tissue_estimate'] += 1
+            if estimate.hypothesis != self._leading:
+                self._leading = estimate.hypothesis
+                self.get_logger().info(f'tissue estimate at {last.stamp:.3f} s: '
+                                       f'{self.pipeline.bank.summary()}')
         return results
 
 
