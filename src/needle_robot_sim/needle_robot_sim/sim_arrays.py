@@ -51,7 +51,8 @@ __all__ = [
 #: truth's flag, lambda and plateau intensity; whether ``cmd`` is a ring of rows indexed by the
 #: step modulo its length, written ahead of the kernel (the commanded mode), rather than the
 #: whole profile; the slow crack's compression [N] (0: none), its speed scale [m/s], build-up
-#: length [m] and relaxation time [s].
+#: length [m] and relaxation time [s]; the needle's outer radius (the friction's lever arm and
+#: the spin's tangential slip per rad/s) [m].
 Param = IntEnum('Param', (
     'DT SURFACE_OFFSET THICKNESS RAMP_WIDTH LOAD_PLATEAU LOAD_PROFILE BODIES LAYERS ELEMENTS '
     'ELEMENT_LENGTH TISSUE_MOTION STOP_VELOCITY TIP_RELAXATION NEEDLE_MASS '
@@ -59,7 +60,7 @@ Param = IntEnum('Param', (
     'BIAS_SIGMA_FORCE BIAS_SIGMA_TORQUE FORCE_NOISE TORQUE_NOISE FORCE_RANGE TORQUE_RANGE '
     'FORCE_RESOLUTION TORQUE_RESOLUTION LATERAL_FRACTION RCM_X RCM_Y RCM_Z LUMPED_TRUTH '
     'LUMPED_LAMBDA LUMPED_PLATEAU COMMAND_RING SLOW_CRACK_COMPRESSION SLOW_CRACK_SPEED '
-    'SLOW_CRACK_LENGTH SLOW_CRACK_RELAXATION_TIME'), start=0)
+    'SLOW_CRACK_LENGTH SLOW_CRACK_RELAXATION_TIME NEEDLE_RADIUS'), start=0)
 
 #: Scalar state ``s``: deepest point cut so far (material coordinates) [m]; index of the next
 #: layer boundary to rupture; that boundary's SLS force [N] and deflection [m]; tip-zone force
@@ -69,13 +70,15 @@ Param = IntEnum('Param', (
 #: deflection [m]; the tip zone's deflection when the tip last cut [m]; the layer deflection
 #: the cutting tip's load was passed on as [m]; the tip's material depth a step ago [m];
 #: whether the needle stopped with the tip zone loaded (cutting resumes once it gives way); the
-#: compression force of the tissue ahead of a slow crack [N].
+#: compression force of the tissue ahead of a slow crack [N]; the lumped III-B truth's
+#: tangential bristle deflection [m]; the last step's friction torque [N m] (fed back to the
+#: rotation servo).
 State = IntEnum('State', (
     'MAX_DEPTH NEXT_BOUNDARY BOUNDARY_FORCE BOUNDARY_DEFLECTION TIP_ZONE_FORCE '
     'TIP_ZONE_DEFLECTION TIP_ZONE_LOADED INTERACTION_FORCE PUNCTURE_COUNT FILTER_FILL '
     'BIAS_FORCE_X BIAS_FORCE_Y BIAS_FORCE_Z BIAS_TORQUE_X BIAS_TORQUE_Y BIAS_TORQUE_Z '
     'LUMPED_BRISTLE TIP_ZONE_BASE BOUNDARY_OFFSET LAST_MATERIAL_DEPTH TIP_ZONE_HELD '
-    'CRACK_COMPRESSION'), start=0)
+    'CRACK_COMPRESSION LUMPED_TANGENTIAL_BRISTLE FRICTION_TORQUE'), start=0)
 
 #: Rows of the tissue-body table (one column per body): position [m], velocity [m/s], normal
 #: load of its elements [-], their friction [N], mass [kg], stiffness [N/m], damping [N s/m],
@@ -83,16 +86,17 @@ State = IntEnum('State', (
 Body = IntEnum('Body', 'POSITION VELOCITY LOAD FRICTION MASS STIFFNESS DAMPING CENTRE',
                start=0)
 
-#: Rows of the element table (one column per friction element): bristle deflection z [m],
-#: normal load w [-], in contact (1) or not (0).
-Element = IntEnum('Element', 'BRISTLE LOAD IN_CONTACT', start=0)
+#: Rows of the element table (one column per friction element): axial bristle deflection z
+#: [m], normal load w [-], in contact (1) or not (0), tangential bristle deflection [m].
+Element = IntEnum('Element', 'BRISTLE LOAD IN_CONTACT TANGENTIAL_BRISTLE', start=0)
 
 #: Rows of the element index table: the element's (body, layer) group, its body, its layer.
 ElementIndex = IntEnum('ElementIndex', 'GROUP BODY LAYER', start=0)
 
 #: The output row, one per step: encoder positions (JOINT_NAMES order), the F/T wrench, the tip
 #: position and quaternion (x, y, z, w), then the truth (TRUTH_FIELDS, from TIP_DEPTH on; the
-#: extras after TIME: the tip's material depth and the tissue's displacement there [m]).
+#: extras after NEEDLE_SPIN_RATE, the last InsertionTruth field; after TIME: the tip's material
+#: depth and the tissue's displacement there [m]).
 Out = IntEnum('Out', (
     'RCM_YAW RCM_PITCH NEEDLE_INSERTION NEEDLE_ROTATION STYLET_INSERTION '
     'FORCE_X FORCE_Y FORCE_Z TORQUE_X TORQUE_Y TORQUE_Z TIP_X TIP_Y TIP_Z '
@@ -100,6 +104,7 @@ Out = IntEnum('Out', (
     'TIP_DEPTH NEEDLE_VELOCITY NEEDLE_ACCELERATION TISSUE_VELOCITY RELATIVE_VELOCITY '
     'CONTACT_LENGTH FRICTION_FORCE CUTTING_FORCE PUNCTURE_FORCE INTERACTION_FORCE '
     'INERTIAL_FORCE PHASE MAX_DEPTH LAYER SATURATED '
+    'TANGENTIAL_FRICTION_FORCE FRICTION_TORQUE NEEDLE_SPIN_RATE '
     'PUNCTURE_EVENT PUNCTURE_COUNT FORCE_Z_TRUE COMMANDED_DEPTH TIME '
     'TIP_MATERIAL_DEPTH TIP_TISSUE_DISPLACEMENT'), start=0)
 #: Blocks of the output row.
@@ -108,7 +113,8 @@ WRENCH = slice(Out.FORCE_X, Out.TORQUE_Z + 1)
 TIP_POSITION = slice(Out.TIP_X, Out.TIP_Z + 1)
 QUATERNION = slice(Out.QUAT_X, Out.QUAT_W + 1)
 TRUTH = slice(Out.TIP_DEPTH, len(Out))
-#: Truth fields: InsertionTruth's fields (without header) up to ``saturated``, then extras.
+#: Truth fields: InsertionTruth's fields (without header) up to ``needle_spin_rate``, then
+#: extras.
 TRUTH_FIELDS: tuple[str, ...] = tuple(member.name.lower() for member in Out)[TRUTH]
 
 #: Steps per block of noise drawn from the generator.
@@ -224,6 +230,7 @@ def build_arrays(cfg: SimConfig, trajectory: Trajectory) -> KernelArrays:
     p[Param.SLOW_CRACK_SPEED] = t.slow_crack_speed
     p[Param.SLOW_CRACK_LENGTH] = t.slow_crack_length
     p[Param.SLOW_CRACK_RELAXATION_TIME] = t.slow_crack_relaxation_time
+    p[Param.NEEDLE_RADIUS] = 0.5 * ndl.outer_diameter
     # servo table; the needle assembly moves with the insertion carriage
     sv = cfg.servo
     servo = np.zeros((len(rb.ServoParam), 5))

@@ -92,9 +92,13 @@ def run_block(
             acc[j] = (cmd[kn, 5 + j] - cmd[kc, 5 + j]) / dt
             ext[j] = 0.0
         ext[INSERTION] = s[State.INTERACTION_FORCE]
+        ext[ROTATION] = s[State.FRICTION_TORQUE]
         rb.servo_step(joints, servo, cmd[kc, 0:5], cmd[kc, 5:10], acc, ext,
                       p[Param.DERIVATIVE_ALPHA], dt)
         v = joints[rb.ServoState.VELOCITY, INSERTION]
+        # the spin's slip at the shaft surface (the tissue does not turn with the needle)
+        spin = joints[rb.ServoState.VELOCITY, ROTATION]
+        vt = spin * p[Param.NEEDLE_RADIUS]
         a_needle = joints[rb.ServoState.ACCELERATION, INSERTION]
         d = joints[rb.ServoState.POSITION, INSERTION] - p[Param.SURFACE_OFFSET]
 
@@ -234,6 +238,8 @@ def run_block(
             groups[g, Group.LOAD] = 0.0
             groups[g, Group.BRISTLE_LOAD] = 0.0
             groups[g, Group.BRISTLE_LOAD_BEFORE] = 0.0
+            groups[g, Group.TANGENTIAL_BRISTLE_LOAD] = 0.0
+            groups[g, Group.TANGENTIAL_BRISTLE_LOAD_BEFORE] = 0.0
         contact_len = 0.0
         for e in range(ne):
             lo = e * h
@@ -249,42 +255,52 @@ def run_block(
             if w > 0.0:
                 if elem[Element.IN_CONTACT, e] == 0.0:  # a new element joins with z = 0
                     elem[Element.BRISTLE, e] = 0.0
+                    elem[Element.TANGENTIAL_BRISTLE, e] = 0.0
                     elem[Element.IN_CONTACT, e] = 1.0
                 g = elem_idx[ElementIndex.GROUP, e]
                 groups[g, Group.LOAD] += w
                 groups[g, Group.BRISTLE_LOAD_BEFORE] += w * elem[Element.BRISTLE, e]
+                groups[g, Group.TANGENTIAL_BRISTLE_LOAD_BEFORE] += (
+                    w * elem[Element.TANGENTIAL_BRISTLE, e])
             else:
                 elem[Element.BRISTLE, e] = 0.0
+                elem[Element.TANGENTIAL_BRISTLE, e] = 0.0
                 elem[Element.IN_CONTACT, e] = 0.0
             elem[Element.LOAD, e] = w
 
         # ---- bristles travel with the shaft (002: z(0) = 0 where shaft enters the contact):
         # first-order upwind transport of z by the previous step's v_rel, inflow z = 0 at the
         # entry face (inserting) or at the contact end (retracting). In steady sliding on a
-        # uniform load it reproduces Model I's leading-edge deficit exactly (002 eq. 9).
+        # uniform load it reproduces Model I's leading-edge deficit exactly (002 eq. 9). Both
+        # components of the bristle travel so: the shaft moves axially past the tissue.
         for e in range(ne - 1, -1, -1):
             if elem[Element.IN_CONTACT, e] > 0.0:
                 cr = (v - bodies[Body.VELOCITY, elem_idx[ElementIndex.BODY, e]]) * dt / h
                 if cr > 0.0:
-                    z = elem[Element.BRISTLE, e]
-                    upstream = elem[Element.BRISTLE, e - 1] if e > 0 else 0.0
-                    elem[Element.BRISTLE, e] = z - min(cr, 1.0) * (z - upstream)
+                    for row in (Element.BRISTLE, Element.TANGENTIAL_BRISTLE):
+                        z = elem[row, e]
+                        upstream = elem[row, e - 1] if e > 0 else 0.0
+                        elem[row, e] = z - min(cr, 1.0) * (z - upstream)
         for e in range(ne):
             if elem[Element.IN_CONTACT, e] > 0.0:
                 cr = (v - bodies[Body.VELOCITY, elem_idx[ElementIndex.BODY, e]]) * dt / h
                 if cr < 0.0:
-                    z = elem[Element.BRISTLE, e]
-                    upstream = elem[Element.BRISTLE, e + 1] if e + 1 < ne else 0.0
-                    elem[Element.BRISTLE, e] = z - min(-cr, 1.0) * (z - upstream)
+                    for row in (Element.BRISTLE, Element.TANGENTIAL_BRISTLE):
+                        z = elem[row, e]
+                        upstream = elem[row, e + 1] if e + 1 < ne else 0.0
+                        elem[row, e] = z - min(-cr, 1.0) * (z - upstream)
 
         for e in range(ne):
             w = elem[Element.LOAD, e]
             if w > 0.0:
-                groups[elem_idx[ElementIndex.GROUP, e], Group.BRISTLE_LOAD] += (
-                    w * elem[Element.BRISTLE, e])
+                g = elem_idx[ElementIndex.GROUP, e]
+                groups[g, Group.BRISTLE_LOAD] += w * elem[Element.BRISTLE, e]
+                groups[g, Group.TANGENTIAL_BRISTLE_LOAD] += (
+                    w * elem[Element.TANGENTIAL_BRISTLE, e])
 
         # ---- tissue bodies (implicit, math.md numerical trap) and friction
         f_fric = 0.0
+        f_fric_t = 0.0
         w_tot = 0.0
         wu = 0.0
         for b in range(nb):
@@ -312,19 +328,24 @@ def run_block(
             elif w_b == 0.0:
                 u = (m_b * u_old / dt - k_b * x_old + f_ext) / (m_b / dt + k_b * dt + c_b)
             else:
-                u = ts.solve_body(v, x_old, u_old, m_b, k_b, c_b, f_ext, b, nl, groups, lp, dt)
+                u = ts.solve_body(v, vt, x_old, u_old, m_b, k_b, c_b, f_ext, b, nl, groups, lp,
+                                  dt)
             bodies[Body.VELOCITY, b] = u
             bodies[Body.POSITION, b] = x_old + u * dt
             f_b = 0.0
             for lyr in range(nl):
                 g = b * nl + lyr
                 if groups[g, Group.LOAD] > 0.0:
-                    f, aa, ee = ts.group_friction(
-                        v - u, groups[g, Group.LOAD], groups[g, Group.BRISTLE_LOAD],
-                        groups[g, Group.BRISTLE_LOAD_BEFORE], lp, lyr, dt)
+                    f, ft, aa, at, ee = ts.group_friction(
+                        v - u, vt, groups[g, Group.LOAD], groups[g, Group.BRISTLE_LOAD],
+                        groups[g, Group.BRISTLE_LOAD_BEFORE],
+                        groups[g, Group.TANGENTIAL_BRISTLE_LOAD],
+                        groups[g, Group.TANGENTIAL_BRISTLE_LOAD_BEFORE], lp, lyr, dt)
                     groups[g, Group.UPDATE_OFFSET] = aa
+                    groups[g, Group.TANGENTIAL_UPDATE_OFFSET] = at
                     groups[g, Group.UPDATE_DECAY] = ee
                     f_b += f
+                    f_fric_t += ft
             bodies[Body.LOAD, b] = w_b
             bodies[Body.FRICTION, b] = f_b
             f_fric += f_b
@@ -336,13 +357,21 @@ def run_block(
                 z = elem[Element.BRISTLE, e]
                 elem[Element.BRISTLE, e] = (groups[g, Group.UPDATE_OFFSET]
                                             + groups[g, Group.UPDATE_DECAY] * z)
+                elem[Element.TANGENTIAL_BRISTLE, e] = (
+                    groups[g, Group.TANGENTIAL_UPDATE_OFFSET]
+                    + groups[g, Group.UPDATE_DECAY] * elem[Element.TANGENTIAL_BRISTLE, e])
         v_tissue = wu / w_tot if w_tot > 0.0 else 0.0
         if p[Param.LUMPED_TRUTH] > 0.0:  # friction_truth lumped_iii_b (identifiability tests)
-            s[State.LUMPED_BRISTLE], f_fric = ts.lumped_iii_b_step(
-                s[State.LUMPED_BRISTLE], v - v_tissue, dt, contact_len, lp,
-                p[Param.LUMPED_LAMBDA], p[Param.RAMP_WIDTH], p[Param.LUMPED_PLATEAU])
+            (s[State.LUMPED_BRISTLE], s[State.LUMPED_TANGENTIAL_BRISTLE], f_fric,
+             f_fric_t) = ts.lumped_iii_b_step(
+                s[State.LUMPED_BRISTLE], s[State.LUMPED_TANGENTIAL_BRISTLE], v - v_tissue, vt,
+                dt, contact_len, lp, p[Param.LUMPED_LAMBDA], p[Param.RAMP_WIDTH],
+                p[Param.LUMPED_PLATEAU])
         f_int = f_fric + f_cut + f_punct
         s[State.INTERACTION_FORCE] = f_int
+        # the shaft's friction torque about the needle axis (the symmetric tip carries none)
+        torque_fric = p[Param.NEEDLE_RADIUS] * f_fric_t
+        s[State.FRICTION_TORQUE] = torque_fric
         f_inertia = m_needle * a_needle
 
         # ---- phase (needle_msgs/CuttingForce PHASE_*)
@@ -368,7 +397,7 @@ def run_block(
         true_w[2] = f_int + f_inertia
         true_w[3] = -p[Param.NEEDLE_LENGTH] * true_w[1]
         true_w[4] = p[Param.NEEDLE_LENGTH] * true_w[0]
-        true_w[5] = 0.0
+        true_w[5] = torque_fric
         row = k % noise.shape[0]
         win = ring.shape[0]
         slot = k % win
@@ -417,6 +446,9 @@ def run_block(
         out[Out.MAX_DEPTH] = s[State.MAX_DEPTH]
         out[Out.LAYER] = tip_layer + 1.0 if in_tissue else 0.0
         out[Out.SATURATED] = saturated
+        out[Out.TANGENTIAL_FRICTION_FORCE] = f_fric_t
+        out[Out.FRICTION_TORQUE] = torque_fric
+        out[Out.NEEDLE_SPIN_RATE] = spin
         out[Out.PUNCTURE_EVENT] = event
         out[Out.PUNCTURE_COUNT] = s[State.PUNCTURE_COUNT]
         out[Out.FORCE_Z_TRUE] = f_int + f_inertia

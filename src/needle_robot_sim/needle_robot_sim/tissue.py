@@ -15,6 +15,18 @@ The ground truth is deliberately richer than the estimators' lumped models (math
   (first-order upwind, inflow ``z = 0`` at the entry face while inserting, at the contact end
   while retracting); the local ``z`` update is then the exact linear one of math.md (v_rel held
   over the step). In steady sliding on a uniform load this reproduces Model I (002 eq. 9).
+* **A spinning needle** (math.md, the vector LuGre bristle; 000: rotation lowers the insertion
+  force). The slip at the shaft surface is ``u = (v_rel, omega r)``, axial and tangential
+  (``omega`` the ``needle_rotation`` joint's velocity, ``r`` the needle's outer radius), and each
+  element's bristle is a vector: ``dz_i/dt = u - sigma0 |u| / g(|u|) z_i``,
+  ``dF_i = w_i (sigma0 z_i + sigma1 dz_i/dt + sigma2 u)``. In steady sliding the axial friction
+  is ``g(|u|) v_rel / |u|`` per unit load, so it falls as ``omega r`` grows beside ``v_rel``; the
+  tangential friction times ``r`` is the friction torque about the needle axis. Both bristle
+  components travel with the shaft axially (the transport above). The tissue bodies move
+  along the needle axis only: the axial friction drags them, the tangential one does not (the
+  tissue's twist about the needle is not modelled). The tip's cutting and the punctures do not
+  depend on the spin (no model of that effect is cited). With ``omega = 0`` the update is
+  exactly the 1-D one.
 * **Normal-load profile** along the contact patch ``[0, L]`` (entry face to tip, or to the exit
   face when the needle passes through a slab): isosceles trapezoid (III-B, default), right
   trapezoid (III-A, ramp at the entry face) or uniform, with ramp width ``w``. The plateau
@@ -75,11 +87,13 @@ LOAD_PROFILES = {'uniform': LOAD_UNIFORM, 'right': LOAD_RIGHT, 'isosceles': LOAD
 #: Model III-B (002 eq. 17-19) as the truth, so that identification can be checked to recover
 #: known parameters (the identification tests).
 FRICTION_TRUTHS = ('distributed', 'lumped_iii_b')
-#: Columns of the (body, layer) group table, one row per group of elements sharing ``v_rel``:
-#: ``W = sum w_i``, ``S = sum w_i z_i``, the exact update ``z_i <- A + e z_i`` of the step (A
-#: [m], e [-], from :func:`group_friction`) and ``sum w_i z_i`` before the transport of z.
-Group = IntEnum('Group', 'LOAD BRISTLE_LOAD UPDATE_OFFSET UPDATE_DECAY BRISTLE_LOAD_BEFORE',
-                start=0)
+#: Columns of the (body, layer) group table, one row per group of elements sharing the slip:
+#: ``W = sum w_i``, ``S = sum w_i z_i`` (axial), the exact update ``z_i <- A + e z_i`` of the
+#: step (A [m], e [-], from :func:`group_friction`), ``sum w_i z_i`` before the transport of z;
+#: then the tangential bristle's ``S``, its ``S`` before the transport and its ``A`` [m].
+Group = IntEnum('Group', (
+    'LOAD BRISTLE_LOAD UPDATE_OFFSET UPDATE_DECAY BRISTLE_LOAD_BEFORE '
+    'TANGENTIAL_BRISTLE_LOAD TANGENTIAL_BRISTLE_LOAD_BEFORE TANGENTIAL_UPDATE_OFFSET'), start=0)
 
 
 # ----------------------------------------------------------------------------- closed forms
@@ -262,26 +276,30 @@ def load_intensity(zeta: float, length: float, ramp: float, kind: int, plateau: 
 
 @njit(cache=True)
 def group_friction(
-    v: float, w_sum: float, wz_sum: float, wz_prev: float, lp: np.ndarray, layer: int,
-    dt: float,
-) -> tuple[float, float, float]:
-    """Friction of a group of elements sharing ``v_rel``, with the exact bristle update.
+    v: float, vt: float, w_sum: float, wz_sum: float, wz_prev: float, wzt_sum: float,
+    wzt_prev: float, lp: np.ndarray, layer: int, dt: float,
+) -> tuple[float, float, float, float, float]:
+    """Friction of a group of elements sharing the slip, with the exact bristle update.
 
-    For a held ``v`` the element update is ``z_i <- A + e z_i`` (math.md: ``z <- v/c +
-    (z - v/c) exp(-c dt)``, ``c = sigma0 |v| / g(v)``) so the group's force
-    ``sum w_i (sigma0 z_i' + sigma1 (z_i' - z_i)/dt + sigma2 v)`` only needs
-    ``W = sum w_i`` and ``S = sum w_i z_i`` (002 eq. 3). ``dz/dt`` is the local rate at the
-    tissue point, so it includes the transport of z with the shaft: ``wz_prev`` is
-    ``sum w_i z_i`` before the transport step.
+    The slip at the shaft surface is ``u = (v, vt)``: axial ``v = v_rel`` and tangential
+    ``vt = omega r`` (needle spin rate times radius). The bristle is the vector LuGre state
+    (math.md, a spinning needle): ``dz/dt = u - sigma0 |u| / g(|u|) z``. For a held ``u`` the
+    element update is ``z_i <- A + e z_i`` per component (``A = u (1 - e) / c``,
+    ``e = exp(-c dt)``, ``c = sigma0 |u| / g(|u|)``), so the group's force
+    ``sum w_i (sigma0 z_i' + sigma1 (z_i' - z_i)/dt + sigma2 u)`` only needs ``W = sum w_i`` and
+    ``S = sum w_i z_i`` per component (002 eq. 3). ``dz/dt`` is the local rate at the tissue
+    point, so it includes the transport of z with the shaft: ``wz_prev`` and ``wzt_prev`` are
+    ``sum w_i z_i`` before the transport step. With ``vt == 0`` this is exactly the 1-D update
+    (``|u| = |v|``; the tangential outputs are then 0 when the tangential sums are).
 
     Returns:
-        (force [N], A [m], e [-]).
+        (axial force [N], tangential force [N], axial A [m], tangential A [m], e [-]).
 
     """
     s0 = lp[layer, Layer.SIGMA0]
     s1 = lp[layer, Layer.SIGMA1]
     s2 = lp[layer, Layer.SIGMA2]
-    av = abs(v)
+    av = abs(v) if vt == 0.0 else math.hypot(v, vt)
     g = lp[layer, Layer.MU_C] + (lp[layer, Layer.MU_S] - lp[layer, Layer.MU_C]) * math.exp(
         -lp[layer, Layer.ALPHA] * av
     )
@@ -290,35 +308,43 @@ def group_friction(
     if cdt < 1e-12:
         e = 1.0 - cdt
         a = v * dt
+        at = vt * dt
     else:
         e = math.exp(-cdt)
         a = v * (-math.expm1(-cdt)) / c
+        at = vt * (-math.expm1(-cdt)) / c
     force = (s0 + s1 / dt) * (a * w_sum + e * wz_sum) - (s1 / dt) * wz_prev + s2 * v * w_sum
-    return force, a, e
+    force_t = ((s0 + s1 / dt) * (at * w_sum + e * wzt_sum) - (s1 / dt) * wzt_prev
+               + s2 * vt * w_sum)
+    return force, force_t, a, at, e
 
 
 @njit(cache=True)
 def body_residual(
-    u: float, v: float, x_old: float, u_old: float, m: float, k: float, c: float,
+    u: float, v: float, vt: float, x_old: float, u_old: float, m: float, k: float, c: float,
     f_ext: float, body: int, n_layers: int, groups: np.ndarray, lp: np.ndarray, dt: float,
 ) -> float:
     """Backward-Euler residual of one tissue body at trial velocity ``u`` [N].
 
-    ``m (u - u_old)/dt + k (x_old + u dt) + c u - F_f(v - u) - f_ext``.
+    ``m (u - u_old)/dt + k (x_old + u dt) + c u - F_f(v - u, vt) - f_ext``: the axial friction
+    of the slip ``(v - u, vt)`` drags the body; the tangential friction does not (the tissue
+    moves along the needle axis only).
     """
     r = m * (u - u_old) / dt + k * (x_old + u * dt) + c * u - f_ext
     for layer in range(n_layers):
         g = body * n_layers + layer
         if groups[g, Group.LOAD] > 0.0:
-            f, _, _ = group_friction(v - u, groups[g, Group.LOAD], groups[g, Group.BRISTLE_LOAD],
-                                     groups[g, Group.BRISTLE_LOAD_BEFORE], lp, layer, dt)
+            f, _, _, _, _ = group_friction(
+                v - u, vt, groups[g, Group.LOAD], groups[g, Group.BRISTLE_LOAD],
+                groups[g, Group.BRISTLE_LOAD_BEFORE], groups[g, Group.TANGENTIAL_BRISTLE_LOAD],
+                groups[g, Group.TANGENTIAL_BRISTLE_LOAD_BEFORE], lp, layer, dt)
             r -= f
     return r
 
 
 @njit(cache=True)
 def solve_body(
-    v: float, x_old: float, u_old: float, m: float, k: float, c: float, f_ext: float,
+    v: float, vt: float, x_old: float, u_old: float, m: float, k: float, c: float, f_ext: float,
     body: int, n_layers: int, groups: np.ndarray, lp: np.ndarray, dt: float,
 ) -> float:
     """Tissue-body velocity at the end of the step (implicit, bracketed Illinois iteration).
@@ -326,22 +352,23 @@ def solve_body(
     Backward Euler on the body with the friction through the exact bristle update. The residual
     is increasing in ``u`` except where the Stribeck drop, amplified by ``sigma1 dz/dt``, exceeds
     ``m/dt + c`` (math.md, numerical trap); there several roots exist and the one nearest the
-    previous velocity (continuity) is taken: the bracket grows outward from ``u_old``.
+    previous velocity (continuity) is taken: the bracket grows outward from ``u_old``. ``vt``
+    is the tangential slip (spin rate times needle radius) [m/s], held.
     """
-    r0 = body_residual(u_old, v, x_old, u_old, m, k, c, f_ext, body, n_layers, groups, lp, dt)
+    r0 = body_residual(u_old, v, vt, x_old, u_old, m, k, c, f_ext, body, n_layers, groups, lp, dt)
     if r0 == 0.0:
         return u_old
     direction = 1.0 if r0 < 0.0 else -1.0
     step = 1e-6 + 1e-3 * abs(v - u_old)
     near, r_near = u_old, r0
     far = u_old + direction * step
-    r_far = body_residual(far, v, x_old, u_old, m, k, c, f_ext, body, n_layers, groups, lp, dt)
+    r_far = body_residual(far, v, vt, x_old, u_old, m, k, c, f_ext, body, n_layers, groups, lp, dt)
     it = 0
     while (r_far < 0.0) == (r0 < 0.0) and r_far != 0.0 and it < 80:
         near, r_near = far, r_far
         step *= 2.0
         far = u_old + direction * step
-        r_far = body_residual(far, v, x_old, u_old, m, k, c, f_ext, body, n_layers, groups, lp,
+        r_far = body_residual(far, v, vt, x_old, u_old, m, k, c, f_ext, body, n_layers, groups, lp,
                               dt)
         it += 1
     if r_far == 0.0:
@@ -359,7 +386,7 @@ def solve_body(
             u = hi - r_hi * (hi - lo) / (r_hi - r_lo)  # regula falsi
             if not (lo < u < hi):
                 u = 0.5 * (lo + hi)
-        r = body_residual(u, v, x_old, u_old, m, k, c, f_ext, body, n_layers, groups, lp, dt)
+        r = body_residual(u, v, vt, x_old, u_old, m, k, c, f_ext, body, n_layers, groups, lp, dt)
         if r == 0.0 or hi - lo < 1e-12:
             break
         if r > 0.0:
@@ -378,20 +405,25 @@ def solve_body(
 
 
 @njit(cache=True)
-def lumped_iii_b_step(z: float, v: float, dt: float, length: float, lp: np.ndarray, lam: float,
-                      ramp: float, plateau: float) -> tuple[float, float]:
+def lumped_iii_b_step(z: float, zt: float, v: float, vt: float, dt: float, length: float,
+                      lp: np.ndarray, lam: float, ramp: float, plateau: float
+                      ) -> tuple[float, float, float, float]:
     """One step of the lumped Model III-B (002 eq. 17-19, math.md) as the friction truth.
 
-    ``dz/dt = v - sigma0 |v|/g z + beta2(L) v z`` with the exact update for v held over dt,
-    ``F = F_n(L) (sigma0 z + sigma1 dz/dt + sigma2 v)``, ``F_n = f L^2/(4w)`` (L <= 2w) or
-    ``f (L - w)``; ``|z| <= mu_s/sigma0``. Parameters of layer 0. Returns (z, force [N]).
+    ``dz/dt = u - sigma0 |u|/g(|u|) z + beta2(L) v z`` for the slip ``u = (v, vt)`` (axial,
+    tangential) and the vector bristle ``z = (z, zt)``, with the exact update for u held over
+    dt; ``F = F_n(L) (sigma0 z + sigma1 dz/dt + sigma2 u)`` per component,
+    ``F_n = f L^2/(4w)`` (L <= 2w) or ``f (L - w)``; ``|z| <= mu_s/sigma0`` (at that bound, moving
+    outward, ``dz/dt`` is taken 0). Parameters of layer 0. With ``vt == zt == 0`` it is exactly
+    the 1-D model. Returns (z, zt, axial force [N], tangential force [N]).
     """
     if length <= 1e-6:
-        return 0.0, 0.0
+        return 0.0, 0.0, 0.0, 0.0
     s0 = lp[0, Layer.SIGMA0]
     mu_s = lp[0, Layer.MU_S]
     mu_c = lp[0, Layer.MU_C]
-    g = mu_c + (mu_s - mu_c) * math.exp(-lp[0, Layer.ALPHA] * abs(v))
+    av = abs(v) if vt == 0.0 else math.hypot(v, vt)
+    g = mu_c + (mu_s - mu_c) * math.exp(-lp[0, Layer.ALPHA] * av)
     if length <= 2.0 * ramp:
         beta = -2.0 * (lam + 2.0) * (2.0**lam - 1.0) / ((2.0 ** (lam + 1.0) - 1.0) * length)
         load = plateau * length * length / (4.0 * ramp)
@@ -400,18 +432,33 @@ def lumped_iii_b_step(z: float, v: float, dt: float, length: float, lp: np.ndarr
         beta = -(lam + 2.0) * (a ** (lam + 1.0) + ramp ** (lam + 1.0) - length ** (lam + 1.0)) / (
             a ** (lam + 2.0) + ramp ** (lam + 2.0) - length ** (lam + 2.0))
         load = plateau * (length - ramp)
-    c = s0 * abs(v) / g - beta * v
+    c = s0 * av / g - beta * v
     x = max(c * dt, -50.0)
     if x == 0.0:
         z_new = z + v * dt
+        zt_new = zt + vt * dt
     else:
         z_new = z * math.exp(-x) - v * dt * math.expm1(-x) / x
+        zt_new = zt * math.exp(-x) - vt * dt * math.expm1(-x) / x
     z_max = mu_s / s0
-    z_new = min(max(z_new, -z_max), z_max)
+    if zt_new == 0.0:
+        z_new = min(max(z_new, -z_max), z_max)
+        mag = abs(z_new)
+    else:
+        mag = math.hypot(z_new, zt_new)
+        if mag > z_max:
+            z_new *= z_max / mag
+            zt_new *= z_max / mag
+            mag = z_max
     z_dot = v - c * z_new
-    if abs(z_new) >= z_max and z_dot * z_new > 0.0:
+    zt_dot = vt - c * zt_new
+    if mag >= z_max and z_dot * z_new + zt_dot * zt_new > 0.0:
         z_dot = 0.0
-    return z_new, load * (s0 * z_new + lp[0, Layer.SIGMA1] * z_dot + lp[0, Layer.SIGMA2] * v)
+        zt_dot = 0.0
+    s1 = lp[0, Layer.SIGMA1]
+    s2 = lp[0, Layer.SIGMA2]
+    return (z_new, zt_new, load * (s0 * z_new + s1 * z_dot + s2 * v),
+            load * (s0 * zt_new + s1 * zt_dot + s2 * vt))
 
 
 @njit(cache=True)
