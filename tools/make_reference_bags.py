@@ -33,11 +33,12 @@ zstd output is a function of its input. Messages are encoded column-wise with fi
 from __future__ import annotations
 
 import argparse
+import math
 import shutil
 import sys
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -49,9 +50,12 @@ for _pkg in ('needle_robot_sim', 'needle_force_estimator'):
     if str(ROOT / 'src' / _pkg) not in sys.path:
         sys.path.insert(0, str(ROOT / 'src' / _pkg))
 
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore  # noqa: E402
+
 from needle_force_estimator.bag import BagWriter  # noqa: E402
 from needle_force_estimator.bag.cdr import Layout, compile_layout, derive  # noqa: E402
 from needle_force_estimator.bag.cdr import encode_columns as _encode_columns  # noqa: E402
+from needle_force_estimator.bag.definitions import message_definition  # noqa: E402
 from needle_robot_sim.kinematics import JOINT_NAMES  # noqa: E402
 from needle_robot_sim.simulator import Simulator, load_preset  # noqa: E402
 
@@ -88,10 +92,15 @@ TOPICS: tuple[tuple[str, str, Mapping[str, Any]], ...] = (
     (CLOCK_TOPIC, CLOCK_TYPE, DEFAULT_QOS),
 )
 
-#: InsertionTruth's float64 fields in message order (as sim_node.TRUTH_MESSAGE_FIELDS).
+#: InsertionTruth's float64 fields in message order (as sim_node.TRUTH_MESSAGE_FIELDS) up to
+#: ``max_depth``, and those after ``saturated`` (the spin's).
 TRUTH_FLOATS = ('tip_depth', 'needle_velocity', 'needle_acceleration', 'tissue_velocity',
                 'relative_velocity', 'contact_length', 'friction_force', 'cutting_force',
                 'puncture_force', 'interaction_force', 'inertial_force')
+TRUTH_SPIN_FLOATS = ('tangential_friction_force', 'friction_torque', 'needle_spin_rate')
+#: The last field of InsertionTruth as first published: the bags made before the spin fields
+#: were appended (truth_version 1) carry the definition up to it, and are made so again.
+TRUTH_V1_LAST = 'saturated'
 
 # ------------------------------------------------------------------ fixed-layout CDR encoding
 # Layouts derived from the message definitions (needle_force_estimator.bag.cdr), given the
@@ -104,6 +113,24 @@ LAYOUTS: dict[str, Layout] = {
     POSE_TYPE: derive(POSE_TYPE, strings={'frame_id': BASE_FRAME}),
     CLOCK_TYPE: derive(CLOCK_TYPE, stamp='clock'),
 }
+
+
+def truth_v1() -> tuple[Layout, str, str]:
+    """InsertionTruth as first published: its layout, ``ros2msg`` schema text and RIHS01 hash.
+
+    The definition is today's cut after its ``bool saturated`` line (fields are only ever
+    appended), so the bags recorded with it are made bit-identically again.
+    """
+    layout = LAYOUTS[TRUTH_TYPE]
+    names = [name for name, _, _ in layout]
+    v1_layout = layout[:names.index(TRUTH_V1_LAST) + 1]
+    full = message_definition(TRUTH_TYPE)
+    top, sep, deps = full.partition('\n' + '=' * 80 + '\n')
+    end = f'bool {TRUTH_V1_LAST}\n'
+    v1_top = top[:top.index(end) + len(end)]
+    store = get_typestore(Stores.ROS2_JAZZY)
+    store.register(get_types_from_msg(v1_top, TRUTH_TYPE))
+    return v1_layout, v1_top + sep + deps, store.hash_rihs01(TRUTH_TYPE)
 
 
 def _compile(layout: Layout) -> tuple[int, list[tuple[str, str, int]], list[tuple[int, bytes]]]:
@@ -130,6 +157,8 @@ class BagSpec:
         overrides: Parameters over the preset (flat dotted names, SI).
         joint_decimation: Joint states every this many simulator steps (2: a 500 Hz robot
             from the 1 kHz physics).
+        truth_version: InsertionTruth as first published (1: through ``saturated``, the bags
+            made before the spin fields) or with the spin fields (2).
 
     """
 
@@ -139,6 +168,7 @@ class BagSpec:
     seed: int
     overrides: Mapping[str, Any] = field(default_factory=dict)
     joint_decimation: int = 1
+    truth_version: int = 2
 
     def parameters(self) -> dict[str, Any]:
         """The simulator parameters: preset, then overrides, then the seed."""
@@ -180,8 +210,9 @@ def _insert(label: str, speed: float, seed: int, *, retract: bool = True) -> Bag
          'profile.hold_time': 10.0, 'profile.retract': retract})
 
 
-#: The reference set, in generation order.
-BAGS: tuple[BagSpec, ...] = (
+#: The bags made before InsertionTruth gained the spin fields (truth_version 1), in
+#: generation order.
+_FIRST_SET: tuple[BagSpec, ...] = (
     _identification(1, 'gellan_a_needle_a', 0.05, 0.025, 2.0),
     _identification(2, 'gellan_a_needle_b', 0.08, 0.025, 2.0),
     _identification(3, 'gellan_b_needle_a', 0.02, 0.045, 1.5),
@@ -230,6 +261,32 @@ BAGS: tuple[BagSpec, ...] = (
             {'profile': 'waypoints', 'profile.interpolation': 'pchip',
              'profile.file': 'tools/profiles/calibration_porcine_tissue.yaml'}),
 )
+
+
+def _porcine_spin(label: str, what: str, spin: Mapping[str, Any]) -> BagSpec:
+    return BagSpec(
+        f'insert_porcine_{label}',
+        f'insert-hold-retract into rigid porcine tissue, {what}: 12.7 mm/s to 100 mm through '
+        'the layer at 82 mm, 5 s hold, retract; the 18 GA needle (r = 0.635 mm)',
+        'porcine_tissue', 17,
+        {'tissue.motion': False, 'profile.speed': 0.0127, **spin})
+
+
+#: 000's velocity modulations on one insertion, with the same noise draws: linear, rotational
+#: (a constant 2 rev/s: 8.0 mm/s of tangential slip beside 12.7 mm/s axial) and oscillatory
+#: rotation (+-2 rev/s peak at 1 Hz, 000's slowest oscillation).
+SPIN_SET: tuple[BagSpec, ...] = (
+    _porcine_spin('rigid', 'no spin (000: linear)', {'profile.spin': 'none'}),
+    _porcine_spin('spin', 'spinning at 2 rev/s (000: rotational)',
+                  {'profile.spin': 'constant', 'profile.spin_rate': 4.0 * math.pi}),
+    _porcine_spin('spin_oscillating', 'the spin oscillating at 1 Hz, 2 rev/s peak (000: '
+                  'oscillatory rotation)',
+                  {'profile.spin': 'oscillating', 'profile.spin_rate': 4.0 * math.pi,
+                   'profile.spin_frequency': 1.0}),
+)
+#: The reference set, in generation order.
+BAGS: tuple[BagSpec, ...] = tuple(replace(spec, truth_version=1) for spec in _FIRST_SET) + (
+    SPIN_SET)
 BAGS_BY_NAME: dict[str, BagSpec] = {spec.name: spec for spec in BAGS}
 
 
@@ -266,8 +323,13 @@ def _stamps_ns(times: np.ndarray) -> np.ndarray:
     return np.rint(np.asarray(times) * 1e9).astype(np.int64)
 
 
-def encode_recording(rec: Any, decimation: int) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """The five topics of a :class:`Recording` started at step 0, as (stamps_ns, rows)."""
+def encode_recording(rec: Any, decimation: int, truth_version: int = 2
+                     ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """The five topics of a :class:`Recording` started at step 0, as (stamps_ns, rows).
+
+    ``truth_version`` 1 encodes InsertionTruth as first published (:func:`truth_v1`), 2 with the
+    spin fields.
+    """
     n = rec.time.shape[0]
     stamps = _stamps_ns(rec.time)
     joint = encode_columns(
@@ -281,6 +343,11 @@ def encode_recording(rec: Any, decimation: int) -> dict[str, tuple[np.ndarray, n
     truth_cols['phase'] = rec.truth['phase'][due].astype(np.int64)
     truth_cols['layer'] = rec.truth['layer'][due].astype(np.int64)
     truth_cols['saturated'] = rec.truth['saturated'][due] != 0.0
+    if truth_version == 1:
+        truth_rows = _encode_columns(truth_v1()[0], truth_cols, ws)
+    else:
+        truth_cols.update({name: rec.truth[name][due] for name in TRUTH_SPIN_FLOATS})
+        truth_rows = encode_columns(TRUTH_TYPE, truth_cols, ws)
     pose_cols = {f'pose.position.{c}': rec.tip_position[due, i] for i, c in enumerate('xyz')}
     pose_cols.update({f'pose.orientation.{c}': rec.tip_quaternion[due, i]
                       for i, c in enumerate('xyzw')})
@@ -288,7 +355,7 @@ def encode_recording(rec: Any, decimation: int) -> dict[str, tuple[np.ndarray, n
         JOINT_TOPIC: (stamps, joint),
         CLOCK_TOPIC: (ws, encode_columns(CLOCK_TYPE, {}, ws)),
         WRENCH_TOPIC: (ws, encode_columns(WRENCH_TYPE, wrench_cols, ws)),
-        TRUTH_TOPIC: (ws, encode_columns(TRUTH_TYPE, truth_cols, ws)),
+        TRUTH_TOPIC: (ws, truth_rows),
         POSE_TOPIC: (ws, encode_columns(POSE_TYPE, pose_cols, ws)),
     }
 
@@ -331,10 +398,15 @@ def make_bag(spec: BagSpec | str, out_dir: str | Path = DEFAULT_OUT, *,
     sim = Simulator(spec.parameters())
     rec = sim.run(record=True)
     assert rec is not None and sim.done
-    topics = encode_recording(rec, sim.config.wrench_decimation)
+    topics = encode_recording(rec, sim.config.wrench_decimation, spec.truth_version)
     path.parent.mkdir(parents=True, exist_ok=True)
+    schemas: dict[str, dict[str, str]] = {}
+    if spec.truth_version == 1:
+        _, msgdef, type_hash = truth_v1()
+        schemas[TRUTH_TOPIC] = {'msgdef': msgdef, 'type_hash_value': type_hash}
     with BagWriter(path, compression='zstd', custom_data=custom_data(spec)) as bag:
-        handles = {name: bag.add_topic(name, typename, qos=qos) for name, typename, qos in TOPICS}
+        handles = {name: bag.add_topic(name, typename, qos=qos, **schemas.get(name, {}))
+                   for name, typename, qos in TOPICS}
         joint_stamps, joint_rows = topics[JOINT_TOPIC]
         joint_bytes = joint_rows.tobytes()
         jsize = joint_rows.shape[1]

@@ -49,3 +49,15 @@ uint8 layer
 
 # True when the F/T sensor saturated on this sample (force.z clipped to the calibrated range).
 bool saturated
+
+# --- a spinning needle (fields added after saturated; bags recorded before end at saturated)
+# Friction along the shaft's circumference [N]: the tangential part of the vector bristle's
+# friction, the sign of the spin it resists (0 without spin).
+float64 tangential_friction_force
+
+# Friction torque about the needle axis [N m] = needle radius * tangential_friction_force;
+# noise-free torque.z of the wrench (the symmetric tip carries no torque).
+float64 friction_torque
+
+# Needle spin rate about its axis [rad/s] (the needle_rotation joint's true velocity).
+float64 needle_spin_rate

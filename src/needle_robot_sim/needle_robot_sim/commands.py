@@ -50,7 +50,8 @@ class CommandConfig:
     """Limits and timeout of the commanded mode (``profile: commanded``).
 
     Attributes:
-        velocity_limit: largest joint speed per joint, JOINT_NAMES order [rad/s or m/s].
+        velocity_limit: largest joint speed per joint, JOINT_NAMES order [rad/s or m/s]
+            (the needle's spin up to 20 pi rad/s: 600 rpm, 000's fastest).
         acceleration_limit: largest joint acceleration per joint [rad/s^2 or m/s^2].
         timeout: a velocity set-point older than this is replaced by zero: the robot
             decelerates and holds [s].
@@ -59,7 +60,7 @@ class CommandConfig:
 
     """
 
-    velocity_limit: tuple[float, ...] = (0.5, 0.5, 0.05, 2.0 * math.pi, 0.05)
+    velocity_limit: tuple[float, ...] = (0.5, 0.5, 0.05, 20.0 * math.pi, 0.05)
     acceleration_limit: tuple[float, ...] = (2.0, 2.0, 1.0, 20.0, 1.0)
     timeout: float = 0.1
     path_tolerance: float = 1e-4

@@ -26,6 +26,16 @@ the pre-cut track depth at t = 0. All have a finite duration.
    the ``needle_insertion`` joint value [m]; linear or PCHIP interpolation.
 7. ``commanded``: no profile: the robot holds its start pose (tip at ``start_depth``, default
    -5 mm) until commands move it (:mod:`commands`); it runs until stopped (infinite duration).
+
+**Spin** (000's velocity modulations: linear, rotational, oscillatory rotation): with
+``insert_hold_retract`` and ``velocity_modulated`` the needle may spin about its axis over the
+whole motion (from the start of the insertion to the end of the retraction, the hold included;
+not during the settle and end rests). ``spin``: ``'none'`` (linear insertion), ``'constant'``
+(rotational: ``omega = spin_rate``) or ``'oscillating'`` (oscillatory rotation:
+``omega = spin_rate sin(2 pi spin_frequency t)``, the angle swinging between 0 and
+``2 spin_rate / (2 pi spin_frequency)``). The rate ramps in and out linearly over
+``spin_ramp_time`` at both ends of the motion; the angle is its running integral. 000 rotated
+at 60, 300 and 600 rpm (6.3, 31 and 63 rad/s) and oscillated at 1, 2.5 and 5 Hz.
 """
 
 from __future__ import annotations
@@ -49,6 +59,10 @@ PROFILE_NAMES: tuple[str, ...] = (
     'waypoints',
     'commanded',
 )
+#: ``profile.spin`` kinds (000: linear, rotational, oscillatory rotation).
+SPIN_KINDS: tuple[str, ...] = ('none', 'constant', 'oscillating')
+#: The profiles that take a spin.
+SPIN_PROFILES: tuple[str, ...] = ('insert_hold_retract', 'velocity_modulated')
 
 
 class ProfileError(ValueError):
@@ -84,6 +98,13 @@ class ProfileConfig:
         modulation_amplitude: a [m].
         modulation_frequency: w / (2 pi) [Hz].
         travel: distance of the modulated insertion [m].
+        spin: needle spin over the motion of insert_hold_retract or velocity_modulated:
+            ``'none'`` (linear), ``'constant'`` (rotational) or ``'oscillating'`` (oscillatory
+            rotation, 000).
+        spin_rate: spin rate [rad/s]: the constant rate, or the oscillation's peak rate
+            (4 pi: 2 rev/s; negative spins the other way).
+        spin_frequency: frequency of the oscillating spin [Hz] (000: 1, 2.5, 5 Hz).
+        spin_ramp_time: the spin rate's linear ramp in and out at the ends of the motion [s].
         file: waypoint file (CSV or YAML).
         interpolation: ``'linear'`` or ``'pchip'`` (waypoints).
         yaw, pitch: constant RCM angles [rad].
@@ -114,6 +135,10 @@ class ProfileConfig:
     modulation_amplitude: float = 0.5e-3
     modulation_frequency: float = 2.0
     travel: float = 0.06
+    spin: str = 'none'
+    spin_rate: float = 4.0 * math.pi
+    spin_frequency: float = 1.0
+    spin_ramp_time: float = 0.2
     file: str = ''
     interpolation: str = 'linear'
     yaw: float = 0.0
@@ -178,6 +203,26 @@ def _sinusoid(centre: float, cfg: ProfileConfig, sign: float, dt: float) -> np.n
     return centre + sign * cfg.amplitude * env * np.sin(2 * np.pi * cfg.frequency * t)
 
 
+def spin_rotation(cfg: ProfileConfig, n: int, dt: float) -> np.ndarray:
+    """The needle rotation [rad] over a motion of ``n`` steps after its start (at angle 0).
+
+    The rate is ``spin_rate`` (``'constant'``) or ``spin_rate sin(2 pi spin_frequency t)``
+    (``'oscillating'``, t from the motion's start), ramped linearly from and to 0 over
+    ``spin_ramp_time`` at both ends; the angle at step k is the sum of the rates of steps
+    1..k times dt. ``'none'``: zeros.
+    """
+    if cfg.spin == 'none' or n == 0:
+        return np.zeros(n)
+    t = np.arange(1, n + 1) * dt
+    rate = np.full(n, cfg.spin_rate)
+    if cfg.spin == 'oscillating':
+        rate = cfg.spin_rate * np.sin(2.0 * np.pi * cfg.spin_frequency * t)
+    if cfg.spin_ramp_time > 0.0:
+        end = n * dt
+        rate = rate * np.clip(np.minimum(t, end - t) / cfg.spin_ramp_time, 0.0, 1.0)
+    return np.cumsum(rate) * dt
+
+
 def _read_waypoints(path: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     p = Path(path)
     if not p.is_file():
@@ -233,6 +278,12 @@ def build_profile(
 
     """
     name = cfg.name
+    if cfg.spin not in SPIN_KINDS:
+        raise ProfileError(f"profile.spin='{cfg.spin}': must be one of {SPIN_KINDS}")
+    if cfg.spin != 'none' and name not in SPIN_PROFILES:
+        raise ProfileError(
+            f"profile.spin='{cfg.spin}': only the profiles {SPIN_PROFILES} take a spin "
+            f"(profile is '{name}'); use profile.spin: none")
     track = 0.0
     rot_parts: list[np.ndarray] | None = None
     if name == 'identification':
@@ -257,7 +308,7 @@ def build_profile(
             parts.append(_hold(cfg.depth, cfg.hold_time, dt))
             if cfg.retract:
                 parts.append(_move(cfg.depth, start, cfg.speed, cfg.acceleration, dt))
-            rot_parts = None
+            rot_parts.append(spin_rotation(cfg, sum(q.size for q in parts[1:]), dt))
         elif name == 'stop_and_rotate':
             depth, angle = start, 0.0
             for _ in range(int(cfg.steps)):
@@ -284,7 +335,7 @@ def build_profile(
             t = np.arange(1, int(round(dur / dt)) + 1) * dt
             w = 2 * np.pi * cfg.modulation_frequency
             parts.append(start + cfg.v0 * t + cfg.modulation_amplitude * np.sin(w * t))
-            rot_parts.append(np.zeros(t.size))
+            rot_parts.append(spin_rotation(cfg, t.size, dt))
     elif name == 'commanded':
         start = -0.005 if math.isnan(cfg.start_depth) else cfg.start_depth
         return Trajectory(np.zeros(1), np.array([start]), np.zeros(1), math.inf,

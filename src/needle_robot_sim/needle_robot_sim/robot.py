@@ -17,7 +17,10 @@ push of the carriage on the needle assembly along +s: noise-free ``force.z = F_i
 ``lateral_fraction * tan(bevel) * F_tip`` (004: the cutting force has an axial and a transverse
 component; most of it is reacted by the tissue, so only a fraction reaches the sensor), along the
 bevel direction (rotated by ``needle_rotation``), with torques ``tau_x = -l f_y``,
-``tau_y = l f_x`` about the sensor (l = needle length); zero for conical tips. Each channel adds a
+``tau_y = l f_x`` about the sensor (l = needle length); zero for conical tips. ``torque.z`` is the
+shaft's friction torque about the needle axis (``r`` times the tangential friction of a spinning
+needle, tissue.py; the symmetric tip carries none; the holder's rotational inertia is not
+modelled), which also loads the rotation servo. Each channel adds a
 slow bias drift (Ornstein-Uhlenbeck; a random walk when the time constant is 0), white noise,
 saturation at the calibrated range (flagged), quantization to the resolution and an optional
 moving average over ``filter_window`` 1 kHz samples.
@@ -52,7 +55,9 @@ class NeedleConfig:
 
     Attributes:
         mass: needle + holder mass m [kg] (002: 18 GA 44.058 g, 22 GA 13.128 g).
-        outer_diameter: outer diameter w_c [m] (18 GA 1.27 mm, 22 GA 0.7176 mm).
+        outer_diameter: outer diameter w_c [m] (18 GA 1.27 mm, 22 GA 0.7176 mm); half of it
+            is the radius r of the shaft surface the tissue rubs: a spin omega slides it
+            tangentially at ``omega r`` and the tangential friction acts at that lever arm.
         length: hub-to-tip length [m].
         bevel_angle: bevel angle alpha_b [rad] (004: 20 deg).
         tip_type: ``'bevel'`` or ``'conical'`` (002 used conical tips: no lateral tip force).
@@ -78,7 +83,9 @@ class ServoConfig:
     (1.08e-6 kg m^2) through a 2 mm lead screw -> 10.7 kg reflected + 0.3 kg carriage (the needle
     mass is added by the simulator); 20 Hz closed-loop bandwidth (kp = M w^2, kd = 1.8 M w,
     ki = kp w / 8); 70 N effort (28.8 mN m, 80 % screw efficiency). RCM joints: 0.05 kg m^2 through
-    100:1 harmonic drives, 10 Hz. Rotation: 1e-4 kg m^2, 15 Hz. Stylet: 2 kg reflected, 20 Hz.
+    100:1 harmonic drives, 10 Hz. Rotation: 1e-4 kg m^2, 15 Hz, a continuous joint (limits at
+    +-1000 revolutions: a needle spinning at 2 rev/s for over 8 minutes). Stylet: 2 kg
+    reflected, 20 Hz.
 
     Attributes:
         inertia: reflected inertia [kg or kg m^2].
@@ -97,8 +104,8 @@ class ServoConfig:
     ki: tuple[float, ...] = (1550.0, 1550.0, 2.73e6, 10.5, 4.96e5)
     kd: tuple[float, ...] = (5.65, 5.65, 2488.0, 0.017, 452.0)
     effort_limit: tuple[float, ...] = (20.0, 20.0, 70.0, 0.5, 50.0)
-    position_min: tuple[float, ...] = (-0.6, -0.6, -0.05, -4.0 * math.pi, -0.05)
-    position_max: tuple[float, ...] = (0.6, 0.6, 0.25, 4.0 * math.pi, 0.05)
+    position_min: tuple[float, ...] = (-0.6, -0.6, -0.05, -2000.0 * math.pi, -0.05)
+    position_max: tuple[float, ...] = (0.6, 0.6, 0.25, 2000.0 * math.pi, 0.05)
     feedforward: float = 1.0
     derivative_cutoff: float = 200.0
 

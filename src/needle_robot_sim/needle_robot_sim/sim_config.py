@@ -21,7 +21,7 @@ import yaml
 from needle_robot_sim import tissue as ts
 from needle_robot_sim.commands import CommandConfig
 from needle_robot_sim.kinematics import JOINT_NAMES
-from needle_robot_sim.profiles import PROFILE_NAMES, ProfileConfig
+from needle_robot_sim.profiles import PROFILE_NAMES, SPIN_KINDS, SPIN_PROFILES, ProfileConfig
 from needle_robot_sim.robot import (
     EncoderConfig,
     ForceSensorConfig,
@@ -115,8 +115,8 @@ _TABLE: dict[str, tuple[Any, ...]] = {
     'robot.ki': ('vec5', 0.0, 1e11),
     'robot.kd': ('vec5', 0.0, 1e7),
     'robot.effort_limit': ('vec5', 1e-6, 1e5),
-    'robot.position_min': ('vec5', -100.0, 100.0),
-    'robot.position_max': ('vec5', -100.0, 100.0),
+    'robot.position_min': ('vec5', -1e4, 1e4),
+    'robot.position_max': ('vec5', -1e4, 1e4),
     'robot.feedforward': ('float', 0.0, 2.0),
     'robot.derivative_cutoff': ('float', 1.0, 1e5),
     'robot.rcm_position': ('vec3', -10.0, 10.0),
@@ -174,6 +174,10 @@ _TABLE: dict[str, tuple[Any, ...]] = {
     'profile.modulation_amplitude': ('float', 0.0, 0.1),
     'profile.modulation_frequency': ('float', 0.0, 100.0),
     'profile.travel': ('float', 1e-4, 0.5),
+    'profile.spin': ('str', 0, 0, SPIN_KINDS),
+    'profile.spin_rate': ('float', -100.0, 100.0),
+    'profile.spin_frequency': ('float', 1e-3, 50.0),
+    'profile.spin_ramp_time': ('float', 0.0, 10.0),
     'profile.file': ('str', 0, 0),
     'profile.interpolation': ('str', 0, 0, ('linear', 'pchip')),
     'profile.yaw': ('float', -math.pi, math.pi),
@@ -400,6 +404,10 @@ class SimConfig:
                 raise SimConfigError(
                     f'robot.position_min={lo:g}: must be < robot.position_max = {hi:g} '
                     f"(joint '{JOINT_NAMES[j]}')")
+        if self.profile.spin != 'none' and self.profile.name not in SPIN_PROFILES:
+            raise SimConfigError(
+                f"profile.spin='{self.profile.spin}': only the profiles {list(SPIN_PROFILES)} "
+                f"take a spin (profile is '{self.profile.name}'); use profile.spin: none")
         if self.profile.name == 'waypoints' and not self.profile.file:
             raise SimConfigError(
                 "profile.file='': must be a CSV or YAML waypoint file (profile 'waypoints' "

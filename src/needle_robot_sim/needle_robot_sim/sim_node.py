@@ -68,7 +68,8 @@ from .tissue import TissueConfig
 
 TRUTH_MESSAGE_FIELDS = ('tip_depth', 'needle_velocity', 'needle_acceleration', 'tissue_velocity',
                         'relative_velocity', 'contact_length', 'friction_force', 'cutting_force',
-                        'puncture_force', 'interaction_force', 'inertial_force', 'max_depth')
+                        'puncture_force', 'interaction_force', 'inertial_force', 'max_depth',
+                        'tangential_friction_force', 'friction_torque', 'needle_spin_rate')
 
 
 TOPICS = (('out', 'joint_states', 'sensor_msgs/msg/JointState, 1 kHz, encoder positions'),

@@ -33,7 +33,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from needle_robot_sim.commands import Commander
-from needle_robot_sim.kinematics import JOINT_NAMES
+from needle_robot_sim.kinematics import JOINT_NAMES, ROTATION
 from needle_robot_sim.profiles import ProfileError, Trajectory, build_profile
 from needle_robot_sim.sim_arrays import (
     JOINTS,
@@ -96,7 +96,9 @@ class Truth:
     ``needle_velocity`` [m/s], ``needle_acceleration`` [m/s^2], ``tissue_velocity`` [m/s],
     ``relative_velocity`` [m/s], ``contact_length`` [m], ``friction_force``, ``cutting_force``,
     ``puncture_force``, ``interaction_force``, ``inertial_force`` [N], ``phase`` (int, PHASE_*),
-    ``max_depth`` [m], ``layer`` (int, 0 outside), ``saturated`` (bool); extras
+    ``max_depth`` [m], ``layer`` (int, 0 outside), ``saturated`` (bool),
+    ``tangential_friction_force`` [N], ``friction_torque`` [N m], ``needle_spin_rate`` [rad/s];
+    extras
     ``puncture_event`` (bool, a rupture this step), ``puncture_count`` (int), ``force_z_true``
     (noise-free force.z [N]), ``commanded_depth`` [m], ``time`` [s].
     """
@@ -187,6 +189,13 @@ class Simulator:
                 cfg.profile, dt=cfg.dt, thickness=t.thickness, surface_offset=t.surface_offset)
         except ProfileError as exc:
             raise SimConfigError(str(exc)) from exc
+        turned = self.trajectory.rotation
+        lo, hi = cfg.servo.position_min[ROTATION], cfg.servo.position_max[ROTATION]
+        if turned.size and (turned.min() < lo or turned.max() > hi):
+            raise SimConfigError(
+                f'profile: the needle turns to [{turned.min():g}, {turned.max():g}] rad, beyond '
+                f'its joint limits robot.position_min/max = [{lo:g}, {hi:g}] rad (needle_rotation)'
+                '; lower profile.spin_rate or widen the limits')
         self.duration = self.trajectory.duration
         self._rng = np.random.Generator(np.random.PCG64(cfg.seed))
         self._arrays = build_arrays(cfg, self.trajectory)

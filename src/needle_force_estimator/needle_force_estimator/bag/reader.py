@@ -22,6 +22,7 @@ from rosbags.typesys import (
 from rosbags.typesys.store import Typestore
 
 from .definitions import (
+    NEEDLE_PACKAGE,
     decodes,
     new_typestore,
     older_distro_hint,
@@ -68,8 +69,10 @@ class BagReader(ClosesOnExit):
     Messages come in log-time order across all files. The reader matches the files' topics to
     the metadata by name and type only, so bags whose file QoS differs from their metadata.yaml
     still play. Types are decoded through a private copy of the Jazzy + needle_msgs typestore,
-    extended with the bag's embedded definitions; types that cannot be decoded are reported once
-    (`undecodable_types`, and the ``on_warning`` callback).
+    extended with the bag's embedded definitions; a needle_msgs type recorded before fields were
+    appended to it decodes with the bag's own definition (its messages lack the new fields).
+    Types that cannot be decoded are reported once (`undecodable_types`, and the ``on_warning``
+    callback).
     """
 
     def __init__(
@@ -93,6 +96,7 @@ class BagReader(ClosesOnExit):
         self._storages: list[Any] = []
         self._message_compressed = False
         self._store: Typestore | None = None
+        self._own_stores: dict[str, Typestore] = {}
         self._status: dict[str, str | None] = {}
         self._problems: dict[str, UndecodableType] = {}
         self._decoders: dict[str, Callable[[bytes], Any]] = {}
@@ -139,6 +143,7 @@ class BagReader(ClosesOnExit):
         self._message_compressed = reader.compression_mode == 'message'
         self._build_topics(reader, info)
         self._store = None
+        self._own_stores.clear()
         self._status.clear()
         self._problems.clear()
         self._decoders.clear()
@@ -513,6 +518,12 @@ class BagReader(ClosesOnExit):
             embedded_ok = False
         jazzy_ok = decodes(store, data, typename)
         changed = ', '.join(conflicts)
+        if embedded_ok and not jazzy_ok and all(
+                n.startswith(f'{NEEDLE_PACKAGE}/') for n in conflicts):
+            # a needle_msgs type recorded before fields were added to it (they are only ever
+            # appended): decode with the bag's own definition, whose messages lack them
+            self._own_stores[typename] = bag_store
+            return None
         if jazzy_ok and not embedded_ok:
             self._warn(
                 f'{self.path.name}: embedded definition of {changed} does not match the data; '
@@ -542,7 +553,7 @@ class BagReader(ClosesOnExit):
         if (fn := self._decoders.get(typename)) is not None:
             return fn
         reason = self._resolve(typename)
-        store = self._typestore()
+        store = self._own_stores.get(typename) or self._typestore()
         if reason is not None:
 
             def undecodable(data: bytes) -> Any:
