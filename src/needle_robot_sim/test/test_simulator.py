@@ -22,7 +22,8 @@ QUIET = {'ft.force_noise_std': 0.0, 'ft.torque_noise_std': 0.0, 'ft.bias_std': 0
 MSG_FIELDS = ('tip_depth', 'needle_velocity', 'needle_acceleration', 'tissue_velocity',
               'relative_velocity', 'contact_length', 'friction_force', 'cutting_force',
               'puncture_force', 'interaction_force', 'inertial_force', 'phase', 'max_depth',
-              'layer', 'saturated')
+              'layer', 'saturated', 'tangential_friction_force', 'friction_torque',
+              'needle_spin_rate')
 GELLAN_A = dict(sigma0=1203.0, sigma1=374.0, sigma2=14.0, mu_s=0.788, mu_c=0.033, alpha=88.0)
 
 
