@@ -25,7 +25,10 @@ layout copies ``needle_robot_sim.sim_node``:
 
 Nothing in the output depends on the wall clock: BagWriter stores only log times (starting time,
 duration) and the fixed ``custom_data`` below, the simulator's noise comes from ``seed``, and
-zstd output is a function of its input. Messages are encoded column-wise with fixed-layout CDR
+zstd output is a function of its input. The bags made before InsertionTruth gained its spin fields
+(``truth_version`` 1) are written with the definition they were recorded with (today's, cut after
+``saturated``: :func:`truth_v1`), so they too regenerate bit-identically. Messages are encoded
+column-wise with fixed-layout CDR
 (:func:`encode_columns`, layouts derived from the definitions by ``bag.cdr.derive``);
 ``tests/test_reference_bags.py`` checks it against ``bagio.serialize``.
 """

@@ -34,7 +34,7 @@
     tissue.cutting_b3: 500000000.0           # 500 N/mm^2
     # --- needle B: 22 GA Covidien, conical tip (002)
     needle.mass: 0.013128              # 13.128 g needle + holder (002)
-    needle.outer_diameter: 0.0007176   # 22 GA: 0.7176 mm
+    needle.outer_diameter: 0.0007176   # 22 GA (002 needle B): 0.7176 mm; r = 0.359 mm, the spin's lever arm
     needle.length: 0.2                 # m, suite's choice
     needle.bevel_angle: 0.3490658503988659   # 20 deg (004)
     needle.tip_type: conical

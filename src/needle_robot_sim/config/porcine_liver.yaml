@@ -56,7 +56,7 @@
     tissue.damping: 60.0               # N s/m
     # --- needle A: 18 GA Cook, bevel tip
     needle.mass: 0.044058              # 44.058 g needle + holder (002)
-    needle.outer_diameter: 0.00127     # 18 GA: 1.27 mm
+    needle.outer_diameter: 0.00127     # 18 GA (002 needle A): 1.27 mm; r = 0.635 mm, the spin's lever arm
     needle.length: 0.2                 # m, suite's choice
     needle.bevel_angle: 0.3490658503988659   # 20 deg (004)
     needle.tip_type: bevel

@@ -46,7 +46,7 @@
     tissue.damping: 300.0              # N s/m (above sigma1*v*|g'|/g ~ 86 N s/m per unit load at 5 mm/s)
     # --- needle A: 18 GA Cook, bevel tip (004: 20 deg bevel)
     needle.mass: 0.044058              # 44.058 g needle + holder (002)
-    needle.outer_diameter: 0.00127     # 18 GA: 1.27 mm
+    needle.outer_diameter: 0.00127     # 18 GA (002 needle A): 1.27 mm; r = 0.635 mm, the spin's lever arm
     needle.length: 0.2                 # m, suite's choice
     needle.bevel_angle: 0.3490658503988659   # 20 deg (004)
     needle.tip_type: bevel
