@@ -193,3 +193,40 @@ def test_readme_table_is_current():
     """bags/README.md's table of the set is what make_reference_bags.py --table prints."""
     assert mrb.set_table(BAG_DIR) in (BAG_DIR / 'README.md').read_text(), \
         'bags/README.md is not current: python tools/make_reference_bags.py --table'
+
+
+def test_truth_versions_decode_with_their_definitions():
+    """The first set keeps InsertionTruth as first published; the spin bags carry its spin fields.
+
+    ``truth_v1`` reproduces the definition and hash the first set was recorded with, and the
+    reader decodes those bags with it (no spin fields), the spin bags with today's definition.
+    """
+    v1_layout, v1_text, v1_hash = mrb.truth_v1()
+    assert [name for name, _, _ in v1_layout][-1] == mrb.TRUTH_V1_LAST
+    for spec in mrb.BAGS:
+        with BagReader(BAG_DIR / spec.name) as reader:
+            info = reader.topics[mrb.TRUTH_TOPIC]
+            msg = reader.decode(next(reader.messages([mrb.TRUTH_TOPIC])))
+            assert msg is not None and not reader.undecodable_types(), spec.name
+            if spec.truth_version == 1:
+                assert (info.msgdef, info.type_hash) == (v1_text, v1_hash), spec.name
+                assert not hasattr(msg, 'friction_torque')
+            else:
+                assert info.msgdef != v1_text and info.type_hash != v1_hash, spec.name
+                assert {'tangential_friction_force', 'friction_torque',
+                        'needle_spin_rate'} <= set(msg.__dataclass_fields__)
+
+
+def test_spin_bags_carry_the_friction_torque():
+    """On the spinning bags torque.z is the truth's friction torque plus the sensor's noise."""
+    for name in ('insert_porcine_spin', 'insert_porcine_spin_oscillating'):
+        with BagReader(BAG_DIR / name) as reader:
+            decode = reader.decoder(mrb.TRUTH_TYPE)
+            truth = [decode(m.data) for m in reader.messages([mrb.TRUTH_TOPIC])]
+            wrench = [reader.decode(m) for m in reader.messages([mrb.WRENCH_TOPIC])]
+        torque = np.array([m.friction_torque for m in truth])
+        spin = np.array([m.needle_spin_rate for m in truth])
+        measured = np.array([w.wrench.torque.z for w in wrench])
+        assert np.abs(spin).max() == pytest.approx(4 * np.pi, rel=0.01)
+        assert torque.max() > 5e-4  # N m
+        assert np.sqrt(np.mean((measured - torque) ** 2)) < 1e-4  # noise, bias, resolution
