@@ -36,33 +36,63 @@ def series(interaction, friction, *, depth, max_depth) -> CuttingSeries:
         cutting_force_std=nan)
 
 
-def bank(memory: float = 0.0, candidates=(RIGID,)) -> TissueBank:
+def bank(memory: float = 0.0, candidates=(RIGID,), prior_samples=10.0) -> TissueBank:
     config = dataclasses.replace(FrictionConfig(), tissue_memory=memory,
-                                 model_error_floor=FLOOR)
+                                 model_error_floor=FLOOR, error_prior_samples=prior_samples)
     return TissueBank(config, CuttingConfig(), list(candidates))
 
 
-def test_two_gaussian_hypotheses_give_the_softmax_of_their_summed_log_likelihoods():
-    """Tip free, a noise-free force (learnt noise 0, so s = the floor): the closed form."""
-    n = 40
+def _two_hypotheses(n=40):
     stamps = 0.005 * np.arange(1, n + 1)
-    interaction = np.full(n, 0.30)  # constant: second differences 0
+    interaction = np.full(n, 0.30)  # constant: second differences 0, the noise learnt 0
     rng = np.random.default_rng(1)
     papers_f = 0.30 + rng.normal(0.0, 0.04, n)
     rigid_f = 0.30 + rng.normal(0.0, 0.02, n)
+    return stamps, interaction, papers_f, rigid_f
+
+
+def test_each_hypothesis_learns_its_error_student_t_evidence():
+    """Tip free: the inverse-gamma prior's marginal, -(a0 + n/2) log(b0 + S_m/2), a0 = nu/2,
+    b0 = a0 * floor^2 (the noise 0), S_m the hypothesis's sum of squares."""
+    stamps, interaction, papers_f, rigid_f = _two_hypotheses()
     free = dict(depth=0.0, max_depth=0.05)  # 50 mm behind the deepest point
-    b = bank()
+    b = bank(prior_samples=6.0)
+    run = b.run(stamps, series(interaction, papers_f, **free),
+                [series(interaction, rigid_f, **free)])
+    residuals = np.vstack((interaction - papers_f, interaction - rigid_f))
+    a0, b0 = 3.0, 3.0 * FLOOR ** 2
+    n = np.arange(1, stamps.size + 1)
+    sums = np.cumsum(residuals ** 2, axis=1)
+    log_w = log_prior([RIGID])[:, None] - (a0 + n / 2) * np.log(b0 + sums / 2)
+    expected = np.exp(log_w - logsumexp(log_w, axis=0))
+    np.testing.assert_allclose(run.weights, expected, rtol=1e-12, atol=1e-15)
+    variance = (b0 + sums / 2) / (a0 + n / 2)
+    forces = np.vstack((papers_f, rigid_f))
+    mean = (expected * forces).sum(axis=0)
+    spread = (expected * (forces - mean) ** 2).sum(axis=0)
+    learnt = np.maximum((expected * variance).sum(axis=0), FLOOR ** 2)
+    np.testing.assert_allclose(run.friction, mean, rtol=1e-12)
+    np.testing.assert_allclose(run.friction_std, np.sqrt(spread + learnt), rtol=1e-12)
+    assert b.free_samples == stamps.size
+
+
+def test_two_gaussian_hypotheses_give_the_softmax_of_their_summed_log_likelihoods():
+    """With the error known (a prior of very many samples: s = the floor, the noise 0) the
+    Student-t evidence is the Gaussian one: the softmax of the summed log-likelihoods."""
+    stamps, interaction, papers_f, rigid_f = _two_hypotheses()
+    n = stamps.size
+    free = dict(depth=0.0, max_depth=0.05)
+    b = bank(prior_samples=2e6)
     run = b.run(stamps, series(interaction, papers_f, **free),
                 [series(interaction, rigid_f, **free)])
     residuals = np.vstack((interaction - papers_f, interaction - rigid_f))
     terms = -residuals ** 2 / (2 * FLOOR ** 2) - math.log(FLOOR)
     log_w = log_prior([RIGID])[:, None] + np.cumsum(terms, axis=1)
     expected = np.exp(log_w - logsumexp(log_w, axis=0))
-    np.testing.assert_allclose(run.weights, expected, rtol=1e-12, atol=1e-15)
+    # (the Gaussian limit to n / (2 a0) of the log-likelihoods, 1e-5 here)
+    np.testing.assert_allclose(run.weights, expected, rtol=1e-3, atol=1e-12)
     mean = (expected * np.vstack((papers_f, rigid_f))).sum(axis=0)
-    np.testing.assert_allclose(run.friction, mean, rtol=1e-12)
-    spread = (expected * (np.vstack((papers_f, rigid_f)) - mean) ** 2).sum(axis=0)
-    np.testing.assert_allclose(run.friction_std, np.sqrt(spread + FLOOR ** 2), rtol=1e-12)
+    np.testing.assert_allclose(run.friction, mean, rtol=1e-5)
     assert b.free_samples == n
 
 
@@ -81,7 +111,9 @@ def test_the_censored_terms_are_the_normal_log_cdf():
     expected = norm.logcdf(tips[:, 0] / FLOOR) + norm.logcdf(tips[:, 1] / FLOOR) \
         + norm.logcdf(tips[:, 2] / FLOOR) \
         + norm.logcdf((np.maximum(tips[:, 1], 0.0) - tips[:, 2]) / FLOOR)
-    np.testing.assert_allclose(b.evidence, expected, rtol=1e-12)
+    np.testing.assert_allclose(b.censored, expected, rtol=1e-12)
+    # (no tip-free sample: the learnt error terms are the same for both)
+    np.testing.assert_allclose(b.evidence - b.censored, (b.evidence - b.censored)[0])
     assert b.free_samples == 0 and b.samples == 3
 
 

@@ -179,6 +179,12 @@ class FrictionConfig(ParameterConfig):
                                      "wrench noise learnt from the data: the tissue bank's "
                                      'error scale is sqrt(noise^2 + floor^2), and each '
                                      "estimate's 1-sigma includes it.", low=0.0, low_open=True)
+    error_prior_samples: float = param(10.0, 'samples', "How much the tissue bank's prior on "
+                                       "each hypothesis's error (the noise and the floor) "
+                                       'weighs, in tip-free samples: each hypothesis learns '
+                                       'its own error from its tip forces where the tip is free '
+                                       '(a conjugate inverse-gamma prior: Student-t evidence).',
+                                       low=0.0, low_open=True)
     tissue_search: str = param('grid', '', "With no tissue state known, the tissue bank's "
                                "hypotheses beside the papers' model: 'grid' the rigid tissue "
                                'and Kelvin-Voigt tissue states (live and --causal 12: k_t 300, '

@@ -257,6 +257,13 @@ class TissueBank:
         self.free_samples = 0
         #: the sum of squared tip forces over the tip-free samples, per hypothesis [N^2]
         self.free_squares = np.zeros(count)
+        #: the same decayed, the decayed count of the tip-free samples, the decayed sum of
+        #: each hypothesis's censored terms, and its learnt error variance [N^2]
+        self.free_sum = np.zeros(count)
+        self.free_count = 0.0
+        self.censored = np.zeros(count)
+        self._variance = np.full(count, friction.model_error_floor ** 2)
+        self._clock = 0.0  # the evidence's clock [s]: time with the tip free
         self.noise = WrenchNoise(friction.tissue_memory)
         #: each hypothesis's tip force at the last sample at the deepest point (NaN: none)
         self.references = np.full(count, math.nan)
@@ -332,9 +339,10 @@ class TissueBank:
                 & np.isfinite(residuals).all(axis=0)
         return all_forces, scored, residuals
 
-    def _terms(self, papers: CuttingSeries, scored: npt.NDArray[np.bool_],
-               residuals: FloatArray, scale: FloatArray) -> FloatArray:
-        """Each hypothesis's log-likelihood per sample (0 where not scored)."""
+    def _classes(self, papers: CuttingSeries, scored: npt.NDArray[np.bool_],
+                 residuals: FloatArray) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.bool_],
+                                                 npt.NDArray[np.bool_], FloatArray]:
+        """Free, bounded and backing-out samples, and each one's reference tip force."""
         n = scored.size
         with np.errstate(invalid='ignore'):
             free = scored & tip_free_depth(papers.tip_depth, papers.max_depth, self.friction,
@@ -349,32 +357,76 @@ class TissueBank:
         before = np.concatenate(([-1], last_deepest[:-1]))
         reference = np.where(before >= 0, residuals[:, np.maximum(before, 0)],
                              self.references[:, None])
-        safe = np.where(scored, residuals, 0.0) / scale
-        terms = np.zeros_like(residuals)
-        terms[:, free] = -0.5 * safe[:, free] ** 2 - np.log(scale[free])
-        terms[:, bounded] = log_ndtr(safe[:, bounded])
-        bound = backing & np.isfinite(reference).all(axis=0)
-        terms[:, bound] += log_ndtr((np.maximum(reference[:, bound], 0.0)
-                                     - residuals[:, bound]) / scale[bound])
-        self.samples += int(np.count_nonzero(scored))
-        self.free_samples += int(np.count_nonzero(free))
-        self.free_squares += (np.where(free, residuals, 0.0) ** 2).sum(axis=1)
         if deepest.any():
             self.references = residuals[:, int(last_deepest[-1])].copy()
-        return terms
+        return free, bounded, backing & np.isfinite(reference).all(axis=0), reference
+
+    def _evidence(self, stamps: FloatArray, papers: CuttingSeries, scored: npt.NDArray[np.bool_],
+                  residuals: FloatArray, noise: FloatArray, memory: float
+                  ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Each hypothesis's log evidence and learnt error variance after each sample.
+
+        Returns:
+            The log evidence (hypotheses x samples), the error variance [N^2] (the same), the
+            decayed count of the samples scored.
+
+        """
+        free, bounded, bound, reference = self._classes(papers, scored, residuals)
+        # the evidence's clock runs while the tip is free: the samples that tell the models
+        # apart fully replace the old ones; while the tip force is only bounded (cutting, a
+        # hold at the front) nothing is forgotten
+        steps = np.diff(np.concatenate(([self._stamp if math.isfinite(self._stamp)
+                                         else (stamps[0] if stamps.size else 0.0)], stamps)))
+        clock = self._clock + np.cumsum(np.where(free, steps, 0.0))
+        last_clock = self._clock if math.isfinite(self._stamp) else math.nan
+        floor = self.friction.model_error_floor
+        prior_samples = self.friction.error_prior_samples
+        a0 = 0.5 * prior_samples
+        b0 = a0 * (floor * floor + noise * noise)  # the prior's scale: noise and floor
+        squares = np.where(free, residuals, 0.0) ** 2
+        rows = self.size
+        sums = _decayed_sums(clock, np.vstack((squares, free[None, :].astype(float),
+                                               scored[None, :].astype(float))),
+                             np.concatenate((self.free_sum, [self.free_count,
+                                                             self.effective_samples])),
+                             last_clock, memory)
+        free_sum, free_count, counted = sums[:rows], sums[rows], sums[rows + 1]
+        shape = a0 + 0.5 * free_count
+        rate = b0 + 0.5 * free_sum
+        variance = rate / shape  # the error variance each hypothesis has learnt
+        if not stamps.size:
+            return variance, variance, counted
+        # the censored terms take one scale for all: the best-fitting hypothesis's learnt
+        # error before the sample (causal); a scale of each hypothesis's own would let a model
+        # that fits badly where the tip is free shrug off the bounds it breaks elsewhere
+        previous = self._variance if math.isfinite(self._stamp) else np.full(rows, b0[0] / a0)
+        before = np.concatenate((previous[:, None], variance[:, :-1]), axis=1)
+        scale = np.broadcast_to(np.sqrt(before.min(axis=0)), residuals.shape)
+        safe = np.where(scored, residuals, 0.0) / scale
+        terms = np.zeros_like(residuals)
+        terms[:, bounded] = log_ndtr(safe[:, bounded])
+        terms[:, bound] += log_ndtr((np.maximum(reference[:, bound], 0.0)
+                                     - residuals[:, bound]) / scale[:, bound])
+        censored = _decayed_sums(clock, terms, self.censored, last_clock, memory)
+        # the free samples' marginal likelihood under the inverse-gamma prior (Student-t):
+        # -(a0 + n/2) log(b0 + S/2), up to what all hypotheses share
+        evidence = censored - shape * np.log(rate)
+        self.samples += int(np.count_nonzero(scored))
+        self.free_samples += int(np.count_nonzero(free))
+        self.free_squares += squares.sum(axis=1)
+        if stamps.size:
+            self.free_sum, self.free_count = free_sum[:, -1].copy(), float(free_count[-1])
+            self.censored = censored[:, -1].copy()
+            self._variance = variance[:, -1].copy()
+            self._clock = float(clock[-1])
+        return evidence, variance, counted
 
     def _run(self, stamps: FloatArray, papers: CuttingSeries, forces: FloatArray) -> BankRun:
         all_forces, scored, residuals = self._scored(papers, forces)
         noise = self.noise.run(stamps, np.where(papers.valid, papers.interaction_force,
                                                 np.nan))
-        floor = self.friction.model_error_floor
-        scale = np.hypot(noise, floor)
-        terms = self._terms(papers, scored, residuals, scale)
-        memory = self.friction.tissue_memory
-        sums = _decayed_sums(stamps, np.vstack((terms, scored.astype(float)[None, :])),
-                             np.concatenate((self.evidence, [self.effective_samples])),
-                             self._stamp, memory)
-        evidence, counted = sums[:-1], sums[-1]
+        evidence, variance, counted = self._evidence(stamps, papers, scored, residuals, noise,
+                                                     self.friction.tissue_memory)
         weights = self._normalise(evidence) if stamps.size else np.empty((self.size, 0))
         if stamps.size:
             self.evidence = evidence[:, -1].copy()
@@ -382,20 +434,24 @@ class TissueBank:
             self.weights = weights[:, -1].copy()
             self._stamp = float(stamps[-1])
         finite = np.isfinite(all_forces).all(axis=0)
-        mean = np.where(finite, (weights * np.where(finite, all_forces, 0.0)).sum(axis=0),
-                        np.nan)
-        spread = (weights * (np.where(finite, all_forces, 0.0) - np.where(finite, mean, 0.0))
-                  ** 2).sum(axis=0)
-        touching = (np.where(finite, all_forces, 0.0) != 0.0).any(axis=0)
-        friction_var = np.where(touching, spread + floor * floor, 0.0)
+        safe = np.where(finite, all_forces, 0.0)
+        mean = np.where(finite, (weights * safe).sum(axis=0), np.nan)
+        spread = (weights * (safe - np.where(finite, mean, 0.0)) ** 2).sum(axis=0)
+        touching = (safe != 0.0).any(axis=0)
+        floor = self.friction.model_error_floor
+        # the tip force's error where it is free is the friction's and the noise: the
+        # friction's own is what the learnt variance holds beyond the noise (not below the floor)
+        learnt = (weights * variance).sum(axis=0)
+        friction_var = np.where(touching, spread + np.maximum(learnt - noise * noise,
+                                                              floor * floor), 0.0)
         return BankRun(weights, mean, np.sqrt(friction_var),
                        np.sqrt(friction_var + noise * noise))
 
     def log_likelihood(self, stamps: npt.ArrayLike, papers: CuttingSeries,
                        candidates: Sequence[CuttingSeries]) -> FloatArray:
-        """The summed log-likelihood of each hypothesis over a piece, no forgetting.
+        """Each hypothesis's log evidence over a piece, no forgetting (the state carries on).
 
-        (The noise learnt over the piece as it goes; the state carries on.)
+        (The noise learnt over the piece as it goes.)
         """
         forces = np.array([c.friction_force for c in candidates]).reshape(
             len(candidates), papers.friction_force.shape[0])
@@ -403,10 +459,11 @@ class TissueBank:
         stamps = np.asarray(stamps, dtype=float)
         noise = self.noise.run(stamps, np.where(papers.valid, papers.interaction_force,
                                                 np.nan))
-        scale = np.hypot(noise, self.friction.model_error_floor)
-        terms = self._terms(papers, scored, residuals, scale)
-        self.evidence = self.evidence + terms.sum(axis=1)
-        self.effective_samples += float(np.count_nonzero(scored))
+        evidence, _, counted = self._evidence(stamps, papers, scored, residuals, noise, 0.0)
+        if stamps.size:
+            self.evidence = evidence[:, -1].copy()
+            self.effective_samples = float(counted[-1])
+            self._stamp = float(stamps[-1])
         self.weights = self._normalise(self.evidence)
         return self.evidence
 
