@@ -20,9 +20,9 @@ except ImportError:  # run straight from the source tree
 import needle_force_estimator.bag as bagio  # noqa: E402
 from needle_force_estimator.bag.columns import JointColumns, WrenchColumns, locate  # noqa: E402
 from needle_force_estimator.bag.mcap_chunks import McapChunks, McapWriter  # noqa: E402
+from needle_force_estimator.codec.estimate_cdr import encode_array  # noqa: E402
 from needle_force_estimator.core.friction_config import FrictionConfig  # noqa: E402
 from needle_force_estimator.offline import whole_bag as offline  # noqa: E402
-from needle_force_estimator.offline.estimate_cdr import encode_array  # noqa: E402
 from needle_force_estimator.offline.stream import (  # noqa: E402
     NotStreamableError,
     StreamingEstimator,

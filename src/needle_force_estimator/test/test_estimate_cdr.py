@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from needle_force_estimator import bag as bagio
-from needle_force_estimator.offline.estimate_cdr import ESTIMATE_TYPES, encode, fields
+from needle_force_estimator.codec.estimate_cdr import ESTIMATE_TYPES, encode, fields
 
 STRINGS = {'frame_id': 'ft_sensor', 'joint': 'needle_insertion', 'model': 'III-B'}
 
@@ -61,7 +61,7 @@ def test_live_codec_equals_serialize(typename: str, frame: str) -> None:
 
 
 def test_live_codec_refuses_other_field_orders() -> None:
-    from needle_force_estimator.offline.estimate_cdr import MessageCodec
+    from needle_force_estimator.codec.estimate_cdr import MessageCodec
     with pytest.raises(ValueError, match='fields'):
         MessageCodec('needle_msgs/msg/VelocityEstimate', ('velocity_fast', 'position'))
 

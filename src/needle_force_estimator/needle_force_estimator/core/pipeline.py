@@ -23,6 +23,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from needle_common.params import ParameterConfig
+
 from .cutting import CuttingEstimator
 from .cutting_config import CuttingConfig, CuttingOutput
 from .estimate_buffer import EstimateBuffer, EstimateStatus
@@ -31,6 +33,15 @@ from .friction_config import FrictionConfig, FrictionOutput, tissue_candidates
 from .observer import VelocityObserver
 from .observer_config import ObserverConfig, ObserverOutput
 from .tissue_choice import AVERAGE, TissueChoice, mean_friction
+
+#: The estimator's stages in pipeline order: name (needle_pipeline's parameter prefix), config.
+STAGES: tuple[tuple[str, type[ParameterConfig]], ...] = (('observer', ObserverConfig),
+                                        ('friction', FrictionConfig), ('cutting', CuttingConfig))
+
+
+def stage_names() -> dict[str, tuple[str, ...]]:
+    """Stage -> the parameter names it declares (what a parameter file may give it)."""
+    return {stage: cls.parameter_names() for stage, cls in STAGES}
 
 
 class FrictionStage:

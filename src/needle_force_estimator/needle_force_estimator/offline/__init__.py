@@ -2,11 +2,11 @@
 
 - `workflow`: what ``process_bag`` runs: a `ProcessRequest` in, the path and velocity decided
   once (`ProcessPath`, `Velocity`), a `ProcessResult` out; batches on Dask.
-- `whole_bag`: the stages' configs (`STAGES`, `load_configs`) and the whole-recording estimate.
+- `whole_bag`: the stages' configs (`load_configs`; the stages' table is
+  `..core.pipeline.STAGES`) and the whole-recording estimate.
 - `whole_process`: the whole-recording path (any bag; the CSV).
 - `process`: the chunk-streamed path (one MCAP file, bounded memory), over `stream` and
   `zero_lag_stream` (causal, zero-lag windows, ``detected`` entry).
 - `batch`: many bags in parallel on Dask (process_bag, identify).
-- `estimate_cdr`: the estimate messages' CDR codec (offline writes, live nodes publish).
 - `evaluation`: estimates scored against the simulator's truth (the demo's table).
 """

@@ -4,7 +4,7 @@ Each input chunk is copied to the output as it is stored (no decompression or re
 of the topics that pass through); the chunks that hold joint states or wrenches are also
 decompressed and their columns decoded with numpy (`bag.columns`), fed to the streaming
 estimator (`.stream`), and the estimates written as chunks of their own (fixed-layout
-CDR rows, `.estimate_cdr`) next to the input chunks of the same time. Memory holds one chunk
+CDR rows, `..codec.estimate_cdr`) next to the input chunks of the same time. Memory holds one chunk
 and the estimator's window, whatever the recording's length.
 
 Where the input does not allow it (several files, no chunk index, chunks out of time order, a
@@ -30,7 +30,7 @@ import yaml
 from .. import bag as bagio
 from ..bag.columns import JointColumns, WrenchColumns, frame_id, locate
 from ..bag.mcap_chunks import ChunkError, McapChunks, McapWriter
-from .estimate_cdr import encode_array
+from ..codec.estimate_cdr import encode_array
 from .stream import NotStreamableError, StreamingEstimator
 from .tissue_stream import ChoosingStream, RecordingGather
 from .whole_bag import (

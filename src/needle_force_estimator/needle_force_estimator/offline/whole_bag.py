@@ -26,7 +26,6 @@ import numpy.typing as npt
 
 from needle_common.arrays import FloatArray
 from needle_common.param_files import stage_parameters
-from needle_common.params import ParameterConfig
 
 from ..core import cutting, cutting_batch, cutting_kernel, friction, friction_kernels, observer
 from ..core.cutting_batch import CuttingSeries
@@ -40,7 +39,7 @@ from ..core.friction_config import (
     tissue_name,
 )
 from ..core.observer_config import ObserverConfig
-from ..core.pipeline import EstimatorPipeline
+from ..core.pipeline import EstimatorPipeline, stage_names
 from ..core.tissue_choice import AVERAGE, TissueChoice, mean_friction
 
 #: metadata.yaml custom_data key: which friction model the tissue choice took (no tissue state
@@ -74,16 +73,6 @@ def load_kernels() -> None:
     friction_kernels.warm_up()
     observer.warm_up()
     cutting_kernel.warm_up()
-
-
-#: The estimator's stages in pipeline order: name (needle_pipeline's parameter prefix), config.
-STAGES: tuple[tuple[str, type[ParameterConfig]], ...] = (('observer', ObserverConfig),
-                                        ('friction', FrictionConfig), ('cutting', CuttingConfig))
-
-
-def stage_names() -> dict[str, tuple[str, ...]]:
-    """Stage -> the parameter names it declares (what a parameter file may give it)."""
-    return {stage: cls.parameter_names() for stage, cls in STAGES}
 
 
 def load_configs(path: str | Path | Sequence[str | Path] | None) -> Configs:

@@ -23,7 +23,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .. import bag as bagio
-from .estimate_cdr import encode
+from ..codec.estimate_cdr import encode
 from .process import ESTIMATE_QOS, write_bag
 from .whole_bag import TISSUE_CHOICE_KEY, Configs, Estimates, estimate
 

@@ -20,10 +20,10 @@ from std_msgs.msg import Header
 
 from needle_msgs.msg import CuttingForce, FrictionEstimate, VelocityEstimate
 
+from ..codec.estimate_cdr import MessageCodec
 from ..core.cutting_config import CuttingOutput
 from ..core.friction_config import FrictionOutput
 from ..core.observer_config import ObserverOutput
-from ..offline.estimate_cdr import MessageCodec
 
 #: A sample's header: ``(sec, nanosec, frame_id)``.
 Token = tuple[int, int, str]

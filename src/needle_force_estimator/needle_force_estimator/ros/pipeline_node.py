@@ -37,8 +37,7 @@ from needle_msgs.msg import FrictionEstimate, VelocityEstimate
 from ..core.cutting_config import CuttingConfig
 from ..core.friction_config import FrictionConfig
 from ..core.observer_config import ObserverConfig
-from ..core.pipeline import CuttingResult, EstimatorPipeline
-from ..offline.whole_bag import STAGES, stage_names
+from ..core.pipeline import STAGES, CuttingResult, EstimatorPipeline, stage_names
 from . import cutting_node, friction_node
 from .conversions import JointStateReader, friction_cdr, velocity_cdr
 from .live_node import EstimatorNode
