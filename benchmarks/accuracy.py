@@ -1,9 +1,9 @@
 """Tip-force accuracy: the paper configuration against the suite's default, on every reference bag.
 
 Every bag under ``bags/`` that carries ``/needle/sim/truth`` is run offline through the estimator
-core that ``process_bag`` runs (:func:`needle_force_estimator.offline.estimate`, the same code,
-with process_bag's default velocity and, in the ``'detected'`` contact mode, its entry at the
-puncture itself), once with the paper-faithful parameters (``paper_*.yaml``) and once with
+core that ``process_bag`` runs (:func:`needle_force_estimator.offline.whole_bag.estimate`, the
+same code, with process_bag's default velocity and, in the ``'detected'`` contact mode, its entry
+at the puncture itself), once with the paper-faithful parameters (``paper_*.yaml``) and once with
 the suite's: the preset identify fitted under the suite's model, the default (``gellan_*.yaml``
 from the identification bags, ``porcine_liver.yaml`` from the insertions' retractions,
 ``porcine_tissue.yaml`` from the calibration strokes; no simulator value enters them). Printed
@@ -57,7 +57,7 @@ from typing import Any
 import numpy as np
 from scipy.integrate import cumulative_trapezoid
 
-from needle_force_estimator import bag as bagio
+from needle_force_estimator.bag import BagReader, read_joint_states, read_wrench
 from needle_force_estimator.core import friction
 from needle_force_estimator.core.cutting_config import Phase
 from needle_force_estimator.offline import whole_bag as offline
@@ -105,10 +105,10 @@ MOVING = 5e-4            # m/s: the needle moves above this speed (truth needle_
 
 def read_bag(path: Path) -> dict[str, np.ndarray]:
     """Estimator inputs and truth columns of a reference bag."""
-    with bagio.BagReader(path) as reader:
-        t_joint, q_joint = bagio.read_joint_states(reader, '/needle/joint_states',
-                                                   'needle_insertion')
-        t_wrench, force, _ = bagio.read_wrench(reader, '/needle/wrench')
+    with BagReader(path) as reader:
+        t_joint, q_joint = read_joint_states(reader, '/needle/joint_states',
+                                             'needle_insertion')
+        t_wrench, force, _ = read_wrench(reader, '/needle/wrench')
         decode = reader.decoder('needle_msgs/msg/InsertionTruth')
         fields = ('needle_velocity', 'relative_velocity', 'friction_force', 'cutting_force',
                   'puncture_force', 'phase', 'contact_length', 'tip_depth')
@@ -212,10 +212,10 @@ NEW_FILES = {'identification_case1': 'gellan_a_needle_a.yaml',
 
 def recorded_estimates(path: Path, n_wrench: int) -> offline.Estimates | None:
     """The estimates a live run recorded in the bag (``/needle/cutting_force``); None if none."""
-    with bagio.BagReader(path) as reader:
+    with BagReader(path) as reader:
         if '/needle/cutting_force' not in reader.topics:
             return None
-        t_wrench, _, _ = bagio.read_wrench(reader, '/needle/wrench')
+        t_wrench, _, _ = read_wrench(reader, '/needle/wrench')
         decode = reader.decoder('needle_msgs/msg/CuttingForce')
         rows = {msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec: msg
                 for msg in (decode(m.data) for m in reader.messages(['/needle/cutting_force']))}

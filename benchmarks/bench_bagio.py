@@ -17,7 +17,17 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / 'src' / 'needle_
 
 import numpy as np  # noqa: E402
 
-from needle_force_estimator import bag as bagio  # noqa: E402
+from needle_force_estimator.bag import (  # noqa: E402
+    BagReader,
+    BagWriter,
+    make_header,
+    make_message,
+    parse_joint_state,
+    parse_wrench,
+    read_joint_states,
+    read_wrench,
+    serialize,
+)
 from needle_force_estimator.bag.columns import JointColumns, locate  # noqa: E402
 from needle_force_estimator.bag.mcap_chunks import McapChunks  # noqa: E402
 
@@ -26,23 +36,23 @@ JOINTS = ['rcm_yaw', 'rcm_pitch', 'needle_insertion', 'needle_rotation', 'stylet
 
 def main(n: int = 200_000) -> None:
     js = [
-        bagio.serialize(
-            bagio.make_message(
-                'sensor_msgs/msg/JointState', header=bagio.make_header(i * 1_000_000),
+        serialize(
+            make_message(
+                'sensor_msgs/msg/JointState', header=make_header(i * 1_000_000),
                 name=JOINTS, position=[0.0, 0.0, i * 1e-6, 0.0, 0.0],
             ),
             'sensor_msgs/msg/JointState',
         )
         for i in range(1000)
     ]
-    wr = bagio.serialize(
-        bagio.make_message('geometry_msgs/msg/WrenchStamped', header={'frame_id': 'ft_sensor'}),
+    wr = serialize(
+        make_message('geometry_msgs/msg/WrenchStamped', header={'frame_id': 'ft_sensor'}),
         'geometry_msgs/msg/WrenchStamped',
     )
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / 'bench'
         t0 = time.perf_counter()
-        with bagio.BagWriter(path) as bag:
+        with BagWriter(path) as bag:
             tj = bag.add_topic('/needle/joint_states', 'sensor_msgs/msg/JointState')
             tw = bag.add_topic('/needle/wrench', 'geometry_msgs/msg/WrenchStamped')
             for i in range(n):
@@ -51,15 +61,15 @@ def main(n: int = 200_000) -> None:
                     bag.write(tw, i * 1_000_000, wr)
         total = n + n // 5
         print(f'write (zstd):              {total / (time.perf_counter() - t0):>10,.0f} msgs/s')
-        with bagio.BagReader(path) as reader:
+        with BagReader(path) as reader:
             t0 = time.perf_counter()
             raw = [m.data for m in reader.messages(['/needle/joint_states'])]
             print(f'read raw JointState:       {n / (time.perf_counter() - t0):>10,.0f} msgs/s')
             t0 = time.perf_counter()
-            bagio.read_joint_states(reader, '/needle/joint_states', 'needle_insertion')
+            read_joint_states(reader, '/needle/joint_states', 'needle_insertion')
             print(f'read_joint_states:         {n / (time.perf_counter() - t0):>10,.0f} msgs/s')
             t0 = time.perf_counter()
-            bagio.read_wrench(reader, '/needle/wrench')
+            read_wrench(reader, '/needle/wrench')
             rate = n / 5 / (time.perf_counter() - t0)
             print(f'read_wrench:               {rate:>10,.0f} msgs/s')
             decode = reader.decoder('sensor_msgs/msg/JointState')
@@ -82,11 +92,11 @@ def main(n: int = 200_000) -> None:
         print(f'streamed JointState cols:  {rate:>10,.0f} msgs/s')
         t0 = time.perf_counter()
         for data in raw:
-            bagio.parse_joint_state(data, 'needle_insertion')
+            parse_joint_state(data, 'needle_insertion')
         print(f'fast JointState parse:     {n / (time.perf_counter() - t0):>10,.0f} msgs/s')
         t0 = time.perf_counter()
         for _ in range(n):
-            bagio.parse_wrench(wr)
+            parse_wrench(wr)
         print(f'fast WrenchStamped parse:  {n / (time.perf_counter() - t0):>10,.0f} msgs/s')
 
 

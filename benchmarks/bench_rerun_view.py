@@ -31,7 +31,7 @@ sys.path.insert(0, str(ROOT / 'src' / 'needle_force_estimator' / 'test'))  # rer
 import rerun as rr  # noqa: E402
 from rerun_fixtures import synthetic_run, write_run_bag  # noqa: E402
 
-from needle_force_estimator import bag as bagio  # noqa: E402
+from needle_force_estimator.bag import BagReader, typestore  # noqa: E402
 from needle_force_estimator.cli import rerun_view as tool  # noqa: E402
 from needle_force_estimator.rerun import analytics  # noqa: E402
 from needle_force_estimator.rerun import blueprint as rerun_blueprint  # noqa: E402
@@ -46,7 +46,7 @@ def bag_speed(bag: Path, out: Path, repeats: int = 3) -> tuple[float, float, int
     best = float('inf')
     span, n = 0.0, 0
     for _ in range(repeats):
-        with bagio.BagReader(bag) as reader:
+        with BagReader(bag) as reader:
             present, _ = tool.check_bag_topics(reader.topics, '/needle', err=io.StringIO())
             rec = rr.RecordingStream(tool.APPLICATION_ID)
             rec.save(out, default_blueprint=rerun_blueprint.build_blueprint())
@@ -64,7 +64,7 @@ def bag_speed(bag: Path, out: Path, repeats: int = 3) -> tuple[float, float, int
 def main(seconds: float = 60.0, bags: list[Path] | None = None) -> None:
     """Print the logging speeds for ``seconds`` of synthetic data and the reference bags."""
     t0 = time.perf_counter()
-    bagio.typestore()
+    typestore()
     run = synthetic_run(seconds)
     warm = rerun_views.NeedleRerunLogger(rr.RecordingStream('warm-up'))
     warm.warm_up()
@@ -92,7 +92,7 @@ def main(seconds: float = 60.0, bags: list[Path] | None = None) -> None:
         write_run_bag(bag, run)
         print(f'(bag written in {time.perf_counter() - t1:.1f} s, not timed)')
         out = Path(tmp) / 'bag.rrd'
-        with bagio.BagReader(bag) as reader:
+        with BagReader(bag) as reader:
             present, _ = tool.check_bag_topics(reader.topics, '/needle')
             rec = rr.RecordingStream(tool.APPLICATION_ID)
             rec.save(out, default_blueprint=rerun_blueprint.build_blueprint())

@@ -28,7 +28,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
 
-from needle_force_estimator import bag as bagio
+from needle_force_estimator.bag import BagError, BagReader, BagWriter
 from needle_msgs.msg import CuttingForce, FrictionEstimate, VelocityEstimate
 
 from msg_samples import sample
@@ -135,7 +135,7 @@ def metadata_counts(bag: Path) -> dict[str, int]:
 
 def bag_payloads(bag: Path) -> dict[str, list[bytes]]:
     out: dict[str, list[bytes]] = {}
-    with bagio.BagReader(bag) as reader:
+    with BagReader(bag) as reader:
         for msg in reader.messages():
             out.setdefault(msg.topic, []).append(msg.data)
     return out
@@ -222,8 +222,8 @@ def test_sigkill_then_repair(ros: RosContext, tmp_path: Path) -> None:
     os.killpg(recorder.proc.pid, signal.SIGKILL)
     recorder.proc.wait(timeout=10)
     assert recorder.returncode == -signal.SIGKILL
-    with pytest.raises(bagio.BagError, match='repair'):  # no footer, no counts yet
-        bagio.BagReader(bag).open()
+    with pytest.raises(BagError, match='repair'):  # no footer, no counts yet
+        BagReader(bag).open()
     repair = run_tool('bag_recorder', '--repair', str(bag))
     assert repair.returncode == 0, repair.stdout + repair.stderr
     assert 'repaired' in repair.stdout
@@ -249,7 +249,7 @@ STEP = 500_000_000  # 0.5 s between messages: a 19.5 s bag
 def options_bag(tmp_path: Path) -> Path:
     """Two String topics, 40 messages each, one every 0.5 s of log time."""
     path = tmp_path / 'options'
-    with bagio.BagWriter(path) as writer:
+    with BagWriter(path) as writer:
         for topic in ('/bt_opt/a', '/bt_opt/b'):
             writer.add_topic(topic, 'std_msgs/msg/String',
                              qos={'reliability': 'reliable', 'depth': 100})
@@ -323,7 +323,7 @@ def _importable(typename: str) -> bool:
 def _interop_expectations(name: str) -> tuple[dict[str, tuple[type, int]], list[str]]:
     """Topics that must arrive (class, count), and the skip warnings (one per type) expected."""
     from needle_common.ros_types import message_class
-    with bagio.BagReader(INTEROP / name, on_warning=lambda text: None) as reader:
+    with BagReader(INTEROP / name, on_warning=lambda text: None) as reader:
         problems = reader.undecodable_types()
         undecodable = {t for u in problems for t in u.topics}
         skipped = [f'skipping {entry}' for entry in problems]
@@ -404,7 +404,7 @@ ESTIMATE_TOPICS = ('/needle/velocity', '/needle/friction', '/needle/cutting_forc
 
 
 def _decoded(bag: Path, topic: str) -> list[Any]:
-    with bagio.BagReader(bag) as reader:
+    with BagReader(bag) as reader:
         return [reader.decode(m) for m in reader.messages([topic])]
 
 
@@ -543,7 +543,7 @@ def test_process_bag_csv_and_output_bag(live_run: Path, tmp_path: Path) -> None:
     result = run_tool('process_bag', str(live_run), str(out), '--params-file', str(PARAMS),
                       '--csv', str(table), '--quiet')
     assert result.returncode == 0, result.stdout + result.stderr
-    with bagio.BagReader(live_run) as reader:
+    with BagReader(live_run) as reader:
         input_topics = dict(reader.topics)
     with table.open() as handle:
         rows = list(csv.DictReader(handle))
@@ -552,7 +552,7 @@ def test_process_bag_csv_and_output_bag(live_run: Path, tmp_path: Path) -> None:
     assert [float(r['stamp [s]']) for r in rows] == pytest.approx(
         [_stamp(m) * 1e-9 for m in wrenches], abs=1e-9)
     assert [float(r['force_z [N]']) for r in rows] == [m.wrench.force.z for m in wrenches]
-    with bagio.BagReader(out) as reader:
+    with BagReader(out) as reader:
         topics = reader.topics
         assert set(topics) == set(input_topics) | set(ESTIMATE_TOPICS)
         for name, info in input_topics.items():
@@ -577,7 +577,7 @@ def test_process_bag_errors(tmp_path: Path) -> None:
     not_a_bag.mkdir()
     (not_a_bag / 'notes.txt').write_text('hello')
     no_wrench = tmp_path / 'joints_only'
-    with bagio.BagWriter(no_wrench) as writer:
+    with BagWriter(no_wrench) as writer:
         writer.add_topic('/needle/joint_states', 'sensor_msgs/msg/JointState')
         writer.write('/needle/joint_states', 1, bytes(serialize_message(JointState(
             name=['needle_insertion'], position=[0.0]))))
@@ -595,7 +595,7 @@ def test_process_bag_errors(tmp_path: Path) -> None:
 
 
 def _estimate_bytes(bag: Path) -> dict[str, list[tuple[int, bytes]]]:
-    with bagio.BagReader(bag) as reader:
+    with BagReader(bag) as reader:
         return {topic: [(m.timestamp_ns, m.data) for m in reader.messages([topic])]
                 for topic in ESTIMATE_TOPICS}
 
@@ -646,9 +646,9 @@ def test_process_bag_on_an_existing_scheduler(tmp_path: Path) -> None:
     assert result.returncode == 0, lines
     assert any('2 bags, 2 done, 0 failed' in line for line in lines), lines
     for bag in bags:
-        with bagio.BagReader(bag) as reader:
+        with BagReader(bag) as reader:
             wrenches = reader.topics['/needle/wrench'].count
-        with bagio.BagReader(out / bag.name) as reader:
+        with BagReader(out / bag.name) as reader:
             assert reader.topics['/needle/cutting_force'].count == wrenches
         with (tables / f'{bag.name}.csv').open() as handle:
             assert len(list(csv.DictReader(handle))) == wrenches

@@ -20,8 +20,8 @@ import pytest
 import yaml
 from test_new_user import get_parameters
 
-from needle_force_estimator import bag as bagio
 from needle_force_estimator import identify as ident
+from needle_force_estimator.bag import BagReader, BagWriter, make_header, make_message, serialize
 from needle_force_estimator.core import friction
 from needle_force_estimator.core.friction_config import FrictionConfig
 from needle_force_estimator.core.observer_config import ObserverConfig
@@ -143,7 +143,7 @@ def test_fitted_file_loads_into_process_bag(fitted: Path, tmp_path: Path):
                              '--params-file', str(fitted / 'fitted.yaml'), '--quiet'],
                             capture_output=True, text=True, timeout=300, stdin=subprocess.DEVNULL)
     assert result.returncode == 0, result.stderr
-    with bagio.BagReader(tmp_path / 'out') as reader:
+    with BagReader(tmp_path / 'out') as reader:
         assert reader.topics['/needle/friction'].count == 41500
 
 
@@ -171,7 +171,7 @@ def test_fitted_file_loads_into_the_nodes(ros: RosContext, fitted: Path, executa
 def _write_bag(path: Path, *, joint: bool = True, wrench: bool = True,
                moving: bool = True) -> Path:
     """A short bag: 1 kHz joint states and 200 Hz wrenches of a 0.5 Hz, 10 mm motion."""
-    with bagio.BagWriter(path) as bag:
+    with BagWriter(path) as bag:
         topics = {}
         if joint:
             topics['joint'] = bag.add_topic('/needle/joint_states', 'sensor_msgs/msg/JointState')
@@ -181,17 +181,17 @@ def _write_bag(path: Path, *, joint: bool = True, wrench: bool = True,
             t_ns = k * 1_000_000
             q = 0.126 + (0.01 * np.sin(np.pi * k / 1000) if moving else 0.0)
             if joint:
-                msg = bagio.make_message('sensor_msgs/msg/JointState',
-                                         header=bagio.make_header(t_ns),
-                                         name=['needle_insertion'], position=[q])
+                msg = make_message('sensor_msgs/msg/JointState',
+                                         header=make_header(t_ns),
+                                   name=['needle_insertion'], position=[q])
                 bag.write(topics['joint'], t_ns,
-                          bagio.serialize(msg, 'sensor_msgs/msg/JointState'))
+                          serialize(msg, 'sensor_msgs/msg/JointState'))
             if wrench and k % 5 == 0:
-                msg = bagio.make_message('geometry_msgs/msg/WrenchStamped',
-                                         header=bagio.make_header(t_ns),
-                                         wrench={'force': {'z': 0.1}})
+                msg = make_message('geometry_msgs/msg/WrenchStamped',
+                                         header=make_header(t_ns),
+                                   wrench={'force': {'z': 0.1}})
                 bag.write(topics['wrench'], t_ns,
-                          bagio.serialize(msg, 'geometry_msgs/msg/WrenchStamped'))
+                          serialize(msg, 'geometry_msgs/msg/WrenchStamped'))
     return path
 
 

@@ -1,6 +1,6 @@
 """The published reference bags (bags/<name>/, made by tools/make_reference_bags.py).
 
-No ROS graph: the bags are read with needle_force_estimator.bagio and one short bag is
+No ROS graph: the bags are read with needle_force_estimator.bag and one short bag is
 regenerated into a temporary directory and compared byte for byte with the committed one.
 """
 

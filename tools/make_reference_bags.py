@@ -8,7 +8,7 @@ Usage (from the repository root)::
 Each bag is what ``ros2 bag record`` would store from a live ``robot_sim`` run with
 ``use_sim_time:=true``, but produced offline: the simulator core (:class:`Simulator`) runs the
 profile with ``run(record=True)`` -- no ROS process, no DDS -- and the messages are written with
-:class:`needle_force_estimator.bagio.BagWriter` (rosbag2 MCAP layout, zstd chunks). The message
+:class:`needle_force_estimator.bag.BagWriter` (rosbag2 MCAP layout, zstd chunks). The message
 layout copies ``needle_robot_sim.sim_node``:
 
 - ``/needle/joint_states`` (sensor_msgs/JointState, 1 kHz): ``name = JOINT_NAMES``, encoder
@@ -27,7 +27,7 @@ Nothing in the output depends on the wall clock: BagWriter stores only log times
 duration) and the fixed ``custom_data`` below, the simulator's noise comes from ``seed``, and
 zstd output is a function of its input. Messages are encoded column-wise with fixed-layout CDR
 (:func:`encode_columns`, layouts derived from the definitions by ``bag.cdr.derive``);
-``tests/test_reference_bags.py`` checks it against ``bagio.serialize``.
+``tests/test_reference_bags.py`` checks it against ``bag.serialize``.
 """
 
 from __future__ import annotations

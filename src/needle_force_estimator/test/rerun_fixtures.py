@@ -133,24 +133,30 @@ def write_run_bag(path: str | os.PathLike[str], run: dict[str, dict[str, np.ndar
         namespace: Namespace of the topics.
 
     """
-    from needle_force_estimator import bag as bagio
+    from needle_force_estimator.bag import (
+        BagWriter,
+        make_header,
+        make_message,
+        needle_message,
+        serialize,
+    )
 
     def header(stamp: float) -> Any:
-        return bagio.make_header(int(round(stamp * 1e9)))
+        return make_header(int(round(stamp * 1e9)))
 
     rows: list[tuple[int, str, bytes]] = []
-    with bagio.BagWriter(path) as writer:
+    with BagWriter(path) as writer:
         for source, arrays in run.items():
             relative, typename = TOPICS[source]
             name = topic_name(namespace, relative)
             writer.add_topic(name, typename)
             for i, stamp in enumerate(arrays['stamps']):
                 if source in ('joint_states', 'joint_commands'):
-                    msg = bagio.make_message(typename, header=header(stamp), name=list(_JOINTS),
-                                             position=[float(x) for x in arrays['positions'][i]])
+                    msg = make_message(typename, header=header(stamp), name=list(_JOINTS),
+                                       position=[float(x) for x in arrays['positions'][i]])
                 elif source == 'wrench':
                     f, tq = arrays['force'][i], arrays['torque'][i]
-                    msg = bagio.make_message(typename, header=header(stamp), wrench={
+                    msg = make_message(typename, header=header(stamp), wrench={
                         'force': dict(zip('xyz', map(float, f), strict=True)),
                         'torque': dict(zip('xyz', map(float, tq), strict=True))})
                 else:
@@ -159,10 +165,10 @@ def write_run_bag(path: str | os.PathLike[str], run: dict[str, dict[str, np.ndar
                         values['joint'] = 'needle_insertion'
                     if source == 'friction':
                         values['model'] = 'III-B'
-                    msg = bagio.needle_message(typename.rsplit('/', 1)[1],
-                                               stamp_ns=int(round(stamp * 1e9)), **values)
+                    msg = needle_message(typename.rsplit('/', 1)[1],
+                                         stamp_ns=int(round(stamp * 1e9)), **values)
                 rows.append((int(arrays['log_times_ns'][i]), name,
-                             bagio.serialize(msg, typename)))
+                             serialize(msg, typename)))
         rows.sort(key=lambda r: r[0])
         for log_ns, name, data in rows:
             writer.write(name, log_ns, data)

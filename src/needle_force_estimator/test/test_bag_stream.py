@@ -17,7 +17,18 @@ try:
 except ImportError:  # run straight from the source tree
     sys.path.insert(0, str(PKG_DIR))
 
-import needle_force_estimator.bag as bagio  # noqa: E402
+from needle_force_estimator.bag import (  # noqa: E402
+    BagReader,
+    BagWriter,
+    make_header,
+    make_message,
+    message_definition,
+    parse_joint_state,
+    parse_wrench,
+    read_joint_states,
+    read_wrench,
+    serialize,
+)
 from needle_force_estimator.bag.columns import JointColumns, WrenchColumns, locate  # noqa: E402
 from needle_force_estimator.bag.mcap_chunks import McapChunks, McapWriter  # noqa: E402
 from needle_force_estimator.codec.estimate_cdr import encode_array  # noqa: E402
@@ -44,7 +55,7 @@ def _copy_with_block(path: Path, n: int = 500) -> tuple[int, int]:
             writer.add_channel(channel)
         sid, cid = max(chunks.schemas) + 1, max(chunks.channels) + 1
         writer.add_schema(Schema(id=sid, name=VELOCITY, encoding='ros2msg',
-                                 data=bagio.message_definition(VELOCITY).encode()))
+                                 data=message_definition(VELOCITY).encode()))
         writer.add_channel(Channel(id=cid, topic='/needle/velocity', message_encoding='cdr',
                                    schema_id=sid, metadata={}))
         for chunk in chunks.chunks():
@@ -75,21 +86,21 @@ def test_written_file_opens_in_mcap_and_rosbags(tmp_path):
         assert [p for _, p in velocity] == (np.arange(added) * 1e-3).tolist()
         handle.seek(0)
         assert sum(1 for _ in make_reader(handle).iter_messages()) == copied + added
-    with bagio.BagReader(path) as reader:
+    with BagReader(path) as reader:
         assert reader.topics['/needle/velocity'].count == added
         assert reader.message_count == copied + added
         first = next(reader.messages(['/needle/velocity']))
         assert reader.decode(first).joint == 'needle_insertion'
-        with bagio.BagReader(BAG) as original:
+        with BagReader(BAG) as original:
             assert [m for m in reader.messages(['/needle/wrench'])] == \
                 list(original.messages(['/needle/wrench']))
 
 
 def _joint(stamp_ns, positions, names=JOINTS, frame='', little_endian=True):
-    msg = bagio.make_message('sensor_msgs/msg/JointState',
-                             header=bagio.make_header(stamp_ns, frame), name=list(names),
-                             position=list(positions))
-    return bagio.serialize(msg, 'sensor_msgs/msg/JointState', little_endian=little_endian)
+    msg = make_message('sensor_msgs/msg/JointState',
+                             header=make_header(stamp_ns, frame), name=list(names),
+                       position=list(positions))
+    return serialize(msg, 'sensor_msgs/msg/JointState', little_endian=little_endian)
 
 
 def test_column_decoders_equal_the_per_message_parsers(tmp_path):
@@ -110,14 +121,14 @@ def test_column_decoders_equal_the_per_message_parsers(tmp_path):
         else:
             datas.append(_joint(i * 1000, q))
         six = rng.normal(size=6)
-        msg = bagio.make_message('geometry_msgs/msg/WrenchStamped',
-                                 header=bagio.make_header(i * 1000, 'ft' * (i % 3)),
-                                 wrench={'force': dict(zip('xyz', six[:3], strict=True)),
+        msg = make_message('geometry_msgs/msg/WrenchStamped',
+                                 header=make_header(i * 1000, 'ft' * (i % 3)),
+                           wrench={'force': dict(zip('xyz', six[:3], strict=True)),
                                          'torque': dict(zip('xyz', six[3:], strict=True))})
-        wrenches.append(bagio.serialize(msg, 'geometry_msgs/msg/WrenchStamped',
-                                        little_endian=bool(i % 5)))
+        wrenches.append(serialize(msg, 'geometry_msgs/msg/WrenchStamped',
+                                  little_endian=bool(i % 5)))
     path = tmp_path / 'mixed'
-    with bagio.BagWriter(path, chunk_size=8192) as bag:
+    with BagWriter(path, chunk_size=8192) as bag:
         js = bag.add_topic('/j', 'sensor_msgs/msg/JointState')
         wr = bag.add_topic('/w', 'geometry_msgs/msg/WrenchStamped')
         for i, (j, w) in enumerate(zip(datas, wrenches, strict=True)):
@@ -136,16 +147,16 @@ def test_column_decoders_equal_the_per_message_parsers(tmp_path):
             got_j += list(zip(stamps.tolist(), values.tolist(), strict=True))
             stamps, fz = forces.decode(raw, records, locate(records, chunk.entries[ids['/w']]))
             got_w += list(zip(stamps.tolist(), fz.tolist(), strict=True))
-    expected_j = [r for r in (bagio.parse_joint_state(d, 'needle_insertion') for d in datas)
+    expected_j = [r for r in (parse_joint_state(d, 'needle_insertion') for d in datas)
                   if r is not None]
     assert got_j == expected_j and len(expected_j) < len(datas)
-    assert got_w == [(s, six[2]) for s, six in map(bagio.parse_wrench, wrenches)]
+    assert got_w == [(s, six[2]) for s, six in map(parse_wrench, wrenches)]
 
 
 def _inputs():
-    with bagio.BagReader(BAG) as reader:
-        t_j, q = bagio.read_joint_states(reader, '/needle/joint_states', 'needle_insertion')
-        t_w, force, _ = bagio.read_wrench(reader, '/needle/wrench')
+    with BagReader(BAG) as reader:
+        t_j, q = read_joint_states(reader, '/needle/joint_states', 'needle_insertion')
+        t_w, force, _ = read_wrench(reader, '/needle/wrench')
     return t_j, q, t_w, force[:, 2]
 
 
@@ -193,7 +204,7 @@ def test_streaming_refuses_what_it_cannot_do():
 
 def test_add_messages_chunks_open_in_mcap(tmp_path):
     """Messages of several channels and sizes, chunked by size: mcap reads them back in order."""
-    with bagio.BagReader(BAG) as reader:
+    with BagReader(BAG) as reader:
         messages = reader.read_all()
         topics = list(reader.topics.values())
     path = tmp_path / 'many.mcap'
@@ -213,5 +224,5 @@ def test_add_messages_chunks_open_in_mcap(tmp_path):
         assert len(reader.get_summary().chunk_indexes) > 50
         got = [(ch.topic, m.log_time, m.data) for _, ch, m in reader.iter_messages()]
     assert got == [(m.topic, m.timestamp_ns, m.data) for m in messages]
-    with bagio.BagReader(path) as again:
+    with BagReader(path) as again:
         assert [m.data for m in again.messages()] == [m.data for m in messages]

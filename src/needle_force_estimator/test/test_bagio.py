@@ -27,8 +27,26 @@ try:
 except ImportError:  # run straight from the source tree
     sys.path.insert(0, str(PKG_DIR))
 
-from needle_force_estimator import bag as bagio  # noqa: E402
-from needle_force_estimator.bag import BagError, BagReader, BagWriter, parsers  # noqa: E402
+from needle_force_estimator.bag import (  # noqa: E402
+    BagError,
+    BagReader,
+    BagWriter,
+    make_header,
+    make_message,
+    message_definition,
+    needle_message,
+    normalize_qos,
+    parse_joint_state,
+    parse_wrench,
+    parsers,
+    qos_to_yaml,
+    read_joint_states,
+    read_wrench,
+    repair,
+    serialize,
+    type_hash,
+    typestore,
+)
 
 # ../shared beside the repository (as CI lays it out), else the workplace's copy
 _SHARED = next((p for p in (Path(__file__).resolve().parents[3] / 'shared', Path('/work/shared'))
@@ -46,50 +64,50 @@ NEEDLE_TYPES = [
 
 
 def joint_state(stamp_ns: int, positions, *, names=JOINTS, frame_id='', little_endian=True):
-    msg = bagio.make_message(
+    msg = make_message(
         'sensor_msgs/msg/JointState',
-        header=bagio.make_header(stamp_ns, frame_id),
+        header=make_header(stamp_ns, frame_id),
         name=list(names),
         position=list(positions),
     )
-    return bagio.serialize(msg, 'sensor_msgs/msg/JointState', little_endian=little_endian)
+    return serialize(msg, 'sensor_msgs/msg/JointState', little_endian=little_endian)
 
 
 def wrench(stamp_ns: int, six, *, frame_id='ft_sensor', little_endian=True):
-    msg = bagio.make_message(
+    msg = make_message(
         'geometry_msgs/msg/WrenchStamped',
-        header=bagio.make_header(stamp_ns, frame_id),
+        header=make_header(stamp_ns, frame_id),
         wrench={
             'force': dict(zip('xyz', six[:3], strict=True)),
             'torque': dict(zip('xyz', six[3:], strict=True)),
         },
     )
-    return bagio.serialize(msg, 'geometry_msgs/msg/WrenchStamped', little_endian=little_endian)
+    return serialize(msg, 'geometry_msgs/msg/WrenchStamped', little_endian=little_endian)
 
 
 def needle_samples(stamp_ns: int) -> dict[str, bytes]:
     return {
-        'needle_msgs/msg/VelocityEstimate': bagio.serialize(
-            bagio.needle_message(
+        'needle_msgs/msg/VelocityEstimate': serialize(
+            needle_message(
                 'VelocityEstimate', stamp_ns=stamp_ns, joint='needle_insertion', position=0.01,
                 velocity_fast=0.002, velocity_slow=0.001, acceleration=-0.1, reset=True,
             ),
             'needle_msgs/msg/VelocityEstimate',
         ),
-        'needle_msgs/msg/FrictionEstimate': bagio.serialize(
-            bagio.needle_message(
+        'needle_msgs/msg/FrictionEstimate': serialize(
+            needle_message(
                 'FrictionEstimate', stamp_ns=stamp_ns, model='III-B', force=0.4,
                 bristle_state=1e-5, contact_length=0.02, normal_load=1.0, relative_velocity=1e-3,
             ),
             'needle_msgs/msg/FrictionEstimate',
         ),
-        'needle_msgs/msg/CuttingForce': bagio.serialize(
-            {'header': bagio.make_header(stamp_ns, 'ft_sensor'), 'cutting_force': 1.25,
+        'needle_msgs/msg/CuttingForce': serialize(
+            {'header': make_header(stamp_ns, 'ft_sensor'), 'cutting_force': 1.25,
              'phase': 2, 'puncture_count': 3, 'estimate_stale': True},
             'needle_msgs/msg/CuttingForce',
         ),
-        'needle_msgs/msg/InsertionTruth': bagio.serialize(
-            bagio.needle_message('InsertionTruth', stamp_ns=stamp_ns, tip_depth=-0.001, layer=1),
+        'needle_msgs/msg/InsertionTruth': serialize(
+            needle_message('InsertionTruth', stamp_ns=stamp_ns, tip_depth=-0.001, layer=1),
             'needle_msgs/msg/InsertionTruth',
         ),
     }
@@ -124,8 +142,8 @@ def write_sample_bag(path: Path, n: int = 50, **kwargs) -> dict[str, list[tuple[
 
 
 def test_typestore_has_needle_types_and_is_cached():
-    store = bagio.typestore()
-    assert store is bagio.typestore()
+    store = typestore()
+    assert store is typestore()
     for typename in NEEDLE_TYPES:
         assert typename in store.types
     assert store.types['needle_msgs/msg/CuttingForce'].PHASE_STOPPED == 5
@@ -135,8 +153,8 @@ def test_typestore_has_needle_types_and_is_cached():
     'typename', [*NEEDLE_TYPES, 'sensor_msgs/msg/JointState', 'geometry_msgs/msg/WrenchStamped',
                  'rosgraph_msgs/msg/Clock', 'rcl_interfaces/msg/Log'])
 def test_message_definition_matches_rosbags(typename):
-    text = bagio.message_definition(typename)
-    store = bagio.typestore()
+    text = message_definition(typename)
+    store = typestore()
     parsed = get_types_from_msg(text, typename)
     assert typename in parsed
     for name, (_consts, fields) in parsed.items():
@@ -152,7 +170,7 @@ def test_message_definition_matches_rosbags(typename):
 
 
 def test_message_definition_is_rosbag2_text():
-    text = bagio.message_definition('needle_msgs/msg/CuttingForce')
+    text = message_definition('needle_msgs/msg/CuttingForce')
     source = (PKG_DIR.parent / 'needle_msgs' / 'msg' / 'CuttingForce.msg').read_text()
     assert text.startswith(source)
     assert '\n' + '=' * 80 + '\nMSG: std_msgs/Header\n' in text
@@ -161,34 +179,34 @@ def test_message_definition_is_rosbag2_text():
 
 def test_type_hashes():
     # Jazzy's published hash for std_msgs/msg/String (from its type description .json)
-    assert bagio.type_hash('std_msgs/msg/String') == (
+    assert type_hash('std_msgs/msg/String') == (
         'RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18')
     for typename in NEEDLE_TYPES:
-        assert bagio.type_hash(typename).startswith('RIHS01_')
-        assert bagio.type_hash(typename) == bagio.typestore().hash_rihs01(typename)
+        assert type_hash(typename).startswith('RIHS01_')
+        assert type_hash(typename) == typestore().hash_rihs01(typename)
 
 
 def test_make_message_and_serialize_errors():
     with pytest.raises(BagError, match='no field'):
-        bagio.make_message('needle_msgs/msg/CuttingForce', bogus=1)
+        make_message('needle_msgs/msg/CuttingForce', bogus=1)
     with pytest.raises(BagError, match='unknown message type'):
-        bagio.make_message('nope_msgs/msg/Nope')
-    msg = bagio.needle_message('CuttingForce', stamp_ns=3_000_000_001, cutting_force=2.0)
-    data = bagio.serialize(msg, 'needle_msgs/msg/CuttingForce')
-    back = bagio.typestore().deserialize_cdr(data, 'needle_msgs/msg/CuttingForce')
+        make_message('nope_msgs/msg/Nope')
+    msg = needle_message('CuttingForce', stamp_ns=3_000_000_001, cutting_force=2.0)
+    data = serialize(msg, 'needle_msgs/msg/CuttingForce')
+    back = typestore().deserialize_cdr(data, 'needle_msgs/msg/CuttingForce')
     assert back.cutting_force == 2.0
     assert (back.header.stamp.sec, back.header.stamp.nanosec) == (3, 1)
 
 
 def test_qos_yaml_roundtrip():
-    text = bagio.qos_to_yaml([{'reliability': 'BEST_EFFORT', 'history': 1, 'depth': 7}])
+    text = qos_to_yaml([{'reliability': 'BEST_EFFORT', 'history': 1, 'depth': 7}])
     assert text.startswith('- history: keep_last\n  depth: 7\n  reliability: best_effort\n')
     from rosbags.rosbag2.metadata import parse_qos
 
     (qos,) = parse_qos(text)
     assert qos.depth == 7 and qos.reliability.name == 'BEST_EFFORT'
     with pytest.raises(BagError, match='reliability'):
-        bagio.normalize_qos({'reliability': 'sometimes'})
+        normalize_qos({'reliability': 'sometimes'})
 
 
 # ------------------------------------------------------------------------------------------
@@ -217,7 +235,7 @@ def test_round_trip(tmp_path):
         assert reader.undecodable_types() == []
         js = reader.topics['/needle/joint_states']
         assert js.qos[0]['reliability'] == 'best_effort' and js.qos[0]['depth'] == 5
-        assert js.type_hash == bagio.type_hash('sensor_msgs/msg/JointState')
+        assert js.type_hash == type_hash('sensor_msgs/msg/JointState')
         cut = next(m for m in reader.messages(['/needle/cuttingforce']))
         decoded = reader.decode(cut)
         assert decoded.cutting_force == 1.25 and decoded.phase == 2 and decoded.estimate_stale
@@ -247,7 +265,7 @@ def test_metadata_fields(tmp_path):
         assert meta['serialization_format'] == 'cdr'
         assert isinstance(meta['offered_qos_profiles'], str)
         assert yaml.safe_load(meta['offered_qos_profiles'])[0]['history'] == 'keep_last'
-        assert meta['type_description_hash'] == bagio.type_hash(meta['type'])
+        assert meta['type_description_hash'] == type_hash(meta['type'])
     # rosbags' own reader accepts it and sees the same messages
     with RosbagsReader(path) as reader:
         assert reader.message_count == info['message_count']
@@ -262,6 +280,7 @@ def test_mcap_reader_and_mcap_ros2_decode_everything(tmp_path):
         reader = make_reader(fh, decoder_factories=[DecoderFactory()])
         header = reader.get_header()
         assert header.profile == 'ros2'
+        assert header.library == 'needle_force_estimator.bag (mcap-python)'
         summary = reader.get_summary()
         assert summary is not None and summary.chunk_indexes
         assert all(c.compression == 'zstd' for c in summary.chunk_indexes)
@@ -290,9 +309,9 @@ def test_embedded_schema_matches_message_definition(tmp_path):
     write_sample_bag(path, n=5)
     with (path / 'schema_0.mcap').open('rb') as fh:
         summary = make_reader(fh).get_summary()
-    store = bagio.typestore()
+    store = typestore()
     for schema in summary.schemas.values():
-        assert schema.data.decode() == bagio.message_definition(schema.name)
+        assert schema.data.decode() == message_definition(schema.name)
         parsed = get_types_from_msg(schema.data.decode(), schema.name)
         generated = get_types_from_msg(store.generate_msgdef(schema.name, ros_version=2)[0],
                                        schema.name)
@@ -412,16 +431,16 @@ def test_rerun_mcap_check_passes(tmp_path):
 CHILD = textwrap.dedent("""
     import sys, time
     sys.path.insert(0, {pkg!r})
-    from needle_force_estimator import bag as bagio
-    bag = bagio.BagWriter({path!r}, chunk_size=2048, max_bag_size=40_000)
+    from needle_force_estimator.bag import BagWriter, make_header, make_message, serialize
+    bag = BagWriter({path!r}, chunk_size=2048, max_bag_size=40_000)
     topic = bag.add_topic('/needle/wrench', 'geometry_msgs/msg/WrenchStamped')
     i = 0
     while True:
         stamp = 1_000_000_000 + i * 5_000_000
-        msg = bagio.make_message('geometry_msgs/msg/WrenchStamped',
-                                 header=bagio.make_header(stamp, 'ft_sensor'),
-                                 wrench={{'force': {{'z': float(i)}}}})
-        bag.write(topic, stamp, bagio.serialize(msg, 'geometry_msgs/msg/WrenchStamped'))
+        msg = make_message('geometry_msgs/msg/WrenchStamped',
+                           header=make_header(stamp, 'ft_sensor'),
+                           wrench={{'force': {{'z': float(i)}}}})
+        bag.write(topic, stamp, serialize(msg, 'geometry_msgs/msg/WrenchStamped'))
         i += 1
         if i == 3000:
             print('ready', flush=True)
@@ -445,7 +464,7 @@ def test_sigkill_then_repair(tmp_path):
     with pytest.raises(BagError, match='repair'):
         with BagReader(path) as reader:
             list(reader.messages())
-    metadata = bagio.repair(path)
+    metadata = repair(path)
     assert metadata.message_count >= 2000
     assert (last.parent / (last.name + '.damaged')).exists()
     with BagReader(path) as reader:
@@ -453,12 +472,12 @@ def test_sigkill_then_repair(tmp_path):
         forces = [reader.decode(m).wrench.force.z for m in reader.messages()]
         # what was flushed is a gap-free prefix of what was written
         assert forces == [float(i) for i in range(len(forces))]
-        stamps, force, _ = bagio.read_wrench(reader, '/needle/wrench')
+        stamps, force, _ = read_wrench(reader, '/needle/wrench')
         assert np.allclose(np.diff(stamps), 0.005)
     with RosbagsReader(path) as reader:
         assert reader.message_count == metadata.message_count
     # repairing a repaired bag changes nothing
-    assert bagio.repair(path).message_count == metadata.message_count
+    assert repair(path).message_count == metadata.message_count
 
 
 @pytest.mark.parametrize('fraction', [0.0, 0.3, 0.61, 0.97])
@@ -471,19 +490,21 @@ def test_repair_truncated_file(tmp_path, fraction):
     (path / 'metadata.yaml').unlink()
     with pytest.raises(BagError, match='repair'):
         BagReader(path).open()
-    metadata = bagio.repair(path)
+    metadata = repair(path)
     with BagReader(path) as reader:
         count = sum(1 for _ in reader.messages())
     assert count == metadata.message_count
+    with file.open('rb') as handle:
+        assert make_reader(handle).get_header().library == 'needle_force_estimator.bag (repair)'
     if fraction >= 0.3:
         assert count > 0
 
 
 def test_repair_errors(tmp_path):
     with pytest.raises(BagError, match='not a bag directory'):
-        bagio.repair(tmp_path / 'missing')
+        repair(tmp_path / 'missing')
     with pytest.raises(BagError, match='no .mcap files'):
-        bagio.repair(tmp_path)
+        repair(tmp_path)
 
 
 # ------------------------------------------------------------------------------------------
@@ -604,20 +625,20 @@ def random_name(rng: random.Random) -> str:
 @pytest.mark.parametrize('little_endian', [True, False])
 def test_fast_joint_state_equals_rosbags(little_endian):
     rng = random.Random(4 if little_endian else 5)
-    store = bagio.typestore()
+    store = typestore()
     for _ in range(500):
         names = [random_name(rng) for _ in range(rng.randint(0, 7))]
         names = list(dict.fromkeys(names))
         npos = len(names) if rng.random() < 0.9 else 0
-        msg = bagio.make_message(
+        msg = make_message(
             'sensor_msgs/msg/JointState',
-            header=bagio.make_header(rng.randint(0, 2**40), random_name(rng) * rng.randint(0, 3)),
+            header=make_header(rng.randint(0, 2**40), random_name(rng) * rng.randint(0, 3)),
             name=names,
             position=[rng.uniform(-10, 10) for _ in range(npos)],
             velocity=[rng.uniform(-1, 1) for _ in range(rng.choice([0, len(names)]))],
             effort=[rng.uniform(-1, 1) for _ in range(rng.choice([0, len(names)]))],
         )
-        data = bagio.serialize(msg, 'sensor_msgs/msg/JointState', little_endian=little_endian)
+        data = serialize(msg, 'sensor_msgs/msg/JointState', little_endian=little_endian)
         ref = store.deserialize_cdr(data, 'sensor_msgs/msg/JointState')
         stamp = ref.header.stamp.sec * 10**9 + ref.header.stamp.nanosec
         for joint in [*names, 'absent']:
@@ -626,19 +647,19 @@ def test_fast_joint_state_equals_rosbags(little_endian):
                 assert fast == (stamp, ref.position[names.index(joint)])
             else:
                 assert fast is None
-            assert bagio.parse_joint_state(data, joint) == fast
+            assert parse_joint_state(data, joint) == fast
 
 
 @pytest.mark.parametrize('little_endian', [True, False])
 def test_fast_wrench_equals_rosbags(little_endian):
     rng = random.Random(7)
-    store = bagio.typestore()
+    store = typestore()
     for _ in range(500):
         six = [rng.uniform(-100, 100) for _ in range(6)]
         data = wrench(rng.randint(0, 2**40), six, frame_id=random_name(rng) * rng.randint(0, 3),
                       little_endian=little_endian)
         ref = store.deserialize_cdr(data, 'geometry_msgs/msg/WrenchStamped')
-        stamp, values = bagio.parse_wrench(data)
+        stamp, values = parse_wrench(data)
         assert stamp == ref.header.stamp.sec * 10**9 + ref.header.stamp.nanosec
         f, t = ref.wrench.force, ref.wrench.torque
         assert values == (f.x, f.y, f.z, t.x, t.y, t.z)
@@ -647,30 +668,30 @@ def test_fast_wrench_equals_rosbags(little_endian):
 def test_fast_parser_falls_back_and_rejects():
     data = joint_state(5, [1, 2, 3, 4, 5])
     # garbage padding bytes (as DDS leaves them) do not matter
-    assert bagio.parse_joint_state(data, 'needle_insertion') == (5, 3.0)
+    assert parse_joint_state(data, 'needle_insertion') == (5, 3.0)
     # an unexpected representation id goes to rosbags, which refuses it clearly
     with pytest.raises(BagError, match='JointState'):
-        bagio.parse_joint_state(b'\x00\x07\x00\x00' + data[4:], 'needle_insertion')
+        parse_joint_state(b'\x00\x07\x00\x00' + data[4:], 'needle_insertion')
     with pytest.raises(BagError, match='WrenchStamped'):
-        bagio.parse_wrench(b'\x00\x01\x00\x00\x01')
+        parse_wrench(b'\x00\x01\x00\x00\x01')
 
 
 def test_read_helpers(tmp_path):
     path = tmp_path / 'arrays'
     write_sample_bag(path, n=100)
     with BagReader(path) as reader:
-        stamps, positions = bagio.read_joint_states(reader, '/needle/joint_states',
-                                                    'needle_insertion')
+        stamps, positions = read_joint_states(reader, '/needle/joint_states',
+                                              'needle_insertion')
         assert stamps.shape == positions.shape == (100,)
         assert np.allclose(positions, np.arange(100) * 1e-4)
         assert np.allclose(stamps - stamps[0], np.arange(100) * 1e-3, atol=1e-6)
-        ws, force, torque = bagio.read_wrench(reader, '/needle/wrench')
+        ws, force, torque = read_wrench(reader, '/needle/wrench')
         assert force.shape == torque.shape == (20, 3)
         assert np.allclose(force[:, 2], np.arange(0, 100, 5) * 0.01)
         with pytest.raises(BagError, match='not found'):
-            bagio.read_joint_states(reader, '/needle/joint_states', 'elbow')
+            read_joint_states(reader, '/needle/joint_states', 'elbow')
         with pytest.raises(BagError, match='is sensor_msgs/msg/JointState'):
-            bagio.read_wrench(reader, '/needle/joint_states')
+            read_wrench(reader, '/needle/joint_states')
 
 
 def test_fast_parsers_on_a_large_bag(tmp_path):
@@ -687,11 +708,11 @@ def test_fast_parsers_on_a_large_bag(tmp_path):
             if i % 5 == 0:
                 bag.write(wr, i * 1_000_000, wr_data)
     with BagReader(path) as reader:
-        stamps, positions = bagio.read_joint_states(reader, '/needle/joint_states',
-                                                    'needle_insertion')
-        _, force, _ = bagio.read_wrench(reader, '/needle/wrench')
+        stamps, positions = read_joint_states(reader, '/needle/joint_states',
+                                              'needle_insertion')
+        _, force, _ = read_wrench(reader, '/needle/wrench')
         raw = [m.data for m in reader.messages(['/needle/joint_states'])]
-    store = bagio.typestore()
+    store = typestore()
     expected = [store.deserialize_cdr(data, 'sensor_msgs/msg/JointState') for data in raw[:2000]]
     assert positions.shape == (n,) and force.shape == (n // 5, 3)
     assert positions[:2000].tolist() == [m.position[2] for m in expected]

@@ -19,8 +19,17 @@ try:
 except ImportError:  # run straight from the source tree
     sys.path.insert(0, str(PKG_DIR))
 
-from needle_force_estimator import bag as bagio  # noqa: E402
-from needle_force_estimator.bag import BagError, BagWriter  # noqa: E402
+from needle_force_estimator.bag import (  # noqa: E402  # noqa: E402
+    DEFAULT_CHUNK_SIZE,
+    BagError,
+    BagReader,
+    BagWriter,
+    joint_state_parser,
+    make_header,
+    make_message,
+    parse_joint_state,
+    serialize,
+)
 
 RERUN = Path(sys.executable).parent / 'rerun'
 RERUN_ENV = {**os.environ, 'RERUN_ANALYTICS_ENABLED': 'false', 'CI': '1'}
@@ -41,18 +50,18 @@ def _messages(n: int, seed: int = 1) -> tuple[list[int], list[int], list[bytes]]
             t -= 7_000_000  # out of order once, as write() allows
         stamp = t - 10_000
         if k == 0:
-            data = bagio.serialize(bagio.make_message(
-                'geometry_msgs/msg/WrenchStamped', header=bagio.make_header(stamp, 'ft'),
+            data = serialize(make_message(
+                'geometry_msgs/msg/WrenchStamped', header=make_header(stamp, 'ft'),
                 wrench={'force': {'z': float(i)}}), 'geometry_msgs/msg/WrenchStamped')
         elif k == 1:
-            data = bagio.serialize(bagio.make_message(
-                'sensor_msgs/msg/JointState', header=bagio.make_header(stamp),
+            data = serialize(make_message(
+                'sensor_msgs/msg/JointState', header=make_header(stamp),
                 name=['needle_insertion'] * (1 + i % 3), position=[0.001 * i] * (1 + i % 3)),
                 'sensor_msgs/msg/JointState')
         else:
             sec, nsec = divmod(stamp, 1_000_000_000)
-            data = bagio.serialize({'clock': {'sec': sec, 'nanosec': nsec}},
-                                   'rosgraph_msgs/msg/Clock')
+            data = serialize({'clock': {'sec': sec, 'nanosec': nsec}},
+                             'rosgraph_msgs/msg/Clock')
         topics.append(k)
         times.append(t)
         datas.append(data)
@@ -91,7 +100,7 @@ def _files(path: Path) -> dict[str, bytes]:
 
 @pytest.mark.parametrize('bulk', ['index', 'names', 'mixed'])
 @pytest.mark.parametrize('prefix', [0, 5, 700])
-@pytest.mark.parametrize('chunk_size', [1, 4096, bagio.DEFAULT_CHUNK_SIZE])
+@pytest.mark.parametrize('chunk_size', [1, 4096, DEFAULT_CHUNK_SIZE])
 def test_write_many_is_byte_equal(tmp_path, bulk, prefix, chunk_size):
     # Same bag name in two places: the file names are in the metadata.
     _write(tmp_path / 'a' / 'bag', 'none', prefix=prefix, chunk_size=chunk_size)
@@ -130,7 +139,7 @@ def test_write_many_readers_accept(tmp_path):
             seqs.setdefault(channel.topic, []).append(message.sequence)
         for values in seqs.values():
             assert values == list(range(len(values)))
-    with bagio.BagReader(path) as reader:
+    with BagReader(path) as reader:
         assert reader.message_count == 2000
 
 
@@ -185,20 +194,20 @@ def test_joint_state_parser_equals_parse_joint_state(little_endian):
     for _ in range(1500):
         names, frame, npos = layouts[rng.randrange(len(layouts))] if rng.random() < 0.1 \
             else (layouts[0] if not messages else messages[-1][1])
-        msg = bagio.make_message(
+        msg = make_message(
             'sensor_msgs/msg/JointState',
-            header=bagio.make_header(rng.randint(0, 2**40), frame), name=names,
+            header=make_header(rng.randint(0, 2**40), frame), name=names,
             position=[rng.uniform(-10, 10) for _ in range(npos)],
             velocity=[rng.uniform(-1, 1) for _ in range(rng.choice([0, len(names)]))])
-        data = bagio.serialize(msg, 'sensor_msgs/msg/JointState', little_endian=little_endian)
+        data = serialize(msg, 'sensor_msgs/msg/JointState', little_endian=little_endian)
         if rng.random() < 0.02:
             data = data[:rng.randint(16, len(data))]
         messages.append((data, (names, frame, npos)))
     for joint in ['needle_insertion', 'a', 'absent']:
-        parse = bagio.joint_state_parser(joint)
+        parse = joint_state_parser(joint)
         for data, _ in messages:
             try:
-                expected = bagio.parse_joint_state(data, joint)
+                expected = parse_joint_state(data, joint)
             except BagError:
                 with pytest.raises(BagError):
                     parse(data)
@@ -217,7 +226,7 @@ _READ_ALL_BAGS = sorted(p for p in [*_BAGS.glob('*'), *(_INTEROP / 'interop-bags
 
 @pytest.mark.parametrize('path', _READ_ALL_BAGS[:24], ids=lambda p: p.name)
 def test_read_all_equals_messages(path):
-    reader = bagio.BagReader(path, on_warning=lambda text: None)
+    reader = BagReader(path, on_warning=lambda text: None)
     reader.__enter__()
     try:
         assert reader.read_all() == list(reader.messages())
@@ -230,7 +239,7 @@ def test_read_all_equals_messages(path):
 def test_read_all_of_written_bags(tmp_path):
     """Several chunks and files, equal log times across chunks, one topic filtered."""
     _write(tmp_path / 'a', 'index', n=3000, chunk_size=1500, max_bag_size=40_000)
-    with bagio.BagReader(tmp_path / 'a') as reader:
+    with BagReader(tmp_path / 'a') as reader:
         assert reader._bulk(None) is not None
         assert reader.read_all() == list(reader.messages())
         assert reader.read_all(['/clock']) == list(reader.messages(['/clock']))

@@ -20,7 +20,7 @@ try:
 except ImportError:
     sys.path.insert(0, str(PKG_DIR))
 
-from needle_force_estimator import bag as bagio  # noqa: E402
+from needle_force_estimator.bag import BagReader, read_joint_states, read_wrench  # noqa: E402
 from needle_force_estimator.core import cutting_batch, cutting_kernel, observer  # noqa: E402
 from needle_force_estimator.core.cutting import CuttingEstimator  # noqa: E402
 from needle_force_estimator.core.cutting_config import CuttingConfig  # noqa: E402
@@ -87,9 +87,9 @@ def test_kernel_equals_per_sample_updates(smoothing, pieces, step, monkeypatch):
 
 
 def test_kernel_on_a_reference_bag(monkeypatch):
-    with bagio.BagReader(BAG) as reader:
-        t, q = bagio.read_joint_states(reader, '/needle/joint_states', 'needle_insertion')
-        tw, force, _ = bagio.read_wrench(reader, '/needle/wrench')
+    with BagReader(BAG) as reader:
+        t, q = read_joint_states(reader, '/needle/joint_states', 'needle_insertion')
+        tw, force, _ = read_wrench(reader, '/needle/wrench')
     vel = observer.zero_lag(t, q)
     args = (tw, force[:, 2], t, vel.position, vel.velocity_fast, vel.velocity_slow,
             vel.acceleration, np.zeros(t.size))

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from needle_force_estimator import bag as bagio
+from needle_force_estimator.bag import make_header, make_message, serialize
 from needle_force_estimator.codec.estimate_cdr import ESTIMATE_TYPES, encode, fields
 
 STRINGS = {'frame_id': 'ft_sensor', 'joint': 'needle_insertion', 'model': 'III-B'}
@@ -35,9 +35,9 @@ def test_encode_equals_serialize(typename: str, frame: str) -> None:
                          int(columns[name][i]) if kind in ('u1', 'u4') else
                          float(columns[name][i]))
                   for name, kind in fields(typename)}
-        message = bagio.make_message(typename, values,
-                                     header=bagio.make_header(int(stamps[i]), frame))
-        assert encoded[i] == bytes(bagio.serialize(message, typename)), (typename, i)
+        message = make_message(typename, values,
+                                     header=make_header(int(stamps[i]), frame))
+        assert encoded[i] == bytes(serialize(message, typename)), (typename, i)
 
 
 @pytest.mark.parametrize('typename', ESTIMATE_TYPES)
@@ -50,9 +50,9 @@ def test_live_codec_equals_serialize(typename: str, frame: str) -> None:
     sample = {'f8': -0.1234e-3, 'b1': True, 'u1': 3, 'u4': 2**31 + 5}
     values = {name: strings[name] if kind == 'str' else sample[kind]
               for name, kind in fields(typename)}
-    message = bagio.make_message(typename, values,
-                                 header=bagio.make_header(12 * 10**9 + 345, frame))
-    reference = bytes(bagio.serialize(message, typename))
+    message = make_message(typename, values,
+                                 header=make_header(12 * 10**9 + 345, frame))
+    reference = bytes(serialize(message, typename))
     texts = tuple(strings[name] for name in codec.strings)
     numbers = tuple(values[name] for name in codec.names)
     assert codec.encode(12, 345, texts, numbers) == reference

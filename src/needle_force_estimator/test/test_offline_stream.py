@@ -1,7 +1,7 @@
 """Streamed estimates equal the whole-recording ones: zero-lag to rounding, 'detected' mode.
 
 Compared: :class:`ZeroLagStream` against :func:`observer.zero_lag`, and the streaming
-estimator against :func:`offline.estimate` in every estimate field -- zero-lag, and the
+estimator against :func:`offline.whole_bag.estimate` in every estimate field -- zero-lag, and the
 'detected' contact mode (whose whole-recording path is the per-sample pipeline) with either
 velocity -- on reference bags and on a synthetic run with reversals, stops, jittered stamps,
 rejected samples, gaps (observer resets) and a segment too short to filter. The figures are
@@ -23,7 +23,7 @@ try:
 except ImportError:  # run straight from the source tree
     sys.path.insert(0, str(PKG_DIR))
 
-from needle_force_estimator import bag as bagio  # noqa: E402
+from needle_force_estimator.bag import BagReader, read_joint_states, read_wrench  # noqa: E402
 from needle_force_estimator.core import observer  # noqa: E402
 from needle_force_estimator.core.friction_config import FrictionConfig  # noqa: E402
 from needle_force_estimator.offline import whole_bag as offline  # noqa: E402
@@ -39,9 +39,9 @@ TOLERANCE = 1e-12
 
 
 def _bag(bag=BAG):
-    with bagio.BagReader(bag) as reader:
-        t_j, q = bagio.read_joint_states(reader, '/needle/joint_states', 'needle_insertion')
-        t_w, force, _ = bagio.read_wrench(reader, '/needle/wrench')
+    with BagReader(bag) as reader:
+        t_j, q = read_joint_states(reader, '/needle/joint_states', 'needle_insertion')
+        t_w, force, _ = read_wrench(reader, '/needle/wrench')
     return t_j, q, t_w, force[:, 2]
 
 
@@ -240,7 +240,7 @@ def _fresh_insertion_configs(**cutting):
 
 
 def _tip_truth(bag):
-    with bagio.BagReader(bag) as reader:
+    with BagReader(bag) as reader:
         decode = reader.decoder('needle_msgs/msg/InsertionTruth')
         return np.array([(m.cutting_force + m.puncture_force) for m in
                          (decode(r.data) for r in reader.messages(['/needle/sim/truth']))])

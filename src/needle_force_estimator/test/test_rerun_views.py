@@ -323,7 +323,7 @@ def test_bag_to_rrd_through_the_cli(
 def test_mcap_chunks_read_directly_match_bagio(
     run: dict[str, dict[str, np.ndarray]], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from needle_force_estimator import bag as bagio
+    from needle_force_estimator.bag import BagReader
 
     bag = tmp_path / 'bag'
     write_run_bag(bag, run)
@@ -331,7 +331,7 @@ def test_mcap_chunks_read_directly_match_bagio(
     for name in ('mcap', 'bagio'):
         if name == 'bagio':  # the generic path, through BagReader.messages
             monkeypatch.setattr(rerun_bag, 'read_mcap_messages', lambda reader, present: None)
-        with bagio.BagReader(bag) as reader:
+        with BagReader(bag) as reader:
             present, _ = tool.check_bag_topics(reader.topics, '/needle')
             if name == 'mcap':
                 direct = tool.read_mcap_messages(reader, present)
@@ -420,18 +420,18 @@ def test_missing_bag_is_a_clear_error(tmp_path: Path, capsys: pytest.CaptureFixt
 
 
 def test_columnar_decoding_matches_the_decoder_on_mixed_layouts() -> None:
-    from needle_force_estimator import bag as bagio
+    from needle_force_estimator.bag import needle_message, serialize, typestore
 
     typename = 'needle_msgs/msg/FrictionEstimate'
     datas = [
-        bagio.serialize(bagio.needle_message('FrictionEstimate', stamp_ns=i * 1_000_000,
-                                             frame_id='x' * (i % 3), model=m, force=0.1 * i,
-                                             bristle_state=1e-6 * i), typename)
+        serialize(needle_message('FrictionEstimate', stamp_ns=i * 1_000_000,
+                                 frame_id='x' * (i % 3), model=m, force=0.1 * i,
+                                 bristle_state=1e-6 * i), typename)
         for i, m in enumerate(['I', 'III-B', 'karnopp', 'II'] * 5)
     ]
-    datas.append(bagio.serialize(bagio.needle_message('FrictionEstimate', stamp_ns=7, force=2.0),
-                                 typename, little_endian=False))
-    store = bagio.typestore()
+    datas.append(serialize(needle_message('FrictionEstimate', stamp_ns=7, force=2.0),
+                           typename, little_endian=False))
+    store = typestore()
 
     def decode(data: bytes) -> object:
         return store.deserialize_cdr(data, typename)

@@ -71,7 +71,7 @@ def _rewrite_mcap(
     sink = Sink(tmp)
     try:
         writer = Writer(sink, compression=CompressionType.ZSTD, chunk_size=DEFAULT_CHUNK_SIZE)
-        writer.start(profile='ros2', library='needle_force_estimator.bagio repair')
+        writer.start(profile='ros2', library='needle_force_estimator.bag (repair)')
         schema_ids = {
             s.id: writer.register_schema(name=s.name, encoding=s.encoding, data=s.data)
             for s in schemas

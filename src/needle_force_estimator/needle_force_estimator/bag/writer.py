@@ -423,7 +423,7 @@ class BagWriter(ClosesOnExit):
         except OSError as exc:
             raise BagError(f'{self.path / name}: cannot create: {exc.strerror}') from None
         writer = Writer(sink, chunk_size=self._chunk_size, compression=self._compression)
-        writer.start(profile='ros2', library='needle_force_estimator.bagio (mcap-python)')
+        writer.start(profile='ros2', library='needle_force_estimator.bag (mcap-python)')
         self._file = _OpenFile(name=name, sink=sink, writer=writer, channels={}, schemas={})
         for handle in self._topics.values():
             self._register(self._file, handle)

@@ -28,7 +28,7 @@ from rosgraph_msgs.msg import Clock
 
 from needle_common.ros_types import message_class, qos_from_dict
 
-from .. import bag as bagio
+from ..bag import BagError, BagReader
 from .help_format import DefaultsHelpFormatter
 
 # Seconds to wait at the end for subscribers to acknowledge the reliable samples.
@@ -62,7 +62,7 @@ def _parser() -> argparse.ArgumentParser:
 class BagPlayerNode(Node):
     """Publishers per playable topic; a thread plays the messages in log-time order."""
 
-    def __init__(self, args: argparse.Namespace, reader: bagio.BagReader,
+    def __init__(self, args: argparse.Namespace, reader: BagReader,
                  **kwargs: Any) -> None:
         """Create the publishers (skipping what cannot be played) and start playing."""
         super().__init__('bag_player', **kwargs)
@@ -226,9 +226,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f'bag_player: warning: {text}', file=sys.stderr)
 
     try:
-        reader = bagio.BagReader(args.bag, on_warning=warn)
+        reader = BagReader(args.bag, on_warning=warn)
         reader.open()
-    except bagio.BagError as exc:
+    except BagError as exc:
         print(f'bag_player: error: {exc}', file=sys.stderr)
         return 2
     if reader.message_count == 0:

@@ -38,7 +38,7 @@ from rclpy.parameter import Parameter
 
 from needle_common.ros_types import message_class, qos_to_dict, recording_qos
 
-from .. import bag as bagio
+from ..bag import DEFAULT_CHUNK_SIZE, BagError, BagWriter, TopicHandle, repair
 from .help_format import DefaultsHelpFormatter
 
 _STOP = object()
@@ -53,15 +53,15 @@ class BagRecorderNode(Node):
         self.args = args
         self.pattern = re.compile(args.regex) if args.regex else None
         self.wanted = set(args.topics)
-        self.writer = bagio.BagWriter(args.output, compression=None if args.no_compression
-                                      else 'zstd', max_bag_size=args.max_bag_size,
-                                      max_bag_duration=args.max_bag_duration,
-                                      chunk_size=args.chunk_size)
+        self.writer = BagWriter(args.output, compression=None if args.no_compression
+                                else 'zstd', max_bag_size=args.max_bag_size,
+                                max_bag_duration=args.max_bag_duration,
+                                chunk_size=args.chunk_size)
         self.queue: queue.SimpleQueue[Any] = queue.SimpleQueue()
         self.received: Counter[str] = Counter()
         self.lost: Counter[str] = Counter()
         self.skipped: dict[str, str] = {}
-        self.handles: dict[str, bagio.TopicHandle] = {}
+        self.handles: dict[str, TopicHandle] = {}
         self._subs: list[Any] = []
         self._backlog_warned = 0
         self._clock_checked = False
@@ -211,7 +211,7 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument('--max-bag-size', type=int, default=0, help='split after BYTES')
     parser.add_argument('--max-bag-duration', type=float, default=0.0, help='split after S')
     parser.add_argument('--no-compression', action='store_true', help='no zstd chunks')
-    parser.add_argument('--chunk-size', type=int, default=bagio.DEFAULT_CHUNK_SIZE,
+    parser.add_argument('--chunk-size', type=int, default=DEFAULT_CHUNK_SIZE,
                         help='MCAP chunk size in BYTES (uncompressed); a SIGKILL loses at most '
                         'the chunk in progress')
     parser.add_argument('--duration', type=float, default=0.0, help='stop after S seconds')
@@ -234,8 +234,8 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(args_in)
     if args.repair:
         try:
-            meta = bagio.repair(args.repair)
-        except bagio.BagError as exc:
+            meta = repair(args.repair)
+        except BagError as exc:
             print(f'bag_recorder: error: {exc}', file=sys.stderr)
             return 2
         print(f'bag_recorder: repaired {args.repair}: {meta.message_count} messages in '
@@ -251,7 +251,7 @@ def main(argv: list[str] | None = None) -> int:
     def factory() -> BagRecorderNode:
         try:
             return BagRecorderNode(args)
-        except bagio.BagError as exc:
+        except BagError as exc:
             raise SystemExit(f'bag_recorder: error: {exc}') from None
 
     return spin(factory, ['bag_recorder', *ros_args])

@@ -26,8 +26,8 @@ from tqdm import tqdm
 from needle_common.param_files import load_parameter_file
 from needle_common.params import ConfigError, check_unknown
 
-from .. import bag as bagio
 from .. import identify as ident
+from ..bag import BagError, BagReader, read_joint_states, read_wrench
 from ..core.friction_config import FrictionConfig
 from ..offline import batch
 from ..offline.whole_bag import Configs, load_configs
@@ -113,14 +113,14 @@ class _Bag:
 
 def _read_bag(path: str, joint: str, joint_topic: str, wrench_topic: str) -> _Bag:
     if not Path(path).exists():
-        raise bagio.BagError(f'{path}: no such bag')
-    with bagio.BagReader(path, on_warning=lambda text: None) as reader:
+        raise BagError(f'{path}: no such bag')
+    with BagReader(path, on_warning=lambda text: None) as reader:
         for topic, what in ((wrench_topic, 'wrench'), (joint_topic, 'joint states')):
             if topic not in reader.topics or reader.topics[topic].count == 0:
-                raise bagio.BagError(f'{path}: no {what} ({topic}; topics: '
-                                     f'{", ".join(sorted(reader.topics)) or "none"})')
-        t_joint, q_joint = bagio.read_joint_states(reader, joint_topic, joint)
-        t_wrench, force, _ = bagio.read_wrench(reader, wrench_topic)
+                raise BagError(f'{path}: no {what} ({topic}; topics: '
+                               f'{", ".join(sorted(reader.topics)) or "none"})')
+        t_joint, q_joint = read_joint_states(reader, joint_topic, joint)
+        t_wrench, force, _ = read_wrench(reader, wrench_topic)
         excluded = None
         if TRUTH_TOPIC in reader.topics and reader.topics[TRUTH_TOPIC].count:
             rows = []
@@ -132,7 +132,7 @@ def _read_bag(path: str, joint: str, joint_topic: str, wrench_topic: str) -> _Ba
             tip_force = np.interp(t_wrench, table[:, 0], table[:, 1], left=0.0, right=0.0)
             excluded = tip_force > 0.0
     if t_joint.size == 0:
-        raise bagio.BagError(f'{path}: {joint_topic} has no joint {joint!r}')
+        raise BagError(f'{path}: {joint_topic} has no joint {joint!r}')
     return _Bag(Path(path).name, t_joint, q_joint, t_wrench, force[:, 2], excluded)
 
 
@@ -263,7 +263,7 @@ def _prepare(path: str, configs: Configs, mass: float, topics: tuple[str, str],
             rec = replace(rec, tip_free=True)
         else:
             rec = replace(rec, tip_free=tip_free)
-    except (bagio.BagError, ConfigError, ident.IdentificationError) as exc:
+    except (BagError, ConfigError, ident.IdentificationError) as exc:
         raise batch.BagFailedError(str(exc)) from None
     return rec
 

@@ -15,7 +15,7 @@ import numpy as np
 
 from needle_common.arrays import FloatArray
 
-from .. import bag as bagio
+from ..bag import BagReader
 
 PHASE_CUTTING = 2
 #: CuttingForce / InsertionTruth phase values and names (needle_msgs' PHASE_* constants).
@@ -69,7 +69,7 @@ def read_topics(bag: str, namespace: str = '/needle') -> dict[str, dict[str, Flo
         wanted['sim/truth'].update(_truth_fields(truth_field))
     ns = namespace.rstrip('/')
     out: dict[str, dict[str, FloatArray]] = {}
-    with bagio.BagReader(bag) as reader:
+    with BagReader(bag) as reader:
         for short, fields in wanted.items():
             topic = f'{ns}/{short}'
             if topic not in reader.topics:

@@ -27,7 +27,17 @@ from typing import Any
 import numpy as np
 import yaml
 
-from .. import bag as bagio
+from ..bag import (
+    DEFAULT_CHUNK_SIZE,
+    BagError,
+    BagMetadata,
+    FileInfo,
+    TopicMetadata,
+    message_definition,
+    normalize_qos,
+    qos_to_yaml,
+    type_hash,
+)
 from ..bag.columns import JointColumns, WrenchColumns, frame_id, locate
 from ..bag.mcap_chunks import ChunkError, McapChunks, McapWriter
 from ..codec.estimate_cdr import encode_array
@@ -133,7 +143,7 @@ def _qos(text: str) -> list[dict[str, Any]]:
         profiles = yaml.load(text, Loader=_LOADER) if text else []
     except yaml.YAMLError:
         return []
-    return [bagio.normalize_qos(p) for p in profiles or [] if isinstance(p, dict)]
+    return [normalize_qos(p) for p in profiles or [] if isinstance(p, dict)]
 
 
 def process(source: Path, output: Path, configs: Configs, *, joint_topic: str,
@@ -181,7 +191,7 @@ def process(source: Path, output: Path, configs: Configs, *, joint_topic: str,
                 return totals
             return _run(chunks, estimator, partial, output, configs, joint_topic,
                         wrench_topic, namespace, progress, custom_data)
-    except (NotStreamableError, ChunkError, bagio.BagError) as exc:
+    except (NotStreamableError, ChunkError, BagError) as exc:
         shutil.rmtree(partial, ignore_errors=True)
         raise NotStreamableError(str(exc)) from None
     except BaseException:
@@ -223,7 +233,7 @@ def _run(chunks: McapChunks, estimator: StreamingEstimator | ChoosingStream | Re
         writer = _NoWriter()
     else:
         partial.mkdir(parents=True)
-        writer = McapWriter(partial / name, chunk_size=bagio.DEFAULT_CHUNK_SIZE,
+        writer = McapWriter(partial / name, chunk_size=DEFAULT_CHUNK_SIZE,
                             library='needle_force_estimator.bag (process_bag, streamed)',
                             level=ESTIMATE_LEVEL)
     for schema in chunks.schemas.values():
@@ -236,15 +246,15 @@ def _run(chunks: McapChunks, estimator: StreamingEstimator | ChoosingStream | Re
     schema_of: dict[str, int] = {s.name: s.id for s in chunks.schemas.values()}
     next_schema = max(chunks.schemas, default=0) + 1
     next_channel = max(channels, default=0) + 1
-    qos = bagio.qos_to_yaml([bagio.normalize_qos(ESTIMATE_QOS)])
+    qos = qos_to_yaml([normalize_qos(ESTIMATE_QOS)])
     hashes: dict[str, str] = {}
     for topic, kind in outputs.items():
         if kind not in schema_of:
             writer.add_schema(Schema(id=next_schema, name=kind, encoding='ros2msg',
-                                     data=bagio.message_definition(kind).encode()))
+                                     data=message_definition(kind).encode()))
             schema_of[kind] = next_schema
             next_schema += 1
-        hashes[kind] = bagio.type_hash(kind)
+        hashes[kind] = type_hash(kind)
         writer.add_channel(Channel(id=next_channel, topic=topic, message_encoding='cdr',
                                    schema_id=schema_of[kind],
                                    metadata={'offered_qos_profiles': qos,
@@ -287,7 +297,7 @@ def _run(chunks: McapChunks, estimator: StreamingEstimator | ChoosingStream | Re
         state.cutting(clock, final=True)
         state.joints(nothing, np.empty(0), nothing, clock, final=True)  # those held for a puncture
         if not totals.joint_samples:
-            raise bagio.BagError(f'{joint_topic} has no joint {configs.observer.joint!r}')
+            raise BagError(f'{joint_topic} has no joint {configs.observer.joint!r}')
         if isinstance(estimator, ChoosingStream) and not dry:
             custom_data[TISSUE_CHOICE_KEY] = causal_line(estimator.share, estimator.choice)
         if isinstance(writer, McapWriter):
@@ -411,22 +421,22 @@ def _finish(writer: McapWriter, chunks: McapChunks, partial: Path, name: str, ou
             typename: dict[int, str], custom_data: dict[str, str]) -> None:
     """Summary, metadata (file record and metadata.yaml), then the directory into place."""
     counts = dict(chunks.statistics.channel_message_counts)
-    topics = [bagio.TopicMetadata(name=c.topic, typename=typename[cid],
-                                  message_count=int(counts.get(cid, 0)),
-                                  offered_qos_profiles=tuple(_qos(
-                                      c.metadata.get('offered_qos_profiles', ''))),
-                                  type_description_hash=c.metadata.get('topic_type_hash', ''))
+    topics = [TopicMetadata(name=c.topic, typename=typename[cid],
+                            message_count=int(counts.get(cid, 0)),
+                            offered_qos_profiles=tuple(_qos(
+                                  c.metadata.get('offered_qos_profiles', ''))),
+                            type_description_hash=c.metadata.get('topic_type_hash', ''))
               for cid, c in chunks.channels.items()]
     written = writer.message_count
-    qos = (bagio.normalize_qos(ESTIMATE_QOS),)
-    topics += [bagio.TopicMetadata(name=topic, typename=kind,
-                                   message_count=writer.channel_count(ids[topic]),
-                                   offered_qos_profiles=qos, type_description_hash=hashes[kind])
+    qos = (normalize_qos(ESTIMATE_QOS),)
+    topics += [TopicMetadata(name=topic, typename=kind,
+                             message_count=writer.channel_count(ids[topic]),
+                             offered_qos_profiles=qos, type_description_hash=hashes[kind])
                for topic, kind in outputs.items()]
     start, end = writer.times
-    info = bagio.FileInfo(path=name, starting_time_ns=start if written else 2**63 - 1,
-                          duration_ns=end - start if written else 0, message_count=written)
-    meta = bagio.BagMetadata(files=(info,), topics=tuple(topics), custom_data=custom_data)
+    info = FileInfo(path=name, starting_time_ns=start if written else 2**63 - 1,
+                    duration_ns=end - start if written else 0, message_count=written)
+    meta = BagMetadata(files=(info,), topics=tuple(topics), custom_data=custom_data)
     _finish_bag(writer, meta, partial, output)
 
 
@@ -495,14 +505,14 @@ def write_bag(output: Path, topics: list[tuple[str, str, list[dict[str, Any]], s
     partial.mkdir(parents=True)
     name = f'{output.name}_0.mcap'
     try:
-        writer = McapWriter(partial / name, chunk_size=bagio.DEFAULT_CHUNK_SIZE,
+        writer = McapWriter(partial / name, chunk_size=DEFAULT_CHUNK_SIZE,
                             library='needle_force_estimator.bag (process_bag, whole)',
                             level=ESTIMATE_LEVEL)
         from mcap.records import Channel, Schema
 
         schema_of: dict[str, int] = {}
         channel_of: dict[str, int] = {}
-        for topic, typename, qos, msgdef, type_hash in topics:
+        for topic, typename, qos, msgdef, topic_hash in topics:
             if typename not in schema_of:
                 schema_of[typename] = len(schema_of) + 1
                 writer.add_schema(Schema(id=schema_of[typename], name=typename,
@@ -510,20 +520,20 @@ def write_bag(output: Path, topics: list[tuple[str, str, list[dict[str, Any]], s
             channel_of[topic] = len(channel_of) + 1
             writer.add_channel(Channel(id=channel_of[topic], topic=topic,
                                        message_encoding='cdr', schema_id=schema_of[typename],
-                                       metadata={'offered_qos_profiles': bagio.qos_to_yaml(qos),
-                                                 'topic_type_hash': type_hash}))
+                                       metadata={'offered_qos_profiles': qos_to_yaml(qos),
+                                                 'topic_type_hash': topic_hash}))
         ids = np.array([channel_of[n] for n in names], dtype=np.int64)
         writer.add_messages(ids[index] if len(datas) else ids[:0], times, datas)
         start, end = writer.times
         written = writer.message_count
-        meta = bagio.BagMetadata(
-            files=(bagio.FileInfo(path=name, starting_time_ns=start if written else 2**63 - 1,
-                                  duration_ns=end - start if written else 0,
-                                  message_count=written),),
-            topics=tuple(bagio.TopicMetadata(name=t, typename=k,
-                                             message_count=writer.channel_count(channel_of[t]),
-                                             offered_qos_profiles=tuple(q),
-                                             type_description_hash=h)
+        meta = BagMetadata(
+            files=(FileInfo(path=name, starting_time_ns=start if written else 2**63 - 1,
+                            duration_ns=end - start if written else 0,
+                            message_count=written),),
+            topics=tuple(TopicMetadata(name=t, typename=k,
+                                       message_count=writer.channel_count(channel_of[t]),
+                                       offered_qos_profiles=tuple(q),
+                                       type_description_hash=h)
                          for t, k, q, _, h in topics),
             custom_data=dict(custom_data or {}))
         _finish_bag(writer, meta, partial, output)

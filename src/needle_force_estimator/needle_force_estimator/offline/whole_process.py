@@ -22,7 +22,16 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .. import bag as bagio
+from ..bag import (
+    BagError,
+    BagMessage,
+    BagReader,
+    joint_state_parser,
+    message_definition,
+    normalize_qos,
+    parse_wrench,
+    type_hash,
+)
 from ..codec.estimate_cdr import encode
 from .process import ESTIMATE_QOS, write_bag
 from .whole_bag import TISSUE_CHOICE_KEY, Configs, Estimates, estimate
@@ -55,27 +64,27 @@ class WholeRun(NamedTuple):
     dropped: int
 
 
-def _read(reader: bagio.BagReader, joint_topic: str, wrench_topic: str, joint: str,
-          progress: Progress) -> tuple[list[bagio.BagMessage], dict[str, np.ndarray], str, str]:
+def _read(reader: BagReader, joint_topic: str, wrench_topic: str, joint: str,
+          progress: Progress) -> tuple[list[BagMessage], dict[str, np.ndarray], str, str]:
     """One pass over the bag: keep every message, parse joint states and wrenches."""
     total = reader.message_count
     progress('reading', 0, total)
     messages = reader.read_all()
     progress('reading', total, total)
-    parse_joint = bagio.joint_state_parser(joint)
+    parse_joint = joint_state_parser(joint)
     frames = {'joint': '', 'wrench': ''}
     try:
         joints = [m for m in messages if m.topic == joint_topic]
         parsed_joints = [parse_joint(m.data) for m in joints]
         wrenches = [m for m in messages if m.topic == wrench_topic]
-        parsed_wrenches = [bagio.parse_wrench(m.data) for m in wrenches]
-    except bagio.BagError:
+        parsed_wrenches = [parse_wrench(m.data) for m in wrenches]
+    except BagError:
         # The first bad message in log order raises, as the message-by-message pass did.
         for msg in messages:
             if msg.topic == joint_topic:
                 parse_joint(msg.data)
             elif msg.topic == wrench_topic:
-                bagio.parse_wrench(msg.data)
+                parse_wrench(msg.data)
         raise
     kept = [(m.timestamp_ns, p) for m, p in zip(joints, parsed_joints, strict=True)
             if p is not None]
@@ -134,7 +143,7 @@ def _estimate_streams(configs: Configs, est: Estimates, arrays: dict[str, np.nda
                                     arrays['wrench_log_ns'][c_ok], cutting)}
 
 
-def _merged(inputs: list[bagio.BagMessage], replaced: set[str],
+def _merged(inputs: list[BagMessage], replaced: set[str],
             streams: dict[str, tuple[str, np.ndarray, list[bytes]]]
             ) -> Iterator[tuple[int, str, bytes]]:
     """Input and estimate messages in log-time order (inputs first on equal times)."""
@@ -152,7 +161,7 @@ def _merged(inputs: list[bagio.BagMessage], replaced: set[str],
         yield t, topic, data
 
 
-def _merged_columns(inputs: list[bagio.BagMessage], replaced: set[str],
+def _merged_columns(inputs: list[BagMessage], replaced: set[str],
                     streams: dict[str, tuple[str, np.ndarray, list[bytes]]]
                     ) -> tuple[list[str], np.ndarray, np.ndarray, list[bytes]]:
     """`_merged` as columns: (topic names, topic index, log times, data) in write order.
@@ -216,7 +225,7 @@ def check_csv_path(path: str | None, overwrite: bool) -> None:
         raise OSError(f'--csv {path}: file exists (use --overwrite to replace it)')
 
 
-def csv_truth(reader: bagio.BagReader, inputs: list[bagio.BagMessage], topic: str
+def csv_truth(reader: BagReader, inputs: list[BagMessage], topic: str
               ) -> dict[int, object] | None:
     """Truth messages by stamp [ns] when the bag has ``topic``, else None."""
     if topic not in reader.topics:
@@ -313,20 +322,20 @@ def process_whole(input_bag: str, output: Path, configs: Configs, *, joint_topic
         BagError: An unreadable bag or one without the inputs.
 
     """
-    with bagio.BagReader(input_bag, on_warning=lambda text: print(
+    with BagReader(input_bag, on_warning=lambda text: print(
             f'process_bag: warning: {text}', file=sys.stderr)) as reader:
         missing = [t for t in (joint_topic, wrench_topic) if t not in reader.topics]
         if missing:
-            raise bagio.BagError(f'{input_bag}: no topic {", ".join(missing)} (topics: '
-                                 f'{", ".join(sorted(reader.topics)) or "none"})')
+            raise BagError(f'{input_bag}: no topic {", ".join(missing)} (topics: '
+                           f'{", ".join(sorted(reader.topics)) or "none"})')
         topics = dict(reader.topics)
         inputs, arrays, joint_frame, wrench_frame = _read(
             reader, joint_topic, wrench_topic, configs.observer.joint, progress)
         truth = (csv_truth(reader, inputs, f'{namespace.rstrip("/")}/sim/truth')
                  if csv_path else None)
     if arrays['joint_stamp_ns'].size == 0:
-        raise bagio.BagError(f'{input_bag}: {joint_topic} has no joint '
-                             f'{configs.observer.joint!r}')
+        raise BagError(f'{input_bag}: {joint_topic} has no joint '
+                       f'{configs.observer.joint!r}')
     t_read = time.monotonic()
     est = estimate(configs, arrays['joint_stamp_ns'] * 1e-9, arrays['joint_position'],
                    arrays['wrench_stamp_ns'] * 1e-9, arrays['force_z'], zero_lag=zero_lag)
@@ -344,12 +353,12 @@ def process_whole(input_bag: str, output: Path, configs: Configs, *, joint_topic
     for name, info in topics.items():
         if name not in replaced:
             specs.append((name, info.typename,
-                          [bagio.normalize_qos(p) for p in (info.qos or [{}])],
-                          info.msgdef or bagio.message_definition(info.typename),
-                          info.type_hash or bagio.type_hash(info.typename)))
+                          [normalize_qos(p) for p in (info.qos or [{}])],
+                          info.msgdef or message_definition(info.typename),
+                          info.type_hash or type_hash(info.typename)))
     for name, (typename, _, _) in streams.items():
-        specs.append((name, typename, [bagio.normalize_qos(ESTIMATE_QOS)],
-                      bagio.message_definition(typename), bagio.type_hash(typename)))
+        specs.append((name, typename, [normalize_qos(ESTIMATE_QOS)],
+                      message_definition(typename), type_hash(typename)))
     progress('writing', 0, total)
     names, index, times, datas = _merged_columns(inputs, replaced, streams)
     write_bag(output, specs, names, index, times, datas, custom_data)

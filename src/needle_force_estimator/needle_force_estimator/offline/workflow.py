@@ -24,7 +24,7 @@ from typing import NamedTuple
 
 from needle_common.params import ConfigError
 
-from .. import bag as bagio
+from ..bag import BagError, BagReader
 from ..compiled import jit
 from . import batch
 from . import process as streamed
@@ -158,21 +158,21 @@ def check_input(request: ProcessRequest) -> None:
     """Refuse, before anything is written, a bag with no messages or without the inputs.
 
     Raises:
-        bagio.BagError: Naming the bag, what is missing and what the bag has.
+        BagError: Naming the bag, what is missing and what the bag has.
 
     """
     listed = streamed.listed_topics(Path(request.input_bag))
     if listed is None:
-        with bagio.BagReader(request.input_bag) as reader:
+        with BagReader(request.input_bag) as reader:
             listed = reader.message_count, {t: i.typename for t, i in reader.topics.items()}
     count, topics = listed
     if count == 0:
-        raise bagio.BagError(f'{request.input_bag}: the bag has no messages')
+        raise BagError(f'{request.input_bag}: the bag has no messages')
     missing = [t for t in (request.joint_topic, request.wrench_topic) if t not in topics]
     if missing:
         have = ', '.join(f'{t} ({kind})' for t, kind in sorted(topics.items()))
-        raise bagio.BagError(f'{request.input_bag}: no topic {", ".join(missing)} (topics: '
-                             f'{have or "none"})')
+        raise BagError(f'{request.input_bag}: no topic {", ".join(missing)} (topics: '
+                       f'{have or "none"})')
 
 
 def choose_path(request: ProcessRequest, configs: Configs, velocity: Velocity) -> ProcessPath:
@@ -189,7 +189,7 @@ def run(request: ProcessRequest) -> ProcessResult:
     """Process one bag into ``request.output_bag`` (and the CSV).
 
     Raises:
-        bagio.BagError: An unreadable bag, one without the inputs, an existing output.
+        BagError: An unreadable bag, one without the inputs, an existing output.
         ConfigError: Bad parameter files.
         OSError: A CSV path that cannot be written.
 
@@ -199,7 +199,7 @@ def run(request: ProcessRequest) -> ProcessResult:
     configs = load_configs(request.params_file)
     output = Path(request.output_bag)
     if output.exists() and not request.overwrite:
-        raise bagio.BagError(f'{output}: output exists (use --overwrite to replace it)')
+        raise BagError(f'{output}: output exists (use --overwrite to replace it)')
     check_csv_path(request.csv, request.overwrite)
     check_input(request)
     load_kernels()
@@ -276,7 +276,7 @@ def process_one(bag: Path, out_dir: Path, request: ProcessRequest) -> str:
     try:
         with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
             result = run(one)
-    except (bagio.BagError, ConfigError, OSError) as exc:
+    except (BagError, ConfigError, OSError) as exc:
         raise batch.BagFailedError(str(exc)) from None
     dropped = f'{result.dropped}\n' if result.dropped else ''
     return f'{result.summary}\n{err.getvalue()}{dropped}'.strip()

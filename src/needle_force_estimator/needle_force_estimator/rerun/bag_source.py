@@ -1,7 +1,7 @@
 """Bag source of ``rerun_view``: a bag's contract topics, read column by column, into the logger.
 
 MCAP chunks are read straight through their message indexes (`read_mcap_messages`: one buffer
-per topic, no Python object per message); other bags through `needle_force_estimator.bagio`.
+per topic, no Python object per message); other bags through `needle_force_estimator.bag`.
 """
 
 from __future__ import annotations
@@ -77,7 +77,7 @@ def _mcap_files(path: Path) -> list[Path] | None:
     if info.get('storage_identifier') != 'mcap':
         return None
     if str(info.get('compression_mode') or '').lower() not in ('', 'none'):
-        return None  # per-message or whole-file compression: bagio handles it
+        return None  # per-message or whole-file compression: bag.BagReader handles it
     files = [path / name for name in info.get('relative_file_paths') or []]
     if not files or any(f.suffix != '.mcap' or not f.is_file() for f in files):
         return None
@@ -98,10 +98,10 @@ def read_mcap_messages(
     Uses each file's summary (chunk indexes) and the message index records after each chunk to
     find a topic's messages inside the decompressed chunk with numpy, and gathers their bytes
     into one buffer per topic: no Python object per message. Topics are matched as
-    `bagio.BagReader` does (name and type).
+    `bag.BagReader` does (name and type).
 
     Args:
-        reader: Open `bagio.BagReader`.
+        reader: Open `bag.BagReader`.
         present: Source key -> topic name (as `check_bag_topics` returns).
 
     Returns:
@@ -226,18 +226,18 @@ def _index_messages(raw: bytes, offset: int, records: np.ndarray, channel: int
 def log_bag(
     logger: NeedleRerunLogger, reader: Any, present: dict[str, str], *, window: float = 5.0
 ) -> dict[str, int]:
-    """Log the present topics of an open `bagio.BagReader`; return messages per source.
+    """Log the present topics of an open `bag.BagReader`; return messages per source.
 
     MCAP bags (uncompressed or with compressed chunks, the rosbag2 default) are read straight
     from their chunks (`read_mcap_messages`): one buffer per topic, no Python object per
     message. Other bags (sqlite3, per-message or whole-file compression, MCAP files without
-    message indexes) go through `bagio.BagReader.messages`. Either way the messages are decoded
+    message indexes) go through `bag.BagReader.messages`. Either way the messages are decoded
     column by column and logged in windows of ``window`` seconds of log time (wrench before
     joint states, velocity before friction, as the logger wants).
     """
-    from needle_force_estimator import bag as bagio
+    from needle_force_estimator.bag import typestore
 
-    store = bagio.typestore()
+    store = typestore()
     decoders: dict[str, Callable[[bytes], Any]] = {
         s: LazyDecoder(reader, TOPICS[s][1]) for s in present}
     topics = read_mcap_messages(reader, present)

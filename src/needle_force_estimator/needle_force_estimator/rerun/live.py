@@ -116,12 +116,12 @@ class LiveSource:
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import JointState
 
-        from needle_force_estimator import bag as bagio
+        from needle_force_estimator.bag import typestore
 
         self.logger = logger
         self.namespace = namespace
         self.node = rclpy.create_node('rerun_view', namespace=namespace, context=context)
-        self._store = bagio.typestore()
+        self._store = typestore()
         reliable = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
         # Sensor inputs best effort as the contract's sensor-data QoS, but deep.
         sensor = QoSProfile(depth=depth, reliability=ReliabilityPolicy.BEST_EFFORT)
