@@ -10,6 +10,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+import ros_harness  # noqa: E402
 from ros_harness import RosContext, isolate_environment  # noqa: E402
 
 DOMAIN_ID = isolate_environment()
@@ -20,6 +21,14 @@ def ros() -> Iterator[RosContext]:
     """An isolated rclpy context + executor for one test, shut down afterwards."""
     with RosContext() as context:
         yield context
+
+
+@pytest.fixture(autouse=True, scope='session')
+def process_logs(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
+    """The `ros_harness.RosProcess` logs of this run: in pytest's temporary tree, not /tmp."""
+    ros_harness.LOG_DIR = tmp_path_factory.mktemp('process_logs')
+    yield ros_harness.LOG_DIR
+    ros_harness.LOG_DIR = None
 
 
 def pytest_report_header(config: pytest.Config) -> str:

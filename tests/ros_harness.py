@@ -28,6 +28,11 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 ROOT = Path(__file__).resolve().parents[1]
+#: Where a `RosProcess` given no ``log_dir`` writes its log: ``conftest.py`` points it at a
+#: directory of pytest's own temporary tree for the session, so a test run leaves no file in
+#: the system's temporary directory. None (a script using the harness): a file there, removed
+#: by `RosProcess.stop` once its text is read back.
+LOG_DIR: Path | None = None
 
 
 def isolate_environment(environ: dict[str, str] | None = None) -> int:
@@ -129,9 +134,10 @@ def wait_for_messages(ros: RosContext, topic: str, msg_type: type, count: int, t
 class RosProcess:
     """An executable started through ``ros2 run`` in its own process group, stopped cleanly.
 
-    Output goes to a log file (``self.log_path``, in ``log_dir`` or the temporary directory) so
-    a full pipe never blocks the child; ``output()`` reads it back for assertions and failure
-    messages.
+    Output goes to a log file (``self.log_path``) so a full pipe never blocks the child;
+    ``output()`` reads it back for assertions and failure messages. The file is in ``log_dir``,
+    else in :data:`LOG_DIR`, else in the system's temporary directory, where `stop` removes it
+    (``output()`` then returns the text it read before).
     """
 
     def __init__(self, package: str, executable: str, args: Sequence[str] = (),
@@ -148,10 +154,13 @@ class RosProcess:
         if ros_args:
             cmd += ['--ros-args', *ros_args]
         self.cmd = cmd
+        directory = log_dir if log_dir is not None else LOG_DIR
         fd, name = tempfile.mkstemp(prefix=f'{executable}-', suffix='.log',
-                                    dir=None if log_dir is None else str(log_dir))
+                                    dir=None if directory is None else str(directory))
         self.log_path = Path(name)
         self._log = os.fdopen(fd, 'w')
+        self._remove_log = directory is None  # a file of the system's temporary directory
+        self._final_output: str | None = None
         self.proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT,
                                      stdin=subprocess.DEVNULL, env=env, cwd=cwd,
                                      start_new_session=True)
@@ -163,6 +172,8 @@ class RosProcess:
 
     def output(self) -> str:
         """Everything the process printed so far."""
+        if self._final_output is not None:
+            return self._final_output
         if not self._log.closed:
             self._log.flush()
         return self.log_path.read_text(errors='replace')
@@ -189,7 +200,11 @@ class RosProcess:
             except subprocess.TimeoutExpired:
                 continue
         self._log.close()
-        return self.proc.wait()
+        code = self.proc.wait()
+        if self._remove_log and self._final_output is None:
+            self._final_output = self.log_path.read_text(errors='replace')
+            self.log_path.unlink(missing_ok=True)
+        return code
 
     def __enter__(self) -> RosProcess:
         return self
