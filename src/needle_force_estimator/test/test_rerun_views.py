@@ -305,6 +305,7 @@ def test_bag_to_rrd_through_the_cli(
     assert tool.main(['--bag', str(bag), '--save', str(out)]) == 0
     captured = capsys.readouterr()
     assert 'missing topic' not in captured.err
+    assert 'holds no estimates' not in captured.err
     assert 'real time' in captured.out
     verify(out)
     rows, static, _ = read_rows(out)
@@ -377,6 +378,7 @@ def test_reference_bag_converts_and_verifies(
     assert '/robot/tissue' in static
     assert [ln.split()[3] for ln in captured.err.splitlines() if 'missing topic' in ln] == [
         '/needle/velocity', '/needle/friction', '/needle/cutting_force']
+    assert f'rerun_view: {REFERENCE_BAG} holds no estimates' in captured.err
 
 
 def test_bag_without_estimates_reports_each_missing_topic(
@@ -386,7 +388,13 @@ def test_bag_without_estimates_reports_each_missing_topic(
     write_run_bag(bag, {k: run[k] for k in ('joint_states', 'wrench')})
     out = tmp_path / 'raw.rrd'
     assert tool.main(['--bag', str(bag), '--save', str(out)]) == 0
-    lines = [ln for ln in capsys.readouterr().err.splitlines() if 'missing topic' in ln]
+    err = capsys.readouterr().err
+    # one line says where the estimates are, with the commands to get and view them
+    assert err.splitlines()[-1] == (
+        f"rerun_view: {bag} holds no estimates (a raw recording); to see them, view "
+        f"process_bag's output: ros2 run needle_force_estimator process_bag {bag} raw_estimated "
+        "&& ros2 run needle_force_estimator rerun_view --bag raw_estimated")
+    lines = [ln for ln in err.splitlines() if 'missing topic' in ln]
     assert [ln.split()[3] for ln in lines] == [
         '/needle/velocity', '/needle/friction', '/needle/cutting_force', '/needle/sim/truth']
     assert lines[0] == ('rerun_view: missing topic /needle/velocity '
@@ -399,6 +407,17 @@ def test_bag_without_estimates_reports_each_missing_topic(
     for source in ('velocity', 'friction', 'cutting_force', 'sim/truth'):
         for path in ent.SOURCE_ENTITIES[source]:
             assert path not in rows, path
+
+
+def test_a_bag_with_some_estimates_gets_no_hint(
+    run: dict[str, dict[str, np.ndarray]], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bag = tmp_path / 'friction_only'
+    write_run_bag(bag, {k: run[k] for k in ('joint_states', 'wrench', 'friction')})
+    assert tool.main(['--bag', str(bag), '--save', str(tmp_path / 'f.rrd')]) == 0
+    err = capsys.readouterr().err
+    assert 'missing topic /needle/velocity' in err
+    assert 'holds no estimates' not in err
 
 
 def test_bag_without_needle_topics_is_an_error(

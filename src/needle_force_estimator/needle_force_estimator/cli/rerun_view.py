@@ -8,10 +8,12 @@ Usage::
 
 Sources: without ``--bag`` the contract's topics (relative names under ``--topics-namespace``;
 best effort with a deep history for joint_states and wrench, reliable for the estimates) until
-Ctrl-C or ``--duration``, drained and logged in column batches (`rerun_live`); at the end one line
-per topic says how many messages arrived and how many samples are missing (stamp gaps). With
-``--bag`` the bag is read as fast as it goes, column by column (`rerun_bag`). Both use the same
-blueprint (`rerun_blueprint.build_blueprint`) and the same decoding (`rerun_decode`).
+Ctrl-C or ``--duration``, drained and logged in column batches (`..rerun.live`); at the end one
+line per topic says how many messages arrived and how many samples are missing (stamp gaps).
+With ``--bag`` the bag is read as fast as it goes, column by column (`..rerun.bag_source`); a
+raw recording (no estimate topic) gets a line saying to view process_bag's output to see the
+estimates. Both use the same blueprint (`..rerun.blueprint.build_blueprint`) and the same
+decoding (`..rerun.decode`).
 
 Sinks: ``--save FILE.rrd``; ``--connect [URL]`` (a running viewer; default
 ``rerun+http://127.0.0.1:9876/proxy``); ``--serve`` (a ``rerun --serve-web`` child bound to
@@ -39,7 +41,12 @@ from typing import Any
 
 from needle_force_estimator.cli.help_format import DefaultsHelpFormatter
 from needle_force_estimator.rerun.analytics import disable_analytics
-from needle_force_estimator.rerun.bag_source import check_bag_topics, log_bag, read_mcap_messages
+from needle_force_estimator.rerun.bag_source import (
+    check_bag_topics,
+    estimates_hint,
+    log_bag,
+    read_mcap_messages,
+)
 from needle_force_estimator.rerun.blueprint import build_blueprint
 from needle_force_estimator.rerun.decode import (
     DEFAULT_NAMESPACE,
@@ -142,7 +149,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog='rerun_view', description='Live needle topics or a bag -> Rerun views.',
         formatter_class=DefaultsHelpFormatter)
-    parser.add_argument('--bag', metavar='BAG', help='read this bag (directory, .mcap, .db3)')
+    parser.add_argument('--bag', metavar='BAG',
+                        help="read this bag (directory, .mcap, .db3); the estimates are in "
+                             "process_bag's output, a raw recording has none")
     parser.add_argument('--topics-namespace', default=DEFAULT_NAMESPACE,
                         help=f'namespace of the contract topics (default {DEFAULT_NAMESPACE})')
     parser.add_argument('--duration', type=float, default=None, metavar='S',
@@ -192,6 +201,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                     print(f'rerun_view: {args.bag}: none of the needle topics under '
                           f'{args.topics_namespace} (topics: {have})', file=sys.stderr)
                     return 2
+                hint = estimates_hint(args.bag, present)
+                if hint is not None:
+                    print(hint, file=sys.stderr)
                 default_save = Path(args.bag).resolve().name.removesuffix('.mcap') + '.rrd'
                 rec, child, text = open_sink(args, build_blueprint(missing=missing, robot=robot),
                                              default_save)

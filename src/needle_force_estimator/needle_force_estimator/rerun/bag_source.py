@@ -64,6 +64,27 @@ def check_bag_topics(
 
 
 
+#: The estimators' topics: a bag with none of them is a raw recording, which process_bag's
+#: output turns into one with the estimates beside the inputs.
+ESTIMATE_SOURCES = ('velocity', 'friction', 'cutting_force')
+
+
+def estimates_hint(bag: str | Path, present: dict[str, str]) -> str | None:
+    """The line that says how to see the estimates of a bag without any, else None.
+
+    Args:
+        bag: The bag as given on the command line.
+        present: Source key -> topic name (as `check_bag_topics` returns).
+
+    """
+    if any(source in present for source in ESTIMATE_SOURCES):
+        return None
+    out = Path(bag).name.removesuffix('.mcap') + '_estimated'
+    return (f'rerun_view: {bag} holds no estimates (a raw recording); to see them, view '
+            f"process_bag's output: ros2 run needle_force_estimator process_bag {bag} {out} "
+            f'&& ros2 run needle_force_estimator rerun_view --bag {out}')
+
+
 def _mcap_files(path: Path) -> list[Path] | None:
     """The MCAP files of a bag whose chunks can be read directly, or None."""
     if path.is_file():
