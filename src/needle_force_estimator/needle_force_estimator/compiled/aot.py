@@ -1,8 +1,8 @@
 """The batch kernels compiled ahead of time: one extension built at install, no numba at run.
 
 Even when every kernel comes from numba's on-disk cache, the first JIT call of a process pays
-numba's own start-up (its type registries, llvmlite, scipy's BLAS check: ~0.3 s on a quiet
-machine, over 1 s on a loaded one). :func:`.aot_build.build` compiles the kernels' entry points
+numba's own start-up (its type registries, llvmlite, scipy's BLAS check; figures in
+docs/models.md, "Lab notes"). :func:`.aot_build.build` compiles the kernels' entry points
 listed in :data:`ENTRY_POINTS` (from the same function code :func:`.jit.compile_family`
 compiles, with the same calls among them) with ``numba.pycc`` into one C extension,
 ``_aot_kernels``, beside the installed modules (``tools/setup.sh`` step 5). A process that
@@ -10,13 +10,13 @@ finds it, and finds it built from the kernel modules' present sources, runs the 
 and never imports numba.
 
 The extension holds a digest of the sources (:data:`SOURCES`) it was built from; :func:`available`
-compares it with the digest of the files beside it (~1 ms) and refuses a stale
+compares it with the digest of the files beside it and refuses a stale
 build (the sources were edited after it), so the kernels fall back to the JIT. The AOT functions
 convert scalar arguments as ``float()``/``int()``/``bool()`` do but take an array's memory as it
 is, checking only its item size (an int64 array read as float64, a strided one as contiguous, a
 2-D one as 1-D: garbage or a crash); the wrappers :func:`extension` returns check every array
-argument's dtype, dimensions, C layout (and, for an array the kernel writes, that it is writable;
-~1.3 us a call) and raise ``TypeError`` naming the argument: a call the JIT would have compiled
+argument's dtype, dimensions, C layout (and, for an array the kernel writes, that it is writable)
+and raise ``TypeError`` naming the argument: a call the JIT would have compiled
 a new specialisation for is an error here, never a wrong result.
 """
 

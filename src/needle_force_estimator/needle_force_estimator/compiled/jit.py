@@ -8,7 +8,7 @@ of:
 1. ``'aot'``: the extension :mod:`.aot` builds at install time (``tools/setup.sh`` step 5) from
    these functions, if it is present and was built from the present sources. Only the entry
    points the batch path calls (:data:`.aot.ENTRY_POINTS`) are in it; numba is never imported,
-   so a process pays no numba start-up (~0.3-1.4 s).
+   so a process pays no numba start-up (docs/models.md, "Lab notes").
 2. ``'jit'``: numba, compiling the same code objects with the calls among them bound to the
    compiled versions. Each compiled function is a module-level function (no closure), so numba's
    on-disk cache (``cache=True``, files in ``__pycache__`` beside the module) hits in every later

@@ -2,14 +2,14 @@
 
 A 1 kHz run sends ~3.6k messages a second (joint states, velocity and friction at 1 kHz; wrench,
 cutting force and truth at 200 Hz). An rclpy callback per message, with the message turned into
-a Python object and logged on its own, cannot keep up with that on a shared core (measured: 444
-of 5264 joint states received). So:
+a Python object and logged on its own, cannot keep up with that on a shared core (docs/models.md,
+"Lab notes"). So:
 
 * the subscriptions take serialized messages (``raw``) on a node that is never spun: DDS keeps
   arriving samples in each reader's history (`QUEUE_DEPTH` deep, several seconds at 1 kHz);
 * `LiveSource.drain` takes every waiting message of every subscription in a tight loop (no
   executor, no wait set, no callback per message), as bytes plus the reception time;
-* `LiveSource.flush` decodes each topic's bytes column by column (`rerun_decode.decode_source`,
+* `LiveSource.flush` decodes each topic's bytes column by column (`.decode.decode_source`,
   the bag path's decoder) and logs them with the logger's batch methods (one
   ``send_columns`` per entity).
 
