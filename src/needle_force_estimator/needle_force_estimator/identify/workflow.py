@@ -137,7 +137,11 @@ def _read_bag(path: str, joint: str, joint_topic: str, wrench_topic: str) -> _Ba
 
 
 def _check_keys(params_file: str | Path) -> None:
-    """Refuse a key no node declares (a misspelt parameter must not be silently ignored)."""
+    """Refuse a key no node declares (a misspelt parameter must not be silently ignored).
+
+    The nodes' own sections only: a ``/**`` section reaches every stage, each taking the names
+    it declares, and `load_configs` checks it as the nodes and process_bag do.
+    """
     from ..core.cutting_config import CuttingConfig
     from ..core.observer_config import ObserverConfig
 
@@ -146,7 +150,7 @@ def _check_keys(params_file: str | Path) -> None:
              'cutting_estimator': CuttingConfig.parameter_names()}
     for node, names in known.items():
         try:
-            values = load_parameter_file(params_file, node)
+            values = load_parameter_file(params_file, node, wildcard=False)
         except ConfigError as exc:
             if 'no entry' in str(exc):
                 continue
