@@ -26,7 +26,6 @@ import numpy.typing as npt
 
 from needle_common.arrays import FloatArray
 from needle_common.param_files import stage_parameters
-from needle_common.params import ParameterConfig
 
 from ..core import cutting, cutting_batch, cutting_kernel, friction, friction_kernels, observer
 from ..core.cutting_batch import CuttingSeries
@@ -34,7 +33,7 @@ from ..core.cutting_config import CuttingConfig, drop_saturated
 from ..core.friction import ContactTracker
 from ..core.friction_config import FrictionConfig, FrictionRun, tissue_candidates
 from ..core.observer_config import ObserverConfig
-from ..core.pipeline import EstimatorPipeline
+from ..core.pipeline import EstimatorPipeline, stage_names
 from ..core.tissue_bank import TissueBank, hypothesis_name, log_prior
 
 #: metadata.yaml custom_data key: what the tissue bank found (no tissue state known), and on
@@ -68,16 +67,6 @@ def load_kernels() -> None:
     friction_kernels.warm_up()
     observer.warm_up()
     cutting_kernel.warm_up()
-
-
-#: The estimator's stages in pipeline order: name (needle_pipeline's parameter prefix), config.
-STAGES: tuple[tuple[str, type[ParameterConfig]], ...] = (('observer', ObserverConfig),
-                                        ('friction', FrictionConfig), ('cutting', CuttingConfig))
-
-
-def stage_names() -> dict[str, tuple[str, ...]]:
-    """Stage -> the parameter names it declares (what a parameter file may give it)."""
-    return {stage: cls.parameter_names() for stage, cls in STAGES}
 
 
 def load_configs(path: str | Path | Sequence[str | Path] | None) -> Configs:
