@@ -270,6 +270,14 @@ class FrictionConfig(ParameterConfig):
         """The rigid-tissue candidate of a tissue not known: ``tissue_damping`` 0."""
         return replace(self, tissue_damping=0.0)
 
+    def for_zero_lag(self) -> FrictionConfig:
+        """The parameters with the zero-lag velocity given (offline): no encoder low-pass.
+
+        ``velocity_filter`` trades lag for the encoder's quantisation noise live; the zero-lag
+        velocity (forward-backward) has neither lag nor that noise, so it serves as it is.
+        """
+        return replace(self, velocity_filter=0.0) if self.velocity_filter > 0.0 else self
+
     def force_std(self, force: float) -> float:
         """A friction estimate's 1-sigma [N] with one model: the floor in contact, else 0."""
         return self.model_error_floor if force != 0.0 else 0.0

@@ -157,6 +157,9 @@ class StreamingEstimator:
         self._observer: VelocityObserver | ZeroLagStream = (
             ZeroLagStream(configs.observer) if zero_lag else VelocityObserver(configs.observer))
         self._joint_t = np.empty(0)  # stamps of the joint samples not yet covered
+        if zero_lag:
+            configs = configs._replace(friction=configs.friction.for_zero_lag())
+            self.configs = configs
         self._friction = FrictionModel(configs.friction)
         self._tracker = ContactTracker(configs.friction)
         self._use_slow = configs.friction.source == 'slow'

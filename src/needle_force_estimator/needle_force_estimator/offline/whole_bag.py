@@ -153,6 +153,8 @@ def estimate(configs: Configs, joint_stamps: npt.ArrayLike, joint_positions: npt
     f_wrench = drop_saturated(force_z, configs.cutting.force_range)
     use_zero_lag = configs.observer.offline_velocity == 'zero_lag' if zero_lag is None \
         else zero_lag
+    if use_zero_lag:
+        configs = configs._replace(friction=configs.friction.for_zero_lag())
     vel = (observer.zero_lag if use_zero_lag else observer.run)(t_joint, q_joint,
                                                                 configs.observer)
     detected = configs.friction.contact_mode == 'detected'
