@@ -59,12 +59,13 @@ from scipy.integrate import cumulative_trapezoid
 
 from needle_force_estimator import bag as bagio
 from needle_force_estimator.core import friction
-from needle_force_estimator.core.cutting_config import Phase
+from needle_force_estimator.offline import evaluation
 from needle_force_estimator.offline import whole_bag as offline
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'src' / 'needle_force_estimator' / 'config'
-PHASES = [p.name.lower() for p in Phase]
+PHASES = list(evaluation.PHASES)
+rms = evaluation.rms
 
 TRACKED = {'contact_mode': 'tracked', 'entry_position': 0.0, 'tissue_thickness': 0.076}
 #: a fresh insertion: no shaft inside until the surface is punctured, the entry detected
@@ -99,8 +100,6 @@ BAG_CONFIGS: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
 }
 #: The papers' velocity offline too (the published estimator is causal).
 PAPER = {'observer': {'offline_velocity': 'causal'}}
-EVENT_WINDOW = 0.5       # s after a reversal or stop
-MOVING = 5e-4            # m/s: the needle moves above this speed (truth needle_velocity)
 
 
 def read_bag(path: Path) -> dict[str, np.ndarray]:
@@ -122,51 +121,15 @@ def read_bag(path: Path) -> dict[str, np.ndarray]:
     return out
 
 
-def event_times(t: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Stamps of reversals (the moving direction flips) and stops (moving -> still)."""
-    state = np.where(v > MOVING, 1, np.where(v < -MOVING, -1, 0))
-    events = []
-    last_moving = 0
-    for i in range(1, state.size):
-        if state[i] != state[i - 1]:
-            if state[i - 1] != 0 and state[i] == 0:
-                events.append(t[i])  # stop
-            elif state[i] != 0 and last_moving != 0 and state[i] != last_moving:
-                events.append(t[i])  # reversal (through zero or straight)
-        if state[i] != 0:
-            last_moving = state[i]
-    return np.array(events)
-
-
-def rms(x: np.ndarray) -> float:
-    x = x[np.isfinite(x)]
-    return float(np.sqrt(np.mean(x ** 2))) * 1e3 if x.size else float('nan')
-
-
 def score(bag: dict[str, np.ndarray], est: offline.Estimates) -> dict[str, float]:
-    """Errors [mN] of one run against the truth (rows matched by wrench/truth stamp)."""
+    """Errors [mN] of one run against the truth (rows matched by wrench/truth stamp).
+
+    process_bag's scoring (:func:`evaluation.run_errors`): one place.
+    """
     cut = est.cutting
     if not np.array_equal(np.round(bag['t_wrench'], 9), np.round(bag['t_truth'], 9)):
         raise SystemExit('accuracy: truth and wrench stamps differ')
-    tip_truth = bag['cutting_force'] + bag['puncture_force']
-    tip_error = np.where(cut.valid, cut.cutting_force - tip_truth, np.nan)
-    out = {'friction': rms(np.where(cut.valid, cut.friction_force - bag['friction_force'],
-                                    np.nan)),
-           'tip all': rms(tip_error)}
-    for code, name in enumerate(PHASES):
-        mask = bag['phase'] == code
-        out[f'tip {name}'] = rms(tip_error[mask]) if mask.any() else float('nan')
-    events = event_times(bag['t_truth'], bag['needle_velocity'])
-    peak = 0.0
-    for t_event in events:
-        window = (bag['t_truth'] >= t_event) & (bag['t_truth'] <= t_event + EVENT_WINDOW)
-        err = np.abs(tip_error[window])
-        err = err[np.isfinite(err)]
-        if err.size:
-            peak = max(peak, float(err.max()))
-    out['event peak'] = peak * 1e3
-    out['events'] = float(events.size)
-    return out
+    return evaluation.run_errors(bag, cut.cutting_force, cut.friction_force, cut.valid)
 
 
 def floor(bag: dict[str, np.ndarray], configs: offline.Configs, est: offline.Estimates

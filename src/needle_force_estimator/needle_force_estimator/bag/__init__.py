@@ -42,6 +42,7 @@ if TYPE_CHECKING:
         FileInfo,
         TopicInfo,
         TopicMetadata,
+        add_custom_data,
     )
     from .parsers import (
         joint_state_parser,
@@ -71,6 +72,7 @@ _EXPORTS = {
     'TopicInfo': 'metadata',
     'TopicMetadata': 'metadata',
     'UndecodableType': 'reader',
+    'add_custom_data': 'metadata',
     'joint_state_parser': 'parsers',
     'make_header': 'messages',
     'make_message': 'messages',
@@ -103,6 +105,7 @@ __all__ = [
     'TopicInfo',
     'TopicMetadata',
     'UndecodableType',
+    'add_custom_data',
     'make_header',
     'make_message',
     'message_definition',

@@ -176,6 +176,38 @@ class TopicInfo(Topic):
     type_hash: str = ''
 
 
+def add_custom_data(directory: Path, items: Mapping[str, str]) -> None:
+    """Add entries to the ``custom_data`` of a ``metadata.yaml`` :meth:`BagMetadata.to_yaml` wrote.
+
+    The rest of the file is kept as it is; the file is replaced atomically.
+
+    Raises:
+        BagError: The file has no ``custom_data`` line of that layout.
+
+    """
+    if not items:
+        return
+    path = directory / 'metadata.yaml'
+    lines = path.read_text().splitlines()
+    added = [f'    {k if _PLAIN_YAML.match(k) else json.dumps(k)}: {json.dumps(str(v))}'
+             for k, v in items.items()]
+    for i, line in enumerate(lines):
+        if line == '  custom_data: ~':
+            lines[i:i + 1] = ['  custom_data:', *added]
+            break
+        if line == '  custom_data:':
+            end = i + 1
+            while end < len(lines) and lines[end].startswith('    '):
+                end += 1
+            lines[end:end] = added
+            break
+    else:
+        raise BagError(f'{path}: no custom_data entry to add to')
+    tmp = directory / 'metadata.yaml.tmp'
+    tmp.write_text('\n'.join(lines) + '\n')
+    os.replace(tmp, path)
+
+
 def read_metadata_yaml(directory: Path) -> dict[str, Any]:
     """A bag's ``metadata.yaml``, checked first for the one-line errors rosbags gives less clearly.
 

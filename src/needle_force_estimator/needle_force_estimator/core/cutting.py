@@ -39,7 +39,10 @@ from .estimate_buffer import (
 )
 from .friction_kernels import MIN_CONTACT_LENGTH
 
-__all__ = ['CuttingEstimator']
+__all__ = ['NO_BIAS', 'CuttingEstimator', 'tare_line']
+
+#: A bias at most this [N] is no bias: the tare never ran (a tared one holds the noise's mean).
+NO_BIAS = 1e-12
 
 
 class CuttingEstimator:
@@ -68,11 +71,16 @@ class CuttingEstimator:
             before the first puncture. The friction estimator's "detected" contact mode takes
             the entry from it: the shaft is in contact from there once the surface ruptured.
         puncture_positions: Positions [m] of all punctures detected, in order.
+        tare_at_contact: Samples in the F/T bias when the tip first reached the tissue surface
+            (``tip_depth >= 0``): ``tare_samples`` when the tare completed before contact,
+            fewer when it completed at contact with what it had, 0 when it never ran (the
+            sensor's offset is then in every force); None before the first contact.
 
     """
 
     entry_detected_position: float | None
     puncture_positions: list[float]
+    tare_at_contact: int | None
     _last_stamp: float
     _bias: float
     _bias_samples: int
@@ -141,6 +149,7 @@ class CuttingEstimator:
         self._puncture_count = 0
         self.entry_detected_position = None
         self.puncture_positions = []
+        self.tare_at_contact = None
         self._smoothing[:] = 0.0
         self._smoothing_count = 0
         self._smoothing_next = 0
@@ -379,6 +388,8 @@ class CuttingEstimator:
         tip_depth = position - config.entry_position
         if self._tare_target > 0:
             self._collect_tare(force_z, tip_depth, velocity, estimate_stale)
+        if self.tare_at_contact is None and tip_depth >= 0.0:
+            self.tare_at_contact = self._bias_samples
         inertial_force = config.mass * acceleration  # math.md: m*a = force.z - F_int
         interaction_force = (force_z - self._bias) - inertial_force
         cutting_force = interaction_force - friction_force  # math.md: F_c = F_int - F_f
@@ -439,12 +450,36 @@ class CuttingEstimator:
         size = self._smoothing.shape[0]
         if size > _ck.MAX_SMOOTHING:
             return None
-        cfg = self._config
-        n = stamps.shape[0]
         values = estimates.values
-        inputs = np.stack([stamps, force_z, values[:, POSITION], values[:, VELOCITY_FAST],
-                           values[:, ACCELERATION], values[:, FRICTION], estimates.age,
-                           values[:, CONTACT_LENGTH]], axis=1)
+        inputs = np.ascontiguousarray(np.stack([
+            stamps, force_z, values[:, POSITION], values[:, VELOCITY_FAST],
+            values[:, ACCELERATION], values[:, FRICTION], estimates.age,
+            values[:, CONTACT_LENGTH]], axis=1))
+        stale = np.ascontiguousarray(estimates.stale)
+        start = 0
+        parts: list[tuple[FloatArray, npt.NDArray[np.int64]]] = []
+        if self.tare_at_contact is None:  # the kernel runs to the first contact, then on
+            with np.errstate(invalid='ignore'):
+                inside = np.flatnonzero(np.isfinite(inputs[:, :6]).all(axis=1) & (
+                    inputs[:, 2] - self._config.entry_position >= 0.0))
+            for row in inside.tolist():
+                if row < start:
+                    continue
+                parts.append(self._kernel(inputs[start:row + 1], stale[start:row + 1]))
+                start = row + 1
+                if parts[-1][1][-1, _ck._I_VALID] == 1:  # the kernel took it: the contact
+                    self.tare_at_contact = self._bias_samples
+                    break
+        parts.append(self._kernel(inputs[start:], stale[start:]))
+        if len(parts) == 1:
+            return parts[0]
+        return (np.concatenate([f for f, _ in parts]), np.concatenate([i for _, i in parts]))
+
+    def _kernel(self, inputs: FloatArray, stale: npt.NDArray[np.bool_]
+                ) -> tuple[FloatArray, npt.NDArray[np.int64]]:
+        """The compiled kernel over ``inputs`` rows (:meth:`update_many`'s columns)."""
+        cfg = self._config
+        n = inputs.shape[0]
         state = np.array([self._last_stamp, self._bias, self._bias_samples, self._tare_target,
                           self._tare_sum, self._tare_count, self._max_depth,
                           self._surface_punctured, self._puncture_count, self._smoothing_count,
@@ -462,8 +497,8 @@ class CuttingEstimator:
         out_f = np.empty((n, 7))
         out_i = np.empty((n, 5), dtype=np.int64)
         punctures = np.empty(n)
-        found = _ck.KERNEL(np.ascontiguousarray(inputs), np.ascontiguousarray(estimates.stale),
-                           params, state, self._smoothing, recent, out_f, out_i, punctures)
+        found = _ck.KERNEL(np.ascontiguousarray(inputs), np.ascontiguousarray(stale), params,
+                           state, self._smoothing, recent, out_f, out_i, punctures)
         (self._last_stamp, self._bias, self._tare_sum, self._max_depth, self._trough,
          self._peak, self._onset_position) = (float(state[k]) for k in (
              _ck._S_LAST_STAMP, _ck._S_BIAS, _ck._S_TARE_SUM, _ck._S_MAX_DEPTH,
@@ -516,3 +551,31 @@ class CuttingEstimator:
             estimate_stale=estimate.stale,
             contact_length=estimate.contact_length,
         )
+
+
+def tare_line(bias_samples: int | None, bias: float, tare_samples: int, entry_position: float
+              ) -> tuple[str, bool]:
+    """The F/T tare at the first contact in words, and whether it never completed.
+
+    Args:
+        bias_samples: Samples in the bias at the first contact (None: not known, offline:
+            the bias alone tells); None with ``bias`` NaN: the tip never reached the surface.
+        bias: The bias [N] at the first contact.
+        tare_samples: The configured ``tare_samples``.
+        entry_position: The configured tissue surface [m].
+
+    """
+    if math.isnan(bias):
+        return '', False
+    if tare_samples == 0:
+        return f'F/T tare off (tare_samples 0): bias {bias:.4f} N at contact', False
+    never = bias_samples == 0 if bias_samples is not None else abs(bias) <= NO_BIAS
+    if never:
+        return (f'the F/T tare never completed before contact: the tip reached the tissue '
+                f'surface (entry_position={entry_position:g} m) before {tare_samples} samples '
+                'at rest outside it, so the sensor\'s offset is in every force; give the '
+                'surface (entry_position, once for every stage) and start with the needle '
+                'outside it at rest, or call ~/tare with the needle free'), True
+    count = '' if bias_samples is None or bias_samples >= tare_samples else (
+        f' ({bias_samples} of {tare_samples} samples: the tip reached the surface first)')
+    return f'F/T tare done before contact: bias {bias:.4f} N{count}', False

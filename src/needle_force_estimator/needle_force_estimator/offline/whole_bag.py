@@ -26,7 +26,6 @@ import numpy.typing as npt
 
 from needle_common.arrays import FloatArray
 from needle_common.param_files import stage_parameters
-from needle_common.params import ParameterConfig
 
 from ..core import cutting, cutting_batch, cutting_kernel, friction, friction_kernels, observer
 from ..core.cutting_batch import CuttingSeries
@@ -41,6 +40,7 @@ from ..core.friction_config import (
 )
 from ..core.observer_config import ObserverConfig
 from ..core.pipeline import EstimatorPipeline
+from ..core.shared_facts import STAGES, share, stage_names
 from ..core.tissue_choice import AVERAGE, TissueChoice, mean_friction
 
 #: metadata.yaml custom_data key: which friction model the tissue choice took (no tissue state
@@ -76,31 +76,51 @@ def load_kernels() -> None:
     cutting_kernel.warm_up()
 
 
-#: The estimator's stages in pipeline order: name (needle_pipeline's parameter prefix), config.
-STAGES: tuple[tuple[str, type[ParameterConfig]], ...] = (('observer', ObserverConfig),
-                                        ('friction', FrictionConfig), ('cutting', CuttingConfig))
-
-
-def stage_names() -> dict[str, tuple[str, ...]]:
-    """Stage -> the parameter names it declares (what a parameter file may give it)."""
-    return {stage: cls.parameter_names() for stage, cls in STAGES}
-
-
 def load_configs(path: str | Path | Sequence[str | Path] | None) -> Configs:
     """Read the three configs from ROS 2 parameter files, merged in order (defaults elsewhere).
 
+    The set-up's facts are shared between the stages (:func:`.shared_facts.share`).
+
     Raises:
         ConfigError: Unreadable file, no entry for any of the nodes, a misspelt section or a
-            parameter no node declares (naming the closest name), or invalid values.
+            parameter no node declares (naming the closest name), two values of one fact, or
+            invalid values.
 
     """
-    if path is None:
-        return Configs(ObserverConfig(), FrictionConfig(), CuttingConfig())
-    paths = [path] if isinstance(path, (str, Path)) else list(path)
-    values = stage_parameters(paths, known=stage_names())
-    return Configs(ObserverConfig.from_parameters(values['observer']),
-                   FrictionConfig.from_parameters(values['friction']),
-                   CuttingConfig.from_parameters(values['cutting']))
+    return read_configs(path).configs
+
+
+class ConfigsRead(NamedTuple):
+    """The three configs and what the parameter files said (:func:`read_configs`).
+
+    Attributes:
+        configs: The configs.
+        given: Stage -> the names given (by a file, or shared from a stage's given value).
+        notes: What was derived from what was given (the contact mode), one line each.
+        warnings: Values that mean together what the user may not expect, one line each.
+
+    """
+
+    configs: Configs
+    given: dict[str, tuple[str, ...]]
+    notes: list[str]
+    warnings: list[str]
+
+
+def read_configs(path: str | Path | Sequence[str | Path] | None) -> ConfigsRead:
+    """:func:`load_configs` with the names given, the notes and the warnings.
+
+    Raises:
+        ConfigError: As :func:`load_configs`.
+
+    """
+    paths = [] if path is None else [path] if isinstance(path, (str, Path)) else list(path)
+    values = stage_parameters(paths, known=stage_names()) if paths else {}
+    shared = share(values)
+    configs = Configs(*(cls.from_parameters(shared.values[stage]) for stage, cls in STAGES))
+    return ConfigsRead(configs, {stage: tuple(shared.values[stage]) for stage, _ in STAGES},
+                       [line for _, line in shared.notes],
+                       [line for _, line in shared.warnings])
 
 
 class Estimates(NamedTuple):

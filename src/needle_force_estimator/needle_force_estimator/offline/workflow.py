@@ -26,10 +26,11 @@ from needle_common.params import ConfigError
 
 from .. import bag as bagio
 from ..compiled import jit
-from . import batch
+from ..core.shared_facts import describe
+from . import batch, evaluation
 from . import process as streamed
 from .stream import NotStreamableError
-from .whole_bag import TISSUE_CHOICE_KEY, Configs, load_configs, load_kernels, velocity_method
+from .whole_bag import TISSUE_CHOICE_KEY, Configs, load_kernels, read_configs, velocity_method
 from .whole_process import check_csv_path, gc_paused, process_whole
 
 __all__ = ['VELOCITY_KEY', 'BatchResult', 'ProcessPath', 'ProcessRequest', 'ProcessResult',
@@ -133,7 +134,7 @@ class BatchResult(NamedTuple):
 
 
 class _Progress:
-    """A one-line progress display on stderr (a bar when stderr is a terminal)."""
+    """Progress on stderr: a bar on a terminal, else one line per stage when it is done."""
 
     def __init__(self, quiet: bool) -> None:
         self.quiet = quiet
@@ -143,15 +144,24 @@ class _Progress:
     def show(self, stage: str, done: int, total: int) -> None:
         if self.quiet:
             return
+        if not self.tty:  # a log, not a screen: the stage once, when it is done
+            if done >= total:
+                print(f'{stage:<10} done ({total})', file=sys.stderr, flush=True)
+            return
         now = time.monotonic()
-        if done < total and now - self._last < (0.2 if self.tty else 5.0):
+        if done < total and now - self._last < 0.2:
             return
         self._last = now
         fraction = done / total if total else 1.0
         bar = '#' * int(30 * fraction)
-        end = '\r' if self.tty and done < total else '\n'
+        end = '\r' if done < total else '\n'
         print(f'{stage:<10} [{bar:<30}] {100 * fraction:5.1f}% ({done}/{total})', end=end,
               file=sys.stderr, flush=True)
+
+    def say(self, line: str) -> None:
+        """A line on stderr (the start line), unless quiet."""
+        if not self.quiet:
+            print(line, file=sys.stderr, flush=True)
 
 
 def check_input(request: ProcessRequest) -> None:
@@ -196,12 +206,20 @@ def run(request: ProcessRequest) -> ProcessResult:
     """
     begun = time.monotonic()
     progress = _Progress(request.quiet)
-    configs = load_configs(request.params_file)
+    read = read_configs(request.params_file)
+    configs = read.configs
     output = Path(request.output_bag)
     if output.exists() and not request.overwrite:
         raise bagio.BagError(f'{output}: output exists (use --overwrite to replace it)')
     check_csv_path(request.csv, request.overwrite)
     check_input(request)
+    files = (f'* = given in {", ".join(request.params_file)}' if request.params_file else
+             'no parameter file: the defaults')
+    progress.say(f'process_bag: {describe(configs._asdict(), read.given)} ({files})')
+    for line in read.notes:
+        progress.say(f'process_bag: {line}')
+    for line in read.warnings:
+        print(f'process_bag: warning: {line}', file=sys.stderr, flush=True)
     load_kernels()
     started = time.monotonic()
     startup = started - begun
@@ -226,8 +244,8 @@ def run(request: ProcessRequest) -> ProcessResult:
                 ((totals.last_stamp or 0) - (totals.first_stamp or 0)) * 1e-9,
                 (seconds['read'], seconds['estimate'], seconds['write']), output,
                 totals.dropped)
-            return ProcessResult(path, velocity, output, _with_choice(summary, custom_data),
-                                 dropped)
+            return _result(path, velocity, output, summary, custom_data, dropped, request,
+                           configs)
     with gc_paused():  # the whole recording: ~10^5 acyclic objects at a time
         whole = process_whole(
             request.input_bag, output, configs, joint_topic=request.joint_topic,
@@ -236,7 +254,33 @@ def run(request: ProcessRequest) -> ProcessResult:
             progress=progress.show, started=started)
     summary, dropped = _summary(started, startup, whole.joint_samples, whole.wrench_samples,
                                 whole.counts, whole.span, whole.stages, output, whole.dropped)
-    return ProcessResult(path, velocity, output, _with_choice(summary, custom_data), dropped)
+    return _result(path, velocity, output, summary, custom_data, dropped, request, configs)
+
+
+def _result(path: ProcessPath, velocity: Velocity, output: Path, summary: str,
+            custom_data: dict[str, str], dropped: str, request: ProcessRequest,
+            configs: Configs) -> ProcessResult:
+    """The result, with the output's check (tare, errors against the truth) in its summary.
+
+    The check's lines go into the output's ``metadata.yaml`` too; a tare that never completed
+    before the contact is also a warning on stderr.
+    """
+    check = evaluation.assess_output(output, configs.cutting, wrench_topic=request.wrench_topic,
+                                     namespace=request.namespace)
+    lines = [_with_choice(summary, custom_data)]
+    extra: dict[str, str] = {}
+    if check.tare:
+        lines.append(f'process_bag: {check.tare}')
+        extra[evaluation.TARE_KEY] = check.tare
+        if check.tare_missed:
+            print(f'process_bag: warning: {check.tare}', file=sys.stderr, flush=True)
+    if check.errors is not None:
+        truth = (f'against {request.namespace.rstrip("/")}/sim/truth (RMSE): '
+                 + evaluation.errors_line(check.errors))
+        lines.append(f'process_bag: {truth}')
+        extra[evaluation.TRUTH_KEY] = truth
+    bagio.add_custom_data(output, extra)
+    return ProcessResult(path, velocity, output, '\n'.join(lines), dropped)
 
 
 def _with_choice(summary: str, custom_data: dict[str, str]) -> str:

@@ -10,7 +10,8 @@ restarts the F/T bias tare.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import sys
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from geometry_msgs.msg import WrenchStamped
@@ -23,14 +24,18 @@ from needle_common.ros_support import (
     describe_values,
     estimate_qos,
     log_start,
+    params_files,
+    spin,
     warn_unconnected_inputs,
 )
 from needle_msgs.msg import CuttingForce, FrictionEstimate, VelocityEstimate
 
+from ..core.cutting import tare_line
 from ..core.cutting_config import CuttingConfig
 from ..core.pipeline import CuttingResult, CuttingStage
+from ..core.shared_facts import KEY_PARAMETERS as SHARED_KEYS
 from .conversions import FRICTION, VELOCITY, cutting_cdr, estimate_sample
-from .live_node import EstimatorNode
+from .live_node import EstimatorNode, log_facts, share_facts
 
 READ_ONLY = ('buffer_capacity',)
 TOPICS = (('in', 'wrench', 'geometry_msgs/msg/WrenchStamped (sensor QoS)'),
@@ -38,7 +43,7 @@ TOPICS = (('in', 'wrench', 'geometry_msgs/msg/WrenchStamped (sensor QoS)'),
           ('in', 'friction', 'needle_msgs/msg/FrictionEstimate (reliable)'),
           ('out', 'cutting_force', 'needle_msgs/msg/CuttingForce (reliable)'),
           ('srv', '~/tare', 'std_srvs/srv/Trigger: restart the F/T bias tare'))
-KEY_PARAMETERS = ('mass', 'entry_position', 'max_wait', 'tare_samples')
+KEY_PARAMETERS = SHARED_KEYS['cutting']
 _FRICTION_FORCE = FRICTION.names.index('force')
 _CONTACT_LENGTH = FRICTION.names.index('contact_length')
 
@@ -65,6 +70,7 @@ class CuttingOutputs:
         #: what processes the held samples: the stage's own, or the pipeline's (tissue choice)
         self.process = process if process is not None else stage.process
         self.last_output: Any = None
+        self._tare_said = False
         self.publisher: Publisher = node.output(CuttingForce, 'cutting_force')
         node.create_service(Trigger, '~/tare', self._on_tare)
         node.create_timer(0.005, self.flush)
@@ -82,6 +88,18 @@ class CuttingOutputs:
             self.last_output = result.output
             node.send(self.publisher, 'cutting_force', cutting_cdr(result.token, result.output,
                                                                    entry))
+        if not self._tare_said and self.stage.estimator.tare_at_contact is not None:
+            self._say_tare()
+
+    def _say_tare(self) -> None:
+        """Say once, at the first contact, whether the F/T tare completed before it."""
+        self._tare_said = True
+        estimator, config = self.stage.estimator, self.stage.config
+        line, missed = tare_line(estimator.tare_at_contact, estimator.bias,
+                                 config.tare_samples, config.entry_position)
+        partial = (estimator.tare_at_contact or 0) < config.tare_samples
+        logger = self.node.get_logger()
+        (logger.warning if missed or partial else logger.info)(line)
 
     def flush(self) -> None:
         """Emit the held wrench samples whose estimate arrived or whose wait ran out."""
@@ -114,9 +132,18 @@ class CuttingOutputs:
 class CuttingEstimatorNode(EstimatorNode):
     """Thin wrapper: parameters -> :class:`CuttingConfig`, messages -> stage -> CuttingForce."""
 
-    def __init__(self, **kwargs: Any) -> None:
-        """Declare parameters, create the stage, subscriptions, publisher, service and timer."""
+    def __init__(self, node_params_files: Sequence[str] = (), **kwargs: Any) -> None:
+        """Declare parameters, create the stage, subscriptions, publisher, service and timer.
+
+        Args:
+            node_params_files: The ``--params-file`` paths of the command line: the set-up's
+                facts any section of them gives (``entry_position`` in friction_estimator's)
+                reach this node too (:func:`.live_node.share_facts`).
+            **kwargs: Passed to ``rclpy.node.Node``.
+
+        """
         super().__init__('cutting_estimator', ['wrench', 'velocity', 'friction'], **kwargs)
+        facts = share_facts(self, node_params_files, 'cutting')
         self.params = ConfigParameters(self, CuttingConfig, on_change=self._reconfigure,
                                        read_only=READ_ONLY)
         self.stage = CuttingStage(self.params.config)
@@ -129,6 +156,7 @@ class CuttingEstimatorNode(EstimatorNode):
                   + f'; in {sub.topic_name} (depth {sub.qos_profile.depth}), velocity, '
                   f'friction (depth {estimate_qos().depth}), out '
                   f'{self.cutting.publisher.topic_name}')
+        log_facts(self, facts, 'cutting')
         warn_unconnected_inputs(self, ['wrench', 'velocity', 'friction'])
 
     def _reconfigure(self, config: CuttingConfig) -> None:
@@ -164,9 +192,16 @@ class CuttingEstimatorNode(EstimatorNode):
         self.cutting.flush()
 
 
-#: ``cutting_estimator --help`` and the entry point (``ros2 run ... cutting_estimator``).
-help_text, main = diagnostics.node_entry('cutting_estimator', __doc__, TOPICS, CuttingConfig,
-                                         CuttingEstimatorNode)
+#: ``cutting_estimator --help``.
+help_text, _ = diagnostics.node_entry('cutting_estimator', __doc__, TOPICS, CuttingConfig,
+                                      CuttingEstimatorNode)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``ros2 run needle_force_estimator cutting_estimator``."""
+    files = params_files(sys.argv if args is None else args)
+    return spin(lambda: CuttingEstimatorNode(node_params_files=files), args,
+                help_text=help_text)
 
 
 if __name__ == '__main__':

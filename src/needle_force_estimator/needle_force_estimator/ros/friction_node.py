@@ -9,6 +9,8 @@ cutting estimator detects.
 from __future__ import annotations
 
 import math
+import sys
+from collections.abc import Sequence
 from typing import Any
 
 from needle_common import diagnostics, ros_support
@@ -17,23 +19,32 @@ from needle_msgs.msg import CuttingForce, FrictionEstimate, VelocityEstimate
 from ..core.friction_config import FrictionConfig
 from ..core.observer_config import ObserverOutput
 from ..core.pipeline import FrictionStage
+from ..core.shared_facts import KEY_PARAMETERS as SHARED_KEYS
 from .conversions import CUTTING, VELOCITY, estimate_sample, friction_cdr
-from .live_node import EstimatorNode
+from .live_node import EstimatorNode, log_facts, share_facts
 
 TOPICS = (('in', 'velocity', 'needle_msgs/msg/VelocityEstimate (reliable)'),
           ('in', 'cutting_force', "needle_msgs/msg/CuttingForce (contact_mode 'detected')"),
           ('out', 'friction', 'needle_msgs/msg/FrictionEstimate (reliable)'))
-KEY_PARAMETERS = ('model', 'contact_mode', 'sigma0', 'sigma1', 'sigma2', 'mu_s', 'mu_c',
-                  'alpha', 'entry_position', 'bristle_drive', 'tissue_damping')
+KEY_PARAMETERS = SHARED_KEYS['friction']
 _ENTRY = CUTTING.names.index('entry_position')
 
 
 class FrictionEstimatorNode(EstimatorNode):
     """Thin wrapper: parameters -> :class:`FrictionConfig`, VelocityEstimate -> core -> message."""
 
-    def __init__(self, **kwargs: Any) -> None:
-        """Declare parameters, create the model, the subscriptions and the publisher."""
+    def __init__(self, node_params_files: Sequence[str] = (), **kwargs: Any) -> None:
+        """Declare parameters, create the model, the subscriptions and the publisher.
+
+        Args:
+            node_params_files: The ``--params-file`` paths of the command line: the set-up's
+                facts any section of them gives (``entry_position`` in cutting_estimator's)
+                reach this node too (:func:`.live_node.share_facts`).
+            **kwargs: Passed to ``rclpy.node.Node``.
+
+        """
         super().__init__('friction_estimator', ['velocity'], **kwargs)
+        facts = share_facts(self, node_params_files, 'friction')
         self.params = ros_support.ConfigParameters(self, FrictionConfig,
                                                    on_change=self._reconfigure)
         self.stage = FrictionStage(self.params.config)
@@ -45,6 +56,7 @@ class FrictionEstimatorNode(EstimatorNode):
             self, 'friction_estimator: ' + ros_support.describe_values(self.params, KEY_PARAMETERS)
             + f'; in {sub.topic_name} (depth {sub.qos_profile.depth}), out '
             f'{self.publisher.topic_name} (depth {self.publisher.qos_profile.depth})')
+        log_facts(self, facts, 'friction')
         if self.params.config.notice:
             self.get_logger().warning(self.params.config.notice)
         inputs = ['velocity'] + (['cutting_force']
@@ -78,9 +90,16 @@ class FrictionEstimatorNode(EstimatorNode):
             self.get_logger().info(f'tissue entry detected at insertion position {entry:.4f} m')
 
 
-#: ``friction_estimator --help`` and the entry point (``ros2 run ... friction_estimator``).
-help_text, main = diagnostics.node_entry('friction_estimator', __doc__, TOPICS, FrictionConfig,
-                                         FrictionEstimatorNode)
+#: ``friction_estimator --help``.
+help_text, _ = diagnostics.node_entry('friction_estimator', __doc__, TOPICS, FrictionConfig,
+                                      FrictionEstimatorNode)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``ros2 run needle_force_estimator friction_estimator``."""
+    files = ros_support.params_files(sys.argv if args is None else args)
+    return ros_support.spin(lambda: FrictionEstimatorNode(node_params_files=files), args,
+                            help_text=help_text)
 
 
 if __name__ == '__main__':

@@ -21,13 +21,77 @@ from rclpy.subscription import Subscription
 
 from needle_common.diagnostics import NodeDiagnostics, arrival
 from needle_common.input_monitor import InputMonitor
-from needle_common.ros_support import DropCounter, estimate_qos, sensor_qos
+from needle_common.param_files import stage_parameters
+from needle_common.params import ConfigError
+from needle_common.ros_support import (
+    DropCounter,
+    add_parameter_defaults,
+    estimate_qos,
+    parameter_overrides,
+    sensor_qos,
+)
 
 from ..core.cutting_config import saturated
+from ..core.shared_facts import STAGES, Shared, share, stage_names
 from .conversions import JointStateReader, Token, token_sec, wrench_sample
 
 # Input QoS can be set per topic: qos_overrides./needle/joint_states.subscription.depth etc.
 QOS_OVERRIDES = QoSOverridingOptions.with_default_policies()
+
+
+def share_facts(node: Node, files: Sequence[str], stage: str = '') -> Shared:
+    """Give the node the set-up's facts its parameter files or command line gave any stage.
+
+    Call before declaring the parameters: a shared fact given to another stage (in
+    ``files``, e.g. ``entry_position`` in the cutting_estimator section, read by a
+    friction_estimator) or to one of this node's stages becomes a start value below the
+    command line's, and so does the contact mode derived from it (:func:`.shared_facts.share`).
+    :func:`log_facts` says the notes and warnings (after the start line).
+
+    Args:
+        node: The node (its parameter overrides are what it was given).
+        files: The ``--params-file`` paths of its command line.
+        stage: The stage of a separate node (``'friction'``, ``'cutting'``); '' for
+            needle_pipeline, whose names carry the stage prefix.
+
+    Raises:
+        SystemExit: Two values of one fact, a misspelt file, naming both.
+
+    """
+    name = node.get_name()
+    try:
+        staged = stage_parameters(files, known=stage_names(), require_entry=False)
+    except ConfigError as exc:
+        raise SystemExit(f'{name}: {exc}') from None
+    given = parameter_overrides(node)
+    for own, cls in STAGES:
+        declared = set(cls.parameter_names())
+        if not stage:
+            staged[own] = {key[len(own) + 1:]: value for key, value in given.items()
+                           if key.startswith(f'{own}.') and key[len(own) + 1:] in declared}
+        elif own == stage:
+            staged[own] = {**staged[own], **{key: value for key, value in given.items()
+                                             if key in declared}}
+    try:
+        shared = share({s: staged[s] for s, _ in STAGES})
+    except ConfigError as exc:
+        raise SystemExit(f'{name}: {exc}') from None
+    mine = [s for s, _ in STAGES] if not stage else [stage]
+    add_parameter_defaults(node, {
+        (f'{s}.{key}' if not stage else key): shared.values[s][key]
+        for s in mine for key in shared.derived[s]})
+    return shared
+
+
+def log_facts(node: Node, shared: Shared, stage: str = '') -> None:
+    """Log :func:`share_facts`'s notes and warnings of the node's stage(s) ('': all)."""
+    logger = node.get_logger()
+    for where, line in shared.notes:
+        if not stage or where == stage:
+            logger.info(line)
+    for where, line in shared.warnings:
+        if not stage or where == stage:
+            logger.warning(line)
 
 
 class EstimatorNode(Node):

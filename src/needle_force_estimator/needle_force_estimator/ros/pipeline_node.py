@@ -38,10 +38,10 @@ from ..core.cutting_config import CuttingConfig
 from ..core.friction_config import FrictionConfig
 from ..core.observer_config import ObserverConfig
 from ..core.pipeline import CuttingResult, EstimatorPipeline
-from ..offline.whole_bag import STAGES, stage_names
-from . import cutting_node, friction_node
+from ..core.shared_facts import KEY_PARAMETERS, STAGES, stage_names
+from . import cutting_node
 from .conversions import JointStateReader, friction_cdr, velocity_cdr
-from .live_node import EstimatorNode
+from .live_node import EstimatorNode, log_facts, share_facts
 
 TOPICS = (('in', 'joint_states', 'sensor_msgs/msg/JointState (sensor QoS)'),
           ('in', 'wrench', 'geometry_msgs/msg/WrenchStamped (sensor QoS)'),
@@ -82,6 +82,7 @@ class NeedlePipelineNode(EstimatorNode):
             add_parameter_defaults(self, node_file_defaults(node_params_files))
         except ConfigError as exc:
             raise SystemExit(f'needle_pipeline: {exc}') from None
+        facts = share_facts(self, node_params_files)
         self.observer_params = ConfigParameters(self, ObserverConfig, prefix='observer',
                                                 on_change=self._reconfigure)
         self.friction_params = ConfigParameters(self, FrictionConfig, prefix='friction',
@@ -104,15 +105,16 @@ class NeedlePipelineNode(EstimatorNode):
         wrench_sub = self.subscribe(WrenchStamped, 'wrench', self._on_wrench, sensor=True)
         files = f' from {", ".join(node_params_files)}' if node_params_files else ''
         log_start(self, 'needle_pipeline: '
-                  + describe_values(self.friction_params, friction_node.KEY_PARAMETERS,
+                  + describe_values(self.friction_params, KEY_PARAMETERS['friction'],
                                     legend=False) + ', '
-                  + describe_values(self.cutting_params, cutting_node.KEY_PARAMETERS)
+                  + describe_values(self.cutting_params, KEY_PARAMETERS['cutting'])
                   .removesuffix(')') + f'{files}); in '
                   f'{joint_sub.topic_name} (depth {joint_sub.qos_profile.depth}), '
                   f'{wrench_sub.topic_name} (depth {wrench_sub.qos_profile.depth}); out '
                   f'{self.velocity_pub.topic_name}, {self.friction_pub.topic_name}, '
                   f'{self.cutting.publisher.topic_name} '
                   f'(depth {self.velocity_pub.qos_profile.depth})')
+        log_facts(self, facts)
         if self.friction_params.config.notice:
             self.get_logger().warning(self.friction_params.config.notice)
         warn_unconnected_inputs(self, ['joint_states', 'wrench'])
