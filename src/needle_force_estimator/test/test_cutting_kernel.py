@@ -106,3 +106,28 @@ def test_longer_moving_average_takes_the_per_sample_path():
     core = CuttingEstimator(config)
     columns = EstimateColumns(np.zeros((1, 6)), np.zeros(1), np.zeros(1, dtype=np.int64))
     assert core.update_many(np.ones(1), np.ones(1), columns) is None
+
+
+def test_tare_at_contact_is_the_same_on_the_kernel_and_per_sample() -> None:
+    """The bias samples when the tip first reaches the surface, both paths."""
+    import numpy as np
+
+    from needle_force_estimator.core.cutting import CuttingEstimator
+    from needle_force_estimator.core.cutting_batch import EstimateSeries, run
+    from needle_force_estimator.core.cutting_config import CuttingConfig
+
+    t = np.arange(400) * 0.005
+    position = np.where(t < 0.5, -0.005, -0.005 + 0.01 * (t - 0.5))  # rests 0.5 s, moves in
+    velocity = np.where(t < 0.5, 0.0, 0.01)
+    series = EstimateSeries(t, position, velocity, velocity, np.zeros_like(t), np.zeros_like(t),
+                            np.zeros_like(t))
+    for samples, expected in ((50, 50), (500, 100)):  # 100 samples at rest before contact
+        config = CuttingConfig(tare_samples=samples)
+        kernel = CuttingEstimator(config)
+        run(config, t, np.full(t.size, 0.25), series, estimator=kernel)
+        per_sample = CuttingEstimator(config)
+        for i in range(t.size):
+            per_sample.update(t[i], 0.25, position[i], velocity[i], 0.0, 0.0)
+        assert kernel.tare_at_contact == per_sample.tare_at_contact
+        assert kernel.tare_at_contact is not None
+        assert kernel.tare_at_contact <= expected

@@ -30,7 +30,7 @@ from .friction_config import FrictionConfig
 from .observer_config import ObserverConfig
 
 __all__ = ['FACTS', 'FRICTION_VALUES', 'KEY_PARAMETERS', 'STAGES', 'Shared', 'describe',
-           'share', 'shared_names', 'stage_names']
+           'merge', 'share', 'shared_names', 'spread', 'stage_names']
 
 #: The estimator's stages in pipeline order: name (needle_pipeline's parameter prefix), config.
 STAGES: tuple[tuple[str, type[ParameterConfig]], ...] = (('observer', ObserverConfig),
@@ -100,18 +100,15 @@ def _same(a: object, b: object) -> bool:
     return a == b
 
 
-def share(given: Mapping[str, Mapping[str, object]], *,
-          sources: Mapping[str, str] | None = None) -> Shared:
-    """Spread the shared facts over the stages; derive the contact mode; list the warnings.
+def spread(given: Mapping[str, Mapping[str, object]]
+           ) -> tuple[dict[str, dict[str, object]], dict[str, list[str]]]:
+    """Give each shared fact given to one stage to every stage that reads it.
 
     Args:
-        given: Stage -> the parameters given to it (not its defaults); stages missing are
-            given nothing.
-        sources: Optional stage -> where its values came from (``'friction_estimator'``), for
-            the refusal message; the stage name when absent.
+        given: Stage -> the parameters one source (a file, a command line) gives it.
 
     Returns:
-        The completed values, what was derived, and the warnings.
+        Stage -> the values with the facts spread; stage -> the names spread to it.
 
     Raises:
         ConfigError: A fact two stages are given different values of, naming both.
@@ -119,9 +116,6 @@ def share(given: Mapping[str, Mapping[str, object]], *,
     """
     values = {stage: dict(given.get(stage, {})) for stage, _ in STAGES}
     derived: dict[str, list[str]] = {stage: [] for stage, _ in STAGES}
-    notes: list[tuple[str, str]] = []
-    warnings: list[tuple[str, str]] = []
-    where = dict(sources or {})
     for name, stages in shared_names().items():
         told = [(stage, values[stage][name]) for stage in stages if name in values[stage]]
         if not told:
@@ -130,13 +124,51 @@ def share(given: Mapping[str, Mapping[str, object]], *,
         for stage, value in told[1:]:
             if not _same(value, first):
                 raise ConfigError(
-                    f'{where.get(first_stage, first_stage)}.{name}={_text(first)} but '
-                    f'{where.get(stage, stage)}.{name}={_text(value)}: one fact of the '
-                    f'set-up, one value (give {name} once, e.g. in a /** section)')
+                    f'{first_stage}.{name}={_text(first)} but {stage}.{name}={_text(value)}: '
+                    f'one fact of the set-up, one value (give {name} once, e.g. in a /** '
+                    'section)')
         for stage in stages:
             if name not in values[stage]:
                 values[stage][name] = first
                 derived[stage].append(name)
+    return values, derived
+
+
+def merge(sources: Sequence[Mapping[str, Mapping[str, object]]]) -> dict[str, dict[str, object]]:
+    """Merge sources in order (files as repeated ``--params-file``), each spread first.
+
+    A later source's fact replaces an earlier one's in every stage that reads it (a later file
+    that moves the surface moves it for every stage).
+
+    Raises:
+        ConfigError: One source gives two values of one fact.
+
+    """
+    out: dict[str, dict[str, object]] = {stage: {} for stage, _ in STAGES}
+    for source in sources:
+        values, _ = spread(source)
+        for stage, _cls in STAGES:
+            out[stage].update(values[stage])
+    return out
+
+
+def share(given: Mapping[str, Mapping[str, object]]) -> Shared:
+    """Spread the shared facts over the stages; derive the contact mode; list the warnings.
+
+    Args:
+        given: Stage -> the parameters given to it (not its defaults); stages missing are
+            given nothing (several sources: :func:`merge` them first).
+
+    Returns:
+        The completed values, what was derived, and the warnings.
+
+    Raises:
+        ConfigError: A fact two stages are given different values of, naming both.
+
+    """
+    values, derived = spread(given)
+    notes: list[tuple[str, str]] = []
+    warnings: list[tuple[str, str]] = []
     friction = values['friction']
     surface = 'entry_position' in friction
     if 'contact_mode' not in friction and surface:

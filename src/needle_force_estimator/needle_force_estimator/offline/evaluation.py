@@ -129,7 +129,8 @@ MOVING = 5e-4
 EVENT_WINDOW = 0.5
 #: The errors :func:`run_errors` gives [mN]: friction, the tip force over all samples and per
 #: truth phase, the largest tip error after an event.
-ERROR_KEYS = ('friction', 'tip all', *(f'tip {name}' for name in PHASES), 'event peak')
+ERROR_KEYS = ('friction', 'tip all', 'tip in tissue', *(f'tip {name}' for name in PHASES),
+              'event peak')
 
 
 def rms(error: FloatArray) -> float:
@@ -167,8 +168,9 @@ def run_errors(truth: Mapping[str, FloatArray], cutting_force: FloatArray,
         valid: Rows with an estimate.
 
     Returns:
-        RMSE [mN] of the friction (``'friction'``), the tip force (``'tip all'``, ``'tip
-        <phase>'`` per truth phase: NaN for a phase the run does not have), the largest tip
+        RMSE [mN] of the friction (``'friction'``), the tip force (``'tip all'``, ``'tip in
+        tissue'`` where the truth's tip is inside, ``'tip <phase>'`` per truth phase: NaN for a
+        phase the run does not have), the largest tip
         error within :data:`EVENT_WINDOW` after a reversal or a stop (``'event peak'``) and the
         number of events (``'events'``).
 
@@ -177,7 +179,7 @@ def run_errors(truth: Mapping[str, FloatArray], cutting_force: FloatArray,
     tip_truth = truth['cutting_force'] + truth['puncture_force']
     tip_error = np.where(ok, cutting_force - tip_truth, np.nan)
     out = {'friction': rms(np.where(ok, friction_force - truth['friction_force'], np.nan)),
-           'tip all': rms(tip_error)}
+           'tip all': rms(tip_error), 'tip in tissue': rms(tip_error[truth['phase'] != 0])}
     for code, name in enumerate(PHASES):
         mask = truth['phase'] == code
         out[f'tip {name}'] = rms(tip_error[mask]) if mask.any() else math.nan
@@ -198,8 +200,9 @@ def errors_line(errors: Mapping[str, float]) -> str:
     """``'friction 25.3 mN, tip force 24.4 mN (outside 2.7, ...)'`` (phases the run has)."""
     phases = ', '.join(f'{name} {errors[f"tip {name}"]:.1f}' for name in PHASES
                        if math.isfinite(errors[f'tip {name}']))
-    return (f'friction {errors["friction"]:.1f} mN, tip force {errors["tip all"]:.1f} mN '
-            f'({phases}), largest tip error within {EVENT_WINDOW:g} s of a reversal or stop '
+    return (f'friction {errors["friction"]:.1f} mN, tip force {errors["tip all"]:.1f} mN, '
+            f'{errors["tip in tissue"]:.1f} mN in the tissue ({phases}), largest tip error '
+            f'within {EVENT_WINDOW:g} s of a reversal or stop '
             f'{errors["event peak"]:.1f} mN')
 
 

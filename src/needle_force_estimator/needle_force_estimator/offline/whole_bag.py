@@ -40,7 +40,7 @@ from ..core.friction_config import (
 )
 from ..core.observer_config import ObserverConfig
 from ..core.pipeline import EstimatorPipeline
-from ..core.shared_facts import STAGES, share, stage_names
+from ..core.shared_facts import STAGES, merge, share, stage_names
 from ..core.tissue_choice import AVERAGE, TissueChoice, mean_friction
 
 #: metadata.yaml custom_data key: which friction model the tissue choice took (no tissue state
@@ -115,8 +115,7 @@ def read_configs(path: str | Path | Sequence[str | Path] | None) -> ConfigsRead:
 
     """
     paths = [] if path is None else [path] if isinstance(path, (str, Path)) else list(path)
-    values = stage_parameters(paths, known=stage_names()) if paths else {}
-    shared = share(values)
+    shared = share(merge([stage_parameters([p], known=stage_names()) for p in paths]))
     configs = Configs(*(cls.from_parameters(shared.values[stage]) for stage, cls in STAGES))
     return ConfigsRead(configs, {stage: tuple(shared.values[stage]) for stage, _ in STAGES},
                        [line for _, line in shared.notes],

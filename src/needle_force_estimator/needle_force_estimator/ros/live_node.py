@@ -32,7 +32,7 @@ from needle_common.ros_support import (
 )
 
 from ..core.cutting_config import saturated
-from ..core.shared_facts import STAGES, Shared, share, stage_names
+from ..core.shared_facts import STAGES, Shared, merge, share, stage_names
 from .conversions import JointStateReader, Token, token_sec, wrench_sample
 
 # Input QoS can be set per topic: qos_overrides./needle/joint_states.subscription.depth etc.
@@ -60,7 +60,8 @@ def share_facts(node: Node, files: Sequence[str], stage: str = '') -> Shared:
     """
     name = node.get_name()
     try:
-        staged = stage_parameters(files, known=stage_names(), require_entry=False)
+        staged = merge([stage_parameters([file], known=stage_names(), require_entry=False)
+                        for file in files])
     except ConfigError as exc:
         raise SystemExit(f'{name}: {exc}') from None
     given = parameter_overrides(node)

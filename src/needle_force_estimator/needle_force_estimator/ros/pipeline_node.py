@@ -19,7 +19,7 @@ from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
 
 from needle_common import diagnostics
-from needle_common.param_files import PIPELINE_PREFIXES, stage_parameters
+from needle_common.param_files import stage_parameters
 from needle_common.params import ConfigError
 from needle_common.ros_support import (
     ConfigParameters,
@@ -38,7 +38,7 @@ from ..core.cutting_config import CuttingConfig
 from ..core.friction_config import FrictionConfig
 from ..core.observer_config import ObserverConfig
 from ..core.pipeline import CuttingResult, EstimatorPipeline
-from ..core.shared_facts import KEY_PARAMETERS, STAGES, stage_names
+from ..core.shared_facts import KEY_PARAMETERS, STAGES, merge, stage_names
 from . import cutting_node
 from .conversions import JointStateReader, friction_cdr, velocity_cdr
 from .live_node import EstimatorNode, log_facts, share_facts
@@ -59,10 +59,13 @@ def node_file_defaults(files: Sequence[str]) -> dict[str, object]:
         ConfigError: A misspelt section or a parameter no stage declares (closest name given).
 
     """
-    staged = stage_parameters(files, known=stage_names(), require_entry=False)
-    out: dict[str, object] = dict(staged[''])
-    for stage in PIPELINE_PREFIXES.values():
-        out.update({f'{stage}.{name}': value for name, value in staged[stage].items()})
+    each = [stage_parameters([file], known=stage_names(), require_entry=False)
+            for file in files]
+    out: dict[str, object] = {}
+    for staged in each:
+        out.update(staged[''])
+    for stage, values in merge(each).items():  # a file's facts reach every stage (spread)
+        out.update({f'{stage}.{name}': value for name, value in values.items()})
     return out
 
 class NeedlePipelineNode(EstimatorNode):
