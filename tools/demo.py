@@ -110,22 +110,29 @@ def main() -> int:
         for line in lines:
             print('  ' + line.split(']: ', 1)[-1])
     from needle_force_estimator.offline import evaluation
-    suite = {s_.label: s_ for s_ in evaluation.score(evaluation.read_topics(str(bag)))}
+    topics = evaluation.read_topics(str(bag))
+    suite = {s_.label: s_ for s_ in evaluation.score(topics)}
+    scale = evaluation.peaks(topics)
     paper = _paper_scores(bag, _share('needle_force_estimator') / 'config'
                           / f'paper_{args.preset}.yaml')
     print(f'\nEstimates against the ground truth ({bag.relative_to(ROOT)}): RMSE, the suite\'s '
           "estimator live beside the papers' (process_bag with paper_"
           f'{args.preset}.yaml on the same recorded inputs); lower is better')
-    print(f'  {"":<30}{"suite (live)":>14}{"papers":>10}{"papers / suite":>16}')
+    print(f'  {"":<30}{"truth peak":>12}{"suite (live)":>14}{"papers":>10}'
+          f'{"papers / suite":>16}')
     for label, ours in suite.items():
         theirs = paper.get(label)
-        cells = f'{ours.rmse:>14.3f}'
+        cells = f'{scale.get(label, float("nan")):>12.1f}{ours.rmse:>14.3f}'
         if theirs is not None:
             cells += f'{theirs.rmse:>10.3f}{theirs.rmse / ours.rmse if ours.rmse else 0.0:>15.1f}x'
         print(f'  {label:<30}{cells}')
-    print('  (friction: the shaft friction; tip force: what the needle tip feels, the cutting '
-          'force and the deformation before a puncture; velocities against the needle\'s and '
-          'the relative velocity)')
+    print('  (truth peak: the largest true value of the row, its scale; friction: the shaft '
+          'friction; tip force: what the needle tip feels, the cutting force and the '
+          'deformation before a puncture; "sliding" (the truth\'s phase): the needle advances '
+          'but the tip cuts nothing, along the track it already cut or while the tissue at the '
+          'tip slips with it, so its true force is the tissue pressed ahead of the tip, not '
+          'cutting; velocities against the needle\'s and the relative velocity; the floor a '
+          'perfect relative velocity would reach: benchmarks/accuracy.py)')
     rrd = bag.with_suffix('.rrd')
     res = subprocess.run(['ros2', 'run', 'needle_force_estimator', 'rerun_view', '--bag',
                           str(bag), '--save', str(rrd)], capture_output=True, text=True,

@@ -53,6 +53,7 @@ def render() -> str:
     from needle_force_estimator.core.cutting_config import CuttingConfig
     from needle_force_estimator.core.friction_config import FrictionConfig
     from needle_force_estimator.core.observer_config import ObserverConfig
+    from needle_force_estimator.core.shared_facts import FACTS
     from needle_robot_sim.sim_node import RunOptions, physics_parameters
 
     lines = [
@@ -67,6 +68,47 @@ def render() -> str:
         '`use_sim_time` and, for its sensor inputs, `qos_overrides./<topic>.subscription.depth`',
         '(and `.reliability`, `.history`).',
         '',
+        '## The set-up: each fact once',
+        '',
+        'Some values are facts of the set-up, not of one stage. Give each once, e.g. in a `/**`',
+        'section that every node (and `needle_pipeline`\'s stages, and `process_bag`) reads:',
+        '',
+        '```yaml',
+        '/**:',
+        '  ros__parameters:',
+        '    mass: 0.044058          # kg, the needle assembly beyond the F/T sensor',
+        '    entry_position: 0.02    # m, insertion position of the tissue surface',
+        '    tissue_thickness: 0.12  # m, along the path',
+        '/**/friction_estimator:',
+        '  ros__parameters:',
+        '    model: III-B            # and the values identify fitted',
+        '```',
+        '',
+        *(f'- `{name}`: read by {" and ".join(f"`{s}`" for s in stages)}.'
+          for name, stages in FACTS.items()),
+        '',
+        'A fact given to one stage reaches every stage that reads it (the surface in the',
+        '`friction_estimator` section reaches the cutting stage too: its tip depth and its F/T',
+        'tare); a later parameter file moves it for every stage; two values in one file are',
+        'refused (`friction.entry_position=0.02 but cutting.entry_position=0: one fact of the',
+        'set-up, one value`). `needle_pipeline`, the separate nodes (from the `--params-file`',
+        'they are started with) and `process_bag` apply the same rules.',
+        '',
+        'When the file gives a surface (`entry_position`) and no `contact_mode`, the contact is',
+        'tracked from it (`contact_mode: tracked`); with neither the default `fixed` mode keeps',
+        '`contact_length`. A value the mode ignores is a warning (`tissue_thickness` with',
+        '`fixed`, or `entry_position` with an explicit `fixed`), and so are friction values',
+        'left at the built-in Gellan ones (002 Table 4 case 1): `identify` fits your own.',
+        '',
+        'The F/T tare (`tare_samples` samples at rest outside the tissue) must complete before',
+        'the tip reaches the surface; if it does not, the sensor\'s offset stays in every force:',
+        'the live cutting stage says so at the first contact, `process_bag` in its summary and',
+        'in the output\'s `metadata.yaml` (`needle_force_estimator.tare`).',
+        '',
+        'Each node\'s table lists the parameters you may set first; the ones a set-up rarely',
+        'needs (tolerances, buffer sizes, detector smoothing, numerical constants) follow under',
+        '"advanced", as they do at the end of `--help`.',
+        '',
     ]
     for node, cls, text in (
             ('velocity_observer', ObserverConfig, 'Input `joint_states`, output `velocity`.'),
@@ -79,7 +121,13 @@ def render() -> str:
             ('insertion_controller', ControllerConfig,
              'Inputs `velocity`, `cutting_force`; output `insertion_velocity` (to the robot), '
              '`insertion/status`; serves the `insert` action (needle_msgs/action/Insert).')):
-        lines += [f'## {node}', '', text, '', *table(config_parameters('', cls)), '']
+        rows = config_parameters('', cls)
+        lines += [f'## {node}', '', text, '', *table(r for r in rows if not r[1].advanced), '']
+        advanced = [r for r in rows if r[1].advanced]
+        if advanced:
+            lines += [f'### {node}: advanced', '',
+                      'Tolerances, buffer sizes, detector smoothing and numerical constants: the '
+                      'defaults suit every set-up we know.', '', *table(advanced), '']
     lines += ['## needle_pipeline', '',
               'The three tables above with the stage prefix: `observer.<name>`, '
               '`friction.<name>`, `cutting.<name>` (e.g. `friction.model`, `cutting.mass`). It '

@@ -65,7 +65,10 @@ if [ ! -f "$stamp" ] || [ -n "$(find src colcon.meta tools/setup.sh -newer "$sta
   # shellcheck disable=SC1091
   source "$venv/bin/activate"
   export AMENT_PREFIX_PATH="$venv${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
-  colcon build --event-handlers console_cohesion- summary+ status-
+  # setuptools says "byte-compiling is disabled" on stderr for every Python package when
+  # PYTHONDONTWRITEBYTECODE is set (some images set it), and colcon then reports "N packages
+  # had stderr output" for that alone; the build byte-compiles the install space instead
+  env -u PYTHONDONTWRITEBYTECODE colcon build --event-handlers console_cohesion- summary+ status-
   touch "$stamp"
   log "built in $(( $(date +%s) - start )) s"
 fi

@@ -17,6 +17,7 @@ exactly when its input stopped).
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
@@ -130,8 +131,9 @@ TOPIC = ('out', '/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray (1 Hz, inpu
 
 
 def help_parameters() -> list[tuple[str, ParamSpec]]:
-    """The ``diagnostics.*`` parameters every node declares, for ``--help``."""
-    return config_parameters('diagnostics', DiagnosticsConfig)
+    """The ``diagnostics.*`` parameters every node declares, for ``--help`` (advanced)."""
+    return [(name, dataclasses.replace(spec, advanced=True))
+            for name, spec in config_parameters('diagnostics', DiagnosticsConfig)]
 
 
 def node_help(executable: str, doc: str | None, topics: Sequence[tuple[str, str, str]],

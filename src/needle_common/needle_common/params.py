@@ -88,6 +88,9 @@ class ParamSpec:
             ``'nonzero'`` or ``'list'`` (described only; checked by its owner); inferred from the
             default when empty.
         reason: Explanation added to an out-of-range message.
+        advanced: A value a user rarely needs to touch (tolerances, buffer sizes, detector
+            smoothing, numerical constants): ``--help`` and ``docs/parameters.md`` list it
+            after the others, under "advanced".
         field: The dataclass field (set by :func:`config_schema`; differs from the parameter
             name for ``lambda``).
 
@@ -103,6 +106,7 @@ class ParamSpec:
     choices: tuple[str, ...] = ()
     kind: str = ''
     reason: str = ''
+    advanced: bool = False
     field: str = ''
 
     @property

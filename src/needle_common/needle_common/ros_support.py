@@ -391,18 +391,28 @@ def format_help(executable: str, summary: str,
     for direction, name, typename in topics:
         lines.append(f'  {direction:<4} {name:<24} {typename}')
     lines += ['', 'parameters (-p NAME:=VALUE or --params-file; NAME [unit] = default, allowed):']
-    for name, spec in parameters:
+
+    def entry(name: str, spec: ParamSpec) -> list[str]:
         default = spec.default
         shown = (list(default) if isinstance(default, tuple) else default)
         unit = f' [{spec.unit}]' if spec.unit else ''
-        lines.append(f'  {name}{unit} = {shown!r}, {spec.range_text()}')
-        lines.append(f'      {spec.description}')
+        return [f'  {name}{unit} = {shown!r}, {spec.range_text()}', f'      {spec.description}']
+
+    advanced = [(name, spec) for name, spec in parameters if spec.advanced]
+    for name, spec in parameters:
+        if not spec.advanced:
+            lines += entry(name, spec)
     inputs = any(direction == 'in' for direction, _, _ in topics)
     lines += ['', 'Also: use_sim_time (bool, default false)' + (
         '; qos_overrides./<topic>.subscription.depth etc. for the inputs\' QoS.' if inputs
         else '.')]
     if extra:
         lines += ['', extra.strip()]
+    if advanced:
+        lines += ['', 'advanced parameters (tolerances, buffer sizes, detector smoothing, '
+                  'numerical constants: the defaults suit every set-up we know):']
+        for name, spec in advanced:
+            lines += entry(name, spec)
     return '\n'.join(lines) + '\n'
 
 

@@ -59,20 +59,22 @@ class CuttingConfig(ParameterConfig):
                               'start.', low=0)
     tare_max_velocity: float = param(1e-3, 'm/s', 'A sample counts for the tare only while '
                                      '|v_f| is at most this (and the tip is outside the tissue).',
-                                     low=0.0)
+                                     low=0.0, advanced=True)
     tare_max_force: float = param(0.05, 'N', 'Largest deviation of a tare sample from the mean '
                                   'so far; a larger one restarts the tare.', low=0.0,
-                                  low_open=True)
+                                  low_open=True, advanced=True)
     max_wait: float = param(0.02, 's', 'How long past its stamp a wrench sample may wait for '
                             'an estimate at or after that stamp.', low=0.0, high=1.0)
     max_estimate_age: float = param(0.05, 's', 'An estimate further than this from the wrench '
-                                    'stamp is stale.', low=0.0, high=10.0, low_open=True)
+                                    'stamp is stale.', low=0.0, high=10.0, low_open=True,
+                                    advanced=True)
     entry_position: float = param(0.0, 'm', 'Insertion position at which the tip reaches the '
                                   'tissue surface; tip_depth = position - entry_position.')
     stop_velocity: float = param(2e-4, 'm/s', '|v_f| at or below this is "stopped".',
                                  low=0.0, low_open=True)
     track_tolerance: float = param(5e-5, 'm', 'The tip counts as advancing into uncut tissue '
-                                   'while tip_depth >= max_depth - track_tolerance.', low=0.0)
+                                   'while tip_depth >= max_depth - track_tolerance.', low=0.0,
+                                   advanced=True)
     puncture_min_force: float = param(0.2, 'N', 'Rise of the smoothed F_int above its trough '
                                       'needed before a drop can be a puncture.', low=0.0,
                                       low_open=True)
@@ -81,10 +83,10 @@ class CuttingConfig(ParameterConfig):
     puncture_window: float = param(0.05, 's', 'The drop must happen within this time of the '
                                    'maximum.', low=0.0, low_open=True)
     puncture_smoothing: int = param(5, 'samples', 'Length of the moving average on F_int used '
-                                    'by the puncture detector.', low=1, high=10000)
+                                    'by the puncture detector.', low=1, high=10000, advanced=True)
     puncture_speed_ratio: float = param(0.7, '-', 'At the drop the needle must still advance at '
                                         'least this fraction of its speed at the maximum.',
-                                        low=0.0, high=1.0)
+                                        low=0.0, high=1.0, advanced=True)
     puncture_step: float = param(0.0, 'N', 'The first puncture (the surface) also where the '
                                  'unsmoothed force.z - m a departs from the line through its '
                                  'last two samples by at least this, up or down, after the '
@@ -94,9 +96,9 @@ class CuttingConfig(ParameterConfig):
                                  "sample's; 0 = off (003: the drop only).", low=0.0)
     buffer_capacity: int = param(1000, 'rows', 'Rows of the estimate ring buffer (1000 = 1 s '
                                  'of 1 kHz estimates); read-only at run time.', low=2,
-                                 high=10_000_000)
+                                 high=10_000_000, advanced=True)
     stamp_tolerance: float = param(1e-6, 's', 'Two stamps closer than this are the same stamp.',
-                                   low=0.0, high=1e-3)
+                                   low=0.0, high=1e-3, advanced=True)
     force_range: float = param(9.0, 'N', "The F/T sensor's calibrated force range (ATI SI-9: "
                                '9 N, the simulated sensor\'s): a force.z reading at or beyond '
                                'it is saturated (or garbage, e.g. 1e9 N) and is dropped, '

@@ -148,7 +148,8 @@ class FrictionConfig(ParameterConfig):
                                          'motion; < 0 = learnt from the data (the smallest '
                                          'nonzero position step seen so far); 0 = the raw '
                                          'encoder.', low=-1.0, high=0.01,
-                                         reason='-1 = learnt, 0 = the raw encoder position')
+                                         reason='-1 = learnt, 0 = the raw encoder position',
+                                         advanced=True)
     damping_rate: str = param('velocity', '', "dz/dt of the bristle damping sigma1 dz/dt "
                               "('displacement'): 'velocity' from the velocity estimate at the "
                               "new state, 'step' the state's own change over the sample step "

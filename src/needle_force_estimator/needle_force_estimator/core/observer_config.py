@@ -40,9 +40,10 @@ class ObserverConfig(ParameterConfig):
                                             '[a1, a2] of the slow observer (001).',
                                             kind='hurwitz')
     epsilon: float = param(1.0, '-', 'High-gain parameter eps of 001 eq. 1.',
-                           low=0.0, low_open=True)
+                           low=0.0, low_open=True, advanced=True)
     reset_gap: float = param(0.05, 's', 'Largest stamp gap bridged; a longer gap '
-                             're-initialises the observers.', low=0.0, low_open=True)
+                             're-initialises the observers.', low=0.0, low_open=True,
+                             advanced=True)
     acceleration_cutoff: float = param(20.0, 'Hz', 'Bandwidth of the acceleration estimate.',
                                        low=0.0, low_open=True)
     offline_velocity: str = param('zero_lag', '', "Offline tools only (process_bag): "
@@ -54,7 +55,8 @@ class ObserverConfig(ParameterConfig):
                                   "live entry. Live nodes ignore it.",
                                   choices=OFFLINE_VELOCITIES)
     zero_lag_cutoff: float = param(80.0, 'Hz', 'Cutoff of the zero-lag velocity and '
-                                   'acceleration filters (offline).', low=0.0, low_open=True)
+                                   'acceleration filters (offline).', low=0.0, low_open=True,
+                                   advanced=True)
 
     def __post_init__(self) -> None:
         """Validate and normalise every field (raises ConfigError)."""

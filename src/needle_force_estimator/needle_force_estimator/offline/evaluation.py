@@ -114,6 +114,24 @@ def score(topics: Mapping[str, Mapping[str, FloatArray]]) -> list[Score]:
     return results
 
 
+def peaks(topics: Mapping[str, Mapping[str, FloatArray]]) -> dict[str, float]:
+    """The scale of each :data:`SCORES` row: the truth's largest magnitude, in its units.
+
+    (Over the row's phase, like its score; NaN without truth or samples.)
+    """
+    truth = topics.get('sim/truth')
+    out: dict[str, float] = {}
+    for label, topic, _, truth_field, phase in SCORES:
+        if truth is None or truth['stamp'].size == 0:
+            out[label] = math.nan
+            continue
+        value = sum(truth[name] for name in _truth_fields(truth_field))
+        if phase is not None:
+            value = value[truth['phase'] == phase]
+        out[label] = float(np.max(np.abs(value))) * SCALE[topic] if np.size(value) else math.nan
+    return out
+
+
 def table(scores: Iterable[Score]) -> str:
     """The scores as a plain-text table."""
     lines = [f'{"estimate":<30} {"RMSE":>10} {"max error":>11} {"samples":>9}']
