@@ -113,12 +113,11 @@ def test_process_bag_facts_once_tares_and_tracks(bags: dict[str, Path],
         assert custom['needle_force_estimator.truth_rmse'].startswith('against'), custom
         assert custom['needle_force_estimator.tare'].startswith('F/T tare done'), custom
         results[name] = tip_rmse(result.stdout)
-    # the offset is tared away: the same tip force in the tissue within 1.2x (CPU rounding
-    # aside); over all samples the offset stays in the 50 samples before the tare completes
-    # (0.25 s at rest outside the tissue, where no bias is known yet): 1.4x here
+    # the offset is tared away (before the tare completes, the mean of its samples so far):
+    # the same tip force within 1.2x, over all samples and in the tissue (CPU rounding aside)
     (clean_all, clean_in), (offset_all, offset_in) = results['clean'], results['offset']
-    assert offset_in <= 1.2 * clean_in, results
-    assert clean_in < 60.0 and offset_all < 2.0 * clean_all, results
+    assert offset_all <= 1.2 * clean_all and offset_in <= 1.2 * clean_in, results
+    assert clean_all < 60.0, results
 
 
 def test_the_surface_given_to_the_friction_alone_reaches_the_cutting(
@@ -237,3 +236,19 @@ def test_live_tare_never_completed_is_said_at_contact(ros: RosContext) -> None:
             ros.spin_for(0.005)
         assert said in proc.output(), proc.output()
         assert proc.output().count(said) == 1, proc.output()
+
+
+def test_pipeline_sets_a_fact_changed_at_run_time_in_every_stage(ros: RosContext,
+                                                                  tmp_path: Path) -> None:
+    from rcl_interfaces.msg import ParameterType, ParameterValue
+    from test_new_user import get_parameters, set_parameter
+
+    params = facts_once(tmp_path / 'robot.yaml')
+    with RosProcess(EST, 'needle_pipeline', ros_args=['--params-file', str(params)]) as proc:
+        result = set_parameter(ros, '/needle/needle_pipeline', 'friction.entry_position',
+                               ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
+                                              double_value=0.03))
+        assert result.successful, (result.reason, proc.output())
+        values = get_parameters(ros, '/needle/needle_pipeline',
+                                ['friction.entry_position', 'cutting.entry_position'])
+    assert values == {'friction.entry_position': 0.03, 'cutting.entry_position': 0.03}, values

@@ -215,7 +215,11 @@ def test_tare_removes_a_constant_bias() -> None:
     assert not core.tare_pending
     inside = np.array([o.interaction_force for o in outputs[100:]])
     assert inside.mean() == pytest.approx(0.25, abs=2e-3)
-    assert outputs[0].interaction_force == pytest.approx(bias, abs=0.02)  # before the tare
+    # before the first tare completes the mean of its samples so far is off already: no
+    # sample carries the offset (the first is its own mean)
+    before = np.array([o.interaction_force for o in outputs[:50]])
+    assert outputs[0].interaction_force == 0.0
+    assert np.abs(before).max() < 0.02
 
 
 def test_requested_tare_waits_until_outside_and_restarts_on_a_push() -> None:

@@ -174,7 +174,16 @@ class CuttingEstimator:
 
     @property
     def bias(self) -> float:
-        """F/T bias [N] subtracted from ``force.z`` (0 until a tare completes)."""
+        """F/T bias [N] subtracted from ``force.z``.
+
+        While the first tare collects, the mean of its samples so far (so a sensor offset is
+        off the forces from the first sample at rest); 0 before any sample counted.
+        """
+        return self._bias_in_use()
+
+    def _bias_in_use(self) -> float:
+        if self._bias_samples == 0 and self._tare_count > 0:  # the first tare, collecting
+            return self._tare_sum / self._tare_count
         return self._bias
 
     @property
@@ -192,8 +201,9 @@ class CuttingEstimator:
 
         A sample qualifies while the tip is outside (``tip_depth < 0``), ``|v_f| <=
         tare_max_velocity`` and the estimate is not stale; the previous bias stays in use until the
-        new one is complete. If the tip enters the tissue before enough samples were taken, the
-        mean of those taken is used; a tare requested with the tip inside waits until it is out.
+        new one is complete (before a first bias, the mean of the samples so far). If the tip
+        enters the tissue before enough samples were taken, the mean of those taken is used; a
+        tare requested with the tip inside waits until it is out.
 
         Args:
             samples: Number of samples to average; ``tare_samples`` when None.
@@ -391,7 +401,7 @@ class CuttingEstimator:
         if self.tare_at_contact is None and tip_depth >= 0.0:
             self.tare_at_contact = self._bias_samples
         inertial_force = config.mass * acceleration  # math.md: m*a = force.z - F_int
-        interaction_force = (force_z - self._bias) - inertial_force
+        interaction_force = (force_z - self._bias_in_use()) - inertial_force
         cutting_force = interaction_force - friction_force  # math.md: F_c = F_int - F_f
 
         advancing = velocity > config.stop_velocity

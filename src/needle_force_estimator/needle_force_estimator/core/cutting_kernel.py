@@ -208,7 +208,10 @@ def _cutting_kernel(inputs: FloatArray, stale: npt.NDArray[np.bool_], params: Fl
         if state[_S_TARE_TARGET] > 0.0:
             _collect_tare(state, params, force_z, tip_depth, velocity, stale[i])
         inertial_force = params[_P_MASS] * acceleration
-        interaction_force = (force_z - state[_S_BIAS]) - inertial_force
+        bias = state[_S_BIAS]
+        if state[_S_BIAS_SAMPLES] == 0.0 and state[_S_TARE_COUNT] > 0.0:
+            bias = state[_S_TARE_SUM] / state[_S_TARE_COUNT]  # the first tare, collecting
+        interaction_force = (force_z - bias) - inertial_force
         cutting_force = interaction_force - friction
         advancing = velocity > params[_P_STOP_VELOCITY]
         uncut = tip_depth >= state[_S_MAX_DEPTH] - params[_P_TRACK_TOLERANCE]

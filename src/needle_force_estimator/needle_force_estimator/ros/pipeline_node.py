@@ -16,6 +16,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from geometry_msgs.msg import WrenchStamped
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from needle_common import diagnostics
@@ -38,7 +39,7 @@ from ..core.cutting_config import CuttingConfig
 from ..core.friction_config import FrictionConfig
 from ..core.observer_config import ObserverConfig
 from ..core.pipeline import CuttingResult, EstimatorPipeline
-from ..core.shared_facts import KEY_PARAMETERS, STAGES, merge, stage_names
+from ..core.shared_facts import KEY_PARAMETERS, STAGES, merge, shared_names, stage_names
 from . import cutting_node
 from .conversions import JointStateReader, friction_cdr, velocity_cdr
 from .live_node import EstimatorNode, log_facts, share_facts
@@ -68,6 +69,28 @@ def node_file_defaults(files: Sequence[str]) -> dict[str, object]:
         out.update({f'{stage}.{name}': value for name, value in values.items()})
     return out
 
+def with_shared_facts(params: list[Parameter]) -> list[Parameter]:
+    """A parameter set with each shared fact set in every stage that reads it.
+
+    ``friction.entry_position`` set at run time (``ros2 param set``) sets
+    ``cutting.entry_position`` too, unless the same set gives it (then both must agree: the
+    stages' validation refuses nothing else, :func:`.shared_facts.share` at start).
+    """
+    names = {param.name for param in params}
+    extra: list[Parameter] = []
+    for fact, stages in shared_names().items():
+        for param in params:
+            stage, _, key = param.name.partition('.')
+            if key != fact or stage not in stages:
+                continue
+            for other in stages:
+                twin = f'{other}.{fact}'
+                if twin not in names:
+                    names.add(twin)
+                    extra.append(Parameter(twin, value=param.value))
+    return [*params, *extra]
+
+
 class NeedlePipelineNode(EstimatorNode):
     """The three estimators on one executor, stages called in-process."""
 
@@ -93,6 +116,8 @@ class NeedlePipelineNode(EstimatorNode):
         self.cutting_params = ConfigParameters(self, CuttingConfig, prefix='cutting',
                                                on_change=self._reconfigure,
                                                read_only=cutting_node.READ_ONLY)
+        # a fact of the set-up set at run time in one stage is set in every stage reading it
+        self.add_pre_set_parameters_callback(with_shared_facts)
         self.pipeline = EstimatorPipeline(self.observer_params.config,
                                           self.friction_params.config,
                                           self.cutting_params.config)
