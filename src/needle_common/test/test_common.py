@@ -45,3 +45,17 @@ def test_five_joint_positions_are_needed() -> None:
 
 def test_the_estimators_presets_are_found() -> None:
     assert (config_dir() / 'porcine_tissue.yaml').is_file()
+
+
+def test_progress_off_a_terminal_is_one_line_per_stage(capsys) -> None:
+    from needle_common.progress import StageLine, progress_bar
+
+    bar = progress_bar(3, 'bags', unit='bag')  # pytest's stderr is no terminal
+    assert isinstance(bar, StageLine)
+    with bar:
+        for _ in range(3):
+            bar.update()
+    assert capsys.readouterr().err == 'bags: done (3 bag)\n'
+    with progress_bar(2, 'quiet', quiet=True) as bar:
+        bar.update(2)
+    assert capsys.readouterr().err == ''

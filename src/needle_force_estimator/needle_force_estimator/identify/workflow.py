@@ -21,10 +21,10 @@ from typing import Any, NamedTuple
 
 import numpy as np
 import yaml
-from tqdm import tqdm
 
 from needle_common.param_files import load_parameter_file
 from needle_common.params import ConfigError, check_unknown
+from needle_common.progress import progress_bar
 
 from .. import bag as bagio
 from .. import identify as ident
@@ -188,7 +188,8 @@ def _recordings(bags: Sequence[_Bag], configs: Configs, mass: float) -> list[ide
 
 
 def _progress(total: int, label: str, quiet: bool) -> Any:
-    return tqdm(total=total, desc=label, disable=quiet, file=sys.stderr, leave=False)
+    """A bar on a terminal, one line per stage otherwise (needle_common.progress)."""
+    return progress_bar(total, label, quiet=quiet, leave=False)
 
 
 def run(request: IdentifyRequest) -> IdentifyResult:

@@ -12,7 +12,6 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
-import sys
 import tempfile
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
@@ -142,13 +141,13 @@ def run_tasks(client: Any, function: Callable[..., Any], items: Sequence[Any],
 
     """
     from distributed import as_completed
-    from tqdm import tqdm
+
+    from needle_common.progress import progress_bar
 
     outcomes: dict[int, Outcome] = {}
     futures = {client.submit(function, item, *args, pure=False, key=f'{label}-{i}-{names[i]}'
                              ): i for i, item in enumerate(items)}
-    with tqdm(total=len(items), unit=label.rstrip('s') or label, desc=label, disable=quiet,
-              file=sys.stderr) as bar:
+    with progress_bar(len(items), label, unit=label.rstrip('s') or label, quiet=quiet) as bar:
         for future in as_completed(futures):
             i = futures[future]
             try:
