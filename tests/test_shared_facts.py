@@ -143,6 +143,11 @@ def test_a_tare_that_never_completed_is_said(bags: dict[str, Path], tmp_path: Pa
     assert result.returncode == 0, result.stderr
     assert 'process_bag: warning: the F/T tare never completed before contact' in \
         result.stderr, result.stderr
+    # said at start-up too, before the run: the tip is inside from the first sample
+    start = result.stderr.index('process_bag: warning: the tip is at or past the tissue '
+                                'surface from the first sample (insertion position 0.015 m, '
+                                'entry_position=0.01 m)')
+    assert start < result.stderr.index('chunks     done'), result.stderr
     assert 'the F/T tare never completed before contact' in result.stdout, result.stdout
     meta = yaml.safe_load((tmp_path / 'out' / 'metadata.yaml').read_text())
     assert 'never completed' in meta['rosbag2_bagfile_information']['custom_data'][

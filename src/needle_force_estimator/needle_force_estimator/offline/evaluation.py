@@ -125,7 +125,7 @@ def peaks(topics: Mapping[str, Mapping[str, FloatArray]]) -> dict[str, float]:
         if truth is None or truth['stamp'].size == 0:
             out[label] = math.nan
             continue
-        value = sum(truth[name] for name in _truth_fields(truth_field))
+        value = np.sum([truth[name] for name in _truth_fields(truth_field)], axis=0)
         if phase is not None:
             value = value[truth['phase'] == phase]
         out[label] = float(np.max(np.abs(value))) * SCALE[topic] if np.size(value) else math.nan

@@ -116,7 +116,9 @@ def read_configs(path: str | Path | Sequence[str | Path] | None) -> ConfigsRead:
     """
     paths = [] if path is None else [path] if isinstance(path, (str, Path)) else list(path)
     shared = share(merge([stage_parameters([p], known=stage_names()) for p in paths]))
-    configs = Configs(*(cls.from_parameters(shared.values[stage]) for stage, cls in STAGES))
+    configs = Configs(ObserverConfig.from_parameters(shared.values['observer']),
+                      FrictionConfig.from_parameters(shared.values['friction']),
+                      CuttingConfig.from_parameters(shared.values['cutting']))
     return ConfigsRead(configs, {stage: tuple(shared.values[stage]) for stage, _ in STAGES},
                        [line for _, line in shared.notes],
                        [line for _, line in shared.warnings])

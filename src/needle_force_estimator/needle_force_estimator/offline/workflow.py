@@ -34,7 +34,8 @@ from .whole_bag import TISSUE_CHOICE_KEY, Configs, load_kernels, read_configs, v
 from .whole_process import check_csv_path, gc_paused, process_whole
 
 __all__ = ['VELOCITY_KEY', 'BatchResult', 'ProcessPath', 'ProcessRequest', 'ProcessResult',
-           'Velocity', 'check_input', 'choose_path', 'process_one', 'run', 'run_batch']
+           'Velocity', 'check_input', 'choose_path', 'process_one', 'run', 'run_batch',
+           'starts_inside']
 
 #: metadata.yaml custom_data key naming the velocity the estimates used (zero-lag or causal).
 VELOCITY_KEY = 'needle_force_estimator.velocity'
@@ -185,6 +186,31 @@ def check_input(request: ProcessRequest) -> None:
                              f'{have or "none"})')
 
 
+def starts_inside(request: ProcessRequest, configs: Configs) -> str:
+    """The start-up warning when the tip is at or past the surface at the first joint sample.
+
+    The F/T tare then cannot run before the contact ('' otherwise, or with ``tare_samples``
+    0: no automatic tare wanted).
+    """
+    if configs.cutting.tare_samples == 0:
+        return ''
+    parse = bagio.joint_state_parser(configs.observer.joint)
+    with bagio.BagReader(request.input_bag) as reader:
+        for message in reader.messages([request.joint_topic]):
+            parsed = parse(message.data)
+            if parsed is None:
+                continue
+            position = parsed[1] / configs.observer.joint_scale
+            entry = configs.cutting.entry_position
+            if position - entry < 0.0:
+                return ''
+            return (f'the tip is at or past the tissue surface from the first sample '
+                    f'(insertion position {position:.4g} m, entry_position={entry:g} m): the '
+                    'F/T tare cannot run before the contact, the sensor\'s offset will be in '
+                    'every force; give the surface where it is (entry_position, once)')
+    return ''
+
+
 def choose_path(request: ProcessRequest, configs: Configs, velocity: Velocity) -> ProcessPath:
     """The path a bag takes (the streamed one may still refuse a bag: then the whole one)."""
     if request.csv:  # the CSV joins truth and velocity to each row: the whole recording
@@ -218,8 +244,9 @@ def run(request: ProcessRequest) -> ProcessResult:
     progress.say(f'process_bag: {describe(configs._asdict(), read.given)} ({files})')
     for line in read.notes:
         progress.say(f'process_bag: {line}')
-    for line in read.warnings:
-        print(f'process_bag: warning: {line}', file=sys.stderr, flush=True)
+    for line in [*read.warnings, starts_inside(request, configs)]:
+        if line:
+            print(f'process_bag: warning: {line}', file=sys.stderr, flush=True)
     load_kernels()
     started = time.monotonic()
     startup = started - begun
