@@ -239,12 +239,14 @@ class Assessment(NamedTuple):
         tare_missed: True when the tare never completed before the contact (the sensor's
             offset is in every force).
         errors: :func:`run_errors` against ``sim/truth``, or None (no truth in the bag).
+        truth_topic: The truth topic scored against ('' without one).
 
     """
 
     tare: str
     tare_missed: bool
     errors: dict[str, float] | None
+    truth_topic: str = ''
 
 
 def _stamp_ns(msg: Any) -> int:
@@ -262,7 +264,8 @@ def assess_output(bag: str | Path, cutting_config: Any, *, wrench_topic: str = '
         bag: The output of ``process_bag`` (the input topics and the estimates).
         cutting_config: The cutting stage's config (``tare_samples``, ``entry_position``).
         wrench_topic: The wrench topic in the bag.
-        namespace: The estimates' namespace (``NS/cutting_force``, ``NS/sim/truth``).
+        namespace: The estimates' namespace (``NS/cutting_force``; the truth ``NS/sim/truth``,
+            else ``/needle/sim/truth``).
 
     """
     ns = namespace.rstrip('/')
@@ -277,10 +280,13 @@ def assess_output(bag: str | Path, cutting_config: Any, *, wrench_topic: str = '
         est = columns(((_stamp_ns(msg), msg) for msg in (
             decode(m.data) for m in reader.messages([topic])) if msg is not None), fields)
         truth = None
-        if f'{ns}/sim/truth' in reader.topics:
-            decode = reader.decoder(reader.topics[f'{ns}/sim/truth'].typename)
+        # the simulator's truth is an input topic: under the estimates' namespace or /needle
+        truth_topic = next((t for t in (f'{ns}/sim/truth', '/needle/sim/truth')
+                            if t in reader.topics), '')
+        if truth_topic:
+            decode = reader.decoder(reader.topics[truth_topic].typename)
             truth = columns(((_stamp_ns(msg), msg) for msg in (
-                decode(m.data) for m in reader.messages([f'{ns}/sim/truth'])) if msg is not None),
+                decode(m.data) for m in reader.messages([truth_topic])) if msg is not None),
                 truth_fields)
     wrench_ns = np.round(t_wrench * 1e9).astype(np.int64)
     inside = np.flatnonzero(est['tip_depth'] >= 0.0)
@@ -300,4 +306,4 @@ def assess_output(bag: str | Path, cutting_config: Any, *, wrench_topic: str = '
         rows['t_truth'] = truth['stamp'][i_truth] * 1e-9
         errors = run_errors(rows, est['cutting_force'][i_est], est['friction_force'][i_est],
                             np.ones(i_est.size, dtype=bool))
-    return Assessment(line, missed, errors)
+    return Assessment(line, missed, errors, truth_topic if errors is not None else '')

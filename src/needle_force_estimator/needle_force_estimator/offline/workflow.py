@@ -302,8 +302,7 @@ def _result(path: ProcessPath, velocity: Velocity, output: Path, summary: str,
         if check.tare_missed:
             print(f'process_bag: warning: {check.tare}', file=sys.stderr, flush=True)
     if check.errors is not None:
-        truth = (f'against {request.namespace.rstrip("/")}/sim/truth (RMSE): '
-                 + evaluation.errors_line(check.errors))
+        truth = f'against {check.truth_topic} (RMSE): ' + evaluation.errors_line(check.errors)
         lines.append(f'process_bag: {truth}')
         extra[evaluation.TRUTH_KEY] = truth
     bagio.add_custom_data(output, extra)
