@@ -33,7 +33,8 @@ from ..core.cutting_config import CuttingConfig, drop_saturated
 from ..core.friction import ContactTracker
 from ..core.friction_config import FrictionConfig, FrictionRun, tissue_candidates
 from ..core.observer_config import ObserverConfig
-from ..core.pipeline import EstimatorPipeline, stage_names
+from ..core.pipeline import EstimatorPipeline
+from ..core.shared_facts import STAGES, merge, share, stage_names
 from ..core.tissue_bank import TissueBank, hypothesis_name, log_prior
 
 #: metadata.yaml custom_data key: what the tissue bank found (no tissue state known), and on
@@ -72,18 +73,49 @@ def load_kernels() -> None:
 def load_configs(path: str | Path | Sequence[str | Path] | None) -> Configs:
     """Read the three configs from ROS 2 parameter files, merged in order (defaults elsewhere).
 
+    The set-up's facts are shared between the stages (:func:`.shared_facts.share`).
+
     Raises:
         ConfigError: Unreadable file, no entry for any of the nodes, a misspelt section or a
-            parameter no node declares (naming the closest name), or invalid values.
+            parameter no node declares (naming the closest name), two values of one fact, or
+            invalid values.
 
     """
-    if path is None:
-        return Configs(ObserverConfig(), FrictionConfig(), CuttingConfig())
-    paths = [path] if isinstance(path, (str, Path)) else list(path)
-    values = stage_parameters(paths, known=stage_names())
-    return Configs(ObserverConfig.from_parameters(values['observer']),
-                   FrictionConfig.from_parameters(values['friction']),
-                   CuttingConfig.from_parameters(values['cutting']))
+    return read_configs(path).configs
+
+
+class ConfigsRead(NamedTuple):
+    """The three configs and what the parameter files said (:func:`read_configs`).
+
+    Attributes:
+        configs: The configs.
+        given: Stage -> the names given (by a file, or shared from a stage's given value).
+        notes: What was derived from what was given (the contact mode), one line each.
+        warnings: Values that mean together what the user may not expect, one line each.
+
+    """
+
+    configs: Configs
+    given: dict[str, tuple[str, ...]]
+    notes: list[str]
+    warnings: list[str]
+
+
+def read_configs(path: str | Path | Sequence[str | Path] | None) -> ConfigsRead:
+    """:func:`load_configs` with the names given, the notes and the warnings.
+
+    Raises:
+        ConfigError: As :func:`load_configs`.
+
+    """
+    paths = [] if path is None else [path] if isinstance(path, (str, Path)) else list(path)
+    shared = share(merge([stage_parameters([p], known=stage_names()) for p in paths]))
+    configs = Configs(ObserverConfig.from_parameters(shared.values['observer']),
+                      FrictionConfig.from_parameters(shared.values['friction']),
+                      CuttingConfig.from_parameters(shared.values['cutting']))
+    return ConfigsRead(configs, {stage: tuple(shared.values[stage]) for stage, _ in STAGES},
+                       [line for _, line in shared.notes],
+                       [line for _, line in shared.warnings])
 
 
 class Estimates(NamedTuple):

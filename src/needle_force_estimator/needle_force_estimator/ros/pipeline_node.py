@@ -16,10 +16,11 @@ from collections.abc import Sequence
 from typing import Any
 
 from geometry_msgs.msg import WrenchStamped
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from needle_common import diagnostics
-from needle_common.param_files import PIPELINE_PREFIXES, stage_parameters
+from needle_common.param_files import stage_parameters
 from needle_common.params import ConfigError
 from needle_common.ros_support import (
     ConfigParameters,
@@ -37,10 +38,11 @@ from needle_msgs.msg import FrictionEstimate, TissueEstimate, VelocityEstimate
 from ..core.cutting_config import CuttingConfig
 from ..core.friction_config import FrictionConfig
 from ..core.observer_config import ObserverConfig
-from ..core.pipeline import STAGES, CuttingResult, EstimatorPipeline, stage_names
-from . import cutting_node, friction_node
+from ..core.pipeline import CuttingResult, EstimatorPipeline
+from ..core.shared_facts import KEY_PARAMETERS, STAGES, merge, shared_names, stage_names
+from . import cutting_node
 from .conversions import JointStateReader, friction_cdr, tissue_msg, velocity_cdr
-from .live_node import EstimatorNode
+from .live_node import EstimatorNode, log_facts, share_facts
 
 TOPICS = (('in', 'joint_states', 'sensor_msgs/msg/JointState (sensor QoS)'),
           ('in', 'wrench', 'geometry_msgs/msg/WrenchStamped (sensor QoS)'),
@@ -60,11 +62,36 @@ def node_file_defaults(files: Sequence[str]) -> dict[str, object]:
         ConfigError: A misspelt section or a parameter no stage declares (closest name given).
 
     """
-    staged = stage_parameters(files, known=stage_names(), require_entry=False)
-    out: dict[str, object] = dict(staged[''])
-    for stage in PIPELINE_PREFIXES.values():
-        out.update({f'{stage}.{name}': value for name, value in staged[stage].items()})
+    each = [stage_parameters([file], known=stage_names(), require_entry=False)
+            for file in files]
+    out: dict[str, object] = {}
+    for staged in each:
+        out.update(staged[''])
+    for stage, values in merge(each).items():  # a file's facts reach every stage (spread)
+        out.update({f'{stage}.{name}': value for name, value in values.items()})
     return out
+
+def with_shared_facts(params: list[Parameter]) -> list[Parameter]:
+    """A parameter set with each shared fact set in every stage that reads it.
+
+    ``friction.entry_position`` set at run time (``ros2 param set``) sets
+    ``cutting.entry_position`` too, unless the same set gives it (then both must agree: the
+    stages' validation refuses nothing else, :func:`.shared_facts.share` at start).
+    """
+    names = {param.name for param in params}
+    extra: list[Parameter] = []
+    for fact, stages in shared_names().items():
+        for param in params:
+            stage, _, key = param.name.partition('.')
+            if key != fact or stage not in stages:
+                continue
+            for other in stages:
+                twin = f'{other}.{fact}'
+                if twin not in names:
+                    names.add(twin)
+                    extra.append(Parameter(twin, value=param.value))
+    return [*params, *extra]
+
 
 class NeedlePipelineNode(EstimatorNode):
     """The three estimators on one executor, stages called in-process."""
@@ -83,6 +110,7 @@ class NeedlePipelineNode(EstimatorNode):
             add_parameter_defaults(self, node_file_defaults(node_params_files))
         except ConfigError as exc:
             raise SystemExit(f'needle_pipeline: {exc}') from None
+        facts = share_facts(self, node_params_files)
         self.observer_params = ConfigParameters(self, ObserverConfig, prefix='observer',
                                                 on_change=self._reconfigure)
         self.friction_params = ConfigParameters(self, FrictionConfig, prefix='friction',
@@ -90,6 +118,8 @@ class NeedlePipelineNode(EstimatorNode):
         self.cutting_params = ConfigParameters(self, CuttingConfig, prefix='cutting',
                                                on_change=self._reconfigure,
                                                read_only=cutting_node.READ_ONLY)
+        # a fact of the set-up set at run time in one stage is set in every stage reading it
+        self.add_pre_set_parameters_callback(with_shared_facts)
         self.pipeline = EstimatorPipeline(self.observer_params.config,
                                           self.friction_params.config,
                                           self.cutting_params.config)
@@ -107,15 +137,16 @@ class NeedlePipelineNode(EstimatorNode):
         wrench_sub = self.subscribe(WrenchStamped, 'wrench', self._on_wrench, sensor=True)
         files = f' from {", ".join(node_params_files)}' if node_params_files else ''
         log_start(self, 'needle_pipeline: '
-                  + describe_values(self.friction_params, friction_node.KEY_PARAMETERS,
+                  + describe_values(self.friction_params, KEY_PARAMETERS['friction'],
                                     legend=False) + ', '
-                  + describe_values(self.cutting_params, cutting_node.KEY_PARAMETERS)
+                  + describe_values(self.cutting_params, KEY_PARAMETERS['cutting'])
                   .removesuffix(')') + f'{files}); in '
                   f'{joint_sub.topic_name} (depth {joint_sub.qos_profile.depth}), '
                   f'{wrench_sub.topic_name} (depth {wrench_sub.qos_profile.depth}); out '
                   f'{self.velocity_pub.topic_name}, {self.friction_pub.topic_name}, '
                   f'{self.cutting.publisher.topic_name}, {self.tissue_pub.topic_name} '
                   f'(depth {self.velocity_pub.qos_profile.depth})')
+        log_facts(self, facts)
         if self.friction_params.config.notice:
             self.get_logger().warning(self.friction_params.config.notice)
         warn_unconnected_inputs(self, ['joint_states', 'wrench'])
