@@ -24,7 +24,7 @@ from typing import NamedTuple
 
 from needle_common.params import ConfigError
 
-from ..bag import BagError, BagReader
+from ..bag import BagError, BagReader, joint_state_parser
 from ..compiled import jit
 from ..core.shared_facts import describe
 from . import batch, evaluation
@@ -194,8 +194,8 @@ def starts_inside(request: ProcessRequest, configs: Configs) -> str:
     """
     if configs.cutting.tare_samples == 0:
         return ''
-    parse = bagio.joint_state_parser(configs.observer.joint)
-    with bagio.BagReader(request.input_bag) as reader:
+    parse = joint_state_parser(configs.observer.joint)
+    with BagReader(request.input_bag) as reader:
         for message in reader.messages([request.joint_topic]):
             parsed = parse(message.data)
             if parsed is None:
