@@ -24,7 +24,7 @@ from typing import NamedTuple
 
 from needle_common.params import ConfigError
 
-from ..bag import BagError, BagReader, joint_state_parser
+from ..bag import BagError, BagReader, add_custom_data, joint_state_parser
 from ..compiled import jit
 from ..core.shared_facts import describe
 from . import batch, evaluation
@@ -305,7 +305,7 @@ def _result(path: ProcessPath, velocity: Velocity, output: Path, summary: str,
         truth = f'against {check.truth_topic} (RMSE): ' + evaluation.errors_line(check.errors)
         lines.append(f'process_bag: {truth}')
         extra[evaluation.TRUTH_KEY] = truth
-    bagio.add_custom_data(output, extra)
+    add_custom_data(output, extra)
     return ProcessResult(path, velocity, output, '\n'.join(lines), dropped)
 
 
