@@ -250,7 +250,7 @@ def write_csv(path: str, est: Estimates, arrays: dict[str, np.ndarray],
              'inertial_force [N]', 'friction_force [N]', 'velocity_fast [m/s]',
              'velocity_slow [m/s]', 'phase', 'tip_depth [m]', 'max_depth [m]',
              'entry_position [m]', 'puncture_detected', 'puncture_count', 'estimate_age [s]',
-             'estimate_stale']
+             'estimate_stale', 'friction_force_std [N]', 'cutting_force_std [N]']
     if truth is not None:
         names += [f'truth_{name} [{unit}]' for name, unit in TRUTH_COLUMNS] + ['truth_phase']
     wrench_ns = arrays['wrench_stamp_ns']
@@ -278,7 +278,8 @@ def write_csv(path: str, est: Estimates, arrays: dict[str, np.ndarray],
                    repr(float(cut.tip_depth[j])), repr(float(cut.max_depth[j])),
                    repr(float(entry[j])), int(cut.puncture_detected[j]),
                    int(cut.puncture_count[j]), repr(float(cut.estimate_age[j])),
-                   int(cut.estimate_stale[j])]
+                   int(cut.estimate_stale[j]), repr(float(cut.friction_force_std[j])),
+                   repr(float(cut.cutting_force_std[j]))]
             if truth is not None:
                 sample = truth.get(int(wrench_ns[j]))
                 if sample is None:
