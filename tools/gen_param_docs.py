@@ -53,7 +53,7 @@ def render() -> str:
     from needle_force_estimator.core.cutting_config import CuttingConfig
     from needle_force_estimator.core.friction_config import FrictionConfig
     from needle_force_estimator.core.observer_config import ObserverConfig
-    from needle_force_estimator.core.shared_facts import FACTS
+    from needle_force_estimator.core.pipeline import FACTS
     from needle_robot_sim.sim_node import RunOptions, physics_parameters
 
     lines = [

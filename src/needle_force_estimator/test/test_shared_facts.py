@@ -1,4 +1,4 @@
-"""The set-up's facts, each declared once (core.shared_facts, pure)."""
+"""The set-up's facts, each declared once (core.pipeline, pure)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import pytest
 
 from needle_common.params import ConfigError
 from needle_force_estimator.core.cutting import tare_line
-from needle_force_estimator.core.shared_facts import merge, share, shared_names
+from needle_force_estimator.core.pipeline import merge, share, shared_names
 
 
 def test_the_surface_is_the_one_fact_two_stages_declare() -> None:

@@ -33,8 +33,7 @@ from ..core.cutting_config import CuttingConfig, drop_saturated
 from ..core.friction import ContactTracker
 from ..core.friction_config import FrictionConfig, FrictionRun, tissue_candidates
 from ..core.observer_config import ObserverConfig
-from ..core.pipeline import EstimatorPipeline
-from ..core.shared_facts import STAGES, merge, share, stage_names
+from ..core.pipeline import STAGES, EstimatorPipeline, merge, share, stage_names
 from ..core.tissue_bank import TissueBank, hypothesis_name, log_prior
 
 #: metadata.yaml custom_data key: what the tissue bank found (no tissue state known), and on
@@ -73,7 +72,7 @@ def load_kernels() -> None:
 def load_configs(path: str | Path | Sequence[str | Path] | None) -> Configs:
     """Read the three configs from ROS 2 parameter files, merged in order (defaults elsewhere).
 
-    The set-up's facts are shared between the stages (:func:`.shared_facts.share`).
+    The set-up's facts are shared between the stages (:func:`.pipeline.share`).
 
     Raises:
         ConfigError: Unreadable file, no entry for any of the nodes, a misspelt section or a

@@ -26,7 +26,7 @@ from needle_common.params import ConfigError
 
 from ..bag import BagError, BagReader, add_custom_data, joint_state_parser
 from ..compiled import jit
-from ..core.shared_facts import describe
+from ..core.pipeline import describe
 from . import batch, evaluation
 from . import process as streamed
 from .stream import NotStreamableError

@@ -33,8 +33,8 @@ from needle_msgs.msg import CuttingForce, FrictionEstimate, VelocityEstimate
 from ..core.cutting import tare_line
 from ..core.cutting_config import CuttingConfig
 from ..core.friction_config import FrictionConfig
+from ..core.pipeline import KEY_PARAMETERS as SHARED_KEYS
 from ..core.pipeline import CuttingResult, CuttingStage
-from ..core.shared_facts import KEY_PARAMETERS as SHARED_KEYS
 from ..core.tissue_bank import TissueBank
 from .conversions import FRICTION, VELOCITY, cutting_cdr, estimate_sample
 from .live_node import EstimatorNode, log_facts, share_facts

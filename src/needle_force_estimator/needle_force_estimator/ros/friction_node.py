@@ -18,8 +18,8 @@ from needle_msgs.msg import CuttingForce, FrictionEstimate, VelocityEstimate
 
 from ..core.friction_config import FrictionConfig
 from ..core.observer_config import ObserverOutput
+from ..core.pipeline import KEY_PARAMETERS as SHARED_KEYS
 from ..core.pipeline import FrictionStage
-from ..core.shared_facts import KEY_PARAMETERS as SHARED_KEYS
 from .conversions import CUTTING, VELOCITY, estimate_sample, friction_cdr
 from .live_node import EstimatorNode, log_facts, share_facts
 

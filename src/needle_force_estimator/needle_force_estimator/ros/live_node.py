@@ -32,7 +32,7 @@ from needle_common.ros_support import (
 )
 
 from ..core.cutting_config import saturated
-from ..core.shared_facts import STAGES, Shared, merge, share, stage_names
+from ..core.pipeline import STAGES, Shared, merge, share, stage_names
 from .conversions import JointStateReader, Token, token_sec, wrench_sample
 
 # Input QoS can be set per topic: qos_overrides./needle/joint_states.subscription.depth etc.
@@ -45,7 +45,7 @@ def share_facts(node: Node, files: Sequence[str], stage: str = '') -> Shared:
     Call before declaring the parameters: a shared fact given to another stage (in
     ``files``, e.g. ``entry_position`` in the cutting_estimator section, read by a
     friction_estimator) or to one of this node's stages becomes a start value below the
-    command line's, and so does the contact mode derived from it (:func:`.shared_facts.share`).
+    command line's, and so does the contact mode derived from it (:func:`.pipeline.share`).
     :func:`log_facts` says the notes and warnings (after the start line).
 
     Args:

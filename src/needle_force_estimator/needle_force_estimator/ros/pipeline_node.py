@@ -38,8 +38,15 @@ from needle_msgs.msg import FrictionEstimate, TissueEstimate, VelocityEstimate
 from ..core.cutting_config import CuttingConfig
 from ..core.friction_config import FrictionConfig
 from ..core.observer_config import ObserverConfig
-from ..core.pipeline import CuttingResult, EstimatorPipeline
-from ..core.shared_facts import KEY_PARAMETERS, STAGES, merge, shared_names, stage_names
+from ..core.pipeline import (
+    KEY_PARAMETERS,
+    STAGES,
+    CuttingResult,
+    EstimatorPipeline,
+    merge,
+    shared_names,
+    stage_names,
+)
 from . import cutting_node
 from .conversions import JointStateReader, friction_cdr, tissue_msg, velocity_cdr
 from .live_node import EstimatorNode, log_facts, share_facts
@@ -76,7 +83,7 @@ def with_shared_facts(params: list[Parameter]) -> list[Parameter]:
 
     ``friction.entry_position`` set at run time (``ros2 param set``) sets
     ``cutting.entry_position`` too, unless the same set gives it (then both must agree: the
-    stages' validation refuses nothing else, :func:`.shared_facts.share` at start).
+    stages' validation refuses nothing else, :func:`.pipeline.share` at start).
     """
     names = {param.name for param in params}
     extra: list[Parameter] = []
