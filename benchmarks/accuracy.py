@@ -90,6 +90,8 @@ BAG_CONFIGS: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
     'insert_25mm_s': ('paper_porcine_liver.yaml', {}),
     # the same insertion on a robot with 500 Hz joints, 100 Hz wrench and a 1 um encoder
     'insert_12mm_s_500hz': ('paper_porcine_liver.yaml', {}),
+    # ... and on another tissue (dragged between the bank's grid points) with a 30 g needle
+    'insert_dragged_500hz': ('paper_porcine_liver.yaml', {'cutting': {'mass': 0.030}}),
     # porcine tissue: the demo's profile, and the calibration strokes (the needle starts in a
     # pierced track from the surface at 0: the contact is tracked, nothing to detect)
     'insert_porcine_tissue': ('paper_porcine_tissue.yaml', {}),
@@ -170,6 +172,7 @@ NEW_FILES = {'identification_case1': 'gellan_a_needle_a.yaml',
              'velocity_modulated': 'gellan_a_needle_a.yaml',
              'insert_1mm_s': 'porcine_liver.yaml', 'insert_12mm_s': 'porcine_liver.yaml',
              'insert_25mm_s': 'porcine_liver.yaml', 'insert_12mm_s_500hz': 'porcine_liver.yaml',
+             'insert_dragged_500hz': 'porcine_liver.yaml',
              'insert_porcine_tissue': 'porcine_tissue.yaml',
              'insert_porcine_firm': str(ROOT / 'bags' / 'physical_porcine_tissue.yaml'),
              'calibration_porcine_tissue': 'porcine_tissue.yaml'}

@@ -247,6 +247,18 @@ _FIRST_SET: tuple[BagSpec, ...] = (
              'encoder.resolution': [7.853981633974482e-06, 7.853981633974482e-06, 1e-6,
                                     3.9269908169872414e-05, 1e-6]},
             joint_decimation=2),
+    BagSpec('insert_dragged_500hz',
+            'insert-hold-retract as insert_12mm_s_500hz on another robot and tissue, none of it '
+            'tuned on: joint states at 500 Hz, wrench at 100 Hz, a 1 um encoder, a 30 g '
+            'needle, the liver dragged between the grid points of the tissue bank (k 200 N/m, '
+            'c 80 N s/m)',
+            'porcine_liver', 18,
+            {'profile': 'insert_hold_retract', 'profile.speed': 0.0127, 'profile.depth': 0.09,
+             'profile.hold_time': 10.0, 'profile.retract': True, 'wrench_decimation': 10,
+             'encoder.resolution': [7.853981633974482e-06, 7.853981633974482e-06, 1e-6,
+                                    3.9269908169872414e-05, 1e-6],
+             'needle.mass': 0.030, 'tissue.stiffness': 200.0, 'tissue.damping': 80.0},
+            joint_decimation=2),
     BagSpec('insert_porcine_tissue',
             "insert-hold-retract into porcine tissue, 004 (the demo's profile): 5 mm/s to "
             '100 mm through the layer at 82 mm, 5 s hold, retract',

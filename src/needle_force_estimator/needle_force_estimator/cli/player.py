@@ -59,6 +59,42 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def same_fields(msgdef: str | None, cls: Any) -> bool:
+    """Whether a recorded ``ros2msg`` definition has the installed class's fields, in order.
+
+    (No embedded definition: assumed the same, as before.)
+    """
+    if not msgdef:
+        return True
+    names = []
+    for line in msgdef.split('\n=====')[0].splitlines():
+        text = line.split('#', 1)[0].strip()
+        parts = text.split()
+        if len(parts) >= 2 and '=' not in text:
+            names.append(parts[1])
+    return names == list(cls.get_fields_and_field_types())
+
+
+def as_installed(decoded: Any, cls: Any) -> Any:
+    """A decoded message (the bag's definition) as an instance of the installed ``cls``.
+
+    Fields both have are copied (nested messages likewise), the others keep their defaults.
+    """
+    out = cls()
+    for name, kind in cls.get_fields_and_field_types().items():
+        if not hasattr(decoded, name):
+            continue
+        value = getattr(decoded, name)
+        if hasattr(value, '__dataclass_fields__'):
+            nested = message_class(kind.replace('/', '/msg/', 1) if '/msg/' not in kind
+                                   else kind)
+            value = as_installed(value, nested) if nested is not None else value
+        elif hasattr(value, 'tolist'):
+            value = value.tolist()
+        setattr(out, name, value)
+    return out
+
+
 class BagPlayerNode(Node):
     """Publishers per playable topic; a thread plays the messages in log-time order."""
 
@@ -86,6 +122,8 @@ class BagPlayerNode(Node):
         for entry in problems:
             self.get_logger().warning(f'skipping {entry}')
         self.publishers_by_topic: dict[str, Any] = {}
+        #: topics whose recorded definition differs from the installed type's: their class
+        self.upgrades: dict[str, Any] = {}
         for topic in sorted(selected & set(reader.topics)):
             info = reader.topics[topic]
             if topic in undecodable:
@@ -98,6 +136,14 @@ class BagPlayerNode(Node):
             qos = qos_from_dict(info.qos[0] if info.qos else {})
             self.publishers_by_topic[topic] = self.create_publisher(
                 cls, remaps.get(topic, topic), qos)
+            if not same_fields(info.msgdef, cls):
+                # recorded before the type gained fields (or lost some): each message is
+                # decoded with the bag's definition and published as the installed type, the
+                # fields it lacks at their defaults
+                self.upgrades[topic] = cls
+                self.get_logger().info(
+                    f'{topic}: recorded with another definition of {info.typename}; played as '
+                    'the installed one (fields it lacks at their defaults: 0, empty)')
         self.clock_pub = None
         if args.no_clock and '/clock' in self.publishers_by_topic:
             del self.publishers_by_topic['/clock']  # --no-clock: not the recorded one either
@@ -198,7 +244,12 @@ class BagPlayerNode(Node):
                 clock.clock = Time(sec=msg.timestamp_ns // 1_000_000_000,
                                    nanosec=msg.timestamp_ns % 1_000_000_000)
                 self.clock_pub.publish(clock)
-            self.publishers_by_topic[msg.topic].publish(msg.data)
+            upgrade = self.upgrades.get(msg.topic)
+            if upgrade is None:
+                self.publishers_by_topic[msg.topic].publish(msg.data)
+            else:
+                self.publishers_by_topic[msg.topic].publish(
+                    as_installed(reader.decode(msg), upgrade))
             self.played += 1
 
     def close(self) -> None:

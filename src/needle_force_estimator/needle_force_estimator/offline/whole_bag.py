@@ -401,12 +401,70 @@ def search_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
         del run
     assert best is not None  # (the rigid tissue's is always a candidate)
     score, k, found, bank = best
+    chosen = candidates[k]
+    if chosen.tissue_stiffness > 0.0:  # a tissue state: refined between the grid points
+        refined = _refine_state(configs, chosen, prior[k + 1], papers, t_joint, q_joint,
+                                t_wrench, force_z, keep=keep)
+        if refined is not None and refined[0] > score:
+            score, chosen, found, bank = refined
     taken = score > papers_score
-    line = whole_recording_line(candidates[k] if taken else None, bank,
+    line = whole_recording_line(chosen if taken else None, bank,
                                 np.array([papers_score, score]), len(candidates) + 1)
     estimates = found if taken else papers_kept
-    return (configs._replace(friction=candidates[k] if taken else papers_configs.friction),
+    return (configs._replace(friction=chosen if taken else papers_configs.friction),
             line, None if estimates is None else estimates._replace(tissue_choice=line))
+
+
+#: The refinement's budget: runs of the whole recording the optimiser may make, and the
+#: relative change of the tissue state (in log k_t and log tau) at which it stops.
+REFINE_RUNS = 24
+REFINE_TOLERANCE = 0.02
+
+
+def _refine_state(configs: Configs, start: FrictionConfig, log_prior_of_state: float,
+                  papers: CuttingSeries, t_joint: FloatArray, q_joint: FloatArray,
+                  t_wrench: FloatArray, force_z: npt.ArrayLike, *, keep: bool
+                  ) -> tuple[float, FrictionConfig, Estimates | None, TissueBank] | None:
+    """The tissue state between the grid points: the likelihood maximised from ``start``.
+
+    Over ``log k_t`` and ``log tau`` (``tau = c_t / k_t``, the engagement kept; Nelder-Mead,
+    at most :data:`REFINE_RUNS` whole-recording runs at the full rate), scored by the summed
+    log-likelihood as the grid was (the prior is the grid point's: a state is a state).
+    Returns the score, the state, its estimates (None unless ``keep``) and its bank; None when
+    nothing was better.
+    """
+    from scipy.optimize import minimize
+
+    scores: dict[tuple[float, float], float] = {}
+    # the most likely so far (one run's estimates in memory at a time beside it)
+    best: list[tuple[float, FrictionConfig, Estimates | None, TissueBank]] = []
+
+    def state(x: npt.NDArray[np.float64]) -> FrictionConfig:
+        stiffness = float(np.exp(np.clip(x[0], np.log(10.0), np.log(1e6))))
+        tau = float(np.exp(np.clip(x[1], np.log(1e-3), np.log(30.0))))
+        return replace(start, tissue_stiffness=stiffness, tissue_damping=stiffness * tau)
+
+    def negative(x: npt.NDArray[np.float64]) -> float:
+        config = state(x)
+        key = (config.tissue_stiffness, config.tissue_damping)
+        if key not in scores:
+            run = estimate(configs._replace(friction=config), t_joint, q_joint, t_wrench,
+                           force_z, zero_lag=True)
+            bank = TissueBank(configs.friction, configs.cutting, [config])
+            evidence = bank.log_likelihood(t_wrench, papers, [run.cutting])
+            scores[key] = float(log_prior_of_state + evidence[1])
+            if not best or scores[key] > best[0][0]:
+                best[:] = [(scores[key], config, run if keep else None, bank)]
+            del run
+        return -scores[key]
+
+    x0 = np.log([start.tissue_stiffness, start.tissue_damping / start.tissue_stiffness])
+    # (the grid is a factor 3 apart: the first simplex spans half of it)
+    simplex = np.array([x0, x0 + [0.55, 0.0], x0 + [0.0, 0.55]])
+    minimize(negative, x0, method='Nelder-Mead', options={
+        'maxfev': REFINE_RUNS, 'xatol': REFINE_TOLERANCE, 'fatol': 1e-3,
+        'initial_simplex': simplex})
+    return best[0] if best else None
 
 
 def puncture_stamp(wrench_stamps: FloatArray, cut: CuttingSeries, window: float) -> float:

@@ -19,6 +19,7 @@ from rclpy.publisher import Publisher
 from std_srvs.srv import Trigger
 
 from needle_common import diagnostics
+from needle_common.params import ConfigError
 from needle_common.ros_support import (
     ConfigParameters,
     describe_values,
@@ -148,8 +149,14 @@ class CuttingEstimatorNode(EstimatorNode):
         facts = share_facts(self, node_params_files, 'cutting')
         self.params = ConfigParameters(self, CuttingConfig, on_change=self._reconfigure,
                                        read_only=READ_ONLY)
+        # the 1-sigma's bank of one hypothesis reads the friction section the files give
+        # (the tip-free margin, the tissue thickness, the error floor), as process_bag does
+        try:
+            bank_friction = FrictionConfig.from_parameters(facts.values.get('friction', {}))
+        except ConfigError as exc:
+            raise SystemExit(f'cutting_estimator: {exc}') from None
         self.stage = CuttingStage(self.params.config, bank=TissueBank(
-            FrictionConfig(), self.params.config, []))
+            bank_friction, self.params.config, []))
         self.cutting = CuttingOutputs(self, self.stage)
         self.start_diagnostics(self.cutting.status)
         self.subscribe(VelocityEstimate, 'velocity', self._on_velocity, sensor=False)
