@@ -140,8 +140,10 @@ def _worst_difference(whole, joints, cuts, *, skip=()):
 @pytest.mark.parametrize('source', ['bag', 'synthetic'])
 def test_streaming_estimator_equals_whole_recording_estimate(source):
     t_j, q, t_w, fz = _bag() if source == 'bag' else _synthetic()
+    # (one friction model: the tissue bank's search streams through tissue_stream, below)
     configs = offline.Configs(offline.ObserverConfig(),
-                              FrictionConfig(contact_mode='tracked', entry_position=0.005),
+                              FrictionConfig(contact_mode='tracked', entry_position=0.005,
+                                             tissue_search='none'),
                               offline.CuttingConfig())
     whole = offline.estimate(configs, t_j, q, t_w, fz, zero_lag=True)
     joints, cuts, _ = _stream_estimates(configs, t_j, q, t_w, fz, 1000)
