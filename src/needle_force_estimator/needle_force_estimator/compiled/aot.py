@@ -86,17 +86,18 @@ _F8 = 'f8'
 #: cutting.py). A family's other functions run as Python in a process that uses the extension.
 ENTRY_POINTS: Mapping[str, Mapping[str, Signature]] = {
     'friction_kernels': {
-        # stamps, velocities, lengths, state, params, out (n, 3), flags
-        '_kernel': Signature('void', (_IN1, _IN1, _IN1, _OUT1, _IN1, _OUT2, _FLAGS)),
-        # stamps, velocities, positions, lengths, state, params, out (n, 4), flags
-        '_kernel_displacement': Signature('void', (_IN1, _IN1, _IN1, _IN1, _OUT1, _IN1, _OUT2,
-                                                   _FLAGS)),
+        # stamps, velocities, lengths, rotations, state, params, out (n, 5), flags
+        '_kernel': Signature('void', (_IN1, _IN1, _IN1, _IN1, _OUT1, _IN1, _OUT2, _FLAGS)),
+        # stamps, velocities, positions, lengths, rotations, state, params, out (n, 6), flags
+        '_kernel_displacement': Signature('void', (_IN1, _IN1, _IN1, _IN1, _IN1, _OUT1, _IN1,
+                                                   _OUT2, _FLAGS)),
         # the live per-sample update: (z, last_stamp, initialized, last_position, x_t, u, w,
         # stamp, v, position, length, model, 11 model parameters, k_t, c_t, deadband,
-        # rate_by_step, engaged_length, velocity_tau) -> (status, 7 floats)
+        # rate_by_step, engaged_length, velocity_tau, zt, last_rotation, wt, rotation, radius)
+        # -> (status, 11 floats)
         '_sample_displacement': Signature(
-            'Tuple((i8, f8, f8, f8, f8, f8, f8, f8))',
-            (_F8, _F8, 'b1', *[_F8] * 8, 'i8', *[_F8] * 14, 'b1', _F8, _F8)),
+            'Tuple((i8, f8, f8, f8, f8, f8, f8, f8, f8, f8, f8, f8))',
+            (_F8, _F8, 'b1', *[_F8] * 8, 'i8', *[_F8] * 14, 'b1', _F8, _F8, *[_F8] * 5)),
     },
     'observer': {
         # stamps, positions, state, gains, out (n, 4), flags

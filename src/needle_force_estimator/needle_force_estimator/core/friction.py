@@ -202,7 +202,7 @@ class _Python(NamedTuple):
 
     model_i: Callable[..., tuple[float, float]]
     bristle_step: Callable[..., tuple[float, float]]
-    sample: Callable[..., tuple[int, float, float, float]]
+    sample: Callable[..., tuple[int, float, float, float, float, float, float, float]]
 
 
 _PY = _Python(MODEL_I_SPLIT, bristle_step, SAMPLE)
@@ -365,6 +365,8 @@ class FrictionModel:
             cfg.shape_exponent, cfg.ramp_width, cfg.intensity, cfg.karnopp_coulomb,
             cfg.karnopp_viscous,
         )
+        #: the spin's parameters: the needle radius and the encoder velocity's time constant
+        self._spin_args = (cfg.needle_radius, cfg.velocity_filter)
         self._sample = SAMPLE
         self._displacement = cfg.drive == 'displacement'
         if self._displacement:
@@ -407,10 +409,13 @@ class FrictionModel:
         self._x_t = 0.0
         self._u = 0.0
         self._w = 0.0
+        self._zt = 0.0
+        self._last_rotation = math.nan
+        self._wt = 0.0
 
     def update(
         self, stamp: float, relative_velocity: float, contact_length: float,
-        position: float = math.nan,
+        position: float = math.nan, rotation: float = math.nan,
     ) -> FrictionOutput | None:
         """Advance the model to ``stamp`` with the velocity held since the previous sample.
 
@@ -421,37 +426,45 @@ class FrictionModel:
             contact_length: Shaft length in contact L [m] (see :class:`ContactTracker`).
             position: Encoder insertion position [m]; drives the bristle state with
                 ``bristle_drive='displacement'`` (unused otherwise).
+            rotation: The rotation joint's encoder position [rad] (``needle_rotation``); NaN
+                (none measured) or ``needle_radius`` 0: no spin, exactly the 1-D model.
 
         Returns:
             The estimate, or ``None`` if an input is NaN/inf (state untouched).
 
         """
         if self._displacement:
-            return self._update_displacement(stamp, relative_velocity, contact_length, position)
-        status, z, force, load = self._sample(
+            return self._update_displacement(stamp, relative_velocity, contact_length, position,
+                                             rotation)
+        status, z, force, load, zt, force_t, last_rotation, wt = self._sample(
             self._z, self._last_stamp, self._initialized, stamp, relative_velocity,
-            contact_length, *self._args,
+            contact_length, *self._args, self._zt, self._last_rotation, self._wt, rotation,
+            *self._spin_args,
         )
         if status == REJECTED:
             return None
         self._z = z
         self._last_stamp = stamp
         self._initialized = True
+        self._zt, self._last_rotation, self._wt = zt, last_rotation, wt
         return FrictionOutput(
             force, z, load, contact_length if contact_length > 0.0 else 0.0, relative_velocity,
-            self._config.force_std(force)
+            self._config.force_std(force), self._config.needle_radius * force_t, wt
         )
 
     def _update_displacement(self, stamp: float, velocity: float, contact_length: float,
-                             position: float) -> FrictionOutput | None:
+                             position: float, rotation: float) -> FrictionOutput | None:
         tissue = self._tissue_args
         if self._count is not None:
             k_t, c_t, _, rate_by_step, engaged, tau = tissue
             tissue = (k_t, c_t, self._count.learn(position), rate_by_step, engaged, tau)
-        status, z, force, load, x_t, u, y, w = SAMPLE_DISPLACEMENT(
-            self._z, self._last_stamp, self._initialized, self._last_position, self._x_t,
-            self._u, self._w, stamp, velocity, position, contact_length, *self._args, *tissue,
-        )
+        status, z, force, load, x_t, u, y, w, zt, force_t, last_rotation, wt = \
+            SAMPLE_DISPLACEMENT(
+                self._z, self._last_stamp, self._initialized, self._last_position, self._x_t,
+                self._u, self._w, stamp, velocity, position, contact_length, *self._args,
+                *tissue, self._zt, self._last_rotation, self._wt, rotation,
+                self._config.needle_radius,
+            )
         if status == REJECTED:
             return None
         self._z = z
@@ -460,11 +473,12 @@ class FrictionModel:
         self._x_t = x_t
         self._u = u
         self._w = w
+        self._zt, self._last_rotation, self._wt = zt, last_rotation, wt
         self._initialized = True
         used = w if self._config.velocity_filter > 0.0 else velocity
         return FrictionOutput(
             force, z, load, contact_length if contact_length > 0.0 else 0.0, used - u,
-            self._config.force_std(force)
+            self._config.force_std(force), self._config.needle_radius * force_t, wt
         )
 
     def process(
@@ -473,6 +487,7 @@ class FrictionModel:
         relative_velocity: npt.ArrayLike,
         contact_length: npt.ArrayLike,
         position: npt.ArrayLike | None = None,
+        rotation: npt.ArrayLike | None = None,
     ) -> FrictionRun:
         """Process a batch, continuing from (and updating) the current state.
 
@@ -482,6 +497,8 @@ class FrictionModel:
             contact_length: L [m], shape (n,) or a scalar (broadcast).
             position: Encoder insertion position [m], shape (n,) (``bristle_drive=
                 'displacement'``: required; ignored otherwise).
+            rotation: The rotation joint's encoder position [rad], shape (n,); None or NaN:
+                none measured (no spin).
 
         Returns:
             Arrays identical to calling :meth:`update` per sample.
@@ -507,22 +524,31 @@ class FrictionModel:
                 'stamps, relative_velocity and contact_length must be 1-D arrays of one length, '
                 f'got shapes {stamp_array.shape}, {velocity_array.shape}, {length_array.shape}'
             )
+        rotation_array = (np.full(stamp_array.shape, np.nan) if rotation is None
+                          else np.ascontiguousarray(rotation, dtype=np.float64))
+        if rotation_array.shape != stamp_array.shape:
+            raise ConfigError(f'rotation must have the shape of stamps {stamp_array.shape}, got '
+                              f'{rotation_array.shape}')
         if self._displacement:
             if position is None:
                 raise ConfigError("bristle_drive='displacement' needs the encoder position")
             return self._process_displacement(stamp_array, velocity_array, length_array,
-                                              np.ascontiguousarray(position, dtype=np.float64))
+                                              np.ascontiguousarray(position, dtype=np.float64),
+                                              rotation_array)
         state = np.array(
-            [self._z, self._last_stamp, 1.0 if self._initialized else 0.0], dtype=np.float64
+            [self._z, self._last_stamp, 1.0 if self._initialized else 0.0, self._zt,
+             self._last_rotation, self._wt], dtype=np.float64
         )
-        params = np.array(self._args, dtype=np.float64)
+        params = np.array((*self._args, *self._spin_args), dtype=np.float64)
         n = stamp_array.shape[0]
-        out = np.empty((n, 3), dtype=np.float64)
+        out = np.empty((n, 5), dtype=np.float64)
         flags = np.empty(n, dtype=np.int8)
-        _COMPILED_KERNEL(stamp_array, velocity_array, length_array, state, params, out, flags)
+        _COMPILED_KERNEL(stamp_array, velocity_array, length_array, rotation_array, state,
+                         params, out, flags)
         self._z = float(state[0])
         self._last_stamp = float(state[1])
         self._initialized = bool(state[2] != 0.0)
+        self._zt, self._last_rotation, self._wt = (float(x) for x in state[3:6])
         valid = flags != REJECTED
         return FrictionRun(
             force=out[:, 0].copy(),
@@ -533,6 +559,8 @@ class FrictionModel:
             reset=flags == RESET,
             valid=valid,
             force_std=self._force_std(out[:, 0], valid),
+            friction_torque=self._config.needle_radius * out[:, 3],
+            spin_velocity=out[:, 4].copy(),
         )
 
     def _force_std(self, force: FloatArray, valid: BoolArray) -> FloatArray:
@@ -541,18 +569,22 @@ class FrictionModel:
                         np.nan)
 
     def _process_displacement(self, stamps: FloatArray, velocity: FloatArray,
-                              lengths: FloatArray, positions: FloatArray) -> FrictionRun:
+                              lengths: FloatArray, positions: FloatArray,
+                              rotations: FloatArray) -> FrictionRun:
         if positions.shape != stamps.shape:
             raise ConfigError(f'position must have the shape of stamps {stamps.shape}, got '
                               f'{positions.shape}')
         state = np.array([self._z, self._last_stamp, 1.0 if self._initialized else 0.0,
-                          self._last_position, self._x_t, self._u, self._w], dtype=np.float64)
-        params = np.array((*self._args, *self._tissue_args), dtype=np.float64)  # bool -> 0/1
+                          self._last_position, self._x_t, self._u, self._w, self._zt,
+                          self._last_rotation, self._wt], dtype=np.float64)
+        params = np.array((*self._args, *self._tissue_args, self._config.needle_radius),
+                          dtype=np.float64)  # bool -> 0/1
         n = stamps.shape[0]
-        out = np.empty((n, 4), dtype=np.float64)
+        out = np.empty((n, 6), dtype=np.float64)
         flags = np.empty(n, dtype=np.int8)
         if self._count is None:
-            _COMPILED_DISPLACEMENT(stamps, velocity, positions, lengths, state, params, out, flags)
+            _COMPILED_DISPLACEMENT(stamps, velocity, positions, lengths, rotations, state, params,
+                                   out, flags)
         else:  # the learnt count changes at a few samples: one kernel call per constant run
             counts = self._count.learn_batch(positions)
             cuts = np.concatenate(([0], np.flatnonzero(np.diff(counts)) + 1, [n]))
@@ -560,10 +592,12 @@ class FrictionModel:
                 if b > a:
                     params[DEADBAND_SLOT] = counts[a]
                     _COMPILED_DISPLACEMENT(stamps[a:b], velocity[a:b], positions[a:b],
-                                           lengths[a:b], state, params, out[a:b], flags[a:b])
+                                           lengths[a:b], rotations[a:b], state, params, out[a:b],
+                                           flags[a:b])
         self._z, self._last_stamp = float(state[0]), float(state[1])
         self._initialized = bool(state[2] != 0.0)
         self._last_position, self._x_t, self._u, self._w = (float(x) for x in state[3:7])
+        self._zt, self._last_rotation, self._wt = (float(x) for x in state[7:10])
         valid = flags != REJECTED
         return FrictionRun(
             force=out[:, 0].copy(),
@@ -574,6 +608,8 @@ class FrictionModel:
             reset=flags == RESET,
             valid=valid,
             force_std=self._force_std(out[:, 0], valid),
+            friction_torque=self._config.needle_radius * out[:, 4],
+            spin_velocity=out[:, 5].copy(),
         )
 
 
@@ -583,6 +619,7 @@ def run(
     contact_length: npt.ArrayLike,
     config: FrictionConfig | None = None,
     position: npt.ArrayLike | None = None,
+    rotation: npt.ArrayLike | None = None,
 ) -> FrictionRun:
     """Run a fresh friction model over a recording (batch version of :meth:`~.update`).
 
@@ -592,9 +629,11 @@ def run(
         contact_length: L [m], shape (n,) or scalar.
         config: Model parameters (defaults if omitted).
         position: Encoder insertion position [m] (``bristle_drive='displacement'``).
+        rotation: The rotation joint's encoder position [rad] (None: none measured).
 
     Returns:
         Arrays identical to calling :meth:`FrictionModel.update` per sample.
 
     """
-    return FrictionModel(config).process(stamps, relative_velocity, contact_length, position)
+    return FrictionModel(config).process(stamps, relative_velocity, contact_length, position,
+                                         rotation)

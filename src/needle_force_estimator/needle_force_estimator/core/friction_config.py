@@ -160,6 +160,12 @@ class FrictionConfig(ParameterConfig):
                                    'velocity (far less lag live); 0 = the velocity given.',
                                    low=0.0, high=1.0,
                                    reason="0 = the observer's velocity")
+    needle_radius: float = param(0.0, 'm', 'Outer radius r of the needle shaft (half its outer '
+                                 'diameter): with the rotation joint (needle_rotation) '
+                                 'spinning, the tangential slip omega r drives the vector '
+                                 'bristle (the axial friction falls, the friction torque is '
+                                 'predicted); 0 = no spin model (the 1-D model).', low=0.0,
+                                 high=0.01)
     tissue_engagement: str = param('contact', '', "'contact': k_t and c_t are the whole "
                                    "tissue_thickness's and scale with the contact length (only "
                                    "the tissue along the shaft is dragged); 'whole': constant "
@@ -342,6 +348,10 @@ class FrictionOutput(NamedTuple):
         normal_load: Normalised normal load F_n [-].
         contact_length: Contact length L [m] used.
         relative_velocity: Relative velocity v [m/s] used.
+        force_std: The force's 1-sigma [N].
+        friction_torque: Friction torque about the needle axis [N m] (the tangential friction
+            times the needle radius; 0 without spin).
+        spin_velocity: Tangential slip at the shaft surface, omega r [m/s] (0 without spin).
 
     """
 
@@ -351,13 +361,16 @@ class FrictionOutput(NamedTuple):
     contact_length: float
     relative_velocity: float
     force_std: float = 0.0
+    friction_torque: float = 0.0
+    spin_velocity: float = 0.0
 
 
 class FrictionRun(NamedTuple):
     """Batch friction output, one entry per input sample (NaN where ``valid`` is False).
 
     ``force_std``: the force's 1-sigma [N] (:meth:`FrictionConfig.force_std`; the tissue
-    bank's where it runs).
+    bank's where it runs); ``friction_torque`` [N m] and ``spin_velocity`` (omega r [m/s]):
+    :class:`FrictionOutput`'s.
     """
 
     force: FloatArray
@@ -368,3 +381,5 @@ class FrictionRun(NamedTuple):
     reset: BoolArray
     valid: BoolArray
     force_std: FloatArray
+    friction_torque: FloatArray
+    spin_velocity: FloatArray

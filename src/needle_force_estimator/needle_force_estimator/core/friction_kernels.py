@@ -223,6 +223,105 @@ def bristle_step(
     return z_new, z_dot
 
 
+def _norm(a: float, b: float) -> float:
+    # |(a, b)| as sqrt(a^2 + b^2): one rounding rule for Python and the compiled code (their
+    # hypot implementations differ in the last bit)
+    return math.sqrt(a * a + b * b)
+
+
+def bristle_step_vector(
+    z: float, zt: float, v: float, vt: float, dt: float, beta: float, sigma0: float, g: float,
+    z_max: float,
+) -> tuple[float, float, float, float]:
+    """One step of the vector bristle state of a spinning needle (math.md, the vector bristle).
+
+    The slip ``u = (v, vt)`` (axial, tangential) is held over dt: ``dz/dt = u - c z`` per
+    component with ``c = sigma0 |u| / g - beta v`` (the distributed models' transport acts along
+    the shaft, on both components), so each component takes the exact update of
+    :func:`bristle_step` with the same ``c``. ``|z| <= z_max``: a state beyond it is scaled back
+    onto the bound, where the rate is 0 if it points outward. Returns ``(z, zt, dz/dt, dzt/dt)``
+    at the end of the step.
+    """
+    c = sigma0 * _norm(v, vt) / g - beta * v
+    x = c * dt
+    if x < -MAX_GROWTH_EXPONENT:
+        x = -MAX_GROWTH_EXPONENT
+        dt = x / c
+    if x == 0.0:
+        z_new = z + v * dt
+        zt_new = zt + vt * dt
+    else:
+        shape = -math.expm1(-x) / x
+        decay = math.exp(-x)
+        z_new = z * decay + v * dt * shape
+        zt_new = zt * decay + vt * dt * shape
+    magnitude = _norm(z_new, zt_new)
+    if magnitude > z_max:
+        z_new *= z_max / magnitude
+        zt_new *= z_max / magnitude
+        magnitude = z_max
+    z_dot = v - c * z_new
+    zt_dot = vt - c * zt_new
+    if magnitude >= z_max and z_dot * z_new + zt_dot * zt_new > 0.0:
+        z_dot = 0.0  # held at the bound, not pushed through it
+        zt_dot = 0.0
+    return z_new, zt_new, z_dot, zt_dot
+
+
+def spin_slip(rotation: float, last_rotation: float, wt: float, dt: float, restart: bool,
+              radius: float, velocity_tau: float) -> tuple[float, float, float]:
+    """The shaft surface's tangential slip from the rotation encoder (a spinning needle).
+
+    ``ds = r (theta - theta_prev)`` over the step, and its rate through a first-order low-pass
+    of time constant ``velocity_tau`` (the raw step's rate for 0), as the encoder velocity of
+    the insertion joint. No radius (``r <= 0``), no rotation measured (NaN) or the first sample
+    after a restart: no slip, and the rate starts again at 0.
+
+    Returns:
+        ``(ds [m], tangential slip velocity [m/s], the rotation to difference next [rad])``.
+
+    """
+    if radius <= 0.0 or not math.isfinite(rotation):
+        return 0.0, 0.0, math.nan
+    if restart or not math.isfinite(last_rotation):
+        return 0.0, 0.0, rotation
+    ds = radius * (rotation - last_rotation)
+    if dt > 0.0:
+        if velocity_tau > 0.0:
+            decay = math.exp(-dt / velocity_tau)
+            wt = decay * wt + (1.0 - decay) * ds / dt
+        else:
+            wt = ds / dt
+    return ds, wt, rotation
+
+
+def _model_i_vector(v: float, vt: float, length: float, sigma0: float, mu_s: float, mu_c: float,
+                    alpha: float) -> tuple[float, float]:
+    # Model I's quasi-steady state of the vector bristle: z = u/|u| g(|u|)/sigma0 [shape], per
+    # component; returns (z, zt) (|u| > 0: vt != 0 here).
+    speed = _norm(v, vt)
+    g = stribeck(speed, mu_s, mu_c, alpha)
+    magnitude = g / sigma0 * _model_i_shape(sigma0 * length / g)
+    return v / speed * magnitude, vt / speed * magnitude
+
+
+def _static(model: int, v: float, vt: float, length: float, sigma0: float, sigma2: float,
+            mu_s: float, mu_c: float, alpha: float, coulomb: float, viscous: float
+            ) -> tuple[float, float, float, float]:
+    # The static models in contact (load 1): Karnopp and Model I, with the tangential slip vt
+    # their vector forms (the force along u/|u|); returns (z, force, zt, tangential force).
+    if model == MODEL_KARNOPP:
+        if vt == 0.0:
+            return 0.0, coulomb * sign_of(v) + viscous * v, 0.0, 0.0
+        speed = _norm(v, vt)
+        return 0.0, coulomb * v / speed + viscous * v, 0.0, coulomb * vt / speed + viscous * vt
+    if vt == 0.0:
+        z_mean, force = _model_i(v, length, sigma0, mu_s, mu_c, alpha)
+        return z_mean, force + sigma2 * v, 0.0, 0.0
+    z_mean, zt_mean = _model_i_vector(v, vt, length, sigma0, mu_s, mu_c, alpha)
+    return z_mean, sigma0 * z_mean + sigma2 * v, zt_mean, sigma0 * zt_mean + sigma2 * vt
+
+
 def _sample(
     z: float,
     last_stamp: float,
@@ -242,52 +341,80 @@ def _sample(
     intensity: float,
     coulomb: float,
     viscous: float,
-) -> tuple[int, float, float, float]:
-    # One friction sample: returns (status, z, force, normal_load); status 0 = rejected
-    # (z returned unchanged), 1 = updated, 2 = (re)started with dt = 0.
+    zt: float,
+    last_rotation: float,
+    wt: float,
+    rotation: float,
+    radius: float,
+    velocity_tau: float,
+) -> tuple[int, float, float, float, float, float, float, float]:
+    # One friction sample: returns (status, z, force, normal_load, zt, tangential force,
+    # last_rotation, wt); status 0 = rejected (the state returned unchanged), 1 = updated,
+    # 2 = (re)started with dt = 0. zt, last_rotation and wt are the spin's state: the
+    # tangential bristle state, the rotation [rad] differenced next and the tangential slip
+    # velocity (spin_slip). Without a tangential slip (and zt = 0) every model is exactly the
+    # 1-D one.
     if not (math.isfinite(stamp) and math.isfinite(v) and math.isfinite(length)):
-        return REJECTED, z, 0.0, 0.0
+        return REJECTED, z, 0.0, 0.0, zt, 0.0, last_rotation, wt
     status = UPDATED
     dt = stamp - last_stamp
-    if not initialized or dt < 0.0:
+    restart = not initialized or dt < 0.0
+    if restart:
         status = RESET
         dt = 0.0
         z = 0.0
+        zt = 0.0
+    _, wt, last_rotation = spin_slip(rotation, last_rotation, wt, dt, restart, radius,
+                                     velocity_tau)
+    vt = wt
     if length <= MIN_CONTACT_LENGTH:
-        return status, 0.0, 0.0, 0.0
-    if model == MODEL_KARNOPP:
-        return status, 0.0, coulomb * sign_of(v) + viscous * v, 1.0
-    if model == MODEL_I:
-        z_mean, force = _model_i(v, length, sigma0, mu_s, mu_c, alpha)
-        return status, z_mean, force + sigma2 * v, 1.0
+        return status, 0.0, 0.0, 0.0, 0.0, 0.0, last_rotation, wt
+    if model == MODEL_KARNOPP or model == MODEL_I:
+        z, force, zt, force_t = _static(model, v, vt, length, sigma0, sigma2, mu_s, mu_c, alpha,
+                                        coulomb, viscous)
+        return status, z, force, 1.0, zt, force_t, last_rotation, wt
     beta, load = _distribution(model, length, lam, ramp_width, intensity)
-    g = stribeck(v, mu_s, mu_c, alpha)
-    z, z_dot = bristle_step(z, v, dt, beta, sigma0, g, mu_s / sigma0)
-    # 002 eq. 11/19: F = F_n (sigma0 z + sigma1 dz/dt + sigma2 v).
-    return status, z, load * (sigma0 * z + sigma1 * z_dot + sigma2 * v), load
+    if vt == 0.0 and zt == 0.0:
+        g = stribeck(v, mu_s, mu_c, alpha)
+        z, z_dot = bristle_step(z, v, dt, beta, sigma0, g, mu_s / sigma0)
+        # 002 eq. 11/19: F = F_n (sigma0 z + sigma1 dz/dt + sigma2 v).
+        return (status, z, load * (sigma0 * z + sigma1 * z_dot + sigma2 * v), load, 0.0, 0.0,
+                last_rotation, wt)
+    g = stribeck(_norm(v, vt), mu_s, mu_c, alpha)
+    z, zt, z_dot, zt_dot = bristle_step_vector(z, zt, v, vt, dt, beta, sigma0, g,
+                                               mu_s / sigma0)
+    return (status, z, load * (sigma0 * z + sigma1 * z_dot + sigma2 * v), load, zt,
+            load * (sigma0 * zt + sigma1 * zt_dot + sigma2 * vt), last_rotation, wt)
 
 
 def _kernel(
     stamps: FloatArray,
     velocities: FloatArray,
     lengths: FloatArray,
+    rotations: FloatArray,
     state: FloatArray,
     params: FloatArray,
     out: FloatArray,
     flags: npt.NDArray[np.int8],
 ) -> None:
-    # Batch loop over sample. state = [z, last_stamp, initialized] (in place); params =
-    # [model, sigma0, sigma1, sigma2, mu_s, mu_c, alpha, lambda, w, f, C, B];
-    # out = (n, 3) force, bristle_state, normal_load; flags = status.
+    # Batch loop over sample. rotations: the rotation joint [rad] (NaN: none); state = [z,
+    # last_stamp, initialized, zt, last_rotation, wt] (in place); params = [model, sigma0,
+    # sigma1, sigma2, mu_s, mu_c, alpha, lambda, w, f, C, B, radius, velocity_tau];
+    # out = (n, 5) force, bristle_state, normal_load, tangential force, tangential slip
+    # velocity; flags = status.
     z = state[0]
     last_stamp = state[1]
     initialized = state[2] != 0.0
+    zt = state[3]
+    last_rotation = state[4]
+    wt = state[5]
     model = int(params[0])
     for i in range(stamps.shape[0]):
-        status, z, force, load = _sample(
+        status, z, force, load, zt, force_t, last_rotation, wt = _sample(
             z, last_stamp, initialized, stamps[i], velocities[i], lengths[i], model,
             params[1], params[2], params[3], params[4], params[5], params[6], params[7],
-            params[8], params[9], params[10], params[11],
+            params[8], params[9], params[10], params[11], zt, last_rotation, wt, rotations[i],
+            params[12], params[13],
         )
         flags[i] = status
         if status == REJECTED:
@@ -298,9 +425,14 @@ def _kernel(
         out[i, 0] = force
         out[i, 1] = z
         out[i, 2] = load
+        out[i, 3] = force_t
+        out[i, 4] = wt
     state[0] = z
     state[1] = last_stamp
     state[2] = 1.0 if initialized else 0.0
+    state[3] = zt
+    state[4] = last_rotation
+    state[5] = wt
 
 
 # --------------------------------------------------------------------------- displacement drive
@@ -318,35 +450,56 @@ TISSUE_TOLERANCE = 1e-12
 def _displacement_force(
     z: float, dr: float, vr: float, dt: float, rate_by_step: bool, beta: float, load: float,
     sigma0: float, sigma1: float, sigma2: float, mu_s: float, mu_c: float, alpha: float,
-) -> tuple[float, float]:
+    zt: float, ds: float, vt: float,
+) -> tuple[float, float, float, float]:
     # Bristle state over a relative displacement dr (math.md, displacement form): the exact
     # update of dz/dx = 1 - (sigma0 sgn(dx)/g - beta) z with g held, i.e. the velocity update
     # with v dt = dr; then F = F_n (sigma0 z + sigma1 dz/dt + sigma2 v) with dz/dt the state's
     # own change over the step (rate_by_step, dt > 0: no velocity lag) or from the velocity vr
-    # at the new state. Returns (z, force).
-    g = stribeck(vr, mu_s, mu_c, alpha)
+    # at the new state. A spinning needle: the slip displacement is the vector (dr, ds), ds the
+    # tangential one over the step, vt the tangential slip velocity, zt the tangential bristle
+    # state (the vector bristle's step over the displacement, g of the slip speed |(vr, vt)|);
+    # with ds = vt = zt = 0 exactly the 1-D update. Returns (z, force, zt, tangential force).
     z_max = mu_s / sigma0
-    z_new, _ = bristle_step(z, dr, 1.0, beta, sigma0, g, z_max)
+    if ds == 0.0 and vt == 0.0 and zt == 0.0:
+        g = stribeck(vr, mu_s, mu_c, alpha)
+        z_new, _ = bristle_step(z, dr, 1.0, beta, sigma0, g, z_max)
+        if rate_by_step and dt > 0.0:
+            z_dot = (z_new - z) / dt
+        else:
+            z_dot = vr - (sigma0 * abs(vr) / g - beta * vr) * z_new
+            if (z_new >= z_max and z_dot > 0.0) or (z_new <= -z_max and z_dot < 0.0):
+                z_dot = 0.0  # held at the bound, not pushed through it
+        return z_new, load * (sigma0 * z_new + sigma1 * z_dot + sigma2 * vr), 0.0, 0.0
+    g = stribeck(_norm(vr, vt), mu_s, mu_c, alpha)
+    z_new, zt_new, _, _ = bristle_step_vector(z, zt, dr, ds, 1.0, beta, sigma0, g, z_max)
     if rate_by_step and dt > 0.0:
         z_dot = (z_new - z) / dt
+        zt_dot = (zt_new - zt) / dt
     else:
-        z_dot = vr - (sigma0 * abs(vr) / g - beta * vr) * z_new
-        if (z_new >= z_max and z_dot > 0.0) or (z_new <= -z_max and z_dot < 0.0):
+        c = sigma0 * _norm(vr, vt) / g - beta * vr
+        z_dot = vr - c * z_new
+        zt_dot = vt - c * zt_new
+        if _norm(z_new, zt_new) >= z_max and z_dot * z_new + zt_dot * zt_new > 0.0:
             z_dot = 0.0  # held at the bound, not pushed through it
-    return z_new, load * (sigma0 * z_new + sigma1 * z_dot + sigma2 * vr)
+            zt_dot = 0.0
+    return (z_new, load * (sigma0 * z_new + sigma1 * z_dot + sigma2 * vr), zt_new,
+            load * (sigma0 * zt_new + sigma1 * zt_dot + sigma2 * vt))
 
 
 def _tissue_residual(
     u: float, z: float, dx: float, v: float, dt: float, rate_by_step: bool, x_t: float,
     k_t: float, c_t: float, beta: float, load: float, sigma0: float, sigma1: float,
-    sigma2: float, mu_s: float, mu_c: float, alpha: float,
-) -> tuple[float, float, float]:
+    sigma2: float, mu_s: float, mu_c: float, alpha: float, zt: float, ds: float, vt: float,
+) -> tuple[float, float, float, float, float]:
     # Massless Kelvin-Voigt tissue moving at u over the step: k_t (x_t + u dt) + c_t u = F_f,
-    # F_f driven by the relative displacement dx - u dt and velocity v - u.
-    # Returns (residual [N], z, force).
-    z_new, force = _displacement_force(z, dx - u * dt, v - u, dt, rate_by_step, beta, load,
-                                       sigma0, sigma1, sigma2, mu_s, mu_c, alpha)
-    return k_t * (x_t + u * dt) + c_t * u - force, z_new, force
+    # F_f the axial friction of the relative displacement dx - u dt and velocity v - u (the
+    # tissue moves along the needle axis only: the tangential slip is the needle's).
+    # Returns (residual [N], z, force, zt, tangential force).
+    z_new, force, zt_new, force_t = _displacement_force(
+        z, dx - u * dt, v - u, dt, rate_by_step, beta, load, sigma0, sigma1, sigma2, mu_s,
+        mu_c, alpha, zt, ds, vt)
+    return k_t * (x_t + u * dt) + c_t * u - force, z_new, force, zt_new, force_t
 
 
 def _sample_displacement(
@@ -379,18 +532,27 @@ def _sample_displacement(
     rate_by_step: bool,
     engaged_length: float,
     velocity_tau: float,
-) -> tuple[int, float, float, float, float, float, float, float]:
+    zt: float,
+    last_rotation: float,
+    wt: float,
+    rotation: float,
+    radius: float,
+) -> tuple[int, float, float, float, float, float, float, float, float, float, float, float]:
     # One sample of the displacement-driven model: returns (status, z, force, normal_load, x_t,
-    # u, y, w); v is the needle velocity, position the encoder's needle position, y the position
-    # through a play (backlash) operator of width deadband: a dither within one encoder count
-    # is no motion (else each back-step ratchets the bristle state down while the needle holds).
+    # u, y, w, zt, tangential force, last_rotation, wt); v is the needle velocity, position the
+    # encoder's needle position, y the position through a play (backlash) operator of width
+    # deadband: a dither within one encoder count is no motion (else each back-step ratchets the
+    # bristle state down while the needle holds).
     # With velocity_tau > 0 the velocity terms take w, the step's displacement dy/dt through a
     # first-order low-pass of time constant velocity_tau (exact for dy/dt held over the step),
     # instead of v: the encoder's own velocity, with far less lag than an observer's; it starts
     # at v. Models I and Karnopp are static: as _sample (no bristle state, no tissue).
+    # A spinning needle: rotation is the rotation encoder [rad] (NaN: none), radius the needle's
+    # [m] (0: no spin model); the tangential slip's displacement and velocity (spin_slip, the
+    # same low-pass) drive the vector bristle, zt its tangential state.
     if not (math.isfinite(stamp) and math.isfinite(v) and math.isfinite(length)
             and math.isfinite(position)):
-        return REJECTED, z, 0.0, 0.0, x_t, u, last_position, w
+        return REJECTED, z, 0.0, 0.0, x_t, u, last_position, w, zt, 0.0, last_rotation, wt
     status = UPDATED
     dt = stamp - last_stamp
     half = 0.5 * deadband
@@ -400,7 +562,8 @@ def _sample_displacement(
     elif position < y - half:
         y = position + half
     dx = y - last_position
-    if not initialized or dt < 0.0:
+    restart = not initialized or dt < 0.0
+    if restart:
         status = RESET
         dt = 0.0
         dx = 0.0
@@ -409,21 +572,26 @@ def _sample_displacement(
         x_t = 0.0
         u = 0.0
         w = v
+        zt = 0.0
     if velocity_tau > 0.0:
         if dt > 0.0:
             decay = math.exp(-dt / velocity_tau)
             w = decay * w + (1.0 - decay) * dx / dt
         v = w
+    ds, wt, last_rotation = spin_slip(rotation, last_rotation, wt, dt, restart, radius,
+                                      velocity_tau)
+    vt = wt
     if model == MODEL_KARNOPP or model == MODEL_I:
-        status_s, z_s, force_s, load_s = _sample(
-            0.0, 0.0, True, 0.0, v, length, model, sigma0, sigma1, sigma2, mu_s, mu_c, alpha,
-            lam, ramp_width, intensity, coulomb, viscous)
-        return status, z_s, force_s, load_s, 0.0, 0.0, y, w
+        if length <= MIN_CONTACT_LENGTH:
+            return status, 0.0, 0.0, 0.0, 0.0, 0.0, y, w, 0.0, 0.0, last_rotation, wt
+        z_s, force_s, zt_s, force_ts = _static(model, v, vt, length, sigma0, sigma2, mu_s,
+                                               mu_c, alpha, coulomb, viscous)
+        return status, z_s, force_s, 1.0, 0.0, 0.0, y, w, zt_s, force_ts, last_rotation, wt
     if length <= MIN_CONTACT_LENGTH:
         # no contact: the bristles let go, the tissue relaxes freely (c_t u + k_t x = 0)
         if c_t > 0.0:
             x_t = x_t * math.exp(-k_t * dt / c_t)
-        return status, 0.0, 0.0, 0.0, x_t, 0.0, y, w
+        return status, 0.0, 0.0, 0.0, x_t, 0.0, y, w, 0.0, 0.0, last_rotation, wt
     loaded = length
     if c_t > 0.0 and engaged_length > 0.0 and length < engaged_length:
         # the tip inside the tissue: its surface moved with the tissue (x_t), so the shaft in
@@ -440,27 +608,32 @@ def _sample_displacement(
         k_t = k_t * length / engaged_length
         c_t = c_t * length / engaged_length
     if c_t <= 0.0:  # rigid tissue: the relative motion is the needle's
-        z_new, force = _displacement_force(z, dx, v, dt, rate_by_step, beta, load, sigma0,
-                                           sigma1, sigma2, mu_s, mu_c, alpha)
-        return status, z_new, force, load, 0.0, 0.0, y, w
+        z_new, force, zt_new, force_t = _displacement_force(
+            z, dx, v, dt, rate_by_step, beta, load, sigma0, sigma1, sigma2, mu_s, mu_c, alpha,
+            zt, ds, vt)
+        return status, z_new, force, load, 0.0, 0.0, y, w, zt_new, force_t, last_rotation, wt
     # Newton (secant derivative) on the tissue velocity from the previous one; the residual
     # grows with u (the friction falls as the tissue follows the needle), its slope >= c_t.
-    r, z_new, force = _tissue_residual(u, z, dx, v, dt, rate_by_step, x_t, k_t, c_t, beta,
-                                       load, sigma0, sigma1, sigma2, mu_s, mu_c, alpha)
+    r, z_new, force, zt_new, force_t = _tissue_residual(
+        u, z, dx, v, dt, rate_by_step, x_t, k_t, c_t, beta, load, sigma0, sigma1, sigma2, mu_s,
+        mu_c, alpha, zt, ds, vt)
     for _ in range(TISSUE_ITERATIONS):
         h = 1e-7 + 1e-6 * abs(u)
-        r_h, _, _ = _tissue_residual(u + h, z, dx, v, dt, rate_by_step, x_t, k_t, c_t, beta,
-                                     load, sigma0, sigma1, sigma2, mu_s, mu_c, alpha)
+        r_h, _, _, _, _ = _tissue_residual(
+            u + h, z, dx, v, dt, rate_by_step, x_t, k_t, c_t, beta, load, sigma0, sigma1,
+            sigma2, mu_s, mu_c, alpha, zt, ds, vt)
         slope = (r_h - r) / h
         if slope < c_t + 1e-12:  # a safeguard: the residual's slope is >= c_t
             slope = c_t + 1e-12
         step = r / slope
         u = u - step
-        r, z_new, force = _tissue_residual(u, z, dx, v, dt, rate_by_step, x_t, k_t, c_t, beta,
-                                           load, sigma0, sigma1, sigma2, mu_s, mu_c, alpha)
+        r, z_new, force, zt_new, force_t = _tissue_residual(
+            u, z, dx, v, dt, rate_by_step, x_t, k_t, c_t, beta, load, sigma0, sigma1, sigma2,
+            mu_s, mu_c, alpha, zt, ds, vt)
         if abs(step) <= TISSUE_TOLERANCE:
             break
-    return status, z_new, force, load, x_t + u * dt, u, y, w
+    return (status, z_new, force, load, x_t + u * dt, u, y, w, zt_new, force_t, last_rotation,
+            wt)
 
 
 def _kernel_displacement(
@@ -468,15 +641,18 @@ def _kernel_displacement(
     velocities: FloatArray,
     positions: FloatArray,
     lengths: FloatArray,
+    rotations: FloatArray,
     state: FloatArray,
     params: FloatArray,
     out: FloatArray,
     flags: npt.NDArray[np.int8],
 ) -> None:
-    # Batch loop over _sample_displacement. state = [z, last_stamp, initialized, last_position,
-    # x_t, u, w] (in place); params = [model, sigma0, sigma1, sigma2, mu_s, mu_c, alpha, lambda,
-    # ramp width, f, C, B, k_t, c_t, deadband, rate_by_step, engaged_length, velocity_tau];
-    # out = (n, 4) force, bristle_state, normal_load, relative velocity (the velocity used - u).
+    # Batch loop over _sample_displacement. rotations: the rotation joint [rad] (NaN: none);
+    # state = [z, last_stamp, initialized, last_position, x_t, u, w, zt, last_rotation, wt] (in
+    # place); params = [model, sigma0, sigma1, sigma2, mu_s, mu_c, alpha, lambda, ramp width,
+    # f, C, B, k_t, c_t, deadband, rate_by_step, engaged_length, velocity_tau, radius];
+    # out = (n, 6) force, bristle_state, normal_load, relative velocity (the velocity used - u),
+    # tangential force, tangential slip velocity.
     z = state[0]
     last_stamp = state[1]
     initialized = state[2] != 0.0
@@ -484,15 +660,20 @@ def _kernel_displacement(
     x_t = state[4]
     u = state[5]
     w = state[6]
+    zt = state[7]
+    last_rotation = state[8]
+    wt = state[9]
     model = int(params[0])
     encoder = params[17] > 0.0
     for i in range(stamps.shape[0]):
-        status, z, force, load, x_t, u, y, w = _sample_displacement(
-            z, last_stamp, initialized, last_position, x_t, u, w, stamps[i], velocities[i],
-            positions[i], lengths[i], model, params[1], params[2], params[3], params[4],
-            params[5], params[6], params[7], params[8], params[9], params[10], params[11],
-            params[12], params[13], params[14], params[15] != 0.0, params[16], params[17],
-        )
+        status, z, force, load, x_t, u, y, w, zt, force_t, last_rotation, wt = \
+            _sample_displacement(
+                z, last_stamp, initialized, last_position, x_t, u, w, stamps[i], velocities[i],
+                positions[i], lengths[i], model, params[1], params[2], params[3], params[4],
+                params[5], params[6], params[7], params[8], params[9], params[10], params[11],
+                params[12], params[13], params[14], params[15] != 0.0, params[16], params[17],
+                zt, last_rotation, wt, rotations[i], params[18],
+            )
         flags[i] = status
         if status == REJECTED:
             out[i, :] = math.nan
@@ -504,6 +685,8 @@ def _kernel_displacement(
         out[i, 1] = z
         out[i, 2] = load
         out[i, 3] = (w if encoder else velocities[i]) - u
+        out[i, 4] = force_t
+        out[i, 5] = wt
     state[0] = z
     state[1] = last_stamp
     state[2] = 1.0 if initialized else 0.0
@@ -511,12 +694,16 @@ def _kernel_displacement(
     state[4] = x_t
     state[5] = u
     state[6] = w
+    state[7] = zt
+    state[8] = last_rotation
+    state[9] = wt
 
 
 #: The compiled family (numba dispatchers; the Python functions without numba).
 _COMPILED = compile_family(globals(), (
     'stribeck', 'sign_of', '_model_i_shape', 'beta_iii_a', 'beta_iii_b', 'normal_load_iii_a',
-    'normal_load_iii_b', '_model_i', '_distribution', 'bristle_step', '_sample', '_kernel',
+    'normal_load_iii_b', '_model_i', '_distribution', 'bristle_step', '_norm',
+    'bristle_step_vector', 'spin_slip', '_model_i_vector', '_static', '_sample', '_kernel',
     '_displacement_force', '_tissue_residual', '_sample_displacement', '_kernel_displacement'))
 #: The batch kernel, compiled: ``KERNEL(stamps, velocities, lengths, state, params, out, flags)``.
 KERNEL = _COMPILED['_kernel']
@@ -539,19 +726,21 @@ def load_sample_displacement() -> None:
     """
     SAMPLE_DISPLACEMENT(0.0, 0.0, True, 0.0, 0.0, 0.0, 0.0, 1e-3, 1e-3, 1e-6, 0.05,
                         MODEL_III_B, 1203.0, 374.0, 14.0, 0.788, 0.033, 88.0, 5.0, 0.0025, 14.0,
-                        0.033, 14.0, 300.0, 1000.0, 2.5e-7, False, 0.076, 0.002)
+                        0.033, 14.0, 300.0, 1000.0, 2.5e-7, False, 0.076, 0.002, 0.0, 0.0, 0.0,
+                        1e-3, 6.35e-4)
 
 
 def warm_up() -> None:
     """Compile (or load from the cache) the batch kernels with a two-sample run."""
-    out = np.empty((2, 3))
+    out = np.empty((2, 5))
     KERNEL(np.array([0.0, 1e-3]), np.array([1e-3, 1e-3]), np.array([0.05, 0.05]),
-           np.zeros(3), np.array([MODEL_III_B, 1203.0, 374.0, 14.0, 0.788, 0.033, 88.0, 5.0,
-                                  0.0025, 14.0, 0.033, 14.0]), out, np.empty(2, np.int8))
+           np.array([0.0, 1e-3]), np.zeros(6),
+           np.array([MODEL_III_B, 1203.0, 374.0, 14.0, 0.788, 0.033, 88.0, 5.0, 0.0025, 14.0,
+                     0.033, 14.0, 6.35e-4, 0.0]), out, np.empty(2, np.int8))
     KERNEL_DISPLACEMENT(np.array([0.0, 1e-3]), np.array([1e-3, 1e-3]), np.array([0.0, 1e-6]),
-                        np.array([0.05, 0.05]), np.zeros(7),
+                        np.array([0.05, 0.05]), np.array([0.0, 1e-3]), np.zeros(10),
                         np.array([MODEL_III_B, 1203.0, 374.0, 14.0, 0.788, 0.033, 88.0, 5.0,
                                   0.0025, 14.0, 0.033, 14.0, 300.0, 1000.0, 2.5e-7, 1.0,
-                                  0.076, 0.002]),
-                        np.empty((2, 4)), np.empty(2, np.int8))
+                                  0.076, 0.002, 6.35e-4]),
+                        np.empty((2, 6)), np.empty(2, np.int8))
     load_sample_displacement()
