@@ -69,6 +69,9 @@ PHASES = [p.name.lower() for p in Phase]
 TRACKED = {'contact_mode': 'tracked', 'entry_position': 0.0, 'tissue_thickness': 0.076}
 #: a fresh insertion: no shaft inside until the surface is punctured, the entry detected
 DETECTED = {**TRACKED, 'contact_mode': 'detected'}
+#: the 18 G needle's outer radius [m] (002's needle A, the spin bags' needle): the spin-aware
+#: friction (needle_radius; 0 = the spin-blind model)
+SPIN = {'needle_radius': 0.635e-3}
 #: bag -> (paper parameter file, overrides for that bag's set-up: both configurations)
 BAG_CONFIGS: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
     'identification_case1': ('paper_case1.yaml', {}),
@@ -96,7 +99,14 @@ BAG_CONFIGS: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
     'insert_porcine_firm': ('paper_porcine_tissue.yaml', {}),
     'calibration_porcine_tissue': ('paper_porcine_tissue.yaml', {'friction': {
         **TRACKED, 'tissue_thickness': 0.12}}),
+    # 000's linear, rotational (2 rev/s) and oscillatory rotation into rigid porcine tissue,
+    # the 18 G needle's radius given (the spin-aware friction), scored with the physical values
+    'insert_porcine_rigid': ('paper_porcine_tissue.yaml', {'friction': SPIN}),
+    'insert_porcine_spin': ('paper_porcine_tissue.yaml', {'friction': SPIN}),
+    'insert_porcine_spin_oscillating': ('paper_porcine_tissue.yaml', {'friction': SPIN}),
 }
+#: The spin bags (``--spin``: spin-aware against spin-blind against the floor, per phase).
+SPIN_BAGS = ('insert_porcine_rigid', 'insert_porcine_spin', 'insert_porcine_spin_oscillating')
 #: The papers' velocity offline too (the published estimator is causal).
 PAPER = {'observer': {'offline_velocity': 'causal'}}
 EVENT_WINDOW = 0.5       # s after a reversal or stop
@@ -108,16 +118,24 @@ def read_bag(path: Path) -> dict[str, np.ndarray]:
     with bagio.BagReader(path) as reader:
         t_joint, q_joint = bagio.read_joint_states(reader, '/needle/joint_states',
                                                    'needle_insertion')
-        t_wrench, force, _ = bagio.read_wrench(reader, '/needle/wrench')
+        try:
+            t_rotation, rotation = bagio.read_joint_states(reader, '/needle/joint_states',
+                                                           'needle_rotation')
+        except bagio.BagError:  # no rotation joint: no spin
+            t_rotation, rotation = np.zeros(0), np.zeros(0)
+        t_wrench, force, torque = bagio.read_wrench(reader, '/needle/wrench')
         decode = reader.decoder('needle_msgs/msg/InsertionTruth')
         fields = ('needle_velocity', 'relative_velocity', 'friction_force', 'cutting_force',
                   'puncture_force', 'phase', 'contact_length', 'tip_depth')
+        fields += ('friction_torque', 'needle_spin_rate')  # 0 in the bags made before them
         rows = [(msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec,
-                 *(float(getattr(msg, f)) for f in fields))
+                 *(float(getattr(msg, f, 0.0)) for f in fields))
                 for msg in (decode(m.data) for m in reader.messages(['/needle/sim/truth']))]
     truth = np.array(rows)
+    same = t_rotation.size == t_joint.size and np.array_equal(t_rotation, t_joint)
     out = {'t_joint': t_joint, 'q_joint': q_joint, 't_wrench': t_wrench, 'force_z': force[:, 2],
-           't_truth': truth[:, 0]}
+           't_truth': truth[:, 0], 'torque_z': torque[:, 2],
+           'r_joint': rotation if same else np.full(t_joint.size, np.nan)}
     out.update({f: truth[:, i + 1] for i, f in enumerate(fields)})
     return out
 
@@ -189,14 +207,20 @@ def floor(bag: dict[str, np.ndarray], configs: offline.Configs, est: offline.Est
     # truth relative velocity and its integral (the relative displacement); no tissue state:
     # the truth relative motion already holds the tissue's
     relative_position = cumulative_trapezoid(v_rel, t, initial=0.0)
+    # a spinning needle: the truth spin rate's integral (the tangential slip is omega r)
+    spin_angle = cumulative_trapezoid(bag['needle_spin_rate'], t, initial=0.0)
     cfg = dataclasses.replace(cfg, tissue_stiffness=0.0, tissue_damping=0.0,
                               displacement_deadband=0.0)
-    fr = friction.run(t, v_rel, contact, cfg, position=relative_position)
+    fr = friction.run(t, v_rel, contact, cfg, position=relative_position, rotation=spin_angle)
     cut = est.cutting
     tip_truth = bag['cutting_force'] + bag['puncture_force']
     tip = cut.interaction_force - fr.force
-    return {'friction': rms(fr.force - bag['friction_force']),
-            'tip all': rms(np.where(cut.valid, tip - tip_truth, np.nan))}
+    tip_error = np.where(cut.valid, tip - tip_truth, np.nan)
+    out = {'friction': rms(fr.force - bag['friction_force']), 'tip all': rms(tip_error)}
+    for code, name in enumerate(PHASES):
+        mask = bag['phase'] == code
+        out[f'tip {name}'] = rms(tip_error[mask]) if mask.any() else float('nan')
+    return out
 
 
 #: The suite's configuration of each bag: a preset fitted by identify under the suite's model
@@ -214,7 +238,8 @@ NEW_FILES = {'identification_case1': 'gellan_a_needle_a.yaml',
              'insert_25mm_s': 'porcine_liver.yaml', 'insert_12mm_s_500hz': 'porcine_liver.yaml',
              'insert_porcine_tissue': 'porcine_tissue.yaml',
              'insert_porcine_firm': str(ROOT / 'bags' / 'physical_porcine_tissue.yaml'),
-             'calibration_porcine_tissue': 'porcine_tissue.yaml'}
+             'calibration_porcine_tissue': 'porcine_tissue.yaml',
+             **{name: str(ROOT / 'bags' / 'physical_porcine_tissue.yaml') for name in SPIN_BAGS}}
 
 
 def recorded_estimates(path: Path, n_wrench: int) -> offline.Estimates | None:
@@ -324,7 +349,7 @@ class LiveProbe:
 PHYSICAL = {'friction': ('model', 'sigma0', 'sigma1', 'sigma2', 'mu_s', 'mu_c', 'alpha',
                          'shape_exponent', 'ramp_width', 'reference_length', 'karnopp_coulomb',
                          'karnopp_viscous', 'contact_mode', 'contact_length', 'entry_position',
-                         'tissue_thickness'),
+                         'tissue_thickness', 'needle_radius'),
             'cutting': ('mass',)}
 
 
@@ -359,7 +384,7 @@ def configure(name: str, label: str) -> offline.Configs:
 def run_config(bag: dict[str, np.ndarray], configs: offline.Configs
                ) -> tuple[dict[str, float], dict[str, float]]:
     est = offline.estimate(configs, bag['t_joint'], bag['q_joint'], bag['t_wrench'],
-                           bag['force_z'])
+                           bag['force_z'], rotation=bag['r_joint'])
     return score(bag, est), floor(bag, configs, est)
 
 
@@ -456,8 +481,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--live', action='store_true',
                         help='run needle_pipeline fed by bag_player (real time, ROS time) for '
                         'the paper and the new configuration instead of the offline runs')
+    parser.add_argument('--spin', action='store_true',
+                        help='the spin bags: spin-aware against spin-blind friction and the '
+                        'floor, per phase, offline and causal')
     args = parser.parse_args(argv)
     chosen = [*args.bags, *args.subset]
+    if args.spin:
+        return spin_main(chosen or [n for n in SPIN_BAGS if (ROOT / 'bags' / n).is_dir()])
     unknown = [n for n in chosen if n not in BAG_CONFIGS]
     if unknown:
         print(f'accuracy: unknown bag {", ".join(unknown)} (known: {", ".join(BAG_CONFIGS)})',
@@ -501,6 +531,46 @@ def main(argv: list[str] | None = None) -> int:
     print(ratio_header(['', ' live']))
     print('\n'.join(ratios))
     print_acceptance(checks, offline=True)
+    return 0
+
+
+def spin_main(names: list[str]) -> int:
+    """The spinning needle: the spin-aware friction against the spin-blind one, per phase.
+
+    Each spin bag with the physical values (``bags/physical_porcine_tissue.yaml``, the defaults:
+    the tissue bank), offline (zero-lag velocity) and causal (the live pipeline's velocity),
+    once with ``needle_radius`` (spin-aware) and once with 0 (spin-blind, today's model); the
+    floor is the spin-aware model driven by the truth relative velocity and spin.
+    """
+    phases = ['tip cutting', 'tip sliding', 'tip retracting', 'tip stopped', 'tip all']
+    print('spinning needle: errors in mN (RMSE); friction = axial friction; tip per truth phase '
+          '(cutting = the tip cutting fresh tissue); torque = friction torque RMSE [uN m] '
+          'against the truth, and torque.z measured against the truth (its noise)')
+    print(f'{"bag":<32}{"velocity":<10}{"model":<8}{"friction":>10}'
+          + ''.join(f'{p.replace("tip ", ""):>12}' for p in phases) + f'{"torque":>9}')
+    for name in names:
+        bag = read_bag(ROOT / 'bags' / name)
+        rows = []
+        for velocity in ('offline', 'causal'):
+            base = configure(name, 'values' if velocity == 'offline' else 'vcausal')
+            for label, radius in (('aware', base.friction.needle_radius), ('blind', 0.0)):
+                configs = base._replace(friction=dataclasses.replace(base.friction,
+                                                                     needle_radius=radius))
+                est = offline.estimate(configs, bag['t_joint'], bag['q_joint'], bag['t_wrench'],
+                                       bag['force_z'], rotation=bag['r_joint'])
+                result = score(bag, est)
+                torque = np.interp(bag['t_truth'], bag['t_joint'][est.joint_valid][
+                    est.friction_valid], est.friction.friction_torque[est.friction_valid])
+                result['torque'] = 1e3 * rms(torque - bag['friction_torque'])
+                rows.append((velocity, label, result))
+                if label == 'aware':
+                    fl = floor(bag, configs, est)
+                    fl['torque'] = 1e3 * rms(bag['torque_z'] - bag['friction_torque'])
+                    rows.append((velocity, 'floor', fl))
+        for velocity, label, result in rows:
+            print(f'{name:<32}{velocity:<10}{label:<8}{result["friction"]:>10.1f}'
+                  + ''.join(f'{result[p]:>12.1f}' for p in phases)
+                  + f'{result["torque"]:>9.1f}', flush=True)
     return 0
 
 

@@ -26,3 +26,12 @@ float64 relative_velocity
 # 1-sigma of force [N]: the tissue hypotheses' spread about their weighted mean plus the
 # model-error floor (model_error_floor); 0 out of contact.
 float64 force_std
+
+# Friction torque about the needle axis [N m] that the model predicts for a spinning needle:
+# the tangential friction times the needle radius (needle_radius), with the sign of the spin
+# it resists; 0 without spin (what torque.z of the wrench measures, the tip carrying none).
+float64 friction_torque
+
+# Tangential slip at the shaft surface, omega * r [m/s] (the rotation joint's encoder velocity
+# times needle_radius); 0 without spin.
+float64 spin_velocity

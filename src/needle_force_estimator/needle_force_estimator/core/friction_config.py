@@ -25,6 +25,7 @@ __all__ = [
     'MIN_ENCODER_STEP',
     'MODELS',
     'PAPER_OPTIONS',
+    'ROTATION_JOINT',
     'TISSUE_ENGAGEMENTS',
     'TISSUE_SEARCHES',
     'VELOCITY_SOURCES',
@@ -59,6 +60,8 @@ PAPER_OPTIONS: dict[str, object] = {'bristle_drive': 'velocity', 'velocity_sourc
 MIN_ENCODER_STEP = 1e-12
 #: Index of the deadband in the displacement kernel's parameter vector (friction_kernels).
 DEADBAND_SLOT = 14
+#: The joint whose encoder gives a spinning needle's rotation (ros-contract.md, joint states).
+ROTATION_JOINT = 'needle_rotation'
 
 
 def plateau_intensity(model: str, reference_length: float, ramp_width: float) -> float:

@@ -75,16 +75,21 @@ class FrictionStage:
         if entry is not None and config.contact_mode == 'detected':
             self.contact.set_entry(entry)
 
-    def update(self, stamp: float, velocity: ObserverOutput) -> FrictionOutput | None:
-        """Friction at a velocity sample, or None if the model refused it (non-finite input)."""
+    def update(self, stamp: float, velocity: ObserverOutput,
+               rotation: float = math.nan) -> FrictionOutput | None:
+        """Friction at a velocity sample, or None if the model refused it (non-finite input).
+
+        ``rotation``: the rotation joint's position [rad] of the same joint sample (NaN: none,
+        no spin).
+        """
         v_rel = velocity.velocity_slow if self._use_slow else velocity.velocity_fast
         contact = self.contact.contact_length(velocity.position)
-        output = self.model.update(stamp, v_rel, contact, velocity.position)
+        output = self.model.update(stamp, v_rel, contact, velocity.position, rotation)
         self.papers_output = output
         if not self.candidates:
             return output
         self.candidate_outputs = [model.update(stamp, velocity.velocity_fast, contact,
-                                               velocity.position)
+                                               velocity.position, rotation)
                                   for model in self.candidates]
         forces = [o.force for o in self.candidate_outputs if o is not None]
         if output is None or len(forces) < len(self.candidates):
@@ -94,7 +99,10 @@ class FrictionStage:
         touching = bool((all_forces != 0.0).any())
         variance = float(self.weights @ (all_forces - mean) ** 2) \
             + self.config.model_error_floor ** 2 if touching else 0.0
-        return output._replace(force=mean, force_std=math.sqrt(variance))
+        torques = [output.friction_torque,
+                   *(o.friction_torque for o in self.candidate_outputs if o is not None)]
+        return output._replace(force=mean, force_std=math.sqrt(variance),
+                               friction_torque=float(self.weights @ np.array(torques)))
 
 
 class CuttingResult(NamedTuple):
@@ -244,13 +252,16 @@ class EstimatorPipeline:
         if self.friction.config.contact_mode == 'detected':
             self.friction.contact.set_entry(position)
 
-    def on_joint(self, stamp: float, position_joint: float
+    def on_joint(self, stamp: float, position_joint: float, rotation: float = math.nan
                  ) -> tuple[ObserverOutput | None, FrictionOutput | None]:
-        """Process a joint sample; returns the velocity and friction estimates (None = dropped)."""
+        """Process a joint sample; returns the velocity and friction estimates (None = dropped).
+
+        ``rotation``: the rotation joint's position [rad] in the same sample (NaN: none).
+        """
         velocity = self.observer.update(stamp, position_joint)
         if velocity is None:
             return None, None
-        friction = self.friction.update(stamp, velocity)
+        friction = self.friction.update(stamp, velocity, rotation)
         if friction is not None:
             papers = friction.force
             outputs = self.friction.candidate_outputs

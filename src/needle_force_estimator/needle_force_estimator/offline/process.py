@@ -373,7 +373,9 @@ class _State:
         self._block(FRICTION, logs[f_ok], encode_array(FRICTION, {
             'force': fr.force[f_ok], 'bristle_state': fr.bristle_state[f_ok],
             'contact_length': fr.contact_length[f_ok], 'normal_load': fr.normal_load[f_ok],
-            'relative_velocity': fr.relative_velocity[f_ok], 'force_std': fr.force_std[f_ok]},
+            'relative_velocity': fr.relative_velocity[f_ok], 'force_std': fr.force_std[f_ok],
+            'friction_torque': fr.friction_torque[f_ok],
+            'spin_velocity': fr.spin_velocity[f_ok]},
             stamps[f_ok],
             {'frame_id': frame, 'model': self.configs.friction.model}))
         clock.lap('write')

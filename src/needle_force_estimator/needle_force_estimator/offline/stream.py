@@ -94,7 +94,8 @@ def empty_piece() -> JointPiece:
     """A piece of no joint samples."""
     nothing, no = np.empty(0), np.empty(0, dtype=bool)
     return JointPiece(no, ObserverRun(nothing, nothing, nothing, nothing, no, no), no,
-                      FrictionRun(nothing, nothing, nothing, nothing, nothing, no, no, nothing), 0)
+                      FrictionRun(nothing, nothing, nothing, nothing, nothing, no, no, nothing,
+                                  nothing, nothing), 0)
 
 
 def cat_pieces(pieces: list[JointPiece]) -> JointPiece:

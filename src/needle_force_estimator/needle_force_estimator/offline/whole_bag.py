@@ -136,7 +136,8 @@ def velocity_method(configs: Configs, zero_lag: bool | None = None) -> str:
 def estimate(configs: Configs, joint_stamps: npt.ArrayLike, joint_positions: npt.ArrayLike,
              wrench_stamps: npt.ArrayLike, force_z: npt.ArrayLike, *,
              progress: Callable[[int], None] | None = None,
-             zero_lag: bool | None = None) -> Estimates:
+             zero_lag: bool | None = None,
+             rotation: npt.ArrayLike | None = None) -> Estimates:
     """Run the three stages over a recording.
 
     The needle velocity is zero-lag (forward-backward, :func:`observer.zero_lag`) when
@@ -153,6 +154,8 @@ def estimate(configs: Configs, joint_stamps: npt.ArrayLike, joint_positions: npt
         force_z: ``force.z`` [N].
         progress: Called with the number of joint samples done (per-sample path only).
         zero_lag: Velocity choice (see above); None = the observer config's.
+        rotation: The rotation joint's positions [rad] (``needle_rotation``) of the same joint
+            samples, NaN where a message lacks it; None: no rotation joint (no spin).
 
     Returns:
         The estimates.
@@ -160,6 +163,8 @@ def estimate(configs: Configs, joint_stamps: npt.ArrayLike, joint_positions: npt
     """
     t_joint = np.asarray(joint_stamps, dtype=np.float64)
     q_joint = np.asarray(joint_positions, dtype=np.float64)
+    r_joint = (np.full(t_joint.shape, np.nan) if rotation is None
+               else np.asarray(rotation, dtype=np.float64))
     t_wrench = np.asarray(wrench_stamps, dtype=np.float64)
     f_wrench = drop_saturated(force_z, configs.cutting.force_range)
     use_zero_lag = configs.observer.offline_velocity == 'zero_lag' if zero_lag is None \
@@ -168,9 +173,11 @@ def estimate(configs: Configs, joint_stamps: npt.ArrayLike, joint_positions: npt
                                                                 configs.observer)
     detected = configs.friction.contact_mode == 'detected'
     if detected and not use_zero_lag:
-        return _estimate_per_sample(configs, t_joint, q_joint, t_wrench, f_wrench, progress)
+        return _estimate_per_sample(configs, t_joint, q_joint, t_wrench, f_wrench, progress,
+                                    r_joint)
     if configs.friction.chooses_tissue:
-        return _choose_tissue(configs, t_joint, q_joint, t_wrench, force_z, use_zero_lag)
+        return _choose_tissue(configs, t_joint, q_joint, t_wrench, force_z, use_zero_lag,
+                              r_joint)
     ok = vel.valid
     vel_ok = observer.ObserverRun(*(column[ok] for column in vel))  # type: ignore[arg-type]
     stamps = t_joint[ok]
@@ -181,7 +188,8 @@ def estimate(configs: Configs, joint_stamps: npt.ArrayLike, joint_positions: npt
 
     def stages(contact: FloatArray) -> tuple[FrictionRun, CuttingSeries,
                                              cutting.CuttingEstimator]:
-        fr = friction.run(stamps, v_rel, contact, configs.friction, position=vel_ok.position)
+        fr = friction.run(stamps, v_rel, contact, configs.friction, position=vel_ok.position,
+                          rotation=r_joint[ok])
         f_ok = fr.valid
         core = cutting.CuttingEstimator(configs.cutting)
         estimates = cutting_batch.EstimateSeries(
@@ -215,7 +223,8 @@ def with_uncertainty(configs: Configs, wrench_stamps: FloatArray, cut: CuttingSe
 
 
 def _choose_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
-                   t_wrench: FloatArray, force_z: npt.ArrayLike, zero_lag: bool) -> Estimates:
+                   t_wrench: FloatArray, force_z: npt.ArrayLike, zero_lag: bool,
+                   rotation: FloatArray) -> Estimates:
     """No tissue state known: the tissue bank.
 
     With the zero-lag velocity the hypothesis the whole recording's likelihood favours
@@ -224,16 +233,19 @@ def _choose_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
     :class:`~..core.tissue_bank.TissueBank` as the live pipeline weighs them.
     """
     if zero_lag:
-        found = search_tissue(configs, t_joint, q_joint, t_wrench, force_z)[2]
+        found = search_tissue(configs, t_joint, q_joint, t_wrench, force_z,
+                              rotation=rotation)[2]
         assert found is not None
         return found
     papers_configs, candidate_configs = choice_configs(configs)
-    papers = estimate(papers_configs, t_joint, q_joint, t_wrench, force_z, zero_lag=zero_lag)
+    papers = estimate(papers_configs, t_joint, q_joint, t_wrench, force_z, zero_lag=zero_lag,
+                      rotation=rotation)
     # (each candidate's velocity is the papers' run's: only its friction and cutting are kept)
     cuttings: list[CuttingSeries] = []
     frictions: list[FrictionRun] = []
     for candidate in candidate_configs:
-        run = estimate(candidate, t_joint, q_joint, t_wrench, force_z, zero_lag=zero_lag)
+        run = estimate(candidate, t_joint, q_joint, t_wrench, force_z, zero_lag=zero_lag,
+                       rotation=rotation)
         cuttings.append(run.cutting)
         frictions.append(run.friction)
         del run
@@ -285,8 +297,11 @@ def weigh_friction(papers: FrictionRun, candidates: Sequence[FrictionRun],
     spread = (weights * (safe - mean) ** 2).sum(axis=0)
     touching = (safe != 0.0).any(axis=0)
     std = np.sqrt(np.where(touching, spread + floor * floor, 0.0))
+    torques = np.vstack([papers.friction_torque, *(c.friction_torque for c in candidates)])
+    torque = (weights * np.where(valid[None, :], torques, 0.0)).sum(axis=0)
     return papers._replace(force=np.where(valid, mean, papers.force),
-                           force_std=np.where(valid, std, papers.force_std))
+                           force_std=np.where(valid, std, papers.force_std),
+                           friction_torque=np.where(valid, torque, papers.friction_torque))
 
 
 def causal_line(bank: TissueBank) -> str:
@@ -324,7 +339,8 @@ SEARCH_VERIFIED = 4
 
 def search_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
                   t_wrench: FloatArray, force_z: npt.ArrayLike, *, keep: bool = True,
-                  progress: Callable[[int, int], None] | None = None
+                  progress: Callable[[int, int], None] | None = None,
+                  rotation: FloatArray | None = None
                   ) -> tuple[Configs, str, Estimates | None]:
     """The zero-lag tissue bank: the hypothesis the whole recording's likelihood favours.
 
@@ -342,7 +358,8 @@ def search_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
 
     """
     papers_configs = choice_configs(configs)[0]
-    papers_run = estimate(papers_configs, t_joint, q_joint, t_wrench, force_z, zero_lag=True)
+    papers_run = estimate(papers_configs, t_joint, q_joint, t_wrench, force_z, zero_lag=True,
+                          rotation=rotation)
     papers = papers_run.cutting
     papers_kept = papers_run if keep else None
     del papers_run
@@ -357,7 +374,8 @@ def search_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
     def scored(index: int, stride: int) -> tuple[float, TissueBank, Estimates]:
         nonlocal done, papers_score
         run = estimate(configs._replace(friction=candidates[index]), t_joint[::stride],
-                       q_joint[::stride], t_wrench, force_z, zero_lag=True)
+                       q_joint[::stride], t_wrench, force_z, zero_lag=True,
+                       rotation=None if rotation is None else rotation[::stride])
         bank = TissueBank(configs.friction, configs.cutting, [candidates[index]])
         evidence = bank.log_likelihood(t_wrench, papers, [run.cutting])
         papers_score = float(prior[0] + evidence[0])
@@ -416,7 +434,8 @@ def puncture_stamp(wrench_stamps: FloatArray, cut: CuttingSeries, window: float)
 
 def _estimate_per_sample(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
                          t_wrench: FloatArray, f_wrench: FloatArray,
-                         progress: Callable[[int], None] | None) -> Estimates:
+                         progress: Callable[[int], None] | None,
+                         r_joint: FloatArray) -> Estimates:
     """The causal ``'detected'`` contact mode: the live pipeline, sample by sample in order."""
     pipe = EstimatorPipeline(*configs)
     n, m = t_joint.shape[0], t_wrench.shape[0]
@@ -435,13 +454,13 @@ def _estimate_per_sample(configs: Configs, t_joint: FloatArray, q_joint: FloatAr
     max_wait = configs.cutting.max_wait
     tolerance = configs.cutting.stamp_tolerance
     for i in range(n):
-        velocity, fric = pipe.on_joint(float(t_joint[i]), float(q_joint[i]))
+        velocity, fric = pipe.on_joint(float(t_joint[i]), float(q_joint[i]), float(r_joint[i]))
         if velocity is not None:
             joint_valid[i] = True
             vel_rows.append(tuple(velocity))
             fr_valid.append(fric is not None)
             fr_rows.append(tuple(fric) + (False, True) if fric is not None
-                           else (np.nan,) * 6 + (False, False))
+                           else (np.nan,) * 8 + (False, False))
         # As the live cutting_estimator with no latency: a wrench sample goes out as soon as an
         # estimate at or after its stamp is in, or once its wait ran out before the next one.
         # Its puncture (and so the friction's detected entry) then counts from the next joint
@@ -464,10 +483,10 @@ def _estimate_per_sample(configs: Configs, t_joint: FloatArray, q_joint: FloatAr
     velocity_run = observer.ObserverRun(vel_cols[:, 0], vel_cols[:, 1], vel_cols[:, 2],
                                     vel_cols[:, 3], vel_cols[:, 4].astype(bool),
                                     np.ones(vel_cols.shape[0], dtype=bool))
-    fr_cols = np.array(fr_rows, dtype=np.float64).reshape(-1, 8)
+    fr_cols = np.array(fr_rows, dtype=np.float64).reshape(-1, 10)
     fr = FrictionRun(fr_cols[:, 0], fr_cols[:, 1], fr_cols[:, 2], fr_cols[:, 3],
-                     fr_cols[:, 4], fr_cols[:, 6].astype(bool), fr_cols[:, 7].astype(bool),
-                     fr_cols[:, 5])
+                     fr_cols[:, 4], fr_cols[:, 8].astype(bool), fr_cols[:, 9].astype(bool),
+                     fr_cols[:, 5], fr_cols[:, 6], fr_cols[:, 7])
     return Estimates(joint_valid, velocity_run, np.array(fr_valid, dtype=bool), fr,
                      _series(cut_rows, m), pipe.cutting.estimator.entry_detected_position)
 

@@ -25,6 +25,7 @@ import numpy as np
 from .. import bag as bagio
 from .estimate_cdr import encode
 from .process import ESTIMATE_QOS, write_bag
+from ..core.friction_config import ROTATION_JOINT
 from .whole_bag import TISSUE_CHOICE_KEY, Configs, Estimates, estimate
 
 __all__ = ['PHASE_NAMES', 'TRUTH_COLUMNS', 'Progress', 'WholeRun', 'check_csv_path', 'csv_truth',
@@ -63,10 +64,14 @@ def _read(reader: bagio.BagReader, joint_topic: str, wrench_topic: str, joint: s
     messages = reader.read_all()
     progress('reading', total, total)
     parse_joint = bagio.joint_state_parser(joint)
+    parse_rotation = bagio.joint_state_parser(ROTATION_JOINT)
     frames = {'joint': '', 'wrench': ''}
     try:
         joints = [m for m in messages if m.topic == joint_topic]
         parsed_joints = [parse_joint(m.data) for m in joints]
+        # the rotation joint of the same messages (a spinning needle), NaN where absent
+        rotations = [(parse_rotation(m.data) if p is not None else None) or (0, np.nan)
+                     for m, p in zip(joints, parsed_joints, strict=True)]
         wrenches = [m for m in messages if m.topic == wrench_topic]
         parsed_wrenches = [bagio.parse_wrench(m.data) for m in wrenches]
     except bagio.BagError:
@@ -87,8 +92,12 @@ def _read(reader: bagio.BagReader, joint_topic: str, wrench_topic: str, joint: s
     arrays = {'joint_stamp_ns': np.array([p[0] for _, p in kept], dtype=np.int64),
               'joint_position': np.array([p[1] for _, p in kept], dtype=np.float64),
               'joint_log_ns': np.array([t for t, _ in kept], dtype=np.int64),
+              'joint_rotation': np.array([r[1] for r, p in zip(rotations, parsed_joints,
+                                                                strict=True) if p is not None],
+                                         dtype=np.float64),
               'wrench_stamp_ns': np.array([p[0] for p in parsed_wrenches], dtype=np.int64),
               'force_z': np.array([p[1][2] for p in parsed_wrenches], dtype=np.float64),
+              'torque_z': np.array([p[1][5] for p in parsed_wrenches], dtype=np.float64),
               'wrench_log_ns': np.array([m.timestamp_ns for m in wrenches], dtype=np.int64)}
     return messages, arrays, frames['joint'], frames['wrench']
 
@@ -110,7 +119,8 @@ def _estimate_streams(configs: Configs, est: Estimates, arrays: dict[str, np.nda
     friction = encode('needle_msgs/msg/FrictionEstimate', {
         'force': fr.force[fr_ok], 'bristle_state': fr.bristle_state[fr_ok],
         'contact_length': fr.contact_length[fr_ok], 'normal_load': fr.normal_load[fr_ok],
-        'relative_velocity': fr.relative_velocity[fr_ok], 'force_std': fr.force_std[fr_ok]},
+        'relative_velocity': fr.relative_velocity[fr_ok], 'force_std': fr.force_std[fr_ok],
+        'friction_torque': fr.friction_torque[fr_ok], 'spin_velocity': fr.spin_velocity[fr_ok]},
         stamps[fr_ok],
         {'frame_id': frames[0], 'model': configs.friction.model})
     cut = est.cutting
@@ -199,7 +209,8 @@ PHASE_NAMES = ('outside', 'deforming', 'cutting', 'sliding', 'retracting', 'stop
 #: InsertionTruth fields copied into the CSV (with their units) when the bag has truth.
 TRUTH_COLUMNS = (('cutting_force', 'N'), ('friction_force', 'N'), ('interaction_force', 'N'),
                  ('tip_depth', 'm'), ('needle_velocity', 'm/s'),
-                 ('relative_velocity', 'm/s'), ('contact_length', 'm'))
+                 ('relative_velocity', 'm/s'), ('contact_length', 'm'), ('friction_torque', 'N m'),
+                 ('needle_spin_rate', 'rad/s'))
 
 
 def check_csv_path(path: str | None, overwrite: bool) -> None:
@@ -241,7 +252,7 @@ def write_csv(path: str, est: Estimates, arrays: dict[str, np.ndarray],
              'inertial_force [N]', 'friction_force [N]', 'velocity_fast [m/s]',
              'velocity_slow [m/s]', 'phase', 'tip_depth [m]', 'max_depth [m]',
              'entry_position [m]', 'puncture_detected', 'puncture_count', 'estimate_age [s]',
-             'estimate_stale']
+             'estimate_stale', 'torque_z [N m]', 'friction_torque [N m]', 'spin_velocity [m/s]']
     if truth is not None:
         names += [f'truth_{name} [{unit}]' for name, unit in TRUTH_COLUMNS] + ['truth_phase']
     wrench_ns = arrays['wrench_stamp_ns']
@@ -252,6 +263,13 @@ def write_csv(path: str, est: Estimates, arrays: dict[str, np.ndarray],
     speeds = [np.interp(stamps, joint_t, np.asarray(column)[ok]) if joint_t.size
               else np.full(stamps.size, np.nan)
               for column in (vel.velocity_fast, vel.velocity_slow)]
+    # the friction's torque and spin at the wrench stamps (as the velocities)
+    fr_ok = est.friction_valid
+    friction_t = joint_t[fr_ok] if joint_t.size else joint_t
+    spins = [np.interp(stamps, friction_t, np.asarray(column)[fr_ok]) if friction_t.size
+             else np.full(stamps.size, np.nan)
+             for column in (est.friction.friction_torque, est.friction.spin_velocity)]
+    torque_z = arrays.get('torque_z', np.full(stamps.size, np.nan))
     entry = np.full(stamps.size, np.nan)
     first = np.flatnonzero(cut.valid & (cut.puncture_count > 0))
     if first.size and est.entry_position is not None:
@@ -269,13 +287,15 @@ def write_csv(path: str, est: Estimates, arrays: dict[str, np.ndarray],
                    repr(float(cut.tip_depth[j])), repr(float(cut.max_depth[j])),
                    repr(float(entry[j])), int(cut.puncture_detected[j]),
                    int(cut.puncture_count[j]), repr(float(cut.estimate_age[j])),
-                   int(cut.estimate_stale[j])]
+                   int(cut.estimate_stale[j]), repr(float(torque_z[j])),
+                   repr(float(spins[0][j])), repr(float(spins[1][j]))]
             if truth is not None:
                 sample = truth.get(int(wrench_ns[j]))
                 if sample is None:
                     row += [''] * (len(TRUTH_COLUMNS) + 1)
                 else:
-                    row += [repr(float(getattr(sample, name))) for name, _ in TRUTH_COLUMNS]
+                    row += [repr(float(getattr(sample, name, np.nan)))
+                            for name, _ in TRUTH_COLUMNS]
                     tp = int(sample.phase)  # type: ignore[attr-defined]
                     row.append(PHASE_NAMES[tp] if tp < len(PHASE_NAMES) else str(tp))
             writer.writerow(row)
@@ -332,7 +352,8 @@ def process_whole(input_bag: str, output: Path, configs: Configs, *, joint_topic
                              f'{configs.observer.joint!r}')
     t_read = time.monotonic()
     est = estimate(configs, arrays['joint_stamp_ns'] * 1e-9, arrays['joint_position'],
-                   arrays['wrench_stamp_ns'] * 1e-9, arrays['force_z'], zero_lag=zero_lag)
+                   arrays['wrench_stamp_ns'] * 1e-9, arrays['force_z'], zero_lag=zero_lag,
+                   rotation=arrays['joint_rotation'])
     streams = _estimate_streams(configs, est, arrays, (joint_frame, wrench_frame),
                                 namespace)
     if est.tissue_choice:

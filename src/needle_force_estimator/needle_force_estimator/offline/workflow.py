@@ -182,6 +182,10 @@ def choose_path(request: ProcessRequest, configs: Configs, velocity: Velocity) -
     if configs.friction.contact_mode == 'detected' and velocity is Velocity.CAUSAL:
         # the papers' set-up, kept on the per-sample pipeline its recorded outputs came from
         return ProcessPath.WHOLE
+    if configs.friction.needle_radius > 0.0:
+        # a spinning needle's friction takes the rotation joint too: the whole recording's
+        # reader decodes it (the chunk-streamed one reads the insertion joint alone)
+        return ProcessPath.WHOLE
     return ProcessPath.STREAMED
 
 

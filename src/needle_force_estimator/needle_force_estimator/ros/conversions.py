@@ -90,7 +90,9 @@ def friction_msg(header: Header, model: str, out: FrictionOutput) -> FrictionEst
     return FrictionEstimate(header=header, model=model, force=out.force,
                             bristle_state=out.bristle_state, contact_length=out.contact_length,
                             normal_load=out.normal_load,
-                            relative_velocity=out.relative_velocity, force_std=out.force_std)
+                            relative_velocity=out.relative_velocity, force_std=out.force_std,
+                            friction_torque=out.friction_torque,
+                            spin_velocity=out.spin_velocity)
 
 
 def tissue_msg(token: Token, estimate: TissueEstimate) -> TissueEstimateMsg:
@@ -124,7 +126,7 @@ VELOCITY = MessageCodec('needle_msgs/msg/VelocityEstimate', (
     'position', 'velocity_fast', 'velocity_slow', 'acceleration', 'reset'))
 FRICTION = MessageCodec('needle_msgs/msg/FrictionEstimate', (
     'force', 'bristle_state', 'contact_length', 'normal_load', 'relative_velocity',
-    'force_std'))
+    'force_std', 'friction_torque', 'spin_velocity'))
 CUTTING = MessageCodec('needle_msgs/msg/CuttingForce', (
     'cutting_force', 'interaction_force', 'inertial_force', 'friction_force', 'phase',
     'tip_depth', 'max_depth', 'puncture_detected', 'puncture_count', 'entry_position',
@@ -210,6 +212,17 @@ class JointStateReader:
         return _header_token(msg.header), position
 
 
+def joint_position_or_nan(reader: JointStateReader, data: bytes) -> float:
+    """The reader's joint position in ``sensor_msgs/JointState`` CDR bytes; NaN if absent.
+
+    (The rotation joint of a spinning needle: a message without it is no spin, not a drop.)
+    """
+    try:
+        return reader.read(data)[1]
+    except ValueError:
+        return math.nan
+
+
 def wrench_sample(data: bytes) -> tuple[Token, float]:
     """Token and ``force.z`` of ``geometry_msgs/WrenchStamped`` CDR bytes."""
     if data[:2] != _CDR_LE:
@@ -241,7 +254,7 @@ def friction_cdr(token: Token, model: str, out: FrictionOutput) -> bytes:
     """:func:`friction_msg` as CDR bytes."""
     return FRICTION.encode(token[0], token[1], (token[2], model), (
         out.force, out.bristle_state, out.contact_length, out.normal_load,
-        out.relative_velocity, out.force_std))
+        out.relative_velocity, out.force_std, out.friction_torque, out.spin_velocity))
 
 
 def cutting_cdr(token: Token, out: CuttingOutput, entry_position: float | None) -> bytes:

@@ -11,6 +11,7 @@ order, and a prefixed value (``-p friction.model:=II``, a ``needle_pipeline`` se
 
 from __future__ import annotations
 
+import math
 import sys
 from collections.abc import Sequence
 from typing import Any
@@ -35,12 +36,18 @@ from needle_common.ros_support import (
 from needle_msgs.msg import FrictionEstimate, TissueEstimate, VelocityEstimate
 
 from ..core.cutting_config import CuttingConfig
-from ..core.friction_config import FrictionConfig
+from ..core.friction_config import ROTATION_JOINT, FrictionConfig
 from ..core.observer_config import ObserverConfig
 from ..core.pipeline import CuttingResult, EstimatorPipeline
 from ..offline.whole_bag import STAGES, stage_names
 from . import cutting_node, friction_node
-from .conversions import JointStateReader, friction_cdr, tissue_msg, velocity_cdr
+from .conversions import (
+    JointStateReader,
+    friction_cdr,
+    joint_position_or_nan,
+    tissue_msg,
+    velocity_cdr,
+)
 from .live_node import EstimatorNode
 
 TOPICS = (('in', 'joint_states', 'sensor_msgs/msg/JointState (sensor QoS)'),
@@ -95,6 +102,8 @@ class NeedlePipelineNode(EstimatorNode):
                                           self.friction_params.config,
                                           self.cutting_params.config)
         self.reader = JointStateReader(self.observer_params.config.joint)
+        #: the rotation joint (a spinning needle's friction, when needle_radius > 0)
+        self.rotation_reader = JointStateReader(ROTATION_JOINT)
         self.resets = 0
         self._leading = ''  # the tissue estimate's leading hypothesis last logged
         self.start_diagnostics(self._status_values)
@@ -154,7 +163,9 @@ class NeedlePipelineNode(EstimatorNode):
         if sample is None:
             return
         token, stamp, position = sample
-        velocity, friction = self.pipeline.on_joint(stamp, position)
+        rotation = (joint_position_or_nan(self.rotation_reader, data)
+                    if self.pipeline.friction.config.needle_radius > 0.0 else math.nan)
+        velocity, friction = self.pipeline.on_joint(stamp, position, rotation)
         if velocity is None:
             self.drops.drop('non-finite or repeated joint sample')
             return
