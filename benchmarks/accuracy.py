@@ -484,10 +484,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--spin', action='store_true',
                         help='the spin bags: spin-aware against spin-blind friction and the '
                         'floor, per phase, offline and causal')
+    parser.add_argument('--friction-scale', type=float, default=1.0, metavar='S',
+                        help='--spin: the friction values x S (the normal load off)')
     args = parser.parse_args(argv)
     chosen = [*args.bags, *args.subset]
     if args.spin:
-        return spin_main(chosen or [n for n in SPIN_BAGS if (ROOT / 'bags' / n).is_dir()])
+        return spin_main(chosen or [n for n in SPIN_BAGS if (ROOT / 'bags' / n).is_dir()],
+                         args.friction_scale)
     unknown = [n for n in chosen if n not in BAG_CONFIGS]
     if unknown:
         print(f'accuracy: unknown bag {", ".join(unknown)} (known: {", ".join(BAG_CONFIGS)})',
@@ -534,14 +537,25 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def spin_main(names: list[str]) -> int:
+#: The friction parameters a normal-load scale multiplies (``--friction-scale``).
+LOAD_SCALED = ('sigma0', 'sigma1', 'sigma2', 'mu_s', 'mu_c', 'karnopp_coulomb', 'karnopp_viscous')
+#: The torque evidence's memory [s] in the "torque" rows (``torque_memory``).
+TORQUE_MEMORY = 20.0
+
+
+def spin_main(names: list[str], scale: float = 1.0) -> int:
     """The spinning needle: the spin-aware friction against the spin-blind one, per phase.
 
     Each spin bag with the physical values (``bags/physical_porcine_tissue.yaml``, the defaults:
     the tissue bank), offline (zero-lag velocity) and causal (the live pipeline's velocity),
     once with ``needle_radius`` (spin-aware) and once with 0 (spin-blind, today's model); the
-    floor is the spin-aware model driven by the truth relative velocity and spin.
+    floor is the spin-aware model driven by the truth relative velocity and spin. "torque": the
+    spin-aware model with the torque channel's evidence about the friction scale
+    (``torque_memory`` :data:`TORQUE_MEMORY`). ``scale``: the friction's normal load off by this
+    factor (:data:`LOAD_SCALED` multiplied: a user's friction values that do not fit the tissue).
     """
+    if scale != 1.0:
+        print(f'the friction values x {scale:g} (the normal load off by that factor)')
     phases = ['tip cutting', 'tip sliding', 'tip retracting', 'tip stopped', 'tip all']
     print('spinning needle: errors in mN (RMSE); friction = axial friction; tip per truth phase '
           '(cutting = the tip cutting fresh tissue); torque = friction torque RMSE [uN m] '
@@ -553,11 +567,15 @@ def spin_main(names: list[str]) -> int:
         rows = []
         for velocity in ('offline', 'causal'):
             base = configure(name, 'values' if velocity == 'offline' else 'vcausal')
-            for label, radius in (('aware', base.friction.needle_radius), ('blind', 0.0)):
-                configs = base._replace(friction=dataclasses.replace(base.friction,
-                                                                     needle_radius=radius))
+            scaled = {key: getattr(base.friction, key) * scale for key in LOAD_SCALED}
+            for label, radius, memory in (('aware', base.friction.needle_radius, 0.0),
+                                          ('torque', base.friction.needle_radius, TORQUE_MEMORY),
+                                          ('blind', 0.0, 0.0)):
+                configs = base._replace(friction=dataclasses.replace(
+                    base.friction, needle_radius=radius, torque_memory=memory, **scaled))
                 est = offline.estimate(configs, bag['t_joint'], bag['q_joint'], bag['t_wrench'],
-                                       bag['force_z'], rotation=bag['r_joint'])
+                                       bag['force_z'], rotation=bag['r_joint'],
+                                       torque_z=bag['torque_z'])
                 result = score(bag, est)
                 torque = np.interp(bag['t_truth'], bag['t_joint'][est.joint_valid][
                     est.friction_valid], est.friction.friction_torque[est.friction_valid])

@@ -153,3 +153,36 @@ def test_spin_state_carries_over_batches() -> None:
     np.testing.assert_array_equal(np.concatenate([p.friction_torque for p in parts]),
                                   whole.friction_torque)
     np.testing.assert_array_equal(np.concatenate([p.force for p in parts]), whole.force)
+
+
+# --------------------------------------------------------------------------- the torque channel
+
+
+def test_torque_evidence_recovers_the_friction_scale() -> None:
+    from needle_force_estimator.core.torque_evidence import TorqueEvidence
+
+    rng = np.random.default_rng(8)
+    n = 4000
+    stamps = np.arange(n) * 5e-3
+    predicted = np.where(stamps < 2.0, 0.0, 4e-4 * (1.0 + 0.5 * np.sin(stamps)))
+    bias, noise, scale = -1.5e-5, 2e-5, 0.8
+    measured = bias + scale * predicted + noise * rng.standard_normal(n)
+    friction = predicted / RADIUS * 1.6  # an axial friction along with it
+    tip = np.full(n, 0.3)
+    run = TorqueEvidence(20.0, 0.3).run(stamps, measured, predicted, friction, tip)
+    assert np.all(run.scale[stamps < 2.0] == 1.0)  # no torque predicted yet: the model's
+    np.testing.assert_array_equal(run.friction_force[stamps < 2.0], friction[stamps < 2.0])
+    assert run.scale[-1] == pytest.approx(scale, abs=0.01)
+    np.testing.assert_allclose(run.friction_force, run.scale * friction, rtol=1e-12)
+    np.testing.assert_allclose(run.friction_force + run.cutting_force, friction + tip,
+                               rtol=1e-12)
+
+
+def test_torque_unused_without_memory_or_spin() -> None:
+    from needle_force_estimator.core.torque_evidence import TorqueEvidence
+
+    evidence = TorqueEvidence(5.0, 0.3)
+    for k in range(100):  # no torque predicted (not spinning): bias and noise only
+        assert evidence.update(k * 5e-3, 1e-5 * (-1) ** k, 0.0) == 1.0
+    assert evidence.bias == pytest.approx(0.0, abs=1e-18)
+    assert evidence.noise == pytest.approx(1e-5, rel=1e-9)

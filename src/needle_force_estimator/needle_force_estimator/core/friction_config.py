@@ -169,6 +169,14 @@ class FrictionConfig(ParameterConfig):
                                  'bristle (the axial friction falls, the friction torque is '
                                  'predicted); 0 = no spin model (the 1-D model).', low=0.0,
                                  high=0.01)
+    torque_memory: float = param(0.0, 's', "A spinning needle (needle_radius > 0): the wrench's "
+                                 'torque.z against the predicted friction torque gives the '
+                                 "friction's scale (the normal load's), fitted with this "
+                                 'forgetting time and applied to the friction and the tip '
+                                 'force (offline: process_bag, offline.estimate); 0 = the '
+                                 'torque unused.', low=0.0)
+    torque_scale_std: float = param(0.3, '-', "1-sigma of the prior on that scale around 1 "
+                                    '(torque_memory > 0).', low=0.0, low_open=True)
     tissue_engagement: str = param('contact', '', "'contact': k_t and c_t are the whole "
                                    "tissue_thickness's and scale with the contact length (only "
                                    "the tissue along the shaft is dragged); 'whole': constant "

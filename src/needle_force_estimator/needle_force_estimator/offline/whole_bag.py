@@ -36,6 +36,7 @@ from ..core.friction_config import FrictionConfig, FrictionRun, tissue_candidate
 from ..core.observer_config import ObserverConfig
 from ..core.pipeline import EstimatorPipeline
 from ..core.tissue_bank import TissueBank, hypothesis_name, log_prior
+from ..core.torque_evidence import TorqueEvidence
 
 #: metadata.yaml custom_data key: what the tissue bank found (no tissue state known), and on
 #: what evidence.
@@ -137,7 +138,8 @@ def estimate(configs: Configs, joint_stamps: npt.ArrayLike, joint_positions: npt
              wrench_stamps: npt.ArrayLike, force_z: npt.ArrayLike, *,
              progress: Callable[[int], None] | None = None,
              zero_lag: bool | None = None,
-             rotation: npt.ArrayLike | None = None) -> Estimates:
+             rotation: npt.ArrayLike | None = None,
+             torque_z: npt.ArrayLike | None = None) -> Estimates:
     """Run the three stages over a recording.
 
     The needle velocity is zero-lag (forward-backward, :func:`observer.zero_lag`) when
@@ -156,11 +158,20 @@ def estimate(configs: Configs, joint_stamps: npt.ArrayLike, joint_positions: npt
         zero_lag: Velocity choice (see above); None = the observer config's.
         rotation: The rotation joint's positions [rad] (``needle_rotation``) of the same joint
             samples, NaN where a message lacks it; None: no rotation joint (no spin).
+        torque_z: The wrench's ``torque.z`` [N m] of the wrench samples: with
+            ``torque_memory > 0`` and a spinning needle, evidence about the friction's scale
+            (:mod:`~..core.torque_evidence`); None: unused.
 
     Returns:
         The estimates.
 
     """
+    if torque_z is not None and configs.friction.torque_memory > 0.0 \
+            and configs.friction.needle_radius > 0.0:
+        return with_torque(configs, estimate(configs, joint_stamps, joint_positions,
+                                             wrench_stamps, force_z, progress=progress,
+                                             zero_lag=zero_lag, rotation=rotation),
+                           joint_stamps, wrench_stamps, torque_z)
     t_joint = np.asarray(joint_stamps, dtype=np.float64)
     q_joint = np.asarray(joint_positions, dtype=np.float64)
     r_joint = (np.full(t_joint.shape, np.nan) if rotation is None
@@ -210,6 +221,30 @@ def estimate(configs: Configs, joint_stamps: npt.ArrayLike, joint_positions: npt
         fr, cut, core = stages(contact)
     return Estimates(ok, vel_ok, fr.valid, fr, with_uncertainty(configs, t_wrench, cut),
                      core.entry_detected_position)
+
+
+def with_torque(configs: Configs, est: Estimates, joint_stamps: npt.ArrayLike,
+                wrench_stamps: npt.ArrayLike, torque_z: npt.ArrayLike) -> Estimates:
+    """The estimates with the friction's scale from the torque channel applied.
+
+    The predicted friction torque at the wrench stamps (interpolated between the friction
+    samples, as the cutting stage interpolates the friction) against ``torque.z``
+    (:class:`~..core.torque_evidence.TorqueEvidence`, causal: each wrench sample's scale from
+    the samples up to it).
+    """
+    t_wrench = np.asarray(wrench_stamps, dtype=np.float64)
+    stamps = np.asarray(joint_stamps, dtype=np.float64)[est.joint_valid][est.friction_valid]
+    torque = est.friction.friction_torque[est.friction_valid]
+    if not stamps.size:
+        return est
+    predicted = np.interp(t_wrench, stamps, torque)
+    cut = est.cutting
+    run = TorqueEvidence(configs.friction.torque_memory, configs.friction.torque_scale_std).run(
+        t_wrench, np.asarray(torque_z, dtype=np.float64), predicted, cut.friction_force,
+        cut.cutting_force)
+    return est._replace(cutting=cut._replace(
+        friction_force=np.where(cut.valid, run.friction_force, cut.friction_force),
+        cutting_force=np.where(cut.valid, run.cutting_force, cut.cutting_force)))
 
 
 def with_uncertainty(configs: Configs, wrench_stamps: FloatArray, cut: CuttingSeries,

@@ -353,7 +353,7 @@ def process_whole(input_bag: str, output: Path, configs: Configs, *, joint_topic
     t_read = time.monotonic()
     est = estimate(configs, arrays['joint_stamp_ns'] * 1e-9, arrays['joint_position'],
                    arrays['wrench_stamp_ns'] * 1e-9, arrays['force_z'], zero_lag=zero_lag,
-                   rotation=arrays['joint_rotation'])
+                   rotation=arrays['joint_rotation'], torque_z=arrays['torque_z'])
     streams = _estimate_streams(configs, est, arrays, (joint_frame, wrench_frame),
                                 namespace)
     if est.tissue_choice:
