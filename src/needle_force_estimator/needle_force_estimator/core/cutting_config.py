@@ -10,7 +10,6 @@ model and the puncture detector are described in ``docs/models.md`` (Cutting for
 from __future__ import annotations
 
 import math
-
 from dataclasses import dataclass
 from enum import IntEnum
 from typing import NamedTuple

@@ -23,9 +23,9 @@ from typing import NamedTuple
 import numpy as np
 
 from .. import bag as bagio
+from ..core.friction_config import ROTATION_JOINT
 from .estimate_cdr import encode
 from .process import ESTIMATE_QOS, write_bag
-from ..core.friction_config import ROTATION_JOINT
 from .whole_bag import TISSUE_CHOICE_KEY, Configs, Estimates, estimate
 
 __all__ = ['PHASE_NAMES', 'TRUTH_COLUMNS', 'Progress', 'WholeRun', 'check_csv_path', 'csv_truth',
