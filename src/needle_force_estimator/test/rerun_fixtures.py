@@ -20,6 +20,11 @@ _JOINTS: tuple[str, ...] = (
 _INSERTION = 2
 
 
+#: The synthetic run's spin: 2 rev/s of the 18 G needle (0.635 mm radius).
+SPIN_RATE = 4.0 * np.pi
+SPIN_RADIUS = 0.635e-3
+SPIN_SLIP = SPIN_RATE * SPIN_RADIUS
+
 def synthetic_run(
     duration: float = 10.0,
     *,
@@ -92,19 +97,26 @@ def synthetic_run(
     event = np.zeros(len(tw), dtype=np.int64)
     event[[0, len(tw) // 2, min(len(tw) // 2 + 10, len(tw) - 1)]] = (1, 2, 3)  # start, stop, end
     reason = np.where(np.arange(len(tw)) >= len(tw) // 2, 2, 0).astype(np.int64)  # PUNCTURE
+    # a needle spinning at SPIN_RATE (radius SPIN_RADIUS): the shaft's friction torque
+    spin_torque_j = SPIN_RADIUS * friction * SPIN_SLIP / np.hypot(vs, SPIN_SLIP)
+    spin_torque_w = np.interp(tw, tj, spin_torque_j)
     rng = np.random.default_rng(0)
+    torque = np.zeros((len(tw), 3))
+    torque[:, 2] = spin_torque_w + rng.normal(0.0, 2e-5, len(tw))
     force = np.zeros((len(tw), 3))
     force[:, 2] = interaction + inertial + rng.normal(0.0, 0.01, len(tw))
     return {
         'joint_states': {'stamps': start + tj, 'log_times_ns': log_ns(tj),
                          'positions': positions},
         'wrench': {'stamps': start + tw, 'log_times_ns': log_ns(tw), 'force': force,
-                   'torque': np.zeros((len(tw), 3))},
+                   'torque': torque},
         'velocity': {'stamps': start + tj, 'log_times_ns': log_ns(tj), 'position': q,
                      'velocity_fast': v, 'velocity_slow': vs, 'acceleration': a},
         'friction': {'stamps': start + tj, 'log_times_ns': log_ns(tj), 'force': friction,
                      'bristle_state': 1e-5 * np.tanh(vs / 1e-3), 'contact_length': contact_j,
-                     'normal_load': 1.0 + contact_j / 0.076, 'relative_velocity': vs},
+                     'normal_load': 1.0 + contact_j / 0.076, 'relative_velocity': vs,
+                     'friction_torque': spin_torque_j,
+                     'spin_velocity': np.full(tj.size, SPIN_SLIP)},
         'cutting_force': {'stamps': start + tw, 'log_times_ns': log_ns(tw),
                           'cutting_force': cutting, 'interaction_force': interaction,
                           'inertial_force': inertial, 'friction_force': fric_w, 'phase': phase,
@@ -114,7 +126,9 @@ def synthetic_run(
                       'relative_velocity': 0.8 * vw, 'contact_length': contact_w,
                       'friction_force': fric_w, 'cutting_force': cutting,
                       'puncture_force': puncture, 'interaction_force': interaction,
-                      'inertial_force': inertial, 'phase': phase},
+                      'inertial_force': inertial, 'phase': phase,
+                      'friction_torque': spin_torque_w,
+                      'needle_spin_rate': np.full(tw.size, SPIN_RATE)},
         'joint_commands': {'stamps': start + tw, 'log_times_ns': log_ns(tw),
                            'positions': commanded},
         'insertion/status': {'stamps': start + tw, 'log_times_ns': log_ns(tw),

@@ -111,7 +111,8 @@ def expected_rows(run: dict[str, dict[str, np.ndarray]]) -> dict[str, int]:
             rows[path] = len(run['joint_commands']['stamps'])
         elif path.startswith(('/joints/', '/velocity/fast', '/velocity/slow', '/friction/',
                               '/position/', '/acceleration/estimate', '/contact_length/estimate',
-                              '/loops/slow/estimate', '/loops/fast/estimate')):
+                              '/loops/slow/estimate', '/loops/fast/estimate',
+                              '/torque/estimate')):
             rows[path] = n_joint
         else:
             rows[path] = n_wrench

@@ -82,6 +82,9 @@ VIEWS: dict[str, ViewSpec] = {v.name: v for v in (
             needs='joint_states'),
     _series('Wrench force', 'N', '/wrench/force', needs='wrench'),
     _series('Wrench torque', 'N m', '/wrench/torque', needs='wrench'),
+    _series('Friction torque', 'N m', '/torque/measured', '/torque/estimate', '/torque/truth'),
+    _series('Spin', 'm/s', '/friction/spin_velocity', needs='friction'),
+    _series('Spin rate', 'rad/s', '/spin/truth', needs='sim/truth'),
     ViewSpec('Phase: estimate and truth', 'states', ('/phase_state/estimate',
                                                      '/phase_state/truth')),
     ViewSpec('Events', 'events', ('/events',)),
@@ -98,7 +101,8 @@ _TABS: tuple[tuple[str, ...], ...] = (
     ('Axial force [N]', 'Cutting force [N]', 'Friction force [N]', 'Inertial force [N]'),
     ('Relative velocity [m/s]', 'Needle velocity [m/s]', 'Acceleration [m/s^2]'),
     ('Tip depth [m]', 'Contact length [m]', 'Joint positions [m]', 'Joint angles [rad]',
-     'Bristle state [m]', 'Normal load [-]', 'Wrench force [N]', 'Wrench torque [N m]'),
+     'Bristle state [m]', 'Normal load [-]', 'Wrench force [N]', 'Wrench torque [N m]',
+     'Friction torque [N m]', 'Spin [m/s]', 'Spin rate [rad/s]'),
 )
 
 #: The 3D view's fixed camera: eye, target (world frame [m], origin at the RCM, z up).

@@ -257,12 +257,14 @@ def _get_path(msg: Any, path: str) -> Any:
 
 _FIELDS: dict[str, tuple[str, ...]] = {
     'velocity': ('position', 'velocity_fast', 'velocity_slow', 'acceleration'),
-    'friction': ('force', 'bristle_state', 'contact_length', 'normal_load', 'relative_velocity'),
+    'friction': ('force', 'bristle_state', 'contact_length', 'normal_load', 'relative_velocity',
+                 'friction_torque', 'spin_velocity'),
     'cutting_force': ('cutting_force', 'interaction_force', 'inertial_force', 'friction_force',
                       'phase', 'tip_depth', 'puncture_detected'),
     'sim/truth': ('tip_depth', 'needle_velocity', 'needle_acceleration', 'relative_velocity',
                   'contact_length', 'friction_force', 'cutting_force', 'puncture_force',
-                  'interaction_force', 'inertial_force', 'phase'),
+                  'interaction_force', 'inertial_force', 'phase', 'friction_torque',
+                  'needle_spin_rate'),
     'insertion/status': ('commanded_velocity', 'event', 'reason'),
 }
 

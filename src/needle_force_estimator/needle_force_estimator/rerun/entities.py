@@ -66,6 +66,8 @@ ENTITY_PATHS: dict[str, str] = {
     # needle_msgs/InsertionTruth (/needle/sim/truth)
     '/forces/truth/interaction': 'true interaction force [N] (sim/truth)',
     '/forces/truth/friction': 'true friction force [N] (sim/truth)',
+    '/torque/truth': 'true friction torque about the needle axis [N m] (sim/truth)',
+    '/spin/truth': 'true needle spin rate [rad/s] (sim/truth)',
     '/forces/truth/cutting': 'true cutting force [N] (sim/truth)',
     '/forces/truth/inertial': 'true inertial force [N] (sim/truth)',
     '/forces/truth/puncture': 'true puncture (deformation) force [N] (sim/truth)',
@@ -87,6 +89,9 @@ ENTITY_PATHS: dict[str, str] = {
     '/friction/normal_load': 'normalised normal load F_n(L) [-] (friction)',
     '/friction/relative_velocity': 'relative velocity driving the model [m/s] (friction)',
     '/contact_length/estimate': 'estimated contact length [m] (friction)',
+    '/friction/spin_velocity': 'tangential slip omega r driving the model [m/s] (friction)',
+    '/torque/estimate': 'predicted friction torque about the needle axis [N m] (friction)',
+    '/torque/measured': 'measured torque.z about the needle axis [N m] (wrench)',
     # x-y plots (2D points on the plot's canvas, one per sample, accumulated by the views'
     # time range; see rerun_plots.PlotFrame for the canvas scale)
     '/loops/slow/estimate': 'friction F_f [N] against v_s [mm/s] (friction + velocity)',
@@ -140,11 +145,13 @@ STATIC_ENTITY_PATHS: dict[str, str] = {
 SOURCE_ENTITIES: dict[str, tuple[str, ...]] = {
     'joint_states': tuple(p for p in ENTITY_PATHS if p.startswith(('/joints/', '/robot/'))
                           and p != '/robot/axial_force'),
-    'wrench': ('/wrench/force', '/wrench/torque', '/forces/measured', '/robot/axial_force'),
+    'wrench': ('/wrench/force', '/wrench/torque', '/forces/measured', '/robot/axial_force',
+               '/torque/measured'),
     'velocity': ('/velocity/fast', '/velocity/slow', '/acceleration/estimate',
                  '/position/insertion'),
     'friction': tuple(p for p in ENTITY_PATHS if p.startswith('/friction/'))
-    + ('/contact_length/estimate', '/loops/slow/estimate', '/loops/fast/estimate'),
+    + ('/contact_length/estimate', '/loops/slow/estimate', '/loops/fast/estimate',
+       '/torque/estimate'),
     'cutting_force': tuple(p for p in ENTITY_PATHS
                            if 'estimate' in p and p.startswith(('/forces/', '/tip_depth',
                                                                 '/phase', '/cutting')))

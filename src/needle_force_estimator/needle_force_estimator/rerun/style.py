@@ -60,11 +60,14 @@ def series_style(path: str) -> Any:
              '/velocity/slow': 'v_s estimate',
              '/friction/relative_velocity': 'friction model input',
              '/position/insertion': 'observer position', '/friction/bristle_state': 'z',
-             '/friction/normal_load': 'F_n(L)'}
-    colors = {'/forces/measured': MEASURED_COLOR, '/forces/estimate/friction': (170, 230, 90),
+             '/friction/normal_load': 'F_n(L)', '/torque/measured': 'measured torque.z',
+             '/torque/estimate': 'estimate (model)',
+             '/friction/spin_velocity': 'omega r (model input)'}
+    colors = {'/forces/measured': MEASURED_COLOR, '/torque/measured': MEASURED_COLOR,
+              '/forces/estimate/friction': (170, 230, 90),
               '/position/commanded': COMMAND_COLOR, '/velocity/commanded': COMMAND_COLOR,
               '/friction/force': COLORS['friction']}
     color = colors.get(path, COLORS.get(leaf, COLORS['estimate']))
-    width = 1.0 if path in ('/forces/measured', '/position/commanded',
+    width = 1.0 if path in ('/forces/measured', '/torque/measured', '/position/commanded',
                             '/velocity/commanded') else 2.0  # thin over what it is about
     return rr.SeriesLines(names=names.get(path, 'estimate'), widths=width, colors=[color])

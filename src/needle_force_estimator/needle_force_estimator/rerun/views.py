@@ -295,6 +295,7 @@ class NeedleRerunLogger(RecordingColumns):
                                                                                 np.int64))
         self._scalars('/wrench/force', indexes, f)
         self._scalars('/wrench/torque', indexes, tq)
+        self._scalars('/torque/measured', indexes, tq[:, 2])
         self._scalars('/forces/measured', indexes, f[:, 2])
         keep = max(0, len(self._wrench_hist[0]) + len(t) - 20000)
         self._wrench_hist = (np.concatenate((self._wrench_hist[0], t))[keep:],
@@ -346,6 +347,8 @@ class NeedleRerunLogger(RecordingColumns):
         contact_length: Any,
         normal_load: Any,
         relative_velocity: Any,
+        friction_torque: Any | None = None,
+        spin_velocity: Any | None = None,
         log_times_ns: Any | None = None,
     ) -> None:
         """Log friction estimates (needle_msgs/FrictionEstimate fields) and the loops.
@@ -357,6 +360,9 @@ class NeedleRerunLogger(RecordingColumns):
             contact_length: contact length [m].
             normal_load: normalised normal load [-].
             relative_velocity: relative velocity driving the model [m/s].
+            friction_torque: predicted friction torque [N m] (a spinning needle; NaN or None:
+                a message without it).
+            spin_velocity: tangential slip omega r [m/s] (likewise).
             log_times_ns: log times [ns since the Unix epoch], or None.
 
         """
@@ -370,6 +376,10 @@ class NeedleRerunLogger(RecordingColumns):
         self._scalars('/friction/bristle_state', indexes, _as_array(bristle_state))
         self._scalars('/friction/normal_load', indexes, _as_array(normal_load))
         self._scalars('/friction/relative_velocity', indexes, _as_array(relative_velocity))
+        for path, values in (('/torque/estimate', friction_torque),
+                             ('/friction/spin_velocity', spin_velocity)):
+            if values is not None:
+                self._scalars(path, indexes, _as_array(values))
         self._scalars('/contact_length/estimate', indexes, _as_array(contact_length))
         pt, pl, pf = self._friction_pending
         self._friction_pending = (np.concatenate((pt, t)), np.concatenate(
@@ -467,6 +477,8 @@ class NeedleRerunLogger(RecordingColumns):
         interaction_force: Any,
         inertial_force: Any,
         phase: Any,
+        friction_torque: Any | None = None,
+        needle_spin_rate: Any | None = None,
         log_times_ns: Any | None = None,
     ) -> None:
         """Log simulation ground truth (needle_msgs/InsertionTruth fields).
@@ -484,6 +496,8 @@ class NeedleRerunLogger(RecordingColumns):
             interaction_force: interaction force [N].
             inertial_force: inertial force [N].
             phase: PHASE_* values.
+            friction_torque: true friction torque [N m] (None or NaN: a truth without it).
+            needle_spin_rate: true spin rate [rad/s] (likewise).
             log_times_ns: log times [ns since the Unix epoch], or None.
 
         """
@@ -497,6 +511,10 @@ class NeedleRerunLogger(RecordingColumns):
         ph = _as_array(phase, np.int64)
         self._scalars('/forces/truth/interaction', indexes, _as_array(interaction_force))
         self._scalars('/forces/truth/friction', indexes, ff)
+        for path, values in (('/torque/truth', friction_torque),
+                             ('/spin/truth', needle_spin_rate)):
+            if values is not None:
+                self._scalars(path, indexes, _as_array(values))
         self._scalars('/forces/truth/cutting', indexes, fc)
         self._scalars('/forces/truth/inertial', indexes, _as_array(inertial_force))
         self._scalars('/forces/truth/puncture', indexes, _as_array(puncture_force))
