@@ -3,29 +3,43 @@
 Subscribes ``velocity`` (``needle_msgs/VelocityEstimate``), publishes ``friction``
 (``needle_msgs/FrictionEstimate``) with the velocity sample's stamp. In ``contact_mode:=detected``
 it also subscribes ``cutting_force`` and takes the tissue entry from the first puncture the
-cutting estimator detects.
+cutting estimator detects. With ``needle_radius`` > 0 at start (a spinning needle) it also
+subscribes ``joint_states`` and gives each velocity sample the ``needle_rotation`` position of
+the joint sample with its stamp (none arrived: no spin for that sample).
 """
 
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from typing import Any
+
+from sensor_msgs.msg import JointState
 
 from needle_common import diagnostics, ros_support
 from needle_msgs.msg import CuttingForce, FrictionEstimate, VelocityEstimate
 
-from ..core.friction_config import FrictionConfig
+from ..core.friction_config import ROTATION_JOINT, FrictionConfig
 from ..core.observer_config import ObserverOutput
 from ..core.pipeline import FrictionStage
-from .conversions import CUTTING, VELOCITY, estimate_sample, friction_cdr
+from .conversions import (
+    CUTTING,
+    VELOCITY,
+    JointStateReader,
+    estimate_sample,
+    friction_cdr,
+)
 from .live_node import EstimatorNode
 
 TOPICS = (('in', 'velocity', 'needle_msgs/msg/VelocityEstimate (reliable)'),
           ('in', 'cutting_force', "needle_msgs/msg/CuttingForce (contact_mode 'detected')"),
+          ('in', 'joint_states', 'sensor_msgs/msg/JointState (needle_radius > 0: the rotation)'),
           ('out', 'friction', 'needle_msgs/msg/FrictionEstimate (reliable)'))
 KEY_PARAMETERS = ('model', 'contact_mode', 'sigma0', 'sigma1', 'sigma2', 'mu_s', 'mu_c',
                   'alpha', 'entry_position', 'bristle_drive', 'tissue_damping')
 _ENTRY = CUTTING.names.index('entry_position')
+#: Rotation samples kept for the velocity samples not yet in (1 s of joint states at 1 kHz).
+ROTATIONS_KEPT = 1000
 
 
 class FrictionEstimatorNode(EstimatorNode):
@@ -41,6 +55,11 @@ class FrictionEstimatorNode(EstimatorNode):
         self.publisher = self.output(FrictionEstimate, 'friction')
         sub = self.subscribe(VelocityEstimate, 'velocity', self._on_velocity, sensor=False)
         self.subscribe(CuttingForce, 'cutting_force', self._on_cutting, sensor=False)
+        #: the rotation joint by joint stamp (sec, nanosec), for the velocity samples to come
+        self._rotations: OrderedDict[tuple[int, int], float] = OrderedDict()
+        self._rotation_reader = JointStateReader(ROTATION_JOINT)
+        if self.params.config.needle_radius > 0.0:
+            self.subscribe(JointState, 'joint_states', self._on_joint_state, sensor=True)
         ros_support.log_start(
             self, 'friction_estimator: ' + ros_support.describe_values(self.params, KEY_PARAMETERS)
             + f'; in {sub.topic_name} (depth {sub.qos_profile.depth}), out '
@@ -62,11 +81,21 @@ class FrictionEstimatorNode(EstimatorNode):
     def _on_velocity(self, data: bytes) -> None:
         token, values = estimate_sample(VELOCITY, data, VelocityEstimate)
         stamp = self.accept('velocity', token)
-        out = self.stage.update(stamp, ObserverOutput(*values))
+        rotation = self._rotations.pop((token[0], token[1]), math.nan)
+        out = self.stage.update(stamp, ObserverOutput(*values), rotation)
         if out is None:
             self.drops.drop('non-finite velocity estimate')
             return
         self.send(self.publisher, 'friction', friction_cdr(token, self.stage.config.model, out))
+
+    def _on_joint_state(self, data: bytes) -> None:
+        try:
+            token, rotation = self._rotation_reader.read(data)
+        except ValueError:  # no rotation joint in this message: no spin for its sample
+            return
+        self._rotations[token[0], token[1]] = rotation
+        while len(self._rotations) > ROTATIONS_KEPT:
+            self._rotations.popitem(last=False)
 
     def _on_cutting(self, data: bytes) -> None:
         contact = self.stage.contact
