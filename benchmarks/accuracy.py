@@ -275,7 +275,8 @@ def estimates_of(rows: dict[int, Any], t_wrench: np.ndarray) -> offline.Estimate
     zeros = np.zeros(n_wrench)
     series = CuttingSeries(cut, inter, zeros, fric, zeros.astype(np.uint8), zeros, zeros,
                            zeros.astype(bool), zeros.astype(np.uint32), zeros,
-                           zeros.astype(bool), zeros.astype(np.uint8), valid)
+                           zeros.astype(bool), zeros.astype(np.uint8), valid, nan.copy(),
+                           nan.copy())
     none: Any = None  # score() reads only the cutting series
     return offline.Estimates(np.zeros(0, dtype=bool), none, np.zeros(0, dtype=bool), none,
                              series, None)

@@ -8,7 +8,11 @@ and tip force against the truth, beside what the papers' estimator (``paper_<pre
 run by ``process_bag`` on the same recorded inputs) gets. The processes' logs go next to the
 bag; the last ``--keep`` runs are kept.
 
-    python tools/demo.py [--real-time-factor R] [--pipeline] [--keep N]
+    python tools/demo.py [--real-time-factor R] [--pipeline] [--keep N] [--spin RATE]
+
+``--spin RATE`` spins the needle at RATE [rad/s] over the insertion (000's rotational insertion:
+robot_sim ``profile.spin:=constant``) and gives the estimator the needle's radius (half the
+preset's ``needle.outer_diameter``, as ``needle_radius``): the spin-aware friction.
 
 ``--closed-loop`` runs the second demo instead: robot_sim ``profile:=commanded`` ->
 needle_pipeline -> insertion_controller, and the Insert goal "stop after the first puncture"
@@ -43,6 +47,15 @@ def _share(package: str) -> Path:
     return Path(get_package_share_directory(package))
 
 
+def _needle_radius(preset: str) -> float:
+    """The robot_sim preset's needle radius [m]: half its ``needle.outer_diameter``."""
+    from needle_robot_sim.sim_config import SimConfig, load_preset
+
+    config = SimConfig.from_parameters(
+        load_preset(_share('needle_robot_sim') / 'config' / f'{preset}.yaml'))
+    return 0.5 * config.needle.outer_diameter
+
+
 def main() -> int:
     """Run the demo; returns the exit code."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
@@ -58,6 +71,9 @@ def main() -> int:
     parser.add_argument('--closed-loop', action='store_true',
                         help='the second demo: the Insert action stopping at the first '
                         'puncture, at four speeds, and its reaction figures')
+    parser.add_argument('--spin', type=float, default=0.0, metavar='RATE',
+                        help='spin the needle at RATE [rad/s] (e.g. 12.566: 2 rev/s) and run '
+                        'the spin-aware friction (needle_radius from the preset\'s needle)')
     args = parser.parse_args()
     isolate_environment()
     params = _share('needle_force_estimator') / 'config' / f'{args.preset}.yaml'
@@ -77,19 +93,29 @@ def main() -> int:
                                 log_dir=logs))
         stages = ['needle_pipeline'] if args.pipeline else [
             'velocity_observer', 'friction_estimator', 'cutting_estimator']
+        radius = _needle_radius(args.preset) if args.spin else 0.0
         for exe in stages:
+            spin = []
+            if args.spin and exe in ('needle_pipeline', 'friction_estimator'):
+                name = 'friction.needle_radius' if exe == 'needle_pipeline' else 'needle_radius'
+                spin = ['-p', f'{name}:={radius!r}']
             procs.append(RosProcess('needle_force_estimator', exe,
-                                    ros_args=[*sim_time, '--params-file', str(params)],
+                                    ros_args=[*sim_time, '--params-file', str(params), *spin],
                                     log_dir=logs))
         time.sleep(2.0)
         for proc in procs:
             if proc.returncode is not None:
                 print(proc.output())
                 raise RuntimeError(f'{proc.cmd} exited with {proc.returncode}')
+        spinning = (f', spinning at {args.spin:g} rad/s (needle_radius {radius:g} m)'
+                    if args.spin else '')
         print(f'demo: robot_sim preset {args.preset}, real_time_factor '
-              f'{args.real_time_factor:g}, estimators: {", ".join(stages)}', flush=True)
+              f'{args.real_time_factor:g}, estimators: {", ".join(stages)}{spinning}',
+              flush=True)
+        spin_args = ['-p', 'profile.spin:=constant', '-p', f'profile.spin_rate:={args.spin!r}'] \
+            if args.spin else []
         sim = RosProcess('needle_robot_sim', 'robot_sim', ros_args=[
-            *sim_time, '-p', f'preset:={args.preset}',
+            *sim_time, '-p', f'preset:={args.preset}', *spin_args,
             '-p', f'real_time_factor:={args.real_time_factor}', '-p', 'start_delay:=0.5',
             '-p', 'wait_for_subscribers:=2'], log_dir=logs)  # the recorder and an estimator
         code = sim.wait(timeout=600)
