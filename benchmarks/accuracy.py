@@ -1,9 +1,9 @@
 """Tip-force accuracy: the paper configuration against the suite's default, on every reference bag.
 
 Every bag under ``bags/`` that carries ``/needle/sim/truth`` is run offline through the estimator
-core that ``process_bag`` runs (:func:`needle_force_estimator.offline.estimate`, the same code,
-with process_bag's default velocity and, in the ``'detected'`` contact mode, its entry at the
-puncture itself), once with the paper-faithful parameters (``paper_*.yaml``) and once with
+core that ``process_bag`` runs (:func:`needle_force_estimator.offline.whole_bag.estimate`, the
+same code, with process_bag's default velocity and, in the ``'detected'`` contact mode, its entry
+at the puncture itself), once with the paper-faithful parameters (``paper_*.yaml``) and once with
 the suite's: the preset identify fitted under the suite's model, the default (``gellan_*.yaml``
 from the identification bags, ``porcine_liver.yaml`` from the insertions' retractions,
 ``porcine_tissue.yaml`` from the calibration strokes; no simulator value enters them). Printed
@@ -57,14 +57,15 @@ from typing import Any
 import numpy as np
 from scipy.integrate import cumulative_trapezoid
 
-from needle_force_estimator import bag as bagio
+from needle_force_estimator.bag import BagError, BagReader, read_joint_states, read_wrench
 from needle_force_estimator.core import friction
-from needle_force_estimator.core.cutting_config import Phase
+from needle_force_estimator.offline import evaluation
 from needle_force_estimator.offline import whole_bag as offline
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'src' / 'needle_force_estimator' / 'config'
-PHASES = [p.name.lower() for p in Phase]
+PHASES = list(evaluation.PHASES)
+rms = evaluation.rms
 
 TRACKED = {'contact_mode': 'tracked', 'entry_position': 0.0, 'tissue_thickness': 0.076}
 #: a fresh insertion: no shaft inside until the surface is punctured, the entry detected
@@ -109,21 +110,19 @@ BAG_CONFIGS: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
 SPIN_BAGS = ('insert_porcine_rigid', 'insert_porcine_spin', 'insert_porcine_spin_oscillating')
 #: The papers' velocity offline too (the published estimator is causal).
 PAPER = {'observer': {'offline_velocity': 'causal'}}
-EVENT_WINDOW = 0.5       # s after a reversal or stop
-MOVING = 5e-4            # m/s: the needle moves above this speed (truth needle_velocity)
 
 
 def read_bag(path: Path) -> dict[str, np.ndarray]:
     """Estimator inputs and truth columns of a reference bag."""
-    with bagio.BagReader(path) as reader:
-        t_joint, q_joint = bagio.read_joint_states(reader, '/needle/joint_states',
-                                                   'needle_insertion')
+    with BagReader(path) as reader:
+        t_joint, q_joint = read_joint_states(reader, '/needle/joint_states',
+                                             'needle_insertion')
         try:
-            t_rotation, rotation = bagio.read_joint_states(reader, '/needle/joint_states',
-                                                           'needle_rotation')
-        except bagio.BagError:  # no rotation joint: no spin
+            t_rotation, rotation = read_joint_states(reader, '/needle/joint_states',
+                                                     'needle_rotation')
+        except BagError:  # no rotation joint: no spin
             t_rotation, rotation = np.zeros(0), np.zeros(0)
-        t_wrench, force, torque = bagio.read_wrench(reader, '/needle/wrench')
+        t_wrench, force, torque = read_wrench(reader, '/needle/wrench')
         decode = reader.decoder('needle_msgs/msg/InsertionTruth')
         fields = ('needle_velocity', 'relative_velocity', 'friction_force', 'cutting_force',
                   'puncture_force', 'phase', 'contact_length', 'tip_depth')
@@ -140,58 +139,17 @@ def read_bag(path: Path) -> dict[str, np.ndarray]:
     return out
 
 
-def event_times(t: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Stamps of reversals (the moving direction flips) and stops (moving -> still)."""
-    state = np.where(v > MOVING, 1, np.where(v < -MOVING, -1, 0))
-    events = []
-    last_moving = 0
-    for i in range(1, state.size):
-        if state[i] != state[i - 1]:
-            if state[i - 1] != 0 and state[i] == 0:
-                events.append(t[i])  # stop
-            elif state[i] != 0 and last_moving != 0 and state[i] != last_moving:
-                events.append(t[i])  # reversal (through zero or straight)
-        if state[i] != 0:
-            last_moving = state[i]
-    return np.array(events)
-
-
-def rms(x: np.ndarray) -> float:
-    x = x[np.isfinite(x)]
-    return float(np.sqrt(np.mean(x ** 2))) * 1e3 if x.size else float('nan')
-
-
 def score(bag: dict[str, np.ndarray], est: offline.Estimates) -> dict[str, float]:
-    """Errors [mN] of one run against the truth (rows matched by wrench/truth stamp)."""
+    """Errors [mN] of one run against the truth (rows matched by wrench/truth stamp).
+
+    process_bag's scoring (:func:`evaluation.run_errors`): one place.
+    """
     cut = est.cutting
     if not np.array_equal(np.round(bag['t_wrench'], 9), np.round(bag['t_truth'], 9)):
         raise SystemExit('accuracy: truth and wrench stamps differ')
-    tip_truth = bag['cutting_force'] + bag['puncture_force']
-    tip_error = np.where(cut.valid, cut.cutting_force - tip_truth, np.nan)
-    out = {'friction': rms(np.where(cut.valid, cut.friction_force - bag['friction_force'],
-                                    np.nan)),
-           'tip all': rms(tip_error)}
-    for code, name in enumerate(PHASES):
-        mask = bag['phase'] == code
-        out[f'tip {name}'] = rms(tip_error[mask]) if mask.any() else float('nan')
-    events = event_times(bag['t_truth'], bag['needle_velocity'])
-    peak = 0.0
-    for t_event in events:
-        window = (bag['t_truth'] >= t_event) & (bag['t_truth'] <= t_event + EVENT_WINDOW)
-        err = np.abs(tip_error[window])
-        err = err[np.isfinite(err)]
-        if err.size:
-            peak = max(peak, float(err.max()))
-    out['event peak'] = peak * 1e3
-    out['events'] = float(events.size)
-    # the 1-sigma bands: the share of the in-contact samples whose truth lies within 2 sigma
-    contact = cut.valid & (bag['contact_length'] > 0.0)
-    for key, error, std in (('cover fr', cut.friction_force - bag['friction_force'],
-                             cut.friction_force_std),
-                            ('cover tip', tip_error, cut.cutting_force_std)):
-        inside = np.abs(error[contact]) <= 2.0 * std[contact]
-        out[key] = 100.0 * float(np.mean(inside)) if inside.size else float('nan')
-    return out
+    return evaluation.run_errors(bag, cut.cutting_force, cut.friction_force, cut.valid,
+                                 friction_std=cut.friction_force_std,
+                                 cutting_std=cut.cutting_force_std)
 
 
 def floor(bag: dict[str, np.ndarray], configs: offline.Configs, est: offline.Estimates
@@ -244,10 +202,10 @@ NEW_FILES = {'identification_case1': 'gellan_a_needle_a.yaml',
 
 def recorded_estimates(path: Path, n_wrench: int) -> offline.Estimates | None:
     """The estimates a live run recorded in the bag (``/needle/cutting_force``); None if none."""
-    with bagio.BagReader(path) as reader:
+    with BagReader(path) as reader:
         if '/needle/cutting_force' not in reader.topics:
             return None
-        t_wrench, _, _ = bagio.read_wrench(reader, '/needle/wrench')
+        t_wrench, _, _ = read_wrench(reader, '/needle/wrench')
         decode = reader.decoder('needle_msgs/msg/CuttingForce')
         rows = {msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec: msg
                 for msg in (decode(m.data) for m in reader.messages(['/needle/cutting_force']))}

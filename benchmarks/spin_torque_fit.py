@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import least_squares
 
-from needle_force_estimator import bag as bagio
+from needle_force_estimator.bag import BagReader, read_joint_states, read_wrench
 from needle_force_estimator.core import friction
 from needle_force_estimator.offline import whole_bag as offline
 
@@ -35,10 +35,10 @@ START = (1.6, 0.6, 1.5, 1.3, 0.75, 0.6)
 
 def fit(name: str) -> None:
     """Fit one bag and print the table."""
-    with bagio.BagReader(ROOT / 'bags' / name) as reader:
-        t, q = bagio.read_joint_states(reader, '/needle/joint_states', 'needle_insertion')
-        _, rotation = bagio.read_joint_states(reader, '/needle/joint_states', 'needle_rotation')
-        t_wrench, force, torque = bagio.read_wrench(reader, '/needle/wrench')
+    with BagReader(ROOT / 'bags' / name) as reader:
+        t, q = read_joint_states(reader, '/needle/joint_states', 'needle_insertion')
+        _, rotation = read_joint_states(reader, '/needle/joint_states', 'needle_rotation')
+        t_wrench, force, torque = read_wrench(reader, '/needle/wrench')
     configs = offline.load_configs(ROOT / 'bags' / 'physical_porcine_tissue.yaml')
     base = dataclasses.replace(configs.friction, needle_radius=RADIUS, tissue_damping=0.0)
     configs = configs._replace(friction=base)

@@ -8,7 +8,7 @@ Usage (from the repository root)::
 Each bag is what ``ros2 bag record`` would store from a live ``robot_sim`` run with
 ``use_sim_time:=true``, but produced offline: the simulator core (:class:`Simulator`) runs the
 profile with ``run(record=True)`` -- no ROS process, no DDS -- and the messages are written with
-:class:`needle_force_estimator.bagio.BagWriter` (rosbag2 MCAP layout, zstd chunks). The message
+:class:`needle_force_estimator.bag.BagWriter` (rosbag2 MCAP layout, zstd chunks). The message
 layout copies ``needle_robot_sim.sim_node``:
 
 - ``/needle/joint_states`` (sensor_msgs/JointState, 1 kHz): ``name = JOINT_NAMES``, encoder
@@ -30,7 +30,7 @@ zstd output is a function of its input. The bags made before InsertionTruth gain
 ``saturated``: :func:`truth_v1`), so they too regenerate bit-identically. Messages are encoded
 column-wise with fixed-layout CDR
 (:func:`encode_columns`, layouts derived from the definitions by ``bag.cdr.derive``);
-``tests/test_reference_bags.py`` checks it against ``bagio.serialize``.
+``tests/test_reference_bags.py`` checks it against ``bag.serialize``.
 """
 
 from __future__ import annotations

@@ -20,7 +20,7 @@ try:
 except ImportError:
     sys.path.insert(0, str(PKG_DIR))
 
-from needle_force_estimator import bag as bagio  # noqa: E402
+from needle_force_estimator.bag import BagReader, read_joint_states, read_wrench  # noqa: E402
 from needle_force_estimator.core import cutting_batch, cutting_kernel, observer  # noqa: E402
 from needle_force_estimator.core.cutting import CuttingEstimator  # noqa: E402
 from needle_force_estimator.core.cutting_config import CuttingConfig  # noqa: E402
@@ -87,9 +87,9 @@ def test_kernel_equals_per_sample_updates(smoothing, pieces, step, monkeypatch):
 
 
 def test_kernel_on_a_reference_bag(monkeypatch):
-    with bagio.BagReader(BAG) as reader:
-        t, q = bagio.read_joint_states(reader, '/needle/joint_states', 'needle_insertion')
-        tw, force, _ = bagio.read_wrench(reader, '/needle/wrench')
+    with BagReader(BAG) as reader:
+        t, q = read_joint_states(reader, '/needle/joint_states', 'needle_insertion')
+        tw, force, _ = read_wrench(reader, '/needle/wrench')
     vel = observer.zero_lag(t, q)
     args = (tw, force[:, 2], t, vel.position, vel.velocity_fast, vel.velocity_slow,
             vel.acceleration, np.zeros(t.size))
@@ -106,3 +106,28 @@ def test_longer_moving_average_takes_the_per_sample_path():
     core = CuttingEstimator(config)
     columns = EstimateColumns(np.zeros((1, 6)), np.zeros(1), np.zeros(1, dtype=np.int64))
     assert core.update_many(np.ones(1), np.ones(1), columns) is None
+
+
+def test_tare_at_contact_is_the_same_on_the_kernel_and_per_sample() -> None:
+    """The bias samples when the tip first reaches the surface, both paths."""
+    import numpy as np
+
+    from needle_force_estimator.core.cutting import CuttingEstimator
+    from needle_force_estimator.core.cutting_batch import EstimateSeries, run
+    from needle_force_estimator.core.cutting_config import CuttingConfig
+
+    t = np.arange(400) * 0.005
+    position = np.where(t < 0.5, -0.005, -0.005 + 0.01 * (t - 0.5))  # rests 0.5 s, moves in
+    velocity = np.where(t < 0.5, 0.0, 0.01)
+    series = EstimateSeries(t, position, velocity, velocity, np.zeros_like(t), np.zeros_like(t),
+                            np.zeros_like(t))
+    for samples, expected in ((50, 50), (500, 100)):  # 100 samples at rest before contact
+        config = CuttingConfig(tare_samples=samples)
+        kernel = CuttingEstimator(config)
+        run(config, t, np.full(t.size, 0.25), series, estimator=kernel)
+        per_sample = CuttingEstimator(config)
+        for i in range(t.size):
+            per_sample.update(t[i], 0.25, position[i], velocity[i], 0.0, 0.0)
+        assert kernel.tare_at_contact == per_sample.tare_at_contact
+        assert kernel.tare_at_contact is not None
+        assert kernel.tare_at_contact <= expected

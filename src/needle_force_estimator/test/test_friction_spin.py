@@ -139,7 +139,9 @@ def test_per_sample_equals_batch_with_spin(drive: str, model: str) -> None:
             assert out.friction_torque == batch.friction_torque[i]
             assert out.spin_velocity == batch.spin_velocity[i]
     spinning = batch.valid & (length > 0.0)
-    if model != 'karnopp':
+    if model in ('I', 'karnopp'):  # the static models take no spin
+        assert not np.any(batch.friction_torque[batch.valid])
+    else:
         assert np.any(batch.friction_torque[spinning] != 0.0)
 
 
@@ -159,7 +161,7 @@ def test_spin_state_carries_over_batches() -> None:
 
 
 def test_torque_evidence_recovers_the_friction_scale() -> None:
-    from needle_force_estimator.core.torque_evidence import TorqueEvidence
+    from needle_force_estimator.offline.torque_evidence import TorqueEvidence
 
     rng = np.random.default_rng(8)
     n = 4000
@@ -179,7 +181,7 @@ def test_torque_evidence_recovers_the_friction_scale() -> None:
 
 
 def test_torque_unused_without_memory_or_spin() -> None:
-    from needle_force_estimator.core.torque_evidence import TorqueEvidence
+    from needle_force_estimator.offline.torque_evidence import TorqueEvidence
 
     evidence = TorqueEvidence(5.0, 0.3)
     for k in range(100):  # no torque predicted (not spinning): bias and noise only

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from needle_force_estimator import bag as bagio
+from needle_force_estimator.bag import BagReader
 from needle_force_estimator.cli import process_bag
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -33,7 +33,7 @@ def _run(tmp_path: Path, radius: float) -> tuple[dict[str, np.ndarray], list[dic
     rows_path = tmp_path / f'rows_{radius}.csv'
     assert process_bag.main([str(BAG), str(out), '--quiet', '--params-file', str(PHYSICAL),
                              '--params-file', str(params), '--csv', str(rows_path)]) == 0
-    with bagio.BagReader(out) as reader:
+    with BagReader(out) as reader:
         decode = reader.decoder('needle_msgs/msg/FrictionEstimate')
         msgs = [decode(m.data) for m in reader.messages(['/needle/friction'])]
     fields = {name: np.array([getattr(m, name) for m in msgs])

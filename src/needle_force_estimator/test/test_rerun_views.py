@@ -306,6 +306,7 @@ def test_bag_to_rrd_through_the_cli(
     assert tool.main(['--bag', str(bag), '--save', str(out)]) == 0
     captured = capsys.readouterr()
     assert 'missing topic' not in captured.err
+    assert 'holds no estimates' not in captured.err
     assert 'real time' in captured.out
     verify(out)
     rows, static, _ = read_rows(out)
@@ -324,7 +325,7 @@ def test_bag_to_rrd_through_the_cli(
 def test_mcap_chunks_read_directly_match_bagio(
     run: dict[str, dict[str, np.ndarray]], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from needle_force_estimator import bag as bagio
+    from needle_force_estimator.bag import BagReader
 
     bag = tmp_path / 'bag'
     write_run_bag(bag, run)
@@ -332,7 +333,7 @@ def test_mcap_chunks_read_directly_match_bagio(
     for name in ('mcap', 'bagio'):
         if name == 'bagio':  # the generic path, through BagReader.messages
             monkeypatch.setattr(rerun_bag, 'read_mcap_messages', lambda reader, present: None)
-        with bagio.BagReader(bag) as reader:
+        with BagReader(bag) as reader:
             present, _ = tool.check_bag_topics(reader.topics, '/needle')
             if name == 'mcap':
                 direct = tool.read_mcap_messages(reader, present)
@@ -378,6 +379,7 @@ def test_reference_bag_converts_and_verifies(
     assert '/robot/tissue' in static
     assert [ln.split()[3] for ln in captured.err.splitlines() if 'missing topic' in ln] == [
         '/needle/velocity', '/needle/friction', '/needle/cutting_force']
+    assert f'rerun_view: {REFERENCE_BAG} holds no estimates' in captured.err
 
 
 def test_bag_without_estimates_reports_each_missing_topic(
@@ -387,7 +389,13 @@ def test_bag_without_estimates_reports_each_missing_topic(
     write_run_bag(bag, {k: run[k] for k in ('joint_states', 'wrench')})
     out = tmp_path / 'raw.rrd'
     assert tool.main(['--bag', str(bag), '--save', str(out)]) == 0
-    lines = [ln for ln in capsys.readouterr().err.splitlines() if 'missing topic' in ln]
+    err = capsys.readouterr().err
+    # one line says where the estimates are, with the commands to get and view them
+    assert err.splitlines()[-1] == (
+        f"rerun_view: {bag} holds no estimates (a raw recording); to see them, view "
+        f"process_bag's output: ros2 run needle_force_estimator process_bag {bag} raw_estimated "
+        "&& ros2 run needle_force_estimator rerun_view --bag raw_estimated")
+    lines = [ln for ln in err.splitlines() if 'missing topic' in ln]
     assert [ln.split()[3] for ln in lines] == [
         '/needle/velocity', '/needle/friction', '/needle/cutting_force', '/needle/sim/truth']
     assert lines[0] == ('rerun_view: missing topic /needle/velocity '
@@ -400,6 +408,17 @@ def test_bag_without_estimates_reports_each_missing_topic(
     for source in ('velocity', 'friction', 'cutting_force', 'sim/truth'):
         for path in ent.SOURCE_ENTITIES[source]:
             assert path not in rows, path
+
+
+def test_a_bag_with_some_estimates_gets_no_hint(
+    run: dict[str, dict[str, np.ndarray]], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bag = tmp_path / 'friction_only'
+    write_run_bag(bag, {k: run[k] for k in ('joint_states', 'wrench', 'friction')})
+    assert tool.main(['--bag', str(bag), '--save', str(tmp_path / 'f.rrd')]) == 0
+    err = capsys.readouterr().err
+    assert 'missing topic /needle/velocity' in err
+    assert 'holds no estimates' not in err
 
 
 def test_bag_without_needle_topics_is_an_error(
@@ -421,18 +440,18 @@ def test_missing_bag_is_a_clear_error(tmp_path: Path, capsys: pytest.CaptureFixt
 
 
 def test_columnar_decoding_matches_the_decoder_on_mixed_layouts() -> None:
-    from needle_force_estimator import bag as bagio
+    from needle_force_estimator.bag import needle_message, serialize, typestore
 
     typename = 'needle_msgs/msg/FrictionEstimate'
     datas = [
-        bagio.serialize(bagio.needle_message('FrictionEstimate', stamp_ns=i * 1_000_000,
-                                             frame_id='x' * (i % 3), model=m, force=0.1 * i,
-                                             bristle_state=1e-6 * i), typename)
+        serialize(needle_message('FrictionEstimate', stamp_ns=i * 1_000_000,
+                                 frame_id='x' * (i % 3), model=m, force=0.1 * i,
+                                 bristle_state=1e-6 * i), typename)
         for i, m in enumerate(['I', 'III-B', 'karnopp', 'II'] * 5)
     ]
-    datas.append(bagio.serialize(bagio.needle_message('FrictionEstimate', stamp_ns=7, force=2.0),
-                                 typename, little_endian=False))
-    store = bagio.typestore()
+    datas.append(serialize(needle_message('FrictionEstimate', stamp_ns=7, force=2.0),
+                           typename, little_endian=False))
+    store = typestore()
 
     def decode(data: bytes) -> object:
         return store.deserialize_cdr(data, typename)

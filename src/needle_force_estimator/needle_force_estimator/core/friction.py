@@ -108,21 +108,9 @@ from .friction_kernels import (
 )
 
 __all__ = [
-    'COMPILED',
-    'ConfigError',
-    'ContactTracker',
-    'EncoderCount',
-    'FrictionModel',
-    'MAX_GROWTH_EXPONENT',
-    'MIN_CONTACT_LENGTH',
-    'beta_iii_a',
-    'beta_iii_b',
-    'fit_karnopp',
-    'model_i_force',
-    'model_ii_steady_state',
-    'normal_load_iii_a',
-    'normal_load_iii_b',
-    'run',
+    'COMPILED', 'ConfigError', 'ContactTracker', 'EncoderCount', 'FrictionModel',
+    'MAX_GROWTH_EXPONENT', 'MIN_CONTACT_LENGTH', 'beta_iii_a', 'beta_iii_b', 'fit_karnopp',
+    'model_i_force', 'model_ii_steady_state', 'normal_load_iii_a', 'normal_load_iii_b', 'run',
     'stribeck',
 ]
 
@@ -365,7 +353,6 @@ class FrictionModel:
             cfg.shape_exponent, cfg.ramp_width, cfg.intensity, cfg.karnopp_coulomb,
             cfg.karnopp_viscous,
         )
-        #: the spin's parameters: the needle radius and the encoder velocity's time constant
         self._spin_args = (cfg.needle_radius, cfg.velocity_filter)
         self._sample = SAMPLE
         self._displacement = cfg.drive == 'displacement'
@@ -402,16 +389,10 @@ class FrictionModel:
 
     def reset(self) -> None:
         """Clear the state; the next sample starts with z = 0 and dt = 0."""
-        self._z = 0.0
-        self._last_stamp = 0.0
+        self._z = self._last_stamp = self._last_position = self._x_t = self._u = 0.0
+        self._w = self._zt = self._wt = 0.0
         self._initialized = False
-        self._last_position = 0.0
-        self._x_t = 0.0
-        self._u = 0.0
-        self._w = 0.0
-        self._zt = 0.0
-        self._last_rotation = math.nan
-        self._wt = 0.0
+        self._last_rotation = math.nan  # the spin's state: (zt, the rotation, omega r)
 
     def update(
         self, stamp: float, relative_velocity: float, contact_length: float,
@@ -426,8 +407,7 @@ class FrictionModel:
             contact_length: Shaft length in contact L [m] (see :class:`ContactTracker`).
             position: Encoder insertion position [m]; drives the bristle state with
                 ``bristle_drive='displacement'`` (unused otherwise).
-            rotation: The rotation joint's encoder position [rad] (``needle_rotation``); NaN
-                (none measured) or ``needle_radius`` 0: no spin, exactly the 1-D model.
+            rotation: ``needle_rotation`` [rad]; NaN (none) or needle_radius 0: the 1-D model.
 
         Returns:
             The estimate, or ``None`` if an input is NaN/inf (state untouched).
@@ -458,13 +438,10 @@ class FrictionModel:
         if self._count is not None:
             k_t, c_t, _, rate_by_step, engaged, tau = tissue
             tissue = (k_t, c_t, self._count.learn(position), rate_by_step, engaged, tau)
-        status, z, force, load, x_t, u, y, w, zt, force_t, last_rotation, wt = \
-            SAMPLE_DISPLACEMENT(
-                self._z, self._last_stamp, self._initialized, self._last_position, self._x_t,
-                self._u, self._w, stamp, velocity, position, contact_length, *self._args,
-                *tissue, self._zt, self._last_rotation, self._wt, rotation,
-                self._config.needle_radius,
-            )
+        status, z, force, load, x_t, u, y, w, zt, force_t, last_rotation, wt = SAMPLE_DISPLACEMENT(
+            self._z, self._last_stamp, self._initialized, self._last_position, self._x_t, self._u,
+            self._w, stamp, velocity, position, contact_length, *self._args, *tissue, self._zt,
+            self._last_rotation, self._wt, rotation, self._config.needle_radius)
         if status == REJECTED:
             return None
         self._z = z
@@ -497,8 +474,7 @@ class FrictionModel:
             contact_length: L [m], shape (n,) or a scalar (broadcast).
             position: Encoder insertion position [m], shape (n,) (``bristle_drive=
                 'displacement'``: required; ignored otherwise).
-            rotation: The rotation joint's encoder position [rad], shape (n,); None or NaN:
-                none measured (no spin).
+            rotation: ``needle_rotation`` [rad], shape (n,); None or NaN: none (no spin).
 
         Returns:
             Arrays identical to calling :meth:`update` per sample.
@@ -524,11 +500,10 @@ class FrictionModel:
                 'stamps, relative_velocity and contact_length must be 1-D arrays of one length, '
                 f'got shapes {stamp_array.shape}, {velocity_array.shape}, {length_array.shape}'
             )
-        rotation_array = (np.full(stamp_array.shape, np.nan) if rotation is None
-                          else np.ascontiguousarray(rotation, dtype=np.float64))
-        if rotation_array.shape != stamp_array.shape:
-            raise ConfigError(f'rotation must have the shape of stamps {stamp_array.shape}, got '
-                              f'{rotation_array.shape}')
+        rotation_array = np.ascontiguousarray(np.nan if rotation is None else rotation,
+                                              dtype=np.float64)
+        if rotation_array.shape != stamp_array.shape:  # None: NaN throughout
+            rotation_array = np.broadcast_to(rotation_array, stamp_array.shape).copy()
         if self._displacement:
             if position is None:
                 raise ConfigError("bristle_drive='displacement' needs the encoder position")
@@ -549,19 +524,17 @@ class FrictionModel:
         self._last_stamp = float(state[1])
         self._initialized = bool(state[2] != 0.0)
         self._zt, self._last_rotation, self._wt = (float(x) for x in state[3:6])
+        return self._run(out, flags, length_array,
+                         np.where(flags != REJECTED, velocity_array, np.nan))
+
+    def _run(self, out: FloatArray, flags: npt.NDArray[np.int8], lengths: FloatArray,
+             relative_velocity: FloatArray) -> FrictionRun:
+        """A kernel's outputs (force, z, load first; the tangential force, the slip last)."""
         valid = flags != REJECTED
-        return FrictionRun(
-            force=out[:, 0].copy(),
-            bristle_state=out[:, 1].copy(),
-            normal_load=out[:, 2].copy(),
-            contact_length=np.where(valid, np.maximum(length_array, 0.0), np.nan),
-            relative_velocity=np.where(valid, velocity_array, np.nan),
-            reset=flags == RESET,
-            valid=valid,
-            force_std=self._force_std(out[:, 0], valid),
-            friction_torque=self._config.needle_radius * out[:, 3],
-            spin_velocity=out[:, 4].copy(),
-        )
+        return FrictionRun(out[:, 0].copy(), out[:, 1].copy(), out[:, 2].copy(),
+                           np.where(valid, np.maximum(lengths, 0.0), np.nan), relative_velocity,
+                           flags == RESET, valid, self._force_std(out[:, 0], valid),
+                           self._config.needle_radius * out[:, -2], out[:, -1].copy())
 
     def _force_std(self, force: FloatArray, valid: BoolArray) -> FloatArray:
         """:meth:`FrictionConfig.force_std` per sample (NaN where refused)."""
@@ -598,19 +571,7 @@ class FrictionModel:
         self._initialized = bool(state[2] != 0.0)
         self._last_position, self._x_t, self._u, self._w = (float(x) for x in state[3:7])
         self._zt, self._last_rotation, self._wt = (float(x) for x in state[7:10])
-        valid = flags != REJECTED
-        return FrictionRun(
-            force=out[:, 0].copy(),
-            bristle_state=out[:, 1].copy(),
-            normal_load=out[:, 2].copy(),
-            contact_length=np.where(valid, np.maximum(lengths, 0.0), np.nan),
-            relative_velocity=out[:, 3].copy(),
-            reset=flags == RESET,
-            valid=valid,
-            force_std=self._force_std(out[:, 0], valid),
-            friction_torque=self._config.needle_radius * out[:, 4],
-            spin_velocity=out[:, 5].copy(),
-        )
+        return self._run(out, flags, lengths, out[:, 3].copy())
 
 
 def run(

@@ -150,7 +150,8 @@ class FrictionConfig(ParameterConfig):
                                          'motion; < 0 = learnt from the data (the smallest '
                                          'nonzero position step seen so far); 0 = the raw '
                                          'encoder.', low=-1.0, high=0.01,
-                                         reason='-1 = learnt, 0 = the raw encoder position')
+                                         reason='-1 = learnt, 0 = the raw encoder position',
+                                         advanced=True)
     damping_rate: str = param('velocity', '', "dz/dt of the bristle damping sigma1 dz/dt "
                               "('displacement'): 'velocity' from the velocity estimate at the "
                               "new state, 'step' the state's own change over the sample step "
@@ -196,6 +197,12 @@ class FrictionConfig(ParameterConfig):
                                      "wrench noise learnt from the data: the tissue bank's "
                                      'error scale is sqrt(noise^2 + floor^2), and each '
                                      "estimate's 1-sigma includes it.", low=0.0, low_open=True)
+    error_prior_samples: float = param(10.0, 'samples', "How much the tissue bank's prior on "
+                                       "each hypothesis's error (the noise and the floor) "
+                                       'weighs, in tip-free samples: each hypothesis learns '
+                                       'its own error from its tip forces where the tip is free '
+                                       '(a conjugate inverse-gamma prior: Student-t evidence).',
+                                       low=0.0, low_open=True)
     tissue_search: str = param('grid', '', "With no tissue state known, the tissue bank's "
                                "hypotheses beside the papers' model: 'grid' the rigid tissue "
                                'and Kelvin-Voigt tissue states (live and --causal 12: k_t 300, '
@@ -280,6 +287,14 @@ class FrictionConfig(ParameterConfig):
     def still_tissue(self) -> FrictionConfig:
         """The rigid-tissue candidate of a tissue not known: ``tissue_damping`` 0."""
         return replace(self, tissue_damping=0.0)
+
+    def for_zero_lag(self) -> FrictionConfig:
+        """The parameters with the zero-lag velocity given (offline): no encoder low-pass.
+
+        ``velocity_filter`` trades lag for the encoder's quantisation noise live; the zero-lag
+        velocity (forward-backward) has neither lag nor that noise, so it serves as it is.
+        """
+        return replace(self, velocity_filter=0.0) if self.velocity_filter > 0.0 else self
 
     def force_std(self, force: float) -> float:
         """A friction estimate's 1-sigma [N] with one model: the floor in contact, else 0."""

@@ -224,8 +224,7 @@ def bristle_step(
 
 
 def _norm(a: float, b: float) -> float:
-    # |(a, b)| as sqrt(a^2 + b^2): one rounding rule for Python and the compiled code (their
-    # hypot implementations differ in the last bit)
+    # |(a, b)|: sqrt(a^2 + b^2) rounds alike in Python and compiled (their hypot does not)
     return math.sqrt(a * a + b * b)
 
 
@@ -233,14 +232,10 @@ def bristle_step_vector(
     z: float, zt: float, v: float, vt: float, dt: float, beta: float, sigma0: float, g: float,
     z_max: float,
 ) -> tuple[float, float, float, float]:
-    """One step of the vector bristle state of a spinning needle (math.md, the vector bristle).
+    """:func:`bristle_step` for the vector bristle (math.md): ``(z, zt, dz/dt, dzt/dt)``.
 
-    The slip ``u = (v, vt)`` (axial, tangential) is held over dt: ``dz/dt = u - c z`` per
-    component with ``c = sigma0 |u| / g - beta v`` (the distributed models' transport acts along
-    the shaft, on both components), so each component takes the exact update of
-    :func:`bristle_step` with the same ``c``. ``|z| <= z_max``: a state beyond it is scaled back
-    onto the bound, where the rate is 0 if it points outward. Returns ``(z, zt, dz/dt, dzt/dt)``
-    at the end of the step.
+    Slip ``u = (v, vt)`` held over dt, one ``c = sigma0 |u| / g - beta v`` for both components
+    (the transport acts along the shaft); ``|z| <= z_max`` on the vector.
     """
     c = sigma0 * _norm(v, vt) / g - beta * v
     x = c * dt
@@ -263,23 +258,16 @@ def bristle_step_vector(
     z_dot = v - c * z_new
     zt_dot = vt - c * zt_new
     if magnitude >= z_max and z_dot * z_new + zt_dot * zt_new > 0.0:
-        z_dot = 0.0  # held at the bound, not pushed through it
-        zt_dot = 0.0
+        z_dot = zt_dot = 0.0  # held at the bound, not pushed through it
     return z_new, zt_new, z_dot, zt_dot
 
 
 def spin_slip(rotation: float, last_rotation: float, wt: float, dt: float, restart: bool,
               radius: float, velocity_tau: float) -> tuple[float, float, float]:
-    """The shaft surface's tangential slip from the rotation encoder (a spinning needle).
+    """The tangential slip from the rotation encoder: ``(ds [m], omega r [m/s], theta [rad])``.
 
-    ``ds = r (theta - theta_prev)`` over the step, and its rate through a first-order low-pass
-    of time constant ``velocity_tau`` (the raw step's rate for 0), as the encoder velocity of
-    the insertion joint. No radius (``r <= 0``), no rotation measured (NaN) or the first sample
-    after a restart: no slip, and the rate starts again at 0.
-
-    Returns:
-        ``(ds [m], tangential slip velocity [m/s], the rotation to difference next [rad])``.
-
+    ``ds = r (theta - theta_prev)``, its rate through the low-pass ``velocity_tau`` (0: raw).
+    No radius, no rotation (NaN) or a restart: no slip, the rate restarts at 0.
     """
     if radius <= 0.0 or not math.isfinite(rotation):
         return 0.0, 0.0, math.nan
@@ -295,84 +283,34 @@ def spin_slip(rotation: float, last_rotation: float, wt: float, dt: float, resta
     return ds, wt, rotation
 
 
-def _model_i_vector(v: float, vt: float, length: float, sigma0: float, mu_s: float, mu_c: float,
-                    alpha: float) -> tuple[float, float]:
-    # Model I's quasi-steady state of the vector bristle: z = u/|u| g(|u|)/sigma0 [shape], per
-    # component; returns (z, zt) (|u| > 0: vt != 0 here).
-    speed = _norm(v, vt)
-    g = stribeck(speed, mu_s, mu_c, alpha)
-    magnitude = g / sigma0 * _model_i_shape(sigma0 * length / g)
-    return v / speed * magnitude, vt / speed * magnitude
-
-
-def _static(model: int, v: float, vt: float, length: float, sigma0: float, sigma2: float,
-            mu_s: float, mu_c: float, alpha: float, coulomb: float, viscous: float
-            ) -> tuple[float, float, float, float]:
-    # The static models in contact (load 1): Karnopp and Model I, with the tangential slip vt
-    # their vector forms (the force along u/|u|); returns (z, force, zt, tangential force).
-    if model == MODEL_KARNOPP:
-        if vt == 0.0:
-            return 0.0, coulomb * sign_of(v) + viscous * v, 0.0, 0.0
-        speed = _norm(v, vt)
-        return 0.0, coulomb * v / speed + viscous * v, 0.0, coulomb * vt / speed + viscous * vt
-    if vt == 0.0:
-        z_mean, force = _model_i(v, length, sigma0, mu_s, mu_c, alpha)
-        return z_mean, force + sigma2 * v, 0.0, 0.0
-    z_mean, zt_mean = _model_i_vector(v, vt, length, sigma0, mu_s, mu_c, alpha)
-    return z_mean, sigma0 * z_mean + sigma2 * v, zt_mean, sigma0 * zt_mean + sigma2 * vt
-
-
 def _sample(
-    z: float,
-    last_stamp: float,
-    initialized: bool,
-    stamp: float,
-    v: float,
-    length: float,
-    model: int,
-    sigma0: float,
-    sigma1: float,
-    sigma2: float,
-    mu_s: float,
-    mu_c: float,
-    alpha: float,
-    lam: float,
-    ramp_width: float,
-    intensity: float,
-    coulomb: float,
-    viscous: float,
-    zt: float,
-    last_rotation: float,
-    wt: float,
-    rotation: float,
-    radius: float,
+    z: float, last_stamp: float, initialized: bool, stamp: float, v: float, length: float,
+    model: int, sigma0: float, sigma1: float, sigma2: float, mu_s: float, mu_c: float,
+    alpha: float, lam: float, ramp_width: float, intensity: float, coulomb: float, viscous: float,
+    zt: float, last_rotation: float, wt: float, rotation: float, radius: float,
     velocity_tau: float,
 ) -> tuple[int, float, float, float, float, float, float, float]:
     # One friction sample: returns (status, z, force, normal_load, zt, tangential force,
     # last_rotation, wt); status 0 = rejected (the state returned unchanged), 1 = updated,
-    # 2 = (re)started with dt = 0. zt, last_rotation and wt are the spin's state: the
-    # tangential bristle state, the rotation [rad] differenced next and the tangential slip
-    # velocity (spin_slip). Without a tangential slip (and zt = 0) every model is exactly the
-    # 1-D one.
+    # 2 = (re)started with dt = 0. zt, last_rotation, wt: the spin's state (spin_slip); with no
+    # tangential slip (and zt = 0) exactly the 1-D model.
     if not (math.isfinite(stamp) and math.isfinite(v) and math.isfinite(length)):
         return REJECTED, z, 0.0, 0.0, zt, 0.0, last_rotation, wt
     status = UPDATED
     dt = stamp - last_stamp
     restart = not initialized or dt < 0.0
     if restart:
-        status = RESET
-        dt = 0.0
-        z = 0.0
-        zt = 0.0
+        status, dt, z, zt = RESET, 0.0, 0.0, 0.0
     _, wt, last_rotation = spin_slip(rotation, last_rotation, wt, dt, restart, radius,
                                      velocity_tau)
     vt = wt
     if length <= MIN_CONTACT_LENGTH:
         return status, 0.0, 0.0, 0.0, 0.0, 0.0, last_rotation, wt
-    if model == MODEL_KARNOPP or model == MODEL_I:
-        z, force, zt, force_t = _static(model, v, vt, length, sigma0, sigma2, mu_s, mu_c, alpha,
-                                        coulomb, viscous)
-        return status, z, force, 1.0, zt, force_t, last_rotation, wt
+    if model == MODEL_KARNOPP:  # the static models take no spin (the papers' benchmarks)
+        return status, 0.0, coulomb * sign_of(v) + viscous * v, 1.0, 0.0, 0.0, last_rotation, wt
+    if model == MODEL_I:
+        z_mean, force = _model_i(v, length, sigma0, mu_s, mu_c, alpha)
+        return status, z_mean, force + sigma2 * v, 1.0, 0.0, 0.0, last_rotation, wt
     beta, load = _distribution(model, length, lam, ramp_width, intensity)
     if vt == 0.0 and zt == 0.0:
         g = stribeck(v, mu_s, mu_c, alpha)
@@ -388,26 +326,16 @@ def _sample(
 
 
 def _kernel(
-    stamps: FloatArray,
-    velocities: FloatArray,
-    lengths: FloatArray,
-    rotations: FloatArray,
-    state: FloatArray,
-    params: FloatArray,
-    out: FloatArray,
-    flags: npt.NDArray[np.int8],
+    stamps: FloatArray, velocities: FloatArray, lengths: FloatArray, rotations: FloatArray,
+    state: FloatArray, params: FloatArray, out: FloatArray, flags: npt.NDArray[np.int8],
 ) -> None:
     # Batch loop over sample. rotations: the rotation joint [rad] (NaN: none); state = [z,
     # last_stamp, initialized, zt, last_rotation, wt] (in place); params = [model, sigma0,
     # sigma1, sigma2, mu_s, mu_c, alpha, lambda, w, f, C, B, radius, velocity_tau];
     # out = (n, 5) force, bristle_state, normal_load, tangential force, tangential slip
     # velocity; flags = status.
-    z = state[0]
-    last_stamp = state[1]
-    initialized = state[2] != 0.0
-    zt = state[3]
-    last_rotation = state[4]
-    wt = state[5]
+    z, last_stamp, initialized = state[0], state[1], state[2] != 0.0
+    zt, last_rotation, wt = state[3], state[4], state[5]
     model = int(params[0])
     for i in range(stamps.shape[0]):
         status, z, force, load, zt, force_t, last_rotation, wt = _sample(
@@ -420,19 +348,10 @@ def _kernel(
         if status == REJECTED:
             out[i, :] = math.nan
             continue
-        last_stamp = stamps[i]
-        initialized = True
-        out[i, 0] = force
-        out[i, 1] = z
-        out[i, 2] = load
-        out[i, 3] = force_t
-        out[i, 4] = wt
-    state[0] = z
-    state[1] = last_stamp
-    state[2] = 1.0 if initialized else 0.0
-    state[3] = zt
-    state[4] = last_rotation
-    state[5] = wt
+        last_stamp, initialized = stamps[i], True
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3], out[i, 4] = force, z, load, force_t, wt
+    state[0], state[1], state[2] = z, last_stamp, 1.0 if initialized else 0.0
+    state[3], state[4], state[5] = zt, last_rotation, wt
 
 
 # --------------------------------------------------------------------------- displacement drive
@@ -456,10 +375,8 @@ def _displacement_force(
     # update of dz/dx = 1 - (sigma0 sgn(dx)/g - beta) z with g held, i.e. the velocity update
     # with v dt = dr; then F = F_n (sigma0 z + sigma1 dz/dt + sigma2 v) with dz/dt the state's
     # own change over the step (rate_by_step, dt > 0: no velocity lag) or from the velocity vr
-    # at the new state. A spinning needle: the slip displacement is the vector (dr, ds), ds the
-    # tangential one over the step, vt the tangential slip velocity, zt the tangential bristle
-    # state (the vector bristle's step over the displacement, g of the slip speed |(vr, vt)|);
-    # with ds = vt = zt = 0 exactly the 1-D update. Returns (z, force, zt, tangential force).
+    # at the new state. Spinning: the vector step over (dr, ds) with g(|(vr, vt)|); ds = vt =
+    # zt = 0 is exactly the 1-D update. Returns (z, force, zt, tangential force).
     z_max = mu_s / sigma0
     if ds == 0.0 and vt == 0.0 and zt == 0.0:
         g = stribeck(vr, mu_s, mu_c, alpha)
@@ -474,15 +391,13 @@ def _displacement_force(
     g = stribeck(_norm(vr, vt), mu_s, mu_c, alpha)
     z_new, zt_new, _, _ = bristle_step_vector(z, zt, dr, ds, 1.0, beta, sigma0, g, z_max)
     if rate_by_step and dt > 0.0:
-        z_dot = (z_new - z) / dt
-        zt_dot = (zt_new - zt) / dt
+        z_dot, zt_dot = (z_new - z) / dt, (zt_new - zt) / dt
     else:
         c = sigma0 * _norm(vr, vt) / g - beta * vr
         z_dot = vr - c * z_new
         zt_dot = vt - c * zt_new
         if _norm(z_new, zt_new) >= z_max and z_dot * z_new + zt_dot * zt_new > 0.0:
-            z_dot = 0.0  # held at the bound, not pushed through it
-            zt_dot = 0.0
+            z_dot = zt_dot = 0.0  # held at the bound, not pushed through it
     return (z_new, load * (sigma0 * z_new + sigma1 * z_dot + sigma2 * vr), zt_new,
             load * (sigma0 * zt_new + sigma1 * zt_dot + sigma2 * vt))
 
@@ -503,40 +418,12 @@ def _tissue_residual(
 
 
 def _sample_displacement(
-    z: float,
-    last_stamp: float,
-    initialized: bool,
-    last_position: float,
-    x_t: float,
-    u: float,
-    w: float,
-    stamp: float,
-    v: float,
-    position: float,
-    length: float,
-    model: int,
-    sigma0: float,
-    sigma1: float,
-    sigma2: float,
-    mu_s: float,
-    mu_c: float,
-    alpha: float,
-    lam: float,
-    ramp_width: float,
-    intensity: float,
-    coulomb: float,
-    viscous: float,
-    k_t: float,
-    c_t: float,
-    deadband: float,
-    rate_by_step: bool,
-    engaged_length: float,
-    velocity_tau: float,
-    zt: float,
-    last_rotation: float,
-    wt: float,
-    rotation: float,
-    radius: float,
+    z: float, last_stamp: float, initialized: bool, last_position: float, x_t: float, u: float,
+    w: float, stamp: float, v: float, position: float, length: float, model: int, sigma0: float,
+    sigma1: float, sigma2: float, mu_s: float, mu_c: float, alpha: float, lam: float,
+    ramp_width: float, intensity: float, coulomb: float, viscous: float, k_t: float, c_t: float,
+    deadband: float, rate_by_step: bool, engaged_length: float, velocity_tau: float, zt: float,
+    last_rotation: float, wt: float, rotation: float, radius: float,
 ) -> tuple[int, float, float, float, float, float, float, float, float, float, float, float]:
     # One sample of the displacement-driven model: returns (status, z, force, normal_load, x_t,
     # u, y, w, zt, tangential force, last_rotation, wt); v is the needle velocity, position the
@@ -547,9 +434,8 @@ def _sample_displacement(
     # first-order low-pass of time constant velocity_tau (exact for dy/dt held over the step),
     # instead of v: the encoder's own velocity, with far less lag than an observer's; it starts
     # at v. Models I and Karnopp are static: as _sample (no bristle state, no tissue).
-    # A spinning needle: rotation is the rotation encoder [rad] (NaN: none), radius the needle's
-    # [m] (0: no spin model); the tangential slip's displacement and velocity (spin_slip, the
-    # same low-pass) drive the vector bristle, zt its tangential state.
+    # Spinning: rotation [rad] (NaN: none) and radius [m] (0: no spin) give the tangential slip
+    # (spin_slip, the same low-pass) that drives the vector bristle (zt).
     if not (math.isfinite(stamp) and math.isfinite(v) and math.isfinite(length)
             and math.isfinite(position)):
         return REJECTED, z, 0.0, 0.0, x_t, u, last_position, w, zt, 0.0, last_rotation, wt
@@ -564,15 +450,8 @@ def _sample_displacement(
     dx = y - last_position
     restart = not initialized or dt < 0.0
     if restart:
-        status = RESET
-        dt = 0.0
-        dx = 0.0
-        y = position
-        z = 0.0
-        x_t = 0.0
-        u = 0.0
-        w = v
-        zt = 0.0
+        status, dt, dx, y, w = RESET, 0.0, 0.0, position, v
+        z = x_t = u = zt = 0.0
     if velocity_tau > 0.0:
         if dt > 0.0:
             decay = math.exp(-dt / velocity_tau)
@@ -582,11 +461,10 @@ def _sample_displacement(
                                       velocity_tau)
     vt = wt
     if model == MODEL_KARNOPP or model == MODEL_I:
-        if length <= MIN_CONTACT_LENGTH:
-            return status, 0.0, 0.0, 0.0, 0.0, 0.0, y, w, 0.0, 0.0, last_rotation, wt
-        z_s, force_s, zt_s, force_ts = _static(model, v, vt, length, sigma0, sigma2, mu_s,
-                                               mu_c, alpha, coulomb, viscous)
-        return status, z_s, force_s, 1.0, 0.0, 0.0, y, w, zt_s, force_ts, last_rotation, wt
+        status_s, z_s, force_s, load_s, _, _, _, _ = _sample(
+            0.0, 0.0, True, 0.0, v, length, model, sigma0, sigma1, sigma2, mu_s, mu_c, alpha,
+            lam, ramp_width, intensity, coulomb, viscous, 0.0, math.nan, 0.0, math.nan, 0.0, 0.0)
+        return status, z_s, force_s, load_s, 0.0, 0.0, y, w, 0.0, 0.0, last_rotation, wt
     if length <= MIN_CONTACT_LENGTH:
         # no contact: the bristles let go, the tissue relaxes freely (c_t u + k_t x = 0)
         if c_t > 0.0:
@@ -637,14 +515,8 @@ def _sample_displacement(
 
 
 def _kernel_displacement(
-    stamps: FloatArray,
-    velocities: FloatArray,
-    positions: FloatArray,
-    lengths: FloatArray,
-    rotations: FloatArray,
-    state: FloatArray,
-    params: FloatArray,
-    out: FloatArray,
+    stamps: FloatArray, velocities: FloatArray, positions: FloatArray, lengths: FloatArray,
+    rotations: FloatArray, state: FloatArray, params: FloatArray, out: FloatArray,
     flags: npt.NDArray[np.int8],
 ) -> None:
     # Batch loop over _sample_displacement. rotations: the rotation joint [rad] (NaN: none);
@@ -653,16 +525,9 @@ def _kernel_displacement(
     # f, C, B, k_t, c_t, deadband, rate_by_step, engaged_length, velocity_tau, radius];
     # out = (n, 6) force, bristle_state, normal_load, relative velocity (the velocity used - u),
     # tangential force, tangential slip velocity.
-    z = state[0]
-    last_stamp = state[1]
-    initialized = state[2] != 0.0
-    last_position = state[3]
-    x_t = state[4]
-    u = state[5]
-    w = state[6]
-    zt = state[7]
-    last_rotation = state[8]
-    wt = state[9]
+    z, last_stamp, initialized = state[0], state[1], state[2] != 0.0
+    last_position, x_t, u, w = state[3], state[4], state[5], state[6]
+    zt, last_rotation, wt = state[7], state[8], state[9]
     model = int(params[0])
     encoder = params[17] > 0.0
     for i in range(stamps.shape[0]):
@@ -678,32 +543,20 @@ def _kernel_displacement(
         if status == REJECTED:
             out[i, :] = math.nan
             continue
-        last_stamp = stamps[i]
-        last_position = y
-        initialized = True
-        out[i, 0] = force
-        out[i, 1] = z
-        out[i, 2] = load
+        last_stamp, last_position, initialized = stamps[i], y, True
+        out[i, 0], out[i, 1], out[i, 2] = force, z, load
         out[i, 3] = (w if encoder else velocities[i]) - u
-        out[i, 4] = force_t
-        out[i, 5] = wt
-    state[0] = z
-    state[1] = last_stamp
-    state[2] = 1.0 if initialized else 0.0
-    state[3] = last_position
-    state[4] = x_t
-    state[5] = u
-    state[6] = w
-    state[7] = zt
-    state[8] = last_rotation
-    state[9] = wt
+        out[i, 4], out[i, 5] = force_t, wt
+    state[0], state[1], state[2] = z, last_stamp, 1.0 if initialized else 0.0
+    state[3], state[4], state[5], state[6] = last_position, x_t, u, w
+    state[7], state[8], state[9] = zt, last_rotation, wt
 
 
 #: The compiled family (numba dispatchers; the Python functions without numba).
 _COMPILED = compile_family(globals(), (
     'stribeck', 'sign_of', '_model_i_shape', 'beta_iii_a', 'beta_iii_b', 'normal_load_iii_a',
     'normal_load_iii_b', '_model_i', '_distribution', 'bristle_step', '_norm',
-    'bristle_step_vector', 'spin_slip', '_model_i_vector', '_static', '_sample', '_kernel',
+    'bristle_step_vector', 'spin_slip', '_sample', '_kernel',
     '_displacement_force', '_tissue_residual', '_sample_displacement', '_kernel_displacement'))
 #: The batch kernel, compiled: ``KERNEL(stamps, velocities, lengths, state, params, out, flags)``.
 KERNEL = _COMPILED['_kernel']

@@ -26,7 +26,6 @@ import numpy.typing as npt
 
 from needle_common.arrays import FloatArray
 from needle_common.param_files import stage_parameters
-from needle_common.params import ParameterConfig
 
 from ..core import cutting, cutting_batch, cutting_kernel, friction, friction_kernels, observer
 from ..core.cutting_batch import CuttingSeries
@@ -34,9 +33,9 @@ from ..core.cutting_config import CuttingConfig, drop_saturated
 from ..core.friction import ContactTracker
 from ..core.friction_config import FrictionConfig, FrictionRun, tissue_candidates
 from ..core.observer_config import ObserverConfig
-from ..core.pipeline import EstimatorPipeline
+from ..core.pipeline import STAGES, EstimatorPipeline, merge, share, stage_names
 from ..core.tissue_bank import TissueBank, hypothesis_name, log_prior
-from ..core.torque_evidence import TorqueEvidence
+from .torque_evidence import TorqueEvidence
 
 #: metadata.yaml custom_data key: what the tissue bank found (no tissue state known), and on
 #: what evidence.
@@ -71,31 +70,52 @@ def load_kernels() -> None:
     cutting_kernel.warm_up()
 
 
-#: The estimator's stages in pipeline order: name (needle_pipeline's parameter prefix), config.
-STAGES: tuple[tuple[str, type[ParameterConfig]], ...] = (('observer', ObserverConfig),
-                                        ('friction', FrictionConfig), ('cutting', CuttingConfig))
-
-
-def stage_names() -> dict[str, tuple[str, ...]]:
-    """Stage -> the parameter names it declares (what a parameter file may give it)."""
-    return {stage: cls.parameter_names() for stage, cls in STAGES}
-
-
 def load_configs(path: str | Path | Sequence[str | Path] | None) -> Configs:
     """Read the three configs from ROS 2 parameter files, merged in order (defaults elsewhere).
 
+    The set-up's facts are shared between the stages (:func:`.pipeline.share`).
+
     Raises:
         ConfigError: Unreadable file, no entry for any of the nodes, a misspelt section or a
-            parameter no node declares (naming the closest name), or invalid values.
+            parameter no node declares (naming the closest name), two values of one fact, or
+            invalid values.
 
     """
-    if path is None:
-        return Configs(ObserverConfig(), FrictionConfig(), CuttingConfig())
-    paths = [path] if isinstance(path, (str, Path)) else list(path)
-    values = stage_parameters(paths, known=stage_names())
-    return Configs(ObserverConfig.from_parameters(values['observer']),
-                   FrictionConfig.from_parameters(values['friction']),
-                   CuttingConfig.from_parameters(values['cutting']))
+    return read_configs(path).configs
+
+
+class ConfigsRead(NamedTuple):
+    """The three configs and what the parameter files said (:func:`read_configs`).
+
+    Attributes:
+        configs: The configs.
+        given: Stage -> the names given (by a file, or shared from a stage's given value).
+        notes: What was derived from what was given (the contact mode), one line each.
+        warnings: Values that mean together what the user may not expect, one line each.
+
+    """
+
+    configs: Configs
+    given: dict[str, tuple[str, ...]]
+    notes: list[str]
+    warnings: list[str]
+
+
+def read_configs(path: str | Path | Sequence[str | Path] | None) -> ConfigsRead:
+    """:func:`load_configs` with the names given, the notes and the warnings.
+
+    Raises:
+        ConfigError: As :func:`load_configs`.
+
+    """
+    paths = [] if path is None else [path] if isinstance(path, (str, Path)) else list(path)
+    shared = share(merge([stage_parameters([p], known=stage_names()) for p in paths]))
+    configs = Configs(ObserverConfig.from_parameters(shared.values['observer']),
+                      FrictionConfig.from_parameters(shared.values['friction']),
+                      CuttingConfig.from_parameters(shared.values['cutting']))
+    return ConfigsRead(configs, {stage: tuple(shared.values[stage]) for stage, _ in STAGES},
+                       [line for _, line in shared.notes],
+                       [line for _, line in shared.warnings])
 
 
 class Estimates(NamedTuple):
@@ -160,7 +180,7 @@ def estimate(configs: Configs, joint_stamps: npt.ArrayLike, joint_positions: npt
             samples, NaN where a message lacks it; None: no rotation joint (no spin).
         torque_z: The wrench's ``torque.z`` [N m] of the wrench samples: with
             ``torque_memory > 0`` and a spinning needle, evidence about the friction's scale
-            (:mod:`~..core.torque_evidence`); None: unused.
+            (:mod:`~.torque_evidence`); None: unused.
 
     Returns:
         The estimates.
@@ -180,6 +200,8 @@ def estimate(configs: Configs, joint_stamps: npt.ArrayLike, joint_positions: npt
     f_wrench = drop_saturated(force_z, configs.cutting.force_range)
     use_zero_lag = configs.observer.offline_velocity == 'zero_lag' if zero_lag is None \
         else zero_lag
+    if use_zero_lag:
+        configs = configs._replace(friction=configs.friction.for_zero_lag())
     vel = (observer.zero_lag if use_zero_lag else observer.run)(t_joint, q_joint,
                                                                 configs.observer)
     detected = configs.friction.contact_mode == 'detected'
@@ -229,7 +251,7 @@ def with_torque(configs: Configs, est: Estimates, joint_stamps: npt.ArrayLike,
 
     The predicted friction torque at the wrench stamps (interpolated between the friction
     samples, as the cutting stage interpolates the friction) against ``torque.z``
-    (:class:`~..core.torque_evidence.TorqueEvidence`, causal: each wrench sample's scale from
+    (:class:`~.torque_evidence.TorqueEvidence`, causal: each wrench sample's scale from
     the samples up to it).
     """
     t_wrench = np.asarray(wrench_stamps, dtype=np.float64)

@@ -24,16 +24,18 @@ from typing import NamedTuple
 
 from needle_common.params import ConfigError
 
-from .. import bag as bagio
+from ..bag import BagError, BagReader, add_custom_data, joint_state_parser
 from ..compiled import jit
-from . import batch
+from ..core.pipeline import describe
+from . import batch, evaluation
 from . import process as streamed
 from .stream import NotStreamableError
-from .whole_bag import TISSUE_CHOICE_KEY, Configs, load_configs, load_kernels, velocity_method
+from .whole_bag import TISSUE_CHOICE_KEY, Configs, load_kernels, read_configs, velocity_method
 from .whole_process import check_csv_path, gc_paused, process_whole
 
 __all__ = ['VELOCITY_KEY', 'BatchResult', 'ProcessPath', 'ProcessRequest', 'ProcessResult',
-           'Velocity', 'check_input', 'choose_path', 'process_one', 'run', 'run_batch']
+           'Velocity', 'check_input', 'choose_path', 'process_one', 'run', 'run_batch',
+           'starts_inside']
 
 #: metadata.yaml custom_data key naming the velocity the estimates used (zero-lag or causal).
 VELOCITY_KEY = 'needle_force_estimator.velocity'
@@ -133,7 +135,7 @@ class BatchResult(NamedTuple):
 
 
 class _Progress:
-    """A one-line progress display on stderr (a bar when stderr is a terminal)."""
+    """Progress on stderr: a bar on a terminal, else one line per stage when it is done."""
 
     def __init__(self, quiet: bool) -> None:
         self.quiet = quiet
@@ -143,36 +145,70 @@ class _Progress:
     def show(self, stage: str, done: int, total: int) -> None:
         if self.quiet:
             return
+        if not self.tty:  # a log, not a screen: the stage once, when it is done
+            if done >= total:
+                print(f'{stage:<10} done ({total})', file=sys.stderr, flush=True)
+            return
         now = time.monotonic()
-        if done < total and now - self._last < (0.2 if self.tty else 5.0):
+        if done < total and now - self._last < 0.2:
             return
         self._last = now
         fraction = done / total if total else 1.0
         bar = '#' * int(30 * fraction)
-        end = '\r' if self.tty and done < total else '\n'
+        end = '\r' if done < total else '\n'
         print(f'{stage:<10} [{bar:<30}] {100 * fraction:5.1f}% ({done}/{total})', end=end,
               file=sys.stderr, flush=True)
+
+    def say(self, line: str) -> None:
+        """A line on stderr (the start line), unless quiet."""
+        if not self.quiet:
+            print(line, file=sys.stderr, flush=True)
 
 
 def check_input(request: ProcessRequest) -> None:
     """Refuse, before anything is written, a bag with no messages or without the inputs.
 
     Raises:
-        bagio.BagError: Naming the bag, what is missing and what the bag has.
+        BagError: Naming the bag, what is missing and what the bag has.
 
     """
     listed = streamed.listed_topics(Path(request.input_bag))
     if listed is None:
-        with bagio.BagReader(request.input_bag) as reader:
+        with BagReader(request.input_bag) as reader:
             listed = reader.message_count, {t: i.typename for t, i in reader.topics.items()}
     count, topics = listed
     if count == 0:
-        raise bagio.BagError(f'{request.input_bag}: the bag has no messages')
+        raise BagError(f'{request.input_bag}: the bag has no messages')
     missing = [t for t in (request.joint_topic, request.wrench_topic) if t not in topics]
     if missing:
         have = ', '.join(f'{t} ({kind})' for t, kind in sorted(topics.items()))
-        raise bagio.BagError(f'{request.input_bag}: no topic {", ".join(missing)} (topics: '
-                             f'{have or "none"})')
+        raise BagError(f'{request.input_bag}: no topic {", ".join(missing)} (topics: '
+                       f'{have or "none"})')
+
+
+def starts_inside(request: ProcessRequest, configs: Configs) -> str:
+    """The start-up warning when the tip is at or past the surface at the first joint sample.
+
+    The F/T tare then cannot run before the contact ('' otherwise, or with ``tare_samples``
+    0: no automatic tare wanted).
+    """
+    if configs.cutting.tare_samples == 0:
+        return ''
+    parse = joint_state_parser(configs.observer.joint)
+    with BagReader(request.input_bag) as reader:
+        for message in reader.messages([request.joint_topic]):
+            parsed = parse(message.data)
+            if parsed is None:
+                continue
+            position = parsed[1] / configs.observer.joint_scale
+            entry = configs.cutting.entry_position
+            if position - entry < 0.0:
+                return ''
+            return (f'the tip is at or past the tissue surface from the first sample '
+                    f'(insertion position {position:.4g} m, entry_position={entry:g} m): the '
+                    'F/T tare cannot run before the contact, the sensor\'s offset will be in '
+                    'every force; give the surface where it is (entry_position, once)')
+    return ''
 
 
 def choose_path(request: ProcessRequest, configs: Configs, velocity: Velocity) -> ProcessPath:
@@ -193,19 +229,28 @@ def run(request: ProcessRequest) -> ProcessResult:
     """Process one bag into ``request.output_bag`` (and the CSV).
 
     Raises:
-        bagio.BagError: An unreadable bag, one without the inputs, an existing output.
+        BagError: An unreadable bag, one without the inputs, an existing output.
         ConfigError: Bad parameter files.
         OSError: A CSV path that cannot be written.
 
     """
     begun = time.monotonic()
     progress = _Progress(request.quiet)
-    configs = load_configs(request.params_file)
+    read = read_configs(request.params_file)
+    configs = read.configs
     output = Path(request.output_bag)
     if output.exists() and not request.overwrite:
-        raise bagio.BagError(f'{output}: output exists (use --overwrite to replace it)')
+        raise BagError(f'{output}: output exists (use --overwrite to replace it)')
     check_csv_path(request.csv, request.overwrite)
     check_input(request)
+    files = (f'* = given in {", ".join(request.params_file)}' if request.params_file else
+             'no parameter file: the defaults')
+    progress.say(f'process_bag: {describe(configs._asdict(), read.given)} ({files})')
+    for line in read.notes:
+        progress.say(f'process_bag: {line}')
+    for line in [*read.warnings, starts_inside(request, configs)]:
+        if line:
+            print(f'process_bag: warning: {line}', file=sys.stderr, flush=True)
     load_kernels()
     started = time.monotonic()
     startup = started - begun
@@ -230,8 +275,8 @@ def run(request: ProcessRequest) -> ProcessResult:
                 ((totals.last_stamp or 0) - (totals.first_stamp or 0)) * 1e-9,
                 (seconds['read'], seconds['estimate'], seconds['write']), output,
                 totals.dropped)
-            return ProcessResult(path, velocity, output, _with_choice(summary, custom_data),
-                                 dropped)
+            return _result(path, velocity, output, summary, custom_data, dropped, request,
+                           configs)
     with gc_paused():  # the whole recording: ~10^5 acyclic objects at a time
         whole = process_whole(
             request.input_bag, output, configs, joint_topic=request.joint_topic,
@@ -240,7 +285,32 @@ def run(request: ProcessRequest) -> ProcessResult:
             progress=progress.show, started=started)
     summary, dropped = _summary(started, startup, whole.joint_samples, whole.wrench_samples,
                                 whole.counts, whole.span, whole.stages, output, whole.dropped)
-    return ProcessResult(path, velocity, output, _with_choice(summary, custom_data), dropped)
+    return _result(path, velocity, output, summary, custom_data, dropped, request, configs)
+
+
+def _result(path: ProcessPath, velocity: Velocity, output: Path, summary: str,
+            custom_data: dict[str, str], dropped: str, request: ProcessRequest,
+            configs: Configs) -> ProcessResult:
+    """The result, with the output's check (tare, errors against the truth) in its summary.
+
+    The check's lines go into the output's ``metadata.yaml`` too; a tare that never completed
+    before the contact is also a warning on stderr.
+    """
+    check = evaluation.assess_output(output, configs.cutting, wrench_topic=request.wrench_topic,
+                                     namespace=request.namespace)
+    lines = [_with_choice(summary, custom_data)]
+    extra: dict[str, str] = {}
+    if check.tare:
+        lines.append(f'process_bag: {check.tare}')
+        extra[evaluation.TARE_KEY] = check.tare
+        if check.tare_missed:
+            print(f'process_bag: warning: {check.tare}', file=sys.stderr, flush=True)
+    if check.errors is not None:
+        truth = f'against {check.truth_topic} (RMSE): ' + evaluation.errors_line(check.errors)
+        lines.append(f'process_bag: {truth}')
+        extra[evaluation.TRUTH_KEY] = truth
+    add_custom_data(output, extra)
+    return ProcessResult(path, velocity, output, '\n'.join(lines), dropped)
 
 
 def _with_choice(summary: str, custom_data: dict[str, str]) -> str:
@@ -280,7 +350,7 @@ def process_one(bag: Path, out_dir: Path, request: ProcessRequest) -> str:
     try:
         with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
             result = run(one)
-    except (bagio.BagError, ConfigError, OSError) as exc:
+    except (BagError, ConfigError, OSError) as exc:
         raise batch.BagFailedError(str(exc)) from None
     dropped = f'{result.dropped}\n' if result.dropped else ''
     return f'{result.summary}\n{err.getvalue()}{dropped}'.strip()

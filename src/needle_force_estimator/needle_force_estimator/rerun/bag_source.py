@@ -1,7 +1,7 @@
 """Bag source of ``rerun_view``: a bag's contract topics, read column by column, into the logger.
 
 MCAP chunks are read straight through their message indexes (`read_mcap_messages`: one buffer
-per topic, no Python object per message); other bags through `needle_force_estimator.bagio`.
+per topic, no Python object per message); other bags through `needle_force_estimator.bag`.
 """
 
 from __future__ import annotations
@@ -64,6 +64,27 @@ def check_bag_topics(
 
 
 
+#: The estimators' topics: a bag with none of them is a raw recording, which process_bag's
+#: output turns into one with the estimates beside the inputs.
+ESTIMATE_SOURCES = ('velocity', 'friction', 'cutting_force')
+
+
+def estimates_hint(bag: str | Path, present: dict[str, str]) -> str | None:
+    """The line that says how to see the estimates of a bag without any, else None.
+
+    Args:
+        bag: The bag as given on the command line.
+        present: Source key -> topic name (as `check_bag_topics` returns).
+
+    """
+    if any(source in present for source in ESTIMATE_SOURCES):
+        return None
+    out = Path(bag).name.removesuffix('.mcap') + '_estimated'
+    return (f'rerun_view: {bag} holds no estimates (a raw recording); to see them, view '
+            f"process_bag's output: ros2 run needle_force_estimator process_bag {bag} {out} "
+            f'&& ros2 run needle_force_estimator rerun_view --bag {out}')
+
+
 def _mcap_files(path: Path) -> list[Path] | None:
     """The MCAP files of a bag whose chunks can be read directly, or None."""
     if path.is_file():
@@ -77,7 +98,7 @@ def _mcap_files(path: Path) -> list[Path] | None:
     if info.get('storage_identifier') != 'mcap':
         return None
     if str(info.get('compression_mode') or '').lower() not in ('', 'none'):
-        return None  # per-message or whole-file compression: bagio handles it
+        return None  # per-message or whole-file compression: bag.BagReader handles it
     files = [path / name for name in info.get('relative_file_paths') or []]
     if not files or any(f.suffix != '.mcap' or not f.is_file() for f in files):
         return None
@@ -98,10 +119,10 @@ def read_mcap_messages(
     Uses each file's summary (chunk indexes) and the message index records after each chunk to
     find a topic's messages inside the decompressed chunk with numpy, and gathers their bytes
     into one buffer per topic: no Python object per message. Topics are matched as
-    `bagio.BagReader` does (name and type).
+    `bag.BagReader` does (name and type).
 
     Args:
-        reader: Open `bagio.BagReader`.
+        reader: Open `bag.BagReader`.
         present: Source key -> topic name (as `check_bag_topics` returns).
 
     Returns:
@@ -226,18 +247,18 @@ def _index_messages(raw: bytes, offset: int, records: np.ndarray, channel: int
 def log_bag(
     logger: NeedleRerunLogger, reader: Any, present: dict[str, str], *, window: float = 5.0
 ) -> dict[str, int]:
-    """Log the present topics of an open `bagio.BagReader`; return messages per source.
+    """Log the present topics of an open `bag.BagReader`; return messages per source.
 
     MCAP bags (uncompressed or with compressed chunks, the rosbag2 default) are read straight
     from their chunks (`read_mcap_messages`): one buffer per topic, no Python object per
     message. Other bags (sqlite3, per-message or whole-file compression, MCAP files without
-    message indexes) go through `bagio.BagReader.messages`. Either way the messages are decoded
+    message indexes) go through `bag.BagReader.messages`. Either way the messages are decoded
     column by column and logged in windows of ``window`` seconds of log time (wrench before
     joint states, velocity before friction, as the logger wants).
     """
-    from needle_force_estimator import bag as bagio
+    from needle_force_estimator.bag import typestore
 
-    store = bagio.typestore()
+    store = typestore()
     decoders: dict[str, Callable[[bytes], Any]] = {
         s: LazyDecoder(reader, TOPICS[s][1]) for s in present}
     topics = read_mcap_messages(reader, present)

@@ -360,8 +360,7 @@ class NeedleRerunLogger(RecordingColumns):
             contact_length: contact length [m].
             normal_load: normalised normal load [-].
             relative_velocity: relative velocity driving the model [m/s].
-            friction_torque: predicted friction torque [N m] (a spinning needle; NaN or None:
-                a message without it).
+            friction_torque: predicted friction torque [N m] (NaN or None: not in the message).
             spin_velocity: tangential slip omega r [m/s] (likewise).
             log_times_ns: log times [ns since the Unix epoch], or None.
 
@@ -496,7 +495,7 @@ class NeedleRerunLogger(RecordingColumns):
             interaction_force: interaction force [N].
             inertial_force: inertial force [N].
             phase: PHASE_* values.
-            friction_torque: true friction torque [N m] (None or NaN: a truth without it).
+            friction_torque: true friction torque [N m] (NaN or None: not in the truth).
             needle_spin_rate: true spin rate [rad/s] (likewise).
             log_times_ns: log times [ns since the Unix epoch], or None.
 
@@ -511,10 +510,9 @@ class NeedleRerunLogger(RecordingColumns):
         ph = _as_array(phase, np.int64)
         self._scalars('/forces/truth/interaction', indexes, _as_array(interaction_force))
         self._scalars('/forces/truth/friction', indexes, ff)
-        for path, values in (('/torque/truth', friction_torque),
-                             ('/spin/truth', needle_spin_rate)):
-            if values is not None:
-                self._scalars(path, indexes, _as_array(values))
+        for path, col in (('/torque/truth', friction_torque), ('/spin/truth', needle_spin_rate)):
+            if col is not None:
+                self._scalars(path, indexes, _as_array(col))
         self._scalars('/forces/truth/cutting', indexes, fc)
         self._scalars('/forces/truth/inertial', indexes, _as_array(inertial_force))
         self._scalars('/forces/truth/puncture', indexes, _as_array(puncture_force))
@@ -589,12 +587,9 @@ class NeedleRerunLogger(RecordingColumns):
 def log_run(logger: NeedleRerunLogger, run: Mapping[str, Mapping[str, np.ndarray]]) -> None:
     """Log a whole run (as `synthetic_run` returns, any subset of sources) in column batches."""
     methods: dict[str, Callable[..., None]] = {
-        'wrench': logger.log_wrench_batch,
-        'joint_states': logger.log_joint_states_batch,
-        'velocity': logger.log_velocity_batch,
-        'friction': logger.log_friction_batch,
-        'cutting_force': logger.log_cutting_batch,
-        'sim/truth': logger.log_truth_batch,
+        'wrench': logger.log_wrench_batch, 'joint_states': logger.log_joint_states_batch,
+        'velocity': logger.log_velocity_batch, 'friction': logger.log_friction_batch,
+        'cutting_force': logger.log_cutting_batch, 'sim/truth': logger.log_truth_batch,
         'joint_commands': logger.log_commands_batch,
         'insertion/status': logger.log_controller_batch,
     }
