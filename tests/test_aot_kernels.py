@@ -57,8 +57,8 @@ from needle_force_estimator.core import friction_kernels
 from needle_force_estimator.cli import process_bag
 code = process_bag.main([sys.argv[1], sys.argv[2], '--quiet'])
 try:
-    friction_kernels.KERNEL(np.arange(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(12),
-                            np.empty((3, 3)), np.empty(3, np.int8))
+    friction_kernels.KERNEL(np.arange(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(6),
+                            np.zeros(14), np.empty((3, 5)), np.empty(3, np.int8))
     error = None
 except TypeError as exc:
     error = str(exc)
