@@ -216,3 +216,37 @@ def test_tare_service(ros: RosContext) -> None:
     assert future.result().success
     assert '20 samples' in future.result().message
     assert node.stage.estimator.tare_pending
+
+
+@pytest.mark.parametrize('stages', [
+    ['velocity_observer', 'friction_estimator', 'cutting_estimator'], ['needle_pipeline']],
+    ids=['separate-processes', 'needle_pipeline'])
+def test_a_spinning_needle(ros: RosContext, stages: list[str], tmp_path: Path) -> None:
+    """robot_sim spinning the 18 G needle at 2 rev/s; the estimators given its radius.
+
+    friction_estimator takes the rotation from joint_states (needle_pipeline from the same
+    message): the friction estimates carry omega r and the friction torque, which follows the
+    truth's.
+    """
+    import yaml
+
+    radius = 0.635e-3  # the porcine preset's needle: 1.27 mm outer diameter
+    preset = yaml.safe_load((PARAMS / 'porcine_tissue.yaml').read_text())
+    preset['/**/friction_estimator']['ros__parameters']['needle_radius'] = radius
+    params = tmp_path / 'spinning.yaml'
+    params.write_text(yaml.safe_dump(preset))
+    got = run_pipeline(ros, stages, [*PORCINE, '-p', 'profile.spin:=constant',
+                                     '-p', f'profile.spin_rate:={4.0 * np.pi!r}'], params)
+    check_accounts(got)
+    torque, true_torque, phase = _paired(got, 'friction', 'friction_torque', 'friction_torque')
+    spin, _, _ = _paired(got, 'friction', 'spin_velocity', 'needle_spin_rate')
+    inside = (phase == CuttingForce.PHASE_CUTTING) | (phase == CuttingForce.PHASE_RETRACTING)
+    assert inside.sum() > 100
+    assert np.median(spin[inside]) == pytest.approx(4.0 * np.pi * radius, rel=0.01)
+    # the friction, so its torque, starts at the detected puncture (after the true one)
+    contact = inside & (torque != 0.0)
+    assert contact.sum() > 0.9 * inside.sum()
+    error = np.sqrt(np.mean((torque[contact] - true_torque[contact]) ** 2))
+    scale = np.sqrt(np.mean(true_torque[contact] ** 2))
+    assert error < 0.3 * scale, (error, scale)
+    assert np.corrcoef(torque[contact], true_torque[contact])[0, 1] > 0.9
