@@ -188,3 +188,10 @@ def test_torque_unused_without_memory_or_spin() -> None:
         assert evidence.update(k * 5e-3, 1e-5 * (-1) ** k, 0.0) == 1.0
     assert evidence.bias == pytest.approx(0.0, abs=1e-18)
     assert evidence.noise == pytest.approx(1e-5, rel=1e-9)
+
+
+def test_the_live_nodes_say_they_ignore_the_torque() -> None:
+    assert _config(needle_radius=RADIUS, torque_memory=20.0).live_ignores.startswith(
+        'torque_memory=20')
+    assert _config(needle_radius=RADIUS).live_ignores == ''
+    assert _config(torque_memory=20.0).live_ignores == ''  # no spin model: nothing to ignore

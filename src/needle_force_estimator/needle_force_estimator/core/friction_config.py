@@ -280,6 +280,15 @@ class FrictionConfig(ParameterConfig):
                 'move')
 
     @property
+    def live_ignores(self) -> str:
+        """What a live node says at start about the values it ignores ('' for none)."""
+        if self.torque_memory > 0.0 and self.needle_radius > 0.0:
+            return (f'torque_memory={self.torque_memory:g}: the torque channel is used offline '
+                    '(process_bag, offline.estimate); the live nodes read force.z only and '
+                    'ignore it')
+        return ''
+
+    @property
     def chooses_tissue(self) -> bool:
         """True when the pipeline runs the tissue bank (no tissue state known)."""
         return self.fallback and self.tissue_search != 'none'

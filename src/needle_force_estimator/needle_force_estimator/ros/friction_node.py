@@ -76,6 +76,8 @@ class FrictionEstimatorNode(EstimatorNode):
             + f'; in {sub.topic_name} (depth {sub.qos_profile.depth}), out '
             f'{self.publisher.topic_name} (depth {self.publisher.qos_profile.depth})')
         log_facts(self, facts, 'friction')
+        if self.params.config.live_ignores:
+            self.get_logger().warning(self.params.config.live_ignores)
         if self.params.config.notice:
             self.get_logger().warning(self.params.config.notice)
         inputs = ['velocity'] + (['cutting_force']

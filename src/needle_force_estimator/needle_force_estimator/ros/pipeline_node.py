@@ -163,6 +163,8 @@ class NeedlePipelineNode(EstimatorNode):
                   f'{self.cutting.publisher.topic_name}, {self.tissue_pub.topic_name} '
                   f'(depth {self.velocity_pub.qos_profile.depth})')
         log_facts(self, facts)
+        if self.friction_params.config.live_ignores:
+            self.get_logger().warning(self.friction_params.config.live_ignores)
         if self.friction_params.config.notice:
             self.get_logger().warning(self.friction_params.config.notice)
         warn_unconnected_inputs(self, ['joint_states', 'wrench'])
