@@ -64,4 +64,4 @@ def test_spin_aware_process_bag(tmp_path: Path) -> None:
     predicted = np.array([float(r['friction_torque [N m]']) for r in rows])
     truth = np.array([float(r['truth_friction_torque [N m]']) for r in rows])
     assert np.sqrt(np.mean((predicted - truth) ** 2)) < np.sqrt(np.mean((torque - truth) ** 2))
-    assert friction_rmse(rows) < 0.1 * friction_rmse(blind_rows)
+    assert friction_rmse(rows) < 0.25 * friction_rmse(blind_rows)

@@ -280,9 +280,14 @@ class FrictionConfig(ParameterConfig):
                 'move')
 
     @property
+    def uses_torque(self) -> bool:
+        """True when torque.z gives the friction's scale (torque_memory > 0, spinning)."""
+        return self.torque_memory > 0.0 and self.needle_radius > 0.0
+
+    @property
     def live_ignores(self) -> str:
         """What a live node says at start about the values it ignores ('' for none)."""
-        if self.torque_memory > 0.0 and self.needle_radius > 0.0:
+        if self.uses_torque:
             return (f'torque_memory={self.torque_memory:g}: the torque channel is used offline '
                     '(process_bag, offline.estimate); the live nodes read force.z only and '
                     'ignore it')

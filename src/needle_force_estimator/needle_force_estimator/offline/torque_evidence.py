@@ -29,8 +29,12 @@ import math
 from typing import NamedTuple
 
 import numpy as np
+import numpy.typing as npt
 
 from needle_common.arrays import FloatArray
+
+from ..core.cutting_batch import CuttingSeries
+from ..core.friction_config import FrictionConfig
 
 #: Torque-free samples needed before the channel's bias and noise are taken as known.
 MIN_BIAS_SAMPLES = 20
@@ -116,3 +120,25 @@ class TorqueEvidence:
                           for t, m, p in zip(stamps, torque, predicted, strict=True)])
         corrected = scale * friction
         return TorqueScaleRun(scale, corrected, cutting - (corrected - friction))
+
+
+def with_torque(config: FrictionConfig, friction_stamps: FloatArray, friction_torque: FloatArray,
+                wrench_stamps: npt.ArrayLike, torque_z: npt.ArrayLike,
+                cut: CuttingSeries) -> CuttingSeries:
+    """The cutting outputs with the friction's scale from the torque channel applied.
+
+    The predicted friction torque (per friction sample, at ``friction_stamps``) interpolated
+    at the wrench stamps, as the cutting stage interpolates the friction, against
+    ``torque.z``: :class:`TorqueEvidence` (``torque_memory``, ``torque_scale_std``), causal
+    (each wrench sample's scale from the samples up to it).
+    """
+    if not friction_stamps.size:
+        return cut
+    t_wrench = np.asarray(wrench_stamps, dtype=np.float64)
+    run = TorqueEvidence(config.torque_memory, config.torque_scale_std).run(
+        t_wrench, np.asarray(torque_z, dtype=np.float64),
+        np.interp(t_wrench, friction_stamps, friction_torque), cut.friction_force,
+        cut.cutting_force)
+    return cut._replace(
+        friction_force=np.where(cut.valid, run.friction_force, cut.friction_force),
+        cutting_force=np.where(cut.valid, run.cutting_force, cut.cutting_force))

@@ -35,7 +35,7 @@ from ..core.friction_config import FrictionConfig, FrictionRun, tissue_candidate
 from ..core.observer_config import ObserverConfig
 from ..core.pipeline import STAGES, EstimatorPipeline, merge, share, stage_names
 from ..core.tissue_bank import TissueBank, hypothesis_name, log_prior
-from .torque_evidence import TorqueEvidence
+from .torque_evidence import with_torque
 
 #: metadata.yaml custom_data key: what the tissue bank found (no tissue state known), and on
 #: what evidence.
@@ -176,22 +176,20 @@ def estimate(configs: Configs, joint_stamps: npt.ArrayLike, joint_positions: npt
         force_z: ``force.z`` [N].
         progress: Called with the number of joint samples done (per-sample path only).
         zero_lag: Velocity choice (see above); None = the observer config's.
-        rotation: The rotation joint's positions [rad] (``needle_rotation``) of the same joint
-            samples, NaN where a message lacks it; None: no rotation joint (no spin).
-        torque_z: The wrench's ``torque.z`` [N m] of the wrench samples: with
-            ``torque_memory > 0`` and a spinning needle, evidence about the friction's scale
-            (:mod:`~.torque_evidence`); None: unused.
+        rotation: ``needle_rotation`` [rad] of the same joint samples (NaN: absent; None: none).
+        torque_z: ``torque.z`` [N m] per wrench sample: the friction's scale (None: unused).
 
     Returns:
         The estimates.
 
     """
-    if torque_z is not None and configs.friction.torque_memory > 0.0 \
-            and configs.friction.needle_radius > 0.0:
-        return with_torque(configs, estimate(configs, joint_stamps, joint_positions,
-                                             wrench_stamps, force_z, progress=progress,
-                                             zero_lag=zero_lag, rotation=rotation),
-                           joint_stamps, wrench_stamps, torque_z)
+    if torque_z is not None and configs.friction.uses_torque:  # (offline.torque_evidence)
+        est = estimate(configs, joint_stamps, joint_positions, wrench_stamps, force_z,
+                       progress=progress, zero_lag=zero_lag, rotation=rotation)
+        ok = est.friction_valid
+        return est._replace(cutting=with_torque(
+            configs.friction, np.asarray(joint_stamps)[est.joint_valid][ok],
+            est.friction.friction_torque[ok], wrench_stamps, torque_z, est.cutting))
     t_joint = np.asarray(joint_stamps, dtype=np.float64)
     q_joint = np.asarray(joint_positions, dtype=np.float64)
     r_joint = (np.full(t_joint.shape, np.nan) if rotation is None
@@ -243,30 +241,6 @@ def estimate(configs: Configs, joint_stamps: npt.ArrayLike, joint_positions: npt
         fr, cut, core = stages(contact)
     return Estimates(ok, vel_ok, fr.valid, fr, with_uncertainty(configs, t_wrench, cut),
                      core.entry_detected_position)
-
-
-def with_torque(configs: Configs, est: Estimates, joint_stamps: npt.ArrayLike,
-                wrench_stamps: npt.ArrayLike, torque_z: npt.ArrayLike) -> Estimates:
-    """The estimates with the friction's scale from the torque channel applied.
-
-    The predicted friction torque at the wrench stamps (interpolated between the friction
-    samples, as the cutting stage interpolates the friction) against ``torque.z``
-    (:class:`~.torque_evidence.TorqueEvidence`, causal: each wrench sample's scale from
-    the samples up to it).
-    """
-    t_wrench = np.asarray(wrench_stamps, dtype=np.float64)
-    stamps = np.asarray(joint_stamps, dtype=np.float64)[est.joint_valid][est.friction_valid]
-    torque = est.friction.friction_torque[est.friction_valid]
-    if not stamps.size:
-        return est
-    predicted = np.interp(t_wrench, stamps, torque)
-    cut = est.cutting
-    run = TorqueEvidence(configs.friction.torque_memory, configs.friction.torque_scale_std).run(
-        t_wrench, np.asarray(torque_z, dtype=np.float64), predicted, cut.friction_force,
-        cut.cutting_force)
-    return est._replace(cutting=cut._replace(
-        friction_force=np.where(cut.valid, run.friction_force, cut.friction_force),
-        cutting_force=np.where(cut.valid, run.cutting_force, cut.cutting_force)))
 
 
 def with_uncertainty(configs: Configs, wrench_stamps: FloatArray, cut: CuttingSeries,
@@ -454,12 +428,71 @@ def search_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
         del run
     assert best is not None  # (the rigid tissue's is always a candidate)
     score, k, found, bank = best
+    chosen = candidates[k]
+    if chosen.tissue_stiffness > 0.0:  # a tissue state: refined between the grid points
+        refined = _refine_state(configs, chosen, prior[k + 1], papers, t_joint, q_joint,
+                                t_wrench, force_z, keep=keep, rotation=rotation)
+        if refined is not None and refined[0] > score:
+            score, chosen, found, bank = refined
     taken = score > papers_score
-    line = whole_recording_line(candidates[k] if taken else None, bank,
+    line = whole_recording_line(chosen if taken else None, bank,
                                 np.array([papers_score, score]), len(candidates) + 1)
     estimates = found if taken else papers_kept
-    return (configs._replace(friction=candidates[k] if taken else papers_configs.friction),
+    return (configs._replace(friction=chosen if taken else papers_configs.friction),
             line, None if estimates is None else estimates._replace(tissue_choice=line))
+
+
+#: The refinement's budget: runs of the whole recording the optimiser may make, and the
+#: relative change of the tissue state (in log k_t and log tau) at which it stops.
+REFINE_RUNS = 24
+REFINE_TOLERANCE = 0.02
+
+
+def _refine_state(configs: Configs, start: FrictionConfig, log_prior_of_state: float,
+                  papers: CuttingSeries, t_joint: FloatArray, q_joint: FloatArray,
+                  t_wrench: FloatArray, force_z: npt.ArrayLike, *, keep: bool,
+                  rotation: FloatArray | None = None
+                  ) -> tuple[float, FrictionConfig, Estimates | None, TissueBank] | None:
+    """The tissue state between the grid points: the likelihood maximised from ``start``.
+
+    Over ``log k_t`` and ``log tau`` (``tau = c_t / k_t``, the engagement kept; Nelder-Mead,
+    at most :data:`REFINE_RUNS` whole-recording runs at the full rate), scored by the summed
+    log-likelihood as the grid was (the prior is the grid point's: a state is a state).
+    Returns the score, the state, its estimates (None unless ``keep``) and its bank; None when
+    nothing was better.
+    """
+    from scipy.optimize import minimize
+
+    scores: dict[tuple[float, float], float] = {}
+    # the most likely so far (one run's estimates in memory at a time beside it)
+    best: list[tuple[float, FrictionConfig, Estimates | None, TissueBank]] = []
+
+    def state(x: npt.NDArray[np.float64]) -> FrictionConfig:
+        stiffness = float(np.exp(np.clip(x[0], np.log(10.0), np.log(1e6))))
+        tau = float(np.exp(np.clip(x[1], np.log(1e-3), np.log(30.0))))
+        return replace(start, tissue_stiffness=stiffness, tissue_damping=stiffness * tau)
+
+    def negative(x: npt.NDArray[np.float64]) -> float:
+        config = state(x)
+        key = (config.tissue_stiffness, config.tissue_damping)
+        if key not in scores:
+            run = estimate(configs._replace(friction=config), t_joint, q_joint, t_wrench,
+                           force_z, zero_lag=True, rotation=rotation)
+            bank = TissueBank(configs.friction, configs.cutting, [config])
+            evidence = bank.log_likelihood(t_wrench, papers, [run.cutting])
+            scores[key] = float(log_prior_of_state + evidence[1])
+            if not best or scores[key] > best[0][0]:
+                best[:] = [(scores[key], config, run if keep else None, bank)]
+            del run
+        return -scores[key]
+
+    x0 = np.log([start.tissue_stiffness, start.tissue_damping / start.tissue_stiffness])
+    # (the grid is a factor 3 apart: the first simplex spans half of it)
+    simplex = np.array([x0, x0 + [0.55, 0.0], x0 + [0.0, 0.55]])
+    minimize(negative, x0, method='Nelder-Mead', options={
+        'maxfev': REFINE_RUNS, 'xatol': REFINE_TOLERANCE, 'fatol': 1e-3,
+        'initial_simplex': simplex})
+    return best[0] if best else None
 
 
 def puncture_stamp(wrench_stamps: FloatArray, cut: CuttingSeries, window: float) -> float:
