@@ -108,21 +108,9 @@ from .friction_kernels import (
 )
 
 __all__ = [
-    'COMPILED',
-    'ConfigError',
-    'ContactTracker',
-    'EncoderCount',
-    'FrictionModel',
-    'MAX_GROWTH_EXPONENT',
-    'MIN_CONTACT_LENGTH',
-    'beta_iii_a',
-    'beta_iii_b',
-    'fit_karnopp',
-    'model_i_force',
-    'model_ii_steady_state',
-    'normal_load_iii_a',
-    'normal_load_iii_b',
-    'run',
+    'COMPILED', 'ConfigError', 'ContactTracker', 'EncoderCount', 'FrictionModel',
+    'MAX_GROWTH_EXPONENT', 'MIN_CONTACT_LENGTH', 'beta_iii_a', 'beta_iii_b', 'fit_karnopp',
+    'model_i_force', 'model_ii_steady_state', 'normal_load_iii_a', 'normal_load_iii_b', 'run',
     'stribeck',
 ]
 
@@ -202,7 +190,7 @@ class _Python(NamedTuple):
 
     model_i: Callable[..., tuple[float, float]]
     bristle_step: Callable[..., tuple[float, float]]
-    sample: Callable[..., tuple[int, float, float, float]]
+    sample: Callable[..., tuple[int, float, float, float, float, float, float, float]]
 
 
 _PY = _Python(MODEL_I_SPLIT, bristle_step, SAMPLE)
@@ -365,6 +353,7 @@ class FrictionModel:
             cfg.shape_exponent, cfg.ramp_width, cfg.intensity, cfg.karnopp_coulomb,
             cfg.karnopp_viscous,
         )
+        self._spin_args = (cfg.needle_radius, cfg.velocity_filter)
         self._sample = SAMPLE
         self._displacement = cfg.drive == 'displacement'
         if self._displacement:
@@ -400,17 +389,14 @@ class FrictionModel:
 
     def reset(self) -> None:
         """Clear the state; the next sample starts with z = 0 and dt = 0."""
-        self._z = 0.0
-        self._last_stamp = 0.0
+        self._z = self._last_stamp = self._last_position = self._x_t = self._u = 0.0
+        self._w = self._zt = self._wt = 0.0
         self._initialized = False
-        self._last_position = 0.0
-        self._x_t = 0.0
-        self._u = 0.0
-        self._w = 0.0
+        self._last_rotation = math.nan  # the spin's state: (zt, the rotation, omega r)
 
     def update(
         self, stamp: float, relative_velocity: float, contact_length: float,
-        position: float = math.nan,
+        position: float = math.nan, rotation: float = math.nan,
     ) -> FrictionOutput | None:
         """Advance the model to ``stamp`` with the velocity held since the previous sample.
 
@@ -421,37 +407,41 @@ class FrictionModel:
             contact_length: Shaft length in contact L [m] (see :class:`ContactTracker`).
             position: Encoder insertion position [m]; drives the bristle state with
                 ``bristle_drive='displacement'`` (unused otherwise).
+            rotation: ``needle_rotation`` [rad]; NaN (none) or needle_radius 0: the 1-D model.
 
         Returns:
             The estimate, or ``None`` if an input is NaN/inf (state untouched).
 
         """
         if self._displacement:
-            return self._update_displacement(stamp, relative_velocity, contact_length, position)
-        status, z, force, load = self._sample(
+            return self._update_displacement(stamp, relative_velocity, contact_length, position,
+                                             rotation)
+        status, z, force, load, zt, force_t, last_rotation, wt = self._sample(
             self._z, self._last_stamp, self._initialized, stamp, relative_velocity,
-            contact_length, *self._args,
+            contact_length, *self._args, self._zt, self._last_rotation, self._wt, rotation,
+            *self._spin_args,
         )
         if status == REJECTED:
             return None
         self._z = z
         self._last_stamp = stamp
         self._initialized = True
+        self._zt, self._last_rotation, self._wt = zt, last_rotation, wt
         return FrictionOutput(
             force, z, load, contact_length if contact_length > 0.0 else 0.0, relative_velocity,
-            self._config.force_std(force)
+            self._config.force_std(force), self._config.needle_radius * force_t, wt
         )
 
     def _update_displacement(self, stamp: float, velocity: float, contact_length: float,
-                             position: float) -> FrictionOutput | None:
+                             position: float, rotation: float) -> FrictionOutput | None:
         tissue = self._tissue_args
         if self._count is not None:
             k_t, c_t, _, rate_by_step, engaged, tau = tissue
             tissue = (k_t, c_t, self._count.learn(position), rate_by_step, engaged, tau)
-        status, z, force, load, x_t, u, y, w = SAMPLE_DISPLACEMENT(
-            self._z, self._last_stamp, self._initialized, self._last_position, self._x_t,
-            self._u, self._w, stamp, velocity, position, contact_length, *self._args, *tissue,
-        )
+        status, z, force, load, x_t, u, y, w, zt, force_t, last_rotation, wt = SAMPLE_DISPLACEMENT(
+            self._z, self._last_stamp, self._initialized, self._last_position, self._x_t, self._u,
+            self._w, stamp, velocity, position, contact_length, *self._args, *tissue, self._zt,
+            self._last_rotation, self._wt, rotation, self._config.needle_radius)
         if status == REJECTED:
             return None
         self._z = z
@@ -460,11 +450,12 @@ class FrictionModel:
         self._x_t = x_t
         self._u = u
         self._w = w
+        self._zt, self._last_rotation, self._wt = zt, last_rotation, wt
         self._initialized = True
         used = w if self._config.velocity_filter > 0.0 else velocity
         return FrictionOutput(
             force, z, load, contact_length if contact_length > 0.0 else 0.0, used - u,
-            self._config.force_std(force)
+            self._config.force_std(force), self._config.needle_radius * force_t, wt
         )
 
     def process(
@@ -473,6 +464,7 @@ class FrictionModel:
         relative_velocity: npt.ArrayLike,
         contact_length: npt.ArrayLike,
         position: npt.ArrayLike | None = None,
+        rotation: npt.ArrayLike | None = None,
     ) -> FrictionRun:
         """Process a batch, continuing from (and updating) the current state.
 
@@ -482,6 +474,7 @@ class FrictionModel:
             contact_length: L [m], shape (n,) or a scalar (broadcast).
             position: Encoder insertion position [m], shape (n,) (``bristle_drive=
                 'displacement'``: required; ignored otherwise).
+            rotation: ``needle_rotation`` [rad], shape (n,); None or NaN: none (no spin).
 
         Returns:
             Arrays identical to calling :meth:`update` per sample.
@@ -507,33 +500,41 @@ class FrictionModel:
                 'stamps, relative_velocity and contact_length must be 1-D arrays of one length, '
                 f'got shapes {stamp_array.shape}, {velocity_array.shape}, {length_array.shape}'
             )
+        rotation_array = np.ascontiguousarray(np.nan if rotation is None else rotation,
+                                              dtype=np.float64)
+        if rotation_array.shape != stamp_array.shape:  # None: NaN throughout
+            rotation_array = np.broadcast_to(rotation_array, stamp_array.shape).copy()
         if self._displacement:
             if position is None:
                 raise ConfigError("bristle_drive='displacement' needs the encoder position")
             return self._process_displacement(stamp_array, velocity_array, length_array,
-                                              np.ascontiguousarray(position, dtype=np.float64))
+                                              np.ascontiguousarray(position, dtype=np.float64),
+                                              rotation_array)
         state = np.array(
-            [self._z, self._last_stamp, 1.0 if self._initialized else 0.0], dtype=np.float64
+            [self._z, self._last_stamp, 1.0 if self._initialized else 0.0, self._zt,
+             self._last_rotation, self._wt], dtype=np.float64
         )
-        params = np.array(self._args, dtype=np.float64)
+        params = np.array((*self._args, *self._spin_args), dtype=np.float64)
         n = stamp_array.shape[0]
-        out = np.empty((n, 3), dtype=np.float64)
+        out = np.empty((n, 5), dtype=np.float64)
         flags = np.empty(n, dtype=np.int8)
-        _COMPILED_KERNEL(stamp_array, velocity_array, length_array, state, params, out, flags)
+        _COMPILED_KERNEL(stamp_array, velocity_array, length_array, rotation_array, state,
+                         params, out, flags)
         self._z = float(state[0])
         self._last_stamp = float(state[1])
         self._initialized = bool(state[2] != 0.0)
+        self._zt, self._last_rotation, self._wt = (float(x) for x in state[3:6])
+        return self._run(out, flags, length_array,
+                         np.where(flags != REJECTED, velocity_array, np.nan))
+
+    def _run(self, out: FloatArray, flags: npt.NDArray[np.int8], lengths: FloatArray,
+             relative_velocity: FloatArray) -> FrictionRun:
+        """A kernel's outputs (force, z, load first; the tangential force, the slip last)."""
         valid = flags != REJECTED
-        return FrictionRun(
-            force=out[:, 0].copy(),
-            bristle_state=out[:, 1].copy(),
-            normal_load=out[:, 2].copy(),
-            contact_length=np.where(valid, np.maximum(length_array, 0.0), np.nan),
-            relative_velocity=np.where(valid, velocity_array, np.nan),
-            reset=flags == RESET,
-            valid=valid,
-            force_std=self._force_std(out[:, 0], valid),
-        )
+        return FrictionRun(out[:, 0].copy(), out[:, 1].copy(), out[:, 2].copy(),
+                           np.where(valid, np.maximum(lengths, 0.0), np.nan), relative_velocity,
+                           flags == RESET, valid, self._force_std(out[:, 0], valid),
+                           self._config.needle_radius * out[:, -2], out[:, -1].copy())
 
     def _force_std(self, force: FloatArray, valid: BoolArray) -> FloatArray:
         """:meth:`FrictionConfig.force_std` per sample (NaN where refused)."""
@@ -541,18 +542,22 @@ class FrictionModel:
                         np.nan)
 
     def _process_displacement(self, stamps: FloatArray, velocity: FloatArray,
-                              lengths: FloatArray, positions: FloatArray) -> FrictionRun:
+                              lengths: FloatArray, positions: FloatArray,
+                              rotations: FloatArray) -> FrictionRun:
         if positions.shape != stamps.shape:
             raise ConfigError(f'position must have the shape of stamps {stamps.shape}, got '
                               f'{positions.shape}')
         state = np.array([self._z, self._last_stamp, 1.0 if self._initialized else 0.0,
-                          self._last_position, self._x_t, self._u, self._w], dtype=np.float64)
-        params = np.array((*self._args, *self._tissue_args), dtype=np.float64)  # bool -> 0/1
+                          self._last_position, self._x_t, self._u, self._w, self._zt,
+                          self._last_rotation, self._wt], dtype=np.float64)
+        params = np.array((*self._args, *self._tissue_args, self._config.needle_radius),
+                          dtype=np.float64)  # bool -> 0/1
         n = stamps.shape[0]
-        out = np.empty((n, 4), dtype=np.float64)
+        out = np.empty((n, 6), dtype=np.float64)
         flags = np.empty(n, dtype=np.int8)
         if self._count is None:
-            _COMPILED_DISPLACEMENT(stamps, velocity, positions, lengths, state, params, out, flags)
+            _COMPILED_DISPLACEMENT(stamps, velocity, positions, lengths, rotations, state, params,
+                                   out, flags)
         else:  # the learnt count changes at a few samples: one kernel call per constant run
             counts = self._count.learn_batch(positions)
             cuts = np.concatenate(([0], np.flatnonzero(np.diff(counts)) + 1, [n]))
@@ -560,21 +565,13 @@ class FrictionModel:
                 if b > a:
                     params[DEADBAND_SLOT] = counts[a]
                     _COMPILED_DISPLACEMENT(stamps[a:b], velocity[a:b], positions[a:b],
-                                           lengths[a:b], state, params, out[a:b], flags[a:b])
+                                           lengths[a:b], rotations[a:b], state, params, out[a:b],
+                                           flags[a:b])
         self._z, self._last_stamp = float(state[0]), float(state[1])
         self._initialized = bool(state[2] != 0.0)
         self._last_position, self._x_t, self._u, self._w = (float(x) for x in state[3:7])
-        valid = flags != REJECTED
-        return FrictionRun(
-            force=out[:, 0].copy(),
-            bristle_state=out[:, 1].copy(),
-            normal_load=out[:, 2].copy(),
-            contact_length=np.where(valid, np.maximum(lengths, 0.0), np.nan),
-            relative_velocity=out[:, 3].copy(),
-            reset=flags == RESET,
-            valid=valid,
-            force_std=self._force_std(out[:, 0], valid),
-        )
+        self._zt, self._last_rotation, self._wt = (float(x) for x in state[7:10])
+        return self._run(out, flags, lengths, out[:, 3].copy())
 
 
 def run(
@@ -583,6 +580,7 @@ def run(
     contact_length: npt.ArrayLike,
     config: FrictionConfig | None = None,
     position: npt.ArrayLike | None = None,
+    rotation: npt.ArrayLike | None = None,
 ) -> FrictionRun:
     """Run a fresh friction model over a recording (batch version of :meth:`~.update`).
 
@@ -592,9 +590,11 @@ def run(
         contact_length: L [m], shape (n,) or scalar.
         config: Model parameters (defaults if omitted).
         position: Encoder insertion position [m] (``bristle_drive='displacement'``).
+        rotation: The rotation joint's encoder position [rad] (None: none measured).
 
     Returns:
         Arrays identical to calling :meth:`FrictionModel.update` per sample.
 
     """
-    return FrictionModel(config).process(stamps, relative_velocity, contact_length, position)
+    return FrictionModel(config).process(stamps, relative_velocity, contact_length, position,
+                                         rotation)

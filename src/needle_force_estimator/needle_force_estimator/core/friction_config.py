@@ -25,6 +25,7 @@ __all__ = [
     'MIN_ENCODER_STEP',
     'MODELS',
     'PAPER_OPTIONS',
+    'ROTATION_JOINT',
     'TISSUE_ENGAGEMENTS',
     'TISSUE_SEARCHES',
     'VELOCITY_SOURCES',
@@ -59,6 +60,8 @@ PAPER_OPTIONS: dict[str, object] = {'bristle_drive': 'velocity', 'velocity_sourc
 MIN_ENCODER_STEP = 1e-12
 #: Index of the deadband in the displacement kernel's parameter vector (friction_kernels).
 DEADBAND_SLOT = 14
+#: The joint whose encoder gives a spinning needle's rotation (ros-contract.md, joint states).
+ROTATION_JOINT = 'needle_rotation'
 
 
 def plateau_intensity(model: str, reference_length: float, ramp_width: float) -> float:
@@ -161,6 +164,20 @@ class FrictionConfig(ParameterConfig):
                                    'velocity (far less lag live); 0 = the velocity given.',
                                    low=0.0, high=1.0,
                                    reason="0 = the observer's velocity")
+    needle_radius: float = param(0.0, 'm', 'Outer radius r of the needle shaft (half its outer '
+                                 'diameter): with the rotation joint (needle_rotation) '
+                                 'spinning, the tangential slip omega r drives the vector '
+                                 'bristle (the axial friction falls, the friction torque is '
+                                 'predicted); 0 = no spin model (the 1-D model).', low=0.0,
+                                 high=0.01)
+    torque_memory: float = param(0.0, 's', "A spinning needle (needle_radius > 0): the wrench's "
+                                 'torque.z against the predicted friction torque gives the '
+                                 "friction's scale (the normal load's), fitted with this "
+                                 'forgetting time and applied to the friction and the tip '
+                                 'force (offline: process_bag, offline.estimate); 0 = the '
+                                 'torque unused.', low=0.0)
+    torque_scale_std: float = param(0.3, '-', "1-sigma of the prior on that scale around 1 "
+                                    '(torque_memory > 0).', low=0.0, low_open=True)
     tissue_engagement: str = param('contact', '', "'contact': k_t and c_t are the whole "
                                    "tissue_thickness's and scale with the contact length (only "
                                    "the tissue along the shaft is dragged); 'whole': constant "
@@ -263,6 +280,20 @@ class FrictionConfig(ParameterConfig):
                 'move')
 
     @property
+    def uses_torque(self) -> bool:
+        """True when torque.z gives the friction's scale (torque_memory > 0, spinning)."""
+        return self.torque_memory > 0.0 and self.needle_radius > 0.0
+
+    @property
+    def live_ignores(self) -> str:
+        """What a live node says at start about the values it ignores ('' for none)."""
+        if self.uses_torque:
+            return (f'torque_memory={self.torque_memory:g}: the torque channel is used offline '
+                    '(process_bag, offline.estimate); the live nodes read force.z only and '
+                    'ignore it')
+        return ''
+
+    @property
     def chooses_tissue(self) -> bool:
         """True when the pipeline runs the tissue bank (no tissue state known)."""
         return self.fallback and self.tissue_search != 'none'
@@ -357,6 +388,10 @@ class FrictionOutput(NamedTuple):
         normal_load: Normalised normal load F_n [-].
         contact_length: Contact length L [m] used.
         relative_velocity: Relative velocity v [m/s] used.
+        force_std: The force's 1-sigma [N].
+        friction_torque: Friction torque about the needle axis [N m] (the tangential friction
+            times the needle radius; 0 without spin).
+        spin_velocity: Tangential slip at the shaft surface, omega r [m/s] (0 without spin).
 
     """
 
@@ -366,13 +401,16 @@ class FrictionOutput(NamedTuple):
     contact_length: float
     relative_velocity: float
     force_std: float = 0.0
+    friction_torque: float = 0.0
+    spin_velocity: float = 0.0
 
 
 class FrictionRun(NamedTuple):
     """Batch friction output, one entry per input sample (NaN where ``valid`` is False).
 
     ``force_std``: the force's 1-sigma [N] (:meth:`FrictionConfig.force_std`; the tissue
-    bank's where it runs).
+    bank's where it runs); ``friction_torque`` [N m] and ``spin_velocity`` (omega r [m/s]):
+    :class:`FrictionOutput`'s.
     """
 
     force: FloatArray
@@ -383,3 +421,5 @@ class FrictionRun(NamedTuple):
     reset: BoolArray
     valid: BoolArray
     force_std: FloatArray
+    friction_torque: FloatArray
+    spin_velocity: FloatArray

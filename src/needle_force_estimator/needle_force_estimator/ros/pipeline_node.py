@@ -11,6 +11,7 @@ order, and a prefixed value (``-p friction.model:=II``, a ``needle_pipeline`` se
 
 from __future__ import annotations
 
+import math
 import sys
 from collections.abc import Sequence
 from typing import Any
@@ -36,7 +37,7 @@ from needle_common.ros_support import (
 from needle_msgs.msg import FrictionEstimate, TissueEstimate, VelocityEstimate
 
 from ..core.cutting_config import CuttingConfig
-from ..core.friction_config import FrictionConfig
+from ..core.friction_config import ROTATION_JOINT, FrictionConfig
 from ..core.observer_config import ObserverConfig
 from ..core.pipeline import (
     KEY_PARAMETERS,
@@ -48,7 +49,13 @@ from ..core.pipeline import (
     stage_names,
 )
 from . import cutting_node
-from .conversions import JointStateReader, friction_cdr, tissue_msg, velocity_cdr
+from .conversions import (
+    JointStateReader,
+    friction_cdr,
+    joint_position_or_nan,
+    tissue_msg,
+    velocity_cdr,
+)
 from .live_node import EstimatorNode, log_facts, share_facts
 
 TOPICS = (('in', 'joint_states', 'sensor_msgs/msg/JointState (sensor QoS)'),
@@ -131,6 +138,8 @@ class NeedlePipelineNode(EstimatorNode):
                                           self.friction_params.config,
                                           self.cutting_params.config)
         self.reader = JointStateReader(self.observer_params.config.joint)
+        #: the rotation joint (a spinning needle's friction, when needle_radius > 0)
+        self.rotation_reader = JointStateReader(ROTATION_JOINT)
         self.resets = 0
         self._leading = ''  # the tissue estimate's leading hypothesis last logged
         self.start_diagnostics(self._status_values)
@@ -154,6 +163,8 @@ class NeedlePipelineNode(EstimatorNode):
                   f'{self.cutting.publisher.topic_name}, {self.tissue_pub.topic_name} '
                   f'(depth {self.velocity_pub.qos_profile.depth})')
         log_facts(self, facts)
+        if self.friction_params.config.live_ignores:
+            self.get_logger().warning(self.friction_params.config.live_ignores)
         if self.friction_params.config.notice:
             self.get_logger().warning(self.friction_params.config.notice)
         warn_unconnected_inputs(self, ['joint_states', 'wrench'])
@@ -191,7 +202,9 @@ class NeedlePipelineNode(EstimatorNode):
         if sample is None:
             return
         token, stamp, position = sample
-        velocity, friction = self.pipeline.on_joint(stamp, position)
+        rotation = (joint_position_or_nan(self.rotation_reader, data)
+                    if self.pipeline.friction.config.needle_radius > 0.0 else math.nan)
+        velocity, friction = self.pipeline.on_joint(stamp, position, rotation)
         if velocity is None:
             self.drops.drop('non-finite or repeated joint sample')
             return
