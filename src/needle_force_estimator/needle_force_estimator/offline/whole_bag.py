@@ -442,7 +442,7 @@ def search_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
             line, None if estimates is None else estimates._replace(tissue_choice=line))
 
 
-#: The refinement's budget: runs of the whole recording the optimiser may make, and the
+#: The refinement's budget: thinned runs of the whole recording the optimiser may make, and the
 #: relative change of the tissue state (in log k_t and log tau) at which it stops.
 REFINE_RUNS = 24
 REFINE_TOLERANCE = 0.02
@@ -456,34 +456,35 @@ def _refine_state(configs: Configs, start: FrictionConfig, log_prior_of_state: f
     """The tissue state between the grid points: the likelihood maximised from ``start``.
 
     Over ``log k_t`` and ``log tau`` (``tau = c_t / k_t``, the engagement kept; Nelder-Mead,
-    at most :data:`REFINE_RUNS` whole-recording runs at the full rate), scored by the summed
-    log-likelihood as the grid was (the prior is the grid point's: a state is a state).
-    Returns the score, the state, its estimates (None unless ``keep``) and its bank; None when
-    nothing was better.
+    at most :data:`REFINE_RUNS` whole-recording runs on every :data:`SEARCH_STRIDE`-th joint
+    sample, as the grid's first round), scored by the summed log-likelihood as the grid was
+    (the prior is the grid point's: a state is a state); the most likely state is then run
+    at the full rate and scored there, as the grid's verified points. Returns its score, the
+    state, its estimates (None unless ``keep``) and its bank; None when nothing ran.
     """
     from scipy.optimize import minimize
 
     scores: dict[tuple[float, float], float] = {}
-    # the most likely so far (one run's estimates in memory at a time beside it)
-    best: list[tuple[float, FrictionConfig, Estimates | None, TissueBank]] = []
+    thinned_rotation = rotation[::SEARCH_STRIDE] if rotation is not None else None
 
     def state(x: npt.NDArray[np.float64]) -> FrictionConfig:
         stiffness = float(np.exp(np.clip(x[0], np.log(10.0), np.log(1e6))))
         tau = float(np.exp(np.clip(x[1], np.log(1e-3), np.log(30.0))))
         return replace(start, tissue_stiffness=stiffness, tissue_damping=stiffness * tau)
 
+    def score(config: FrictionConfig, stride: int, rot: FloatArray | None
+              ) -> tuple[float, Estimates, TissueBank]:
+        run = estimate(configs._replace(friction=config), t_joint[::stride],
+                       q_joint[::stride], t_wrench, force_z, zero_lag=True, rotation=rot)
+        bank = TissueBank(configs.friction, configs.cutting, [config])
+        evidence = bank.log_likelihood(t_wrench, papers, [run.cutting])
+        return float(log_prior_of_state + evidence[1]), run, bank
+
     def negative(x: npt.NDArray[np.float64]) -> float:
         config = state(x)
         key = (config.tissue_stiffness, config.tissue_damping)
         if key not in scores:
-            run = estimate(configs._replace(friction=config), t_joint, q_joint, t_wrench,
-                           force_z, zero_lag=True, rotation=rotation)
-            bank = TissueBank(configs.friction, configs.cutting, [config])
-            evidence = bank.log_likelihood(t_wrench, papers, [run.cutting])
-            scores[key] = float(log_prior_of_state + evidence[1])
-            if not best or scores[key] > best[0][0]:
-                best[:] = [(scores[key], config, run if keep else None, bank)]
-            del run
+            scores[key] = score(config, SEARCH_STRIDE, thinned_rotation)[0]
         return -scores[key]
 
     x0 = np.log([start.tissue_stiffness, start.tissue_damping / start.tissue_stiffness])
@@ -492,7 +493,14 @@ def _refine_state(configs: Configs, start: FrictionConfig, log_prior_of_state: f
     minimize(negative, x0, method='Nelder-Mead', options={
         'maxfev': REFINE_RUNS, 'xatol': REFINE_TOLERANCE, 'fatol': 1e-3,
         'initial_simplex': simplex})
-    return best[0] if best else None
+    if not scores:
+        return None
+    stiffness, damping = max(scores, key=lambda k: scores[k])
+    if (stiffness, damping) == (start.tissue_stiffness, start.tissue_damping):
+        return None  # (the grid point itself: verified already)
+    refined = replace(start, tissue_stiffness=stiffness, tissue_damping=damping)
+    full, run, bank = score(refined, 1, rotation)
+    return full, refined, run if keep else None, bank
 
 
 def puncture_stamp(wrench_stamps: FloatArray, cut: CuttingSeries, window: float) -> float:
