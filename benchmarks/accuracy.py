@@ -227,17 +227,21 @@ def estimates_of(rows: dict[int, Any], t_wrench: np.ndarray) -> offline.Estimate
     keys = np.round(t_wrench * 1e9).astype(np.int64)
     nan = np.full(n_wrench, np.nan)
     cut, fric, inter = nan.copy(), nan.copy(), nan.copy()
+    fric_std, cut_std = nan.copy(), nan.copy()
     valid = np.zeros(n_wrench, dtype=bool)
     for j, key in enumerate(keys.tolist()):
         msg = rows.get(key)
         if msg is not None:
             cut[j], fric[j], inter[j], valid[j] = (msg.cutting_force, msg.friction_force,
                                                    msg.interaction_force, True)
+            # (a recording made before the 1-sigma fields has none: NaN, no band scored)
+            fric_std[j] = getattr(msg, 'friction_force_std', np.nan)
+            cut_std[j] = getattr(msg, 'cutting_force_std', np.nan)
     zeros = np.zeros(n_wrench)
     series = CuttingSeries(cut, inter, zeros, fric, zeros.astype(np.uint8), zeros, zeros,
                            zeros.astype(bool), zeros.astype(np.uint32), zeros,
-                           zeros.astype(bool), zeros.astype(np.uint8), valid, nan.copy(),
-                           nan.copy())
+                           zeros.astype(bool), zeros.astype(np.uint8), valid, fric_std,
+                           cut_std)
     none: Any = None  # score() reads only the cutting series
     return offline.Estimates(np.zeros(0, dtype=bool), none, np.zeros(0, dtype=bool), none,
                              series, None)
@@ -574,7 +578,7 @@ def live_main(names: list[str]) -> int:
             path = Path(name[5:]) if name.startswith('demo:') else ROOT / 'bags' / name
             bag = read_bag(path)
             results = {}
-            for label, config in (('paper', 'paper'), ('new', 'causal')):
+            for label, config in (('paper', 'paper'), ('new', 'causal'), ('values', 'vcausal')):
                 configs = configure(name, config)
                 _, fl = run_config(bag, configs)
                 live, arrived = probe.run(path, configs, bag['t_wrench'])
