@@ -56,14 +56,10 @@ class Configs(NamedTuple):
 def load_kernels() -> None:
     """Load every batch kernel the offline path runs (compile them on a fresh install).
 
-    With the AOT extension (:mod:`.aot`, built by tools/setup.sh beside the installed modules)
-    the kernels are in memory once their modules are imported and this only runs them once
-    (well under a millisecond); numba is never imported. On the JIT fallback (no extension, or
-    a stale one: :data:`.jit.BACKEND` ``'jit'``) the first numba kernel call of a process pays
-    numba's own start-up (its type registries, llvmlite, scipy's BLAS: ~0.3 s quiet, over 1 s
-    loaded) even when the compiled code comes from the cache; the tools call this first so
-    whatever start-up there is is a stage of its own in their summaries, and tools/setup.sh
-    calls it (on the JIT) to fill the JIT's cache at build time.
+    With the AOT extension this only runs each kernel once; on the JIT fallback the first call
+    pays numba's start-up (docs/models.md, "Lab notes"), so the tools call this first and that
+    start-up is a stage of its own in their summaries; tools/setup.sh calls it to fill the
+    JIT's cache at build time.
     """
     friction_kernels.warm_up()
     observer.warm_up()
@@ -293,8 +289,7 @@ def _choose_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
 
 def bank_prior(bank: TissueBank) -> FloatArray:
     """The weights before any evidence (what a friction sample before every wrench takes)."""
-    return np.asarray(np.exp(bank.log_prior - bank.log_prior.max())
-                      / np.exp(bank.log_prior - bank.log_prior.max()).sum())
+    return np.exp(bank.log_prior)  # (the log prior is normalised)
 
 
 def friction_weights(wrench_stamps: FloatArray, weights: FloatArray,
@@ -342,11 +337,9 @@ def causal_line(bank: TissueBank) -> str:
 
 def whole_recording_line(chosen: FrictionConfig | None, bank: TissueBank, scores: FloatArray,
                          hypotheses: int) -> str:
-    """What the zero-lag tissue bank took for a whole recording, for the output's metadata.
+    """The zero-lag bank's finding for the metadata (``chosen`` None: the papers' model).
 
-    ``chosen``: the hypothesis taken (None: the papers' model); ``bank``: the one that scored
-    it beside the papers' model; ``scores``: the log posterior of the papers' model and of
-    the one taken; ``hypotheses``: how many were tried.
+    ``scores``: its and the papers' log posterior (by ``bank``), of ``hypotheses`` tried.
     """
     return (f'whole recording: {hypothesis_name(chosen)}, the most likely of '
             f"{hypotheses} tissue hypotheses (log posterior {scores[1]:.1f}, the papers' model "
@@ -360,10 +353,8 @@ def choice_configs(configs: Configs) -> tuple[Configs, list[Configs]]:
              for c in tissue_candidates(configs.friction, live=True)])
 
 
-#: The search's first round runs every candidate on every SEARCH_STRIDE-th joint sample (the
-#: wrench samples all: the evidence is theirs); the SEARCH_VERIFIED most likely of it and the
-#: rigid tissue's run again on every joint sample, and that second round chooses. (A stride of
-#: 4 or 5 picked the same model as the full rate on every reference bag, 10 not on two.)
+#: The search's first round: every candidate on every SEARCH_STRIDE-th joint sample (all the
+#: wrench samples); the second: the SEARCH_VERIFIED most likely and the rigid tissue's, full rate.
 SEARCH_STRIDE = 4
 SEARCH_VERIFIED = 4
 
