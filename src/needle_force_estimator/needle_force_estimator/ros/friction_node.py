@@ -69,6 +69,10 @@ class FrictionEstimatorNode(EstimatorNode):
         #: the rotation joint by joint stamp (sec, nanosec), for the velocity samples to come
         self._rotations: OrderedDict[tuple[int, int], float] = OrderedDict()
         self._rotation_reader = JointStateReader(ROTATION_JOINT)
+        #: the newest rotation received (its stamp), and the velocity samples that took it
+        #: because their own joint sample had not arrived
+        self._last_rotation: tuple[tuple[int, int], float] = ((-1, 0), math.nan)
+        self.rotation_misses = 0
         if self.params.config.needle_radius > 0.0:
             self.subscribe(JointState, 'joint_states', self._on_joint_state, sensor=True)
         ros_support.log_start(
@@ -90,12 +94,18 @@ class FrictionEstimatorNode(EstimatorNode):
     def _status_values(self) -> dict[str, object]:
         entry = self.stage.contact.entry_position
         return {'model': self.stage.config.model,
-                'tissue entry [m]': 'not detected' if entry is None else entry}
+                'tissue entry [m]': 'not detected' if entry is None else entry,
+                'rotation from the previous joint sample': self.rotation_misses}
 
     def _on_velocity(self, data: bytes) -> None:
         token, values = estimate_sample(VELOCITY, data, VelocityEstimate)
         stamp = self.accept('velocity', token)
         rotation = self._rotations.pop((token[0], token[1]), math.nan)
+        if math.isnan(rotation) and self._last_rotation[0] <= (token[0], token[1]):
+            # its joint sample not in (yet, or lost: best-effort input): the newest rotation
+            # before it, a sample old, rather than a spin that stops and starts
+            self.rotation_misses += 1
+            rotation = self._last_rotation[1]
         out = self.stage.update(stamp, ObserverOutput(*values), rotation)
         if out is None:
             self.drops.drop('non-finite velocity estimate')
@@ -108,6 +118,8 @@ class FrictionEstimatorNode(EstimatorNode):
         except ValueError:  # no rotation joint in this message: no spin for its sample
             return
         self._rotations[token[0], token[1]] = rotation
+        if (token[0], token[1]) >= self._last_rotation[0]:
+            self._last_rotation = ((token[0], token[1]), rotation)
         while len(self._rotations) > ROTATIONS_KEPT:
             self._rotations.popitem(last=False)
 
