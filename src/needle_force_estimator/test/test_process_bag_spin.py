@@ -43,8 +43,8 @@ def _run(tmp_path: Path, radius: float) -> tuple[dict[str, np.ndarray], list[dic
     return fields, rows
 
 
-@pytest.mark.skipif(not BAG.is_dir(), reason='reference bag insert_porcine_spin not present')
 def test_spin_aware_process_bag(tmp_path: Path) -> None:
+    assert BAG.is_dir(), f'reference bag {BAG.name} missing'
     aware, rows = _run(tmp_path, RADIUS)
     blind, blind_rows = _run(tmp_path, 0.0)
     spinning = aware['contact_length'] > 0.01

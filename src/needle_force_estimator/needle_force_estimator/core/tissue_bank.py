@@ -279,11 +279,6 @@ class TissueBank:
         w = np.exp(log_w - log_w.max(axis=0))
         return np.asarray(w / w.sum(axis=0)).reshape(evidence.shape)
 
-    @property
-    def scale(self) -> float:
-        """The likelihood's error scale now, sqrt(noise^2 + floor^2) [N]."""
-        return math.hypot(self.noise.sigma, self.friction.model_error_floor)
-
     def update(self, stamp: float, output: CuttingOutput, estimate_stale: bool,
                frictions: npt.ArrayLike) -> CuttingOutput:
         """One wrench sample: take its output (with the papers' friction); return the mean's.
