@@ -27,7 +27,8 @@ import numpy as np
 
 from needle_force_estimator.cli import process_bag
 from needle_force_estimator.compiled import aot, jit
-from needle_force_estimator.core import cutting_kernel, friction, friction_kernels, observer
+from needle_force_estimator.core import (cutting_kernel, friction, friction_kernels, observer,
+                                         tissue_bank)
 
 MODULES = {'friction_kernels': friction_kernels, 'observer': observer,
            'cutting_kernel': cutting_kernel}
@@ -35,6 +36,7 @@ MODULES = {'friction_kernels': friction_kernels, 'observer': observer,
 CALL_SITES = {
     ('friction_kernels', '_kernel'): (friction, '_COMPILED_KERNEL'),
     ('friction_kernels', '_kernel_displacement'): (friction, '_COMPILED_DISPLACEMENT'),
+    ('friction_kernels', '_bank_displacement'): (tissue_bank, 'BANK_DISPLACEMENT'),
     ('friction_kernels', '_sample_displacement'): (friction, 'SAMPLE_DISPLACEMENT'),
     ('observer', '_observer_kernel'): (observer, '_compiled_kernel'),
     ('observer', '_lowpass_filtfilt'): (observer, '_filtfilt'),

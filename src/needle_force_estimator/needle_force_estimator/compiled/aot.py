@@ -91,6 +91,12 @@ ENTRY_POINTS: Mapping[str, Mapping[str, Signature]] = {
         # stamps, velocities, positions, lengths, rotations, state, params, out (n, 6), flags
         '_kernel_displacement': Signature('void', (_IN1, _IN1, _IN1, _IN1, _IN1, _OUT1, _IN1,
                                                    _OUT2, _FLAGS)),
+        # the same for H hypotheses: ..., states (H, 10), params (H, 19), out (H, n, 6),
+        # flags (H, n)
+        '_bank_displacement': Signature('void', (_IN1, _IN1, _IN1, _IN1, _IN1,
+                                                 Array('f8', 2, written=True), Array('f8', 2),
+                                                 Array('f8', 3, written=True),
+                                                 Array('i1', 2, written=True))),
         # the live per-sample update: (z, last_stamp, initialized, last_position, x_t, u, w,
         # stamp, v, position, length, model, 11 model parameters, k_t, c_t, deadband,
         # rate_by_step, engaged_length, velocity_tau, zt, last_rotation, wt, rotation, radius)

@@ -42,24 +42,14 @@ The suite's estimator goes beyond the papers and is the default; the papers' est
 ``paper_*.yaml`` presets):
 
 - ``bristle_drive='displacement'`` (default): the bristle state follows the encoder displacement
-  (math.md, displacement form: the exact update with ``v dt`` replaced by the step's
-  displacement), which has no lag at reversals and stops; the velocity only enters g(v),
-  sigma1 dz/dt and sigma2 v. ``displacement_deadband`` passes the position through a play
-  operator one encoder count wide (a servo dither is no motion); by default (< 0) the count is
-  learnt from the data: the smallest nonzero position step seen so far (:class:`EncoderCount`).
-  ``damping_rate`` takes dz/dt from the velocity or from the state's own step.
-- ``tissue_stiffness`` / ``tissue_damping``: the tissue as a massless Kelvin-Voigt body dragged by
-  the friction, ``k_t x_t + c_t dx_t/dt = F_f``; the tissue velocity over each step is solved
-  (Newton) with the friction of the relative motion, so the relative velocity, the moving tissue
-  and the relaxation during a hold (the spring pulling the tissue back) follow from it. With
-  ``tissue_engagement='contact'`` the dragged tissue's k_t and c_t scale with L / thickness, and
-  while the tip is inside (L < thickness) the tissue carries its surface: the loaded contact is
-  ``L - x_t`` (a shaft through the slab keeps L: both faces move).
-- ``velocity_filter`` > 0 (default 2 ms): the velocity terms (and the tissue's relative velocity)
-  take the encoder's own velocity, the step's displacement over dt through a first-order low-pass
-  of that time constant (a few ms: a few encoder counts of noise, far less lag than an
-  observer's), instead of the velocity given (the live observers'; offline the zero-lag one is
-  as good).
+  through a play operator one encoder count wide (``displacement_deadband``; < 0: the count
+  learnt, :class:`EncoderCount`), no lag at reversals and stops; the velocity only enters g(v),
+  sigma1 dz/dt and sigma2 v (``damping_rate``: dz/dt from the velocity or the state's step).
+- ``tissue_stiffness`` / ``tissue_damping``: a massless Kelvin-Voigt tissue dragged by the
+  friction, ``k_t x_t + c_t dx_t/dt = F_f``, its velocity solved each step (Newton);
+  ``tissue_engagement='contact'`` scales k_t, c_t with L / thickness and carries the surface.
+- ``velocity_filter`` > 0: the velocity terms take the encoder's own velocity through a
+  first-order low-pass of that time constant instead of the velocity given.
 
 One implementation of each equation (plain module-level scalar ``math`` code in
 :mod:`.friction_kernels`) serves the per-sample :meth:`FrictionModel.update` (run as Python) and
@@ -110,7 +100,7 @@ from .friction_kernels import (
 __all__ = [
     'COMPILED', 'ConfigError', 'ContactTracker', 'EncoderCount', 'FrictionModel',
     'MAX_GROWTH_EXPONENT', 'MIN_CONTACT_LENGTH', 'beta_iii_a', 'beta_iii_b', 'fit_karnopp',
-    'model_i_force', 'model_ii_steady_state', 'normal_load_iii_a', 'normal_load_iii_b', 'run',
+    'count_runs', 'model_i_force', 'model_ii_steady_state', 'normal_load_iii_a', 'normal_load_iii_b', 'run',
     'stribeck',
 ]
 
@@ -555,23 +545,33 @@ class FrictionModel:
         n = stamps.shape[0]
         out = np.empty((n, 6), dtype=np.float64)
         flags = np.empty(n, dtype=np.int8)
-        if self._count is None:
-            _COMPILED_DISPLACEMENT(stamps, velocity, positions, lengths, rotations, state, params,
-                                   out, flags)
-        else:  # the learnt count changes at a few samples: one kernel call per constant run
-            counts = self._count.learn_batch(positions)
-            cuts = np.concatenate(([0], np.flatnonzero(np.diff(counts)) + 1, [n]))
-            for a, b in zip(cuts[:-1], cuts[1:], strict=True):
-                if b > a:
-                    params[DEADBAND_SLOT] = counts[a]
-                    _COMPILED_DISPLACEMENT(stamps[a:b], velocity[a:b], positions[a:b],
-                                           lengths[a:b], rotations[a:b], state, params, out[a:b],
-                                           flags[a:b])
+        for a, b, deadband in count_runs(self._count, positions, params[DEADBAND_SLOT]):
+            params[DEADBAND_SLOT] = deadband
+            _COMPILED_DISPLACEMENT(stamps[a:b], velocity[a:b], positions[a:b], lengths[a:b],
+                                   rotations[a:b], state, params, out[a:b], flags[a:b])
         self._z, self._last_stamp = float(state[0]), float(state[1])
         self._initialized = bool(state[2] != 0.0)
         self._last_position, self._x_t, self._u, self._w = (float(x) for x in state[3:7])
         self._zt, self._last_rotation, self._wt = (float(x) for x in state[7:10])
         return self._run(out, flags, lengths, out[:, 3].copy())
+
+
+def count_runs(count: EncoderCount | None, positions: FloatArray, deadband: float
+               ) -> list[tuple[int, int, float]]:
+    """The samples as runs of one deadband ``(first, end, deadband)``, learning the count.
+
+    ``count`` None: one run with ``deadband``; else the count learnt (it changes at a few
+    samples: one kernel call per run).
+    """
+    n = positions.shape[0]
+    if count is None:
+        return [(0, n, deadband)]
+    if n == 1:  # (a live sample)
+        return [(0, 1, count.learn(float(positions[0])))]
+    counts = count.learn_batch(positions)
+    cuts = np.concatenate(([0], np.flatnonzero(np.diff(counts)) + 1, [n]))
+    return [(int(a), int(b), float(counts[a])) for a, b in zip(cuts[:-1], cuts[1:], strict=True)
+            if b > a]
 
 
 def run(

@@ -1,9 +1,9 @@
 """Scalar equations and batch kernel of the LuGre-family friction models (see :mod:`.friction`).
 
 Plain module-level functions: run as they are by the per-sample path of the papers' models
-(:meth:`.friction.FrictionModel.update`), and compiled once by numba (:mod:`.jit`, cached on disk)
-for the batch kernels :data:`KERNEL`, :data:`KERNEL_DISPLACEMENT` and the per-sample
-displacement-driven update :data:`SAMPLE_DISPLACEMENT`. One source for all.
+(:meth:`.friction.FrictionModel.update`), and compiled (:mod:`.jit`) for the batch kernels
+:data:`KERNEL`, :data:`KERNEL_DISPLACEMENT`, the bank's :data:`BANK_DISPLACEMENT` and the
+per-sample displacement-driven update :data:`SAMPLE_DISPLACEMENT`. One source for all.
 """
 
 from __future__ import annotations
@@ -290,10 +290,9 @@ def _sample(
     zt: float, last_rotation: float, wt: float, rotation: float, radius: float,
     velocity_tau: float,
 ) -> tuple[int, float, float, float, float, float, float, float]:
-    # One friction sample: returns (status, z, force, normal_load, zt, tangential force,
-    # last_rotation, wt); status 0 = rejected (the state returned unchanged), 1 = updated,
-    # 2 = (re)started with dt = 0. zt, last_rotation, wt: the spin's state (spin_slip); with no
-    # tangential slip (and zt = 0) exactly the 1-D model.
+    # One friction sample -> (status, z, force, normal_load, zt, tangential force,
+    # last_rotation, wt); status REJECTED (state unchanged), UPDATED, RESET (dt = 0). The spin's
+    # state (spin_slip): with no tangential slip (and zt = 0) exactly the 1-D model.
     if not (math.isfinite(stamp) and math.isfinite(v) and math.isfinite(length)):
         return REJECTED, z, 0.0, 0.0, zt, 0.0, last_rotation, wt
     status = UPDATED
@@ -329,11 +328,10 @@ def _kernel(
     stamps: FloatArray, velocities: FloatArray, lengths: FloatArray, rotations: FloatArray,
     state: FloatArray, params: FloatArray, out: FloatArray, flags: npt.NDArray[np.int8],
 ) -> None:
-    # Batch loop over sample. rotations: the rotation joint [rad] (NaN: none); state = [z,
-    # last_stamp, initialized, zt, last_rotation, wt] (in place); params = [model, sigma0,
-    # sigma1, sigma2, mu_s, mu_c, alpha, lambda, w, f, C, B, radius, velocity_tau];
-    # out = (n, 5) force, bristle_state, normal_load, tangential force, tangential slip
-    # velocity; flags = status.
+    # Batch loop over sample. rotations [rad] (NaN: none); state = [z, last_stamp, initialized,
+    # zt, last_rotation, wt] (in place); params = [model, sigma0, sigma1, sigma2, mu_s, mu_c,
+    # alpha, lambda, w, f, C, B, radius, velocity_tau]; out = (n, 5) force, bristle_state,
+    # normal_load, tangential force, tangential slip velocity; flags = status.
     z, last_stamp, initialized = state[0], state[1], state[2] != 0.0
     zt, last_rotation, wt = state[3], state[4], state[5]
     model = int(params[0])
@@ -371,12 +369,11 @@ def _displacement_force(
     sigma0: float, sigma1: float, sigma2: float, mu_s: float, mu_c: float, alpha: float,
     zt: float, ds: float, vt: float,
 ) -> tuple[float, float, float, float]:
-    # Bristle state over a relative displacement dr (math.md, displacement form): the exact
-    # update of dz/dx = 1 - (sigma0 sgn(dx)/g - beta) z with g held, i.e. the velocity update
-    # with v dt = dr; then F = F_n (sigma0 z + sigma1 dz/dt + sigma2 v) with dz/dt the state's
-    # own change over the step (rate_by_step, dt > 0: no velocity lag) or from the velocity vr
-    # at the new state. Spinning: the vector step over (dr, ds) with g(|(vr, vt)|); ds = vt =
-    # zt = 0 is exactly the 1-D update. Returns (z, force, zt, tangential force).
+    # Bristle state over a relative displacement dr (math.md, displacement form): the velocity
+    # update with v dt = dr, g held; F = F_n (sigma0 z + sigma1 dz/dt + sigma2 v), dz/dt the
+    # state's own step (rate_by_step, dt > 0) or from vr at the new state. Spinning: the vector
+    # step over (dr, ds) with g(|(vr, vt)|) (ds = vt = zt = 0: exactly 1-D).
+    # Returns (z, force, zt, tangential force).
     z_max = mu_s / sigma0
     if ds == 0.0 and vt == 0.0 and zt == 0.0:
         g = stribeck(vr, mu_s, mu_c, alpha)
@@ -425,17 +422,12 @@ def _sample_displacement(
     deadband: float, rate_by_step: bool, engaged_length: float, velocity_tau: float, zt: float,
     last_rotation: float, wt: float, rotation: float, radius: float,
 ) -> tuple[int, float, float, float, float, float, float, float, float, float, float, float]:
-    # One sample of the displacement-driven model: returns (status, z, force, normal_load, x_t,
-    # u, y, w, zt, tangential force, last_rotation, wt); v is the needle velocity, position the
-    # encoder's needle position, y the position through a play (backlash) operator of width
-    # deadband: a dither within one encoder count is no motion (else each back-step ratchets the
-    # bristle state down while the needle holds).
-    # With velocity_tau > 0 the velocity terms take w, the step's displacement dy/dt through a
-    # first-order low-pass of time constant velocity_tau (exact for dy/dt held over the step),
-    # instead of v: the encoder's own velocity, with far less lag than an observer's; it starts
-    # at v. Models I and Karnopp are static: as _sample (no bristle state, no tissue).
-    # Spinning: rotation [rad] (NaN: none) and radius [m] (0: no spin) give the tangential slip
-    # (spin_slip, the same low-pass) that drives the vector bristle (zt).
+    # One sample of the displacement-driven model -> (status, z, force, normal_load, x_t, u, y,
+    # w, zt, tangential force, last_rotation, wt); v the needle velocity, y the encoder position
+    # through a play operator of width deadband (a dither within one count is no motion).
+    # velocity_tau > 0: the velocity terms take w, dy/dt through a first-order low-pass (exact
+    # for dy/dt held over the step), starting at v. Models I and Karnopp: as _sample. Spinning:
+    # rotation [rad] (NaN: none) and radius [m] (0: none) give the tangential slip (spin_slip).
     if not (math.isfinite(stamp) and math.isfinite(v) and math.isfinite(length)
             and math.isfinite(position)):
         return REJECTED, z, 0.0, 0.0, x_t, u, last_position, w, zt, 0.0, last_rotation, wt
@@ -552,16 +544,30 @@ def _kernel_displacement(
     state[7], state[8], state[9] = zt, last_rotation, wt
 
 
+def _bank_displacement(
+    stamps: FloatArray, velocities: FloatArray, positions: FloatArray, lengths: FloatArray,
+    rotations: FloatArray, states: FloatArray, params: FloatArray, out: FloatArray,
+    flags: npt.NDArray[np.int8],
+) -> None:
+    # The tissue bank's hypotheses on the same samples in one call: _kernel_displacement per
+    # row of states (H, 10) and params (H, 19), into out (H, n, 6) and flags (H, n).
+    for h in range(states.shape[0]):
+        _kernel_displacement(stamps, velocities, positions, lengths, rotations, states[h],
+                             params[h], out[h], flags[h])
+
+
 #: The compiled family (numba dispatchers; the Python functions without numba).
 _COMPILED = compile_family(globals(), (
     'stribeck', 'sign_of', '_model_i_shape', 'beta_iii_a', 'beta_iii_b', 'normal_load_iii_a',
     'normal_load_iii_b', '_model_i', '_distribution', 'bristle_step', '_norm',
-    'bristle_step_vector', 'spin_slip', '_sample', '_kernel',
-    '_displacement_force', '_tissue_residual', '_sample_displacement', '_kernel_displacement'))
+    'bristle_step_vector', 'spin_slip', '_sample', '_kernel', '_displacement_force',
+    '_tissue_residual', '_sample_displacement', '_kernel_displacement', '_bank_displacement'))
 #: The batch kernel, compiled: ``KERNEL(stamps, velocities, lengths, state, params, out, flags)``.
 KERNEL = _COMPILED['_kernel']
 #: The displacement-driven batch kernel, compiled (see :func:`_kernel_displacement`).
 KERNEL_DISPLACEMENT = _COMPILED['_kernel_displacement']
+#: It for every hypothesis of the tissue bank in one call, compiled (:func:`_bank_displacement`).
+BANK_DISPLACEMENT = _COMPILED['_bank_displacement']
 #: The per-sample function of the papers' models, plain Python (no dispatch overhead).
 SAMPLE = _sample
 #: The per-sample displacement-driven function, compiled: its tissue solve iterates, and a
@@ -572,11 +578,7 @@ MODEL_I_SPLIT = _model_i
 
 
 def load_sample_displacement() -> None:
-    """Load (or compile) the compiled per-sample update now, not at the first live sample.
-
-    A node calls it at start: numba loads a cached function at its first call (~0.5 s), which
-    at the first sample would hold that sample past its consumers' wait.
-    """
+    """Load the compiled per-sample update at a node's start, not at its first sample (~0.5 s)."""
     SAMPLE_DISPLACEMENT(0.0, 0.0, True, 0.0, 0.0, 0.0, 0.0, 1e-3, 1e-3, 1e-6, 0.05,
                         MODEL_III_B, 1203.0, 374.0, 14.0, 0.788, 0.033, 88.0, 5.0, 0.0025, 14.0,
                         0.033, 14.0, 300.0, 1000.0, 2.5e-7, False, 0.076, 0.002, 0.0, 0.0, 0.0,
@@ -585,15 +587,14 @@ def load_sample_displacement() -> None:
 
 def warm_up() -> None:
     """Compile (or load from the cache) the batch kernels with a two-sample run."""
-    out = np.empty((2, 5))
-    KERNEL(np.array([0.0, 1e-3]), np.array([1e-3, 1e-3]), np.array([0.05, 0.05]),
-           np.array([0.0, 1e-3]), np.zeros(6),
-           np.array([MODEL_III_B, 1203.0, 374.0, 14.0, 0.788, 0.033, 88.0, 5.0, 0.0025, 14.0,
-                     0.033, 14.0, 6.35e-4, 0.0]), out, np.empty(2, np.int8))
-    KERNEL_DISPLACEMENT(np.array([0.0, 1e-3]), np.array([1e-3, 1e-3]), np.array([0.0, 1e-6]),
-                        np.array([0.05, 0.05]), np.array([0.0, 1e-3]), np.zeros(10),
-                        np.array([MODEL_III_B, 1203.0, 374.0, 14.0, 0.788, 0.033, 88.0, 5.0,
-                                  0.0025, 14.0, 0.033, 14.0, 300.0, 1000.0, 2.5e-7, 1.0,
-                                  0.076, 0.002, 6.35e-4]),
+    two = (np.array([0.0, 1e-3]), np.array([1e-3, 1e-3]))
+    lengths, rotations, positions = np.array([0.05, 0.05]), np.array([0.0, 1e-3]), two[1] * 1e-3
+    model = [MODEL_III_B, 1203.0, 374.0, 14.0, 0.788, 0.033, 88.0, 5.0, 0.0025, 14.0, 0.033, 14.0]
+    KERNEL(*two, lengths, rotations, np.zeros(6), np.array([*model, 6.35e-4, 0.0]),
+           np.empty((2, 5)), np.empty(2, np.int8))
+    tissue = np.array([[*model, 300.0, 1000.0, 2.5e-7, 1.0, 0.076, 0.002, 6.35e-4]])
+    KERNEL_DISPLACEMENT(*two, positions, lengths, rotations, np.zeros(10), tissue[0],
                         np.empty((2, 6)), np.empty(2, np.int8))
+    BANK_DISPLACEMENT(*two, positions, lengths, rotations, np.zeros((1, 10)), tissue,
+                      np.empty((1, 2, 6)), np.empty((1, 2), np.int8))
     load_sample_displacement()

@@ -42,6 +42,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from needle_common.arrays import FloatArray
 from needle_common.params import ConfigError, ParameterConfig
 
 from .cutting import CuttingEstimator
@@ -51,7 +52,7 @@ from .friction import ContactTracker, FrictionModel
 from .friction_config import FrictionConfig, FrictionOutput, tissue_candidates
 from .observer import VelocityObserver
 from .observer_config import ObserverConfig, ObserverOutput
-from .tissue_bank import TissueBank, TissueEstimate
+from .tissue_bank import FrictionBank, TissueBank, TissueEstimate
 
 #: The estimator's stages in pipeline order: name (needle_pipeline's parameter prefix), config.
 STAGES: tuple[tuple[str, type[ParameterConfig]], ...] = (('observer', ObserverConfig),
@@ -269,14 +270,16 @@ class FrictionStage:
         self.config = config
         self.model = FrictionModel(config)  # from rest (z = 0)
         self._use_slow = config.source == 'slow'
-        self.candidates = [FrictionModel(c) for c in tissue_candidates(config, live=True)] \
-            if self._choosing and config.chooses_tissue else []
+        #: the bank's other hypotheses, advanced together (None: the papers' model alone)
+        self.candidates = FrictionBank(tissue_candidates(config, live=True)) \
+            if self._choosing and config.chooses_tissue else None
+        count = 1 + (self.candidates.size if self.candidates is not None else 0)
         #: the hypotheses' weights (the papers' first), as the bank last gave them
-        self.weights = np.ones(len(self.candidates) + 1) / (len(self.candidates) + 1)
-        #: the last sample's outputs of the papers' model and of each candidate (None:
-        #: refused)
+        self.weights = np.ones(count) / count
+        #: the last sample's output of the papers' model (None: refused), and the candidates'
+        #: forces [N] and torques [N m] (None: refused)
         self.papers_output: FrictionOutput | None = None
-        self.candidate_outputs: list[FrictionOutput | None] = []
+        self.candidate_outputs: tuple[FloatArray, FloatArray] | None = None
 
     def reconfigure(self, config: FrictionConfig) -> None:
         """Apply new parameters: the model restarts from rest; a detected entry is kept."""
@@ -297,23 +300,21 @@ class FrictionStage:
         contact = self.contact.contact_length(velocity.position)
         output = self.model.update(stamp, v_rel, contact, velocity.position, rotation)
         self.papers_output = output
-        if not self.candidates:
+        if self.candidates is None:
             return output
-        self.candidate_outputs = [model.update(stamp, velocity.velocity_fast, contact,
-                                               velocity.position, rotation)
-                                  for model in self.candidates]
-        forces = [o.force for o in self.candidate_outputs if o is not None]
-        if output is None or len(forces) < len(self.candidates):
+        self.candidate_outputs = self.candidates.update(stamp, velocity.velocity_fast, contact,
+                                                        velocity.position, rotation)
+        if output is None or self.candidate_outputs is None:
             return output
-        all_forces = np.array([output.force, *forces])
+        forces, torques = self.candidate_outputs
+        all_forces = np.concatenate(([output.force], forces))
         mean = float(self.weights @ all_forces)
         touching = bool((all_forces != 0.0).any())
         variance = float(self.weights @ (all_forces - mean) ** 2) \
             + self.config.model_error_floor ** 2 if touching else 0.0
-        torques = [output.friction_torque,
-                   *(o.friction_torque for o in self.candidate_outputs if o is not None)]
+        torque = self.weights[0] * output.friction_torque + float(self.weights[1:] @ torques)
         return output._replace(force=mean, force_std=math.sqrt(variance),
-                               friction_torque=float(self.weights @ np.array(torques)))
+                               friction_torque=float(torque))
 
 
 class CuttingResult(NamedTuple):
@@ -477,12 +478,13 @@ class EstimatorPipeline:
             papers = friction.force
             outputs = self.friction.candidate_outputs
             if self._candidate_buffer is not None and self.friction.papers_output is not None \
-                    and outputs and all(o is not None for o in outputs):
+                    and outputs is not None:
                 papers = self.friction.papers_output.force  # the cutting buffer: the papers'
-                forces = [o.force for o in outputs if o is not None]
+                forces = outputs[0]
                 self._candidate_buffer.push(stamp, velocity.position, velocity.velocity_fast,
                                             velocity.velocity_slow, velocity.acceleration,
-                                            forces[0], friction.contact_length, extra=forces)
+                                            float(forces[0]), friction.contact_length,
+                                            extra=forces)
             self.cutting.buffer.push(stamp, velocity.position, velocity.velocity_fast,
                                      velocity.velocity_slow, velocity.acceleration,
                                      papers, friction.contact_length)

@@ -36,13 +36,16 @@ import numpy as np
 import numpy.typing as npt
 from scipy.special import log_ndtr
 
-from needle_common.arrays import FloatArray
+from needle_common.arrays import BoolArray, FloatArray
+from needle_common.params import ConfigError
 
 from .cutting_batch import CuttingSeries
 from .cutting_config import CuttingConfig, CuttingOutput
-from .friction_config import FrictionConfig, tissue_candidates, tissue_name
+from .friction import FrictionModel, count_runs
+from .friction_config import DEADBAND_SLOT, FrictionConfig, tissue_candidates, tissue_name
+from .friction_kernels import BANK_DISPLACEMENT, REJECTED
 
-__all__ = ['BankRun', 'TissueBank', 'TissueEstimate', 'WrenchNoise', 'hypothesis_name',
+__all__ = ['BankRun', 'FrictionBank', 'TissueBank', 'TissueEstimate', 'WrenchNoise', 'hypothesis_name',
            'in_contact', 'log_prior', 'tip_free_depth']
 
 #: Largest exponent the piecewise closed form of the decaying sums lets grow within a block
@@ -176,6 +179,66 @@ class WrenchNoise:
         else:
             sigma[:] = self.sigma
         return sigma
+
+
+class FrictionBank:
+    """Displacement-driven models (the tissue bank's hypotheses) advanced on the same samples.
+
+    One compiled call advances them all (:data:`~.friction_kernels.BANK_DISPLACEMENT`), each
+    exactly as its :class:`FrictionModel` would (the same kernel, from rest); they learn one
+    encoder count. ``update`` is a sample, ``process`` a piece; the state carries on.
+
+    Raises:
+        ConfigError: A model that is not displacement-driven.
+
+    """
+
+    def __init__(self, configs: Sequence[FrictionConfig]) -> None:
+        """The models at rest (z = 0), waiting for their first sample."""
+        models = [FrictionModel(c) for c in configs]
+        if not all(m._displacement for m in models):
+            raise ConfigError('a friction bank holds displacement-driven models only')
+        self.configs = list(configs)
+        self._params = np.array([[*m._args, *m._tissue_args, m.config.needle_radius]
+                                 for m in models], dtype=np.float64).reshape(len(models), 19)
+        self._radius = self._params[:, -1].copy()
+        self._count = models[0]._count if models else None
+        self._states = np.zeros((len(models), 10))
+        self._states[:, 8] = math.nan  # no rotation seen
+        self._sample = [np.empty(1) for _ in range(5)]  # a sample's inputs, reused
+
+    @property
+    def size(self) -> int:
+        """The number of models."""
+        return len(self.configs)
+
+    def process(self, stamps: FloatArray, velocity: FloatArray, lengths: FloatArray,
+                positions: FloatArray, rotations: FloatArray
+                ) -> tuple[FloatArray, FloatArray, BoolArray]:
+        """Forces [N] and friction torques [N m] (models x samples), and the samples taken."""
+        n = stamps.shape[0]
+        out = np.empty((self.size, n, 6))
+        flags = np.empty((self.size, n), dtype=np.int8)
+        for a, b, deadband in count_runs(self._count, positions, self._params[0, DEADBAND_SLOT]):
+            self._params[:, DEADBAND_SLOT] = deadband
+            whole = b - a == n
+            piece = out if whole else np.empty((self.size, b - a, 6))
+            piece_flags = flags if whole else np.empty((self.size, b - a), dtype=np.int8)
+            BANK_DISPLACEMENT(stamps[a:b], velocity[a:b], positions[a:b], lengths[a:b],
+                              rotations[a:b], self._states, self._params, piece, piece_flags)
+            if not whole:
+                out[:, a:b], flags[:, a:b] = piece, piece_flags
+        return out[:, :, 0], self._radius[:, None] * out[:, :, 4], flags[0] != REJECTED
+
+    def update(self, stamp: float, velocity: float, length: float, position: float,
+               rotation: float) -> tuple[FloatArray, FloatArray] | None:
+        """One sample: each model's force [N] and friction torque [N m]; None if refused."""
+        inputs = self._sample
+        for array, value in zip(inputs, (stamp, velocity, position, length, rotation),
+                                strict=True):
+            array[0] = value
+        forces, torques, taken = self.process(*inputs[:2], inputs[3], inputs[2], inputs[4])
+        return (forces[:, 0], torques[:, 0]) if taken[0] else None
 
 
 class TissueEstimate(NamedTuple):

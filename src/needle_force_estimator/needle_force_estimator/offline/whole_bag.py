@@ -35,6 +35,7 @@ from ..core.friction_config import FrictionConfig, FrictionRun, tissue_candidate
 from ..core.observer_config import ObserverConfig
 from ..core.pipeline import STAGES, EstimatorPipeline, merge, share, stage_names
 from ..core.tissue_bank import TissueBank, hypothesis_name, log_prior
+from .tissue_search import HypothesisScorer, refine_state
 from .torque_evidence import with_torque
 
 #: metadata.yaml custom_data key: what the tissue bank found (no tissue state known), and on
@@ -368,130 +369,62 @@ def search_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
 
     Each candidate (:func:`tissue_candidates`) runs over the recording with the zero-lag
     velocity, and the :class:`~..core.tissue_bank.TissueBank`'s summed log-likelihood (no
-    forgetting) plus its log prior scores it against the papers' model: first on thinned
-    joint samples, then the most likely of those and the rigid tissue's on all of them
-    (:data:`SEARCH_STRIDE`, :data:`SEARCH_VERIFIED`). The most likely hypothesis serves the
-    whole recording. ``progress(done, total)`` after each run.
+    forgetting) plus its log prior scores it against the papers' model
+    (:class:`~.tissue_search.HypothesisScorer`): first on thinned joint samples, then the most
+    likely of those and the rigid tissue's on all of them (:data:`SEARCH_STRIDE`,
+    :data:`SEARCH_VERIFIED`); a tissue state is then refined between the grid points
+    (:func:`~.tissue_search.refine_state`). The most likely hypothesis serves the whole
+    recording. ``progress(done, total)`` after each round.
 
     Returns:
         The configuration taken, the finding in a line (for the metadata), and its estimates
-        (the line in :attr:`Estimates.tissue_choice`; None unless ``keep``: then one
-        candidate's estimates at a time are in memory, not also the best one's).
+        (the line in :attr:`Estimates.tissue_choice`; None unless ``keep``).
 
     """
+    configs = configs._replace(friction=configs.friction.for_zero_lag())  # (as estimate's)
     papers_configs = choice_configs(configs)[0]
     papers_run = estimate(papers_configs, t_joint, q_joint, t_wrench, force_z, zero_lag=True,
                           rotation=rotation)
-    papers = papers_run.cutting
-    papers_kept = papers_run if keep else None
-    del papers_run
+    ok = papers_run.friction_valid
+    velocity = observer.ObserverRun(*(c[ok] for c in papers_run.velocity))  # type: ignore
+    r_joint = np.full(t_joint.shape, np.nan) if rotation is None else rotation
+    scorer = HypothesisScorer(configs.friction, configs.cutting,
+                              t_joint[papers_run.joint_valid][ok], velocity,
+                              papers_run.friction.contact_length[ok],
+                              r_joint[papers_run.joint_valid][ok], t_wrench, papers_run.cutting)
     candidates = tissue_candidates(configs.friction)
     prior = log_prior(candidates)
-    thinned = len(candidates) > SEARCH_VERIFIED + 1
-    # (runs: every candidate thinned, then at most the verified ones and the rigid tissue's)
-    total = len(candidates) + (SEARCH_VERIFIED + 1 if thinned else 0)
-    done = 0
-    papers_score = np.nan
-
-    def scored(index: int, stride: int) -> tuple[float, TissueBank, Estimates]:
-        nonlocal done, papers_score
-        run = estimate(configs._replace(friction=candidates[index]), t_joint[::stride],
-                       q_joint[::stride], t_wrench, force_z, zero_lag=True,
-                       rotation=None if rotation is None else rotation[::stride])
-        bank = TissueBank(configs.friction, configs.cutting, [candidates[index]])
-        evidence = bank.log_likelihood(t_wrench, papers, [run.cutting])
-        papers_score = float(prior[0] + evidence[0])
-        done += 1
-        if progress is not None:
-            progress(done, total)
-        return float(prior[index + 1] + evidence[1]), bank, run
-
+    rounds = 4
+    if progress is not None:
+        progress(1, rounds)
     verified = list(range(len(candidates)))
-    if thinned:
-        first = sorted((-scored(k, SEARCH_STRIDE)[0], k) for k in range(len(candidates)))
-        verified = sorted({0, *(k for _, k in first[:SEARCH_VERIFIED])})
-        total = len(candidates) + len(verified)
-    best: tuple[float, int, Estimates | None, TissueBank] | None = None
-    for k in verified:
-        score, bank, run = scored(k, 1)
-        if best is None or score > best[0]:
-            best = (score, k, run if keep else None, bank)
-        del run
-    assert best is not None  # (the rigid tissue's is always a candidate)
-    score, k, found, bank = best
-    chosen = candidates[k]
+    if len(candidates) > SEARCH_VERIFIED + 1:
+        first = scorer.scores(candidates, prior[1:], SEARCH_STRIDE)[0]
+        verified = sorted({0, *np.argsort(-first, kind='stable')[:SEARCH_VERIFIED].tolist()})
+    if progress is not None:
+        progress(2, rounds)
+    scores, banks = scorer.scores([candidates[k] for k in verified],
+                                  prior[1:][verified], 1)
+    best = int(np.argmax(scores))
+    score, chosen, bank = float(scores[best]), candidates[verified[best]], banks[best]
+    papers_score = scorer.papers_score
+    if progress is not None:
+        progress(3, rounds)
     if chosen.tissue_stiffness > 0.0:  # a tissue state: refined between the grid points
-        refined = _refine_state(configs, chosen, prior[k + 1], papers, t_joint, q_joint,
-                                t_wrench, force_z, keep=keep, rotation=rotation)
+        refined = refine_state(scorer, chosen, prior[verified[best] + 1], SEARCH_STRIDE)
         if refined is not None and refined[0] > score:
-            score, chosen, found, bank = refined
+            score, chosen, bank = refined
+    if progress is not None:
+        progress(4, rounds)
     taken = score > papers_score
     line = whole_recording_line(chosen if taken else None, bank,
                                 np.array([papers_score, score]), len(candidates) + 1)
-    estimates = found if taken else papers_kept
-    return (configs._replace(friction=chosen if taken else papers_configs.friction),
-            line, None if estimates is None else estimates._replace(tissue_choice=line))
-
-
-#: The refinement's budget: thinned runs of the whole recording the optimiser may make, and the
-#: relative change of the tissue state (in log k_t and log tau) at which it stops.
-REFINE_RUNS = 24
-REFINE_TOLERANCE = 0.02
-
-
-def _refine_state(configs: Configs, start: FrictionConfig, log_prior_of_state: float,
-                  papers: CuttingSeries, t_joint: FloatArray, q_joint: FloatArray,
-                  t_wrench: FloatArray, force_z: npt.ArrayLike, *, keep: bool,
-                  rotation: FloatArray | None = None
-                  ) -> tuple[float, FrictionConfig, Estimates | None, TissueBank] | None:
-    """The tissue state between the grid points: the likelihood maximised from ``start``.
-
-    Over ``log k_t`` and ``log tau`` (``tau = c_t / k_t``, the engagement kept; Nelder-Mead,
-    at most :data:`REFINE_RUNS` whole-recording runs on every :data:`SEARCH_STRIDE`-th joint
-    sample, as the grid's first round), scored by the summed log-likelihood as the grid was
-    (the prior is the grid point's: a state is a state); the most likely state is then run
-    at the full rate and scored there, as the grid's verified points. Returns its score, the
-    state, its estimates (None unless ``keep``) and its bank; None when nothing ran.
-    """
-    from scipy.optimize import minimize
-
-    scores: dict[tuple[float, float], float] = {}
-    thinned_rotation = rotation[::SEARCH_STRIDE] if rotation is not None else None
-
-    def state(x: npt.NDArray[np.float64]) -> FrictionConfig:
-        stiffness = float(np.exp(np.clip(x[0], np.log(10.0), np.log(1e6))))
-        tau = float(np.exp(np.clip(x[1], np.log(1e-3), np.log(30.0))))
-        return replace(start, tissue_stiffness=stiffness, tissue_damping=stiffness * tau)
-
-    def score(config: FrictionConfig, stride: int, rot: FloatArray | None
-              ) -> tuple[float, Estimates, TissueBank]:
-        run = estimate(configs._replace(friction=config), t_joint[::stride],
-                       q_joint[::stride], t_wrench, force_z, zero_lag=True, rotation=rot)
-        bank = TissueBank(configs.friction, configs.cutting, [config])
-        evidence = bank.log_likelihood(t_wrench, papers, [run.cutting])
-        return float(log_prior_of_state + evidence[1]), run, bank
-
-    def negative(x: npt.NDArray[np.float64]) -> float:
-        config = state(x)
-        key = (config.tissue_stiffness, config.tissue_damping)
-        if key not in scores:
-            scores[key] = score(config, SEARCH_STRIDE, thinned_rotation)[0]
-        return -scores[key]
-
-    x0 = np.log([start.tissue_stiffness, start.tissue_damping / start.tissue_stiffness])
-    # (the grid is a factor 3 apart: the first simplex spans half of it)
-    simplex = np.array([x0, x0 + [0.55, 0.0], x0 + [0.0, 0.55]])
-    minimize(negative, x0, method='Nelder-Mead', options={
-        'maxfev': REFINE_RUNS, 'xatol': REFINE_TOLERANCE, 'fatol': 1e-3,
-        'initial_simplex': simplex})
-    if not scores:
-        return None
-    stiffness, damping = max(scores, key=lambda k: scores[k])
-    if (stiffness, damping) == (start.tissue_stiffness, start.tissue_damping):
-        return None  # (the grid point itself: verified already)
-    refined = replace(start, tissue_stiffness=stiffness, tissue_damping=damping)
-    full, run, bank = score(refined, 1, rotation)
-    return full, refined, run if keep else None, bank
+    found = configs._replace(friction=chosen if taken else papers_configs.friction)
+    estimates = None
+    if keep:
+        estimates = (estimate(found, t_joint, q_joint, t_wrench, force_z, zero_lag=True,
+                              rotation=rotation) if taken else papers_run)
+    return found, line, None if estimates is None else estimates._replace(tissue_choice=line)
 
 
 def puncture_stamp(wrench_stamps: FloatArray, cut: CuttingSeries, window: float) -> float:
