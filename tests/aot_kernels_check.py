@@ -27,8 +27,13 @@ import numpy as np
 
 from needle_force_estimator.cli import process_bag
 from needle_force_estimator.compiled import aot, jit
-from needle_force_estimator.core import (cutting_kernel, friction, friction_kernels, observer,
-                                         tissue_bank)
+from needle_force_estimator.core import (
+    cutting_kernel,
+    friction,
+    friction_kernels,
+    observer,
+    tissue_bank,
+)
 
 MODULES = {'friction_kernels': friction_kernels, 'observer': observer,
            'cutting_kernel': cutting_kernel}

@@ -99,9 +99,9 @@ from .friction_kernels import (
 
 __all__ = [
     'COMPILED', 'ConfigError', 'ContactTracker', 'EncoderCount', 'FrictionModel',
-    'MAX_GROWTH_EXPONENT', 'MIN_CONTACT_LENGTH', 'beta_iii_a', 'beta_iii_b', 'fit_karnopp',
-    'count_runs', 'model_i_force', 'model_ii_steady_state', 'normal_load_iii_a', 'normal_load_iii_b', 'run',
-    'stribeck',
+    'MAX_GROWTH_EXPONENT', 'MIN_CONTACT_LENGTH', 'beta_iii_a', 'beta_iii_b', 'count_runs',
+    'fit_karnopp', 'model_i_force', 'model_ii_steady_state', 'normal_load_iii_a',
+    'normal_load_iii_b', 'run', 'stribeck',
 ]
 
 

@@ -45,8 +45,8 @@ from .friction import FrictionModel, count_runs
 from .friction_config import DEADBAND_SLOT, FrictionConfig, tissue_candidates, tissue_name
 from .friction_kernels import BANK_DISPLACEMENT, REJECTED
 
-__all__ = ['BankRun', 'FrictionBank', 'TissueBank', 'TissueEstimate', 'WrenchNoise', 'hypothesis_name',
-           'in_contact', 'log_prior', 'tip_free_depth']
+__all__ = ['BankRun', 'FrictionBank', 'TissueBank', 'TissueEstimate', 'WrenchNoise',
+           'hypothesis_name', 'in_contact', 'log_prior', 'tip_free_depth']
 
 #: Largest exponent the piecewise closed form of the decaying sums lets grow within a block
 #: (exp(600) ~ 1e260, inside float64's range).
