@@ -7,7 +7,7 @@ EST := src/needle_force_estimator/needle_force_estimator
 SIM := src/needle_robot_sim/needle_robot_sim
 COMMON := src/needle_common/needle_common
 CORES := $(wildcard $(EST)/core/*.py) $(wildcard $(EST)/compiled/*.py) \
-	$(wildcard $(EST)/codec/*.py) $(addprefix $(EST)/offline/,whole_bag.py workflow.py) \
+	$(wildcard $(EST)/codec/*.py) $(addprefix $(EST)/offline/,whole_bag.py workflow.py tissue_search.py) \
 	$(addprefix $(EST)/identify/,fit.py recording.py report.py report_text.py workflow.py) \
 	$(addprefix $(EST)/rerun/,views.py columns.py style.py tissue.py analytics.py entities.py \
 	blueprint.py plots.py robot.py) \

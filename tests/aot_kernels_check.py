@@ -46,6 +46,7 @@ CALL_SITES = {
     ('observer', '_observer_kernel'): (observer, '_compiled_kernel'),
     ('observer', '_lowpass_filtfilt'): (observer, '_filtfilt'),
     ('cutting_kernel', '_cutting_kernel'): (cutting_kernel, 'KERNEL'),
+    ('cutting_kernel', '_bank_kernel'): (tissue_bank, 'BANK_KERNEL'),
 }
 RECORDED: dict[tuple[str, str], list[tuple[Any, ...]]] = {key: [] for key in CALL_SITES}
 #: calls recorded per entry point and set-up: the default one's tissue search runs the friction

@@ -39,7 +39,7 @@ def test_aot_entry_points_equal_jit_and_python_bit_for_bit(tmp_path: Path) -> No
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout.strip().splitlines()[-1])
     assert set(report) == {'friction_kernels._kernel', 'friction_kernels._kernel_displacement',
-                           'friction_kernels._bank_displacement',
+                           'friction_kernels._bank_displacement', 'cutting_kernel._bank_kernel',
                            'friction_kernels._sample_displacement', 'observer._observer_kernel',
                            'observer._lowpass_filtfilt', 'cutting_kernel._cutting_kernel'}
     for name, entry in report.items():

@@ -196,3 +196,32 @@ def test_a_known_tissue_gets_its_uncertainty_only():
     assert (merged.friction_force_std == FLOOR).all()
     assert (merged.cutting_force_std[2:] > FLOOR).all()  # (the noise from the third on)
     assert b.estimate().hypotheses == 1
+
+
+def test_the_kernels_log_phi_is_scipys_in_both_tails():
+    """The compiled recursion's own log Phi (numba has no scipy) against scipy's log_ndtr."""
+    from scipy.special import log_ndtr as scipy_log_ndtr
+
+    from needle_force_estimator.core.cutting_kernel import log_ndtr
+    x = np.concatenate((np.linspace(-80.0, -36.0, 45), np.linspace(-36.0, 12.0, 481),
+                        [-37.0, -1e-300, 0.0, 1e-300, 40.0]))
+    got = np.array([log_ndtr(float(v)) for v in x])
+    np.testing.assert_allclose(got, scipy_log_ndtr(x), rtol=1e-12, atol=0.0)
+
+
+def test_the_refinements_simplex_finds_a_quadratics_minimum_and_keeps_its_budget():
+    from needle_force_estimator.offline.tissue_search import nelder_mead
+    calls = []
+
+    def bowl(x):
+        calls.append(x)
+        return float((x[0] - 1.0) ** 2 + 4.0 * (x[1] + 2.0) ** 2 + 0.5 * x[0] * x[1])
+
+    # the minimum of the quadratic in closed form: its gradient's zero
+    expected = np.linalg.solve([[2.0, 0.5], [0.5, 8.0]], [2.0, -16.0])
+    simplex = np.array([[0.0, 0.0], [0.55, 0.0], [0.0, 0.55]])
+    found = nelder_mead(bowl, simplex, 400, 1e-9, 1e-12)
+    np.testing.assert_allclose(found, expected, atol=1e-6)
+    calls.clear()
+    nelder_mead(bowl, simplex, 24, 1e-9, 1e-12)
+    assert len(calls) <= 24 + 2  # (a last shrink may finish its vertices)

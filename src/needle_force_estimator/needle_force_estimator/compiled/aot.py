@@ -116,6 +116,10 @@ ENTRY_POINTS: Mapping[str, Mapping[str, Signature]] = {
         # out_i (n, 5), punctures -> puncture count
         '_cutting_kernel': Signature('i8', (Array('f8', 2), Array('b1', 1), _IN1, _OUT1, _OUT1,
                                             _OUT2, _OUT2, Array('i8', 2, written=True), _OUT1)),
+        # the tissue bank: samples (n, 7), forces (H, n), log prior, params, state,
+        # hypotheses (H, 5), evidence (H, n), weights (H, n), out (n, 3)
+        '_bank_kernel': Signature('void', (Array('f8', 2), Array('f8', 2), _IN1, _IN1, _OUT1,
+                                           _OUT2, _OUT2, _OUT2, _OUT2)),
     },
 }
 

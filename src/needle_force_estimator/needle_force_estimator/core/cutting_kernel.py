@@ -267,9 +267,120 @@ def _cutting_kernel(inputs: FloatArray, stale: npt.NDArray[np.bool_], params: Fl
     return found
 
 
+# --------------------------------------------------------------------------- the tissue bank
+# The recursion of :class:`.tissue_bank.TissueBank` (docs/models.md, "The tissue bank") over a
+# piece of wrench samples, one sample at a time: a live sample is a piece of one, a recording
+# one piece. samples (n, 7): stamp, interaction force, tip depth, max depth, valid, stale, the
+# noise learnt [N]; forces (H, n) each hypothesis's friction (the papers' first); params:
+# memory [s] (0: none), floor [N], a0, tip_free_margin, thickness, track_tolerance;
+# state: _B_*; hyp (H, 5): _H_*; out (n, 3) mean friction, its 1-sigma, the tip force's.
+_B_STARTED, _B_STAMP, _B_CLOCK, _B_FREE_COUNT, _B_EFFECTIVE, _B_SAMPLES, _B_FREE = range(7)
+N_BANK_STATE = 7
+_H_FREE_SUM, _H_CENSORED, _H_VARIANCE, _H_REFERENCE, _H_SQUARES = range(5)
+N_BANK_HYPOTHESIS = 5
+_LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
+
+
+def log_ndtr(x: float) -> float:
+    """``log Phi(x)``, the standard normal CDF's log, to rounding in both tails."""
+    if x > 0.0:
+        return math.log1p(-0.5 * math.erfc(x / math.sqrt(2.0)))
+    if x > -37.0:
+        return math.log(0.5 * math.erfc(-x / math.sqrt(2.0)))
+    y = 1.0 / (x * x)  # the asymptotic series (its next term is below 1e-12 here)
+    return (-0.5 * x * x - math.log(-x) - _LOG_SQRT_2PI
+            + math.log1p(y * (-1.0 + y * (3.0 + y * (-15.0 + y * 105.0)))))
+
+
+def _bank_kernel(samples: FloatArray, forces: FloatArray, log_prior: FloatArray,
+                 params: FloatArray, state: FloatArray, hyp: FloatArray, evidence: FloatArray,
+                 weights: FloatArray, out: FloatArray) -> None:
+    memory, floor, a0 = params[0], params[1], params[2]
+    margin, thickness, tolerance = params[3], params[4], params[5]
+    rows = forces.shape[0]
+    residual = np.empty(rows)
+    for k in range(samples.shape[0]):
+        stamp, depth, deepest_depth = samples[k, 0], samples[k, 2], samples[k, 3]
+        noise = samples[k, 6]
+        touching, finite = False, True
+        for h in range(rows):
+            residual[h] = samples[k, 1] - forces[h, k]
+            touching = touching or forces[h, k] != 0.0
+            finite = finite and math.isfinite(residual[h])
+        scored = samples[k, 4] != 0.0 and samples[k, 5] == 0.0 and touching and finite
+        through = thickness > 0.0 and depth > thickness + tolerance
+        free = scored and (depth < deepest_depth - margin or through)
+        bounded = scored and not free
+        backing = bounded and depth < deepest_depth - tolerance
+        for h in range(rows):
+            backing = backing and math.isfinite(hyp[h, _H_REFERENCE])
+        started = state[_B_STARTED] != 0.0
+        step = stamp - state[_B_STAMP] if started else 0.0
+        decay = 1.0
+        if free:
+            if memory > 0.0 and started:
+                decay = math.exp(-step / memory)
+            state[_B_CLOCK] += step
+        b0 = a0 * (floor * floor + noise * noise)
+        scale = math.inf
+        for h in range(rows):
+            scale = min(scale, hyp[h, _H_VARIANCE] if started else b0 / a0)
+        scale = math.sqrt(scale)
+        state[_B_FREE_COUNT] = decay * state[_B_FREE_COUNT] + (1.0 if free else 0.0)
+        state[_B_EFFECTIVE] = decay * state[_B_EFFECTIVE] + (1.0 if scored else 0.0)
+        shape = a0 + 0.5 * state[_B_FREE_COUNT]
+        top = -math.inf
+        for h in range(rows):
+            square = residual[h] * residual[h] if free else 0.0
+            hyp[h, _H_FREE_SUM] = decay * hyp[h, _H_FREE_SUM] + square
+            hyp[h, _H_SQUARES] += square
+            term = 0.0
+            if bounded:
+                term = log_ndtr(residual[h] / scale)
+                if backing:
+                    term += log_ndtr((max(hyp[h, _H_REFERENCE], 0.0) - residual[h]) / scale)
+            hyp[h, _H_CENSORED] = decay * hyp[h, _H_CENSORED] + term
+            rate = b0 + 0.5 * hyp[h, _H_FREE_SUM]
+            hyp[h, _H_VARIANCE] = rate / shape
+            evidence[h, k] = hyp[h, _H_CENSORED] - shape * math.log(rate)
+            top = max(top, log_prior[h] + evidence[h, k])
+        if bounded and depth >= deepest_depth:
+            for h in range(rows):
+                hyp[h, _H_REFERENCE] = residual[h]
+        total, mean, finite_forces = 0.0, 0.0, True
+        for h in range(rows):
+            weights[h, k] = math.exp(log_prior[h] + evidence[h, k] - top)
+            total += weights[h, k]
+        for h in range(rows):
+            weights[h, k] /= total
+            finite_forces = finite_forces and math.isfinite(forces[h, k])
+            if math.isfinite(forces[h, k]):
+                mean += weights[h, k] * forces[h, k]
+        spread, learnt, touching = 0.0, 0.0, False
+        for h in range(rows):
+            safe = forces[h, k] if finite_forces else 0.0
+            centre = mean if finite_forces else 0.0
+            spread += weights[h, k] * (safe - centre) ** 2
+            learnt += weights[h, k] * hyp[h, _H_VARIANCE]
+            touching = touching or safe != 0.0
+        # the tip force's error where it is free is the friction's and the noise: the
+        # friction's own is what the learnt variance holds beyond the noise (not below the floor)
+        variance = spread + max(learnt - noise * noise, floor * floor) if touching else 0.0
+        out[k, 0] = mean if finite_forces else math.nan
+        out[k, 1] = math.sqrt(variance)
+        out[k, 2] = math.sqrt(variance + noise * noise)
+        state[_B_SAMPLES] += 1.0 if scored else 0.0
+        state[_B_FREE] += 1.0 if free else 0.0
+        state[_B_STAMP] = stamp
+        state[_B_STARTED] = 1.0
+
+
 _COMPILED = compile_family(globals(), ('_block_sum', '_finish_tare', '_collect_tare',
-                                       '_step', '_detect', '_cutting_kernel'))
+                                       '_step', '_detect', '_cutting_kernel', 'log_ndtr',
+                                       '_bank_kernel'))
 KERNEL = _COMPILED['_cutting_kernel']
+#: The tissue bank's recursion over a piece, compiled (see :func:`_bank_kernel`).
+BANK_KERNEL = _COMPILED['_bank_kernel']
 
 
 def warm_up() -> None:
@@ -278,3 +389,6 @@ def warm_up() -> None:
     inputs[:, 0] = (0.0, 0.005)
     KERNEL(inputs, np.zeros(2, dtype=np.bool_), np.ones(12), np.zeros(N_STATE), np.zeros(5),
            np.zeros((3, 4)), np.empty((2, 7)), np.empty((2, 5), dtype=np.int64), np.empty(2))
+    BANK_KERNEL(np.ones((2, 7)), np.ones((2, 2)), np.zeros(2), np.ones(6),
+                np.zeros(N_BANK_STATE), np.zeros((2, N_BANK_HYPOTHESIS)), np.empty((2, 2)),
+                np.empty((2, 2)), np.empty((2, 3)))

@@ -7,23 +7,25 @@ papers' estimator (hypothesis 0), the rigid tissue's and Kelvin-Voigt tissue sta
 force ``T_m = F_int - F_m`` at every wrench sample. :class:`TissueBank` weighs them by the
 likelihood of those tip forces (``docs/models.md``, "The tissue bank"):
 
-* where the tip is free (:func:`tip_free_depth`) ``T`` is noise: a Gaussian term
-  ``-T_m^2 / (2 s^2) - log s``;
+* where the tip is free (``tip_free_margin`` behind the deepest point, or through the tissue)
+  ``T`` is noise: a Gaussian term ``-T_m^2 / (2 s^2) - log s``;
 * elsewhere in contact ``T`` is only bounded: ``log Phi(T_m / s)`` (a tip does not pull) and,
   while the needle backs out of its deepest point, also ``log Phi((T_ref - T_m) / s)`` (its
   load does not rise above the one at the deepest point), ``Phi`` the standard normal CDF;
-* ``s^2 = noise^2 + floor^2``: the noise of the interaction force learnt from the data
-  (:class:`WrenchNoise`) and ``model_error_floor`` [N].
+* each hypothesis learns its error variance (an inverse-gamma prior on noise^2 + floor^2, the
+  noise learnt from the data, :class:`WrenchNoise`), so the free samples' evidence is
+  Student-t; the censored terms take the best hypothesis's learnt scale.
 
-The evidence recursion is ``e_m <- exp(-dt / tissue_memory) e_m + l_m`` over the wrench
-samples, the weights the softmax of ``log prior_m + e_m`` (a constant prior: a third each to
-the papers' model, the rigid tissue and the tissue states, shared equally among those). The
-friction served is the posterior mean ``sum w_m F_m``, its variance ``sum w_m (F_m - F)^2 +
-floor^2``; the tip force's adds the noise. :meth:`TissueBank.update` is one wrench sample
-(live), :meth:`TissueBank.run` a piece of a recording (the same recursion on arrays, continuing
-the state, equal to rounding), :meth:`TissueBank.log_likelihood` the sum without forgetting
-(offline, one model for the whole recording). With one hypothesis (a known tissue) the bank
-gives the uncertainty only.
+The evidence decays by ``exp(-dt / tissue_memory)`` on the clock of the tip-free samples; the
+weights are the softmax of ``log prior_m + e_m`` (a constant prior: a third each to the papers'
+model, the rigid tissue and the tissue states, shared equally among those). The friction served
+is the posterior mean ``sum w_m F_m``, its variance ``sum w_m (F_m - F)^2`` plus the learnt
+error beyond the noise (not below the floor); the tip force's adds the noise. One compiled
+recursion (:data:`~.cutting_kernel.BANK_KERNEL`) serves every form: :meth:`TissueBank.update`
+is a piece of one wrench sample (live), :meth:`TissueBank.run` a piece of a recording (the state
+carried on), :meth:`TissueBank.log_likelihood` a piece without forgetting (offline, one model
+for the whole recording). With one hypothesis (a known tissue) the bank gives the uncertainty
+only. :class:`FrictionBank` advances the hypotheses' friction, all in one compiled call.
 """
 
 from __future__ import annotations
@@ -34,19 +36,29 @@ from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
-from scipy.special import log_ndtr
 
 from needle_common.arrays import BoolArray, FloatArray
 from needle_common.params import ConfigError
 
 from .cutting_batch import CuttingSeries
 from .cutting_config import CuttingConfig, CuttingOutput
+from .cutting_kernel import (
+    _B_EFFECTIVE,
+    _B_FREE,
+    _B_SAMPLES,
+    _H_CENSORED,
+    _H_REFERENCE,
+    _H_SQUARES,
+    BANK_KERNEL,
+    N_BANK_HYPOTHESIS,
+    N_BANK_STATE,
+)
 from .friction import FrictionModel, count_runs
 from .friction_config import DEADBAND_SLOT, FrictionConfig, tissue_candidates, tissue_name
 from .friction_kernels import BANK_DISPLACEMENT, REJECTED
 
 __all__ = ['BankRun', 'FrictionBank', 'TissueBank', 'TissueEstimate', 'WrenchNoise',
-           'hypothesis_name', 'in_contact', 'log_prior', 'tip_free_depth']
+           'hypothesis_name', 'log_prior']
 
 #: Largest exponent the piecewise closed form of the decaying sums lets grow within a block
 #: (exp(600) ~ 1e260, inside float64's range).
@@ -72,25 +84,6 @@ def log_prior(candidates: Sequence[FrictionConfig]) -> FloatArray:
     present = set(kinds)
     counts = {k: kinds.count(k) for k in present}
     return np.array([-math.log(len(present) * counts[k]) for k in kinds])
-
-
-def in_contact(valid: npt.ArrayLike, stale: npt.ArrayLike,
-               frictions: FloatArray) -> npt.NDArray[np.bool_]:
-    """Fresh wrench samples with the shaft in contact: any model's friction not 0.
-
-    ``frictions``: hypotheses x samples (out of contact every model's is exactly 0).
-    """
-    touching = (np.asarray(frictions) != 0.0).any(axis=0)
-    return np.asarray(valid, dtype=bool) & ~np.asarray(stale, dtype=bool) & touching
-
-
-def tip_free_depth(tip_depth: npt.ArrayLike, max_depth: npt.ArrayLike,
-                   friction: FrictionConfig, cutting: CuttingConfig) -> npt.NDArray[np.bool_]:
-    """The tip free by its depth: ``tip_free_margin`` behind the deepest point, or through."""
-    depth = np.asarray(tip_depth)
-    through = (depth > friction.tissue_thickness + cutting.track_tolerance) \
-        if friction.tissue_thickness > 0.0 else np.zeros(depth.shape, dtype=bool)
-    return np.asarray((depth < np.asarray(max_depth) - friction.tip_free_margin) | through)
 
 
 def _decayed_sums(stamps: FloatArray, terms: FloatArray, start: FloatArray, last_stamp: float,
@@ -237,7 +230,8 @@ class FrictionBank:
         for array, value in zip(inputs, (stamp, velocity, position, length, rotation),
                                 strict=True):
             array[0] = value
-        forces, torques, taken = self.process(*inputs[:2], inputs[3], inputs[2], inputs[4])
+        stamps, velocities, positions, lengths, rotations = inputs
+        forces, torques, taken = self.process(stamps, velocities, lengths, positions, rotations)
         return (forces[:, 0], torques[:, 0]) if taken[0] else None
 
 
@@ -313,29 +307,44 @@ class TissueBank:
         self.evidence = np.zeros(count)
         #: the posterior weights after the last sample
         self.weights = self._normalise(self.evidence)
-        #: the evidence's samples, decayed
-        self.effective_samples = 0.0
-        #: samples scored, and of them the tip-free ones
-        self.samples = 0
-        self.free_samples = 0
-        #: the sum of squared tip forces over the tip-free samples, per hypothesis [N^2]
-        self.free_squares = np.zeros(count)
-        #: the same decayed, the decayed count of the tip-free samples, the decayed sum of
-        #: each hypothesis's censored terms, and its learnt error variance [N^2]
-        self.free_sum = np.zeros(count)
-        self.free_count = 0.0
-        self.censored = np.zeros(count)
-        self._variance = np.full(count, friction.model_error_floor ** 2)
-        self._clock = 0.0  # the evidence's clock [s]: time with the tip free
         self.noise = WrenchNoise(friction.tissue_memory)
-        #: each hypothesis's tip force at the last sample at the deepest point (NaN: none)
-        self.references = np.full(count, math.nan)
-        self._stamp = math.nan
+        # the recursion's state (cutting_kernel._bank_kernel): the bank's, and per hypothesis
+        # the decayed sum of squared free tip forces, of its censored terms, its learnt error
+        # variance [N^2], its tip force at the last deepest sample (NaN: none), the squares' sum
+        self._state = np.zeros(N_BANK_STATE)
+        self._hypotheses = np.zeros((count, N_BANK_HYPOTHESIS))
+        self._hypotheses[:, _H_REFERENCE] = math.nan
+        self._one = (np.empty((1, 7)), np.empty((count, 1)))  # a live sample's inputs
 
     @property
     def size(self) -> int:
         """The number of hypotheses (the papers' model included)."""
         return int(self.log_prior.size)
+
+    @property
+    def effective_samples(self) -> float:
+        """The evidence's samples, decayed by the memory."""
+        return float(self._state[_B_EFFECTIVE])
+
+    @property
+    def samples(self) -> int:
+        """Samples scored so far."""
+        return int(self._state[_B_SAMPLES])
+
+    @property
+    def free_samples(self) -> int:
+        """Of them, the ones with the tip free."""
+        return int(self._state[_B_FREE])
+
+    @property
+    def free_squares(self) -> FloatArray:
+        """Per hypothesis, the sum of squared tip forces over the tip-free samples [N^2]."""
+        return self._hypotheses[:, _H_SQUARES].copy()
+
+    @property
+    def censored(self) -> FloatArray:
+        """Per hypothesis, the decayed sum of its censored terms."""
+        return self._hypotheses[:, _H_CENSORED].copy()
 
     def _normalise(self, evidence: FloatArray) -> FloatArray:
         log_w = self.log_prior[:, None] + evidence.reshape(self.log_prior.size, -1)
@@ -353,19 +362,20 @@ class TissueBank:
             frictions: Each candidate's friction at that stamp [N] (NaN: none).
 
         """
-        fields = output._asdict()
-        fields['estimate_stale'] = estimate_stale
-        column = CuttingSeries(**{k: np.array([v]) for k, v in fields.items()},
-                               status=np.zeros(1, np.uint8), valid=np.ones(1, dtype=bool))
-        forces = np.asarray(frictions, dtype=float).reshape(-1, 1)
-        run = self._run(np.array([stamp]), column, forces)
-        if not math.isfinite(run.friction[0]):
-            return output._replace(friction_force_std=float(run.friction_std[0]),
-                                   cutting_force_std=float(run.cutting_std[0]))
-        return output._replace(friction_force=float(run.friction[0]),
-                               cutting_force=output.interaction_force - float(run.friction[0]),
-                               friction_force_std=float(run.friction_std[0]),
-                               cutting_force_std=float(run.cutting_std[0]))
+        samples, forces = self._one
+        samples[0, :6] = (stamp, output.interaction_force, output.tip_depth, output.max_depth,
+                          1.0, 1.0 if estimate_stale else 0.0)
+        samples[0, 6] = self.noise.run(samples[0, :1], samples[0, 1:2])[0]
+        forces[0, 0] = output.friction_force
+        forces[1:, 0] = frictions
+        run = self._piece(samples, forces, self.friction.tissue_memory)
+        friction, friction_std, cutting_std = (float(x) for x in run[2][0])
+        if not math.isfinite(friction):
+            return output._replace(friction_force_std=friction_std,
+                                   cutting_force_std=cutting_std)
+        return output._replace(friction_force=friction,
+                               cutting_force=output.interaction_force - friction,
+                               friction_force_std=friction_std, cutting_force_std=cutting_std)
 
     def run(self, stamps: npt.ArrayLike, papers: CuttingSeries,
             candidates: Sequence[CuttingSeries]) -> BankRun:
@@ -374,9 +384,9 @@ class TissueBank:
         ``stamps``: the wrench stamps [s]; ``papers``: the cutting outputs with the papers'
         friction; ``candidates``: with each candidate's. The state carries on to the next call.
         """
-        forces = np.array([c.friction_force for c in candidates]).reshape(
-            len(candidates), papers.friction_force.shape[0])
-        return self._run(np.asarray(stamps, dtype=float), papers, forces)
+        samples, forces = self._columns(stamps, papers, candidates)
+        weights, _, out = self._piece(samples, forces, self.friction.tissue_memory)
+        return BankRun(weights, out[:, 0], out[:, 1], out[:, 2])
 
     def merge(self, papers: CuttingSeries, run: BankRun) -> CuttingSeries:
         """``papers`` with the posterior mean's friction and tip force, and their 1-sigma."""
@@ -386,124 +396,42 @@ class TissueBank:
             ok, papers.interaction_force - friction, papers.cutting_force),
             friction_force_std=run.friction_std, cutting_force_std=run.cutting_std)
 
-    def _scored(self, papers: CuttingSeries, forces: FloatArray
-                ) -> tuple[FloatArray, npt.NDArray[np.bool_], FloatArray]:
-        """All hypotheses' frictions, the samples scored, and their tip forces."""
-        all_forces = np.vstack((np.asarray(papers.friction_force, dtype=float)[None, :],
-                                forces))
-        residuals = np.asarray(papers.interaction_force, dtype=float)[None, :] - all_forces
-        with np.errstate(invalid='ignore'):
-            scored = in_contact(papers.valid, papers.estimate_stale, all_forces) \
-                & np.isfinite(residuals).all(axis=0)
-        return all_forces, scored, residuals
+    def _columns(self, stamps: npt.ArrayLike, papers: CuttingSeries,
+                 candidates: Sequence[CuttingSeries]) -> tuple[FloatArray, FloatArray]:
+        """The kernel's inputs of a piece: its samples (n, 7) and every hypothesis's friction."""
+        stamps = np.asarray(stamps, dtype=float)
+        samples = np.empty((stamps.size, 7))
+        samples[:, 0] = stamps
+        samples[:, 1] = papers.interaction_force
+        samples[:, 2] = papers.tip_depth
+        samples[:, 3] = papers.max_depth
+        samples[:, 4] = papers.valid
+        samples[:, 5] = papers.estimate_stale
+        samples[:, 6] = self.noise.run(stamps, np.where(papers.valid, papers.interaction_force,
+                                                        np.nan))
+        forces = np.array([papers.friction_force, *(c.friction_force for c in candidates)],
+                          dtype=float).reshape(self.size, stamps.size)
+        return samples, forces
 
-    def _classes(self, papers: CuttingSeries, scored: npt.NDArray[np.bool_],
-                 residuals: FloatArray) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.bool_],
-                                                 npt.NDArray[np.bool_], FloatArray]:
-        """Free, bounded and backing-out samples, and each one's reference tip force."""
-        n = scored.size
-        with np.errstate(invalid='ignore'):
-            free = scored & tip_free_depth(papers.tip_depth, papers.max_depth, self.friction,
-                                           self.cutting)
-            bounded = scored & ~free
-            backing = bounded & (papers.tip_depth
-                                 < papers.max_depth - self.cutting.track_tolerance)
-            deepest = bounded & (papers.tip_depth >= papers.max_depth)
-        # the reference a sample sees: the tip force at the last deepest sample before it
-        index = np.arange(n)
-        last_deepest = np.maximum.accumulate(np.where(deepest, index, -1))
-        before = np.concatenate(([-1], last_deepest[:-1]))
-        reference = np.where(before >= 0, residuals[:, np.maximum(before, 0)],
-                             self.references[:, None])
-        if deepest.any():
-            self.references = residuals[:, int(last_deepest[-1])].copy()
-        return free, bounded, backing & np.isfinite(reference).all(axis=0), reference
+    def _piece(self, samples: FloatArray, forces: FloatArray, memory: float
+               ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """The recursion over a piece (:data:`~.cutting_kernel.BANK_KERNEL`).
 
-    def _evidence(self, stamps: FloatArray, papers: CuttingSeries, scored: npt.NDArray[np.bool_],
-                  residuals: FloatArray, noise: FloatArray, memory: float
-                  ) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Each hypothesis's log evidence and learnt error variance after each sample.
-
-        Returns:
-            The log evidence (hypotheses x samples), the error variance [N^2] (the same), the
-            decayed count of the samples scored.
-
+        Returns weights and log evidence (hypotheses x samples), and per sample the mean
+        friction, its 1-sigma and the tip force's (n, 3).
         """
-        free, bounded, bound, reference = self._classes(papers, scored, residuals)
-        # the evidence's clock runs while the tip is free: the samples that tell the models
-        # apart fully replace the old ones; while the tip force is only bounded (cutting, a
-        # hold at the front) nothing is forgotten
-        steps = np.diff(np.concatenate(([self._stamp if math.isfinite(self._stamp)
-                                         else (stamps[0] if stamps.size else 0.0)], stamps)))
-        clock = self._clock + np.cumsum(np.where(free, steps, 0.0))
-        last_clock = self._clock if math.isfinite(self._stamp) else math.nan
-        floor = self.friction.model_error_floor
-        prior_samples = self.friction.error_prior_samples
-        a0 = 0.5 * prior_samples
-        b0 = a0 * (floor * floor + noise * noise)  # the prior's scale: noise and floor
-        squares = np.where(free, residuals, 0.0) ** 2
-        rows = self.size
-        sums = _decayed_sums(clock, np.vstack((squares, free[None, :].astype(float),
-                                               scored[None, :].astype(float))),
-                             np.concatenate((self.free_sum, [self.free_count,
-                                                             self.effective_samples])),
-                             last_clock, memory)
-        free_sum, free_count, counted = sums[:rows], sums[rows], sums[rows + 1]
-        shape = a0 + 0.5 * free_count
-        rate = b0 + 0.5 * free_sum
-        variance = rate / shape  # the error variance each hypothesis has learnt
-        if not stamps.size:
-            return variance, variance, counted
-        # the censored terms take one scale for all: the best-fitting hypothesis's learnt
-        # error before the sample (causal); a scale of each hypothesis's own would let a model
-        # that fits badly where the tip is free shrug off the bounds it breaks elsewhere
-        previous = self._variance if math.isfinite(self._stamp) else np.full(rows, b0[0] / a0)
-        before = np.concatenate((previous[:, None], variance[:, :-1]), axis=1)
-        scale = np.broadcast_to(np.sqrt(before.min(axis=0)), residuals.shape)
-        safe = np.where(scored, residuals, 0.0) / scale
-        terms = np.zeros_like(residuals)
-        terms[:, bounded] = log_ndtr(safe[:, bounded])
-        terms[:, bound] += log_ndtr((np.maximum(reference[:, bound], 0.0)
-                                     - residuals[:, bound]) / scale[:, bound])
-        censored = _decayed_sums(clock, terms, self.censored, last_clock, memory)
-        # the free samples' marginal likelihood under the inverse-gamma prior (Student-t):
-        # -(a0 + n/2) log(b0 + S/2), up to what all hypotheses share
-        evidence = censored - shape * np.log(rate)
-        self.samples += int(np.count_nonzero(scored))
-        self.free_samples += int(np.count_nonzero(free))
-        self.free_squares += squares.sum(axis=1)
-        if stamps.size:
-            self.free_sum, self.free_count = free_sum[:, -1].copy(), float(free_count[-1])
-            self.censored = censored[:, -1].copy()
-            self._variance = variance[:, -1].copy()
-            self._clock = float(clock[-1])
-        return evidence, variance, counted
-
-    def _run(self, stamps: FloatArray, papers: CuttingSeries, forces: FloatArray) -> BankRun:
-        all_forces, scored, residuals = self._scored(papers, forces)
-        noise = self.noise.run(stamps, np.where(papers.valid, papers.interaction_force,
-                                                np.nan))
-        evidence, variance, counted = self._evidence(stamps, papers, scored, residuals, noise,
-                                                     self.friction.tissue_memory)
-        weights = self._normalise(evidence) if stamps.size else np.empty((self.size, 0))
-        if stamps.size:
+        n = samples.shape[0]
+        weights, evidence, out = np.empty((self.size, n)), np.empty((self.size, n)), \
+            np.empty((n, 3))
+        friction, cutting = self.friction, self.cutting
+        BANK_KERNEL(samples, forces, self.log_prior, np.array([
+            memory, friction.model_error_floor, 0.5 * friction.error_prior_samples,
+            friction.tip_free_margin, friction.tissue_thickness, cutting.track_tolerance]),
+            self._state, self._hypotheses, evidence, weights, out)
+        if n:
             self.evidence = evidence[:, -1].copy()
-            self.effective_samples = float(counted[-1])
             self.weights = weights[:, -1].copy()
-            self._stamp = float(stamps[-1])
-        finite = np.isfinite(all_forces).all(axis=0)
-        safe = np.where(finite, all_forces, 0.0)
-        mean = np.where(finite, (weights * safe).sum(axis=0), np.nan)
-        spread = (weights * (safe - np.where(finite, mean, 0.0)) ** 2).sum(axis=0)
-        touching = (safe != 0.0).any(axis=0)
-        floor = self.friction.model_error_floor
-        # the tip force's error where it is free is the friction's and the noise: the
-        # friction's own is what the learnt variance holds beyond the noise (not below the floor)
-        learnt = (weights * variance).sum(axis=0)
-        friction_var = np.where(touching, spread + np.maximum(learnt - noise * noise,
-                                                              floor * floor), 0.0)
-        return BankRun(weights, mean, np.sqrt(friction_var),
-                       np.sqrt(friction_var + noise * noise))
+        return weights, evidence, out
 
     def log_likelihood(self, stamps: npt.ArrayLike, papers: CuttingSeries,
                        candidates: Sequence[CuttingSeries]) -> FloatArray:
@@ -511,18 +439,7 @@ class TissueBank:
 
         (The noise learnt over the piece as it goes.)
         """
-        forces = np.array([c.friction_force for c in candidates]).reshape(
-            len(candidates), papers.friction_force.shape[0])
-        _, scored, residuals = self._scored(papers, forces)
-        stamps = np.asarray(stamps, dtype=float)
-        noise = self.noise.run(stamps, np.where(papers.valid, papers.interaction_force,
-                                                np.nan))
-        evidence, _, counted = self._evidence(stamps, papers, scored, residuals, noise, 0.0)
-        if stamps.size:
-            self.evidence = evidence[:, -1].copy()
-            self.effective_samples = float(counted[-1])
-            self._stamp = float(stamps[-1])
-        self.weights = self._normalise(self.evidence)
+        self._piece(*self._columns(stamps, papers, candidates), 0.0)
         return self.evidence
 
     @property

@@ -12,7 +12,7 @@ between the grid's tissue states.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 
 import numpy as np
@@ -28,7 +28,7 @@ from ..core.friction_config import FrictionConfig
 from ..core.observer import ObserverRun
 from ..core.tissue_bank import FrictionBank, TissueBank
 
-__all__ = ['REFINE_RUNS', 'REFINE_TOLERANCE', 'HypothesisScorer', 'refine_state']
+__all__ = ['REFINE_RUNS', 'REFINE_TOLERANCE', 'HypothesisScorer', 'nelder_mead', 'refine_state']
 
 #: The refinement's budget: thinned runs of the whole recording the optimiser may make, and the
 #: relative change of the tissue state (in log k_t and log tau) at which it stops.
@@ -112,19 +112,62 @@ class HypothesisScorer:
         return scores, banks
 
 
+def nelder_mead(function: Callable[[FloatArray], float], simplex: FloatArray,
+                evaluations: int, xatol: float, fatol: float) -> FloatArray:
+    """The minimum by the Nelder-Mead simplex (reflect 1, expand 2, contract and shrink 1/2).
+
+    From ``simplex`` (rows: its vertices), ``evaluations`` calls (a last shrink finishes its
+    vertices: up to the dimension more), until the vertices
+    lie within ``xatol`` and their values within ``fatol`` of the best (scipy's stopping rule;
+    its import alone costs a fresh process ~0.4 s). Returns the best vertex.
+    """
+    points = [np.asarray(p, dtype=float) for p in simplex]
+    values = [function(p) for p in points]
+    used = len(points)
+    while used < evaluations:
+        order = np.argsort(values, kind='stable')
+        points, values = [points[i] for i in order], [values[i] for i in order]
+        if max(float(np.max(np.abs(p - points[0]))) for p in points[1:]) <= xatol \
+                and max(abs(v - values[0]) for v in values[1:]) <= fatol:
+            break
+        centre = np.mean(points[:-1], axis=0)
+        reflected = 2.0 * centre - points[-1]
+        at_reflected = function(reflected)
+        used += 1
+        if at_reflected < values[0]:
+            expanded = 3.0 * centre - 2.0 * points[-1]
+            at_expanded = function(expanded)
+            used += 1
+            points[-1], values[-1] = (expanded, at_expanded) if at_expanded < at_reflected \
+                else (reflected, at_reflected)
+        elif at_reflected < values[-2]:
+            points[-1], values[-1] = reflected, at_reflected
+        else:
+            outside = at_reflected < values[-1]
+            contracted = centre + (0.5 if outside else -0.5) * (centre - points[-1])
+            at_contracted = function(contracted)
+            used += 1
+            if at_contracted < (at_reflected if outside else values[-1]):
+                points[-1], values[-1] = contracted, at_contracted
+            else:  # shrink toward the best
+                for i in range(1, len(points)):
+                    points[i] = points[0] + 0.5 * (points[i] - points[0])
+                    values[i] = function(points[i])
+                used += len(points) - 1
+    return points[int(np.argmin(values))]
+
+
 def refine_state(scorer: HypothesisScorer, start: FrictionConfig, log_prior_of_state: float,
                  stride: int) -> tuple[float, FrictionConfig, TissueBank] | None:
     """The tissue state between the grid points: the likelihood maximised from ``start``.
 
-    Over ``log k_t`` and ``log tau`` (``tau = c_t / k_t``, the engagement kept; Nelder-Mead,
-    at most :data:`REFINE_RUNS` runs on every ``stride``-th joint sample, as the grid's first
-    round), scored by the summed log-likelihood as the grid was (the prior is the grid
-    point's: a state is a state); the most likely state is then scored at the full rate, as the
-    grid's verified points. Returns its score, the state and its bank; None when nothing ran or
-    the grid point stays the most likely.
+    Over ``log k_t`` and ``log tau`` (``tau = c_t / k_t``, the engagement kept;
+    :func:`nelder_mead`, about :data:`REFINE_RUNS` runs on every ``stride``-th joint sample, as
+    the grid's first round), scored by the summed log-likelihood as the grid was (the prior is
+    the grid point's: a state is a state); the most likely state is then scored at the full
+    rate, as the grid's verified points. Returns its score, the state and its bank; None when
+    nothing ran or the grid point stays the most likely.
     """
-    from scipy.optimize import minimize
-
     scores: dict[tuple[float, float], float] = {}
 
     def state(x: npt.NDArray[np.float64]) -> FrictionConfig:
@@ -142,9 +185,7 @@ def refine_state(scorer: HypothesisScorer, start: FrictionConfig, log_prior_of_s
     x0 = np.log([start.tissue_stiffness, start.tissue_damping / start.tissue_stiffness])
     # (the grid is a factor 3 apart: the first simplex spans half of it)
     simplex = np.array([x0, x0 + [0.55, 0.0], x0 + [0.0, 0.55]])
-    minimize(negative, x0, method='Nelder-Mead', options={
-        'maxfev': REFINE_RUNS, 'xatol': REFINE_TOLERANCE, 'fatol': 1e-3,
-        'initial_simplex': simplex})
+    nelder_mead(negative, simplex, REFINE_RUNS, REFINE_TOLERANCE, 1e-3)
     if not scores:
         return None
     stiffness, damping = max(scores, key=lambda k: scores[k])
