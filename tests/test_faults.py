@@ -1,11 +1,18 @@
-"""Faults of a running demo: every process SIGINTed at once leaves finalised, readable bags."""
+"""Faults of a running demo: every process SIGINTed at once leaves finalised, readable bags.
+
+And a SIGINT whose handler runs at the worst moment of the nodes' main loop (``spin``) still
+stops it.
+"""
 
 from __future__ import annotations
 
 import os
 import signal
+import subprocess
+import sys
 from pathlib import Path
 
+import pytest
 import yaml
 from rosbags.highlevel import AnyReader
 from test_pipeline import PARAMS, SIM_TIME
@@ -61,3 +68,41 @@ def test_sigint_to_every_process_at_once(ros: RosContext, tmp_path: Path) -> Non
     for topic in ('/needle/joint_states', '/needle/wrench', '/needle/velocity',
                   '/needle/friction', '/needle/cutting_force'):
         assert read.get(topic, 0) > 100, (topic, read)
+
+
+#: A node process whose SIGINT handler runs while the main loop's wake-up Future holds its lock:
+#: CPython runs a signal handler between two bytecodes of the main thread, and
+#: ``spin_until_future_complete`` takes that lock twice a slice (add/remove_done_callback).
+#: Here the signal is sent from inside the lock, so its handler runs there every time.
+_SIGNAL_IN_FUTURE_LOCK = """
+import os, signal, sys
+import rclpy.task
+from rclpy.node import Node
+from needle_common.ros_support import spin
+
+method = sys.argv[1]
+original = getattr(rclpy.task.Future, method)
+calls = []
+
+def patched(self, callback):
+    calls.append(callback)
+    if len(calls) == 3:  # a few slices into the loop
+        with self._lock:
+            os.kill(os.getpid(), signal.SIGINT)
+    return original(self, callback)
+
+setattr(rclpy.task.Future, method, patched)
+print('exit', spin(lambda: Node('signal_in_lock'), ['signal_in_lock']), flush=True)
+"""
+
+
+@pytest.mark.parametrize('method', ['add_done_callback', 'remove_done_callback'])
+def test_sigint_while_the_loop_holds_its_future_lock(method: str) -> None:
+    """The handler takes no lock the interrupted code may hold: the node stops, exit code 0."""
+    try:
+        run = subprocess.run([sys.executable, '-c', _SIGNAL_IN_FUTURE_LOCK, method],
+                             capture_output=True, text=True, timeout=30.0)
+    except subprocess.TimeoutExpired as exc:  # ~2 s on a busy machine; a deadlock is for ever
+        stderr = (exc.stderr or b'').decode(errors='replace')  # type: ignore[union-attr]
+        raise AssertionError(f'still running 30 s after its SIGINT:\n{stderr}') from None
+    assert (run.returncode, run.stdout) == (0, 'exit 0\n'), run.stderr

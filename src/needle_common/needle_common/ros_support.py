@@ -17,8 +17,10 @@ from __future__ import annotations
 
 import functools
 import importlib
+import os
 import signal
 import sys
+import threading
 from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, Generic, Protocol, TypeVar
@@ -498,6 +500,37 @@ def warn_unconnected_inputs(node: Node, topics: Sequence[str], after: float = 3.
 # --------------------------------------------------------------------------- main loop
 
 
+class _SignalWake:
+    """Completes ``future`` when a signal arrives: from a thread, never from the signal handler.
+
+    A Python signal handler runs in the main thread between two bytecodes, possibly inside
+    ``Future.add_done_callback``/``remove_done_callback`` (which ``spin_until_future_complete``
+    calls every slice) while they hold the Future's non-reentrant lock: ``set_result`` there
+    waited for that lock for ever (a recorder that ignored Ctrl-C on a busy machine). The C-level
+    handler writes the signal number to a wakeup fd; this thread reads it and completes the
+    Future, waiting for the lock as any other thread would.
+    """
+
+    def __init__(self, future: Future) -> None:
+        self._read, self._write = os.pipe()
+        os.set_blocking(self._write, False)  # set_wakeup_fd's requirement
+        self._previous = signal.set_wakeup_fd(self._write, warn_on_full_buffer=False)
+        self._thread = threading.Thread(target=self._wake, args=(future,),
+                                        name='signal_wake', daemon=True)
+        self._thread.start()
+
+    def _wake(self, future: Future) -> None:
+        if os.read(self._read, 1) and not future.done():  # b'': close() closed the pipe
+            future.set_result(None)
+
+    def close(self) -> None:
+        """Give the wakeup fd back, end the thread, close the pipe."""
+        signal.set_wakeup_fd(self._previous)
+        os.close(self._write)
+        self._thread.join()
+        os.close(self._read)
+
+
 def _rclpy_error_types() -> tuple[type[BaseException], ...]:
     from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
     return (_rclpy.RCLError, ParameterException, NameValidationException)
@@ -530,26 +563,30 @@ def spin(node_factory: Callable[[], Node], args: list[str] | None = None, *,
         print(f'{program}: {exc}', file=sys.stderr)
         return 2
     stop: list[int] = []
-    wake: list[Future] = []
 
     def on_signal(signum: int, _frame: object) -> None:
+        # no lock here (see _SignalWake): the executor is woken by the wakeup fd's thread
         stop.append(signum)
-        for future in wake:
-            if not future.done():
-                future.set_result(signum)
         if len(stop) > 1:  # a second Ctrl-C: the user means it
             signal.signal(signal.SIGINT, signal.default_int_handler)
 
     # before rclpy.init and the node's construction: a Ctrl-C while starting stops it cleanly
     # (and is not lost when the shell started the process with SIGINT ignored)
     previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    woken = Future()
+    waker = _SignalWake(woken)
+
+    def restore_signals() -> None:
+        waker.close()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
     errors = _rclpy_error_types()
     try:
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     except errors as exc:
         print(f'{program}: {str(exc).strip().splitlines()[0]}', file=sys.stderr)
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        restore_signals()
         return 2
     node = None
     executor = None
@@ -563,8 +600,6 @@ def spin(node_factory: Callable[[], Node], args: list[str] | None = None, *,
         # a signal by setting ``stop`` (and waking the slice); the context stays valid until
         # close(). A slice dispatches every event in C++ without returning to Python per
         # event, as spin_once would (~10 us each at 1 kHz).
-        woken = Future()
-        wake.append(woken)
         while not stop and rclpy.ok() and not getattr(node, 'finished', False):
             executor.spin_until_future_complete(woken, timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -590,6 +625,5 @@ def spin(node_factory: Callable[[], Node], args: list[str] | None = None, *,
         if executor is not None:
             executor.shutdown()
         rclpy.try_shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        restore_signals()
     return code
