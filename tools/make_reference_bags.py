@@ -299,9 +299,24 @@ SPIN_SET: tuple[BagSpec, ...] = (
                   {'profile.spin': 'oscillating', 'profile.spin_rate': 4.0 * math.pi,
                    'profile.spin_frequency': 1.0}),
 )
+#: The calibration strokes of calibration_porcine_tissue with the needle spinning: 000's
+#: oscillatory rotation at its slowest frequency (1 Hz) and its fastest rate (600 rpm = 20 pi
+#: rad/s peak: 40 mm/s of tangential slip at r = 0.635 mm beside the strokes' 2.5-10 mm/s), so
+#: the torque.z it gives reverses every half second (its sensor bias does not: identify fits
+#: the two apart) and the slip sweeps the Stribeck curve from rest to beyond its drop (1/alpha
+#: = 10 mm/s: at 300 rpm the Coulomb level trades off against the drop's speed).
+SPIN_CALIBRATION = BagSpec(
+    'calibration_porcine_spin',
+    'calibration strokes as calibration_porcine_tissue with the needle spinning (000: '
+    'oscillatory rotation, 1 Hz, 600 rpm peak); the 18 GA needle (r = 0.635 mm)',
+    'porcine_tissue', 19,
+    {'profile': 'waypoints', 'profile.interpolation': 'pchip',
+     'profile.file': 'tools/profiles/calibration_porcine_tissue.yaml',
+     'profile.spin': 'oscillating', 'profile.spin_rate': 2.0 * math.pi,
+     'profile.spin_frequency': 1.0})
 #: The reference set, in generation order.
 BAGS: tuple[BagSpec, ...] = tuple(replace(spec, truth_version=1) for spec in _FIRST_SET) + (
-    SPIN_SET)
+    SPIN_SET) + (SPIN_CALIBRATION,)
 BAGS_BY_NAME: dict[str, BagSpec] = {spec.name: spec for spec in BAGS}
 
 

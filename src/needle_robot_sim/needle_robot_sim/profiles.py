@@ -30,7 +30,8 @@ the pre-cut track depth at t = 0. All have a finite duration.
 **Spin** (000's velocity modulations: linear, rotational, oscillatory rotation): with
 ``insert_hold_retract`` and ``velocity_modulated`` the needle may spin about its axis over the
 whole motion (from the start of the insertion to the end of the retraction, the hold included;
-not during the settle and end rests). ``spin``: ``'none'`` (linear insertion), ``'constant'``
+not during the settle and end rests); with ``waypoints`` from the first waypoint to the last
+(the spin's angle added to the file's rotation: a spinning calibration). ``spin``: ``'none'`` (linear insertion), ``'constant'``
 (rotational: ``omega = spin_rate``) or ``'oscillating'`` (oscillatory rotation:
 ``omega = spin_rate sin(2 pi spin_frequency t)``, the angle swinging between 0 and
 ``2 spin_rate / (2 pi spin_frequency)``). The rate ramps in and out linearly over
@@ -62,7 +63,7 @@ PROFILE_NAMES: tuple[str, ...] = (
 #: ``profile.spin`` kinds (000: linear, rotational, oscillatory rotation).
 SPIN_KINDS: tuple[str, ...] = ('none', 'constant', 'oscillating')
 #: The profiles that take a spin.
-SPIN_PROFILES: tuple[str, ...] = ('insert_hold_retract', 'velocity_modulated')
+SPIN_PROFILES: tuple[str, ...] = ('insert_hold_retract', 'velocity_modulated', 'waypoints')
 
 
 class ProfileError(ValueError):
@@ -98,7 +99,8 @@ class ProfileConfig:
         modulation_amplitude: a [m].
         modulation_frequency: w / (2 pi) [Hz].
         travel: distance of the modulated insertion [m].
-        spin: needle spin over the motion of insert_hold_retract or velocity_modulated:
+        spin: needle spin over the motion of insert_hold_retract, velocity_modulated or
+            waypoints:
             ``'none'`` (linear), ``'constant'`` (rotational) or ``'oscillating'`` (oscillatory
             rotation, 000).
         spin_rate: spin rate [rad/s]: the constant rate, or the oscillation's peak rate
@@ -351,7 +353,10 @@ def build_profile(
             r = np.interp(t, tw, rw)
         depth = q - surface_offset
         start = float(depth[0])
-        return _finish([depth[1:]], [r[1:]], start, max(start, 0.0), cfg, dt, float(r[0]))
+        turn = r[1:]
+        if cfg.spin != 'none':  # the spin over the waypoints' span, on top of the file's
+            turn = turn + spin_rotation(cfg, turn.size, dt)
+        return _finish([depth[1:]], [turn], start, max(start, 0.0), cfg, dt, float(r[0]))
     else:
         raise ProfileError(f"profile: unknown profile '{name}', allowed: {PROFILE_NAMES}")
     if rot_parts is None:

@@ -13,7 +13,9 @@ fresh tissue somewhere (an insertion, or a calibration stroke that goes deeper t
 is scored where the tip is behind its deepest point (``--tip-free`` forces that for every bag).
 Without a tissue state in BASE the suite's model fits one (``tissue_stiffness``,
 ``tissue_damping``, its structure chosen by the fit: ``--tissue``), so FITTED runs the suite's
-estimator everywhere. FITTED is BASE plus the fitted values under the nodes' own keys (see
+estimator everywhere. With the needle spinning (``needle_radius`` in BASE and the
+``needle_rotation`` joint turning) the models run the spin and ``torque.z`` is fitted too (the
+shaft's friction torque; ``--no-torque``: the force alone). FITTED is BASE plus the fitted values under the nodes' own keys (see
 :mod:`needle_force_estimator.identify.report`); it loads unchanged into
 ``friction_estimator``, ``needle_pipeline`` and ``process_bag``. The report directory gets
 ``report.md`` (002 Tables 2-5, or Table 6 with ``--predict``) and PNG plots.
@@ -77,6 +79,10 @@ def _parser() -> argparse.ArgumentParser:
                         "dragged) and 'whole' (dragged as a whole) with the first model and "
                         'keeps the lowest RMSE (the report compares them); a BASE with a '
                         'tissue state or tissue_damping 0 keeps its own')
+    parser.add_argument('--no-torque', action='store_true',
+                        help="a spinning needle (the needle_rotation joint turning, BASE's "
+                        'needle_radius > 0): fit the force alone; by default torque.z is a '
+                        'second output (its bias fitted, each output weighted by its noise)')
     parser.add_argument('--joint-topic', default='/needle/joint_states',
                         help='sensor_msgs/JointState topic in the bags')
     parser.add_argument('--wrench-topic', default='/needle/wrench',

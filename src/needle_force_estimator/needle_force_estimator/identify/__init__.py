@@ -4,6 +4,7 @@
   the scored samples, the strokes.
 - `fit`: trajectory least squares over the friction core, starts, spread, correlations.
 - `report`: the report's tables and plots; `report_text`: FITTED's header and report.md's text.
+- `torque`: a spinning needle's ``torque.z`` as a second output (its bias, the outputs' noise).
 - `workflow`: what ``identify`` runs: an `IdentifyRequest` in, an `IdentifyResult` out.
 
 The package re-exports the public API of `recording` and `fit`
@@ -34,6 +35,7 @@ from .fit import (
     fitted_names,
     model_config,
     simulate,
+    simulate_outputs,
 )
 from .recording import (
     CUTTING_TOLERANCE,
@@ -98,6 +100,7 @@ __all__ = [
     'model_config',
     'rmse_row',
     'simulate',
+    'simulate_outputs',
     'tip_free_mask',
     'tracked_geometry',
     'with_slow_gain',

@@ -14,6 +14,9 @@ and its duration (sigma1); further starts scatter that one by up to a factor 3 a
 lambda over 002's set {0.5, 1.5, 2.5, 5}. Karnopp is the linear least-squares fit of 002
 (:func:`friction.fit_karnopp`).
 
+A spinning needle's ``torque.z`` is a second output (:mod:`.torque`: its bias fitted as a
+piecewise-linear curve, each output's residual divided by its noise learnt from the fit).
+
 Slow observer (001): a1s (critically damped, a2s = a1s^2/4) is chosen on a grid as the value whose
 ``v_s`` lets the lumped LuGre model (Model II) reproduce the measured friction best (lowest
 RMSE). A loop that tissue motion has widened around the origin cannot be matched by a LuGre
@@ -25,6 +28,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -35,6 +39,7 @@ from needle_common.params import ConfigError
 
 from ..core import friction
 from ..core.friction_config import FrictionConfig
+from . import torque as tq
 from .recording import IdentificationError, Recording, with_slow_gain
 
 __all__ = [
@@ -61,6 +66,7 @@ __all__ = [
     'fitted_names',
     'model_config',
     'simulate',
+    'simulate_outputs',
 ]
 
 
@@ -107,12 +113,18 @@ def simulate(recording: Recording, config: FrictionConfig) -> FloatArray:
     """The model's friction trajectory [N] over the recording (the nodes' kernel, z0 = 0).
 
     The displacement-driven model takes the encoder position too (its bristles and tissue
-    state follow it).
+    state follow it); a spinning needle's recording the rotation (the 2-D bristle).
     """
+    return simulate_outputs(recording, config)[0]
+
+
+def simulate_outputs(recording: Recording, config: FrictionConfig
+                     ) -> tuple[FloatArray, FloatArray]:
+    """The model's axial friction [N] and friction torque [N m] over the recording."""
     position = recording.position if config.drive == 'displacement' else None
     run = friction.run(recording.stamps, recording.velocity, recording.contact_length, config,
-                       position=position)
-    return run.force
+                       position=position, rotation=recording.rotation)
+    return run.force, run.friction_torque
 
 
 def fits_tissue(model: str, base: FrictionConfig) -> bool:
@@ -151,6 +163,10 @@ class Fit:
         undetermined: The fitted parameters the data leave open: a near-optimal spread wider
             than :data:`WIDE_SPREAD` times, or a correlation beyond
             :data:`STRONG_CORRELATION` (the fit can move both with little change of the error).
+        torque_rmse: RMSE [N m] of the torque output, its fitted bias removed (NaN: the
+            force alone was fitted).
+        noise: The outputs' noise scales (force [N], torque [N m]) the residuals were divided
+            by (:mod:`.torque`); None: the force alone, unweighted.
 
     """
 
@@ -163,6 +179,8 @@ class Fit:
     spread: dict[str, tuple[float, float]] = field(default_factory=dict)
     correlation: dict[str, tuple[str, float]] = field(default_factory=dict)
     undetermined: tuple[str, ...] = ()
+    torque_rmse: float = math.nan
+    noise: tuple[float, float] | None = None
 
 
 def _undetermined(spread: dict[str, tuple[float, float]],
@@ -292,6 +310,9 @@ def data_start(segments: Sequence[Segment], model: str,
     - The tissue state (:func:`fits_tissue`): it is in series with the bristles, so the same
       reversal stiffness and swing time start it: ``tissue_stiffness = sigma0``,
       ``tissue_damping = sigma0 * tau`` (before the refinement).
+    - A spinning needle's torque (:func:`.torque.spin_start`, with ``base``): mu_c, mu_s, alpha,
+      sigma2 and sigma0 from the tangential friction instead (the median over the spinning
+      recordings); the refinement then keeps that sigma0 and grids sigma1 alone.
     """
     v = np.concatenate([rec.velocity[mask] for rec, mask in segments])
     force = np.concatenate([rec.measured_friction[mask] for rec, mask in segments])
@@ -327,12 +348,21 @@ def data_start(segments: Sequence[Segment], model: str,
               'mu_s': mu_c + dmu, 'mu_c': mu_c, 'alpha': alpha, 'lambda': 2.5,
               'tissue_stiffness': sigma0, 'tissue_damping': sigma0 * tau}
     tissue = base is not None and fits_tissue(model, base)
+    spun = [tq.spin_start(rec.stamps, rec.velocity, rec.rotation, rec.torque_z, mask,
+                          base.needle_radius) for rec, mask in segments
+            if base is not None and rec.rotation is not None and rec.torque_z is not None]
+    spun = [found for found in spun if found is not None]
+    for name in ('mu_c', 'mu_s', 'alpha', 'sigma2', 'sigma0'):
+        if any(name in found for found in spun):
+            values[name] = float(np.median([found[name] for found in spun if name in found]))
+    if spun and 'sigma0' in spun[0]:
+        sigma0 = values['sigma0']
     if base is not None:
         # The bristle damping also swings the force (sigma1 dz/dt ~ 2 sigma1 v after a reversal),
         # so refine (sigma0, sigma1) on a coarse grid about those scales by the Model II error.
         measured = [rec.measured_friction[mask] for rec, mask in segments]
         best = math.inf
-        for k0 in (1 / 30, 0.1, 0.3, 1.0, 3.0):
+        for k0 in (1.0,) if spun else (1 / 30, 0.1, 0.3, 1.0, 3.0):
             for k1 in (0.01, 0.03, 0.1, 0.3, 1.0):
                 trial = {**values, 'sigma0': sigma0 * k0, 'sigma1': sigma0 * k0 * tau * k1}
                 config = model_config(base, 'II', {n: trial[n] for n in fitted_names('II', base)})
@@ -384,7 +414,9 @@ def fit_model(segments: Sequence[Segment], model: str, base: FrictionConfig, *,
         progress: Called with 1 after each start.
 
     Returns:
-        The best fit over the starts.
+        The best fit over the starts. Segments of a spinning needle with ``torque_z`` add the
+        torque output (:mod:`.torque`): the best start is then the one of the lowest
+        :func:`.torque.objective`.
 
     """
     if model not in DYNAMIC_MODELS:
@@ -398,12 +430,51 @@ def fit_model(segments: Sequence[Segment], model: str, base: FrictionConfig, *,
     lower = np.array([_LOWER[name] for name in names])
     upper = np.array([_UPPER.get(name, np.inf) for name in names])
     count = [0]
+    # the torque output: per spinning segment its bias projection (None: the force alone)
+    biases = [tq.BiasProjection(rec.stamps, mask) if rec.torque_z is not None else None
+              for rec, mask in segments]
+    with_torque = any(b is not None for b in biases)
+    noise = [1.0, 1.0]  # the outputs' noise scales [N], [N m] (with_torque)
 
-    def residuals(x: FloatArray) -> FloatArray:
+    def outputs(x: FloatArray) -> tuple[FloatArray, FloatArray]:
         count[0] += 1
         config = model_config(base, model, _to_values(layout, x))
-        return np.concatenate([simulate(rec, config)[mask] - m
-                               for (rec, mask), m in zip(segments, measured, strict=True)])
+        forces, torques = [], []
+        for (rec, mask), m, bias in zip(segments, measured, biases, strict=True):
+            force, torque = simulate_outputs(rec, config)
+            forces.append(force[mask] - m)
+            if bias is not None and rec.torque_z is not None:
+                torques.append(bias.residual(torque[mask] - rec.torque_z[mask]))
+        return np.concatenate(forces), np.concatenate(torques or [np.empty(0)])
+
+    def residuals(x: FloatArray) -> FloatArray:
+        if not with_torque:
+            count[0] += 1
+            config = model_config(base, model, _to_values(layout, x))
+            return np.concatenate([simulate(rec, config)[mask] - m
+                                   for (rec, mask), m in zip(segments, measured, strict=True)])
+        force, torque = outputs(x)
+        return np.concatenate([force / noise[0], torque / noise[1]])
+
+    def solve(x0: FloatArray, scale: FloatArray) -> Any:
+        options = {'bounds': (lower, upper), 'x_scale': scale, 'method': 'trf',
+                   'max_nfev': max_nfev, 'xtol': 1e-10, 'ftol': 1e-12, 'gtol': 1e-10}
+        if not with_torque:
+            return least_squares(residuals, x0, **options)
+        noise[:] = [tq.output_noise(r) for r in outputs(x0)]
+        for _ in range(tq.NOISE_ROUNDS):  # refit with the noise the last fit leaves
+            result = least_squares(residuals, x0, **options)
+            force, torque = result.fun[:n] * noise[0], result.fun[n:] * noise[1]
+            new = [tq.output_noise(force), tq.output_noise(torque)]
+            settled = max(abs(a / b - 1.0) for a, b in zip(new, noise, strict=True))
+            noise[:], x0 = new, result.x
+            if settled < tq.NOISE_TOLERANCE:
+                break
+        result.noise = tuple(noise)
+        result.score = tq.objective(force, torque)
+        result.force_cost = 0.5 * float(np.sum(force * force))
+        result.torque_rmse = tq.output_noise(torque)
+        return result
 
     if starts is not None:
         vectors = [_clip(layout, _to_vector(layout, s)) for s in starts]
@@ -418,17 +489,20 @@ def fit_model(segments: Sequence[Segment], model: str, base: FrictionConfig, *,
             scale[names.index('dmu')] = max(scale[names.index('dmu')], scale[names.index('mu_c')])
         if 'alpha' in names and x0[names.index('alpha')] == 0.0:
             scale[names.index('alpha')] = 1.0
-        result = least_squares(residuals, x0, bounds=(lower, upper), x_scale=scale,
-                               method='trf', max_nfev=max_nfev, xtol=1e-10, ftol=1e-12,
-                               gtol=1e-10)
-        results.append(result)
+        results.append(solve(x0, scale))
         if progress is not None:
             progress(1)
-    best = min(results, key=lambda r: r.cost)
+    if with_torque:  # the force's cost and the joint objective of each start
+        best = min(results, key=lambda r: r.score)
+        for r in results:
+            r.cost = r.force_cost
+    else:
+        best = min(results, key=lambda r: r.cost)
     values = _to_values(layout, best.x)
     rmse = math.sqrt(2.0 * best.cost / n)
     near = [_to_values(layout, r.x) for r in results
-            if math.sqrt(2.0 * r.cost / n) <= (1.0 + NEAR_OPTIMUM) * rmse]
+            if math.sqrt(2.0 * r.cost / n) <= (1.0 + NEAR_OPTIMUM) * rmse
+            and (not with_torque or r.torque_rmse <= (1.0 + NEAR_OPTIMUM) * best.torque_rmse)]
     # in the node's names: the internal vector holds dmu = mu_s - mu_c
     node_names = [('mu_s' if name == 'dmu' else name) for name in names]
     spread = {name: (min(v[name] for v in near), max(v[name] for v in near))
@@ -439,7 +513,9 @@ def fit_model(segments: Sequence[Segment], model: str, base: FrictionConfig, *,
     correlation = _correlation(node_names, np.asarray(best.jac, dtype=np.float64), active)
     at_bound = frozenset(node_names[i] for i in np.flatnonzero(active != 0))
     return Fit(model, values, rmse, n, len(vectors), count[0], spread, correlation,
-               _undetermined(spread, correlation, largest, at_bound))
+               _undetermined(spread, correlation, largest, at_bound),
+               best.torque_rmse if with_torque else math.nan,
+               best.noise if with_torque else None)
 
 
 def fit_karnopp_model(segments: Sequence[Segment]) -> Fit:

@@ -22,6 +22,7 @@ from ..core import friction, observer
 from ..core.friction import ContactTracker
 from ..core.friction_config import FrictionConfig
 from ..core.observer_config import ObserverConfig
+from .torque import spinning_rotation
 
 __all__ = [
     'CUTTING_TOLERANCE',
@@ -88,6 +89,11 @@ class Recording:
         tip_free: Scored only where the tip is behind its deepest point (:func:`tip_free_mask`):
             the tip cuts fresh tissue somewhere in the recording (an insertion, or a calibration
             stroke that goes deeper than its start).
+        rotation: ``needle_rotation`` [rad] at the stamps when the needle spins (the joint
+            turns and the friction config's ``needle_radius > 0``), else None: the models run
+            the spin (the 2-D bristle) only then.
+        torque_z: Wrench ``torque.z`` [N m] at the stamps, the second output, when the needle
+            spins (:mod:`.torque`); None: the force alone is fitted.
 
     """
 
@@ -105,6 +111,8 @@ class Recording:
     observer_config: ObserverConfig = field(default_factory=ObserverConfig)
     velocity_source: str = 'slow'
     tip_free: bool = False
+    rotation: FloatArray | None = field(default=None, repr=False)
+    torque_z: FloatArray | None = field(default=None, repr=False)
 
     @property
     def velocity(self) -> FloatArray:
@@ -125,12 +133,15 @@ class Recording:
 def make_recording(name: str, joint_stamps: npt.ArrayLike, joint_positions: npt.ArrayLike,
                    wrench_stamps: npt.ArrayLike, force_z: npt.ArrayLike, *,
                    observer_config: ObserverConfig, friction_config: FrictionConfig,
-                   mass: float) -> Recording:
+                   mass: float, rotation: tuple[npt.ArrayLike, npt.ArrayLike] | None = None,
+                   torque_z: npt.ArrayLike | None = None) -> Recording:
     """Run the observer over the joint samples and sample everything at the wrench stamps.
 
     The velocity is the one ``process_bag`` drives the model with (:func:`zero_lag_velocity`);
     the contact follows the config's geometry (``'detected'``: tracked from ``entry_position``,
-    :func:`tracked_geometry`).
+    :func:`tracked_geometry`). ``rotation`` (the rotation joint's stamps [s] and positions
+    [rad]) and ``torque_z`` (at the wrench stamps [N m]) are kept only when the needle spins
+    (:attr:`Recording.rotation`).
 
     Raises:
         IdentificationError: No usable samples.
@@ -157,10 +168,17 @@ def make_recording(name: str, joint_stamps: npt.ArrayLike, joint_positions: npt.
 
     position = at(vel.position)
     contact = ContactTracker(tracked_geometry(friction_config)).contact_lengths(position)
+    turned = None
+    if rotation is not None and np.size(rotation[0]) >= 2:
+        t_rot, q_rot = (np.asarray(a, dtype=np.float64) for a in rotation)
+        turned = spinning_rotation(np.interp(stamps, t_rot, q_rot), friction_config.needle_radius)
+    torque = None
+    if turned is not None and torque_z is not None:
+        torque = np.asarray(torque_z, dtype=np.float64)[keep]
     return Recording(name, stamps, position, at(vel.velocity_fast), at(vel.velocity_slow),
                      at(vel.acceleration), f_wrench[keep], np.asarray(contact, dtype=np.float64),
                      float(mass), t_joint, q_joint, observer_config,
-                     friction_config.source)
+                     friction_config.source, rotation=turned, torque_z=torque)
 
 
 def zero_lag_velocity(observer_config: ObserverConfig, friction_config: FrictionConfig) -> bool:

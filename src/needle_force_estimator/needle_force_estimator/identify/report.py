@@ -262,8 +262,9 @@ def plot_loops(path: Path, title: str, velocity: FloatArray, measured: FloatArra
 def plot_time(path: Path, title: str, stamps: FloatArray, measured: FloatArray,
               models: Mapping[str, FloatArray], *, ylabel: str = 'friction [N]',
               excluded: npt.NDArray[np.bool_] | None = None,
-              velocity: FloatArray | None = None) -> None:
-    """Force against time, measured vs each model (excluded windows shaded, 002 Fig. 7).
+              velocity: FloatArray | None = None,
+              measured_label: str = 'measured F_int') -> None:
+    """Force (or torque) against time, measured vs each model (excluded shaded, 002 Fig. 7).
 
     With the velocity given, Karnopp's stick phase is drawn as the band +-C it allows.
     """
@@ -275,7 +276,7 @@ def plot_time(path: Path, title: str, stamps: FloatArray, measured: FloatArray,
         for k, (lo, hi) in enumerate(zip(edges[::2], edges[1::2], strict=True)):
             ax.axvspan(t[lo], t[min(hi, t.size - 1)], color='orange', alpha=0.25,
                        label='cutting (not scored)' if k == 0 else None)
-    ax.plot(t, measured, color='0.4', lw=0.8, label='measured F_int')
+    ax.plot(t, measured, color='0.4', lw=0.8, label=measured_label)
     for name, force in models.items():
         _draw_model(ax, t, name, force, velocity)
     _finish_time_plot(plt, fig, ax, path, title, ylabel, ncol=3)

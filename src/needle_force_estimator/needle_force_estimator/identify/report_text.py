@@ -6,18 +6,20 @@ The tables themselves are :mod:`.report`'s; the values come from :mod:`.fit`'s f
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
+from ..core.friction_config import FrictionConfig
 from ..core.observer import slow_fast_response
 from ..offline.whole_bag import Configs
 from . import fit as ident
 from . import recording
 from . import report as rep
+from . import torque
 
-__all__ = ['fitted_header', 'identify_report']
+__all__ = ['fitted_header', 'identify_report', 'torque_report']
 
 
 def fitted_header(params_file: str, bags: Sequence[str], primary: str,
@@ -101,4 +103,44 @@ def identify_report(params_file: str, output: str | None, starts: int,
     lines += ['## RMSE of the pooled fits (002 Table 5) [mN]', '',
               'Low range: |v_f| <= 0.5 v_max of the bag; high range: the rest.', '',
               rep.rmse_table({m: rmse[m] for m in models}, names), '']
+    return lines
+
+
+def torque_report(report: Path, recordings: Sequence[recording.Recording],
+                  configs: Mapping[str, FrictionConfig], pooled: Mapping[str, ident.Fit]
+                  ) -> list[str]:
+    """report.md's section on the torque output of the spinning recordings, and its plots.
+
+    Per spinning recording ``torque_<bag>.png``: ``torque.z`` less the bias fitted with the first
+    model (over the whole recording), against each dynamic model's friction torque.
+    """
+    spinning = [rec for rec in recordings if rec.torque_z is not None]
+    if not spinning:
+        return []
+    dynamic = [m for m in configs if m in ident.DYNAMIC_MODELS]
+    lines = ['## The torque output (a spinning needle)', '',
+             'torque.z fitted as a second output (docs/models.md, identification with a spinning '
+             'needle): the sensor bias as a piecewise-linear curve (a knot every '
+             f'{torque.BIAS_INTERVAL:g} s) fitted with the model, each output\'s residual divided '
+             'by its noise learnt from the fit (the RMS of its residual).', '',
+             '| model | force noise s_F [mN] | torque noise s_T [uN m] | force RMSE [mN] | '
+             'torque RMSE [uN m] |', '|---|---|---|---|---|']
+    for model in dynamic:
+        fit = pooled[model]
+        if fit.noise is not None:
+            lines.append(f'| {model} | {1e3 * fit.noise[0]:.2f} | {1e6 * fit.noise[1]:.2f} | '
+                         f'{1e3 * fit.rmse:.2f} | {1e6 * fit.torque_rmse:.2f} |')
+    lines.append('')
+    for rec in spinning:
+        assert rec.torque_z is not None
+        everywhere = np.ones(rec.size, dtype=bool)
+        bias = torque.BiasProjection(rec.stamps, everywhere)
+        modelled = {m: ident.simulate_outputs(rec, configs[m])[1] for m in dynamic}
+        first = modelled[dynamic[0]] if dynamic else np.zeros(rec.size)
+        measured = rec.torque_z - bias.bias(first, rec.torque_z)
+        rep.plot_time(report / f'torque_{rec.name}.png',
+                      f'{rec.name}: friction torque (torque.z less its fitted bias)', rec.stamps,
+                      measured, modelled, ylabel='torque [N m]',
+                      measured_label='measured torque.z less its bias')
+        lines += [f'![torque](torque_{rec.name}.png)', '']
     return lines

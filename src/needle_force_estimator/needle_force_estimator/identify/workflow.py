@@ -28,11 +28,11 @@ from needle_common.progress import progress_bar
 
 from .. import identify as ident
 from ..bag import BagError, BagReader, read_joint_states, read_wrench
-from ..core.friction_config import FrictionConfig
+from ..core.friction_config import ROTATION_JOINT, FrictionConfig
 from ..offline import batch
 from ..offline.whole_bag import Configs, load_configs
 from . import report as rep
-from .report_text import fitted_header, identify_report
+from .report_text import fitted_header, identify_report, torque_report
 
 __all__ = ['TISSUE_STRUCTURES', 'IdentifyRequest', 'IdentifyResult', 'predict', 'run']
 
@@ -54,6 +54,7 @@ class IdentifyRequest:
         no_stribeck: Fit no Stribeck hump (mu_s = mu_c, alpha = 0).
         tip_free: Fit every bag on the samples whose tip is behind its deepest point.
         tissue: The tissue state's structure: 'choose' or one of :data:`TISSUE_STRUCTURES`.
+        no_torque: Fit a spinning needle's force alone (its ``torque.z`` not an output).
         joint_topic: ``sensor_msgs/JointState`` topic in the bags.
         wrench_topic: ``geometry_msgs/WrenchStamped`` topic in the bags.
         workers: Dask LocalCluster worker processes; None: serial unless a folder is named.
@@ -74,6 +75,7 @@ class IdentifyRequest:
     no_stribeck: bool = False
     tip_free: bool = False
     tissue: str = 'choose'
+    no_torque: bool = False
     joint_topic: str = '/needle/joint_states'
     wrench_topic: str = '/needle/wrench'
     workers: int | None = None
@@ -109,9 +111,13 @@ class _Bag:
     wrench_stamps: np.ndarray
     force_z: np.ndarray
     truth_excluded: np.ndarray | None  # per wrench sample (None: no truth topic)
+    torque_z: np.ndarray | None = None  # per wrench sample
+    rotation: tuple[np.ndarray, np.ndarray] | None = None  # needle_rotation: stamps, angles
 
 
-def _read_bag(path: str, joint: str, joint_topic: str, wrench_topic: str) -> _Bag:
+def _read_bag(path: str, joint: str, joint_topic: str, wrench_topic: str,
+              spin: bool = False) -> _Bag:
+    """One bag's samples; with ``spin`` (a needle radius given) also the rotation joint's."""
     if not Path(path).exists():
         raise BagError(f'{path}: no such bag')
     with BagReader(path, on_warning=lambda text: None) as reader:
@@ -120,7 +126,10 @@ def _read_bag(path: str, joint: str, joint_topic: str, wrench_topic: str) -> _Ba
                 raise BagError(f'{path}: no {what} ({topic}; topics: '
                                f'{", ".join(sorted(reader.topics)) or "none"})')
         t_joint, q_joint = read_joint_states(reader, joint_topic, joint)
-        t_wrench, force, _ = read_wrench(reader, wrench_topic)
+        t_wrench, force, torque = read_wrench(reader, wrench_topic)
+        rotation = None
+        with contextlib.suppress(BagError):  # no rotation joint: no spin
+            rotation = read_joint_states(reader, joint_topic, ROTATION_JOINT) if spin else None
         excluded = None
         if TRUTH_TOPIC in reader.topics and reader.topics[TRUTH_TOPIC].count:
             rows = []
@@ -133,7 +142,8 @@ def _read_bag(path: str, joint: str, joint_topic: str, wrench_topic: str) -> _Ba
             excluded = tip_force > 0.0
     if t_joint.size == 0:
         raise BagError(f'{path}: {joint_topic} has no joint {joint!r}')
-    return _Bag(Path(path).name, t_joint, q_joint, t_wrench, force[:, 2], excluded)
+    return _Bag(Path(path).name, t_joint, q_joint, t_wrench, force[:, 2], excluded,
+                torque[:, 2], rotation)
 
 
 def _check_keys(params_file: str | Path) -> None:
@@ -185,10 +195,13 @@ def _load(params_file: str) -> tuple[Path, Configs, float]:
     return path, configs, _mass(params_file, configs)
 
 
-def _recordings(bags: Sequence[_Bag], configs: Configs, mass: float) -> list[ident.Recording]:
+def _recordings(bags: Sequence[_Bag], configs: Configs, mass: float,
+                torque: bool = True) -> list[ident.Recording]:
     return [ident.make_recording(b.name, b.joint_stamps, b.joint_positions, b.wrench_stamps,
                                  b.force_z, observer_config=configs.observer,
-                                 friction_config=configs.friction, mass=mass) for b in bags]
+                                 friction_config=configs.friction, mass=mass,
+                                 rotation=b.rotation, torque_z=b.torque_z if torque else None)
+            for b in bags]
 
 
 def _progress(total: int, label: str, quiet: bool) -> Any:
@@ -244,7 +257,7 @@ def _map(client: Any, function: Any, items: Sequence[Any], names: Sequence[str],
 
 
 def _prepare(path: str, configs: Configs, mass: float, topics: tuple[str, str],
-             tip_free: bool) -> ident.Recording:
+             tip_free: bool, torque: bool = True) -> ident.Recording:
     """One bag -> its checked identification recording (module level: a Dask task).
 
     Raises:
@@ -252,8 +265,9 @@ def _prepare(path: str, configs: Configs, mass: float, topics: tuple[str, str],
 
     """
     try:
-        bag = _read_bag(path, configs.observer.joint, *topics)
-        rec = _recordings([bag], configs, mass)[0]
+        bag = _read_bag(path, configs.observer.joint, *topics,
+                        spin=configs.friction.needle_radius > 0.0)
+        rec = _recordings([bag], configs, mass, torque)[0]
         try:
             ident.check_identification(rec, configs.friction, tip_free=tip_free)
         except ident.IdentificationError as first:
@@ -317,7 +331,7 @@ def _fit_and_write(request: IdentifyRequest, started: float, client: Any, paths:
                    mass: float) -> IdentifyResult:
     outcomes = _map(client, _prepare, paths, [batch.bag_name(Path(p)) for p in paths], configs,
                     mass, (request.joint_topic, request.wrench_topic), request.tip_free,
-                    quiet=request.quiet, label='bags')
+                    not request.no_torque, quiet=request.quiet, label='bags')
     skipped = [o for o in outcomes if not o.ok]
     recordings = [o.value for o in outcomes if o.ok]
     for outcome in skipped if recordings else ():  # one rule, here and on Dask: left out
@@ -434,6 +448,8 @@ def _fit_and_write(request: IdentifyRequest, started: float, client: Any, paths:
                   f'![friction](time_{rec.name}.png)', '',
                   f'![residuals](residuals_{rec.name}.png)',
                   '']
+    lines += torque_report(report, recordings, {m: FrictionConfig.from_parameters(
+        model_params[m]) for m in models}, pooled)
     if gain_table:
         rep.plot_slow_gain(report / 'slow_observer.png', gain_table, float(a1s or 0.0))
     (report / 'report.md').write_text('\n'.join(lines) + '\n', encoding='utf-8')
@@ -486,8 +502,8 @@ def predict(request: IdentifyRequest) -> IdentifyResult:
         if missing:
             raise ConfigError(f'{path}: no fitted Model {", ".join(missing)}')
         models = {m: models[m] for m in request.model}
-    bags = [_read_bag(p, configs.observer.joint, request.joint_topic, request.wrench_topic)
-            for p in request.bags]
+    bags = [_read_bag(p, configs.observer.joint, request.joint_topic, request.wrench_topic,
+                      spin=configs.friction.needle_radius > 0.0) for p in request.bags]
     recordings = _recordings(bags, configs, mass)
     rows: dict[str, dict[str, ident.RmseRow]] = {m: {} for m in models}
     outputs = []
