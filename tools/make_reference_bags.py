@@ -300,15 +300,16 @@ SPIN_SET: tuple[BagSpec, ...] = (
                    'profile.spin_frequency': 1.0}),
 )
 #: The calibration strokes of calibration_porcine_tissue with the needle spinning: 000's
-#: oscillatory rotation at its slowest frequency (1 Hz) and its fastest rate (600 rpm = 20 pi
-#: rad/s peak: 40 mm/s of tangential slip at r = 0.635 mm beside the strokes' 2.5-10 mm/s), so
+#: oscillatory rotation at its slowest frequency (1 Hz) and its slowest rate (60 rpm = 2 pi
+#: rad/s peak: 4 mm/s of tangential slip at r = 0.635 mm beside the strokes' 2.5-10 mm/s), so
 #: the torque.z it gives reverses every half second (its sensor bias does not: identify fits
-#: the two apart) and the slip sweeps the Stribeck curve from rest to beyond its drop (1/alpha
-#: = 10 mm/s: at 300 rpm the Coulomb level trades off against the drop's speed).
+#: the two apart) while the slip stays in the strokes' range (at 300 and 600 rpm, 20 and 40
+#: mm/s, the spin dominates the slip and the fit trades mu_c against sigma2 and alpha: mu_c
+#: went to its bound there).
 SPIN_CALIBRATION = BagSpec(
     'calibration_porcine_spin',
     'calibration strokes as calibration_porcine_tissue with the needle spinning (000: '
-    'oscillatory rotation, 1 Hz, 600 rpm peak); the 18 GA needle (r = 0.635 mm)',
+    'oscillatory rotation, 1 Hz, 60 rpm peak); the 18 GA needle (r = 0.635 mm)',
     'porcine_tissue', 19,
     {'profile': 'waypoints', 'profile.interpolation': 'pchip',
      'profile.file': 'tools/profiles/calibration_porcine_tissue.yaml',

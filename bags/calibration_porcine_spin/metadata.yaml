@@ -55,7 +55,7 @@ rosbag2_bagfile_information:
       message_count: 111600
   custom_data:
     generator: "tools/make_reference_bags.py"
-    scenario: "calibration strokes as calibration_porcine_tissue with the needle spinning (000: oscillatory rotation, 1 Hz, 600 rpm peak); the 18 GA needle (r = 0.635 mm)"
+    scenario: "calibration strokes as calibration_porcine_tissue with the needle spinning (000: oscillatory rotation, 1 Hz, 60 rpm peak); the 18 GA needle (r = 0.635 mm)"
     preset: "porcine_tissue"
     seed: "19"
     overrides: "profile=waypoints, profile.interpolation=pchip, profile.file=tools/profiles/calibration_porcine_tissue.yaml, profile.spin=oscillating, profile.spin_rate=6.283185307179586, profile.spin_frequency=1.0"

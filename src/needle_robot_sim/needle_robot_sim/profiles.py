@@ -31,7 +31,8 @@ the pre-cut track depth at t = 0. All have a finite duration.
 ``insert_hold_retract`` and ``velocity_modulated`` the needle may spin about its axis over the
 whole motion (from the start of the insertion to the end of the retraction, the hold included;
 not during the settle and end rests); with ``waypoints`` from the first waypoint to the last
-(the spin's angle added to the file's rotation: a spinning calibration). ``spin``: ``'none'`` (linear insertion), ``'constant'``
+(the spin's angle added to the file's rotation: a spinning calibration). ``spin``: ``'none'``
+(linear insertion), ``'constant'``
 (rotational: ``omega = spin_rate``) or ``'oscillating'`` (oscillatory rotation:
 ``omega = spin_rate sin(2 pi spin_frequency t)``, the angle swinging between 0 and
 ``2 spin_rate / (2 pi spin_frequency)``). The rate ramps in and out linearly over

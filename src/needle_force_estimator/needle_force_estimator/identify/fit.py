@@ -39,8 +39,15 @@ from needle_common.params import ConfigError
 
 from ..core import friction
 from ..core.friction_config import FrictionConfig
-from . import torque as tq
 from .recording import IdentificationError, Recording, with_slow_gain
+from .torque import (
+    NOISE_ROUNDS,
+    NOISE_TOLERANCE,
+    BiasProjection,
+    objective,
+    output_noise,
+    spin_start,
+)
 
 __all__ = [
     'AT_ZERO',
@@ -348,7 +355,7 @@ def data_start(segments: Sequence[Segment], model: str,
               'mu_s': mu_c + dmu, 'mu_c': mu_c, 'alpha': alpha, 'lambda': 2.5,
               'tissue_stiffness': sigma0, 'tissue_damping': sigma0 * tau}
     tissue = base is not None and fits_tissue(model, base)
-    spun = [tq.spin_start(rec.stamps, rec.velocity, rec.rotation, rec.torque_z, mask,
+    spun = [spin_start(rec.stamps, rec.velocity, rec.rotation, rec.torque_z, mask,
                           base.needle_radius) for rec, mask in segments
             if base is not None and rec.rotation is not None and rec.torque_z is not None]
     spun = [found for found in spun if found is not None]
@@ -431,7 +438,7 @@ def fit_model(segments: Sequence[Segment], model: str, base: FrictionConfig, *,
     upper = np.array([_UPPER.get(name, np.inf) for name in names])
     count = [0]
     # the torque output: per spinning segment its bias projection (None: the force alone)
-    biases = [tq.BiasProjection(rec.stamps, mask) if rec.torque_z is not None else None
+    biases = [BiasProjection(rec.stamps, mask) if rec.torque_z is not None else None
               for rec, mask in segments]
     with_torque = any(b is not None for b in biases)
     noise = [1.0, 1.0]  # the outputs' noise scales [N], [N m] (with_torque)
@@ -461,19 +468,19 @@ def fit_model(segments: Sequence[Segment], model: str, base: FrictionConfig, *,
                    'max_nfev': max_nfev, 'xtol': 1e-10, 'ftol': 1e-12, 'gtol': 1e-10}
         if not with_torque:
             return least_squares(residuals, x0, **options)
-        noise[:] = [tq.output_noise(r) for r in outputs(x0)]
-        for _ in range(tq.NOISE_ROUNDS):  # refit with the noise the last fit leaves
+        noise[:] = [output_noise(r) for r in outputs(x0)]
+        for _ in range(NOISE_ROUNDS):  # refit with the noise the last fit leaves
             result = least_squares(residuals, x0, **options)
             force, torque = result.fun[:n] * noise[0], result.fun[n:] * noise[1]
-            new = [tq.output_noise(force), tq.output_noise(torque)]
+            new = [output_noise(force), output_noise(torque)]
             settled = max(abs(a / b - 1.0) for a, b in zip(new, noise, strict=True))
             noise[:], x0 = new, result.x
-            if settled < tq.NOISE_TOLERANCE:
+            if settled < NOISE_TOLERANCE:
                 break
         result.noise = tuple(noise)
-        result.score = tq.objective(force, torque)
+        result.score = objective(force, torque)
         result.force_cost = 0.5 * float(np.sum(force * force))
-        result.torque_rmse = tq.output_noise(torque)
+        result.torque_rmse = output_noise(torque)
         return result
 
     if starts is not None:

@@ -15,9 +15,8 @@ from ..core.friction_config import FrictionConfig
 from ..core.observer import slow_fast_response
 from ..offline.whole_bag import Configs
 from . import fit as ident
-from . import recording
+from . import recording, torque
 from . import report as rep
-from . import torque
 
 __all__ = ['fitted_header', 'identify_report', 'torque_report']
 

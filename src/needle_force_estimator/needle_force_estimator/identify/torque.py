@@ -28,7 +28,6 @@ import math
 
 import numpy as np
 import numpy.typing as npt
-
 from scipy.optimize import nnls
 
 from needle_common.arrays import BoolArray, FloatArray
