@@ -169,8 +169,7 @@ def floor(bag: dict[str, np.ndarray], configs: offline.Configs, est: offline.Est
     relative_position = cumulative_trapezoid(v_rel, t, initial=0.0)
     # a spinning needle: the truth spin rate's integral (the tangential slip is omega r)
     spin_angle = cumulative_trapezoid(bag['needle_spin_rate'], t, initial=0.0)
-    cfg = dataclasses.replace(cfg, tissue_stiffness=0.0, tissue_damping=0.0,
-                              displacement_deadband=0.0)
+    cfg = dataclasses.replace(cfg.still_tissue(), displacement_deadband=0.0)  # tissue: rigid
     fr = friction.run(t, v_rel, contact, cfg, position=relative_position, rotation=spin_angle)
     cut = est.cutting
     tip_truth = bag['cutting_force'] + bag['puncture_force']

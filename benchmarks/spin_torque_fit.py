@@ -40,7 +40,7 @@ def fit(name: str) -> None:
         _, rotation = read_joint_states(reader, '/needle/joint_states', 'needle_rotation')
         t_wrench, force, torque = read_wrench(reader, '/needle/wrench')
     configs = offline.load_configs(ROOT / 'bags' / 'physical_porcine_tissue.yaml')
-    base = dataclasses.replace(configs.friction, needle_radius=RADIUS, tissue_damping=0.0)
+    base = dataclasses.replace(configs.friction.still_tissue(), needle_radius=RADIUS)
     configs = configs._replace(friction=base)
     est = offline.estimate(configs, t, q, t_wrench, force[:, 2], rotation=rotation)
     ok = est.joint_valid

@@ -110,9 +110,10 @@ class ConfigParameters(Generic[ConfigT]):
             base: dict[str, object] = cls.from_parameters(defaults or {}).to_parameters()
             # the values given on the command line / in parameter files, validated by the core
             # first: its message names parameter, value and range (a descriptor range only
-            # says "out of range")
+            # says "out of range"); the given set alone, so a rule on what a file gives (an
+            # old form of a parameter) sees it without the defaults
             given = parameter_overrides(node)
-            cls.from_parameters({**base, **{
+            cls.from_parameters({**(defaults or {}), **{
                 name: given[self._prefix + name] for name in base
                 if self._prefix + name in given}})
         except ValueError as exc:

@@ -33,6 +33,7 @@
     contact_length: 0.076
     velocity_source: fast
     bristle_drive: displacement
+    tissue: kelvin_voigt
     tissue_stiffness: 301.66978955571585
     tissue_damping: 1040.144362444409
     displacement_deadband: -1.0
@@ -65,6 +66,7 @@
     tissue_thickness: 0.076
     velocity_source: fast
     bristle_drive: displacement
+    tissue: kelvin_voigt
     tissue_stiffness: 301.66978955571585
     tissue_damping: 1040.144362444409
     displacement_deadband: -1.0
@@ -95,6 +97,7 @@
     friction.contact_length: 0.076
     friction.velocity_source: fast
     friction.bristle_drive: displacement
+    friction.tissue: kelvin_voigt
     friction.tissue_stiffness: 301.66978955571585
     friction.tissue_damping: 1040.144362444409
     friction.displacement_deadband: -1.0

@@ -40,6 +40,7 @@
     contact_mode: detected        # entry = contact onset before the first puncture (cutting_estimator)
     entry_position: 0.0           # m, until the entry is detected
     tissue_thickness: 0.12        # m, the specimen's thickness (measured)
+    tissue: kelvin_voigt          # a Kelvin-Voigt tissue state, fitted (identify, above)
     tissue_stiffness: 339.9       # N/m, fitted (identify, above)
     tissue_damping: 51.62         # N s/m, fitted
 /**/cutting_estimator:

@@ -37,6 +37,7 @@
     contact_length: 0.076
     velocity_source: fast
     bristle_drive: displacement
+    tissue: kelvin_voigt
     tissue_stiffness: 506.9169368894282
     tissue_damping: 435.2727651284742
     displacement_deadband: -1.0
@@ -66,6 +67,7 @@
     tissue_thickness: 0.12
     velocity_source: fast
     bristle_drive: displacement
+    tissue: kelvin_voigt
     tissue_stiffness: 506.9169368894282
     tissue_damping: 435.2727651284742
     displacement_deadband: -1.0
@@ -93,6 +95,7 @@
     friction.contact_length: 0.076
     friction.velocity_source: fast
     friction.bristle_drive: displacement
+    friction.tissue: kelvin_voigt
     friction.tissue_stiffness: 506.9169368894282
     friction.tissue_damping: 435.2727651284742
     friction.displacement_deadband: -1.0

@@ -11,9 +11,9 @@ geometry (``friction_estimator``: ``contact_mode`` fixed or tracked, ``contact_l
 The bags must hold back-and-forth motion with the needle in the tissue. A bag whose tip cuts
 fresh tissue somewhere (an insertion, or a calibration stroke that goes deeper than its start)
 is scored where the tip is behind its deepest point (``--tip-free`` forces that for every bag).
-Without a tissue state in BASE the suite's model fits one (``tissue_stiffness``,
-``tissue_damping``, its structure chosen by the fit: ``--tissue``), so FITTED runs the suite's
-estimator everywhere. FITTED is BASE plus the fitted values under the nodes' own keys (see
+Without a tissue state in BASE (``tissue: unknown``, the default) the suite's model fits one
+(``tissue: kelvin_voigt`` with ``tissue_stiffness``, ``tissue_damping``, its structure chosen by
+the fit: ``--tissue``; or ``tissue: rigid``), so FITTED runs the suite's estimator everywhere. FITTED is BASE plus the fitted values under the nodes' own keys (see
 :mod:`needle_force_estimator.identify.report`); it loads unchanged into
 ``friction_estimator``, ``needle_pipeline`` and ``process_bag``. The report directory gets
 ``report.md`` (002 Tables 2-5, or Table 6 with ``--predict``) and PNG plots.
@@ -76,7 +76,7 @@ def _parser() -> argparse.ArgumentParser:
                         "(default) fits 'rigid' (none), 'contact' (the tissue along the shaft "
                         "dragged) and 'whole' (dragged as a whole) with the first model and "
                         'keeps the lowest RMSE (the report compares them); a BASE with a '
-                        'tissue state or tissue_damping 0 keeps its own')
+                        "tissue (tissue: rigid or kelvin_voigt) keeps its own")
     parser.add_argument('--joint-topic', default='/needle/joint_states',
                         help='sensor_msgs/JointState topic in the bags')
     parser.add_argument('--wrench-topic', default='/needle/wrench',

@@ -9,8 +9,9 @@ are in :mod:`.friction` and described in ``docs/models.md``.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
-from typing import NamedTuple
+from typing import NamedTuple, Self
 
 from needle_common.arrays import BoolArray, FloatArray
 from needle_common.params import ConfigError, ParameterConfig, check_range, param
@@ -27,11 +28,13 @@ __all__ = [
     'PAPER_OPTIONS',
     'ROTATION_JOINT',
     'TISSUE_ENGAGEMENTS',
+    'TISSUES',
     'TISSUE_SEARCHES',
     'VELOCITY_SOURCES',
     'FrictionConfig',
     'FrictionOutput',
     'FrictionRun',
+    'old_tissue_form',
     'plateau_intensity',
 ]
 
@@ -41,9 +44,12 @@ MODELS = ('I', 'II', 'III-A', 'III-B', 'karnopp')
 CONTACT_MODES = ('fixed', 'tracked', 'detected')
 #: 'auto': 'fast' with displacement-driven bristles, 'slow' (001) with velocity-driven ones.
 VELOCITY_SOURCES = ('auto', 'slow', 'fast')
+#: What the tissue is (the ``tissue`` parameter): not known (the tissue bank learns it), rigid
+#: (it does not move), or a massless Kelvin-Voigt body dragged by the friction.
+TISSUES = ('unknown', 'rigid', 'kelvin_voigt')
 #: What drives the bristle state: the velocity estimate (the papers) or the encoder displacement;
-#: 'auto': the displacement once the tissue is known (a tissue state identified, or declared
-#: rigid), else the papers' velocity (:attr:`FrictionConfig.fallback`).
+#: 'auto': the displacement once the tissue is known (``tissue`` rigid or kelvin_voigt), else
+#: the papers' velocity (:attr:`FrictionConfig.fallback`).
 BRISTLE_DRIVES = ('auto', 'velocity', 'displacement')
 #: Where the bristle damping's dz/dt comes from (displacement drive).
 DAMPING_RATES = ('velocity', 'step')
@@ -130,20 +136,22 @@ class FrictionConfig(ParameterConfig):
                                'encoder displacement (no lag), the velocity enters only g(v), '
                                "sigma1 dz/dt and sigma2 v (Models II, III-A, III-B); 'velocity': "
                                "it integrates the velocity estimate (the papers); 'auto': "
-                               "'displacement' when tissue_damping >= 0 (a tissue state "
-                               "identified, or 0 = rigid tissue), else 'velocity' with 001's "
-                               'slow velocity (the tissue may move and no state is known: the '
-                               "papers' estimator is the safe one).",
-                               choices=BRISTLE_DRIVES)
-    tissue_stiffness: float = param(0.0, 'N/m', 'k_t of the tissue dragged by the friction '
-                                    "(massless Kelvin-Voigt body; bristle_drive 'displacement' "
-                                    'only).', low=0.0)
-    tissue_damping: float = param(-1.0, 'N s/m', 'c_t of that tissue body (identify fits it); '
-                                  '0 = rigid tissue (no tissue state); < 0 = not known (the '
-                                  "default: bristle_drive 'auto' runs the papers' estimator, "
-                                  "and the pipeline weighs it against the rigid tissue's and "
-                                  "tissue states: tissue_search).",
-                                  low=-1.0, reason='-1 = not known, 0 = rigid tissue')
+                               "'displacement' when the tissue is known (tissue 'rigid' or "
+                               "'kelvin_voigt'), else 'velocity' with 001's slow velocity (the "
+                               'tissue may move and is not known: the papers\' estimator is the '
+                               'safe one).', choices=BRISTLE_DRIVES)
+    tissue: str = param('unknown', '', "What the tissue is: 'unknown' (the default: it may "
+                        'move with the needle; needle_pipeline and process_bag learn it with '
+                        "the tissue bank, tissue_search), 'rigid' (it does not move), "
+                        "'kelvin_voigt' (a massless Kelvin-Voigt body dragged by the friction: "
+                        'tissue_stiffness and tissue_damping, which identify fits).',
+                        choices=TISSUES)
+    tissue_stiffness: float = param(0.0, 'N/m', "k_t of the Kelvin-Voigt tissue (tissue: "
+                                    "kelvin_voigt only; 0 with the other choices).", low=0.0)
+    tissue_damping: float = param(0.0, 'N s/m', "c_t of the Kelvin-Voigt tissue (tissue: "
+                                  "kelvin_voigt only, > 0 there; 0 with the other choices).",
+                                  low=0.0, reason="a tissue not known is 'tissue: unknown', "
+                                  'the default, no longer tissue_damping -1')
     displacement_deadband: float = param(-1.0, 'm', 'Width of the play operator on the encoder '
                                          "position that drives the bristles ('displacement'): "
                                          'one encoder count, so a servo dither within it is no '
@@ -215,15 +223,25 @@ class FrictionConfig(ParameterConfig):
     def __post_init__(self) -> None:
         """Validate and normalise the whole set (raises ConfigError)."""
         self.validate_schema()
-        if self.tissue_stiffness > 0.0 and not self.tissue_damping > 0.0:
+        if self.has_tissue_state:
+            if not self.tissue_damping > 0.0:
+                raise ConfigError(
+                    f'tissue_damping={self.tissue_damping}: must be > 0 with tissue: '
+                    'kelvin_voigt (a massless tissue body needs damping; tissue: rigid for '
+                    'tissue that does not move)'
+                )
+            if self.drive != 'displacement':
+                raise ConfigError(
+                    "tissue='kelvin_voigt': the tissue state needs bristle_drive "
+                    f"'displacement' or 'auto', not {self.bristle_drive!r} (the papers' "
+                    'velocity-driven models take the tissue as rigid: tissue: rigid)'
+                )
+        elif self.tissue_stiffness != 0.0 or self.tissue_damping != 0.0:
             raise ConfigError(
-                f'tissue_damping={self.tissue_damping}: must be > 0 when tissue_stiffness='
-                f'{self.tissue_stiffness} > 0 (a massless tissue body needs damping)'
-            )
-        if self.tissue_damping > 0.0 and self.drive != 'displacement':
-            raise ConfigError(
-                f'tissue_damping={self.tissue_damping}: the tissue state needs '
-                "bristle_drive='displacement' (set tissue_damping: 0.0 for the papers' models)"
+                f'tissue_stiffness={self.tissue_stiffness:g}, tissue_damping='
+                f'{self.tissue_damping:g} with tissue={self.tissue!r}: only tissue: '
+                'kelvin_voigt takes them (write tissue: kelvin_voigt to use them; leave them '
+                'out otherwise)'
             )
         check_range('mu_s', self.mu_s, at_least=self.mu_c,
                     reason=f'static friction must be >= mu_c={self.mu_c}')
@@ -238,8 +256,7 @@ class FrictionConfig(ParameterConfig):
         """The bristle drive in use: ``bristle_drive`` with 'auto' resolved."""
         if self.bristle_drive != 'auto':
             return self.bristle_drive
-        return 'displacement' if self.tissue_damping >= 0.0 else str(
-            PAPER_OPTIONS['bristle_drive'])
+        return 'displacement' if self.tissue_known else str(PAPER_OPTIONS['bristle_drive'])
 
     @property
     def source(self) -> str:
@@ -252,7 +269,7 @@ class FrictionConfig(ParameterConfig):
     def fallback(self) -> bool:
         """True when ``bristle_drive: auto`` falls back to the papers' estimator.
 
-        No tissue state is known (``tissue_damping < 0``); the nodes say so at start.
+        The tissue is not known (``tissue: unknown``); the nodes say so at start.
         """
         return self.bristle_drive == 'auto' and self.drive == 'velocity'
 
@@ -274,10 +291,10 @@ class FrictionConfig(ParameterConfig):
                       f'({memory}, error scale the learnt wrench noise and model_error_floor '
                       f'{self.model_error_floor:g} N) and publish the posterior mean with '
                       "its 1-sigma; friction_estimator alone keeps the papers'")
-        return ('no tissue state is known (tissue_damping < 0): the tissue may move with the '
-                f'needle, so {choice}; identify fits a tissue state (its output file runs '
-                "the suite's estimator), or set tissue_damping: 0.0 for tissue that does not "
-                'move')
+        return ('the tissue is not known (tissue: unknown): it may move with the needle, so '
+                f'{choice}; identify fits a tissue state (its output file runs the suite\'s '
+                'estimator with tissue: kelvin_voigt), or set tissue: rigid for tissue that '
+                'does not move')
 
     @property
     def uses_torque(self) -> bool:
@@ -293,14 +310,36 @@ class FrictionConfig(ParameterConfig):
                     'ignore it')
         return ''
 
+    @classmethod
+    def from_parameters(cls, mapping: Mapping[str, object]) -> Self:
+        """As :meth:`ParameterConfig.from_parameters`, refusing the old tissue convention.
+
+        A mapping that gives ``tissue_damping`` or ``tissue_stiffness`` without ``tissue`` is
+        an old file's (:func:`old_tissue_form`): refused with what to write instead.
+        """
+        old = old_tissue_form(mapping)
+        if old:
+            raise ConfigError(old)
+        return super().from_parameters(mapping)
+
+    @property
+    def tissue_known(self) -> bool:
+        """True when the tissue is declared (``tissue`` rigid or kelvin_voigt)."""
+        return self.tissue != 'unknown'
+
+    @property
+    def has_tissue_state(self) -> bool:
+        """True when the friction drags a Kelvin-Voigt tissue (``tissue: kelvin_voigt``)."""
+        return self.tissue == 'kelvin_voigt'
+
     @property
     def chooses_tissue(self) -> bool:
-        """True when the pipeline runs the tissue bank (no tissue state known)."""
+        """True when the pipeline runs the tissue bank (the tissue not known)."""
         return self.fallback and self.tissue_search != 'none'
 
     def still_tissue(self) -> FrictionConfig:
-        """The rigid-tissue candidate of a tissue not known: ``tissue_damping`` 0."""
-        return replace(self, tissue_damping=0.0)
+        """The rigid-tissue candidate of a tissue not known: ``tissue: rigid``."""
+        return replace(self, tissue='rigid', tissue_stiffness=0.0, tissue_damping=0.0)
 
     def for_zero_lag(self) -> FrictionConfig:
         """The parameters with the zero-lag velocity given (offline): no encoder low-pass.
@@ -326,8 +365,8 @@ class FrictionConfig(ParameterConfig):
 
 
 # --------------------------------------------------------------------------- the tissue bank's
-# hypotheses beside the papers' model when no tissue state is known: the rigid tissue's
-# (tissue_damping 0) first, then Kelvin-Voigt tissue states on a grid (tissue_search: grid):
+# hypotheses beside the papers' model when the tissue is not known: the rigid tissue's
+# (tissue: rigid) first, then Kelvin-Voigt tissue states on a grid (tissue_search: grid):
 # offline with the zero-lag velocity the whole grid, the most likely over the whole recording
 # taken (offline.whole_bag.search_tissue); live and --causal every other stiffness and time
 # constant of it, weighted per sample (tissue_bank.TissueBank). tissue_search: rigid, the
@@ -349,7 +388,7 @@ def tissue_candidates(friction_config: FrictionConfig, *, live: bool = False
     """The suite's models the tissue choice tries: the rigid tissue's first.
 
     Args:
-        friction_config: The friction parameters (no tissue state known).
+        friction_config: The friction parameters (``tissue: unknown``).
         live: The live grid (:data:`LIVE_STIFFNESSES` x :data:`LIVE_TIME_CONSTANTS`), not the
             offline search's.
 
@@ -361,19 +400,55 @@ def tissue_candidates(friction_config: FrictionConfig, *, live: bool = False
         return [rigid]
     stiffnesses, time_constants = ((LIVE_STIFFNESSES, LIVE_TIME_CONSTANTS) if live
                                    else (SEARCH_STIFFNESSES, SEARCH_TIME_CONSTANTS))
-    return [rigid] + [replace(rigid, tissue_stiffness=k, tissue_damping=k * tau,
-                              tissue_engagement=engagement)
+    return [rigid] + [replace(rigid, tissue='kelvin_voigt', tissue_stiffness=k,
+                              tissue_damping=k * tau, tissue_engagement=engagement)
                       for k in stiffnesses for tau in time_constants
                       for engagement in TISSUE_ENGAGEMENTS]
 
 
 def tissue_name(friction_config: FrictionConfig) -> str:
     """A candidate of the tissue choice in words, with the parameters that declare it."""
-    if friction_config.tissue_stiffness <= 0.0:
-        return "the rigid tissue's model (tissue_damping: 0.0)"
-    return (f'the tissue state tissue_stiffness: {friction_config.tissue_stiffness:g}, '
+    if not friction_config.has_tissue_state:
+        return "the rigid tissue's model (tissue: rigid)"
+    return ('the tissue state tissue: kelvin_voigt, tissue_stiffness: '
+            f'{friction_config.tissue_stiffness:g}, '
             f'tissue_damping: {friction_config.tissue_damping:g}, tissue_engagement: '
             f'{friction_config.tissue_engagement}')
+
+
+def old_tissue_form(given: Mapping[str, object]) -> str:
+    """What to write instead of the old ``tissue_damping`` -1 / 0 / > 0 convention.
+
+    The old files said the tissue with numbers alone: ``tissue_damping`` -1 (the old default)
+    not known, 0 rigid, > 0 a Kelvin-Voigt tissue state. ``tissue`` says it now, so a mapping
+    that gives ``tissue_damping`` or ``tissue_stiffness`` without ``tissue`` is an old file's
+    (``tissue_damping: 0.0`` would otherwise turn a rigid tissue into one not known silently).
+
+    Args:
+        given: The parameters given (a file's section, the overrides), without defaults.
+
+    Returns:
+        The refusal's message naming the ``tissue`` line to write, or '' for the new form.
+
+    """
+    if 'tissue' in given or not {'tissue_damping', 'tissue_stiffness'} & set(given):
+        return ''
+    stiffness, damping = given.get('tissue_stiffness', 0.0), given.get('tissue_damping', -1.0)
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+               for v in (stiffness, damping)):
+        return ''  # not numbers: the schema's own message says so
+    said = ', '.join(f'{name}={given[name]}' for name in ('tissue_stiffness', 'tissue_damping')
+                     if name in given)
+    head = (f'{said} without tissue: the tissue_damping -1 / 0 / > 0 convention is replaced '
+            'by the parameter tissue')
+    if damping < 0.0:  # type: ignore[operator]
+        return (f"{head}; for a tissue not known write 'tissue: unknown' (the default) and "
+                'drop tissue_damping and tissue_stiffness')
+    if damping == 0.0:
+        return (f"{head}; for the rigid tissue write 'tissue: rigid' and drop tissue_damping "
+                'and tissue_stiffness (tissue_damping 0 alone no longer declares it)')
+    return (f"{head}; for this tissue state write 'tissue: kelvin_voigt' beside "
+            'tissue_stiffness and tissue_damping')
 
 
 # --------------------------------------------------------------------------- runtime classes

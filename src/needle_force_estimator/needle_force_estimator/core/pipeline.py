@@ -68,7 +68,7 @@ FRICTION_VALUES = ('sigma0', 'sigma1', 'sigma2', 'mu_s', 'mu_c', 'alpha')
 KEY_PARAMETERS: dict[str, tuple[str, ...]] = {
     'friction': ('model', 'contact_mode', 'sigma0', 'sigma1', 'sigma2', 'mu_s', 'mu_c',
                  'alpha', 'entry_position', 'tissue_thickness', 'bristle_drive',
-                 'tissue_damping'),
+                 'tissue'),
     'cutting': ('mass', 'entry_position', 'max_wait', 'tare_samples')}
 
 

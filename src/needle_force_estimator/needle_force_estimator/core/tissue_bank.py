@@ -1,6 +1,6 @@
 """The tissue nobody identified, estimated: a Bayesian bank of tissue hypotheses (no rclpy).
 
-With no tissue state known (:attr:`~.friction_config.FrictionConfig.chooses_tissue`) the
+With the tissue not known (:attr:`~.friction_config.FrictionConfig.chooses_tissue`) the
 friction runs several models of the tissue side by side on the same encoder samples: the
 papers' estimator (hypothesis 0), the rigid tissue's and Kelvin-Voigt tissue states
 (:func:`~.friction_config.tissue_candidates`). Each predicts a friction ``F_m`` and so a tip
@@ -65,7 +65,7 @@ def log_prior(candidates: Sequence[FrictionConfig]) -> FloatArray:
     rigid tissue, a Kelvin-Voigt tissue state), a kind's share split equally among its
     hypotheses (normalised over the kinds present).
     """
-    kinds = ['papers'] + ['rigid' if c.tissue_stiffness <= 0.0 else 'state' for c in candidates]
+    kinds = ['papers'] + ['state' if c.has_tissue_state else 'rigid' for c in candidates]
     present = set(kinds)
     counts = {k: kinds.count(k) for k in present}
     return np.array([-math.log(len(present) * counts[k]) for k in kinds])
@@ -477,7 +477,7 @@ class TissueBank:
         config = self.config_of(lead)
         if config is None:
             stiffness, damping, engagement = math.nan, math.nan, 'papers'
-        elif config.tissue_stiffness <= 0.0:
+        elif not config.has_tissue_state:
             stiffness, damping, engagement = math.inf, math.inf, 'rigid'
         else:
             stiffness, damping = config.tissue_stiffness, config.tissue_damping

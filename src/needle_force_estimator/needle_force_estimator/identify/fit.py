@@ -98,8 +98,12 @@ START_SCATTER = math.log(3.0)
 
 
 def model_config(base: FrictionConfig, model: str, values: dict[str, float]) -> FrictionConfig:
-    """The base friction config with ``model`` and the fitted values set (validated)."""
-    params = {**base.to_parameters(), 'model': model, **values}
+    """The base friction config with ``model`` and the fitted values set (validated).
+
+    Fitted tissue values (:data:`TISSUE_PARAMETERS`) declare the tissue ``kelvin_voigt``.
+    """
+    tissue = {'tissue': 'kelvin_voigt'} if set(TISSUE_PARAMETERS) & set(values) else {}
+    params = {**base.to_parameters(), 'model': model, **tissue, **values}
     return FrictionConfig.from_parameters(params)
 
 
@@ -119,10 +123,10 @@ def fits_tissue(model: str, base: FrictionConfig) -> bool:
     """Whether the fit of ``model`` includes the tissue state (:data:`TISSUE_PARAMETERS`).
 
     The suite's dynamic models do (displacement-driven bristles; not Model I or Karnopp),
-    unless the base declares the tissue rigid (``tissue_damping: 0``).
+    unless the base declares the tissue rigid (``tissue: rigid``).
     """
     return (base.drive == 'displacement' and model in ('II', 'III-A', 'III-B')
-            and base.tissue_damping != 0.0)
+            and base.tissue != 'rigid')
 
 
 def fitted_names(model: str, base: FrictionConfig) -> tuple[str, ...]:

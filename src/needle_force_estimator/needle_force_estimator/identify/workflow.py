@@ -275,7 +275,7 @@ def _prepare(path: str, configs: Configs, mass: float, topics: tuple[str, str],
 
 #: The tissue structures identify compares (``--tissue``): the BASE's friction section with
 TISSUE_STRUCTURES = {
-    'rigid': {'tissue_damping': 0.0, 'tissue_stiffness': 0.0},   # no tissue state
+    'rigid': {'tissue': 'rigid', 'tissue_damping': 0.0, 'tissue_stiffness': 0.0},  # none
     'contact': {'tissue_engagement': 'contact'},  # the tissue along the shaft dragged
     'whole': {'tissue_engagement': 'whole'},      # the whole body dragged
 }
@@ -286,10 +286,10 @@ def _structures(request: IdentifyRequest, base: FrictionConfig,
     """The base of each tissue structure to fit: all of them, or the one ``--tissue`` names.
 
     Only the suite's model has a tissue state (displacement-driven bristles, a dynamic model);
-    a BASE that gives one (tissue_damping > 0) or declares the tissue rigid (0) is kept.
+    a BASE that gives one (tissue: kelvin_voigt) or declares the tissue rigid is kept.
     """
     if (not dynamic or not ident.fits_tissue(dynamic[0], base)
-            or (request.tissue == 'choose' and base.tissue_damping >= 0.0)):
+            or (request.tissue == 'choose' and base.tissue_known)):
         return {'base': base}
     names = list(TISSUE_STRUCTURES) if request.tissue == 'choose' else [request.tissue]
     return {n: replace(base, **TISSUE_STRUCTURES[n]) for n in names}  # type: ignore[arg-type]

@@ -420,7 +420,7 @@ def search_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
     assert best is not None  # (the rigid tissue's is always a candidate)
     score, k, found, bank = best
     chosen = candidates[k]
-    if chosen.tissue_stiffness > 0.0:  # a tissue state: refined between the grid points
+    if chosen.has_tissue_state:  # a tissue state: refined between the grid points
         refined = _refine_state(configs, chosen, prior[k + 1], papers, t_joint, q_joint,
                                 t_wrench, force_z, keep=keep, rotation=rotation)
         if refined is not None and refined[0] > score:
