@@ -37,7 +37,7 @@ def facts_once(path: Path) -> Path:
     fitted = yaml.safe_load(LIVER.read_text())['/**/friction_estimator']['ros__parameters']
     friction = {key: fitted[key] for key in (
         'model', 'sigma0', 'sigma1', 'sigma2', 'mu_c', 'mu_s', 'alpha', 'lambda', 'ramp_width',
-        'reference_length', 'tissue_stiffness', 'tissue_damping')}
+        'reference_length', 'tissue', 'tissue_stiffness', 'tissue_damping')}
     path.write_text(yaml.safe_dump({
         '/**': {'ros__parameters': {'mass': 0.044058, 'entry_position': SURFACE,
                                     'tissue_thickness': 0.12}},

@@ -204,6 +204,7 @@ def test_fitted_preset_is_its_fit(tmp_path: Path, preset_file: str) -> None:
     fitted = yaml.safe_load((tmp_path / 'fitted.yaml').read_text())
     got = fitted['/**/friction_estimator']['ros__parameters']
     preset = yaml.safe_load(text)['/**/friction_estimator']['ros__parameters']
+    assert preset['tissue'] == got['tissue'] == 'kelvin_voigt'
     for name in ('sigma0', 'sigma1', 'sigma2', 'mu_c', 'mu_s', 'alpha', 'lambda',
                  'tissue_stiffness', 'tissue_damping'):
         assert preset[name] == pytest.approx(got[name], rel=2e-3, abs=1e-6), name
@@ -222,6 +223,22 @@ def test_fitted_preset_is_its_fit(tmp_path: Path, preset_file: str) -> None:
 def test_misspelt_parameter_refused_at_start(package: str, executable: str, args: list[str],
                                              expected: str) -> None:
     line = one_line_error(run(package, executable, '--ros-args', *args))
+    assert expected in line, line
+
+
+@pytest.mark.parametrize(('executable', 'old', 'expected'), [
+    ('friction_estimator', 'tissue_damping: -1.0', "write 'tissue: unknown' (the default)"),
+    ('needle_pipeline', 'tissue_damping: 0.0', "write 'tissue: rigid' and drop tissue_damping"),
+    ('needle_pipeline', 'tissue_stiffness: 300.0\n    tissue_damping: 60.0',
+     "write 'tissue: kelvin_voigt' beside tissue_stiffness and tissue_damping"),
+])
+def test_an_old_tissue_file_is_told_what_to_write(executable: str, old: str, expected: str,
+                                                  tmp_path: Path) -> None:
+    # a user's file from before the tissue parameter: refused at start, the new line named
+    path = tmp_path / 'old.yaml'
+    path.write_text(f'/**/friction_estimator:\n  ros__parameters:\n    {old}\n')
+    line = one_line_error(run(EST, executable, '--ros-args', '--params-file', str(path)))
+    assert 'without tissue: the tissue_damping -1 / 0 / > 0 convention is replaced' in line, line
     assert expected in line, line
 
 

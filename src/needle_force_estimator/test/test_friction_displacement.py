@@ -105,7 +105,8 @@ def test_tissue_state_matches_an_independent_integration() -> None:
     # u = dx_t/dt solves c_t u + k_t x_t = F(z, v - u) at every instant
     # liver-like (002: little Stribeck drop): the residual is monotonic in u on [-v, 2v]
     cfg = dataclasses.replace(MODEL_II, sigma0=2000.0, sigma1=100.0, sigma2=20.0, mu_s=0.55,
-                              mu_c=0.5, alpha=50.0, tissue_stiffness=300.0, tissue_damping=60.0)
+                              mu_c=0.5, alpha=50.0, tissue='kelvin_voigt', tissue_stiffness=300.0,
+                              tissue_damping=60.0)
     v = 3e-3
 
     def force(z: float, vr: float) -> float:
@@ -139,8 +140,8 @@ def test_tissue_state_matches_an_independent_integration() -> None:
 def test_tissue_relaxes_the_friction_during_a_hold() -> None:
     # after a stop the tissue spring pulls back until k_t x_t = F: the friction decays to the
     # static equilibrium, and stays finite and of the motion's sign
-    cfg = dataclasses.replace(MODEL_II, tissue_stiffness=300.0, tissue_damping=60.0,
-                              sigma2=60.0)
+    cfg = dataclasses.replace(MODEL_II, tissue='kelvin_voigt', tissue_stiffness=300.0,
+                              tissue_damping=60.0, sigma2=60.0)
     n = 4000
     stamps = np.arange(n) * 1e-3
     v = np.where(stamps < 1.0, 5e-3, 0.0)
@@ -162,8 +163,9 @@ def test_batch_equals_per_sample_displacement() -> None:
     v = np.gradient(position, stamps)
     v[100] = np.nan
     length = np.clip(position + 0.012, 0.0, None)
-    cfg = dataclasses.replace(MODEL_II, model='III-B', tissue_stiffness=300.0,
-                              tissue_damping=100.0, displacement_deadband=2.5e-7)
+    cfg = dataclasses.replace(MODEL_II, model='III-B', tissue='kelvin_voigt',
+                              tissue_stiffness=300.0, tissue_damping=100.0,
+                              displacement_deadband=2.5e-7)
     whole = friction.run(stamps, v, length, cfg, position=position)
     model = FrictionModel(cfg)
     outs = [model.update(t, vi, li, pi) for t, vi, li, pi in zip(stamps, v, length, position,
@@ -181,9 +183,11 @@ def test_displacement_needs_the_position() -> None:
 
 
 @pytest.mark.parametrize('changes, text', [
-    ({'tissue_damping': 10.0, 'bristle_drive': 'velocity'}, 'bristle_drive'),
-    ({'tissue_stiffness': 10.0}, 'tissue_damping'),
+    ({'tissue': 'kelvin_voigt', 'tissue_stiffness': 10.0, 'tissue_damping': 10.0,
+      'bristle_drive': 'velocity'}, 'bristle_drive'),
+    ({'tissue': 'kelvin_voigt', 'tissue_stiffness': 10.0}, 'tissue_damping=0.0: must be > 0'),
     ({'tissue_damping': -1.5}, 'tissue_damping'),
+    ({'tissue': 'kelvin'}, "tissue='kelvin': must be one of 'unknown', 'rigid', 'kelvin_voigt'"),
     ({'displacement_deadband': -1.5}, 'displacement_deadband'),
     ({'bristle_drive': 'encoder'}, 'bristle_drive'),
 ])
@@ -193,10 +197,10 @@ def test_new_parameters_are_validated(changes: dict[str, object], text: str) -> 
 
 
 def test_new_parameters_round_trip() -> None:
-    params = dataclasses.replace(MODEL_II, tissue_stiffness=1.0, tissue_damping=2.0,
-                                 displacement_deadband=3e-7).to_parameters()
-    assert {params[k] for k in ('tissue_stiffness', 'tissue_damping',
-                                'displacement_deadband')} == {1.0, 2.0, 3e-7}
+    params = dataclasses.replace(MODEL_II, tissue='kelvin_voigt', tissue_stiffness=1.0,
+                                 tissue_damping=2.0, displacement_deadband=3e-7).to_parameters()
+    assert [params[k] for k in ('tissue', 'tissue_stiffness', 'tissue_damping',
+                                'displacement_deadband')] == ['kelvin_voigt', 1.0, 2.0, 3e-7]
     assert FrictionConfig.from_parameters(params).bristle_drive == 'displacement'
 
 
@@ -290,8 +294,8 @@ def test_tissue_engagement_scales_with_the_contact() -> None:
     # half the thickness in contact drags half the tissue: as a whole tissue of half k_t, c_t
     stamps = np.arange(0, 2000) * 1e-3
     v = np.full(stamps.size, 3e-3)
-    contact = dataclasses.replace(MODEL_II, tissue_stiffness=300.0, tissue_damping=100.0,
-                                  tissue_thickness=0.076)
+    contact = dataclasses.replace(MODEL_II, tissue='kelvin_voigt', tissue_stiffness=300.0,
+                                  tissue_damping=100.0, tissue_thickness=0.076)
     half = dataclasses.replace(contact, tissue_stiffness=150.0, tissue_damping=50.0,
                                tissue_engagement='whole')
     a = friction.run(stamps, v, 0.038, contact, position=v * stamps)
@@ -306,8 +310,8 @@ def test_tissue_surface_moves_with_the_tissue_state() -> None:
     # tip inside the tissue (L < thickness): the dragged tissue carries its surface, so the
     # load is F_n(L - x_t) with x_t the tissue displacement before the step; through a slab
     # (L = thickness) both faces move and the load is F_n(L)
-    cfg = dataclasses.replace(MODEL_II, model='III-B', tissue_stiffness=300.0,
-                              tissue_damping=60.0, tissue_thickness=0.076)
+    cfg = dataclasses.replace(MODEL_II, model='III-B', tissue='kelvin_voigt',
+                              tissue_stiffness=300.0, tissue_damping=60.0, tissue_thickness=0.076)
     intensity = cfg.intensity
     model = FrictionModel(cfg)
     for k in range(1, 1500):
@@ -340,7 +344,8 @@ def test_encoder_velocity_is_a_first_order_lowpass_of_the_displacement() -> None
                           position=v * stamps)
     np.testing.assert_allclose(fr.force, direct.force, rtol=1e-12, atol=1e-15)
     # per sample (the nodes) as in the batch (offline), with the tissue state
-    cfg = dataclasses.replace(cfg, tissue_stiffness=300.0, tissue_damping=100.0)
+    cfg = dataclasses.replace(cfg, tissue='kelvin_voigt', tissue_stiffness=300.0,
+                              tissue_damping=100.0)
     batch = friction.run(stamps, given, 0.076, cfg, position=v * stamps)
     model = FrictionModel(cfg)
     for k, t in enumerate(stamps):
@@ -393,20 +398,25 @@ def test_the_deadband_is_learnt_as_one_encoder_count() -> None:
 
 def test_defaults_are_the_suites_estimator_once_the_tissue_is_known() -> None:
     # no tissue state known (the default): the papers' estimator, said at start; a tissue state
-    # (or rigid tissue, tissue_damping 0) gives the suite's displacement-driven estimator
+    # (tissue: kelvin_voigt) or the rigid tissue (tissue: rigid) gives the suite's
+    # displacement-driven estimator
     unknown = FrictionConfig()
     assert (unknown.bristle_drive, unknown.velocity_source) == ('auto', 'auto')  # as declared
     assert (unknown.drive, unknown.source, unknown.fallback) == \
         ('velocity', 'slow', True)
-    assert 'tissue_damping' in unknown.notice
-    for known in (FrictionConfig(tissue_damping=0.0),
-                  FrictionConfig(tissue_stiffness=300.0, tissue_damping=100.0)):
+    assert 'tissue: unknown' in unknown.notice and 'tissue: rigid' in unknown.notice
+    assert (unknown.tissue, unknown.tissue_known, unknown.has_tissue_state) == \
+        ('unknown', False, False)
+    for known in (FrictionConfig(tissue='rigid'),
+                  FrictionConfig(tissue='kelvin_voigt', tissue_stiffness=300.0,
+                                 tissue_damping=100.0)):
+        assert known.tissue_known and known.has_tissue_state == (known.tissue == 'kelvin_voigt')
         assert (known.drive, known.source, known.fallback, known.notice) == \
             ('displacement', 'fast', False, '')
         assert known.velocity_filter == 0.002 and known.displacement_deadband < 0.0
     paper = FrictionConfig(**PAPER_OPTIONS)  # type: ignore[arg-type]
     # the declared values survive a round trip (a node's parameters, a FITTED file)
-    assert FrictionConfig.from_parameters({**unknown.to_parameters(),
+    assert FrictionConfig.from_parameters({**unknown.to_parameters(), 'tissue': 'kelvin_voigt',
                                            'tissue_damping': 50.0}).drive == 'displacement'
     assert (paper.drive, paper.source, paper.fallback) == \
         ('velocity', 'slow', False)

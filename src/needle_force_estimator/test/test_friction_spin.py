@@ -27,11 +27,11 @@ def _config(**changes: object) -> FrictionConfig:
 
 DRIVES = {
     'velocity': {'bristle_drive': 'velocity', 'velocity_filter': 0.0},
-    'displacement': {'bristle_drive': 'displacement', 'tissue_damping': 0.0,
+    'displacement': {'bristle_drive': 'displacement', 'tissue': 'rigid',
                      'velocity_filter': 0.0, 'displacement_deadband': 0.0},
-    'suite': {'tissue_damping': 0.0},  # the suite's default drive (encoder velocity, learnt count)
-    'tissue': {'bristle_drive': 'displacement', 'tissue_stiffness': 400.0,
-               'tissue_damping': 300.0},
+    'suite': {'tissue': 'rigid'},  # the suite's default drive (encoder velocity, learnt count)
+    'tissue': {'bristle_drive': 'displacement', 'tissue': 'kelvin_voigt',
+               'tissue_stiffness': 400.0, 'tissue_damping': 300.0},
 }
 
 

@@ -120,7 +120,7 @@ def test_slow_gain_choice_prefers_the_velocity_that_drove_the_truth():
 
 TISSUE_BASE = FrictionConfig(contact_mode='tracked', entry_position=0.0, tissue_thickness=0.12,
                              velocity_source='fast', bristle_drive='displacement',
-                             tissue_stiffness=1.0, tissue_damping=1.0)
+                             tissue='kelvin_voigt', tissue_stiffness=1.0, tissue_damping=1.0)
 TISSUE_TRUE = {'sigma0': 2000.0, 'sigma1': 100.0, 'sigma2': 20.0, 'mu_s': 0.5, 'mu_c': 0.5,
                'alpha': 0.0, 'lambda': 2.0, 'tissue_stiffness': 300.0, 'tissue_damping': 60.0}
 

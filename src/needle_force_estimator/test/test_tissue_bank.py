@@ -16,7 +16,7 @@ from needle_force_estimator.core.friction_config import FrictionConfig, tissue_c
 from needle_force_estimator.core.tissue_bank import TissueBank, WrenchNoise, log_prior
 
 FLOOR = 0.05  # N
-RIGID = dataclasses.replace(FrictionConfig(), tissue_damping=0.0)
+RIGID = dataclasses.replace(FrictionConfig(), tissue='rigid')
 
 
 def series(interaction, friction, *, depth, max_depth) -> CuttingSeries:

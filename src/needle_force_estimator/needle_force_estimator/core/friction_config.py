@@ -190,7 +190,7 @@ class FrictionConfig(ParameterConfig):
                                    "tissue_thickness's and scale with the contact length (only "
                                    "the tissue along the shaft is dragged); 'whole': constant "
                                    '(also with tissue_thickness 0).', choices=TISSUE_ENGAGEMENTS)
-    tip_free_margin: float = param(0.01, 'm', 'With no tissue state known, the tissue '
+    tip_free_margin: float = param(0.01, 'm', 'With tissue: unknown, the tissue '
                                    "bank's evidence counts the tip as free (the force all "
                                    'friction) this far behind the deepest point it reached: '
                                    'the extent of the tip zone, which lets go as the needle '
@@ -211,7 +211,7 @@ class FrictionConfig(ParameterConfig):
                                        'its own error from its tip forces where the tip is free '
                                        '(a conjugate inverse-gamma prior: Student-t evidence).',
                                        low=0.0, low_open=True)
-    tissue_search: str = param('grid', '', "With no tissue state known, the tissue bank's "
+    tissue_search: str = param('grid', '', "With tissue: unknown, the tissue bank's "
                                "hypotheses beside the papers' model: 'grid' the rigid tissue "
                                'and Kelvin-Voigt tissue states (live and --causal 12: k_t 300, '
                                '3000, 30000 N/m x c_t/k_t 0.1, 1 s x either engagement; offline '
