@@ -167,6 +167,11 @@ def test_schema_is_the_one_source_of_ranges() -> None:
         for name, spec in cls.schema().items():
             assert spec.description, (cls.__name__, name)
             assert spec.check(name, spec.default) is not None
+            if cls is FrictionConfig and name == 'tissue_damping':
+                # alone, the old form of the rigid tissue: refused with the line to write
+                with pytest.raises(ConfigError, match="write 'tissue: rigid'"):
+                    cls.from_parameters({name: spec.default})
+                continue
             cls.from_parameters({name: spec.default})
 
 

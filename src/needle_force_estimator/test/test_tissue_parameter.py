@@ -99,9 +99,9 @@ OLD = [
     ({'tissue_stiffness': 0.0, 'tissue_damping': 0.0}, "write 'tissue: rigid'"),
     ({'tissue_stiffness': 300.0, 'tissue_damping': 60.0}, "tissue_stiffness=300.0, "
      "tissue_damping=60.0 without tissue: the tissue_damping -1 / 0 / > 0 convention is "
-     "replaced by the parameter tissue; for this tissue state write 'tissue: kelvin_voigt' "
-     'beside tissue_stiffness and tissue_damping'),
-    ({'tissue_stiffness': 300.0}, "write 'tissue: unknown'"),  # the old default damping, -1
+     "replaced by the parameter tissue; for a tissue state write 'tissue: kelvin_voigt' "
+     'beside tissue_stiffness and tissue_damping (> 0)'),
+    ({'tissue_stiffness': 300.0}, "write 'tissue: kelvin_voigt'"),
 ]
 
 
@@ -116,6 +116,7 @@ def test_the_old_form_is_refused_with_the_line_to_write(given: dict[str, object]
 
 def test_the_new_form_and_full_sets_pass() -> None:
     assert old_tissue_form({}) == old_tissue_form({'model': 'II'}) == ''
+    assert old_tissue_form({'tissue_stiffness': 0.0}) == ''  # the same in both forms
     assert old_tissue_form({'tissue': 'rigid', 'tissue_damping': 0.0}) == ''
     assert old_tissue_form({'tissue_damping': 'soft'}) == ''  # the schema's message instead
     for cfg in (FrictionConfig(), FrictionConfig(tissue='rigid'),

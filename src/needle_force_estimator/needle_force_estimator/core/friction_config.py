@@ -421,8 +421,9 @@ def old_tissue_form(given: Mapping[str, object]) -> str:
 
     The old files said the tissue with numbers alone: ``tissue_damping`` -1 (the old default)
     not known, 0 rigid, > 0 a Kelvin-Voigt tissue state. ``tissue`` says it now, so a mapping
-    that gives ``tissue_damping`` or ``tissue_stiffness`` without ``tissue`` is an old file's
-    (``tissue_damping: 0.0`` would otherwise turn a rigid tissue into one not known silently).
+    without ``tissue`` that gives ``tissue_damping``, or a nonzero ``tissue_stiffness``, is an
+    old file's (``tissue_damping: 0.0`` would otherwise turn a rigid tissue into one not known
+    silently; ``tissue_stiffness: 0.0`` alone means the same in both forms and passes).
 
     Args:
         given: The parameters given (a file's section, the overrides), without defaults.
@@ -431,24 +432,24 @@ def old_tissue_form(given: Mapping[str, object]) -> str:
         The refusal's message naming the ``tissue`` line to write, or '' for the new form.
 
     """
-    if 'tissue' in given or not {'tissue_damping', 'tissue_stiffness'} & set(given):
+    stiffness, damping = given.get('tissue_stiffness', 0.0), given.get('tissue_damping')
+    if 'tissue' in given or (damping is None and stiffness == 0.0):
         return ''
-    stiffness, damping = given.get('tissue_stiffness', 0.0), given.get('tissue_damping', -1.0)
     if not all(isinstance(v, (int, float)) and not isinstance(v, bool)
-               for v in (stiffness, damping)):
+               for v in (stiffness, 0.0 if damping is None else damping)):
         return ''  # not numbers: the schema's own message says so
     said = ', '.join(f'{name}={given[name]}' for name in ('tissue_stiffness', 'tissue_damping')
                      if name in given)
     head = (f'{said} without tissue: the tissue_damping -1 / 0 / > 0 convention is replaced '
             'by the parameter tissue')
-    if damping < 0.0:  # type: ignore[operator]
+    if damping is not None and damping < 0.0:  # type: ignore[operator]
         return (f"{head}; for a tissue not known write 'tissue: unknown' (the default) and "
                 'drop tissue_damping and tissue_stiffness')
-    if damping == 0.0:
+    if damping == 0.0 and stiffness == 0.0:
         return (f"{head}; for the rigid tissue write 'tissue: rigid' and drop tissue_damping "
                 'and tissue_stiffness (tissue_damping 0 alone no longer declares it)')
-    return (f"{head}; for this tissue state write 'tissue: kelvin_voigt' beside "
-            'tissue_stiffness and tissue_damping')
+    return (f"{head}; for a tissue state write 'tissue: kelvin_voigt' beside "
+            'tissue_stiffness and tissue_damping (> 0)')
 
 
 # --------------------------------------------------------------------------- runtime classes
