@@ -13,7 +13,8 @@ fresh tissue somewhere (an insertion, or a calibration stroke that goes deeper t
 is scored where the tip is behind its deepest point (``--tip-free`` forces that for every bag).
 Without a tissue state in BASE (``tissue: unknown``, the default) the suite's model fits one
 (``tissue: kelvin_voigt`` with ``tissue_stiffness``, ``tissue_damping``, its structure chosen by
-the fit: ``--tissue``; or ``tissue: rigid``), so FITTED runs the suite's estimator everywhere. FITTED is BASE plus the fitted values under the nodes' own keys (see
+the fit: ``--tissue``; or ``tissue: rigid``), so FITTED runs the suite's estimator everywhere.
+FITTED is BASE plus the fitted values under the nodes' own keys (see
 :mod:`needle_force_estimator.identify.report`); it loads unchanged into
 ``friction_estimator``, ``needle_pipeline`` and ``process_bag``. The report directory gets
 ``report.md`` (002 Tables 2-5, or Table 6 with ``--predict``) and PNG plots.
