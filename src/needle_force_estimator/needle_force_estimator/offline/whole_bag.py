@@ -410,7 +410,7 @@ def search_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
     papers_score = scorer.papers_score
     if progress is not None:
         progress(3, rounds)
-    if chosen.tissue_stiffness > 0.0:  # a tissue state: refined between the grid points
+    if chosen.has_tissue_state:  # a tissue state: refined between the grid points
         refined = refine_state(scorer, chosen, prior[verified[best] + 1], SEARCH_STRIDE)
         if refined is not None and refined[0] > score:
             score, chosen, bank = refined
