@@ -353,12 +353,10 @@ def _kernel(
 
 
 # --------------------------------------------------------------------------- displacement drive
-# Beyond the papers: the bristle state follows the measured (encoder) displacement,
-# which has no lag; only g(v), sigma1 dz/dt and sigma2 v take a velocity. Optionally the tissue is
-# a massless Kelvin-Voigt body (stiffness k_t, damping c_t) dragged by the friction, so the
-# relative motion is the needle's minus the tissue's.
+# Beyond the papers: the bristle state follows the encoder displacement (no lag); optionally the
+# tissue is a massless Kelvin-Voigt body (k_t, c_t) dragged by the friction.
 
-#: Newton iterations of the tissue-velocity solve (converges in 2-4 on the reference bags).
+#: Newton iterations of the tissue-velocity solve at most.
 TISSUE_ITERATIONS = 30
 #: Tissue-velocity tolerance [m/s] of the solve.
 TISSUE_TOLERANCE = 1e-12
@@ -369,11 +367,9 @@ def _displacement_force(
     sigma0: float, sigma1: float, sigma2: float, mu_s: float, mu_c: float, alpha: float,
     zt: float, ds: float, vt: float,
 ) -> tuple[float, float, float, float]:
-    # Bristle state over a relative displacement dr (math.md, displacement form): the velocity
-    # update with v dt = dr, g held; F = F_n (sigma0 z + sigma1 dz/dt + sigma2 v), dz/dt the
-    # state's own step (rate_by_step, dt > 0) or from vr at the new state. Spinning: the vector
-    # step over (dr, ds) with g(|(vr, vt)|) (ds = vt = zt = 0: exactly 1-D).
-    # Returns (z, force, zt, tangential force).
+    # The bristle over a relative displacement dr (math.md, displacement form), g held; dz/dt
+    # the state's own step (rate_by_step, dt > 0) or from vr; spinning: the vector step over
+    # (dr, ds) (ds = vt = zt = 0: exactly 1-D). Returns (z, force, zt, tangential force).
     z_max = mu_s / sigma0
     if ds == 0.0 and vt == 0.0 and zt == 0.0:
         g = stribeck(vr, mu_s, mu_c, alpha)
@@ -404,10 +400,8 @@ def _tissue_residual(
     k_t: float, c_t: float, beta: float, load: float, sigma0: float, sigma1: float,
     sigma2: float, mu_s: float, mu_c: float, alpha: float, zt: float, ds: float, vt: float,
 ) -> tuple[float, float, float, float, float]:
-    # Massless Kelvin-Voigt tissue moving at u over the step: k_t (x_t + u dt) + c_t u = F_f,
-    # F_f the axial friction of the relative displacement dx - u dt and velocity v - u (the
-    # tissue moves along the needle axis only: the tangential slip is the needle's).
-    # Returns (residual [N], z, force, zt, tangential force).
+    # Massless Kelvin-Voigt tissue moving at u (axially) over the step: k_t (x_t + u dt) + c_t u
+    # = F_f of the relative motion dx - u dt, v - u. Returns (residual [N], z, F, zt, F_t).
     z_new, force, zt_new, force_t = _displacement_force(
         z, dx - u * dt, v - u, dt, rate_by_step, beta, load, sigma0, sigma1, sigma2, mu_s,
         mu_c, alpha, zt, ds, vt)
@@ -464,26 +458,20 @@ def _sample_displacement(
         return status, 0.0, 0.0, 0.0, x_t, 0.0, y, w, 0.0, 0.0, last_rotation, wt
     loaded = length
     if c_t > 0.0 and engaged_length > 0.0 and length < engaged_length:
-        # the tip inside the tissue: its surface moved with the tissue (x_t), so the shaft in
-        # contact is the geometric length less x_t (through a slab both faces move: no change)
-        loaded = length - x_t
-        if loaded > engaged_length:
-            loaded = engaged_length
-        if loaded <= MIN_CONTACT_LENGTH:
-            loaded = MIN_CONTACT_LENGTH
-    beta, load = _distribution(model, loaded, lam, ramp_width, intensity)
-    if c_t > 0.0 and engaged_length > 0.0 and length < engaged_length:
-        # only the tissue along the shaft is dragged: its stiffness and damping scale with the
-        # contact length (k_t, c_t are those of the whole thickness engaged_length)
+        # the tip inside: the surface moved with the tissue (x_t), so the shaft in contact is
+        # the geometric length less x_t (through a slab both faces move: no change); only the
+        # tissue along the shaft is dragged (k_t, c_t are those of engaged_length)
+        loaded = min(max(length - x_t, MIN_CONTACT_LENGTH), engaged_length)
         k_t = k_t * length / engaged_length
         c_t = c_t * length / engaged_length
+    beta, load = _distribution(model, loaded, lam, ramp_width, intensity)
     if c_t <= 0.0:  # rigid tissue: the relative motion is the needle's
         z_new, force, zt_new, force_t = _displacement_force(
             z, dx, v, dt, rate_by_step, beta, load, sigma0, sigma1, sigma2, mu_s, mu_c, alpha,
             zt, ds, vt)
         return status, z_new, force, load, 0.0, 0.0, y, w, zt_new, force_t, last_rotation, wt
-    # Newton (secant derivative) on the tissue velocity from the previous one; the residual
-    # grows with u (the friction falls as the tissue follows the needle), its slope >= c_t.
+    # Newton (difference-quotient slope) on the tissue velocity from the previous one; the
+    # residual grows with u, its slope taken >= c_t: steps that stay near the previous motion.
     r, z_new, force, zt_new, force_t = _tissue_residual(
         u, z, dx, v, dt, rate_by_step, x_t, k_t, c_t, beta, load, sigma0, sigma1, sigma2, mu_s,
         mu_c, alpha, zt, ds, vt)
@@ -511,12 +499,10 @@ def _kernel_displacement(
     rotations: FloatArray, state: FloatArray, params: FloatArray, out: FloatArray,
     flags: npt.NDArray[np.int8],
 ) -> None:
-    # Batch loop over _sample_displacement. rotations: the rotation joint [rad] (NaN: none);
-    # state = [z, last_stamp, initialized, last_position, x_t, u, w, zt, last_rotation, wt] (in
-    # place); params = [model, sigma0, sigma1, sigma2, mu_s, mu_c, alpha, lambda, ramp width,
-    # f, C, B, k_t, c_t, deadband, rate_by_step, engaged_length, velocity_tau, radius];
-    # out = (n, 6) force, bristle_state, normal_load, relative velocity (the velocity used - u),
-    # tangential force, tangential slip velocity.
+    # Batch loop over _sample_displacement. state = [z, last_stamp, initialized, last_position,
+    # x_t, u, w, zt, last_rotation, wt] (in place); params = [model, sigma0, sigma1, sigma2,
+    # mu_s, mu_c, alpha, lambda, w, f, C, B, k_t, c_t, deadband, rate_by_step, engaged_length,
+    # velocity_tau, radius]; out (n, 6): force, z, load, velocity used - u, F_t, slip rate.
     z, last_stamp, initialized = state[0], state[1], state[2] != 0.0
     last_position, x_t, u, w = state[3], state[4], state[5], state[6]
     zt, last_rotation, wt = state[7], state[8], state[9]
