@@ -103,8 +103,13 @@ def _joint(stamp_ns, positions, names=JOINTS, frame='', little_endian=True):
     return serialize(msg, 'sensor_msgs/msg/JointState', little_endian=little_endian)
 
 
-def test_column_decoders_equal_the_per_message_parsers(tmp_path):
-    """Regular runs, other frames, other names, a missing joint, big endian: same values."""
+@pytest.mark.parametrize('other', ['needle_rotation', 'no_such_joint'])
+def test_column_decoders_equal_the_per_message_parsers(tmp_path, other):
+    """Regular runs, other frames, other names, a missing joint, big endian: same values.
+
+    The second joint (``other``: the rotation joint, or one no message has) of the kept
+    messages too: the per-message parser's value, NaN where the message lacks it.
+    """
     rng = np.random.default_rng(5)
     datas, wrenches = [], []
     for i in range(600):
@@ -116,6 +121,8 @@ def test_column_decoders_equal_the_per_message_parsers(tmp_path):
             datas.append(_joint(i * 1000, q[:3], names=JOINTS[1:4]))
         elif kind == 5 and i % 2:
             datas.append(_joint(i * 1000, q[:2], names=['a', 'b']))
+        elif kind == 5:  # the insertion joint without the rotation joint
+            datas.append(_joint(i * 1000, q[:3], names=JOINTS[:3]))
         elif kind == 6:
             datas.append(_joint(i * 1000, q, little_endian=False))
         else:
@@ -134,22 +141,30 @@ def test_column_decoders_equal_the_per_message_parsers(tmp_path):
         for i, (j, w) in enumerate(zip(datas, wrenches, strict=True)):
             bag.write(js, i, j)
             bag.write(wr, i, w)
-    joints, forces = JointColumns('needle_insertion'), WrenchColumns()
-    got_j, got_w = [], []
+    joints, forces = JointColumns('needle_insertion', other=other), WrenchColumns()
+    got_j, got_other, got_w = [], [], []
     with McapChunks(path / 'mixed_0.mcap') as chunks:
         ids = {c.topic: cid for cid, c in chunks.channels.items()}
         assert len(chunks.chunk_indexes) > 5
         for chunk in chunks.chunks():
             raw = chunk.records()
             records = np.frombuffer(raw, dtype=np.uint8)
-            kept, stamps, values = joints.decode(raw, records,
-                                                 locate(records, chunk.entries[ids['/j']]))
-            got_j += list(zip(stamps.tolist(), values.tolist(), strict=True))
+            got = joints.decode(raw, records, locate(records, chunk.entries[ids['/j']]))
+            got_j += list(zip(got.stamps.tolist(), got.positions.tolist(), strict=True))
+            got_other += got.other.tolist()
             stamps, fz = forces.decode(raw, records, locate(records, chunk.entries[ids['/w']]))
             got_w += list(zip(stamps.tolist(), fz.tolist(), strict=True))
     expected_j = [r for r in (parse_joint_state(d, 'needle_insertion') for d in datas)
                   if r is not None]
     assert got_j == expected_j and len(expected_j) < len(datas)
+    expected_other = [np.nan if r is None else r[1]
+                      for d in datas if parse_joint_state(d, 'needle_insertion') is not None
+                      for r in [parse_joint_state(d, other)]]
+    assert np.array_equal(got_other, expected_other, equal_nan=True)
+    if other == 'needle_rotation':  # values in most, NaN in the messages without it
+        assert 0 < np.isnan(got_other).sum() < len(got_other) / 4
+    else:
+        assert np.isnan(got_other).all()
     assert got_w == [(s, six[2]) for s, six in map(parse_wrench, wrenches)]
 
 

@@ -4,8 +4,8 @@ Compared: :class:`ZeroLagStream` against :func:`observer.zero_lag`, and the stre
 estimator against :func:`offline.whole_bag.estimate` in every estimate field -- zero-lag, and the
 'detected' contact mode (whose whole-recording path is the per-sample pipeline) with either
 velocity -- on reference bags and on a synthetic run with reversals, stops, jittered stamps,
-rejected samples, gaps (observer resets) and a segment too short to filter. The figures are
-printed (``-s``).
+rejected samples, gaps (observer resets) and a segment too short to filter; a spinning needle's
+friction with the rotation joint carried through the pieces. The figures are printed (``-s``).
 """
 
 from __future__ import annotations
@@ -93,11 +93,13 @@ def test_margin_is_where_the_transient_has_died_out():
     assert settle(1.0, 1e-3) > 10_000  # a low cutoff rings longer: a wider margin
 
 
-def _stream_estimates(configs, t_j, q, t_w, fz, piece, zero_lag=True, kind=StreamingEstimator):
+def _stream_estimates(configs, t_j, q, t_w, fz, piece, zero_lag=True, kind=StreamingEstimator,
+                      rotation=None):
     stream = kind(configs) if kind is ChoosingStream else kind(configs, zero_lag=zero_lag)
     joints, cuts, done = [], [], 0
     for k in range(0, t_j.size, piece):
-        joints.append(stream.add_joints(t_j[k:k + piece], q[k:k + piece]))
+        joints.append(stream.add_joints(t_j[k:k + piece], q[k:k + piece],
+                                        None if rotation is None else rotation[k:k + piece]))
         hi = min(t_w.size, (k + piece) // 5)
         stream.add_wrenches(t_w[done:hi], fz[done:hi])
         done = max(done, hi)
@@ -321,3 +323,58 @@ def test_puncture_placed_entry_streams_as_the_whole_recording(piece):
     worst = _worst_difference(whole, joints, cuts)
     print(f'velocity_modulated piece {piece}: max |stream - whole| {worst:.3g}')
     assert worst <= TOLERANCE
+
+
+SPIN_BAG = BAGS / 'insert_porcine_spin'
+#: The 18 G needle's radius [m] (as test_process_bag_spin).
+SPIN_RADIUS = 0.635e-3
+
+
+def _spin_inputs(tmp_path):
+    """insert_porcine_spin's joints with the rotation joint of the same messages, wrench;
+    the physical values with the needle's radius (no tissue state: the tissue bank)."""
+    t_j, q, t_w, fz = _bag(SPIN_BAG)
+    with BagReader(SPIN_BAG) as reader:
+        t_r, rotation = read_joint_states(reader, '/needle/joint_states', 'needle_rotation')
+    assert np.array_equal(t_r, t_j)  # every joint state carries both joints
+    radius = tmp_path / 'radius.yaml'
+    radius.write_text('/**/friction_estimator:\n  ros__parameters:\n'
+                      f'    needle_radius: {SPIN_RADIUS!r}\n')
+    configs = offline.load_configs([BAGS / 'physical_porcine_tissue.yaml', radius])
+    assert configs.friction.needle_radius == SPIN_RADIUS and configs.friction.chooses_tissue
+    return configs, t_j, q, t_w, fz, rotation
+
+
+@pytest.mark.parametrize(('zero_lag', 'piece'), [(True, 1000), (True, 37), (False, 4096)])
+def test_a_spinning_needle_streams_as_the_whole_recording(tmp_path, zero_lag, piece):
+    """The rotation joint carried through the pieces (and the pieces held for a puncture) to
+    the friction: the estimates equal the whole recording's with the rotation, and differ from
+    the spin-blind ones.
+
+    Zero-lag: the tissue bank's search over the whole recording (with the rotation), then the
+    model it chose streamed; causal: the bank piece by piece (:class:`ChoosingStream`).
+    """
+    configs, t_j, q, t_w, fz, rotation = _spin_inputs(tmp_path)
+    whole = offline.estimate(configs, t_j, q, t_w, fz, zero_lag=zero_lag, rotation=rotation)
+    if zero_lag:
+        chosen, line, _ = offline.search_tissue(configs, t_j, q, t_w, fz, keep=False,
+                                                rotation=rotation)
+        assert line == whole.tissue_choice
+        joints, cuts, _ = _stream_estimates(chosen, t_j, q, t_w, fz, piece, rotation=rotation)
+    else:
+        joints, cuts, _ = _stream_estimates(configs, t_j, q, t_w, fz, piece, False,
+                                            kind=ChoosingStream, rotation=rotation)
+    worst = _worst_difference(whole, joints, cuts,
+                              skip=() if zero_lag else ('friction.reset',))
+    spin = np.concatenate([j.friction.spin_velocity for j in joints])
+    torque = np.concatenate([j.friction.friction_torque for j in joints])
+    blind = offline.estimate(configs, t_j, q, t_w, fz, zero_lag=zero_lag)
+    changed = float(np.nanmax(np.abs(whole.cutting.friction_force
+                                     - blind.cutting.friction_force)))
+    print(f'spin, zero_lag={zero_lag}, piece {piece}: max |stream - whole| {worst:.3g}; '
+          f'the spin changes the friction by up to {changed:.3g} N')
+    assert worst <= TOLERANCE
+    # the rotation reached the friction: omega r of the 2 rev/s spin, a torque, another force
+    assert np.nanmax(spin) == pytest.approx(4.0 * np.pi * SPIN_RADIUS, rel=0.05)
+    assert np.nanmax(torque) > 0.0
+    assert changed > 0.01

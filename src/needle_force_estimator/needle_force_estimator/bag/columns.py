@@ -104,23 +104,36 @@ def _joint_layout(data: bytes, target: bytes) -> tuple[int, int] | None:
     return layout.positions_at + 8, layout.value_at
 
 
+class JointSamples(NamedTuple):
+    """One chunk's joint states decoded (:meth:`JointColumns.decode`)."""
+
+    kept: np.ndarray  # bool per message: the joint has a position there
+    stamps: np.ndarray  # int64 header stamps [ns] of the kept
+    positions: np.ndarray  # float64 the joint's positions in the kept
+    other: np.ndarray  # float64 the other joint's positions in the kept (NaN: absent)
+
+
 class JointColumns:
     """Decode one joint's (stamp, position) from JointState messages, chunk after chunk.
 
     Args:
-        joint: Joint name.
+        joint: Joint name (the messages without it are not kept).
+        other: A second joint read from the same messages (the spinning needle's rotation
+            joint), NaN where a kept message lacks it; None: none (NaN throughout).
 
     """
 
-    def __init__(self, joint: str) -> None:
+    def __init__(self, joint: str, *, other: str | None = None) -> None:
         self._target = joint.encode() + b'\0'
         self._parse: Callable[[bytes], tuple[int, float] | None] = \
             joint_state_parser(joint)
-        self._layout: tuple[bytes, int, int] | None = None  # template, layout end, value at
+        self._other = None if other is None else (other.encode() + b'\0',
+                                                  joint_state_parser(other))
+        # template, layout end, value at, the other joint's value at (-1: absent)
+        self._layout: tuple[bytes, int, int, int] | None = None
 
-    def decode(self, raw: bytes, records: np.ndarray, where: Messages
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Return (kept mask, stamps [ns] of the kept, positions of the kept).
+    def decode(self, raw: bytes, records: np.ndarray, where: Messages) -> JointSamples:
+        """The kept mask, and the stamps, positions and other joint's positions of the kept.
 
         Raises:
             BagError: A message neither parser reads.
@@ -130,14 +143,16 @@ class JointColumns:
         kept = np.zeros(n, dtype=bool)
         stamps = np.zeros(n, dtype=np.int64)
         values = np.zeros(n, dtype=np.float64)
+        others = np.full(n, np.nan)
         done = np.zeros(n, dtype=bool)
         if n and self._layout is None:
             first = raw[int(where.starts[0]):int(where.starts[0] + where.sizes[0])]
             found = _joint_layout(first, self._target)
             if found is not None:
-                self._layout = (first, *found)
+                self._layout = (first, *found, -1 if self._other is None
+                                else _other_at(first, self._other[0]))
         if self._layout is not None:
-            template, end, value_at = self._layout
+            template, end, value_at, other_at = self._layout
             group = np.flatnonzero(where.sizes == len(template))
             if group.size:
                 words = _words(records)
@@ -147,14 +162,29 @@ class JointColumns:
                 stamps[group] = _field(words, starts, 4, '<i4').astype(np.int64) \
                     * 1_000_000_000 + _field(words, starts, 8, '<u4').astype(np.int64)
                 values[group] = _field(words, starts, value_at, '<f8')
+                if other_at >= 0:  # the same names: the other joint at the same offset
+                    others[group] = _field(words, starts, other_at, '<f8')
                 kept[group] = done[group] = True
         for i in np.flatnonzero(~done).tolist():
             start = int(where.starts[i])
-            result = self._parse(raw[start:start + int(where.sizes[i])])
+            data = raw[start:start + int(where.sizes[i])]
+            result = self._parse(data)
             if result is not None:
                 kept[i] = True
                 stamps[i], values[i] = result
-        return kept, stamps[kept], values[kept]
+                if self._other is not None:
+                    other = self._other[1](data)
+                    others[i] = np.nan if other is None else other[1]
+        return JointSamples(kept, stamps[kept], values[kept], others[kept])
+
+
+def _other_at(template: bytes, target: bytes) -> int:
+    """Offset of a second joint's position in a layout the first joint's template has (-1)."""
+    try:
+        layout = joint_layout(template, target)
+    except (LayoutError, struct.error):
+        return -1
+    return layout.value_at if 0 <= layout.index < layout.npos else -1
 
 
 class WrenchColumns:

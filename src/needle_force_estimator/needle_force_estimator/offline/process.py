@@ -2,14 +2,17 @@
 
 Each input chunk is copied to the output as it is stored (no decompression or recompression
 of the topics that pass through); the chunks that hold joint states or wrenches are also
-decompressed and their columns decoded with numpy (`bag.columns`), fed to the streaming
+decompressed and their columns decoded with numpy (`bag.columns`: the insertion joint, with a
+spinning needle's friction, ``needle_radius`` > 0, the rotation joint of the same messages too),
+fed to the streaming
 estimator (`.stream`), and the estimates written as chunks of their own (fixed-layout
 CDR rows, `..codec.estimate_cdr`) next to the input chunks of the same time. Memory holds one chunk
 and the estimator's window, whatever the recording's length.
 
 Where the input does not allow it (several files, no chunk index, chunks out of time order, a
 topic on several channels, an input topic the run replaces, stamps that go back, any message
-the fast parsers refuse), `.stream.NotStreamableError` (the streamed path's one error) is
+the fast parsers refuse, the torque channel as evidence: ``torque_memory`` > 0),
+`.stream.NotStreamableError` (the streamed path's one error) is
 raised before anything is left behind and process_bag takes its whole-recording path
 (`.whole_process`, as for ``--csv``), whose values these equal.
 """
@@ -41,6 +44,7 @@ from ..bag import (
 from ..bag.columns import JointColumns, WrenchColumns, frame_id, locate
 from ..bag.mcap_chunks import ChunkError, McapChunks, McapWriter
 from ..codec.estimate_cdr import encode_array
+from ..core.friction_config import ROTATION_JOINT
 from .stream import NotStreamableError, StreamingEstimator
 from .tissue_stream import ChoosingStream, RecordingGather
 from .whole_bag import (
@@ -160,6 +164,9 @@ def process(source: Path, output: Path, configs: Configs, *, joint_topic: str,
 
     """
     custom_data = {} if custom_data is None else custom_data  # the choice is recorded in it
+    if configs.friction.uses_torque:
+        # (its scale fit, offline.torque_evidence, runs over the whole recording's friction)
+        raise NotStreamableError('the torque channel (torque_memory > 0) takes the whole path')
     searching = configs.friction.chooses_tissue and zero_lag
     try:
         estimator: StreamingEstimator | ChoosingStream | RecordingGather = (
@@ -179,8 +186,9 @@ def process(source: Path, output: Path, configs: Configs, *, joint_topic: str,
                 first = _run(chunks, estimator, partial, output, configs, joint_topic,
                              wrench_topic, namespace, progress, custom_data, dry=True)
                 begun = time.monotonic()
-                chosen, line, _ = search_tissue(configs, *estimator.arrays(), keep=False,
-                                                progress=search_progress)
+                *inputs, rotation = estimator.arrays()
+                chosen, line, _ = search_tissue(configs, *inputs, keep=False,
+                                                progress=search_progress, rotation=rotation)
                 first.seconds['estimate'] += time.monotonic() - begun
                 custom_data[TISSUE_CHOICE_KEY] = line
                 totals = _run(chunks, StreamingEstimator(chosen, zero_lag=True), partial,
@@ -263,7 +271,10 @@ def _run(chunks: McapChunks, estimator: StreamingEstimator | ChoosingStream | Re
         next_channel += 1
     try:
         state = _State(estimator, configs, writer, new_ids, outputs, totals)
-        joints, wrenches = JointColumns(configs.observer.joint), WrenchColumns()
+        # the rotation joint only where the friction takes it (a spinning needle)
+        joints = JointColumns(configs.observer.joint, other=ROTATION_JOINT
+                              if configs.friction.needle_radius > 0.0 else None)
+        wrenches = WrenchColumns()
         jid, wid = by_topic[joint_topic], by_topic[wrench_topic]
         total = len(chunks.chunk_indexes)
         clock.lap('read')
@@ -275,13 +286,14 @@ def _run(chunks: McapChunks, estimator: StreamingEstimator | ChoosingStream | Re
                 records = np.frombuffer(raw, dtype=np.uint8)
                 if jid in chunk.entries:
                     where = locate(records, chunk.entries[jid])
-                    kept, stamps, positions = joints.decode(raw, records, where)
-                    if state.frames[0] is None and kept.any():
-                        i = int(np.argmax(kept))
+                    got = joints.decode(raw, records, where)
+                    if state.frames[0] is None and got.kept.any():
+                        i = int(np.argmax(got.kept))
                         start = int(where.starts[i])
                         state.frames[0] = frame_id(raw[start:start + int(where.sizes[i])])
                     clock.lap('read')
-                    state.joints(stamps, positions, where.log_ns[kept], clock)
+                    state.joints(got.stamps, got.positions, where.log_ns[got.kept], clock,
+                                 rotations=got.other)
                 if wid in chunk.entries:
                     where = locate(records, chunk.entries[wid])
                     stamps, force = wrenches.decode(raw, records, where)
@@ -353,7 +365,8 @@ class _State:
         self.totals.counts[topic] = self.totals.counts.get(topic, 0) + rows.shape[0]
 
     def joints(self, stamps_ns: np.ndarray, positions: np.ndarray, log_ns: np.ndarray,
-               clock: _Clock, *, final: bool = False) -> None:
+               clock: _Clock, *, final: bool = False, rotations: np.ndarray | None = None
+               ) -> None:
         totals = self.totals
         if stamps_ns.size:
             totals.joint_samples += stamps_ns.size
@@ -361,7 +374,7 @@ class _State:
                 totals.first_stamp = int(stamps_ns[0])
             totals.last_stamp = int(stamps_ns[-1])
         piece = (self.estimator.finish_joints() if final
-                 else self.estimator.add_joints(stamps_ns * 1e-9, positions))
+                 else self.estimator.add_joints(stamps_ns * 1e-9, positions, rotations))
         clock.lap('estimate')
         if piece is None:
             return
@@ -485,8 +498,8 @@ def read_only(source: Path, *, joint_topic: str, wrench_topic: str, joint: str
                 raw = chunk.records()
                 records = np.frombuffer(raw, dtype=np.uint8)
                 if jid in chunk.entries:
-                    _, stamps, _ = joints.decode(raw, records,
-                                                 locate(records, chunk.entries[jid]))
+                    stamps = joints.decode(raw, records,
+                                           locate(records, chunk.entries[jid])).stamps
                     if stamps.size:
                         first = int(stamps[0]) if first is None else first
                         last = int(stamps[-1])

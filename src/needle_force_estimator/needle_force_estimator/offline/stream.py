@@ -52,6 +52,8 @@ class JointPiece(NamedTuple):
         friction_valid: Per accepted sample: True where friction was produced.
         friction: Friction outputs over the accepted samples.
         count: Joint samples this piece covers.
+        rotation: Per accepted sample: the rotation joint's position [rad] the friction took
+            (NaN: none; a held piece's friction is run again from it).
 
     """
 
@@ -60,6 +62,7 @@ class JointPiece(NamedTuple):
     friction_valid: npt.NDArray[np.bool_]
     friction: FrictionRun
     count: int
+    rotation: npt.NDArray[np.float64]
 
 
 class WrenchPiece(NamedTuple):
@@ -95,7 +98,7 @@ def empty_piece() -> JointPiece:
     nothing, no = np.empty(0), np.empty(0, dtype=bool)
     return JointPiece(no, ObserverRun(nothing, nothing, nothing, nothing, no, no), no,
                       FrictionRun(nothing, nothing, nothing, nothing, nothing, no, no, nothing,
-                                  nothing, nothing), 0)
+                                  nothing, nothing), 0, nothing)
 
 
 def cat_pieces(pieces: list[JointPiece]) -> JointPiece:
@@ -109,7 +112,8 @@ def cat_pieces(pieces: list[JointPiece]) -> JointPiece:
                       np.concatenate([p.friction_valid for p in pieces]),
                       FrictionRun(*(np.concatenate(c) for c in zip(
                           *(p.friction for p in pieces), strict=True))),
-                      sum(p.count for p in pieces))
+                      sum(p.count for p in pieces),
+                      np.concatenate([p.rotation for p in pieces]))
 
 
 def split_piece(piece: JointPiece, count: int) -> tuple[JointPiece, JointPiece]:
@@ -120,7 +124,8 @@ def split_piece(piece: JointPiece, count: int) -> tuple[JointPiece, JointPiece]:
         return JointPiece(piece.joint_valid[rows],
                           ObserverRun(*(c[valid] for c in piece.velocity)),
                           piece.friction_valid[valid],
-                          FrictionRun(*(c[valid] for c in piece.friction)), n)
+                          FrictionRun(*(c[valid] for c in piece.friction)), n,
+                          piece.rotation[valid])
 
     return (part(slice(0, count), slice(0, m), count),
             part(slice(count, None), slice(m, None), piece.count - count))
@@ -158,6 +163,7 @@ class StreamingEstimator:
         self._observer: VelocityObserver | ZeroLagStream = (
             ZeroLagStream(configs.observer) if zero_lag else VelocityObserver(configs.observer))
         self._joint_t = np.empty(0)  # stamps of the joint samples not yet covered
+        self._joint_r = np.empty(0)  # and their rotation joint's positions (NaN: none)
         if zero_lag:
             configs = configs._replace(friction=configs.friction.for_zero_lag())
             self.configs = configs
@@ -193,8 +199,12 @@ class StreamingEstimator:
         """Wrench samples added but not yet estimated."""
         return int(self._wrench_t.shape[0])
 
-    def add_joints(self, stamps: npt.ArrayLike, positions: npt.ArrayLike) -> JointPiece:
+    def add_joints(self, stamps: npt.ArrayLike, positions: npt.ArrayLike,
+                   rotations: npt.ArrayLike | None = None) -> JointPiece:
         """Run the observer and friction over the next joint samples (stamps [s]).
+
+        ``rotations``: the rotation joint's positions [rad] of the same samples (a spinning
+        needle's friction takes them; NaN where absent, None: none).
 
         Returns:
             The estimates of the joint samples now final: these ones (causal velocity, contact
@@ -207,9 +217,12 @@ class StreamingEstimator:
         """
         t = np.asarray(stamps, dtype=np.float64)
         q = np.asarray(positions, dtype=np.float64)
+        r = (np.full(t.shape, np.nan) if rotations is None
+             else np.asarray(rotations, dtype=np.float64))
         if isinstance(self._observer, VelocityObserver):
-            return self._final(t, self._joints(t, self._observer.process(t, q)))
+            return self._final(t, self._joints(t, r, self._observer.process(t, q)))
         self._joint_t = np.concatenate([self._joint_t, t])
+        self._joint_r = np.concatenate([self._joint_r, r])
         return self._given(self._observer.process(t, q))
 
     def finish_joints(self) -> JointPiece | None:
@@ -226,19 +239,21 @@ class StreamingEstimator:
     def _given(self, vel: ObserverRun) -> JointPiece:
         count = vel.valid.shape[0]
         t, self._joint_t = self._joint_t[:count], self._joint_t[count:]
-        return self._final(t, self._joints(t, vel))
+        r, self._joint_r = self._joint_r[:count], self._joint_r[count:]
+        return self._final(t, self._joints(t, r, vel))
 
     def _v_rel(self, vel: ObserverRun) -> npt.NDArray[np.float64]:
         return vel.velocity_slow if self._use_slow else vel.velocity_fast
 
-    def _joints(self, t: npt.NDArray[np.float64], vel: ObserverRun) -> JointPiece:
+    def _joints(self, t: npt.NDArray[np.float64], r: npt.NDArray[np.float64],
+                vel: ObserverRun) -> JointPiece:
         ok = vel.valid
         vel_ok = ObserverRun(*(column[ok] for column in vel))  # type: ignore[arg-type]
-        est_t = t[ok]
+        est_t, rotation = t[ok], r[ok]
         fr = self._friction.process(est_t, self._v_rel(vel_ok),
                                     self._tracker.contact_lengths(vel_ok.position),
-                                    vel_ok.position)
-        piece = JointPiece(ok, vel_ok, fr.valid, fr, t.shape[0])
+                                    vel_ok.position, rotation)
+        piece = JointPiece(ok, vel_ok, fr.valid, fr, t.shape[0], rotation)
         self._push(est_t, piece)
         return piece
 
@@ -283,7 +298,8 @@ class StreamingEstimator:
         if count and self._before is not None and self._tracker.entry_position is None:
             vel = out.velocity  # the friction model as it is after the released samples
             self._before.process(stamps[:count][out.joint_valid], self._v_rel(vel),
-                                 self._tracker.contact_lengths(vel.position), vel.position)
+                                 self._tracker.contact_lengths(vel.position), vel.position,
+                                 out.rotation)
             valid = np.flatnonzero(out.joint_valid)
             if valid.size:
                 self._released = (float(stamps[valid[-1]]), bool(out.friction_valid[-1]))
@@ -340,7 +356,7 @@ class StreamingEstimator:
         self._friction = self._before
         self._before = None
         fr = self._friction.process(stamps[held.joint_valid], self._v_rel(vel), contact,
-                                    vel.position)
+                                    vel.position, held.rotation)
         dropped = int(held.friction_valid.sum())
         if dropped:
             self._est_t, self._est_v = self._est_t[:-dropped], self._est_v[:-dropped]

@@ -19,6 +19,8 @@ candidate's whole-recording estimates at a time in memory (1.27 GB for an hour a
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import numpy.typing as npt
 
@@ -72,10 +74,11 @@ class ChoosingStream:
         """Wrench samples added but not yet estimated."""
         return self._papers.pending
 
-    def add_joints(self, stamps: npt.ArrayLike, positions: npt.ArrayLike) -> JointPiece:
+    def add_joints(self, stamps: npt.ArrayLike, positions: npt.ArrayLike,
+                   rotations: npt.ArrayLike | None = None) -> JointPiece:
         """Run every estimator over the next joint samples; the weighed ones come out."""
         self._joint_t = np.concatenate([self._joint_t, np.asarray(stamps, dtype=np.float64)])
-        self._hold([e.add_joints(stamps, positions) for e in self._all])
+        self._hold([e.add_joints(stamps, positions, rotations) for e in self._all])
         return self._release()
 
     def finish_joints(self) -> JointPiece | None:
@@ -160,20 +163,24 @@ class ChoosingStream:
 class RecordingGather:
     """The first pass of the zero-lag tissue choice: keeps the inputs, estimates nothing.
 
-    It takes what a :class:`.stream.StreamingEstimator` is given (the needle joint's samples,
-    the wrench's ``force.z``) and gives out no estimates; :meth:`arrays` returns them whole.
+    It takes what a :class:`.stream.StreamingEstimator` is given (the needle joint's samples
+    with the rotation joint's, the wrench's ``force.z``) and gives out no estimates;
+    :meth:`arrays` returns them whole.
     """
 
     def __init__(self) -> None:
         """No samples yet."""
-        self._joints: list[tuple[np.ndarray, np.ndarray]] = []
+        self._joints: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         self._wrenches: list[tuple[np.ndarray, np.ndarray]] = []
         self._last_wrench = -np.inf
 
-    def add_joints(self, stamps: npt.ArrayLike, positions: npt.ArrayLike) -> None:
-        """Keep joint samples (stamps [s], positions)."""
-        self._joints.append((np.array(stamps, dtype=np.float64),
-                             np.array(positions, dtype=np.float64)))
+    def add_joints(self, stamps: npt.ArrayLike, positions: npt.ArrayLike,
+                   rotations: npt.ArrayLike | None = None) -> None:
+        """Keep joint samples (stamps [s], positions, rotation joint [rad]: NaN, None: none)."""
+        t = np.array(stamps, dtype=np.float64)
+        self._joints.append((t, np.array(positions, dtype=np.float64),
+                             np.full(t.shape, np.nan) if rotations is None
+                             else np.array(rotations, dtype=np.float64)))
 
     def finish_joints(self) -> None:
         """Nothing held back."""
@@ -193,9 +200,9 @@ class RecordingGather:
     def cutting_ready(self, *, final: bool = False) -> None:
         """No estimates."""
 
-    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Joint stamps, joint positions, wrench stamps, ``force.z``: all given, in order."""
-        def join(parts: list[tuple[np.ndarray, np.ndarray]], k: int) -> np.ndarray:
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Joint stamps, positions, wrench stamps, ``force.z``, rotations: all in order."""
+        def join(parts: Sequence[tuple[np.ndarray, ...]], k: int) -> np.ndarray:
             return np.concatenate([part[k] for part in parts]) if parts else np.empty(0)
         return (join(self._joints, 0), join(self._joints, 1), join(self._wrenches, 0),
-                join(self._wrenches, 1))
+                join(self._wrenches, 1), join(self._joints, 2))

@@ -3,8 +3,9 @@
 :func:`run` processes one bag: it reads the parameters, checks the inputs before anything is
 written, and decides once which velocity (:class:`Velocity`) and which path
 (:class:`ProcessPath`) the run takes: the chunk-streamed path (:mod:`.process`) unless the CSV
-is wanted or the ``detected`` contact mode runs on the causal velocity, in which cases, and when
-the streamed path refuses the bag, the whole-recording path (:mod:`.whole_process`).
+is wanted, the ``detected`` contact mode runs on the causal velocity or the torque channel is
+evidence (``torque_memory`` > 0), in which cases, and when the streamed path refuses the bag, the
+whole-recording path (:mod:`.whole_process`).
 :func:`run_batch` processes many bags in parallel on Dask (:mod:`.batch`). Neither prints its
 result: the CLI (``cli.process_bag``) does.
 """
@@ -218,9 +219,9 @@ def choose_path(request: ProcessRequest, configs: Configs, velocity: Velocity) -
     if configs.friction.contact_mode == 'detected' and velocity is Velocity.CAUSAL:
         # the papers' set-up, kept on the per-sample pipeline its recorded outputs came from
         return ProcessPath.WHOLE
-    if configs.friction.needle_radius > 0.0:
-        # a spinning needle's friction takes the rotation joint too: the whole recording's
-        # reader decodes it (the chunk-streamed one reads the insertion joint alone)
+    if configs.friction.uses_torque:
+        # the torque channel's scale fit (offline.torque_evidence) runs over the whole
+        # recording's friction torque: not streamed (a spinning needle without it streams)
         return ProcessPath.WHOLE
     return ProcessPath.STREAMED
 
