@@ -11,7 +11,7 @@ CORES := $(wildcard $(EST)/core/*.py) $(wildcard $(EST)/compiled/*.py) \
 	$(addprefix $(EST)/identify/,fit.py recording.py report.py report_text.py workflow.py) \
 	$(addprefix $(EST)/rerun/,views.py columns.py style.py tissue.py analytics.py entities.py \
 	blueprint.py plots.py robot.py) \
-	$(addprefix $(COMMON)/,params.py param_files.py input_monitor.py robot_geometry.py) \
+	$(addprefix $(COMMON)/,params.py param_files.py input_monitor.py robot_geometry.py command_line.py) \
 	$(wildcard $(EST)/control/*.py) \
 	$(addprefix $(SIM)/,kinematics.py tissue.py robot.py profiles.py sim_config.py sim_kernel.py simulator.py \
 	commands.py sim_arrays.py)
