@@ -359,10 +359,10 @@ def data_start(segments: Sequence[Segment], model: str,
               'mu_s': mu_c + dmu, 'mu_c': mu_c, 'alpha': alpha, 'lambda': 2.5,
               'tissue_stiffness': sigma0, 'tissue_damping': sigma0 * tau}
     tissue = base is not None and fits_tissue(model, base)
-    spun = [spin_start(rec.stamps, rec.velocity, rec.rotation, rec.torque_z, mask,
-                          base.needle_radius) for rec, mask in segments
-            if base is not None and rec.rotation is not None and rec.torque_z is not None]
-    spun = [found for found in spun if found is not None]
+    starts = [spin_start(rec.stamps, rec.velocity, rec.rotation, rec.torque_z, mask,
+                         base.needle_radius) for rec, mask in segments
+              if base is not None and rec.rotation is not None and rec.torque_z is not None]
+    spun = [found for found in starts if found is not None]
     for name in ('mu_c', 'mu_s', 'alpha', 'sigma2', 'sigma0'):
         if any(name in found for found in spun):
             values[name] = float(np.median([found[name] for found in spun if name in found]))
