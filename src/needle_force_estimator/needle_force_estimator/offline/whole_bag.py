@@ -354,10 +354,18 @@ def choice_configs(configs: Configs) -> tuple[Configs, list[Configs]]:
              for c in tissue_candidates(configs.friction, live=True)])
 
 
-#: The search's first round: every candidate on every SEARCH_STRIDE-th joint sample (all the
-#: wrench samples); the second: the SEARCH_VERIFIED most likely and the rigid tissue's, full rate.
-SEARCH_STRIDE = 4
-SEARCH_VERIFIED = 4
+#: The search's rounds before the full rate: the joint rates [Hz] the hypotheses run at (every
+#: k-th joint sample, all the wrench samples) and how many of the most likely go on to the next
+#: round (the rigid tissue's always); the refinement runs at the last rate.
+SEARCH_RATES = (62.5, 250.0)
+SEARCH_KEPT = (12, 4)
+
+
+def search_strides(joint_stamps: FloatArray) -> list[int]:
+    """Every-k-th joint sample of each round of :data:`SEARCH_RATES` (1: the full rate)."""
+    period = float(np.median(np.diff(joint_stamps))) if joint_stamps.size > 1 else 0.0
+    return [max(1, int(round(1.0 / (rate * period)))) if period > 0.0 else 1
+            for rate in SEARCH_RATES]
 
 
 def search_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
@@ -370,10 +378,10 @@ def search_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
     Each candidate (:func:`tissue_candidates`) runs over the recording with the zero-lag
     velocity, and the :class:`~..core.tissue_bank.TissueBank`'s summed log-likelihood (no
     forgetting) plus its log prior scores it against the papers' model
-    (:class:`~.tissue_search.HypothesisScorer`): first on thinned joint samples, then the most
-    likely of those and the rigid tissue's on all of them (:data:`SEARCH_STRIDE`,
-    :data:`SEARCH_VERIFIED`); a tissue state is then refined between the grid points
-    (:func:`~.tissue_search.refine_state`). The most likely hypothesis serves the whole
+    (:class:`~.tissue_search.HypothesisScorer`): first on thinned joint samples, the most likely
+    of each round and the rigid tissue's going on to the next and at last to all of them
+    (:data:`SEARCH_RATES`, :data:`SEARCH_KEPT`); a tissue state is then refined between the
+    grid points (:func:`~.tissue_search.refine_state`). The most likely hypothesis serves the whole
     recording. ``progress(done, total)`` after each round.
 
     Returns:
@@ -398,9 +406,13 @@ def search_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
     if progress is not None:
         progress(1, rounds)
     verified = list(range(len(candidates)))
-    if len(candidates) > SEARCH_VERIFIED + 1:
-        first = scorer.scores(candidates, prior[1:], SEARCH_STRIDE)[0]
-        verified = sorted({0, *np.argsort(-first, kind='stable')[:SEARCH_VERIFIED].tolist()})
+    strides = search_strides(t_joint[papers_run.joint_valid][ok])
+    for stride, kept in zip(strides, SEARCH_KEPT, strict=True):
+        if len(verified) > kept + 1:
+            found = scorer.scores([candidates[k] for k in verified], prior[1:][verified],
+                                  stride)[0]
+            verified = sorted({0, *(verified[i] for i in
+                                    np.argsort(-found, kind='stable')[:kept].tolist())})
     if progress is not None:
         progress(2, rounds)
     scores, banks = scorer.scores([candidates[k] for k in verified],
@@ -411,7 +423,7 @@ def search_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
     if progress is not None:
         progress(3, rounds)
     if chosen.has_tissue_state:  # a tissue state: refined between the grid points
-        refined = refine_state(scorer, chosen, prior[verified[best] + 1], SEARCH_STRIDE)
+        refined = refine_state(scorer, chosen, prior[verified[best] + 1], strides[-1])
         if refined is not None and refined[0] > score:
             score, chosen, bank = refined
     if progress is not None:
