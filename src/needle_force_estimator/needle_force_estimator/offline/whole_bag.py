@@ -409,10 +409,10 @@ def search_tissue(configs: Configs, t_joint: FloatArray, q_joint: FloatArray,
     strides = search_strides(t_joint[papers_run.joint_valid][ok])
     for stride, kept in zip(strides, SEARCH_KEPT, strict=True):
         if len(verified) > kept + 1:
-            found = scorer.scores([candidates[k] for k in verified], prior[1:][verified],
-                                  stride)[0]
+            ranked = scorer.scores([candidates[k] for k in verified], prior[1:][verified],
+                                   stride)[0]
             verified = sorted({0, *(verified[i] for i in
-                                    np.argsort(-found, kind='stable')[:kept].tolist())})
+                                    np.argsort(-ranked, kind='stable')[:kept].tolist())})
     if progress is not None:
         progress(2, rounds)
     scores, banks = scorer.scores([candidates[k] for k in verified],
